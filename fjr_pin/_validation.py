@@ -1,0 +1,122 @@
+"""Argument checks shared by every module.
+
+Each helper raises an error of :mod:`fjr_pin.exceptions` whose message uses the
+caller's parameter name, states the rule and the offending value, and says what
+to pass instead (python-control's ``_check_shape`` style).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .exceptions import DimensionError, ParameterError
+
+FloatArray = NDArray[np.float64]
+
+
+def as_vector(value: ArrayLike, name: str, length: int) -> FloatArray:
+    """Return ``value`` as a finite float vector of shape ``(length,)``.
+
+    Raises
+    ------
+    DimensionError
+        If the shape is not ``(length,)``.
+    ParameterError
+        If an entry is NaN or infinite.
+    """
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (length,):
+        raise DimensionError(
+            f"`{name}` must have shape ({length},) but has shape {arr.shape}; "
+            f"pass a vector with one entry per component."
+        )
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.flatnonzero(~np.isfinite(arr))[0])
+        raise ParameterError(
+            f"`{name}` must be finite, but entry {bad} is {arr[bad]}; replace NaN/inf values."
+        )
+    return arr
+
+
+def as_states(value: ArrayLike, name: str, n: int) -> tuple[FloatArray, bool]:
+    """Return ``value`` as a finite ``(N, n)`` array and whether the input was a single vector.
+
+    A vector of shape ``(n,)`` is promoted to ``(1, n)``; the flag lets the caller
+    squeeze the result back.
+    """
+    arr = np.asarray(value, dtype=float)
+    single = arr.ndim == 1
+    if single:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != n:
+        raise DimensionError(
+            f"`{name}` must have shape ({n},) or (N, {n}) but has shape "
+            f"{np.asarray(value).shape}; states are x = [q, q̇, θ, θ̇] stacked by rows."
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(
+            f"`{name}` contains NaN or inf values; pass finite states."
+        )
+    return arr, single
+
+
+def per_joint(
+    value: ArrayLike,
+    name: str,
+    n: int,
+    *,
+    joint_names: Sequence[str] | None = None,
+    positive: bool = True,
+    unit: str = "",
+) -> FloatArray:
+    """Broadcast a scalar or per-joint array to shape ``(n,)`` and check its sign.
+
+    Parameters
+    ----------
+    value : float or array_like
+        Scalar (same for every joint) or one entry per joint.
+    name : str
+        The user's parameter name, used in messages.
+    n : int
+        Number of joints.
+    joint_names : sequence of str, optional
+        Used to name the offending joint.
+    positive : bool
+        ``True``: every entry must be > 0; ``False``: every entry must be ≥ 0.
+    unit : str
+        Physical unit for messages, e.g. ``"N·m/rad"``.
+    """
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise DimensionError(
+            f"`{name}` must be a scalar or have one entry per joint ({n}), "
+            f"but has shape {arr.shape}; pass a scalar or an array of length {n}."
+        )
+    names = list(joint_names) if joint_names is not None else [str(i) for i in range(n)]
+    u = f" {unit}" if unit else ""
+    for i, v in enumerate(arr):
+        if not np.isfinite(v):
+            raise ParameterError(
+                f"`{name}` must be finite for every joint; joint '{names[i]}' has {v}{u}."
+            )
+        if positive and v <= 0:
+            raise ParameterError(
+                f"`{name}` must be > 0 for every joint; joint '{names[i]}' has {v}{u}."
+            )
+        if not positive and v < 0:
+            raise ParameterError(
+                f"`{name}` must be >= 0 for every joint; joint '{names[i]}' has {v}{u}."
+            )
+    return arr
+
+
+def reject_unknown(kwargs: dict[str, object], where: str) -> None:
+    """Raise ``TypeError`` for unknown keyword arguments (keyword-only options)."""
+    if kwargs:
+        names = ", ".join(sorted(kwargs))
+        raise TypeError(f"{where}() got unexpected keyword argument(s): {names}")

@@ -1,0 +1,129 @@
+"""The exception hierarchy of fjr_pin.
+
+Every error raised on purpose by the library derives from :class:`FjrPinError`
+*and* from the builtin that fits it, so ``except ValueError`` keeps working for
+callers that do not know this library.  Messages name the parameter, the rule
+that was broken, the offending value and the fix.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class FjrPinError(Exception):
+    """Base class of every error raised on purpose by fjr_pin."""
+
+
+class ModelError(FjrPinError, ValueError):
+    """A robot description (URDF, joint, parameter file) cannot be used."""
+
+
+class URDFNotFoundError(FjrPinError, FileNotFoundError):
+    """A URDF (or robot name) does not exist."""
+
+
+class UnsupportedJointError(ModelError):
+    """A joint type the flexible-joint model cannot represent (floating, planar, ...).
+
+    Attributes
+    ----------
+    joint : str
+        Name of the offending joint.
+    joint_type : str
+        Its type as written in the URDF / Pinocchio short name.
+    """
+
+    def __init__(self, message: str, *, joint: str, joint_type: str) -> None:
+        super().__init__(message)
+        self.joint = joint
+        self.joint_type = joint_type
+
+
+class ParameterError(FjrPinError, ValueError):
+    """A physical or numerical parameter breaks its rule (sign, finiteness, length)."""
+
+
+class DimensionError(FjrPinError, ValueError):
+    """An array has the wrong shape."""
+
+
+class DegreeError(FjrPinError, ValueError):
+    """A requested polynomial degree is invalid for the object it is applied to."""
+
+
+class GammaError(FjrPinError, ValueError):
+    """The attenuation level γ is not admissible (γ ≤ γ* or not positive).
+
+    Attributes
+    ----------
+    gamma : float
+        The requested γ.
+    gamma_star : float
+        γ* of the linearisation (``nan`` if not computed).
+    """
+
+    def __init__(self, message: str, *, gamma: float, gamma_star: float) -> None:
+        super().__init__(message)
+        self.gamma = gamma
+        self.gamma_star = gamma_star
+
+
+class StabilizabilityError(FjrPinError, ValueError):
+    """The linearisation has a mode that the control input cannot stabilise.
+
+    Attributes
+    ----------
+    eigenvalue : complex
+        The offending open-loop eigenvalue.
+    """
+
+    def __init__(self, message: str, *, eigenvalue: complex) -> None:
+        super().__init__(message)
+        self.eigenvalue = eigenvalue
+
+
+class SolverError(FjrPinError, ArithmeticError):
+    """A numerical solve failed (Riccati without stabilising solution, singular degree).
+
+    Attributes
+    ----------
+    degree : int | None
+        The degree of the HJI expansion at which the failure happened.
+    problem : Any
+        The problem object that was being solved (for inspection).
+    """
+
+    def __init__(self, message: str, *, degree: int | None = None, problem: Any = None) -> None:
+        super().__init__(message)
+        self.degree = degree
+        self.problem = problem
+
+
+class MemoryBudgetError(FjrPinError, MemoryError):
+    """A computation would need more memory than allowed; it was refused before allocating.
+
+    Attributes
+    ----------
+    required_bytes : int
+        The estimate.
+    available_bytes : int
+        The budget it was compared against.
+    """
+
+    def __init__(self, message: str, *, required_bytes: int, available_bytes: int) -> None:
+        super().__init__(message)
+        self.required_bytes = required_bytes
+        self.available_bytes = available_bytes
+
+
+class DesignMismatchError(FjrPinError, ValueError):
+    """A saved design does not belong to the robot or problem it is loaded against."""
+
+
+class ConfigError(FjrPinError, ValueError):
+    """An experiment / parameter file has unknown keys or wrong types."""
+
+
+class SimulationError(FjrPinError, RuntimeError):
+    """A simulation could not be set up (not raised for divergence, which is a result)."""
