@@ -1,0 +1,816 @@
+r"""Taylor-series solution of the Hamilton–Jacobi–Isaacs equation (nonlinear H∞ control).
+
+Problem
+=======
+For :math:`\dot x = f(x) + G_u(x) u + G_w(x) w` and the penalty
+:math:`z = [h(x);\ R^{1/2} u]` with supply rate :math:`\tfrac12(\gamma^2|w|^2-|z|^2)`, the
+HJI equation (DESIGN.md sign convention) is
+
+.. math::
+
+   \mathcal H(V) := V_x f + \tfrac12 V_x\,(\gamma^{-2} G_w G_w^T - G_u R^{-1} G_u^T)\,V_x^T
+   + \tfrac12 h^T h = 0,
+
+with the saddle point :math:`u^* = -R^{-1} G_u^T V_x^T`, :math:`w^* = \gamma^{-2} G_w^T V_x^T`.
+``gamma = inf`` is the Hamilton–Jacobi–Bellman equation (nonlinear optimal control,
+Al'brekht's method).
+
+Degree by degree
+================
+Write :math:`V = \sum_{k\ge2} V_k` (homogeneous parts).
+
+* **k = 2** is the game Riccati equation, :math:`V_2 = \tfrac12 x^T P x`
+  (:mod:`fjr_pin.riccati`).
+* **k ≥ 3**: the degree-``k`` part of :math:`\mathcal H` is linear in :math:`V_k`,
+
+  .. math::  \nabla V_k(x)\, A_{cl}\, x = -[\mathcal H(V_2 + \dots + V_{k-1})]_k,
+             \qquad A_{cl} = A + (\gamma^{-2}B_wB_w^T - B_uR^{-1}B_u^T) P.
+
+  The operator :math:`V\mapsto\nabla V\,A_{cl}x` is the Kronecker sum
+  :math:`A_{cl}^T\oplus\dots\oplus A_{cl}^T` restricted to symmetric tensors.  With the
+  complex Schur form :math:`A_{cl} = Z T Z^H` and :math:`x = Z y` it becomes
+  :math:`\tilde V \mapsto \nabla_y\tilde V\, T y`; on the monomial :math:`y^\alpha` it gives
+  :math:`(\alpha\cdot\lambda)\, y^\alpha` plus monomials :math:`y^{\alpha-e_i+e_j}`, ``j > i``,
+  of strictly higher *level* :math:`\sum_j j\,\alpha_j`.  The equation is therefore solved
+  by forward substitution over levels (the symmetric-basis form of the N-way
+  Bartels–Stewart recursion), after one Schur factorisation.  The eigenvalue sums
+  :math:`\alpha\cdot\lambda` are the diagonal; they are reported and a warning is raised
+  when one comes close to zero.
+
+A design of degree ``d`` (feedback polynomial of degree ``d``) needs ``V`` through degree
+``d + 1`` and a system of degree ≥ ``d``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import ArrayLike, NDArray
+
+from ._validation import as_states
+from .exceptions import (
+    DegreeError,
+    DesignMismatchError,
+    DimensionError,
+    GammaError,
+    MemoryBudgetError,
+    ParameterError,
+    SolverError,
+)
+from .polynomials import Polynomial, basis, hom_product, n_monomials
+from .riccati import RiccatiSolution, game_riccati, gamma_star
+from .systems import PolynomialSystem
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["HinfProblem", "HinfDesign", "optimal_gamma", "solve_hji", "FORMAT_VERSION"]
+
+FORMAT_VERSION = 1
+
+
+# ---------------------------------------------------------------- penalties
+def _output_polynomial(
+    sys_: PolynomialSystem, state_weight: Any, output: Any
+) -> Polynomial:
+    """The penalty output ``h(x)`` as a polynomial with ``h(0) = 0``."""
+    n = sys_.n_states
+    if output is not None and state_weight is not None:
+        raise ParameterError(
+            "give either `state_weight` (h = Q^{1/2} x) or `output` (polynomial h), not both"
+        )
+    if output is None:
+        if state_weight is None:
+            Q = np.eye(n)
+        else:
+            q = np.asarray(state_weight, dtype=float)
+            if q.ndim == 1:
+                if q.shape != (n,):
+                    raise DimensionError(
+                        f"`state_weight` as a vector must have {n} entries, has {q.shape[0]}"
+                    )
+                Q = np.diag(q)
+            elif q.shape == (n, n):
+                Q = 0.5 * (q + q.T)
+            else:
+                raise DimensionError(
+                    f"`state_weight` must be a ({n}, {n}) matrix or a length-{n} vector, "
+                    f"got shape {q.shape}"
+                )
+            if not np.all(np.isfinite(Q)):
+                raise ParameterError("`state_weight` contains NaN or inf")
+        w, v = np.linalg.eigh(Q)
+        if np.min(w) < -1e-12 * max(1.0, float(np.max(np.abs(w)))):
+            raise ParameterError(
+                f"`state_weight` must be positive semidefinite; its smallest eigenvalue "
+                f"is {np.min(w):.3g}"
+            )
+        C = (v * np.sqrt(np.clip(w, 0.0, None))) @ v.T  # symmetric square root
+        return Polynomial.linear(C)
+    if isinstance(output, Polynomial):
+        h = output
+        if h.n_vars != n or len(h.shape) != 1:
+            raise DimensionError(
+                f"`output` must be a vector polynomial in {n} variables, got {h.n_vars} "
+                f"variables and shape {h.shape}"
+            )
+    else:
+        import sympy as sp
+
+        exprs = list(output)
+        syms = [sp.Symbol(s) for s in sys_.state_names]
+        free = set().union(*(sp.sympify(e).free_symbols for e in exprs))
+        unknown = sorted(str(s) for s in free if str(s) not in sys_.state_names)
+        if unknown:
+            raise ParameterError(
+                f"`output` uses symbols {unknown} that are not states; the states are "
+                f"{list(sys_.state_names)}"
+            )
+        deg = max(sys_.degree + 1, 1)
+        for e in exprs:
+            try:
+                deg = max(deg, int(sp.Poly(sp.sympify(e), *syms).total_degree()))
+            except sp.PolynomialError:
+                pass
+        h = Polynomial.from_sympy(exprs, syms, deg)
+    if np.any(h.coeffs[0] != 0):
+        raise ParameterError("`output` must vanish at the origin (h(0) = 0)")
+    return h
+
+
+def _input_weight(m: int, input_weight: Any) -> FloatArray:
+    if input_weight is None:
+        return np.eye(m)
+    r = np.asarray(input_weight, dtype=float)
+    if r.ndim == 0:
+        r = r * np.eye(m)
+    elif r.ndim == 1:
+        if r.shape != (m,):
+            raise DimensionError(f"`input_weight` vector must have {m} entries, has {r.size}")
+        r = np.diag(r)
+    if r.shape != (m, m):
+        raise DimensionError(f"`input_weight` must be ({m}, {m}), got {r.shape}")
+    r = 0.5 * (r + r.T)
+    if not np.all(np.isfinite(r)) or np.min(np.linalg.eigvalsh(r)) <= 0:
+        raise ParameterError("`input_weight` R must be symmetric positive definite")
+    return r
+
+
+def _check_gamma(gamma: Any) -> float:
+    try:
+        g = float(gamma)
+    except (TypeError, ValueError):
+        raise ParameterError(f"`gamma` must be a positive number or inf, got {gamma!r}") from None
+    if math.isnan(g) or g <= 0:
+        raise GammaError(
+            f"`gamma` must be > 0 (or inf for the HJB/optimal-control case), got {g}",
+            gamma=g,
+            gamma_star=float("nan"),
+        )
+    return g
+
+
+# ------------------------------------------------------------------ problem
+class HinfProblem:
+    """A nonlinear H∞ state-feedback problem, inspectable before it is solved.
+
+    Parameters
+    ----------
+    sys : PolynomialSystem
+        The plant (deviation dynamics, ``f(0) = 0``).
+    gamma : float
+        Attenuation level γ > γ*; ``inf`` gives the HJB (optimal control) problem.
+    state_weight : (n, n) matrix or (n,) vector, optional
+        ``Q`` in ``h(x) = Q^{1/2} x``; default ``I``.
+    output : list of sympy expressions in the state names, or Polynomial, optional
+        A polynomial penalty ``h(x)`` (e.g. the paper's ``5000 x1 + 12000 x1² + 15000 x1³``).
+    input_weight : scalar, (m,) or (m, m), optional
+        ``R``; default ``I``.
+    """
+
+    def __init__(
+        self,
+        sys: PolynomialSystem,
+        gamma: float,
+        state_weight: Any = None,
+        output: Any = None,
+        input_weight: Any = None,
+    ) -> None:
+        if not isinstance(sys, PolynomialSystem):
+            raise TypeError(
+                f"`sys` must be a PolynomialSystem (from robot.taylor or "
+                f"PolynomialSystem.from_sympy), got {type(sys).__name__}"
+            )
+        self.sys = sys
+        self.gamma = _check_gamma(gamma)
+        self.h = _output_polynomial(sys, state_weight, output)
+        self.R = _input_weight(sys.n_inputs, input_weight)
+        C = np.asarray(self.h.homogeneous(1).T, dtype=float)
+        self.C: FloatArray = C
+        self.Q: FloatArray = C.T @ C
+        self._riccati: RiccatiSolution | None = None
+        self._gamma_star: float | None = None
+
+    # -- linearisation
+    @property
+    def n_states(self) -> int:
+        return self.sys.n_states
+
+    @property
+    def A(self) -> FloatArray:
+        return self.sys.A
+
+    @property
+    def B_u(self) -> FloatArray:
+        return self.sys.B_u
+
+    @property
+    def B_w(self) -> FloatArray:
+        return self.sys.B_w
+
+    @property
+    def gamma_star(self) -> float:
+        """γ* of the linearisation (computed once, by bisection to relative 1e-7)."""
+        if self._gamma_star is None:
+            self._gamma_star = gamma_star(self.A, self.B_u, self.B_w, self.Q, self.R)
+        return self._gamma_star
+
+    def riccati(self) -> RiccatiSolution:
+        """The stabilising solution of the degree-2 (game Riccati) equation."""
+        if self._riccati is None:
+            try:
+                self._riccati = game_riccati(
+                    self.A, self.B_u, self.B_w, self.Q, self.R, self.gamma,
+                    state_names=self.sys.state_names,
+                )
+            except SolverError as exc:
+                exc.problem = self
+                exc.degree = 2
+                raise
+        return self._riccati
+
+    def unknowns(self, degree: int) -> dict[int, int]:
+        """Unknowns per degree ``k = 2..degree+1`` of ``V`` in the monomial basis."""
+        return {k: n_monomials(self.n_states, k) for k in range(2, degree + 2)}
+
+    def memory_estimate(self, degree: int) -> int:
+        """Peak bytes the solver needs for a design of ``degree`` (an upper estimate)."""
+        n = self.n_states
+        N = [n_monomials(n, k) for k in range(degree + 3)]
+        peak = 0
+        for k in range(3, degree + 2):
+            # substitution intermediates: N_m * n * N_{k-m-1} complex, ~3 live copies
+            sub = max(N[m] * n * N[k - m - 1] for m in range(k)) * 16 * 3
+            # products of homogeneous parts: N_a * N_b * cols (float64) + the index tables
+            cols = max(self.sys.n_inputs, self.sys.n_disturbances, 1)
+            prod = max(N[a] * N[k - a] for a in range(1, k)) * (8 * cols * 2 + 8 * 3)
+            peak = max(peak, sub, prod)
+        peak += sum(N[k] * (n * 8 + 8 * 4) for k in range(degree + 2))  # tables, coeffs
+        return int(peak)
+
+    def __repr__(self) -> str:
+        g = "inf" if math.isinf(self.gamma) else f"{self.gamma:.6g}"
+        return (
+            f"HinfProblem(n_states={self.n_states}, n_inputs={self.sys.n_inputs}, "
+            f"n_disturbances={self.sys.n_disturbances}, gamma={g}, "
+            f"output_degree={self.h.degree})"
+        )
+
+
+def optimal_gamma(
+    sys: PolynomialSystem,
+    state_weight: Any = None,
+    output: Any = None,
+    input_weight: Any = None,
+) -> float:
+    """γ* of the linearisation of ``sys`` with the given penalty (relative accuracy 1e-7)."""
+    return HinfProblem(sys, math.inf, state_weight, output, input_weight).gamma_star
+
+
+# ------------------------------------------------------------------- design
+def _ro(a: NDArray[Any]) -> NDArray[Any]:
+    a = np.array(a, copy=True)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class HinfDesign:
+    r"""A solved nonlinear H∞ design: :math:`V`, :math:`u^*(x)`, :math:`w^*(x)` and diagnostics.
+
+    All evaluation methods accept one state ``(n,)`` or a batch ``(N, n)``.
+    """
+
+    gamma: float
+    degree: int
+    P: FloatArray
+    V: Polynomial  # scalar, degrees 0..degree+1
+    u_poly: Polynomial  # (m,), degrees 0..degree
+    w_poly: Polynomial  # (p,), degrees 0..degree
+    closed_loop_eigenvalues: NDArray[np.complex128]
+    system: PolynomialSystem
+    h: Polynomial
+    R: FloatArray
+    riccati_residual: float
+    solve_times: dict[int, float] = field(default_factory=dict)
+    sizes: dict[int, int] = field(default_factory=dict)
+    eigenvalue_sum_min: dict[int, float] = field(default_factory=dict)
+    metadata: dict[str, Any] = field(default_factory=dict)
+    _grad: Polynomial | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "P", _ro(self.P))
+        object.__setattr__(self, "R", _ro(self.R))
+        object.__setattr__(self, "closed_loop_eigenvalues", _ro(self.closed_loop_eigenvalues))
+        if self._grad is None:
+            object.__setattr__(self, "_grad", self.V.jacobian())
+        self._prepare_fast()
+
+    def _prepare_fast(self) -> None:
+        """Flatten the feedback polynomial for a single-state evaluation path."""
+        bas = basis(self.n_states)
+        d = self.degree
+        tables = [bas.parent_and_last(k) for k in range(1, d + 1)]
+        coef = np.concatenate([c for c in self.u_poly.coeffs], axis=0)
+        object.__setattr__(self, "_fast", (tables, np.ascontiguousarray(coef)))
+
+    # ------------------------------------------------------------- sizes
+    @property
+    def n_states(self) -> int:
+        return self.V.n_vars
+
+    # --------------------------------------------------------- evaluation
+    def value(self, x: ArrayLike) -> NDArray[np.float64]:
+        """``V(x)``, shape ``()`` or ``(N,)``."""
+        pts, single = as_states(x, "x", self.n_states)
+        out = self.V(pts)
+        return out[0] if single else out
+
+    def gradient(self, x: ArrayLike) -> NDArray[np.float64]:
+        """``∇V(x)``, shape ``(n,)`` or ``(N, n)``."""
+        pts, single = as_states(x, "x", self.n_states)
+        assert self._grad is not None
+        out = self._grad(pts)
+        return out[0] if single else out
+
+    def feedback(self, x: ArrayLike) -> NDArray[np.float64]:
+        """``u*(x) = −R⁻¹ G_uᵀ ∇Vᵀ`` truncated at the design degree, ``(m,)`` or ``(N, m)``."""
+        arr = np.asarray(x, dtype=float)
+        if arr.ndim == 1 and arr.shape[0] == self.n_states:
+            return self._feedback_one(arr)
+        pts, single = as_states(x, "x", self.n_states)
+        out = self.u_poly(pts)
+        return out[0] if single else out
+
+    def _feedback_one(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        tables, coef = self._fast  # type: ignore[attr-defined]
+        mons = [np.ones(1), x]
+        prev = x
+        for parent, last in tables[1:]:
+            prev = prev[parent] * x[last]
+            mons.append(prev)
+        return np.concatenate(mons) @ coef
+
+    def worst_disturbance(self, x: ArrayLike) -> NDArray[np.float64]:
+        """``w*(x) = γ⁻² G_wᵀ ∇Vᵀ`` truncated at the design degree, ``(p,)`` or ``(N, p)``."""
+        pts, single = as_states(x, "x", self.n_states)
+        out = self.w_poly(pts)
+        return out[0] if single else out
+
+    def hji_residual(self, x: ArrayLike) -> NDArray[np.float64]:
+        r"""Left side :math:`\mathcal H(V)(x)` of the HJI for the truncated ``V``.
+
+        Evaluated with the system's own (truncated) ``f``, ``G_u``, ``G_w`` and ``h``; it
+        vanishes to order ``degree + 2`` at the origin.
+        """
+        pts, single = as_states(x, "x", self.n_states)
+        sys_ = self.system
+        assert self._grad is not None
+        Vx = self._grad(pts)
+        f = sys_.f(pts)
+        gu = np.einsum("ni,nij->nj", Vx, sys_.g_u(pts))
+        gw = np.einsum("ni,nij->nj", Vx, sys_.g_w(pts))
+        hh = self.h(pts)
+        Rinv_gu = np.linalg.solve(self.R, gu.T).T
+        ig2 = 0.0 if math.isinf(self.gamma) else self.gamma**-2
+        out = (
+            np.einsum("ni,ni->n", Vx, f)
+            + 0.5 * ig2 * np.einsum("ni,ni->n", gw, gw)
+            - 0.5 * np.einsum("ni,ni->n", gu, Rinv_gu)
+            + 0.5 * np.einsum("ni,ni->n", hh, hh)
+        )
+        return out[0] if single else out
+
+    # --------------------------------------------------------------- I/O
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the design to an ``.npz`` file (atomically; exact round trip)."""
+        path = Path(path)
+        arrays: dict[str, NDArray[Any]] = {
+            "P": np.asarray(self.P),
+            "R": np.asarray(self.R),
+            "eig": np.asarray(self.closed_loop_eigenvalues),
+        }
+        for name, poly in (
+            ("V", self.V), ("u", self.u_poly), ("w", self.w_poly), ("h", self.h),
+            ("f", self.system.f), ("gu", self.system.g_u), ("gw", self.system.g_w),
+        ):
+            for k, c in enumerate(poly.coeffs):
+                arrays[f"{name}_{k}"] = np.asarray(c)
+            arrays[f"{name}_shape"] = np.asarray(poly.shape, dtype=np.int64)
+            arrays[f"{name}_deg"] = np.asarray(poly.degree)
+        header = {
+            "format": "fjr_pin.HinfDesign",
+            "format_version": FORMAT_VERSION,
+            "gamma": self.gamma if math.isfinite(self.gamma) else "inf",
+            "degree": self.degree,
+            "n_states": self.n_states,
+            "riccati_residual": self.riccati_residual,
+            "solve_times": {str(k): v for k, v in self.solve_times.items()},
+            "sizes": {str(k): v for k, v in self.sizes.items()},
+            "eigenvalue_sum_min": {str(k): v for k, v in self.eigenvalue_sum_min.items()},
+            "state_names": list(self.system.state_names),
+            "metadata": _jsonable(self.metadata),
+            "system_metadata": _jsonable(self.system.metadata),
+        }
+        arrays["header"] = np.asarray(json.dumps(header))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, **arrays)  # type: ignore[arg-type]
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], *, expect: dict[str, Any] | None = None) -> HinfDesign:
+        """Read a design written by :meth:`save`.
+
+        ``expect`` (optional) maps metadata keys (e.g. ``"model_hash"``) to the values they
+        must have; differences raise :class:`DesignMismatchError` listing them.
+        """
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"design file {str(path)!r} does not exist")
+        with np.load(path, allow_pickle=False) as z:
+            try:
+                header = json.loads(str(z["header"]))
+            except KeyError:
+                raise DesignMismatchError(f"{path} is not an fjr_pin design file") from None
+            if header.get("format") != "fjr_pin.HinfDesign":
+                raise DesignMismatchError(f"{path} is not an fjr_pin design file")
+            if header["format_version"] > FORMAT_VERSION:
+                raise DesignMismatchError(
+                    f"{path} has format version {header['format_version']}, newer than this "
+                    f"fjr_pin ({FORMAT_VERSION}); upgrade fjr_pin"
+                )
+            n = int(header["n_states"])
+
+            def poly(name: str) -> Polynomial:
+                deg = int(z[f"{name}_deg"])
+                shape = tuple(int(s) for s in z[f"{name}_shape"])
+                return Polynomial(n, shape, tuple(z[f"{name}_{k}"] for k in range(deg + 1)))
+
+            system = PolynomialSystem(
+                poly("f"), poly("gu"), poly("gw"), tuple(header["state_names"]),
+                dict(header.get("system_metadata", {})),
+            )
+            gamma = math.inf if header["gamma"] == "inf" else float(header["gamma"])
+            design = cls(
+                gamma=gamma,
+                degree=int(header["degree"]),
+                P=z["P"],
+                V=poly("V"),
+                u_poly=poly("u"),
+                w_poly=poly("w"),
+                closed_loop_eigenvalues=z["eig"],
+                system=system,
+                h=poly("h"),
+                R=z["R"],
+                riccati_residual=float(header["riccati_residual"]),
+                solve_times={int(k): v for k, v in header["solve_times"].items()},
+                sizes={int(k): v for k, v in header["sizes"].items()},
+                eigenvalue_sum_min={int(k): v for k, v in header["eigenvalue_sum_min"].items()},
+                metadata=dict(header.get("metadata", {})),
+            )
+        if expect:
+            diffs = [
+                f"{k}: file has {design.metadata.get(k)!r}, expected {v!r}"
+                for k, v in expect.items()
+                if design.metadata.get(k) != v
+            ]
+            if diffs:
+                raise DesignMismatchError(
+                    f"design {path} does not match: " + "; ".join(diffs)
+                )
+        return design
+
+    def __repr__(self) -> str:
+        g = "inf" if math.isinf(self.gamma) else f"{self.gamma:.6g}"
+        return (
+            f"HinfDesign(n_states={self.n_states}, degree={self.degree}, gamma={g}, "
+            f"max Re λ(A_cl)={np.max(self.closed_loop_eigenvalues.real):.4g})"
+        )
+
+
+def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, np.ndarray):
+            out[k] = v.tolist()
+        elif isinstance(v, (np.floating, np.integer)):
+            out[k] = v.item()
+        elif isinstance(v, (str, int, float, bool, list, dict)) or v is None:
+            out[k] = v
+        else:
+            out[k] = str(v)
+    return out
+
+
+# ------------------------------------------------------------------ solver
+def _available_memory() -> int:
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 8 * 2**30
+
+
+def _solve_levels(n: int, k: int, T: NDArray[np.complex128], r: NDArray[Any]) -> NDArray[Any]:
+    r"""Solve :math:`\nabla_y\tilde V\,T y = \tilde R` for homogeneous degree ``k`` (T upper
+    triangular), by forward substitution over monomial levels.
+
+    ``r`` has shape ``(N_k,)``; returns the coefficients of :math:`\tilde V`.
+    """
+    bas = basis(n)
+    ms = bas.multisets(k)
+    lam = np.diag(T)
+    D = lam[ms].sum(axis=1)
+    order, starts = bas.levels(k)
+    v = np.zeros(ms.shape[0], dtype=np.complex128)
+    Toff = np.triu(T, 1)
+    vm = bas.varmul(k - 1)
+    e_prev = bas.exponents(k - 1)
+    table = bas._binom_table(n + k, k)
+    jpos = np.arange(k - 1)
+    for lev in range(len(starts) - 1):
+        B = order[starts[lev] : starts[lev + 1]]
+        if B.size == 0:
+            continue
+        acc = r[B].astype(np.complex128)
+        if lev > 0:
+            S = ms[B]
+            for p in range(k):
+                J = S[:, p]
+                valid = J > 0
+                if p > 0:
+                    valid &= S[:, p] != S[:, p - 1]
+                rows = np.flatnonzero(valid)
+                if rows.size == 0:
+                    continue
+                red = np.delete(S[rows], p, axis=1)  # multiset without position p
+                gam = table[red + jpos, jpos + 1].sum(axis=1) if k > 1 else np.zeros(
+                    rows.size, dtype=np.int64
+                )
+                src = vm[gam]  # (rows, n): index of gamma + e_i
+                coef = (e_prev[gam] + 1.0) * Toff[:, J[rows]].T  # (rows, n), zero for i >= J
+                acc[rows] -= np.einsum("ri,ri->r", coef, v[src])
+        v[B] = acc / D[B]
+    return v
+
+
+def _grad_parts(V: dict[int, NDArray[Any]], n: int) -> dict[int, NDArray[Any]]:
+    """∇V_j for each stored homogeneous part: ``(N_{j-1}, n)`` coefficient arrays."""
+    out = {}
+    for j, c in V.items():
+        p = Polynomial(n, (), tuple([np.zeros(basis(n).size(i)) for i in range(j)] + [c]))
+        out[j] = p.jacobian().coeffs[j - 1]
+    return out
+
+
+def _matrix_times_gradient(
+    G: Polynomial, grads: dict[int, NDArray[Any]], a: int, n: int, jmax: int
+) -> NDArray[Any]:
+    """Degree-``a`` part of ``G(x)ᵀ ∇V(x)ᵀ`` using ``V_j`` for ``j ≤ jmax``: ``(N_a, cols)``."""
+    cols = G.shape[1]
+    out = np.zeros((basis(n).size(a), cols))
+    for j, gv in grads.items():
+        m = a - (j - 1)
+        if j > jmax or m < 0 or m > G.degree:
+            continue
+        gm = G.coeffs[m]
+        if not np.any(gm):
+            continue
+        out = out + hom_product(n, j - 1, gv.reshape(-1, 1, n), m, gm)[:, 0, :]
+    return out
+
+
+def _hamiltonian_part(
+    k: int,
+    V: dict[int, NDArray[Any]],
+    sys_: PolynomialSystem,
+    h: Polynomial,
+    Rinv_half: FloatArray,
+    ig2: float,
+) -> NDArray[Any]:
+    r"""Degree-``k`` part of :math:`\mathcal H(\sum_{j<k} V_j)`, coefficient array ``(N_k,)``."""
+    n = sys_.n_states
+    grads = _grad_parts({j: c for j, c in V.items() if j < k}, n)
+    out = np.zeros(basis(n).size(k))
+    # V_x f
+    for j, gv in grads.items():
+        m = k - j + 1
+        if 2 <= m <= sys_.f.degree:
+            out += hom_product(n, j - 1, gv.reshape(-1, 1, n), m, sys_.f.coeffs[m][:, :, None])[
+                :, 0, 0
+            ]
+
+    def quad(parts: dict[int, NDArray[Any]]) -> NDArray[Any]:
+        acc = np.zeros(basis(n).size(k))
+        for a in range(1, k):
+            b = k - a
+            if a > b or a not in parts or b not in parts:
+                continue
+            pa, pb = parts[a], parts[b]
+            term = hom_product(n, a, pa[:, None, :], b, pb[:, :, None])[:, 0, 0]
+            acc += term if a == b else 2.0 * term
+        return acc
+
+    p_parts = {
+        a: _matrix_times_gradient(sys_.g_u, grads, a, n, k - 1) @ Rinv_half
+        for a in range(1, k)
+    }
+    out -= 0.5 * quad(p_parts)
+    if ig2 != 0.0:
+        s_parts = {a: _matrix_times_gradient(sys_.g_w, grads, a, n, k - 1) for a in range(1, k)}
+        out += 0.5 * ig2 * quad(s_parts)
+    h_parts = {a: np.asarray(h.coeffs[a]) for a in range(1, min(h.degree, k - 1) + 1)}
+    out += 0.5 * quad(h_parts)
+    return out
+
+
+def solve_hji(
+    problem: HinfProblem,
+    degree: int = 3,
+    *,
+    memory_limit: int | None = None,
+    progress: bool | None = None,
+    eigenvalue_warning: float = 1e-8,
+) -> HinfDesign:
+    r"""Solve the HJI equation of ``problem`` by Taylor series; return the design.
+
+    Parameters
+    ----------
+    problem : HinfProblem
+    degree : int
+        Degree ``d ≥ 1`` of the feedback ``u(x)``; ``V`` is computed through ``d + 1``.
+        ``d = 1`` is the linear H∞ (Riccati) design.
+    memory_limit : int, optional
+        Byte budget; default 80 % of the memory available now.  A degree whose
+        :meth:`HinfProblem.memory_estimate` exceeds it is refused before allocating.
+    progress : bool, optional
+        Print one line per degree to stderr (default: when stderr is a terminal).
+    eigenvalue_warning : float
+        Warn when the smallest eigenvalue sum ``|α·λ|`` of a degree falls below this
+        times ``k·max|λ|`` (a near-resonance: the solution of that degree is ill conditioned).
+
+    Raises
+    ------
+    DegreeError, GammaError, StabilizabilityError, SolverError, MemoryBudgetError
+    """
+    if not isinstance(problem, HinfProblem):
+        raise TypeError(f"`problem` must be an HinfProblem, got {type(problem).__name__}")
+    if isinstance(degree, bool) or int(degree) != degree or degree < 1:
+        raise DegreeError(f"`degree` must be an integer >= 1 (1 = linear H∞), got {degree!r}")
+    degree = int(degree)
+    sys_ = problem.sys
+    if sys_.degree < degree:
+        raise DegreeError(
+            f"a design of degree {degree} needs a system of degree >= {degree}, but the "
+            f"system has degree {sys_.degree}; expand it with `degree={degree}`"
+        )
+    budget = int(0.8 * _available_memory()) if memory_limit is None else int(memory_limit)
+    need = problem.memory_estimate(degree)
+    if need > budget:
+        raise MemoryBudgetError(
+            f"a degree-{degree} design with n = {problem.n_states} states needs about "
+            f"{need / 2**30:.2f} GiB, more than the {budget / 2**30:.2f} GiB allowed; lower "
+            f"`degree` or raise `memory_limit`",
+            required_bytes=need,
+            available_bytes=budget,
+        )
+    show = sys.stderr.isatty() if progress is None else progress
+    n = problem.n_states
+    t0 = time.perf_counter()
+    ric = problem.riccati()
+    times = {2: time.perf_counter() - t0}
+    sizes = {2: n_monomials(n, 2)}
+    P = ric.P
+    bas = basis(n)
+    # V_2 = 1/2 x^T P x in the monomial basis
+    ms2 = bas.multisets(2)
+    i, j = ms2[:, 0], ms2[:, 1]
+    v2 = np.where(i == j, 0.5 * P[i, j], P[i, j])
+    V: dict[int, NDArray[Any]] = {2: v2}
+    eig_min: dict[int, float] = {}
+    ig2 = 0.0 if math.isinf(problem.gamma) else problem.gamma**-2
+    w_r, v_r = np.linalg.eigh(problem.R)
+    Rinv_half = (v_r / np.sqrt(w_r)) @ v_r.T
+    if show:
+        print(
+            f"[fjr_pin] degree 2 (Riccati): n = {n}, {sizes[2]} unknowns, "
+            f"{times[2]:.3f} s", file=sys.stderr,
+        )
+    if degree >= 2:
+        T, Z = sla.schur(ric.A_cl, output="complex")
+        lam = np.diag(T)
+        for k in range(3, degree + 2):
+            tk = time.perf_counter()
+            rhs = -_hamiltonian_part(k, V, sys_, problem.h, Rinv_half, ig2)
+            rpoly = Polynomial(n, (), tuple([np.zeros(bas.size(i)) for i in range(k)] + [rhs]))
+            r_y = rpoly.substitute_linear(Z).coeffs[k]
+            D_min = float(np.min(np.abs(lam[bas.multisets(k)].sum(axis=1))))
+            eig_min[k] = D_min
+            if D_min < eigenvalue_warning * k * float(np.max(np.abs(lam))):
+                warnings.warn(
+                    f"degree {k}: an eigenvalue sum of A_cl is {D_min:.3g}, close to zero; "
+                    "the HJI solution of this degree is ill conditioned",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+            v_y = _solve_levels(n, k, T, r_y)
+            vpoly = Polynomial(n, (), tuple([np.zeros(bas.size(i)) for i in range(k)] + [v_y]))
+            vx = vpoly.substitute_linear(Z.conj().T).coeffs[k]
+            scale = max(1.0, float(np.max(np.abs(vx))))
+            if float(np.max(np.abs(vx.imag))) > 1e-6 * scale:
+                raise SolverError(
+                    f"degree {k}: the solution has a large imaginary part "
+                    f"({float(np.max(np.abs(vx.imag))):.3g}); the Schur transformation lost "
+                    "accuracy",
+                    degree=k,
+                    problem=problem,
+                )
+            if not np.all(np.isfinite(vx)):
+                raise SolverError(f"degree {k}: non-finite coefficients", degree=k, problem=problem)
+            V[k] = np.real(vx).copy()
+            times[k] = time.perf_counter() - tk
+            sizes[k] = bas.size(k)
+            if show:
+                print(
+                    f"[fjr_pin] degree {k}: {sizes[k]} unknowns "
+                    f"(Kronecker basis: {n**k}), {times[k]:.3f} s",
+                    file=sys.stderr,
+                )
+    # assemble V, u*, w*
+    dV = degree + 1
+    Vpoly = Polynomial(
+        n, (), tuple(V.get(k, np.zeros(bas.size(k))) for k in range(dV + 1))
+    )
+    grads = _grad_parts(V, n)
+    Rinv = np.linalg.inv(problem.R)
+    m = sys_.n_inputs
+    p = sys_.n_disturbances
+    u_coeffs = [np.zeros((1, m))]
+    w_coeffs = [np.zeros((1, p))]
+    for a in range(1, degree + 1):
+        u_coeffs.append(-_matrix_times_gradient(sys_.g_u, grads, a, n, dV) @ Rinv.T)
+        w_coeffs.append(ig2 * _matrix_times_gradient(sys_.g_w, grads, a, n, dV))
+    times["total"] = time.perf_counter() - t0  # type: ignore[index]
+    return HinfDesign(
+        gamma=problem.gamma,
+        degree=degree,
+        P=P,
+        V=Vpoly,
+        u_poly=Polynomial(n, (m,), tuple(u_coeffs)),
+        w_poly=Polynomial(n, (p,), tuple(w_coeffs)),
+        closed_loop_eigenvalues=np.linalg.eigvals(
+            problem.A - problem.B_u @ Rinv @ problem.B_u.T @ P
+        ),
+        system=sys_,
+        h=problem.h,
+        R=problem.R,
+        riccati_residual=ric.residual,
+        solve_times=times,
+        sizes=sizes,
+        eigenvalue_sum_min=eig_min,
+        metadata=dict(sys_.metadata),
+    )

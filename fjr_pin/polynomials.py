@@ -1,0 +1,668 @@
+r"""Multivariate polynomials in a symmetric (monomial) basis, vectorised for the HJI solver.
+
+Representation
+==============
+A polynomial map :math:`p:\mathbb R^n\to\mathbb R^{s}` (``s`` any output shape: ``()`` for
+a value function, ``(n,)`` for a drift, ``(n, m)`` for an input matrix) is stored as one
+dense coefficient array per homogeneous degree ``k``::
+
+    coeffs[k].shape == (N_k, *s),     N_k = C(n + k - 1, k)
+
+The monomials of degree ``k`` are indexed by *sorted multisets* of variable indices
+``0 <= i_1 <= ... <= i_k < n`` (``x_{i_1} ... x_{i_k}``), ranked in colexicographic order
+
+.. math::  \operatorname{rank}(i_1,\dots,i_k) = \sum_{j=1}^{k} \binom{i_j + j - 1}{j}.
+
+Why this basis and not the Kronecker one
+----------------------------------------
+* **Memory.**  The HJI unknowns of degree ``k`` are symmetric tensors; the monomial
+  basis stores ``C(n+k-1, k)`` numbers instead of ``n^k`` (31 465 vs 614 656 at n = 28,
+  k = 4; 1.1 M vs 4.8 × 10⁸ at k = 6).  Every array in the solver is a factor ``≈ k!``
+  smaller, which is what lets degree 5 of a 7-joint arm fit in a few GB.
+* **Products are matrix products.**  A bilinear contraction of two homogeneous parts,
+  ``Σ_s P_s(x) Q_s(x)``, is one BLAS matrix product ``(N_a × s) @ (s × N_b)`` followed by a
+  segmented sum over a cached index table ``α + β → γ`` (``np.add.reduceat``).
+* **Evaluation is cheap.**  The degree-``k`` monomials at a point follow from the
+  degree-``k-1`` ones by one multiplication each (every monomial has a *parent* and a
+  *last variable*), so ``feedback(x)`` costs ``Σ_k N_k`` multiplications and one
+  matrix-vector product.
+* **Triangular structure survives.**  Under a change of variables to Schur coordinates
+  the Lyapunov-type operator ``V ↦ ∇V · T y`` (T upper triangular) maps a monomial only to
+  monomials of higher *level* ``Σ_j i_j`` (see :mod:`fjr_pin.hji`), so the degree-``k``
+  HJI equation is solved by forward substitution over levels, the symmetric-basis
+  equivalent of the N-way Bartels–Stewart recursion.
+* **Prefix property.**  Colex order lists first all monomials in the first ``m``
+  variables, so a polynomial in fewer variables embeds as a prefix.
+
+Coefficients are stored exactly as the polynomial is written
+(``p(x) = Σ_α c_α x^α``), not as symmetric-tensor entries.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import cache
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .exceptions import DegreeError, DimensionError
+
+IndexArray = NDArray[np.int64]
+
+__all__ = [
+    "MonomialBasis",
+    "Polynomial",
+    "basis",
+    "n_monomials",
+]
+
+
+def n_monomials(n: int, k: int) -> int:
+    """Number of monomials of degree exactly ``k`` in ``n`` variables, ``C(n+k-1, k)``."""
+    if k < 0:
+        return 0
+    if n == 0:
+        return 1 if k == 0 else 0
+    return math.comb(n + k - 1, k)
+
+
+class MonomialBasis:
+    """Index tables of the monomials in ``n`` variables, built lazily per degree.
+
+    All tables are cached on the instance; use :func:`basis` to share one instance
+    per ``n``.  Indices are ``int64`` arrays; ``-1`` marks "no such monomial".
+    """
+
+    def __init__(self, n: int) -> None:
+        if n < 1:
+            raise DimensionError(f"a polynomial needs at least one variable, got n = {n}")
+        self.n = int(n)
+        self._multisets: dict[int, IndexArray] = {}
+        self._exponents: dict[int, NDArray[np.int16]] = {}
+        self._varmul: dict[int, IndexArray] = {}
+        self._mul: dict[tuple[int, int], IndexArray] = {}
+        self._mul_sorted: dict[tuple[int, int], tuple[IndexArray, IndexArray]] = {}
+        self._levels: dict[int, tuple[IndexArray, IndexArray]] = {}
+
+    # ------------------------------------------------------------------ sizes
+    def size(self, k: int) -> int:
+        """``N_k``, the number of monomials of degree ``k``."""
+        return n_monomials(self.n, k)
+
+    # --------------------------------------------------------------- multisets
+    def multisets(self, k: int) -> IndexArray:
+        """Sorted variable-index multisets of all degree-``k`` monomials, shape ``(N_k, k)``.
+
+        Row ``r`` is the monomial of rank ``r``.
+        """
+        if k in self._multisets:
+            return self._multisets[k]
+        if k == 0:
+            out = np.zeros((1, 0), dtype=np.int64)
+        else:
+            prev = self.multisets(k - 1)
+            n = self.n
+            last = prev[:, -1] if k > 1 else np.zeros(prev.shape[0], dtype=np.int64)
+            # each parent extends with a variable i >= its last variable
+            counts = n - last
+            parent = np.repeat(np.arange(prev.shape[0]), counts)
+            starts = np.repeat(last, counts)
+            offs = np.arange(parent.size) - np.repeat(np.cumsum(counts) - counts, counts)
+            new_var = starts + offs
+            rows = np.concatenate([prev[parent], new_var[:, None]], axis=1)
+            ranks = self.rank(rows)
+            out = np.empty_like(rows)
+            out[ranks] = rows
+        self._multisets[k] = out
+        return out
+
+    @staticmethod
+    @cache
+    def _binom_table(top: int, kmax: int) -> IndexArray:
+        t = np.zeros((top + 1, kmax + 1), dtype=np.int64)
+        for a in range(top + 1):
+            for b in range(min(a, kmax) + 1):
+                t[a, b] = math.comb(a, b)
+        return t
+
+    def rank(self, multisets: ArrayLike) -> IndexArray:
+        """Colex rank of sorted multisets given as rows, shape ``(M, k)`` → ``(M,)``."""
+        s = np.asarray(multisets, dtype=np.int64)
+        k = s.shape[1]
+        if k == 0:
+            return np.zeros(s.shape[0], dtype=np.int64)
+        table = self._binom_table(self.n + k, k)
+        j = np.arange(k)
+        return table[s + j, j + 1].sum(axis=1)
+
+    def exponents(self, k: int) -> NDArray[np.int16]:
+        """Exponent vectors of the degree-``k`` monomials, shape ``(N_k, n)``."""
+        if k not in self._exponents:
+            ms = self.multisets(k)
+            e = np.zeros((ms.shape[0], self.n), dtype=np.int16)
+            rows = np.repeat(np.arange(ms.shape[0]), k)
+            np.add.at(e, (rows, ms.ravel()), 1)
+            self._exponents[k] = e
+        return self._exponents[k]
+
+    def index_of(self, exponents: ArrayLike) -> IndexArray:
+        """Ranks of monomials given by exponent vectors, shape ``(M, n)`` (one degree)."""
+        e = np.atleast_2d(np.asarray(exponents, dtype=np.int64))
+        k = int(e[0].sum()) if e.shape[0] else 0
+        if np.any(e.sum(axis=1) != k) or np.any(e < 0):
+            raise DegreeError("index_of needs non-negative exponents of one total degree")
+        ms = np.repeat(np.tile(np.arange(self.n), (e.shape[0], 1)).ravel(), e.ravel())
+        return self.rank(ms.reshape(e.shape[0], k))
+
+    # ------------------------------------------------------------- structure
+    def parent_and_last(self, k: int) -> tuple[IndexArray, IndexArray]:
+        """For degree ``k ≥ 1``: index of ``x^α / x_last`` (degree k-1) and ``last``."""
+        ms = self.multisets(k)
+        last = ms[:, -1]
+        table = self._binom_table(self.n + k, k)
+        parent = np.arange(ms.shape[0]) - table[last + k - 1, k]
+        return parent, last
+
+    def varmul(self, k: int) -> IndexArray:
+        """Table ``T[β, i]`` = index of ``x^β · x_i`` in degree ``k+1``; shape ``(N_k, n)``."""
+        if k not in self._varmul:
+            ms = self.multisets(k)
+            n = self.n
+            big = np.empty((ms.shape[0], n, k + 1), dtype=np.int64)
+            big[:, :, :k] = ms[:, None, :]
+            big[:, :, k] = np.arange(n)[None, :]
+            big.sort(axis=2)
+            self._varmul[k] = self.rank(big.reshape(-1, k + 1)).reshape(ms.shape[0], n)
+        return self._varmul[k]
+
+    def mul_table(self, a: int, b: int) -> IndexArray:
+        """Table ``T[α, β]`` = index of ``x^α x^β`` in degree ``a+b``; shape ``(N_a, N_b)``."""
+        if (a, b) in self._mul:
+            return self._mul[(a, b)]
+        if a < b:
+            t = self.mul_table(b, a).T
+        elif b == 0:
+            t = np.arange(self.size(a), dtype=np.int64)[:, None]
+        elif b == 1:
+            t = self.varmul(a)
+        else:
+            parent, last = self.parent_and_last(b)
+            prev = self.mul_table(a, b - 1)  # (N_a, N_{b-1})
+            t = self.varmul(a + b - 1)[prev[:, parent], last[None, :]]
+        self._mul[(a, b)] = t
+        return t
+
+    def product_reducer(self, a: int, b: int) -> tuple[IndexArray, IndexArray]:
+        """Permutation of the flattened ``(N_a, N_b)`` table that groups equal products,
+        and segment starts for ``np.add.reduceat`` (every target has at least one pair)."""
+        key = (a, b)
+        if key not in self._mul_sorted:
+            flat = self.mul_table(a, b).ravel()
+            perm = np.argsort(flat, kind="stable")
+            counts = np.bincount(flat, minlength=self.size(a + b))
+            starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+            self._mul_sorted[key] = (perm.astype(np.int64), starts.astype(np.int64))
+        return self._mul_sorted[key]
+
+    def levels(self, k: int) -> tuple[IndexArray, IndexArray]:
+        """Monomials of degree ``k`` ordered by level ``Σ_j i_j``: (order, level starts)."""
+        if k not in self._levels:
+            lev = self.multisets(k).sum(axis=1)
+            order = np.argsort(lev, kind="stable")
+            counts = np.bincount(lev, minlength=k * (self.n - 1) + 1)
+            starts = np.concatenate([[0], np.cumsum(counts)])
+            self._levels[k] = (order, starts)
+        return self._levels[k]
+
+    # ------------------------------------------------------------ evaluation
+    def monomials(self, x: NDArray[Any], degree: int) -> list[NDArray[Any]]:
+        """Values of all monomials of degree ``0..degree`` at points ``x`` of shape ``(N, n)``.
+
+        Returns a list whose entry ``k`` has shape ``(N, N_k)``.
+        """
+        out = [np.ones((x.shape[0], 1), dtype=x.dtype)]
+        for k in range(1, degree + 1):
+            parent, last = self.parent_and_last(k)
+            out.append(out[k - 1][:, parent] * x[:, last])
+        return out
+
+
+@cache
+def basis(n: int) -> MonomialBasis:
+    """The shared :class:`MonomialBasis` of ``n`` variables."""
+    return MonomialBasis(n)
+
+
+def hom_product(
+    n: int, a: int, ca: NDArray[Any], b: int, cb: NDArray[Any]
+) -> NDArray[Any]:
+    r"""Contracted product of two homogeneous parts.
+
+    ``ca`` has shape ``(N_a, r, s)`` and ``cb`` ``(N_b, s, t)``; the result, shape
+    ``(N_{a+b}, r, t)``, holds the coefficients of :math:`\sum_s P_{rs}(x) Q_{st}(x)`.
+    Cost: one ``(N_a r × s) @ (s × N_b t)`` matrix product and a segmented sum.
+    """
+    bas = basis(n)
+    na, r, s = ca.shape
+    nb, s2, t = cb.shape
+    if s != s2:
+        raise DimensionError(f"contracted axes differ: {s} vs {s2}")
+    # (N_a, r, s) x (N_b, s, t) -> (N_a, N_b, r, t)
+    left = ca.transpose(0, 1, 2).reshape(na * r, s)
+    right = cb.transpose(1, 0, 2).reshape(s, nb * t)
+    prod = (left @ right).reshape(na, r, nb, t).transpose(0, 2, 1, 3).reshape(na * nb, r * t)
+    if a == 0 or b == 0:
+        # the table is a bijection
+        table = bas.mul_table(a, b).ravel()
+        out = np.empty((bas.size(a + b), r * t), dtype=prod.dtype)
+        out[table] = prod
+    else:
+        perm, starts = bas.product_reducer(a, b)
+        out = np.add.reduceat(prod[perm], starts, axis=0)
+    return out.reshape(-1, r, t)
+
+
+def mul_by_variables(n: int, k: int, g: NDArray[Any]) -> NDArray[Any]:
+    r"""Coefficients of :math:`\sum_j x_j\, g_j(x)` for homogeneous ``g`` of degree ``k``.
+
+    ``g`` has shape ``(N_k, r, n)`` (last axis: the index ``j``); the result has shape
+    ``(N_{k+1}, r)``.  Cost ``N_k · n · r`` (a segmented sum, no matrix product).
+    """
+    bas = basis(n)
+    nk, r, nj = g.shape
+    if nj != n:
+        raise DimensionError(f"last axis must have length {n}, has {nj}")
+    flat = g.transpose(0, 2, 1).reshape(nk * n, r)
+    if k == 0:
+        return flat.copy()
+    perm, starts = bas.product_reducer(k, 1)
+    return np.add.reduceat(flat[perm], starts, axis=0)
+
+
+@dataclass(frozen=True, eq=False)
+class Polynomial:
+    r"""A polynomial map :math:`p:\mathbb R^n\to\mathbb R^{shape}` in the monomial basis.
+
+    Parameters
+    ----------
+    n_vars : int
+        Number of variables ``n``.
+    shape : tuple of int
+        Output shape, ``()`` for a scalar polynomial.
+    coeffs : sequence of arrays
+        ``coeffs[k]`` has shape ``(N_k, *shape)`` with ``N_k = C(n+k-1, k)``; the list
+        length minus one is the (stored) degree.
+
+    Instances are immutable: the coefficient arrays are made read-only.
+    """
+
+    n_vars: int
+    shape: tuple[int, ...]
+    coeffs: tuple[NDArray[Any], ...] = field(repr=False)
+
+    def __post_init__(self) -> None:
+        bas = basis(self.n_vars)
+        cs = []
+        for k, c in enumerate(self.coeffs):
+            arr = np.array(c, copy=True)
+            if arr.dtype.kind not in "fc":
+                arr = arr.astype(float)
+            want = (bas.size(k), *self.shape)
+            if arr.shape != want:
+                raise DimensionError(
+                    f"coefficients of degree {k} must have shape {want} but have {arr.shape}"
+                )
+            arr.setflags(write=False)
+            cs.append(arr)
+        if not cs:
+            z = np.zeros((1, *self.shape))
+            z.setflags(write=False)
+            cs.append(z)
+        object.__setattr__(self, "coeffs", tuple(cs))
+        object.__setattr__(self, "shape", tuple(int(s) for s in self.shape))
+
+    # ---------------------------------------------------------- constructors
+    @classmethod
+    def zeros(
+        cls, n_vars: int, shape: tuple[int, ...], degree: int, dtype: Any = float
+    ) -> Polynomial:
+        """The zero polynomial with coefficients stored through ``degree``."""
+        bas = basis(n_vars)
+        return cls(
+            n_vars, shape, tuple(np.zeros((bas.size(k), *shape), dtype) for k in range(degree + 1))
+        )
+
+    @classmethod
+    def linear(cls, matrix: ArrayLike) -> Polynomial:
+        """The linear map ``x ↦ A x`` for ``A`` of shape ``(r, n)`` (output shape ``(r,)``)."""
+        a = np.atleast_2d(np.asarray(matrix, dtype=float))
+        r, n = a.shape
+        return cls(n, (r,), (np.zeros((1, r)), a.T.copy()))
+
+    @classmethod
+    def constant(cls, n_vars: int, value: ArrayLike) -> Polynomial:
+        """A constant map with the shape of ``value``."""
+        v = np.asarray(value, dtype=float)
+        return cls(n_vars, v.shape, (v[None, ...],))
+
+    @classmethod
+    def from_terms(
+        cls,
+        n_vars: int,
+        shape: tuple[int, ...],
+        terms: Sequence[tuple[Sequence[int], tuple[int, ...], float]],
+        degree: int | None = None,
+    ) -> Polynomial:
+        """Build from ``(exponent vector, output index, coefficient)`` triples."""
+        bas = basis(n_vars)
+        dmax = max((int(sum(e)) for e, _, _ in terms), default=0)
+        deg = dmax if degree is None else degree
+        cs = [np.zeros((bas.size(k), *shape)) for k in range(deg + 1)]
+        for e, idx, c in terms:
+            k = int(sum(e))
+            if k > deg:
+                continue
+            r = int(bas.index_of(np.asarray(e)[None, :])[0])
+            cs[k][(r, *idx)] += c
+        return cls(n_vars, shape, tuple(cs))
+
+    # ------------------------------------------------------------ properties
+    @property
+    def degree(self) -> int:
+        """Stored degree (highest ``k`` with a coefficient array, zero or not)."""
+        return len(self.coeffs) - 1
+
+    @property
+    def dtype(self) -> np.dtype[Any]:
+        return np.result_type(*self.coeffs)
+
+    def effective_degree(self, tol: float = 0.0) -> int:
+        """Highest degree with a coefficient of magnitude > ``tol`` (-1 for zero)."""
+        for k in range(self.degree, -1, -1):
+            if np.any(np.abs(self.coeffs[k]) > tol):
+                return k
+        return -1
+
+    def homogeneous(self, k: int) -> NDArray[Any]:
+        """Coefficients of degree ``k`` (zeros if not stored), shape ``(N_k, *shape)``."""
+        if 0 <= k <= self.degree:
+            return self.coeffs[k]
+        return np.zeros((basis(self.n_vars).size(k), *self.shape), dtype=self.dtype)
+
+    # -------------------------------------------------------------- algebra
+    def truncate(self, degree: int) -> Polynomial:
+        """Drop every term of degree > ``degree`` (pads with zeros if needed)."""
+        return Polynomial(
+            self.n_vars, self.shape, tuple(self.homogeneous(k) for k in range(degree + 1))
+        )
+
+    def drop_below(self, degree: int) -> Polynomial:
+        """Zero every term of degree < ``degree``."""
+        cs = [
+            c if k >= degree else np.zeros_like(c) for k, c in enumerate(self.coeffs)
+        ]
+        return Polynomial(self.n_vars, self.shape, tuple(cs))
+
+    def _binary(self, other: Polynomial, op: Callable[[Any, Any], Any]) -> Polynomial:
+        if not isinstance(other, Polynomial):
+            return NotImplemented
+        if other.n_vars != self.n_vars or other.shape != self.shape:
+            raise DimensionError(
+                f"cannot combine polynomials in {self.n_vars} vars with shape {self.shape} "
+                f"and {other.n_vars} vars with shape {other.shape}"
+            )
+        d = max(self.degree, other.degree)
+        return Polynomial(
+            self.n_vars,
+            self.shape,
+            tuple(op(self.homogeneous(k), other.homogeneous(k)) for k in range(d + 1)),
+        )
+
+    def __add__(self, other: Polynomial) -> Polynomial:
+        return self._binary(other, np.add)
+
+    def __sub__(self, other: Polynomial) -> Polynomial:
+        return self._binary(other, np.subtract)
+
+    def __neg__(self) -> Polynomial:
+        return self.scale(-1.0)
+
+    def scale(self, factor: complex) -> Polynomial:
+        """Multiply every coefficient by a scalar."""
+        return Polynomial(self.n_vars, self.shape, tuple(factor * c for c in self.coeffs))
+
+    def __mul__(self, factor: float) -> Polynomial:
+        return self.scale(factor)
+
+    __rmul__ = __mul__
+
+    def map_output(self, fn: Callable[[NDArray[Any]], NDArray[Any]]) -> Polynomial:
+        """Apply a linear map ``fn`` to the output axes of every coefficient.
+
+        ``fn`` receives an array of shape ``(N_k, *shape)`` and returns ``(N_k, *new_shape)``.
+        """
+        cs = tuple(fn(c) for c in self.coeffs)
+        return Polynomial(self.n_vars, cs[0].shape[1:], cs)
+
+    def left_matmul(self, matrix: ArrayLike) -> Polynomial:
+        """``x ↦ M p(x)`` for a constant matrix ``M`` acting on the first output axis."""
+        m = np.asarray(matrix)
+        return self.map_output(lambda c: np.einsum("ij,kj...->ki...", m, c))
+
+    def transpose_output(self) -> Polynomial:
+        """Swap the two output axes of a matrix-valued polynomial."""
+        return self.map_output(lambda c: c.transpose(0, 2, 1))
+
+    def contract(self, other: Polynomial, degree: int | None = None) -> Polynomial:
+        r"""Pointwise product :math:`(P Q)(x) = P(x) Q(x)` over one axis, truncated at ``degree``.
+
+        ``P`` has shape ``(r, s)`` or ``(s,)`` and ``Q`` has shape ``(s, t)`` or ``(s,)``;
+        a vector operand contributes no output axis, so two vectors give the scalar
+        :math:`P\cdot Q`.  For a scalar factor use :meth:`times`.
+        """
+        if other.n_vars != self.n_vars:
+            raise DimensionError("polynomials in different numbers of variables")
+        ps, qs = self.shape, other.shape
+        if len(ps) not in (1, 2) or len(qs) not in (1, 2) or ps[-1] != qs[0]:
+            raise DimensionError(
+                f"cannot contract a polynomial of shape {ps} with one of shape {qs}"
+            )
+        pa = (1, ps[0]) if len(ps) == 1 else ps
+        qa = (qs[0], 1) if len(qs) == 1 else qs
+        out_shape = ps[:-1] + qs[1:]
+        return self._pair_products(other, pa, qa, out_shape, degree)
+
+    def times(self, other: Polynomial, degree: int | None = None) -> Polynomial:
+        """``x ↦ s(x) p(x)`` for a scalar polynomial ``other`` (or ``self`` scalar)."""
+        s, q = (other, self) if other.shape == () else (self, other)
+        if s.shape != ():
+            raise DimensionError("times() needs one scalar polynomial")
+        flat = int(np.prod(q.shape))
+        return s._pair_products(q, (1, 1), (1, flat), q.shape, degree, flatten_right=True)
+
+    def _pair_products(
+        self,
+        other: Polynomial,
+        pa: tuple[int, ...],
+        qa: tuple[int, ...],
+        out_shape: tuple[int, ...],
+        degree: int | None,
+        flatten_right: bool = False,
+    ) -> Polynomial:
+        n = self.n_vars
+        bas = basis(n)
+        dmax = self.degree + other.degree if degree is None else degree
+        dtype = np.result_type(self.dtype, other.dtype)
+        out = [np.zeros((bas.size(k), pa[0], qa[1]), dtype) for k in range(dmax + 1)]
+        for a, ca in enumerate(self.coeffs):
+            if a > dmax or not np.any(ca):
+                continue
+            for b, cb in enumerate(other.coeffs):
+                if a + b > dmax or not np.any(cb):
+                    continue
+                out[a + b] += hom_product(n, a, ca.reshape(-1, *pa), b, cb.reshape(-1, *qa))
+        return Polynomial(n, out_shape, tuple(o.reshape(-1, *out_shape) for o in out))
+
+    def jacobian(self) -> Polynomial:
+        """Derivative ``∂p/∂x``; output shape ``(*shape, n)``, degree one lower."""
+        n = self.n_vars
+        bas = basis(n)
+        cs = []
+        for k in range(self.degree):
+            c = self.coeffs[k + 1]  # degree k+1
+            vm = bas.varmul(k)  # (N_k, n) -> index in degree k+1
+            factor = bas.exponents(k).astype(float) + 1.0  # exponent of x_i in x^β x_i
+            g = c[vm]  # (N_k, n, *shape)
+            g = g * factor.reshape(factor.shape + (1,) * len(self.shape))
+            cs.append(np.moveaxis(g, 1, -1))
+        if not cs:
+            cs.append(np.zeros((1, *self.shape, n), dtype=self.dtype))
+        return Polynomial(n, (*self.shape, n), tuple(cs))
+
+    gradient = jacobian
+
+    # ----------------------------------------------------------- evaluation
+    def __call__(self, x: ArrayLike) -> NDArray[Any]:
+        """Evaluate at ``x`` of shape ``(n,)`` → ``shape`` or ``(N, n)`` → ``(N, *shape)``."""
+        arr = np.asarray(x)
+        single = arr.ndim == 1
+        pts = arr[None, :] if single else arr
+        if pts.ndim != 2 or pts.shape[1] != self.n_vars:
+            raise DimensionError(
+                f"`x` must have shape ({self.n_vars},) or (N, {self.n_vars}) "
+                f"but has shape {arr.shape}"
+            )
+        mons = basis(self.n_vars).monomials(pts, self.degree)
+        flat = int(np.prod(self.shape))
+        out = sum(m @ c.reshape(c.shape[0], flat) for m, c in zip(mons, self.coeffs, strict=True))
+        res = np.asarray(out).reshape(pts.shape[0], *self.shape)
+        return res[0] if single else res
+
+    evaluate = __call__
+
+    # --------------------------------------------------------- conversions
+    def substitute_linear(self, matrix: ArrayLike) -> Polynomial:
+        r"""The polynomial :math:`y \mapsto p(U y)` for a matrix ``U`` of shape ``(n, n')``.
+
+        Works degree by degree through the partial derivatives
+        :math:`W_m[\beta](y) = (\partial^\beta p_k)(U y)`, ``|β| = m``, from ``m = k``
+        (constants ``β! c_β``) down to ``m = 0``, using
+        :math:`W_m[\beta] = \frac{1}{k-m}\sum_j y_j \sum_i U_{ij} W_{m+1}[\beta+e_i]`.
+        Peak storage is ``max_m N_m · n · N_{k-m-1}`` rather than ``n^k``.
+        """
+        u = np.asarray(matrix)
+        n, n2 = u.shape
+        if n != self.n_vars:
+            raise DimensionError(f"`matrix` must have {self.n_vars} rows, has {n}")
+        bx, by = basis(n), basis(n2)
+        flat = int(np.prod(self.shape))
+        dtype = np.result_type(self.dtype, u.dtype)
+        out = []
+        for k, c in enumerate(self.coeffs):
+            c2 = c.reshape(c.shape[0], flat)
+            if k == 0:
+                out.append(c2.astype(dtype))
+                continue
+            table = np.array([math.factorial(i) for i in range(k + 1)], dtype=float)
+            fact = table[bx.exponents(k)].prod(axis=1)
+            w = (c2 * fact[:, None]).astype(dtype)[:, None, :]  # (N_k(x), N_0(y)=1, flat)
+            for m in range(k - 1, -1, -1):
+                deg_y = k - m - 1  # degree of W_{m+1} in y
+                vm = bx.varmul(m)  # (N_m, n) -> index in degree m+1
+                g = w[vm]  # (N_m, n_i, N_deg_y, flat)
+                g = np.einsum("bipf,ij->bjpf", g, u)  # (N_m, n2, N_deg_y, flat)
+                # multiply by y_j and sum over j
+                nm = g.shape[0]
+                g2 = g.transpose(2, 0, 3, 1).reshape(by.size(deg_y), nm * flat, n2)
+                prod = mul_by_variables(n2, deg_y, g2)  # (N_{deg_y+1}, nm*flat)
+                w = (prod.reshape(-1, nm, flat).transpose(1, 0, 2)) / (k - m)
+            out.append(w[0])
+        return Polynomial(
+            n2, self.shape, tuple(o.reshape(-1, *self.shape) for o in out)
+        )
+
+    def real(self, *, tol: float | None = None) -> Polynomial:
+        """Real part; with ``tol`` checks that the imaginary part is below it."""
+        if tol is not None:
+            worst = max(float(np.max(np.abs(c.imag), initial=0.0)) for c in self.coeffs)
+            scale = max(float(np.max(np.abs(c), initial=0.0)) for c in self.coeffs)
+            if worst > tol * max(scale, 1.0):
+                raise ArithmeticError(f"imaginary part {worst:.3g} exceeds tolerance")
+        return Polynomial(self.n_vars, self.shape, tuple(np.real(c).copy() for c in self.coeffs))
+
+    def to_sympy(self, symbols: Sequence[Any]) -> Any:
+        """Return a sympy expression (scalar) or ``sympy.Array`` of the polynomial."""
+        import sympy as sp
+
+        bas = basis(self.n_vars)
+        flat = int(np.prod(self.shape))
+        exprs = [sp.Integer(0)] * flat
+        for k, c in enumerate(self.coeffs):
+            e = bas.exponents(k)
+            c2 = c.reshape(c.shape[0], flat)
+            for r in np.flatnonzero(np.any(c2 != 0, axis=1)):
+                mon = sp.Mul(*[s**int(p) for s, p in zip(symbols, e[r], strict=True) if p])
+                for j in range(flat):
+                    if c2[r, j] != 0:
+                        exprs[j] += c2[r, j] * mon
+        if self.shape == ():
+            return exprs[0]
+        return sp.Array(exprs).reshape(*self.shape)
+
+    @classmethod
+    def from_sympy(
+        cls,
+        exprs: Any,
+        symbols: Sequence[Any],
+        degree: int,
+        *,
+        point: Sequence[float] | None = None,
+    ) -> Polynomial:
+        """Exact Taylor polynomial through ``degree`` at ``point`` (default 0) of sympy
+        expressions (scalar, list, or matrix) in ``symbols``."""
+        import sympy as sp
+
+        syms = list(symbols)
+        n = len(syms)
+        arr = sp.Array(exprs) if not isinstance(exprs, sp.Expr) else None
+        shape: tuple[int, ...] = () if arr is None else tuple(arr.shape)
+        flat_exprs = [sp.sympify(exprs)] if arr is None else list(sp.flatten(arr))
+        bas = basis(n)
+        cs = [np.zeros((bas.size(k), max(len(flat_exprs), 1))) for k in range(degree + 1)]
+        t = sp.Symbol("_fjr_t")
+        shift = {s: s + p for s, p in zip(syms, point or [0.0] * n, strict=True)}
+        for j, e in enumerate(flat_exprs):
+            e = sp.sympify(e)
+            if point is not None:
+                e = e.xreplace(shift)
+            poly = _as_poly(e, syms)
+            if poly is None:
+                scaled = e.xreplace({s: t * s for s in syms})
+                ser = sp.series(scaled, t, 0, degree + 1).removeO()
+                poly = sp.Poly(sp.expand(ser.subs(t, 1)), *syms)
+            for mon, coeff in poly.terms():
+                k = sum(mon)
+                if k <= degree:
+                    r = int(bas.index_of(np.asarray(mon)[None, :])[0])
+                    cs[k][r, j] += float(coeff)
+        return cls(n, shape, tuple(c.reshape(-1, *shape) for c in cs))
+
+    def nbytes(self) -> int:
+        """Memory held by the coefficients, in bytes."""
+        return int(sum(c.nbytes for c in self.coeffs))
+
+
+def _as_poly(expr: Any, syms: Sequence[Any]) -> Any:
+    import sympy as sp
+
+    try:
+        p = sp.Poly(sp.expand(expr), *syms)
+    except sp.PolynomialError:
+        return None
+    if any(not c.is_number for c in p.coeffs()):
+        return None
+    return p

@@ -1,0 +1,227 @@
+r"""Polynomial control systems :math:`\dot x = f(x) + G_u(x) u + G_w(x) w`.
+
+A :class:`PolynomialSystem` is what the HJI solver consumes.  It is built either
+from a robot (:meth:`fjr_pin.FlexibleJointRobot.taylor`, the deviation dynamics around a
+point) or exactly from user-written sympy expressions (:meth:`PolynomialSystem.from_sympy`).
+
+Degree rule (DESIGN.md): a system of degree ``d`` keeps the drift through degree ``d``
+and the input and disturbance matrices through degree ``d − 1``, so that every term of
+:math:`\dot x` has total degree ≤ ``d``.  The drift vanishes at the origin.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._validation import as_states
+from .exceptions import DegreeError, DimensionError
+from .polynomials import Polynomial
+
+__all__ = ["PolynomialSystem"]
+
+
+@dataclass(frozen=True, eq=False)
+class PolynomialSystem:
+    r"""The polynomial system :math:`\dot x = f(x) + G_u(x)\,u + G_w(x)\,w`.
+
+    Parameters
+    ----------
+    f : Polynomial
+        Drift, output shape ``(n,)``, degree ``d``, ``f(0) = 0``.
+    g_u : Polynomial
+        Input matrix, output shape ``(n, m)``, degree ``d − 1``.
+    g_w : Polynomial
+        Disturbance matrix, output shape ``(n, p)``, degree ``d − 1``.
+    state_names : tuple of str
+        Names of the states (for messages and plots).
+    metadata : dict
+        Free-form provenance (robot, expansion point, method, timings).
+    """
+
+    f: Polynomial
+    g_u: Polynomial
+    g_w: Polynomial
+    state_names: tuple[str, ...] = ()
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = self.f.n_vars
+        if self.f.shape != (n,):
+            raise DimensionError(f"drift `f` must have output shape ({n},), has {self.f.shape}")
+        for name, g in (("g_u", self.g_u), ("g_w", self.g_w)):
+            if g.n_vars != n or len(g.shape) != 2 or g.shape[0] != n:
+                raise DimensionError(
+                    f"`{name}` must be a polynomial in {n} variables with output shape "
+                    f"({n}, m); got {g.n_vars} variables and shape {g.shape}"
+                )
+        if np.any(np.abs(self.f.coeffs[0]) > 1e-12 * max(1.0, _scale(self.f))):
+            raise DimensionError(
+                "the drift must vanish at the origin (f(0) = 0); expand around an "
+                "equilibrium or subtract f(0) (deviation dynamics)"
+            )
+        if not self.state_names:
+            object.__setattr__(self, "state_names", tuple(f"x{i}" for i in range(n)))
+        # truncate to the degree rule
+        d = self.f.degree
+        object.__setattr__(self, "g_u", self.g_u.truncate(max(d - 1, 0)))
+        object.__setattr__(self, "g_w", self.g_w.truncate(max(d - 1, 0)))
+
+    # --------------------------------------------------------------- sizes
+    @property
+    def n_states(self) -> int:
+        """Number of states ``n``."""
+        return self.f.n_vars
+
+    @property
+    def n_inputs(self) -> int:
+        """Number of control inputs ``m``."""
+        return self.g_u.shape[1]
+
+    @property
+    def n_disturbances(self) -> int:
+        """Number of disturbance inputs ``p``."""
+        return self.g_w.shape[1]
+
+    @property
+    def degree(self) -> int:
+        """Degree ``d`` of the drift (input matrices are kept through ``d − 1``)."""
+        return self.f.degree
+
+    # ---------------------------------------------------------- evaluation
+    def drift(self, x: ArrayLike) -> NDArray[np.float64]:
+        """``f(X)``: ``(n,)`` → ``(n,)`` or ``(N, n)`` → ``(N, n)``."""
+        pts, single = as_states(x, "X", self.n_states)
+        out = self.f(pts)
+        return out[0] if single else out
+
+    def input_matrix(self, x: ArrayLike) -> NDArray[np.float64]:
+        """``G_u(X)``: ``(N, n)`` → ``(N, n, m)`` (or ``(n, m)`` for one state)."""
+        pts, single = as_states(x, "X", self.n_states)
+        out = self.g_u(pts)
+        return out[0] if single else out
+
+    def disturbance_matrix(self, x: ArrayLike) -> NDArray[np.float64]:
+        """``G_w(X)``: ``(N, n)`` → ``(N, n, p)`` (or ``(n, p)`` for one state)."""
+        pts, single = as_states(x, "X", self.n_states)
+        out = self.g_w(pts)
+        return out[0] if single else out
+
+    def __call__(
+        self, x: ArrayLike, u: ArrayLike | None = None, w: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
+        """``ẋ = f(x) + G_u(x) u + G_w(x) w`` at one state or a batch."""
+        pts, single = as_states(x, "x", self.n_states)
+        out = self.f(pts)
+        if u is not None:
+            uu = np.broadcast_to(np.asarray(u, float), (pts.shape[0], self.n_inputs))
+            out = out + np.einsum("nij,nj->ni", self.g_u(pts), uu)
+        if w is not None:
+            ww = np.broadcast_to(np.asarray(w, float), (pts.shape[0], self.n_disturbances))
+            out = out + np.einsum("nij,nj->ni", self.g_w(pts), ww)
+        return out[0] if single else out
+
+    # ------------------------------------------------------- linearisation
+    @property
+    def A(self) -> NDArray[np.float64]:
+        """Jacobian of the drift at 0, shape ``(n, n)``."""
+        return np.asarray(self.f.homogeneous(1).T, dtype=float)
+
+    @property
+    def B_u(self) -> NDArray[np.float64]:
+        """``G_u(0)``, shape ``(n, m)``."""
+        return np.asarray(self.g_u.homogeneous(0)[0], dtype=float)
+
+    @property
+    def B_w(self) -> NDArray[np.float64]:
+        """``G_w(0)``, shape ``(n, p)``."""
+        return np.asarray(self.g_w.homogeneous(0)[0], dtype=float)
+
+    def truncate(self, degree: int) -> PolynomialSystem:
+        """The same system kept through ``degree`` (drift) and ``degree − 1`` (matrices)."""
+        if degree < 1:
+            raise DegreeError(f"`degree` must be >= 1, got {degree}")
+        if degree > self.degree:
+            raise DegreeError(
+                f"cannot raise a system of degree {self.degree} to {degree}: re-expand it "
+                f"with `degree={degree}`"
+            )
+        return PolynomialSystem(
+            self.f.truncate(degree),
+            self.g_u.truncate(degree - 1),
+            self.g_w.truncate(degree - 1),
+            self.state_names,
+            dict(self.metadata),
+        )
+
+    # --------------------------------------------------------- construction
+    @classmethod
+    def from_sympy(
+        cls,
+        f: Any,
+        g_u: Any,
+        g_w: Any,
+        states: Sequence[Any],
+        degree: int,
+    ) -> PolynomialSystem:
+        """Exact Taylor expansion at 0 of a system written in sympy.
+
+        Parameters
+        ----------
+        f : sequence of sympy expressions, length n
+            Drift; must vanish at the origin.
+        g_u : sympy matrix or nested list, shape (n, m)
+            Input matrix (a length-n vector is taken as one input column).
+        g_w : sympy matrix or nested list, shape (n, p), or None
+            Disturbance matrix; ``None`` means no disturbance (``p = 0`` is replaced
+            by a zero column so that γ-problems stay well defined).
+        states : sequence of sympy symbols, length n
+        degree : int
+            ``d ≥ 1``: the drift is kept through ``d``, the matrices through ``d − 1``.
+        """
+        import sympy as sp
+
+        if int(degree) != degree or degree < 1:
+            raise DegreeError(f"`degree` must be an integer >= 1, got {degree!r}")
+        syms = list(states)
+        n = len(syms)
+        fs = list(sp.Matrix(f)) if not isinstance(f, sp.Expr) else [f]
+        if len(fs) != n:
+            raise DimensionError(f"`f` has {len(fs)} entries but there are {n} states")
+
+        def as_matrix(g: Any, name: str) -> Any:
+            if g is None:
+                return sp.zeros(n, 1)
+            mat = sp.Matrix(g)
+            if mat.shape == (1, n) and n != 1:
+                mat = mat.T
+            if mat.shape[0] != n:
+                raise DimensionError(f"`{name}` must have {n} rows, has shape {mat.shape}")
+            return mat
+
+        gu = as_matrix(g_u, "g_u")
+        gw = as_matrix(g_w, "g_w")
+        fp = Polynomial.from_sympy(fs, syms, degree)
+        gup = Polynomial.from_sympy(gu.tolist(), syms, degree - 1)
+        gwp = Polynomial.from_sympy(gw.tolist(), syms, degree - 1)
+        return cls(
+            fp,
+            gup,
+            gwp,
+            tuple(str(s) for s in syms),
+            {"source": "sympy", "degree": degree},
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"PolynomialSystem(n_states={self.n_states}, n_inputs={self.n_inputs}, "
+            f"n_disturbances={self.n_disturbances}, degree={self.degree})"
+        )
+
+
+def _scale(p: Polynomial) -> float:
+    return max((float(np.max(np.abs(c), initial=0.0)) for c in p.coeffs), default=0.0)
