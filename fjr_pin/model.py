@@ -76,6 +76,15 @@ def _readonly(a: ArrayLike) -> FloatArray:
     return arr
 
 
+def _symmetrize_upper(M: ArrayLike) -> FloatArray:
+    """Copy of M with the strict lower triangle replaced by the upper one (Pinocchio fills only
+    the upper triangle of M and M⁻¹)."""
+    out = np.array(M, dtype=float, copy=True)
+    il = np.tril_indices(out.shape[0], -1)
+    out[il] = out.T[il]
+    return out
+
+
 def _did_you_mean(word: str, options: Sequence[str]) -> str:
     close = difflib.get_close_matches(word, list(options), n=1)
     return f" Did you mean '{close[0]}'?" if close else ""
@@ -660,14 +669,12 @@ class FlexibleJointRobot:
     def mass_matrix(self, q: ArrayLike) -> FloatArray:
         """M(q), (n, n) symmetric positive definite [kg·m²], via CRBA."""
         qq = self._q(q)
-        M = np.array(pin.crba(self._model, self._data, qq), copy=True)
-        return np.triu(M) + np.triu(M, 1).T
+        return _symmetrize_upper(pin.crba(self._model, self._data, qq))
 
     def minverse(self, q: ArrayLike) -> FloatArray:
         """M(q)⁻¹, (n, n), via ``pin.computeMinverse`` (upper triangle, symmetrised)."""
         qq = self._q(q)
-        Mi = np.array(pin.computeMinverse(self._model, self._data, qq), copy=True)
-        return np.triu(Mi) + np.triu(Mi, 1).T
+        return _symmetrize_upper(pin.computeMinverse(self._model, self._data, qq))
 
     def gravity_torque(self, q: ArrayLike) -> FloatArray:
         """g(q) = ∂V_g/∂q, (n,) [N·m]."""
@@ -690,8 +697,7 @@ class FlexibleJointRobot:
         """(∂τ/∂q, ∂τ/∂v, M(q)) of τ = RNEA(q, v, a), each (n, n), copied from Pinocchio."""
         qq, vv, aa = self._q(q), self._q(v, "v"), self._q(a, "a")
         dq, dv, da = pin.computeRNEADerivatives(self._model, self._data, qq, vv, aa)
-        M = np.array(da, copy=True)
-        return np.array(dq, copy=True), np.array(dv, copy=True), np.triu(M) + np.triu(M, 1).T
+        return np.array(dq, copy=True), np.array(dv, copy=True), _symmetrize_upper(da)
 
     # ------------------------------------------------------------------ FJR dynamics
 
@@ -779,8 +785,7 @@ class FlexibleJointRobot:
         tau = K * (th - q) - self._link_damping * v
         dq, dv, dtau = pin.computeABADerivatives(self._model, self._data, q, v, tau)
         dq, dv = np.array(dq, copy=True), np.array(dv, copy=True)
-        Mi = np.array(dtau, copy=True)
-        Mi = np.triu(Mi) + np.triu(Mi, 1).T
+        Mi = _symmetrize_upper(dtau)
         A = np.zeros((4 * n, 4 * n))
         i0, i1, i2, i3 = slice(0, n), slice(n, 2 * n), slice(2 * n, 3 * n), slice(3 * n, 4 * n)
         A[i0, i1] = np.eye(n)

@@ -1,0 +1,307 @@
+"""Link reference trajectories q_d(t) with their first four time derivatives.
+
+A flexible-joint robot needs q_d ∈ C⁴: the motor feedforward θ̈*, u* involve
+q_d⁽⁴⁾ (see :mod:`fjr_pin.feedforward`).  Every :class:`Reference` returns the
+stack [q_d, q̇_d, q̈_d, q⃛_d, q_d⁽⁴⁾].
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable
+from typing import Any, final
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._validation import FloatArray
+from .exceptions import DimensionError, ParameterError
+
+__all__ = ["Reference", "Sinusoid", "PointToPoint", "Constant", "CallableReference"]
+
+
+def _times(t: ArrayLike) -> tuple[FloatArray, bool]:
+    arr = np.asarray(t, dtype=float)
+    if arr.ndim > 1:
+        raise DimensionError(
+            f"`t` must be a scalar or a 1-D array of times, but has shape {arr.shape}."
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError("`t` must be finite; replace NaN/inf times.")
+    return np.atleast_1d(arr), arr.ndim == 0
+
+
+def _params(n_joints: int | None, **values: ArrayLike) -> tuple[int, bool, dict[str, FloatArray]]:
+    """Broadcast per-joint parameters; returns (n, all_scalar, arrays)."""
+    arrays = {k: np.asarray(v, dtype=float) for k, v in values.items()}
+    for k, a in arrays.items():
+        if a.ndim > 1:
+            raise DimensionError(f"`{k}` must be a scalar or a 1-D per-joint array, not {a.shape}.")
+        if not np.all(np.isfinite(a)):
+            raise ParameterError(f"`{k}` must be finite, got {a}.")
+    lengths = {a.shape[0] for a in arrays.values() if a.ndim == 1}
+    if len(lengths) > 1:
+        detail = ", ".join(f"{k}: {a.shape}" for k, a in arrays.items())
+        raise DimensionError(f"per-joint parameters have different lengths ({detail}).")
+    scalar = not lengths
+    n = lengths.pop() if lengths else (n_joints if n_joints is not None else 1)
+    if n_joints is not None and n != n_joints:
+        raise DimensionError(f"`n_joints` = {n_joints} but the per-joint arrays have length {n}.")
+    if n < 1:
+        raise DimensionError("a reference needs at least one joint.")
+    out = {k: np.broadcast_to(a, (n,)).copy() for k, a in arrays.items()}
+    return n, scalar and n_joints is None, out
+
+
+class Reference(abc.ABC):
+    """A link reference q_d(t) ∈ ℝⁿ, at least four times differentiable."""
+
+    @property
+    @abc.abstractmethod
+    def n_joints(self) -> int:
+        """n, the number of joints."""
+
+    @abc.abstractmethod
+    def _derivatives(self, t: FloatArray) -> FloatArray:
+        """(5, N, n) stack for a 1-D array of N times."""
+
+    @final
+    def derivatives(self, t: ArrayLike) -> FloatArray:
+        """[q_d, q̇_d, q̈_d, q⃛_d, q_d⁽⁴⁾] at time(s) t [s].
+
+        Returns shape (5, n) for a scalar t and (5, N, n) for an array of N times.
+        """
+        tt, single = _times(t)
+        out = self._derivatives(tt)
+        return out[:, 0, :] if single else out
+
+    def __call__(self, t: ArrayLike) -> FloatArray:
+        """q_d(t): (n,) for a scalar t, (N, n) for N times."""
+        return self.derivatives(t)[0]
+
+    def for_joints(self, n: int) -> Reference:
+        """This reference for an n-joint robot (scalar-defined references broadcast).
+
+        Raises :class:`DimensionError` if the reference has a different fixed size.
+        """
+        if n == self.n_joints:
+            return self
+        raise DimensionError(
+            f"the reference has {self.n_joints} joint(s) but the robot has {n}; give one "
+            f"value per joint, or scalars (they broadcast)."
+        )
+
+
+@final
+class Sinusoid(Reference):
+    """q_d(t) = offset + amplitude·sin(omega·t + phase), per joint.
+
+    Parameters
+    ----------
+    amplitude : float or (n,) array
+        [rad] (or [m] for prismatic joints).
+    omega : float or (n,) array
+        Angular frequency [rad/s].
+    offset : float or (n,) array
+        [rad].
+    phase : float or (n,) array
+        [rad].
+    n_joints : int, optional
+        Number of joints.  If every parameter is a scalar and ``n_joints`` is not given,
+        the reference broadcasts to any robot through :meth:`for_joints`.
+    """
+
+    def __init__(
+        self,
+        amplitude: ArrayLike,
+        omega: ArrayLike,
+        offset: ArrayLike = 0.0,
+        phase: ArrayLike = 0.0,
+        *,
+        n_joints: int | None = None,
+    ) -> None:
+        n, self._broadcast, p = _params(
+            n_joints, amplitude=amplitude, omega=omega, offset=offset, phase=phase
+        )
+        self._n = n
+        self.amplitude, self.omega, self.offset, self.phase = (
+            p["amplitude"], p["omega"], p["offset"], p["phase"]
+        )
+        for a in (self.amplitude, self.omega, self.offset, self.phase):
+            a.setflags(write=False)
+
+    @property
+    def n_joints(self) -> int:
+        return self._n
+
+    def for_joints(self, n: int) -> Reference:
+        if self._broadcast and n != self._n:
+            return Sinusoid(
+                self.amplitude[0], self.omega[0], self.offset[0], self.phase[0], n_joints=n
+            )
+        return super().for_joints(n)
+
+    def _derivatives(self, t: FloatArray) -> FloatArray:
+        arg = self.omega[None, :] * t[:, None] + self.phase[None, :]
+        out = np.empty((5, t.shape[0], self._n))
+        for k in range(5):
+            out[k] = self.amplitude * self.omega**k * np.sin(arg + k * np.pi / 2)
+        out[0] += self.offset
+        return out
+
+    def __repr__(self) -> str:
+        return (
+            f"Sinusoid(amplitude={self.amplitude.tolist()}, omega={self.omega.tolist()}, "
+            f"offset={self.offset.tolist()}, phase={self.phase.tolist()})"
+        )
+
+
+# p(s) = 126 s⁵ − 420 s⁶ + 540 s⁷ − 315 s⁸ + 70 s⁹: p(0) = 0, p(1) = 1, p⁽ᵏ⁾ = 0 at both
+# ends for k = 1..4 (the degree-9 "smoothstep").
+_P9 = np.polynomial.Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70])
+_P9_DERIVS = [_P9.deriv(k) for k in range(5)]
+
+
+@final
+class PointToPoint(Reference):
+    """Rest-to-rest C⁴ motion from ``q_start`` to ``q_goal`` in ``duration`` seconds.
+
+    q_d(t) = q_start + (q_goal − q_start)·p(s), s = (t − t_start)/duration clipped to
+    [0, 1], with p(s) = 126s⁵ − 420s⁶ + 540s⁷ − 315s⁸ + 70s⁹ (derivatives 1–4 vanish
+    at s = 0 and s = 1).  Constant before ``t_start`` and after ``t_start + duration``.
+
+    Parameters
+    ----------
+    q_start, q_goal : float or (n,) array
+        [rad].
+    duration : float
+        T [s], > 0.
+    t_start : float
+        t₀ [s].
+    n_joints : int, optional
+        As in :class:`Sinusoid`.
+    """
+
+    def __init__(
+        self,
+        q_start: ArrayLike,
+        q_goal: ArrayLike,
+        duration: float,
+        t_start: float = 0.0,
+        *,
+        n_joints: int | None = None,
+    ) -> None:
+        T = float(duration)
+        if not np.isfinite(T) or T <= 0:
+            raise ParameterError(f"`duration` must be > 0 [s], but is {duration}.")
+        if not np.isfinite(float(t_start)):
+            raise ParameterError(f"`t_start` must be finite, but is {t_start}.")
+        n, self._broadcast, p = _params(n_joints, q_start=q_start, q_goal=q_goal)
+        self._n = n
+        self.q_start, self.q_goal = p["q_start"], p["q_goal"]
+        self.q_start.setflags(write=False)
+        self.q_goal.setflags(write=False)
+        self.duration = T
+        self.t_start = float(t_start)
+
+    @property
+    def n_joints(self) -> int:
+        return self._n
+
+    def for_joints(self, n: int) -> Reference:
+        if self._broadcast and n != self._n:
+            return PointToPoint(
+                self.q_start[0], self.q_goal[0], self.duration, self.t_start, n_joints=n
+            )
+        return super().for_joints(n)
+
+    def _derivatives(self, t: FloatArray) -> FloatArray:
+        T = self.duration
+        s = (t - self.t_start) / T
+        inside = (s > 0.0) & (s < 1.0)
+        sc = np.clip(s, 0.0, 1.0)
+        dq = self.q_goal - self.q_start
+        out = np.zeros((5, t.shape[0], self._n))
+        out[0] = self.q_start + np.outer(_P9(sc), dq)
+        for k in range(1, 5):
+            pk = np.where(inside, _P9_DERIVS[k](sc), 0.0) / T**k
+            out[k] = np.outer(pk, dq)
+        return out
+
+    def __repr__(self) -> str:
+        return (
+            f"PointToPoint(q_start={self.q_start.tolist()}, q_goal={self.q_goal.tolist()}, "
+            f"duration={self.duration}, t_start={self.t_start})"
+        )
+
+
+@final
+class Constant(Reference):
+    """q_d(t) = q (set-point regulation); all derivatives are zero."""
+
+    def __init__(self, q: ArrayLike, *, n_joints: int | None = None) -> None:
+        n, self._broadcast, p = _params(n_joints, q=q)
+        self._n = n
+        self.q = p["q"]
+        self.q.setflags(write=False)
+
+    @property
+    def n_joints(self) -> int:
+        return self._n
+
+    def for_joints(self, n: int) -> Reference:
+        if self._broadcast and n != self._n:
+            return Constant(self.q[0], n_joints=n)
+        return super().for_joints(n)
+
+    def _derivatives(self, t: FloatArray) -> FloatArray:
+        out = np.zeros((5, t.shape[0], self._n))
+        out[0] = self.q
+        return out
+
+    def __repr__(self) -> str:
+        return f"Constant(q={self.q.tolist()})"
+
+
+@final
+class CallableReference(Reference):
+    """A user function ``fn(t: float) -> array (5, n)`` of [q_d, q̇_d, q̈_d, q⃛_d, q_d⁽⁴⁾]."""
+
+    def __init__(self, fn: Callable[[float], Any], n_joints: int) -> None:
+        if not callable(fn):
+            raise ParameterError(
+                f"`fn` must be callable t -> (5, n) array, got {type(fn).__name__}."
+            )
+        if int(n_joints) < 1:
+            raise ParameterError(f"`n_joints` must be >= 1, but is {n_joints}.")
+        self._fn = fn
+        self._n = int(n_joints)
+
+    @property
+    def n_joints(self) -> int:
+        return self._n
+
+    def _derivatives(self, t: FloatArray) -> FloatArray:
+        out = np.empty((5, t.shape[0], self._n))
+        for i, ti in enumerate(t):
+            val = np.asarray(self._fn(float(ti)), dtype=float)
+            if val.shape != (5, self._n):
+                raise DimensionError(
+                    f"the reference function returned shape {val.shape} at t = {ti}; it must "
+                    f"return (5, {self._n}) = [q_d, q̇_d, q̈_d, q⃛_d, q_d⁽⁴⁾]."
+                )
+            if not np.all(np.isfinite(val)):
+                raise ParameterError(f"the reference function returned NaN/inf at t = {ti}.")
+            out[:, i, :] = val
+        return out
+
+
+def as_reference(ref: Reference, n: int) -> Reference:
+    """Check that ``ref`` is a :class:`Reference` and size it for n joints."""
+    if not isinstance(ref, Reference):
+        raise ParameterError(
+            f"`ref` must be a fjr_pin Reference (Sinusoid, PointToPoint, CallableReference, ...), "
+            f"got {type(ref).__name__}."
+        )
+    return ref.for_joints(n)
+
