@@ -40,7 +40,7 @@ from .exceptions import (
 )
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .polynomials import PolynomialSystem
+    from .systems import PolynomialSystem
 
 __all__ = ["FlexibleJointRobot", "Linearization", "PARAMETER_KEYS", "PERTURBABLE"]
 
