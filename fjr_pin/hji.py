@@ -456,7 +456,9 @@ class HinfDesign:
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str], *, expect: dict[str, Any] | None = None) -> HinfDesign:
+    def load(
+        cls, path: str | os.PathLike[str], *, expect: dict[str, Any] | None = None
+    ) -> HinfDesign:
         """Read a design written by :meth:`save`.
 
         ``expect`` (optional) maps metadata keys (e.g. ``"model_hash"``) to the values they
@@ -804,7 +806,7 @@ def solve_hji(
         w_poly=Polynomial(n, (p,), tuple(w_coeffs)),
         closed_loop_eigenvalues=np.linalg.eigvals(
             problem.A - problem.B_u @ Rinv @ problem.B_u.T @ P
-        ),
+        ).astype(np.complex128),
         system=sys_,
         h=problem.h,
         R=problem.R,

@@ -85,7 +85,7 @@ class MonomialBasis:
         self._exponents: dict[int, NDArray[np.int16]] = {}
         self._varmul: dict[int, IndexArray] = {}
         self._mul: dict[tuple[int, int], IndexArray] = {}
-        self._mul_sorted: dict[tuple[int, int], tuple[IndexArray, IndexArray]] = {}
+        self._mul_sorted: dict[Any, Any] = {}
         self._levels: dict[int, tuple[IndexArray, IndexArray]] = {}
 
     # ------------------------------------------------------------------ sizes
@@ -208,6 +208,21 @@ class MonomialBasis:
             self._mul_sorted[key] = (perm.astype(np.int64), starts.astype(np.int64))
         return self._mul_sorted[key]
 
+    def product_matrix(self, a: int, b: int) -> Any:
+        """Sparse 0/1 matrix ``S`` (``N_{a+b} × N_a·N_b``, CSR) with ``S[α+β, (α, β)] = 1``,
+        so that ``S @ vals`` sums the pairwise products ``vals[(α, β)]`` by target."""
+        key = (a, b, "csr")
+        if key not in self._mul_sorted:
+            import scipy.sparse as sps
+
+            flat = self.mul_table(a, b).ravel()
+            mat = sps.csr_matrix(
+                (np.ones(flat.size), (flat, np.arange(flat.size))),
+                shape=(self.size(a + b), flat.size),
+            )
+            self._mul_sorted[key] = mat  # type: ignore[assignment]
+        return self._mul_sorted[key]
+
     def levels(self, k: int) -> tuple[IndexArray, IndexArray]:
         """Monomials of degree ``k`` ordered by level ``Σ_j i_j``: (order, level starts)."""
         if k not in self._levels:
@@ -281,6 +296,15 @@ def mul_by_variables(n: int, k: int, g: NDArray[Any]) -> NDArray[Any]:
         return flat.copy()
     perm, starts = bas.product_reducer(k, 1)
     return np.add.reduceat(flat[perm], starts, axis=0)
+
+
+def _sum_times_variables(n: int, k: int, rows: NDArray[Any]) -> NDArray[Any]:
+    """Like :func:`mul_by_variables` with the input already flattened to rows ``(γ, j)``:
+    ``rows`` has shape ``(N_k · n, r)`` (row ``γ·n + j`` holds ``g_j``'s coefficient of
+    monomial ``γ``).  Uses a cached sparse summation matrix."""
+    if k == 0:
+        return rows
+    return basis(n).product_matrix(k, 1) @ rows
 
 
 @dataclass(frozen=True, eq=False)
@@ -569,18 +593,19 @@ class Polynomial:
                 continue
             table = np.array([math.factorial(i) for i in range(k + 1)], dtype=float)
             fact = table[bx.exponents(k)].prod(axis=1)
-            w = (c2 * fact[:, None]).astype(dtype)[:, None, :]  # (N_k(x), N_0(y)=1, flat)
+            # layout of w: (N_{k-m-1}(y), N_{m+1}(x), flat)
+            w = (c2 * fact[:, None]).astype(dtype)[None, :, :]
             for m in range(k - 1, -1, -1):
                 deg_y = k - m - 1  # degree of W_{m+1} in y
-                vm = bx.varmul(m)  # (N_m, n) -> index in degree m+1
-                g = w[vm]  # (N_m, n_i, N_deg_y, flat)
-                g = np.einsum("bipf,ij->bjpf", g, u)  # (N_m, n2, N_deg_y, flat)
-                # multiply by y_j and sum over j
-                nm = g.shape[0]
-                g2 = g.transpose(2, 0, 3, 1).reshape(by.size(deg_y), nm * flat, n2)
-                prod = mul_by_variables(n2, deg_y, g2)  # (N_{deg_y+1}, nm*flat)
-                w = (prod.reshape(-1, nm, flat).transpose(1, 0, 2)) / (k - m)
-            out.append(w[0])
+                vm = bx.varmul(m)  # (N_m, n) -> index of β + e_i in degree m+1
+                ny = w.shape[0]
+                nm = vm.shape[0]
+                g = np.moveaxis(w[:, vm, :], 2, 3)  # (N_y, N_m, flat, n_i)
+                g = g.reshape(-1, n) @ u  # Σ_i U_ij, one GEMM: (N_y·N_m·flat, n2)
+                g = g.reshape(ny, nm * flat, n2).transpose(0, 2, 1).reshape(ny * n2, nm * flat)
+                prod = _sum_times_variables(n2, deg_y, g)
+                w = prod.reshape(-1, nm, flat) / (k - m)
+            out.append(w[:, 0, :])
         return Polynomial(
             n2, self.shape, tuple(o.reshape(-1, *self.shape) for o in out)
         )

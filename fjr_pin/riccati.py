@@ -90,8 +90,10 @@ def _try_riccati(
     pscale = max(1.0, float(np.max(np.abs(P))))
     if pmin < -1e-9 * pscale:
         return None, f"P is not positive semidefinite (smallest eigenvalue {pmin:.3g})"
-    r = float(np.linalg.norm(res(P))) / max(1.0, float(np.linalg.norm(Q)), float(np.linalg.norm(P)))
-    return RiccatiSolution(P, Acl, r, ev), ""
+    r = float(np.linalg.norm(res(P))) / max(
+        1.0, float(np.linalg.norm(Q)), float(np.linalg.norm(P))
+    )
+    return RiccatiSolution(P, Acl, r, ev.astype(np.complex128)), ""
 
 
 def check_stabilizable(
@@ -108,7 +110,7 @@ def check_stabilizable(
             continue
         left = vl[:, i]
         # left eigenvector orthogonal to B_u <=> uncontrollable mode
-        if np.linalg.norm(left.conj() @ B_u) <= 1e-9 * max(1.0, np.linalg.norm(B_u)):
+        if float(np.linalg.norm(left.conj() @ B_u)) <= 1e-9 * max(1.0, float(np.linalg.norm(B_u))):
             j = int(np.argmax(np.abs(left)))
             name = state_names[j] if state_names else f"x{j}"
             raise StabilizabilityError(

@@ -1,0 +1,68 @@
+"""fjr_pin: flexible-joint robots from any URDF and nonlinear H∞ tracking control.
+
+The pipeline, one module per stage::
+
+    model (FlexibleJointRobot)  →  taylor / polynomials / systems (PolynomialSystem)
+      →  riccati / hji (HinfProblem, solve_hji, HinfDesign)
+      →  reference / feedforward (Sinusoid, InverseDynamics)  →  control, sim, viz, cli
+
+Conventions (state layout, HJI signs, what "degree" means) are those of DESIGN.md.
+"""
+
+from .exceptions import (
+    ConfigError,
+    DegreeError,
+    DesignMismatchError,
+    DimensionError,
+    FjrPinError,
+    GammaError,
+    MemoryBudgetError,
+    ModelError,
+    ParameterError,
+    SimulationError,
+    SolverError,
+    StabilizabilityError,
+    UnsupportedJointError,
+    URDFNotFoundError,
+)
+from .feedforward import InverseDynamics
+from .hji import HinfDesign, HinfProblem, optimal_gamma, solve_hji
+from .model import FlexibleJointRobot
+from .polynomials import Polynomial
+from .reference import CallableReference, Constant, PointToPoint, Reference, Sinusoid
+from .robots import available_robots, load_robot
+from .systems import PolynomialSystem
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CallableReference",
+    "ConfigError",
+    "Constant",
+    "DegreeError",
+    "DesignMismatchError",
+    "DimensionError",
+    "FjrPinError",
+    "FlexibleJointRobot",
+    "GammaError",
+    "HinfDesign",
+    "HinfProblem",
+    "InverseDynamics",
+    "MemoryBudgetError",
+    "ModelError",
+    "ParameterError",
+    "PointToPoint",
+    "Polynomial",
+    "PolynomialSystem",
+    "Reference",
+    "SimulationError",
+    "Sinusoid",
+    "SolverError",
+    "StabilizabilityError",
+    "URDFNotFoundError",
+    "UnsupportedJointError",
+    "available_robots",
+    "load_robot",
+    "optimal_gamma",
+    "solve_hji",
+]

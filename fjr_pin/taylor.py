@@ -1,0 +1,296 @@
+r"""Taylor expansions of the flexible-joint robot dynamics to any degree, around any point.
+
+What is exact and what is not
+=============================
+With :math:`\tau_c = K(\theta_0 - q_0) - D_l \dot q_0` and
+:math:`\ddot q = \mathrm{ABA}(q, v, \tau)`, the link acceleration at
+:math:`x_0 + \delta x` is *exactly*
+
+.. math::
+
+   \ddot q = F_0(q) + M^{-1}(q)\,[K(\delta\theta - \delta q) - D_l\,\delta v + w_l]
+             + 2\,\hat\Gamma(q)[v_0, \delta v] + \hat\Gamma(q)[\delta v, \delta v],
+
+where :math:`F_0(q) = \mathrm{ABA}(q, v_0, \tau_c)` and
+:math:`\hat\Gamma(q)[a, b] = -M^{-1}(q)\,\Gamma(q)[a, b]` is the (symmetric) velocity
+quadratic form: ABA is affine in τ and quadratic in v.  The motor side is linear.  Only
+the dependence on ``q`` needs approximation, through the functions
+
+* :math:`F_0(q)` (``n``), from one ``pin.aba`` call,
+* :math:`M^{-1}(q)` (``n × n``), from ``pin.computeMinverse``,
+* :math:`\hat\Gamma(q)` (``n × n × n``), from ``pin.computeABADerivatives`` at
+  :math:`v = e_a`: :math:`\partial_v\mathrm{ABA}(q, e_a, 0) = 2\hat\Gamma(q)[e_a,\cdot]`
+  (analytic, since the velocity term is quadratic).
+
+Method for the q-dependence: univariate Taylor series on lattice directions
+-----------------------------------------------------------------------------
+Pinocchio's Python API has first derivatives only.  For a function ``F`` of ``q`` and a
+direction ξ, :math:`\varphi(t) = F(q_0 + t\xi)` is analytic, and its ``m``-th Taylor
+coefficient is the degree-``m`` homogeneous part :math:`p_m(\xi)`.  We
+
+1. sample φ at ``S`` Chebyshev points on ``[−ρ, ρ]`` and read off its Taylor coefficients
+   from the Chebyshev interpolant (spectrally accurate: the error falls like
+   :math:`(\rho/R)^S` with ``R`` the distance to the nearest complex singularity of the
+   dynamics, and roundoff is amplified by about :math:`\rho^{-m}`);
+2. do this for the ``C(n+d−1, d)`` lattice directions ``ξ = i/d``, ``i ∈ ℕⁿ``, ``|i| = d``
+   (Griewank–Utke–Walther 2000), on which homogeneous interpolation of every degree
+   ``m ≤ d`` is unisolvent, and solve for the monomial coefficients of each ``p_m``.
+
+Defaults ``ρ = 0.15`` rad and ``S = 14`` give, on the 2-DOF arm against a closed-form
+sympy model, relative errors of about 1e-13 (degree 1), 1e-12 (2), 1e-11 (3) and
+1e-9…1e-8 (4–5) (see ``tests/test_taylor.py``).  The degree-1 part of the drift is then
+replaced by the analytic Jacobian of :meth:`FlexibleJointRobot.linearize`.
+
+Cost: ``C(n+d−1, d) · S`` sample points, each ``n + 2`` Pinocchio calls.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+from numpy.polynomial import chebyshev as cheb
+from numpy.typing import ArrayLike, NDArray
+
+from ._validation import as_vector
+from .exceptions import DegreeError
+from .polynomials import Polynomial, basis
+from .systems import PolynomialSystem
+
+if TYPE_CHECKING:
+    from .model import FlexibleJointRobot
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["robot_taylor", "directional_taylor"]
+
+
+def _cheb_to_taylor(n_samples: int, degree: int, rho: float) -> tuple[FloatArray, FloatArray]:
+    """Chebyshev nodes on [−ρ, ρ] and the matrix mapping samples to Taylor coefficients
+    ``c_0..c_degree`` at 0 of their interpolant, shape ``(degree+1, n_samples)``."""
+    nodes = np.cos(np.pi * (np.arange(n_samples) + 0.5) / n_samples)  # on [-1, 1]
+    # interpolation: samples -> Chebyshev coefficients (exact for degree S-1)
+    V = cheb.chebvander(nodes, n_samples - 1)
+    to_cheb = np.linalg.inv(V)
+    # Chebyshev coefficients -> monomial coefficients in s = t / rho
+    C2P = np.zeros((n_samples, n_samples))
+    for j in range(n_samples):
+        e = np.zeros(n_samples)
+        e[j] = 1.0
+        p = cheb.cheb2poly(e)
+        C2P[: p.size, j] = p
+    mon = C2P @ to_cheb  # (S, S): samples -> coefficients of s^m
+    scale = rho ** -np.arange(degree + 1.0)
+    return rho * nodes, mon[: degree + 1] * scale[:, None]
+
+
+def directional_taylor(
+    fn: Any,
+    n: int,
+    out_size: int,
+    degree: int,
+    *,
+    rho: float = 0.15,
+    n_samples: int = 14,
+) -> list[FloatArray]:
+    r"""Taylor coefficients through ``degree`` at 0 of a smooth map :math:`\mathbb R^n\to\mathbb R^{r}`.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(points)`` with ``points`` of shape ``(M, n)`` returns ``(M, out_size)``.
+    n, out_size, degree : int
+    rho : float
+        Half-width of the sampling interval along each direction (in the units of
+        the variables; rad for revolute joints).
+    n_samples : int
+        Chebyshev samples per direction.
+
+    Returns
+    -------
+    list of arrays
+        Entry ``m`` has shape ``(N_m, out_size)``: monomial-basis coefficients of the
+        homogeneous degree-``m`` part.
+    """
+    bas = basis(n)
+    E = bas.exponents(degree).astype(float)  # (N_d, n) lattice i, |i| = d
+    xi = E / degree
+    t, to_taylor = _cheb_to_taylor(n_samples, degree, rho)
+    pts = (t[None, :, None] * xi[:, None, :]).reshape(-1, n)
+    vals = np.asarray(fn(pts), dtype=float).reshape(xi.shape[0], n_samples, out_size)
+    # univariate Taylor coefficients along each direction: (d+1, N_d, out)
+    coef = np.einsum("ms,dso->mdo", to_taylor, vals)
+    out = [coef[0].mean(axis=0, keepdims=True)]
+    mons = bas.monomials(xi, degree)
+    for m in range(1, degree + 1):
+        sol, *_ = np.linalg.lstsq(mons[m], coef[m], rcond=None)
+        out.append(sol)
+    return out
+
+
+def _embed(c: FloatArray, n_small: int, n_big: int, k: int) -> FloatArray:
+    """Coefficients of degree ``k`` in the first ``n_small`` of ``n_big`` variables
+    (colex order puts them first, so this is zero padding)."""
+    out = np.zeros((basis(n_big).size(k), *c.shape[1:]))
+    out[: c.shape[0]] = c
+    _ = n_small
+    return out
+
+
+def robot_taylor(
+    robot: FlexibleJointRobot,
+    x0: ArrayLike,
+    u0: ArrayLike,
+    degree: int,
+    *,
+    rho: float = 0.15,
+    n_samples: int = 14,
+) -> PolynomialSystem:
+    r"""Taylor expansion of the deviation dynamics of ``robot`` about ``(x0, u0)``.
+
+    Returns the :class:`PolynomialSystem`
+    :math:`\delta\dot x = f(x_0+\delta x, u_0) - f(x_0, u_0) + G_u\,\delta u + G_w(x_0+\delta x)\,w`
+    with the drift kept through ``degree`` and ``G_w`` through ``degree − 1``.  ``(x0, u0)``
+    need not be an equilibrium.  See the module docstring for the method and its error.
+    """
+    if isinstance(degree, bool) or int(degree) != degree or degree < 1:
+        raise DegreeError(f"`degree` must be an integer >= 1, got {degree!r}")
+    d = int(degree)
+    n = robot.n_joints
+    nx = 4 * n
+    x0 = as_vector(x0, "x0", nx)
+    u0 = as_vector(u0, "u0", n)
+    t_start = time.perf_counter()
+    q0, v0, th0, om0 = x0[:n], x0[n : 2 * n], x0[2 * n : 3 * n], x0[3 * n :]
+    K, J = robot.stiffness, robot.motor_inertia
+    Dl, Dm = robot.link_damping, robot.motor_damping
+    tau_c = K * (th0 - q0) - Dl * v0
+    model = robot.model
+    data = model.createData()
+    eye = np.eye(n)
+    iu = np.triu_indices(n)
+
+    def q_functions(dq: FloatArray) -> FloatArray:
+        out = np.empty((dq.shape[0], n + n * n + n * n * n))
+        for r in range(dq.shape[0]):
+            q = q0 + dq[r]
+            out[r, :n] = pin.aba(model, data, q, v0, tau_c)
+            mi = np.array(pin.computeMinverse(model, data, q))
+            mi[iu[1], iu[0]] = mi[iu]
+            out[r, n : n + n * n] = mi.ravel()
+            gam = np.empty((n, n, n))
+            for a in range(n):
+                _, dv, _ = pin.computeABADerivatives(model, data, q, eye[a], np.zeros(n))
+                gam[:, a, :] = 0.5 * np.asarray(dv)
+            out[r, n + n * n :] = gam.ravel()
+        return out
+
+    if d >= 2 or np.any(v0 != 0):
+        parts = directional_taylor(
+            q_functions, n, n + n * n + n**3, d, rho=rho, n_samples=n_samples
+        )
+    else:
+        parts = [q_functions(np.zeros((1, n)))]
+    t_samples = time.perf_counter() - t_start
+
+    def poly(sl: slice, shape: tuple[int, ...], deg: int) -> Polynomial:
+        cs = tuple(
+            _embed(parts[k][:, sl].reshape(-1, *shape), n, nx, k) if k < len(parts)
+            else np.zeros((basis(nx).size(k), *shape))
+            for k in range(deg + 1)
+        )
+        return Polynomial(nx, shape, cs)
+
+    F0 = poly(slice(0, n), (n,), d)
+    Mi = poly(slice(n, n + n * n), (n, n), max(d - 1, 0))
+    Gam = poly(slice(n + n * n, None), (n, n, n), max(d - 1, 0))
+    # exact constant terms from Pinocchio
+    F0 = _with_constant(F0, np.asarray(pin.aba(model, data, q0, v0, tau_c)))
+    Mi = _with_constant(Mi, robot.minverse(q0))
+
+    sel = np.zeros((n, nx))
+    sel_q, sel_v, sel_th, sel_om = (sel.copy() for _ in range(4))
+    sel_q[:, :n] = eye
+    sel_v[:, n : 2 * n] = eye
+    sel_th[:, 2 * n : 3 * n] = eye
+    sel_om[:, 3 * n :] = eye
+    lin_tau = Polynomial.linear(K[:, None] * (sel_th - sel_q) - Dl[:, None] * sel_v)
+    dv_poly = Polynomial.linear(sel_v)
+    # link acceleration
+    acc = F0 + Mi.contract(lin_tau, degree=d)
+    B1 = Gam.map_output(lambda c: 2.0 * np.einsum("kiab,a->kib", c, v0))  # (n, n)
+    acc = acc + B1.contract(dv_poly, degree=d)
+    if d >= 2:
+        dvdv = dv_poly.map_output(lambda c: c[:, :, None]).contract(
+            dv_poly.map_output(lambda c: c[:, None, :]), degree=2
+        )  # (n, n) polynomial δv δvᵀ
+        gam_flat = Gam.truncate(d - 2).map_output(lambda c: c.reshape(c.shape[0], n, n * n))
+        dvdv_flat = dvdv.map_output(lambda c: c.reshape(c.shape[0], n * n))
+        acc = acc + gam_flat.contract(dvdv_flat, degree=d)
+    motor = Polynomial.linear(
+        (K[:, None] * (sel_q - sel_th) - Dm[:, None] * sel_om) / J[:, None]
+    )
+    f = _stack([Polynomial.linear(sel_v), acc, Polynomial.linear(sel_om), motor], d)
+    # deviation dynamics: remove f(x0, u0); put the analytic Jacobian in degree 1
+    lin = robot.linearize(x0, u0)
+    cs = list(f.coeffs)
+    cs[0] = np.zeros_like(cs[0])
+    cs[1] = np.asarray(lin.A).T.copy()
+    f = Polynomial(nx, (nx,), tuple(cs))
+    G_u = Polynomial.constant(nx, robot.input_matrix()).truncate(d - 1)
+    zero_nn = Polynomial.zeros(nx, (n, n), d - 1)
+    Jinv = Polynomial.constant(nx, np.diag(1.0 / J)).truncate(d - 1)
+    top = _hstack([zero_nn, zero_nn], d - 1)
+    G_w = _stack_rows(
+        [top, _hstack([Mi.truncate(d - 1), zero_nn], d - 1), top, _hstack([zero_nn, Jinv], d - 1)],
+        d - 1,
+    )
+    names = tuple(
+        [f"q{i + 1}" for i in range(n)] + [f"dq{i + 1}" for i in range(n)]
+        + [f"th{i + 1}" for i in range(n)] + [f"dth{i + 1}" for i in range(n)]
+    )
+    meta = {
+        "source": "robot",
+        "robot": robot.name,
+        "model_hash": robot.model_hash(),
+        "x0": x0.tolist(),
+        "u0": u0.tolist(),
+        "degree": d,
+        "method": f"lattice-directional Chebyshev Taylor (rho={rho}, samples={n_samples})",
+        "sampling_seconds": t_samples,
+        "seconds": time.perf_counter() - t_start,
+    }
+    return PolynomialSystem(f, G_u, G_w, names, meta)
+
+
+def _with_constant(p: Polynomial, value: FloatArray) -> Polynomial:
+    cs = list(p.coeffs)
+    cs[0] = np.asarray(value, dtype=float).reshape(1, *p.shape)
+    return Polynomial(p.n_vars, p.shape, tuple(cs))
+
+
+def _stack(blocks: list[Polynomial], degree: int) -> Polynomial:
+    """Concatenate vector polynomials ``(n_i,)`` into one ``(Σ n_i,)``."""
+    n = blocks[0].n_vars
+    cs = tuple(
+        np.concatenate([b.homogeneous(k) for b in blocks], axis=1) for k in range(degree + 1)
+    )
+    return Polynomial(n, (cs[0].shape[1],), cs)
+
+
+def _hstack(blocks: list[Polynomial], degree: int) -> Polynomial:
+    n = blocks[0].n_vars
+    cs = tuple(
+        np.concatenate([b.homogeneous(k) for b in blocks], axis=2) for k in range(degree + 1)
+    )
+    return Polynomial(n, cs[0].shape[1:], cs)
+
+
+def _stack_rows(blocks: list[Polynomial], degree: int) -> Polynomial:
+    n = blocks[0].n_vars
+    cs = tuple(
+        np.concatenate([b.homogeneous(k) for b in blocks], axis=1) for k in range(degree + 1)
+    )
+    return Polynomial(n, cs[0].shape[1:], cs)
