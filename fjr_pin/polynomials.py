@@ -582,7 +582,7 @@ class Polynomial:
         n, n2 = u.shape
         if n != self.n_vars:
             raise DimensionError(f"`matrix` must have {self.n_vars} rows, has {n}")
-        bx, by = basis(n), basis(n2)
+        bx = basis(n)
         flat = int(np.prod(self.shape))
         dtype = np.result_type(self.dtype, u.dtype)
         out = []

@@ -95,7 +95,7 @@ def directional_taylor(
     rho: float = 0.15,
     n_samples: int = 14,
 ) -> list[FloatArray]:
-    r"""Taylor coefficients through ``degree`` at 0 of a smooth map :math:`\mathbb R^n\to\mathbb R^{r}`.
+    r"""Taylor coefficients through ``degree`` at 0 of a smooth map ``R^n → R^r``.
 
     Parameters
     ----------
@@ -163,7 +163,7 @@ def robot_taylor(
     x0 = as_vector(x0, "x0", nx)
     u0 = as_vector(u0, "u0", n)
     t_start = time.perf_counter()
-    q0, v0, th0, om0 = x0[:n], x0[n : 2 * n], x0[2 * n : 3 * n], x0[3 * n :]
+    q0, v0, th0 = x0[:n], x0[n : 2 * n], x0[2 * n : 3 * n]
     K, J = robot.stiffness, robot.motor_inertia
     Dl, Dm = robot.link_damping, robot.motor_damping
     tau_c = K * (th0 - q0) - Dl * v0
