@@ -337,12 +337,18 @@ class HinfDesign:
         self._prepare_fast()
 
     def _prepare_fast(self) -> None:
-        """Flatten the feedback polynomial for a single-state evaluation path."""
+        """Index chains for evaluating the feedback at one state with no Python loops
+        over monomials: degree-k monomials are ``parent (degree k−1) × x[last]``."""
         bas = basis(self.n_states)
-        d = self.degree
-        tables = [bas.parent_and_last(k) for k in range(1, d + 1)]
-        coef = np.concatenate([c for c in self.u_poly.coeffs], axis=0)
-        object.__setattr__(self, "_fast", (tables, np.ascontiguousarray(coef)))
+        steps = []
+        offset_prev, offset = 1, 1 + self.n_states
+        for k in range(2, self.degree + 1):
+            parent, last = bas.parent_and_last(k)
+            size = parent.size
+            steps.append((parent + offset_prev, last, slice(offset, offset + size)))
+            offset_prev, offset = offset, offset + size
+        coef = np.ascontiguousarray(np.concatenate(list(self.u_poly.coeffs), axis=0))
+        object.__setattr__(self, "_fast", (steps, coef, offset))
 
     # ------------------------------------------------------------- sizes
     @property
@@ -373,13 +379,13 @@ class HinfDesign:
         return out[0] if single else out
 
     def _feedback_one(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        tables, coef = self._fast  # type: ignore[attr-defined]
-        mons = [np.ones(1), x]
-        prev = x
-        for parent, last in tables[1:]:
-            prev = prev[parent] * x[last]
-            mons.append(prev)
-        return np.concatenate(mons) @ coef
+        steps, coef, total = self._fast  # type: ignore[attr-defined]
+        buf = np.empty(total)
+        buf[0] = 1.0
+        buf[1 : 1 + x.shape[0]] = x
+        for parent, last, out in steps:
+            np.multiply(buf[parent], x[last], out=buf[out])
+        return buf @ coef  # type: ignore[no-any-return]
 
     def worst_disturbance(self, x: ArrayLike) -> NDArray[np.float64]:
         """``w*(x) = γ⁻² G_wᵀ ∇Vᵀ`` truncated at the design degree, ``(p,)`` or ``(N, p)``."""
