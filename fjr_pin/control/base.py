@@ -1,0 +1,153 @@
+r"""The controller interface shared by the H∞ tracking controller and every baseline.
+
+A controller is a callable ``ctrl(t, x) -> u`` (motor torques [N·m], shape ``(n,)``).
+Tracking controllers also know their reference and the design model, so they expose
+the desired trajectory :math:`x^*(t), u^*(t)` (exact inverse dynamics of the design
+model, :class:`fjr_pin.InverseDynamics`) through :meth:`TrackingController.desired`.
+
+Sampled (zero-order-hold) use
+-----------------------------
+A sampled controller computes ``u_k`` at ``t_k`` and holds it on ``[t_k, t_k + h)``.
+Applying the feedforward ``u*(t_k)`` there makes the held input lag the desired one by
+``h/2`` on average, which leaves a steady tracking error of order ``h·|u̇*|/K``.
+:meth:`TrackingController.sampled` therefore applies the *interval-average*
+feedforward (Simpson's rule on ``u*(t_k)``, ``u*(t_k + h/2)``, ``u*(t_k + h)``)
+plus the feedback on ``x_k − x*(t_k)``; ``hold="start"`` restores the naive law.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validation import as_vector
+from ..exceptions import ParameterError
+from ..feedforward import InverseDynamics
+from ..reference import Reference, as_reference
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..model import FlexibleJointRobot
+
+FloatArray = NDArray[np.float64]
+HoldRule = Literal["average", "midpoint", "start"]
+
+__all__ = ["Controller", "TrackingController", "HoldRule"]
+
+
+class Controller(abc.ABC):
+    """Abstract controller: ``ctrl(t, x) -> u``.
+
+    Subclasses implement :meth:`__call__` (the continuous-time law).  The simulator
+    calls :meth:`sampled` with the hold period when it runs the controller with a
+    zero-order hold, and :meth:`prepare` once with all sample times before a run.
+    """
+
+    #: number of joints n (inputs)
+    n_joints: int
+    #: a short name for tables and plots
+    name: str = "controller"
+
+    @abc.abstractmethod
+    def __call__(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Continuous-time control law: motor torque ``u`` (n,) at time ``t`` [s], state ``x``."""
+
+    def sampled(self, t: float, x: NDArray[np.float64], period: float) -> NDArray[np.float64]:
+        """Input held on ``[t, t + period)``; default: the continuous law at ``t``."""
+        return self(t, x)
+
+    def prepare(self, times: NDArray[np.float64], period: float | None) -> None:  # noqa: B027
+        """Called once by the simulator with every sample time (optional precomputation)."""
+
+    def worst_disturbance(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The disturbance the design considers worst at ``(t, x)``, shape ``(2n,)``."""
+        raise NotImplementedError(
+            f"{type(self).__name__} has no worst-case disturbance; use an H∞ controller or "
+            "pass `disturbance=` as a function of time"
+        )
+
+
+class TrackingController(Controller):
+    """A controller that tracks a joint reference with the design model's feedforward.
+
+    Parameters
+    ----------
+    robot : FlexibleJointRobot
+        The design model (its inverse dynamics give x*, u*).
+    reference : Reference
+        q_d(t) and four derivatives; scalar references broadcast to every joint.
+    hold : {"average", "midpoint", "start"}
+        Feedforward used over a zero-order-hold interval (see module docstring).
+    """
+
+    def __init__(
+        self, robot: FlexibleJointRobot, reference: Reference, *, hold: HoldRule = "average"
+    ) -> None:
+        if hold not in ("average", "midpoint", "start"):
+            raise ParameterError(
+                f"`hold` must be 'average', 'midpoint' or 'start', got {hold!r}"
+            )
+        self.robot = robot
+        self.n_joints = robot.n_joints
+        self.reference = as_reference(reference, robot.n_joints)
+        self.hold: HoldRule = hold
+        self._inverse = InverseDynamics(robot)
+        self._cache: dict[float, tuple[FloatArray, FloatArray]] = {}
+
+    # ------------------------------------------------------------ feedforward
+    def desired(self, t: float) -> tuple[FloatArray, FloatArray]:
+        """``(x*(t), u*(t))`` of the design model, memoised by time."""
+        key = float(t)
+        hit = self._cache.get(key)
+        if hit is None:
+            hit = self._inverse(self.reference, key)
+            if len(self._cache) > 200_000:
+                self._cache.clear()
+            self._cache[key] = hit
+        return hit
+
+    def prepare(self, times: NDArray[np.float64], period: float | None) -> None:
+        """Batch-compute x*, u* at the sample times (and the hold-rule nodes)."""
+        ts = [np.asarray(times, dtype=float)]
+        if period is not None and self.hold != "start":
+            ts.append(ts[0] + 0.5 * period)
+            if self.hold == "average":
+                ts.append(ts[0] + period)
+        allt = np.unique(np.concatenate(ts))
+        todo = np.array([t for t in allt if float(t) not in self._cache])
+        if todo.size:
+            xs, us = self._inverse.feedforward(self.reference, todo)
+            for t, xx, uu in zip(todo, xs, us, strict=True):
+                self._cache[float(t)] = (xx, uu)
+
+    def hold_feedforward(self, t: float, period: float) -> FloatArray:
+        """The feedforward to hold on ``[t, t + period)`` under the hold rule."""
+        if self.hold == "start":
+            return self.desired(t)[1]
+        if self.hold == "midpoint":
+            return self.desired(t + 0.5 * period)[1]
+        u0 = self.desired(t)[1]
+        um = self.desired(t + 0.5 * period)[1]
+        u1 = self.desired(t + period)[1]
+        return (u0 + 4.0 * um + u1) / 6.0
+
+    # ---------------------------------------------------------------- control
+    @abc.abstractmethod
+    def feedback(self, t: float, x: FloatArray, x_star: FloatArray) -> FloatArray:
+        """Feedback part α (n,) given the state and the desired state at ``t``."""
+
+    def __call__(self, t: float, x: ArrayLike) -> FloatArray:
+        xx = as_vector(x, "x", 4 * self.n_joints)
+        x_star, u_star = self.desired(t)
+        return u_star + self.feedback(t, xx, x_star)
+
+    def sampled(self, t: float, x: ArrayLike, period: float) -> FloatArray:
+        xx = as_vector(x, "x", 4 * self.n_joints)
+        x_star, _ = self.desired(t)
+        return self.hold_feedforward(t, period) + self.feedback(t, xx, x_star)
+
+    def describe(self) -> dict[str, Any]:
+        """Parameters for reports (override to add gains)."""
+        return {"name": self.name, "hold": self.hold}
