@@ -264,19 +264,32 @@ class HinfProblem:
         return {k: n_monomials(self.n_states, k) for k in range(2, degree + 2)}
 
     def memory_estimate(self, degree: int) -> int:
-        """Peak bytes the solver needs for a design of ``degree`` (an upper estimate)."""
+        """Peak bytes the solver needs for a design of ``degree`` (a conservative estimate).
+
+        Per degree ``k`` the largest arrays are: the Schur change of variables
+        (``max_m N_m·n·N_{k−m−1}`` complex numbers, about three live copies), the pairwise
+        products of the Hamiltonian (``N_a·N_b`` for ``a + b = k``, with their index tables),
+        the products ``G(x)ᵀ∇V`` (``N_{j−1}·N_m·cols`` for ``j − 1 + m ≤ k − 1``) and the
+        monomial tables of degree ``k``.
+        """
         n = self.n_states
         N = [n_monomials(n, k) for k in range(degree + 3)]
+        cols = max(self.sys.n_inputs, self.sys.n_disturbances, 1)
         peak = 0
         for k in range(3, degree + 2):
-            # substitution intermediates: N_m * n * N_{k-m-1} complex, ~3 live copies
-            sub = max(N[m] * n * N[k - m - 1] for m in range(k)) * 16 * 3
-            # products of homogeneous parts: N_a * N_b * cols (float64) + the index tables
-            cols = max(self.sys.n_inputs, self.sys.n_disturbances, 1)
-            prod = max(N[a] * N[k - a] for a in range(1, k)) * (8 * cols * 2 + 8 * 3)
-            peak = max(peak, sub, prod)
-        peak += sum(N[k] * (n * 8 + 8 * 4) for k in range(degree + 2))  # tables, coeffs
-        return int(peak)
+            sub = max(N[m] * n * N[k - m - 1] for m in range(k)) * 16 * 4
+            pairs = max(N[a] * N[k - a] for a in range(1, k)) * 8 * 5
+            gmat = max(
+                N[a] * N[b] for a in range(k) for b in range(k) if a + b <= k - 1
+            ) * cols * 8 * 2
+            tables = N[k] * (n * 2 + k * 8) + N[k - 1] * n * 8
+            peak = max(peak, sub, pairs, gmat) + tables
+        # cached product tables (index, permutation, sparse sum) of every degree pair
+        cached = sum(
+            N[a] * N[c - a] * 24 for c in range(2, degree + 2) for a in range(1, c // 2 + 1)
+        )
+        base = 300 * 2**20  # interpreter, numpy, pinocchio
+        return int(peak + cached + base + sum(N[k] * 8 * 4 for k in range(degree + 2)))
 
     def __repr__(self) -> str:
         g = "inf" if math.isinf(self.gamma) else f"{self.gamma:.6g}"

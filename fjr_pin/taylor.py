@@ -41,7 +41,9 @@ sympy model, relative errors of about 1e-13 (degree 1), 1e-12 (2), 1e-11 (3) and
 1e-9…1e-8 (4–5) (see ``tests/test_taylor.py``).  The degree-1 part of the drift is then
 replaced by the analytic Jacobian of :meth:`FlexibleJointRobot.linearize`.
 
-Cost: ``C(n+d−1, d) · S`` sample points, each ``n + 2`` Pinocchio calls.
+Cost: ``C(n+d−1, d) · S`` ``pin.aba`` calls for :math:`F_0` and ``C(n+d−2, d−1) · S``
+sample points of ``n + 1`` calls each for :math:`M^{-1}` and :math:`\hat\Gamma` (needed
+only through degree ``d − 1``, since they multiply at least one deviation).
 """
 
 from __future__ import annotations
@@ -172,27 +174,41 @@ def robot_taylor(
     eye = np.eye(n)
     iu = np.triu_indices(n)
 
-    def q_functions(dq: FloatArray) -> FloatArray:
-        out = np.empty((dq.shape[0], n + n * n + n * n * n))
+    def drift_samples(dq: FloatArray) -> FloatArray:
+        out = np.empty((dq.shape[0], n))
+        for r in range(dq.shape[0]):
+            out[r] = pin.aba(model, data, q0 + dq[r], v0, tau_c)
+        return out
+
+    def matrix_samples(dq: FloatArray) -> FloatArray:
+        out = np.empty((dq.shape[0], n * n + n * n * n))
+        gam = np.empty((n, n, n))
         for r in range(dq.shape[0]):
             q = q0 + dq[r]
-            out[r, :n] = pin.aba(model, data, q, v0, tau_c)
             mi = np.array(pin.computeMinverse(model, data, q))
             mi[iu[1], iu[0]] = mi[iu]
-            out[r, n : n + n * n] = mi.ravel()
-            gam = np.empty((n, n, n))
+            out[r, : n * n] = mi.ravel()
             for a in range(n):
                 _, dv, _ = pin.computeABADerivatives(model, data, q, eye[a], np.zeros(n))
                 gam[:, a, :] = 0.5 * np.asarray(dv)
-            out[r, n + n * n :] = gam.ravel()
+            out[r, n * n :] = gam.ravel()
         return out
 
-    if d >= 2 or np.any(v0 != 0):
-        parts = directional_taylor(
-            q_functions, n, n + n * n + n**3, d, rho=rho, n_samples=n_samples
-        )
-    else:
-        parts = [q_functions(np.zeros((1, n)))]
+    # F0 is needed through degree d; M⁻¹ and Γ̂ multiply at least one δx, so d − 1 suffices
+    opts = {"rho": rho, "n_samples": n_samples}
+    f_parts = (
+        directional_taylor(drift_samples, n, n, d, **opts) if d >= 2 or np.any(v0 != 0)
+        else [drift_samples(np.zeros((1, n)))]
+    )
+    m_parts = (
+        directional_taylor(matrix_samples, n, n * n + n**3, d - 1, **opts) if d >= 2
+        else [matrix_samples(np.zeros((1, n)))]
+    )
+    parts = [
+        np.concatenate([f_parts[k], m_parts[k] if k < len(m_parts) else
+                        np.zeros((f_parts[k].shape[0], n * n + n**3))], axis=1)
+        for k in range(len(f_parts))
+    ]
     t_samples = time.perf_counter() - t_start
 
     def poly(sl: slice, shape: tuple[int, ...], deg: int) -> Polynomial:
