@@ -360,8 +360,9 @@ class HinfDesign:
             size = parent.size
             steps.append((parent + offset_prev, last, slice(offset, offset + size)))
             offset_prev, offset = offset, offset + size
-        coef = np.ascontiguousarray(np.concatenate(list(self.u_poly.coeffs), axis=0))
-        object.__setattr__(self, "_fast", (steps, coef, offset))
+        # (m, total), row-major: a gemv with this layout is fastest (measured)
+        coef_t = np.ascontiguousarray(np.concatenate(list(self.u_poly.coeffs), axis=0).T)
+        object.__setattr__(self, "_fast", (steps, coef_t, offset))
 
     # ------------------------------------------------------------- sizes
     @property
@@ -384,21 +385,28 @@ class HinfDesign:
 
     def feedback(self, x: ArrayLike) -> NDArray[np.float64]:
         """``u*(x) = −R⁻¹ G_uᵀ ∇Vᵀ`` truncated at the design degree, ``(m,)`` or ``(N, m)``."""
-        arr = np.asarray(x, dtype=float)
-        if arr.ndim == 1 and arr.shape[0] == self.n_states:
-            return self._feedback_one(arr)
+        if (
+            type(x) is np.ndarray
+            and x.ndim == 1
+            and x.shape[0] == self.n_states
+            and x.dtype == np.float64
+        ):
+            out = self._feedback_one(x)
+            if not math.isfinite(out.sum()):
+                as_states(x, "x", self.n_states)  # raises with a clear message on NaN/inf
+            return out
         pts, single = as_states(x, "x", self.n_states)
         out = self.u_poly(pts)
         return out[0] if single else out
 
     def _feedback_one(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        steps, coef, total = self._fast  # type: ignore[attr-defined]
+        steps, coef_t, total = self._fast  # type: ignore[attr-defined]
         buf = np.empty(total)
         buf[0] = 1.0
         buf[1 : 1 + x.shape[0]] = x
         for parent, last, out in steps:
             np.multiply(buf[parent], x[last], out=buf[out])
-        return buf @ coef  # type: ignore[no-any-return]
+        return coef_t @ buf  # type: ignore[no-any-return]
 
     def worst_disturbance(self, x: ArrayLike) -> NDArray[np.float64]:
         """``w*(x) = γ⁻² G_wᵀ ∇Vᵀ`` truncated at the design degree, ``(p,)`` or ``(N, p)``."""

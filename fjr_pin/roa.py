@@ -1,0 +1,285 @@
+r"""Domain of attraction of a tracking controller: how large may the initial error be?
+
+Two estimates, both for the initial tracking error :math:`e_0 = x(0) - x^*(0)`:
+
+**Bisection by simulation** (an outer, empirical estimate).  Along each direction ``d``
+(unit vector in the scaled error space) find the largest ``s`` such that the run from
+:math:`x^*(0) + s\,d` succeeds and tracks: ``success`` and the tail error
+``e_linf_tail < converge_tol``.  Bisection on ``s ∈ [0, s_max]`` to relative ``rtol``.
+
+**Sublevel set of V with V̇ < 0 on samples** (an inner estimate, certified on the samples).
+For a controller that carries a value function ``V`` (:class:`HinfTrackingController`),
+sample errors ``e`` densely (random directions and radii) and times ``t`` over the
+reference window, and evaluate along the true closed loop
+
+.. math::  \dot V(t, e) = \nabla V(e)\cdot\big[f(x^*(t)+e,\ u(t, x^*(t)+e)) - \dot x^*(t)\big],
+           \qquad \dot x^*(t) = f(x^*(t), u^*(t)).
+
+The estimate is :math:`c^* = \min\{V(e) : \dot V(t, e) \ge 0\}` over the samples (excluding
+the ball ``|e| < r_min`` where V̇ is dominated by roundoff); every sample with
+``V(e) < c*`` has V̇ < 0, so ``{V < c*}`` is the largest sublevel set on which the sampled
+decrease condition holds.  Its extent along each direction is reported as a radius.
+It is a certificate only up to the sampling density (documented, not a proof).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from concurrent.futures import Executor
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._progress import progress as _progress
+from .exceptions import ParameterError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .control.base import TrackingController
+    from .model import FlexibleJointRobot
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["RegionOfAttraction", "region_of_attraction", "sublevel_estimate", "random_directions"]
+
+
+def _ro(a: ArrayLike) -> FloatArray:
+    arr = np.array(a, dtype=float, copy=True)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class RegionOfAttraction:
+    """Result of :func:`region_of_attraction`.
+
+    Attributes
+    ----------
+    directions : (M, 4n) unit vectors in the scaled error space
+    radii : (M,) largest converging scale along each direction (bisection), in the scaled
+        norm; ``s_max`` means "converged at the largest scale tried"
+    scale : (4n,) per-state scaling (error = scale ⊙ (s · d))
+    level : float or nan — c* of the V-sublevel estimate
+    level_radii : (M,) extent of {V < c*} along each direction (nan if no V)
+    n_simulations : int
+    """
+
+    directions: FloatArray
+    radii: FloatArray
+    scale: FloatArray
+    s_max: float
+    level: float = float("nan")
+    level_radii: FloatArray = field(default_factory=lambda: _ro(np.zeros(0)))
+    n_simulations: int = 0
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("directions", "radii", "scale", "level_radii"):
+            object.__setattr__(self, name, _ro(getattr(self, name)))
+
+    @property
+    def min_radius(self) -> float:
+        """Smallest bisection radius over the directions."""
+        return float(np.min(self.radii)) if self.radii.size else float("nan")
+
+    @property
+    def mean_radius(self) -> float:
+        return float(np.mean(self.radii)) if self.radii.size else float("nan")
+
+    def summary(self) -> dict[str, float]:
+        return {
+            "min_radius": self.min_radius,
+            "mean_radius": self.mean_radius,
+            "max_radius": float(np.max(self.radii)) if self.radii.size else float("nan"),
+            "level": self.level,
+            "level_min_radius": float(np.nanmin(self.level_radii))
+            if self.level_radii.size and np.any(np.isfinite(self.level_radii))
+            else float("nan"),
+        }
+
+
+def random_directions(n: int, count: int, seed: int = 0) -> FloatArray:
+    """``count`` Gaussian directions in ℝⁿ normalised to unit length (seeded)."""
+    rng = np.random.default_rng(seed)
+    d = rng.standard_normal((count, n))
+    return d / np.linalg.norm(d, axis=1, keepdims=True)  # type: ignore[no-any-return]
+
+
+def _converges(
+    plant: FlexibleJointRobot,
+    controller: TrackingController,
+    x0: FloatArray,
+    t_final: float,
+    converge_tol: float,
+    options: dict[str, Any],
+) -> bool:
+    from .sim import simulate
+
+    res = simulate(plant, controller, t_final, x0=x0, **options)
+    return bool(res.success and res.metrics["e_linf_tail"] < converge_tol)
+
+
+def _bisect_direction(args: tuple[Any, ...]) -> tuple[float, int]:
+    plant, controller, x_star0, d, scale, s_max, rtol, t_final, tol, options = args
+    runs = 0
+
+    def ok(s: float) -> bool:
+        nonlocal runs
+        runs += 1
+        return _converges(plant, controller, x_star0 + s * scale * d, t_final, tol, options)
+
+    if ok(s_max):
+        return s_max, runs
+    lo, hi = 0.0, s_max
+    while hi - lo > rtol * s_max:
+        mid = 0.5 * (lo + hi)
+        if ok(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo, runs
+
+
+def sublevel_estimate(
+    plant: FlexibleJointRobot,
+    controller: Any,
+    directions: FloatArray,
+    scale: FloatArray,
+    *,
+    r_max: float,
+    n_radii: int = 60,
+    n_times: int = 16,
+    r_min: float = 1e-4,
+    seed: int = 0,
+    extra_samples: int = 4000,
+) -> tuple[float, FloatArray]:
+    """c* and the extent of ``{V < c*}`` along ``directions`` (see the module docstring)."""
+    if not hasattr(controller, "designs"):
+        return float("nan"), np.full(directions.shape[0], np.nan)
+    rng = np.random.default_rng(seed)
+    nx = directions.shape[1]
+    dirs = np.vstack([directions, random_directions(nx, max(extra_samples // n_radii, 1), seed)])
+    radii = np.geomspace(r_min, r_max, n_radii)
+    E = (radii[None, :, None] * dirs[:, None, :]).reshape(-1, nx) * scale
+    window = getattr(controller, "period", math.inf)
+    if not math.isfinite(window):
+        window = 2.0 * math.pi
+    times = rng.uniform(0.0, window, n_times)
+    worst_level = math.inf
+    for t in times:
+        x_star, u_star = controller.desired(float(t))
+        X = x_star + E
+        U = u_star + controller.feedback(float(t), X, x_star)  # vectorised α(e)
+        xdot = plant.dynamics(X, U)
+        ref_dot = plant.dynamics(x_star, u_star)
+        i, j, lam = controller._blend(float(t))
+        d_i = controller.designs[i]
+        grad = d_i.gradient(E)
+        V = d_i.value(E)
+        if lam and i != j:
+            d_j = controller.designs[j]
+            grad = (1 - lam) * grad + lam * d_j.gradient(E)
+            V = (1 - lam) * V + lam * d_j.value(E)
+        vdot = np.einsum("ni,ni->n", grad, xdot - ref_dot)
+        bad = vdot >= 0
+        if np.any(bad):
+            worst_level = min(worst_level, float(np.min(V[bad])))
+    level = worst_level if math.isfinite(worst_level) else float("nan")
+    # extent of {V < c*} along each requested direction (first crossing on a fine grid)
+    fine = np.geomspace(r_min, r_max, 400)
+    d0 = controller.designs[0]
+    ext = np.full(directions.shape[0], r_max if not math.isfinite(worst_level) else np.nan)
+    if math.isfinite(worst_level):
+        for m, d in enumerate(directions):
+            vals = d0.value((fine[:, None] * d[None, :]) * scale)
+            above = np.flatnonzero(vals >= worst_level)
+            ext[m] = fine[above[0]] if above.size else r_max
+    return level, ext
+
+
+def region_of_attraction(
+    plant: FlexibleJointRobot,
+    controller: TrackingController,
+    *,
+    directions: ArrayLike | None = None,
+    n_directions: int = 12,
+    seed: int = 0,
+    scale: ArrayLike | None = None,
+    s_max: float = 10.0,
+    rtol: float = 0.02,
+    t_final: float = 5.0,
+    converge_tol: float = 1e-2,
+    certify: bool = True,
+    executor: Executor | None = None,
+    progress: bool | None = None,
+    simulate_options: dict[str, Any] | None = None,
+) -> RegionOfAttraction:
+    r"""Estimate how far the initial tracking error may go (see the module docstring).
+
+    Parameters
+    ----------
+    plant : FlexibleJointRobot
+        The simulated plant.
+    controller : TrackingController
+    directions : (M, 4n) array, optional
+        Error directions (normalised internally); default ``n_directions`` seeded random ones.
+    scale : (4n,) array, optional
+        Per-state scaling of the error (default 1: rad and rad/s alike).
+    s_max : float
+        Largest scale tried; ``rtol`` the bisection resolution relative to it.
+    t_final, converge_tol : float
+        A run converges if it succeeds and its tail error is below ``converge_tol`` [rad].
+    certify : bool
+        Also compute the V-sublevel inner estimate (controllers with a design only).
+    executor : concurrent.futures.Executor, optional
+        Runs the directions in parallel (the controller and plant must be picklable).
+    """
+    nx = plant.nx
+    if directions is None:
+        D = random_directions(nx, int(n_directions), seed)
+    else:
+        D = np.atleast_2d(np.asarray(directions, dtype=float))
+        if D.shape[1] != nx:
+            raise ParameterError(f"`directions` must have {nx} columns, has {D.shape[1]}")
+        norms = np.linalg.norm(D, axis=1, keepdims=True)
+        if np.any(norms == 0):
+            raise ParameterError("`directions` contains a zero vector")
+        D = D / norms
+    sc = np.ones(nx) if scale is None else np.asarray(scale, dtype=float).reshape(nx)
+    if not (s_max > 0):
+        raise ParameterError(f"`s_max` must be > 0, got {s_max}")
+    options = dict(simulate_options or {})
+    x_star0, _ = controller.desired(0.0)
+    jobs = [
+        (plant, controller, x_star0, d, sc, float(s_max), rtol, t_final, converge_tol, options)
+        for d in D
+    ]
+    results: Sequence[tuple[float, int]]
+    if executor is None:
+        results = [
+            _bisect_direction(j)
+            for j in _progress(jobs, label="region of attraction", enabled=progress)
+        ]
+    else:
+        futures = [executor.submit(_bisect_direction, j) for j in jobs]
+        results = [f.result() for f in _progress(futures, label="region of attraction",
+                                                 enabled=progress)]
+    radii = np.array([r for r, _ in results])
+    runs = int(sum(k for _, k in results))
+    level, level_radii = (
+        sublevel_estimate(plant, controller, D, sc, r_max=float(s_max), seed=seed)
+        if certify
+        else (float("nan"), np.full(D.shape[0], np.nan))
+    )
+    return RegionOfAttraction(
+        directions=D,
+        radii=radii,
+        scale=sc,
+        s_max=float(s_max),
+        level=level,
+        level_radii=level_radii,
+        n_simulations=runs,
+        settings={"t_final": t_final, "converge_tol": converge_tol, "rtol": rtol, "seed": seed},
+    )
