@@ -36,10 +36,21 @@ coefficient is the degree-``m`` homogeneous part :math:`p_m(\xi)`.  We
    (Griewank–Utke–Walther 2000), on which homogeneous interpolation of every degree
    ``m ≤ d`` is unisolvent, and solve for the monomial coefficients of each ``p_m``.
 
-Defaults ``ρ = 0.15`` rad and ``S = 14`` give, on the 2-DOF arm against a closed-form
-sympy model, relative errors of about 1e-13 (degree 1), 1e-12 (2), 1e-11 (3) and
-1e-9…1e-8 (4–5) (see ``tests/test_taylor.py``).  The degree-1 part of the drift is then
-replaced by the analytic Jacobian of :meth:`FlexibleJointRobot.linearize`.
+Defaults ``ρ = 0.15`` rad and ``S = 14``.  Measured on the 2-DOF arm against a closed-form
+sympy model at three non-equilibrium points (``tests/test_taylor.py``), worst relative
+error of the evaluated homogeneous parts:
+
+========  =========  =========  =========  =========  =========
+degree    1          2          3          4          5
+========  =========  =========  =========  =========  =========
+drift     4e-16      1.5e-11    1.2e-10    6e-8       2.7e-6
+M⁻¹(q)    2.5e-12    4.8e-11    4.2e-7     1.2e-5     —
+========  =========  =========  =========  =========  =========
+
+The error is set by roundoff amplified by the Chebyshev-to-monomial conversion
+(≈ ρ⁻ᵐ) and the lattice interpolation; other (ρ, S) pairs from 0.1/14 to 0.35/24 do not
+improve degree 5 beyond ~1e-6.  The degree-1 part of the drift is then replaced by the
+analytic Jacobian of :meth:`FlexibleJointRobot.linearize`.
 
 Cost: ``C(n+d−1, d) · S`` ``pin.aba`` calls for :math:`F_0` and ``C(n+d−2, d−1) · S``
 sample points of ``n + 1`` calls each for :math:`M^{-1}` and :math:`\hat\Gamma` (needed
@@ -195,13 +206,14 @@ def robot_taylor(
         return out
 
     # F0 is needed through degree d; M⁻¹ and Γ̂ multiply at least one δx, so d − 1 suffices
-    opts = {"rho": rho, "n_samples": n_samples}
     f_parts = (
-        directional_taylor(drift_samples, n, n, d, **opts) if d >= 2 or np.any(v0 != 0)
+        directional_taylor(drift_samples, n, n, d, rho=rho, n_samples=n_samples) if d >= 2 or np.any(v0 != 0)
         else [drift_samples(np.zeros((1, n)))]
     )
     m_parts = (
-        directional_taylor(matrix_samples, n, n * n + n**3, d - 1, **opts) if d >= 2
+        directional_taylor(
+            matrix_samples, n, n * n + n**3, d - 1, rho=rho, n_samples=n_samples
+        ) if d >= 2
         else [matrix_samples(np.zeros((1, n)))]
     )
     parts = [
