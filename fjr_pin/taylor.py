@@ -207,7 +207,8 @@ def robot_taylor(
 
     # F0 is needed through degree d; M⁻¹ and Γ̂ multiply at least one δx, so d − 1 suffices
     f_parts = (
-        directional_taylor(drift_samples, n, n, d, rho=rho, n_samples=n_samples) if d >= 2 or np.any(v0 != 0)
+        directional_taylor(drift_samples, n, n, d, rho=rho, n_samples=n_samples)
+        if d >= 2 or np.any(v0 != 0)
         else [drift_samples(np.zeros((1, n)))]
     )
     m_parts = (
