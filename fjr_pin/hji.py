@@ -338,6 +338,10 @@ class HinfDesign:
     solve_times: dict[int, float] = field(default_factory=dict)
     sizes: dict[int, int] = field(default_factory=dict)
     eigenvalue_sum_min: dict[int, float] = field(default_factory=dict)
+    game_eigenvalues: NDArray[np.complex128] = field(
+        default_factory=lambda: np.zeros(0, dtype=np.complex128)
+    )
+    total_time: float = 0.0
     metadata: dict[str, Any] = field(default_factory=dict)
     _grad: Polynomial | None = field(default=None, repr=False)
 
@@ -345,6 +349,7 @@ class HinfDesign:
         object.__setattr__(self, "P", _ro(self.P))
         object.__setattr__(self, "R", _ro(self.R))
         object.__setattr__(self, "closed_loop_eigenvalues", _ro(self.closed_loop_eigenvalues))
+        object.__setattr__(self, "game_eigenvalues", _ro(self.game_eigenvalues))
         if self._grad is None:
             object.__setattr__(self, "_grad", self.V.jacobian())
         self._prepare_fast()
@@ -368,6 +373,13 @@ class HinfDesign:
     @property
     def n_states(self) -> int:
         return self.V.n_vars
+
+    def eigenvalue_sums(self, k: int) -> NDArray[np.complex128]:
+        """The k-fold sums ``α·λ`` (``|α| = k``) of the eigenvalues λ of the game closed loop
+        ``A_cl = A + (γ⁻²B_wB_wᵀ − B_uR⁻¹B_uᵀ)P``: the diagonal of the degree-k HJI operator,
+        in the monomial order.  None may vanish; all have negative real part."""
+        lam = np.asarray(self.game_eigenvalues)
+        return lam[basis(lam.size).multisets(k)].sum(axis=1)  # type: ignore[no-any-return]
 
     # --------------------------------------------------------- evaluation
     def value(self, x: ArrayLike) -> NDArray[np.float64]:
@@ -446,6 +458,7 @@ class HinfDesign:
             "P": np.asarray(self.P),
             "R": np.asarray(self.R),
             "eig": np.asarray(self.closed_loop_eigenvalues),
+            "game_eig": np.asarray(self.game_eigenvalues),
         }
         for name, poly in (
             ("V", self.V), ("u", self.u_poly), ("w", self.w_poly), ("h", self.h),
@@ -462,6 +475,7 @@ class HinfDesign:
             "degree": self.degree,
             "n_states": self.n_states,
             "riccati_residual": self.riccati_residual,
+            "total_time": self.total_time,
             "solve_times": {str(k): v for k, v in self.solve_times.items()},
             "sizes": {str(k): v for k, v in self.sizes.items()},
             "eigenvalue_sum_min": {str(k): v for k, v in self.eigenvalue_sum_min.items()},
@@ -533,6 +547,8 @@ class HinfDesign:
                 solve_times={int(k): v for k, v in header["solve_times"].items()},
                 sizes={int(k): v for k, v in header["sizes"].items()},
                 eigenvalue_sum_min={int(k): v for k, v in header["eigenvalue_sum_min"].items()},
+                game_eigenvalues=z["game_eig"] if "game_eig" in z else np.zeros(0, complex),
+                total_time=float(header.get("total_time", 0.0)),
                 metadata=dict(header.get("metadata", {})),
             )
         if expect:
@@ -823,7 +839,6 @@ def solve_hji(
     for a in range(1, degree + 1):
         u_coeffs.append(-_matrix_times_gradient(sys_.g_u, grads, a, n, dV) @ Rinv.T)
         w_coeffs.append(ig2 * _matrix_times_gradient(sys_.g_w, grads, a, n, dV))
-    times["total"] = time.perf_counter() - t0  # type: ignore[index]
     return HinfDesign(
         gamma=problem.gamma,
         degree=degree,
@@ -841,5 +856,7 @@ def solve_hji(
         solve_times=times,
         sizes=sizes,
         eigenvalue_sum_min=eig_min,
+        game_eigenvalues=np.linalg.eigvals(ric.A_cl).astype(np.complex128),
+        total_time=time.perf_counter() - t0,
         metadata=dict(sys_.metadata),
     )
