@@ -604,6 +604,10 @@ def _solve_levels(n: int, k: int, T: NDArray[np.complex128], r: NDArray[Any]) ->
     r"""Solve :math:`\nabla_y\tilde V\,T y = \tilde R` for homogeneous degree ``k`` (T upper
     triangular), by forward substitution over monomial levels.
 
+    In coefficients: :math:`(\beta\cdot\lambda)\, v_\beta + \sum_{j:\beta_j\ge1}\sum_{i<j}
+    (\beta_i+1)\,T_{ij}\, v_{\beta-e_j+e_i} = r_\beta`; the sources
+    :math:`\beta - e_j + e_i` lie on strictly lower levels.  Work is grouped by
+    (level, j) so that ``i`` runs over the contiguous range ``0..j−1``.
     ``r`` has shape ``(N_k,)``; returns the coefficients of :math:`\tilde V`.
     """
     bas = basis(n)
@@ -611,35 +615,23 @@ def _solve_levels(n: int, k: int, T: NDArray[np.complex128], r: NDArray[Any]) ->
     lam = np.diag(T)
     D = lam[ms].sum(axis=1)
     order, starts = bas.levels(k)
-    v = np.zeros(ms.shape[0], dtype=np.complex128)
-    Toff = np.triu(T, 1)
+    tgt, gam, groups = bas.lowering_groups(k)
     vm = bas.varmul(k - 1)
-    e_prev = bas.exponents(k - 1)
-    table = bas._binom_table(n + k, k)
-    jpos = np.arange(k - 1)
+    factor = bas.exponents(k - 1).astype(float) + 1.0
+    v = np.zeros(ms.shape[0], dtype=np.complex128)
+    acc = np.zeros(ms.shape[0], dtype=np.complex128)
+    g = 0
+    n_groups = len(groups)
     for lev in range(len(starts) - 1):
+        while g < n_groups and groups[g][0] == lev:
+            _, j, a, b = groups[g]
+            gm = gam[a:b]
+            src = vm[gm, :j]  # (rows, j): index of γ + e_i, i < j
+            coef = factor[gm, :j] * T[:j, j]
+            acc[tgt[a:b]] += np.einsum("ri,ri->r", coef, v[src])
+            g += 1
         B = order[starts[lev] : starts[lev + 1]]
-        if B.size == 0:
-            continue
-        acc = r[B].astype(np.complex128)
-        if lev > 0:
-            S = ms[B]
-            for p in range(k):
-                J = S[:, p]
-                valid = J > 0
-                if p > 0:
-                    valid &= S[:, p] != S[:, p - 1]
-                rows = np.flatnonzero(valid)
-                if rows.size == 0:
-                    continue
-                red = np.delete(S[rows], p, axis=1)  # multiset without position p
-                gam = table[red + jpos, jpos + 1].sum(axis=1) if k > 1 else np.zeros(
-                    rows.size, dtype=np.int64
-                )
-                src = vm[gam]  # (rows, n): index of gamma + e_i
-                coef = (e_prev[gam] + 1.0) * Toff[:, J[rows]].T  # (rows, n), zero for i >= J
-                acc[rows] -= np.einsum("ri,ri->r", coef, v[src])
-        v[B] = acc / D[B]
+        v[B] = (r[B] - acc[B]) / D[B]
     return v
 
 

@@ -223,6 +223,52 @@ class MonomialBasis:
             self._mul_sorted[key] = mat  # type: ignore[assignment]
         return self._mul_sorted[key]
 
+    def lowering_groups(
+        self, k: int
+    ) -> tuple[IndexArray, IndexArray, list[tuple[int, int, int, int]]]:
+        """Pairs (β, j) with ``β_j ≥ 1``, ``j ≥ 1``, for degree ``k``, grouped by (level of β, j).
+
+        Returns ``(targets, gammas, groups)``: ``gammas`` holds the index of ``β − e_j`` in
+        degree ``k − 1``; ``groups`` lists ``(level, j, start, stop)`` slices, sorted.
+        Used by the triangular HJI solve (:func:`fjr_pin.hji._solve_levels`).
+        """
+        key = ("lower", k)
+        if key not in self._mul_sorted:
+            ms = self.multisets(k)
+            table = self._binom_table(self.n + k, k)
+            jpos = np.arange(k - 1)
+            tg, gm, js = [], [], []
+            for p in range(k):
+                J = ms[:, p]
+                valid = J > 0
+                if p > 0:
+                    valid &= J != ms[:, p - 1]
+                rows = np.flatnonzero(valid)
+                red = np.delete(ms[rows], p, axis=1)
+                gam = (
+                    table[red + jpos, jpos + 1].sum(axis=1)
+                    if k > 1
+                    else np.zeros(rows.size, dtype=np.int64)
+                )
+                tg.append(rows)
+                gm.append(gam)
+                js.append(J[rows])
+            tgt = np.concatenate(tg)
+            gam_all = np.concatenate(gm)
+            jj = np.concatenate(js)
+            lev = ms.sum(axis=1)[tgt]
+            sort_key = lev * self.n + jj
+            perm = np.argsort(sort_key, kind="stable")
+            tgt, gam_all, sort_key = tgt[perm], gam_all[perm], sort_key[perm]
+            uniq, first = np.unique(sort_key, return_index=True)
+            bounds = np.append(first, sort_key.size)
+            groups = [
+                (int(u // self.n), int(u % self.n), int(bounds[i]), int(bounds[i + 1]))
+                for i, u in enumerate(uniq)
+            ]
+            self._mul_sorted[key] = (tgt, gam_all, groups)
+        return self._mul_sorted[key]  # type: ignore[no-any-return]
+
     def levels(self, k: int) -> tuple[IndexArray, IndexArray]:
         """Monomials of degree ``k`` ordered by level ``Σ_j i_j``: (order, level starts)."""
         if k not in self._levels:
