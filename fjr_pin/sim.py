@@ -1,0 +1,1058 @@
+r"""Closed-loop simulation of a flexible-joint plant under a controller.
+
+:func:`simulate` integrates the Spong model of a *plant* (a :class:`FlexibleJointRobot`,
+possibly different from the controller's design model, e.g. ``robot.perturbed(0.1)``)
+
+.. math::  \dot x = f(x) + G_u u + G_w(x)\, w,\qquad x = [q, \dot q, \theta, \dot\theta]
+
+in one of two modes.
+
+Sampled control (default, ``control_period = h = 1e-3`` s)
+    At every sample ``t_k = k·h`` the controller gives ``u_k = controller.sampled(t_k,
+    x_k, h)``; it is clipped to ``±torque_limit`` and held (zero-order hold) on
+    ``[t_k, t_{k+1})``.  The last interval is shortened if ``t_final`` is not a multiple
+    of ``h``.  ``controller.prepare(sample_times, h)`` is called once before the run.
+
+Continuous control (``control_period=None``)
+    ``u(t) = controller(t, x(t))`` is evaluated inside the right-hand side and the ODE
+    is integrated by :mod:`scipy.integrate` (``method="DOP853"`` by default; any
+    ``solve_ivp`` method name); the state is recorded on a grid of spacing
+    ``output_period`` from the dense output.
+
+Integrator of the sampled mode
+------------------------------
+Inside each hold interval the right-hand side is smooth (u and any held disturbance
+are constant), so an embedded Dormand–Prince 5(4) pair (the ``RK45`` tableau of
+``solve_ivp``) is run from ``t_k`` to exactly ``t_{k+1}``:
+
+* error estimate ``err = h Σ_i E_i k_i`` (5th minus 4th order solution), weighted RMS
+  norm ``‖err / (atol + rtol·max(|x_n|, |x_{n+1}|))‖_rms``; a step is accepted when the
+  norm is ≤ 1.  ``rtol``/``atol`` thus bound the *local* error per step, relative to
+  the state's size; the global error after T seconds is of the order of the number of
+  steps times that bound times the growth of errors along the closed loop (measured in
+  ``tests/test_sim.py``: halving the tolerances' exponent shrinks the final-state
+  difference to a 1e-12 reference run accordingly).
+* step-size controller ``h ← h·min(10, max(0.2, 0.9·err^{-1/5}))``, no growth right
+  after a rejection;
+* the step is clamped to land on ``t_{k+1}`` (a remainder of ≤ 1.05 steps is taken as
+  one step, so no slivers are left); the unclamped step size is carried to the next
+  interval;
+* FSAL: the last stage of an interval is reused as the first stage of the next one,
+  corrected for the jump of the held torque, which enters only θ̈ through J⁻¹ (exact).
+  A held link-side disturbance (``"worst_case"``) forces a fresh evaluation instead.
+
+The plant's right-hand side calls ``pinocchio.aba`` directly on a private ``Data``
+(no per-call validation); it is the same model as :meth:`FlexibleJointRobot.dynamics`
+(checked in the tests).
+
+Disturbances
+------------
+``disturbance`` is ``None``, a function ``w(t) -> (2n,)`` [N·m] (``w = [w_l; w_m]``,
+evaluated at every integrator stage, so it may vary within a hold interval), or
+``"worst_case"``: the controller's :meth:`~fjr_pin.control.Controller.worst_disturbance`
+``w*(t_k, x_k)``, **sample-held** like the input (the worst case of a sampled game).
+Both are multiplied by ``disturbance_scale``.
+
+Failures are results, not exceptions
+------------------------------------
+The run stops cleanly and returns ``success=False`` with ``status``
+
+* ``"diverged"``: a non-finite state or ``|x|∞ > divergence_threshold``;
+* ``"step_underflow"``: the step size fell below ``1e-12·h`` (``h`` the control period,
+  or ``t_final`` in continuous mode);
+* ``"max_steps"``: more than ``max_steps`` integrator trial steps (a guard against a
+  plant too stiff for an explicit method: the run can never hang);
+* ``"timeout"``: ``max_wall_time`` seconds elapsed;
+* ``"controller_error"``: the controller raised, or returned a non-finite input, after
+  the first sample.  An exception at the (validated) initial state is a set-up error
+  and propagates.
+
+``message`` gives the time and reason and ``t_fail`` the time.  The arrays hold the
+recorded samples up to the last good one; ``metrics`` describe that part.  Invalid
+arguments raise :class:`~fjr_pin.exceptions.ParameterError` /
+:class:`~fjr_pin.exceptions.DimensionError`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from ._validation import FloatArray, as_vector
+from .control.base import Controller, TrackingController
+from .exceptions import DimensionError, ParameterError
+from .model import FlexibleJointRobot
+
+__all__ = ["SimulationResult", "TrackingMetrics", "simulate", "tracking_metrics", "STATUSES"]
+
+#: Every value of :attr:`SimulationResult.status`.
+STATUSES = ("completed", "diverged", "step_underflow", "max_steps", "timeout", "controller_error")
+
+# ------------------------------------------------------------------ Dormand–Prince 5(4)
+_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
+_A = [
+    np.array([1 / 5]),
+    np.array([3 / 40, 9 / 40]),
+    np.array([44 / 45, -56 / 15, 32 / 9]),
+    np.array([19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729]),
+    np.array([9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]),
+    np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84]),
+]
+#: 5th-order minus embedded 4th-order weights (7 stages, FSAL).
+_E = np.array(
+    [-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40]
+)
+_SAFETY, _FAC_MIN, _FAC_MAX = 0.9, 0.2, 10.0
+_UNDERFLOW = 1e-12
+_TAIL = 0.2
+
+
+def _readonly(a: ArrayLike) -> FloatArray:
+    arr = np.array(a, dtype=float)
+    arr.setflags(write=False)
+    return arr
+
+
+# ------------------------------------------------------------------------- metrics
+
+
+@dataclass(frozen=True)
+class TrackingMetrics:
+    """Tracking metrics of a run: ``overall`` scalars and ``per_joint`` (n,) arrays.
+
+    Keys (both dicts): ``e_l2, e_linf, e_linf_tail, e_rms, du_l2, du_linf, u_linf``.
+    """
+
+    overall: dict[str, float]
+    per_joint: dict[str, FloatArray]
+
+
+def _l2(t: FloatArray, sq: FloatArray) -> FloatArray:
+    """(∫ sq dt)^½ by the trapezoid rule along axis 0."""
+    if t.shape[0] < 2:
+        return np.zeros(sq.shape[1:])
+    return np.sqrt(np.trapezoid(sq, t, axis=0))
+
+
+def tracking_metrics(
+    t: ArrayLike, e: ArrayLike, du: ArrayLike, u: ArrayLike, *, tail: float = _TAIL
+) -> TrackingMetrics:
+    r"""Tracking metrics of DESIGN.md on a recorded grid.
+
+    With e = q − q_d (link error [rad]), Δu = u − u* (input deviation [N·m]) and u:
+
+    * ``e_l2 = (∫ |e(t)|² dt)^½`` (trapezoid rule on ``t``; |·| Euclidean over joints;
+      per joint: ``(∫ e_j² dt)^½``), likewise ``du_l2``;
+    * ``e_linf = max_{t, j} |e_j(t)|``, likewise ``du_linf`` and ``u_linf``;
+    * ``e_linf_tail``: ``max |e|`` over the last ``tail`` fraction of the time span
+      (``t ≥ t_0 + (1 − tail)(t_end − t_0)``, "after the transient");
+    * ``e_rms = e_l2 / (t_end − t_0)^½``.
+
+    Parameters
+    ----------
+    t : (K,) array
+        Increasing times [s].
+    e, du, u : (K, n) arrays
+
+    Returns
+    -------
+    TrackingMetrics
+        ``overall`` (floats) and ``per_joint`` ((n,) arrays, each maximum/integral per
+        joint).
+    """
+    tt = np.asarray(t, dtype=float)
+    if tt.ndim != 1:
+        raise DimensionError(f"`t` must be 1-D (K,), but has shape {tt.shape}.")
+    arrays = {}
+    for name, val in (("e", e), ("du", du), ("u", u)):
+        a = np.asarray(val, dtype=float)
+        if a.ndim == 1:
+            a = a[:, None]
+        if a.ndim != 2 or a.shape[0] != tt.shape[0]:
+            raise DimensionError(
+                f"`{name}` must have shape ({tt.shape[0]}, n) like `t`, but has shape "
+                f"{np.asarray(val).shape}."
+            )
+        arrays[name] = a
+    if not 0.0 < tail <= 1.0:
+        raise ParameterError(f"`tail` must be a fraction in (0, 1], got {tail}.")
+    ea, da, ua = arrays["e"], arrays["du"], arrays["u"]
+    n = ea.shape[1]
+    if tt.shape[0] == 0:
+        nan = np.full(n, np.nan)
+        keys = ("e_l2", "e_linf", "e_linf_tail", "e_rms", "du_l2", "du_linf", "u_linf")
+        return TrackingMetrics({k: math.nan for k in keys}, {k: nan.copy() for k in keys})
+    span = float(tt[-1] - tt[0])
+    tail_mask = tt >= tt[0] + (1.0 - tail) * span - 1e-12 * max(span, 1.0)
+
+    def amax(a: FloatArray) -> FloatArray:
+        return np.max(np.abs(a), axis=0)
+
+    per = {
+        "e_l2": _l2(tt, ea**2),
+        "e_linf": amax(ea),
+        "e_linf_tail": amax(ea[tail_mask]),
+        "du_l2": _l2(tt, da**2),
+        "du_linf": amax(da),
+        "u_linf": amax(ua),
+    }
+    per["e_rms"] = per["e_l2"] / math.sqrt(span) if span > 0 else amax(ea)
+    overall = {
+        "e_l2": float(_l2(tt, np.sum(ea**2, axis=1))),
+        "e_linf": float(np.max(per["e_linf"])),
+        "e_linf_tail": float(np.max(per["e_linf_tail"])),
+        "du_l2": float(_l2(tt, np.sum(da**2, axis=1))),
+        "du_linf": float(np.max(per["du_linf"])),
+        "u_linf": float(np.max(per["u_linf"])),
+    }
+    overall["e_rms"] = overall["e_l2"] / math.sqrt(span) if span > 0 else overall["e_linf"]
+    for v in per.values():
+        v.setflags(write=False)
+    return TrackingMetrics(overall, per)
+
+
+# -------------------------------------------------------------------------- result
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """The outcome of :func:`simulate`; immutable, with read-only arrays.
+
+    Attributes
+    ----------
+    t : (K+1,) ndarray
+        Recorded times [s] (the sample times, every ``record_every``-th, and the end).
+    x : (K+1, 4n) ndarray
+        Plant states [q, q̇, θ, θ̇].
+    u : (K+1, n) ndarray
+        Input [N·m] applied from each recorded time on (the held sample; the last row
+        repeats the last held input).  In continuous mode, u(t).
+    w : (K+1, 2n) ndarray
+        Disturbance [w_l; w_m] [N·m] at the recorded times (held value for
+        ``"worst_case"``, zeros without disturbance).
+    x_star, u_star : (K+1, 4n), (K+1, n) ndarrays
+        Desired state and feedforward ``controller.desired(t)`` (NaN if the controller is
+        not a :class:`~fjr_pin.control.TrackingController`).
+    q_d : (K+1, n) ndarray
+        Link reference (``x_star[:, :n]``).
+    e : (K+1, n) ndarray
+        Link tracking error q − q_d [rad].
+    du : (K+1, n) ndarray
+        u − u* [N·m].
+    success : bool
+    status : str
+        One of :data:`STATUSES` (see the module docstring).
+    message : str
+    t_fail : float or None
+        Time of the failure [s]; ``None`` on success.
+    wall_time : float
+        Wall-clock time of the whole call [s].
+    n_steps : int
+        Accepted integrator steps (``n_rejected`` rejected ones).
+    metrics : dict
+        :func:`tracking_metrics` ``.overall`` of the recorded run.
+    metrics_per_joint : dict
+        ``.per_joint``, (n,) arrays.
+    timings : dict
+        Seconds spent in ``prepare``, the controller, the integrator (plant plus
+        Runge–Kutta) and recording.
+    control_period : float or None
+        h [s]; ``None`` for continuous control.
+    """
+
+    t: FloatArray
+    x: FloatArray
+    u: FloatArray
+    w: FloatArray
+    x_star: FloatArray
+    u_star: FloatArray
+    q_d: FloatArray
+    e: FloatArray
+    du: FloatArray
+    success: bool
+    status: str
+    message: str
+    t_fail: float | None
+    wall_time: float
+    n_steps: int
+    n_rejected: int
+    metrics: dict[str, float]
+    metrics_per_joint: dict[str, FloatArray]
+    timings: dict[str, float] = field(default_factory=dict)
+    control_period: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("t", "x", "u", "w", "x_star", "u_star", "q_d", "e", "du"):
+            getattr(self, name).setflags(write=False)
+
+    @property
+    def n_joints(self) -> int:
+        """n."""
+        return int(self.u.shape[1])
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-Python (JSON-serialisable) copy: arrays as nested lists."""
+        out: dict[str, Any] = {}
+        for name in ("t", "x", "u", "w", "x_star", "u_star", "q_d", "e", "du"):
+            out[name] = getattr(self, name).tolist()
+        out.update(
+            success=self.success,
+            status=self.status,
+            message=self.message,
+            t_fail=self.t_fail,
+            wall_time=self.wall_time,
+            n_steps=self.n_steps,
+            n_rejected=self.n_rejected,
+            metrics=dict(self.metrics),
+            metrics_per_joint={k: v.tolist() for k, v in self.metrics_per_joint.items()},
+            timings=dict(self.timings),
+            control_period=self.control_period,
+        )
+        return out
+
+    def save_csv(self, path: str | Path) -> Path:
+        """Write t, x, u, q_d, e, du, one row per recorded time, to ``path`` (CSV).
+
+        The header names the columns (``q1, dq1, th1, dth1, u1, qd1, e1, du1`` …, joints
+        numbered from 1); comment lines starting with ``#`` give the status and metrics.
+        """
+        n = self.n_joints
+        cols = ["t"]
+        for block in ("q", "dq", "th", "dth"):
+            cols += [f"{block}{j + 1}" for j in range(n)]
+        for block in ("u", "qd", "e", "du"):
+            cols += [f"{block}{j + 1}" for j in range(n)]
+        data = np.column_stack([self.t, self.x, self.u, self.q_d, self.e, self.du])
+        p = Path(path)
+        meta = f"status={self.status}; " + "; ".join(
+            f"{k}={v:.6g}" for k, v in self.metrics.items()
+        )
+        with open(p, "w", encoding="utf-8") as fh:
+            fh.write(f"# {meta}\n")
+            np.savetxt(fh, data, delimiter=",", header=",".join(cols), comments="")
+        return p
+
+    def __repr__(self) -> str:
+        t_end = float(self.t[-1]) if self.t.size else 0.0
+        e = self.metrics.get("e_linf", math.nan)
+        return (
+            f"SimulationResult(status={self.status!r}, t=[0, {t_end:.4g}] s, "
+            f"n={self.n_joints}, samples={self.t.size}, e_linf={e:.3g} rad, "
+            f"steps={self.n_steps}, wall={self.wall_time:.3g} s)"
+        )
+
+
+# ----------------------------------------------------------------------- plant RHS
+
+
+class _Plant:
+    """Fast right-hand side of the plant, ``rhs(y, u, w, out)`` with pin.aba directly.
+
+    Same equations as :meth:`FlexibleJointRobot.dynamics`, without argument checks:
+    q̈ = ABA(q, q̇, K(θ − q) − D_l q̇ + w_l), θ̈ = J⁻¹(u + w_m − D_m θ̇ − K(θ − q)).
+    """
+
+    def __init__(self, plant: FlexibleJointRobot) -> None:
+        n = plant.n_joints
+        self.n = n
+        self.model = plant.model
+        self.data = plant.model.createData()
+        self.K = np.array(plant.stiffness, dtype=float)
+        self.Jinv = 1.0 / np.array(plant.motor_inertia, dtype=float)
+        self.Dl = np.array(plant.link_damping, dtype=float)
+        self.Dm = np.array(plant.motor_damping, dtype=float)
+        self.has_Dl = bool(np.any(self.Dl != 0.0))
+        self.has_Dm = bool(np.any(self.Dm != 0.0))
+
+        self.rhs = self._make_rhs()
+
+    def _make_rhs(self) -> Callable[[FloatArray, FloatArray, FloatArray | None, FloatArray], None]:
+        """The right-hand side as a closure over local constants (no attribute lookups)."""
+        n = self.n
+        n2, n3 = 2 * n, 3 * n
+        K, Jinv, Dl, Dm = self.K, self.Jinv, self.Dl, self.Dm
+        has_Dl, has_Dm = self.has_Dl, self.has_Dm
+        model, data, aba = self.model, self.data, pin.aba
+
+        def rhs(y: FloatArray, u: FloatArray, w: FloatArray | None, out: FloatArray) -> None:
+            q = y[:n]
+            v = y[n:n2]
+            spring = y[n2:n3] - q
+            spring *= K
+            out[:n] = v
+            out[n2:n3] = y[n3:]
+            tau = spring
+            mot = u - spring
+            if w is not None:
+                tau = tau + w[:n]
+                mot += w[n:]
+            if has_Dl:
+                tau = tau - Dl * v
+            if has_Dm:
+                mot -= Dm * y[n3:]
+            out[n:n2] = aba(model, data, q, v, tau)
+            mot *= Jinv
+            out[n3:] = mot
+
+        return rhs
+
+
+class _FunctionController(Controller):
+    """Adapter for a plain function ``u = fn(t, x)``."""
+
+    def __init__(self, fn: Callable[[float, FloatArray], ArrayLike], n: int) -> None:
+        self._fn = fn
+        self.n_joints = n
+        self.name = getattr(fn, "__name__", "function")
+
+    def __call__(self, t: float, x: FloatArray) -> FloatArray:
+        return np.asarray(self._fn(t, x), dtype=float)
+
+
+# ---------------------------------------------------------------------- validation
+
+
+def _positive(value: Any, name: str, unit: str = "") -> float:
+    """``value`` as a finite float > 0, else ParameterError naming ``name``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"`{name}` must be a positive number{unit}, got {value!r}.") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ParameterError(f"`{name}` must be a finite number > 0{unit}, got {value!r}.")
+    return v
+
+
+def _optional_positive(value: Any, name: str, unit: str = "") -> float | None:
+    return None if value is None else _positive(value, name, unit)
+
+
+def _torque_limit(value: ArrayLike | None, n: int) -> FloatArray | None:
+    if value is None:
+        return None
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise DimensionError(
+            f"`torque_limit` must be a scalar or have one entry per joint ({n}), but has "
+            f"shape {arr.shape}."
+        )
+    if np.any(np.isnan(arr)) or np.any(arr <= 0):
+        raise ParameterError(
+            f"`torque_limit` must be > 0 [N·m] for every joint (inf = no limit), got "
+            f"{arr.tolist()}."
+        )
+    return arr
+
+
+def _tolerance(value: ArrayLike, name: str, nx: int, *, positive: bool) -> FloatArray | float:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        v = float(arr)
+        ok = math.isfinite(v) and (v > 0 if positive else v >= 0)
+        if not ok:
+            rule = "> 0" if positive else ">= 0"
+            raise ParameterError(f"`{name}` must be finite and {rule}, got {value!r}.")
+        return v
+    if arr.shape != (nx,):
+        raise DimensionError(
+            f"`{name}` must be a scalar or have one entry per state ({nx}), but has shape "
+            f"{arr.shape}."
+        )
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ParameterError(f"`{name}` entries must be finite and >= 0, got {arr.tolist()}.")
+    return arr
+
+
+# ------------------------------------------------------------------------ simulate
+
+
+class _Stop(Exception):
+    """Internal: ends the continuous-mode integration with a status."""
+
+    def __init__(self, status: str, message: str, t: float) -> None:
+        super().__init__(message)
+        self.status = status
+        self.message = message
+        self.t = t
+
+
+def simulate(
+    plant: FlexibleJointRobot,
+    controller: Controller | Callable[[float, FloatArray], ArrayLike],
+    t_final: float,
+    *,
+    x0: ArrayLike | None = None,
+    control_period: float | None = 1e-3,
+    disturbance: Callable[[float], ArrayLike] | str | None = None,
+    disturbance_scale: float = 1.0,
+    torque_limit: ArrayLike | None = None,
+    rtol: float = 1e-8,
+    atol: ArrayLike = 1e-10,
+    max_step: float | None = None,
+    divergence_threshold: float = 1e3,
+    max_wall_time: float | None = None,
+    max_steps: int | None = None,
+    record_every: int = 1,
+    output_period: float = 1e-3,
+    method: str = "DOP853",
+) -> SimulationResult:
+    r"""Simulate ``plant`` under ``controller`` on ``[0, t_final]``.
+
+    See the module docstring for the modes, the integrator and the failure statuses.
+
+    Parameters
+    ----------
+    plant : FlexibleJointRobot
+        The "true" robot that is integrated (may differ from the controller's model).
+    controller : Controller or callable
+        A :class:`~fjr_pin.control.Controller`, or a function ``u = fn(t, x)``.
+    t_final : float
+        End time [s], > 0.
+    x0 : (4n,) array, optional
+        Initial plant state; default ``x*(0)`` of a tracking controller.
+    control_period : float or None
+        Zero-order-hold period h [s]; ``None``: continuous control.
+    disturbance : None, callable ``w(t) -> (2n,)`` [N·m], or ``"worst_case"``
+        Torque disturbance ``[w_l; w_m]``; ``"worst_case"`` is the controller's
+        ``worst_disturbance(t_k, x_k)``, sample-held (sampled mode) or continuous.
+    disturbance_scale : float
+        Factor applied to the disturbance.
+    torque_limit : float or (n,) array, optional
+        Symmetric saturation ``|u_j| ≤ limit_j`` [N·m].
+    rtol, atol : float (atol may be (4n,))
+        Local error tolerances of the integrator.
+    max_step : float, optional
+        Largest integrator step [s].
+    divergence_threshold : float
+        ``|x|∞`` above which the run counts as diverged.
+    max_wall_time : float, optional
+        Stop with ``status="timeout"`` after this many seconds.
+    max_steps : int, optional
+        Bound on integrator trial steps (default ``100·(intervals) + 10⁵``).
+    record_every : int
+        Record every ``record_every``-th sample (sampled mode) or output point.
+    output_period : float
+        Recording grid [s] of the continuous mode.
+    method : str
+        ``solve_ivp`` method of the continuous mode.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    t_start = time.perf_counter()
+    if not isinstance(plant, FlexibleJointRobot):
+        raise ParameterError(
+            f"`plant` must be a FlexibleJointRobot, got {type(plant).__name__}."
+        )
+    n, nx = plant.n_joints, plant.nx
+    if not isinstance(controller, Controller):
+        if not callable(controller):
+            raise ParameterError(
+                f"`controller` must be a Controller or a function u = fn(t, x), got "
+                f"{type(controller).__name__}."
+            )
+        controller = _FunctionController(controller, n)
+    if getattr(controller, "n_joints", n) != n:
+        raise DimensionError(
+            f"the controller is for {controller.n_joints} joint(s) but the plant "
+            f"'{plant.name}' has {n}; design the controller for the plant's robot."
+        )
+    tf = _positive(t_final, "t_final", " [s]")
+    h = _optional_positive(control_period, "control_period", " [s] (or None)")
+    if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
+        raise ParameterError(f"`record_every` must be an integer >= 1, got {record_every!r}.")
+    m = int(record_every)
+    rt = _tolerance(rtol, "rtol", nx, positive=True)
+    at = _tolerance(atol, "atol", nx, positive=False)
+    hmax = _optional_positive(max_step, "max_step", " [s]")
+    thr = _positive(divergence_threshold, "divergence_threshold")
+    wall_limit = _optional_positive(max_wall_time, "max_wall_time", " [s]")
+    out_dt = _positive(output_period, "output_period", " [s]")
+    limit = _torque_limit(torque_limit, n)
+    scale = float(disturbance_scale)
+    if not math.isfinite(scale):
+        raise ParameterError(f"`disturbance_scale` must be finite, got {disturbance_scale!r}.")
+    tracking = isinstance(controller, TrackingController)
+
+    if x0 is None:
+        if not tracking:
+            raise ParameterError(
+                f"`x0` is required: the controller {type(controller).__name__} has no "
+                f"reference, so x*(0) is undefined; pass x0 = an array of shape ({nx},)."
+            )
+        assert isinstance(controller, TrackingController)
+        xinit = np.array(controller.desired(0.0)[0], dtype=float)
+    else:
+        xinit = as_vector(x0, "x0", nx).copy()
+
+    dist_fn: Callable[[float], ArrayLike] | None = None
+    worst = False
+    if disturbance is None:
+        pass
+    elif isinstance(disturbance, str):
+        if disturbance != "worst_case":
+            raise ParameterError(
+                f"`disturbance` must be None, a function w(t) or 'worst_case', got "
+                f"{disturbance!r}."
+            )
+        worst = True
+        try:
+            w_test = np.asarray(controller.worst_disturbance(0.0, xinit), dtype=float)
+        except NotImplementedError as exc:
+            raise ParameterError(
+                f"`disturbance='worst_case'` needs a controller with a worst-case "
+                f"disturbance: {exc}"
+            ) from None
+        if w_test.shape != (2 * n,):
+            raise DimensionError(
+                f"`controller.worst_disturbance` must return shape ({2 * n},), got "
+                f"{w_test.shape}."
+            )
+    elif callable(disturbance):
+        dist_fn = disturbance
+        w_test = np.asarray(disturbance(0.0), dtype=float)
+        if w_test.shape != (2 * n,):
+            raise DimensionError(
+                f"`disturbance(t)` must return w = [w_l; w_m] of shape ({2 * n},), but "
+                f"returned shape {w_test.shape}."
+            )
+    else:
+        raise ParameterError(
+            f"`disturbance` must be None, a function w(t) or 'worst_case', got "
+            f"{type(disturbance).__name__}."
+        )
+
+    rhs = _Plant(plant)
+    if h is not None:
+        n_int = max(1, int(math.ceil(tf / h - 1e-9)))
+    else:
+        n_int = max(1, int(math.ceil(tf / out_dt - 1e-9)))
+    steps_cap = int(max_steps) if max_steps is not None else 100 * n_int + 100_000
+    if steps_cap < 1:
+        raise ParameterError(f"`max_steps` must be >= 1, got {max_steps!r}.")
+
+    opts = _Options(
+        tf=tf, rtol=rt, atol=at, hmax=hmax if hmax is not None else math.inf, thr=thr,
+        wall_limit=wall_limit, t_start=t_start, limit=limit, dist_fn=dist_fn, worst=worst,
+        scale=scale, steps_cap=steps_cap, record_every=m,
+    )
+    with np.errstate(all="ignore"):
+        if h is not None:
+            run = _run_sampled(rhs, controller, xinit, h, n_int, opts)
+        else:
+            run = _run_continuous(rhs, controller, xinit, out_dt, n_int, opts, method)
+
+    t_rec0 = time.perf_counter()
+    t_arr = run.t
+    K = t_arr.shape[0]
+    x_star = np.full((K, nx), np.nan)
+    u_star = np.full((K, n), np.nan)
+    if tracking:
+        assert isinstance(controller, TrackingController)
+        for i, ti in enumerate(t_arr):
+            xs, us = controller.desired(float(ti))
+            x_star[i] = xs
+            u_star[i] = us
+    q_d = x_star[:, :n].copy()
+    e = run.x[:, :n] - q_d
+    du = run.u - u_star
+    met = tracking_metrics(t_arr, e, du, run.u)
+    run.timings["record"] = run.timings.get("record", 0.0) + time.perf_counter() - t_rec0
+    return SimulationResult(
+        t=t_arr, x=run.x, u=run.u, w=run.w, x_star=x_star, u_star=u_star, q_d=q_d, e=e,
+        du=du, success=run.status == "completed", status=run.status, message=run.message,
+        t_fail=run.t_fail, wall_time=time.perf_counter() - t_start, n_steps=run.n_steps,
+        n_rejected=run.n_rejected, metrics=met.overall, metrics_per_joint=met.per_joint,
+        timings=run.timings, control_period=h,
+    )
+
+
+@dataclass
+class _Options:
+    tf: float
+    rtol: FloatArray | float
+    atol: FloatArray | float
+    hmax: float
+    thr: float
+    wall_limit: float | None
+    t_start: float
+    limit: FloatArray | None
+    dist_fn: Callable[[float], ArrayLike] | None
+    worst: bool
+    scale: float
+    steps_cap: int
+    record_every: int
+
+
+@dataclass
+class _Run:
+    t: FloatArray
+    x: FloatArray
+    u: FloatArray
+    w: FloatArray
+    status: str
+    message: str
+    t_fail: float | None
+    n_steps: int
+    n_rejected: int
+    timings: dict[str, float]
+
+
+def _check_u(u: Any, n: int, where: str) -> FloatArray:
+    arr = np.asarray(u, dtype=float)
+    if arr.shape != (n,):
+        raise DimensionError(f"the controller returned shape {arr.shape} {where}; expected ({n},).")
+    return arr
+
+
+def _run_sampled(
+    plant: _Plant, ctrl: Controller, x0: FloatArray, h: float, n_int: int, o: _Options
+) -> _Run:
+    """Zero-order-hold loop with Dormand–Prince 5(4) inside each hold interval."""
+    n, nx = plant.n, 4 * plant.n
+    perf = time.perf_counter
+    times = np.arange(n_int + 1, dtype=float) * h
+    times[-1] = o.tf
+    t_prep = perf()
+    ctrl.prepare(times[:-1].copy(), h)
+    timings = {"prepare": perf() - t_prep, "controller": 0.0, "integrator": 0.0}
+
+    m = o.record_every
+    R = n_int // m + 2
+    T = np.empty(R)
+    X = np.empty((R, nx))
+    U = np.empty((R, n))
+    W = np.zeros((R, 2 * n))
+    n_rec = 0
+
+    rhs = plant.rhs
+    Jinv = plant.Jinv
+    rtol, atol, thr, hmax = o.rtol, o.atol, o.thr, o.hmax
+    limit, dist_fn, scale, worst = o.limit, o.dist_fn, o.scale, o.worst
+    wall_limit, t_start, steps_cap = o.wall_limit, o.t_start, o.steps_cap
+    hmin = _UNDERFLOW * h
+    Cc = _C
+    # KY = [y, k_1 … k_7]; ABIG rows: stage weights a_i (col 1…), b (row 5), E (row 6)
+    KY = np.empty((8, nx))
+    ABIG = np.zeros((7, 8))
+    for i, a in enumerate(_A):
+        ABIG[i, 1 : 2 + i] = a
+    ABIG[6, 1:] = _E
+    COEF = np.empty((7, 8))
+    h_coef = math.nan
+    ytmp = np.empty(nx)
+    y = x0.copy()
+    KY[0] = y
+    u = u_prev = np.zeros(n)
+    wh: FloatArray | None = None
+    have_k0 = False
+    hs = min(h, hmax)
+    n_steps = n_rej = trials = 0
+    status, message, t_fail = "completed", "", None
+    t_ctrl = 0.0
+    t_int0 = perf()
+
+    def w_at(t: float, held: FloatArray | None) -> FloatArray | None:
+        if dist_fn is None:
+            return held
+        wt = scale * np.asarray(dist_fn(t), dtype=float)
+        return wt if held is None else wt + held
+
+    def record(t: float, yy: FloatArray, uu: FloatArray, ww: FloatArray | None) -> None:
+        nonlocal n_rec
+        T[n_rec] = t
+        X[n_rec] = yy
+        U[n_rec] = uu
+        if ww is not None:
+            W[n_rec] = ww
+        n_rec += 1
+
+    k = 0
+    y_k = y
+    for k in range(n_int):  # noqa: B007 - k is used after the loop
+        t0 = float(times[k])
+        t1 = float(times[k + 1])
+        y_k = y
+        # ---- controller: u_k (and the held worst-case disturbance)
+        c0 = perf()
+        try:
+            u = ctrl.sampled(t0, y, t1 - t0)
+            if k == 0:
+                u = _check_u(u, n, f"at t = {t0}")
+            if limit is not None:
+                u = np.clip(u, -limit, limit)
+            if worst:
+                wh = scale * np.asarray(ctrl.worst_disturbance(t0, y), dtype=float)
+        except Exception as exc:
+            if k == 0:
+                raise
+            status, t_fail = "controller_error", t0
+            message = f"the controller failed at t = {t0:.6g} s: {type(exc).__name__}: {exc}"
+            break
+        t_ctrl += perf() - c0
+        if not (np.isfinite(u).all() and (wh is None or np.isfinite(wh).all())):
+            status, t_fail = "controller_error", t0
+            message = (
+                f"the controller returned a non-finite input u = {u} (or worst-case "
+                f"disturbance) at t = {t0:.6g} s"
+            )
+            break
+        if k % m == 0:
+            record(t0, y, u, w_at(t0, wh))
+        # ---- first stage: FSAL, corrected for the torque jump (u enters θ̈ as J⁻¹u)
+        if have_k0 and not worst:
+            KY[1, 3 * n :] += (u - u_prev) * Jinv
+        else:
+            rhs(y, u, wh if dist_fn is None else w_at(t0, wh), KY[1])
+        u_prev = u
+        # ---- adaptive Dormand–Prince steps from t0 to exactly t1
+        t = t0
+        rejected = False
+        while True:
+            if trials >= steps_cap:
+                status, t_fail = "max_steps", t
+                message = (
+                    f"max_steps = {steps_cap} integrator steps used up at t = {t:.6g} s; "
+                    f"raise it, or the closed loop is too stiff for rtol = {rtol}"
+                )
+                break
+            if t + 1.05 * hs >= t1:
+                hh = t1 - t
+                last = True
+            else:
+                hh = hs
+                last = False
+            if hh != h_coef:
+                # rows i: [1, hh·a_i] applied to [y, k_1 … k_7]; last row: hh·E
+                np.multiply(ABIG, hh, out=COEF)
+                COEF[:6, 0] = 1.0
+                h_coef = hh
+            for i in range(5):
+                np.dot(COEF[i, : i + 2], KY[: i + 2], out=ytmp)
+                rhs(ytmp, u, wh if dist_fn is None else w_at(t + Cc[i + 1] * hh, wh), KY[i + 2])
+            ynew = np.dot(COEF[5, :7], KY[:7])
+            rhs(ynew, u, wh if dist_fn is None else w_at(t + hh, wh), KY[7])
+            err = np.dot(COEF[6, 1:], KY[1:])
+            an = np.abs(ynew)
+            sc = np.maximum(np.abs(y), an)
+            sc *= rtol
+            sc += atol
+            err /= sc
+            en = math.sqrt(float(np.dot(err, err)) / nx)
+            trials += 1
+            if en <= 1.0:
+                n_steps += 1
+                fac = _FAC_MAX if en == 0.0 else min(_FAC_MAX, max(_FAC_MIN, _SAFETY * en**-0.2))
+                if rejected:
+                    fac = min(fac, 1.0)
+                h_next = min(hh * fac, hmax)
+                y = ynew
+                KY[0] = ynew
+                KY[1] = KY[7]
+                amax = float(an.max())
+                if not amax <= thr:
+                    t_fail = t1 if last else t + hh
+                    status = "diverged"
+                    message = (
+                        f"the state diverged at t = {t_fail:.6g} s: |x|∞ = {amax:.3g} > "
+                        f"divergence_threshold = {thr:g}"
+                    )
+                    break
+                if last:
+                    # carry the unclamped step size to the next interval
+                    hs = min(max(hs, h_next), hmax) if hh < hs else h_next
+                    break
+                t += hh
+                hs = h_next
+                rejected = False
+            else:
+                n_rej += 1
+                rejected = True
+                finite = math.isfinite(en)
+                hs = hh * (max(_FAC_MIN, _SAFETY * en**-0.2) if finite else _FAC_MIN)
+                if hs < hmin:
+                    t_fail = t
+                    if finite:
+                        status = "step_underflow"
+                        message = (
+                            f"the step size fell to {hs:.3g} s < 1e-12·h at t = {t:.6g} s "
+                            f"(error norm {en:.3g}): the closed loop is too stiff"
+                        )
+                    else:
+                        status = "diverged"
+                        message = (
+                            f"the state diverged at t = {t:.6g} s: every trial step gives a "
+                            f"non-finite state, down to a step of {hs:.3g} s"
+                        )
+                    break
+            if wall_limit is not None and (trials & 63) == 0 and perf() - t_start > wall_limit:
+                status, t_fail = "timeout", t
+                message = f"max_wall_time = {wall_limit:g} s elapsed at t = {t:.6g} s"
+                break
+        if status != "completed":
+            break
+        have_k0 = True
+        if wall_limit is not None and perf() - t_start > wall_limit and k + 1 < n_int:
+            status, t_fail = "timeout", t1
+            message = f"max_wall_time = {wall_limit:g} s elapsed at t = {t1:.6g} s"
+            break
+    timings["integrator"] = perf() - t_int0 - t_ctrl
+    timings["controller"] = t_ctrl
+    if status == "completed" or (status == "timeout" and t_fail == float(times[k + 1])):
+        # end state (input: the last held one repeats)
+        tk = float(times[k + 1])
+        record(tk, y, u_prev, w_at(tk, wh))
+    elif n_rec == 0 or T[n_rec - 1] != float(times[k]):
+        # failure in interval k: keep its (good) start sample if it fell between records
+        tk = float(times[k])
+        record(tk, y_k, u if status != "controller_error" else u_prev, w_at(tk, wh))
+    return _Run(
+        t=T[:n_rec].copy(), x=X[:n_rec].copy(), u=U[:n_rec].copy(),
+        w=W[:n_rec].copy(), status=status, message=message, t_fail=t_fail,
+        n_steps=n_steps, n_rejected=n_rej, timings=timings,
+    )
+
+
+def _run_continuous(
+    plant: _Plant, ctrl: Controller, x0: FloatArray, dt: float, n_int: int, o: _Options,
+    method: str,
+) -> _Run:
+    """Continuous control inside the ODE, scipy's adaptive solver, dense output on a grid."""
+    from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, OdeSolution, Radau
+
+    METHODS: dict[str, Any] = {
+        "RK45": RK45, "RK23": RK23, "DOP853": DOP853, "Radau": Radau, "BDF": BDF, "LSODA": LSODA,
+    }
+
+    if method not in METHODS:
+        raise ParameterError(
+            f"`method` must be one of {', '.join(METHODS)} (solve_ivp methods), got {method!r}."
+        )
+    n, nx = plant.n, 4 * plant.n
+    perf = time.perf_counter
+    grid = np.arange(n_int + 1, dtype=float) * dt
+    grid[-1] = o.tf
+    grid = grid[:: o.record_every] if n_int % o.record_every == 0 else np.append(
+        grid[:: o.record_every], o.tf
+    )
+    t_prep = perf()
+    ctrl.prepare(grid.copy(), None)
+    timings = {"prepare": perf() - t_prep, "controller": 0.0, "integrator": 0.0}
+    limit, dist_fn, scale, worst = o.limit, o.dist_fn, o.scale, o.worst
+    clock = {"ctrl": 0.0, "calls": 0}
+
+    def control(t: float, y: FloatArray) -> tuple[FloatArray, FloatArray | None]:
+        c0 = perf()
+        try:
+            u = np.asarray(ctrl(t, y), dtype=float)
+            w = scale * np.asarray(ctrl.worst_disturbance(t, y), dtype=float) if worst else None
+        except Exception as exc:
+            raise _Stop(
+                "controller_error",
+                f"the controller failed at t = {t:.6g} s: {type(exc).__name__}: {exc}", t,
+            ) from exc
+        clock["ctrl"] += perf() - c0
+        if u.shape != (n,):
+            raise DimensionError(f"the controller returned shape {u.shape}; expected ({n},).")
+        if limit is not None:
+            u = np.clip(u, -limit, limit)
+        if dist_fn is not None:
+            wt = scale * np.asarray(dist_fn(t), dtype=float)
+            w = wt if w is None else w + wt
+        return u, w
+
+    def fun(t: float, y: FloatArray) -> FloatArray:
+        u, w = control(t, y)
+        out = np.empty(nx)
+        plant.rhs(y, u, w, out)
+        return out
+
+    # the first evaluation (inside the solver's constructor) is at the validated x0:
+    # exceptions there are set-up errors and propagate.
+    u0, _ = control(0.0, x0)
+    t0_int = perf()
+    solver = METHODS[method](
+        fun, 0.0, x0, o.tf, rtol=o.rtol, atol=o.atol, max_step=o.hmax,
+        first_step=None,
+    )
+    ts = [0.0]
+    interps = []
+    status, message, t_fail = "completed", "", None
+    n_steps = 0
+    hmin = _UNDERFLOW * o.tf
+    while solver.status == "running":
+        t_prev = solver.t
+        try:
+            msg = solver.step()
+        except _Stop as stop:
+            status, message, t_fail = stop.status, stop.message, t_prev
+            break
+        if solver.status == "failed":
+            status, t_fail = "step_underflow", t_prev
+            message = f"the integrator failed at t = {t_prev:.6g} s: {msg}"
+            break
+        n_steps += 1
+        y = solver.y
+        amax = float(np.max(np.abs(y)))
+        if not amax <= o.thr:
+            status, t_fail = "diverged", float(solver.t)
+            message = (
+                f"the state diverged at t = {solver.t:.6g} s: |x|∞ = {amax:.3g} > "
+                f"divergence_threshold = {o.thr:g}"
+            )
+            break
+        ts.append(float(solver.t))
+        interps.append(solver.dense_output())
+        if solver.status == "running" and (solver.t - t_prev) < hmin:
+            status, t_fail = "step_underflow", float(solver.t)
+            message = f"the step size fell below 1e-12·t_final at t = {solver.t:.6g} s"
+            break
+        if n_steps >= o.steps_cap:
+            status, t_fail = "max_steps", float(solver.t)
+            message = (
+                f"more than max_steps = {o.steps_cap} integrator steps at t = {solver.t:.6g} s"
+            )
+            break
+        if o.wall_limit is not None and perf() - o.t_start > o.wall_limit:
+            status, t_fail = "timeout", float(solver.t)
+            message = f"max_wall_time = {o.wall_limit:g} s elapsed at t = {solver.t:.6g} s"
+            break
+    timings["integrator"] = perf() - t0_int - clock["ctrl"]
+    timings["controller"] = clock["ctrl"]
+    t_end = ts[-1]
+    keep = grid[grid <= t_end + 1e-12 * max(1.0, t_end)]
+    if interps:
+        sol = OdeSolution(np.asarray(ts), interps)
+        X = np.atleast_2d(sol(np.minimum(keep, t_end)).T)
+    else:
+        keep = grid[:1]
+        X = x0[None, :].copy()
+    U = np.empty((keep.size, n))
+    W = np.zeros((keep.size, 2 * n))
+    c0 = perf()
+    for i, ti in enumerate(keep):
+        try:
+            ui, wi = control(float(ti), X[i])
+        except _Stop:
+            U[i:] = np.nan
+            break
+        U[i] = ui
+        if wi is not None:
+            W[i] = wi
+    timings["record"] = perf() - c0
+    del u0
+    return _Run(
+        t=keep.copy(), x=X, u=U, w=W, status=status, message=message, t_fail=t_fail,
+        n_steps=n_steps, n_rejected=0, timings=timings,
+    )
