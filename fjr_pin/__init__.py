@@ -26,11 +26,14 @@ from .exceptions import (
     URDFNotFoundError,
 )
 from .feedforward import InverseDynamics
+from .control import HinfTrackingController
 from .hji import HinfDesign, HinfProblem, optimal_gamma, solve_hji
+from .roa import RegionOfAttraction, region_of_attraction
 from .model import FlexibleJointRobot
 from .polynomials import Polynomial
 from .reference import CallableReference, Constant, PointToPoint, Reference, Sinusoid
 from .robots import available_robots, load_robot
+from .sim import SimulationResult, simulate, tracking_metrics
 from .systems import PolynomialSystem
 
 __version__ = "0.1.0"
@@ -47,6 +50,7 @@ __all__ = [
     "GammaError",
     "HinfDesign",
     "HinfProblem",
+    "HinfTrackingController",
     "InverseDynamics",
     "MemoryBudgetError",
     "ModelError",
@@ -55,7 +59,9 @@ __all__ = [
     "Polynomial",
     "PolynomialSystem",
     "Reference",
+    "RegionOfAttraction",
     "SimulationError",
+    "SimulationResult",
     "Sinusoid",
     "SolverError",
     "StabilizabilityError",
@@ -64,5 +70,8 @@ __all__ = [
     "available_robots",
     "load_robot",
     "optimal_gamma",
+    "region_of_attraction",
+    "simulate",
     "solve_hji",
+    "tracking_metrics",
 ]

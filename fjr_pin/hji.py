@@ -515,7 +515,13 @@ class HinfDesign:
                 raise DesignMismatchError(f"{path} is not an fjr_pin design file") from None
             if header.get("format") != "fjr_pin.HinfDesign":
                 raise DesignMismatchError(f"{path} is not an fjr_pin design file")
-            if header["format_version"] > FORMAT_VERSION:
+            version = header.get("format_version")
+            if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+                raise DesignMismatchError(
+                    f"{path} has an invalid format version {version!r}; the file is damaged "
+                    "or was not written by fjr_pin"
+                )
+            if version > FORMAT_VERSION:
                 raise DesignMismatchError(
                     f"{path} has format version {header['format_version']}, newer than this "
                     f"fjr_pin ({FORMAT_VERSION}); upgrade fjr_pin"

@@ -144,6 +144,18 @@ def game_riccati(
         If no stabilising solution exists for another reason (e.g. an unobservable
         mode on the imaginary axis).
     """
+    try:
+        gamma = float(gamma)
+    except (TypeError, ValueError):
+        raise GammaError(
+            f"`gamma` must be a positive number or inf, got {gamma!r}",
+            gamma=float("nan"), gamma_star=float("nan"),
+        ) from None
+    if math.isnan(gamma) or gamma <= 0:
+        raise GammaError(
+            f"`gamma` must be > 0 (or inf for the LQR/HJB case), got {gamma}",
+            gamma=gamma, gamma_star=float("nan"),
+        )
     W = _weights(B_u, B_w, R, gamma)
     sol, why = _try_riccati(A, W, Q)
     if sol is not None:
