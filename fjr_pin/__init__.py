@@ -9,6 +9,7 @@ The pipeline, one module per stage::
 Conventions (state layout, HJI signs, what "degree" means) are those of DESIGN.md.
 """
 
+from .control import HinfTrackingController
 from .exceptions import (
     ConfigError,
     DegreeError,
@@ -26,12 +27,11 @@ from .exceptions import (
     URDFNotFoundError,
 )
 from .feedforward import InverseDynamics
-from .control import HinfTrackingController
 from .hji import HinfDesign, HinfProblem, optimal_gamma, solve_hji
-from .roa import RegionOfAttraction, region_of_attraction
 from .model import FlexibleJointRobot
 from .polynomials import Polynomial
 from .reference import CallableReference, Constant, PointToPoint, Reference, Sinusoid
+from .roa import RegionOfAttraction, region_of_attraction
 from .robots import available_robots, load_robot
 from .sim import SimulationResult, simulate, tracking_metrics
 from .systems import PolynomialSystem
