@@ -1,0 +1,753 @@
+r"""Baseline controllers the paper compares against, and a fair-tuning helper.
+
+Every baseline is a :class:`~fjr_pin.control.base.TrackingController` (``ctrl(t, x) -> u``,
+motor torques [N·m], shape ``(n,)``) for the model of DESIGN.md,
+
+.. math::
+    M(q)\ddot q + C(q,\dot q)\dot q + g(q) + D_l\dot q + K(q-\theta) = w_l, \qquad
+    J\ddot\theta + D_m\dot\theta + K(\theta-q) = u + w_m,
+
+with the link tracking error :math:`e = q - q_d(t)`.
+
+=========================  ==============================================================
+class                      law (see each docstring)
+=========================  ==============================================================
+:class:`CompositePID`      rigid computed torque with PID on e, through the motors, plus
+                           damping of the spring twist rate (in the spirit of ref. [7],
+                           Taghirad & Khosravi 2003; Spong 1987 composite control)
+:class:`CompositeHinf`     rigid-model feedforward + linear H∞ state feedback on [e, ė]
+                           of the rigid (slow) model + twist-rate damping (in the spirit of
+                           ref. [8], Taghirad & Bakhshi 2002)
+:class:`MotorPD`           motor-side PD about θ*(t) plus the exact feedforward u*(t)
+                           (Tomei 1991 for constant references)
+:class:`LinearHinf`        :class:`~fjr_pin.control.hinf.HinfTrackingController` with
+                           ``degree=1`` (linear H∞ of the full 4n-state error system)
+=========================  ==============================================================
+
+The *composite* controllers follow singular-perturbation (Spong 1987) reasoning: as the
+springs stiffen, θ → q and the robot reduces to the rigid "slow" model
+
+.. math::  (M(q) + J)\ddot q + C(q,\dot q)\dot q + g(q) + (D_l + D_m)\dot q = u_s,
+
+(adding the two equations with θ = q; the motor inertia J belongs to the slow model),
+while the spring twist θ − q is a fast mode that a "fast" control
+:math:`u_f = -K_v(\dot\theta - \dot q)` damps.  They therefore do **not** use the exact
+flexible-joint feedforward u*(t) (which needs q_d⁽⁴⁾): their law is a complete
+``u = u_s + u_f`` and they override ``__call__`` and ``sampled``.  ``feedback`` still
+returns ``u − u*(t)`` so that the common interface (``u = u* + feedback``) holds.
+
+Zero-order hold
+---------------
+``sampled(t_k, x_k, h)`` evaluates the law at the sample ``(t_k, x_k)``; only the
+terms that depend on the reference alone (the rigid feedforward acceleration or torque) are
+averaged over the hold interval by the controller's ``hold`` rule, exactly as
+:meth:`~fjr_pin.control.base.TrackingController.sampled` does for u*.  The error terms use
+``x_k``.
+
+Fair tuning
+-----------
+:func:`tune_gain_scale` implements the study's *same effort budget* rule: each baseline's
+gains are scaled by a common multiplier, and the multiplier with the smallest ‖e‖₂ among
+those whose peak effort ‖Δu‖∞ = max |u − u*| stays within the budget is kept.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validation import as_vector, per_joint
+from ..exceptions import DimensionError, ParameterError
+from ..reference import PointToPoint, Sinusoid
+from ..riccati import game_riccati, gamma_star
+from .base import HoldRule, TrackingController
+from .hinf import HinfTrackingController, reference_horizon
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..model import FlexibleJointRobot
+    from ..reference import Reference
+
+FloatArray = NDArray[np.float64]
+TwistReference = Literal["zero", "desired"]
+
+__all__ = [
+    "CompositeHinf",
+    "CompositePID",
+    "LinearHinf",
+    "MotorPD",
+    "TuningResult",
+    "tomei_margin",
+    "tune_gain_scale",
+]
+
+#: damping ratio of the twist mode used by ``fast_damping="auto"``
+FAST_DAMPING_RATIO = 0.7
+
+
+# --------------------------------------------------------------------------- helpers
+def _gain(value: ArrayLike, name: str, robot: FlexibleJointRobot, unit: str,
+          *, positive: bool = False) -> FloatArray:
+    """A per-joint gain (scalars broadcast), finite and ≥ 0 (> 0 if ``positive``)."""
+    arr = per_joint(value, name, robot.n_joints, joint_names=robot.joint_names,
+                    positive=positive, unit=unit)
+    arr.setflags(write=False)
+    return arr
+
+
+def _check_twist_reference(value: str) -> TwistReference:
+    if value not in ("zero", "desired"):
+        raise ParameterError(
+            f"`twist_reference` must be 'zero' (damp θ̇ − q̇) or 'desired' "
+            f"(damp θ̇ − q̇ − (θ̇* − q̇_d)), got {value!r}"
+        )
+    return value  # type: ignore[return-value]
+
+
+def auto_fast_damping(robot: FlexibleJointRobot, q: ArrayLike | None = None,
+                      ratio: float = FAST_DAMPING_RATIO) -> FloatArray:
+    r"""Twist-rate damping K_v [N·m·s/rad] giving the twist mode the damping ratio ``ratio``.
+
+    With θ − q = z and the links' diagonal inertia m_i = M_ii(q) (default q = 0), the
+    twist of joint i obeys :math:`\ddot z \approx -k_i(1/J_i + 1/m_i) z - (K_{v,i}/J_i)\dot z`
+    under :math:`u_f = -K_v\dot z`, so :math:`K_{v,i} = 2\,\zeta J_i \sqrt{k_i(1/J_i + 1/m_i)}`.
+    """
+    qq = np.zeros(robot.n_joints) if q is None else as_vector(q, "q", robot.n_joints)
+    m = np.diag(robot.mass_matrix(qq))
+    J, k = robot.motor_inertia, robot.stiffness
+    return np.asarray(2.0 * ratio * J * np.sqrt(k * (1.0 / J + 1.0 / m)), dtype=float)
+
+
+def _fast_damping(value: ArrayLike | str, robot: FlexibleJointRobot) -> FloatArray:
+    if isinstance(value, str):
+        if value != "auto":
+            raise ParameterError(
+                f"`fast_damping` must be 'auto' or a gain >= 0 [N·m·s/rad], got {value!r}"
+            )
+        arr = auto_fast_damping(robot)
+        arr.setflags(write=False)
+        return arr
+    return _gain(value, "fast_damping", robot, "N·m·s/rad")
+
+
+def _hold_nodes(hold: HoldRule, t: float, period: float | None) -> tuple[FloatArray, FloatArray]:
+    """Times and weights of the hold rule on ``[t, t + period)`` (see the base module)."""
+    if period is None or hold == "start":
+        return np.array([t]), np.ones(1)
+    if hold == "midpoint":
+        return np.array([t + 0.5 * period]), np.ones(1)
+    return np.array([t, t + 0.5 * period, t + period]), np.array([1.0, 4.0, 1.0]) / 6.0
+
+
+def _mean_position(reference: Reference, horizon: float | None) -> FloatArray:
+    """Time average of q_d over one period (or the horizon; 10 s if unknown)."""
+    if horizon is not None or isinstance(reference, (Sinusoid, PointToPoint)):
+        length, _ = reference_horizon(reference, horizon)
+    else:
+        length = 10.0
+    ts = np.linspace(0.0, length, 257)[:-1]
+    return np.asarray(reference.derivatives(ts)[0].mean(axis=0), dtype=float)
+
+
+class _Composite(TrackingController):
+    """Shared parts of the composite (slow + fast) laws."""
+
+    fast_damping: FloatArray
+    twist_reference: TwistReference
+
+    def _fast(self, x: FloatArray, x_star: FloatArray) -> FloatArray:
+        """u_f = −K_v (θ̇ − q̇ − r), r = 0 or θ̇* − q̇_d."""
+        n = self.n_joints
+        twist_rate = x[3 * n:] - x[n:2 * n]
+        if self.twist_reference == "desired":
+            twist_rate = twist_rate - (x_star[3 * n:] - x_star[n:2 * n])
+        return -self.fast_damping * twist_rate
+
+    def _law(self, t: float, x: FloatArray, x_star: FloatArray,
+             period: float | None) -> FloatArray:
+        raise NotImplementedError
+
+    def feedback(self, t: float, x: FloatArray, x_star: FloatArray) -> FloatArray:
+        """``u(t, x) − u*(t)``: the composite law expressed as u* + α (no side effects)."""
+        return self._law(t, x, x_star, None) - self.desired(t)[1]
+
+    def __call__(self, t: float, x: ArrayLike) -> FloatArray:
+        xx = as_vector(x, "x", 4 * self.n_joints)
+        return self._control(float(t), xx, None)
+
+    def sampled(self, t: float, x: ArrayLike, period: float) -> FloatArray:
+        if not (period > 0 and math.isfinite(period)):
+            raise ParameterError(f"`period` must be a positive time [s], got {period}")
+        xx = as_vector(x, "x", 4 * self.n_joints)
+        return self._control(float(t), xx, float(period))
+
+    def _control(self, t: float, x: FloatArray, period: float | None) -> FloatArray:
+        x_star, _ = self.desired(t)
+        return self._law(t, x, x_star, period)
+
+    def prepare(self, times: NDArray[np.float64], period: float | None) -> None:
+        """Precompute x*, u* at the sample times only (the law needs no hold-node x*)."""
+        super().prepare(times, None)
+
+
+# --------------------------------------------------------------------------- CompositePID
+class CompositePID(_Composite):
+    r"""Composite PID: rigid computed torque with PID on the link error, plus twist damping.
+
+    In the spirit of ref. [7] of the paper (Taghirad & Khosravi, ICRA 2003, composite
+    control of FJRs by singular perturbation, after Spong 1987).  The law is
+
+    .. math::
+        u &= u_s + u_f, \\
+        u_s &= \big(M(q) + J\big)\big(\ddot q_d - K_d\dot e - K_p e - K_i\textstyle\int_0^t e\,
+               ds\big) + C(q,\dot q)\dot q + g(q) + (D_l + D_m)\dot q, \\
+        u_f &= -K_v\big(\dot\theta - \dot q - r\big),
+
+    with e = q − q_d(t) [rad], r = 0 (``twist_reference="zero"``, Spong's fast control on
+    the twist rate only) or r = θ̇*(t) − q̇_d(t) (``"desired"``: damp the twist rate about
+    the one the reference needs, which the zero version fights during fast motions).
+
+    u_s is computed torque for the slow (rigid, θ = q) model, whose inertia is M(q) + J: the
+    motors must accelerate their own rotors too (with M(q) alone the slow loop would lose
+    J q̈_d of feedforward and 1/(1 + J/M) of its gains).  C(q, q̇)q̇ + g(q) is evaluated as
+    one RNEA at zero acceleration.
+
+    Integral state
+    --------------
+    ∫e is internal.  At every call at a time t later than the last update it advances by
+    the left-rectangle rule, I ← I + e_last·(t − t_last), then stores (t, e(t)); calls at the
+    same or an earlier time do not change it.  Under :meth:`sampled` (zero-order hold with
+    period h) it therefore advances by exactly h·e_k per sample, the discrete-time PID; in
+    continuous use it is a rectangle-rule approximation along the times the integrator asks
+    for.  :meth:`reset` (also called by :meth:`prepare`, i.e. at the start of each
+    simulation) clears it.
+
+    Parameters
+    ----------
+    robot, reference
+        Design model and joint reference.
+    proportional_gain : float or (n,)
+        K_p [s⁻²] (a gain on e, multiplied by the inertia M(q) + J).
+    derivative_gain : float or (n,)
+        K_d [s⁻¹].
+    integral_gain : float or (n,)
+        K_i [s⁻³]; 0 gives composite PD.
+    fast_damping : float, (n,) or "auto"
+        K_v [N·m·s/rad]; ``"auto"``: :func:`auto_fast_damping` (twist mode damping ratio 0.7).
+    twist_reference : {"zero", "desired"}
+        See above.
+    hold : {"average", "midpoint", "start"}
+        How ``sampled`` averages the feedforward acceleration q̈_d over a hold interval.
+
+    Default tuning
+    --------------
+    The slow error dynamics ë + K_d ė + K_p e + K_i∫e = 0 get a triple pole at −ω_s with
+    ω_s = 3 rad/s: K_d = 3ω_s = 9, K_p = 3ω_s² = 27, K_i = ω_s³ = 27; K_v = "auto"
+    (≈ 19.8 N·m·s/rad on the paper's arm).  The twist mode of the paper's arm is only
+    √(k(1/J + 1/m)) = √200 ≈ 14 rad/s, so the time scales are barely separated and the
+    composite loop is stable only for a slow bandwidth well below it: linearised at the
+    hanging equilibrium, the closed loop's slowest-decaying eigenvalue has real part
+    ≈ −1.6 s⁻¹ at (ω_s, K_v) = (3, 20), is unstable for ω_s = 5 at every K_v in 5…120, and
+    ω_s = 3 with K_v ≈ 20 is the best of that grid.  Larger robots/stiffer springs allow a
+    proportionally larger ω_s (scale the gains with :func:`tune_gain_scale`).
+    """
+
+    name = "composite PID"
+
+    def __init__(
+        self,
+        robot: FlexibleJointRobot,
+        reference: Reference,
+        *,
+        proportional_gain: ArrayLike = 27.0,
+        derivative_gain: ArrayLike = 9.0,
+        integral_gain: ArrayLike = 27.0,
+        fast_damping: ArrayLike | str = "auto",
+        twist_reference: TwistReference = "zero",
+        hold: HoldRule = "average",
+    ) -> None:
+        super().__init__(robot, reference, hold=hold)
+        self.proportional_gain = _gain(proportional_gain, "proportional_gain", robot, "1/s²")
+        self.derivative_gain = _gain(derivative_gain, "derivative_gain", robot, "1/s")
+        self.integral_gain = _gain(integral_gain, "integral_gain", robot, "1/s³")
+        self.fast_damping = _fast_damping(fast_damping, robot)
+        self.twist_reference = _check_twist_reference(twist_reference)
+        if not np.any(self.integral_gain):
+            self.name = "composite PD"
+        self._damping = robot.link_damping + robot.motor_damping
+        self.reset()
+
+    # ---------------------------------------------------------------- integral state
+    def reset(self) -> None:
+        """Clear the integral state ∫e (and forget the last update time)."""
+        self._integral = np.zeros(self.n_joints)
+        self._t_last: float | None = None
+        self._e_last = np.zeros(self.n_joints)
+
+    @property
+    def integral(self) -> FloatArray:
+        """Current ∫e dt [rad·s], shape (n,) (a copy)."""
+        return self._integral.copy()
+
+    def prepare(self, times: NDArray[np.float64], period: float | None) -> None:
+        """Precompute the feedforward and :meth:`reset` the integral (start of a run)."""
+        super().prepare(times, period)
+        self.reset()
+
+    def _advance(self, t: float, e: FloatArray) -> None:
+        if self._t_last is None:
+            self._t_last, self._e_last = t, e.copy()
+        elif t > self._t_last:
+            self._integral = self._integral + self._e_last * (t - self._t_last)
+            self._t_last, self._e_last = t, e.copy()
+
+    # ---------------------------------------------------------------- law
+    def _law(self, t: float, x: FloatArray, x_star: FloatArray,
+             period: float | None, integral: FloatArray | None = None) -> FloatArray:
+        n = self.n_joints
+        q, v = x[:n], x[n:2 * n]
+        e, edot = q - x_star[:n], v - x_star[n:2 * n]
+        ts, wts = _hold_nodes(self.hold, t, period)
+        acc_d = wts @ self.reference.derivatives(ts)[2]
+        ii = self._integral if integral is None else integral
+        a = acc_d - self.derivative_gain * edot - self.proportional_gain * e \
+            - self.integral_gain * ii
+        inertia = self.robot.mass_matrix(q) + np.diag(self.robot.motor_inertia)
+        u_s = inertia @ a + self.robot.nonlinear_effects(q, v) + self._damping * v
+        return u_s + self._fast(x, x_star)
+
+    def _control(self, t: float, x: FloatArray, period: float | None) -> FloatArray:
+        x_star, _ = self.desired(t)
+        self._advance(t, x[: self.n_joints] - x_star[: self.n_joints])
+        return self._law(t, x, x_star, period)
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "proportional_gain": self.proportional_gain.tolist(),
+            "derivative_gain": self.derivative_gain.tolist(),
+            "integral_gain": self.integral_gain.tolist(),
+            "fast_damping": self.fast_damping.tolist(),
+            "twist_reference": self.twist_reference,
+            "hold": self.hold,
+        }
+
+    def __repr__(self) -> str:
+        return (
+            f"CompositePID(Kp={self.proportional_gain.tolist()}, "
+            f"Kd={self.derivative_gain.tolist()}, Ki={self.integral_gain.tolist()}, "
+            f"Kv={np.round(self.fast_damping, 4).tolist()})"
+        )
+
+
+# --------------------------------------------------------------------------- CompositeHinf
+class CompositeHinf(_Composite):
+    r"""Composite H∞: rigid feedforward, linear H∞ feedback of the slow model, twist damping.
+
+    In the spirit of ref. [8] of the paper (Taghirad & Bakhshi, IROS 2002).  The law is
+
+    .. math::
+        u = \tau_r(t) - F\begin{bmatrix} e \\ \dot e\end{bmatrix}
+            - K_v\big(\dot\theta - \dot q - r\big),\qquad
+        \tau_r = \big(M(q_d) + J\big)\ddot q_d + C(q_d,\dot q_d)\dot q_d + g(q_d)
+                 + (D_l + D_m)\dot q_d,
+
+    τ_r [N·m] being the inverse dynamics of the reference on the slow (rigid, θ = q) model,
+    i.e. the link torque mapped to the motors through the rigid model, and r as in
+    :class:`CompositePID`.  F = R⁻¹B_uᵀP comes from the game Riccati equation
+    (:func:`fjr_pin.riccati.game_riccati`) of the slow error model linearised at the
+    static equilibrium at the reference's mean position q̄ (the fixed operating point of
+    :class:`~fjr_pin.control.hinf.HinfTrackingController`):
+
+    .. math::
+        \frac{d}{dt}\begin{bmatrix} e \\ \dot e\end{bmatrix} =
+        \begin{bmatrix} 0 & I \\ -\bar M^{-1}G & -\bar M^{-1}D\end{bmatrix}
+        \begin{bmatrix} e \\ \dot e\end{bmatrix} +
+        \begin{bmatrix} 0 \\ \bar M^{-1}\end{bmatrix}(\tau + w),\qquad
+        z = \begin{bmatrix} Q^{1/2}[e;\ \dot e] \\ R^{1/2}\tau\end{bmatrix},
+
+    with M̄ = M(q̄) + J, G = ∂g/∂q(q̄), D = D_l + D_m; the disturbance w enters like the
+    torque (B_w = B_u).
+
+    Parameters
+    ----------
+    robot, reference
+        Design model and joint reference.
+    gamma : float or "auto"
+        Attenuation level γ > γ* of the slow model; ``"auto"`` = ``gamma_factor``·γ*.
+    state_weight : (2n,) or (2n, 2n)
+        Q on [e; ė] (a vector is a diagonal).
+    input_weight : float, (n,) or (n, n)
+        R on τ.
+    fast_damping : float, (n,) or "auto"
+        K_v [N·m·s/rad], as in :class:`CompositePID`.
+    twist_reference : {"zero", "desired"}
+        As in :class:`CompositePID`.
+    gamma_factor : float
+        Multiple of γ* for ``gamma="auto"`` (default 2).
+    operating_point : (n,) array, optional
+        q̄ [rad]; default: the mean position of the reference.
+    horizon : float, optional
+        Window [s] for the mean of non-periodic references.
+    hold : {"average", "midpoint", "start"}
+        How ``sampled`` averages τ_r over a hold interval.
+
+    Default tuning
+    --------------
+    Q = diag(324, 10) per joint [e in rad, ė in rad/s], R = 1, γ = 2γ*: for the paper's
+    arm (M̄ = 2 kg·m²) the slow poles sit near ω = (324/M̄²)^{1/4} ≈ 3 rad/s, the slow
+    bandwidth of the default :class:`CompositePID`, for the same reason (twist mode at
+    ≈ 14 rad/s; the linearised composite loop's slowest eigenvalue has real part ≈ −4.6 s⁻¹
+    with K_v ≈ 20, and turns unstable for Q_e = 2500, Q_ė = 100 at K_v = 10).  Because the
+    disturbance enters like the torque (B_w = B_u), γ* = √λ_max(R) (= 1 for R = 1) and
+    γ = 2γ* amounts to LQR with the input weight scaled by 1 − γ⁻²R.
+    """
+
+    name = "composite H∞"
+
+    def __init__(
+        self,
+        robot: FlexibleJointRobot,
+        reference: Reference,
+        *,
+        gamma: float | str = "auto",
+        state_weight: ArrayLike | None = None,
+        input_weight: ArrayLike | None = None,
+        fast_damping: ArrayLike | str = "auto",
+        twist_reference: TwistReference = "zero",
+        gamma_factor: float = 2.0,
+        operating_point: ArrayLike | None = None,
+        horizon: float | None = None,
+        hold: HoldRule = "average",
+    ) -> None:
+        super().__init__(robot, reference, hold=hold)
+        n = robot.n_joints
+        self.fast_damping = _fast_damping(fast_damping, robot)
+        self.twist_reference = _check_twist_reference(twist_reference)
+        if not (isinstance(gamma_factor, (int, float)) and gamma_factor > 1.0
+                and math.isfinite(gamma_factor)):
+            raise ParameterError(f"`gamma_factor` must be a finite number > 1, got {gamma_factor}")
+        Q = self._matrix(
+            np.r_[np.full(n, 324.0), np.full(n, 10.0)] if state_weight is None
+            else state_weight, "state_weight", 2 * n,
+        )
+        R = self._matrix(1.0 if input_weight is None else input_weight, "input_weight", n)
+        if np.min(np.linalg.eigvalsh(R)) <= 0:
+            raise ParameterError("`input_weight` R must be positive definite")
+        if operating_point is None:
+            qbar = _mean_position(self.reference, horizon)
+        else:
+            qbar = as_vector(operating_point, "operating_point", n)
+        self.operating_point = qbar
+        Mbar = robot.mass_matrix(qbar) + np.diag(robot.motor_inertia)
+        G = robot.rnea_derivatives(qbar, np.zeros(n), np.zeros(n))[0]
+        Mi = np.linalg.inv(Mbar)
+        D = np.diag(robot.link_damping + robot.motor_damping)
+        A = np.block([[np.zeros((n, n)), np.eye(n)], [-Mi @ G, -Mi @ D]])
+        B = np.vstack([np.zeros((n, n)), Mi])
+        self.A, self.B = A, B
+        self.state_weight, self.input_weight = Q, R
+        if isinstance(gamma, str):
+            if gamma != "auto":
+                raise ParameterError(f"`gamma` must be a number > γ* or 'auto', got {gamma!r}")
+            self.gamma_star = gamma_star(A, B, B, Q, R)
+            g = gamma_factor * self.gamma_star if self.gamma_star > 0 else math.inf
+        else:
+            g = float(gamma)
+            if not g > 0 or math.isnan(g):
+                raise ParameterError(f"`gamma` must be > 0 (or 'auto'), got {gamma}")
+            self.gamma_star = float("nan")
+        self.gamma = g
+        self.riccati = game_riccati(A, B, B, Q, R, g,
+                                    state_names=tuple([f"e{i}" for i in range(n)]
+                                                      + [f"edot{i}" for i in range(n)]))
+        gain = np.linalg.solve(R, B.T @ self.riccati.P)
+        gain.setflags(write=False)
+        self.gain = gain
+        self._damping = robot.link_damping + robot.motor_damping
+
+    @staticmethod
+    def _matrix(value: ArrayLike, name: str, size: int) -> FloatArray:
+        arr = np.asarray(value, dtype=float)
+        if arr.ndim == 0:
+            arr = np.full(size, float(arr))
+        if arr.ndim == 1:
+            if arr.shape != (size,):
+                raise DimensionError(
+                    f"`{name}` must be a scalar, a ({size},) vector or a ({size}, {size}) "
+                    f"matrix, but has shape {arr.shape}"
+                )
+            if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+                raise ParameterError(f"`{name}` must be finite and >= 0, got {arr.tolist()}")
+            arr = np.diag(arr)
+        if arr.shape != (size, size):
+            raise DimensionError(
+                f"`{name}` must be a scalar, a ({size},) vector or a ({size}, {size}) "
+                f"matrix, but has shape {arr.shape}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise ParameterError(f"`{name}` must be finite")
+        arr = 0.5 * (arr + arr.T)
+        if np.min(np.linalg.eigvalsh(arr)) < -1e-12 * max(1.0, float(np.abs(arr).max())):
+            raise ParameterError(f"`{name}` must be positive semidefinite")
+        arr.setflags(write=False)
+        return arr
+
+    def rigid_feedforward(self, t: ArrayLike) -> FloatArray:
+        """τ_r(t) = (M(q_d) + J) q̈_d + C(q_d, q̇_d) q̇_d + g(q_d) + (D_l + D_m) q̇_d [N·m].
+
+        Shape (n,) for a scalar t, (N, n) for N times.
+        """
+        tt = np.asarray(t, dtype=float)
+        d = self.reference.derivatives(tt.reshape(-1))
+        out = np.array([self.robot.rnea(qd, vd, ad) for qd, vd, ad in zip(*d[:3], strict=True)])
+        out += self.robot.motor_inertia * d[2] + self._damping * d[1]
+        return out[0] if tt.ndim == 0 else out
+
+    def _law(self, t: float, x: FloatArray, x_star: FloatArray,
+             period: float | None) -> FloatArray:
+        n = self.n_joints
+        err = x[:2 * n] - x_star[:2 * n]
+        ts, wts = _hold_nodes(self.hold, t, period)
+        ff = wts @ self.rigid_feedforward(ts)
+        return ff - self.gain @ err + self._fast(x, x_star)
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "gamma": self.gamma,
+            "gamma_star": self.gamma_star,
+            "state_weight": np.diag(self.state_weight).tolist(),
+            "input_weight": np.diag(self.input_weight).tolist(),
+            "gain": self.gain.tolist(),
+            "fast_damping": self.fast_damping.tolist(),
+            "twist_reference": self.twist_reference,
+            "operating_point": self.operating_point.tolist(),
+            "hold": self.hold,
+        }
+
+    def __repr__(self) -> str:
+        return (
+            f"CompositeHinf(gamma={self.gamma:.4g}, F={np.round(self.gain, 4).tolist()}, "
+            f"Kv={np.round(self.fast_damping, 4).tolist()})"
+        )
+
+
+# --------------------------------------------------------------------------- MotorPD
+def gravity_gradient_bound(robot: FlexibleJointRobot, *, samples: int = 256,
+                           seed: int = 0) -> float:
+    """Estimate α = sup_q ‖∂g/∂q‖₂ [N·m/rad] from ``samples`` seeded configurations in [−π, π]ⁿ.
+
+    A sampled estimate (a lower bound of the supremum); pass your own bound where it
+    matters.
+    """
+    rng = np.random.default_rng(seed)
+    n = robot.n_joints
+    z = np.zeros(n)
+    best = 0.0
+    for q in rng.uniform(-math.pi, math.pi, size=(samples, n)):
+        G = robot.rnea_derivatives(q, z, z)[0]
+        best = max(best, float(np.linalg.norm(0.5 * (G + G.T), 2)))
+    return best
+
+
+def tomei_margin(robot: FlexibleJointRobot, proportional_gain: ArrayLike,
+                 gravity_bound: float | None = None) -> float:
+    r"""Tomei's (1991) sufficient condition for the motor PD regulator, as a margin.
+
+    The regulator :math:`u = K_p(\theta_d - \theta) - K_d\dot\theta + g(q_d)`,
+    :math:`\theta_d = q_d + K^{-1}g(q_d)`, with K_d > 0 makes the equilibrium
+    :math:`(q_d, \theta_d)` globally asymptotically stable if
+
+    .. math::  \lambda_{\min}\begin{bmatrix} K & -K \\ -K & K + K_p\end{bmatrix} > \alpha,
+               \qquad \alpha \ge \sup_q \Big\|\frac{\partial g}{\partial q}\Big\|,
+
+    i.e. the spring and the motor PD together are stiffer than gravity is destabilising.
+    Returns λ_min − α [N·m/rad] (> 0: the condition holds).  ``gravity_bound`` is α; default
+    :func:`gravity_gradient_bound`.  For the paper's arm (k = 100, α = mgL = 9.8) it needs
+    K_p > kα/(k − α) + α ≈ 20.7 N·m/rad.
+    """
+    n = robot.n_joints
+    kp = per_joint(proportional_gain, "proportional_gain", n, joint_names=robot.joint_names,
+                   positive=False, unit="N·m/rad")
+    K = np.diag(robot.stiffness)
+    H = np.block([[K, -K], [-K, K + np.diag(kp)]])
+    alpha = gravity_gradient_bound(robot) if gravity_bound is None else float(gravity_bound)
+    return float(np.min(np.linalg.eigvalsh(H)) - alpha)
+
+
+class MotorPD(TrackingController):
+    r"""Motor-side PD about the desired motor trajectory, plus the exact feedforward.
+
+    .. math::  u = u^*(t) + K_p\big(\theta^*(t) - \theta\big) + K_d\big(\dot\theta^*(t)
+               - \dot\theta\big),
+
+    with x* = [q_d, q̇_d, θ*, θ̇*], u* the exact inverse dynamics (DESIGN.md).  For a
+    constant reference q_d, θ* = q_d + K⁻¹g(q_d), θ̇* = 0 and u* = g(q_d), so this is exactly
+    Tomei's (IEEE TAC 1991) PD with gravity compensation
+    :math:`u = K_p(\theta_d - \theta) - K_d\dot\theta + g(q_d)`, the classic FJR regulator.
+    It uses only motor measurements.  The regulator is globally asymptotically stable if
+    K_d > 0 and λ_min([[K, −K], [−K, K + K_p]]) > α ≥ sup‖∂g/∂q‖ (see
+    :func:`tomei_margin`; for the paper's arm, K_p > 20.7 N·m/rad).  For tracking there is
+    no such guarantee; it is a baseline.
+
+    Parameters
+    ----------
+    robot, reference
+        Design model and joint reference.
+    proportional_gain : float or (n,)
+        K_p [N·m/rad], ≥ 0.
+    derivative_gain : float or (n,)
+        K_d [N·m·s/rad], ≥ 0.
+    hold : {"average", "midpoint", "start"}
+        Feedforward over a zero-order-hold interval (base class).
+
+    Default tuning
+    --------------
+    K_p = 100 N·m/rad (five times Tomei's bound on the paper's arm), K_d = 20 N·m·s/rad
+    (motor mode (J, k + K_p) damped at ζ ≈ 0.7: 2·0.7·√(1·200) ≈ 19.8).
+    """
+
+    name = "motor PD"
+
+    def __init__(
+        self,
+        robot: FlexibleJointRobot,
+        reference: Reference,
+        *,
+        proportional_gain: ArrayLike = 100.0,
+        derivative_gain: ArrayLike = 20.0,
+        hold: HoldRule = "average",
+    ) -> None:
+        super().__init__(robot, reference, hold=hold)
+        self.proportional_gain = _gain(proportional_gain, "proportional_gain", robot, "N·m/rad")
+        self.derivative_gain = _gain(derivative_gain, "derivative_gain", robot, "N·m·s/rad")
+
+    def feedback(self, t: float, x: FloatArray, x_star: FloatArray) -> FloatArray:
+        """K_p(θ* − θ) + K_d(θ̇* − θ̇)."""
+        n = self.n_joints
+        return self.proportional_gain * (x_star[2 * n:3 * n] - x[2 * n:3 * n]) \
+            + self.derivative_gain * (x_star[3 * n:] - x[3 * n:])
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "proportional_gain": self.proportional_gain.tolist(),
+            "derivative_gain": self.derivative_gain.tolist(),
+            "hold": self.hold,
+        }
+
+    def __repr__(self) -> str:
+        return (
+            f"MotorPD(Kp={self.proportional_gain.tolist()}, "
+            f"Kd={self.derivative_gain.tolist()})"
+        )
+
+
+# --------------------------------------------------------------------------- LinearHinf
+class LinearHinf(HinfTrackingController):
+    """Linear H∞ tracking: :class:`~fjr_pin.control.hinf.HinfTrackingController` with degree 1.
+
+    u = u*(t) − R⁻¹B_uᵀP(x − x*(t)), P the game Riccati solution of the full 4n-state
+    error system linearised at the fixed operating point (or the scheduled points).  Every
+    keyword of :class:`~fjr_pin.control.hinf.HinfTrackingController` except ``degree`` is
+    accepted; the default tuning is that class's (z = [x; u], γ = 2γ*).
+    """
+
+    def __init__(self, robot: FlexibleJointRobot, reference: Reference, **kwargs: Any) -> None:
+        if "degree" in kwargs:
+            raise TypeError(
+                "LinearHinf() has degree 1 by definition; use HinfTrackingController(degree=...) "
+                "for other degrees"
+            )
+        super().__init__(robot, reference, degree=1, **kwargs)
+
+
+# --------------------------------------------------------------------------- tuning
+@dataclass(frozen=True)
+class TuningResult:
+    """Outcome of :func:`tune_gain_scale`.
+
+    Attributes
+    ----------
+    scale : float
+        The chosen gain multiplier.
+    controller : Any
+        The controller built with it.
+    metrics : Mapping[str, float]
+        Its evaluation.
+    table : tuple of (scale, metrics, admissible)
+        Every scale tried, in order, and whether it met the budget.
+    budget : float
+        The ‖Δu‖∞ budget [N·m].
+    """
+
+    scale: float
+    controller: Any
+    metrics: Mapping[str, float]
+    table: tuple[tuple[float, Mapping[str, float], bool], ...]
+    budget: float
+
+
+def tune_gain_scale(
+    make_controller: Callable[[float], Any],
+    evaluate: Callable[[Any], Mapping[str, float]],
+    *,
+    budget: float,
+    scales: Iterable[float] = tuple(np.geomspace(0.25, 4.0, 9)),
+    effort: str = "du_linf",
+    objective: str = "e_l2",
+) -> TuningResult:
+    r"""The study's *same effort budget* rule: best gain multiplier within a peak-effort budget.
+
+    For each multiplier s in ``scales``, builds ``ctrl = make_controller(s)`` (typically the
+    default gains times s) and ``m = evaluate(ctrl)`` (typically the metrics of a simulation,
+    e.g. ``lambda c: fp.simulate(plant, c, t_final).metrics``).  A multiplier is admissible
+    if the run succeeded (``m.get("success", True)``), ``m[objective]`` is finite and the peak
+    effort ``m[effort]`` = ‖Δu‖∞ = max_{t, i}|u_i − u*_i| [N·m] is ≤ ``budget``.  Among the
+    admissible ones the smallest ``m[objective]`` (default ‖e‖₂) wins, so every baseline is
+    compared at its best tracking for the same peak effort.
+
+    Raises
+    ------
+    ParameterError
+        If ``budget`` is not positive, ``scales`` is empty or non-positive, or no multiplier
+        is admissible (the message gives the smallest peak effort seen).
+    """
+    if not (budget > 0):
+        raise ParameterError(f"`budget` must be a peak effort > 0 [N·m], got {budget}")
+    ss: Sequence[float] = [float(s) for s in scales]
+    if not ss:
+        raise ParameterError("`scales` is empty; pass at least one gain multiplier")
+    if any(not (s > 0 and math.isfinite(s)) for s in ss):
+        raise ParameterError(f"`scales` must be finite and > 0, got {list(ss)}")
+    table: list[tuple[float, Mapping[str, float], bool]] = []
+    best: tuple[float, float, Any, Mapping[str, float]] | None = None
+    for s in ss:
+        ctrl = make_controller(s)
+        m = evaluate(ctrl)
+        try:
+            peak, obj = float(m[effort]), float(m[objective])
+        except KeyError as exc:
+            raise ParameterError(
+                f"`evaluate` must return a mapping with {effort!r} and {objective!r}; "
+                f"got keys {sorted(m)}"
+            ) from exc
+        ok = bool(m.get("success", True)) and math.isfinite(obj) and math.isfinite(peak) \
+            and peak <= budget
+        table.append((s, m, ok))
+        if ok and (best is None or obj < best[0]):
+            best = (obj, s, ctrl, m)
+    if best is None:
+        peaks = [float(m[effort]) for _, m, _ in table if math.isfinite(float(m[effort]))]
+        seen = f"{min(peaks):.4g}" if peaks else "none finite"
+        raise ParameterError(
+            f"no gain multiplier in {list(ss)} keeps `{effort}` within budget = {budget:.4g} "
+            f"N·m (smallest peak effort seen: {seen}); raise the budget or try smaller scales"
+        )
+    return TuningResult(scale=best[1], controller=best[2], metrics=best[3],
+                        table=tuple(table), budget=float(budget))
