@@ -1,0 +1,286 @@
+"""Tests of fjr_pin.campaign: Monte-Carlo campaigns, executors, resuming, statistics."""
+
+from __future__ import annotations
+
+import functools
+import importlib.resources
+import json
+import math
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import fjr_pin.campaign as campaign
+from fjr_pin.campaign import (
+    CampaignResult,
+    load_campaign,
+    map_samples,
+    monte_carlo,
+    sample_seeds,
+)
+from fjr_pin.control import HinfTrackingController
+from fjr_pin.exceptions import ParameterError
+from fjr_pin.model import PERTURBABLE, FlexibleJointRobot
+from fjr_pin.reference import Sinusoid
+from fjr_pin.sim import simulate
+
+URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
+T_FINAL = 0.2
+REL = 0.1
+METRICS = ("e_l2", "e_linf", "du_l2", "du_linf", "u_linf", "e_linf_tail")
+
+
+@pytest.fixture(scope="module")
+def spong() -> FlexibleJointRobot:
+    return FlexibleJointRobot.from_urdf(URDF_DIR / "spong_1dof.urdf")
+
+
+@pytest.fixture(scope="module")
+def ref() -> Sinusoid:
+    return Sinusoid(1.0, 5.0)
+
+
+@pytest.fixture(scope="module")
+def ctrl(spong, ref) -> HinfTrackingController:
+    return HinfTrackingController(spong, ref, degree=3, progress=False)
+
+
+@pytest.fixture(scope="module")
+def serial(spong, ctrl) -> CampaignResult:
+    return monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=6, relative=REL, seed=7)
+
+
+def _same(a: CampaignResult, b: CampaignResult) -> None:
+    """Bit-identical tables, sample by sample."""
+    assert a.metric_names == b.metric_names and a.parameter_names == b.parameter_names
+    for k in (*a.metric_names, *a.parameter_names, "success", "seed"):
+        np.testing.assert_array_equal(a.table[k], b.table[k], err_msg=k)
+    assert a.status == b.status
+
+
+# ------------------------------------------------------------------ seeds and table
+
+
+def test_sample_seeds_are_spawned_and_prefix_stable():
+    """Seed i depends only on (seed, i): a longer campaign extends a shorter one."""
+    s5, s9 = sample_seeds(3, 5), sample_seeds(3, 9)
+    assert s9[:5] == s5
+    assert len(set(s9)) == 9
+    assert sample_seeds(4, 5) != s5
+    ss = np.random.SeedSequence(3).spawn(5)[2]
+    assert s5[2] == int(ss.generate_state(1, dtype=np.uint64)[0])
+
+
+def test_table_has_metrics_and_drawn_parameters(serial, spong):
+    """Each metric is an (N,) array; each perturbed parameter an (N, n) factor array."""
+    assert serial.n_samples == 6
+    for k in METRICS:
+        assert serial.table[k].shape == (6,)
+    assert set(serial.parameter_names) == set(PERTURBABLE)  # untouched ones at factor 1
+    np.testing.assert_array_equal(serial.table["length"], 1.0)
+    for k in serial.parameter_names:
+        f = serial.table[k]
+        assert f.shape == (6, spong.n_joints)
+        assert np.all(np.abs(f - 1.0) <= REL)
+    assert np.all(serial.success)
+    assert serial.table["seed"].dtype == np.uint64
+
+
+def test_sample_is_reproducible_from_its_seed(serial, spong, ctrl):
+    """Plant i is robot.perturbed(relative, seed=seeds[i]) and its metrics are those of a
+    direct simulation."""
+    i = 4
+    plant = spong.perturbed(REL, seed=serial.seeds[i])
+    for k, v in plant.perturbation.items():
+        np.testing.assert_array_equal(serial.table[k][i], v)
+    res = simulate(plant, ctrl, T_FINAL)
+    for k in METRICS:
+        assert serial.table[k][i] == res.metrics[k]
+
+
+def test_summary_statistics_match_numpy(serial):
+    s = serial.summary()
+    v = serial.table["e_linf"]
+    assert s["e_linf"]["mean"] == pytest.approx(np.mean(v), rel=1e-14)
+    assert s["e_linf"]["std"] == pytest.approx(np.std(v), rel=1e-14)
+    assert s["e_linf"]["min"] == np.min(v) and s["e_linf"]["max"] == np.max(v)
+    assert s["e_linf"]["p95"] == pytest.approx(np.percentile(v, 95), rel=1e-14)
+    assert s["e_linf"]["count"] == 6
+    text = serial.format_summary()
+    assert "e_linf" in text and "success: 6/6" in text
+
+
+def test_plot_and_csv_are_written(serial, tmp_path):
+    fig = serial.plot(["e_linf", "du_linf"], path=tmp_path / "mc.png")
+    assert (tmp_path / "mc.png").stat().st_size > 1000
+    assert len([a for a in fig.axes if a.get_visible()]) == 2
+    p = serial.to_csv(tmp_path / "mc.csv")
+    lines = p.read_text().splitlines()
+    assert len(lines) == 7 and lines[0].startswith("index,seed,success,status,")
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["mc.csv", "mc.png"]
+    with pytest.raises(ParameterError, match="unknown metric 'e_lnf'"):
+        serial.plot(["e_lnf"])
+
+
+# ------------------------------------------------------------------ executors
+
+
+def test_thread_pool_gives_identical_samples(serial, spong, ctrl):
+    """Threads share nothing: each sample runs its own copy of the controller."""
+    with ThreadPoolExecutor(2) as ex:
+        par = monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=6, relative=REL, seed=7,
+                          executor=ex)
+    _same(serial, par)
+
+
+def test_process_pool_with_factory_gives_identical_samples(serial, spong, ref):
+    """A picklable factory (a partial of the controller class) on two processes."""
+    factory = functools.partial(HinfTrackingController, degree=3, progress=False)
+    with ProcessPoolExecutor(2) as ex:
+        par = monte_carlo(spong, factory, reference=ref, t_final=T_FINAL, n_samples=6,
+                          relative=REL, seed=7, executor=ex)
+    _same(serial, par)
+
+
+def test_dask_local_cluster_gives_identical_samples(serial, spong, ctrl):
+    """dask.distributed LocalCluster(2 processes, 1 thread each) via Client.get_executor()."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        par = monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=6, relative=REL, seed=7,
+                          executor=client.get_executor())
+    _same(serial, par)
+
+
+def test_lambda_factory_on_a_process_pool_is_refused_clearly(spong, ref):
+    with ProcessPoolExecutor(1) as ex, pytest.raises(ParameterError, match="pickled.*partial"):
+        monte_carlo(spong, lambda r, q: HinfTrackingController(r, q), reference=ref,
+                    design="plant", t_final=T_FINAL, n_samples=2, executor=ex)
+
+
+def test_map_samples_keeps_job_order_and_reports_each_result():
+    seen = []
+    with ThreadPoolExecutor(3) as ex:
+        out = map_samples(math.sqrt, [9.0, 4.0, 1.0, 16.0], ex,
+                          on_result=lambda i, r: seen.append((i, r)))
+    assert out == [3.0, 2.0, 1.0, 4.0]
+    assert sorted(seen) == [(0, 3.0), (1, 2.0), (2, 1.0), (3, 4.0)]
+    assert map_samples(math.sqrt, [4.0]) == [2.0]
+    with pytest.raises(ParameterError, match="`executor` must be a concurrent.futures"):
+        map_samples(math.sqrt, [4.0], executor="threads")  # type: ignore[arg-type]
+
+
+def test_region_of_attraction_runs_on_a_process_pool(spong, ctrl):
+    """roa's executor path gives the same radii as the serial one."""
+    from fjr_pin.roa import region_of_attraction
+
+    kw = dict(n_directions=2, s_max=0.5, rtol=0.3, t_final=0.3, converge_tol=0.5,
+              certify=False, seed=1)
+    a = region_of_attraction(spong, ctrl, **kw)
+    with ProcessPoolExecutor(2) as ex:
+        b = region_of_attraction(spong, ctrl, executor=ex, **kw)
+    np.testing.assert_array_equal(a.radii, b.radii)
+
+
+# ------------------------------------------------------------------ per-plant designs
+
+
+def _factory_that_fails_for_stiff_plants(robot, reference):
+    if robot.stiffness[0] > 100.0:
+        raise ParameterError("no design for this plant (test)")
+    return HinfTrackingController(robot, reference, degree=1, progress=False)
+
+
+def test_plant_designs_record_library_errors_as_samples(spong, ref):
+    """design='plant' builds a controller per plant; a library error is a sample result."""
+    res = monte_carlo(spong, _factory_that_fails_for_stiff_plants, reference=ref,
+                      design="plant", t_final=T_FINAL, n_samples=6, seed=2)
+    stiff = res.table["stiffness"][:, 0] > 1.0
+    assert stiff.any() and (~stiff).any()
+    assert all(res.status[i] == "error" for i in np.flatnonzero(stiff))
+    assert all("no design for this plant" in res.message[i] for i in np.flatnonzero(stiff))
+    assert np.all(np.isnan(res.table["e_linf"][stiff]))
+    assert np.all(res.success[~stiff])
+    assert res.summary()["e_linf"]["count"] == int(np.sum(~stiff))
+
+
+def test_diverging_samples_are_results(spong, ctrl):
+    """A run that diverges is success=False with its status, not an exception."""
+    res = monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=3, divergence_threshold=1e-3)
+    assert not np.any(res.success)
+    assert set(res.status) == {"diverged"}
+    assert math.isnan(res.summary()["e_linf"]["mean"])
+
+
+# ------------------------------------------------------------------ resume
+
+
+def test_samples_are_written_and_a_campaign_resumes(spong, ctrl, serial, tmp_path,
+                                                    monkeypatch):
+    """An interrupted campaign keeps its finished samples (no temporary files left) and
+    resume=True runs only the missing ones; the result equals an uninterrupted run."""
+    out = tmp_path / "mc"
+    real = campaign._run_sample
+    calls: list[int] = []
+
+    def interrupted(job):
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        calls.append(job.index)
+        return real(job)
+
+    monkeypatch.setattr(campaign, "_run_sample", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=6, relative=REL, seed=7,
+                    out_dir=out)
+    assert sorted(p.name for p in out.iterdir()) == [f"sample_{i:05d}.json" for i in range(3)]
+    d = json.loads((out / "sample_00001.json").read_text())
+    assert d["format_version"] == campaign.CAMPAIGN_FORMAT_VERSION and d["index"] == 1
+
+    calls.clear()
+    monkeypatch.setattr(campaign, "_run_sample", lambda job: (calls.append(job.index),
+                                                              real(job))[1])
+    res = monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=6, relative=REL, seed=7,
+                      out_dir=out, resume=True)
+    assert calls == [3, 4, 5] and res.n_resumed == 3
+    _same(serial, res)
+    _same(serial, load_campaign(out))
+
+
+def test_resume_refuses_samples_of_another_campaign(spong, ctrl, tmp_path):
+    out = tmp_path / "mc"
+    monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=1, seed=1, out_dir=out)
+    with pytest.raises(ParameterError, match="different campaign"):
+        monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=2, seed=2, out_dir=out,
+                    resume=True)
+
+
+# ------------------------------------------------------------------ arguments
+
+
+BAD_ARGUMENTS = [
+    (dict(n_samples=0), ParameterError, r"`n_samples` must be an integer >= 1"),
+    (dict(t_final=-1.0), ParameterError, r"`t_final` must be a finite time \[s\] > 0"),
+    (dict(relative=1.5), ParameterError, r"`relative` must be in \[0, 1\)"),
+    (dict(seed=-1), ParameterError, r"`seed` must be a non-negative integer"),
+    (dict(resume=True), ParameterError, r"`resume=True` needs `out_dir=`"),
+    (dict(design="oracle"), ParameterError, r"`design` must be 'nominal' or 'plant'"),
+    (dict(design="plant"), ParameterError, r"needs a factory"),
+    (dict(x0=np.zeros(4)), ParameterError, r"`x0` cannot be set"),
+    (dict(parameters=("mas",)), ParameterError, r"Did you mean 'mass'"),
+    (dict(control_periodd=1e-3), TypeError, r"control_periodd"),
+]
+
+
+@pytest.mark.parametrize(("kwargs", "exception", "match"), BAD_ARGUMENTS)
+def test_bad_arguments(spong, ctrl, kwargs, exception, match, tmp_path, monkeypatch):
+    """Each bad argument is refused up front (or, for an unknown simulate option, by
+    simulate's own TypeError) and no file is written."""
+    monkeypatch.chdir(tmp_path)
+    args = dict(t_final=T_FINAL, n_samples=2) | kwargs
+    with pytest.raises(exception, match=match):
+        monte_carlo(spong, ctrl, **args)
+    assert list(tmp_path.iterdir()) == []
