@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -121,7 +122,17 @@ def load_design(path: str | os.PathLike[str], robot: FlexibleJointRobot) -> Hinf
         The file is not a design, is of a newer format, or was saved for a robot that
         differs from ``robot``; the message lists every difference.
     """
-    design = HinfDesign.load(path)
+    try:
+        design = HinfDesign.load(path)
+    except (DesignMismatchError, FileNotFoundError):
+        raise
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        # numpy's message for a file that is not an .npz talks about pickles; say what it is
+        raise DesignMismatchError(
+            f"'{Path(path).name}' is not an fjr_pin design file (it cannot be read as the .npz "
+            f"archive that `save_design` writes: {type(exc).__name__}); pass a file written by "
+            f"`save_design` or `HinfDesign.save`."
+        ) from exc
     rec = design.metadata.get("robot_record")
     if rec is None:
         own = design.metadata.get("model_hash")
