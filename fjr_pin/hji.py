@@ -127,8 +127,9 @@ def _output_polynomial(
     else:
         import sympy as sp
 
-        exprs = list(output)
         syms = [sp.Symbol(s) for s in sys_.state_names]
+        names = {str(s): s for s in syms}
+        exprs = [sp.sympify(e, locals=names) if isinstance(e, str) else e for e in output]
         free = set().union(*(sp.sympify(e).free_symbols for e in exprs))
         unknown = sorted(str(s) for s in free if str(s) not in sys_.state_names)
         if unknown:

@@ -699,6 +699,11 @@ class Polynomial:
 
         syms = list(symbols)
         n = len(syms)
+        if isinstance(exprs, str):
+            exprs = sp.sympify(exprs, locals={str(s): s for s in syms})
+        elif isinstance(exprs, (list, tuple)) and any(isinstance(e, str) for e in exprs):
+            loc = {str(s): s for s in syms}
+            exprs = [sp.sympify(e, locals=loc) if isinstance(e, str) else e for e in exprs]
         arr = sp.Array(exprs) if not isinstance(exprs, sp.Expr) else None
         shape: tuple[int, ...] = () if arr is None else tuple(arr.shape)
         flat_exprs = [sp.sympify(exprs)] if arr is None else list(sp.flatten(arr))

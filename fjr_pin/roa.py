@@ -4,8 +4,11 @@ Two estimates, both for the initial tracking error :math:`e_0 = x(0) - x^*(0)`:
 
 **Bisection by simulation** (an outer, empirical estimate).  Along each direction ``d``
 (unit vector in the scaled error space) find the largest ``s`` such that the run from
-:math:`x^*(0) + s\,d` succeeds and tracks: ``success`` and the tail error
-``e_linf_tail < converge_tol``.  Bisection on ``s ∈ [0, s_max]`` to relative ``rtol``.
+:math:`x^*(0) + s\,d` succeeds and is attracted: its final state error
+:math:`\|x(T) - x^*(T)\|` is below ``max(converge_tol, ½‖e_0‖)``.  (A slow but stable
+design still passes; a run that diverges, or swings to another orbit, does not.)
+Bisection on ``s ∈ [0, s_max]`` to relative ``rtol``.  This assumes the converging set
+along a ray is an interval, which bisection cannot check.
 
 **Sublevel set of V with V̇ < 0 on samples** (an inner estimate, certified on the samples).
 For a controller that carries a value function ``V`` (:class:`HinfTrackingController`),
@@ -15,11 +18,15 @@ reference window, and evaluate along the true closed loop
 .. math::  \dot V(t, e) = \nabla V(e)\cdot\big[f(x^*(t)+e,\ u(t, x^*(t)+e)) - \dot x^*(t)\big],
            \qquad \dot x^*(t) = f(x^*(t), u^*(t)).
 
-The estimate is :math:`c^* = \min\{V(e) : \dot V(t, e) \ge 0\}` over the samples (excluding
-the ball ``|e| < r_min`` where V̇ is dominated by roundoff); every sample with
-``V(e) < c*`` has V̇ < 0, so ``{V < c*}`` is the largest sublevel set on which the sampled
-decrease condition holds.  Its extent along each direction is reported as a radius.
-It is a certificate only up to the sampling density (documented, not a proof).
+Along each sampled ray the radii are scanned outwards; the ray stops at the first radius
+where V̇ ≥ 0, or V stops increasing or is not positive (beyond that point the sublevel set
+need not be the component containing the origin).  The estimate ``c*`` is the smallest V at
+such a stopping point over all rays and times; every sample inside ``{V < c*}`` on the rays
+has V̇ < 0.  For a *tracking* error system, V of a fixed design is not in general a
+Lyapunov function of the time-varying error dynamics, so ``c*`` can be very small even when
+the simulations converge: that is an honest outcome, not a bug.  The extent of
+``{V < c*}`` along each direction is reported as a radius.  It is a certificate only up
+to the sampling density (documented, not a proof).
 """
 
 from __future__ import annotations
@@ -114,11 +121,18 @@ def _converges(
     t_final: float,
     converge_tol: float,
     options: dict[str, Any],
+    contraction: float = 0.5,
 ) -> bool:
+    """The run from ``x0`` succeeds and is attracted: its final state error
+    ``‖x(T) − x*(T)‖`` is below ``max(converge_tol, contraction · ‖x0 − x*(0)‖)``."""
     from .sim import simulate
 
     res = simulate(plant, controller, t_final, x0=x0, **options)
-    return bool(res.success and res.metrics["e_linf_tail"] < converge_tol)
+    if not res.success:
+        return False
+    e0 = float(np.linalg.norm(res.x[0] - res.x_star[0]))
+    e_end = float(np.linalg.norm(res.x[-1] - res.x_star[-1]))
+    return e_end <= max(converge_tol, contraction * e0)
 
 
 def _bisect_direction(args: tuple[Any, ...]) -> tuple[float, int]:
@@ -167,8 +181,10 @@ def sublevel_estimate(
     if not math.isfinite(window):
         window = 2.0 * math.pi
     times = rng.uniform(0.0, window, n_times)
-    worst_level = math.inf
-    for t in times:
+    n_rays = dirs.shape[0]
+    V_all = np.empty((n_times, n_rays, n_radii))
+    bad_all = np.zeros((n_times, n_rays, n_radii), dtype=bool)
+    for it, t in enumerate(times):
         x_star, u_star = controller.desired(float(t))
         X = x_star + E
         U = u_star + controller.feedback(float(t), X, x_star)  # vectorised α(e)
@@ -183,9 +199,19 @@ def sublevel_estimate(
             grad = (1 - lam) * grad + lam * d_j.gradient(E)
             V = (1 - lam) * V + lam * d_j.value(E)
         vdot = np.einsum("ni,ni->n", grad, xdot - ref_dot)
-        bad = vdot >= 0
-        if np.any(bad):
-            worst_level = min(worst_level, float(np.min(V[bad])))
+        V_all[it] = V.reshape(n_rays, n_radii)
+        bad_all[it] = (vdot >= 0).reshape(n_rays, n_radii)
+    # Along each ray keep the part where V is positive and increasing (the component of the
+    # sublevel set that contains the origin); the first radius where V stops increasing or
+    # V̇ ≥ 0 bounds the level.
+    worst_level = math.inf
+    for it in range(n_times):
+        for ray in range(n_rays):
+            v = V_all[it, ray]
+            stop = ~(np.diff(v, prepend=-np.inf) > 0) | (v <= 0) | bad_all[it, ray]
+            hit = np.flatnonzero(stop)
+            if hit.size:
+                worst_level = min(worst_level, float(v[hit[0]]) if v[hit[0]] > 0 else 0.0)
     level = worst_level if math.isfinite(worst_level) else float("nan")
     # extent of {V < c*} along each requested direction (first crossing on a fine grid)
     fine = np.geomspace(r_min, r_max, 400)

@@ -128,7 +128,7 @@ def _readonly(a: ArrayLike) -> FloatArray:
 class TrackingMetrics:
     """Tracking metrics of a run: ``overall`` scalars and ``per_joint`` (n,) arrays.
 
-    Keys (both dicts): ``e_l2, e_linf, e_linf_tail, e_rms, du_l2, du_linf, u_linf``.
+    Keys (both dicts): ``e_l2, e_linf, e_linf_tail, e_rms, du_l2, du_linf, u_l2, u_linf``.
     """
 
     overall: dict[str, float]
@@ -150,7 +150,7 @@ def tracking_metrics(
     With e = q − q_d (link error [rad]), Δu = u − u* (input deviation [N·m]) and u:
 
     * ``e_l2 = (∫ |e(t)|² dt)^½`` (trapezoid rule on ``t``; |·| Euclidean over joints;
-      per joint: ``(∫ e_j² dt)^½``), likewise ``du_l2``;
+      per joint: ``(∫ e_j² dt)^½``), likewise ``du_l2`` and ``u_l2``;
     * ``e_linf = max_{t, j} |e_j(t)|``, likewise ``du_linf`` and ``u_linf``;
     * ``e_linf_tail``: ``max |e|`` over the last ``tail`` fraction of the time span
       (``t ≥ t_0 + (1 − tail)(t_end − t_0)``, "after the transient");
@@ -188,7 +188,7 @@ def tracking_metrics(
     n = ea.shape[1]
     if tt.shape[0] == 0:
         nan = np.full(n, np.nan)
-        keys = ("e_l2", "e_linf", "e_linf_tail", "e_rms", "du_l2", "du_linf", "u_linf")
+        keys = ("e_l2", "e_linf", "e_linf_tail", "e_rms", "du_l2", "du_linf", "u_l2", "u_linf")
         return TrackingMetrics({k: math.nan for k in keys}, {k: nan.copy() for k in keys})
     span = float(tt[-1] - tt[0])
     tail_mask = tt >= tt[0] + (1.0 - tail) * span - 1e-12 * max(span, 1.0)
@@ -202,6 +202,7 @@ def tracking_metrics(
         "e_linf_tail": amax(ea[tail_mask]),
         "du_l2": _l2(tt, da**2),
         "du_linf": amax(da),
+        "u_l2": _l2(tt, ua**2),
         "u_linf": amax(ua),
     }
     per["e_rms"] = per["e_l2"] / math.sqrt(span) if span > 0 else amax(ea)
@@ -211,6 +212,7 @@ def tracking_metrics(
         "e_linf_tail": float(np.max(per["e_linf_tail"])),
         "du_l2": float(_l2(tt, np.sum(da**2, axis=1))),
         "du_linf": float(np.max(per["du_linf"])),
+        "u_l2": float(_l2(tt, np.sum(ua**2, axis=1))),
         "u_linf": float(np.max(per["u_linf"])),
     }
     overall["e_rms"] = overall["e_l2"] / math.sqrt(span) if span > 0 else overall["e_linf"]
@@ -239,7 +241,9 @@ class SimulationResult:
         Disturbance [w_l; w_m] [N·m] at the recorded times (held value for
         ``"worst_case"``, zeros without disturbance).
     x_star, u_star : (K+1, 4n), (K+1, n) ndarrays
-        Desired state and feedforward ``controller.desired(t)`` (NaN if the controller is
+        Desired state ``x*(t)`` and the feedforward: in sampled mode the value the
+        controller's hold rule applies on ``[t_k, t_k + h)`` (so Δu = u − u* is the
+        feedback alone), in continuous mode ``u*(t)`` (NaN if the controller is
         not a :class:`~fjr_pin.control.TrackingController`).
     q_d : (K+1, n) ndarray
         Link reference (``x_star[:, :n]``).
@@ -663,7 +667,8 @@ def simulate(
         for i, ti in enumerate(t_arr):
             xs, us = controller.desired(float(ti))
             x_star[i] = xs
-            u_star[i] = us
+            # sampled: the feedforward the controller holds on [t_k, t_k + h) (hold rule)
+            u_star[i] = us if h is None else controller.hold_feedforward(float(ti), h)
     q_d = x_star[:, :n].copy()
     e = run.x[:, :n] - q_d
     du = run.u - u_star

@@ -1,6 +1,27 @@
 """Controllers: the nonlinear H∞ tracking controller and the baselines, all ``ctrl(t, x) -> u``."""
 
 from .base import Controller, TrackingController
+from .baselines import (
+    CompositeHinf,
+    CompositePID,
+    LinearHinf,
+    MotorPD,
+    TuningResult,
+    tomei_margin,
+    tune_gain_scale,
+)
 from .hinf import HinfTrackingController, design_cache_clear
 
-__all__ = ["Controller", "HinfTrackingController", "TrackingController", "design_cache_clear"]
+__all__ = [
+    "CompositeHinf",
+    "CompositePID",
+    "Controller",
+    "HinfTrackingController",
+    "LinearHinf",
+    "MotorPD",
+    "TrackingController",
+    "TuningResult",
+    "design_cache_clear",
+    "tomei_margin",
+    "tune_gain_scale",
+]
