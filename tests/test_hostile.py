@@ -419,3 +419,16 @@ def test_a_diverging_campaign_sample_is_recorded(tmp_path):
     assert all("diverged at t =" in m for m in res.message)
     assert sorted(p.name for p in (tmp_path / "mc").iterdir()) == [
         "sample_00000.json", "sample_00001.json"]
+
+
+def test_saved_design_loads_against_the_same_robot(tmp_path):
+    """The counterpart of the mismatch cases: a design saved with its robot loads back
+    against an independently loaded copy of that robot, with identical feedback."""
+    path = save_design(design(), tmp_path / "d.npz", spong())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz"]  # no temporary files
+    again = load_design(path, fp.FlexibleJointRobot.from_urdf(URDF_DIR / "spong_1dof.urdf"))
+    x = np.array([0.1, -0.2, 0.05, 0.3])
+    np.testing.assert_array_equal(again.feedback(x), design().feedback(x))
+    rec = again.metadata["robot_record"]
+    assert rec["format_version"] == 1 and rec["joint_names"] == ["joint1"]
+    assert rec["model_hash"] == spong().model_hash()
