@@ -1,0 +1,1067 @@
+r"""Visualisation of flexible-joint runs: meshcat animations and matplotlib plots.
+
+Meshcat
+-------
+:func:`animate` draws three copies of the robot and animates them in real time along a
+:class:`~fjr_pin.sim.SimulationResult`:
+
+* the links at q(t), opaque;
+* the motors at θ(t), a translucent orange "motor ghost" (the spring twist q − θ is the
+  gap between the two);
+* the reference q_d(t), a translucent green ghost.
+
+The visual geometry is the URDF's (cylinders, spheres, boxes, meshes through
+``package://`` URIs), reduced with the same locked joints as the robot; when it cannot be
+loaded (no URDF text, a missing mesh) simple capsules are drawn between the joint frames.
+
+By default :func:`animate` records into an *offline* visualizer (no server, no network):
+``vis.static_html()`` then returns a self-contained page (meshcat's JavaScript inline)
+that plays the animation on load.  The page also reads its URL fragment:
+
+* ``#t=1.25`` pauses the animation at t = 1.25 s (seconds from the start of the run);
+* ``controls=0`` hides meshcat's control panel (``#t=1.25&controls=0``).
+
+``window.fjrSeek(t)`` does the same from a browser console.  :func:`serve` starts a live
+meshcat server on loopback instead and returns its URL.
+
+Plots
+-----
+One function per figure, each writing a PNG (and optionally an SVG) with the Agg backend
+and returning the written paths: :func:`plot_tracking_error`, :func:`plot_effort`,
+:func:`plot_spring_twist`, :func:`plot_value`, :func:`plot_roa`,
+:func:`plot_level_slice`, :func:`plot_comparison`; :func:`save_all_plots` writes the
+standard set for one run.  Units: t [s], q, θ, e [rad], u, Δu [N·m] (m and N for prismatic
+joints).
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+import os
+import re
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from .exceptions import DimensionError, ModelError, ParameterError
+
+if TYPE_CHECKING:  # pragma: no cover
+    import meshcat
+
+    from .model import FlexibleJointRobot
+
+__all__ = [
+    "LAYERS",
+    "VisualPart",
+    "animate",
+    "build_animation",
+    "load_robot_geometry",
+    "offline_visualizer",
+    "save_html",
+    "serve",
+    "close_servers",
+    "plot_tracking_error",
+    "plot_effort",
+    "plot_spring_twist",
+    "plot_value",
+    "plot_roa",
+    "plot_level_slice",
+    "plot_comparison",
+    "save_all_plots",
+]
+
+#: The three robot copies and their default RGBA colours.
+LAYERS: dict[str, tuple[float, float, float, float]] = {
+    "link": (0.30, 0.42, 0.62, 1.0),
+    "motor": (1.00, 0.55, 0.00, 0.35),
+    "reference": (0.10, 0.70, 0.25, 0.35),
+}
+_ROOT = "fjr"
+_MAX_FPS = 60.0
+_BACKGROUND = (1.0, 1.0, 1.0)
+_PINOCCHIO_DEFAULT_COLOR = (0.9, 0.9, 0.9, 1.0)
+
+
+# =============================================================================== checks
+
+
+def _result_arrays(robot: FlexibleJointRobot, result: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(t (K+1,), x (K+1, 4n)) of ``result``, checked against ``robot``."""
+    n = robot.n_joints
+    t = np.asarray(result.t, dtype=float)
+    x = np.asarray(result.x, dtype=float)
+    if t.ndim != 1 or t.size < 1:
+        raise DimensionError(f"`result.t` must be a non-empty (K+1,) array, found {t.shape}.")
+    if x.ndim != 2 or x.shape != (t.size, 4 * n):
+        raise DimensionError(
+            f"`result.x` must have shape (K+1, 4n) = ({t.size}, {4 * n}) for robot "
+            f"'{robot.name}' with n = {n} joints, but found {x.shape}; was the result "
+            f"simulated with a different robot?"
+        )
+    if t.size > 1 and np.any(np.diff(t) <= 0):
+        raise DimensionError("`result.t` must be strictly increasing.")
+    return t, x
+
+
+def _reference_array(robot: FlexibleJointRobot, result: Any, k: int) -> np.ndarray | None:
+    q_d = getattr(result, "q_d", None)
+    if q_d is None:
+        return None
+    q_d = np.asarray(q_d, dtype=float)
+    if q_d.shape != (k, robot.n_joints):
+        raise DimensionError(
+            f"`result.q_d` must have shape (K+1, n) = ({k}, {robot.n_joints}), "
+            f"found {q_d.shape}."
+        )
+    if not np.all(np.isfinite(q_d)):
+        return None  # no reference (not a tracking controller)
+    return q_d
+
+
+# =============================================================================== geometry
+
+
+@dataclass(frozen=True)
+class VisualPart:
+    """One visual shape rigidly attached to joint ``joint`` (0 = the base).
+
+    ``placement`` (4, 4) is the pose of the meshcat shape in the joint frame [m]; meshcat
+    cylinders run along their y axis, so it includes the turn from the URDF's z axis.
+    ``size``: cylinder (length, radius), sphere (radius,), box (lx, ly, lz) [m]; meshes
+    carry ``vertices`` (V, 3) [m] (already scaled) and ``faces`` (F, 3).
+    """
+
+    name: str
+    joint: int
+    placement: np.ndarray  # (4, 4) in the joint frame (includes the shape's own offset)
+    kind: str  # "cylinder", "sphere", "box", "mesh"
+    size: tuple[float, ...]  # cylinder (length, radius); sphere (r,); box (lx, ly, lz)
+    color: tuple[float, ...] | None = None  # RGBA from the URDF material, if any
+    vertices: np.ndarray | None = None
+    faces: np.ndarray | None = None
+
+
+_RX90 = np.array([[1.0, 0, 0, 0], [0, 0, -1.0, 0], [0, 1.0, 0, 0], [0, 0, 0, 1.0]])
+
+
+def _package_dirs(urdf_path: str | None) -> list[str]:
+    if urdf_path is None:
+        return []
+    p = Path(urdf_path).resolve()
+    return [str(d) for d in list(p.parents)[:8]]
+
+
+def _parts_from_geometry(gm: Any) -> list[VisualPart]:
+    import coal
+
+    parts: list[VisualPart] = []
+    for i, obj in enumerate(gm.geometryObjects):
+        geo = obj.geometry
+        M = np.asarray(obj.placement.homogeneous, dtype=float)
+        color = tuple(float(c) for c in np.asarray(obj.meshColor))
+        col = None if np.allclose(color, _PINOCCHIO_DEFAULT_COLOR) else color
+        name = f"{i:02d}_{_clean(obj.name)}"
+        j = int(obj.parentJoint)
+        if isinstance(geo, coal.Cylinder):
+            parts.append(VisualPart(name, j, M @ _RX90, "cylinder",
+                               (2 * float(geo.halfLength), float(geo.radius)), col))
+        elif isinstance(geo, coal.Capsule):
+            h, r = 2 * float(geo.halfLength), float(geo.radius)
+            parts.append(VisualPart(name, j, M @ _RX90, "cylinder", (h, r), col))
+            for s, sign in (("a", 1.0), ("b", -1.0)):
+                T = np.eye(4)
+                T[2, 3] = sign * h / 2
+                parts.append(VisualPart(name + s, j, M @ T, "sphere", (r,), col))
+        elif isinstance(geo, coal.Sphere):
+            parts.append(VisualPart(name, j, M, "sphere", (float(geo.radius),), col))
+        elif isinstance(geo, coal.Box):
+            parts.append(VisualPart(name, j, M, "box", tuple(2 * np.asarray(geo.halfSide)), col))
+        elif hasattr(geo, "vertices") and hasattr(geo, "num_tris"):
+            verts = np.asarray(geo.vertices(), dtype=float)  # scaled by meshScale on load
+            faces = np.array(
+                [[int(t[0]), int(t[1]), int(t[2])]
+                 for t in (geo.tri_indices(k) for k in range(geo.num_tris))],
+                dtype=np.int64,
+            ).reshape(-1, 3)
+            if verts.size == 0 or faces.size == 0:
+                continue
+            parts.append(VisualPart(name, j, M, "mesh", (), col, verts, faces))
+        else:
+            raise ModelError(f"visual '{obj.name}' has an unsupported shape {type(geo).__name__}.")
+    return parts
+
+
+def _clean(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", name) or "_"
+
+
+def _urdf_parts(robot: FlexibleJointRobot) -> list[VisualPart]:
+    """Visual shapes of the robot's URDF, reduced with the robot's joint selection."""
+    from .model import _prepare_urdf_text
+
+    text = robot.urdf_text
+    if text is None:
+        raise ModelError(f"robot '{robot.name}' has no URDF text.")
+    prepared, _ = _prepare_urdf_text(text, f"URDF of '{robot.name}'")
+    full = pin.buildModelFromXML(prepared)
+    gm = pin.buildGeomFromUrdfString(
+        full, prepared, pin.GeometryType.VISUAL, package_dirs=_package_dirs(robot.urdf_path)
+    )
+    keep = set(robot.joint_names)
+    lock = [full.getJointId(nm) for nm in list(full.names)[1:] if nm not in keep]
+    if lock:
+        reduced, gm = pin.buildReducedModel(full, gm, lock, pin.neutral(full))
+    else:
+        reduced = full
+    if list(reduced.names) != list(robot.model.names):
+        raise ModelError(
+            f"the visual model of '{robot.name}' has joints {list(reduced.names)}, the robot "
+            f"{list(robot.model.names)}."
+        )
+    parts = _parts_from_geometry(gm)
+    if not parts:
+        raise ModelError(f"the URDF of '{robot.name}' has no visual geometry.")
+    return parts
+
+
+def _capsule_parts(robot: FlexibleJointRobot) -> list[VisualPart]:
+    """Capsules between joint frames (and out to frames attached to the last joints)."""
+    model = robot.model
+    segments: list[tuple[int, np.ndarray]] = []  # (joint the segment is fixed to, end point)
+    for j in range(1, model.njoints):
+        segments.append((int(model.parents[j]), np.asarray(model.jointPlacements[j].translation)))
+    for f in model.frames:
+        if f.parentJoint > 0:
+            segments.append((int(f.parentJoint), np.asarray(f.placement.translation)))
+    lengths = [float(np.linalg.norm(p)) for _, p in segments]
+    scale = max([v for v in lengths if v > 1e-6], default=0.2)
+    radius = max(0.01, min(0.05, 0.08 * scale))
+    parts: list[VisualPart] = []
+    seen: set[tuple[int, tuple[float, ...]]] = set()
+    for i, (j, p) in enumerate(segments):
+        L = float(np.linalg.norm(p))
+        key = (j, tuple(np.round(p, 6)))
+        if L < 1e-6 or key in seen:
+            continue
+        seen.add(key)
+        z = p / L
+        a = np.array([1.0, 0, 0]) if abs(z[0]) < 0.9 else np.array([0, 1.0, 0])
+        xax = np.cross(a, z)
+        xax /= np.linalg.norm(xax)
+        T = np.eye(4)
+        T[:3, :3] = np.column_stack([xax, np.cross(z, xax), z])
+        T[:3, 3] = p / 2
+        parts.append(VisualPart(f"seg{i:02d}", j, T @ _RX90, "cylinder", (L, radius)))
+        E = np.eye(4)
+        E[:3, 3] = p
+        parts.append(VisualPart(f"end{i:02d}", j, E, "sphere", (1.3 * radius,)))
+    for j in range(1, model.njoints):
+        parts.append(VisualPart(f"joint{j:02d}", j, np.eye(4), "sphere", (1.6 * radius,)))
+    return parts
+
+
+def load_robot_geometry(robot: FlexibleJointRobot, *, fallback: bool = True) -> list[VisualPart]:
+    """The visual shapes of ``robot``, each rigidly attached to one joint.
+
+    From the URDF's ``<visual>`` elements when possible (meshes resolved from the
+    directories above the URDF, as example-robot-data lays them out); otherwise, with
+    ``fallback=True``, capsules between the joint frames.
+    """
+    try:
+        return _urdf_parts(robot)
+    except (ModelError, ValueError, RuntimeError, OSError):
+        if not fallback:
+            raise
+        return _capsule_parts(robot)
+
+
+# =============================================================================== offline
+
+
+class _OfflineWindow:
+    """A stand-in for meshcat's ``ViewerWindow`` that keeps the scene in memory.
+
+    It implements the server's scene tree, so ``Visualizer.static_html()`` works with no
+    server, no port and no network.
+    """
+
+    web_url: str | None = None
+    server_proc: None = None
+
+    def __init__(self) -> None:
+        from meshcat.servers.tree import SceneTree
+
+        self.tree = SceneTree()
+        self.info: dict[str, Any] = {}
+
+    def send(self, command: Any) -> None:
+        import umsgpack
+        from meshcat.servers.tree import SceneTree, find_node
+
+        data = command.lower()
+        packed = umsgpack.packb(data)
+        path = [p for p in str(data["path"]).split("/") if p]
+        cmd = data["type"]
+        if cmd == "delete":
+            if path:
+                parent = find_node(self.tree, path[:-1])
+                parent.pop(path[-1], None)
+            else:
+                self.tree = SceneTree()
+            return
+        node = find_node(self.tree, path)
+        if cmd == "set_object":
+            node.object = packed
+            node.properties = []
+        elif cmd == "set_transform":
+            node.transform = packed
+        elif cmd == "set_property":
+            node.properties.append(packed)
+        elif cmd == "set_animation":
+            node.animation = packed
+        else:
+            raise ParameterError(f"the offline meshcat window cannot handle '{cmd}' commands.")
+
+    def commands(self) -> list[bytes]:
+        """The scene as msgpack commands: objects, properties, transforms, then animations."""
+        from meshcat.servers.tree import walk
+
+        out: list[bytes] = []
+        anims: list[bytes] = []
+        for node in walk(self.tree):
+            if node.object is not None:
+                out.append(node.object)
+            out.extend(node.properties)
+            if node.transform is not None:
+                out.append(node.transform)
+            if node.animation is not None:
+                anims.append(node.animation)
+        return out + anims
+
+    def get_scene(self) -> str:
+        return _page(self.commands(), self.info)
+
+    def wait(self) -> str:
+        raise ParameterError(
+            "this is an offline meshcat visualizer (no server); use `fjr_pin.viz.serve(...)` "
+            "for a live viewer or `save_html(...)` for a page."
+        )
+
+    def get_image(self) -> Any:
+        self.wait()
+
+    def open(self) -> _OfflineWindow:
+        self.wait()
+        return self
+
+    def close(self) -> None:
+        pass
+
+
+_SEEK_JS = r"""
+(function () {
+  var cmds = %(commands)s;
+  for (var i = 0; i < cmds.length; i++) {
+    var s = atob(cmds[i]), a = new Uint8Array(s.length);
+    for (var k = 0; k < s.length; k++) a[k] = s.charCodeAt(k);
+    viewer.handle_command_bytearray(a);
+  }
+  window.fjrAnimation = %(info)s;
+  var cam = window.fjrAnimation.camera;
+  if (cam) {
+    viewer.camera.position.set(cam.position[0], cam.position[1], cam.position[2]);
+    viewer.controls.target.set(cam.target[0], cam.target[1], cam.target[2]);
+    viewer.controls.update();
+    viewer.set_dirty();
+  }
+  window.fjrSeek = function (t) {
+    var an = viewer.animator;
+    an.pause();
+    an.seek(t);
+    an.display_progress(t);
+  };
+  function fromHash() {
+    var p = new URLSearchParams(window.location.hash.replace(/^#/, ""));
+    if (p.has("t")) window.fjrSeek(parseFloat(p.get("t")));
+    if (p.get("controls") === "0") viewer.gui.domElement.style.display = "none";
+  }
+  fromHash();
+  window.addEventListener("hashchange", fromHash);
+})();
+"""
+
+
+def _page(commands: Sequence[bytes], info: Mapping[str, Any] | None = None) -> str:
+    """A self-contained HTML page: meshcat's viewer inline, the scene, the seek hook."""
+    from meshcat.servers.zmqserver import VIEWER_ROOT
+
+    js = Path(VIEWER_ROOT, "main.min.js").read_text(encoding="utf-8")
+    payload = json.dumps([base64.b64encode(c).decode("ascii") for c in commands])
+    script = _SEEK_JS % {"commands": payload, "info": json.dumps(dict(info or {}))}
+    return (
+        "<!DOCTYPE html>\n<html>\n<head><meta charset=\"utf-8\"><title>fjr_pin</title>\n"
+        "<style>body {margin: 0;} #meshcat-pane {width: 100vw; height: 100vh; "
+        "overflow: hidden;}</style>\n</head>\n<body>\n<div id=\"meshcat-pane\"></div>\n"
+        f"<script>\n{js}\n</script>\n<script>\n"
+        "var viewer = new MeshCat.Viewer(document.getElementById(\"meshcat-pane\"));\n"
+        f"{script}</script>\n</body>\n</html>\n"
+    )
+
+
+def offline_visualizer() -> meshcat.Visualizer:
+    """A ``meshcat.Visualizer`` that records its scene in memory (no server, no network).
+
+    ``vis.static_html()`` returns a self-contained page; ``vis.wait()`` and
+    ``vis.get_image()`` raise instead of blocking.
+    """
+    return _visualizer(_OfflineWindow())
+
+
+def _visualizer(window: _OfflineWindow) -> meshcat.Visualizer:
+    import meshcat
+
+    return meshcat.Visualizer(window=window)
+
+
+# =============================================================================== animation
+
+
+def _frame_times(t: np.ndarray, fps: float | None) -> tuple[np.ndarray, float]:
+    """Playback times (from t[0]) on a uniform grid of ≤ 60 frames per second."""
+    T = float(t[-1] - t[0])
+    if fps is None:
+        rate = 1.0 / float(np.median(np.diff(t))) if t.size > 1 else _MAX_FPS
+        fps = min(_MAX_FPS, rate)
+    else:
+        fps = float(fps)
+        if not (0.0 < fps <= _MAX_FPS) or not math.isfinite(fps):
+            raise ParameterError(f"`fps` must be in (0, {_MAX_FPS:g}] frames/s, got {fps}.")
+    if T <= 0.0:
+        return np.zeros(1), fps
+    k = int(math.floor(T * fps + 1e-9))
+    tau = np.arange(k + 1) / fps
+    if T - tau[-1] > 1e-9:
+        tau = np.append(tau, T)
+    return tau, fps
+
+
+def _interp(t: np.ndarray, y: np.ndarray, ti: np.ndarray) -> np.ndarray:
+    if t.size == 1:
+        return np.repeat(y[:1], ti.size, axis=0)
+    return np.column_stack([np.interp(ti, t, y[:, i]) for i in range(y.shape[1])])
+
+
+def _joint_node(model: pin.Model, j: int) -> str:
+    return f"{j:02d}_{_clean(model.names[j])}"
+
+
+def _layer_trajectories(
+    robot: FlexibleJointRobot,
+    result: Any,
+    *,
+    show_motor: bool,
+    show_reference: bool,
+    fps: float | None,
+) -> tuple[np.ndarray, float, dict[str, np.ndarray]]:
+    t, x = _result_arrays(robot, result)
+    n = robot.n_joints
+    tau, rate = _frame_times(t, fps)
+    ti = t[0] + tau
+    layers = {"link": _interp(t, x[:, :n], ti)}
+    if show_motor:
+        layers["motor"] = _interp(t, x[:, 2 * n : 3 * n], ti)
+    if show_reference:
+        q_d = _reference_array(robot, result, t.size)
+        if q_d is not None:
+            layers["reference"] = _interp(t, q_d, ti)
+    return tau, rate, layers
+
+
+def build_animation(
+    robot: FlexibleJointRobot,
+    result: Any,
+    *,
+    vis: meshcat.Visualizer | None = None,
+    show_motor: bool = True,
+    show_reference: bool = True,
+    fps: float | None = None,
+) -> meshcat.animation.Animation:
+    """The keyframes of :func:`animate` as a ``meshcat.animation.Animation``.
+
+    One clip per joint node ``/fjr/<layer>/<jj>_<joint>`` (layers ``"link"`` at q,
+    ``"motor"`` at θ, ``"reference"`` at q_d) with ``position`` and ``quaternion``
+    tracks: the joint placement ``oMi`` from forward kinematics of ``robot.model``.
+    Frames are uniform in time at ``fps`` (default: the data rate, at most 60 frames/s);
+    keyframe ``k`` is at ``k / fps`` seconds after ``result.t[0]``.
+    """
+    import meshcat
+    from meshcat.animation import Animation, AnimationClip, AnimationTrack
+
+    tau, rate, layers = _layer_trajectories(
+        robot, result, show_motor=show_motor, show_reference=show_reference, fps=fps
+    )
+    base = (vis if vis is not None else meshcat.Visualizer(window=_OfflineWindow()))[_ROOT]
+    model = robot.model
+    data = model.createData()
+    frames = list(tau * rate)
+    anim = Animation(default_framerate=rate)
+    for layer, Q in layers.items():
+        pos = np.zeros((model.njoints, tau.size, 3))
+        quat = np.zeros((model.njoints, tau.size, 4))
+        for k in range(tau.size):
+            pin.forwardKinematics(model, data, Q[k])
+            for j in range(1, model.njoints):
+                oMi = data.oMi[j]
+                pos[j, k] = oMi.translation
+                quat[j, k] = pin.Quaternion(oMi.rotation).coeffs()  # x, y, z, w (three.js)
+        for j in range(1, model.njoints):
+            path = base[layer][_joint_node(model, j)].path
+            tracks = {
+                "position": AnimationTrack("position", "vector3", list(frames),
+                                           pos[j].tolist()),
+                "quaternion": AnimationTrack("quaternion", "quaternion", list(frames),
+                                             quat[j].tolist()),
+            }
+            anim.clips[path] = AnimationClip(tracks=tracks, fps=rate)
+    return anim
+
+
+def _material(color: Sequence[float]) -> Any:
+    import meshcat.geometry as g
+
+    r, gg, b, a = (float(c) for c in color)
+    rgb = (int(round(255 * r)) << 16) | (int(round(255 * gg)) << 8) | int(round(255 * b))
+    return g.MeshLambertMaterial(color=rgb, opacity=a, transparent=a < 1.0)
+
+
+def _geometry(part: VisualPart) -> Any:
+    import meshcat.geometry as g
+
+    if part.kind == "cylinder":
+        return g.Cylinder(part.size[0], part.size[1])
+    if part.kind == "sphere":
+        return g.Sphere(part.size[0])
+    if part.kind == "box":
+        return g.Box(list(part.size))
+    return g.TriangularMeshGeometry(part.vertices, part.faces)
+
+
+def _camera_view(
+    robot: FlexibleJointRobot, parts: Sequence[VisualPart], qs: Sequence[np.ndarray]
+) -> dict[str, list[float]]:
+    """Camera position and orbit target, in the camera parent's frame (meshcat rotates the
+    camera node by Rx(π/2): local (x, y, z) is world (x, −z, y))."""
+    model, data = robot.model, robot.model.createData()
+    pts = [np.zeros(3)]
+    for q in qs:
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacements(model, data)
+        pts += [np.asarray(data.oMi[j].translation) for j in range(model.njoints)]
+        pts += [np.asarray(f.translation) for f in data.oMf]
+        for p in parts:
+            M = np.asarray(data.oMi[p.joint].homogeneous) @ p.placement
+            if p.vertices is not None:
+                pts += list((M[:3, :3] @ p.vertices[:: max(1, len(p.vertices) // 50)].T).T
+                            + M[:3, 3])
+            else:
+                pts.append(M[:3, 3])
+    P = np.array(pts)
+    center = 0.5 * (P.min(axis=0) + P.max(axis=0))
+    reach = max(float(np.max(np.linalg.norm(P - center, axis=1))), 0.2) + 0.1
+    d = np.array([0.35, -1.0, 0.45])
+    eye = center + 1.6 * reach * d / np.linalg.norm(d)
+
+    def local(w: np.ndarray) -> list[float]:
+        return [float(w[0]), float(w[2]), float(-w[1])]
+
+    return {"position": local(eye), "target": local(center)}
+
+
+def animate(
+    robot: FlexibleJointRobot,
+    result: Any,
+    *,
+    vis: meshcat.Visualizer | None = None,
+    show_motor: bool = True,
+    show_reference: bool = True,
+    fps: float | None = None,
+    loop: bool = True,
+    play: bool = True,
+    grid: bool = True,
+    colors: Mapping[str, Sequence[float]] | None = None,
+) -> meshcat.Visualizer:
+    """Draw ``robot`` and animate it along ``result`` in real time.
+
+    Parameters
+    ----------
+    robot : FlexibleJointRobot
+        The robot of the run (n joints).
+    result : SimulationResult or any object with ``t`` (K+1,) [s], ``x`` (K+1, 4n)
+        (x = [q, q̇, θ, θ̇]) and optionally ``q_d`` (K+1, n) [rad].
+    vis : meshcat.Visualizer, optional
+        Where to draw (e.g. a live ``meshcat.Visualizer()``); default: a new
+        :func:`offline_visualizer`.  The subtree ``/fjr`` is replaced.
+    show_motor, show_reference : bool
+        Draw the motor ghost at θ(t) and the reference ghost at q_d(t) (skipped if
+        ``q_d`` is absent or NaN).
+    fps : float, optional
+        Keyframe rate (≤ 60 frames/s); default min(60, data rate).
+    loop, play : bool
+        Repeat the animation forever; start playing on load.
+    grid : bool
+        Show meshcat's ground grid.
+    colors : mapping, optional
+        RGBA overrides per layer (``"link"``, ``"motor"``, ``"reference"``).
+
+    Returns
+    -------
+    meshcat.Visualizer
+        ``vis``; ``vis.static_html()`` is a page that plays the run.
+
+    Raises
+    ------
+    DimensionError
+        ``result`` does not fit the robot (e.g. it has a different n).
+    """
+    if vis is None:
+        vis = offline_visualizer()
+    _draw(robot, result, vis, show_motor=show_motor, show_reference=show_reference, fps=fps,
+          loop=loop, play=play, grid=grid, colors=colors)
+    return vis
+
+
+def _draw(
+    robot: FlexibleJointRobot,
+    result: Any,
+    vis: meshcat.Visualizer,
+    *,
+    show_motor: bool,
+    show_reference: bool,
+    fps: float | None,
+    loop: bool,
+    play: bool,
+    grid: bool,
+    colors: Mapping[str, Sequence[float]] | None,
+) -> dict[str, list[float]]:
+    """Body of :func:`animate`; returns the camera view."""
+    unknown = set(colors or {}) - set(LAYERS)
+    if unknown:
+        raise ParameterError(f"unknown layer(s) {sorted(unknown)} in `colors`; "
+                             f"valid: {', '.join(LAYERS)}.")
+    anim = build_animation(robot, result, vis=vis, show_motor=show_motor,
+                           show_reference=show_reference, fps=fps)
+    _, _, layers = _layer_trajectories(robot, result, show_motor=show_motor,
+                                       show_reference=show_reference, fps=fps)
+    parts = load_robot_geometry(robot)
+    model = robot.model
+    data = model.createData()
+    root = vis[_ROOT]
+    root.delete()
+    for layer, Q in layers.items():
+        base_color = tuple((colors or {}).get(layer, LAYERS[layer]))
+        if len(base_color) == 3:
+            base_color = (*base_color, LAYERS[layer][3])
+        pin.forwardKinematics(model, data, Q[0])
+        for j in range(1, model.njoints):
+            node = root[layer][_joint_node(model, j)]
+            node.set_transform(np.asarray(data.oMi[j].homogeneous))
+        for p in parts:
+            node = root[layer]["base"] if p.joint == 0 else root[layer][_joint_node(model, p.joint)]
+            color = base_color
+            if layer == "link" and p.color is not None and not colors:
+                color = p.color
+            shape = node[p.name]
+            shape.set_object(_geometry(p), _material(color))
+            shape.set_transform(p.placement)
+    vis["/Background"].set_property("top_color", list(_BACKGROUND))
+    vis["/Background"].set_property("bottom_color", list(_BACKGROUND))
+    vis["/Grid"].set_property("visible", bool(grid))
+    vis["/Axes"].set_property("visible", False)
+    qs = [Q[k] for Q in layers.values() for k in range(0, len(Q), 5)]
+    view = _camera_view(robot, parts, qs)
+    # meshcat's orbit target stays at the origin in a live viewer; the page moves it
+    vis["/Cameras/default/rotated/<object>"].set_property("position", view["position"])
+    vis.set_animation(anim, play=play, repetitions=math.inf if loop else 1)
+    if isinstance(vis.window, _OfflineWindow):
+        t = np.asarray(result.t, dtype=float)
+        vis.window.info = {"robot": robot.name, "n_joints": robot.n_joints,
+                           "duration": float(t[-1] - t[0]), "t0": float(t[0]),
+                           "fps": float(anim.default_framerate), "camera": view}
+    return view
+
+
+def save_html(
+    robot: FlexibleJointRobot, result: Any, path: str | os.PathLike[str], **kwargs: Any
+) -> Path:
+    """Write a self-contained page that plays the animation of :func:`animate`.
+
+    The page inlines meshcat's viewer (no network needed) and the keyframes; it plays on
+    load and loops.  Its URL fragment ``#t=SECONDS`` pauses it at that time and
+    ``controls=0`` hides the control panel.  ``kwargs`` go to :func:`animate` (``vis`` is
+    not accepted: the page is built offline).
+    """
+    if "vis" in kwargs:
+        raise TypeError("save_html() builds its own offline visualizer; do not pass `vis`.")
+    vis = animate(robot, result, **kwargs)
+    html = vis.static_html()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(html, encoding="utf-8")
+    return out
+
+
+_LIVE: list[Any] = []
+
+
+def serve(robot: FlexibleJointRobot, result: Any, *, zmq_url: str | None = None,
+          **kwargs: Any) -> str:
+    """Start a meshcat server on loopback, animate ``result`` in it and return its URL.
+
+    Does not block; the server runs while this process lives (or until
+    :func:`close_servers`).  ``zmq_url`` connects to a running ``meshcat-server``
+    instead.  ``kwargs`` go to :func:`animate`.
+    """
+    import meshcat
+
+    _result_arrays(robot, result)  # fail before starting a server
+    vis = meshcat.Visualizer(zmq_url=zmq_url)
+    _LIVE.append(vis)
+    animate(robot, result, vis=vis, **kwargs)
+    url = vis.url()
+    print(f"fjr_pin: meshcat viewer at {url}")
+    return str(url)
+
+
+def close_servers() -> None:
+    """Stop the meshcat servers started by :func:`serve`."""
+    while _LIVE:
+        vis = _LIVE.pop()
+        proc = getattr(vis.window, "server_proc", None)
+        try:
+            vis.window.zmq_socket.close(linger=0)
+        except Exception:  # pragma: no cover - best effort
+            pass
+        if proc is not None:
+            proc.kill()
+            proc.wait(timeout=10)
+
+
+# =============================================================================== plots
+
+
+def _figure(rows: int = 1, cols: int = 1, *, height: float = 2.2, width: float = 7.0,
+            sharex: bool = True) -> tuple[Any, np.ndarray]:
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, max(2.6, height * rows + 0.6)), layout="constrained")
+    axes = fig.subplots(rows, cols, sharex=sharex, squeeze=False)
+    return fig, axes
+
+
+def _save(fig: Any, path: str | os.PathLike[str], svg: bool) -> list[Path]:
+    out = Path(path)
+    if out.suffix.lower() not in (".png", ".svg"):
+        out = out.with_suffix(out.suffix + ".png") if out.suffix else out.with_suffix(".png")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    paths = [out]
+    if svg and out.suffix.lower() != ".svg":
+        s = out.with_suffix(".svg")
+        fig.savefig(s)
+        paths.append(s)
+    return paths
+
+
+def _arr(result: Any, name: str, width: int | None = None) -> np.ndarray:
+    a = np.asarray(getattr(result, name), dtype=float)
+    t = np.asarray(result.t, dtype=float)
+    if a.ndim != 2 or a.shape[0] != t.size or (width is not None and a.shape[1] != width):
+        want = f"({t.size}, {width if width is not None else 'n'})"
+        raise DimensionError(f"`result.{name}` must have shape {want}, found {a.shape}.")
+    return a
+
+
+def _n(result: Any) -> int:
+    u = np.asarray(result.u)
+    if u.ndim != 2:
+        raise DimensionError(f"`result.u` must have shape (K+1, n), found {u.shape}.")
+    return int(u.shape[1])
+
+
+def _per_joint_axes(n: int, *, max_rows: int = 7) -> tuple[Any, np.ndarray, bool]:
+    if n <= max_rows:
+        fig, axes = _figure(n, 1, height=1.6 if n > 2 else 2.2)
+        return fig, axes[:, 0], True
+    fig, axes = _figure(1, 1, height=3.5)
+    return fig, np.repeat(axes[0, 0], n), False
+
+
+def _title(result: Any, what: str) -> str:
+    if getattr(result, "success", True):
+        return what
+    return f"{what} (failed: {getattr(result, 'status', '')})"
+
+
+def plot_tracking_error(result: Any, path: str | os.PathLike[str], *,
+                        svg: bool = False) -> list[Path]:
+    """e_i(t) = q_i − q_d,i [rad] for every joint i, one panel per joint (≤ 7 joints)."""
+    n = _n(result)
+    t = np.asarray(result.t, dtype=float)
+    e = _arr(result, "e", n)
+    fig, axes, split = _per_joint_axes(n)
+    for i in range(n):
+        ax = axes[i]
+        ax.plot(t, e[:, i], lw=1.2, label=f"joint {i + 1}")
+        ax.set_ylabel(f"e{i + 1} [rad]" if split else "e [rad]")
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.grid(True, alpha=0.3)
+    if not split:
+        axes[0].legend(fontsize="small", ncol=2)
+    axes[-1].set_xlabel("t [s]")
+    m = getattr(result, "metrics", {}) or {}
+    extra = f"  ‖e‖∞ = {m['e_linf']:.3g} rad, ‖e‖₂ = {m['e_l2']:.3g} rad·s^½" if (
+        "e_linf" in m and "e_l2" in m) else ""
+    fig.suptitle(_title(result, "Link tracking error e = q − q_d") + extra, fontsize="medium")
+    return _save(fig, path, svg)
+
+
+def plot_effort(result: Any, path: str | os.PathLike[str], *, svg: bool = False) -> list[Path]:
+    """Motor torque u(t) and its deviation Δu = u − u* from the feedforward [N·m]."""
+    n = _n(result)
+    t = np.asarray(result.t, dtype=float)
+    u = _arr(result, "u", n)
+    du = _arr(result, "du", n)
+    u_star = np.asarray(getattr(result, "u_star", np.full_like(u, np.nan)), dtype=float)
+    fig, axes = _figure(2, 1, height=2.3)
+    a0, a1 = axes[0, 0], axes[1, 0]
+    for i in range(n):
+        (line,) = a0.plot(t, u[:, i], lw=1.2, label=f"u{i + 1}")
+        if u_star.shape == u.shape and np.all(np.isfinite(u_star[:, i])):
+            a0.plot(t, u_star[:, i], lw=0.9, ls="--", color=line.get_color(),
+                    label=f"u*{i + 1}")
+        a1.plot(t, du[:, i], lw=1.2, label=f"Δu{i + 1}")
+    a0.set_ylabel("u [N·m]")
+    a1.set_ylabel("Δu = u − u* [N·m]")
+    a1.set_xlabel("t [s]")
+    for ax in (a0, a1):
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="small", ncol=min(4, 2 * n))
+    fig.suptitle(_title(result, "Control effort"), fontsize="medium")
+    return _save(fig, path, svg)
+
+
+def plot_spring_twist(result: Any, path: str | os.PathLike[str], *,
+                      svg: bool = False) -> list[Path]:
+    """Spring twist q_i − θ_i [rad] (link minus motor position) for every joint."""
+    n = _n(result)
+    t = np.asarray(result.t, dtype=float)
+    x = _arr(result, "x", 4 * n)
+    fig, axes = _figure(1, 1, height=3.0)
+    ax = axes[0, 0]
+    for i in range(n):
+        ax.plot(t, x[:, i] - x[:, 2 * n + i], lw=1.2, label=f"joint {i + 1}")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("q − θ [rad]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small", ncol=min(4, n))
+    fig.suptitle(_title(result, "Spring twist q − θ"), fontsize="medium")
+    return _save(fig, path, svg)
+
+
+def plot_value(result: Any, value_fn: Callable[[float, np.ndarray], float],
+               path: str | os.PathLike[str], *, svg: bool = False) -> list[Path]:
+    """V(x − x*(t)) along the run; ``value_fn(t, x)`` receives the plant state x (4n,)
+    (``HinfTrackingController.value`` subtracts x*(t) itself).  Log scale if V > 0."""
+    n = _n(result)
+    t = np.asarray(result.t, dtype=float)
+    x = _arr(result, "x", 4 * n)
+    v = np.array([float(value_fn(float(tk), xk)) for tk, xk in zip(t, x, strict=True)])
+    fig, axes = _figure(1, 1, height=3.0)
+    ax = axes[0, 0]
+    ax.plot(t, v, lw=1.2, color="C3")
+    if np.all(np.isfinite(v)) and np.all(v > 0):
+        ax.set_yscale("log")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("V(x − x*)  [units of ½|z|²·s]")
+    ax.grid(True, alpha=0.3, which="both")
+    fig.suptitle(_title(result, "Storage function along the run"), fontsize="medium")
+    return _save(fig, path, svg)
+
+
+def plot_roa(roa: Any, path: str | os.PathLike[str], *, svg: bool = False) -> list[Path]:
+    """Bisection radii of a region-of-attraction estimate per direction (bars, sorted),
+    with the extent of the certified sublevel set {V < c*} along the same directions."""
+    radii = np.asarray(roa.radii, dtype=float)
+    if radii.ndim != 1 or radii.size == 0:
+        raise DimensionError(f"`roa.radii` must be a non-empty (M,) array, found {radii.shape}.")
+    order = np.argsort(radii)
+    idx = np.arange(radii.size)
+    fig, axes = _figure(1, 1, height=3.2)
+    ax = axes[0, 0]
+    ax.bar(idx, radii[order], color="C0", alpha=0.8, label="simulated (bisection)")
+    lv = np.asarray(getattr(roa, "level_radii", np.zeros(0)), dtype=float)
+    if lv.shape == radii.shape and np.any(np.isfinite(lv)):
+        ax.plot(idx, lv[order], "o", ms=3, color="C3", label=f"{{V < c*}}, c* = {roa.level:.3g}")
+    s_max = getattr(roa, "s_max", None)
+    if s_max is not None and np.isfinite(s_max):
+        ax.axhline(float(s_max), color="0.4", ls="--", lw=0.8, label="largest scale tried")
+    ax.set_xlabel("direction (sorted by radius)")
+    ax.set_ylabel("radius [scaled state units]")
+    ax.grid(True, alpha=0.3, axis="y")
+    ax.legend(fontsize="small")
+    fig.suptitle(f"Region of attraction: min radius {np.min(radii):.3g}, "
+                 f"mean {np.mean(radii):.3g}", fontsize="medium")
+    return _save(fig, path, svg)
+
+
+def _state_labels(nx: int) -> list[str]:
+    if nx % 4:
+        return [f"δx{i + 1}" for i in range(nx)]
+    n = nx // 4
+    out = []
+    for name, unit in (("q", "rad"), ("q̇", "rad/s"), ("θ", "rad"), ("θ̇", "rad/s")):
+        out += [f"δ{name}{i + 1} [{unit}]" for i in range(n)]
+    return out
+
+
+def _axis_extent(value: Callable[[np.ndarray], np.ndarray], nx: int, dim: int,
+                 level: float) -> float:
+    """Extent of {V ≤ level} along ±e_dim from 0: the first crossing on a log grid of
+    [1e-4, 1e3], refined by bisection (1e3 if V stays below the level)."""
+    s = np.logspace(-4, 3, 141)
+
+    def v_along(r: np.ndarray, sign: float) -> np.ndarray:
+        X = np.zeros((r.size, nx))
+        X[:, dim] = sign * r
+        return np.asarray(value(X), dtype=float).reshape(-1)
+
+    out = []
+    for sign in (1.0, -1.0):
+        above = np.nonzero(~(v_along(s, sign) <= level))[0]
+        if not above.size:
+            out.append(float(s[-1]))
+            continue
+        k = int(above[0])
+        lo, hi = (0.0 if k == 0 else float(s[k - 1])), float(s[k])
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            if v_along(np.array([mid]), sign)[0] <= level:
+                lo = mid
+            else:
+                hi = mid
+        out.append(lo)
+    return float(max(out))
+
+
+def plot_level_slice(
+    design: Any,
+    level: float,
+    path: str | os.PathLike[str],
+    dims: tuple[int, int] = (0, 1),
+    extent: tuple[float, float, float, float] | None = None,
+    *,
+    center: ArrayLike | None = None,
+    resolution: int = 161,
+    labels: Sequence[str] | None = None,
+    svg: bool = False,
+) -> list[Path]:
+    """2-D slice of the sublevel set {δx : V(δx) ≤ c} of a design.
+
+    The two coordinates ``dims`` vary over ``extent = (x_min, x_max, y_min, y_max)``
+    (default: 1.4 × the set's extent along each axis), the others are held at ``center``
+    (default 0).  ``design.value(X)`` is evaluated on an (N, nx) grid.
+    """
+    c = float(level)
+    if not math.isfinite(c) or c <= 0:
+        raise ParameterError(f"`level` must be a finite number > 0, got {level}.")
+    nx = int(design.n_states)
+    i, j = (int(d) for d in dims)
+    if not (0 <= i < nx and 0 <= j < nx) or i == j:
+        raise DimensionError(f"`dims` must be two different indices in [0, {nx}), got {dims}.")
+    x0 = np.zeros(nx) if center is None else np.asarray(center, dtype=float).reshape(nx)
+    if extent is None:
+        ei = 1.4 * _axis_extent(design.value, nx, i, c)
+        ej = 1.4 * _axis_extent(design.value, nx, j, c)
+        extent = (-ei, ei, -ej, ej)
+    xs = np.linspace(extent[0], extent[1], resolution)
+    ys = np.linspace(extent[2], extent[3], resolution)
+    XX, YY = np.meshgrid(xs, ys)
+    X = np.tile(x0, (XX.size, 1))
+    X[:, i] += XX.ravel()
+    X[:, j] += YY.ravel()
+    V = np.asarray(design.value(X), dtype=float).reshape(XX.shape)
+    fig, axes = _figure(1, 1, height=4.2, width=5.2, sharex=False)
+    ax = axes[0, 0]
+    inside = np.where(V <= c, 1.0, np.nan)
+    ax.contourf(XX, YY, inside, levels=[0.5, 1.5], colors=["C0"], alpha=0.35)
+    finite = np.where(np.isfinite(V), V, np.nanmax(np.where(np.isfinite(V), V, 0)))
+    ax.contour(XX, YY, finite, levels=[c], colors=["C0"], linewidths=1.5)
+    ax.contour(XX, YY, finite, levels=[c / 16, c / 4], colors=["0.5"], linewidths=0.6)
+    ax.plot([x0[i]], [x0[j]], "k+")
+    names = list(labels) if labels is not None else _state_labels(nx)
+    ax.set_xlabel(names[i])
+    ax.set_ylabel(names[j])
+    ax.grid(True, alpha=0.3)
+    fig.suptitle(f"Slice of {{V ≤ {c:.3g}}} (other states at the centre)", fontsize="medium")
+    return _save(fig, path, svg)
+
+
+def plot_comparison(results: Mapping[str, Any], path: str | os.PathLike[str], *,
+                    svg: bool = False) -> list[Path]:
+    """Tracking errors e = q − q_d [rad] of several runs (e.g. controllers) overlaid, one
+    panel per joint (≤ 4 joints; otherwise max over joints |e|∞)."""
+    if not results:
+        raise ParameterError("`results` is empty; pass a mapping {name: result}.")
+    ns = {name: _n(r) for name, r in results.items()}
+    if len(set(ns.values())) != 1:
+        raise DimensionError(f"all results must have the same number of joints, got {ns}.")
+    n = next(iter(ns.values()))
+    split = n <= 4
+    fig, axes = _figure(n if split else 1, 1, height=1.9 if split else 3.2)
+    for k, (name, r) in enumerate(results.items()):
+        t = np.asarray(r.t, dtype=float)
+        e = _arr(r, "e", n)
+        m = getattr(r, "metrics", {}) or {}
+        lab = name + (f" (‖e‖∞ = {m['e_linf']:.2g})" if "e_linf" in m else "")
+        if not getattr(r, "success", True):
+            lab += " [failed]"
+        if split:
+            for i in range(n):
+                axes[i, 0].plot(t, e[:, i], lw=1.1, color=f"C{k % 10}",
+                                label=lab if i == 0 else None)
+        else:
+            axes[0, 0].semilogy(t, np.max(np.abs(e), axis=1), lw=1.1, color=f"C{k % 10}",
+                                label=lab)
+    for i in range(axes.shape[0]):
+        axes[i, 0].set_ylabel(f"e{i + 1} [rad]" if split else "max_i |e_i| [rad]")
+        axes[i, 0].grid(True, alpha=0.3)
+    axes[0, 0].legend(fontsize="small")
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.suptitle("Tracking error by controller", fontsize="medium")
+    return _save(fig, path, svg)
+
+
+def save_all_plots(
+    result: Any,
+    out_dir: str | os.PathLike[str],
+    value_fn: Callable[[float, np.ndarray], float] | None = None,
+    *,
+    svg: bool = False,
+) -> list[Path]:
+    """Write ``tracking_error.png``, ``effort.png``, ``spring_twist.png`` and, with
+    ``value_fn``, ``value.png`` into ``out_dir``; returns the written paths."""
+    d = Path(out_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    paths = plot_tracking_error(result, d / "tracking_error.png", svg=svg)
+    paths += plot_effort(result, d / "effort.png", svg=svg)
+    paths += plot_spring_twist(result, d / "spring_twist.png", svg=svg)
+    if value_fn is not None:
+        paths += plot_value(result, value_fn, d / "value.png", svg=svg)
+    return paths

@@ -1,0 +1,110 @@
+"""Headless-Chromium test of the exported meshcat page: the robot is drawn and it moves.
+
+The page is a local file; Chromium renders WebGL in software (``--disable-gpu``).  Two
+ways of moving the animation are checked:
+
+* seeking: the URL fragment ``#t=SECONDS`` pauses the animation at that time;
+* playing: without a fragment the page autoplays, so a longer virtual-time budget
+  shows a later pose.
+
+Pixels are counted against the page's uniform white background (grid and control panel
+hidden).  Skipped only if no Chromium/Chrome binary is installed (CI installs Debian's
+``chromium``).
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fjr_pin import viz
+from fjr_pin.model import FlexibleJointRobot
+
+URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
+BROWSER = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which(
+    "google-chrome"
+)
+pytestmark = pytest.mark.skipif(
+    BROWSER is None, reason="no chromium / chromium-browser / google-chrome on PATH"
+)
+
+WIDTH, HEIGHT = 800, 600
+MIN_ROBOT_PIXELS = 2_000  # of 480 000; the 1-DOF arm covers ~5 000 at this camera
+MIN_MOVED_PIXELS = 2_000
+
+
+def screenshot(page: Path, out: Path, *, fragment: str = "", budget_ms: int = 1500) -> np.ndarray:
+    """Render ``page#fragment`` headless and return the screenshot as (H, W, 3) floats."""
+    from matplotlib.image import imread
+
+    assert BROWSER is not None
+    cmd = [
+        BROWSER, "--headless", "--no-sandbox", "--disable-gpu",
+        "--allow-file-access-from-files", "--hide-scrollbars",
+        f"--user-data-dir={out.parent / ('profile_' + out.stem)}",
+        f"--screenshot={out}", f"--window-size={WIDTH},{HEIGHT}",
+        f"--virtual-time-budget={budget_ms}",
+        page.resolve().as_uri() + (f"#{fragment}" if fragment else ""),
+    ]
+    proc = subprocess.run(cmd, capture_output=True, timeout=45, check=False)
+    assert out.is_file(), f"no screenshot (exit {proc.returncode}): {proc.stderr[-2000:]!r}"
+    img = np.asarray(imread(out), dtype=float)[..., :3]
+    assert img.shape == (HEIGHT, WIDTH, 3)
+    return img
+
+
+def drawn(img: np.ndarray) -> np.ndarray:
+    """Mask of pixels that differ from the white background."""
+    return np.max(np.abs(img - 1.0), axis=-1) > 0.15  # type: ignore[no-any-return]
+
+
+def moved(a: np.ndarray, b: np.ndarray) -> int:
+    return int(np.count_nonzero(np.max(np.abs(a - b), axis=-1) > 0.15))
+
+
+class Swing:
+    """A run with q = 0.9 sin 2t [rad], θ = q + 0.1 cos 3t, q_d lagging by 0.2 s."""
+
+    def __init__(self, t_final: float = 3.0) -> None:
+        self.t = np.arange(0.0, t_final + 5e-4, 1e-3)
+        q = 0.9 * np.sin(2 * self.t)
+        th = q + 0.1 * np.cos(3 * self.t)
+        self.x = np.column_stack([q, np.gradient(q, self.t), th, np.gradient(th, self.t)])
+        self.q_d = 0.9 * np.sin(2 * (self.t - 0.2))[:, None]
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    robot = FlexibleJointRobot.from_urdf(URDF_DIR / "spong_1dof.urdf")
+    out = tmp_path_factory.mktemp("browser") / "animation.html"
+    # q = 0.9 sin 2t: +0.9 rad at t = π/4 s, −0.9 rad at t = 3π/4 s
+    return viz.save_html(robot, Swing(), out, grid=False)
+
+
+def test_seek_draws_the_robot_at_two_times(page: Path) -> None:
+    a = screenshot(page, page.with_name("seek_a.png"), fragment="t=0.785&controls=0")
+    b = screenshot(page, page.with_name("seek_b.png"), fragment="t=2.356&controls=0")
+    for img in (a, b):
+        assert np.count_nonzero(drawn(img)) > MIN_ROBOT_PIXELS
+        # the opaque link is drawn in its own blue, not only the ghosts
+        r, g, bl = img[..., 0], img[..., 1], img[..., 2]
+        assert np.count_nonzero((bl - r > 0.2) & (bl - g > 0.1)) > 200
+    assert moved(a, b) > MIN_MOVED_PIXELS
+    # the same time twice gives the same picture (the seek is deterministic)
+    a2 = screenshot(page, page.with_name("seek_a2.png"), fragment="t=0.785&controls=0")
+    assert moved(a, a2) < 50
+
+
+def test_page_autoplays(page: Path) -> None:
+    early = screenshot(page, page.with_name("play_early.png"), fragment="controls=0",
+                       budget_ms=500)
+    late = screenshot(page, page.with_name("play_late.png"), fragment="controls=0",
+                      budget_ms=2500)
+    assert np.count_nonzero(drawn(early)) > MIN_ROBOT_PIXELS
+    assert np.count_nonzero(drawn(late)) > MIN_ROBOT_PIXELS
+    assert moved(early, late) > MIN_MOVED_PIXELS
