@@ -54,7 +54,7 @@ from .reference import Reference, as_reference
 if TYPE_CHECKING:  # pragma: no cover
     from .model import FlexibleJointRobot
 
-__all__ = ["InverseDynamics", "TorqueDerivatives"]
+__all__ = ["FeedforwardTable", "InverseDynamics", "TorqueDerivatives"]
 
 _STEP = 0.025
 
@@ -176,3 +176,89 @@ class InverseDynamics:
 
     def __repr__(self) -> str:
         return f"InverseDynamics({self.robot!r})"
+
+
+class FeedforwardTable:
+    r"""Piecewise-Chebyshev interpolant of :math:`x^*(t), u^*(t)` over a time window.
+
+    The exact feedforward costs several RNEA-derivative calls per time; a 1 kHz run with
+    the hold rule needs it at two or three times per millisecond.  For references with a
+    known structure (:meth:`Reference.structure`: analytic between breakpoints, possibly
+    periodic) the window is split at the breakpoints into pieces of at most ``piece``
+    seconds, x* and u* are evaluated exactly at ``nodes`` Chebyshev points per piece, and
+    any time in the window is interpolated (spectrally accurate: with the defaults, 0.05 s
+    pieces and 12 nodes, the interpolation error of a 10 rad/s motion is ≈ 1e-13 relative).
+    Periodic references need one period only.  The table checks itself at ``checks``
+    seeded random times against the exact values and raises ``ArithmeticError`` if the
+    relative error exceeds ``rtol`` (the caller then evaluates exactly).
+    """
+
+    def __init__(
+        self,
+        inverse: InverseDynamics,
+        ref: Reference,
+        t0: float,
+        t1: float,
+        *,
+        piece: float = 0.05,
+        nodes: int = 12,
+        rtol: float = 1e-9,
+        checks: int = 8,
+    ) -> None:
+        from numpy.polynomial import chebyshev as cheb
+
+        structure = ref.structure()
+        if structure is None:
+            raise ValueError("the reference has no known structure; evaluate exactly")
+        period, bps = structure
+        self.period = period
+        lo, hi = (0.0, period) if period else (float(t0), float(t1))
+        if hi <= lo:
+            hi = lo + piece
+        cuts = sorted({lo, hi, *(b for b in bps if lo < b < hi)})
+        edges: list[float] = []
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+            m = max(1, int(np.ceil((b - a) / piece)))
+            edges.extend(np.linspace(a, b, m + 1)[:-1].tolist())
+        edges.append(cuts[-1])
+        self.edges = np.asarray(edges)
+        n_pieces = self.edges.size - 1
+        z = np.cos(np.pi * (np.arange(nodes) + 0.5) / nodes)  # nodes on [-1, 1]
+        left, right = self.edges[:-1], self.edges[1:]
+        ts = (0.5 * (left + right))[:, None] + (0.5 * (right - left))[:, None] * z[None, :]
+        xs, us = inverse.feedforward(ref, ts.ravel())
+        vals = np.concatenate([xs, us], axis=1).reshape(n_pieces, nodes, -1)
+        to_coef = np.linalg.inv(cheb.chebvander(z, nodes - 1))  # values -> Chebyshev coeffs
+        self._coef = np.einsum("kj,pjd->pkd", to_coef, vals)
+        self._nodes = nodes
+        self._nx = xs.shape[1]
+        # self-check against exact values
+        rng = np.random.default_rng(0)
+        tc = rng.uniform(lo, hi, checks)
+        xe, ue = inverse.feedforward(ref, tc)
+        xi, ui = self(tc)
+        scale = max(1.0, float(np.max(np.abs(vals))))
+        err = max(float(np.max(np.abs(xi - xe))), float(np.max(np.abs(ui - ue)))) / scale
+        self.check_error = err
+        if not err <= rtol:
+            raise ArithmeticError(
+                f"feedforward interpolation error {err:.2e} exceeds {rtol:.1e}; evaluate exactly"
+            )
+
+    def __call__(self, t: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """x* (N, 4n) and u* (N, n) at the times ``t`` (N,)."""
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        if self.period:
+            tt = np.mod(tt, self.period)
+        p = np.clip(np.searchsorted(self.edges, tt, side="right") - 1, 0, self.edges.size - 2)
+        a, b = self.edges[p], self.edges[p + 1]
+        s = np.clip((2.0 * tt - a - b) / (b - a), -1.0, 1.0)
+        # Chebyshev polynomials T_k(s) by the recurrence, (N, nodes)
+        T = np.empty((tt.size, self._nodes))
+        T[:, 0] = 1.0
+        if self._nodes > 1:
+            T[:, 1] = s
+        for k in range(2, self._nodes):
+            T[:, k] = 2.0 * s * T[:, k - 1] - T[:, k - 2]
+        out = np.einsum("nk,nkd->nd", T, self._coef[p])
+        return out[:, : self._nx], out[:, self._nx :]

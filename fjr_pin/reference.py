@@ -79,6 +79,16 @@ class Reference(abc.ABC):
         """q_d(t): (n,) for a scalar t, (N, n) for N times."""
         return self.derivatives(t)[0]
 
+    def structure(self) -> tuple[float | None, tuple[float, ...]] | None:
+        """``(period, breakpoints)`` if q_d is analytic between known breakpoints.
+
+        ``period`` [s] is set for periodic references, ``breakpoints`` lists the times
+        where a derivative of order > 4 may jump.  ``None`` (the default) means unknown:
+        the feedforward is then evaluated exactly at every time it is needed, never
+        interpolated.
+        """
+        return None
+
     def for_joints(self, n: int) -> Reference:
         """This reference for an n-joint robot (scalar-defined references broadcast).
 
@@ -140,6 +150,11 @@ class Sinusoid(Reference):
                 self.amplitude[0], self.omega[0], self.offset[0], self.phase[0], n_joints=n
             )
         return super().for_joints(n)
+
+    def structure(self) -> tuple[float | None, tuple[float, ...]] | None:
+        om = np.unique(np.abs(self.omega[self.amplitude != 0]))
+        om = om[om != 0]
+        return (2.0 * np.pi / float(om[0]) if om.size == 1 else None), ()
 
     def _derivatives(self, t: FloatArray) -> FloatArray:
         arg = self.omega[None, :] * t[:, None] + self.phase[None, :]
@@ -215,6 +230,9 @@ class PointToPoint(Reference):
             )
         return super().for_joints(n)
 
+    def structure(self) -> tuple[float | None, tuple[float, ...]] | None:
+        return None, (self.t_start, self.t_start + self.duration)
+
     def _derivatives(self, t: FloatArray) -> FloatArray:
         T = self.duration
         s = (t - self.t_start) / T
@@ -253,6 +271,9 @@ class Constant(Reference):
         if self._broadcast and n != self._n:
             return Constant(self.q[0], n_joints=n)
         return super().for_joints(n)
+
+    def structure(self) -> tuple[float | None, tuple[float, ...]] | None:
+        return None, ()
 
     def _derivatives(self, t: FloatArray) -> FloatArray:
         out = np.zeros((5, t.shape[0], self._n))

@@ -792,7 +792,10 @@ def _run_sampled(
         # ---- controller: u_k (and the held worst-case disturbance)
         c0 = perf()
         try:
-            u = ctrl.sampled(t0, y, t1 - t0)
+            # the nominal period (exactly h, so the controller's precomputed hold values
+            # match) except for a shortened last interval
+            hk = h if abs((t1 - t0) - h) <= 1e-9 * h else t1 - t0
+            u = ctrl.sampled(t0, y, hk)
             if k == 0:
                 u = _check_u(u, n, f"at t = {t0}")
             if limit is not None:

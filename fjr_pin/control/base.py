@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validation import as_vector
 from ..exceptions import ParameterError
-from ..feedforward import InverseDynamics
+from ..feedforward import FeedforwardTable, InverseDynamics
 from ..reference import Reference, as_reference
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -95,6 +95,8 @@ class TrackingController(Controller):
         self.hold: HoldRule = hold
         self._inverse = InverseDynamics(robot)
         self._cache: dict[float, tuple[FloatArray, FloatArray]] = {}
+        self._hold: dict[tuple[float, float], FloatArray] = {}
+        self._table: FeedforwardTable | None = None
 
     # ------------------------------------------------------------ feedforward
     def desired(self, t: float) -> tuple[FloatArray, FloatArray]:
@@ -109,7 +111,12 @@ class TrackingController(Controller):
         return hit
 
     def prepare(self, times: NDArray[np.float64], period: float | None) -> None:
-        """Batch-compute x*, u* at the sample times (and the hold-rule nodes)."""
+        """Precompute x*, u* at the sample times and the hold-rule nodes.
+
+        For references of known structure a :class:`~fjr_pin.feedforward.FeedforwardTable`
+        (piecewise Chebyshev, self-checked to 1e-9) is built once and interpolated; other
+        references are evaluated exactly at every needed time.
+        """
         ts = [np.asarray(times, dtype=float)]
         if period is not None and self.hold != "start":
             ts.append(ts[0] + 0.5 * period)
@@ -117,10 +124,30 @@ class TrackingController(Controller):
                 ts.append(ts[0] + period)
         allt = np.unique(np.concatenate(ts))
         todo = np.array([t for t in allt if float(t) not in self._cache])
-        if todo.size:
+        if todo.size == 0:
+            return
+        xs = us = None
+        if todo.size > 64:
+            try:
+                if self._table is None or not (
+                    self._table.period
+                    or (self._table.edges[0] <= todo.min() and todo.max() <= self._table.edges[-1])
+                ):
+                    self._table = FeedforwardTable(
+                        self._inverse, self.reference, float(todo.min()), float(todo.max())
+                    )
+                xs, us = self._table(todo)
+            except (ArithmeticError, ValueError):
+                xs = us = None
+        if xs is None or us is None:
             xs, us = self._inverse.feedforward(self.reference, todo)
-            for t, xx, uu in zip(todo, xs, us, strict=True):
-                self._cache[float(t)] = (xx, uu)
+        for t, xx, uu in zip(todo, xs, us, strict=True):
+            self._cache[float(t)] = (xx, uu)
+        if period is not None:
+            for t in ts[0]:
+                key = (float(t), float(period))
+                if key not in self._hold:
+                    self._hold[key] = self.hold_feedforward(float(t), float(period))
 
     def hold_feedforward(self, t: float, period: float) -> FloatArray:
         """The feedforward to hold on ``[t, t + period)`` under the hold rule."""
@@ -144,9 +171,15 @@ class TrackingController(Controller):
         return u_star + self.feedback(t, xx, x_star)
 
     def sampled(self, t: float, x: ArrayLike, period: float) -> FloatArray:
-        xx = as_vector(x, "x", 4 * self.n_joints)
+        """Input held on ``[t, t + period)``: the hold-rule feedforward plus the feedback at
+        the sample.  Called by the simulator with a finite ``(4n,)`` float array, so the
+        state is not re-validated here (use ``ctrl(t, x)`` for checked calls)."""
+        xx = x if type(x) is np.ndarray else as_vector(x, "x", 4 * self.n_joints)
         x_star, _ = self.desired(t)
-        return self.hold_feedforward(t, period) + self.feedback(t, xx, x_star)
+        ff = self._hold.get((t, period))
+        if ff is None:
+            ff = self.hold_feedforward(t, period)
+        return ff + self.feedback(t, xx, x_star)
 
     def describe(self) -> dict[str, Any]:
         """Parameters for reports (override to add gains)."""
