@@ -491,8 +491,9 @@ def _schedule_section(robot: FlexibleJointRobot, opt: StudyOptions, rep: _Report
     e0 = np.array([0.2, 0.0, 0.0, 0.0])
     rows = []
     out: dict[str, dict[str, float]] = {}
-    for label, kw in (("fixed", {}), ("reference", {"schedule": "reference"})):
-        c = HinfTrackingController(robot, ref, degree=3, **kw)
+    for label in ("fixed", "reference"):
+        c = HinfTrackingController(robot, ref, degree=3,
+                                   schedule="reference" if label == "reference" else "fixed")
         x0 = c.desired(0.0)[0] + e0
         for plant_label, plant in (("nominal", robot),
                                    ("perturbed (seed 7)", robot.perturbed(0.1, seed=7))):
