@@ -103,6 +103,19 @@ def cmd_design(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """Reproduce one of the paper's studies into an output folder."""
+    from .studies import run_study
+
+    path = run_study(args.study, args.out, quick=args.quick,
+                     progress=None if not args.quiet else False)
+    print(f"wrote {path}")
+    for line in path.read_text().splitlines():
+        if line.startswith("| ") and ("holds" in line or "not tested" in line):
+            print(line)
+    return 0
+
+
 def _pending(stage: str) -> Callable[[argparse.Namespace], int]:
     def run(args: argparse.Namespace) -> int:
         print(f"fjr-pin {stage}: not implemented yet in this version", file=sys.stderr)
@@ -140,9 +153,17 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no per-degree progress lines")
     p.set_defaults(func=cmd_design)
 
+    p = sub.add_parser("reproduce", help="reproduce a study of the paper")
+    p.add_argument("study", choices=["paper-1dof", "paper-2dof", "ur5"],
+                   help="which study")
+    p.add_argument("--out", required=True, help="output folder (report.md, CSV, PNG, HTML)")
+    p.add_argument("--quick", action="store_true",
+                   help="reduced length (2 s runs, few samples), as in CI")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_reproduce)
+
     for name, text in (
         ("simulate", "simulate a design tracking a reference"),
-        ("reproduce", "reproduce a study of the paper (paper-1dof, paper-2dof)"),
         ("view", "serve an animation in meshcat"),
         ("run", "run an experiment described in a TOML file"),
     ):
