@@ -74,9 +74,20 @@ from .systems import PolynomialSystem
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["HinfProblem", "HinfDesign", "optimal_gamma", "solve_hji", "FORMAT_VERSION"]
+__all__ = [
+    "FORMAT_VERSION",
+    "HinfDesign",
+    "HinfProblem",
+    "check_memory",
+    "estimate_memory",
+    "optimal_gamma",
+    "solve_hji",
+]
 
 FORMAT_VERSION = 1
+
+#: relative margin by which a finite γ must exceed γ*
+GAMMA_MARGIN = 1e-6
 
 
 # ---------------------------------------------------------------- penalties
@@ -181,6 +192,46 @@ def _check_gamma(gamma: Any) -> float:
     return g
 
 
+def estimate_memory(n: int, degree: int, n_inputs: int, n_disturbances: int) -> int:
+    """Peak bytes of a degree-``degree`` HJI solve with ``n`` states (a conservative estimate).
+
+    Per degree ``k`` the largest arrays are: the Schur change of variables
+    (``max_m N_m·n·N_{k−m−1}`` complex numbers, about four live copies), the pairwise
+    products of the Hamiltonian (``N_a·N_b`` for ``a + b = k``, with their index tables),
+    the products ``G(x)ᵀ∇V`` (``N_{j−1}·N_m·cols`` for ``j − 1 + m ≤ k − 1``) and the
+    monomial tables of degree ``k``; plus the cached product tables and the interpreter.
+    """
+    N = [n_monomials(n, k) for k in range(degree + 3)]
+    cols = max(n_inputs, n_disturbances, 1)
+    peak = 0
+    for k in range(3, degree + 2):
+        sub = max(N[m] * n * N[k - m - 1] for m in range(k)) * 16 * 4
+        pairs = max(N[a] * N[k - a] for a in range(1, k)) * 8 * 5
+        gmat = max(
+            N[a] * N[b] for a in range(k) for b in range(k) if a + b <= k - 1
+        ) * cols * 8 * 2
+        tables = N[k] * (n * 2 + k * 8) + N[k - 1] * n * 8
+        peak = max(peak, sub, pairs, gmat) + tables
+    cached = sum(
+        N[a] * N[c - a] * 24 for c in range(2, degree + 2) for a in range(1, c // 2 + 1)
+    )
+    base = 300 * 2**20  # interpreter, numpy, pinocchio
+    return int(peak + cached + base + sum(N[k] * 8 * 4 for k in range(degree + 2)))
+
+
+def check_memory(required: int, memory_limit: int | None, what: str) -> None:
+    """Raise :class:`MemoryBudgetError` if ``required`` bytes exceed the budget
+    (``memory_limit``, default 80 % of the memory available now)."""
+    budget = int(0.8 * _available_memory()) if memory_limit is None else int(memory_limit)
+    if required > budget:
+        raise MemoryBudgetError(
+            f"{what} needs about {required / 2**30:.2f} GiB, more than the "
+            f"{budget / 2**30:.2f} GiB allowed; lower `degree` or raise `memory_limit`",
+            required_bytes=required,
+            available_bytes=budget,
+        )
+
+
 # ------------------------------------------------------------------ problem
 class HinfProblem:
     """A nonlinear H∞ state-feedback problem, inspectable before it is solved.
@@ -247,13 +298,31 @@ class HinfProblem:
         return self._gamma_star
 
     def riccati(self) -> RiccatiSolution:
-        """The stabilising solution of the degree-2 (game Riccati) equation."""
+        """The stabilising solution of the degree-2 (game Riccati) equation.
+
+        A finite γ must exceed γ* by a relative margin of ``GAMMA_MARGIN`` (1e-6): the
+        equation is also solved at γ/(1 + margin), and if that fails γ is refused with
+        γ* (near γ* the solution is unbounded and the design meaningless).
+        """
         if self._riccati is None:
             try:
-                self._riccati = game_riccati(
+                sol = game_riccati(
                     self.A, self.B_u, self.B_w, self.Q, self.R, self.gamma,
                     state_names=self.sys.state_names,
                 )
+                if math.isfinite(self.gamma):
+                    try:
+                        game_riccati(self.A, self.B_u, self.B_w, self.Q, self.R,
+                                     self.gamma / (1.0 + GAMMA_MARGIN))
+                    except (GammaError, SolverError):
+                        gs = self.gamma_star
+                        raise GammaError(
+                            f"γ = {self.gamma:.8g} is within a relative {GAMMA_MARGIN:g} of "
+                            f"γ* = {gs:.8g}, where the Riccati solution blows up; choose "
+                            f"γ > {gs * (1 + 10 * GAMMA_MARGIN):.8g}",
+                            gamma=self.gamma, gamma_star=gs,
+                        ) from None
+                self._riccati = sol
             except SolverError as exc:
                 exc.problem = self
                 exc.degree = 2
@@ -265,32 +334,10 @@ class HinfProblem:
         return {k: n_monomials(self.n_states, k) for k in range(2, degree + 2)}
 
     def memory_estimate(self, degree: int) -> int:
-        """Peak bytes the solver needs for a design of ``degree`` (a conservative estimate).
-
-        Per degree ``k`` the largest arrays are: the Schur change of variables
-        (``max_m N_m·n·N_{k−m−1}`` complex numbers, about three live copies), the pairwise
-        products of the Hamiltonian (``N_a·N_b`` for ``a + b = k``, with their index tables),
-        the products ``G(x)ᵀ∇V`` (``N_{j−1}·N_m·cols`` for ``j − 1 + m ≤ k − 1``) and the
-        monomial tables of degree ``k``.
-        """
-        n = self.n_states
-        N = [n_monomials(n, k) for k in range(degree + 3)]
-        cols = max(self.sys.n_inputs, self.sys.n_disturbances, 1)
-        peak = 0
-        for k in range(3, degree + 2):
-            sub = max(N[m] * n * N[k - m - 1] for m in range(k)) * 16 * 4
-            pairs = max(N[a] * N[k - a] for a in range(1, k)) * 8 * 5
-            gmat = max(
-                N[a] * N[b] for a in range(k) for b in range(k) if a + b <= k - 1
-            ) * cols * 8 * 2
-            tables = N[k] * (n * 2 + k * 8) + N[k - 1] * n * 8
-            peak = max(peak, sub, pairs, gmat) + tables
-        # cached product tables (index, permutation, sparse sum) of every degree pair
-        cached = sum(
-            N[a] * N[c - a] * 24 for c in range(2, degree + 2) for a in range(1, c // 2 + 1)
+        """Peak bytes the solver needs for a design of ``degree`` (see :func:`estimate_memory`)."""
+        return estimate_memory(
+            self.n_states, degree, self.sys.n_inputs, self.sys.n_disturbances
         )
-        base = 300 * 2**20  # interpreter, numpy, pinocchio
-        return int(peak + cached + base + sum(N[k] * 8 * 4 for k in range(degree + 2)))
 
     def __repr__(self) -> str:
         g = "inf" if math.isinf(self.gamma) else f"{self.gamma:.6g}"
@@ -509,7 +556,18 @@ class HinfDesign:
         path = Path(path)
         if not path.exists():
             raise FileNotFoundError(f"design file {str(path)!r} does not exist")
-        with np.load(path, allow_pickle=False) as z:
+        try:
+            archive = np.load(path, allow_pickle=False)
+        except (ValueError, OSError, EOFError) as exc:
+            raise DesignMismatchError(
+                f"{path} is not an fjr_pin design file (it is not a readable .npz archive: "
+                f"{exc}); write designs with `design.save(path)`"
+            ) from None
+        if not hasattr(archive, "files"):
+            raise DesignMismatchError(
+                f"{path} is not an fjr_pin design file (a bare array, not an .npz archive)"
+            )
+        with archive as z:
             try:
                 header = json.loads(str(z["header"]))
             except KeyError:
@@ -752,16 +810,10 @@ def solve_hji(
             f"a design of degree {degree} needs a system of degree >= {degree}, but the "
             f"system has degree {sys_.degree}; expand it with `degree={degree}`"
         )
-    budget = int(0.8 * _available_memory()) if memory_limit is None else int(memory_limit)
-    need = problem.memory_estimate(degree)
-    if need > budget:
-        raise MemoryBudgetError(
-            f"a degree-{degree} design with n = {problem.n_states} states needs about "
-            f"{need / 2**30:.2f} GiB, more than the {budget / 2**30:.2f} GiB allowed; lower "
-            f"`degree` or raise `memory_limit`",
-            required_bytes=need,
-            available_bytes=budget,
-        )
+    check_memory(
+        problem.memory_estimate(degree), memory_limit,
+        f"a degree-{degree} design with n = {problem.n_states} states",
+    )
     show = sys.stderr.isatty() if progress is None else progress
     n = problem.n_states
     t0 = time.perf_counter()

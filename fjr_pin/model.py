@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import difflib
 import hashlib
+import math
 import os
 import tomllib
 import warnings
@@ -140,10 +141,32 @@ def _prepare_urdf_text(text: str, where: str) -> tuple[str, list[str]]:
         raise ModelError(f"{where} is not valid XML: {exc}") from exc
     if root.tag != "robot":
         raise ModelError(f"{where} is not a URDF: the root element is <{root.tag}>, not <robot>.")
+    for tag in ("link", "joint"):
+        seen: set[str] = set()
+        for el in root.findall(tag):  # direct children (<transmission> nests <joint>)
+            el_name = el.get("name", "")
+            if el_name in seen:
+                raise ModelError(
+                    f"{where} has two <{tag}> elements named '{el_name}'; URDF names must be "
+                    f"unique: rename one of them."
+                )
+            seen.add(el_name)
     converted: list[str] = []
     for joint in root.iter("joint"):
         jtype = joint.get("type", "")
         name = joint.get("name", "?")
+        axis = joint.find("axis")
+        if jtype in ("revolute", "continuous", "prismatic") and axis is not None:
+            try:
+                vec = [float(v) for v in axis.get("xyz", "1 0 0").split()]
+            except ValueError:
+                vec = []
+            if len(vec) != 3 or not all(math.isfinite(v) for v in vec) or not any(vec):
+                raise ModelError(
+                    f"joint '{name}' in {where} has the axis xyz='{axis.get('xyz')}'; a "
+                    f"{jtype} joint needs a non-zero axis of three finite numbers (e.g. "
+                    f"xyz='0 0 1')."
+                )
         if jtype in ("floating", "planar"):
             raise UnsupportedJointError(
                 f"joint '{name}' in {where} is of type '{jtype}'; a flexible-joint robot needs "

@@ -160,6 +160,7 @@ def robot_taylor(
     *,
     rho: float = 0.15,
     n_samples: int = 14,
+    memory_limit: int | None = None,
 ) -> PolynomialSystem:
     r"""Taylor expansion of the deviation dynamics of ``robot`` about ``(x0, u0)``.
 
@@ -173,6 +174,14 @@ def robot_taylor(
     d = int(degree)
     n = robot.n_joints
     nx = 4 * n
+    from .hji import check_memory
+    from .polynomials import n_monomials
+
+    # largest intermediates: Γ̂ (n³ outputs) and M⁻¹ (n²) embedded in 4n variables through
+    # degree d − 1, their products, and the result's coefficients
+    terms = sum(n_monomials(nx, k) for k in range(d + 1))
+    check_memory(int(terms * (n**3 + 2 * n**2 + 3 * nx) * 8 * 3 + 200 * 2**20), memory_limit,
+                 f"a degree-{d} Taylor expansion of a {n}-joint robot")
     x0 = as_vector(x0, "x0", nx)
     u0 = as_vector(u0, "u0", n)
     t_start = time.perf_counter()

@@ -45,7 +45,7 @@ from numpy.typing import NDArray
 
 from .._progress import progress as _progress
 from ..exceptions import ParameterError
-from ..hji import HinfDesign, HinfProblem, solve_hji
+from ..hji import HinfDesign, HinfProblem, check_memory, estimate_memory, solve_hji
 from ..reference import PointToPoint, Reference, Sinusoid
 from .base import HoldRule, TrackingController
 
@@ -208,6 +208,9 @@ class HinfTrackingController(TrackingController):
 
     # ------------------------------------------------------------------ design
     def _problem(self, x0: FloatArray, u0: FloatArray, gamma: float) -> HinfProblem:
+        n = self.robot.n_joints
+        check_memory(estimate_memory(4 * n, self.degree, n, 2 * n), None,
+                     f"a degree-{self.degree} design of a {n}-joint robot")
         sys_ = self.robot.taylor(x0, u0, max(self.degree, 1))
         sw, out, iw = self._penalty
         return HinfProblem(sys_, gamma, sw, out, iw)
@@ -234,6 +237,7 @@ class HinfTrackingController(TrackingController):
             hit = _DESIGNS.get(key)
             if hit is None:
                 problem = HinfProblem(p.sys, g, *self._penalty)
+                problem._gamma_star = p._gamma_star  # known already (gamma="auto")
                 design = solve_hji(problem, degree=self.degree, progress=False)
                 _DESIGNS[key] = (design, g)
                 hit = _DESIGNS[key]

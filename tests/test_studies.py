@@ -1,0 +1,46 @@
+"""The paper's studies run end to end at reduced length (`reproduce ... --quick`)."""
+
+from __future__ import annotations
+
+import csv
+import re
+from pathlib import Path
+
+import pytest
+
+from fjr_pin.cli import main
+
+
+def _claims(report: str) -> list[str]:
+    return [line for line in report.splitlines()
+            if re.match(r"^\| \d \| ", line)]
+
+
+@pytest.mark.parametrize("study", ["paper-1dof", "paper-2dof"])
+def test_reproduce_quick_writes_report_csv_plots_and_animation(study: str, tmp_path: Path,
+                                                               capsys) -> None:  # type: ignore[no-untyped-def]
+    """`reproduce STUDY --quick` writes report.md with a verdict for every claim it tests,
+    CSV tables whose metric columns parse as numbers, PNG plots and animation.html."""
+    out = tmp_path / study
+    assert main(["reproduce", study, "--out", str(out), "--quick", "--quiet"]) == 0
+    report = (out / "report.md").read_text()
+    claims = _claims(report)
+    assert claims, "the report has no claims table"
+    for line in claims:
+        assert re.search(r"\*\*(holds|does NOT hold|not tested)\*\*", line), line
+    if study == "paper-1dof":
+        assert len(claims) == 6
+    csvs = sorted(out.glob("*.csv"))
+    assert csvs
+    for path in csvs:
+        with path.open() as fh:
+            rows = list(csv.DictReader(fh))
+        assert rows, path.name
+        if "e_l2" in rows[0]:
+            for r in rows:
+                if r["e_l2"] not in ("", "nan"):
+                    float(r["e_l2"])
+    pngs = list(out.glob("*.png"))
+    assert pngs and all(p.stat().st_size > 5000 for p in pngs)
+    html = (out / "animation.html").read_text()
+    assert "<html" in html.lower() and len(html) > 10_000
