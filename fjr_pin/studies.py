@@ -533,7 +533,8 @@ def _controllers(robot: FlexibleJointRobot, ref: Reference, horizon: float | Non
 
 def _comparison(robot: FlexibleJointRobot, ref: Reference, T: float, rep: _Report,
                 stem: str, x0_offset: np.ndarray | None = None,
-                horizon: float | None = None, show: bool | None = None
+                horizon: float | None = None, show: bool | None = None,
+                plant: FlexibleJointRobot | None = None
                 ) -> dict[str, SimulationResult]:
     runs: dict[str, SimulationResult] = {}
     rows = []
@@ -547,7 +548,7 @@ def _comparison(robot: FlexibleJointRobot, ref: Reference, T: float, rep: _Repor
             continue
         x_star0, _ = c.desired(0.0)
         x0 = None if x0_offset is None else x_star0 + x0_offset
-        r = _run(robot, c, T, x0)
+        r = _run(robot if plant is None else plant, c, T, x0)
         runs[name] = r
         per = r.metrics_per_joint
         rows.append([name, r.success, *(r.metrics[k] for k in METRICS),
@@ -575,6 +576,9 @@ def paper_2dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
     off[:2] = 0.1
     runs_e = _comparison(robot, ref, opt.t_final, rep, "tracking_2dof_error", off,
                          show=opt.progress)
+    rep.h2("The same initial error on a plant with ±10 % parameter errors (seed 0)")
+    _comparison(robot, ref, opt.t_final, rep, "tracking_2dof_perturbed", off,
+                show=opt.progress, plant=robot.perturbed(0.1, seed=0))
     if "nonlinear H∞ (d=3)" in runs_e and "linear H∞" in runs_e:
         nl, lin = runs_e["nonlinear H∞ (d=3)"].metrics, runs_e["linear H∞"].metrics
         rep.claim("NL H∞ tracks as well or better with less effort than linear H∞ (2-DOF)",
@@ -619,11 +623,18 @@ def arm_study(out_dir: str | Path, *, name: str = "ur5", stiffness: float = 500.
     q1 = np.full(n, 0.3) * np.where(np.arange(n) % 2 == 0, 1.0, -1.0)
     T = opt.t_final
     ref_p2p = PointToPoint(q0, q1, duration=0.6 * T)
+    plant = robot.perturbed(0.1, seed=0)
+    off = np.zeros(4 * n)
+    off[:n] = 0.05
     rep.h2(f"Point-to-point: 0 → ±0.3 rad on every joint in {0.6 * T:g} s")
-    runs = _comparison(robot, ref_p2p, T, rep, f"{name}_p2p", horizon=T, show=opt.progress)
+    rep.para("Plant with ±10 % parameter errors (seed 0), initial link error 0.05 rad on "
+             "every joint.")
+    runs = _comparison(robot, ref_p2p, T, rep, f"{name}_p2p", off, horizon=T,
+                       show=opt.progress, plant=plant)
     rep.h2("Sinusoid: q_d = 0.2 sin(2t) on every joint")
-    _comparison(robot, Sinusoid(0.2, 2.0, n_joints=n), T, rep, f"{name}_sin",
-                show=opt.progress)
+    rep.para("Same perturbed plant and initial error.")
+    _comparison(robot, Sinusoid(0.2, 2.0, n_joints=n), T, rep, f"{name}_sin", off,
+                show=opt.progress, plant=plant)
     if opt.animation and "nonlinear H∞ (d=3)" in runs:
         _animation(robot, runs["nonlinear H∞ (d=3)"], out, rep)
     setup = (f"Robot `{name}` from example-robot-data with k = {stiffness:g} N·m/rad and "
