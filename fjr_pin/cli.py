@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
-__all__ = ["get_argument_parser", "main"]
+__all__ = ["close_viewers", "get_argument_parser", "main"]
 
 
 def _floats(text: str, name: str) -> list[float]:
@@ -98,9 +98,41 @@ def cmd_design(args: argparse.Namespace) -> int:
     print(f"closed loop      max Re λ = {eig.real.max():.4g}")
     print("eigenvalues      " + ", ".join(f"{e.real:.4g}{e.imag:+.4g}j" for e in eig))
     if args.out:
-        path = design.save(args.out)
+        path = _save_design(design, args, robot, q)
         print(f"wrote            {path}")
     return 0
+
+
+def _robot_source(text: str) -> str:
+    """What to record for a robot typed on the command line: an existing file becomes an
+    absolute path (so the design can be simulated from another folder), a name stays."""
+    import os
+
+    return os.path.abspath(text) if os.path.isfile(text) else text
+
+
+def _save_design(design: Any, args: argparse.Namespace, robot: Any, q: Any) -> Any:
+    """Write ``design`` with what ``simulate`` needs to rebuild its robot and controller.
+
+    ``metadata["cli"]`` records the robot as typed (``robot_source``), the equilibrium
+    ``q`` and the γ request; the robot-aware saver (:mod:`fjr_pin.designio`) adds the
+    robot's parameter record (K, J, dampings, joint names, model hash).
+    """
+    import dataclasses
+
+    meta = dict(design.metadata)
+    meta["cli"] = {
+        "robot_source": _robot_source(args.robot),
+        "q": [float(v) for v in q],
+        "gamma_request": args.gamma,
+        "gamma_factor": args.gamma_factor,
+    }
+    tagged = dataclasses.replace(design, metadata=meta)
+    try:
+        from .designio import save_design
+    except ImportError:  # pragma: no cover - designio ships with the package
+        return tagged.save(args.out)
+    return save_design(tagged, args.out, robot)
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
@@ -116,12 +148,271 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def _pending(stage: str) -> Callable[[argparse.Namespace], int]:
-    def run(args: argparse.Namespace) -> int:
-        print(f"fjr-pin {stage}: not implemented yet in this version", file=sys.stderr)
-        return 2
+def _design_tables(path: str, args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
+    """[robot] and [controller] tables for ``simulate`` from a design file."""
+    import numpy as np
 
-    return run
+    from .exceptions import ParameterError
+    from .hji import HinfDesign
+
+    if args.gamma is not None or args.degree is not None:
+        raise ParameterError(
+            "`--gamma`/`--degree` apply when DESIGN is a robot name; the design file fixes "
+            "γ and the degree (make another with `fjr-pin design`)"
+        )
+    design = HinfDesign.load(path)
+    meta = design.metadata
+    rec = meta.get("robot_record") or {}
+    cli = meta.get("cli") or {}
+    robot: dict[str, Any] = {}
+    source = args.robot or cli.get("robot_source") or rec.get("name") or meta.get("robot")
+    if source is None:
+        raise ParameterError(
+            f"design '{path}' records no robot (made from a user system?); simulate needs a "
+            "robot design: pass `--robot NAME_OR_URDF`"
+        )
+    import os
+
+    robot["path" if os.path.isfile(str(source)) else "name"] = str(source)
+    for key in ("stiffness", "motor_inertia", "motor_damping", "link_damping"):
+        if key in rec:
+            robot[key] = [float(v) for v in rec[key]]
+    if "joint_names" in rec:
+        robot["joints"] = list(rec["joint_names"])
+    for key, text in (("stiffness", args.stiffness), ("motor_inertia", args.motor_inertia)):
+        if text is not None:
+            robot[key] = _scalar_or_list(text, "--" + key.replace("_", "-"))
+    kind = args.controller or "hinf"
+    ctrl: dict[str, Any] = {"type": kind}
+    if kind in ("hinf", "linear"):
+        ctrl["gamma"] = float(design.gamma)
+        if kind == "hinf":
+            ctrl["degree"] = int(design.degree)
+        if "x0" in meta:
+            n = design.n_states // 4
+            ctrl["operating_point"] = [float(v) for v in np.asarray(meta["x0"])[:n]]
+        if design.h.degree > 1:
+            raise ParameterError(
+                f"design '{path}' has a polynomial output h(x); `simulate` rebuilds linear "
+                "penalties only: write an experiment TOML with [controller] output = [...] "
+                "and use `fjr-pin run`"
+            )
+        C = np.asarray(design.h.coeffs[1], dtype=float)
+        Q = C.T @ C
+        if not np.allclose(Q, np.eye(Q.shape[0]), rtol=0, atol=1e-12):
+            diag = np.allclose(Q, np.diag(np.diag(Q)), rtol=0, atol=1e-12)
+            ctrl["state_weight"] = np.diag(Q).tolist() if diag else Q.tolist()
+        R = np.asarray(design.R, dtype=float)
+        if not np.allclose(R, np.eye(R.shape[0]), rtol=0, atol=1e-12):
+            ctrl["input_weight"] = np.diag(R).tolist() if np.allclose(
+                R, np.diag(np.diag(R)), rtol=0, atol=1e-12) else R.tolist()
+    return robot, ctrl
+
+
+def _name_tables(name: str, args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
+    """[robot] and [controller] tables for ``simulate`` when DESIGN is a robot name."""
+    import os
+
+    from .exceptions import ParameterError
+
+    if name.endswith(".npz"):
+        raise FileNotFoundError(f"design file '{name}' does not exist; make one with "
+                                "`fjr-pin design ROBOT --out FILE.npz`")
+    if args.robot is not None:
+        raise ParameterError(
+            f"DESIGN '{name}' is not a design file, so it names the robot; drop `--robot`"
+        )
+    robot: dict[str, Any] = {("path" if os.path.isfile(name) else "name"): name}
+    for key, text in (("stiffness", args.stiffness), ("motor_inertia", args.motor_inertia)):
+        if text is not None:
+            robot[key] = _scalar_or_list(text, "--" + key.replace("_", "-"))
+    kind = args.controller or "hinf"
+    ctrl: dict[str, Any] = {"type": kind}
+    if args.gamma is not None:
+        if kind not in ("hinf", "linear", "composite-hinf"):
+            raise ParameterError(f"`--gamma` does not apply to --controller {kind}")
+        ctrl["gamma"] = args.gamma if args.gamma == "auto" else _gamma(args.gamma)
+    if args.degree is not None:
+        if kind != "hinf":
+            raise ParameterError(f"`--degree` applies to --controller hinf, not {kind}")
+        ctrl["degree"] = args.degree
+    return robot, ctrl
+
+
+def _gamma(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        from .exceptions import ParameterError
+
+        raise ParameterError(f"`--gamma` must be a number > γ* or 'auto', got {text!r}") from None
+
+
+def _print_run(run: Any) -> None:
+    res = run.result
+    print(f"robot       {run.robot.name} (n = {run.robot.n_joints})")
+    print(f"controller  {getattr(run.controller, 'name', '?')}")
+    print(f"status      {res.status}" + (f" ({res.message})" if not res.success else ""))
+    for k in ("e_l2", "e_linf", "du_l2", "du_linf", "u_linf"):
+        if k in res.metrics:
+            print(f"{k:<11} {res.metrics[k]:.6g}")
+    if run.out_dir is not None:
+        print(f"wrote       {run.out_dir} ({len(run.files)} files)")
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Simulate a design (or a baseline on a robot) tracking a reference; write a result folder."""
+    import os
+
+    from .experiment import Experiment, parse_reference_spec, run_experiment
+
+    is_design = os.path.isfile(args.design)
+    robot, ctrl = (_design_tables if is_design else _name_tables)(args.design, args)
+    sim: dict[str, Any] = {"t_final": args.t_final, "control_period": args.control_period}
+    if args.torque_limit is not None:
+        sim["torque_limit"] = _scalar_or_list(args.torque_limit, "--torque-limit")
+    if args.x0_offset is not None:
+        sim["x0_offset"] = _floats(args.x0_offset, "--x0-offset")
+    raw = {
+        "robot": robot,
+        "controller": ctrl,
+        "reference": parse_reference_spec(args.reference),
+        "plant": {"relative_error": args.plant_error, "seed": args.seed},
+        "simulation": sim,
+        "output": {"dir": args.out, "animation": not args.no_animation},
+    }
+    exp = Experiment.from_dict(
+        raw, source="<command line>", base_dir=os.getcwd(),
+        design_file=os.path.abspath(args.design) if is_design else None,
+    )
+    if is_design:
+        _check_design(args.design, exp)
+    run = run_experiment(exp, progress=False if args.quiet else None)
+    _print_run(run)
+    return 0 if run.result.success else 1
+
+
+def _check_design(path: str, exp: Any) -> None:
+    """Refuse a design file saved for another robot than the one the run rebuilds."""
+    from .experiment import build_robot
+
+    try:
+        from .designio import load_design
+    except ImportError:  # pragma: no cover
+        return
+    robot = build_robot(exp)
+    load_design(path, robot)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Run the experiment described in a TOML file."""
+    from pathlib import Path
+
+    from .experiment import load_experiment, run_experiment
+
+    exp = load_experiment(args.experiment)
+    if args.t_final is not None:
+        exp = exp.with_overrides(simulation={"t_final": args.t_final})
+    if args.no_animation:
+        exp = exp.with_overrides(output={"animation": False})
+    out = args.out
+    if out is None and exp.config["output"].get("dir") is None:
+        out = str(Path("out") / Path(args.experiment).stem)
+    run = run_experiment(exp, out, progress=False if args.quiet else None)
+    _print_run(run)
+    return 0 if run.result.success else 1
+
+
+# -------------------------------------------------------------- live viewer
+_SERVERS: list[Any] = []
+
+_SERVER_CODE = (
+    "import sys\n"
+    "from meshcat.servers.zmqserver import ZMQWebSocketBridge\n"
+    "b = ZMQWebSocketBridge(host='127.0.0.1', port=int(sys.argv[1]))\n"
+    "print('zmq_url=' + b.zmq_url, flush=True)\n"
+    "print('web_url=' + b.web_url, flush=True)\n"
+    "b.run()\n"
+)
+
+
+def _start_server(port: int) -> str:
+    """Start a meshcat server on 127.0.0.1:``port``; returns its ZMQ URL."""
+    import atexit
+    import subprocess
+
+    from .exceptions import ParameterError
+
+    if not 0 < port < 65536:
+        raise ParameterError(f"`--port` must be in 1..65535, got {port}")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _SERVER_CODE, str(port)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+    )
+    assert proc.stdout is not None
+    line = proc.stdout.readline().decode().strip()
+    if not line.startswith("zmq_url="):
+        err = proc.communicate(timeout=10)[1].decode().strip().splitlines()
+        raise ParameterError(
+            f"cannot serve on port {port} ({err[-1] if err else 'server exited'}); choose "
+            "another `--port` or omit it to pick a free one"
+        )
+    proc.stdout.readline()
+    _SERVERS.append(proc)
+    if len(_SERVERS) == 1:
+        atexit.register(close_viewers)
+    return line.split("=", 1)[1]
+
+
+def close_viewers() -> None:
+    """Stop the meshcat servers started by ``view`` (in this process)."""
+    from . import viz
+
+    viz.close_servers()
+    while _SERVERS:
+        proc = _SERVERS.pop()
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(timeout=10)
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    """Serve the animation of a result folder, or of a freshly run experiment, in meshcat."""
+    import time
+    from pathlib import Path
+
+    from . import viz
+    from .experiment import build_robot, load_experiment, load_run, run_experiment
+
+    target = Path(args.target)
+    result: Any
+    if target.is_dir():
+        exp, result = load_run(target)
+        robot = build_robot(exp)
+    elif target.is_file():
+        exp = load_experiment(target)
+        if args.t_final is not None:
+            exp = exp.with_overrides(simulation={"t_final": args.t_final})
+        run = run_experiment(exp, write=False, progress=False if args.quiet else None)
+        robot, result = run.robot, run.result
+    else:
+        raise FileNotFoundError(
+            f"'{target}' does not exist; pass a result folder of `fjr-pin simulate`/`run` "
+            "or an experiment TOML"
+        )
+    zmq_url = None if args.port is None else _start_server(args.port)
+    url = viz.serve(robot, result, zmq_url=zmq_url)
+    if args.no_block:
+        return 0
+    print("serving; press Ctrl-C to stop", flush=True)
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        print(f"\nstopped {url}")
+    finally:
+        close_viewers()
+    return 0
 
 
 # ------------------------------------------------------------------- parser
@@ -162,14 +453,59 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_reproduce)
 
-    for name, text in (
-        ("simulate", "simulate a design tracking a reference"),
-        ("view", "serve an animation in meshcat"),
-        ("run", "run an experiment described in a TOML file"),
-    ):
-        p = sub.add_parser(name, help=text)
-        p.add_argument("rest", nargs="*")
-        p.set_defaults(func=_pending(name))
+    p = sub.add_parser(
+        "simulate", help="simulate a design tracking a reference; write a result folder",
+        description="Simulate a design file (from `fjr-pin design`) or a robot with a baseline "
+        "controller, and write metrics.json, report.md, PNG plots, animation.html, result.npz "
+        "and run.json into --out.",
+    )
+    p.add_argument("design", metavar="DESIGN",
+                   help="a design .npz from `fjr-pin design`, or a robot name/URDF")
+    p.add_argument("--reference", required=True,
+                   help="sin:AMP:OMEGA[:OFFSET] or p2p:Q0:Q1:DURATION; per-joint values "
+                   "comma-separated (sin:0.5,0.3:2) [rad, rad/s, s]")
+    p.add_argument("--t-final", type=float, required=True, help="simulated time T [s]")
+    p.add_argument("--controller", choices=["hinf", "linear", "composite-pid",
+                                             "composite-hinf", "motor-pd"],
+                   help="controller (default hinf; with a design file hinf/linear use its γ)")
+    p.add_argument("--plant-error", type=float, default=0.0,
+                   help="relative parameter error of the simulated plant, e.g. 0.1 = ±10 %%")
+    p.add_argument("--seed", type=int, default=0, help="seed of the plant error draw")
+    p.add_argument("--robot", help="the robot, when it is not where the design file says")
+    p.add_argument("--stiffness", help="spring stiffness K [N·m/rad], scalar or a,b,c")
+    p.add_argument("--motor-inertia", help="motor inertia J [kg·m²], scalar or a,b,c")
+    p.add_argument("--gamma", help="γ or 'auto' (only when DESIGN is a robot name)")
+    p.add_argument("--degree", type=int, help="feedback degree (only when DESIGN is a robot)")
+    p.add_argument("--control-period", type=float, default=1e-3,
+                   help="zero-order-hold period [s] (default 1e-3)")
+    p.add_argument("--torque-limit", help="saturation |u_j| ≤ limit [N·m], scalar or a,b,c")
+    p.add_argument("--x0-offset", help="x(0) = x*(0) + offset, 4n comma-separated values")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--no-animation", action="store_true", help="do not write animation.html")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("run", help="run an experiment described in a TOML file",
+                       description="Run an experiment TOML (see experiments/ and "
+                       "fjr_pin.experiment for the schema).")
+    p.add_argument("experiment", metavar="EXPERIMENT.toml", help="the experiment file")
+    p.add_argument("--t-final", type=float, help="override [simulation] t_final [s]")
+    p.add_argument("--out", help="override [output] dir (default out/<file stem>)")
+    p.add_argument("--no-animation", action="store_true", help="do not write animation.html")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("view", help="serve an animation live in meshcat (loopback)",
+                       description="Serve the animation of a result folder (written by "
+                       "simulate/run) or of an experiment TOML (run first, nothing written) "
+                       "on 127.0.0.1 until Ctrl-C.")
+    p.add_argument("target", metavar="RESULT_DIR|EXPERIMENT.toml")
+    p.add_argument("--port", type=int, help="web port (default: the first free one from 7000)")
+    p.add_argument("--t-final", type=float, help="override t_final of an experiment TOML [s]")
+    p.add_argument("--no-block", action="store_true",
+                   help="return once the URL is printed (the server lives with this process)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_view)
     return ap
 
 
@@ -185,7 +521,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.debug:
             raise
         if isinstance(exc, (FjrPinError, FileNotFoundError, PermissionError)):
-            print(f"fjr-pin: error: {exc}", file=sys.stderr)
+            # one line: multi-line messages (lists of differences) are joined with "; "
+            parts = [p.strip().lstrip("- ").strip() for p in str(exc).splitlines()]
+            text = "; ".join(p for p in parts if p).replace(":; ", ": ")
+            print(f"fjr-pin: error: {text}", file=sys.stderr)
             return 2
         print(
             f"fjr-pin: internal error: {type(exc).__name__}: {exc} (rerun with --debug)",

@@ -143,12 +143,11 @@ def directional_taylor(
     return out
 
 
-def _embed(c: FloatArray, n_small: int, n_big: int, k: int) -> FloatArray:
-    """Coefficients of degree ``k`` in the first ``n_small`` of ``n_big`` variables
-    (colex order puts them first, so this is zero padding)."""
+def _embed(c: FloatArray, n_big: int, k: int) -> FloatArray:
+    """Degree-``k`` coefficients of a polynomial in the first variables, as a polynomial in
+    ``n_big`` variables (colex order lists those monomials first: zero padding)."""
     out = np.zeros((basis(n_big).size(k), *c.shape[1:]))
     out[: c.shape[0]] = c
-    _ = n_small
     return out
 
 
@@ -235,7 +234,7 @@ def robot_taylor(
 
     def poly(sl: slice, shape: tuple[int, ...], deg: int) -> Polynomial:
         cs = tuple(
-            _embed(parts[k][:, sl].reshape(-1, *shape), n, nx, k) if k < len(parts)
+            _embed(parts[k][:, sl].reshape(-1, *shape), nx, k) if k < len(parts)
             else np.zeros((basis(nx).size(k), *shape))
             for k in range(deg + 1)
         )

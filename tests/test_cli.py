@@ -54,3 +54,323 @@ def test_user_errors_are_one_line_and_exit_2(argv, match, capsys) -> None:  # ty
     import re
 
     assert re.search(match, err)
+
+
+# ------------------------------------------------------------------ simulate
+import json  # noqa: E402
+import re  # noqa: E402
+import tomllib  # noqa: E402
+import urllib.request  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from fjr_pin import control  # noqa: E402
+from fjr_pin.cli import close_viewers  # noqa: E402
+
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+METRIC_KEYS = ("e_l2", "e_linf", "du_l2", "du_linf", "u_linf")
+
+
+def _one_line_error(capsys: pytest.CaptureFixture[str], match: str) -> None:
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "Traceback" not in err
+    assert re.search(match, err), err
+
+
+@pytest.fixture(scope="module")
+def design_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A degree-3 design of spong_1dof at weights ≠ I, and a `simulate` folder of it
+    (plant ±10 %, seed 3, initial link error 0.1 rad)."""
+    d = tmp_path_factory.mktemp("cli")
+    design = d / "d.npz"
+    assert main(["design", "spong_1dof", "--quiet", "--weights", "1,1,2,1",
+                 "--out", str(design)]) == 0
+    out = d / "res"
+    assert main(["simulate", str(design), "--reference", "sin:1:5", "--t-final", "1",
+                 "--plant-error", "0.1", "--seed", "3", "--x0-offset", "0.1,0,0,0",
+                 "--out", str(out), "--quiet"]) == 0
+    return design, out
+
+
+def test_simulate_writes_metrics_equal_to_a_direct_simulation(design_run) -> None:  # type: ignore[no-untyped-def]
+    """`simulate DESIGN` writes metrics.json equal to `fp.simulate` of the controller built
+    from the design's γ, degree, weights and operating point on the same perturbed plant,
+    plus report.md, PNG plots, animation.html and a result.npz with the same trajectory."""
+    design_path, out = design_run
+    d = fp.HinfDesign.load(design_path)
+    robot = fp.load_robot("spong_1dof")
+    ctrl = fp.HinfTrackingController(
+        robot, fp.Sinusoid(1.0, 5.0), gamma=d.gamma, degree=d.degree,
+        state_weight=np.array([1.0, 1.0, 4.0, 1.0]), operating_point=robot.equilibrium([0.0]),
+    )
+    x0 = ctrl.desired(0.0)[0] + np.array([0.1, 0.0, 0.0, 0.0])
+    ref = fp.simulate(robot.perturbed(0.1, 3), ctrl, 1.0, x0=x0)
+    m = json.loads((out / "metrics.json").read_text())
+    for k in METRIC_KEYS:
+        assert m[k] == pytest.approx(ref.metrics[k], rel=1e-9, abs=1e-12), k
+    assert m["success"] is True
+    assert m["e_linf"] == pytest.approx(0.1, rel=1e-6)  # the initial error is the peak
+    with np.load(out / "result.npz") as z:
+        np.testing.assert_allclose(z["x"], ref.x, rtol=1e-10, atol=1e-12)
+    assert "e_l2" in (out / "report.md").read_text()
+    assert {"tracking_error.png", "effort.png", "value.png"} <= {p.name for p in out.glob("*.png")}
+    assert (out / "animation.html").read_text().lstrip().lower().startswith("<!doctype html")
+
+
+def test_value_plot_lookup_equals_the_controller_value(design_run) -> None:  # type: ignore[no-untyped-def]
+    """The batched V used for value.png equals ctrl.value(t, x) at recorded samples."""
+    from fjr_pin.experiment import _value_fn, load_run, run_experiment
+
+    _, out = design_run
+    exp, _ = load_run(out)
+    run = run_experiment(exp.with_overrides(simulation={"t_final": 0.2}), write=False,
+                         progress=False)
+    fn = _value_fn(run)
+    assert fn is not None
+    for k in (0, 50, run.result.t.size - 1):
+        t, x = float(run.result.t[k]), run.result.x[k]
+        assert fn(t, x) == pytest.approx(run.controller.value(t, x), rel=1e-12)
+
+
+def test_run_json_rebuilds_the_robot_of_the_design(design_run) -> None:  # type: ignore[no-untyped-def]
+    """run.json names the robot and its parameters, and the design's γ and degree."""
+    design_path, out = design_run
+    rec = json.loads((out / "run.json").read_text())
+    assert rec["format"] == "fjr_pin.run"
+    exp = rec["experiment"]
+    assert exp["robot"]["name"] == "spong_1dof"
+    assert exp["robot"]["stiffness"] == [100.0]
+    d = fp.HinfDesign.load(design_path)
+    assert exp["controller"]["gamma"] == d.gamma and exp["controller"]["degree"] == 3
+    assert exp["plant"] == {"relative_error": 0.1, "seed": 3}
+
+
+@pytest.mark.parametrize(
+    ("controller", "spec", "make_ref", "build"),
+    [
+        ("composite-pid", "sin:0.5:2", lambda: fp.Sinusoid(0.5, 2.0, n_joints=1),
+         lambda r, q: control.CompositePID(r, q)),
+        ("motor-pd", "sin:0.5:2:0.2", lambda: fp.Sinusoid(0.5, 2.0, 0.2, n_joints=1),
+         lambda r, q: control.MotorPD(r, q)),
+        ("linear", "p2p:0:0.5:0.5", lambda: fp.PointToPoint([0.0], [0.5], 0.5),
+         lambda r, q: control.LinearHinf(r, q, horizon=0.6)),
+        ("composite-hinf", "p2p:0:0.5:0.5", lambda: fp.PointToPoint([0.0], [0.5], 0.5),
+         lambda r, q: control.CompositeHinf(r, q)),
+    ],
+)
+def test_simulate_baselines_on_a_robot_name(controller, spec, make_ref, build, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """DESIGN may be a robot name: each baseline's metrics equal a direct simulation."""
+    out = tmp_path / "r"
+    assert main(["simulate", "spong_1dof", "--controller", controller, "--reference", spec,
+                 "--t-final", "0.6", "--no-animation", "--out", str(out), "--quiet"]) == 0
+    robot = fp.load_robot("spong_1dof")
+    ref = fp.simulate(robot, build(robot, make_ref()), 0.6)
+    m = json.loads((out / "metrics.json").read_text())
+    for k in METRIC_KEYS:
+        assert m[k] == pytest.approx(ref.metrics[k], rel=1e-9, abs=1e-12), k
+    assert not (out / "animation.html").exists()
+
+
+def test_simulate_rebuilds_a_robot_at_non_default_parameters(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """A design made at K = 150 is simulated on a robot with K = 150 (from the file), and a
+    conflicting --stiffness is refused in one line listing the difference."""
+    design = tmp_path / "d.npz"
+    assert main(["design", "spong_1dof", "--stiffness", "150", "--degree", "1", "--quiet",
+                 "--out", str(design)]) == 0
+    out = tmp_path / "r"
+    assert main(["simulate", str(design), "--reference", "sin:0.3:1", "--t-final", "0.3",
+                 "--no-animation", "--out", str(out), "--quiet"]) == 0
+    rec = json.loads((out / "run.json").read_text())
+    assert rec["experiment"]["robot"]["stiffness"] == [150.0]
+
+
+def test_simulate_refuses_a_design_for_another_robot(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """--stiffness that contradicts the design file: exit 2, one line naming stiffness."""
+    design = tmp_path / "d.npz"
+    assert main(["design", "spong_1dof", "--degree", "1", "--quiet", "--out", str(design)]) == 0
+    capsys.readouterr()
+    assert main(["simulate", str(design), "--stiffness", "120", "--reference", "sin:0.3:1",
+                 "--t-final", "0.3", "--out", str(tmp_path / "r")]) == 2
+    _one_line_error(capsys, r"stiffness\[joint1\]: file 100, robot 120")
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["--reference", "cos:1:2"], r"--reference.*sin:AMP:OMEGA"),
+        (["--reference", "sin:1:x"], r"OMEGA must be a number"),
+        (["--reference", "sin:1,2:1"], r"\[reference\].*n = 1 joints"),
+        (["--x0-offset", "0.1"], r"x0_offset.*4n = 4"),
+        (["--plant-error", "1.5"], r"relative"),
+    ],
+)
+def test_simulate_user_errors(argv, match, tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """Bad simulate arguments: exit 2 with one line naming the argument."""
+    base = {"--reference": "sin:1:5", "--t-final": "0.2"}
+    for k, v in zip(argv[::2], argv[1::2], strict=True):
+        base[k] = v
+    flat = [a for kv in base.items() for a in kv]
+    assert main(["simulate", "spong_1dof", *flat, "--out", str(tmp_path / "r")]) == 2
+    _one_line_error(capsys, match)
+
+
+def test_simulate_missing_design_file(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """A DESIGN ending in .npz that does not exist is a one-line error, not a robot lookup."""
+    assert main(["simulate", str(tmp_path / "nope.npz"), "--reference", "sin:1:5",
+                 "--t-final", "1", "--out", str(tmp_path / "r")]) == 2
+    _one_line_error(capsys, r"does not exist.*fjr-pin design")
+
+
+# ------------------------------------------------------------------ run
+@pytest.mark.parametrize("name", ["paper_1dof_table1", "paper_2dof", "ur5_p2p"])
+def test_run_shipped_experiments(name, tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """Every shipped experiment runs (shortened with --t-final), writes its files, records
+    the TOML's tables in run.json, and prints no progress bar when not on a terminal."""
+    path = EXPERIMENTS / f"{name}.toml"
+    out = tmp_path / name
+    assert main(["run", str(path), "--t-final", "0.3", "--out", str(out)]) == 0
+    assert capsys.readouterr().err == ""
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["success"] and all(np.isfinite(m[k]) for k in METRIC_KEYS)
+    assert (out / "report.md").is_file() and (out / "animation.html").is_file()
+    assert list(out.glob("*.png"))
+    toml = tomllib.loads(path.read_text())
+    rec = json.loads((out / "run.json").read_text())["experiment"]
+    for table, values in toml.items():
+        for key, value in values.items():
+            if (table, key) not in (("simulation", "t_final"), ("output", "dir")):
+                assert rec[table][key] == value, (table, key)
+    assert rec["simulation"]["t_final"] == 0.3
+    with np.load(out / "result.npz") as z:
+        assert z["t"][-1] == pytest.approx(0.3)
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "exp.toml"
+    p.write_text(text)
+    return p
+
+
+_GOOD = """
+[robot]
+name = "spong_1dof"
+[controller]
+type = "hinf"
+degree = 1
+[reference]
+type = "sin"
+amplitude = 0.5
+omega = 2.0
+[simulation]
+t_final = 0.2
+"""
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (("degree = 1", "degre = 1"), r"unknown key `controller\.degre` in 'exp\.toml'; "
+                                      r"did you mean `degree`\?"),
+        (("[simulation]", "[simulaton]"), r"unknown table \[simulaton\].*did you mean "
+                                          r"`simulation`"),
+        (("t_final = 0.2", "t_final = \"ten\""), r"`simulation\.t_final` in 'exp\.toml' must "
+                                                 r"be a number, got 'ten' \(str\)"),
+        (("t_final = 0.2", "t_final = true"), r"`simulation\.t_final`.*must be a number, "
+                                              r"got True \(bool\)"),
+        (("degree = 1", "degree = 1.5"), r"`controller\.degree`.*must be an integer, got 1\.5"),
+        (("type = \"hinf\"", "type = \"hinff\""), r"`controller\.type`.*must be one of "
+                                                  r"\"hinf\""),
+        (("amplitude = 0.5", "amplitude = [0.5, \"a\"]"), r"`reference\.amplitude`.*a number "
+                                                          r"or a list of numbers"),
+        (("type = \"hinf\"\ndegree = 1", "type = \"motor-pd\"\ndegree = 1"),
+         r"`controller\.degree`.*does not apply to type \"motor-pd\""),
+        (("omega = 2.0", ""), r"`reference\.omega`.*is required"),
+        (("name = \"spong_1dof\"", "name = \"spong_1dof\"\npath = \"a.urdf\""),
+         r"exactly one of `name`.*both"),
+        (("[robot]\nname = \"spong_1dof\"", ""), r"has no \[robot\] table"),
+        (("t_final = 0.2", "t_final = = 0.2"), r"'exp\.toml' is not valid TOML"),
+        (("name = \"spong_1dof\"", "name = \"spong_1dfo\""), r"unknown robot"),
+        (("degree = 1", "degree = 1\ngamma = 0.01"), r"γ"),
+    ],
+)
+def test_run_rejects_bad_experiment_files(edit, match, tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """A bad experiment file: exit 2, one line naming the table.key, the rule and the fix."""
+    old, new = edit
+    assert old in _GOOD
+    path = _write(tmp_path, _GOOD.replace(old, new))
+    assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, match)
+
+
+def test_run_missing_file(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """A missing experiment file is one line, exit 2."""
+    assert main(["run", str(tmp_path / "none.toml")]) == 2
+    _one_line_error(capsys, r"none\.toml' does not exist")
+
+
+def test_run_robot_path_is_relative_to_the_toml(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """`path` in [robot] is resolved against the experiment file's folder."""
+    from fjr_pin.robots import resolve_robot
+
+    urdf = Path(resolve_robot("spong_1dof").path)
+    sub = tmp_path / "cfg"
+    sub.mkdir()
+    (sub / "arm.urdf").write_text(urdf.read_text())
+    text = _GOOD.replace('name = "spong_1dof"',
+                         'path = "arm.urdf"\nstiffness = 100.0\nmotor_inertia = 1.0')
+    (sub / "exp.toml").write_text(text)
+    out = tmp_path / "o"
+    assert main(["run", str(sub / "exp.toml"), "--out", str(out), "--no-animation"]) == 0
+    rec = json.loads((out / "run.json").read_text())["experiment"]["robot"]
+    assert Path(rec["path"]) == (sub / "arm.urdf").resolve()
+
+
+# ------------------------------------------------------------------ view
+def test_view_serves_a_result_folder_on_loopback(design_run, capsys) -> None:  # type: ignore[no-untyped-def]
+    """`view DIR --no-block` returns 0 after printing a loopback URL that answers HTTP."""
+    _, out = design_run
+    try:
+        assert main(["view", str(out), "--no-block"]) == 0
+        urls = re.findall(r"http://127\.0\.0\.1:\d+/static/", capsys.readouterr().out)
+        assert urls
+        with urllib.request.urlopen(urls[-1], timeout=10) as resp:
+            assert resp.status == 200
+    finally:
+        close_viewers()
+
+
+def test_view_an_experiment_file_writes_nothing(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """`view EXPERIMENT.toml` runs the experiment in memory and serves it."""
+    path = _write(tmp_path, _GOOD.replace("[simulation]", "[output]\ndir = \"o\"\n[simulation]"))
+    try:
+        assert main(["view", str(path), "--no-block", "--t-final", "0.1"]) == 0
+        assert re.search(r"http://127\.0\.0\.1:\d+/static/", capsys.readouterr().out)
+    finally:
+        close_viewers()
+    assert not (tmp_path / "o").exists()
+
+
+def test_view_of_a_folder_without_a_run_is_one_line(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """A folder with no run.json: exit 2, one line saying what to pass."""
+    assert main(["view", str(tmp_path), "--no-block"]) == 2
+    _one_line_error(capsys, r"run\.json' does not exist; pass a folder written by")
+
+
+def test_view_on_a_chosen_port_and_a_busy_port(design_run, capsys) -> None:  # type: ignore[no-untyped-def]
+    """`--port P` serves on 127.0.0.1:P; asking for the same port again is a one-line error."""
+    import socket
+
+    _, out = design_run
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    try:
+        assert main(["view", str(out), "--no-block", "--port", str(port)]) == 0
+        url = f"http://127.0.0.1:{port}/static/"
+        assert url in capsys.readouterr().out
+        with urllib.request.urlopen(url, timeout=10) as resp:
+            assert resp.status == 200
+        assert main(["view", str(out), "--no-block", "--port", str(port)]) == 2
+        _one_line_error(capsys, rf"cannot serve on port {port}.*choose another `--port`")
+    finally:
+        close_viewers()
