@@ -405,6 +405,12 @@ def cmd_view(args: argparse.Namespace) -> int:
     if args.no_block:
         return 0
     print("serving; press Ctrl-C to stop", flush=True)
+    import signal
+
+    def _stop(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _stop)  # `kill PID` stops the servers too
     try:
         while True:
             time.sleep(0.5)

@@ -1,0 +1,752 @@
+r"""Experiments described in one TOML file: ``fjr-pin run experiment.toml``.
+
+An experiment names a robot, a controller, a reference, the plant error, the simulation
+and the output folder::
+
+    [robot]        # exactly one of name / path
+    name = "spong_1dof"          # a name from `fjr-pin robots`, or path = "arm.urdf"
+    stiffness = 100.0            # K [N·m/rad], scalar or one per joint (optional)
+    motor_inertia = 1.0          # J [kg·m²] (optional); also motor_damping, link_damping,
+                                 # joints = ["j1", ...]
+
+    [controller]
+    type = "hinf"                # hinf | linear | composite-pid | composite-hinf | motor-pd
+    degree = 3                   # hinf only
+    # operating_point = [0.0]    # q [rad] of the equilibrium the fixed schedule designs
+    #                            # at (default: the reference's mean position)
+    gamma = "auto"               # "auto" (= gamma_factor·γ*) or a number > γ*
+
+    [reference]
+    type = "sin"                 # q_d = offset + amplitude·sin(omega·t + phase)
+    amplitude = 1.0              # [rad], scalar or one per joint
+    omega = 5.0                  # [rad/s]
+    # or: type = "p2p"; start = [...]; goal = [...]; duration = 2.0  (quintic, [rad], [s])
+
+    [plant]
+    relative_error = 0.0         # the simulated plant is robot.perturbed(relative_error, seed)
+    seed = 0
+
+    [simulation]
+    t_final = 10.0               # [s]
+    control_period = 1e-3        # zero-order hold [s]
+    # torque_limit = 50.0        # |u_j| ≤ limit [N·m] (optional)
+    # x0_offset = [0.1, 0, 0, 0] # x(0) = x*(0) + offset, (4n,) (optional)
+
+    [output]
+    dir = "out/experiment"       # relative to the working directory
+    animation = true             # write animation.html
+    plots = true                 # write the PNG plots
+
+Every key of every table is listed in :data:`SCHEMA`.  :func:`load_experiment` checks
+the file strictly: an unknown table or key raises :class:`~fjr_pin.exceptions.ConfigError`
+with the closest valid name ("did you mean"), a wrong type raises it naming the key, the
+expected type and the value found.  Values are checked further (signs, lengths) by the
+library objects they are passed to.  A robot ``path`` is relative to the TOML file's
+folder.
+
+:func:`run_experiment` builds everything, simulates and writes into the output folder
+
+=================  =====================================================================
+``metrics.json``   the run's metrics (``e_l2``, ``e_linf``, ``du_l2``, ``du_linf``,
+                   ``u_linf``, …) at the top level, plus ``per_joint``, ``success``,
+                   ``status``, ``message``, ``wall_time``
+``report.md``      a short human-readable summary
+``*.png``          :func:`fjr_pin.viz.save_all_plots` (tracking error, effort, twist, V)
+``animation.html`` :func:`fjr_pin.viz.save_html` (self-contained meshcat page)
+``result.npz``     arrays ``t``, ``x``, ``u``, ``x_star``, ``u_star``, ``q_d``
+``run.json``       ``{"format": "fjr_pin.run", "format_version": 1, "experiment": {…},
+                   "design_file", "metrics", "status"}``; ``experiment`` is the full,
+                   validated configuration (same schema as the TOML, defaults filled in,
+                   the robot path absolute), so the run can be rebuilt and viewed
+                   (``fjr-pin view DIR``, :func:`load_run`).
+=================  =====================================================================
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import math
+import os
+import tomllib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .exceptions import ConfigError, ParameterError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .control.base import TrackingController
+    from .model import FlexibleJointRobot
+    from .reference import Reference
+    from .sim import SimulationResult
+
+__all__ = [
+    "CONTROLLERS",
+    "REFERENCES",
+    "RUN_FORMAT_VERSION",
+    "SCHEMA",
+    "Experiment",
+    "ExperimentRun",
+    "build_controller",
+    "build_reference",
+    "build_robot",
+    "load_experiment",
+    "load_run",
+    "parse_reference_spec",
+    "run_experiment",
+]
+
+#: Version of ``run.json``.
+RUN_FORMAT_VERSION = 1
+
+# kinds: "str", "bool", "int", "number", "numbers" (number or list), "vector" (list of
+# numbers), "matrix" (list of lists), "weights" (vector or matrix), "strings" (list of
+# str), "gamma" ("auto" or number), "gain" ("auto", number or list), or a tuple of the
+# allowed strings.
+_KIND_TEXT = {
+    "str": "a string",
+    "bool": "true or false",
+    "int": "an integer",
+    "number": "a number",
+    "numbers": "a number or a list of numbers",
+    "vector": "a list of numbers",
+    "weights": "a list of numbers or a list of lists (matrix)",
+    "strings": "a list of strings",
+    "gamma": "\"auto\" or a number",
+    "gain": "\"auto\", a number or a list of numbers",
+}
+
+#: The keys of every table: ``{table: {key: (kind, default)}}``; ``...`` = required,
+#: ``None`` = optional without default.
+SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
+    "robot": {
+        "name": ("str", None),
+        "path": ("str", None),
+        "stiffness": ("numbers", None),
+        "motor_inertia": ("numbers", None),
+        "motor_damping": ("numbers", None),
+        "link_damping": ("numbers", None),
+        "joints": ("strings", None),
+    },
+    "controller": {
+        "type": (("hinf", "linear", "composite-pid", "composite-hinf", "motor-pd"), "hinf"),
+        "degree": ("int", 3),
+        "gamma": ("gamma", "auto"),
+        "gamma_factor": ("number", 2.0),
+        "schedule": (("fixed", "reference"), "fixed"),
+        "n_points": ("int", 8),
+        "operating_point": ("vector", None),
+        "state_weight": ("weights", None),
+        "input_weight": ("numbers", None),
+        "output": ("strings", None),
+        "proportional_gain": ("numbers", None),
+        "derivative_gain": ("numbers", None),
+        "integral_gain": ("numbers", None),
+        "fast_damping": ("gain", None),
+        "twist_reference": (("zero", "desired"), None),
+        "hold": (("average", "midpoint", "start"), "average"),
+    },
+    "reference": {
+        "type": (("sin", "p2p"), ...),
+        "amplitude": ("numbers", ...),
+        "omega": ("numbers", ...),
+        "offset": ("numbers", 0.0),
+        "phase": ("numbers", 0.0),
+        "start": ("numbers", ...),
+        "goal": ("numbers", ...),
+        "duration": ("number", ...),
+        "t_start": ("number", 0.0),
+    },
+    "plant": {
+        "relative_error": ("number", 0.0),
+        "seed": ("int", 0),
+        "parameters": ("strings", None),
+    },
+    "simulation": {
+        "t_final": ("number", 10.0),
+        "control_period": ("number", 1e-3),
+        "torque_limit": ("numbers", None),
+        "x0_offset": ("vector", None),
+        "max_wall_time": ("number", None),
+    },
+    "output": {
+        "dir": ("str", None),
+        "animation": ("bool", True),
+        "plots": ("bool", True),
+    },
+}
+
+#: Keys of [controller] that apply to each controller type (besides ``type``).
+CONTROLLERS: dict[str, tuple[str, ...]] = {
+    "hinf": ("degree", "gamma", "gamma_factor", "schedule", "n_points", "operating_point",
+             "state_weight", "input_weight", "output", "hold"),
+    "linear": ("gamma", "gamma_factor", "schedule", "n_points", "operating_point",
+               "state_weight", "input_weight", "output", "hold"),
+    "composite-pid": ("proportional_gain", "derivative_gain", "integral_gain",
+                      "fast_damping", "twist_reference", "hold"),
+    "composite-hinf": ("gamma", "gamma_factor", "state_weight", "input_weight",
+                       "fast_damping", "twist_reference", "hold"),
+    "motor-pd": ("proportional_gain", "derivative_gain", "hold"),
+}
+
+#: Keys of [reference] for each reference type (besides ``type``).
+REFERENCES: dict[str, tuple[str, ...]] = {
+    "sin": ("amplitude", "omega", "offset", "phase"),
+    "p2p": ("start", "goal", "duration", "t_start"),
+}
+
+_REQUIRED_TABLES = ("robot", "reference")
+
+
+# ------------------------------------------------------------------ validation
+def _suggest(word: str, choices: Sequence[str]) -> str:
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f"; did you mean `{close[0]}`?" if close else ""
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _type_ok(value: Any, kind: Any) -> bool:
+    if isinstance(kind, tuple):
+        return isinstance(value, str) and value in kind
+    if kind == "str":
+        return isinstance(value, str)
+    if kind == "bool":
+        return isinstance(value, bool)
+    if kind == "int":
+        return isinstance(value, int) and not isinstance(value, bool)
+    if kind == "number":
+        return _is_number(value)
+    if kind == "vector":
+        return isinstance(value, list) and all(_is_number(v) for v in value)
+    if kind == "numbers":
+        return _is_number(value) or _type_ok(value, "vector")
+    if kind == "weights":
+        return _type_ok(value, "vector") or (
+            isinstance(value, list) and bool(value)
+            and all(_type_ok(row, "vector") for row in value)
+        )
+    if kind == "strings":
+        return isinstance(value, list) and all(isinstance(v, str) for v in value)
+    if kind == "gamma":
+        return value == "auto" or _is_number(value)
+    if kind == "gain":
+        return value == "auto" or _type_ok(value, "numbers")
+    raise AssertionError(kind)  # pragma: no cover
+
+
+def _kind_text(kind: Any) -> str:
+    if isinstance(kind, tuple):
+        return "one of " + ", ".join(f'"{k}"' for k in kind)
+    return _KIND_TEXT[kind]
+
+
+def _got(value: Any) -> str:
+    return f"{value!r} ({type(value).__name__})"
+
+
+def _validate(raw: Mapping[str, Any], source: str) -> dict[str, dict[str, Any]]:
+    """Check ``raw`` against :data:`SCHEMA`; return the tables with defaults filled in."""
+    where = f" in '{source}'"
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"the experiment{where} must be a table of tables, got {_got(raw)}")
+    for table in raw:
+        if table not in SCHEMA:
+            raise ConfigError(
+                f"unknown table [{table}]{where}{_suggest(table, list(SCHEMA))} "
+                f"(tables: {', '.join(f'[{t}]' for t in SCHEMA)})"
+            )
+        if not isinstance(raw[table], Mapping):
+            raise ConfigError(f"[{table}]{where} must be a table, got {_got(raw[table])}")
+    for table in _REQUIRED_TABLES:
+        if table not in raw:
+            raise ConfigError(f"the experiment{where} has no [{table}] table; add one")
+    out: dict[str, dict[str, Any]] = {}
+    for table, keys in SCHEMA.items():
+        given = dict(raw.get(table, {}))
+        for key, value in given.items():
+            if key not in keys:
+                raise ConfigError(
+                    f"unknown key `{table}.{key}`{where}{_suggest(key, list(keys))} "
+                    f"(keys of [{table}]: {', '.join(keys)})"
+                )
+            kind = keys[key][0]
+            if not _type_ok(value, kind):
+                raise ConfigError(
+                    f"`{table}.{key}`{where} must be {_kind_text(kind)}, got {_got(value)}"
+                )
+        out[table] = given
+    _check_variants(out, where)
+    return out
+
+
+def _check_variants(cfg: dict[str, dict[str, Any]], where: str) -> None:
+    """Per-type keys of [controller] / [reference], required keys, defaults."""
+    robot = cfg["robot"]
+    if ("name" in robot) == ("path" in robot):
+        raise ConfigError(
+            f"[robot]{where} needs exactly one of `name` (see `fjr-pin robots`) or `path` "
+            f"(a URDF file), got {'both' if 'name' in robot else 'neither'}"
+        )
+    for table, variants in (("controller", CONTROLLERS), ("reference", REFERENCES)):
+        sect = cfg[table]
+        default_type = SCHEMA[table]["type"][1]
+        if "type" not in sect:
+            if default_type is ...:
+                raise ConfigError(
+                    f"`{table}.type`{where} is required: one of "
+                    + ", ".join(f'"{t}"' for t in variants)
+                )
+            sect["type"] = default_type
+        kind = sect["type"]
+        allowed = variants[kind]
+        for key in sect:
+            if key != "type" and key not in allowed:
+                raise ConfigError(
+                    f"`{table}.{key}`{where} does not apply to type \"{kind}\" "
+                    f"(its keys: {', '.join(allowed)})"
+                )
+        for key in allowed:
+            default = SCHEMA[table][key][1]
+            if key not in sect:
+                if default is ...:
+                    raise ConfigError(
+                        f"`{table}.{key}`{where} is required for type \"{kind}\""
+                    )
+                if default is not None:
+                    sect[key] = default
+    for table in ("plant", "simulation", "output"):
+        for key, (_, default) in SCHEMA[table].items():
+            if key not in cfg[table] and default is not None and default is not ...:
+                cfg[table][key] = default
+
+
+# ------------------------------------------------------------------ experiment
+@dataclass(frozen=True)
+class Experiment:
+    """A validated experiment: ``config[table][key]`` with the defaults filled in.
+
+    Attributes
+    ----------
+    config : dict
+        The tables of :data:`SCHEMA` (``robot``, ``controller``, ``reference``, ``plant``,
+        ``simulation``, ``output``).
+    source : str
+        Where it came from (a file name, or ``"<command line>"``), for messages.
+    base_dir : str
+        Folder against which a relative robot ``path`` is resolved.
+    design_file : str or None
+        The design file a ``simulate`` run was built from (recorded in ``run.json``).
+    """
+
+    config: dict[str, dict[str, Any]]
+    source: str = "<experiment>"
+    base_dir: str = "."
+    design_file: str | None = None
+
+    @classmethod
+    def from_dict(cls, raw: Mapping[str, Any], *, source: str = "<experiment>",
+                  base_dir: str | os.PathLike[str] = ".",
+                  design_file: str | None = None) -> Experiment:
+        """Validate ``raw`` (the TOML's tables) strictly; see the module docstring."""
+        return cls(_validate(raw, source), source, str(base_dir), design_file)
+
+    def section(self, table: str) -> dict[str, Any]:
+        """A copy of one table."""
+        return dict(self.config[table])
+
+    def with_overrides(self, **tables: Mapping[str, Any]) -> Experiment:
+        """A re-validated copy with keys of some tables replaced (``simulation={...}``)."""
+        raw = {k: dict(v) for k, v in self.config.items()}
+        for table, values in tables.items():
+            raw.setdefault(table, {}).update(values)
+        return Experiment.from_dict(raw, source=self.source, base_dir=self.base_dir,
+                                    design_file=self.design_file)
+
+    def robot_path(self) -> str:
+        """The robot's name, or its path resolved against :attr:`base_dir`."""
+        r = self.config["robot"]
+        if "name" in r:
+            return str(r["name"])
+        p = Path(str(r["path"])).expanduser()
+        return str(p if p.is_absolute() else (Path(self.base_dir) / p).resolve())
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """The configuration as plain data (a robot path made absolute)."""
+        cfg = {k: dict(v) for k, v in self.config.items()}
+        if "path" in cfg["robot"]:
+            cfg["robot"]["path"] = self.robot_path()
+        return cfg
+
+
+def load_experiment(path: str | os.PathLike[str]) -> Experiment:
+    """Read and validate an experiment TOML file (see the module docstring).
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    ConfigError
+        Not valid TOML, an unknown table or key (with a suggestion), or a wrong type.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"experiment file '{p}' does not exist")
+    try:
+        raw = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"'{p.name}' is not valid TOML: {exc}") from None
+    return Experiment.from_dict(raw, source=p.name, base_dir=p.parent.resolve())
+
+
+# ------------------------------------------------------------------ reference specs
+def _spec_numbers(text: str, what: str, spec: str) -> float | list[float]:
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ParameterError(
+            f"`--reference {spec}`: {what} must be a number or comma-separated numbers "
+            f"(one per joint), got {text!r}"
+        ) from None
+    return vals[0] if len(vals) == 1 else vals
+
+
+def parse_reference_spec(spec: str) -> dict[str, Any]:
+    """Turn ``sin:AMP:OMEGA[:OFFSET]`` or ``p2p:Q0:Q1:DURATION`` into a [reference] table.
+
+    Per-joint values are comma-separated (``sin:0.5,0.3:2``); a single value applies to
+    every joint.  AMP, OFFSET, Q0, Q1 in [rad], OMEGA in [rad/s], DURATION in [s].
+    """
+    parts = spec.split(":")
+    kind = parts[0].strip().lower()
+    if kind == "sin" and len(parts) in (3, 4):
+        out: dict[str, Any] = {
+            "type": "sin",
+            "amplitude": _spec_numbers(parts[1], "AMP", spec),
+            "omega": _spec_numbers(parts[2], "OMEGA", spec),
+        }
+        if len(parts) == 4:
+            out["offset"] = _spec_numbers(parts[3], "OFFSET", spec)
+        return out
+    if kind == "p2p" and len(parts) == 4:
+        dur = _spec_numbers(parts[3], "DURATION", spec)
+        if isinstance(dur, list):
+            raise ParameterError(f"`--reference {spec}`: DURATION must be one number [s]")
+        return {
+            "type": "p2p",
+            "start": _spec_numbers(parts[1], "Q0", spec),
+            "goal": _spec_numbers(parts[2], "Q1", spec),
+            "duration": dur,
+        }
+    raise ParameterError(
+        f"`--reference` must be sin:AMP:OMEGA[:OFFSET] or p2p:Q0:Q1:DURATION "
+        f"(per-joint values comma-separated, e.g. sin:0.5,0.3:2), got {spec!r}"
+    )
+
+
+# ------------------------------------------------------------------ builders
+def _robot_kwargs(exp: Experiment) -> dict[str, Any]:
+    r = exp.config["robot"]
+    keys = ("stiffness", "motor_inertia", "motor_damping", "link_damping", "joints")
+    return {k: r[k] for k in keys if k in r}
+
+
+def build_robot(exp: Experiment) -> FlexibleJointRobot:
+    """The nominal (design) robot of ``exp``."""
+    from .robots import load_robot
+
+    return load_robot(exp.robot_path(), **_robot_kwargs(exp))
+
+
+def build_plant(exp: Experiment, robot: FlexibleJointRobot) -> FlexibleJointRobot:
+    """The simulated plant: ``robot`` itself, or ``robot.perturbed(relative_error, seed)``."""
+    p = exp.config["plant"]
+    rel = float(p["relative_error"])
+    if rel == 0.0:
+        return robot
+    kw = {"parameters": tuple(p["parameters"])} if "parameters" in p else {}
+    return robot.perturbed(rel, int(p["seed"]), **kw)
+
+
+def build_reference(exp: Experiment, n_joints: int) -> Reference:
+    """The joint reference q_d(t) of ``exp`` for a robot with ``n_joints`` joints."""
+    from .exceptions import DimensionError
+    from .reference import PointToPoint, Sinusoid
+
+    r = exp.config["reference"]
+    try:
+        if r["type"] == "sin":
+            return Sinusoid(r["amplitude"], r["omega"], r["offset"], r["phase"],
+                            n_joints=n_joints)
+        return PointToPoint(r["start"], r["goal"], r["duration"], r["t_start"],
+                            n_joints=n_joints)
+    except (ParameterError, DimensionError) as exc:
+        raise type(exc)(
+            f"[reference] of '{exp.source}' for a robot with n = {n_joints} joints (give one "
+            f"value, or n comma-separated / listed values, per quantity): {exc}"
+        ) from exc
+
+
+def _horizon(exp: Experiment) -> float:
+    return float(exp.config["simulation"]["t_final"])
+
+
+def build_controller(exp: Experiment, robot: FlexibleJointRobot, reference: Reference, *,
+                     progress: bool | None = None) -> TrackingController:
+    """The controller of ``exp`` on the design model ``robot``."""
+    from . import control
+
+    c = {k: v for k, v in exp.config["controller"].items() if k != "type"}
+    kind = exp.config["controller"]["type"]
+    if "state_weight" in c:
+        c["state_weight"] = np.asarray(c["state_weight"], dtype=float)
+    if "operating_point" in c:
+        q = np.asarray(c.pop("operating_point"), dtype=float)
+        if q.shape != (robot.n_joints,):
+            raise ParameterError(
+                f"`controller.operating_point` in '{exp.source}' needs n = {robot.n_joints} "
+                f"joint positions [rad], got {q.size}"
+            )
+        c["operating_point"] = robot.equilibrium(q)
+    if kind in ("hinf", "linear"):
+        cls = control.HinfTrackingController if kind == "hinf" else control.LinearHinf
+        is_p2p = exp.config["reference"]["type"] == "p2p"
+        return cls(robot, reference, progress=progress,  # type: ignore[no-any-return]
+                   horizon=_horizon(exp) if is_p2p else None, **c)
+    if kind == "composite-pid":
+        return control.CompositePID(robot, reference, **c)
+    if kind == "composite-hinf":
+        return control.CompositeHinf(robot, reference, **c)
+    return control.MotorPD(robot, reference, **c)
+
+
+# ------------------------------------------------------------------ running
+@dataclass(frozen=True)
+class ExperimentRun:
+    """What :func:`run_experiment` built and wrote."""
+
+    experiment: Experiment
+    robot: FlexibleJointRobot
+    plant: FlexibleJointRobot
+    controller: TrackingController
+    result: SimulationResult
+    out_dir: Path | None
+    files: tuple[Path, ...] = field(default_factory=tuple)
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}" if math.isfinite(v) else str(v)
+    return str(v)
+
+
+def _report(run: ExperimentRun, files: Sequence[Path]) -> str:
+    cfg = run.experiment.config
+    res = run.result
+    ctrl = run.controller
+    desc = {k: v for k, v in (ctrl.describe() if hasattr(ctrl, "describe") else {}).items()
+            if not (isinstance(v, float) and math.isnan(v))}
+    lines = [
+        f"# fjr-pin run: {getattr(ctrl, 'name', cfg['controller']['type'])} on "
+        f"{run.robot.name}",
+        "",
+        f"- robot: `{run.robot.name}` (n = {run.robot.n_joints}, "
+        f"K = {np.array2string(np.asarray(run.robot.stiffness), precision=4)} N·m/rad, "
+        f"J = {np.array2string(np.asarray(run.robot.motor_inertia), precision=4)} kg·m²)",
+        "- controller: " + ", ".join(f"{k} = {_fmt(v)}" for k, v in desc.items())
+        if desc else f"- controller: {cfg['controller']['type']}",
+        "- reference: " + ", ".join(f"{k} = {v}" for k, v in cfg["reference"].items()),
+        f"- plant error: ±{100 * cfg['plant']['relative_error']:g} % "
+        f"(seed {cfg['plant']['seed']})",
+        f"- simulation: t_final = {cfg['simulation']['t_final']:g} s, control period "
+        f"{cfg['simulation']['control_period']:g} s",
+    ]
+    if run.experiment.design_file:
+        lines.append(f"- design file: `{run.experiment.design_file}`")
+    lines += [
+        "",
+        f"Status: **{res.status}** — {res.message}" if res.message else
+        f"Status: **{res.status}**",
+        "",
+        "| metric | value |",
+        "|---|---|",
+    ]
+    lines += [f"| {k} | {v:.6g} |" for k, v in res.metrics.items()]
+    lines += ["", "e = q − q_d [rad], Δu = u − u* [N·m]; ‖·‖₂ = (∫|·|²dt)^½, ‖·‖∞ = max "
+              "over t and joints.", "", "## Files", ""]
+    lines += [f"- `{p.name}`" for p in sorted(files)]
+    return "\n".join(lines) + "\n"
+
+
+def _x0(exp: Experiment, ctrl: TrackingController, nx: int) -> np.ndarray | None:
+    off = exp.config["simulation"].get("x0_offset")
+    if off is None:
+        return None
+    o = np.asarray(off, dtype=float)
+    if o.shape != (nx,):
+        raise ParameterError(
+            f"`simulation.x0_offset` in '{exp.source}' needs 4n = {nx} values "
+            f"([q, q̇, θ, θ̇]), got {o.size}"
+        )
+    x_star, _ = ctrl.desired(0.0)
+    return np.asarray(x_star, dtype=float) + o
+
+
+def run_experiment(
+    exp: Experiment,
+    out_dir: str | os.PathLike[str] | None = None,
+    *,
+    write: bool = True,
+    progress: bool | None = None,
+) -> ExperimentRun:
+    """Build the robot, plant, reference and controller of ``exp``, simulate, write files.
+
+    ``out_dir`` overrides ``[output] dir``; if both are missing, or ``write=False``,
+    nothing is written.  The
+    files are listed in the module docstring.  ``progress`` shows a bar of the stages on a
+    terminal (``None``: only when stderr is one).
+    """
+    from ._progress import progress as _progress
+    from .sim import simulate
+
+    cfg = exp.config
+    target = out_dir if out_dir is not None else cfg["output"].get("dir")
+    out = None if target is None or not write else Path(target)
+    steps = ["model", "controller", "simulate"]
+    if out is not None:
+        steps += ["files"]
+    bar = iter(_progress(steps, label="fjr-pin run", enabled=progress))
+
+    next(bar)
+    robot = build_robot(exp)
+    plant = build_plant(exp, robot)
+    ref = build_reference(exp, robot.n_joints)
+    next(bar)
+    ctrl = build_controller(exp, robot, ref, progress=progress)
+    next(bar)
+    sim = cfg["simulation"]
+    kw: dict[str, Any] = {"control_period": float(sim["control_period"])}
+    if "torque_limit" in sim:
+        kw["torque_limit"] = sim["torque_limit"]
+    if "max_wall_time" in sim:
+        kw["max_wall_time"] = float(sim["max_wall_time"])
+    result = simulate(plant, ctrl, float(sim["t_final"]), x0=_x0(exp, ctrl, robot.nx), **kw)
+    run = ExperimentRun(exp, robot, plant, ctrl, result, out)
+    if out is None:
+        for _ in bar:
+            pass
+        return run
+    next(bar)
+    files = write_outputs(run, out)
+    for _ in bar:
+        pass
+    return ExperimentRun(exp, robot, plant, ctrl, result, out, tuple(files))
+
+
+def metrics_record(result: SimulationResult) -> dict[str, Any]:
+    """The content of ``metrics.json``: overall metrics at the top level, then details."""
+    rec: dict[str, Any] = {k: float(v) for k, v in result.metrics.items()}
+    rec["per_joint"] = {k: np.asarray(v).tolist() for k, v in result.metrics_per_joint.items()}
+    rec.update(success=bool(result.success), status=result.status, message=result.message,
+               t_fail=result.t_fail, wall_time=float(result.wall_time))
+    return rec
+
+
+def _value_fn(run: ExperimentRun) -> Callable[[float, np.ndarray], float] | None:
+    """V(x − x*(t)) for the value plot.  With one design (fixed schedule) V is evaluated
+    once on the whole recorded run (a batch is far faster than one state at a time for a
+    6-joint arm) and looked up by time; otherwise the controller's ``value``."""
+    ctrl = run.controller
+    designs = getattr(ctrl, "designs", None)
+    value = getattr(ctrl, "value", None)
+    if not callable(value):
+        return None
+    if not designs or len(designs) != 1:
+        return value  # type: ignore[no-any-return]
+    res = run.result
+    t = np.asarray(res.t, dtype=float)
+    v = np.asarray(designs[0].value(np.asarray(res.x) - np.asarray(res.x_star)), dtype=float)
+
+    def lookup(tk: float, xk: np.ndarray) -> float:
+        k = min(int(np.searchsorted(t, tk)), t.size - 1)
+        return float(v[k]) if np.array_equal(xk, res.x[k]) else float(value(tk, xk))
+
+    return lookup
+
+
+def write_outputs(run: ExperimentRun, out: Path) -> list[Path]:
+    """Write the files of the module docstring into ``out``; returns their paths."""
+    from . import viz
+
+    out.mkdir(parents=True, exist_ok=True)
+    res = run.result
+    cfg = run.experiment.config
+    files: list[Path] = []
+    p = out / "metrics.json"
+    p.write_text(json.dumps(metrics_record(res), indent=2, allow_nan=True) + "\n")
+    files.append(p)
+    p = out / "result.npz"
+    np.savez_compressed(p, t=res.t, x=res.x, u=res.u, x_star=res.x_star, u_star=res.u_star,
+                        q_d=res.q_d)
+    files.append(p)
+    from . import __version__
+
+    record = {
+        "format": "fjr_pin.run",
+        "format_version": RUN_FORMAT_VERSION,
+        "fjr_pin_version": __version__,
+        "experiment": run.experiment.to_dict(),
+        "design_file": run.experiment.design_file,
+        "status": res.status,
+        "metrics": {k: float(v) for k, v in res.metrics.items()},
+    }
+    p = out / "run.json"
+    p.write_text(json.dumps(record, indent=2, allow_nan=True) + "\n")
+    files.append(p)
+    if cfg["output"]["plots"]:
+        files += viz.save_all_plots(res, out, value_fn=_value_fn(run))
+    if cfg["output"]["animation"]:
+        files.append(viz.save_html(run.robot, res, out / "animation.html"))
+    p = out / "report.md"
+    files.append(p)
+    p.write_text(_report(run, files))
+    return files
+
+
+# ------------------------------------------------------------------ reading runs
+def load_run(result_dir: str | os.PathLike[str]) -> tuple[Experiment, SimpleNamespace]:
+    """Read ``run.json`` and ``result.npz`` of a folder written by :func:`run_experiment`.
+
+    Returns the experiment and a result-like object with ``t``, ``x``, ``u``, ``x_star``,
+    ``u_star``, ``q_d`` (enough for :func:`fjr_pin.viz.serve` / :func:`~fjr_pin.viz.animate`).
+    """
+    d = Path(result_dir)
+    rj, rn = d / "run.json", d / "result.npz"
+    for f in (rj, rn):
+        if not f.is_file():
+            raise FileNotFoundError(
+                f"'{f}' does not exist; pass a folder written by `fjr-pin simulate` or "
+                f"`fjr-pin run` (it holds run.json and result.npz)"
+            )
+    try:
+        rec = json.loads(rj.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"'{rj}' is not valid JSON: {exc}") from None
+    if not isinstance(rec, dict) or rec.get("format") != "fjr_pin.run":
+        raise ConfigError(f"'{rj}' is not an fjr_pin run record")
+    version = rec.get("format_version")
+    if not isinstance(version, int) or version > RUN_FORMAT_VERSION:
+        raise ConfigError(f"'{rj}' has format version {version!r}; this fjr_pin reads "
+                          f"{RUN_FORMAT_VERSION}; upgrade fjr_pin")
+    exp = Experiment.from_dict(rec["experiment"], source=str(rj), base_dir=d,
+                               design_file=rec.get("design_file"))
+    with np.load(rn, allow_pickle=False) as z:
+        arrays = {k: np.asarray(z[k]) for k in z.files}
+    return exp, SimpleNamespace(**arrays)
