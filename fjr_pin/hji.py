@@ -466,7 +466,10 @@ class HinfDesign:
         buf[1 : 1 + x.shape[0]] = x
         for parent, last, out in steps:
             np.multiply(buf[parent], x[last], out=buf[out])
-        return coef_t @ buf  # type: ignore[no-any-return]
+        if coef_t.size <= 100_000:
+            return coef_t @ buf  # type: ignore[no-any-return]
+        # large: a multithreaded BLAS gemv can stall on a busy machine; einsum does not
+        return np.einsum("fk,k->f", coef_t, buf)  # type: ignore[no-any-return]
 
     def worst_disturbance(self, x: ArrayLike) -> NDArray[np.float64]:
         """``w*(x) = γ⁻² G_wᵀ ∇Vᵀ`` truncated at the design degree, ``(p,)`` or ``(N, p)``."""

@@ -53,6 +53,9 @@ from .exceptions import DegreeError, DimensionError
 
 IndexArray = NDArray[np.int64]
 
+#: evaluations at up to this many points avoid BLAS (see ``Polynomial.__call__``)
+_FEW_POINTS = 8
+
 __all__ = [
     "MonomialBasis",
     "Polynomial",
@@ -608,7 +611,17 @@ class Polynomial:
             )
         mons = basis(self.n_vars).monomials(pts, self.degree)
         flat = int(np.prod(self.shape))
-        out = sum(m @ c.reshape(c.shape[0], flat) for m, c in zip(mons, self.coeffs, strict=True))
+        if pts.shape[0] <= _FEW_POINTS:
+            # a few points: matrix-vector work, where a multithreaded BLAS can be slower
+            # than a plain loop by orders of magnitude on a busy machine (measured)
+            out = sum(
+                np.einsum("nk,kf->nf", m, c.reshape(c.shape[0], flat))
+                for m, c in zip(mons, self.coeffs, strict=True)
+            )
+        else:
+            out = sum(
+                m @ c.reshape(c.shape[0], flat) for m, c in zip(mons, self.coeffs, strict=True)
+            )
         res = np.asarray(out).reshape(pts.shape[0], *self.shape)
         return res[0] if single else res
 
