@@ -11,10 +11,10 @@ Table-driven (``parametrize(build, exception, match)``).  Each case
 Cases the library does not handle well yet are ``xfail(strict=True)`` with the reason (so
 they turn into failures, to be moved into the table, once they are fixed).
 
-Note: the experiment TOML of ``fjr-pin run experiment.toml`` does not exist yet; its
-unknown-key / wrong-type checks are exercised here on the robot parameter TOML that
-``from_urdf`` reads beside a URDF (``<stem>.toml``).  Add the experiment-file cases here
-when the CLI's ``run`` lands.
+Note: the unknown-key / wrong-type checks are exercised here on the robot parameter TOML
+that ``from_urdf`` reads beside a URDF (``<stem>.toml``).  The experiment TOML of
+``fjr-pin run experiment.toml`` landed while this suite was written; its schema cases
+belong in this table too (not added yet).
 """
 
 from __future__ import annotations
@@ -164,24 +164,15 @@ CASES = [
                  ModelError, r"singular.*positive mass or rotational inertia",
                  id="urdf-zero-mass"),
     pytest.param(lambda tp: load(tp, urdf((("j1", "revolute", "0 0 0"),))),
-                 ModelError, r"joint 'j1'.*axis.*(zero|0 0 0)", id="urdf-zero-axis",
-                 marks=xfail("a zero-length <axis xyz='0 0 0'> is reported as 'the mass "
-                             "matrix is singular ... every moving link needs a positive "
-                             "mass', blaming the mass; it should name joint 'j1' and its "
-                             "zero axis")),
+                 ModelError, r"joint 'j1'.*axis.*(zero|0 0 0)", id="urdf-zero-axis"),
     pytest.param(lambda tp: load(tp, urdf((("j1", "revolute", "0 1 0"),
                                            ("j1", "revolute", "0 1 0")))),
-                 ModelError, r"(duplicate|twice|not unique).*'j1'|'j1'.*(duplicate|twice|not "
-                 r"unique)", id="urdf-duplicate-joint",
-                 marks=xfail("duplicate joint names: the ModelError says only 'The XML "
-                             "stream does not contain a valid URDF model' (urdfdom prints "
-                             "the name to stderr only)")),
+                 ModelError, r"two <joint> elements named 'j1'; URDF names must be unique: "
+                 r"rename one", id="urdf-duplicate-joint"),
     pytest.param(lambda tp: load(tp, urdf(links=["l1", "l1"])
                                  .replace('<link name="l1">', '<link name="l1">', 2)),
-                 ModelError, r"(duplicate|twice|not unique).*'l1'|'l1'.*(duplicate|twice|not "
-                 r"unique)", id="urdf-duplicate-link",
-                 marks=xfail("duplicate link names: same generic 'does not contain a valid "
-                             "URDF model' message")),
+                 ModelError, r"two <link> elements named 'l1'; URDF names must be unique",
+                 id="urdf-duplicate-link"),
     # ------------------------------------------------------------ parameters
     pytest.param(lambda tp: spong_with(stiffness=0.0), ParameterError,
                  r"`stiffness` must be > 0 for every joint; joint 'joint1' has 0",
@@ -242,10 +233,7 @@ CASES = [
                  GammaError, r"at or below γ\* = 1\.45.*choose γ > 1\.45.*optimal_gamma",
                  id="gamma-below-star"),
     pytest.param(lambda tp: fp.solve_hji(fp.HinfProblem(system(), gamma_star()), 3),
-                 GammaError, r"γ\*", id="gamma-equal-star",
-                 marks=xfail("solve_hji accepts γ equal to the reported γ* (the bisection's "
-                             "upper bound, relative 1e-7) and returns an ill-conditioned "
-                             "design; γ <= γ*·(1 + tol) should raise GammaError")),
+                 GammaError, r"γ\*", id="gamma-equal-star"),
     pytest.param(lambda tp: fp.HinfProblem(system(), -1.0), GammaError,
                  r"`gamma` must be > 0 \(or inf", id="gamma-negative"),
     pytest.param(lambda tp: fp.HinfProblem(system(), NAN), GammaError,
@@ -296,10 +284,7 @@ CASES = [
     pytest.param(lambda tp: load_design(write(tp, "junk.npz", "not a zip"), spong()),
                  DesignMismatchError, r"not an fjr_pin design file", id="design-junk-file"),
     pytest.param(lambda tp: fp.HinfDesign.load(write(tp, "junk.npz", "not a zip")),
-                 DesignMismatchError, r"not an fjr_pin design file", id="hinfdesign-junk",
-                 marks=xfail("HinfDesign.load of a file that is not an .npz raises numpy's "
-                             "plain ValueError 'This file contains pickled (object) data ... "
-                             "allow_pickle=' (misleading) instead of DesignMismatchError")),
+                 DesignMismatchError, r"not an fjr_pin design file", id="hinfdesign-junk"),
     pytest.param(lambda tp: save_design(design(), tp / "out" / "d.npz",
                                         spong().with_parameters(stiffness=90.0)),
                  DesignMismatchError, r"computed for another robot", id="save-design-other-robot"),
@@ -341,9 +326,6 @@ def test_library_errors_are_also_builtins():
     assert issubclass(MemoryBudgetError, MemoryError)
 
 
-@xfail("robot.taylor has no memory estimate: HinfTrackingController(planar_chain(7), "
-       "degree=8) expands a 28-state degree-8 system (C(35, 8) = 2.4e7 monomials per "
-       "output) for over a minute before solve_hji's MemoryBudgetError check is reached")
 def test_degree_8_on_a_7_joint_chain_is_refused_quickly():
     """The memory estimate refuses degree 8 on a 7-joint chain before allocating (run in
     a subprocess with a 4 GiB address-space limit and a timeout, so a failure cannot
