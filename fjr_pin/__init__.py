@@ -9,6 +9,7 @@ The pipeline, one module per stage::
 Conventions (state layout, HJI signs, what "degree" means) are those of DESIGN.md.
 """
 
+from .campaign import CampaignResult, map_samples, monte_carlo
 from .control import HinfTrackingController
 from .exceptions import (
     ConfigError,
@@ -40,6 +41,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "CallableReference",
+    "CampaignResult",
     "ConfigError",
     "Constant",
     "DegreeError",
@@ -69,6 +71,8 @@ __all__ = [
     "UnsupportedJointError",
     "available_robots",
     "load_robot",
+    "map_samples",
+    "monte_carlo",
     "optimal_gamma",
     "region_of_attraction",
     "simulate",

@@ -152,7 +152,7 @@ def _prepare_urdf_text(text: str, where: str) -> tuple[str, list[str]]:
                 )
             seen.add(el_name)
     converted: list[str] = []
-    for joint in root.iter("joint"):
+    for joint in root.findall("joint"):  # not the <joint> references inside <transmission>
         jtype = joint.get("type", "")
         name = joint.get("name", "?")
         axis = joint.find("axis")
@@ -167,6 +167,14 @@ def _prepare_urdf_text(text: str, where: str) -> tuple[str, list[str]]:
                     f"{jtype} joint needs a non-zero axis of three finite numbers (e.g. "
                     f"xyz='0 0 1')."
                 )
+        if jtype not in ("revolute", "continuous", "prismatic", "fixed", "floating", "planar"):
+            raise UnsupportedJointError(
+                f"joint '{name}' in {where} is of type '{jtype}'; only revolute, continuous, "
+                f"prismatic and fixed joints are supported (a spring and a motor act on one "
+                f"degree of freedom). Make it 'fixed' or split it into 1-DOF joints.",
+                joint=name,
+                joint_type=jtype,
+            )
         if jtype in ("floating", "planar"):
             raise UnsupportedJointError(
                 f"joint '{name}' in {where} is of type '{jtype}'; a flexible-joint robot needs "

@@ -4,9 +4,10 @@ Two estimates, both for the initial tracking error :math:`e_0 = x(0) - x^*(0)`:
 
 **Bisection by simulation** (an outer, empirical estimate).  Along each direction ``d``
 (unit vector in the scaled error space) find the largest ``s`` such that the run from
-:math:`x^*(0) + s\,d` succeeds and is attracted: its final state error
-:math:`\|x(T) - x^*(T)\|` is below ``max(converge_tol, ½‖e_0‖)``.  (A slow but stable
-design still passes; a run that diverges, or swings to another orbit, does not.)
+:math:`x^*(0) + s\,d` succeeds and is attracted: the peak of :math:`\|x - x^*\|` over the
+last fifth of the run is below ``max(converge_tol, ½ · its peak over the first fifth)``.
+(A slow or lightly damped but stable design passes; a run that diverges, or swings to
+another orbit, does not.)
 Bisection on ``s ∈ [0, s_max]`` to relative ``rtol``.  This assumes the converging set
 along a ray is an interval, which bisection cannot check.
 
@@ -40,7 +41,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._progress import progress as _progress
 from .exceptions import ParameterError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -123,16 +123,19 @@ def _converges(
     options: dict[str, Any],
     contraction: float = 0.5,
 ) -> bool:
-    """The run from ``x0`` succeeds and is attracted: its final state error
-    ``‖x(T) − x*(T)‖`` is below ``max(converge_tol, contraction · ‖x0 − x*(0)‖)``."""
+    """The run from ``x0`` succeeds and is attracted: the peak state error
+    ``‖x − x*‖`` over the last fifth of the run is below
+    ``max(converge_tol, contraction · peak over the first fifth)`` (a decaying error, even
+    through lightly damped spring oscillations)."""
     from .sim import simulate
 
     res = simulate(plant, controller, t_final, x0=x0, **options)
     if not res.success:
         return False
-    e0 = float(np.linalg.norm(res.x[0] - res.x_star[0]))
-    e_end = float(np.linalg.norm(res.x[-1] - res.x_star[-1]))
-    return e_end <= max(converge_tol, contraction * e0)
+    err = np.linalg.norm(res.x - res.x_star, axis=1)
+    k = max(1, err.size // 5)
+    head, tail = float(np.max(err[:k])), float(np.max(err[-k:]))
+    return tail <= max(converge_tol, contraction * head)
 
 
 def _bisect_direction(args: tuple[Any, ...]) -> tuple[float, int]:
@@ -282,16 +285,11 @@ def region_of_attraction(
         (plant, controller, x_star0, d, sc, float(s_max), rtol, t_final, converge_tol, options)
         for d in D
     ]
-    results: Sequence[tuple[float, int]]
-    if executor is None:
-        results = [
-            _bisect_direction(j)
-            for j in _progress(jobs, label="region of attraction", enabled=progress)
-        ]
-    else:
-        futures = [executor.submit(_bisect_direction, j) for j in jobs]
-        results = [f.result() for f in _progress(futures, label="region of attraction",
-                                                 enabled=progress)]
+    from .campaign import map_samples
+
+    results: Sequence[tuple[float, int]] = map_samples(
+        _bisect_direction, jobs, executor, progress=progress, label="region of attraction"
+    )
     radii = np.array([r for r, _ in results])
     runs = int(sum(k for _, k in results))
     level, level_radii = (

@@ -669,6 +669,11 @@ def simulate(
             x_star[i] = xs
             # sampled: the feedforward the controller holds on [t_k, t_k + h) (hold rule)
             u_star[i] = us if h is None else controller.hold_feedforward(float(ti), h)
+        if h is not None and run.status == "completed" and K >= 2:
+            # the end row repeats the last held input: compare it with that interval's
+            # feedforward, not with the next (never applied) one
+            t_last = max(float(t_arr[-1]) - h, 0.0)
+            u_star[-1] = controller.hold_feedforward(t_last, float(t_arr[-1]) - t_last)
     q_d = x_star[:, :n].copy()
     e = run.x[:, :n] - q_d
     du = run.u - u_star

@@ -251,10 +251,11 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
         rows6.append(row)
     rep.h2("2. Figure 6: starting from x0 = 0 (an initial error of |x*(0)| = "
            f"{s0:.3f}) over a grid of γ")
-    rep.para("`converges` = the run from x0 = 0 succeeds and is attracted (its final state "
-             "error after 5 s is below half the initial one, or 0.01); `radius` = the largest "
-             "such initial error along the x0 = 0 direction, in units of |x*(0)| (1.0 reaches "
-             "x0 = 0; bisection by simulation, capped at 2).")
+    rep.para("`converges` = the 5 s run from x0 = 0 succeeds and is attracted (the peak state "
+             "error ‖x − x*‖ over its last second is below half the peak over its first "
+             "second, or 0.01); `radius` = the largest such initial error along the x0 = 0 "
+             "direction, in units of |x*(0)| (1.0 reaches x0 = 0; bisection by simulation, "
+             "capped at 2).")
     rep.table(["γ/γ*", "γ", "linear converges", "linear radius", "NL converges",
                "NL radius"], rows6)
     rep.files.append(_write_csv(out / "figure6_gamma_grid.csv",

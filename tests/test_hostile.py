@@ -155,11 +155,7 @@ CASES = [
     pytest.param(lambda tp: load(tp, urdf((("j1", "planar", "0 1 0"),))),
                  UnsupportedJointError, r"joint 'j1'.*'planar'", id="urdf-planar"),
     pytest.param(lambda tp: load(tp, urdf((("j1", "spherical", "0 1 0"),))),
-                 UnsupportedJointError, r"joint 'j1'.*'spherical'", id="urdf-spherical",
-                 marks=xfail("model._prepare_urdf_text checks only floating/planar; a "
-                             "'spherical' (or any unknown) type reaches urdfdom, and the "
-                             "ModelError says only 'The XML stream does not contain a valid "
-                             "URDF model' without the joint or its type")),
+                 UnsupportedJointError, r"joint 'j1'.*'spherical'", id="urdf-spherical"),
     pytest.param(lambda tp: load(tp, urdf(masses=False)),
                  ModelError, r"singular.*positive mass or rotational inertia",
                  id="urdf-zero-mass"),

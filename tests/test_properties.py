@@ -211,10 +211,12 @@ def test_hji_residual_vanishes_at_order_degree_plus_two(n, degree, seed):
     sys_ = random_stable_system(rng, n, degree)
     gamma = 2.0 * fp.optimal_gamma(sys_)
     design = fp.solve_hji(fp.HinfProblem(sys_, gamma), degree)
-    x = rng.standard_normal(n)
-    x /= np.linalg.norm(x)
+    # max over 16 directions: along a single direction the degree-(d+2) part of the
+    # residual may nearly vanish, and the next order then shows in the slope
+    X = rng.standard_normal((16, n))
+    X /= np.linalg.norm(X, axis=1, keepdims=True)
     s = np.array([0.01, 0.02, 0.04])
-    r = np.abs(design.hji_residual(s[:, None] * x[None, :]))
+    r = np.array([np.max(np.abs(design.hji_residual(si * X))) for si in s])
     assert np.all(r > 0)
     slope = np.polyfit(np.log(s), np.log(r), 1)[0]
     assert abs(slope - (degree + 2)) < 0.3, (slope, r)

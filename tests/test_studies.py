@@ -12,8 +12,10 @@ from fjr_pin.cli import main
 
 
 def _claims(report: str) -> list[str]:
-    return [line for line in report.splitlines()
-            if re.match(r"^\| \d \| ", line)]
+    """Rows of the claims table (between its heading and the next heading)."""
+    section = report.split("## The paper's claims in this reproduction", 1)[1]
+    section = section.split("\n## ", 1)[0]
+    return [line for line in section.splitlines() if re.match(r"^\| \d \| ", line)]
 
 
 @pytest.mark.parametrize("study", ["paper-1dof", "paper-2dof"])

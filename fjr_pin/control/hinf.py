@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._progress import progress as _progress
-from ..exceptions import ParameterError
+from ..exceptions import DegreeError, ParameterError
 from ..hji import HinfDesign, HinfProblem, check_memory, estimate_memory, solve_hji
 from ..reference import PointToPoint, Reference, Sinusoid
 from .base import HoldRule, TrackingController
@@ -160,7 +160,7 @@ class HinfTrackingController(TrackingController):
         if schedule not in ("fixed", "reference"):
             raise ParameterError(f"`schedule` must be 'fixed' or 'reference', got {schedule!r}")
         if isinstance(degree, bool) or int(degree) != degree or degree < 1:
-            raise ParameterError(f"`degree` must be an integer >= 1, got {degree!r}")
+            raise DegreeError(f"`degree` must be an integer >= 1 (1 = linear H∞), got {degree!r}")
         if not (gamma_factor > 1.0):
             raise ParameterError(f"`gamma_factor` must be > 1, got {gamma_factor}")
         self.degree = int(degree)
