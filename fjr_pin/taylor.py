@@ -176,11 +176,14 @@ def robot_taylor(
     from .hji import check_memory
     from .polynomials import n_monomials
 
-    # largest intermediates: Γ̂ (n³ outputs) and M⁻¹ (n²) embedded in 4n variables through
-    # degree d − 1, their products, and the result's coefficients
-    terms = sum(n_monomials(nx, k) for k in range(d + 1))
-    check_memory(int(terms * (n**3 + 2 * n**2 + 3 * nx) * 8 * 3 + 200 * 2**20), memory_limit,
-                 f"a degree-{d} Taylor expansion of a {n}-joint robot")
+    # largest arrays: Γ̂ (n³ outputs) and M⁻¹, B₁ (n² each) embedded in 4n variables through
+    # degree d − 1, the drift and G_w (≈ 5n outputs) through degree d, and the pairwise
+    # products while multiplying them out
+    below = sum(n_monomials(nx, k) for k in range(d))
+    upto = below + n_monomials(nx, d)
+    pairs = max(n_monomials(nx, a) * n_monomials(nx, d - a) for a in range(d + 1)) * n
+    need = (below * (n**3 + 3 * n**2) + upto * 5 * nx + pairs) * 8 * 2 + 200 * 2**20
+    check_memory(int(need), memory_limit, f"a degree-{d} Taylor expansion of a {n}-joint robot")
     x0 = as_vector(x0, "x0", nx)
     u0 = as_vector(u0, "u0", n)
     t_start = time.perf_counter()
