@@ -12,19 +12,35 @@ from typing import Any
 
 def _child(fn: Callable[..., dict[str, Any]], args: tuple[Any, ...], q: Any) -> None:
     t0 = time.perf_counter()
-    out = fn(*args)
+    try:
+        out = fn(*args)
+    except Exception as exc:  # noqa: BLE001 - reported to the parent as a row
+        out = {"error": f"{type(exc).__name__}: {exc}"}
     out.setdefault("seconds", time.perf_counter() - t0)
     out["peak_rss_gib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
     q.put(out)
 
 
 def isolated(fn: Callable[..., dict[str, Any]], *args: Any) -> dict[str, Any]:
-    """Run ``fn(*args)`` in a new process; return its dict plus ``peak_rss_gib``."""
+    """Run ``fn(*args)`` in a new process; return its dict plus ``peak_rss_gib``.
+
+    A failure in the child comes back as ``{"error": ...}``; a child that dies without
+    answering (e.g. killed for memory) as ``{"error": "exit code ..."}`` — never a hang.
+    """
+    import queue
+
     ctx = mp.get_context("spawn")
     q = ctx.Queue()
     p = ctx.Process(target=_child, args=(fn, args, q))
     p.start()
-    out = q.get()
+    while True:
+        try:
+            out = q.get(timeout=1.0)
+            break
+        except queue.Empty:
+            if not p.is_alive():
+                out = {"error": f"the benchmark process died (exit code {p.exitcode})"}
+                break
     p.join()
     return out  # type: ignore[no-any-return]
 

@@ -95,9 +95,16 @@ def main(argv: list[str] | None = None) -> int:
     for links, degree, target_s, target_gib in cases:
         print(f"running {links}-joint chain (n = {4 * links}), degree {degree} ...", flush=True)
         r = isolated(run_case, links, degree)
+        r.setdefault("n", 4 * links)
+        r.setdefault("degree", degree)
         r["target"] = f"≤ {target_s:g} s" + (f", ≤ {target_gib:g} GiB" if target_gib else "")
-        ok = r["solve_s"] <= target_s and (target_gib is None or r["peak_rss_gib"] <= target_gib)
-        r["met"] = "yes" if ok else "NO"
+        if "error" in r:
+            r["met"] = "NO: " + r["error"]
+        else:
+            ok = r["solve_s"] <= target_s and (
+                target_gib is None or r["peak_rss_gib"] <= target_gib
+            )
+            r["met"] = "yes" if ok else "NO"
         rows.append(r)
     print()
     print(table(rows, [("n", "n"), ("degree", "degree"), ("unknowns", "unknowns (V)"),
