@@ -452,7 +452,7 @@ class HinfDesign:
             and x.dtype == np.float64
         ):
             out = self._feedback_one(x)
-            if not math.isfinite(out.sum()):
+            if not math.isfinite(sum(out.tolist())):  # NaN/inf in x propagates (cheap check)
                 as_states(x, "x", self.n_states)  # raises with a clear message on NaN/inf
             return out
         pts, single = as_states(x, "x", self.n_states)
