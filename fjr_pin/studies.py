@@ -168,6 +168,26 @@ def _save_plots(results: dict[str, SimulationResult], out: Path, stem: str,
             report.files.append(Path(p).name)
 
 
+def _roa_plots(roa: Any, ctrl: HinfTrackingController, out: Path, stem: str,
+               report: _Report) -> None:
+    """Bisection radii per direction, and a (q, θ) slice of a sublevel set of V: {V ≤ c*}
+    if the certificate is non-trivial, else the level V = V(0.1 rad link error)."""
+    from . import viz
+
+    for p in viz.plot_roa(roa, out / f"{stem}_radii.png"):
+        report.files.append(Path(p).name)
+    design = ctrl.designs[0]
+    n = ctrl.n_joints
+    level = roa.level
+    if not (math.isfinite(level) and level > 1e-6):
+        e = np.zeros(4 * n)
+        e[0] = 0.1
+        level = float(design.value(e))
+    for p in viz.plot_level_slice(design, level, out / f"{stem}_level_slice.png",
+                                  dims=(0, 2 * n)):
+        report.files.append(Path(p).name)
+
+
 def _animation(robot: FlexibleJointRobot, res: SimulationResult, out: Path,
                report: _Report) -> None:
     try:
@@ -281,6 +301,7 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
         c = ctrls["linear H∞ (d=1)" if deg == 1 else "nonlinear H∞ (d=3)"]
         roa = region_of_attraction(robot, c, n_directions=opt.roa_directions, seed=0,
                                    s_max=8.0, t_final=min(T, 5.0), progress=opt.progress)
+        _roa_plots(roa, c, out, f"roa_d{deg}", rep)
         s = roa.summary()
         roa_rows.append([c.name, s["min_radius"], s["mean_radius"], s["level"],
                          s["level_min_radius"], roa.n_simulations])
