@@ -537,10 +537,23 @@ def _schedule_section(robot: FlexibleJointRobot, opt: StudyOptions, rep: _Report
 
 
 # ===================================================================== 2-DOF study
-def _controllers(robot: FlexibleJointRobot, ref: Reference, horizon: float | None = None
+def _controllers(robot: FlexibleJointRobot, ref: Reference, horizon: float | None = None,
+                 weights: Sequence[float] | None = None
                  ) -> dict[str, Callable[[], TrackingController]]:
     from .control.baselines import CompositeHinf, CompositePID, MotorPD
 
+    extra: dict[str, Callable[[], TrackingController]] = {}
+    if weights is not None:
+        n = robot.n_joints
+        Q = np.concatenate([np.full(n, w**2) for w in weights])
+        label = "h = [" + ", ".join(f"{w:g}{v}" for w, v in
+                                     zip(weights, ("q", "q̇", "θ", "θ̇"), strict=True)) + "]"
+        extra = {
+            f"linear H∞, {label}": lambda: HinfTrackingController(
+                robot, ref, degree=1, horizon=horizon, state_weight=Q),
+            f"nonlinear H∞ (d=3), {label}": lambda: HinfTrackingController(
+                robot, ref, degree=3, horizon=horizon, state_weight=Q),
+        }
     return {
         "linear H∞": lambda: HinfTrackingController(robot, ref, degree=1, horizon=horizon),
         "nonlinear H∞ (d=3)": lambda: HinfTrackingController(robot, ref, degree=3,
@@ -550,18 +563,20 @@ def _controllers(robot: FlexibleJointRobot, ref: Reference, horizon: float | Non
         "composite PID": lambda: CompositePID(robot, ref),
         "composite H∞": lambda: CompositeHinf(robot, ref, horizon=horizon),
         "motor PD": lambda: MotorPD(robot, ref),
+        **extra,
     }
 
 
 def _comparison(robot: FlexibleJointRobot, ref: Reference, T: float, rep: _Report,
                 stem: str, x0_offset: np.ndarray | None = None,
                 horizon: float | None = None, show: bool | None = None,
-                plant: FlexibleJointRobot | None = None
+                plant: FlexibleJointRobot | None = None,
+                weights: Sequence[float] | None = None
                 ) -> dict[str, SimulationResult]:
     runs: dict[str, SimulationResult] = {}
     rows = []
     n = robot.n_joints
-    for name, make in _progress(list(_controllers(robot, ref, horizon).items()),
+    for name, make in _progress(list(_controllers(robot, ref, horizon, weights).items()),
                                 label=stem, enabled=show):
         try:
             c = make()
@@ -649,14 +664,18 @@ def arm_study(out_dir: str | Path, *, name: str = "ur5", stiffness: float = 500.
     off = np.zeros(4 * n)
     off[:n] = 0.05
     rep.h2(f"Point-to-point: 0 → ±0.3 rad on every joint in {0.6 * T:g} s")
+    w = (100.0, 10.0, 100.0, 10.0)
     rep.para("Plant with ±10 % parameter errors (seed 0), initial link error 0.05 rad on "
-             "every joint.")
+             "every joint.  The H∞ designs are shown with the default penalty z = [x; u] "
+             "and with the weighted penalty h = [100q, 10q̇, 100θ, 10θ̇] (the form of the "
+             "paper's Table II): with unit weights the feedback is weak against the "
+             "UR5's gravity torques.")
     runs = _comparison(robot, ref_p2p, T, rep, f"{name}_p2p", off, horizon=T,
-                       show=opt.progress, plant=plant)
+                       show=opt.progress, plant=plant, weights=w)
     rep.h2("Sinusoid: q_d = 0.2 sin(2t) on every joint")
     rep.para("Same perturbed plant and initial error.")
     _comparison(robot, Sinusoid(0.2, 2.0, n_joints=n), T, rep, f"{name}_sin", off,
-                show=opt.progress, plant=plant)
+                show=opt.progress, plant=plant, weights=w)
     if opt.animation and "nonlinear H∞ (d=3)" in runs:
         _animation(robot, runs["nonlinear H∞ (d=3)"], out, rep)
     setup = (f"Robot `{name}` from example-robot-data with k = {stiffness:g} N·m/rad and "
