@@ -8,6 +8,7 @@ status 2; ``--debug`` shows the traceback instead.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -521,6 +522,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         return int(args.func(args))
+    except BrokenPipeError:
+        # the reader went away (`fjr-pin robots | head`): stop quietly, like other tools
+        try:
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - replaces a closed stdout
+        except OSError:
+            pass
+        return 0
     except Exception as exc:  # noqa: BLE001 - the CLI turns user errors into one line
         from .exceptions import FjrPinError
 
