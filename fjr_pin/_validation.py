@@ -71,6 +71,7 @@ def per_joint(
     joint_names: Sequence[str] | None = None,
     positive: bool = True,
     unit: str = "",
+    allow_inf: bool = False,
 ) -> FloatArray:
     """Broadcast a scalar or per-joint array to shape ``(n,)`` and check its sign.
 
@@ -88,6 +89,8 @@ def per_joint(
         ``True``: every entry must be > 0; ``False``: every entry must be ≥ 0.
     unit : str
         Physical unit for messages, e.g. ``"N·m/rad"``.
+    allow_inf : bool
+        Accept ``+inf`` entries (e.g. "no torque limit on this joint").
     """
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0:
@@ -100,7 +103,7 @@ def per_joint(
     names = list(joint_names) if joint_names is not None else [str(i) for i in range(n)]
     u = f" {unit}" if unit else ""
     for i, v in enumerate(arr):
-        if not np.isfinite(v):
+        if not np.isfinite(v) and not (allow_inf and v == np.inf):
             raise ParameterError(
                 f"`{name}` must be finite for every joint; joint '{names[i]}' has {v}{u}."
             )

@@ -86,7 +86,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from ._validation import FloatArray, as_vector
+from ._validation import FloatArray, as_vector, per_joint
 from .control.base import Controller, TrackingController
 from .exceptions import DimensionError, ParameterError
 from .model import FlexibleJointRobot
@@ -440,22 +440,10 @@ def _optional_positive(value: Any, name: str, unit: str = "") -> float | None:
 
 
 def _torque_limit(value: ArrayLike | None, n: int) -> FloatArray | None:
+    """``|u_j| ≤ limit_j`` [N·m]: a positive scalar or one value per joint (inf = none)."""
     if value is None:
         return None
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise DimensionError(
-            f"`torque_limit` must be a scalar or have one entry per joint ({n}), but has "
-            f"shape {arr.shape}."
-        )
-    if np.any(np.isnan(arr)) or np.any(arr <= 0):
-        raise ParameterError(
-            f"`torque_limit` must be > 0 [N·m] for every joint (inf = no limit), got "
-            f"{arr.tolist()}."
-        )
-    return arr
+    return per_joint(value, "torque_limit", n, unit="N·m", allow_inf=True)
 
 
 def _tolerance(value: ArrayLike, name: str, nx: int, *, positive: bool) -> FloatArray | float:
