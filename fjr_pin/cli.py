@@ -144,7 +144,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                      progress=None if not args.quiet else False)
     print(f"wrote {path}")
     for line in path.read_text().splitlines():
-        if line.startswith("| ") and ("holds" in line or "not tested" in line):
+        if line.startswith("| ") and any(
+            v in line for v in ("**holds**", "**does NOT hold**", "**not tested**")
+        ):
             print(line)
     return 0
 
