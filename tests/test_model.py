@@ -27,24 +27,6 @@ URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
 G = 9.8
 
 
-@pytest.fixture(scope="module")
-def spong() -> FlexibleJointRobot:
-    return FlexibleJointRobot.from_urdf(URDF_DIR / "spong_1dof.urdf")
-
-
-@pytest.fixture(scope="module")
-def yang_fu() -> FlexibleJointRobot:
-    return FlexibleJointRobot.from_urdf(URDF_DIR / "yang_fu_2dof.urdf")
-
-
-@pytest.fixture(scope="module")
-def ur5() -> FlexibleJointRobot:
-    return FlexibleJointRobot.from_example_robot_data(
-        "ur5", stiffness=[800, 800, 500, 200, 200, 100], motor_inertia=0.5,
-        motor_damping=0.3, link_damping=0.1,
-    )
-
-
 # ----------------------------------------------------------------- closed forms written by hand
 
 

@@ -25,24 +25,6 @@ def d_dt(f, t, h):
     return sum(c * (f(t + (k + 1) * h) - f(t - (k + 1) * h)) for k, c in enumerate(C8)) / h
 
 
-@pytest.fixture(scope="module")
-def spong() -> FlexibleJointRobot:
-    return FlexibleJointRobot.from_urdf(URDF_DIR / "spong_1dof.urdf")
-
-
-@pytest.fixture(scope="module")
-def yang_fu() -> FlexibleJointRobot:
-    return FlexibleJointRobot.from_urdf(URDF_DIR / "yang_fu_2dof.urdf")
-
-
-@pytest.fixture(scope="module")
-def ur5() -> FlexibleJointRobot:
-    return FlexibleJointRobot.from_example_robot_data(
-        "ur5", stiffness=[800, 800, 500, 200, 200, 100], motor_inertia=0.5,
-        motor_damping=0.3, link_damping=0.1,
-    )
-
-
 # ----------------------------------------------------------------- references
 
 
