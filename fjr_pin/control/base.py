@@ -34,7 +34,18 @@ if TYPE_CHECKING:  # pragma: no cover
 FloatArray = NDArray[np.float64]
 HoldRule = Literal["average", "midpoint", "start"]
 
-__all__ = ["Controller", "TrackingController", "HoldRule"]
+__all__ = ["Controller", "TrackingController", "HoldRule", "hold_nodes"]
+
+
+def hold_nodes(hold: HoldRule, t: float, period: float | None) -> tuple[FloatArray, FloatArray]:
+    """Times and weights of the hold rule on ``[t, t + period)``: the feedforward held there
+    is ``Σ wᵢ f(tᵢ)`` (``"average"``: Simpson on t, t + h/2, t + h; ``"midpoint"``;
+    ``"start"``, or no period: f(t))."""
+    if period is None or hold == "start":
+        return np.array([t]), np.ones(1)
+    if hold == "midpoint":
+        return np.array([t + 0.5 * period]), np.ones(1)
+    return np.array([t, t + 0.5 * period, t + period]), np.array([1.0, 4.0, 1.0]) / 6.0
 
 
 class Controller(abc.ABC):
@@ -117,12 +128,10 @@ class TrackingController(Controller):
         (piecewise Chebyshev, self-checked to 1e-9) is built once and interpolated; other
         references are evaluated exactly at every needed time.
         """
-        ts = [np.asarray(times, dtype=float)]
-        if period is not None and self.hold != "start":
-            ts.append(ts[0] + 0.5 * period)
-            if self.hold == "average":
-                ts.append(ts[0] + period)
-        allt = np.unique(np.concatenate(ts))
+        samples = np.asarray(times, dtype=float)
+        # x* at every sample time, u* also at the hold-rule nodes (offsets from each sample)
+        nodes, _ = hold_nodes(self.hold, 0.0, period)
+        allt = np.unique(np.concatenate([samples, (samples[:, None] + nodes[None, :]).ravel()]))
         todo = np.array([t for t in allt if float(t) not in self._cache])
         if todo.size == 0:
             return
@@ -144,21 +153,17 @@ class TrackingController(Controller):
         for t, xx, uu in zip(todo, xs, us, strict=True):
             self._cache[float(t)] = (xx, uu)
         if period is not None:
-            for t in ts[0]:
+            for t in samples:
                 key = (float(t), float(period))
                 if key not in self._hold:
                     self._hold[key] = self.hold_feedforward(float(t), float(period))
 
     def hold_feedforward(self, t: float, period: float) -> FloatArray:
         """The feedforward to hold on ``[t, t + period)`` under the hold rule."""
-        if self.hold == "start":
-            return self.desired(t)[1]
-        if self.hold == "midpoint":
-            return self.desired(t + 0.5 * period)[1]
-        u0 = self.desired(t)[1]
-        um = self.desired(t + 0.5 * period)[1]
-        u1 = self.desired(t + period)[1]
-        return (u0 + 4.0 * um + u1) / 6.0
+        ts, wts = hold_nodes(self.hold, t, period)
+        if ts.size == 1:
+            return self.desired(float(ts[0]))[1]
+        return sum(w * self.desired(float(ti))[1] for ti, w in zip(ts, wts, strict=True))
 
     # ---------------------------------------------------------------- control
     @abc.abstractmethod

@@ -63,10 +63,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validation import as_vector, per_joint
 from ..exceptions import DimensionError, ParameterError
-from ..reference import PointToPoint, Sinusoid
 from ..riccati import game_riccati, gamma_star
-from .base import HoldRule, TrackingController
-from .hinf import HinfTrackingController, reference_horizon
+from .base import HoldRule, TrackingController, hold_nodes
+from .hinf import HinfTrackingController, reference_mean_position
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..model import FlexibleJointRobot
@@ -132,25 +131,6 @@ def _fast_damping(value: ArrayLike | str, robot: FlexibleJointRobot) -> FloatArr
         arr.setflags(write=False)
         return arr
     return _gain(value, "fast_damping", robot, "N·m·s/rad")
-
-
-def _hold_nodes(hold: HoldRule, t: float, period: float | None) -> tuple[FloatArray, FloatArray]:
-    """Times and weights of the hold rule on ``[t, t + period)`` (see the base module)."""
-    if period is None or hold == "start":
-        return np.array([t]), np.ones(1)
-    if hold == "midpoint":
-        return np.array([t + 0.5 * period]), np.ones(1)
-    return np.array([t, t + 0.5 * period, t + period]), np.array([1.0, 4.0, 1.0]) / 6.0
-
-
-def _mean_position(reference: Reference, horizon: float | None) -> FloatArray:
-    """Time average of q_d over one period (or the horizon; 10 s if unknown)."""
-    if horizon is not None or isinstance(reference, (Sinusoid, PointToPoint)):
-        length, _ = reference_horizon(reference, horizon)
-    else:
-        length = 10.0
-    ts = np.linspace(0.0, length, 257)[:-1]
-    return np.asarray(reference.derivatives(ts)[0].mean(axis=0), dtype=float)
 
 
 class _Composite(TrackingController):
@@ -311,7 +291,7 @@ class CompositePID(_Composite):
         n = self.n_joints
         q, v = x[:n], x[n:2 * n]
         e, edot = q - x_star[:n], v - x_star[n:2 * n]
-        ts, wts = _hold_nodes(self.hold, t, period)
+        ts, wts = hold_nodes(self.hold, t, period)
         acc_d = wts @ self.reference.derivatives(ts)[2]
         ii = self._integral if integral is None else integral
         a = acc_d - self.derivative_gain * edot - self.proportional_gain * e \
@@ -439,7 +419,7 @@ class CompositeHinf(_Composite):
         if np.min(np.linalg.eigvalsh(R)) <= 0:
             raise ParameterError("`input_weight` R must be positive definite")
         if operating_point is None:
-            qbar = _mean_position(self.reference, horizon)
+            qbar = reference_mean_position(self.reference, horizon)
         else:
             qbar = as_vector(operating_point, "operating_point", n)
         self.operating_point = qbar
@@ -512,7 +492,7 @@ class CompositeHinf(_Composite):
              period: float | None) -> FloatArray:
         n = self.n_joints
         err = x[:2 * n] - x_star[:2 * n]
-        ts, wts = _hold_nodes(self.hold, t, period)
+        ts, wts = hold_nodes(self.hold, t, period)
         ff = wts @ self.rigid_feedforward(ts)
         return ff - self.gain @ err + self._fast(x, x_star)
 

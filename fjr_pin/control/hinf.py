@@ -55,7 +55,12 @@ if TYPE_CHECKING:  # pragma: no cover
 FloatArray = NDArray[np.float64]
 Schedule = Literal["fixed", "reference"]
 
-__all__ = ["HinfTrackingController", "design_cache_clear", "reference_horizon"]
+__all__ = [
+    "HinfTrackingController",
+    "design_cache_clear",
+    "reference_horizon",
+    "reference_mean_position",
+]
 
 _DESIGNS: dict[str, tuple[HinfDesign, float]] = {}
 
@@ -88,6 +93,17 @@ def reference_horizon(reference: Reference, horizon: float | None = None) -> tup
         "the schedule needs the time window of this reference: pass `horizon=` [s] "
         "(for example the simulation's t_final)"
     )
+
+
+def reference_mean_position(reference: Reference, horizon: float | None = None) -> FloatArray:
+    """Time average of q_d over one period or the horizon (10 s if neither is known): the
+    operating point of the fixed schedules."""
+    if horizon is not None or isinstance(reference, (Sinusoid, PointToPoint)):
+        length, _ = reference_horizon(reference, horizon)
+    else:
+        length = 10.0
+    ts = np.linspace(0.0, length, 257)[:-1]
+    return np.asarray(reference.derivatives(ts)[0].mean(axis=0), dtype=float)
 
 
 def _key(robot: FlexibleJointRobot, x0: FloatArray, u0: FloatArray, degree: int,
@@ -177,12 +193,7 @@ class HinfTrackingController(TrackingController):
         n = robot.n_joints
         if schedule == "fixed":
             if operating_point is None:
-                length, _ = reference_horizon(self.reference, horizon) if (
-                    horizon is not None or isinstance(self.reference, (Sinusoid, PointToPoint))
-                ) else (10.0, False)
-                ts = np.linspace(0.0, length, 257)[:-1]
-                qbar = self.reference.derivatives(ts)[0].mean(axis=0)
-                x0, u0 = robot.equilibrium(qbar)
+                x0, u0 = robot.equilibrium(reference_mean_position(self.reference, horizon))
             else:
                 x0 = np.asarray(operating_point[0], dtype=float).reshape(4 * n)
                 u0 = np.asarray(operating_point[1], dtype=float).reshape(n)
