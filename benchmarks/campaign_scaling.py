@@ -29,8 +29,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _util import table  # noqa: E402
 
 import fjr_pin as fp  # noqa: E402
-from fjr_pin.campaign import CampaignResult, monte_carlo  # noqa: E402
 from fjr_pin.control import HinfTrackingController  # noqa: E402
+from fjr_pin.sim.campaign import CampaignResult, monte_carlo  # noqa: E402
 
 
 def identical(a: CampaignResult, b: CampaignResult) -> bool:

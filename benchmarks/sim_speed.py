@@ -22,7 +22,7 @@ import pinocchio as pin
 
 import fjr_pin as fp
 from fjr_pin.control import HinfTrackingController
-from fjr_pin.sim import simulate
+from fjr_pin.sim.simulate import simulate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _util import table  # noqa: E402

@@ -26,7 +26,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     from fjr_pin.control import HinfTrackingController
-    from fjr_pin.sim import simulate
+    from fjr_pin.sim.simulate import simulate
 
     robot = fp.FlexibleJointRobot.from_urdf(URDF)
     reference = fp.Sinusoid(1.0, 5.0)  # q_d = sin(5 t) [rad]

@@ -1,74 +1,76 @@
 """fjr_pin: flexible-joint robots from any URDF and nonlinear H∞ tracking control.
 
-The pipeline, one module per stage::
+The pipeline, one subpackage per stage (``ls fjr_pin/``)::
 
-    model (FlexibleJointRobot)  →  taylor / polynomials / systems (PolynomialSystem)
-      →  riccati / hji (HinfProblem, solve_hji, HinfDesign)
-      →  reference / feedforward (Sinusoid, InverseDynamics)  →  control, sim, viz, cli
+    robot/    FlexibleJointRobot (Spong model on Pinocchio), loaders, Taylor expansions,
+              references, inverse-dynamics feedforward
+      →  hinf/     Polynomial, PolynomialSystem, game Riccati, HinfProblem → solve_hji → HinfDesign
+      →  control/  HinfTrackingController and the baselines (ctrl(t, x) -> u)
+      →  sim/      simulate → SimulationResult, metrics, regions of attraction, campaigns
+      →  viz/      meshcat scenes and matplotlib plots
+      →  studies/  the paper's studies;  cli/  the ``fjr-pin`` command and experiment files
 
+The top level holds the pipeline's nouns and verbs; everything else lives in its
+subpackage (``fjr_pin.control.MotorPD``, ``fjr_pin.exceptions.GammaError``, ...).
 Conventions (state layout, HJI signs, what "degree" means) are those of DESIGN.md.
 """
 
-from .campaign import CampaignResult, map_samples, monte_carlo
-from .control import HinfTrackingController
-from .exceptions import (
-    ConfigError,
-    DegreeError,
-    DesignMismatchError,
-    DimensionError,
-    FjrPinError,
-    GammaError,
-    MemoryBudgetError,
-    ModelError,
-    ParameterError,
-    SimulationError,
-    SolverError,
-    StabilizabilityError,
-    UnsupportedJointError,
-    URDFNotFoundError,
+from __future__ import annotations
+
+from typing import Any
+
+from fjr_pin import exceptions
+from fjr_pin.control import HinfTrackingController
+from fjr_pin.exceptions import FjrPinError
+from fjr_pin.hinf import (
+    HinfDesign,
+    HinfProblem,
+    Polynomial,
+    PolynomialSystem,
+    optimal_gamma,
+    solve_hji,
 )
-from .feedforward import InverseDynamics
-from .hji import HinfDesign, HinfProblem, optimal_gamma, solve_hji
-from .model import FlexibleJointRobot
-from .polynomials import Polynomial
-from .reference import CallableReference, Constant, PointToPoint, Reference, Sinusoid
-from .roa import RegionOfAttraction, region_of_attraction
-from .robots import available_robots, load_robot
-from .sim import SimulationResult, simulate, tracking_metrics
-from .systems import PolynomialSystem
+from fjr_pin.robot import (
+    CallableReference,
+    Constant,
+    FlexibleJointRobot,
+    InverseDynamics,
+    PointToPoint,
+    Reference,
+    Sinusoid,
+    available_robots,
+    load_robot,
+)
+from fjr_pin.sim import (
+    CampaignResult,
+    RegionOfAttraction,
+    SimulationResult,
+    map_samples,
+    monte_carlo,
+    region_of_attraction,
+    simulate,
+    tracking_metrics,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
     "CallableReference",
     "CampaignResult",
-    "ConfigError",
     "Constant",
-    "DegreeError",
-    "DesignMismatchError",
-    "DimensionError",
     "FjrPinError",
     "FlexibleJointRobot",
-    "GammaError",
     "HinfDesign",
     "HinfProblem",
     "HinfTrackingController",
     "InverseDynamics",
-    "MemoryBudgetError",
-    "ModelError",
-    "ParameterError",
     "PointToPoint",
     "Polynomial",
     "PolynomialSystem",
     "Reference",
     "RegionOfAttraction",
-    "SimulationError",
     "SimulationResult",
     "Sinusoid",
-    "SolverError",
-    "StabilizabilityError",
-    "URDFNotFoundError",
-    "UnsupportedJointError",
     "available_robots",
     "load_robot",
     "map_samples",
@@ -79,3 +81,11 @@ __all__ = [
     "solve_hji",
     "tracking_metrics",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """Keep the exception classes reachable as ``fp.GammaError`` etc. (they live in
+    :mod:`fjr_pin.exceptions`, outside the top-level list)."""
+    if name in exceptions.__all__:
+        return getattr(exceptions, name)
+    raise AttributeError(f"module 'fjr_pin' has no attribute {name!r}")

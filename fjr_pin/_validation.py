@@ -7,12 +7,14 @@ to pass instead (python-control's ``_check_shape`` style).
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .exceptions import DimensionError, ParameterError
+from fjr_pin.exceptions import DimensionError, ParameterError
 
 FloatArray = NDArray[np.float64]
 
@@ -118,8 +120,31 @@ def per_joint(
     return arr
 
 
-def reject_unknown(kwargs: dict[str, object], where: str) -> None:
-    """Raise ``TypeError`` for unknown keyword arguments (keyword-only options)."""
-    if kwargs:
-        names = ", ".join(sorted(kwargs))
-        raise TypeError(f"{where}() got unexpected keyword argument(s): {names}")
+def did_you_mean(word: str, options: Sequence[str], *, cutoff: float = 0.6) -> str:
+    """`` Did you mean 'x'?`` for the closest of ``options`` to ``word``, or ``""``."""
+    close = difflib.get_close_matches(word, list(options), n=1, cutoff=cutoff)
+    return f" Did you mean '{close[0]}'?" if close else ""
+
+
+def broadcast_rows(value: ArrayLike | None, name: str, width: int, N: int) -> FloatArray:
+    """``value`` of shape (width,) or (N, width) as an (N, width) array; zeros for ``None``."""
+    if value is None:
+        return np.zeros((N, width))
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 1:
+        vec = as_vector(arr, name, width)
+        return np.broadcast_to(vec, (N, width))
+    rows, _ = as_states(arr, name, width)
+    if rows.shape[0] != N:
+        raise DimensionError(
+            f"`{name}` has {rows.shape[0]} rows but the states have {N}; pass shape "
+            f"({width},) or ({N}, {width})."
+        )
+    return rows
+
+
+def readonly(a: ArrayLike, dtype: Any = float) -> NDArray[Any]:
+    """A read-only copy of ``a`` (``dtype=None`` keeps the input's type, e.g. complex)."""
+    arr = np.array(a, dtype=dtype, copy=True)
+    arr.setflags(write=False)
+    return arr

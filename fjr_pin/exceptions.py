@@ -10,6 +10,24 @@ from __future__ import annotations
 
 from typing import Any
 
+__all__ = [
+    "ArgumentError",
+    "ConfigError",
+    "DegreeError",
+    "DesignMismatchError",
+    "DimensionError",
+    "FjrPinError",
+    "GammaError",
+    "MemoryBudgetError",
+    "ModelError",
+    "NotFoundError",
+    "ParameterError",
+    "SolverError",
+    "StabilizabilityError",
+    "URDFNotFoundError",
+    "UnsupportedJointError",
+]
+
 
 class FjrPinError(Exception):
     """Base class of every error raised on purpose by fjr_pin."""
@@ -19,8 +37,16 @@ class ModelError(FjrPinError, ValueError):
     """A robot description (URDF, joint, parameter file) cannot be used."""
 
 
-class URDFNotFoundError(FjrPinError, FileNotFoundError):
+class NotFoundError(FjrPinError, FileNotFoundError):
+    """A file the user named (design, experiment, campaign folder, result folder) does not exist."""
+
+
+class URDFNotFoundError(NotFoundError):
     """A URDF (or robot name) does not exist."""
+
+
+class ArgumentError(FjrPinError, TypeError):
+    """An argument has the wrong type, or a keyword is unknown."""
 
 
 class UnsupportedJointError(ModelError):
@@ -123,7 +149,3 @@ class DesignMismatchError(FjrPinError, ValueError):
 
 class ConfigError(FjrPinError, ValueError):
     """An experiment / parameter file has unknown keys or wrong types."""
-
-
-class SimulationError(FjrPinError, RuntimeError):
-    """A simulation could not be set up (not raised for divergence, which is a result)."""

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from fjr_pin.model import FlexibleJointRobot
+from fjr_pin.robot.model import FlexibleJointRobot
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
 

@@ -33,7 +33,7 @@ G = 9.8
 H = 1e-3  # control period [s]
 
 try:  # prefer the library's simulator
-    from fjr_pin.sim import simulate as _simulate
+    from fjr_pin.sim.simulate import simulate as _simulate
 except ImportError:  # pragma: no cover - only before fjr_pin.sim exists
     _simulate = None
 

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from fjr_pin import viz
-from fjr_pin.model import FlexibleJointRobot
+from fjr_pin.robot.model import FlexibleJointRobot
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
 BROWSER = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which(

@@ -12,19 +12,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import fjr_pin.campaign as campaign
-from fjr_pin.campaign import (
+import fjr_pin.sim.campaign as campaign
+from fjr_pin.control import HinfTrackingController
+from fjr_pin.exceptions import ParameterError
+from fjr_pin.robot.model import PERTURBABLE, FlexibleJointRobot
+from fjr_pin.robot.reference import Sinusoid
+from fjr_pin.sim.campaign import (
     CampaignResult,
     load_campaign,
     map_samples,
     monte_carlo,
     sample_seeds,
 )
-from fjr_pin.control import HinfTrackingController
-from fjr_pin.exceptions import ParameterError
-from fjr_pin.model import PERTURBABLE, FlexibleJointRobot
-from fjr_pin.reference import Sinusoid
-from fjr_pin.sim import simulate
+from fjr_pin.sim.simulate import simulate
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
 T_FINAL = 0.2
@@ -175,7 +175,7 @@ def test_map_samples_keeps_job_order_and_reports_each_result():
 
 def test_region_of_attraction_runs_on_a_process_pool(spong, ctrl):
     """roa's executor path gives the same radii as the serial one."""
-    from fjr_pin.roa import region_of_attraction
+    from fjr_pin.sim.roa import region_of_attraction
 
     kw = dict(n_directions=2, s_max=0.5, rtol=0.3, t_final=0.3, converge_tol=0.5,
               certify=False, seed=1)

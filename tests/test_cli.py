@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import fjr_pin as fp
-from fjr_pin.cli import main
+from fjr_pin.cli.main import main
 
 
 def test_robots_lists_the_shipped_robots(capsys: pytest.CaptureFixture[str]) -> None:
@@ -64,7 +64,7 @@ import urllib.request  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from fjr_pin import control  # noqa: E402
-from fjr_pin.cli import close_viewers  # noqa: E402
+from fjr_pin.cli.main import close_viewers  # noqa: E402
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 METRIC_KEYS = ("e_l2", "e_linf", "du_l2", "du_linf", "u_linf")
@@ -119,7 +119,7 @@ def test_simulate_writes_metrics_equal_to_a_direct_simulation(design_run) -> Non
 
 def test_value_plot_lookup_equals_the_controller_value(design_run) -> None:  # type: ignore[no-untyped-def]
     """The batched V used for value.png equals ctrl.value(t, x) at recorded samples."""
-    from fjr_pin.experiment import _value_fn, load_run, run_experiment
+    from fjr_pin.cli.experiment import _value_fn, load_run, run_experiment
 
     _, out = design_run
     exp, _ = load_run(out)
@@ -310,7 +310,7 @@ def test_run_missing_file(tmp_path, capsys) -> None:  # type: ignore[no-untyped-
 
 def test_run_robot_path_is_relative_to_the_toml(tmp_path) -> None:  # type: ignore[no-untyped-def]
     """`path` in [robot] is resolved against the experiment file's folder."""
-    from fjr_pin.robots import resolve_robot
+    from fjr_pin.robot.catalog import resolve_robot
 
     urdf = Path(resolve_robot("spong_1dof").path)
     sub = tmp_path / "cfg"

@@ -22,9 +22,9 @@ import sympy as sp
 from sympy.polys.rings import ring
 
 from fjr_pin.exceptions import DegreeError, DesignMismatchError, MemoryBudgetError
-from fjr_pin.hji import FORMAT_VERSION, HinfDesign, HinfProblem, optimal_gamma, solve_hji
-from fjr_pin.model import FlexibleJointRobot
-from fjr_pin.systems import PolynomialSystem
+from fjr_pin.hinf.hji import FORMAT_VERSION, HinfDesign, HinfProblem, optimal_gamma, solve_hji
+from fjr_pin.hinf.systems import PolynomialSystem
+from fjr_pin.robot.model import FlexibleJointRobot
 
 URDF = Path(__file__).parents[1] / "urdf"
 S = np.array([0.08, 0.04, 0.02, 0.01])

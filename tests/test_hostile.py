@@ -33,9 +33,7 @@ import pytest
 import sympy as sp
 
 import fjr_pin as fp
-from fjr_pin.campaign import monte_carlo
 from fjr_pin.control import HinfTrackingController
-from fjr_pin.designio import load_design, save_design
 from fjr_pin.exceptions import (
     ConfigError,
     DegreeError,
@@ -50,7 +48,9 @@ from fjr_pin.exceptions import (
     UnsupportedJointError,
     URDFNotFoundError,
 )
-from fjr_pin.sim import simulate
+from fjr_pin.hinf.designio import load_design, save_design
+from fjr_pin.sim.campaign import monte_carlo
+from fjr_pin.sim.simulate import simulate
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
 SECONDS = 10.0  # "within seconds"

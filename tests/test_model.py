@@ -11,7 +11,6 @@ import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
 
-from fjr_pin.chains import planar_chain_urdf, write_planar_chain
 from fjr_pin.exceptions import (
     ConfigError,
     DimensionError,
@@ -20,8 +19,9 @@ from fjr_pin.exceptions import (
     UnsupportedJointError,
     URDFNotFoundError,
 )
-from fjr_pin.model import FlexibleJointRobot
-from fjr_pin.robots import available_robots, load_robot, resolve_robot
+from fjr_pin.robot.catalog import available_robots, load_robot, resolve_robot
+from fjr_pin.robot.chains import planar_chain_urdf, write_planar_chain
+from fjr_pin.robot.model import FlexibleJointRobot
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
 G = 9.8

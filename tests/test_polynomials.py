@@ -17,7 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fjr_pin.exceptions import DegreeError, DimensionError
-from fjr_pin.polynomials import (
+from fjr_pin.hinf.polynomials import (
     Polynomial,
     basis,
     hom_product,

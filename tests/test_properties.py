@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 import fjr_pin as fp
-from fjr_pin.polynomials import Polynomial
+from fjr_pin.hinf.polynomials import Polynomial
 
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
 

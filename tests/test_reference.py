@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from fjr_pin.exceptions import DimensionError, ParameterError
-from fjr_pin.feedforward import InverseDynamics
-from fjr_pin.model import FlexibleJointRobot
-from fjr_pin.reference import CallableReference, Constant, PointToPoint, Sinusoid
+from fjr_pin.robot.feedforward import InverseDynamics
+from fjr_pin.robot.model import FlexibleJointRobot
+from fjr_pin.robot.reference import CallableReference, Constant, PointToPoint, Sinusoid
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
 G = 9.8

@@ -23,10 +23,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fjr_pin.exceptions import GammaError, StabilizabilityError
-from fjr_pin.hji import HinfProblem, optimal_gamma, solve_hji
-from fjr_pin.model import FlexibleJointRobot
-from fjr_pin.riccati import game_riccati, gamma_star
-from fjr_pin.systems import PolynomialSystem
+from fjr_pin.hinf.hji import HinfProblem, optimal_gamma, solve_hji
+from fjr_pin.hinf.riccati import game_riccati, gamma_star
+from fjr_pin.hinf.systems import PolynomialSystem
+from fjr_pin.robot.model import FlexibleJointRobot
 
 URDF = Path(__file__).parents[1] / "urdf"
 

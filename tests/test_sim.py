@@ -12,9 +12,9 @@ import pytest
 
 from fjr_pin.control import Controller, HinfTrackingController
 from fjr_pin.exceptions import DimensionError, ParameterError
-from fjr_pin.model import FlexibleJointRobot
-from fjr_pin.reference import Sinusoid
-from fjr_pin.sim import SimulationResult, _Plant, simulate, tracking_metrics
+from fjr_pin.robot.model import FlexibleJointRobot
+from fjr_pin.robot.reference import Sinusoid
+from fjr_pin.sim.simulate import SimulationResult, _Plant, simulate, tracking_metrics
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
 G = 9.8  # gravity torque amplitude of the shipped 1-DOF arm, g(q) = 9.8 sin q

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from fjr_pin.cli import main
+from fjr_pin.cli.main import main
 
 
 def _claims(report: str) -> list[str]:

@@ -117,7 +117,7 @@ def sympy_line_data(seed: int):
 def homogeneous_value(p: fp.Polynomial, m: int, x: np.ndarray) -> np.ndarray:
     """Value at x of the homogeneous degree-m part of p (evaluated independently of p's
     own __call__: Σ_α c_α x^α with the exponents of the library's basis)."""
-    from fjr_pin.polynomials import basis
+    from fjr_pin.hinf.polynomials import basis
 
     E = basis(p.n_vars).exponents(m).astype(int)
     mons = np.prod(x[None, :] ** E, axis=1)
@@ -296,7 +296,7 @@ def test_one_dof_matches_the_sine_series(arm1):
     """1-DOF (M = 1, g(q) = 9.8 sin q, k = 100, J = 1), degree 5 at a non-equilibrium
     point: the q̈ row is −(K + 9.8 cos q0) δq + K δθ − 9.8 Σ_{m≥2} sin^{(m)}(q0) δq^m / m!,
     the other rows are δq̇, δθ̇, K(δq − δθ)/J, and no other monomial appears."""
-    from fjr_pin.polynomials import basis
+    from fjr_pin.hinf.polynomials import basis
 
     q0 = 0.7
     x0 = np.array([q0, 0.9, -0.4, -1.3])

@@ -17,7 +17,7 @@ import pytest
 
 from fjr_pin import viz
 from fjr_pin.exceptions import DimensionError, FjrPinError, ParameterError
-from fjr_pin.model import FlexibleJointRobot
+from fjr_pin.robot.model import FlexibleJointRobot
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -388,7 +388,7 @@ class QuadraticDesign:
 def test_level_slice_of_an_ellipse(tmp_path: Path) -> None:
     """The default extent is 1.4 × the semi-axes √(2c/p_i) of {½ xᵀPx ≤ c}."""
     design = QuadraticDesign(np.array([1.0, 4.0, 9.0, 16.0]))
-    assert viz._axis_extent(design.value, 4, 1, 2.0) == pytest.approx(1.0, rel=1e-9)
+    assert viz.plots._axis_extent(design.value, 4, 1, 2.0) == pytest.approx(1.0, rel=1e-9)
     assert_png(viz.plot_level_slice(design, 2.0, tmp_path / "slice.png", dims=(0, 1))[0])
     assert_png(viz.plot_level_slice(design, 2.0, tmp_path / "s2.png", dims=(2, 3),
                                     extent=(-2, 2, -1, 1))[0])

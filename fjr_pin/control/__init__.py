@@ -1,7 +1,7 @@
 """Controllers: the nonlinear H∞ tracking controller and the baselines, all ``ctrl(t, x) -> u``."""
 
-from .base import Controller, TrackingController
-from .baselines import (
+from fjr_pin.control.base import Controller, TrackingController
+from fjr_pin.control.baselines import (
     CompositeHinf,
     CompositePID,
     LinearHinf,
@@ -10,7 +10,7 @@ from .baselines import (
     tomei_margin,
     tune_gain_scale,
 )
-from .hinf import HinfTrackingController, design_cache_clear
+from fjr_pin.control.hinf import HinfTrackingController, design_cache_clear
 
 __all__ = [
     "CompositeHinf",

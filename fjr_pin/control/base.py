@@ -18,18 +18,18 @@ plus the feedback on ``x_k − x*(t_k)``; ``hold="start"`` restores the naive la
 from __future__ import annotations
 
 import abc
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validation import as_vector
-from ..exceptions import ParameterError
-from ..feedforward import FeedforwardTable, InverseDynamics
-from ..reference import Reference, as_reference
+from fjr_pin._validation import as_vector
+from fjr_pin.exceptions import ParameterError
+from fjr_pin.robot.feedforward import FeedforwardTable, InverseDynamics
+from fjr_pin.robot.reference import Reference, as_reference
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..model import FlexibleJointRobot
+    from fjr_pin.robot.model import FlexibleJointRobot
 
 FloatArray = NDArray[np.float64]
 HoldRule = Literal["average", "midpoint", "start"]
@@ -163,7 +163,9 @@ class TrackingController(Controller):
         ts, wts = hold_nodes(self.hold, t, period)
         if ts.size == 1:
             return self.desired(float(ts[0]))[1]
-        return sum(w * self.desired(float(ti))[1] for ti, w in zip(ts, wts, strict=True))
+        return cast(
+            FloatArray, sum(w * self.desired(float(ti))[1] for ti, w in zip(ts, wts, strict=True))
+        )
 
     # ---------------------------------------------------------------- control
     @abc.abstractmethod

@@ -56,20 +56,20 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validation import as_vector, per_joint
-from ..exceptions import DimensionError, ParameterError
-from ..riccati import game_riccati, gamma_star
-from .base import HoldRule, TrackingController, hold_nodes
-from .hinf import HinfTrackingController, reference_mean_position
+from fjr_pin._validation import as_vector, per_joint
+from fjr_pin.control.base import HoldRule, TrackingController, hold_nodes
+from fjr_pin.control.hinf import HinfTrackingController, reference_mean_position
+from fjr_pin.exceptions import ArgumentError, DimensionError, ParameterError
+from fjr_pin.hinf.riccati import game_riccati, gamma_star
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..model import FlexibleJointRobot
-    from ..reference import Reference
+    from fjr_pin.robot.model import FlexibleJointRobot
+    from fjr_pin.robot.reference import Reference
 
 FloatArray = NDArray[np.float64]
 TwistReference = Literal["zero", "desired"]
@@ -298,7 +298,7 @@ class CompositePID(_Composite):
             - self.integral_gain * ii
         inertia = self.robot.mass_matrix(q) + np.diag(self.robot.motor_inertia)
         u_s = inertia @ a + self.robot.nonlinear_effects(q, v) + self._damping * v
-        return u_s + self._fast(x, x_star)
+        return cast(FloatArray, u_s + self._fast(x, x_star))
 
     def _control(self, t: float, x: FloatArray, period: float | None) -> FloatArray:
         x_star, _ = self.desired(t)
@@ -475,7 +475,7 @@ class CompositeHinf(_Composite):
         if np.min(np.linalg.eigvalsh(arr)) < -1e-12 * max(1.0, float(np.abs(arr).max())):
             raise ParameterError(f"`{name}` must be positive semidefinite")
         arr.setflags(write=False)
-        return arr
+        return cast(FloatArray, arr)
 
     def rigid_feedforward(self, t: ArrayLike) -> FloatArray:
         """τ_r(t) = (M(q_d) + J) q̈_d + C(q_d, q̇_d) q̇_d + g(q_d) + (D_l + D_m) q̇_d [N·m].
@@ -640,7 +640,7 @@ class LinearHinf(HinfTrackingController):
 
     def __init__(self, robot: FlexibleJointRobot, reference: Reference, **kwargs: Any) -> None:
         if "degree" in kwargs:
-            raise TypeError(
+            raise ArgumentError(
                 "LinearHinf() has degree 1 by definition; use HinfTrackingController(degree=...) "
                 "for other degrees"
             )

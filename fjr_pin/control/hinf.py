@@ -43,14 +43,15 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from .._progress import progress as _progress
-from ..exceptions import DegreeError, ParameterError
-from ..hji import HinfDesign, HinfProblem, check_memory, estimate_memory, solve_hji
-from ..reference import PointToPoint, Reference, Sinusoid
-from .base import HoldRule, TrackingController
+from fjr_pin._memory import check_memory
+from fjr_pin._progress import progress as _progress
+from fjr_pin.control.base import HoldRule, TrackingController
+from fjr_pin.exceptions import DegreeError, ParameterError
+from fjr_pin.hinf.hji import HinfDesign, HinfProblem, estimate_memory, solve_hji
+from fjr_pin.robot.reference import PointToPoint, Reference, Sinusoid
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..model import FlexibleJointRobot
+    from fjr_pin.robot.model import FlexibleJointRobot
 
 FloatArray = NDArray[np.float64]
 Schedule = Literal["fixed", "reference"]

@@ -44,12 +44,12 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cache
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .exceptions import DegreeError, DimensionError
+from fjr_pin.exceptions import DegreeError, DimensionError, SolverError
 
 IndexArray = NDArray[np.int64]
 
@@ -140,7 +140,8 @@ class MonomialBasis:
             return np.zeros(s.shape[0], dtype=np.int64)
         table = self._binom_table(self.n + k, k)
         j = np.arange(k)
-        return table[s + j, j + 1].sum(axis=1)
+        ranks: IndexArray = table[s + j, j + 1].sum(axis=1)
+        return ranks
 
     def exponents(self, k: int) -> NDArray[np.int16]:
         """Exponent vectors of the degree-``k`` monomials, shape ``(N_k, n)``."""
@@ -209,7 +210,7 @@ class MonomialBasis:
             counts = np.bincount(flat, minlength=self.size(a + b))
             starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
             self._mul_sorted[key] = (perm.astype(np.int64), starts.astype(np.int64))
-        return self._mul_sorted[key]
+        return cast(tuple[IndexArray, IndexArray], self._mul_sorted[key])
 
     def product_matrix(self, a: int, b: int) -> Any:
         """Sparse 0/1 matrix ``S`` (``N_{a+b} × N_a·N_b``, CSR) with ``S[α+β, (α, β)] = 1``,
@@ -223,7 +224,7 @@ class MonomialBasis:
                 (np.ones(flat.size), (flat, np.arange(flat.size))),
                 shape=(self.size(a + b), flat.size),
             )
-            self._mul_sorted[key] = mat  # type: ignore[assignment]
+            self._mul_sorted[key] = mat
         return self._mul_sorted[key]
 
     def lowering_groups(
@@ -353,7 +354,7 @@ def _sum_times_variables(n: int, k: int, rows: NDArray[Any]) -> NDArray[Any]:
     monomial ``γ``).  Uses a cached sparse summation matrix."""
     if k == 0:
         return rows
-    return basis(n).product_matrix(k, 1) @ rows
+    return cast(NDArray[Any], basis(n).product_matrix(k, 1) @ rows)
 
 
 @dataclass(frozen=True, eq=False)
@@ -675,7 +676,7 @@ class Polynomial:
             worst = max(float(np.max(np.abs(c.imag), initial=0.0)) for c in self.coeffs)
             scale = max(float(np.max(np.abs(c), initial=0.0)) for c in self.coeffs)
             if worst > tol * max(scale, 1.0):
-                raise ArithmeticError(f"imaginary part {worst:.3g} exceeds tolerance")
+                raise SolverError(f"imaginary part {worst:.3g} exceeds tolerance")
         return Polynomial(self.n_vars, self.shape, tuple(np.real(c).copy() for c in self.coeffs))
 
     def to_sympy(self, symbols: Sequence[Any]) -> Any:

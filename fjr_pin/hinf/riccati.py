@@ -24,7 +24,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from .exceptions import GammaError, SolverError, StabilizabilityError
+from fjr_pin.exceptions import GammaError, SolverError, StabilizabilityError
 
 FloatArray = NDArray[np.float64]
 

@@ -15,12 +15,12 @@ import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from .exceptions import ModelError, URDFNotFoundError
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .model import FlexibleJointRobot
+from fjr_pin.exceptions import ModelError, URDFNotFoundError
+from fjr_pin.robot.loading import ERD_ARMS, erd_urdf_path
+from fjr_pin.robot.model import FlexibleJointRobot
+from fjr_pin.robot.parameters import read_parameters_file
 
 __all__ = ["RobotInfo", "available_robots", "resolve_robot", "load_robot"]
 
@@ -53,20 +53,6 @@ class RobotInfo:
     parameters_file: str | None = None
 
 
-# example-robot-data fixed-base serial arms: name -> (loader class, default joints or None).
-# Grippers / fingers are locked by the default joint selection.
-_ERD_ARMS: dict[str, tuple[str, tuple[str, ...] | None]] = {
-    "ur3": ("UR3Loader", None),
-    "ur5": ("UR5Loader", None),
-    "ur10": ("UR10Loader", None),
-    "panda": ("PandaLoader", tuple(f"panda_joint{i}" for i in range(1, 8))),
-    "kinova": ("KinovaLoader", None),
-    "xarm7": ("xArm7Loader", None),
-    "z1": ("Z1Loader", tuple(f"joint{i}" for i in range(1, 7))),
-    "double_pendulum": ("DoublePendulumLoader", None),
-}
-
-
 def _movable_joints(urdf_text: str) -> list[str]:
     """Names of the non-fixed joints of a URDF text, in file order."""
     root = ET.fromstring(urdf_text)
@@ -86,21 +72,10 @@ def _shipped() -> dict[str, Path]:
     return {p.stem: p for p in sorted(d.glob("*.urdf"))}
 
 
-def _erd_urdf_path(name: str) -> Path:
-    """The URDF file of an example-robot-data arm, without loading it."""
-    from example_robot_data import robots_loader as rl
-
-    loader = getattr(rl, _ERD_ARMS[name][0])
-    sub = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
-    return Path(rl.getModelPath(sub)) / sub
-
-
 def _info_for_file(path: Path, name: str, source: str, joints: tuple[str, ...] | None) -> RobotInfo:
     toml = path.with_suffix(".toml")
     if joints is None and toml.is_file():
-        from .model import _read_parameters_file
-
-        tj = _read_parameters_file(toml).get("joints")
+        tj = read_parameters_file(toml).get("joints")
         if tj is not None:
             joints = tuple(tj)
     if joints is not None:
@@ -127,9 +102,9 @@ def available_robots() -> list[RobotInfo]:
     default joint selection.
     """
     out = [_info_for_file(p, stem, "fjr_pin", None) for stem, p in _shipped().items()]
-    for name, (_, joints) in _ERD_ARMS.items():
+    for name, (_, joints) in ERD_ARMS.items():
         try:
-            path = _erd_urdf_path(name)
+            path = erd_urdf_path(name)
         except (OSError, AttributeError, ImportError):  # pragma: no cover - partial installs
             continue
         out.append(_info_for_file(path, name, "example-robot-data", joints))
@@ -138,7 +113,7 @@ def available_robots() -> list[RobotInfo]:
 
 def robot_names() -> list[str]:
     """Names accepted by :func:`resolve_robot` (shipped first, then example-robot-data)."""
-    return list(_shipped()) + list(_ERD_ARMS)
+    return list(_shipped()) + list(ERD_ARMS)
 
 
 def resolve_robot(name_or_path: str | os.PathLike[str]) -> RobotInfo:
@@ -178,8 +153,8 @@ def resolve_robot(name_or_path: str | os.PathLike[str]) -> RobotInfo:
     shipped = _shipped()
     if text in shipped:
         return _info_for_file(shipped[text], text, "fjr_pin", None)
-    if text in _ERD_ARMS:
-        return _info_for_file(_erd_urdf_path(text), text, "example-robot-data", _ERD_ARMS[text][1])
+    if text in ERD_ARMS:
+        return _info_for_file(erd_urdf_path(text), text, "example-robot-data", ERD_ARMS[text][1])
     names = robot_names()
     close = difflib.get_close_matches(text, names, n=1)
     hint = f" Did you mean '{close[0]}'?" if close else ""
@@ -196,12 +171,9 @@ def load_robot(name_or_path: str | os.PathLike[str], **kwargs: Any) -> FlexibleJ
     ``motor_inertia``, ``motor_damping``, ``link_damping``, ``gravity``, ``joints``)
     and override the TOML beside the URDF.
     """
-    from .model import FlexibleJointRobot
-
     info = resolve_robot(name_or_path)
     if info.joints is not None and kwargs.get("joints") is None:
         kwargs["joints"] = list(info.joints)
-    robot = FlexibleJointRobot.from_urdf(info.path, **kwargs)
     if info.source == "example-robot-data":
-        robot._name = info.name
-    return robot
+        kwargs.setdefault("name", info.name)
+    return FlexibleJointRobot.from_urdf(info.path, **kwargs)

@@ -41,21 +41,18 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .exceptions import ParameterError
+from fjr_pin._validation import readonly
+from fjr_pin.exceptions import ParameterError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .control.base import TrackingController
-    from .model import FlexibleJointRobot
+    from fjr_pin.control.base import TrackingController
+    from fjr_pin.robot.model import FlexibleJointRobot
 
 FloatArray = NDArray[np.float64]
 
 __all__ = ["RegionOfAttraction", "region_of_attraction", "sublevel_estimate", "random_directions"]
 
 
-def _ro(a: ArrayLike) -> FloatArray:
-    arr = np.array(a, dtype=float, copy=True)
-    arr.setflags(write=False)
-    return arr
 
 
 @dataclass(frozen=True)
@@ -78,13 +75,13 @@ class RegionOfAttraction:
     scale: FloatArray
     s_max: float
     level: float = float("nan")
-    level_radii: FloatArray = field(default_factory=lambda: _ro(np.zeros(0)))
+    level_radii: FloatArray = field(default_factory=lambda: readonly(np.zeros(0)))
     n_simulations: int = 0
     settings: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in ("directions", "radii", "scale", "level_radii"):
-            object.__setattr__(self, name, _ro(getattr(self, name)))
+            object.__setattr__(self, name, readonly(getattr(self, name)))
 
     @property
     def min_radius(self) -> float:
@@ -127,7 +124,7 @@ def _converges(
     ``‖x − x*‖`` over the last fifth of the run is below
     ``max(converge_tol, contraction · peak over the first fifth)`` (a decaying error, even
     through lightly damped spring oscillations)."""
-    from .sim import simulate
+    from fjr_pin.sim.simulate import simulate
 
     res = simulate(plant, controller, t_final, x0=x0, **options)
     if not res.success:
@@ -285,7 +282,7 @@ def region_of_attraction(
         (plant, controller, x_star0, d, sc, float(s_max), rtol, t_final, converge_tol, options)
         for d in D
     ]
-    from .campaign import map_samples
+    from fjr_pin.sim.campaign import map_samples
 
     results: Sequence[tuple[float, int]] = map_samples(
         _bisect_direction, jobs, executor, progress=progress, label="region of attraction"

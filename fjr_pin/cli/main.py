@@ -13,6 +13,8 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+from fjr_pin.exceptions import NotFoundError
+
 __all__ = ["close_viewers", "get_argument_parser", "main"]
 
 
@@ -20,7 +22,7 @@ def _floats(text: str, name: str) -> list[float]:
     try:
         return [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        from .exceptions import ParameterError
+        from fjr_pin.exceptions import ParameterError
 
         raise ParameterError(
             f"`{name}` must be a number or a comma-separated list of numbers, got {text!r}"
@@ -37,7 +39,7 @@ def _scalar_or_list(text: str | None, name: str) -> Any:
 # ---------------------------------------------------------------- subcommands
 def cmd_robots(args: argparse.Namespace) -> int:
     """List the robots that can be used by name."""
-    from .robots import available_robots
+    from fjr_pin.robot.catalog import available_robots
 
     rows = available_robots()
     width = max(len(r.name) for r in rows)
@@ -48,7 +50,7 @@ def cmd_robots(args: argparse.Namespace) -> int:
 
 
 def _load(args: argparse.Namespace) -> Any:
-    from .robots import load_robot
+    from fjr_pin.robot.catalog import load_robot
 
     kwargs = {
         "stiffness": _scalar_or_list(args.stiffness, "--stiffness"),
@@ -63,13 +65,13 @@ def cmd_design(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from .hji import HinfProblem, solve_hji
+    from fjr_pin.hinf.hji import HinfProblem, solve_hji
 
     robot = _load(args)
     n = robot.n_joints
     q = np.zeros(n) if args.q is None else np.asarray(_floats(args.q, "--q"))
     if q.shape != (n,):
-        from .exceptions import DimensionError
+        from fjr_pin.exceptions import DimensionError
 
         raise DimensionError(
             f"`--q` needs {n} comma-separated values (one per joint), got {q.size}"
@@ -130,7 +132,7 @@ def _save_design(design: Any, args: argparse.Namespace, robot: Any, q: Any) -> A
     }
     tagged = dataclasses.replace(design, metadata=meta)
     try:
-        from .designio import save_design
+        from fjr_pin.hinf.designio import save_design
     except ImportError:  # pragma: no cover - designio ships with the package
         return tagged.save(args.out)
     return save_design(tagged, args.out, robot)
@@ -138,7 +140,7 @@ def _save_design(design: Any, args: argparse.Namespace, robot: Any, q: Any) -> A
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Reproduce one of the paper's studies into an output folder."""
-    from .studies import run_study
+    from fjr_pin.studies import run_study
 
     path = run_study(args.study, args.out, quick=args.quick,
                      progress=None if not args.quiet else False)
@@ -155,8 +157,8 @@ def _design_tables(path: str, args: argparse.Namespace) -> tuple[dict[str, Any],
     """[robot] and [controller] tables for ``simulate`` from a design file."""
     import numpy as np
 
-    from .exceptions import ParameterError
-    from .hji import HinfDesign
+    from fjr_pin.exceptions import ParameterError
+    from fjr_pin.hinf.hji import HinfDesign
 
     if args.gamma is not None or args.degree is not None:
         raise ParameterError(
@@ -216,10 +218,10 @@ def _name_tables(name: str, args: argparse.Namespace) -> tuple[dict[str, Any], d
     """[robot] and [controller] tables for ``simulate`` when DESIGN is a robot name."""
     import os
 
-    from .exceptions import ParameterError
+    from fjr_pin.exceptions import ParameterError
 
     if name.endswith(".npz"):
-        raise FileNotFoundError(f"design file '{name}' does not exist; make one with "
+        raise NotFoundError(f"design file '{name}' does not exist; make one with "
                                 "`fjr-pin design ROBOT --out FILE.npz`")
     if args.robot is not None:
         raise ParameterError(
@@ -246,7 +248,7 @@ def _gamma(text: str) -> float:
     try:
         return float(text)
     except ValueError:
-        from .exceptions import ParameterError
+        from fjr_pin.exceptions import ParameterError
 
         raise ParameterError(f"`--gamma` must be a number > γ* or 'auto', got {text!r}") from None
 
@@ -267,7 +269,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Simulate a design (or a baseline on a robot) tracking a reference; write a result folder."""
     import os
 
-    from .experiment import Experiment, parse_reference_spec, run_experiment
+    from fjr_pin.cli.experiment import Experiment, parse_reference_spec, run_experiment
 
     is_design = os.path.isfile(args.design)
     robot, ctrl = (_design_tables if is_design else _name_tables)(args.design, args)
@@ -297,10 +299,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 def _check_design(path: str, exp: Any) -> None:
     """Refuse a design file saved for another robot than the one the run rebuilds."""
-    from .experiment import build_robot
+    from fjr_pin.cli.experiment import build_robot
 
     try:
-        from .designio import load_design
+        from fjr_pin.hinf.designio import load_design
     except ImportError:  # pragma: no cover
         return
     robot = build_robot(exp)
@@ -311,7 +313,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     """Run the experiment described in a TOML file."""
     from pathlib import Path
 
-    from .experiment import load_experiment, run_experiment
+    from fjr_pin.cli.experiment import load_experiment, run_experiment
 
     exp = load_experiment(args.experiment)
     if args.t_final is not None:
@@ -344,7 +346,7 @@ def _start_server(port: int) -> str:
     import atexit
     import subprocess
 
-    from .exceptions import ParameterError
+    from fjr_pin.exceptions import ParameterError
 
     if not 0 < port < 65536:
         raise ParameterError(f"`--port` must be in 1..65535, got {port}")
@@ -369,7 +371,7 @@ def _start_server(port: int) -> str:
 
 def close_viewers() -> None:
     """Stop the meshcat servers started by ``view`` (in this process)."""
-    from . import viz
+    from fjr_pin import viz
 
     viz.close_servers()
     while _SERVERS:
@@ -384,8 +386,8 @@ def cmd_view(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from . import viz
-    from .experiment import build_robot, load_experiment, load_run, run_experiment
+    from fjr_pin import viz
+    from fjr_pin.cli.experiment import build_robot, load_experiment, load_run, run_experiment
 
     target = Path(args.target)
     result: Any
@@ -399,7 +401,7 @@ def cmd_view(args: argparse.Namespace) -> int:
         run = run_experiment(exp, write=False, progress=False if args.quiet else None)
         robot, result = run.robot, run.result
     else:
-        raise FileNotFoundError(
+        raise NotFoundError(
             f"'{target}' does not exist; pass a result folder of `fjr-pin simulate`/`run` "
             "or an experiment TOML"
         )
@@ -532,7 +534,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             pass
         return 0
     except Exception as exc:  # noqa: BLE001 - the CLI turns user errors into one line
-        from .exceptions import FjrPinError
+        from fjr_pin.exceptions import FjrPinError
 
         if args.debug:
             raise

@@ -48,11 +48,12 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from ._validation import FloatArray
-from .reference import Reference, as_reference
+from fjr_pin._validation import FloatArray
+from fjr_pin.exceptions import ParameterError, SolverError
+from fjr_pin.robot.reference import Reference, as_reference
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .model import FlexibleJointRobot
+    from fjr_pin.robot.model import FlexibleJointRobot
 
 __all__ = ["FeedforwardTable", "InverseDynamics", "TorqueDerivatives"]
 
@@ -209,7 +210,7 @@ class FeedforwardTable:
 
         structure = ref.structure()
         if structure is None:
-            raise ValueError("the reference has no known structure; evaluate exactly")
+            raise ParameterError("the reference has no known structure; evaluate exactly")
         period, bps = structure
         self.period = period
         lo, hi = (0.0, period) if period else (float(t0), float(t1))
@@ -241,7 +242,7 @@ class FeedforwardTable:
         err = max(float(np.max(np.abs(xi - xe))), float(np.max(np.abs(ui - ue)))) / scale
         self.check_error = err
         if not err <= rtol:
-            raise ArithmeticError(
+            raise SolverError(
                 f"feedforward interpolation error {err:.2e} exceeds {rtol:.1e}; evaluate exactly"
             )
 

@@ -56,16 +56,16 @@ from typing import TYPE_CHECKING, Any, Literal, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from ._io import atomic_path, atomic_write_text
-from ._progress import progress as _progress
-from .exceptions import FjrPinError, ParameterError
+from fjr_pin._io import atomic_path, atomic_write_text
+from fjr_pin._progress import progress as _progress
+from fjr_pin.exceptions import FjrPinError, NotFoundError, ParameterError
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
-    from .control.base import Controller
-    from .model import FlexibleJointRobot
-    from .reference import Reference
+    from fjr_pin.control.base import Controller
+    from fjr_pin.robot.model import FlexibleJointRobot
+    from fjr_pin.robot.reference import Reference
 
 __all__ = [
     "CampaignResult",
@@ -455,7 +455,7 @@ def _takes_two(fn: Callable[..., Any]) -> bool:
 
 def _run_sample(job: _Job) -> SampleRecord:
     """Draw plant ``job.index``, (build and) copy the controller, simulate, record."""
-    from .sim import simulate
+    from fjr_pin.sim.simulate import simulate
 
     t0 = time.perf_counter()
     kwargs = {} if job.parameters is None else {"parameters": job.parameters}
@@ -615,7 +615,7 @@ def monte_carlo(
     -------
     CampaignResult
     """
-    from .model import FlexibleJointRobot
+    from fjr_pin.robot.model import FlexibleJointRobot
 
     t_start = time.perf_counter()
     if not isinstance(robot, FlexibleJointRobot):
@@ -644,7 +644,7 @@ def monte_carlo(
     )
     robot.perturbed(relative, seed=0, **({} if params is None else {"parameters": params}))
 
-    from .control.base import Controller
+    from fjr_pin.control.base import Controller
 
     if isinstance(make_controller, Controller):
         if design == "plant":
@@ -733,7 +733,7 @@ def load_campaign(out_dir: str | os.PathLike[str]) -> CampaignResult:
     """Read the samples written to ``out_dir`` (complete or not) into a CampaignResult."""
     d = Path(out_dir)
     if not d.is_dir():
-        raise FileNotFoundError(f"campaign folder '{os.fspath(out_dir)}' does not exist.")
+        raise NotFoundError(f"campaign folder '{os.fspath(out_dir)}' does not exist.")
     return CampaignResult.from_samples(list(_iter_records(d)))
 
 

@@ -67,13 +67,13 @@ import pinocchio as pin
 from numpy.polynomial import chebyshev as cheb
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import as_vector
-from .exceptions import DegreeError
-from .polynomials import Polynomial, basis
-from .systems import PolynomialSystem
+from fjr_pin._validation import as_vector
+from fjr_pin.exceptions import DegreeError
+from fjr_pin.hinf.polynomials import Polynomial, basis
+from fjr_pin.hinf.systems import PolynomialSystem
 
 if TYPE_CHECKING:
-    from .model import FlexibleJointRobot
+    from fjr_pin.robot.model import FlexibleJointRobot
 
 FloatArray = NDArray[np.float64]
 
@@ -173,8 +173,8 @@ def robot_taylor(
     d = int(degree)
     n = robot.n_joints
     nx = 4 * n
-    from .hji import check_memory
-    from .polynomials import n_monomials
+    from fjr_pin._memory import check_memory
+    from fjr_pin.hinf.polynomials import n_monomials
 
     # largest arrays: Γ̂ (n³ outputs) and M⁻¹, B₁ (n² each) embedded in 4n variables through
     # degree d − 1, the drift and G_w (≈ 5n outputs) through degree d, and the pairwise

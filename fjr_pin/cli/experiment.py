@@ -73,17 +73,17 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from .exceptions import ConfigError, ParameterError
+from fjr_pin.exceptions import ConfigError, NotFoundError, ParameterError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .control.base import TrackingController
-    from .model import FlexibleJointRobot
-    from .reference import Reference
-    from .sim import SimulationResult
+    from fjr_pin.control.base import TrackingController
+    from fjr_pin.robot.model import FlexibleJointRobot
+    from fjr_pin.robot.reference import Reference
+    from fjr_pin.sim.simulate import SimulationResult
 
 __all__ = [
     "CONTROLLERS",
@@ -239,7 +239,7 @@ def _type_ok(value: Any, kind: Any) -> bool:
         return value == "auto" or _is_number(value)
     if kind == "gain":
         return value == "auto" or _type_ok(value, "numbers")
-    raise AssertionError(kind)  # pragma: no cover
+    raise ConfigError(f"internal schema error: unknown kind {kind!r}")  # pragma: no cover
 
 
 def _kind_text(kind: Any) -> str:
@@ -398,7 +398,7 @@ def load_experiment(path: str | os.PathLike[str]) -> Experiment:
     """
     p = Path(path)
     if not p.is_file():
-        raise FileNotFoundError(f"experiment file '{p}' does not exist")
+        raise NotFoundError(f"experiment file '{p}' does not exist")
     try:
         raw = tomllib.loads(p.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
@@ -460,7 +460,7 @@ def _robot_kwargs(exp: Experiment) -> dict[str, Any]:
 
 def build_robot(exp: Experiment) -> FlexibleJointRobot:
     """The nominal (design) robot of ``exp``."""
-    from .robots import load_robot
+    from fjr_pin.robot.catalog import load_robot
 
     return load_robot(exp.robot_path(), **_robot_kwargs(exp))
 
@@ -477,8 +477,8 @@ def build_plant(exp: Experiment, robot: FlexibleJointRobot) -> FlexibleJointRobo
 
 def build_reference(exp: Experiment, n_joints: int) -> Reference:
     """The joint reference q_d(t) of ``exp`` for a robot with ``n_joints`` joints."""
-    from .exceptions import DimensionError
-    from .reference import PointToPoint, Sinusoid
+    from fjr_pin.exceptions import DimensionError
+    from fjr_pin.robot.reference import PointToPoint, Sinusoid
 
     r = exp.config["reference"]
     try:
@@ -501,7 +501,7 @@ def _horizon(exp: Experiment) -> float:
 def build_controller(exp: Experiment, robot: FlexibleJointRobot, reference: Reference, *,
                      progress: bool | None = None) -> TrackingController:
     """The controller of ``exp`` on the design model ``robot``."""
-    from . import control
+    from fjr_pin import control
 
     c = {k: v for k, v in exp.config["controller"].items() if k != "type"}
     kind = exp.config["controller"]["type"]
@@ -518,7 +518,7 @@ def build_controller(exp: Experiment, robot: FlexibleJointRobot, reference: Refe
     if kind in ("hinf", "linear"):
         cls = control.HinfTrackingController if kind == "hinf" else control.LinearHinf
         is_p2p = exp.config["reference"]["type"] == "p2p"
-        return cls(robot, reference, progress=progress,  # type: ignore[no-any-return]
+        return cls(robot, reference, progress=progress,
                    horizon=_horizon(exp) if is_p2p else None, **c)
     if kind == "composite-pid":
         return control.CompositePID(robot, reference, **c)
@@ -596,7 +596,7 @@ def _x0(exp: Experiment, ctrl: TrackingController, nx: int) -> np.ndarray | None
             f"([q, q̇, θ, θ̇]), got {o.size}"
         )
     x_star, _ = ctrl.desired(0.0)
-    return np.asarray(x_star, dtype=float) + o
+    return cast(np.ndarray, np.asarray(x_star, dtype=float) + o)
 
 
 def run_experiment(
@@ -613,8 +613,8 @@ def run_experiment(
     files are listed in the module docstring.  ``progress`` shows a bar of the stages on a
     terminal (``None``: only when stderr is one).
     """
-    from ._progress import progress as _progress
-    from .sim import simulate
+    from fjr_pin._progress import progress as _progress
+    from fjr_pin.sim.simulate import simulate
 
     cfg = exp.config
     target = out_dir if out_dir is not None else cfg["output"].get("dir")
@@ -683,7 +683,7 @@ def _value_fn(run: ExperimentRun) -> Callable[[float, np.ndarray], float] | None
 
 def write_outputs(run: ExperimentRun, out: Path) -> list[Path]:
     """Write the files of the module docstring into ``out``; returns their paths."""
-    from . import viz
+    from fjr_pin import viz
 
     out.mkdir(parents=True, exist_ok=True)
     res = run.result
@@ -696,7 +696,7 @@ def write_outputs(run: ExperimentRun, out: Path) -> list[Path]:
     np.savez_compressed(p, t=res.t, x=res.x, u=res.u, x_star=res.x_star, u_star=res.u_star,
                         q_d=res.q_d)
     files.append(p)
-    from . import __version__
+    from fjr_pin import __version__
 
     record = {
         "format": "fjr_pin.run",
@@ -731,7 +731,7 @@ def load_run(result_dir: str | os.PathLike[str]) -> tuple[Experiment, SimpleName
     rj, rn = d / "run.json", d / "result.npz"
     for f in (rj, rn):
         if not f.is_file():
-            raise FileNotFoundError(
+            raise NotFoundError(
                 f"'{f}' does not exist; pass a folder written by `fjr-pin simulate` or "
                 f"`fjr-pin run` (it holds run.json and result.npz)"
             )

@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validation import as_states
-from .exceptions import DegreeError, DimensionError
-from .polynomials import Polynomial
+from fjr_pin._validation import as_states
+from fjr_pin.exceptions import DegreeError, DimensionError
+from fjr_pin.hinf.polynomials import Polynomial
 
 __all__ = ["PolynomialSystem"]
 

@@ -51,26 +51,27 @@ import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
-from ._io import atomic_path
-from ._validation import as_states
-from .exceptions import (
+from fjr_pin._io import atomic_path
+from fjr_pin._memory import check_memory
+from fjr_pin._validation import as_states, readonly
+from fjr_pin.exceptions import (
+    ArgumentError,
     DegreeError,
     DesignMismatchError,
-    DimensionError,
     GammaError,
-    MemoryBudgetError,
-    ParameterError,
+    NotFoundError,
     SolverError,
 )
-from .polynomials import Polynomial, basis, hom_product, n_monomials
-from .riccati import RiccatiSolution, game_riccati, gamma_star
-from .systems import PolynomialSystem
+from fjr_pin.hinf.penalty import check_gamma, input_weight_matrix, output_polynomial
+from fjr_pin.hinf.polynomials import Polynomial, basis, hom_product, n_monomials
+from fjr_pin.hinf.riccati import RiccatiSolution, game_riccati, gamma_star
+from fjr_pin.hinf.systems import PolynomialSystem
 
 FloatArray = NDArray[np.float64]
 
@@ -88,108 +89,6 @@ FORMAT_VERSION = 1
 
 #: relative margin by which a finite γ must exceed γ*
 GAMMA_MARGIN = 1e-6
-
-
-# ---------------------------------------------------------------- penalties
-def _output_polynomial(
-    sys_: PolynomialSystem, state_weight: Any, output: Any
-) -> Polynomial:
-    """The penalty output ``h(x)`` as a polynomial with ``h(0) = 0``."""
-    n = sys_.n_states
-    if output is not None and state_weight is not None:
-        raise ParameterError(
-            "give either `state_weight` (h = Q^{1/2} x) or `output` (polynomial h), not both"
-        )
-    if output is None:
-        if state_weight is None:
-            Q = np.eye(n)
-        else:
-            q = np.asarray(state_weight, dtype=float)
-            if q.ndim == 1:
-                if q.shape != (n,):
-                    raise DimensionError(
-                        f"`state_weight` as a vector must have {n} entries, has {q.shape[0]}"
-                    )
-                Q = np.diag(q)
-            elif q.shape == (n, n):
-                Q = 0.5 * (q + q.T)
-            else:
-                raise DimensionError(
-                    f"`state_weight` must be a ({n}, {n}) matrix or a length-{n} vector, "
-                    f"got shape {q.shape}"
-                )
-            if not np.all(np.isfinite(Q)):
-                raise ParameterError("`state_weight` contains NaN or inf")
-        w, v = np.linalg.eigh(Q)
-        if np.min(w) < -1e-12 * max(1.0, float(np.max(np.abs(w)))):
-            raise ParameterError(
-                f"`state_weight` must be positive semidefinite; its smallest eigenvalue "
-                f"is {np.min(w):.3g}"
-            )
-        C = (v * np.sqrt(np.clip(w, 0.0, None))) @ v.T  # symmetric square root
-        return Polynomial.linear(C)
-    if isinstance(output, Polynomial):
-        h = output
-        if h.n_vars != n or len(h.shape) != 1:
-            raise DimensionError(
-                f"`output` must be a vector polynomial in {n} variables, got {h.n_vars} "
-                f"variables and shape {h.shape}"
-            )
-    else:
-        import sympy as sp
-
-        syms = [sp.Symbol(s) for s in sys_.state_names]
-        names = {str(s): s for s in syms}
-        exprs = [sp.sympify(e, locals=names) if isinstance(e, str) else e for e in output]
-        free = set().union(*(sp.sympify(e).free_symbols for e in exprs))
-        unknown = sorted(str(s) for s in free if str(s) not in sys_.state_names)
-        if unknown:
-            raise ParameterError(
-                f"`output` uses symbols {unknown} that are not states; the states are "
-                f"{list(sys_.state_names)}"
-            )
-        deg = max(sys_.degree + 1, 1)
-        for e in exprs:
-            try:
-                deg = max(deg, int(sp.Poly(sp.sympify(e), *syms).total_degree()))
-            except sp.PolynomialError:
-                pass
-        h = Polynomial.from_sympy(exprs, syms, deg)
-    if np.any(h.coeffs[0] != 0):
-        raise ParameterError("`output` must vanish at the origin (h(0) = 0)")
-    return h
-
-
-def _input_weight(m: int, input_weight: Any) -> FloatArray:
-    if input_weight is None:
-        return np.eye(m)
-    r = np.asarray(input_weight, dtype=float)
-    if r.ndim == 0:
-        r = r * np.eye(m)
-    elif r.ndim == 1:
-        if r.shape != (m,):
-            raise DimensionError(f"`input_weight` vector must have {m} entries, has {r.size}")
-        r = np.diag(r)
-    if r.shape != (m, m):
-        raise DimensionError(f"`input_weight` must be ({m}, {m}), got {r.shape}")
-    r = 0.5 * (r + r.T)
-    if not np.all(np.isfinite(r)) or np.min(np.linalg.eigvalsh(r)) <= 0:
-        raise ParameterError("`input_weight` R must be symmetric positive definite")
-    return r
-
-
-def _check_gamma(gamma: Any) -> float:
-    try:
-        g = float(gamma)
-    except (TypeError, ValueError):
-        raise ParameterError(f"`gamma` must be a positive number or inf, got {gamma!r}") from None
-    if math.isnan(g) or g <= 0:
-        raise GammaError(
-            f"`gamma` must be > 0 (or inf for the HJB/optimal-control case), got {g}",
-            gamma=g,
-            gamma_star=float("nan"),
-        )
-    return g
 
 
 def estimate_memory(n: int, degree: int, n_inputs: int, n_disturbances: int) -> int:
@@ -219,19 +118,6 @@ def estimate_memory(n: int, degree: int, n_inputs: int, n_disturbances: int) -> 
     return int(peak + cached + base + sum(N[k] * 8 * 4 for k in range(degree + 2)))
 
 
-def check_memory(required: int, memory_limit: int | None, what: str) -> None:
-    """Raise :class:`MemoryBudgetError` if ``required`` bytes exceed the budget
-    (``memory_limit``, default 80 % of the memory available now)."""
-    budget = int(0.8 * _available_memory()) if memory_limit is None else int(memory_limit)
-    if required > budget:
-        raise MemoryBudgetError(
-            f"{what} needs about {required / 2**30:.2f} GiB, more than the "
-            f"{budget / 2**30:.2f} GiB allowed; lower `degree` or raise `memory_limit`",
-            required_bytes=required,
-            available_bytes=budget,
-        )
-
-
 # ------------------------------------------------------------------ problem
 class HinfProblem:
     """A nonlinear H∞ state-feedback problem, inspectable before it is solved.
@@ -259,14 +145,14 @@ class HinfProblem:
         input_weight: Any = None,
     ) -> None:
         if not isinstance(sys, PolynomialSystem):
-            raise TypeError(
+            raise ArgumentError(
                 f"`sys` must be a PolynomialSystem (from robot.taylor or "
                 f"PolynomialSystem.from_sympy), got {type(sys).__name__}"
             )
         self.sys = sys
-        self.gamma = _check_gamma(gamma)
-        self.h = _output_polynomial(sys, state_weight, output)
-        self.R = _input_weight(sys.n_inputs, input_weight)
+        self.gamma = check_gamma(gamma)
+        self.h = output_polynomial(sys, state_weight, output)
+        self.R = input_weight_matrix(sys.n_inputs, input_weight)
         C = np.asarray(self.h.homogeneous(1).T, dtype=float)
         self.C: FloatArray = C
         self.Q: FloatArray = C.T @ C
@@ -359,10 +245,6 @@ def optimal_gamma(
 
 
 # ------------------------------------------------------------------- design
-def _ro(a: NDArray[Any]) -> NDArray[Any]:
-    a = np.array(a, copy=True)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True, eq=False)
@@ -394,10 +276,8 @@ class HinfDesign:
     _grad: Polynomial | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "P", _ro(self.P))
-        object.__setattr__(self, "R", _ro(self.R))
-        object.__setattr__(self, "closed_loop_eigenvalues", _ro(self.closed_loop_eigenvalues))
-        object.__setattr__(self, "game_eigenvalues", _ro(self.game_eigenvalues))
+        for name in ("P", "R", "closed_loop_eigenvalues", "game_eigenvalues"):
+            object.__setattr__(self, name, readonly(getattr(self, name), dtype=None))
         if self._grad is None:
             object.__setattr__(self, "_grad", self.V.jacobian())
         self._prepare_fast()
@@ -499,7 +379,7 @@ class HinfDesign:
             - 0.5 * np.einsum("ni,ni->n", gu, Rinv_gu)
             + 0.5 * np.einsum("ni,ni->n", hh, hh)
         )
-        return out[0] if single else out
+        return cast(FloatArray, out[0] if single else out)
 
     # --------------------------------------------------------------- I/O
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -550,7 +430,7 @@ class HinfDesign:
         """
         path = Path(path)
         if not path.exists():
-            raise FileNotFoundError(f"design file {str(path)!r} does not exist")
+            raise NotFoundError(f"design file {str(path)!r} does not exist")
         try:
             archive = np.load(path, allow_pickle=False)
         except (ValueError, OSError, EOFError) as exc:
@@ -646,20 +526,6 @@ def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------ solver
-def _available_memory() -> int:
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES"))
-    except (ValueError, OSError, AttributeError):
-        return 8 * 2**30
-
-
 def _solve_levels(n: int, k: int, T: NDArray[np.complex128], r: NDArray[Any]) -> NDArray[Any]:
     r"""Solve :math:`\nabla_y\tilde V\,T y = \tilde R` for homogeneous degree ``k`` (T upper
     triangular), by forward substitution over monomial levels.
@@ -795,7 +661,7 @@ def solve_hji(
     DegreeError, GammaError, StabilizabilityError, SolverError, MemoryBudgetError
     """
     if not isinstance(problem, HinfProblem):
-        raise TypeError(f"`problem` must be an HinfProblem, got {type(problem).__name__}")
+        raise ArgumentError(f"`problem` must be an HinfProblem, got {type(problem).__name__}")
     if isinstance(degree, bool) or int(degree) != degree or degree < 1:
         raise DegreeError(f"`degree` must be an integer >= 1 (1 = linear H∞), got {degree!r}")
     degree = int(degree)

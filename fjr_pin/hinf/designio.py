@@ -23,11 +23,11 @@ import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .exceptions import DesignMismatchError, ParameterError
-from .hji import HinfDesign
+from fjr_pin.exceptions import DesignMismatchError, ParameterError
+from fjr_pin.hinf.hji import HinfDesign
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .model import FlexibleJointRobot
+    from fjr_pin.robot.model import FlexibleJointRobot
 
 __all__ = ["ROBOT_RECORD_VERSION", "load_design", "robot_record", "save_design"]
 
@@ -89,7 +89,7 @@ def save_design(
         If the design records a ``model_hash`` (it came from ``robot.taylor``) of another
         robot; nothing is written.
     """
-    from .model import FlexibleJointRobot
+    from fjr_pin.robot.model import FlexibleJointRobot
 
     if not isinstance(design, HinfDesign):
         raise ParameterError(f"`design` must be an HinfDesign, got {type(design).__name__}.")

@@ -15,8 +15,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ._validation import per_joint
-from .exceptions import ParameterError
+from fjr_pin._validation import per_joint
+from fjr_pin.exceptions import ParameterError
 
 __all__ = ["planar_chain_urdf", "write_planar_chain"]
 

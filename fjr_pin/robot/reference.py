@@ -14,8 +14,8 @@ from typing import Any, final
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validation import FloatArray
-from .exceptions import DimensionError, ParameterError
+from fjr_pin._validation import FloatArray
+from fjr_pin.exceptions import DimensionError, ParameterError
 
 __all__ = ["Reference", "Sinusoid", "PointToPoint", "Constant", "CallableReference"]
 
@@ -77,7 +77,8 @@ class Reference(abc.ABC):
 
     def __call__(self, t: ArrayLike) -> FloatArray:
         """q_d(t): (n,) for a scalar t, (N, n) for N times."""
-        return self.derivatives(t)[0]
+        q: FloatArray = self.derivatives(t)[0]
+        return q
 
     def structure(self) -> tuple[float | None, tuple[float, ...]] | None:
         """``(period, breakpoints)`` if q_d is analytic between known breakpoints.

@@ -1,0 +1,37 @@
+"""Memory budgets: refuse a request before allocating when its estimate exceeds what is free."""
+
+from __future__ import annotations
+
+import os
+
+from fjr_pin.exceptions import MemoryBudgetError
+
+__all__ = ["available_memory", "check_memory"]
+
+
+def available_memory() -> int:
+    """Bytes of memory available now (``MemAvailable``; 8 GiB when it cannot be read)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 8 * 2**30
+
+
+def check_memory(required: int, memory_limit: int | None, what: str) -> None:
+    """Raise :class:`MemoryBudgetError` if ``required`` bytes exceed the budget
+    (``memory_limit``, default 80 % of the memory available now)."""
+    budget = int(0.8 * available_memory()) if memory_limit is None else int(memory_limit)
+    if required > budget:
+        raise MemoryBudgetError(
+            f"{what} needs about {required / 2**30:.2f} GiB, more than the "
+            f"{budget / 2**30:.2f} GiB allowed; lower `degree` or raise `memory_limit`",
+            required_bytes=required,
+            available_bytes=budget,
+        )

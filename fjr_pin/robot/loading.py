@@ -1,0 +1,256 @@
+"""Loading robots: URDF text checks, joint selection, the TOML beside a URDF, example-robot-data.
+
+Everything here works on Pinocchio models and files and knows nothing of the flexible-joint
+class, which calls these functions from its constructors
+(:meth:`~fjr_pin.robot.model.FlexibleJointRobot.from_urdf` and friends):
+
+* :func:`prepare_urdf_text` checks joint types, names and axes and turns ``continuous``
+  joints into bounded ``revolute`` ones (nq = nv);
+* :func:`build_model` builds the Pinocchio model and locks the joints not selected;
+* :func:`urdf_parameters` merges the TOML beside a URDF with explicit arguments;
+* :data:`ERD_ARMS` / :func:`erd_urdf_path` name the example-robot-data arms.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import pinocchio as pin
+
+from fjr_pin._validation import did_you_mean
+from fjr_pin.exceptions import ModelError, ParameterError, UnsupportedJointError, URDFNotFoundError
+from fjr_pin.robot.parameters import read_parameters_file
+
+__all__ = [
+    "ERD_ARMS",
+    "build_model",
+    "check_fixed_base",
+    "check_joint_types",
+    "erd_urdf_path",
+    "prepare_urdf_text",
+    "read_text",
+    "select_joints",
+    "urdf_parameters",
+]
+
+_REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}
+_PRISMATIC = {"JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"}
+_UNBOUNDED = {
+    "JointModelRUBX",
+    "JointModelRUBY",
+    "JointModelRUBZ",
+    "JointModelRevoluteUnboundedUnaligned",
+}
+_CONTINUOUS_LIMIT = "1e6"  # rad; a "continuous" joint becomes a revolute joint with these bounds
+
+# example-robot-data fixed-base serial arms: name -> (loader class, default joints or None).
+# Grippers / fingers are locked by the default joint selection.
+ERD_ARMS: dict[str, tuple[str, tuple[str, ...] | None]] = {
+    "ur3": ("UR3Loader", None),
+    "ur5": ("UR5Loader", None),
+    "ur10": ("UR10Loader", None),
+    "panda": ("PandaLoader", tuple(f"panda_joint{i}" for i in range(1, 8))),
+    "kinova": ("KinovaLoader", None),
+    "xarm7": ("xArm7Loader", None),
+    "z1": ("Z1Loader", tuple(f"joint{i}" for i in range(1, 7))),
+    "double_pendulum": ("DoublePendulumLoader", None),
+}
+
+
+
+def erd_urdf_path(name: str) -> Path:
+    """The URDF file of an example-robot-data arm, without loading it."""
+    from example_robot_data import robots_loader as rl
+
+    loader = getattr(rl, ERD_ARMS[name][0])
+    sub: str = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
+    root: str = rl.getModelPath(sub)
+    return Path(root) / sub
+
+
+def prepare_urdf_text(text: str, where: str) -> tuple[str, list[str]]:
+    """Check joint types and turn ``continuous`` joints into bounded ``revolute`` ones.
+
+    Pinocchio models a continuous joint as an unbounded revolute joint with nq = 2
+    (cos, sin) and nv = 1; the flexible-joint state needs nq = nv = n, so the joint
+    becomes a plain revolute joint with the same axis and placement.
+
+    Returns the rewritten URDF text and the names of the converted joints.
+    """
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise ModelError(f"{where} is not valid XML: {exc}") from exc
+    if root.tag != "robot":
+        raise ModelError(f"{where} is not a URDF: the root element is <{root.tag}>, not <robot>.")
+    for tag in ("link", "joint"):
+        seen: set[str] = set()
+        for el in root.findall(tag):  # direct children (<transmission> nests <joint>)
+            el_name = el.get("name", "")
+            if el_name in seen:
+                raise ModelError(
+                    f"{where} has two <{tag}> elements named '{el_name}'; URDF names must be "
+                    f"unique: rename one of them."
+                )
+            seen.add(el_name)
+    converted: list[str] = []
+    for joint in root.findall("joint"):  # not the <joint> references inside <transmission>
+        jtype = joint.get("type", "")
+        name = joint.get("name", "?")
+        axis = joint.find("axis")
+        if jtype in ("revolute", "continuous", "prismatic") and axis is not None:
+            try:
+                vec = [float(v) for v in axis.get("xyz", "1 0 0").split()]
+            except ValueError:
+                vec = []
+            if len(vec) != 3 or not all(math.isfinite(v) for v in vec) or not any(vec):
+                raise ModelError(
+                    f"joint '{name}' in {where} has the axis xyz='{axis.get('xyz')}'; a "
+                    f"{jtype} joint needs a non-zero axis of three finite numbers (e.g. "
+                    f"xyz='0 0 1')."
+                )
+        if jtype not in ("revolute", "continuous", "prismatic", "fixed", "floating", "planar"):
+            raise UnsupportedJointError(
+                f"joint '{name}' in {where} is of type '{jtype}'; only revolute, continuous, "
+                f"prismatic and fixed joints are supported (a spring and a motor act on one "
+                f"degree of freedom). Make it 'fixed' or split it into 1-DOF joints.",
+                joint=name,
+                joint_type=jtype,
+            )
+        if jtype in ("floating", "planar"):
+            raise UnsupportedJointError(
+                f"joint '{name}' in {where} is of type '{jtype}'; a flexible-joint robot needs "
+                f"a fixed-base serial chain of revolute/prismatic joints. Make it 'fixed' or "
+                f"remove it.",
+                joint=name,
+                joint_type=jtype,
+            )
+        if jtype == "continuous":
+            joint.set("type", "revolute")
+            limit = joint.find("limit")
+            if limit is None:
+                limit = ET.SubElement(joint, "limit")
+                limit.set("effort", "1e6")
+                limit.set("velocity", "1e6")
+            limit.set("lower", "-" + _CONTINUOUS_LIMIT)
+            limit.set("upper", _CONTINUOUS_LIMIT)
+            converted.append(name)
+    if not converted:
+        return text, converted
+    return ET.tostring(root, encoding="unicode"), converted
+
+
+def check_joint_types(model: pin.Model) -> None:
+    for j in range(1, model.njoints):
+        short = model.joints[j].shortname()
+        name = model.names[j]
+        if short in _REVOLUTE or short in _PRISMATIC:
+            continue
+        if short in _UNBOUNDED:
+            raise UnsupportedJointError(
+                f"joint '{name}' is an unbounded revolute joint ({short}, nq = 2, nv = 1); "
+                f"load the robot with `FlexibleJointRobot.from_urdf`, which turns continuous "
+                f"joints into revolute ones, or rebuild the model with bounded revolute joints.",
+                joint=name,
+                joint_type=short,
+            )
+        raise UnsupportedJointError(
+            f"joint '{name}' is of type {short}; only 1-DOF revolute and prismatic joints "
+            f"can carry a spring and a motor. Lock it (`joints=` selects the actuated "
+            f"joints) or remove it.",
+            joint=name,
+            joint_type=short,
+        )
+
+
+def select_joints(model: pin.Model, joints: Sequence[str] | None) -> pin.Model:
+    """Keep the joints named in ``joints`` and lock all others at the neutral configuration."""
+    if joints is None:
+        return model
+    if isinstance(joints, str):
+        joints = [joints]
+    valid = list(model.names)[1:]
+    for name in joints:
+        if name not in valid:
+            raise ModelError(
+                f"unknown joint '{name}' in `joints`.{did_you_mean(name, valid)} "
+                f"Valid joint names: {', '.join(valid)}."
+            )
+    if len(set(joints)) != len(joints):
+        raise ModelError(f"`joints` lists a joint twice: {list(joints)}.")
+    lock = [model.getJointId(name) for name in valid if name not in joints]
+    if not lock:
+        return model
+    return pin.buildReducedModel(model, lock, pin.neutral(model))
+
+
+def read_text(path: Path, what: str) -> str:
+    """The UTF-8 text of ``path``; a file that is not UTF-8 is refused, naming it."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ModelError(
+            f"{what} file '{path.name}' is not UTF-8 text ({exc.reason} at byte {exc.start}); "
+            f"save it as UTF-8."
+        ) from exc
+
+
+def check_fixed_base(model: pin.Model) -> None:
+    """Refuse a free-flyer root: a flexible-joint robot has a fixed base."""
+    if not isinstance(model, pin.Model):
+        raise ModelError(f"`model` must be a pinocchio.Model, got {type(model).__name__}.")
+    if model.njoints > 1 and model.joints[1].shortname() == "JointModelFreeFlyer":
+        raise UnsupportedJointError(
+            f"joint '{model.names[1]}' is a free-flyer root; a flexible-joint robot needs "
+            f"a fixed base. Build the model without a root joint.",
+            joint=model.names[1],
+            joint_type="JointModelFreeFlyer",
+        )
+
+
+def build_model(text: str, where: str, joints: Sequence[str] | None) -> pin.Model:
+    """The Pinocchio model of a URDF text (checked by :func:`prepare_urdf_text`).
+
+    Joints not in ``joints`` are locked (:func:`select_joints`).
+    """
+    prepared, _ = prepare_urdf_text(text, where)
+    try:
+        model = pin.buildModelFromXML(prepared)
+    except (RuntimeError, ValueError) as exc:
+        raise ModelError(f"Pinocchio cannot build a model from {where}: {exc}") from exc
+    return select_joints(model, joints)
+
+
+def urdf_parameters(
+    path: Path, parameters_file: str | os.PathLike[str] | None, given: dict[str, Any]
+) -> dict[str, Any]:
+    """Explicit arguments (``given``, ``None`` = not given) over the TOML beside the URDF.
+
+    The TOML is ``parameters_file`` or, by default, the file with the URDF's stem and suffix
+    ``.toml``, if present.  ``stiffness`` and ``motor_inertia`` must come from one of them.
+    """
+    if not path.is_file():
+        raise URDFNotFoundError(
+            f"URDF file '{os.fspath(path)}' does not exist; check the path, or use "
+            f"`fjr_pin.available_robots()` for the shipped and example-robot-data arms."
+        )
+    toml = Path(parameters_file) if parameters_file is not None else path.with_suffix(".toml")
+    if parameters_file is not None and not toml.is_file():
+        raise URDFNotFoundError(f"parameter file '{os.fspath(parameters_file)}' does not exist.")
+    params = read_parameters_file(toml) if toml.is_file() else {}
+    merged = {k: (v if v is not None else params.get(k)) for k, v in given.items()}
+    for key in ("stiffness", "motor_inertia"):
+        if merged[key] is None:
+            raise ParameterError(
+                f"`{key}` is required for '{path.name}': pass `{key}=` or write a file "
+                f"'{toml.name}' beside the URDF with the key `{key}`."
+            )
+    for key in ("motor_damping", "link_damping"):
+        if merged.get(key) is None:
+            merged[key] = 0.0
+    return merged

@@ -1,0 +1,149 @@
+"""The immutable outcome of a closed-loop simulation (:class:`SimulationResult`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fjr_pin._validation import FloatArray
+
+__all__ = ["SimulationResult", "STATUSES"]
+
+#: Every value of :attr:`SimulationResult.status`.
+STATUSES = ("completed", "diverged", "step_underflow", "max_steps", "timeout", "controller_error")
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """The outcome of :func:`simulate`; immutable, with read-only arrays.
+
+    Attributes
+    ----------
+    t : (K+1,) ndarray
+        Recorded times [s] (the sample times, every ``record_every``-th, and the end).
+    x : (K+1, 4n) ndarray
+        Plant states [q, q̇, θ, θ̇].
+    u : (K+1, n) ndarray
+        Input [N·m] applied from each recorded time on (the held sample; the last row
+        repeats the last held input).  In continuous mode, u(t).
+    w : (K+1, 2n) ndarray
+        Disturbance [w_l; w_m] [N·m] at the recorded times (held value for
+        ``"worst_case"``, zeros without disturbance).
+    x_star, u_star : (K+1, 4n), (K+1, n) ndarrays
+        Desired state ``x*(t)`` and the feedforward: in sampled mode the value the
+        controller's hold rule applies on ``[t_k, t_k + h)`` (so Δu = u − u* is the
+        feedback alone), in continuous mode ``u*(t)`` (NaN if the controller is
+        not a :class:`~fjr_pin.control.TrackingController`).
+    q_d : (K+1, n) ndarray
+        Link reference (``x_star[:, :n]``).
+    e : (K+1, n) ndarray
+        Link tracking error q − q_d [rad].
+    du : (K+1, n) ndarray
+        u − u* [N·m].
+    success : bool
+    status : str
+        One of :data:`STATUSES` (see the module docstring).
+    message : str
+    t_fail : float or None
+        Time of the failure [s]; ``None`` on success.
+    wall_time : float
+        Wall-clock time of the whole call [s].
+    n_steps : int
+        Accepted integrator steps (``n_rejected`` rejected ones).
+    metrics : dict
+        :func:`tracking_metrics` ``.overall`` of the recorded run.
+    metrics_per_joint : dict
+        ``.per_joint``, (n,) arrays.
+    timings : dict
+        Seconds spent in ``prepare``, the controller, the integrator (plant plus
+        Runge–Kutta) and recording.
+    control_period : float or None
+        h [s]; ``None`` for continuous control.
+    """
+
+    t: FloatArray
+    x: FloatArray
+    u: FloatArray
+    w: FloatArray
+    x_star: FloatArray
+    u_star: FloatArray
+    q_d: FloatArray
+    e: FloatArray
+    du: FloatArray
+    success: bool
+    status: str
+    message: str
+    t_fail: float | None
+    wall_time: float
+    n_steps: int
+    n_rejected: int
+    metrics: dict[str, float]
+    metrics_per_joint: dict[str, FloatArray]
+    timings: dict[str, float] = field(default_factory=dict)
+    control_period: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("t", "x", "u", "w", "x_star", "u_star", "q_d", "e", "du"):
+            getattr(self, name).setflags(write=False)
+
+    @property
+    def n_joints(self) -> int:
+        """n."""
+        return int(self.u.shape[1])
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-Python (JSON-serialisable) copy: arrays as nested lists."""
+        out: dict[str, Any] = {}
+        for name in ("t", "x", "u", "w", "x_star", "u_star", "q_d", "e", "du"):
+            out[name] = getattr(self, name).tolist()
+        out.update(
+            success=self.success,
+            status=self.status,
+            message=self.message,
+            t_fail=self.t_fail,
+            wall_time=self.wall_time,
+            n_steps=self.n_steps,
+            n_rejected=self.n_rejected,
+            metrics=dict(self.metrics),
+            metrics_per_joint={k: v.tolist() for k, v in self.metrics_per_joint.items()},
+            timings=dict(self.timings),
+            control_period=self.control_period,
+        )
+        return out
+
+    def save_csv(self, path: str | Path) -> Path:
+        """Write t, x, u, q_d, e, du, one row per recorded time, to ``path`` (CSV).
+
+        The header names the columns (``q1, dq1, th1, dth1, u1, qd1, e1, du1`` …, joints
+        numbered from 1); comment lines starting with ``#`` give the status and metrics.
+        """
+        n = self.n_joints
+        cols = ["t"]
+        for block in ("q", "dq", "th", "dth"):
+            cols += [f"{block}{j + 1}" for j in range(n)]
+        for block in ("u", "qd", "e", "du"):
+            cols += [f"{block}{j + 1}" for j in range(n)]
+        data = np.column_stack([self.t, self.x, self.u, self.q_d, self.e, self.du])
+        p = Path(path)
+        meta = f"status={self.status}; " + "; ".join(
+            f"{k}={v:.6g}" for k, v in self.metrics.items()
+        )
+        with open(p, "w", encoding="utf-8") as fh:
+            fh.write(f"# {meta}\n")
+            np.savetxt(fh, data, delimiter=",", header=",".join(cols), comments="")
+        return p
+
+    def __repr__(self) -> str:
+        t_end = float(self.t[-1]) if self.t.size else 0.0
+        e = self.metrics.get("e_linf", math.nan)
+        return (
+            f"SimulationResult(status={self.status!r}, t=[0, {t_end:.4g}] s, "
+            f"n={self.n_joints}, samples={self.t.size}, e_linf={e:.3g} rad, "
+            f"steps={self.n_steps}, wall={self.wall_time:.3g} s)"
+        )
+
+

@@ -1,0 +1,57 @@
+"""The paper's studies, reproduced: ``fjr-pin reproduce paper-1dof | paper-2dof --out DIR``.
+
+Each study writes ``report.md`` (our numbers beside the paper's, the caveats of the reading
+notes, and a verdict with numbers for each of the paper's six claims), CSV tables, PNG
+plots and a meshcat ``animation.html``.
+
+Common setup (stated in every report): 1 kHz zero-order-hold control with the
+interval-average feedforward, the adaptive Dormand–Prince integrator of
+:func:`fjr_pin.sim.simulate` (rtol 1e-8), penalty z = [x; u] unless stated, and
+``gamma = 2·γ*`` ("auto") because the paper does not give γ.
+
+The paper's claims (reading notes) and the rule used to judge each:
+
+1. NL H∞ tracks as well or better with less effort than linear H∞ — holds if, from the
+   same small initial error, ‖e‖₂(NL) ≤ 1.02·‖e‖₂(lin) and ‖Δu‖₂(NL) < ‖Δu‖₂(lin).
+2. Larger domain of attraction; from x0 = 0 the linear design goes unstable — holds if
+   the NL radius along the x0 = 0 direction exceeds the linear one for most γ on the grid
+   and the linear design fails from x0 = 0 for some γ where NL converges.
+3. Heavier output weights settle faster at the cost of effort, and need a higher γ —
+   holds if the weighted design settles faster, with more effort, and has a larger γ*.
+4. Nonlinear weights lower the peak effort — holds if ‖u‖∞ with the polynomial weight
+   is below that of the linear weight with the same first-order coefficient.
+5. With ±10 % parameter error tracking degrades only slightly — holds if the worst
+   ‖e‖∞ over the corners and the Monte Carlo is within 2× the nominal run's (same start).
+6. Much less effort than composite PID and composite H∞ — holds if ‖Δu‖₂(NL) is at
+   most half of each composite controller's at their fairly tuned gains.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from fjr_pin.exceptions import ParameterError
+from fjr_pin.studies.arm import arm_study
+from fjr_pin.studies.common import StudyOptions
+from fjr_pin.studies.paper_1dof import paper_1dof
+from fjr_pin.studies.paper_2dof import paper_2dof
+
+__all__ = ["STUDIES", "StudyOptions", "arm_study", "paper_1dof", "paper_2dof", "run_study"]
+
+STUDIES: dict[str, Callable[..., Path]] = {
+    "paper-1dof": paper_1dof,
+    "paper-2dof": paper_2dof,
+    "ur5": arm_study,
+}
+
+
+def run_study(name: str, out_dir: str | Path, *, quick: bool = False,
+              progress: bool | None = None) -> Path:
+    """Run a study by name (``paper-1dof``, ``paper-2dof``, ``ur5``)."""
+    if name not in STUDIES:
+        raise ParameterError(f"unknown study {name!r}; choose one of {sorted(STUDIES)}")
+    base = StudyOptions.quick() if quick else StudyOptions()
+    opt = StudyOptions(**{**base.__dict__, "progress": progress})
+    return STUDIES[name](out_dir, options=opt)
+

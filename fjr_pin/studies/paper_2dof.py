@@ -1,0 +1,66 @@
+"""The paper's 2-DOF study (Yang & Fu arm): controllers on nominal and perturbed plants."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fjr_pin.robot.catalog import load_robot
+from fjr_pin.robot.reference import Sinusoid
+from fjr_pin.studies.common import (
+    Report,
+    StudyOptions,
+    animation,
+    comparison,
+)
+
+__all__ = ["paper_2dof"]
+
+
+def paper_2dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> Path:
+    """The paper's 2-DOF case (Yang–Fu arm): tracking errors of both joints per controller."""
+    opt = options or StudyOptions()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    robot = load_robot("yang_fu_2dof")
+    ref = Sinusoid([-0.5, -0.4], 1.0, offset=[1.0, 1.2])
+    rep = Report("Taghirad & Shaterian (2005) reproduced: the 2-DOF Yang–Fu arm", out)
+    rep.h2("Tracking q_d1 = 1 − 0.5 sin t, q_d2 = 1.2 − 0.4 sin t from x*(0)")
+    comparison(robot, ref, opt.t_final, rep, "tracking_2dof", show=opt.progress)
+    rep.h2("The same from an initial error of 0.1 rad on both links")
+    off = np.zeros(8)
+    off[:2] = 0.1
+    runs_e = comparison(robot, ref, opt.t_final, rep, "tracking_2dof_error", off,
+                         show=opt.progress)
+    rep.h2("The same initial error on a plant with ±10 % parameter errors (seed 0)")
+    comparison(robot, ref, opt.t_final, rep, "tracking_2dof_perturbed", off,
+                show=opt.progress, plant=robot.perturbed(0.1, seed=0))
+    if "nonlinear H∞ (d=3)" in runs_e and "linear H∞" in runs_e:
+        nl, lin = runs_e["nonlinear H∞ (d=3)"].metrics, runs_e["linear H∞"].metrics
+        rep.claim("NL H∞ tracks as well or better with less effort than linear H∞ (2-DOF)",
+                  nl["e_l2"] <= 1.02 * lin["e_l2"] and nl["du_l2"] < lin["du_l2"],
+                  f"‖e‖₂ {nl['e_l2']:.4g} vs {lin['e_l2']:.4g}, ‖Δu‖₂ {nl['du_l2']:.4g} vs "
+                  f"{lin['du_l2']:.4g}")
+    comp = {k: v.metrics["du_l2"] for k, v in runs_e.items() if k.startswith("composite")}
+    if comp and "nonlinear H∞ (d=3)" in runs_e:
+        nl_du = runs_e["nonlinear H∞ (d=3)"].metrics["du_l2"]
+        rep.claim("much less effort than the composite controllers (2-DOF, default gains)",
+                  all(nl_du <= 0.5 * v for v in comp.values()),
+                  f"‖Δu‖₂ NL {nl_du:.4g} vs " + ", ".join(f"{k} {v:.4g}"
+                                                         for k, v in comp.items()))
+    if opt.animation and "nonlinear H∞ (d=3)" in runs_e:
+        animation(robot, runs_e["nonlinear H∞ (d=3)"], out, rep)
+    setup = (
+        "Robot `yang_fu_2dof`: point masses m1 = m2 = 1 kg at the ends of l1 = l2 = 1 m links "
+        "in a vertical plane, J = 0.1 kg·m², k = 100 N·m/rad, no damping, q = 0 hanging "
+        "down.  Reference as read from the extraction (most likely reading; the other "
+        "candidate is q_d1 = −0.5 sin t).  Baselines at their documented default gains (the "
+        "1-DOF study does the fair-effort tuning).  "
+        f"Runs of {opt.t_final:g} s, 1 kHz ZOH.  Wall time {time.perf_counter() - t0:.1f} s."
+    )
+    return rep.write(setup)
+
+
