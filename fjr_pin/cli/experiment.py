@@ -37,8 +37,10 @@ and the output folder::
     animation = true             # write animation.html
     plots = true                 # write the PNG plots
 
-Every key of every table is listed in :data:`SCHEMA`.  :func:`load_experiment` checks
-the file strictly: an unknown table or key raises :class:`~fjr_pin.exceptions.ConfigError`
+Every key of every table is listed in :data:`~fjr_pin.cli.schema.SCHEMA`, which is derived
+from typed dataclasses and, for ``[controller]``, from the controllers' own signatures.
+:func:`load_experiment` checks the file strictly: an unknown table or key raises
+:class:`~fjr_pin.exceptions.ConfigError`
 with the closest valid name ("did you mean"), a wrong type raises it naming the key, the
 expected type and the value found.  Values are checked further (signs, lengths) by the
 library objects they are passed to.  A robot ``path`` is relative to the TOML file's
@@ -77,6 +79,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
+from fjr_pin.cli.schema import CONTROLLER_CLASSES, CONTROLLERS, REFERENCES, SCHEMA
 from fjr_pin.exceptions import ConfigError, NotFoundError, ParameterError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -104,102 +107,6 @@ __all__ = [
 #: Version of ``run.json``.
 RUN_FORMAT_VERSION = 1
 
-# kinds: "str", "bool", "int", "number", "numbers" (number or list), "vector" (list of
-# numbers), "matrix" (list of lists), "weights" (vector or matrix), "strings" (list of
-# str), "gamma" ("auto" or number), "gain" ("auto", number or list), or a tuple of the
-# allowed strings.
-_KIND_TEXT = {
-    "str": "a string",
-    "bool": "true or false",
-    "int": "an integer",
-    "number": "a number",
-    "numbers": "a number or a list of numbers",
-    "vector": "a list of numbers",
-    "weights": "a list of numbers or a list of lists (matrix)",
-    "strings": "a list of strings",
-    "gamma": "\"auto\" or a number",
-    "gain": "\"auto\", a number or a list of numbers",
-}
-
-#: The keys of every table: ``{table: {key: (kind, default)}}``; ``...`` = required,
-#: ``None`` = optional without default.
-SCHEMA: dict[str, dict[str, tuple[Any, Any]]] = {
-    "robot": {
-        "name": ("str", None),
-        "path": ("str", None),
-        "stiffness": ("numbers", None),
-        "motor_inertia": ("numbers", None),
-        "motor_damping": ("numbers", None),
-        "link_damping": ("numbers", None),
-        "joints": ("strings", None),
-    },
-    "controller": {
-        "type": (("hinf", "linear", "composite-pid", "composite-hinf", "motor-pd"), "hinf"),
-        "degree": ("int", 3),
-        "gamma": ("gamma", "auto"),
-        "gamma_factor": ("number", 2.0),
-        "schedule": (("fixed", "reference"), "fixed"),
-        "n_points": ("int", 8),
-        "operating_point": ("vector", None),
-        "state_weight": ("weights", None),
-        "input_weight": ("numbers", None),
-        "output": ("strings", None),
-        "proportional_gain": ("numbers", None),
-        "derivative_gain": ("numbers", None),
-        "integral_gain": ("numbers", None),
-        "fast_damping": ("gain", None),
-        "twist_reference": (("zero", "desired"), None),
-        "hold": (("average", "midpoint", "start"), "average"),
-    },
-    "reference": {
-        "type": (("sin", "p2p"), ...),
-        "amplitude": ("numbers", ...),
-        "omega": ("numbers", ...),
-        "offset": ("numbers", 0.0),
-        "phase": ("numbers", 0.0),
-        "start": ("numbers", ...),
-        "goal": ("numbers", ...),
-        "duration": ("number", ...),
-        "t_start": ("number", 0.0),
-    },
-    "plant": {
-        "relative_error": ("number", 0.0),
-        "seed": ("int", 0),
-        "parameters": ("strings", None),
-    },
-    "simulation": {
-        "t_final": ("number", 10.0),
-        "control_period": ("number", 1e-3),
-        "torque_limit": ("numbers", None),
-        "x0_offset": ("vector", None),
-        "max_wall_time": ("number", None),
-    },
-    "output": {
-        "dir": ("str", None),
-        "animation": ("bool", True),
-        "plots": ("bool", True),
-    },
-}
-
-#: Keys of [controller] that apply to each controller type (besides ``type``).
-CONTROLLERS: dict[str, tuple[str, ...]] = {
-    "hinf": ("degree", "gamma", "gamma_factor", "schedule", "n_points", "operating_point",
-             "state_weight", "input_weight", "output", "hold"),
-    "linear": ("gamma", "gamma_factor", "schedule", "n_points", "operating_point",
-               "state_weight", "input_weight", "output", "hold"),
-    "composite-pid": ("proportional_gain", "derivative_gain", "integral_gain",
-                      "fast_damping", "twist_reference", "hold"),
-    "composite-hinf": ("gamma", "gamma_factor", "state_weight", "input_weight",
-                       "fast_damping", "twist_reference", "hold"),
-    "motor-pd": ("proportional_gain", "derivative_gain", "hold"),
-}
-
-#: Keys of [reference] for each reference type (besides ``type``).
-REFERENCES: dict[str, tuple[str, ...]] = {
-    "sin": ("amplitude", "omega", "offset", "phase"),
-    "p2p": ("start", "goal", "duration", "t_start"),
-}
-
 _REQUIRED_TABLES = ("robot", "reference")
 
 
@@ -207,45 +114,6 @@ _REQUIRED_TABLES = ("robot", "reference")
 def _suggest(word: str, choices: Sequence[str]) -> str:
     close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
     return f"; did you mean `{close[0]}`?" if close else ""
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _type_ok(value: Any, kind: Any) -> bool:
-    if isinstance(kind, tuple):
-        return isinstance(value, str) and value in kind
-    if kind == "str":
-        return isinstance(value, str)
-    if kind == "bool":
-        return isinstance(value, bool)
-    if kind == "int":
-        return isinstance(value, int) and not isinstance(value, bool)
-    if kind == "number":
-        return _is_number(value)
-    if kind == "vector":
-        return isinstance(value, list) and all(_is_number(v) for v in value)
-    if kind == "numbers":
-        return _is_number(value) or _type_ok(value, "vector")
-    if kind == "weights":
-        return _type_ok(value, "vector") or (
-            isinstance(value, list) and bool(value)
-            and all(_type_ok(row, "vector") for row in value)
-        )
-    if kind == "strings":
-        return isinstance(value, list) and all(isinstance(v, str) for v in value)
-    if kind == "gamma":
-        return value == "auto" or _is_number(value)
-    if kind == "gain":
-        return value == "auto" or _type_ok(value, "numbers")
-    raise ConfigError(f"internal schema error: unknown kind {kind!r}")  # pragma: no cover
-
-
-def _kind_text(kind: Any) -> str:
-    if isinstance(kind, tuple):
-        return "one of " + ", ".join(f'"{k}"' for k in kind)
-    return _KIND_TEXT[kind]
 
 
 def _got(value: Any) -> str:
@@ -278,9 +146,9 @@ def _validate(raw: Mapping[str, Any], source: str) -> dict[str, dict[str, Any]]:
                     f"(keys of [{table}]: {', '.join(keys)})"
                 )
             kind = keys[key][0]
-            if not _type_ok(value, kind):
+            if not kind.accepts(value):
                 raise ConfigError(
-                    f"`{table}.{key}`{where} must be {_kind_text(kind)}, got {_got(value)}"
+                    f"`{table}.{key}`{where} must be {kind.text}, got {_got(value)}"
                 )
         out[table] = given
     _check_variants(out, where)
@@ -314,7 +182,7 @@ def _check_variants(cfg: dict[str, dict[str, Any]], where: str) -> None:
                     f"(its keys: {', '.join(allowed)})"
                 )
         for key in allowed:
-            default = SCHEMA[table][key][1]
+            default = allowed[key] if isinstance(allowed, Mapping) else SCHEMA[table][key][1]
             if key not in sect:
                 if default is ...:
                     raise ConfigError(
@@ -501,8 +369,6 @@ def _horizon(exp: Experiment) -> float:
 def build_controller(exp: Experiment, robot: FlexibleJointRobot, reference: Reference, *,
                      progress: bool | None = None) -> TrackingController:
     """The controller of ``exp`` on the design model ``robot``."""
-    from fjr_pin import control
-
     c = {k: v for k, v in exp.config["controller"].items() if k != "type"}
     kind = exp.config["controller"]["type"]
     if "state_weight" in c:
@@ -515,16 +381,11 @@ def build_controller(exp: Experiment, robot: FlexibleJointRobot, reference: Refe
                 f"joint positions [rad], got {q.size}"
             )
         c["operating_point"] = robot.equilibrium(q)
+    cls = CONTROLLER_CLASSES[kind]
     if kind in ("hinf", "linear"):
-        cls = control.HinfTrackingController if kind == "hinf" else control.LinearHinf
         is_p2p = exp.config["reference"]["type"] == "p2p"
-        return cls(robot, reference, progress=progress,
-                   horizon=_horizon(exp) if is_p2p else None, **c)
-    if kind == "composite-pid":
-        return control.CompositePID(robot, reference, **c)
-    if kind == "composite-hinf":
-        return control.CompositeHinf(robot, reference, **c)
-    return control.MotorPD(robot, reference, **c)
+        c.update(progress=progress, horizon=_horizon(exp) if is_p2p else None)
+    return cast("TrackingController", cls(robot, reference, **c))
 
 
 # ------------------------------------------------------------------ running

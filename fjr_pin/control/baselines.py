@@ -638,6 +638,9 @@ class LinearHinf(HinfTrackingController):
     accepted; the default tuning is that class's (z = [x; u], γ = 2γ*).
     """
 
+    #: Keywords of the base class this class sets itself (not accepted from callers).
+    fixed_keywords = ("degree",)
+
     def __init__(self, robot: FlexibleJointRobot, reference: Reference, **kwargs: Any) -> None:
         if "degree" in kwargs:
             raise ArgumentError(
