@@ -24,9 +24,9 @@ from fjr_pin.control.baselines import (
     LinearHinf,
     MotorPD,
     tomei_margin,
-    tune_gain_scale,
 )
 from fjr_pin.control.hinf import HinfTrackingController
+from fjr_pin.control.tuning import tune_gain_scale
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
 G = 9.8

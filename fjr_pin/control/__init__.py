@@ -6,22 +6,34 @@ from fjr_pin.control.baselines import (
     CompositePID,
     LinearHinf,
     MotorPD,
-    TuningResult,
     tomei_margin,
-    tune_gain_scale,
 )
 from fjr_pin.control.hinf import HinfTrackingController, design_cache_clear
+from fjr_pin.control.tuning import (
+    BASELINE_SPACES,
+    BaselineSpace,
+    GainSearch,
+    TuningResult,
+    median_objective,
+    tune_gain_scale,
+    tune_gains,
+)
 
 __all__ = [
+    "BASELINE_SPACES",
+    "BaselineSpace",
     "CompositeHinf",
     "CompositePID",
     "Controller",
+    "GainSearch",
     "HinfTrackingController",
     "LinearHinf",
     "MotorPD",
     "TrackingController",
     "TuningResult",
     "design_cache_clear",
+    "median_objective",
     "tomei_margin",
     "tune_gain_scale",
+    "tune_gains",
 ]

@@ -46,16 +46,15 @@ averaged over the hold interval by the controller's ``hold`` rule, exactly as
 
 Fair tuning
 -----------
-:func:`tune_gain_scale` implements the study's *same effort budget* rule: each baseline's
-gains are scaled by a common multiplier, and the multiplier with the smallest ‖e‖₂ among
-those whose peak effort ‖Δu‖∞ = max |u − u*| stays within the budget is kept.
+:mod:`fjr_pin.control.tuning` tunes every baseline by one protocol (same torque limits,
+its own gains optimised for the median ‖e‖₂ over nominal and perturbed plants, ranges
+widened until the optimum is interior); :func:`~fjr_pin.control.tuning.tune_gain_scale` is the
+older *same effort budget* rule of the 1-DOF study.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
@@ -79,9 +78,7 @@ __all__ = [
     "CompositePID",
     "LinearHinf",
     "MotorPD",
-    "TuningResult",
     "tomei_margin",
-    "tune_gain_scale",
 ]
 
 #: damping ratio of the twist mode used by ``fast_damping="auto"``
@@ -233,7 +230,7 @@ class CompositePID(_Composite):
     hanging equilibrium, the closed loop's slowest-decaying eigenvalue has real part
     ≈ −1.6 s⁻¹ at (ω_s, K_v) = (3, 20), is unstable for ω_s = 5 at every K_v in 5…120, and
     ω_s = 3 with K_v ≈ 20 is the best of that grid.  Larger robots/stiffer springs allow a
-    proportionally larger ω_s (scale the gains with :func:`tune_gain_scale`).
+    proportionally larger ω_s (tune the gains with :mod:`fjr_pin.control.tuning`).
     """
 
     name = "composite PID"
@@ -648,89 +645,3 @@ class LinearHinf(HinfTrackingController):
                 "for other degrees"
             )
         super().__init__(robot, reference, degree=1, **kwargs)
-
-
-# --------------------------------------------------------------------------- tuning
-@dataclass(frozen=True)
-class TuningResult:
-    """Outcome of :func:`tune_gain_scale`.
-
-    Attributes
-    ----------
-    scale : float
-        The chosen gain multiplier.
-    controller : Any
-        The controller built with it.
-    metrics : Mapping[str, float]
-        Its evaluation.
-    table : tuple of (scale, metrics, admissible)
-        Every scale tried, in order, and whether it met the budget.
-    budget : float
-        The ‖Δu‖∞ budget [N·m].
-    """
-
-    scale: float
-    controller: Any
-    metrics: Mapping[str, float]
-    table: tuple[tuple[float, Mapping[str, float], bool], ...]
-    budget: float
-
-
-def tune_gain_scale(
-    make_controller: Callable[[float], Any],
-    evaluate: Callable[[Any], Mapping[str, float]],
-    *,
-    budget: float,
-    scales: Iterable[float] = tuple(np.geomspace(0.25, 4.0, 9)),
-    effort: str = "du_linf",
-    objective: str = "e_l2",
-) -> TuningResult:
-    r"""The study's *same effort budget* rule: best gain multiplier within a peak-effort budget.
-
-    For each multiplier s in ``scales``, builds ``ctrl = make_controller(s)`` (typically the
-    default gains times s) and ``m = evaluate(ctrl)`` (typically the metrics of a simulation,
-    e.g. ``lambda c: fp.simulate(plant, c, t_final).metrics``).  A multiplier is admissible
-    if the run succeeded (``m.get("success", True)``), ``m[objective]`` is finite and the peak
-    effort ``m[effort]`` = ‖Δu‖∞ = max_{t, i}|u_i − u*_i| [N·m] is ≤ ``budget``.  Among the
-    admissible ones the smallest ``m[objective]`` (default ‖e‖₂) wins, so every baseline is
-    compared at its best tracking for the same peak effort.
-
-    Raises
-    ------
-    ParameterError
-        If ``budget`` is not positive, ``scales`` is empty or non-positive, or no multiplier
-        is admissible (the message gives the smallest peak effort seen).
-    """
-    if not (budget > 0):
-        raise ParameterError(f"`budget` must be a peak effort > 0 [N·m], got {budget}")
-    ss: Sequence[float] = [float(s) for s in scales]
-    if not ss:
-        raise ParameterError("`scales` is empty; pass at least one gain multiplier")
-    if any(not (s > 0 and math.isfinite(s)) for s in ss):
-        raise ParameterError(f"`scales` must be finite and > 0, got {list(ss)}")
-    table: list[tuple[float, Mapping[str, float], bool]] = []
-    best: tuple[float, float, Any, Mapping[str, float]] | None = None
-    for s in ss:
-        ctrl = make_controller(s)
-        m = evaluate(ctrl)
-        try:
-            peak, obj = float(m[effort]), float(m[objective])
-        except KeyError as exc:
-            raise ParameterError(
-                f"`evaluate` must return a mapping with {effort!r} and {objective!r}; "
-                f"got keys {sorted(m)}"
-            ) from exc
-        ok = bool(m.get("success", True)) and math.isfinite(obj) and math.isfinite(peak) \
-            and peak <= budget
-        table.append((s, m, ok))
-        if ok and (best is None or obj < best[0]):
-            best = (obj, s, ctrl, m)
-    if best is None:
-        peaks = [float(m[effort]) for _, m, _ in table if math.isfinite(float(m[effort]))]
-        seen = f"{min(peaks):.4g}" if peaks else "none finite"
-        raise ParameterError(
-            f"no gain multiplier in {list(ss)} keeps `{effort}` within budget = {budget:.4g} "
-            f"N·m (smallest peak effort seen: {seen}); raise the budget or try smaller scales"
-        )
-    return TuningResult(scale=best[1], controller=best[2], metrics=best[3],
-                        table=tuple(table), budget=float(budget))

@@ -260,7 +260,8 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
 
     # ---------------------------------------------------------------- Table III
     next(bar)
-    from fjr_pin.control.baselines import CompositeHinf, CompositePID, tune_gain_scale
+    from fjr_pin.control.baselines import CompositeHinf, CompositePID
+    from fjr_pin.control.tuning import tune_gain_scale
 
     ref8 = Sinusoid(1.0, 8.0)
     nl8 = HinfTrackingController(robot, ref8, degree=3)
