@@ -138,3 +138,23 @@ def test_gain_spaces_reproduce_documented_defaults(spong) -> None:  # type: igno
     for space in BASELINE_SPACES.values():
         for k, (lo, hi) in space.ranges.items():
             assert lo < space.defaults[k] < hi, (space.name, k)
+
+
+def test_vectorized_objective_same_result() -> None:
+    """A vectorized objective (one call per sweep) gives the same search as the scalar one,
+    in fewer calls."""
+    J = bowl({"a": 2.0, "b": 30.0})
+    calls: list[int] = []
+
+    def Jv(gs: list[Mapping[str, float]]) -> list[float]:
+        calls.append(len(gs))
+        return [J(g) for g in gs]
+    r1 = tune_gains(J, {"a": (0.5, 8.0), "b": (1.0, 10.0)}, rounds=2)
+    r2 = tune_gains(Jv, {"a": (0.5, 8.0), "b": (1.0, 10.0)}, rounds=2, vectorized=True)
+    assert r1.gains == r2.gains and r1.ranges == r2.ranges
+    assert sum(calls) == len(r2.evaluations) and len(calls) < len(r2.evaluations)
+
+
+def test_vectorized_objective_wrong_length() -> None:
+    with pytest.raises(ParameterError, match="one value per gain set"):
+        tune_gains(lambda gs: [0.0], {"g": (1.0, 2.0)}, vectorized=True)

@@ -122,13 +122,14 @@ def _check_ranges(ranges: Mapping[str, tuple[float, float]]) -> dict[str, tuple[
 
 
 def tune_gains(
-    objective: Callable[[Mapping[str, float]], float],
+    objective: Callable[[Any], Any],
     ranges: Mapping[str, tuple[float, float]],
     *,
     points: int = 5,
     rounds: int = 2,
     max_widen: int = 3,
     start: Mapping[str, float] | None = None,
+    vectorized: bool = False,
 ) -> GainSearch:
     r"""Minimise ``objective(gains)`` over positive gains by a log-spaced coordinate search.
 
@@ -141,7 +142,9 @@ def tune_gains(
     ρ_r = ρ^{1/2^{r−1}}, widening again if the optimum moves to an edge.
 
     Non-finite objective values count as +∞.  Evaluations are cached (gains rounded to 12
-    significant digits), so repeated points cost nothing.  At most about
+    significant digits), so repeated points cost nothing.  With ``vectorized=True``
+    ``objective`` takes a list of gain mappings and returns a list of values: each sweep's
+    new points are evaluated in one call (e.g. one batched simulation).  At most about
     ``m·points·(rounds + max_widen)`` evaluations for m gains.
 
     Returns
@@ -171,13 +174,28 @@ def tune_gains(
     def key(g: Mapping[str, float]) -> tuple[float, ...]:
         return tuple(float(f"{g[k]:.12g}") for k in rng)
 
+    def J_many(gs: Sequence[Mapping[str, float]]) -> list[float]:
+        todo: dict[tuple[float, ...], dict[str, float]] = {}
+        for g in gs:
+            if key(g) not in cache:
+                todo.setdefault(key(g), dict(g))
+        if todo:
+            new = list(todo.values())
+            if vectorized:
+                vals = [float(v) for v in objective(new)]
+                if len(vals) != len(new):
+                    raise ParameterError(
+                        f"a vectorized `objective` must return one value per gain set: got "
+                        f"{len(vals)} values for {len(new)} sets")
+            else:
+                vals = [float(objective(g)) for g in new]
+            for g, v in zip(new, vals, strict=True):
+                cache[key(g)] = v if math.isfinite(v) else math.inf
+                order.append((g, cache[key(g)]))
+        return [cache[key(g)] for g in gs]
+
     def J(g: Mapping[str, float]) -> float:
-        kk = key(g)
-        if kk not in cache:
-            v = float(objective(dict(g)))
-            cache[kk] = v if math.isfinite(v) else math.inf
-            order.append((dict(g), cache[kk]))
-        return cache[kk]
+        return J_many([g])[0]
 
     step = {k: (hi / lo) ** (1.0 / (int(points) - 1)) for k, (lo, hi) in rng.items()}
     for r in range(int(rounds)):
@@ -189,7 +207,7 @@ def tune_gains(
                 rho = step[k] ** (1.0 / 2 ** (r - 1))
                 a, b = max(lo, cur[k] / rho), min(hi, cur[k] * rho)
                 grid = list(np.geomspace(a, b, int(points))) if b > a else [cur[k]]
-            vals = {g: J({**cur, k: g}) for g in grid}
+            vals = dict(zip(grid, J_many([{**cur, k: g} for g in grid]), strict=True))
             while True:
                 best = min(vals, key=lambda g: (vals[g], abs(math.log(g / cur[k]))))
                 lo, hi = rng[k]
@@ -201,7 +219,7 @@ def tune_gains(
                 ext = [best * step[k] ** (i if edge == "upper" else -i)
                        for i in range(1, int(points))]
                 rng[k] = (lo, ext[-1]) if edge == "upper" else (ext[-1], hi)
-                vals.update({g: J({**cur, k: g}) for g in ext})
+                vals.update(zip(ext, J_many([{**cur, k: g} for g in ext]), strict=True))
             if math.isfinite(vals[best]):
                 cur[k] = float(best)
     value = J(cur)
