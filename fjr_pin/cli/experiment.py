@@ -322,8 +322,7 @@ def parse_reference_spec(spec: str) -> dict[str, Any]:
 # ------------------------------------------------------------------ builders
 def _robot_kwargs(exp: Experiment) -> dict[str, Any]:
     r = exp.config["robot"]
-    keys = ("stiffness", "motor_inertia", "motor_damping", "link_damping", "joints")
-    return {k: r[k] for k in keys if k in r}
+    return {k: v for k, v in r.items() if k not in ("name", "path")}
 
 
 def build_robot(exp: Experiment) -> FlexibleJointRobot:

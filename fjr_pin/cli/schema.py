@@ -150,14 +150,17 @@ REQUIRED: Any = ...
 
 @dataclass(frozen=True)
 class RobotTable:
-    """[robot]: exactly one of ``name`` / ``path``; K [N·m/rad], J [kg·m²], D [N·m·s/rad]."""
+    """[robot]: exactly one of ``name`` / ``path``, and the joints to actuate.
+
+    The physical parameters (``stiffness`` K [N·m/rad], ``motor_inertia`` J [kg·m²],
+    ``motor_damping``, ``link_damping`` [N·m·s/rad], ``gravity`` [m/s²]) are the fields of
+    :class:`~fjr_pin.robot.parameters.RobotParameters`, added to this table by
+    :func:`_robot_schema`; each is a number or one value per joint (three for gravity) and
+    overrides the TOML beside the URDF.
+    """
 
     name: str | None = None
     path: str | None = None
-    stiffness: float | list[float] | None = None
-    motor_inertia: float | list[float] | None = None
-    motor_damping: float | list[float] | None = None
-    link_damping: float | list[float] | None = None
     joints: list[str] | None = None
 
 
@@ -279,6 +282,17 @@ def _table_schema(table: type) -> dict[str, tuple[Kind, Any]]:
     return out
 
 
+def _robot_schema() -> dict[str, tuple[Kind, Any]]:
+    """[robot]: :class:`RobotTable` plus one optional key per field of RobotParameters."""
+    from fjr_pin.robot.parameters import RobotParameters
+
+    numbers = Kind(("number", "vector"))
+    return {
+        **_table_schema(RobotTable),
+        **{f.name: (numbers, None) for f in dataclasses.fields(RobotParameters)},
+    }
+
+
 _CONTROLLER_KEYS, _PER_TYPE = _controller_schema()
 
 #: ``{type: {key: default}}`` of [controller]: each class's keyword parameters and their
@@ -294,7 +308,7 @@ CONTROLLER_CLASSES: dict[str, type] = _controller_classes()
 
 #: ``{table: {key: (Kind, default)}}``; ``...`` = required, ``None`` = optional.
 SCHEMA: dict[str, dict[str, tuple[Kind, Any]]] = {
-    "robot": _table_schema(RobotTable),
+    "robot": _robot_schema(),
     "controller": _CONTROLLER_KEYS,
     "reference": _table_schema(ReferenceTable),
     "plant": _table_schema(PlantTable),
