@@ -84,8 +84,10 @@ __all__ = [
 
 
 def __getattr__(name: str) -> Any:
-    """Keep the exception classes reachable as ``fp.GammaError`` etc. (they live in
-    :mod:`fjr_pin.exceptions`, outside the top-level list)."""
+    """Keep the exception classes reachable as ``fp.GammaError`` etc.
+
+    They live in :mod:`fjr_pin.exceptions`, outside the top-level list.
+    """
     if name in exceptions.__all__:
         return getattr(exceptions, name)
     raise AttributeError(f"module 'fjr_pin' has no attribute {name!r}")

@@ -25,8 +25,10 @@ def available_memory() -> int:
 
 
 def check_memory(required: int, memory_limit: int | None, what: str) -> None:
-    """Raise :class:`MemoryBudgetError` if ``required`` bytes exceed the budget
-    (``memory_limit``, default 80 % of the memory available now)."""
+    """Raise :class:`MemoryBudgetError` if ``required`` bytes exceed the budget.
+
+    The budget is ``memory_limit`` [bytes], by default 80 % of the memory available now.
+    """
     budget = int(0.8 * available_memory()) if memory_limit is None else int(memory_limit)
     if required > budget:
         raise MemoryBudgetError(

@@ -233,9 +233,11 @@ def _controller_classes() -> dict[str, type]:
 
 
 def _keywords(cls: type) -> dict[str, tuple[inspect.Parameter, dict[str, Any]]]:
-    """Keyword-only parameters of ``cls.__init__`` with the namespace of the module that
-    annotates them, following ``**kwargs`` to the base class (minus the names the class lists
-    in ``fixed_keywords``)."""
+    """Keyword-only parameters of ``cls.__init__`` and the namespace that annotates them.
+
+    A ``**kwargs`` is followed to the base class, minus the names the class lists in
+    ``fixed_keywords``.
+    """
     params = inspect.signature(cls.__init__).parameters  # type: ignore[misc]
     namespace = vars(sys.modules[cls.__module__])
     out = {

@@ -1,5 +1,7 @@
-"""Stage 3, the H∞ solver: polynomials, polynomial systems, the game Riccati equation, the HJI
-solver and design files."""
+"""Stage 3, the H∞ solver.
+
+Polynomials, polynomial systems, the game Riccati equation, the HJI solver, design files.
+"""
 
 from fjr_pin.hinf.hji import HinfDesign, HinfProblem, optimal_gamma, solve_hji
 from fjr_pin.hinf.polynomials import Polynomial

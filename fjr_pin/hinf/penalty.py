@@ -93,6 +93,7 @@ def output_polynomial(
 
 
 def input_weight_matrix(m: int, input_weight: Any) -> FloatArray:
+    """R as a symmetric positive definite (m, m) matrix from None (I), a scalar, (m,) or (m, m)."""
     if input_weight is None:
         return np.eye(m)
     r = np.asarray(input_weight, dtype=float)
@@ -111,6 +112,7 @@ def input_weight_matrix(m: int, input_weight: Any) -> FloatArray:
 
 
 def check_gamma(gamma: Any) -> float:
+    """γ as a float > 0 (``inf`` allowed: the HJB problem)."""
     try:
         g = float(gamma)
     except (TypeError, ValueError):

@@ -1,5 +1,8 @@
-"""Stages 1–2 and 4, the robot: the Spong model on Pinocchio, its loaders, Taylor expansions,
-references and the inverse-dynamics feedforward."""
+"""Stages 1–2 and 4, the robot.
+
+The Spong model on Pinocchio, its loaders, Taylor expansions, references and the
+inverse-dynamics feedforward.
+"""
 
 from fjr_pin.robot.catalog import available_robots, load_robot
 from fjr_pin.robot.feedforward import InverseDynamics

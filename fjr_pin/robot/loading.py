@@ -146,6 +146,7 @@ def prepare_urdf_text(text: str, where: str) -> tuple[str, list[str]]:
 
 
 def check_joint_types(model: pin.Model) -> None:
+    """Refuse every joint that is not a bounded 1-DOF revolute or prismatic joint, naming it."""
     for j in range(1, model.njoints):
         short = model.joints[j].shortname()
         name = model.names[j]

@@ -91,7 +91,7 @@ class Reference(abc.ABC):
         return None
 
     def for_joints(self, n: int) -> Reference:
-        """This reference for an n-joint robot (scalar-defined references broadcast).
+        """The same reference for an n-joint robot (scalar-defined references broadcast).
 
         Raises :class:`DimensionError` if the reference has a different fixed size.
         """
@@ -143,9 +143,11 @@ class Sinusoid(Reference):
 
     @property
     def n_joints(self) -> int:
+        """n, the number of joints the reference is defined for."""
         return self._n
 
     def for_joints(self, n: int) -> Reference:
+        """The reference for an n-joint robot (see :meth:`Reference.for_joints`)."""
         if self._broadcast and n != self._n:
             return Sinusoid(
                 self.amplitude[0], self.omega[0], self.offset[0], self.phase[0], n_joints=n
@@ -153,6 +155,7 @@ class Sinusoid(Reference):
         return super().for_joints(n)
 
     def structure(self) -> tuple[float | None, tuple[float, ...]] | None:
+        """(period or None, breakpoints) for the feedforward table (:meth:`Reference.structure`)."""
         om = np.unique(np.abs(self.omega[self.amplitude != 0]))
         om = om[om != 0]
         return (2.0 * np.pi / float(om[0]) if om.size == 1 else None), ()
@@ -222,9 +225,11 @@ class PointToPoint(Reference):
 
     @property
     def n_joints(self) -> int:
+        """n, the number of joints the reference is defined for."""
         return self._n
 
     def for_joints(self, n: int) -> Reference:
+        """The reference for an n-joint robot (see :meth:`Reference.for_joints`)."""
         if self._broadcast and n != self._n:
             return PointToPoint(
                 self.q_start[0], self.q_goal[0], self.duration, self.t_start, n_joints=n
@@ -232,6 +237,7 @@ class PointToPoint(Reference):
         return super().for_joints(n)
 
     def structure(self) -> tuple[float | None, tuple[float, ...]] | None:
+        """(period or None, breakpoints) for the feedforward table (:meth:`Reference.structure`)."""
         return None, (self.t_start, self.t_start + self.duration)
 
     def _derivatives(self, t: FloatArray) -> FloatArray:
@@ -266,14 +272,17 @@ class Constant(Reference):
 
     @property
     def n_joints(self) -> int:
+        """n, the number of joints the reference is defined for."""
         return self._n
 
     def for_joints(self, n: int) -> Reference:
+        """The reference for an n-joint robot (see :meth:`Reference.for_joints`)."""
         if self._broadcast and n != self._n:
             return Constant(self.q[0], n_joints=n)
         return super().for_joints(n)
 
     def structure(self) -> tuple[float | None, tuple[float, ...]] | None:
+        """(period or None, breakpoints) for the feedforward table (:meth:`Reference.structure`)."""
         return None, ()
 
     def _derivatives(self, t: FloatArray) -> FloatArray:
@@ -301,6 +310,7 @@ class CallableReference(Reference):
 
     @property
     def n_joints(self) -> int:
+        """n, the number of joints the reference is defined for."""
         return self._n
 
     def _derivatives(self, t: FloatArray) -> FloatArray:
