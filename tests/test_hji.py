@@ -22,7 +22,15 @@ import sympy as sp
 from sympy.polys.rings import ring
 
 from fjr_pin.exceptions import DegreeError, DesignMismatchError, MemoryBudgetError
-from fjr_pin.hinf.hji import FORMAT_VERSION, HinfDesign, HinfProblem, optimal_gamma, solve_hji
+from fjr_pin.hinf.hji import (
+    FORMAT_VERSION,
+    HinfDesign,
+    HinfProblem,
+    _SchurCoordinates,
+    optimal_gamma,
+    solve_hji,
+)
+from fjr_pin.hinf.polynomials import Polynomial, solve_triangular_operator
 from fjr_pin.hinf.systems import PolynomialSystem
 from fjr_pin.robot.model import FlexibleJointRobot
 
@@ -370,3 +378,89 @@ def test_memory_error_carries_numbers():
         solve_hji(prob, degree=3, memory_limit=1000)
     assert info.value.available_bytes == 1000
     assert info.value.required_bytes == prob.memory_estimate(3) > 1000
+
+
+# --------------------------------------- change of variables (real Schur + 2 × 2 blocks)
+def dense_operator(A, k):
+    """Matrix of V ↦ ∇V·A x on the degree-k monomials, column by column (reference)."""
+    n = A.shape[0]
+    N = [math.comb(n + j - 1, j) for j in range(k + 1)]
+    lin = Polynomial.linear(A)  # x ↦ A x, shape (n,)
+    cols = []
+    for a in range(N[k]):
+        c = np.zeros(N[k])
+        c[a] = 1.0
+        p = Polynomial(n, (), tuple([np.zeros(N[j]) for j in range(k)] + [c]))
+        grad = p.jacobian()  # shape (n,)
+        cols.append(grad.contract(lin).homogeneous(k))
+    return np.array(cols).T
+
+
+def test_schur_change_of_variables_equals_dense_solve():
+    """The real-Schur + 2 × 2-block change of variables and the triangular level solve give
+    the same degree-k solution of ∇V_k·A x = r as a dense solve of the operator matrix, for
+    A with two complex pairs and a real eigenvalue (also with no complex pair)."""
+    rng = np.random.default_rng(11)
+    n = 5
+    base = np.diag([-1.0, -0.5, -0.5, -2.0, -2.0])
+    base[1, 2], base[2, 1] = 3.0, -3.0  # -0.5 ± 3i
+    base[3, 4], base[4, 3] = 0.7, -1.4  # -2 ± 0.99i (non-normal block)
+    X = rng.normal(size=(n, n)) + 3 * np.eye(n)
+    for A in (X @ base @ np.linalg.inv(X), np.triu(rng.normal(size=(n, n)), 1) - np.eye(n)):
+        schur = _SchurCoordinates(A)
+        lam = np.sort_complex(schur.eigenvalues)
+        np.testing.assert_allclose(lam, np.sort_complex(np.linalg.eigvals(A)), atol=1e-10)
+        for k in (2, 3, 4):
+            r = rng.normal(size=math.comb(n + k - 1, k))
+            v, imag = schur.from_schur(k, solve_triangular_operator(n, k, schur.T,
+                                                                    schur.to_schur(k, r)))
+            ref = np.linalg.solve(dense_operator(A, k), r)
+            assert imag < 1e-12
+            np.testing.assert_allclose(v, ref, rtol=0, atol=1e-10 * np.max(np.abs(ref)))
+    assert len(_SchurCoordinates(X @ base @ np.linalg.inv(X)).firsts) == 2
+
+
+def test_solve_hji_equals_dense_degree_by_degree_reference():
+    """solve_hji on a random 4-state system whose game closed loop has complex eigenvalues
+    equals a degree-by-degree dense solve (the same right-hand sides, the operator matrix
+    solved by LU) to rtol 1e-9 for V_3 … V_5."""
+    from fjr_pin.hinf.hji import _hamiltonian_part
+
+    rng = np.random.default_rng(5)
+    n = 4
+    A = np.array([[0, 1, 0, 0], [-4, -0.3, 1, 0], [0, 0, 0, 1], [1, 0, -9, -0.2]], float)
+    bas_sizes = [math.comb(n + j - 1, j) for j in range(6)]
+    f = Polynomial(n, (n,), tuple(
+        [np.zeros((1, n)), A.T.copy()]
+        + [0.3 * rng.normal(size=(bas_sizes[j], n)) for j in (2, 3, 4)]))
+    gu = Polynomial(n, (n, 1), (np.array([[[0.0], [1.0], [0.0], [0.5]]]),))
+    gw = Polynomial(n, (n, 1), (np.array([[[0.0], [0.3], [0.0], [0.2]]]),))
+    sys_ = PolynomialSystem(f, gu, gw, tuple(f"x{i}" for i in range(n)), {})
+    problem = HinfProblem(sys_, 2.0 * optimal_gamma(sys_))
+    design = solve_hji(problem, degree=4)
+    ric = problem.riccati()
+    assert np.sum(np.abs(np.linalg.eigvals(ric.A_cl).imag) > 1e-3) >= 2
+    P = ric.P
+    ms2 = [(i, j) for j in range(n) for i in range(j + 1)]  # colex order of degree 2
+    V = {2: np.array([0.5 * P[i, j] if i == j else P[i, j] for i, j in ms2])}
+    np.testing.assert_allclose(design.V.coeffs[2], V[2], rtol=1e-12)
+    w, vr = np.linalg.eigh(problem.R)
+    Rinv_half = (vr / np.sqrt(w)) @ vr.T
+    for k in (3, 4, 5):
+        rhs = -_hamiltonian_part(k, V, sys_, problem.h, Rinv_half, problem.gamma**-2)
+        V[k] = np.linalg.solve(dense_operator(ric.A_cl, k), rhs)
+        assert np.max(np.abs(V[k])) > 1e-4
+        np.testing.assert_allclose(design.V.coeffs[k], V[k], rtol=0,
+                                   atol=1e-9 * np.max(np.abs(V[k])), err_msg=f"V_{k}")
+
+
+def test_one_state_feedback_equals_plain_evaluation():
+    """The single-state fast path of feedback() equals u_poly evaluated the plain way (batch
+    matrix product) at random states of several sizes."""
+    design, *_ = (lambda s: (solve_hji(HinfProblem(s, 2.0 * optimal_gamma(s)), degree=3),))(
+        random_system(3)[0])
+    rng = np.random.default_rng(8)
+    X = rng.normal(size=(40, 3)) * np.logspace(-3, 0, 40)[:, None]
+    batch = design.u_poly(X)
+    for x, ref in zip(X, batch, strict=True):
+        np.testing.assert_allclose(design.feedback(x), ref, rtol=1e-12, atol=1e-15)

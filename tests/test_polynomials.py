@@ -23,6 +23,8 @@ from fjr_pin.hinf.polynomials import (
     hom_product,
     mul_by_variables,
     n_monomials,
+    solve_triangular_operator,
+    substitute_pairs,
 )
 
 # ------------------------------------------------------------------------ helpers
@@ -492,6 +494,50 @@ def test_substitute_linear_of_complex_polynomial_and_inverse():
     back = p.substitute_linear(U).substitute_linear(np.linalg.inv(U))
     for k in range(4):
         np.testing.assert_allclose(back.coeffs[k], p.coeffs[k], rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("n, k, firsts", [(5, 3, (0, 3)), (6, 4, (1, 3)), (7, 5, (0, 2, 5)),
+                                          (4, 1, (0, 2)), (3, 2, (1,)), (4, 3, ())])
+def test_substitute_pairs_equals_evaluation_at_Q_z(n, k, firsts):
+    """substitute_pairs is z ↦ p(Q z) for Q block-diagonal with complex 2 × 2 blocks on the
+    pairs (a, a+1), a ∈ firsts (checked by evaluation at complex points)."""
+    rng = np.random.default_rng(31)
+    c = rng.standard_normal((n_monomials(n, k), 2))
+    nb = len(firsts)
+    blocks = rng.standard_normal((nb, 2, 2)) + 1j * rng.standard_normal((nb, 2, 2))
+    Q = np.eye(n, dtype=complex)
+    for q, a in enumerate(firsts):
+        Q[a:a + 2, a:a + 2] = blocks[q]
+    got = substitute_pairs(n, k, c, firsts, blocks)
+    zeros = [np.zeros((n_monomials(n, j), 2)) for j in range(k)]
+    p = Polynomial(n, (2,), tuple(zeros + [c]))
+    q = Polynomial(n, (2,), tuple([z.astype(complex) for z in zeros] + [got]))
+    for _ in range(3):
+        z = rng.uniform(-1, 1, n) + 1j * rng.uniform(-1, 1, n)
+        np.testing.assert_allclose(q(z), p(Q @ z), rtol=1e-11, atol=1e-11)
+
+
+@pytest.mark.parametrize("n, k", [(1, 3), (3, 1), (4, 3), (6, 4), (5, 5)])
+def test_solve_triangular_operator_solves_the_operator(n, k):
+    """v = solve_triangular_operator(T, r) satisfies ∇v·T y = r (T upper triangular, complex),
+    the operator applied through jacobian() and contract(), not through the solver's tables."""
+    rng = np.random.default_rng(32)
+    T = np.triu(rng.standard_normal((n, n)) + 1j * rng.standard_normal((n, n))) - 2 * np.eye(n)
+    r = rng.standard_normal(n_monomials(n, k)) + 1j * rng.standard_normal(n_monomials(n, k))
+    v = solve_triangular_operator(n, k, T, r)
+    zeros = [np.zeros(n_monomials(n, j), dtype=complex) for j in range(k)]
+    V = Polynomial(n, (), tuple(zeros + [v]))
+    lin = Polynomial(n, (n,), (np.zeros((1, n), dtype=complex), T.T.astype(complex)))
+    np.testing.assert_allclose(V.jacobian().contract(lin).homogeneous(k), r, rtol=1e-11,
+                               atol=1e-11 * np.max(np.abs(r)))
+
+
+@pytest.mark.parametrize("n, k", [(1, 4), (3, 3), (5, 4)])
+def test_factorials_are_products_of_exponent_factorials(n, k):
+    """factorials(k) = Π_i α_i! from the exponent vectors."""
+    bas = basis(n)
+    want = [math.prod(math.factorial(int(e)) for e in row) for row in bas.exponents(k)]
+    np.testing.assert_array_equal(bas.factorials(k), want)
 
 
 def test_substitute_linear_rejects_wrong_rows():

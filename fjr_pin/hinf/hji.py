@@ -27,13 +27,17 @@ Write :math:`V = \sum_{k\ge2} V_k` (homogeneous parts).
              \qquad A_{cl} = A + (\gamma^{-2}B_wB_w^T - B_uR^{-1}B_u^T) P.
 
   The operator :math:`V\mapsto\nabla V\,A_{cl}x` is the Kronecker sum
-  :math:`A_{cl}^T\oplus\dots\oplus A_{cl}^T` restricted to symmetric tensors.  With the
-  complex Schur form :math:`A_{cl} = Z T Z^H` and :math:`x = Z y` it becomes
+  :math:`A_{cl}^T\oplus\dots\oplus A_{cl}^T` restricted to symmetric tensors.  With a
+  complex Schur form :math:`A_{cl} = U T U^H` and :math:`x = U y` it becomes
   :math:`\tilde V \mapsto \nabla_y\tilde V\, T y`; on the monomial :math:`y^\alpha` it gives
   :math:`(\alpha\cdot\lambda)\, y^\alpha` plus monomials :math:`y^{\alpha-e_i+e_j}`, ``j > i``,
   of strictly higher *level* :math:`\sum_j j\,\alpha_j`.  The equation is therefore solved
   by forward substitution over levels (the symmetric-basis form of the N-way
-  Bartels–Stewart recursion), after one Schur factorisation.  The eigenvalue sums
+  Bartels–Stewart recursion), after one Schur factorisation.  ``U = Z Q`` is built from
+  the *real* Schur form (``Z`` orthogonal, 2 × 2 blocks) and the unitary 2 × 2 Schur
+  vectors ``Q`` of its blocks, so the dense change of variables — the dominant cost — is
+  done in real arithmetic, and the complex part only mixes monomials within each pair
+  (:class:`_SchurCoordinates`).  The eigenvalue sums
   :math:`\alpha\cdot\lambda` are the diagonal; they are reported and a warning is raised
   when one comes close to zero.
 
@@ -69,7 +73,15 @@ from fjr_pin.exceptions import (
     SolverError,
 )
 from fjr_pin.hinf.penalty import check_gamma, input_weight_matrix, output_polynomial
-from fjr_pin.hinf.polynomials import Polynomial, basis, hom_product, n_monomials
+from fjr_pin.hinf.polynomials import (
+    Polynomial,
+    basis,
+    hom_product,
+    n_monomials,
+    solve_triangular_operator,
+    substitute_homogeneous,
+    substitute_pairs,
+)
 from fjr_pin.hinf.riccati import RiccatiSolution, game_riccati, gamma_star
 from fjr_pin.hinf.systems import PolynomialSystem
 
@@ -526,39 +538,58 @@ def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------ solver
-def _solve_levels(n: int, k: int, T: NDArray[np.complex128], r: NDArray[Any]) -> NDArray[Any]:
-    r"""Solve :math:`\nabla_y\tilde V\,T y = \tilde R` for homogeneous degree ``k`` (T upper
-    triangular), by forward substitution over monomial levels.
+class _SchurCoordinates:
+    r"""The change of variables :math:`x = Z Q z` in which :math:`A_{cl}` is triangular.
 
-    In coefficients: :math:`(\beta\cdot\lambda)\, v_\beta + \sum_{j:\beta_j\ge1}\sum_{i<j}
-    (\beta_i+1)\,T_{ij}\, v_{\beta-e_j+e_i} = r_\beta`; the sources
-    :math:`\beta - e_j + e_i` lie on strictly lower levels.  Work is grouped by
-    (level, j) so that ``i`` runs over the contiguous range ``0..j−1``.
-    ``r`` has shape ``(N_k,)``; returns the coefficients of :math:`\tilde V`.
+    ``Z`` is the real Schur basis (:math:`Z^T A_{cl} Z` quasi-triangular, a 2 × 2 block per
+    complex pair) and ``Q`` block-diagonal unitary: the complex Schur vectors of each 2 × 2
+    block, so that :math:`T = Q^H Z^T A_{cl} Z Q` is upper triangular (``ZQ`` is a complex
+    Schur basis).  The dense, expensive step ``Z`` is real — its GEMMs cost a quarter of
+    complex ones and move half the bytes; the complex step ``Q`` only mixes the ``p + 1``
+    monomials that split a pair's degree ``p`` differently
+    (:func:`~fjr_pin.hinf.polynomials.substitute_pairs`, work :math:`O(N_k k^2)`).
     """
-    bas = basis(n)
-    ms = bas.multisets(k)
-    lam = np.diag(T)
-    D = lam[ms].sum(axis=1)
-    order, starts = bas.levels(k)
-    tgt, gam, groups = bas.lowering_groups(k)
-    vm = bas.varmul(k - 1)
-    factor = bas.exponents(k - 1).astype(float) + 1.0
-    v = np.zeros(ms.shape[0], dtype=np.complex128)
-    acc = np.zeros(ms.shape[0], dtype=np.complex128)
-    g = 0
-    n_groups = len(groups)
-    for lev in range(len(starts) - 1):
-        while g < n_groups and groups[g][0] == lev:
-            _, j, a, b = groups[g]
-            gm = gam[a:b]
-            src = vm[gm, :j]  # (rows, j): index of γ + e_i, i < j
-            coef = factor[gm, :j] * T[:j, j]
-            acc[tgt[a:b]] += np.einsum("ri,ri->r", coef, v[src])
-            g += 1
-        B = order[starts[lev] : starts[lev + 1]]
-        v[B] = (r[B] - acc[B]) / D[B]
-    return v
+
+    def __init__(self, A: FloatArray) -> None:
+        Tr, Z = sla.schur(np.asarray(A, dtype=float), output="real")
+        n = Tr.shape[0]
+        firsts = [a for a in range(n - 1) if Tr[a + 1, a] != 0.0]
+        blocks = np.zeros((len(firsts), 2, 2), dtype=np.complex128)
+        Q = np.eye(n, dtype=np.complex128)
+        for q, a in enumerate(firsts):
+            _, qb = sla.schur(Tr[a : a + 2, a : a + 2], output="complex")
+            blocks[q] = qb
+            Q[a : a + 2, a : a + 2] = qb
+        T = Q.conj().T @ Tr @ Q
+        low = float(np.max(np.abs(np.tril(T, -1)), initial=0.0))
+        if low > 1e-10 * max(1.0, float(np.max(np.abs(T)))):
+            raise SolverError(
+                f"the 2 × 2 blocks of the real Schur form of A_cl did not triangularise "
+                f"(largest subdiagonal entry {low:.3g}); A_cl may contain NaN or inf"
+            )
+        self.n = n
+        self.Z: FloatArray = Z
+        self.T: NDArray[np.complex128] = np.triu(T)
+        self.firsts = tuple(firsts)
+        self.blocks = blocks
+        self.blocks_h = np.ascontiguousarray(blocks.conj().transpose(0, 2, 1))
+        self.eigenvalues: NDArray[np.complex128] = np.diag(self.T).copy()
+
+    def to_schur(self, k: int, r: FloatArray) -> NDArray[np.complex128]:
+        r"""Coefficients of :math:`z \mapsto r(Z Q z)` (``r`` real, homogeneous degree ``k``)."""
+        r_y = substitute_homogeneous(self.n, k, r.reshape(-1, 1), self.Z)
+        out = substitute_pairs(self.n, k, r_y, self.firsts, self.blocks)
+        return cast(NDArray[np.complex128], out[:, 0])
+
+    def from_schur(self, k: int, v: NDArray[np.complex128]) -> tuple[FloatArray, float]:
+        r"""Coefficients of :math:`x \mapsto v(Q^H Z^T x)`, real, and the largest imaginary
+        part dropped on the way (relative to the largest coefficient; rounding level for a
+        real ``V``)."""
+        v_y = substitute_pairs(self.n, k, v.reshape(-1, 1), self.firsts, self.blocks_h)
+        scale = max(1.0, float(np.max(np.abs(v_y), initial=0.0)))
+        imag = float(np.max(np.abs(v_y.imag), initial=0.0)) / scale
+        out = substitute_homogeneous(self.n, k, np.ascontiguousarray(v_y.real), self.Z.T)
+        return cast(FloatArray, out[:, 0]), imag
 
 
 def _grad_parts(V: dict[int, NDArray[Any]], n: int) -> dict[int, NDArray[Any]]:
@@ -698,13 +729,11 @@ def solve_hji(
             f"{times[2]:.3f} s", file=sys.stderr,
         )
     if degree >= 2:
-        T, Z = sla.schur(ric.A_cl, output="complex")
-        lam = np.diag(T)
+        schur = _SchurCoordinates(ric.A_cl)
+        lam = schur.eigenvalues
         for k in range(3, degree + 2):
             tk = time.perf_counter()
             rhs = -_hamiltonian_part(k, V, sys_, problem.h, Rinv_half, ig2)
-            rpoly = Polynomial(n, (), tuple([np.zeros(bas.size(i)) for i in range(k)] + [rhs]))
-            r_y = rpoly.substitute_linear(Z).coeffs[k]
             D_min = float(np.min(np.abs(lam[bas.multisets(k)].sum(axis=1))))
             eig_min[k] = D_min
             if D_min < eigenvalue_warning * k * float(np.max(np.abs(lam))):
@@ -714,21 +743,18 @@ def solve_hji(
                     RuntimeWarning,
                     stacklevel=2,
                 )
-            v_y = _solve_levels(n, k, T, r_y)
-            vpoly = Polynomial(n, (), tuple([np.zeros(bas.size(i)) for i in range(k)] + [v_y]))
-            vx = vpoly.substitute_linear(Z.conj().T).coeffs[k]
-            scale = max(1.0, float(np.max(np.abs(vx))))
-            if float(np.max(np.abs(vx.imag))) > 1e-6 * scale:
+            v_z = solve_triangular_operator(n, k, schur.T, schur.to_schur(k, rhs))
+            vx, imag = schur.from_schur(k, v_z)
+            if imag > 1e-6:
                 raise SolverError(
-                    f"degree {k}: the solution has a large imaginary part "
-                    f"({float(np.max(np.abs(vx.imag))):.3g}); the Schur transformation lost "
-                    "accuracy",
+                    f"degree {k}: the solution has a large imaginary part (relative "
+                    f"{imag:.3g}); the Schur transformation lost accuracy",
                     degree=k,
                     problem=problem,
                 )
             if not np.all(np.isfinite(vx)):
                 raise SolverError(f"degree {k}: non-finite coefficients", degree=k, problem=problem)
-            V[k] = np.real(vx).copy()
+            V[k] = vx
             times[k] = time.perf_counter() - tk
             sizes[k] = bas.size(k)
             if show:

@@ -147,11 +147,22 @@ class MonomialBasis:
         """Exponent vectors of the degree-``k`` monomials, shape ``(N_k, n)``."""
         if k not in self._exponents:
             ms = self.multisets(k)
-            e = np.zeros((ms.shape[0], self.n), dtype=np.int16)
-            rows = np.repeat(np.arange(ms.shape[0]), k)
-            np.add.at(e, (rows, ms.ravel()), 1)
-            self._exponents[k] = e
+            flat = (np.arange(ms.shape[0])[:, None] * self.n + ms).ravel()
+            counts = np.bincount(flat, minlength=ms.shape[0] * self.n)
+            self._exponents[k] = counts.astype(np.int16).reshape(ms.shape[0], self.n)
         return self._exponents[k]
+
+    def factorials(self, k: int) -> NDArray[np.float64]:
+        """``α!`` (the product of the factorials of the exponents) of each degree-``k``
+        monomial, shape ``(N_k,)``; from the multisets, without the ``(N_k, n)`` exponents."""
+        ms = self.multisets(k)
+        out = np.ones(ms.shape[0])
+        run = np.ones(ms.shape[0])
+        for t in range(1, k):
+            # run = multiplicity of ms[:, t] among ms[:, :t+1] (the multiset is sorted)
+            run = np.where(ms[:, t] == ms[:, t - 1], run + 1.0, 1.0)
+            out *= run
+        return out
 
     def index_of(self, exponents: ArrayLike) -> IndexArray:
         """Ranks of monomials given by exponent vectors, shape ``(M, n)`` (one degree)."""
@@ -200,18 +211,6 @@ class MonomialBasis:
         self._mul[(a, b)] = t
         return t
 
-    def product_reducer(self, a: int, b: int) -> tuple[IndexArray, IndexArray]:
-        """Permutation of the flattened ``(N_a, N_b)`` table that groups equal products,
-        and segment starts for ``np.add.reduceat`` (every target has at least one pair)."""
-        key = (a, b)
-        if key not in self._mul_sorted:
-            flat = self.mul_table(a, b).ravel()
-            perm = np.argsort(flat, kind="stable")
-            counts = np.bincount(flat, minlength=self.size(a + b))
-            starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-            self._mul_sorted[key] = (perm.astype(np.int64), starts.astype(np.int64))
-        return cast(tuple[IndexArray, IndexArray], self._mul_sorted[key])
-
     def product_matrix(self, a: int, b: int) -> Any:
         """Sparse 0/1 matrix ``S`` (``N_{a+b} × N_a·N_b``, CSR) with ``S[α+β, (α, β)] = 1``,
         so that ``S @ vals`` sums the pairwise products ``vals[(α, β)]`` by target."""
@@ -227,57 +226,118 @@ class MonomialBasis:
             self._mul_sorted[key] = mat
         return self._mul_sorted[key]
 
-    def lowering_groups(
-        self, k: int
-    ) -> tuple[IndexArray, IndexArray, list[tuple[int, int, int, int]]]:
-        """Pairs (β, j) with ``β_j ≥ 1``, ``j ≥ 1``, for degree ``k``, grouped by (level of β, j).
+    def level_tables(self, k: int) -> tuple[IndexArray, IndexArray, IndexArray, NDArray[Any]]:
+        """Index tables of the triangular solve in degree ``k ≥ 1``
+        (:func:`solve_triangular_operator`), everything in *level order* (:meth:`levels`).
 
-        Returns ``(targets, gammas, groups)``: ``gammas`` holds the index of ``β − e_j`` in
-        degree ``k − 1``; ``groups`` lists ``(level, j, start, stop)`` slices, sorted.
-        Used by the triangular HJI solve (:func:`fjr_pin.hji._solve_levels`).
+        The pairs ``(β, j)`` with ``β_j ≥ 1`` are exactly ``β = γ + e_j`` for ``|γ| = k−1``
+        and any ``j``, so they are the entries of the gradient array ``G`` ``(N_{k−1}, n)``.
+        Returns ``(beta_pos, flat, flat_beta, mult)``: ``beta_pos[r, j]`` is the level-order
+        position of ``γ_r + e_j`` (``γ_r`` the ``r``-th monomial of degree ``k−1`` in level
+        order); ``flat`` lists the entries ``r·n + j`` sorted by the level of ``γ_r + e_j``
+        (one 16-bit radix sort), ``flat_beta`` their ``beta_pos`` and ``mult = γ_j + 1``.
         """
-        key = ("lower", k)
+        key = ("level_tables", k)
         if key not in self._mul_sorted:
-            ms = self.multisets(k)
-            table = self._binom_table(self.n + k, k)
-            jpos = np.arange(k - 1)
-            tg, gm, js = [], [], []
-            for p in range(k):
-                J = ms[:, p]
-                valid = J > 0
-                if p > 0:
-                    valid &= J != ms[:, p - 1]
-                rows = np.flatnonzero(valid)
-                red = np.delete(ms[rows], p, axis=1)
-                gam = (
-                    table[red + jpos, jpos + 1].sum(axis=1)
-                    if k > 1
-                    else np.zeros(rows.size, dtype=np.int64)
-                )
-                tg.append(rows)
-                gm.append(gam)
-                js.append(J[rows])
-            tgt = np.concatenate(tg)
-            gam_all = np.concatenate(gm)
-            jj = np.concatenate(js)
-            lev = ms.sum(axis=1)[tgt]
-            sort_key = lev * self.n + jj
-            perm = np.argsort(sort_key, kind="stable")
-            tgt, gam_all, sort_key = tgt[perm], gam_all[perm], sort_key[perm]
-            uniq, first = np.unique(sort_key, return_index=True)
-            bounds = np.append(first, sort_key.size)
-            groups = [
-                (int(u // self.n), int(u % self.n), int(bounds[i]), int(bounds[i + 1]))
-                for i, u in enumerate(uniq)
-            ]
-            self._mul_sorted[key] = (tgt, gam_all, groups)
+            n = self.n
+            order_b, _ = self.levels(k)
+            pos_b = np.empty_like(order_b)
+            pos_b[order_b] = np.arange(order_b.size)
+            order_g, starts_g = self.levels(k - 1)
+            idx_t = np.int32 if self.size(k) < 2**31 and self.size(k - 1) * n < 2**31 else np.int64
+            beta_pos = pos_b[self.varmul(k - 1)[order_g]].astype(idx_t)  # (N_{k-1}, n)
+            lev_g = np.repeat(np.arange(starts_g.size - 1), np.diff(starts_g))
+            keys = (lev_g[:, None] + np.arange(n)[None, :]).ravel()
+            small = keys.astype(np.uint16) if k * n < 2**16 else keys
+            flat = np.argsort(small, kind="stable").astype(idx_t)
+            mult = (self.exponents(k - 1)[order_g].ravel()[flat] + 1).astype(np.float64)
+            out = (beta_pos, flat, beta_pos.ravel()[flat], mult)
+            self._mul_sorted[key] = out
         return self._mul_sorted[key]  # type: ignore[no-any-return]
+
+    def pair_groups(
+        self, k: int, firsts: tuple[int, ...]
+    ) -> list[tuple[int, int, IndexArray]]:
+        """Orbits of the degree-``k`` monomials under a change of variables acting on the
+        adjacent pairs ``(a, a+1)``, ``a ∈ firsts``, one pair at a time.
+
+        For each pair (position ``q`` in ``firsts``) and each ``p ≥ 1``, the monomials
+        ``y^ρ y_a^s y_{a+1}^{p−s}`` (``ρ`` free of the pair, ``s = 0..p``) of every ``ρ``
+        form one row of an index array ``(R, p + 1)``, column ``s``.  Returns
+        ``[(q, p, idx), ...]``.  In colex rank, lowering one ``a+1`` to ``a`` at multiset
+        position ``t`` changes the rank by ``−C(a + t, t)``, which gives the rows without
+        searching.
+        """
+        key = ("pairs", k, firsts)
+        if key in self._mul_sorted:
+            return self._mul_sorted[key]  # type: ignore[no-any-return]
+        if not firsts or k == 0:
+            return []
+        ms = self.multisets(k)
+        n = self.n
+        pair_of = np.full(n, -1, dtype=np.int64)
+        for q, a in enumerate(firsts):
+            if not 0 <= a < n - 1 or pair_of[a] != -1 or pair_of[a + 1] != -1:
+                raise DimensionError(f"pairs must be disjoint and inside 0..{n - 1}: {firsts}")
+            pair_of[a] = q
+            pair_of[a + 1] = q
+        pid = pair_of[ms]  # (N_k, k)
+        table = self._binom_table(n + k, k)
+        parts: dict[int, list[tuple[IndexArray, IndexArray]]] = {}
+        # representatives: the pair's block in the multiset is all `a` (s = p)
+        for pos in range(k):
+            q_here = pid[:, pos]
+            start = q_here >= 0
+            if pos > 0:
+                start &= pid[:, pos - 1] != q_here
+            # only the lower variable at the block start, and the block is all `a`
+            start &= ms[:, pos] == np.asarray(firsts, dtype=np.int64)[np.maximum(q_here, 0)]
+            rows = np.flatnonzero(start)
+            if rows.size == 0:
+                continue
+            a_var = ms[rows, pos]
+            plen = np.ones(rows.size, dtype=np.int64)
+            alive = np.ones(rows.size, dtype=bool)
+            for t in range(pos + 1, k):
+                alive &= ms[rows, t] == a_var
+                plen += alive
+            # the block must not continue with a+1 (then the row is not all-`a`)
+            nxt = pos + plen
+            has_next = nxt < k
+            bad = np.zeros(rows.size, dtype=bool)
+            bad[has_next] = ms[rows[has_next], nxt[has_next]] == a_var[has_next] + 1
+            keep = ~bad
+            rows, a_var, plen, qs = rows[keep], a_var[keep], plen[keep], q_here[rows[keep]]
+            for p in np.unique(plen):
+                sel = plen == p
+                r, a, qq = rows[sel], a_var[sel], qs[sel]
+                pi = int(p)
+                # idx[:, s] = the rank with the top p − s entries of the block raised to a+1;
+                # raising position t from a to a+1 adds C(a + t, t) to the colex rank
+                idx = np.empty((r.size, pi + 1), dtype=np.int64)
+                idx[:, pi] = r
+                for s_ in range(pi - 1, -1, -1):
+                    idx[:, s_] = idx[:, s_ + 1] + table[a + pos + s_, pos + s_]
+                parts.setdefault(pi, []).append((qq, idx))
+        out: list[tuple[int, int, IndexArray]] = []
+        for pi, chunks in parts.items():
+            qq = np.concatenate([c[0] for c in chunks])
+            idx = np.concatenate([c[1] for c in chunks])
+            perm = np.argsort(qq, kind="stable")
+            qq, idx = qq[perm], idx[perm]
+            cut = np.flatnonzero(np.diff(qq)) + 1
+            for lo, hi in zip(np.r_[0, cut], np.r_[cut, qq.size], strict=True):
+                out.append((int(qq[lo]), pi, idx[lo:hi]))
+        out.sort(key=lambda g: (g[0], g[1]))
+        self._mul_sorted[key] = out
+        return out
 
     def levels(self, k: int) -> tuple[IndexArray, IndexArray]:
         """Monomials of degree ``k`` ordered by level ``Σ_j i_j``: (order, level starts)."""
         if k not in self._levels:
             lev = self.multisets(k).sum(axis=1)
-            order = np.argsort(lev, kind="stable")
+            small = lev.astype(np.uint16) if k * self.n < 2**16 else lev
+            order = np.argsort(small, kind="stable")  # a radix sort for 16-bit keys
             counts = np.bincount(lev, minlength=k * (self.n - 1) + 1)
             starts = np.concatenate([[0], np.cumsum(counts)])
             self._levels[k] = (order, starts)
@@ -325,9 +385,21 @@ def hom_product(
         table = bas.mul_table(a, b).ravel()
         out = np.empty((bas.size(a + b), r * t), dtype=prod.dtype)
         out[table] = prod
+    elif r * t <= 4:
+        # a few columns: bincount over the product table, no sorted copy (cheapest, measured)
+        table = bas.mul_table(a, b).ravel()
+        size = bas.size(a + b)
+        cols = []
+        for col in range(r * t):
+            w = prod[:, col]
+            if np.iscomplexobj(w):
+                re, im = np.bincount(table, w.real, size), np.bincount(table, w.imag, size)
+                cols.append(re + 1j * im)
+            else:
+                cols.append(np.bincount(table, w, size))
+        out = np.stack(cols, axis=1)
     else:
-        perm, starts = bas.product_reducer(a, b)
-        out = np.add.reduceat(prod[perm], starts, axis=0)
+        out = bas.product_matrix(a, b) @ prod
     return out.reshape(-1, r, t)
 
 
@@ -335,17 +407,144 @@ def mul_by_variables(n: int, k: int, g: NDArray[Any]) -> NDArray[Any]:
     r"""Coefficients of :math:`\sum_j x_j\, g_j(x)` for homogeneous ``g`` of degree ``k``.
 
     ``g`` has shape ``(N_k, r, n)`` (last axis: the index ``j``); the result has shape
-    ``(N_{k+1}, r)``.  Cost ``N_k · n · r`` (a segmented sum, no matrix product).
+    ``(N_{k+1}, r)``.  Cost ``N_k · n · r`` (a sparse summation, no matrix product).
     """
-    bas = basis(n)
     nk, r, nj = g.shape
     if nj != n:
         raise DimensionError(f"last axis must have length {n}, has {nj}")
     flat = g.transpose(0, 2, 1).reshape(nk * n, r)
     if k == 0:
         return flat.copy()
-    perm, starts = bas.product_reducer(k, 1)
-    return np.add.reduceat(flat[perm], starts, axis=0)
+    return _sum_times_variables(n, k, flat)
+
+
+def substitute_homogeneous(n: int, k: int, c: NDArray[Any], u: NDArray[Any]) -> NDArray[Any]:
+    r"""Coefficients of :math:`y \mapsto p(U y)` for a homogeneous ``p`` of degree ``k``.
+
+    ``c`` has shape ``(N_k, f)`` (``f`` outputs), ``u`` shape ``(n, n')``; the result has
+    shape ``(N'_k, f)`` in the ``n'`` variables ``y``.  The partial derivatives
+    :math:`W_m[\beta](y) = (\partial^\beta p)(U y)`, ``|β| = m``, run from ``m = k``
+    (the constants ``β! c_β``) down to ``m = 0``:
+
+    .. math:: W_m[\beta] = \frac{1}{k-m}\sum_j y_j \sum_i U_{ij}\, W_{m+1}[\beta+e_i].
+
+    Layout ``(N'_y, f, N_x)``: one step is a gather ``take(W, vm)`` (contiguous, the index
+    ``i`` last), one GEMM by ``U`` over ``i`` (a single tall product: a batch of small GEMMs
+    stalls a multithreaded BLAS on a busy machine, measured 20×), one transposed copy into
+    the row layout ``(y, j)`` of the sparse sum over ``y_j``, and that sum.  Work
+    :math:`\sum_m N'_{k-m-1} N_m\, n\, n'` multiply-adds, storage
+    :math:`\max_m N'_{k-m-1} N_m n`; never an :math:`n^k` tensor.  Real ``c`` and ``U`` stay
+    real (a real GEMM is a quarter of a complex one).
+    """
+    n2 = u.shape[1]
+    dtype = np.result_type(c.dtype, u.dtype)
+    if k == 0:
+        return c.astype(dtype)
+    bx = basis(n)
+    flat = c.shape[1]
+    um = u.astype(dtype, copy=False)
+    w = np.ascontiguousarray((c * bx.factorials(k)[:, None]).astype(dtype, copy=False).T)[None]
+    for m in range(k - 1, -1, -1):
+        deg_y = k - m - 1
+        vm = bx.varmul(m)  # (N_m, n): index of β + e_i in degree m + 1
+        ny, nm = w.shape[0], vm.shape[0]
+        # np.take returns C order (a fancy index may not, and then the reshape copies)
+        h = np.take(w, vm, axis=2).reshape(-1, n) @ um  # (N_y·f·N_m, n'): Σ_i U_ij W[β+e_i]
+        rows = np.ascontiguousarray(h.reshape(ny, flat * nm, n2).transpose(0, 2, 1))
+        w = _sum_times_variables(n2, deg_y, rows.reshape(ny * n2, flat * nm))
+        w = w.reshape(-1, flat, nm)
+        w /= k - m
+    return w[:, :, 0]
+
+
+def _pair_power_matrix(q: NDArray[Any], p: int) -> NDArray[Any]:
+    r"""The action of ``y = q z`` (``q`` 2 × 2) on homogeneous degree-``p`` polynomials in
+    two variables: ``M[t, s]`` is the coefficient of :math:`z_0^t z_1^{p-t}` in
+    :math:`(q_{00}z_0 + q_{01}z_1)^s (q_{10}z_0 + q_{11}z_1)^{p-s}` (binomial expansion)."""
+    out = np.zeros((p + 1, p + 1), dtype=np.result_type(q.dtype, float))
+    for s_ in range(p + 1):
+        t = p - s_
+        a = np.array([math.comb(s_, i) * q[0, 0] ** i * q[0, 1] ** (s_ - i) for i in range(s_ + 1)])
+        b = np.array([math.comb(t, j) * q[1, 0] ** j * q[1, 1] ** (t - j) for j in range(t + 1)])
+        out[:, s_] = np.convolve(a, b)
+    return out
+
+
+def substitute_pairs(
+    n: int, k: int, c: NDArray[Any], firsts: Sequence[int], blocks: NDArray[Any]
+) -> NDArray[Any]:
+    r"""Coefficients of :math:`z \mapsto p(Q z)` for a homogeneous ``p`` of degree ``k`` and a
+    block-diagonal ``Q`` acting on the adjacent pairs ``(a, a+1)``, ``a ∈ firsts``, as the
+    2 × 2 matrices ``blocks[q]`` (identity elsewhere).
+
+    ``c`` has shape ``(N_k, f)``.  Each pair mixes only the ``p + 1`` monomials that differ
+    in how the pair's degree ``p`` is split (:meth:`MonomialBasis.pair_groups`), so the
+    work is :math:`O(N_k\,k^2)` — against :math:`O(N_k\,n\,k\,2^{k-1})` for a dense change
+    of variables.  This is the cheap complex step that turns a real Schur form (2 × 2
+    blocks) into a triangular one.
+    """
+    bas = basis(n)
+    groups = bas.pair_groups(k, tuple(int(a) for a in firsts))
+    out = np.array(c, dtype=np.result_type(c.dtype, blocks.dtype), copy=True)
+    cache: dict[tuple[int, int], NDArray[Any]] = {}
+    for q, p, idx in groups:
+        key = (q, p)
+        if key not in cache:
+            cache[key] = _pair_power_matrix(np.asarray(blocks[q]), p)
+        out[idx] = np.einsum("ts,rsf->rtf", cache[key], out[idx])
+    return out
+
+
+def solve_triangular_operator(n: int, k: int, T: NDArray[Any], r: NDArray[Any]) -> NDArray[Any]:
+    r"""Solve :math:`\nabla_y\tilde V\, T y = \tilde R` for homogeneous ``Ṽ`` of degree ``k``
+    (``T`` upper triangular ``n × n``, ``r`` the ``N_k`` coefficients of ``R̃``).
+
+    In coefficients, with the gradient array :math:`G[\gamma, i] = (\gamma_i + 1)
+    v_{\gamma + e_i}` (``|γ| = k − 1``):
+
+    .. math:: (\beta\cdot\lambda)\, v_\beta + \sum_{j:\,\beta_j\ge1}\ \sum_{i<j}
+              G[\beta - e_j, i]\, T_{ij} = r_\beta .
+
+    Every :math:`v_{\beta-e_j+e_i}`, ``i < j``, lies on a strictly lower *level*
+    :math:`\sum_j j\,\beta_j`, so the levels are solved in order (forward substitution,
+    the symmetric-basis form of the N-way Bartels–Stewart recursion).  The targets
+    ``β = γ + e_j`` of level ``ℓ`` with a given ``j`` come from *all* ``γ`` of level
+    ``ℓ − j``; with ``G`` stored in level order these are one contiguous block of rows, so
+    each (level, j) step is a strided matrix–vector product ``G[rows, :j] @ T[:j, j]`` with
+    no gather, and ``G`` is filled by one scatter per level (:meth:`MonomialBasis.level_tables`).
+    Work :math:`\approx N_k\,k\,n/2` multiply-adds.
+    """
+    if k < 1:
+        raise DegreeError(f"the triangular solve needs degree k >= 1, got k = {k}")
+    bas = basis(n)
+    order_b, starts_b = bas.levels(k)
+    _, starts_g = bas.levels(k - 1)
+    beta_pos, flat, flat_beta, mult = bas.level_tables(k)
+    lam = np.diag(T)
+    dtype = np.result_type(T.dtype, r.dtype)
+    D = lam[bas.multisets(k)[order_b]].sum(axis=1)
+    rhs = np.asarray(r)[order_b].astype(dtype)
+    acc = np.zeros(order_b.size, dtype=dtype)  # level order, like v
+    v = np.zeros(order_b.size, dtype=dtype)
+    G = np.zeros(bas.size(k - 1) * n, dtype=dtype)  # level-ordered rows of (N_{k-1}, n)
+    G2 = G.reshape(-1, n)
+    n_lev_g = starts_g.size - 1
+    # pair boundaries per level of β in `flat`: level(γ_r) + j
+    lev_g = np.repeat(np.arange(n_lev_g), np.diff(starts_g))
+    pair_lev = lev_g[flat // n] + flat % n
+    pair_starts = np.searchsorted(pair_lev, np.arange(starts_b.size))
+    for lev in range(starts_b.size - 1):
+        for j in range(max(1, lev - n_lev_g + 1), min(lev, n - 1) + 1):
+            s0, s1 = starts_g[lev - j], starts_g[lev - j + 1]
+            if s1 > s0:
+                acc[beta_pos[s0:s1, j]] += G2[s0:s1, :j] @ T[:j, j]
+        b0, b1 = starts_b[lev], starts_b[lev + 1]
+        v[b0:b1] = (rhs[b0:b1] - acc[b0:b1]) / D[b0:b1]
+        p0, p1 = pair_starts[lev], pair_starts[lev + 1]
+        G[flat[p0:p1]] = mult[p0:p1] * v[flat_beta[p0:p1]]
+    out = np.empty_like(v)
+    out[order_b] = v
+    return out
 
 
 def _sum_times_variables(n: int, k: int, rows: NDArray[Any]) -> NDArray[Any]:
@@ -639,35 +838,17 @@ class Polynomial:
         Peak storage is ``max_m N_m · n · N_{k-m-1}`` rather than ``n^k``.
         """
         u = np.asarray(matrix)
-        n, n2 = u.shape
-        if n != self.n_vars:
-            raise DimensionError(f"`matrix` must have {self.n_vars} rows, has {n}")
-        bx = basis(n)
+        if u.ndim != 2 or u.shape[0] != self.n_vars:
+            raise DimensionError(
+                f"`matrix` must have {self.n_vars} rows (one per variable), has shape {u.shape}"
+            )
         flat = int(np.prod(self.shape))
-        dtype = np.result_type(self.dtype, u.dtype)
-        out = []
-        for k, c in enumerate(self.coeffs):
-            c2 = c.reshape(c.shape[0], flat)
-            if k == 0:
-                out.append(c2.astype(dtype))
-                continue
-            table = np.array([math.factorial(i) for i in range(k + 1)], dtype=float)
-            fact = table[bx.exponents(k)].prod(axis=1)
-            # layout of w: (N_{k-m-1}(y), N_{m+1}(x), flat)
-            w = (c2 * fact[:, None]).astype(dtype)[None, :, :]
-            for m in range(k - 1, -1, -1):
-                deg_y = k - m - 1  # degree of W_{m+1} in y
-                vm = bx.varmul(m)  # (N_m, n) -> index of β + e_i in degree m+1
-                ny = w.shape[0]
-                nm = vm.shape[0]
-                g = np.moveaxis(w[:, vm, :], 2, 3)  # (N_y, N_m, flat, n_i)
-                g = g.reshape(-1, n) @ u  # Σ_i U_ij, one GEMM: (N_y·N_m·flat, n2)
-                g = g.reshape(ny, nm * flat, n2).transpose(0, 2, 1).reshape(ny * n2, nm * flat)
-                prod = _sum_times_variables(n2, deg_y, g)
-                w = prod.reshape(-1, nm, flat) / (k - m)
-            out.append(w[:, 0, :])
+        out = [
+            substitute_homogeneous(self.n_vars, k, c.reshape(c.shape[0], flat), u)
+            for k, c in enumerate(self.coeffs)
+        ]
         return Polynomial(
-            n2, self.shape, tuple(o.reshape(-1, *self.shape) for o in out)
+            u.shape[1], self.shape, tuple(o.reshape(-1, *self.shape) for o in out)
         )
 
     def real(self, *, tol: float | None = None) -> Polynomial:
