@@ -26,11 +26,11 @@ from fjr_pin.hinf.hji import (
     FORMAT_VERSION,
     HinfDesign,
     HinfProblem,
-    _SchurCoordinates,
     optimal_gamma,
     solve_hji,
 )
-from fjr_pin.hinf.polynomials import Polynomial, solve_triangular_operator
+from fjr_pin.hinf.polynomials import Polynomial
+from fjr_pin.hinf.schur import SchurCoordinates, solve_triangular_operator
 from fjr_pin.hinf.systems import PolynomialSystem
 from fjr_pin.robot.model import FlexibleJointRobot
 
@@ -407,7 +407,7 @@ def test_schur_change_of_variables_equals_dense_solve():
     base[3, 4], base[4, 3] = 0.7, -1.4  # -2 ± 0.99i (non-normal block)
     X = rng.normal(size=(n, n)) + 3 * np.eye(n)
     for A in (X @ base @ np.linalg.inv(X), np.triu(rng.normal(size=(n, n)), 1) - np.eye(n)):
-        schur = _SchurCoordinates(A)
+        schur = SchurCoordinates(A)
         lam = np.sort_complex(schur.eigenvalues)
         np.testing.assert_allclose(lam, np.sort_complex(np.linalg.eigvals(A)), atol=1e-10)
         for k in (2, 3, 4):
@@ -417,7 +417,7 @@ def test_schur_change_of_variables_equals_dense_solve():
             ref = np.linalg.solve(dense_operator(A, k), r)
             assert imag < 1e-12
             np.testing.assert_allclose(v, ref, rtol=0, atol=1e-10 * np.max(np.abs(ref)))
-    assert len(_SchurCoordinates(X @ base @ np.linalg.inv(X)).firsts) == 2
+    assert len(SchurCoordinates(X @ base @ np.linalg.inv(X)).firsts) == 2
 
 
 def test_solve_hji_equals_dense_degree_by_degree_reference():

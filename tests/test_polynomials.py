@@ -23,9 +23,8 @@ from fjr_pin.hinf.polynomials import (
     hom_product,
     mul_by_variables,
     n_monomials,
-    solve_triangular_operator,
-    substitute_pairs,
 )
+from fjr_pin.hinf.schur import solve_triangular_operator, substitute_pairs
 
 # ------------------------------------------------------------------------ helpers
 

@@ -37,7 +37,7 @@ Write :math:`V = \sum_{k\ge2} V_k` (homogeneous parts).
   the *real* Schur form (``Z`` orthogonal, 2 × 2 blocks) and the unitary 2 × 2 Schur
   vectors ``Q`` of its blocks, so the dense change of variables — the dominant cost — is
   done in real arithmetic, and the complex part only mixes monomials within each pair
-  (:class:`_SchurCoordinates`).  The eigenvalue sums
+  (:class:`~fjr_pin.hinf.schur.SchurCoordinates`).  The eigenvalue sums
   :math:`\alpha\cdot\lambda` are the diagonal; they are reported and a warning is raised
   when one comes close to zero.
 
@@ -58,7 +58,6 @@ from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._io import atomic_path
@@ -73,16 +72,9 @@ from fjr_pin.exceptions import (
     SolverError,
 )
 from fjr_pin.hinf.penalty import check_gamma, input_weight_matrix, output_polynomial
-from fjr_pin.hinf.polynomials import (
-    Polynomial,
-    basis,
-    hom_product,
-    n_monomials,
-    solve_triangular_operator,
-    substitute_homogeneous,
-    substitute_pairs,
-)
+from fjr_pin.hinf.polynomials import Polynomial, basis, hom_product, n_monomials
 from fjr_pin.hinf.riccati import RiccatiSolution, game_riccati, gamma_star
+from fjr_pin.hinf.schur import SchurCoordinates, solve_triangular_operator
 from fjr_pin.hinf.systems import PolynomialSystem
 
 FloatArray = NDArray[np.float64]
@@ -538,60 +530,6 @@ def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------ solver
-class _SchurCoordinates:
-    r"""The change of variables :math:`x = Z Q z` in which :math:`A_{cl}` is triangular.
-
-    ``Z`` is the real Schur basis (:math:`Z^T A_{cl} Z` quasi-triangular, a 2 × 2 block per
-    complex pair) and ``Q`` block-diagonal unitary: the complex Schur vectors of each 2 × 2
-    block, so that :math:`T = Q^H Z^T A_{cl} Z Q` is upper triangular (``ZQ`` is a complex
-    Schur basis).  The dense, expensive step ``Z`` is real — its GEMMs cost a quarter of
-    complex ones and move half the bytes; the complex step ``Q`` only mixes the ``p + 1``
-    monomials that split a pair's degree ``p`` differently
-    (:func:`~fjr_pin.hinf.polynomials.substitute_pairs`, work :math:`O(N_k k^2)`).
-    """
-
-    def __init__(self, A: FloatArray) -> None:
-        Tr, Z = sla.schur(np.asarray(A, dtype=float), output="real")
-        n = Tr.shape[0]
-        firsts = [a for a in range(n - 1) if Tr[a + 1, a] != 0.0]
-        blocks = np.zeros((len(firsts), 2, 2), dtype=np.complex128)
-        Q = np.eye(n, dtype=np.complex128)
-        for q, a in enumerate(firsts):
-            _, qb = sla.schur(Tr[a : a + 2, a : a + 2], output="complex")
-            blocks[q] = qb
-            Q[a : a + 2, a : a + 2] = qb
-        T = Q.conj().T @ Tr @ Q
-        low = float(np.max(np.abs(np.tril(T, -1)), initial=0.0))
-        if low > 1e-10 * max(1.0, float(np.max(np.abs(T)))):
-            raise SolverError(
-                f"the 2 × 2 blocks of the real Schur form of A_cl did not triangularise "
-                f"(largest subdiagonal entry {low:.3g}); A_cl may contain NaN or inf"
-            )
-        self.n = n
-        self.Z: FloatArray = Z
-        self.T: NDArray[np.complex128] = np.triu(T)
-        self.firsts = tuple(firsts)
-        self.blocks = blocks
-        self.blocks_h = np.ascontiguousarray(blocks.conj().transpose(0, 2, 1))
-        self.eigenvalues: NDArray[np.complex128] = np.diag(self.T).copy()
-
-    def to_schur(self, k: int, r: FloatArray) -> NDArray[np.complex128]:
-        r"""Coefficients of :math:`z \mapsto r(Z Q z)` (``r`` real, homogeneous degree ``k``)."""
-        r_y = substitute_homogeneous(self.n, k, r.reshape(-1, 1), self.Z)
-        out = substitute_pairs(self.n, k, r_y, self.firsts, self.blocks)
-        return cast(NDArray[np.complex128], out[:, 0])
-
-    def from_schur(self, k: int, v: NDArray[np.complex128]) -> tuple[FloatArray, float]:
-        r"""Coefficients of :math:`x \mapsto v(Q^H Z^T x)`, real, and the largest imaginary
-        part dropped on the way (relative to the largest coefficient; rounding level for a
-        real ``V``)."""
-        v_y = substitute_pairs(self.n, k, v.reshape(-1, 1), self.firsts, self.blocks_h)
-        scale = max(1.0, float(np.max(np.abs(v_y), initial=0.0)))
-        imag = float(np.max(np.abs(v_y.imag), initial=0.0)) / scale
-        out = substitute_homogeneous(self.n, k, np.ascontiguousarray(v_y.real), self.Z.T)
-        return cast(FloatArray, out[:, 0]), imag
-
-
 def _grad_parts(V: dict[int, NDArray[Any]], n: int) -> dict[int, NDArray[Any]]:
     """∇V_j for each stored homogeneous part: ``(N_{j-1}, n)`` coefficient arrays."""
     out = {}
@@ -729,7 +667,7 @@ def solve_hji(
             f"{times[2]:.3f} s", file=sys.stderr,
         )
     if degree >= 2:
-        schur = _SchurCoordinates(ric.A_cl)
+        schur = SchurCoordinates(ric.A_cl)
         lam = schur.eigenvalues
         for k in range(3, degree + 2):
             tk = time.perf_counter()

@@ -1,0 +1,291 @@
+r"""Triangular coordinates for the degree-k HJI equations (used by :mod:`fjr_pin.hinf.hji`).
+
+The degree-``k`` equation :math:`\nabla V_k\,A_{cl}x = R_k` is solved after the change of
+variables :math:`x = ZQz` that makes :math:`A_{cl}` upper triangular:
+
+* :class:`SchurCoordinates` — ``Z`` from the *real* Schur form (orthogonal, 2 × 2 blocks),
+  ``Q`` block-diagonal unitary (the Schur vectors of each 2 × 2 block).  The dense step is
+  real (:func:`fjr_pin.hinf.polynomials.substitute_homogeneous`); the complex step only mixes
+  monomials within each pair (:func:`substitute_pairs`, work :math:`O(N_k k^2)`).
+* :func:`solve_triangular_operator` — forward substitution over monomial levels in the
+  triangular coordinates, with the gradient array stored in level order.
+
+The index tables are cached on the shared :class:`~fjr_pin.hinf.polynomials.MonomialBasis`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any, cast
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+
+from fjr_pin.exceptions import DegreeError, DimensionError, SolverError
+from fjr_pin.hinf.polynomials import (
+    IndexArray,
+    MonomialBasis,
+    basis,
+    substitute_homogeneous,
+)
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["SchurCoordinates", "solve_triangular_operator", "substitute_pairs"]
+
+
+LevelTables = tuple[NDArray[Any], NDArray[Any], NDArray[Any], FloatArray]
+PairGroups = list[tuple[int, int, IndexArray]]
+
+
+def level_tables(bas: MonomialBasis, k: int) -> LevelTables:
+    """Index tables of the triangular solve in degree ``k ≥ 1``
+    (:func:`solve_triangular_operator`), everything in *level order*
+    (:meth:`MonomialBasis.levels`).
+
+    The pairs ``(β, j)`` with ``β_j ≥ 1`` are exactly ``β = γ + e_j`` for ``|γ| = k−1``
+    and any ``j``, so they are the entries of the gradient array ``G`` ``(N_{k−1}, n)``.
+    Returns ``(beta_pos, flat, flat_beta, mult)``: ``beta_pos[r, j]`` is the level-order
+    position of ``γ_r + e_j`` (``γ_r`` the ``r``-th monomial of degree ``k−1`` in level
+    order); ``flat`` lists the entries ``r·n + j`` sorted by the level of ``γ_r + e_j``
+    (one 16-bit radix sort), ``flat_beta`` their ``beta_pos`` and ``mult = γ_j + 1``.
+    """
+    return cast(LevelTables, bas.cached(("level_tables", k), lambda: _level_tables(bas, k)))
+
+
+def _level_tables(bas: MonomialBasis, k: int) -> LevelTables:
+    n = bas.n
+    order_b, _ = bas.levels(k)
+    pos_b = np.empty_like(order_b)
+    pos_b[order_b] = np.arange(order_b.size)
+    order_g, starts_g = bas.levels(k - 1)
+    idx_t = np.int32 if bas.size(k) < 2**31 and bas.size(k - 1) * n < 2**31 else np.int64
+    beta_pos = pos_b[bas.varmul(k - 1)[order_g]].astype(idx_t)  # (N_{k-1}, n)
+    lev_g = np.repeat(np.arange(starts_g.size - 1), np.diff(starts_g))
+    keys = (lev_g[:, None] + np.arange(n)[None, :]).ravel()
+    small = keys.astype(np.uint16) if k * n < 2**16 else keys
+    flat = np.argsort(small, kind="stable").astype(idx_t)
+    mult = (bas.exponents(k - 1)[order_g].ravel()[flat] + 1).astype(np.float64)
+    return beta_pos, flat, beta_pos.ravel()[flat], mult
+
+
+def pair_groups(bas: MonomialBasis, k: int, firsts: tuple[int, ...]) -> PairGroups:
+    """Orbits of the degree-``k`` monomials under a change of variables acting on the
+    adjacent pairs ``(a, a+1)``, ``a ∈ firsts``, one pair at a time.
+
+    For each pair (position ``q`` in ``firsts``) and each ``p ≥ 1``, the monomials
+    ``y^ρ y_a^s y_{a+1}^{p−s}`` (``ρ`` free of the pair, ``s = 0..p``) of every ``ρ``
+    form one row of an index array ``(R, p + 1)``, column ``s``.  Returns
+    ``[(q, p, idx), ...]``.  In colex rank, lowering one ``a+1`` to ``a`` at multiset
+    position ``t`` changes the rank by ``−C(a + t, t)``, which gives the rows without
+    searching.
+    """
+    return cast(PairGroups, bas.cached(("pairs", k, firsts), lambda: _pair_groups(bas, k, firsts)))
+
+
+def _pair_groups(bas: MonomialBasis, k: int, firsts: tuple[int, ...]) -> PairGroups:
+    if not firsts or k == 0:
+        return []
+    ms = bas.multisets(k)
+    n = bas.n
+    pair_of = np.full(n, -1, dtype=np.int64)
+    for q, a in enumerate(firsts):
+        if not 0 <= a < n - 1 or pair_of[a] != -1 or pair_of[a + 1] != -1:
+            raise DimensionError(f"pairs must be disjoint and inside 0..{n - 1}: {firsts}")
+        pair_of[a] = q
+        pair_of[a + 1] = q
+    pid = pair_of[ms]  # (N_k, k)
+    table = bas._binom_table(n + k, k)
+    parts: dict[int, list[tuple[IndexArray, IndexArray]]] = {}
+    # representatives: the pair's block in the multiset is all `a` (s = p)
+    for pos in range(k):
+        q_here = pid[:, pos]
+        start = q_here >= 0
+        if pos > 0:
+            start &= pid[:, pos - 1] != q_here
+        # only the lower variable at the block start, and the block is all `a`
+        start &= ms[:, pos] == np.asarray(firsts, dtype=np.int64)[np.maximum(q_here, 0)]
+        rows = np.flatnonzero(start)
+        if rows.size == 0:
+            continue
+        a_var = ms[rows, pos]
+        plen = np.ones(rows.size, dtype=np.int64)
+        alive = np.ones(rows.size, dtype=bool)
+        for t in range(pos + 1, k):
+            alive &= ms[rows, t] == a_var
+            plen += alive
+        # the block must not continue with a+1 (then the row is not all-`a`)
+        nxt = pos + plen
+        has_next = nxt < k
+        bad = np.zeros(rows.size, dtype=bool)
+        bad[has_next] = ms[rows[has_next], nxt[has_next]] == a_var[has_next] + 1
+        keep = ~bad
+        rows, a_var, plen, qs = rows[keep], a_var[keep], plen[keep], q_here[rows[keep]]
+        for p in np.unique(plen):
+            sel = plen == p
+            r, a, qq = rows[sel], a_var[sel], qs[sel]
+            pi = int(p)
+            # idx[:, s] = the rank with the top p − s entries of the block raised to a+1;
+            # raising position t from a to a+1 adds C(a + t, t) to the colex rank
+            idx = np.empty((r.size, pi + 1), dtype=np.int64)
+            idx[:, pi] = r
+            for s_ in range(pi - 1, -1, -1):
+                idx[:, s_] = idx[:, s_ + 1] + table[a + pos + s_, pos + s_]
+            parts.setdefault(pi, []).append((qq, idx))
+    out: list[tuple[int, int, IndexArray]] = []
+    for pi, chunks in parts.items():
+        qq = np.concatenate([c[0] for c in chunks])
+        idx = np.concatenate([c[1] for c in chunks])
+        perm = np.argsort(qq, kind="stable")
+        qq, idx = qq[perm], idx[perm]
+        cut = np.flatnonzero(np.diff(qq)) + 1
+        for lo, hi in zip(np.r_[0, cut], np.r_[cut, qq.size], strict=True):
+            out.append((int(qq[lo]), pi, idx[lo:hi]))
+    out.sort(key=lambda g: (g[0], g[1]))
+    return out
+
+
+def _pair_power_matrix(q: NDArray[Any], p: int) -> NDArray[Any]:
+    r"""The action of ``y = q z`` (``q`` 2 × 2) on homogeneous degree-``p`` polynomials in
+    two variables: ``M[t, s]`` is the coefficient of :math:`z_0^t z_1^{p-t}` in
+    :math:`(q_{00}z_0 + q_{01}z_1)^s (q_{10}z_0 + q_{11}z_1)^{p-s}` (binomial expansion)."""
+    out = np.zeros((p + 1, p + 1), dtype=np.result_type(q.dtype, float))
+    for s_ in range(p + 1):
+        t = p - s_
+        a = np.array([math.comb(s_, i) * q[0, 0] ** i * q[0, 1] ** (s_ - i) for i in range(s_ + 1)])
+        b = np.array([math.comb(t, j) * q[1, 0] ** j * q[1, 1] ** (t - j) for j in range(t + 1)])
+        out[:, s_] = np.convolve(a, b)
+    return out
+
+
+def substitute_pairs(
+    n: int, k: int, c: NDArray[Any], firsts: Sequence[int], blocks: NDArray[Any]
+) -> NDArray[Any]:
+    r"""Coefficients of :math:`z \mapsto p(Q z)` for a homogeneous ``p`` of degree ``k`` and a
+    block-diagonal ``Q`` acting on the adjacent pairs ``(a, a+1)``, ``a ∈ firsts``, as the
+    2 × 2 matrices ``blocks[q]`` (identity elsewhere).
+
+    ``c`` has shape ``(N_k, f)``.  Each pair mixes only the ``p + 1`` monomials that differ
+    in how the pair's degree ``p`` is split (:func:`pair_groups`), so the
+    work is :math:`O(N_k\,k^2)` — against :math:`O(N_k\,n\,k\,2^{k-1})` for a dense change
+    of variables.  This is the cheap complex step that turns a real Schur form (2 × 2
+    blocks) into a triangular one.
+    """
+    bas = basis(n)
+    groups = pair_groups(bas, k, tuple(int(a) for a in firsts))
+    out = np.array(c, dtype=np.result_type(c.dtype, blocks.dtype), copy=True)
+    cache: dict[tuple[int, int], NDArray[Any]] = {}
+    for q, p, idx in groups:
+        key = (q, p)
+        if key not in cache:
+            cache[key] = _pair_power_matrix(np.asarray(blocks[q]), p)
+        out[idx] = np.einsum("ts,rsf->rtf", cache[key], out[idx])
+    return out
+
+
+def solve_triangular_operator(n: int, k: int, T: NDArray[Any], r: NDArray[Any]) -> NDArray[Any]:
+    r"""Solve :math:`\nabla_y\tilde V\, T y = \tilde R` for homogeneous ``Ṽ`` of degree ``k``
+    (``T`` upper triangular ``n × n``, ``r`` the ``N_k`` coefficients of ``R̃``).
+
+    In coefficients, with the gradient array :math:`G[\gamma, i] = (\gamma_i + 1)
+    v_{\gamma + e_i}` (``|γ| = k − 1``):
+
+    .. math:: (\beta\cdot\lambda)\, v_\beta + \sum_{j:\,\beta_j\ge1}\ \sum_{i<j}
+              G[\beta - e_j, i]\, T_{ij} = r_\beta .
+
+    Every :math:`v_{\beta-e_j+e_i}`, ``i < j``, lies on a strictly lower *level*
+    :math:`\sum_j j\,\beta_j`, so the levels are solved in order (forward substitution,
+    the symmetric-basis form of the N-way Bartels–Stewart recursion).  The targets
+    ``β = γ + e_j`` of level ``ℓ`` with a given ``j`` come from *all* ``γ`` of level
+    ``ℓ − j``; with ``G`` stored in level order these are one contiguous block of rows, so
+    each (level, j) step is a strided matrix–vector product ``G[rows, :j] @ T[:j, j]`` with
+    no gather, and ``G`` is filled by one scatter per level (:func:`level_tables`).
+    Work :math:`\approx N_k\,k\,n/2` multiply-adds.
+    """
+    if k < 1:
+        raise DegreeError(f"the triangular solve needs degree k >= 1, got k = {k}")
+    bas = basis(n)
+    order_b, starts_b = bas.levels(k)
+    _, starts_g = bas.levels(k - 1)
+    beta_pos, flat, flat_beta, mult = level_tables(bas, k)
+    lam = np.diag(T)
+    dtype = np.result_type(T.dtype, r.dtype)
+    D = lam[bas.multisets(k)[order_b]].sum(axis=1)
+    rhs = np.asarray(r)[order_b].astype(dtype)
+    acc = np.zeros(order_b.size, dtype=dtype)  # level order, like v
+    v = np.zeros(order_b.size, dtype=dtype)
+    G = np.zeros(bas.size(k - 1) * n, dtype=dtype)  # level-ordered rows of (N_{k-1}, n)
+    G2 = G.reshape(-1, n)
+    n_lev_g = starts_g.size - 1
+    # pair boundaries per level of β in `flat`: level(γ_r) + j
+    lev_g = np.repeat(np.arange(n_lev_g), np.diff(starts_g))
+    pair_lev = lev_g[flat // n] + flat % n
+    pair_starts = np.searchsorted(pair_lev, np.arange(starts_b.size))
+    for lev in range(starts_b.size - 1):
+        for j in range(max(1, lev - n_lev_g + 1), min(lev, n - 1) + 1):
+            s0, s1 = starts_g[lev - j], starts_g[lev - j + 1]
+            if s1 > s0:
+                acc[beta_pos[s0:s1, j]] += G2[s0:s1, :j] @ T[:j, j]
+        b0, b1 = starts_b[lev], starts_b[lev + 1]
+        v[b0:b1] = (rhs[b0:b1] - acc[b0:b1]) / D[b0:b1]
+        p0, p1 = pair_starts[lev], pair_starts[lev + 1]
+        G[flat[p0:p1]] = mult[p0:p1] * v[flat_beta[p0:p1]]
+    out = np.empty_like(v)
+    out[order_b] = v
+    return out
+
+
+class SchurCoordinates:
+    r"""The change of variables :math:`x = Z Q z` in which :math:`A_{cl}` is triangular.
+
+    ``Z`` is the real Schur basis (:math:`Z^T A_{cl} Z` quasi-triangular, a 2 × 2 block per
+    complex pair) and ``Q`` block-diagonal unitary: the complex Schur vectors of each 2 × 2
+    block, so that :math:`T = Q^H Z^T A_{cl} Z Q` is upper triangular (``ZQ`` is a complex
+    Schur basis).  The dense, expensive step ``Z`` is real — its GEMMs cost a quarter of
+    complex ones and move half the bytes; the complex step ``Q`` only mixes the ``p + 1``
+    monomials that split a pair's degree ``p`` differently
+    (:func:`substitute_pairs`, work :math:`O(N_k k^2)`).
+    """
+
+    def __init__(self, A: FloatArray) -> None:
+        Tr, Z = sla.schur(np.asarray(A, dtype=float), output="real")
+        n = Tr.shape[0]
+        firsts = [a for a in range(n - 1) if Tr[a + 1, a] != 0.0]
+        blocks = np.zeros((len(firsts), 2, 2), dtype=np.complex128)
+        Q = np.eye(n, dtype=np.complex128)
+        for q, a in enumerate(firsts):
+            _, qb = sla.schur(Tr[a : a + 2, a : a + 2], output="complex")
+            blocks[q] = qb
+            Q[a : a + 2, a : a + 2] = qb
+        T = Q.conj().T @ Tr @ Q
+        low = float(np.max(np.abs(np.tril(T, -1)), initial=0.0))
+        if low > 1e-10 * max(1.0, float(np.max(np.abs(T)))):
+            raise SolverError(
+                f"the 2 × 2 blocks of the real Schur form of A_cl did not triangularise "
+                f"(largest subdiagonal entry {low:.3g}); A_cl may contain NaN or inf"
+            )
+        self.n = n
+        self.Z: FloatArray = Z
+        self.T: NDArray[np.complex128] = np.triu(T)
+        self.firsts = tuple(firsts)
+        self.blocks = blocks
+        self.blocks_h = np.ascontiguousarray(blocks.conj().transpose(0, 2, 1))
+        self.eigenvalues: NDArray[np.complex128] = np.diag(self.T).copy()
+
+    def to_schur(self, k: int, r: FloatArray) -> NDArray[np.complex128]:
+        r"""Coefficients of :math:`z \mapsto r(Z Q z)` (``r`` real, homogeneous degree ``k``)."""
+        r_y = substitute_homogeneous(self.n, k, r.reshape(-1, 1), self.Z)
+        out = substitute_pairs(self.n, k, r_y, self.firsts, self.blocks)
+        return cast(NDArray[np.complex128], out[:, 0])
+
+    def from_schur(self, k: int, v: NDArray[np.complex128]) -> tuple[FloatArray, float]:
+        r"""Coefficients of :math:`x \mapsto v(Q^H Z^T x)`, real, and the largest imaginary
+        part dropped on the way (relative to the largest coefficient; rounding level for a
+        real ``V``)."""
+        v_y = substitute_pairs(self.n, k, v.reshape(-1, 1), self.firsts, self.blocks_h)
+        scale = max(1.0, float(np.max(np.abs(v_y), initial=0.0)))
+        imag = float(np.max(np.abs(v_y.imag), initial=0.0)) / scale
+        out = substitute_homogeneous(self.n, k, np.ascontiguousarray(v_y.real), self.Z.T)
+        return cast(FloatArray, out[:, 0]), imag
