@@ -149,3 +149,25 @@ class DesignMismatchError(FjrPinError, ValueError):
 
 class ConfigError(FjrPinError, ValueError):
     """An experiment / parameter file has unknown keys or wrong types."""
+
+
+class SamplingError(FjrPinError, ValueError):
+    """A design is unstable when run at its control period (zero-order hold).
+
+    Attributes
+    ----------
+    period : float
+        The control period h [s].
+    frequency : float
+        Frequency [rad/s] of the offending closed-loop mode.
+    spectral_radius : float
+        Spectral radius of the discretised linear closed loop (≥ 1).
+    """
+
+    def __init__(
+        self, message: str, *, period: float, frequency: float, spectral_radius: float
+    ) -> None:
+        super().__init__(message)
+        self.period = period
+        self.frequency = frequency
+        self.spectral_radius = spectral_radius

@@ -46,6 +46,7 @@ from numpy.typing import NDArray
 from fjr_pin._memory import check_memory
 from fjr_pin._progress import progress as _progress
 from fjr_pin.control.base import HoldRule, TrackingController
+from fjr_pin.control.sampled import check_designs
 from fjr_pin.exceptions import DegreeError, ParameterError
 from fjr_pin.hinf.hji import HinfDesign, HinfProblem, estimate_memory, solve_hji
 from fjr_pin.robot.reference import PointToPoint, Reference, Sinusoid
@@ -153,6 +154,11 @@ class HinfTrackingController(TrackingController):
         Feedforward over a zero-order-hold interval.
     progress : bool, optional
         Show a progress bar while designing (default: on a terminal).
+    control_period : float or None
+        Period h [s] of the zero-order hold the controller will run at (default 1 ms;
+        ``None``: continuous control).  The linear closed loop is checked at h
+        (:mod:`fjr_pin.control.sampled`): unstable → ``SamplingError``, small margin →
+        ``SamplingWarning``; the results are in ``sampled_checks``.
     """
 
     def __init__(
@@ -172,6 +178,7 @@ class HinfTrackingController(TrackingController):
         gamma_factor: float = 2.0,
         hold: HoldRule = "average",
         progress: bool | None = None,
+        control_period: float | None = 1e-3,
     ) -> None:
         super().__init__(robot, reference, hold=hold)
         if schedule not in ("fixed", "reference"):
@@ -217,6 +224,8 @@ class HinfTrackingController(TrackingController):
         self.operating_points = [(np.asarray(x), np.asarray(u)) for x, u in points]
         self.designs = self._design_all(gamma, gamma_factor, progress)
         self.gamma = self.designs[0].gamma
+        self.control_period = control_period
+        self.sampled_checks = check_designs(self.designs, control_period, what=self.name)
 
     # ------------------------------------------------------------------ design
     def _problem(self, x0: FloatArray, u0: FloatArray, gamma: float) -> HinfProblem:

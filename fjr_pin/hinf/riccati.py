@@ -46,6 +46,7 @@ every test below is made in *balanced* coordinates and relative to the spectrum:
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -346,7 +347,9 @@ def _try_riccati(
     if not math.isfinite(gamma):
         # second route for the LQR case: scipy's balanced extended-pencil solver
         try:
-            X = sla.solve_continuous_are(A, B_u, Q, R, balanced=True)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                X = sla.solve_continuous_are(A, B_u, Q, R, balanced=True)
         except (np.linalg.LinAlgError, ValueError):
             return None, why
         Ps = _newton(At, Wt, Qt, X / (d[:, None] * d[None, :]), refine)
@@ -367,7 +370,11 @@ def _newton(At: FloatArray, Wt: FloatArray, Qt: FloatArray, P: FloatArray,
     for _ in range(steps):
         Acl = At + Wt @ P
         try:
-            D = sla.solve_continuous_lyapunov(Acl.T, -res(P))
+            with warnings.catch_warnings():
+                # scipy warns about near-singular Lyapunov operators; the step is then
+                # rejected by the residual comparison below
+                warnings.simplefilter("ignore", RuntimeWarning)
+                D = sla.solve_continuous_lyapunov(Acl.T, -res(P))
         except (np.linalg.LinAlgError, ValueError):
             break
         Pn = P + 0.5 * (D + D.T)
