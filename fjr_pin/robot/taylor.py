@@ -52,6 +52,19 @@ The error is set by roundoff amplified by the Chebyshev-to-monomial conversion
 improve degree 5 beyond ~1e-6.  The degree-1 part of the drift is then replaced by the
 analytic Jacobian of :meth:`FlexibleJointRobot.linearize`.
 
+Error estimate and the accuracy policy
+--------------------------------------
+Each expansion estimates its own error per degree (:func:`directional_taylor_with_error`:
+Chebyshev tail plus round-off of the samples, propagated through the Chebyshev-to-Taylor
+map and the lattice solve; then assembled as the fitted functions enter q̈, where M⁻¹'s
+error is multiplied by K).  On the 1-DOF arm, against the exact sympy series, the estimate
+is 1.5–10× above the true error at every degree 2–12 (``tests/test_taylor_accuracy.py``).
+Estimates are in ``metadata["relative_error"]``; a degree above ``max_relative_error``
+(1e-3) is refused with :class:`~fjr_pin.exceptions.DegreeError` or, with
+``on_inaccurate="cap"``, capped with a :class:`TaylorAccuracyWarning`.  Measured achievable
+degree (estimate ≤ 1e-3, random equilibrium): 1-DOF 6 (degree 7: 1.3e-2), 2-DOF 6
+(degree 7: 4.6e-3), 7-joint chain ≥ 4 (degree 4: 2.8e-7; higher not measured).
+
 Cost: ``C(n+d−1, d) · S`` ``pin.aba`` calls for :math:`F_0` and ``C(n+d−2, d−1) · S``
 sample points of ``n + 1`` calls each for :math:`M^{-1}` and :math:`\hat\Gamma` (needed
 only through degree ``d − 1``, since they multiply at least one deviation).
@@ -60,6 +73,7 @@ only through degree ``d − 1``, since they multiply at least one deviation).
 from __future__ import annotations
 
 import time
+import warnings
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -68,7 +82,7 @@ from numpy.polynomial import chebyshev as cheb
 from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._validation import as_vector
-from fjr_pin.exceptions import DegreeError
+from fjr_pin.exceptions import DegreeError, ParameterError
 from fjr_pin.hinf.polynomials import Polynomial, basis
 from fjr_pin.hinf.systems import PolynomialSystem
 
@@ -77,16 +91,25 @@ if TYPE_CHECKING:
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["robot_taylor", "directional_taylor"]
+__all__ = [
+    "MAX_RELATIVE_ERROR",
+    "directional_taylor",
+    "directional_taylor_with_error",
+    "relative_errors",
+    "robot_taylor",
+]
 
 
-def _cheb_to_taylor(n_samples: int, degree: int, rho: float) -> tuple[FloatArray, FloatArray]:
-    """Chebyshev nodes on [−ρ, ρ] and the matrix mapping samples to Taylor coefficients
-    ``c_0..c_degree`` at 0 of their interpolant, shape ``(degree+1, n_samples)``."""
+def _cheb_to_taylor(
+    n_samples: int, degree: int, rho: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Chebyshev nodes on [−ρ, ρ], the matrix mapping samples to Taylor coefficients
+    ``c_0..c_degree`` at 0 of their interpolant, shape ``(degree+1, n_samples)``, and the
+    matrix mapping samples to Chebyshev coefficients, ``(n_samples, n_samples)``."""
     nodes = np.cos(np.pi * (np.arange(n_samples) + 0.5) / n_samples)  # on [-1, 1]
     # interpolation: samples -> Chebyshev coefficients (exact for degree S-1)
     V = cheb.chebvander(nodes, n_samples - 1)
-    to_cheb = np.linalg.inv(V)
+    to_cheb: FloatArray = np.asarray(np.linalg.inv(V), dtype=float)
     # Chebyshev coefficients -> monomial coefficients in s = t / rho
     C2P = np.zeros((n_samples, n_samples))
     for j in range(n_samples):
@@ -96,7 +119,7 @@ def _cheb_to_taylor(n_samples: int, degree: int, rho: float) -> tuple[FloatArray
         C2P[: p.size, j] = p
     mon = C2P @ to_cheb  # (S, S): samples -> coefficients of s^m
     scale = rho ** -np.arange(degree + 1.0)
-    return rho * nodes, mon[: degree + 1] * scale[:, None]
+    return rho * nodes, mon[: degree + 1] * scale[:, None], to_cheb
 
 
 def directional_taylor(
@@ -127,20 +150,56 @@ def directional_taylor(
         Entry ``m`` has shape ``(N_m, out_size)``: monomial-basis coefficients of the
         homogeneous degree-``m`` part.
     """
+    return directional_taylor_with_error(
+        fn, n, out_size, degree, rho=rho, n_samples=n_samples
+    )[0]
+
+
+def directional_taylor_with_error(
+    fn: Any,
+    n: int,
+    out_size: int,
+    degree: int,
+    *,
+    rho: float = 0.15,
+    n_samples: int = 14,
+) -> tuple[list[FloatArray], list[FloatArray]]:
+    r""":func:`directional_taylor` and an estimate of the absolute error of its coefficients.
+
+    Error model, per direction ξ and output: the samples carry an error
+    :math:`\varepsilon_s = \max(|a_{S-1}|, |a_{S-2}|) + 16\,\epsilon\max_s|\varphi(t_s)|`
+    (the Chebyshev tail of the interpolant, which bounds the aliased truncation error, plus
+    round-off of the function values; ε the machine epsilon).  The Taylor coefficient
+    :math:`c_m = T_m\cdot\varphi(t)` then errs by at most :math:`\varepsilon_s\|T_m\|_1`
+    (:math:`\|T_m\|_1 \approx \rho^{-m}` times the Chebyshev-to-monomial growth), and the
+    lattice interpolation multiplies that by :math:`|\mathrm{pinv}(\Xi_m)|` row-wise.
+
+    Returns
+    -------
+    (parts, errors)
+        ``errors[m]`` has shape ``(out_size,)``: the estimated largest absolute error over
+        the degree-``m`` monomial coefficients of each output.
+    """
     bas = basis(n)
     E = bas.exponents(degree).astype(float)  # (N_d, n) lattice i, |i| = d
     xi = E / degree
-    t, to_taylor = _cheb_to_taylor(n_samples, degree, rho)
+    t, to_taylor, to_cheb = _cheb_to_taylor(n_samples, degree, rho)
     pts = (t[None, :, None] * xi[:, None, :]).reshape(-1, n)
     vals = np.asarray(fn(pts), dtype=float).reshape(xi.shape[0], n_samples, out_size)
     # univariate Taylor coefficients along each direction: (d+1, N_d, out)
     coef = np.einsum("ms,dso->mdo", to_taylor, vals)
+    ch = np.abs(np.einsum("js,dso->jdo", to_cheb[-2:], vals))  # last two Chebyshev coeffs
+    eps_s = ch.max(axis=0) + 8.0 * np.finfo(float).eps * np.abs(vals).max(axis=1)  # (N_d, out)
+    gain = np.sqrt((to_taylor**2).sum(axis=1))  # ‖T_m‖₂: independent rounding errors
     out = [coef[0].mean(axis=0, keepdims=True)]
+    errs = [eps_s.max(axis=0) * gain[0]]
     mons = bas.monomials(xi, degree)
     for m in range(1, degree + 1):
         sol, *_ = np.linalg.lstsq(mons[m], coef[m], rcond=None)
         out.append(sol)
-    return out
+        amp = np.abs(np.linalg.pinv(mons[m]))  # (N_m, N_d)
+        errs.append((amp @ (eps_s * gain[m])).max(axis=0))
+    return out, errs
 
 
 def _embed(c: FloatArray, n_big: int, k: int) -> FloatArray:
@@ -148,6 +207,41 @@ def _embed(c: FloatArray, n_big: int, k: int) -> FloatArray:
     ``n_big`` variables (colex order lists those monomials first: zero padding)."""
     out = np.zeros((basis(n_big).size(k), *c.shape[1:]))
     out[: c.shape[0]] = c
+    return out
+
+
+#: Largest estimated relative coefficient error a Taylor degree may have (default policy).
+MAX_RELATIVE_ERROR = 1e-3
+
+
+def relative_errors(sizes: list[float], errors: list[float]) -> list[float]:
+    r"""Relative error per degree of a polynomial, from the size ``s_m`` (largest absolute
+    coefficient of its degree-``m`` part) and the estimated absolute error ``e_m``.
+
+    A degree is *resolved* when :math:`s_m > 10 e_m`; it is then judged against its own
+    size.  Otherwise (a coefficient that is zero by symmetry, like the even terms of sin q
+    at q = 0, or one drowned in noise) it is judged against the *envelope*
+    :math:`s_k r^{m-k}` extrapolated from the last resolved lower degree ``k`` with the
+    geometric decay ``r`` of the resolved sizes.  A polynomial with no resolved
+    non-constant degree (M⁻¹ of a 1-DOF arm, which is constant) is judged against its
+    largest coefficient.
+    """
+    tiny = 1e-300
+    d = len(sizes) - 1
+    resolved = [k for k in range(1, d + 1) if sizes[k] > 10.0 * errors[k]]
+    if not resolved:
+        ref = max(max(sizes), tiny)
+        return [e / ref for e in errors]
+    k0, k1 = resolved[0], resolved[-1]
+    r = (sizes[k1] / sizes[k0]) ** (1.0 / (k1 - k0)) if k1 > k0 else 1.0
+    out = []
+    for m in range(d + 1):
+        lower = [k for k in resolved if k < m]
+        if m in resolved or m == 0 or not lower:
+            env = sizes[m]
+        else:
+            env = sizes[lower[-1]] * r ** (m - lower[-1])
+        out.append(errors[m] / max(env, tiny))
     return out
 
 
@@ -160,6 +254,8 @@ def robot_taylor(
     rho: float = 0.15,
     n_samples: int = 14,
     memory_limit: int | None = None,
+    max_relative_error: float = MAX_RELATIVE_ERROR,
+    on_inaccurate: str = "raise",
 ) -> PolynomialSystem:
     r"""Taylor expansion of the deviation dynamics of ``robot`` about ``(x0, u0)``.
 
@@ -167,7 +263,23 @@ def robot_taylor(
     :math:`\delta\dot x = f(x_0+\delta x, u_0) - f(x_0, u_0) + G_u\,\delta u + G_w(x_0+\delta x)\,w`
     with the drift kept through ``degree`` and ``G_w`` through ``degree − 1``.  ``(x0, u0)``
     need not be an equilibrium.  See the module docstring for the method and its error.
+
+    Accuracy policy: every degree's relative coefficient error is estimated
+    (:func:`directional_taylor_with_error`, :func:`relative_errors`) and stored in
+    ``metadata["relative_error"]`` (system degree → estimate) with
+    ``metadata["achievable_degree"]``.  If a degree's estimate exceeds
+    ``max_relative_error`` (default 1e-3), ``on_inaccurate="raise"`` raises
+    :class:`~fjr_pin.exceptions.DegreeError` with the estimates; ``"cap"`` warns and returns
+    the expansion truncated at the highest degree within tolerance.
     """
+    if on_inaccurate not in ("raise", "cap"):
+        raise ParameterError(
+            f"`on_inaccurate` must be 'raise' or 'cap', got {on_inaccurate!r}"
+        )
+    if not (max_relative_error > 0):
+        raise ParameterError(
+            f"`max_relative_error` must be > 0, got {max_relative_error!r}"
+        )
     if isinstance(degree, bool) or int(degree) != degree or degree < 1:
         raise DegreeError(f"`degree` must be an integer >= 1, got {degree!r}")
     d = int(degree)
@@ -217,16 +329,17 @@ def robot_taylor(
         return out
 
     # F0 is needed through degree d; M⁻¹ and Γ̂ multiply at least one δx, so d − 1 suffices
-    f_parts = (
-        directional_taylor(drift_samples, n, n, d, rho=rho, n_samples=n_samples)
+    zero_err = [np.zeros(1)]
+    f_parts, f_err = (
+        directional_taylor_with_error(drift_samples, n, n, d, rho=rho, n_samples=n_samples)
         if d >= 2 or np.any(v0 != 0)
-        else [drift_samples(np.zeros((1, n)))]
+        else ([drift_samples(np.zeros((1, n)))], zero_err)
     )
-    m_parts = (
-        directional_taylor(
+    m_parts, m_err = (
+        directional_taylor_with_error(
             matrix_samples, n, n * n + n**3, d - 1, rho=rho, n_samples=n_samples
         ) if d >= 2
-        else [matrix_samples(np.zeros((1, n)))]
+        else ([matrix_samples(np.zeros((1, n)))], zero_err)
     )
     parts = [
         np.concatenate([f_parts[k], m_parts[k] if k < len(m_parts) else
@@ -279,6 +392,12 @@ def robot_taylor(
     cs[0] = np.zeros_like(cs[0])
     cs[1] = np.asarray(lin.A).T.copy()
     f = Polynomial(nx, (nx,), tuple(cs))
+    sys_rel = _system_errors(
+        f, f_err, m_err, Mi, n, float(np.max(np.maximum(K, Dl))), float(np.max(np.abs(v0)))
+    )
+    ok = [k for k in range(1, d + 1) if all(sys_rel[j] <= max_relative_error
+                                            for j in range(1, k + 1))]
+    achievable = ok[-1]
     G_u = Polynomial.constant(nx, robot.input_matrix()).truncate(d - 1)
     zero_nn = Polynomial.zeros(nx, (n, n), d - 1)
     Jinv = Polynomial.constant(nx, np.diag(1.0 / J)).truncate(d - 1)
@@ -301,8 +420,75 @@ def robot_taylor(
         "method": f"lattice-directional Chebyshev Taylor (rho={rho}, samples={n_samples})",
         "sampling_seconds": t_samples,
         "seconds": time.perf_counter() - t_start,
+        "relative_error": {k: float(sys_rel[k]) for k in range(1, d + 1)},
+        "achievable_degree": achievable,
     }
+    if achievable < d:
+        bad = min(k for k in range(1, d + 1) if sys_rel[k] > max_relative_error)
+        table = ", ".join(f"{k}: {sys_rel[k]:.1e}" for k in range(2, d + 1))
+        why = (
+            f"the degree-{d} Taylor expansion of '{robot.name}' is not accurate to "
+            f"max_relative_error = {max_relative_error:g}: the degree-{bad} terms have an "
+            f"estimated relative error of {sys_rel[bad]:.2g} (estimates by degree: {table}; "
+            f"round-off of the {n_samples} Chebyshev samples on ±{rho} rad grows like "
+            f"rho^-m); the highest degree within tolerance is {achievable}"
+        )
+        if on_inaccurate == "raise":
+            raise DegreeError(
+                f"{why}. Ask for degree <= {achievable}, or pass on_inaccurate='cap' to get "
+                "that degree with a warning"
+            )
+        warnings.warn(f"{why}; returning degree {achievable}", TaylorAccuracyWarning,
+                      stacklevel=2)
+        meta["degree"] = achievable
+        meta["requested_degree"] = d
+        return PolynomialSystem(
+            f.truncate(achievable), G_u.truncate(achievable - 1),
+            G_w.truncate(achievable - 1), names, meta,
+        )
     return PolynomialSystem(f, G_u, G_w, names, meta)
+
+
+class TaylorAccuracyWarning(UserWarning):
+    """A Taylor degree was capped because its estimated error exceeded the tolerance."""
+
+
+def _system_errors(
+    f: Polynomial, f_err: list[FloatArray], m_err: list[FloatArray], Mi: Polynomial,
+    n: int, gain_tau: float, v0_max: float,
+) -> dict[int, float]:
+    r"""Relative error estimate per *system* degree k.
+
+    The link-acceleration row of degree k errs by
+    :math:`e^{F_0}_k + n\,\max(K, D_l)\,e^{M^{-1}}_{k-1} + 2n^2|v_0|\,e^{\hat\Gamma}_{k-1}
+    + n^2 e^{\hat\Gamma}_{k-2}` (how the three fitted functions enter it), judged against
+    the assembled row's coefficients (:func:`relative_errors`); the M⁻¹ block of G_w of
+    degree k − 1 against M⁻¹'s own coefficients.  Degree 1 is the analytic Jacobian.
+    """
+    d = f.degree
+    nn = n * n
+
+    def err(errs: list[FloatArray], k: int, sl: slice) -> float:
+        if k < 0 or k >= len(errs) or errs[k].size <= 1:
+            return 0.0
+        return float(np.max(errs[k][sl], initial=0.0))
+
+    e_row = [0.0, 0.0] + [
+        err(f_err, k, slice(0, n)) + n * gain_tau * err(m_err, k - 1, slice(0, nn))
+        + 2 * nn * v0_max * err(m_err, k - 1, slice(nn, None))
+        + nn * err(m_err, k - 2, slice(nn, None))
+        for k in range(2, d + 1)
+    ]
+    s_row = [float(np.max(np.abs(f.homogeneous(k)[:, n : 2 * n]), initial=0.0))
+             for k in range(d + 1)]
+    rel_row = relative_errors(s_row, e_row[: d + 1])
+    s_mi = [float(np.max(np.abs(Mi.homogeneous(k)), initial=0.0)) for k in range(Mi.degree + 1)]
+    e_mi = [err(m_err, k, slice(0, nn)) for k in range(Mi.degree + 1)]
+    rel_mi = relative_errors(s_mi, e_mi)
+    out = {1: 0.0}
+    for k in range(2, d + 1):
+        out[k] = max(rel_row[k], rel_mi[k - 1] if k - 1 < len(rel_mi) else 0.0)
+    return out
 
 
 def _with_constant(p: Polynomial, value: FloatArray) -> Polynomial:
