@@ -94,3 +94,28 @@ def test_soft_design_passes_silently(spong):
         ctrl = fp.HinfTrackingController(spong, fp.Sinusoid(1.0, 5.0), degree=1)
     (check,) = ctrl.sampled_checks
     assert 0.9 < check.decay_ratio < 1.1
+
+
+def test_discrete_lqr_stabilises_the_nyquist_case(stiff_ur5):
+    """The discrete-time LQR of the ZOH model is stable at 1 kHz on the stiff UR5 where the
+    continuous LQR, sampled, is not (ρ ≥ 1); on a soft chain its gain tends to the
+    continuous one at first order in h (error ratio ≈ 10 per decade of h)."""
+    import scipy.linalg as sla
+
+    from fjr_pin.control.sampled import discrete_lqr_gain
+
+    lin = stiff_ur5.linearize(*stiff_ur5.equilibrium(np.zeros(6)))
+    A, B = np.asarray(lin.A), np.asarray(lin.B_u)
+    Q, R = np.eye(24), np.eye(6)
+    Kc = -np.linalg.solve(R, B.T @ sla.solve_continuous_are(A, B, Q, R, balanced=True))
+    Ad, Bd = discretize_zoh(A, B, 1e-3)
+    assert np.max(np.abs(np.linalg.eigvals(Ad + Bd @ Kc))) >= 1.0
+    Kd = discrete_lqr_gain(A, B, Q, R, 1e-3)
+    assert np.max(np.abs(np.linalg.eigvals(Ad + Bd @ Kd))) < 1.0
+    soft = fp.FlexibleJointRobot.planar_chain(2, stiffness=100.0, motor_inertia=0.1)
+    lin = soft.linearize(*soft.equilibrium(np.zeros(2)))
+    A, B = np.asarray(lin.A), np.asarray(lin.B_u)
+    Kc = -np.linalg.solve(np.eye(2), B.T @ sla.solve_continuous_are(A, B, np.eye(8), np.eye(2)))
+    errs = [np.linalg.norm(discrete_lqr_gain(A, B, np.eye(8), np.eye(2), h) - Kc)
+            for h in (1e-3, 1e-4)]
+    assert 7.0 < errs[0] / errs[1] < 13.0, errs

@@ -50,6 +50,7 @@ __all__ = [
     "SamplingWarning",
     "check_designs",
     "check_sampled_design",
+    "discrete_lqr_gain",
     "discretize_zoh",
     "undersampled_modes",
 ]
@@ -188,3 +189,21 @@ def check_designs(
         label = what if len(designs) == 1 else f"{what} (design point {i})"
         out.append(check_sampled_design(d.system.A, d.system.B_u, K, h, what=label))
     return out
+
+
+def discrete_lqr_gain(
+    A: FloatArray, B_u: FloatArray, Q: FloatArray, R: FloatArray, period: float
+) -> FloatArray:
+    r"""Gain K (δu_k = K δx_k) of the discrete-time LQR for the ZOH model at ``period``.
+
+    Minimises :math:`\sum_k h\,(x_k^TQx_k + u_k^TRu_k)` subject to
+    :math:`x_{k+1} = A_dx_k + B_du_k` (the Riemann sum of the continuous cost; the
+    intersample cross terms are neglected), from scipy's balanced discrete Riccati solver:
+    :math:`K = -(hR + B_d^TPB_d)^{-1}B_d^TPA_d`.  Stable at its own period by construction,
+    whatever the plant's fastest mode — the alternative to refusing a continuous design
+    (measured in ``benchmarks/stiff_sim.py``).
+    """
+    h = float(period)
+    Ad, Bd = discretize_zoh(A, B_u, h)
+    P = sla.solve_discrete_are(Ad, Bd, Q * h, R * h, balanced=True)
+    return np.asarray(-np.linalg.solve(R * h + Bd.T @ P @ Bd, Bd.T @ P @ Ad), dtype=float)
