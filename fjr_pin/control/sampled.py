@@ -41,11 +41,13 @@ from fjr_pin.exceptions import ParameterError, SamplingError
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.hinf.hji import HinfDesign
+    from fjr_pin.robot.model import FlexibleJointRobot
 
 FloatArray = NDArray[np.float64]
 
 __all__ = [
     "MARGIN_WARN",
+    "UNDERSAMPLED_FRACTION",
     "SampledCheck",
     "SamplingWarning",
     "check_designs",
@@ -53,6 +55,7 @@ __all__ = [
     "discrete_lqr_gain",
     "discretize_zoh",
     "undersampled_modes",
+    "warn_if_undersampled",
 ]
 
 #: Warn when the sampled loop keeps less than this fraction of the continuous decay rate.
@@ -207,3 +210,33 @@ def discrete_lqr_gain(
     Ad, Bd = discretize_zoh(A, B_u, h)
     P = sla.solve_discrete_are(Ad, Bd, Q * h, R * h, balanced=True)
     return np.asarray(-np.linalg.solve(R * h + Bd.T @ P @ Bd, Bd.T @ P @ Ad), dtype=float)
+
+
+#: ``simulate`` warns when the plant's fastest mode exceeds this fraction of π/h.
+UNDERSAMPLED_FRACTION = 0.5
+
+
+def warn_if_undersampled(
+    plant: FlexibleJointRobot, x0: FloatArray, period: float | None
+) -> FloatArray:
+    """Warn (:class:`SamplingWarning`) when the plant linearised at ``x0`` has modes faster
+    than ``UNDERSAMPLED_FRACTION`` × the Nyquist frequency π/h of the hold; returns their
+    frequencies [rad/s] (empty if none, or if ``period`` is None)."""
+    if period is None:
+        return np.zeros(0)
+    n = plant.n_joints
+    A = np.asarray(plant.linearize(x0, np.zeros(n)).A, dtype=float)
+    fast = undersampled_modes(A, period, fraction=UNDERSAMPLED_FRACTION)
+    if fast.size:
+        nyq = math.pi / float(period)
+        warnings.warn(
+            f"the plant '{plant.name}' has {fast.size} mode(s) above "
+            f"{UNDERSAMPLED_FRACTION:g} × the Nyquist frequency of control_period = "
+            f"{float(period):g} s (π/h = {nyq:.4g} rad/s = {_hz(nyq):.4g} Hz); the fastest is "
+            f"{fast[0]:.4g} rad/s ({_hz(fast[0]):.4g} Hz). The held input cannot act on "
+            f"it as designed: use control_period < {math.pi * UNDERSAMPLED_FRACTION / fast[0]:.3g}"
+            " s, or check the design at this period (HinfTrackingController(..., "
+            "control_period=...))",
+            SamplingWarning, stacklevel=3,
+        )
+    return fast
