@@ -258,7 +258,7 @@ def _factor(Q: NDArray[Any]) -> FloatArray:
 def _verify(
     At: FloatArray, Wt: FloatArray, Qt: FloatArray, Bt: FloatArray, R: FloatArray,
     Bwt: FloatArray, Pt: FloatArray, gamma: float, d: FloatArray, A: FloatArray,
-    W: FloatArray,
+    W: FloatArray, check_norm: bool = True,
 ) -> tuple[RiccatiSolution | None, str]:
     """Accept ``P̃`` only if residual, stability, P̃ ⪰ 0 and ν < γ hold (module docstring)."""
     res_m = At.T @ Pt + Pt @ At + Pt @ Wt @ Pt + Qt
@@ -279,7 +279,7 @@ def _verify(
         return None, f"P is not positive semidefinite (smallest eigenvalue {pe[0]:.3g} in " \
                      "balanced coordinates)"
     nu, w_peak = float("nan"), float("nan")
-    if Bwt.shape[1] > 0:
+    if Bwt.shape[1] > 0 and check_norm:
         Au = At - Bt @ np.linalg.solve(R, Bt.T @ Pt)
         Cz = np.vstack([_factor(Qt), _factor(np.linalg.inv(R)) @ Bt.T @ Pt])
         nu, w_peak = hinf_norm(Au, Bwt, Cz)
@@ -298,9 +298,14 @@ def _verify(
 
 def _try_riccati(
     A: FloatArray, B_u: FloatArray, B_w: FloatArray, Q: FloatArray, R: FloatArray,
-    gamma: float, *, refine: int = 3,
+    gamma: float, *, refine: int = 3, quick: bool = False,
 ) -> tuple[RiccatiSolution | None, str]:
-    """Solve in balanced coordinates and verify (module docstring); ``(None, reason)`` if not."""
+    """Solve in balanced coordinates and verify (module docstring); ``(None, reason)`` if not.
+
+    ``quick`` (the γ* bisection only): skip the closed-loop norm when every Hamiltonian
+    eigenvalue is at least 1e-6·|λ| off the axis, a million times the rounding of the axis
+    test, where the stable/unstable split cannot be a rounding artefact.
+    """
     n = A.shape[0]
     W = _weights(B_u, B_w, R, gamma)
     d = symplectic_balance(A, W, Q)
@@ -309,6 +314,7 @@ def _try_riccati(
     Bwt = d[:, None] * B_w
     H = np.block([[At, Wt], [-Qt, -At.T]])
     why = ""
+    far = False
     Pt: FloatArray | None = None
     if np.isfinite(H).all():
         try:
@@ -320,6 +326,7 @@ def _try_riccati(
             why = f"the Hamiltonian's stable subspace cannot be separated ({exc})"
         lam = _schur_eigenvalues(T)
         on = np.abs(lam.real) <= _axis_tolerance(lam, float(np.linalg.norm(H, 1)))
+        far = bool(np.all(np.abs(lam.real) > 1e-6 * np.abs(lam)))
         if sdim < 0:
             pass
         elif np.any(on):
@@ -341,7 +348,8 @@ def _try_riccati(
     else:
         why = "the data are not finite"
     if Pt is not None:
-        sol, why = _verify(At, Wt, Qt, Bt, R, Bwt, Pt, gamma, d, A, W)
+        sol, why = _verify(At, Wt, Qt, Bt, R, Bwt, Pt, gamma, d, A, W,
+                           check_norm=not (quick and far))
         if sol is not None:
             return sol, ""
     if not math.isfinite(gamma):
@@ -482,7 +490,7 @@ def gamma_star(
     """
 
     def ok(g: float) -> bool:
-        return _try_riccati(A, B_u, B_w, Q, R, g, refine=1)[0] is not None
+        return _try_riccati(A, B_u, B_w, Q, R, g, refine=1, quick=True)[0] is not None
 
     if not ok(math.inf):
         check_stabilizable(A, B_u)
@@ -504,4 +512,9 @@ def gamma_star(
             hi = mid
         else:
             lo = mid
-    return hi
+    # the answer is a verified solution, closed-loop norm included
+    for _ in range(100):
+        if _try_riccati(A, B_u, B_w, Q, R, hi, refine=1)[0] is not None:
+            return hi
+        hi *= 1.0 + rtol
+    raise SolverError(f"γ* bisection ended at γ = {hi:.8g} without a verified solution")
