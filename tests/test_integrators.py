@@ -9,7 +9,7 @@ import pytest
 import scipy.linalg as sla
 
 from fjr_pin.exceptions import ParameterError
-from fjr_pin.integrators import METHODS, get_tableau, integrate_hold
+from fjr_pin.sim.integrators import METHODS, get_tableau, integrate_hold
 
 
 def oscillator(omega, zeta=0.0):
@@ -74,3 +74,47 @@ def test_divergence_and_underflow_are_statuses():
     with pytest.raises(ParameterError, match="DOPRI5"):
         get_tableau("RK4")
     assert math.isclose(sum(get_tableau("DOP853").b), 1.0)
+
+
+def test_simulate_dop853_agrees_with_dopri5_and_needs_fewer_evaluations():
+    """simulate(method="DOP853") on a stiff 2-link chain (k = 1e5, J = 0.01: modes of
+    ~4e3 rad/s) under a PD-like feedback held for 1 ms: same trajectory as DOPRI5 to 1e-6 of the
+    state's size, with fewer right-hand-side evaluations (steps × new stages per step)."""
+    import warnings
+
+    import fjr_pin as fp
+
+    robot = fp.FlexibleJointRobot.planar_chain(2, stiffness=1e5, motor_inertia=0.01)
+    x_eq, u_eq = robot.equilibrium([0.3, -0.2])
+    x0 = x_eq + 1e-3
+
+    def ctrl(t, x):
+        return u_eq - 50.0 * (x[4:6] - x_eq[4:6]) - 5.0 * x[6:8]
+
+    res = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for method in METHODS:
+            res[method] = fp.simulate(robot, ctrl, 0.05, x0=x0, control_period=1e-3,
+                                      method=method)
+    a, b = res["DOPRI5"], res["DOP853"]
+    assert a.success and b.success
+    assert np.max(np.abs(a.x - b.x)) <= 1e-6 * np.max(np.abs(a.x))
+    evals = {m: r.n_steps * get_tableau(m).evaluations_per_step + r.n_rejected
+             * get_tableau(m).evaluations_per_step for m, r in res.items()}
+    assert evals["DOP853"] < evals["DOPRI5"], evals
+
+
+def test_simulate_warns_when_the_plant_is_undersampled():
+    """A plant mode above half the Nyquist frequency of the hold (UR5, k = 1e5, J = 1e-3:
+    √(k/J) = 1e4 rad/s at 1 kHz) gives a SamplingWarning naming the period; a bad method
+    name is a ParameterError."""
+    import fjr_pin as fp
+    from fjr_pin.control.sampled import SamplingWarning
+
+    robot = fp.FlexibleJointRobot.planar_chain(1, stiffness=1e5, motor_inertia=1e-3)
+    x0, u0 = robot.equilibrium([0.1])
+    with pytest.warns(SamplingWarning, match=r"control_period = 0.001 s"):
+        fp.simulate(robot, lambda t, x: u0, 0.002, x0=x0)
+    with pytest.raises(ParameterError, match="DOP853"):
+        fp.simulate(robot, lambda t, x: u0, 0.002, x0=x0, control_period=1e-5, method="RK4")

@@ -24,8 +24,8 @@ import pytest
 import scipy.linalg as sla
 
 from fjr_pin.exceptions import GammaError
-from fjr_pin.model import FlexibleJointRobot
-from fjr_pin.riccati import game_riccati, gamma_star, hinf_norm
+from fjr_pin.hinf.riccati import game_riccati, gamma_star, hinf_norm
+from fjr_pin.robot.model import FlexibleJointRobot
 
 
 def scipy_solvable(A, B_u, B_w, Q, R, gamma):

@@ -15,8 +15,8 @@ import pytest
 import sympy as sp
 
 import fjr_pin as fp
-from fjr_pin.polynomials import basis
-from fjr_pin.taylor import MAX_RELATIVE_ERROR, TaylorAccuracyWarning, robot_taylor
+from fjr_pin.hinf.polynomials import basis
+from fjr_pin.robot.taylor import MAX_RELATIVE_ERROR, TaylorAccuracyWarning, robot_taylor
 
 
 def true_rel_errors(sys_, q0, degree):

@@ -1,15 +1,49 @@
-"""Explicit embedded Runge–Kutta tableaus for the sampled-mode integrator of :mod:`fjr_pin.sim`.
+r"""Explicit embedded Runge–Kutta steppers for the zero-order-hold simulation loop.
 
-Dormand–Prince 5(4) (the ``RK45`` tableau of ``solve_ivp``): nodes c, stage weights a_i, the
-5th-order weights b (the last row of A, FSAL) and E = b − b̂ (5th minus embedded 4th order).
-The step-size controller is h ← h·min(FAC_MAX, max(FAC_MIN, SAFETY·err^{-1/5})).
+Inside one hold interval the closed-loop right-hand side is smooth (the input is constant),
+so an adaptive explicit pair is run from :math:`t_k` to exactly :math:`t_{k+1}`.  Two
+tableaux are offered (``simulate(..., method=...)``):
+
+``"DOPRI5"``
+    Dormand–Prince 5(4), 7 stages with FSAL: 6 new evaluations per step.  Error
+    :math:`h\sum_i E_i k_i` (5th minus 4th order), step exponent 1/5.
+``"DOP853"``
+    Dormand–Prince 8(5,3), 12 stages, the last evaluation reused as the next first stage:
+    12 new evaluations per step.  Error: Hairer's combination of the 5th- and 3rd-order
+    estimates, :math:`\mathrm{err} = h\,\|e_5\|^2 / \sqrt{N(\|e_5\|^2 + 0.01\|e_3\|^2)}`,
+    step exponent 1/8.  On stiff springs (motor or link modes of 1e3 rad/s and more at
+    ``rtol = 1e-8``) its steps are several times longer, so it needs fewer evaluations.
+
+Both use the weighted RMS norm with scale :math:`\mathrm{atol} + \mathrm{rtol}
+\max(|y_n|, |y_{n+1}|)`, the controller :math:`h \leftarrow h\min(10, \max(0.2,
+0.9\,\mathrm{err}^{-1/(q+1)}))` with no growth right after a rejection, and land exactly on
+the end of the interval (a remainder of ≤ 1.05 steps is taken as one step).
+
+Interface
+---------
+:func:`get_tableau` (name → :class:`Tableau`) and :func:`integrate_hold` (advance one hold
+interval; the caller owns the controller, the recording and the FSAL torque correction).
+The DOPRI5 constants are also exported as arrays (``DOPRI5_A`` …) for the inlined fast
+loop of :mod:`fjr_pin.sim.simulate`.
 """
 
 from __future__ import annotations
 
-import numpy as np
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
 
-__all__ = ["DOPRI5_A", "DOPRI5_C", "DOPRI5_E", "SAFETY", "FAC_MIN", "FAC_MAX"]
+import numpy as np
+from numpy.typing import NDArray
+
+from fjr_pin.exceptions import ParameterError
+
+FloatArray = NDArray[np.float64]
+
+__all__ = [
+    "DOPRI5_A", "DOPRI5_C", "DOPRI5_E", "FAC_MAX", "FAC_MIN", "METHODS", "SAFETY", "HoldStep",
+    "Tableau", "get_tableau", "integrate_hold",
+]
 
 # ------------------------------------------------------------------ Dormand–Prince 5(4)
 DOPRI5_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
@@ -26,5 +60,252 @@ DOPRI5_E = np.array(
     [-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40]
 )
 SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 10.0
+_SAFETY, _FAC_MIN, _FAC_MAX = SAFETY, FAC_MIN, FAC_MAX
 
 
+@dataclass(frozen=True)
+class Tableau:
+    """An explicit embedded RK pair whose last evaluation (at y_{n+1}) is the next k₁.
+
+    Attributes
+    ----------
+    name : str
+    order : int
+        Order of the propagated solution.
+    error_order : int
+        q in the step-size exponent 1/(q + 1).
+    c : (s,) array
+        Nodes.
+    a : tuple of arrays
+        ``a[i]`` are the weights of stage ``i + 1`` on ``k_0 … k_i``.
+    b : (s,) array
+        Weights of the solution.
+    e : (s + 1,) array
+        Error weights on ``k_0 … k_{s−1}, f(y_{n+1})``.
+    e3 : (s + 1,) array or None
+        Second error estimate (DOP853's 3rd-order one) for Hairer's combined norm.
+    """
+
+    name: str
+    order: int
+    error_order: int
+    c: FloatArray
+    a: tuple[FloatArray, ...]
+    b: FloatArray
+    e: FloatArray
+    e3: FloatArray | None = None
+
+    @property
+    def stages(self) -> int:
+        return int(self.b.size)
+
+    @property
+    def evaluations_per_step(self) -> int:
+        """New right-hand-side evaluations per step (the first stage is reused)."""
+        return self.stages
+
+
+def _arr(x: tuple[float, ...] | list[float]) -> FloatArray:
+    return np.asarray(x, dtype=float)
+
+
+_DOPRI5 = Tableau(
+    name="DOPRI5", order=5, error_order=4, c=DOPRI5_C[:6].copy(),
+    a=tuple(DOPRI5_A[:5]), b=DOPRI5_A[5].copy(), e=DOPRI5_E.copy(),
+)
+
+# Dormand–Prince 8(5,3) (Hairer, Nørsett & Wanner; the DOP853 code), 12 stages; the
+# coefficients are those of scipy.integrate.DOP853, written out to full precision.
+_DOP853_C = (
+    0.0, 0.05260015195876773, 0.0789002279381516, 0.1183503419072274, 0.2816496580927726,
+    0.3333333333333333, 0.25, 0.3076923076923077, 0.6512820512820513, 0.6, 0.8571428571428571,
+    1.0
+)
+_DOP853_A = (
+    (
+        0.05260015195876773,
+    ),
+    (
+        0.0197250569845379, 0.0591751709536137
+    ),
+    (
+        0.02958758547680685, 0.0, 0.08876275643042054
+    ),
+    (
+        0.2413651341592667, 0.0, -0.8845494793282861, 0.924834003261792
+    ),
+    (
+        0.037037037037037035, 0.0, 0.0, 0.17082860872947386, 0.12546768756682242
+    ),
+    (
+        0.037109375, 0.0, 0.0, 0.17025221101954405, 0.06021653898045596, -0.017578125
+    ),
+    (
+        0.03709200011850479, 0.0, 0.0, 0.17038392571223998, 0.10726203044637328,
+        -0.015319437748624402, 0.008273789163814023
+    ),
+    (
+        0.6241109587160757, 0.0, 0.0, -3.3608926294469414, -0.868219346841726,
+        27.59209969944671, 20.154067550477894, -43.48988418106996
+    ),
+    (
+        0.47766253643826434, 0.0, 0.0, -2.4881146199716677, -0.590290826836843,
+        21.230051448181193, 15.279233632882423, -33.28821096898486, -0.020331201708508627
+    ),
+    (
+        -0.9371424300859873, 0.0, 0.0, 5.186372428844064, 1.0914373489967295,
+        -8.149787010746927, -18.52006565999696, 22.739487099350505, 2.4936055526796523,
+        -3.0467644718982196
+    ),
+    (
+        2.273310147516538, 0.0, 0.0, -10.53449546673725, -2.0008720582248625, -17.9589318631188,
+        27.94888452941996, -2.8589982771350235, -8.87285693353063, 12.360567175794303,
+        0.6433927460157636
+    ),
+)
+_DOP853_B = (
+    0.054293734116568765, 0.0, 0.0, 0.0, 0.0, 4.450312892752409, 1.8915178993145003,
+    -5.801203960010585, 0.3111643669578199, -0.1521609496625161, 0.20136540080403034,
+    0.04471061572777259
+)
+_DOP853_E5 = (
+    0.01312004499419488, 0.0, 0.0, 0.0, 0.0, -1.2251564463762044, -0.4957589496572502,
+    1.6643771824549864, -0.35032884874997366, 0.3341791187130175, 0.08192320648511571,
+    -0.022355307863886294, 0.0
+)
+_DOP853_E3 = (
+    -0.18980075407240762, 0.0, 0.0, 0.0, 0.0, 4.450312892752409, 1.8915178993145003,
+    -5.801203960010585, -0.4226823213237919, -0.1521609496625161, 0.20136540080403034,
+    0.02265179219836082, 0.0
+)
+
+_DOP853 = Tableau(
+    name="DOP853", order=8, error_order=7, c=_arr(_DOP853_C),
+    a=tuple(_arr(r) for r in _DOP853_A), b=_arr(_DOP853_B), e=_arr(_DOP853_E5),
+    e3=_arr(_DOP853_E3),
+)
+
+#: The tableaux by name.
+METHODS: dict[str, Tableau] = {"DOPRI5": _DOPRI5, "DOP853": _DOP853}
+
+
+def get_tableau(method: str | Tableau) -> Tableau:
+    """The :class:`Tableau` called ``method`` (or ``method`` itself)."""
+    if isinstance(method, Tableau):
+        return method
+    if method not in METHODS:
+        raise ParameterError(
+            f"`method` of the sampled mode must be one of {', '.join(METHODS)} (or a "
+            f"Tableau), got {method!r}"
+        )
+    return METHODS[method]
+
+
+@dataclass
+class HoldStep:
+    """Outcome of :func:`integrate_hold`.
+
+    ``status`` is ``"ok"``, ``"diverged"``, ``"step_underflow"`` or ``"max_steps"``; ``t``
+    the time reached, ``y``/``f`` the state and its derivative there, ``h_next`` the step
+    to start the next interval with, ``err`` the last error norm.
+    """
+
+    status: str
+    t: float
+    y: FloatArray
+    f: FloatArray
+    h_next: float
+    steps: int
+    rejected: int
+    evaluations: int
+    err: float
+
+
+def integrate_hold(
+    tab: Tableau,
+    rhs: Callable[[float, FloatArray, FloatArray], None],
+    t0: float,
+    t1: float,
+    y: FloatArray,
+    f0: FloatArray,
+    h: float,
+    *,
+    rtol: FloatArray | float,
+    atol: FloatArray | float,
+    hmax: float = math.inf,
+    hmin: float = 0.0,
+    threshold: float = math.inf,
+    max_trials: int = 10**9,
+) -> HoldStep:
+    """Advance ``y`` (with ``f0 = rhs(t0, y)``) from ``t0`` to exactly ``t1`` adaptively.
+
+    ``rhs(t, y, out)`` writes ẏ into ``out``.  ``h`` is the first trial step (carry
+    ``HoldStep.h_next`` across intervals).  The run stops early with status
+    ``"diverged"`` when ``|y|∞ > threshold`` (or a non-finite trial down to ``hmin``),
+    ``"step_underflow"`` when the step falls below ``hmin``, ``"max_steps"`` after
+    ``max_trials`` trial steps.
+    """
+    nx = y.size
+    s = tab.stages
+    K = np.empty((s + 1, nx))
+    K[0] = f0
+    ytmp = np.empty(nx)
+    expo = -1.0 / (tab.error_order + 1)
+    c, a, b, e, e3 = tab.c, tab.a, tab.b, tab.e, tab.e3
+    t = t0
+    hs = min(h, hmax)
+    steps = rejected = evals = trials = 0
+    rejected_last = False
+    en = 0.0
+    while True:
+        if trials >= max_trials:
+            return HoldStep("max_steps", t, y, K[0], hs, steps, rejected, evals, en)
+        if t + 1.05 * hs >= t1:
+            hh, last = t1 - t, True
+        else:
+            hh, last = hs, False
+        for i in range(1, s):
+            np.dot(a[i - 1], K[:i], out=ytmp)
+            ytmp *= hh
+            ytmp += y
+            rhs(t + c[i] * hh, ytmp, K[i])
+        ynew = y + hh * np.dot(b, K[:s])
+        rhs(t + hh, ynew, K[s])
+        evals += s
+        trials += 1
+        sc = np.maximum(np.abs(y), np.abs(ynew))
+        sc *= rtol
+        sc += atol
+        err5 = np.dot(e, K) / sc
+        if e3 is None:
+            en = abs(hh) * math.sqrt(float(np.dot(err5, err5)) / nx)
+        else:
+            err3 = np.dot(e3, K) / sc
+            n5, n3 = float(np.dot(err5, err5)), float(np.dot(err3, err3))
+            den = n5 + 0.01 * n3
+            en = 0.0 if den == 0.0 else abs(hh) * n5 / math.sqrt(den * nx)
+        if en <= 1.0:
+            steps += 1
+            fac = _FAC_MAX if en == 0.0 else min(_FAC_MAX, max(_FAC_MIN, _SAFETY * en**expo))
+            if rejected_last:
+                fac = min(fac, 1.0)
+            h_new = min(hh * fac, hmax)
+            y = ynew
+            K[0] = K[s]
+            if not float(np.max(np.abs(y))) <= threshold:
+                return HoldStep("diverged", t + hh, y, K[0], h_new, steps, rejected, evals, en)
+            if last:
+                # carry the unclamped step size to the next interval
+                h_carry = min(max(hs, h_new), hmax) if hh < hs else h_new
+                return HoldStep("ok", t1, y, K[0].copy(), h_carry, steps, rejected, evals, en)
+            t += hh
+            hs = h_new
+            rejected_last = False
+        else:
+            rejected += 1
+            rejected_last = True
+            finite = math.isfinite(en)
+            hs = hh * (max(_FAC_MIN, _SAFETY * en**expo) if finite else _FAC_MIN)
+            if hs < hmin:
+                status = "step_underflow" if finite else "diverged"
+                return HoldStep(status, t, y, K[0], hs, steps, rejected, evals, en)

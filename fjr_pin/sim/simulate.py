@@ -86,6 +86,7 @@ from numpy.typing import ArrayLike
 
 from fjr_pin._validation import FloatArray, as_vector, per_joint
 from fjr_pin.control.base import Controller, TrackingController
+from fjr_pin.control.sampled import warn_if_undersampled
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.sim.integrators import DOPRI5_A as _A
@@ -94,6 +95,7 @@ from fjr_pin.sim.integrators import DOPRI5_E as _E
 from fjr_pin.sim.integrators import FAC_MAX as _FAC_MAX
 from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
 from fjr_pin.sim.integrators import SAFETY as _SAFETY
+from fjr_pin.sim.integrators import HoldStep, Tableau, get_tableau, integrate_hold
 from fjr_pin.sim.metrics import TrackingMetrics, tracking_metrics
 from fjr_pin.sim.plant import Plant as _Plant
 from fjr_pin.sim.result import STATUSES, SimulationResult
@@ -193,7 +195,7 @@ def simulate(
     max_steps: int | None = None,
     record_every: int = 1,
     output_period: float = 1e-3,
-    method: str = "DOP853",
+    method: str | None = None,
 ) -> SimulationResult:
     r"""Simulate ``plant`` under ``controller`` on ``[0, t_final]``.
 
@@ -232,8 +234,12 @@ def simulate(
         Record every ``record_every``-th sample (sampled mode) or output point.
     output_period : float
         Recording grid [s] of the continuous mode.
-    method : str
-        ``solve_ivp`` method of the continuous mode.
+    method : str, optional
+        Sampled mode: ``"DOPRI5"`` (default) or ``"DOP853"`` (8th order, fewer evaluations
+        on stiff springs), see :mod:`fjr_pin.sim.integrators`.  Continuous mode: a
+        ``solve_ivp`` method (default ``"DOP853"``; ``"DOPRI5"`` means ``"RK45"``).
+        The sampled mode warns (``SamplingWarning``) when the plant linearised at x0 has
+        modes above half the Nyquist frequency π/h.
 
     Returns
     -------
@@ -322,6 +328,10 @@ def simulate(
             f"{type(disturbance).__name__}."
         )
 
+    tab = None if h is None or method in (None, "DOPRI5", "RK45") else get_tableau(method)
+    ivp = "RK45" if method == "DOPRI5" else (method or "DOP853")
+    if h is not None:
+        warn_if_undersampled(plant, xinit, h)
     rhs = _Plant(plant)
     if h is not None:
         n_int = max(1, int(math.ceil(tf / h - 1e-9)))
@@ -338,9 +348,9 @@ def simulate(
     )
     with np.errstate(all="ignore"):
         if h is not None:
-            run = _run_sampled(rhs, controller, xinit, h, n_int, opts)
+            run = _run_sampled(rhs, controller, xinit, h, n_int, opts, tab)
         else:
-            run = _run_continuous(rhs, controller, xinit, out_dt, n_int, opts, method)
+            run = _run_continuous(rhs, controller, xinit, out_dt, n_int, opts, ivp)
 
     t_rec0 = time.perf_counter()
     t_arr = run.t
@@ -412,9 +422,11 @@ def _check_u(u: Any, n: int, where: str) -> FloatArray:
 
 
 def _run_sampled(
-    plant: _Plant, ctrl: Controller, x0: FloatArray, h: float, n_int: int, o: _Options
+    plant: _Plant, ctrl: Controller, x0: FloatArray, h: float, n_int: int, o: _Options,
+    tab: Tableau | None = None,
 ) -> _Run:
-    """Zero-order-hold loop with Dormand–Prince 5(4) inside each hold interval."""
+    """Zero-order-hold loop with Dormand–Prince 5(4) inside each hold interval (inlined), or
+    the stepper ``tab`` of :mod:`fjr_pin.sim.integrators` (e.g. DOP853)."""
     n, nx = plant.n, 4 * plant.n
     perf = time.perf_counter
     times = np.arange(n_int + 1, dtype=float) * h
@@ -514,10 +526,17 @@ def _run_sampled(
         else:
             rhs(y, u, wh if dist_fn is None else w_at(t0, wh), KY[1])
         u_prev = u
-        # ---- adaptive Dormand–Prince steps from t0 to exactly t1
+        if tab is not None:
+            hold, status, message = _hold_with(tab, rhs, u, wh, w_at if dist_fn else None,
+                                               t0, t1, y, KY[1], hs, o, steps_cap - trials)
+            n_steps, n_rej = n_steps + hold.steps, n_rej + hold.rejected
+            trials += hold.steps + hold.rejected
+            y, KY[1], hs = hold.y, hold.f, hold.h_next
+            t_fail = None if status == "completed" else hold.t
+        # ---- adaptive Dormand–Prince steps from t0 to exactly t1 (tab is None)
         t = t0
         rejected = False
-        while True:
+        while tab is None:
             if trials >= steps_cap:
                 status, t_fail = "max_steps", t
                 message = (
@@ -620,6 +639,27 @@ def _run_sampled(
         w=W[:n_rec].copy(), status=status, message=message, t_fail=t_fail,
         n_steps=n_steps, n_rejected=n_rej, timings=timings,
     )
+
+
+def _hold_with(
+    tab: Tableau, rhs: Callable[[FloatArray, FloatArray, FloatArray | None, FloatArray], None],
+    u: FloatArray, wh: FloatArray | None, w_at: Callable[[float, FloatArray | None],
+                                                       FloatArray | None] | None,
+    t0: float, t1: float, y: FloatArray, f0: FloatArray, hs: float, o: _Options, budget: int,
+) -> tuple[HoldStep, str, str]:
+    """One hold interval with :func:`~fjr_pin.sim.integrators.integrate_hold`; the status
+    and message in :func:`simulate`'s terms."""
+
+    def f(t: float, yy: FloatArray, out: FloatArray) -> None:
+        rhs(yy, u, wh if w_at is None else w_at(t, wh), out)
+
+    r = integrate_hold(tab, f, t0, t1, y, f0, hs, rtol=o.rtol, atol=o.atol, hmax=o.hmax,
+                       hmin=_UNDERFLOW * (t1 - t0), threshold=o.thr, max_trials=budget)
+    why = {"ok": "", "max_steps": "max_steps integrator steps used up",
+           "diverged": f"|x|∞ > divergence_threshold = {o.thr:g} (or non-finite)",
+           "step_underflow": f"the step fell to {r.h_next:.3g} s < 1e-12·h: too stiff"}
+    status = "completed" if r.status == "ok" else r.status
+    return r, status, (f"{r.status} at t = {r.t:.6g} s: {why[r.status]}" if why[r.status] else "")
 
 
 def _run_continuous(
