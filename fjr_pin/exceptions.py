@@ -22,6 +22,7 @@ __all__ = [
     "ModelError",
     "NotFoundError",
     "ParameterError",
+    "SamplingError",
     "SolverError",
     "StabilizabilityError",
     "URDFNotFoundError",
