@@ -58,7 +58,7 @@ Each expansion estimates its own error per degree (:func:`directional_taylor_wit
 Chebyshev tail plus round-off of the samples, propagated through the Chebyshev-to-Taylor
 map and the lattice solve; then assembled as the fitted functions enter q̈, where M⁻¹'s
 error is multiplied by K).  On the 1-DOF arm, against the exact sympy series, the estimate
-is 1.5–10× above the true error at every degree 2–12 (``tests/test_taylor_accuracy.py``).
+is 1.5–25× above the true error at every degree 2–12 (``tests/test_taylor_accuracy.py``).
 Estimates are in ``metadata["relative_error"]``; a degree above ``max_relative_error``
 (1e-3) is refused with :class:`~fjr_pin.exceptions.DegreeError` or, with
 ``on_inaccurate="cap"``, capped with a :class:`TaylorAccuracyWarning`.  Measured achievable
@@ -167,12 +167,13 @@ def directional_taylor_with_error(
     r""":func:`directional_taylor` and an estimate of the absolute error of its coefficients.
 
     Error model, per direction ξ and output: the samples carry an error
-    :math:`\varepsilon_s = \max(|a_{S-1}|, |a_{S-2}|) + 16\,\epsilon\max_s|\varphi(t_s)|`
+    :math:`\varepsilon_s = \max(|a_{S-1}|, |a_{S-2}|) + 8\,\epsilon\max_s|\varphi(t_s)|`
     (the Chebyshev tail of the interpolant, which bounds the aliased truncation error, plus
     round-off of the function values; ε the machine epsilon).  The Taylor coefficient
-    :math:`c_m = T_m\cdot\varphi(t)` then errs by at most :math:`\varepsilon_s\|T_m\|_1`
-    (:math:`\|T_m\|_1 \approx \rho^{-m}` times the Chebyshev-to-monomial growth), and the
-    lattice interpolation multiplies that by :math:`|\mathrm{pinv}(\Xi_m)|` row-wise.
+    :math:`c_m = T_m\cdot\varphi(t)` then errs by about :math:`\varepsilon_s\|T_m\|_2`
+    (independent rounding errors; :math:`\|T_m\| \approx \rho^{-m}` times the
+    Chebyshev-to-monomial growth), and the lattice interpolation multiplies that by
+    :math:`|\mathrm{pinv}(\Xi_m)|` row-wise.
 
     Returns
     -------
