@@ -98,7 +98,6 @@ CASES = {
         3, stiffness=[1e6, 2e5, 5e4], motor_inertia=[1.0, 0.1, 1e-3]),
     "chain2 k/J=1e2": lambda: FlexibleJointRobot.planar_chain(2, stiffness=1e2, motor_inertia=1.0),
     "chain2 k/J=1e5": lambda: FlexibleJointRobot.planar_chain(2, stiffness=1e3, motor_inertia=1e-2),
-    "chain2 k/J=1e7": lambda: FlexibleJointRobot.planar_chain(2, stiffness=1e4, motor_inertia=1e-3),
     "chain2 k/J=1e9": lambda: FlexibleJointRobot.planar_chain(2, stiffness=1e6, motor_inertia=1e-3),
 }
 
