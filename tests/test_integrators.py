@@ -68,8 +68,9 @@ def test_divergence_and_underflow_are_statuses():
     def blow(t, y, out):
         out[:] = 1e6 * y**3
 
-    r = integrate_hold(get_tableau("DOP853"), blow, 0.0, 1.0, np.ones(2), 1e6 * np.ones(2),
-                       1e-3, rtol=1e-8, atol=1e-10, hmin=1e-15, threshold=1e3)
+    with np.errstate(all="ignore"):
+        r = integrate_hold(get_tableau("DOP853"), blow, 0.0, 1.0, np.ones(2), 1e6 * np.ones(2),
+                           1e-3, rtol=1e-8, atol=1e-10, hmin=1e-15, threshold=1e3)
     assert r.status in ("diverged", "step_underflow")
     with pytest.raises(ParameterError, match="DOPRI5"):
         get_tableau("RK4")

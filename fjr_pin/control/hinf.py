@@ -225,7 +225,8 @@ class HinfTrackingController(TrackingController):
         self.designs = self._design_all(gamma, gamma_factor, progress)
         self.gamma = self.designs[0].gamma
         self.control_period = control_period
-        self.sampled_checks = check_designs(self.designs, control_period, what=self.name)
+        self.sampled_checks = check_designs(self.designs, control_period,
+                                            what=f"the {self.name} design")
 
     # ------------------------------------------------------------------ design
     def _problem(self, x0: FloatArray, u0: FloatArray, gamma: float) -> HinfProblem:
