@@ -49,7 +49,7 @@ def test_controller_keys_come_from_the_signatures() -> None:
         params = inspect.signature(cls.__init__).parameters
         own = {n for n, p in params.items() if p.kind is inspect.Parameter.KEYWORD_ONLY}
         keys = set(schema.CONTROLLERS[type_name])
-        assert own - {"progress", "horizon"} <= keys, type_name
+        assert own - set(schema._RUNNER_SET) <= keys, type_name
     # LinearHinf forwards **kwargs to HinfTrackingController, minus `degree`
     assert set(schema.CONTROLLERS["linear"]) == set(schema.CONTROLLERS["hinf"]) - {"degree"}
     assert schema.CONTROLLERS["hinf"]["degree"] == 3

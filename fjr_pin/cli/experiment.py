@@ -383,7 +383,8 @@ def build_controller(exp: Experiment, robot: FlexibleJointRobot, reference: Refe
     cls = CONTROLLER_CLASSES[kind]
     if kind in ("hinf", "linear"):
         is_p2p = exp.config["reference"]["type"] == "p2p"
-        c.update(progress=progress, horizon=_horizon(exp) if is_p2p else None)
+        c.update(progress=progress, horizon=_horizon(exp) if is_p2p else None,
+                 control_period=exp.config["simulation"]["control_period"])
     return cast("TrackingController", cls(robot, reference, **c))
 
 

@@ -217,7 +217,7 @@ TOML_KINDS: dict[str, str] = {
 }
 
 #: Keyword parameters the experiment runner sets itself, never read from a file.
-_RUNNER_SET = ("progress", "horizon")
+_RUNNER_SET = ("progress", "horizon", "control_period")
 
 
 def _controller_classes() -> dict[str, type]:
