@@ -18,6 +18,9 @@ def _claims(report: str) -> list[str]:
     return [line for line in section.splitlines() if re.match(r"^\| \d \| ", line)]
 
 
+VERDICT = r"\*\*(holds|does NOT hold|not tested|tie — not reproduced)\*\*"
+
+
 @pytest.mark.parametrize("study", ["paper-1dof", "paper-2dof"])
 def test_reproduce_quick_writes_report_csv_plots_and_animation(study: str, tmp_path: Path,
                                                                capsys) -> None:  # type: ignore[no-untyped-def]
@@ -29,7 +32,7 @@ def test_reproduce_quick_writes_report_csv_plots_and_animation(study: str, tmp_p
     claims = _claims(report)
     assert claims, "the report has no claims table"
     for line in claims:
-        assert re.search(r"\*\*(holds|does NOT hold|not tested)\*\*", line), line
+        assert re.search(VERDICT, line), line
     if study == "paper-1dof":
         assert len(claims) == 6
     csvs = sorted(out.glob("*.csv"))
@@ -46,3 +49,16 @@ def test_reproduce_quick_writes_report_csv_plots_and_animation(study: str, tmp_p
     assert pngs and all(p.stat().st_size > 5000 for p in pngs)
     html = (out / "animation.html").read_text()
     assert "<html" in html.lower() and len(html) > 10_000
+    # every plot is shown in the report with a caption that explains its title
+    for p in pngs:
+        assert re.search(rf"^\*{re.escape(p.name)}\*: \S", report, re.M), p.name
+    if study == "paper-1dof":
+        # effort plots for claims 1, 4 and 6
+        for stem in ("table1_small_error", "weights", "table3_sin8t"):
+            assert (out / f"{stem}_effort.png").exists(), stem
+        # claim 6's evidence is complete, and its tuning notes sit in section 6
+        assert "rule: ≤ ½ of every tracking composite law" in claims[5]
+        sec6 = report.split("## 6. Table III", 1)[1].split("\n## ", 1)[0]
+        assert "composite PID [7]:" in sec6 and "composite H∞ [8]:" in sec6
+        sec5 = report.split("## 5. Robustness", 1)[1].split("\n## ", 1)[0]
+        assert "composite PID [7]:" not in sec5

@@ -456,8 +456,8 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_design)
 
     p = sub.add_parser("reproduce", help="reproduce a study of the paper")
-    p.add_argument("study", choices=["paper-1dof", "paper-2dof", "ur5"],
-                   help="which study")
+    p.add_argument("study", choices=["paper-1dof", "paper-2dof", "ur5", "suite"],
+                   help="which study (suite: the tracking benchmark suite)")
     p.add_argument("--out", required=True, help="output folder (report.md, CSV, PNG, HTML)")
     p.add_argument("--quick", action="store_true",
                    help="reduced length (2 s runs, few samples), as in CI")

@@ -1,4 +1,5 @@
-"""The paper's studies, reproduced: ``fjr-pin reproduce paper-1dof | paper-2dof --out DIR``.
+"""The paper's studies, reproduced: ``fjr-pin reproduce paper-1dof | paper-2dof --out DIR``,
+and the tracking benchmark suite (``fjr-pin reproduce suite``, :mod:`.suite`).
 
 Each study writes ``report.md`` (our numbers beside the paper's, the caveats of the reading
 notes, and a verdict with numbers for each of the paper's six claims), CSV tables, PNG
@@ -11,8 +12,12 @@ interval-average feedforward, the adaptive Dormand–Prince integrator of
 
 The paper's claims (reading notes) and the rule used to judge each:
 
+Any two measurements that differ by less than 1 % are a tie (:mod:`.verdicts`); a claim
+that rests on a tie is reported as "tie — not reproduced", never as "holds".
+
 1. NL H∞ tracks as well or better with less effort than linear H∞ — holds if, from the
-   same small initial error, ‖e‖₂(NL) ≤ 1.02·‖e‖₂(lin) and ‖Δu‖₂(NL) < ‖Δu‖₂(lin).
+   same small initial error, ‖e‖₂(NL) is lower or tied and ‖Δu‖₂(NL) is lower beyond the
+   tie band; a tied effort is "tie — not reproduced".
 2. Larger domain of attraction; from x0 = 0 the linear design goes unstable — holds if
    the NL radius along the x0 = 0 direction exceeds the linear one for most γ on the grid
    and the linear design fails from x0 = 0 for some γ where NL converges.
@@ -21,9 +26,14 @@ The paper's claims (reading notes) and the rule used to judge each:
 4. Nonlinear weights lower the peak effort — holds if ‖u‖∞ with the polynomial weight
    is below that of the linear weight with the same first-order coefficient.
 5. With ±10 % parameter error tracking degrades only slightly — holds if the worst
-   ‖e‖∞ over the corners and the Monte Carlo is within 2× the nominal run's (same start).
-6. Much less effort than composite PID and composite H∞ — holds if ‖Δu‖₂(NL) is at
-   most half of each composite controller's at their fairly tuned gains.
+   ‖e‖₂ over the corners and the Monte Carlo is within 2× that of the nominal run under
+   identical conditions (same design, start and reference).  Judged for the paper's
+   weighted design (Table II), and reported for the default design too.
+6. Much less effort than composite PID and composite H∞ — holds if the total effort
+   ‖u‖₂(NL) is at most half of each composite controller's, the composite controllers
+   tuned by the fair protocol of :mod:`fjr_pin.control.tuning` on the same actuators.  A
+   composite controller that does not track (tail ‖e‖∞ above 10 % of the reference
+   amplitude, or a failed run) is reported as such and not counted as a win.
 """
 
 from __future__ import annotations
@@ -36,19 +46,22 @@ from fjr_pin.studies.arm import arm_study
 from fjr_pin.studies.common import StudyOptions
 from fjr_pin.studies.paper_1dof import paper_1dof
 from fjr_pin.studies.paper_2dof import paper_2dof
+from fjr_pin.studies.suite import suite_study
 
-__all__ = ["STUDIES", "StudyOptions", "arm_study", "paper_1dof", "paper_2dof", "run_study"]
+__all__ = ["STUDIES", "StudyOptions", "arm_study", "paper_1dof", "paper_2dof", "run_study",
+           "suite_study"]
 
 STUDIES: dict[str, Callable[..., Path]] = {
     "paper-1dof": paper_1dof,
     "paper-2dof": paper_2dof,
     "ur5": arm_study,
+    "suite": suite_study,
 }
 
 
 def run_study(name: str, out_dir: str | Path, *, quick: bool = False,
               progress: bool | None = None) -> Path:
-    """Run a study by name (``paper-1dof``, ``paper-2dof``, ``ur5``)."""
+    """Run a study by name (``paper-1dof``, ``paper-2dof``, ``ur5``, ``suite``)."""
     if name not in STUDIES:
         raise ParameterError(f"unknown study {name!r}; choose one of {sorted(STUDIES)}")
     base = StudyOptions.quick() if quick else StudyOptions()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -11,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from fjr_pin._io import atomic_write_text
 from fjr_pin._progress import progress as _progress
 from fjr_pin.control import HinfTrackingController
 from fjr_pin.control.base import TrackingController
@@ -18,6 +20,7 @@ from fjr_pin.exceptions import FjrPinError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.reference import Reference
 from fjr_pin.sim.simulate import SimulationResult, simulate
+from fjr_pin.studies.verdicts import HOLDS, NOT_HOLDS, NOT_TESTED
 
 __all__ = [
     "METRICS",
@@ -41,13 +44,20 @@ class StudyOptions:
     roa_directions: int = 8
     gamma_grid: tuple[float, ...] = (1.2, 1.5, 2.0, 4.0, 8.0)
     tuning_scales: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 4.0)
+    roa_caps: tuple[float, ...] = (8.0, 32.0)
+    tuning_points: int = 4
+    tuning_rounds: int = 2
+    tuning_plants: int = 1
     animation: bool = True
     progress: bool | None = None
+    reduced: bool = False
 
     @classmethod
     def quick(cls) -> StudyOptions:
+        """The reduced CI version (``fjr-pin reproduce ... --quick``; ``reduced=True``)."""
         return cls(t_final=2.0, monte_carlo=3, all_corners=False, roa_directions=2,
-                   gamma_grid=(1.5, 4.0), tuning_scales=(0.5, 2.0))
+                   gamma_grid=(1.5, 4.0), tuning_scales=(0.5, 2.0), roa_caps=(8.0,),
+                   tuning_points=3, tuning_rounds=1, tuning_plants=0, reduced=True)
 
 
 @dataclass
@@ -71,9 +81,20 @@ class Report:
             self.lines.append("| " + " | ".join(fmt(v) for v in r) + " |")
         self.lines.append("")
 
-    def claim(self, text: str, holds: bool | None, evidence: str) -> None:
-        verdict = "not tested" if holds is None else ("holds" if holds else "does NOT hold")
+    def claim(self, text: str, holds: bool | None | str, evidence: str) -> None:
+        """Record a claim: ``holds`` is a verdict of :mod:`fjr_pin.studies.verdicts` or a
+        bool (True: holds, False: does not hold, None: not tested)."""
+        if isinstance(holds, str):
+            verdict = holds
+        else:
+            verdict = NOT_TESTED if holds is None else (HOLDS if holds else NOT_HOLDS)
         self.claims.append((text, verdict, evidence))
+
+    def figure(self, name: str, caption: str) -> None:
+        """A written plot, shown where it is written with the caption that explains its
+        title."""
+        self.files.append(name)
+        self.lines += [f"![{name}]({name})", "", f"*{name}*: {caption}", ""]
 
     def write(self, setup: str) -> Path:
         out = [f"# {self.title}", "", setup, "", "## The paper's claims in this reproduction", ""]
@@ -84,9 +105,7 @@ class Report:
         out += self.lines
         if self.files:
             out += ["", "## Files", ""] + [f"- `{f}`" for f in sorted(self.files)]
-        path = self.out / "report.md"
-        path.write_text("\n".join(out) + "\n")
-        return path
+        return atomic_write_text(self.out / "report.md", "\n".join(out) + "\n")
 
 
 def fmt(v: Any) -> str:
@@ -103,11 +122,13 @@ def fmt(v: Any) -> str:
 
 
 def write_csv(path: Path, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for r in rows:
-            w.writerow([(float(v) if isinstance(v, np.floating) else v) for v in r])
+    """Write a CSV table atomically; returns the file name."""
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(header)
+    for r in rows:
+        w.writerow([(float(v) if isinstance(v, np.floating) else v) for v in r])
+    atomic_write_text(path, buf.getvalue())
     return path.name
 
 
@@ -133,37 +154,128 @@ def settling_time(res: SimulationResult, tol: float) -> float:
     return float(res.t[above[-1] + 1])
 
 
-def save_plots(results: dict[str, SimulationResult], out: Path, stem: str,
-                report: Report) -> None:
-    try:
-        from fjr_pin import viz
-    except ImportError:  # pragma: no cover - viz ships with the package
+def saturated_time(result: SimulationResult, limit: Any) -> float:
+    r"""Time [s] during which some joint's input is at its limit: Σ_k h_k [∃j: |u_j| ≥ ū_j].
+
+    ``result.u`` holds the applied (clipped) inputs at the recorded times, each held until
+    the next recorded time.  The simulator's ``t_saturated`` metric is used when present.
+    """
+    m = result.metrics
+    if "t_saturated" in m:
+        return float(m["t_saturated"])
+    t = np.asarray(result.t, dtype=float)
+    u = np.asarray(result.u, dtype=float)
+    if t.size < 2:
+        return 0.0
+    lim = np.asarray(limit, dtype=float)
+    at = np.any(np.abs(u[:-1]) >= lim * (1.0 - 1e-9), axis=1)
+    return float(np.sum(np.diff(t)[at]))
+
+
+def coincidence(results: dict[str, SimulationResult], field: str, unit: str) -> str:
+    """A caption sentence: whether the runs' ``field`` curves differ visibly, and by how much
+    (:func:`fjr_pin.viz.curve_spread`; below 1 % of the peak they coincide)."""
+    from fjr_pin import viz
+
+    spread, peak = viz.curve_spread(results, field)
+    if len(results) < 2 or peak == 0:
+        return ""
+    if spread < 0.01 * peak:
+        return (f"The curves coincide: they differ by at most {spread:.2g} {unit} "
+                f"({100 * spread / peak:.2g} % of the peak {peak:.3g} {unit}).")
+    return f"The curves differ by up to {spread:.3g} {unit} ({spread / peak:.0%} of the peak)."
+
+
+def comparison_figures(results: dict[str, SimulationResult], out: Path, stem: str,
+                       report: Report, what: str, effort: bool = True) -> None:
+    """The tracking-error comparison and (``effort``) the effort comparison of ``results``,
+    each shown in the report with a caption that explains it."""
+    from fjr_pin import viz
+
+    if not results:
         return
-    fn = getattr(viz, "plot_comparison", None)
-    if fn is not None:
-        written = fn(results, out / f"{stem}.png")
-        for p in written if isinstance(written, (list, tuple)) else [written]:
-            report.files.append(Path(p).name)
+    for p in viz.plot_comparison(results, out / f"{stem}.png"):
+        report.figure(Path(p).name,
+                      f"\"Tracking error by controller\": e = q − q_d [rad] over time for "
+                      f"{what}; the legend gives each run's ‖e‖∞. "
+                      + coincidence(results, "e", "rad"))
+    if effort:
+        for p in viz.plot_effort_comparison(results, out / f"{stem}_effort.png"):
+            report.figure(Path(p).name,
+                          "\"Effort by controller\": top, the total torque |u(t)| [N·m] "
+                          "(Euclidean norm over the joints; legend ‖u‖₂); bottom, the "
+                          "feedback part |u − u*(t)| [N·m] on a log scale (legend ‖Δu‖₂); "
+                          f"for {what}. " + coincidence(results, "u", "N·m") + " "
+                          + coincidence(results, "du", "N·m"))
+
+
+def roa_raised(robot: FlexibleJointRobot, ctrl: HinfTrackingController, n_directions: int,
+               caps: Sequence[float], t_final: float, progress: bool | None) -> Any:
+    """:func:`~fjr_pin.sim.roa.region_of_attraction` with the search cap raised: directions
+    that still converge at a cap are bisected again under the next cap of ``caps``.  In the
+    result, ``s_max`` is the last cap used and radii equal to it are "≥ cap"."""
+    from fjr_pin.sim.roa import RegionOfAttraction, region_of_attraction
+
+    roa = region_of_attraction(robot, ctrl, n_directions=n_directions, seed=0,
+                               s_max=float(caps[0]), t_final=t_final, progress=progress)
+    radii = np.array(roa.radii, dtype=float)
+    runs, cap = roa.n_simulations, float(caps[0])
+    for nxt in caps[1:]:
+        at = radii >= cap * (1.0 - 1e-12)
+        if not np.any(at):
+            break
+        more = region_of_attraction(robot, ctrl, directions=roa.directions[at],
+                                    s_max=float(nxt), t_final=t_final, certify=False,
+                                    progress=progress)
+        radii[at] = more.radii
+        runs += more.n_simulations
+        cap = float(nxt)
+    return RegionOfAttraction(directions=roa.directions, radii=radii, scale=roa.scale,
+                              s_max=cap, level=roa.level, level_radii=roa.level_radii,
+                              n_simulations=runs,
+                              settings={**roa.settings, "caps": [float(c) for c in caps]})
 
 
 def roa_plots(roa: Any, ctrl: HinfTrackingController, out: Path, stem: str,
-               report: Report) -> None:
+              report: Report) -> None:
     """Bisection radii per direction, and a (q, θ) slice of a sublevel set of V: {V ≤ c*}
-    if the certificate is non-trivial, else the level V = V(0.1 rad link error)."""
+    if the certificate is non-trivial, else the level V = V(0.1 rad link error); each with
+    a caption that explains its title."""
     from fjr_pin import viz
 
+    n_cap = int(np.sum(roa.radii >= roa.s_max * (1.0 - 1e-12)))
+    caps = roa.settings.get("caps", [roa.s_max])
     for p in viz.plot_roa(roa, out / f"{stem}_radii.png"):
-        report.files.append(Path(p).name)
+        report.figure(Path(p).name,
+                      f"\"Region of attraction\" of {ctrl.name}: for each of "
+                      f"{roa.radii.size} seeded random directions d (unit vectors in the "
+                      "error state x − x*, rad and rad/s alike) the largest scale s such "
+                      "that the run from x*(0) + s·d converges (bisection by simulation), "
+                      "sorted; the title gives the smallest and the mean radius.  The "
+                      f"search cap was raised through {caps}; {n_cap} bar(s) still converge "
+                      f"at the last cap {roa.s_max:g} and are marked \"≥ cap\" (their true "
+                      "radius is larger).  Red dots: extent of the sampled certificate "
+                      "{V < c*} along the same directions.")
     design = ctrl.designs[0]
     n = ctrl.n_joints
     level = roa.level
-    if not (math.isfinite(level) and level > 1e-6):
+    certified = math.isfinite(level) and level > 1e-6
+    if not certified:
         e = np.zeros(4 * n)
         e[0] = 0.1
         level = float(design.value(e))
+    why = (f"c = c* = {level:.3g} is the sampled certificate (V̇ < 0 on every sample "
+           "inside)" if certified else
+           f"c = {level:.3g} is V at a 0.1 rad link error (δq1 = 0.1, the other states 0), "
+           "because the sampled certificate c* is trivial here: V of a fixed design is not "
+           "a Lyapunov function of the time-varying tracking-error system")
     for p in viz.plot_level_slice(design, level, out / f"{stem}_level_slice.png",
                                   dims=(0, 2 * n)):
-        report.files.append(Path(p).name)
+        report.figure(Path(p).name,
+                      f"\"Slice of {{V ≤ {level:.3g}}}\": the sublevel set of the value "
+                      f"function V of {ctrl.name} in the plane of the link error δq1 and "
+                      f"the motor error δθ1, the other error states at 0 (the centre); "
+                      f"{why}.  Grey: the levels c/16 and c/4.")
 
 
 def animation(robot: FlexibleJointRobot, res: SimulationResult, out: Path,
@@ -235,7 +347,7 @@ def comparison(robot: FlexibleJointRobot, ref: Reference, T: float, rep: Report,
     header = ["controller", "success", *METRICS, *(f"e_linf joint {j + 1}" for j in range(n))]
     rep.table(header, rows)
     rep.files.append(write_csv(rep.out / f"{stem}.csv", header, rows))
-    save_plots(runs, rep.out, stem, rep)
+    comparison_figures(runs, rep.out, stem, rep, f"the runs of `{stem}.csv`", effort=False)
     return runs
 
 

@@ -22,12 +22,23 @@ from fjr_pin.studies.common import (
     Report,
     StudyOptions,
     animation,
+    comparison_figures,
     result_row,
     roa_plots,
+    roa_raised,
     run_closed_loop,
-    save_plots,
+    saturated_time,
     settling_time,
     write_csv,
+)
+from fjr_pin.studies.verdicts import (
+    HOLDS,
+    NOT_HOLDS,
+    TIE_VERDICT,
+    compare,
+    verdict_effort_vs_baselines,
+    verdict_robustness,
+    verdict_tracks_with_less_effort,
 )
 
 __all__ = ["paper_1dof"]
@@ -75,15 +86,18 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
     rep.table(["controller", "start", "success", *METRICS], rows)
     rep.files.append(write_csv(out / "table1.csv", ["controller", "start", "success",
                                                       *METRICS], rows))
-    save_plots(results_small, out, "table1_small_error", rep)
+    comparison_figures(results_small, out, "table1_small_error", rep,
+                        "the three designs from x*(0) + [0.1, 0, 0, 0]")
     lin, nl = results_small["linear H∞ (d=1)"], results_small["nonlinear H∞ (d=3)"]
-    c1 = (nl.metrics["e_l2"] <= 1.02 * lin.metrics["e_l2"]
-          and nl.metrics["du_l2"] < lin.metrics["du_l2"])
+    ce = compare(nl.metrics["e_l2"], lin.metrics["e_l2"])
+    cu = compare(nl.metrics["du_l2"], lin.metrics["du_l2"])
     rep.claim(
-        "NL H∞ tracks as well or better with less effort than linear H∞", c1,
-        f"from e0 = 0.1 rad: ‖e‖₂ {nl.metrics['e_l2']:.4g} vs {lin.metrics['e_l2']:.4g}, "
-        f"‖Δu‖₂ {nl.metrics['du_l2']:.4g} vs {lin.metrics['du_l2']:.4g} (NL vs linear)",
+        "NL H∞ tracks as well or better with less effort than linear H∞",
+        verdict_tracks_with_less_effort(ce, cu),
+        f"from e0 = 0.1 rad, NL vs linear: ‖e‖₂ {ce.text()}, ‖Δu‖₂ {cu.text()}; total "
+        f"effort ‖u‖₂ {nl.metrics['u_l2']:.6g} vs {lin.metrics['u_l2']:.6g}",
     )
+
 
     # --------------------------------------------------------------- Figure 6
     next(bar)
@@ -116,7 +130,8 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
                                  "nl_converges", "nl_radius"], rows6))
     lin_r = {f: r for f, d, _, r in fails if d == 1}
     nl_r = {f: r for f, d, _, r in fails if d == 3}
-    better = sum(nl_r[f] > lin_r[f] * 1.001 for f in opt.gamma_grid)
+    # NL larger by more than the 1 % tie band (compare: lower is better, so lin vs NL)
+    better = sum(compare(lin_r[f], nl_r[f]).outcome == "better" for f in opt.gamma_grid)
     lin_fail_nl_ok = any(
         (not cl) and cn for (f, d, cl, _), (_, _, cn, _) in
         zip([x for x in fails if x[1] == 1], [x for x in fails if x[1] == 3], strict=True)
@@ -125,24 +140,32 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
     rep.claim(
         "NL H∞ has a larger domain of attraction; from x0 = 0 linear H∞ goes unstable "
         "while NL keeps tracking", c2,
-        f"NL radius larger for {better}/{len(opt.gamma_grid)} γ; a γ where linear fails and "
+        f"NL radius larger (beyond the 1 % tie band) for {better}/{len(opt.gamma_grid)} γ; a "
+        "γ where linear fails and "
         f"NL converges from x0 = 0: {'yes' if lin_fail_nl_ok else 'none'}",
     )
     # random-direction region of attraction at the default γ (with the V certificate)
     roa_rows = []
+    roas: list[tuple[Any, HinfTrackingController, int]] = []
     for deg in (1, 3):
         c = ctrls["linear H∞ (d=1)" if deg == 1 else "nonlinear H∞ (d=3)"]
-        roa = region_of_attraction(robot, c, n_directions=opt.roa_directions, seed=0,
-                                   s_max=8.0, t_final=min(T, 5.0), progress=opt.progress)
-        roa_plots(roa, c, out, f"roa_d{deg}", rep)
+        roa = roa_raised(robot, c, opt.roa_directions, opt.roa_caps, min(T, 5.0),
+                          opt.progress)
+        roas.append((roa, c, deg))
         s = roa.summary()
-        roa_rows.append([c.name, s["min_radius"], s["mean_radius"], s["level"],
-                         s["level_min_radius"], roa.n_simulations])
+        n_cap = int(np.sum(roa.radii >= roa.s_max * (1.0 - 1e-12)))
+        roa_rows.append([c.name, s["min_radius"], s["mean_radius"], f"{n_cap} (≥ {roa.s_max:g})",
+                         s["level"], s["level_min_radius"], roa.n_simulations])
     rep.para(f"Region of attraction at γ = 2γ* along {opt.roa_directions} seeded random "
-             "directions (unit vectors in x; radius capped at 8), with the sampled "
-             "V-sublevel certificate c* (largest sublevel set of V with V̇ < 0 on samples):")
-    rep.table(["controller", "min radius", "mean radius", "c*", "min radius of {V < c*}",
-               "simulations"], roa_rows)
+             "directions (unit vectors in x), the bisection cap raised through "
+             f"{list(opt.roa_caps)} for the directions that still converged at a cap, with "
+             "the sampled V-sublevel certificate c* (largest sublevel set of V with V̇ < 0 "
+             "on samples):")
+    rep.table(["controller", "min radius", "mean radius", "directions at the cap", "c*",
+               "min radius of {V < c*}", "simulations"], roa_rows)
+    for roa, c, deg in roas:
+        roa_plots(roa, c, out, f"roa_d{deg}", rep)
+
 
     # ---------------------------------------------------------------- Table II
     next(bar)
@@ -184,6 +207,7 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
     # ------------------------------------------------------ nonlinear weighting
     next(bar)
     rows4, peaks = [], {}
+    res4: dict[str, SimulationResult] = {}
     lin_w = ["5000*q1", "100*dq1", "100*th1", "100*dth1"]
     nl_w = ["5000*q1 + 12000*q1**2 + 15000*q1**3", "100*dq1", "100*th1", "100*dth1"]
     for label, outp in (("linear weight 5000x1", lin_w), ("nonlinear weight", nl_w)):
@@ -191,6 +215,7 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
             c = HinfTrackingController(robot, ref5, degree=3, output=outp)
             r = run_closed_loop(robot, c, T, x_star0 + e_small)
             peaks[label] = r.metrics["u_linf"]
+            res4[label] = r
             rows4.append([label, c.gamma, r.success, *(r.metrics[k] for k in METRICS)])
         except FjrPinError as exc:
             rows4.append([label, "failed: " + str(exc)[:80]] + [float("nan")] * 7)
@@ -200,128 +225,154 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
     rep.table(["penalty", "γ", "success", *METRICS], rows4)
     rep.files.append(write_csv(out / "weights.csv", ["penalty", "gamma", "success",
                                                        *METRICS], rows4))
+    comparison_figures(res4, out, "weights", rep,
+                       "the linear and the nonlinear weight on z1 (degree 3, same start)")
     if len(peaks) == 2:
-        c4 = peaks["nonlinear weight"] < peaks["linear weight 5000x1"]
-        rep.claim("nonlinear weights lower the peak effort", c4,
-                  f"‖u‖∞ {peaks['nonlinear weight']:.4g} vs "
-                  f"{peaks['linear weight 5000x1']:.4g} (nonlinear vs linear weight)")
+        c4 = compare(peaks["nonlinear weight"], peaks["linear weight 5000x1"])
+        rep.claim("nonlinear weights lower the peak effort",
+                  {"better": HOLDS, "worse": NOT_HOLDS, "tie": TIE_VERDICT}[c4.outcome],
+                  f"‖u‖∞ {c4.text()} (nonlinear vs linear weight)")
     else:
         rep.claim("nonlinear weights lower the peak effort", None, "a design failed")
 
     # --------------------------------------------------------------- robustness
     next(bar)
-    c_nl = ctrls["nonlinear H∞ (d=3)"]
-    nominal = results_small["nonlinear H∞ (d=3)"]
     keys = ("mass", "length", "stiffness", "motor_inertia")
-    rows5 = []
-    worst = 0.0
     corners = list(itertools.product((-1.0, 1.0), repeat=len(keys)))
     if not opt.all_corners:
         corners = [corners[0], corners[-1]]
-    for signs in corners:
-        fac = {k: 1.0 + 0.1 * s for k, s in zip(keys, signs, strict=True)}
-        plant = robot.scaled(fac)
-        r = run_closed_loop(plant, c_nl, T, x_star0 + e_small)
-        worst = max(worst, r.metrics["e_linf"] if r.success else math.inf)
-        rows5.append(["corner " + " ".join(f"{k}{'+' if s > 0 else '−'}" for k, s
-                                           in zip(keys, signs, strict=True)), r.success,
-                      *(r.metrics[k] for k in METRICS)])
-    mc = []
-    for i in range(opt.monte_carlo):
-        plant = robot.perturbed(0.1, seed=1000 + i)
-        r = run_closed_loop(plant, c_nl, T, x_star0 + e_small)
-        mc.append(r)
-        worst = max(worst, r.metrics["e_linf"] if r.success else math.inf)
+    plants5 = [("corner " + " ".join(f"{k}{'+' if s_ > 0 else '−'}" for k, s_
+                                     in zip(keys, signs, strict=True)),
+                robot.scaled({k: 1.0 + 0.1 * s_ for k, s_ in zip(keys, signs, strict=True)}))
+               for signs in corners]
+    plants5 += [(f"random (seed {1000 + i})", robot.perturbed(0.1, seed=1000 + i))
+                for i in range(opt.monte_carlo)]
+    designs5: list[tuple[str, HinfTrackingController, SimulationResult]] = [
+        ("default z = [x; u] (d=3)", ctrls["nonlinear H∞ (d=3)"],
+         results_small["nonlinear H∞ (d=3)"])]
+    if 3 in res2:
+        designs5.append(("paper's weighted z = [10⁴x1, 100x2, 100x3, 100x4, u] (d=3)",
+                         res2[3][0], res2[3][1]))
+    rows5, judged = [], {}
+    for label, c5, nominal in designs5:
+        runs5 = [(pname, run_closed_loop(plant, c5, T, x_star0 + e_small))
+                 for pname, plant in plants5]
+        rows5.append([label, "nominal", nominal.success, *(nominal.metrics[k] for k in METRICS)])
+        rows5 += [[label, pname, r.success, *(r.metrics[k] for k in METRICS)]
+                  for pname, r in runs5]
+        worst = {k: max((r.metrics[k] if r.success else math.inf) for _, r in runs5)
+                 for k in ("e_l2", "e_linf_tail", "e_linf")}
+        judged[label] = (verdict_robustness(nominal.metrics["e_l2"], worst["e_l2"]),
+                         nominal.metrics, worst)
     rep.h2("5. Robustness: ±10 % on I, J, m, L, k")
     rep.para("I of the point-mass link is m L², so it follows m and L.  Corners: "
              f"{len(corners)} sign combinations on (m, L, k, J); Monte Carlo: "
-             f"{opt.monte_carlo} plants with "
-             "independent uniform factors in [0.9, 1.1] on mass, inertia, COM, stiffness and "
-             "motor inertia (seeds 1000+).  Same start x*(0) + [0.1, 0, 0, 0].  The paper "
-             "reports ‖e‖₂ rising to 0.17 and ‖e‖∞ to 0.44.")
-    rep.table(["plant", "success", *METRICS], rows5)
-    if mc:
-        arr = {k: np.array([r.metrics[k] for r in mc]) for k in METRICS}
-        stats = [[k, float(np.mean(v)), float(np.std(v)), float(np.min(v)),
-                  float(np.percentile(v, 95)), float(np.max(v))] for k, v in arr.items()]
-        rep.para(f"Monte Carlo over {len(mc)} plants "
-                 f"({sum(r.success for r in mc)} succeeded):")
-        rep.table(["metric", "mean", "std", "min", "95 %", "max"], stats)
-        rep.files.append(write_csv(out / "robustness_monte_carlo.csv",
-                                    ["seed", "success", *METRICS],
-                                    [[1000 + i, r.success, *(r.metrics[k] for k in METRICS)]
-                                     for i, r in enumerate(mc)]))
-    rep.files.append(write_csv(out / "robustness_corners.csv", ["plant", "success",
-                                                                  *METRICS], rows5))
-    ratio = worst / nominal.metrics["e_linf"]
-    rep.claim("with ±10 % parameter error tracking degrades only slightly", ratio <= 2.0,
-              f"worst ‖e‖∞ {worst:.4g} vs nominal {nominal.metrics['e_linf']:.4g} "
-              f"(ratio {ratio:.3g}; paper: ‖e‖₂ 0.17, ‖e‖∞ 0.44)")
+             f"{opt.monte_carlo} plants with independent uniform factors in [0.9, 1.1] on "
+             "mass, inertia, COM, stiffness and motor inertia (seeds 1000+).  Every run, "
+             "nominal and perturbed, starts from x*(0) + [0.1, 0, 0, 0] with the same design "
+             "and reference, so the nominal run is the reference of the comparison (its "
+             "‖e‖∞ is the 0.1 rad initial error itself, hence the rule uses ‖e‖₂).  The "
+             "paper reports ‖e‖₂ rising to 0.17 and ‖e‖∞ to 0.44 for its weighted design.")
+    if len(rows5) <= 40:
+        rep.table(["design", "plant", "success", *METRICS], rows5)
+    else:
+        rep.para(f"The {len(rows5)} per-plant rows are in `robustness.csv`.")
+    rep.files.append(write_csv(out / "robustness.csv", ["design", "plant", "success",
+                                                          *METRICS], rows5))
+    summary5 = []
+    for label, (v, nom, worst) in judged.items():
+        summary5.append([label, nom["e_l2"], worst["e_l2"], worst["e_l2"] / nom["e_l2"],
+                         nom["e_linf_tail"], worst["e_linf_tail"], v])
+    rep.para("Worst over the perturbed plants against the nominal run:")
+    rep.table(["design", "nominal ‖e‖₂", "worst ‖e‖₂", "ratio", "nominal tail ‖e‖∞",
+               "worst tail ‖e‖∞", "verdict (≤ 2×)"], summary5)
+    main5 = designs5[-1][0]
+    v5 = judged[main5][0]
+    rep.claim("with ±10 % parameter error tracking degrades only slightly", v5,
+              "; ".join(f"{lab}: worst ‖e‖₂ {w['e_l2']:.4g} vs nominal {nom['e_l2']:.4g} "
+                        f"(×{w['e_l2'] / nom['e_l2']:.3g}) — {v}"
+                        for lab, (v, nom, w) in judged.items())
+              + f"; verdict from the {'weighted' if len(designs5) > 1 else 'default'} design "
+              "(paper: ‖e‖₂ 0.17, ‖e‖∞ 0.44)")
 
     # ---------------------------------------------------------------- Table III
     next(bar)
-    from fjr_pin.control.baselines import CompositeHinf, CompositePID
-    from fjr_pin.control.tuning import tune_gain_scale
+    from fjr_pin.control.tuning import BASELINE_SPACES, tune_gains
 
     ref8 = Sinusoid(1.0, 8.0)
-    nl8 = HinfTrackingController(robot, ref8, degree=3)
-    runs8: dict[str, SimulationResult] = {}
-    runs8["linear H∞"] = run_closed_loop(robot, HinfTrackingController(robot, ref8, degree=1), T)
-    runs8["nonlinear H∞ (d=3)"] = run_closed_loop(robot, nl8, T)
-    runs8["nonlinear H∞, schedule=reference"] = run_closed_loop(
-        robot, HinfTrackingController(robot, ref8, degree=3, schedule="reference"), T)
-    x8, _ = nl8.desired(0.0)
-    budget = 1.5 * max(r.metrics["u_linf"] for r in runs8.values())
+    hinf8 = {
+        "linear H∞": HinfTrackingController(robot, ref8, degree=1),
+        "nonlinear H∞ (d=3)": HinfTrackingController(robot, ref8, degree=3),
+        "nonlinear H∞, schedule=reference": HinfTrackingController(robot, ref8, degree=3,
+                                                                   schedule="reference"),
+    }
+    free = {k: run_closed_loop(robot, c, T) for k, c in hinf8.items()}
+    budget = 1.5 * max(r.metrics["u_linf"] for r in free.values())
+    # same actuators for everybody: |u| ≤ budget
+    runs8 = {k: run_closed_loop(robot, c, T, torque_limit=budget) for k, c in hinf8.items()}
+    tune_plants = [robot] + [robot.perturbed(0.1, seed=s_) for s_ in range(opt.tuning_plants)]
+    notes6: list[str] = []
     tuned: dict[str, Any] = {}
-    for name, cls, kw in (
-        ("composite PID [7]", CompositePID, ("proportional_gain", "derivative_gain",
-                                            "integral_gain")),
-        ("composite H∞ [8]", CompositeHinf, ()),
-    ):
-        defaults = cls(robot, ref8)
+    tracks: dict[str, bool] = {}
+    for name, space_name in (("composite PID [7]", "composite PID"),
+                             ("composite H∞ [8]", "composite H∞")):
+        space = BASELINE_SPACES[space_name]
 
-        def make(s: float, cls: Any = cls, kw: tuple[str, ...] = kw,
-                 defaults: Any = defaults) -> Any:
-            if kw:
-                return cls(robot, ref8, **{k: s * np.asarray(getattr(defaults, k))
-                                           for k in kw})
-            return cls(robot, ref8, input_weight=1.0 / s)
+        def objective(g: Any, space: Any = space) -> float:
+            try:
+                c = space.build(robot, ref8, g, None)
+            except FjrPinError:
+                return math.inf
+            return float(np.median([
+                r.metrics["e_l2"] if r.success else math.inf
+                for r in (run_closed_loop(p, c, T, torque_limit=budget) for p in tune_plants)]))
 
-        def evaluate(c: Any) -> dict[str, float]:
-            r = run_closed_loop(robot, c, T)
-            return {**r.metrics, "success": float(r.success)}
-
-        try:
-            tr = tune_gain_scale(make, evaluate, budget=budget,
-                                 scales=opt.tuning_scales, effort="u_linf")
-            tuned[name] = tr
-            runs8[name] = run_closed_loop(robot, tr.controller, T)
-        except FjrPinError as exc:
-            rep.para(f"{name}: no gain within the budget ({exc})")
+        search = tune_gains(objective, space.ranges, points=opt.tuning_points,
+                            rounds=opt.tuning_rounds, max_widen=2, start=space.defaults)
+        tuned[name] = search
+        r8 = run_closed_loop(robot, space.build(robot, ref8, search.gains, None), T,
+                             torque_limit=budget)
+        runs8[name] = r8
+        tracks[name] = bool(r8.success) and r8.metrics["e_linf_tail"] <= 0.1 * 1.0
+        notes6.append(f"{name}: {search.describe()}; median ‖e‖₂ over the tuning plants "
+                      f"{search.value:.4g}"
+                      + ("" if tracks[name] else
+                         f" — **cannot track** sin 8t within the budget (tail ‖e‖∞ "
+                         f"{r8.metrics['e_linf_tail']:.3g} rad > 0.1 rad = 10 % of the "
+                         "amplitude); not counted as a win"))
     rows3 = []
     for name, r in runs8.items():
-        scale = tuned[name].scale if name in tuned else ""
-        rows3.append([name, scale, r.success, *(r.metrics[k] for k in METRICS),
-                      r.metrics["u_l2"]])
+        gains = tuned[name].describe() if name in tuned else "defaults (γ = 2γ*)"
+        rows3.append([name, gains, r.success, *(r.metrics[k] for k in METRICS),
+                      r.metrics["u_l2"], saturated_time(r, budget)])
     rep.h2("6. Table III: q_d = sin 8t, composite controllers vs H∞")
     rep.para(
         "Paper (reading uncertain): composite PID ‖e‖₂ 0.21, ‖e‖∞ 0.152, effort 7.10e5; "
         "composite H∞ 0.52, 0.39, 0.54e5; nonlinear H∞ 0.132, 0.41, 0.04e5.  Ours from "
-        f"x0 = x*(0).  Fair tuning: each composite controller's gains are scaled by the "
-        f"multiplier in {list(opt.tuning_scales)} with the smallest ‖e‖₂ among those whose "
-        f"peak torque ‖u‖∞ stays within the same budget, {budget:.4g} N·m (1.5× the largest "
-        "peak of the H∞ designs).  The composite laws use the rigid-model feedforward (they "
-        "do not know q_d⁽⁴⁾), so their Δu = u − u* includes the feedforward they lack."
+        f"x*(0).  Same actuators: every controller runs with |u| ≤ {budget:.4g} N·m (1.5× "
+        "the largest peak torque of the unconstrained H∞ designs).  Fair tuning "
+        "(`fjr_pin.control.tuning`): each composite controller's own gains minimise the "
+        f"median ‖e‖₂ over the nominal plant and {opt.tuning_plants} ±10 % plant(s) "
+        f"({opt.tuning_points}-point log grids, {opt.tuning_rounds} round(s), ranges "
+        "widened until the optimum is interior or reported at the edge).  Effort is the "
+        "total torque ‖u‖₂: the composite laws use the rigid-model feedforward (they do "
+        "not know q_d⁽⁴⁾), so their Δu = u − u* would count the feedforward they lack."
     )
-    rep.table(["controller", "gain scale", "success", *METRICS, "u_l2"], rows3)
-    rep.files.append(write_csv(out / "table3.csv", ["controller", "gain_scale", "success",
-                                                      *METRICS, "u_l2"], rows3))
-    save_plots(runs8, out, "table3_sin8t", rep)
-    nl_du = runs8["nonlinear H∞ (d=3)"].metrics["du_l2"]
-    comp = {k: v.metrics["du_l2"] for k, v in runs8.items() if k.startswith("composite")}
-    c6 = bool(comp) and all(nl_du <= 0.5 * v for v in comp.values())
-    rep.claim("much less effort than composite PID and composite H∞", c6 if comp else None,
-              f"‖Δu‖₂ NL {nl_du:.4g} vs " + ", ".join(f"{k} {v:.4g}" for k, v in comp.items()))
+    for note in notes6:
+        rep.para(note)
+    rep.table(["controller", "gains", "success", *METRICS, "u_l2", "t_saturated [s]"], rows3)
+    rep.files.append(write_csv(out / "table3.csv", ["controller", "gains", "success",
+                                                      *METRICS, "u_l2", "t_saturated"], rows3))
+    comparison_figures(runs8, out, "table3_sin8t", rep,
+                        f"q_d = sin 8t from x*(0), |u| ≤ {budget:.4g} N·m")
+    nl_u = runs8["nonlinear H∞ (d=3)"].metrics["u_l2"]
+    comp = {k: runs8[k].metrics["u_l2"] for k in tuned}
+    v6, untracked = verdict_effort_vs_baselines(nl_u, comp, tracks)
+    rep.claim("much less effort than composite PID and composite H∞", v6,
+              f"total effort ‖u‖₂ NL {nl_u:.4g} vs "
+              + ", ".join(f"{k} {v:.4g}" + (" (does not track)" if k in untracked else "")
+                          for k, v in comp.items())
+              + f"; rule: ≤ ½ of every tracking composite law at |u| ≤ {budget:.4g} N·m")
     _schedule_section(robot, opt, rep)
     for _ in bar:
         pass

@@ -15,6 +15,11 @@ from fjr_pin.studies.common import (
     animation,
     comparison,
 )
+from fjr_pin.studies.verdicts import (
+    compare,
+    verdict_effort_vs_baselines,
+    verdict_tracks_with_less_effort,
+)
 
 __all__ = ["paper_2dof"]
 
@@ -40,17 +45,23 @@ def paper_2dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
                 show=opt.progress, plant=robot.perturbed(0.1, seed=0))
     if "nonlinear H∞ (d=3)" in runs_e and "linear H∞" in runs_e:
         nl, lin = runs_e["nonlinear H∞ (d=3)"].metrics, runs_e["linear H∞"].metrics
+        ce, cu = compare(nl["e_l2"], lin["e_l2"]), compare(nl["du_l2"], lin["du_l2"])
         rep.claim("NL H∞ tracks as well or better with less effort than linear H∞ (2-DOF)",
-                  nl["e_l2"] <= 1.02 * lin["e_l2"] and nl["du_l2"] < lin["du_l2"],
-                  f"‖e‖₂ {nl['e_l2']:.4g} vs {lin['e_l2']:.4g}, ‖Δu‖₂ {nl['du_l2']:.4g} vs "
-                  f"{lin['du_l2']:.4g}")
-    comp = {k: v.metrics["du_l2"] for k, v in runs_e.items() if k.startswith("composite")}
+                  verdict_tracks_with_less_effort(ce, cu),
+                  f"NL vs linear: ‖e‖₂ {ce.text()}, ‖Δu‖₂ {cu.text()}")
+    comp = {k: v.metrics["u_l2"] for k, v in runs_e.items() if k.startswith("composite")}
     if comp and "nonlinear H∞ (d=3)" in runs_e:
-        nl_du = runs_e["nonlinear H∞ (d=3)"].metrics["du_l2"]
-        rep.claim("much less effort than the composite controllers (2-DOF, default gains)",
-                  all(nl_du <= 0.5 * v for v in comp.values()),
-                  f"‖Δu‖₂ NL {nl_du:.4g} vs " + ", ".join(f"{k} {v:.4g}"
-                                                         for k, v in comp.items()))
+        nl_u = runs_e["nonlinear H∞ (d=3)"].metrics["u_l2"]
+        amp = 0.4  # the smaller reference amplitude [rad]
+        tr = {k: bool(runs_e[k].success) and runs_e[k].metrics["e_linf_tail"] <= 0.1 * amp
+              for k in comp}
+        v, untracked = verdict_effort_vs_baselines(nl_u, comp, tr)
+        rep.claim("much less effort than the composite controllers (2-DOF, default gains)", v,
+                  f"total effort ‖u‖₂ NL {nl_u:.4g} vs "
+                  + ", ".join(f"{k} {x:.4g}" + (" (does not track)" if k in untracked else "")
+                              for k, x in comp.items())
+                  + "; baselines at their default gains (the fair tuning is in `reproduce "
+                  "suite`)")
     if opt.animation and "nonlinear H∞ (d=3)" in runs_e:
         animation(robot, runs_e["nonlinear H∞ (d=3)"], out, rep)
     setup = (

@@ -4,8 +4,10 @@
 """
 
 from fjr_pin.viz.plots import (
+    curve_spread,
     plot_comparison,
     plot_effort,
+    plot_effort_comparison,
     plot_level_slice,
     plot_roa,
     plot_spring_twist,
@@ -32,9 +34,11 @@ __all__ = [
     "build_animation",
     "close_servers",
     "load_robot_geometry",
+    "curve_spread",
     "offline_visualizer",
     "plot_comparison",
     "plot_effort",
+    "plot_effort_comparison",
     "plot_level_slice",
     "plot_roa",
     "plot_spring_twist",

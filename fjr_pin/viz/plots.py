@@ -188,7 +188,16 @@ def plot_roa(roa: Any, path: str | os.PathLike[str], *, svg: bool = False) -> li
     idx = np.arange(radii.size)
     fig, axes = _figure(1, 1, height=3.2)
     ax = axes[0, 0]
-    ax.bar(idx, radii[order], color="C0", alpha=0.8, label="simulated (bisection)")
+    s_cap = getattr(roa, "s_max", None)
+    capped = (radii[order] >= float(s_cap) * (1.0 - 1e-12)) if s_cap is not None \
+        else np.zeros(radii.size, dtype=bool)
+    ax.bar(idx[~capped], radii[order][~capped], color="C0", alpha=0.8,
+           label="simulated (bisection)")
+    if np.any(capped):
+        ax.bar(idx[capped], radii[order][capped], color="C0", alpha=0.35, hatch="//",
+               edgecolor="C0", label="≥ cap: converged at the largest scale tried")
+        for i in idx[capped]:
+            ax.text(i, radii[order][i], "≥ cap", ha="center", va="bottom", fontsize="x-small")
     lv = np.asarray(getattr(roa, "level_radii", np.zeros(0)), dtype=float)
     if lv.shape == radii.shape and np.any(np.isfinite(lv)):
         ax.plot(idx, lv[order], "o", ms=3, color="C3", label=f"{{V < c*}}, c* = {roa.level:.3g}")
@@ -326,8 +335,68 @@ def plot_comparison(results: Mapping[str, Any], path: str | os.PathLike[str], *,
         axes[i, 0].set_ylabel(f"e{i + 1} [rad]" if split else "max_i |e_i| [rad]")
         axes[i, 0].grid(True, alpha=0.3)
     axes[0, 0].legend(fontsize="small")
+    _coincide_note(axes[0, 0], results, "e", "rad")
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle("Tracking error by controller", fontsize="medium")
+    return _save(fig, path, svg)
+
+
+def curve_spread(results: Mapping[str, Any], field: str = "e") -> tuple[float, float]:
+    r"""How far apart the runs' curves are: ``(max_{t,i} |y_a − y_b|, max_{t,i} |y|)`` over
+    every pair of runs, on the first run's time grid (others interpolated), for ``y`` the
+    result's ``field`` (``"e"``: e = q − q_d [rad]).  A spread below 1 % of the peak is
+    invisible in a plot; the studies then say that the curves coincide and by how much."""
+    items = list(results.values())
+    if len(items) < 2:
+        return 0.0, 0.0
+    t0 = np.asarray(items[0].t, dtype=float)
+    n = _n(items[0])
+    ys = []
+    for r in items:
+        t, y = np.asarray(r.t, dtype=float), _arr(r, field, n)
+        ys.append(np.column_stack([np.interp(t0, t, y[:, i]) for i in range(n)]))
+    peak = max(float(np.max(np.abs(y))) for y in ys)
+    spread = max(float(np.max(np.abs(a - b))) for k, a in enumerate(ys) for b in ys[k + 1:])
+    return spread, peak
+
+
+def _coincide_note(ax: Any, results: Mapping[str, Any], field: str, unit: str) -> None:
+    spread, peak = curve_spread(results, field)
+    if len(results) > 1 and peak > 0 and spread < 0.01 * peak:
+        ax.text(0.99, 0.03, f"curves coincide: max difference {spread:.2g} {unit} "
+                f"({100 * spread / peak:.2g} % of the peak)", transform=ax.transAxes, ha="right",
+                va="bottom", fontsize="small", color="0.25")
+
+
+def plot_effort_comparison(results: Mapping[str, Any], path: str | os.PathLike[str], *,
+                           svg: bool = False) -> list[Path]:
+    r"""Effort of several runs over time: the total torque |u(t)| and the deviation from the
+    feedforward |Δu(t)| = |u − u*| [N·m] (Euclidean norms over the joints), one line per
+    run, with ‖u‖₂ and ‖Δu‖₂ [N·m·s^½] in the legend."""
+    if not results:
+        raise ParameterError("`results` is empty; pass a mapping {name: result}.")
+    fig, axes = _figure(2, 1, height=2.4)
+    for k, (name, r) in enumerate(results.items()):
+        t = np.asarray(r.t, dtype=float)
+        n = _n(r)
+        u, du = _arr(r, "u", n), _arr(r, "du", n)
+        m = getattr(r, "metrics", {}) or {}
+        c = f"C{k % 10}"
+        axes[0, 0].plot(t, np.linalg.norm(u, axis=1), lw=1.0, color=c,
+                        label=name + (f" (‖u‖₂ = {m['u_l2']:.3g})" if "u_l2" in m else ""))
+        axes[1, 0].semilogy(t, np.maximum(np.linalg.norm(du, axis=1), 1e-12), lw=1.0, color=c,
+                            label=name + (f" (‖Δu‖₂ = {m['du_l2']:.3g})" if "du_l2" in m
+                                          else ""))
+    axes[0, 0].set_ylabel("|u| [N·m]")
+    axes[1, 0].set_ylabel("|u − u*| [N·m]")
+    for ax in axes[:, 0]:
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="x-small")
+    _coincide_note(axes[0, 0], results, "u", "N·m")
+    _coincide_note(axes[1, 0], results, "du", "N·m")
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.suptitle("Effort by controller: total torque |u| and feedback part |u − u*|",
+                 fontsize="medium")
     return _save(fig, path, svg)
 
 
