@@ -20,7 +20,7 @@ from __future__ import annotations
 from typing import Any
 
 from fjr_pin import exceptions
-from fjr_pin.control import HinfTrackingController
+from fjr_pin.control import HinfTrackingController, ObserverBased
 from fjr_pin.exceptions import FjrPinError
 from fjr_pin.hinf import (
     HinfDesign,
@@ -44,6 +44,7 @@ from fjr_pin.robot import (
 from fjr_pin.sim import (
     CampaignResult,
     RegionOfAttraction,
+    Sensors,
     SimulationResult,
     map_samples,
     monte_carlo,
@@ -64,11 +65,13 @@ __all__ = [
     "HinfProblem",
     "HinfTrackingController",
     "InverseDynamics",
+    "ObserverBased",
     "PointToPoint",
     "Polynomial",
     "PolynomialSystem",
     "Reference",
     "RegionOfAttraction",
+    "Sensors",
     "SimulationResult",
     "Sinusoid",
     "available_robots",

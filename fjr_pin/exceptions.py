@@ -21,6 +21,7 @@ __all__ = [
     "MemoryBudgetError",
     "ModelError",
     "NotFoundError",
+    "ObservabilityError",
     "ParameterError",
     "SamplingError",
     "SolverError",
@@ -108,6 +109,24 @@ class StabilizabilityError(FjrPinError, ValueError):
     def __init__(self, message: str, *, eigenvalue: complex) -> None:
         super().__init__(message)
         self.eigenvalue = eigenvalue
+
+
+class ObservabilityError(FjrPinError, ValueError):
+    """A sensor set leaves part of the state unobservable (PBH test), so no observer can
+    reconstruct it.
+
+    Attributes
+    ----------
+    eigenvalue : complex
+        The unobservable mode λ of the linearisation.
+    states : tuple of str
+        The states the mode lives in (largest components of the unobservable direction).
+    """
+
+    def __init__(self, message: str, *, eigenvalue: complex, states: tuple[str, ...]) -> None:
+        super().__init__(message)
+        self.eigenvalue = eigenvalue
+        self.states = states
 
 
 class SolverError(FjrPinError, ArithmeticError):

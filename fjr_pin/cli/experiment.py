@@ -32,6 +32,13 @@ and the output folder::
     # torque_limit = 50.0        # |u_j| ≤ limit [N·m] (optional)
     # x0_offset = [0.1, 0, 0, 0] # x(0) = x*(0) + offset, (4n,) (optional)
 
+    [sensors]                    # optional: output feedback (none = full state)
+    measure = ["q", "theta"]     # any of q, theta, qdot, thetadot
+    noise_std = 1e-4             # white noise [rad, rad/s], scalar or one per signal
+    # resolution = 131072        # encoder counts per revolution (2^17)
+    seed = 0                     # noise seed
+    observer = "auto"            # auto | ekf | hinf  (fjr_pin.control.observers)
+
     [output]
     dir = "out/experiment"       # relative to the working directory
     animation = true             # write animation.html
@@ -86,6 +93,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.control.base import TrackingController
     from fjr_pin.robot.model import FlexibleJointRobot
     from fjr_pin.robot.reference import Reference
+    from fjr_pin.sim.sensors import Sensors
     from fjr_pin.sim.simulate import SimulationResult
 
 __all__ = [
@@ -98,6 +106,7 @@ __all__ = [
     "build_controller",
     "build_reference",
     "build_robot",
+    "build_sensors",
     "load_experiment",
     "load_run",
     "parse_reference_spec",
@@ -361,6 +370,22 @@ def build_reference(exp: Experiment, n_joints: int) -> Reference:
         ) from exc
 
 
+def build_sensors(exp: Experiment) -> Sensors | None:
+    """The [sensors] of ``exp`` (``None`` without ``measure``: full-state feedback)."""
+    from fjr_pin.sim.sensors import Sensors
+
+    sens = exp.config["sensors"]
+    if "measure" not in sens:
+        if sens:
+            raise ConfigError(
+                f"[sensors] in '{exp.source}' has no `measure`; add measure = [\"q\", "
+                f"\"theta\"] (or any of q, theta, qdot, thetadot), or drop the table"
+            )
+        return None
+    return Sensors(sens["measure"], noise_std=sens.get("noise_std", 0.0),
+                   resolution=sens.get("resolution"), seed=sens.get("seed", 0))
+
+
 def _horizon(exp: Experiment) -> float:
     return float(exp.config["simulation"]["t_final"])
 
@@ -491,11 +516,19 @@ def run_experiment(
     ref = build_reference(exp, robot.n_joints)
     next(bar)
     ctrl = build_controller(exp, robot, ref, progress=progress)
-    next(bar)
     sim = cfg["simulation"]
     kw: dict[str, Any] = {"control_period": float(sim["control_period"])}
     if "torque_limit" in sim:
         kw["torque_limit"] = sim["torque_limit"]
+    sensors = build_sensors(exp)
+    if sensors is not None:
+        from fjr_pin.control.observers import ObserverBased
+
+        ctrl = ObserverBased(ctrl, sensors, cfg["sensors"].get("observer", "auto"),
+                             torque_limit=sim.get("torque_limit"),
+                             control_period=kw["control_period"])
+        kw["sensors"] = sensors
+    next(bar)
     if "max_wall_time" in sim:
         kw["max_wall_time"] = float(sim["max_wall_time"])
     result = simulate(plant, ctrl, float(sim["t_final"]), x0=_x0(exp, ctrl, robot.nx), **kw)
@@ -554,8 +587,11 @@ def write_outputs(run: ExperimentRun, out: Path) -> list[Path]:
     p.write_text(json.dumps(metrics_record(res), indent=2, allow_nan=True) + "\n")
     files.append(p)
     p = out / "result.npz"
+    estimates: dict[str, np.ndarray] = {}
+    if res.y is not None and res.x_hat is not None:
+        estimates = {"y": res.y, "x_hat": res.x_hat}
     np.savez_compressed(p, t=res.t, x=res.x, u=res.u, x_star=res.x_star, u_star=res.u_star,
-                        q_d=res.q_d)
+                        q_d=res.q_d, **cast("dict[str, Any]", estimates))
     files.append(p)
     from fjr_pin import __version__
 

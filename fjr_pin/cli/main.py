@@ -278,6 +278,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         sim["torque_limit"] = _scalar_or_list(args.torque_limit, "--torque-limit")
     if args.x0_offset is not None:
         sim["x0_offset"] = _floats(args.x0_offset, "--x0-offset")
+    sensors = _sensors_table(args)
     raw = {
         "robot": robot,
         "controller": ctrl,
@@ -285,6 +286,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "plant": {"relative_error": args.plant_error, "seed": args.seed},
         "simulation": sim,
         "output": {"dir": args.out, "animation": not args.no_animation},
+        **({} if sensors is None else {"sensors": sensors}),
     }
     exp = Experiment.from_dict(
         raw, source="<command line>", base_dir=os.getcwd(),
@@ -295,6 +297,32 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     run = run_experiment(exp, progress=False if args.quiet else None)
     _print_run(run)
     return 0 if run.result.success else 1
+
+
+def _sensors_table(args: argparse.Namespace) -> dict[str, Any] | None:
+    """[sensors] from ``--sensors q,theta --noise 1e-4 [--resolution C] [--observer O]``."""
+    from fjr_pin.exceptions import ParameterError
+
+    if args.sensors is None:
+        given = [o for o, v in (("--noise", args.noise), ("--resolution", args.resolution),
+                                ("--observer", args.observer)) if v is not None]
+        if given:
+            raise ParameterError(
+                f"{', '.join(given)} needs --sensors (the measured signals, e.g. "
+                "--sensors q,theta)"
+            )
+        return None
+    table: dict[str, Any] = {
+        "measure": [s.strip() for s in args.sensors.split(",") if s.strip()],
+        "seed": args.seed,
+    }
+    if args.noise is not None:
+        table["noise_std"] = _scalar_or_list(args.noise, "--noise")
+    if args.resolution is not None:
+        table["resolution"] = args.resolution
+    if args.observer is not None:
+        table["observer"] = args.observer
+    return table
 
 
 def _check_design(path: str, exp: Any) -> None:
@@ -494,6 +522,14 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--no-animation", action="store_true", help="do not write animation.html")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--sensors", help="output feedback: measured signals, a comma list of q, "
+                   "theta, qdot, thetadot (default: the full state)")
+    p.add_argument("--noise", help="white measurement noise std [rad, rad/s], scalar or one "
+                   "per signal (with --sensors)")
+    p.add_argument("--resolution", type=float,
+                   help="encoder counts per revolution, e.g. 131072 (with --sensors)")
+    p.add_argument("--observer", choices=["auto", "ekf", "hinf"],
+                   help="state observer (with --sensors; default auto)")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("run", help="run an experiment described in a TOML file",

@@ -200,6 +200,19 @@ class SimulationTable:
 
 
 @dataclass(frozen=True)
+class SensorsTable:
+    """[sensors]: output feedback through :class:`~fjr_pin.control.ObserverBased` (measured
+    signals, noise std [rad, rad/s], encoder counts per revolution, noise seed, observer);
+    without ``measure`` the controller reads the full state."""
+
+    measure: list[str] | None = None
+    noise_std: float | list[float] = 0.0
+    resolution: float | None = None
+    seed: int = 0
+    observer: Literal["auto", "ekf", "hinf"] = "auto"
+
+
+@dataclass(frozen=True)
 class OutputTable:
     """[output]: the folder (relative to the working directory) and what to write there."""
 
@@ -315,6 +328,7 @@ SCHEMA: dict[str, dict[str, tuple[Kind, Any]]] = {
     "reference": _table_schema(ReferenceTable),
     "plant": _table_schema(PlantTable),
     "simulation": _table_schema(SimulationTable),
+    "sensors": _table_schema(SensorsTable),
     "output": _table_schema(OutputTable),
 }
 

@@ -9,6 +9,12 @@ from fjr_pin.control.baselines import (
     tomei_margin,
 )
 from fjr_pin.control.hinf import HinfTrackingController, design_cache_clear
+from fjr_pin.control.observers import (
+    ExtendedKalmanFilter,
+    HinfFilter,
+    Observer,
+    ObserverBased,
+)
 from fjr_pin.control.tuning import (
     BASELINE_SPACES,
     BaselineSpace,
@@ -25,10 +31,14 @@ __all__ = [
     "CompositeHinf",
     "CompositePID",
     "Controller",
+    "ExtendedKalmanFilter",
     "GainSearch",
+    "HinfFilter",
     "HinfTrackingController",
     "LinearHinf",
     "MotorPD",
+    "Observer",
+    "ObserverBased",
     "TrackingController",
     "TuningResult",
     "design_cache_clear",

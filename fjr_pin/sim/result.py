@@ -63,6 +63,12 @@ class SimulationResult:
         Runge–Kutta) and recording.
     control_period : float or None
         h [s]; ``None`` for continuous control.
+    y : (K+1, m) ndarray or None
+        With ``sensors=``: the measurement the controller received at each recorded
+        sample (NaN on the end row); ``None`` for full-state feedback.
+    x_hat, estimation_error : (K+1, 4n) ndarrays or None
+        The controller's estimate x̂_k (from its ``estimate``, e.g.
+        :class:`~fjr_pin.control.ObserverBased`) and x̂ − x; NaN where there is none.
     """
 
     t: FloatArray
@@ -85,10 +91,17 @@ class SimulationResult:
     metrics_per_joint: dict[str, FloatArray]
     timings: dict[str, float] = field(default_factory=dict)
     control_period: float | None = None
+    y: FloatArray | None = None
+    x_hat: FloatArray | None = None
+    estimation_error: FloatArray | None = None
 
     def __post_init__(self) -> None:
         for name in ("t", "x", "u", "w", "x_star", "u_star", "q_d", "e", "du"):
             getattr(self, name).setflags(write=False)
+        for name in ("y", "x_hat", "estimation_error"):
+            arr = getattr(self, name)
+            if arr is not None:
+                arr.setflags(write=False)
 
     @property
     def n_joints(self) -> int:
@@ -113,6 +126,10 @@ class SimulationResult:
             timings=dict(self.timings),
             control_period=self.control_period,
         )
+        for name in ("y", "x_hat", "estimation_error"):
+            arr = getattr(self, name)
+            if arr is not None:
+                out[name] = arr.tolist()
         return out
 
     def save_csv(self, path: str | Path) -> Path:

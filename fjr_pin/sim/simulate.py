@@ -99,13 +99,12 @@ from fjr_pin.sim.integrators import HoldStep, Tableau, get_tableau, integrate_ho
 from fjr_pin.sim.metrics import TrackingMetrics, tracking_metrics
 from fjr_pin.sim.plant import Plant as _Plant
 from fjr_pin.sim.result import STATUSES, SimulationResult
+from fjr_pin.sim.sensors import Sensors, measurement_log
 
 __all__ = ["SimulationResult", "TrackingMetrics", "simulate", "tracking_metrics", "STATUSES"]
 
 
 _UNDERFLOW = 1e-12
-
-
 
 
 class _FunctionController(Controller):
@@ -196,6 +195,7 @@ def simulate(
     record_every: int = 1,
     output_period: float = 1e-3,
     method: str | None = None,
+    sensors: Sensors | None = None,
 ) -> SimulationResult:
     r"""Simulate ``plant`` under ``controller`` on ``[0, t_final]``.
 
@@ -240,6 +240,8 @@ def simulate(
         ``solve_ivp`` method (default ``"DOP853"``; ``"DOPRI5"`` means ``"RK45"``).
         The sampled mode warns (``SamplingWarning``) when the plant linearised at x0 has
         modes above half the Nyquist frequency π/h.
+    sensors : Sensors, optional
+        Output feedback: the controller gets y_k instead of x_k (:mod:`fjr_pin.sim.sensors`).
 
     Returns
     -------
@@ -341,6 +343,7 @@ def simulate(
     if steps_cap < 1:
         raise ParameterError(f"`max_steps` must be >= 1, got {max_steps!r}.")
 
+    log = measurement_log(sensors, controller, n, h)
     opts = _Options(
         tf=tf, rtol=rt, atol=at, hmax=hmax if hmax is not None else math.inf, thr=thr,
         wall_limit=wall_limit, t_start=t_start, limit=limit, dist_fn=dist_fn, worst=worst,
@@ -348,7 +351,7 @@ def simulate(
     )
     with np.errstate(all="ignore"):
         if h is not None:
-            run = _run_sampled(rhs, controller, xinit, h, n_int, opts, tab)
+            run = _run_sampled(rhs, log.wrap(controller), xinit, h, n_int, opts, tab)
         else:
             run = _run_continuous(rhs, controller, xinit, out_dt, n_int, opts, ivp)
 
@@ -379,7 +382,7 @@ def simulate(
         du=du, success=run.status == "completed", status=run.status, message=run.message,
         t_fail=run.t_fail, wall_time=time.perf_counter() - t_start, n_steps=run.n_steps,
         n_rejected=run.n_rejected, metrics=met.overall, metrics_per_joint=met.per_joint,
-        timings=run.timings, control_period=h,
+        timings=run.timings, control_period=h, **log.result_fields(t_arr, run.x),
     )
 
 

@@ -30,6 +30,7 @@ __all__ = [
     "plot_tracking_error",
     "plot_effort",
     "plot_spring_twist",
+    "plot_estimation_error",
     "plot_value",
     "plot_roa",
     "plot_level_slice",
@@ -155,6 +156,34 @@ def plot_spring_twist(result: Any, path: str | os.PathLike[str], *,
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize="small", ncol=min(4, n))
     fig.suptitle(_title(result, "Spring twist q − θ"), fontsize="medium")
+    return _save(fig, path, svg)
+
+
+def plot_estimation_error(result: Any, path: str | os.PathLike[str], *,
+                          svg: bool = False) -> list[Path]:
+    """|x̂ − x| of an output-feedback run (``simulate(..., sensors=)``), log scale: positions
+    q, θ [rad] on top, rates q̇, θ̇ [rad/s] below, one line per joint and signal."""
+    n = _n(result)
+    t = np.asarray(result.t, dtype=float)
+    if getattr(result, "estimation_error", None) is None:
+        raise DimensionError(
+            "`result.estimation_error` is None: the run had no sensors; simulate with "
+            "sensors= and an fp.ObserverBased controller")
+    ee = np.abs(_arr(result, "estimation_error", 4 * n))
+    fig, axes = _figure(2, 1, height=2.4)
+    for ax, blocks, unit in ((axes[0, 0], (("q", 0), ("θ", 2)), "rad"),
+                             (axes[1, 0], (("q̇", 1), ("θ̇", 3)), "rad/s")):
+        for sym, b in blocks:
+            for i in range(n):
+                col = ee[:, b * n + i]
+                if np.any(np.isfinite(col) & (col > 0)):
+                    ax.semilogy(t, np.where(col > 0, col, np.nan), lw=1.0,
+                                label=f"{sym}{i + 1}")
+        ax.set_ylabel(f"|x̂ − x| [{unit}]")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize="small", ncol=min(6, 2 * n))
+    axes[1, 0].set_xlabel("t [s]")
+    fig.suptitle(_title(result, "Estimation error of the observer"), fontsize="medium")
     return _save(fig, path, svg)
 
 
@@ -407,8 +436,9 @@ def save_all_plots(
     *,
     svg: bool = False,
 ) -> list[Path]:
-    """Write ``tracking_error.png``, ``effort.png``, ``spring_twist.png`` and, with
-    ``value_fn``, ``value.png`` into ``out_dir``; returns the written paths."""
+    """Write ``tracking_error.png``, ``effort.png``, ``spring_twist.png``, with
+    ``value_fn`` ``value.png``, and for an output-feedback run ``estimation_error.png``
+    into ``out_dir``; returns the written paths."""
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
     paths = plot_tracking_error(result, d / "tracking_error.png", svg=svg)
@@ -416,4 +446,6 @@ def save_all_plots(
     paths += plot_spring_twist(result, d / "spring_twist.png", svg=svg)
     if value_fn is not None:
         paths += plot_value(result, value_fn, d / "value.png", svg=svg)
+    if getattr(result, "estimation_error", None) is not None:
+        paths += plot_estimation_error(result, d / "estimation_error.png", svg=svg)
     return paths
