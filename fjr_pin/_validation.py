@@ -8,15 +8,128 @@ to pass instead (python-control's ``_check_shape`` style).
 from __future__ import annotations
 
 import difflib
+import math
+import numbers
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fjr_pin.exceptions import DimensionError, ParameterError
+from fjr_pin.exceptions import DegreeError, DimensionError, ParameterError
 
 FloatArray = NDArray[np.float64]
+
+
+def as_real_array(value: Any, name: str) -> FloatArray:
+    """``np.asarray(value, dtype=float)``, refusing what that would silently misread.
+
+    * complex numbers (numpy drops the imaginary part with only a warning),
+    * ``True``/``False`` (numpy reads them as 1 and 0),
+    * strings, ``None`` and other non-numbers (numpy would raise a bare ``ValueError``
+      or ``TypeError``), ragged nested lists.
+
+    Raises
+    ------
+    ParameterError
+        With ``name``, the offending value and what to pass instead.
+    """
+    if isinstance(value, np.ndarray):
+        kind = value.dtype.kind
+        if kind in "fiu":
+            return np.asarray(value, dtype=float)
+        bad = {"c": "complex", "b": "boolean"}.get(kind, f"{value.dtype}")
+        raise ParameterError(
+            f"`{name}` must hold real numbers, but is a {bad} array; pass floats "
+            f"(e.g. the real part, `x.real`, if the imaginary part is zero by construction)."
+        )
+    _check_scalars(value, name)
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(
+            f"`{name}` must be a number or a rectangular array of numbers, got "
+            f"{_short(value)} ({exc}); every row must have the same length."
+        ) from None
+
+
+def _short(value: Any) -> str:
+    r = repr(value)
+    return r if len(r) <= 80 else r[:77] + "..."
+
+
+def _check_scalars(value: Any, name: str, depth: int = 0) -> None:
+    """Walk nested lists/tuples (bounded) and refuse bool, complex and non-numbers."""
+    if depth > 32:
+        raise ParameterError(f"`{name}` is nested more than 32 levels deep.")
+    if isinstance(value, (list, tuple)):
+        for v in value:
+            _check_scalars(v, name, depth + 1)
+        return
+    if isinstance(value, np.ndarray):
+        as_real_array(value, name)
+        return
+    if isinstance(value, (bool, np.bool_)):
+        raise ParameterError(
+            f"`{name}` must be a number, got {value!r} (a boolean is not read as 1/0); pass "
+            f"a number."
+        )
+    if isinstance(value, (complex, np.complexfloating)) or (
+        isinstance(value, numbers.Complex) and not isinstance(value, numbers.Real)
+    ):
+        raise ParameterError(
+            f"`{name}` must be real, got the complex number {value!r}; pass a float."
+        )
+    if isinstance(value, (str, bytes)) or value is None:
+        raise ParameterError(f"`{name}` must be a number, got {_short(value)}.")
+
+
+def as_real(value: Any, name: str, *, allow_inf: bool = False) -> float:
+    """A real scalar: refuses bool, complex, strings, NaN (and ±inf unless ``allow_inf``)."""
+    arr = as_real_array(value, name)
+    if arr.ndim != 0:
+        raise DimensionError(f"`{name}` must be a scalar, but has shape {arr.shape}.")
+    v = float(arr)
+    if math.isnan(v) or (math.isinf(v) and not allow_inf):
+        raise ParameterError(f"`{name}` must be finite, got {v}; pass a finite number.")
+    return v
+
+
+def as_count(value: Any, name: str, minimum: int = 1, maximum: int | None = None,
+             hint: str = "") -> int:
+    """An integer ``minimum ≤ value ≤ maximum`` (an integer-valued float such as ``3.0`` is
+    accepted); ``True``/``False``, NaN, fractions, strings are refused naming ``name``.
+
+    Raises
+    ------
+    ParameterError
+        With the rule, the value and ``hint``.
+    """
+    ok = False
+    if isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)):
+        ok = True
+    elif isinstance(value, (float, np.floating)) and math.isfinite(value) \
+            and float(value).is_integer():
+        ok = True
+    hi = "" if maximum is None else f" and <= {maximum}"
+    if not ok or int(value) < minimum or (maximum is not None and int(value) > maximum):
+        raise ParameterError(
+            f"`{name}` must be an integer >= {minimum}{hi}{hint}, got {value!r}."
+        )
+    return int(value)
+
+
+#: Largest design / expansion degree accepted (Taylor series of degree > 64 are far
+#: beyond double precision; the memory estimates refuse much lower degrees for n > 1).
+MAX_DEGREE = 64
+
+
+def as_degree(value: Any, name: str = "degree") -> int:
+    """A polynomial degree, an integer in ``[1, MAX_DEGREE]`` (:class:`DegreeError` else)."""
+    try:
+        return as_count(value, name, 1, MAX_DEGREE, " (1 = linear H∞)")
+    except ParameterError as exc:
+        raise DegreeError(str(exc)) from None
 
 
 def as_vector(value: ArrayLike, name: str, length: int) -> FloatArray:
@@ -29,7 +142,7 @@ def as_vector(value: ArrayLike, name: str, length: int) -> FloatArray:
     ParameterError
         If an entry is NaN or infinite.
     """
-    arr = np.asarray(value, dtype=float)
+    arr = as_real_array(value, name)
     if arr.shape != (length,):
         raise DimensionError(
             f"`{name}` must have shape ({length},) but has shape {arr.shape}; "
@@ -49,7 +162,7 @@ def as_states(value: ArrayLike, name: str, n: int) -> tuple[FloatArray, bool]:
     A vector of shape ``(n,)`` is promoted to ``(1, n)``; the flag lets the caller
     squeeze the result back.
     """
-    arr = np.asarray(value, dtype=float)
+    arr = as_real_array(value, name)
     single = arr.ndim == 1
     if single:
         arr = arr[None, :]
@@ -94,7 +207,7 @@ def per_joint(
     allow_inf : bool
         Accept ``+inf`` entries (e.g. "no torque limit on this joint").
     """
-    arr = np.asarray(value, dtype=float)
+    arr = as_real_array(value, name)
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
     if arr.shape != (n,):
@@ -130,7 +243,7 @@ def broadcast_rows(value: ArrayLike | None, name: str, width: int, N: int) -> Fl
     """``value`` of shape (width,) or (N, width) as an (N, width) array; zeros for ``None``."""
     if value is None:
         return np.zeros((N, width))
-    arr = np.asarray(value, dtype=float)
+    arr = as_real_array(value, name)
     if arr.ndim == 1:
         vec = as_vector(arr, name, width)
         return np.broadcast_to(vec, (N, width))

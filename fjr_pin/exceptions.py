@@ -12,10 +12,13 @@ from typing import Any
 
 __all__ = [
     "ArgumentError",
+    "CampaignError",
     "ConfigError",
     "DegreeError",
+    "DesignFileError",
     "DesignMismatchError",
     "DimensionError",
+    "ExpressionError",
     "FjrPinError",
     "GammaError",
     "MemoryBudgetError",
@@ -165,6 +168,54 @@ class MemoryBudgetError(FjrPinError, MemoryError):
 
 class DesignMismatchError(FjrPinError, ValueError):
     """A saved design does not belong to the robot or problem it is loaded against."""
+
+
+class DesignFileError(DesignMismatchError):
+    """A design file cannot be trusted: not a design, damaged, oversized, inconsistent
+    (shapes, degrees, non-finite numbers, γ ≤ γ*, a P that does not solve the Riccati
+    equation).  Raised by the one validated load path, :func:`fjr_pin.designio.read_design`.
+
+    Attributes
+    ----------
+    path : str
+        The file.
+    """
+
+    def __init__(self, message: str, *, path: str = "") -> None:
+        super().__init__(message)
+        self.path = path
+
+
+class ExpressionError(ParameterError):
+    """A polynomial written as text is outside the restricted grammar or its limits.
+
+    Attributes
+    ----------
+    text : str
+        The text.
+    column : int
+        1-based column of the offending character (0 if the whole text is at fault).
+    """
+
+    def __init__(self, message: str, *, text: str, column: int) -> None:
+        super().__init__(message)
+        self.text = text
+        self.column = column
+
+
+class CampaignError(ParameterError):
+    """A campaign folder cannot be used: locked by another campaign, holding samples of
+    another campaign, or holding a damaged sample file.
+
+    Attributes
+    ----------
+    out_dir : str
+        The folder.
+    """
+
+    def __init__(self, message: str, *, out_dir: str = "") -> None:
+        super().__init__(message)
+        self.out_dir = out_dir
 
 
 class ConfigError(FjrPinError, ValueError):

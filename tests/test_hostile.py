@@ -82,6 +82,13 @@ def write(tp: Path, name: str, text: str) -> Path:
     return p
 
 
+def write_bytes(tp: Path, name: str, data: bytes) -> Path:
+    p = tp / "in" / name
+    p.parent.mkdir(exist_ok=True)
+    p.write_bytes(data)
+    return p
+
+
 def load(tp: Path, text: str, **kw):
     args = {"stiffness": 100.0, "motor_inertia": 1.0} | kw
     return fp.FlexibleJointRobot.from_urdf(write(tp, "arm.urdf", text), **args)
@@ -410,3 +417,580 @@ def test_saved_design_loads_against_the_same_robot(tmp_path):
     rec = again.metadata["robot_record"]
     assert rec["format_version"] == 1 and rec["joint_names"] == ["joint1"]
     assert rec["model_hash"] == spong().model_hash()
+
+
+# ================================================================== issue 15 (security)
+# Each class of the issue's hostile inputs, with its exact outcome.
+
+import io  # noqa: E402
+import json  # noqa: E402
+import zipfile  # noqa: E402
+
+from fjr_pin.exceptions import CampaignError, DesignFileError, ExpressionError  # noqa: E402
+from fjr_pin.sim.campaign import load_campaign  # noqa: E402
+
+STATES = ["q1", "dq1", "th1", "dth1"]
+
+
+# ------------------------------------------------------------------ 1. code from data
+PAYLOADS = [
+    # (text, column, message)
+    ("__import__('os').system('touch X')", 1, "unknown name '__import__'"),
+    ("lambda: open('X', 'w')", 1, "unknown name 'lambda'"),
+    ("q1.__class__", 3, "unexpected '.'"),
+    ("().__class__.__bases__[0].__subclasses__()", 2, r"unexpected '\)'"),
+    ("open('X', 'w').write('1')", 1, "unknown name 'open'"),
+    ("q1 if q1 else dq1", 4, "unexpected 'i'"),
+    ("q1; import os", 3, "unexpected ';'"),
+    ("[q1 for q1 in ()]", 1, "unexpected '\\['"),
+    ("x1 + q1", 1, "unknown name 'x1'"),
+    ("q1**1000000", 1, r"degree 1·1000000 = 1000000, above the limit 3"),
+    ("(q1 + dq1)**2 * th1**2", 15, r"the product has degree 4, above the limit 3"),
+    ("q1**99999999999", 5, "the exponent is too large"),
+    ("q1**-1", 5, "the exponent must be a non-negative integer, found '-1'"),
+    ("q1**0.5", 5, "the exponent must be a non-negative integer, found '0.5'"),
+    ("(" * 60 + "q1" + ")" * 60, 52, "nesting deeper than 50 levels"),
+    ("-" * 60 + "q1", 52, "nesting deeper than 50 levels"),
+    ("q1 / dq1", 4, "division by a non-constant"),
+    ("q1 / (1 - 1)", 4, "division by zero"),
+    ("1e999 * q1", 1, "the number overflows"),
+    ("2q1", 2, "write `\\*` between a number and a state"),
+    ("(q1 + dq1", 10, r"'\(' at column 1 is not closed"),
+    ("", 1, "empty expression"),
+]
+
+
+@pytest.mark.parametrize(("text", "column", "match"), PAYLOADS,
+                         ids=[f"output-{i}" for i in range(len(PAYLOADS))])
+def test_output_strings_are_parsed_not_evaluated(text, column, match, tmp_path, monkeypatch):
+    """`HinfProblem(output=[str])` parses with the restricted grammar: each payload is
+    refused with ExpressionError at the offending column, and nothing is written."""
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ExpressionError, match=match) as info:
+        fp.HinfProblem(system(), 5.0, output=[text, "dq1", "th1", "dth1"])
+    assert info.value.column == column
+    assert "allowed: numbers, the state names" in str(info.value)
+    assert "`output[0]`" in str(info.value)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_output_grammar_agrees_with_sympy():
+    """Strings printed by sympy from random polynomial expressions (built with sympy
+    operators, never parsed) give the same coefficients as sympy's own expansion."""
+    from fjr_pin.hinf.polyparse import parse_polynomial
+
+    syms = sp.symbols(STATES)
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        e = sp.Integer(0)
+        for _ in range(4):
+            c = sp.Rational(int(rng.integers(-9, 10)), int(rng.integers(1, 5)))
+            a, b = (syms[int(i)] for i in rng.integers(0, 4, size=2))
+            e += c * (a - 2 * b) ** int(rng.integers(0, 2)) * (b + sp.Rational(1, 3)) ** int(
+                rng.integers(0, 3)) * a
+        got = parse_polynomial(str(e), STATES, max_degree=4)
+        want = {m: float(c) for m, c in sp.Poly(sp.expand(e), *syms).terms()}
+        assert set(got) == set(want), str(e)
+        for m, c in want.items():
+            assert got[m] == pytest.approx(c, rel=1e-14, abs=1e-14), str(e)
+
+
+def test_output_strings_give_the_same_design_as_sympy_objects():
+    """The paper's nonlinear weight as text and as sympy objects: identical penalties."""
+    q1, dq1, th1, dth1 = sp.symbols(STATES)
+    a = fp.HinfProblem(system(), 5.0, output=["5000*q1 + 12000*q1**2 + 15000*q1**3",
+                                              "100*dq1", "100*th1", "100*dth1"])
+    b = fp.HinfProblem(system(), 5.0, output=[5000 * q1 + 12000 * q1**2 + 15000 * q1**3,
+                                              100 * dq1, 100 * th1, 100 * dth1])
+    for ca, cb in zip(a.h.coeffs, b.h.coeffs, strict=True):
+        np.testing.assert_array_equal(ca, cb)
+
+
+# ------------------------------------------------------------------ 5. campaign folders
+def _mc(out, **kw):
+    args = dict(t_final=0.05, n_samples=2, seed=0, out_dir=out, progress=False) | kw
+    return monte_carlo(spong(), controller(), **args)
+
+
+def _push(a):
+    """A disturbance whose value lives in its closure."""
+    return lambda t, x: np.array([0.0, a])
+
+
+class _Slotted:
+    """A disturbance object that cannot be keyed (no __dict__, no describe())."""
+
+    __slots__ = ("a",)
+
+    def __init__(self, a):
+        self.a = a
+
+    def __call__(self, t, x):
+        return np.array([0.0, self.a])
+
+
+def test_a_second_campaign_on_a_locked_folder_is_refused(tmp_path):
+    """While a campaign holds `out_dir` (another process: a child holding the flock), a
+    second one is refused naming the holder, and writes nothing."""
+    out = tmp_path / "mc"
+    out.mkdir()
+    code = textwrap.dedent(f"""
+        import sys, time
+        from pathlib import Path
+        from fjr_pin.sim.samples import _FolderLock
+        with _FolderLock(Path({str(out)!r}), "k0"):
+            print("locked", flush=True)
+            sys.stdin.readline()
+        """)
+    child = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                             stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == "locked"
+        with pytest.raises(CampaignError, match=rf"is in use by another campaign \(pid "
+                                                rf"{child.pid} on .*campaign key k0\)"):
+            _mc(out)
+        assert [p.name for p in out.iterdir()] == [".campaign.lock"]
+    finally:
+        child.communicate("done\n", timeout=30)
+    _mc(out)  # released: now it runs
+    assert sorted(p.name for p in out.iterdir()) == ["sample_00000.json", "sample_00001.json"]
+
+
+def test_a_fresh_campaign_refuses_a_folder_with_samples_unless_overwrite(tmp_path):
+    out = tmp_path / "mc"
+    _mc(out, seed=1, n_samples=3)
+    with pytest.raises(CampaignError, match=r"already holds 3 campaign sample\(s\).*"
+                                            r"`overwrite=True` to delete them"):
+        _mc(out, seed=2)
+    res = _mc(out, seed=2, overwrite=True)
+    again = load_campaign(out)
+    assert again.n_samples == 2 and again.seeds == res.seeds  # the stale third is gone
+
+
+def test_load_campaign_refuses_mixed_keys(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    _mc(a, seed=1, n_samples=1)
+    _mc(b, seed=2, n_samples=2)
+    (b / "sample_00000.json").replace(a / "sample_00001.json")  # b's sample 1 → a's folder
+    (a / "sample_00001.json").write_text(
+        (a / "sample_00001.json").read_text().replace('"index": 0', '"index": 1'))
+    with pytest.raises(CampaignError, match=r"mixes samples of 2 campaigns"):
+        load_campaign(a)
+
+
+def test_resume_keys_functions_by_code_and_closure(tmp_path):
+    """The same disturbance code with another closure value is another campaign; the
+    same value resumes; a value that cannot be keyed refuses to resume."""
+    out = tmp_path / "mc"
+    _mc(out, disturbance=_push(0.1))
+    assert _mc(out, disturbance=_push(0.1), resume=True).n_resumed == 2
+    with pytest.raises(CampaignError, match="different campaign"):
+        _mc(out, disturbance=_push(0.2), resume=True)
+    with pytest.raises(CampaignError, match="different campaign"):
+        _mc(out, disturbance=lambda t, x: np.array([0.0, 0.1]), resume=True)
+    with pytest.raises(CampaignError, match=r"cannot resume.*simulate options\['disturbance'\]"
+                                            r" \(.*_Slotted\)"):
+        _mc(out, disturbance=_Slotted(0.1), resume=True)
+
+
+@pytest.mark.parametrize(("content", "why"), [
+    (b"\xff\xfe{", "not UTF-8 text"),
+    (b"{\"index\": ", "not JSON"),
+    (b"[1, 2]", "not an fjr_pin campaign sample"),
+    (b'{"format": "fjr_pin.campaign.sample", "format_version": 1}',
+     "field 'index' is missing or of the wrong type"),
+], ids=["not-utf8", "not-json", "not-a-sample", "missing-fields"])
+def test_damaged_campaign_samples_are_named(content, why, tmp_path):
+    out = tmp_path / "mc"
+    _mc(out)
+    (out / "sample_00001.json").write_bytes(content)
+    with pytest.raises(CampaignError, match=rf"'sample_00001\.json' .* is damaged \({why}"):
+        load_campaign(out)
+    res = _mc(out, resume=True)  # resuming runs the damaged sample again
+    assert res.n_resumed == 1 and load_campaign(out).n_samples == 2
+
+
+def _factory_raising_for_soft_springs(robot):
+    if robot.stiffness[0] < 100.0:
+        raise RuntimeError("the factory failed")
+    return HinfTrackingController(robot, fp.Sinusoid(1.0, 5.0), degree=1, progress=False)
+
+
+def test_a_failing_sample_factory_is_a_failed_sample():
+    res = monte_carlo(spong(), _factory_raising_for_soft_springs, design="plant",
+                      t_final=0.05, n_samples=6, seed=0, progress=False)
+    soft = res.table["stiffness"][:, 0] < 1.0
+    assert soft.any() and (~soft).any()
+    for i in range(6):
+        if soft[i]:
+            assert res.status[i] == "error"
+            assert res.message[i] == "RuntimeError: the factory failed"
+        else:
+            assert res.status[i] == "completed" and res.success[i]
+
+
+# ------------------------------------------------------------------ 8. design files
+def _members(path):
+    with zipfile.ZipFile(path) as zf:
+        return {i.filename: zf.read(i) for i in zf.infolist()}
+
+
+def _npy(arr) -> bytes:
+    buf = io.BytesIO()
+    np.lib.format.write_array(buf, np.asarray(arr), allow_pickle=False)
+    return buf.getvalue()
+
+
+def _rewrite(tp, *, header=None, raw_header=None, **arrays) -> Path:
+    """A copy of a valid design file with some members replaced (hand-edited)."""
+    src = tp / "in" / "valid.npz"
+    if not src.exists():
+        design().save(src)
+    members = _members(src)
+    if header is not None:
+        h = json.loads(str(np.lib.format.read_array(io.BytesIO(members["header.npy"]))))
+        h.update(header)
+        members["header.npy"] = _npy(np.asarray(json.dumps(h)))
+    if raw_header is not None:
+        members["header.npy"] = raw_header
+    for name, value in arrays.items():
+        if value is None:
+            members.pop(f"{name}.npy")
+        else:
+            members[f"{name}.npy"] = value if isinstance(value, bytes) else _npy(value)
+    out = tp / "in" / "edited.npz"
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, data in members.items():
+            zf.writestr(name, data)
+    return out
+
+
+def _declared_bomb(tp) -> Path:
+    """A valid file whose P member *declares* 2.4 GB uncompressed (central directory
+    patched): the check must refuse it before inflating anything."""
+    path = _rewrite(tp)
+    raw = bytearray(path.read_bytes())
+    name = b"P.npy"
+    i = raw.index(b"PK\x01\x02")
+    while True:  # the central-directory entry of P.npy
+        nlen = int.from_bytes(raw[i + 28:i + 30], "little")
+        if raw[i + 46:i + 46 + nlen] == name:
+            break
+        i = raw.index(b"PK\x01\x02", i + 4)
+    raw[i + 24:i + 28] = (2_400_000_000).to_bytes(4, "little")
+    path.write_bytes(bytes(raw))
+    return path
+
+
+def _pickled_member() -> bytes:
+    buf = io.BytesIO()
+    np.lib.format.write_array(buf, np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    return buf.getvalue()
+
+
+def _p_scaled():
+    return np.asarray(design().P) * 1.01
+
+
+DESIGN_FILES = [
+    (lambda tp: write(tp, "junk.npz", "not a zip"),
+     r"'junk\.npz' is not an fjr_pin design file \(it cannot be read as the \.npz archive"),
+    (_declared_bomb, r"declare 24\d{8} bytes uncompressed, more than the limit 1073741824 "
+                     r"\(`max_bytes`\); refused before inflating"),
+    (lambda tp: _rewrite(tp, evil=np.zeros(1)),
+     r"unexpected member 'evil\.npy'"),
+    (lambda tp: _rewrite(tp, header={"gamma": 1.0}),
+     r"γ = 1 is not above γ\* = 1\.45\d+ of the recorded linearisation"),
+    (lambda tp: _rewrite(tp, header={"gamma": 6.0}),
+     r"P does not solve the game Riccati equation \(relative residual"),
+    (lambda tp: _rewrite(tp, header={"gamma": True}),
+     r"header field 'gamma' must be a finite number, is True"),
+    (lambda tp: _rewrite(tp, header={"degree": 2}),
+     r"polynomial 'V' has degree 4, but the header's design degree implies 3"),
+    (lambda tp: _rewrite(tp, header={"n_states": 3}),
+     r"header field 'state_names' must be a list of 3 names"),
+    (lambda tp: _rewrite(tp, P=np.eye(3)), r"member 'P' has shape \(3, 3\), expected \(4, 4\)"),
+    (lambda tp: _rewrite(tp, P=_p_scaled()), r"P does not solve the game Riccati equation"),
+    (lambda tp: _rewrite(tp, u_1=np.full((4, 1), np.nan)), r"member 'u_1' contains NaN or inf"),
+    (lambda tp: _rewrite(tp, V_3=np.zeros((20, 2))),
+     r"member 'V_3' has shape \(20, 2\), expected \(20,\)"),
+    (lambda tp: _rewrite(tp, u_2=None), r"member 'u_2' is missing"),
+    (lambda tp: _rewrite(tp, u_1=np.asarray(design().u_poly.coeffs[1]) * 2),
+     r"u's linear part is not −R⁻¹B_uᵀPx"),
+    (lambda tp: _rewrite(tp, header={"state_names": ["a"]}),
+     r"'state_names' must be a list of 4 names"),
+    (lambda tp: _rewrite(tp, R=_pickled_member()), r"member 'R' is damaged \(ValueError"),
+    (lambda tp: _rewrite(tp, raw_header=_npy(np.asarray("{"))),
+     r"the header is not JSON"),
+    (lambda tp: _rewrite(tp, header={"format_version": 99}),
+     r"format version 99, newer than this fjr_pin \(1\); upgrade fjr_pin"),
+]
+
+
+@pytest.mark.parametrize(("make", "match"), DESIGN_FILES,
+                         ids=["junk", "declared-2.4GB", "extra-member", "gamma-below-star",
+                              "gamma-edited", "gamma-bool", "degree-header", "n-header",
+                              "P-shape", "P-edited", "nan", "coeff-shape", "missing-member",
+                              "u-edited", "state-names", "pickle", "header-json",
+                              "newer-version"])
+@pytest.mark.parametrize("loader", ["HinfDesign.load", "load_design"])
+def test_design_files_are_validated(make, match, loader, tmp_path):
+    """Every damaged or hand-edited design file is one DesignFileError (a
+    DesignMismatchError and a ValueError) naming the file and the rule, through both
+    load paths; no BadZipFile / JSONDecodeError / bare ValueError escapes."""
+    path = make(tmp_path)
+    t0 = time.perf_counter()
+    with pytest.raises(DesignFileError, match=match) as info:
+        if loader == "HinfDesign.load":
+            fp.HinfDesign.load(path)
+        else:
+            load_design(path, spong())
+    assert time.perf_counter() - t0 < SECONDS
+    assert isinstance(info.value, DesignMismatchError) and isinstance(info.value, ValueError)
+    assert info.value.path == str(path)
+
+
+def test_an_unedited_rewrite_loads_identically(tmp_path):
+    """The counterpart: the same members rewritten unchanged load, with equal feedback."""
+    again = fp.HinfDesign.load(_rewrite(tmp_path))
+    x = np.array([0.1, -0.2, 0.05, 0.3])
+    np.testing.assert_array_equal(again.feedback(x), design().feedback(x))
+    assert again.gamma == design().gamma and again.degree == design().degree
+
+
+def test_design_member_sizes_are_checked_before_inflating(tmp_path):
+    """A 60 MB member deflated to a small file is refused under a 10 MB `max_bytes`
+    without being inflated (peak memory stays far below 60 MB)."""
+    import tracemalloc
+
+    from fjr_pin.hinf.designio import read_design
+
+    path = tmp_path / "bomb.npz"
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("header.npy", _npy(np.asarray("{}")))
+        zf.writestr("P.npy", _npy(np.zeros(60 * 2**20 // 8)))
+    assert path.stat().st_size < 2**20
+    tracemalloc.start()
+    with pytest.raises(DesignFileError, match=r"more than the limit 10485760"):
+        read_design(path, max_bytes=10 * 2**20)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 2**20
+
+
+# ------------------------------------------------------------------ 6. silent wrong results
+MIMIC = """<?xml version="1.0"?>
+<robot name="mimic"><link name="base"/>""" + "".join(
+    LINK.format(name=f"l{i}") for i in (1, 2)) + """
+<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 1 0"/>
+  <limit lower="-3" upper="3" effort="10" velocity="10"/></joint>
+<joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><axis xyz="0 1 0"/>
+  <limit lower="-3" upper="3" effort="10" velocity="10"/><mimic joint="j1" multiplier="2"/>
+</joint></robot>"""
+
+
+def _inertia(ixx, iyy, izz, ixy=0.0):
+    return urdf().replace('ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"',
+                          f'ixx="{ixx}" ixy="{ixy}" ixz="0" iyy="{iyy}" iyz="0" izz="{izz}"')
+
+
+SILENT = [
+    pytest.param(lambda tp: load(tp, MIMIC), UnsupportedJointError,
+                 r"joint 'j2' in URDF 'arm\.urdf' mimics joint 'j1' \(<mimic>\); the "
+                 r"flexible-joint model would make it an independent actuated joint",
+                 id="mimic-actuated"),
+    pytest.param(lambda tp: load(tp, MIMIC, joints=["j1"]), UnsupportedJointError,
+                 r"joint 'j2' .* mimics the actuated joint 'j1', but is locked",
+                 id="mimic-locked-leader-moves"),
+    pytest.param(lambda tp: load(tp, _inertia(1.0, 0.1, 0.1)), ModelError,
+                 r"link 'l1' in URDF 'arm\.urdf' has a physically impossible inertia tensor: "
+                 r"its largest principal moment 1 exceeds the sum of the other two \(0\.1 \+ "
+                 r"0\.1\)", id="inertia-triangle"),
+    pytest.param(lambda tp: load(tp, _inertia(0.01, 0.01, -0.01)), ModelError,
+                 r"link 'l1' .* not positive semidefinite \(principal moments -0\.01, 0\.01, "
+                 r"0\.01 kg·m²\)", id="inertia-negative"),
+    pytest.param(lambda tp: load(tp, _inertia(0.01, 0.01, 0.01, ixy=0.05)), ModelError,
+                 r"link 'l1' .* not positive semidefinite", id="inertia-product-too-large"),
+    pytest.param(lambda tp: load(tp, _inertia(0.01, "nan", 0.01)), ModelError,
+                 r"the <inertia> of link 'l1' .* has iyy='nan'; it must be a finite number",
+                 id="inertia-nan"),
+    pytest.param(lambda tp: spong_with(stiffness=100 + 1j), ParameterError,
+                 r"`stiffness` must be real, got the complex number \(100\+1j\)",
+                 id="stiffness-complex"),
+    pytest.param(lambda tp: spong_with(stiffness=np.array([100 + 0j])), ParameterError,
+                 r"`stiffness` must hold real numbers, but is a complex array",
+                 id="stiffness-complex-array"),
+    pytest.param(lambda tp: spong_with(stiffness=True), ParameterError,
+                 r"`stiffness` must be a number, got True", id="stiffness-bool"),
+    pytest.param(lambda tp: simulate(spong(), controller(), 0.1, x0=[0.1j, 0, 0, 0]),
+                 ParameterError, r"`x0` must be real, got the complex number 0\.1j",
+                 id="x0-complex"),
+    pytest.param(lambda tp: design().feedback(np.array([0.1 + 0j, 0, 0, 0])), ParameterError,
+                 r"`x` must hold real numbers, but is a complex array", id="feedback-complex"),
+    pytest.param(lambda tp: spong().dynamics(Z4, [1j]), ParameterError,
+                 r"`u` must be real", id="dynamics-u-complex"),
+    pytest.param(lambda tp: fp.HinfProblem(system(), True), ParameterError,
+                 r"`gamma` must be a positive number or inf, got True", id="gamma-true"),
+    pytest.param(lambda tp: fp.HinfProblem(system(), 5 + 0j), ParameterError,
+                 r"`gamma` must be a positive number or inf, got \(5\+0j\)", id="gamma-complex"),
+    pytest.param(lambda tp: HinfTrackingController(spong(), fp.Sinusoid(1.0, 5.0), gamma=True,
+                                                   progress=False),
+                 ParameterError, r"`gamma` must be a number, got True", id="controller-gamma-true"),
+    pytest.param(lambda tp: fp.HinfProblem(system(), 5.0, state_weight=[1, 1, True, 1]),
+                 ParameterError, r"`state_weight` must be a number, got True",
+                 id="state-weight-bool"),
+    # ------------------------------------------------------------ 7. unbounded requests
+    pytest.param(lambda tp: fp.solve_hji(fp.HinfProblem(system(), 5.0), 10**6), DegreeError,
+                 r"`degree` must be an integer >= 1 and <= 64 \(1 = linear H∞\), got 1000000",
+                 id="degree-1e6"),
+    pytest.param(lambda tp: HinfTrackingController(spong(), fp.Sinusoid(1.0, 5.0), degree=10**6),
+                 DegreeError, r"<= 64", id="controller-degree-1e6"),
+    pytest.param(lambda tp: fp.solve_hji(fp.HinfProblem(system(), 5.0), 3, memory_limit=10**8),
+                 MemoryBudgetError, r"a degree-3 design with n = 4 states needs about 0\.2\d GiB, "
+                 r"more than the 0\.09 GiB allowed; lower `degree`",
+                 id="memory-estimate-and-limit"),
+    pytest.param(lambda tp: HinfTrackingController(spong(), fp.Sinusoid(1.0, 5.0),
+                                                   schedule="reference", n_points=10**6),
+                 ParameterError, r"`n_points` must be an integer in \[2, 1000\] \(each point is "
+                 r"one HJI design\), got 1000000", id="n-points-1e6"),
+    pytest.param(lambda tp: monte_carlo(spong(), controller(), t_final=0.1, n_samples=10**8),
+                 MemoryBudgetError, r"a campaign of n_samples = 100000000 \(≈ 4096 bytes each\) "
+                 r"needs about 381\.47 GiB, more than the .* GiB allowed; lower `n_samples`",
+                 id="n-samples-1e8"),
+    pytest.param(lambda tp: simulate(spong(), controller(), 1e9), MemoryBudgetError,
+                 r"a simulation of t_final = 1e\+09 s in 1e\+12 hold intervals needs about "
+                 r"1\.\d+e\+06 GiB", id="t-final-1e9"),
+    pytest.param(lambda tp: simulate(spong(), controller(), 1.0, control_period=1e-9),
+                 MemoryBudgetError, r"in 1e\+09 hold intervals needs about 10\d\d\.\d\d GiB",
+                 id="control-period-1e-9"),
+    # ------------------------------------------------------------ 9. raw errors
+    pytest.param(lambda tp: fp.solve_hji(fp.HinfProblem(system(), 5.0), NAN), DegreeError,
+                 r"`degree` must be an integer >= 1.*got nan", id="degree-nan"),
+    pytest.param(lambda tp: spong().taylor(Z4, [0.0], NAN),
+                 DegreeError, r"got nan", id="taylor-degree-nan"),
+    pytest.param(lambda tp: fp.HinfProblem(system(), 5.0, state_weight=[[1, 0], [0, 1, 2]]),
+                 ParameterError, r"`state_weight` must be a number or a rectangular array of "
+                 r"numbers.*every row must have the same length", id="state-weight-ragged"),
+    pytest.param(lambda tp: monte_carlo(spong(), controller(), t_final=0.1, n_samples=2,
+                                        seed=-1),
+                 ParameterError, r"`seed` must be a non-negative integer", id="campaign-seed"),
+    pytest.param(lambda tp: spong().perturbed(0.1, seed=-1), ParameterError,
+                 r"`seed` must be an integer >= 0 \(it seeds numpy's default_rng\), got -1",
+                 id="perturbed-seed"),
+    pytest.param(lambda tp: __import__("fjr_pin.cli.experiment").cli.experiment.load_experiment(
+                     write_bytes(tp, "e.toml", b'[robot]\nname = "caf\xe9"\n')),
+                 ConfigError, r"experiment file 'e\.toml' is not UTF-8 text \(invalid "
+                 r"continuation byte at byte 19\); save it as UTF-8", id="experiment-not-utf8"),
+    pytest.param(lambda tp: fp.FlexibleJointRobot.from_urdf(
+                     write_bytes(tp, "arm.urdf", urdf().encode().replace(b"hostile", b"\xff")),
+                     stiffness=100.0, motor_inertia=1.0),
+                 ModelError, r"URDF file 'arm\.urdf' is not UTF-8 text", id="urdf-not-utf8"),
+    pytest.param(lambda tp: monte_carlo(spong(), controller(), t_final=0.1, n_samples=NAN),
+                 ParameterError, r"`n_samples` must be an integer >= 1, got nan",
+                 id="campaign-n-nan"),
+]
+
+
+@pytest.mark.parametrize(("build", "exception", "match"), SILENT)
+def test_issue15_hostile_input(build, exception, match, tmp_path, monkeypatch):
+    """Classes 6, 7 and 9: the exact library error, within seconds, nothing written."""
+    test_hostile_input(build, exception, match, tmp_path, monkeypatch)
+
+
+def test_the_degree_estimate_is_closed_form():
+    """The HJI memory estimate is O(1) in the degree (degree 10⁶ on 28 states in well under
+    a millisecond) and agrees with the term-by-term sum it replaces (independent loop)."""
+    from math import comb
+
+    from fjr_pin.hinf.hji import estimate_memory
+
+    t0 = time.perf_counter()
+    for n in (1, 4, 28, 800):
+        assert estimate_memory(n, 10**6, 7, 14) > 2**40  # ≥ 9 TiB, even for n = 1
+    assert time.perf_counter() - t0 < 0.05
+
+    def loop(n, d, m, p):  # the previous O(d³) form, written out
+        N = [comb(n + k - 1, k) for k in range(d + 3)]
+        peak = 0
+        for k in range(3, d + 2):
+            sub = max(N[j] * n * N[k - j - 1] for j in range(k)) * 64
+            pairs = max(N[a] * N[k - a] for a in range(1, k)) * 40
+            gmat = max(N[a] * N[b] for a in range(k) for b in range(k) if a + b <= k - 1)
+            peak = max(peak, sub, pairs, gmat * max(m, p, 1) * 16) + N[k] * (2 * n + 8 * k) \
+                + N[k - 1] * n * 8
+        cached = sum(N[a] * N[c - a] * 24 for c in range(2, d + 2) for a in range(1, c // 2 + 1))
+        return peak + cached + 300 * 2**20 + sum(N[k] * 32 for k in range(d + 2))
+
+    for n, d in ((1, 7), (4, 5), (12, 6), (28, 4), (28, 6)):
+        ref, est = loop(n, d, 7, 14), estimate_memory(n, d, 7, 14)
+        assert ref <= est <= 1.02 * ref, (n, d, ref, est)
+
+
+def test_gamma_star_bisection_shows_progress(capsys):
+    """The γ* bisection (minutes on a 200-link arm) draws its progress on request."""
+    from fjr_pin.hinf.riccati import gamma_star
+
+    s = system(1)
+    g = gamma_star(s.A, s.B_u, s.B_w, np.eye(4), np.eye(1), progress=True)
+    err = capsys.readouterr().err
+    assert g == pytest.approx(gamma_star(s.A, s.B_u, s.B_w, np.eye(4), np.eye(1)), rel=0)
+    assert "γ* bisection [" in err and err.endswith("\n")
+    assert err.count("\r") >= 20  # one update per Riccati test
+
+
+def test_ctrl_c_in_the_cli_exits_130_with_one_line(tmp_path):
+    """SIGINT during a long `fjr-pin simulate` (a real process): exit status 130, one line
+    on stderr, no traceback."""
+    import signal
+
+    code = ("import sys; from fjr_pin.cli import main; print('ready', flush=True); "
+            "sys.exit(main(sys.argv[1:]))")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, "simulate", "spong_1dof", "--controller", "motor-pd",
+         "--reference", "sin:0.5:1", "--t-final", "500", "--out", "out", "--quiet"],
+        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "ready"
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip() == "fjr-pin: interrupted"
+
+
+@pytest.mark.parametrize("command", ["run", "view"])
+def test_an_experiment_file_cannot_run_code(command, tmp_path, monkeypatch):
+    """The issue's payload in `[controller] output`: `fjr-pin run` / `view` refuse it with
+    one line naming `output[0]` and its column, exit 2, and write nothing (no file X)."""
+    from fjr_pin.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    toml = textwrap.dedent("""
+        [robot]
+        name = "spong_1dof"
+        [controller]
+        type = "hinf"
+        degree = 3
+        output = ["__import__('os').system('touch X')", "dq1", "th1", "dth1"]
+        [reference]
+        type = "sin"
+        amplitude = 1.0
+        omega = 5.0
+        [simulation]
+        t_final = 0.1
+        [output]
+        dir = "out"
+        """)
+    (tmp_path / "e.toml").write_text(toml, encoding="utf-8")
+    args = ["run", "e.toml"] if command == "run" else ["view", "e.toml", "--no-block"]
+    import contextlib
+    import io as _io
+
+    err = _io.StringIO()
+    with contextlib.redirect_stderr(err):
+        status = main(args)
+    assert status == 2
+    line = err.getvalue().strip()
+    assert "\n" not in line
+    assert line.startswith("fjr-pin: error: `output[0]`: unknown name '__import__' (only "
+                           "state names are allowed) at column 1")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["e.toml"]

@@ -278,6 +278,11 @@ def load_experiment(path: str | os.PathLike[str]) -> Experiment:
         raise NotFoundError(f"experiment file '{p}' does not exist")
     try:
         raw = tomllib.loads(p.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"experiment file '{p.name}' is not UTF-8 text ({exc.reason} at byte {exc.start}); "
+            f"save it as UTF-8."
+        ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"'{p.name}' is not valid TOML: {exc}") from None
     return Experiment.from_dict(raw, source=p.name, base_dir=p.parent.resolve())

@@ -562,6 +562,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         return int(args.func(args))
+    except KeyboardInterrupt:
+        # Ctrl-C: one line and the shell's convention 128 + SIGINT; files are written
+        # atomically, so an interrupted command leaves no partial file behind
+        if args.debug:
+            raise
+        print("fjr-pin: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:
         # the reader went away (`fjr-pin robots | head`): stop quietly, like other tools
         try:

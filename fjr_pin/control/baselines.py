@@ -60,7 +60,7 @@ from typing import TYPE_CHECKING, Any, Literal, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fjr_pin._validation import as_vector, per_joint
+from fjr_pin._validation import as_real, as_vector, per_joint
 from fjr_pin.control.base import HoldRule, TrackingController, hold_nodes
 from fjr_pin.control.hinf import HinfTrackingController, reference_mean_position
 from fjr_pin.exceptions import ArgumentError, DimensionError, ParameterError
@@ -434,7 +434,7 @@ class CompositeHinf(_Composite):
             self.gamma_star = gamma_star(A, B, B, Q, R)
             g = gamma_factor * self.gamma_star if self.gamma_star > 0 else math.inf
         else:
-            g = float(gamma)
+            g = as_real(gamma, "gamma", allow_inf=True)
             if not g > 0 or math.isnan(g):
                 raise ParameterError(f"`gamma` must be > 0 (or 'auto'), got {gamma}")
             self.gamma_star = float("nan")

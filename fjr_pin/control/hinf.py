@@ -45,11 +45,30 @@ from numpy.typing import NDArray
 
 from fjr_pin._memory import check_memory
 from fjr_pin._progress import progress as _progress
+from fjr_pin._validation import as_degree, as_real
 from fjr_pin.control.base import HoldRule, TrackingController
 from fjr_pin.control.sampled import check_designs
-from fjr_pin.exceptions import DegreeError, ParameterError
+from fjr_pin.exceptions import ParameterError
 from fjr_pin.hinf.hji import HinfDesign, HinfProblem, estimate_memory, solve_hji
 from fjr_pin.robot.reference import PointToPoint, Reference, Sinusoid
+
+#: Most operating points of ``schedule="reference"`` (each is one full HJI design).
+MAX_SCHEDULE_POINTS = 1000
+
+
+def stored_design_bytes(nx: int, degree: int, m: int, p: int) -> int:
+    """Bytes one design of ``degree`` keeps (V and ∇V, u*, w*, the system f, G_u, G_w),
+    from closed-form sums of monomial counts, doubled for the evaluation tables.
+
+    With ``S(k) = Σ_{j≤k} C(nx+j−1, j) = C(nx+k, k)``: V is ``S(d+1)`` numbers, ∇V
+    ``nx·S(d)``, u* and w* ``(m+p)·S(d)``, f ``nx·S(d)``, G_u and G_w ``nx·(m+p)·S(d−1)``.
+    """
+    def S(k: int) -> int:
+        return math.comb(nx + k, k) if k >= 0 else 0
+
+    d = int(degree)
+    numbers = S(d + 1) + (2 * nx + m + p) * S(d) + nx * (m + p) * S(d - 1)
+    return 2 * 8 * numbers
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.robot.model import FlexibleJointRobot
@@ -183,8 +202,7 @@ class HinfTrackingController(TrackingController):
         super().__init__(robot, reference, hold=hold)
         if schedule not in ("fixed", "reference"):
             raise ParameterError(f"`schedule` must be 'fixed' or 'reference', got {schedule!r}")
-        if isinstance(degree, bool) or int(degree) != degree or degree < 1:
-            raise DegreeError(f"`degree` must be an integer >= 1 (1 = linear H∞), got {degree!r}")
+        as_degree(degree)
         if not (gamma_factor > 1.0):
             raise ParameterError(f"`gamma_factor` must be > 1, got {gamma_factor}")
         self.degree = int(degree)
@@ -210,8 +228,15 @@ class HinfTrackingController(TrackingController):
             self.periodic = False
             points = [(x0, u0)]
         else:
-            if int(n_points) < 2:
-                raise ParameterError(f"`n_points` must be >= 2, got {n_points}")
+            if (isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer))
+                    or not 2 <= n_points <= MAX_SCHEDULE_POINTS):
+                raise ParameterError(
+                    f"`n_points` must be an integer in [2, {MAX_SCHEDULE_POINTS}] (each point "
+                    f"is one HJI design), got {n_points!r}; 8 to 32 points are typical.")
+            check_memory(
+                int(n_points) * stored_design_bytes(4 * n, self.degree, n, 2 * n), None,
+                f"{int(n_points)} scheduled degree-{self.degree} designs of a {n}-joint robot",
+                fix="lower `n_points` or `degree`")
             length, periodic = reference_horizon(self.reference, horizon)
             self.periodic = periodic
             self.period = length
@@ -247,7 +272,7 @@ class HinfTrackingController(TrackingController):
             self.gamma_star = max(p.gamma_star for p in problems)
             g = factor * self.gamma_star
         else:
-            g = float(gamma)
+            g = as_real(gamma, "gamma", allow_inf=True)
             self.gamma_star = float("nan")
         out = []
         label = f"designing {self.name}"

@@ -47,7 +47,6 @@ A design of degree ``d`` (feedback polynomial of degree ``d``) needs ``V`` throu
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -60,18 +59,16 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fjr_pin._io import atomic_path
 from fjr_pin._memory import check_memory
-from fjr_pin._validation import as_states, readonly
+from fjr_pin._validation import as_degree, as_states, readonly
 from fjr_pin.exceptions import (
     ArgumentError,
     DegreeError,
-    DesignMismatchError,
     GammaError,
-    NotFoundError,
     SolverError,
 )
-from fjr_pin.hinf.penalty import check_gamma, input_weight_matrix, output_polynomial
+from fjr_pin.hinf.designio import FORMAT_VERSION, read_design, register_design_class, write_design
+from fjr_pin.hinf.penalty import GAMMA_MARGIN, check_gamma, input_weight_matrix, output_polynomial
 from fjr_pin.hinf.polynomials import Polynomial, basis, hom_product, n_monomials
 from fjr_pin.hinf.riccati import RiccatiSolution, game_riccati, gamma_star
 from fjr_pin.hinf.schur import SchurCoordinates, solve_triangular_operator
@@ -89,37 +86,64 @@ __all__ = [
     "solve_hji",
 ]
 
-FORMAT_VERSION = 1
 
-#: relative margin by which a finite γ must exceed γ*
-GAMMA_MARGIN = 1e-6
 
 
 def estimate_memory(n: int, degree: int, n_inputs: int, n_disturbances: int) -> int:
-    """Peak bytes of a degree-``degree`` HJI solve with ``n`` states (a conservative estimate).
+    r"""Peak bytes of a degree-``degree`` HJI solve with ``n`` states (a conservative estimate),
+    in closed form: O(1) in ``degree``.
 
-    Per degree ``k`` the largest arrays are: the Schur change of variables
-    (``max_m N_m·n·N_{k−m−1}`` complex numbers, about four live copies), the pairwise
-    products of the Hamiltonian (``N_a·N_b`` for ``a + b = k``, with their index tables),
-    the products ``G(x)ᵀ∇V`` (``N_{j−1}·N_m·cols`` for ``j − 1 + m ≤ k − 1``) and the
-    monomial tables of degree ``k``; plus the cached product tables and the interpreter.
+    With :math:`N_k = \binom{n+k-1}{k}` (monomials of degree k), ``K = degree + 1`` and
+    :math:`M_s = N_{\lfloor s/2\rfloor} N_{\lceil s/2\rceil} = \max_{a+b=s} N_a N_b`
+    (log-concavity), the largest arrays of the top degree are the Schur change of variables
+    (``n·M_{K−1}`` complex numbers, four live copies), the pairwise products of the
+    Hamiltonian (``M_K``, with index tables) and the products ``G(x)ᵀ∇V`` (``M_{K−1}·cols``);
+    they grow with k, so their maximum is at k = K.  Summed over the degrees (hockey stick
+    :math:`\sum_{k\le K} N_k = \binom{n+K}{K}`, :math:`\sum_{k\le K} kN_k = n\binom{n+K}{K-1}`)
+    come the monomial tables, the stored parts of V and the cached product tables
+    :math:`\sum_{c\le K}\sum_{a\le c/2} N_aN_{c-a}`, from Vandermonde's
+    :math:`\sum_{a=0}^{c} N_aN_{c-a} = \binom{2n+c-1}{c}`.  Before any big integer is
+    formed, the leading term is bounded in floating point (``lgamma``); above 2⁷⁰ bytes that
+    bound is returned (it is enough to refuse the request).  Within 1.3 % of (and never below)
+    the term-by-term sum of the previous version for n ≤ 40, d ≤ 8.
     """
-    N = [n_monomials(n, k) for k in range(degree + 3)]
     cols = max(n_inputs, n_disturbances, 1)
-    peak = 0
-    for k in range(3, degree + 2):
-        sub = max(N[m] * n * N[k - m - 1] for m in range(k)) * 16 * 4
-        pairs = max(N[a] * N[k - a] for a in range(1, k)) * 8 * 5
-        gmat = max(
-            N[a] * N[b] for a in range(k) for b in range(k) if a + b <= k - 1
-        ) * cols * 8 * 2
-        tables = N[k] * (n * 2 + k * 8) + N[k - 1] * n * 8
-        peak = max(peak, sub, pairs, gmat) + tables
-    cached = sum(
-        N[a] * N[c - a] * 24 for c in range(2, degree + 2) for a in range(1, c // 2 + 1)
+    K = int(degree) + 1  # highest degree of V
+
+    def log2N(k: int) -> float:
+        if k <= 0:
+            return 0.0
+        return (math.lgamma(n + k) - math.lgamma(k + 1) - math.lgamma(n)) / math.log(2)
+
+    lead = max(
+        log2N(K // 2) + log2N(K - K // 2) + math.log2(40),
+        math.log2(n) + log2N((K - 1) // 2) + log2N(K - 1 - (K - 1) // 2) + 6,
+        2 * math.log2(K) + math.log2(3),  # the cached tables hold ≥ K²/8 entries
     )
+    if lead > 70.0:
+        return int(2.0 ** min(lead, 1000.0))
+    C = math.comb
+
+    def N(k: int) -> int:
+        return C(n + k - 1, k) if k >= 0 else 0
+
+    def M(s_: int) -> int:
+        return N(s_ // 2) * N(s_ - s_ // 2)
+
+    big = tables = 0
+    if K >= 3:
+        big = max(n * M(K - 1) * 64, M(K) * 40, M(K - 1) * cols * 16)
+        sN = C(n + K, K) - C(n + 2, 2)  # Σ_{k=3}^{K} N_k
+        skN = n * C(n + K, K - 1) - n * C(n + 2, 1)  # Σ_{k=3}^{K} k N_k
+        sN1 = C(n + K - 1, K - 1) - C(n + 1, 1)  # Σ_{k=3}^{K} N_{k−1}
+        tables = 2 * n * sN + 8 * skN + 8 * n * sN1
+    full = C(2 * n + K, K) - 1 - 2 * n  # Σ_{c=2}^{K} C(2n+c−1, c)
+    ends = 2 * (C(n + K, K) - 1 - n)  # Σ_{c=2}^{K} 2 N_c
+    J = K // 2
+    mids = N(J) * (C(n + J, J) - 1)  # ≥ Σ_{j=1}^{J} N_j²
+    cached = (full - ends + mids) // 2 * 24
     base = 300 * 2**20  # interpreter, numpy, pinocchio
-    return int(peak + cached + base + sum(N[k] * 8 * 4 for k in range(degree + 2)))
+    return int(big + tables + cached + base + C(n + K, K) * 32)
 
 
 # ------------------------------------------------------------------ problem
@@ -387,124 +411,25 @@ class HinfDesign:
 
     # --------------------------------------------------------------- I/O
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the design to an ``.npz`` file (atomically; exact round trip)."""
-        path = Path(path)
-        arrays: dict[str, NDArray[Any]] = {
-            "P": np.asarray(self.P),
-            "R": np.asarray(self.R),
-            "eig": np.asarray(self.closed_loop_eigenvalues),
-            "game_eig": np.asarray(self.game_eigenvalues),
-        }
-        for name, poly in (
-            ("V", self.V), ("u", self.u_poly), ("w", self.w_poly), ("h", self.h),
-            ("f", self.system.f), ("gu", self.system.g_u), ("gw", self.system.g_w),
-        ):
-            for k, c in enumerate(poly.coeffs):
-                arrays[f"{name}_{k}"] = np.asarray(c)
-            arrays[f"{name}_shape"] = np.asarray(poly.shape, dtype=np.int64)
-            arrays[f"{name}_deg"] = np.asarray(poly.degree)
-        header = {
-            "format": "fjr_pin.HinfDesign",
-            "format_version": FORMAT_VERSION,
-            "gamma": self.gamma if math.isfinite(self.gamma) else "inf",
-            "degree": self.degree,
-            "n_states": self.n_states,
-            "riccati_residual": self.riccati_residual,
-            "total_time": self.total_time,
-            "solve_times": {str(k): v for k, v in self.solve_times.items()},
-            "sizes": {str(k): v for k, v in self.sizes.items()},
-            "eigenvalue_sum_min": {str(k): v for k, v in self.eigenvalue_sum_min.items()},
-            "state_names": list(self.system.state_names),
-            "metadata": _jsonable(self.metadata),
-            "system_metadata": _jsonable(self.system.metadata),
-        }
-        arrays["header"] = np.asarray(json.dumps(header))
-        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)  # type: ignore[arg-type]
-        return path
+        """Write the design to an ``.npz`` file (atomically; exact round trip).
+
+        The one implementation is :func:`fjr_pin.hinf.designio.write_design`."""
+        return write_design(self, path)
 
     @classmethod
     def load(
         cls, path: str | os.PathLike[str], *, expect: dict[str, Any] | None = None
     ) -> HinfDesign:
-        """Read a design written by :meth:`save`.
+        """Read and validate a design written by :meth:`save`.
 
-        ``expect`` (optional) maps metadata keys (e.g. ``"model_hash"``) to the values they
-        must have; differences raise :class:`DesignMismatchError` listing them.
+        The one validated path is :func:`fjr_pin.hinf.designio.read_design` (sizes checked
+        before inflating, shapes, finiteness, γ > γ*, the Riccati equation); every failure
+        is a :class:`~fjr_pin.exceptions.DesignFileError`.  ``expect`` (optional) maps
+        metadata keys (e.g. ``"model_hash"``) to the values they must have; differences
+        raise :class:`DesignMismatchError` listing them.
         """
-        path = Path(path)
-        if not path.exists():
-            raise NotFoundError(f"design file {str(path)!r} does not exist")
-        try:
-            archive = np.load(path, allow_pickle=False)
-        except (ValueError, OSError, EOFError) as exc:
-            raise DesignMismatchError(
-                f"{path} is not an fjr_pin design file (it is not a readable .npz archive: "
-                f"{exc}); write designs with `design.save(path)`"
-            ) from None
-        if not hasattr(archive, "files"):
-            raise DesignMismatchError(
-                f"{path} is not an fjr_pin design file (a bare array, not an .npz archive)"
-            )
-        with archive as z:
-            try:
-                header = json.loads(str(z["header"]))
-            except KeyError:
-                raise DesignMismatchError(f"{path} is not an fjr_pin design file") from None
-            if header.get("format") != "fjr_pin.HinfDesign":
-                raise DesignMismatchError(f"{path} is not an fjr_pin design file")
-            version = header.get("format_version")
-            if not isinstance(version, int) or isinstance(version, bool) or version < 1:
-                raise DesignMismatchError(
-                    f"{path} has an invalid format version {version!r}; the file is damaged "
-                    "or was not written by fjr_pin"
-                )
-            if version > FORMAT_VERSION:
-                raise DesignMismatchError(
-                    f"{path} has format version {header['format_version']}, newer than this "
-                    f"fjr_pin ({FORMAT_VERSION}); upgrade fjr_pin"
-                )
-            n = int(header["n_states"])
-
-            def poly(name: str) -> Polynomial:
-                deg = int(z[f"{name}_deg"])
-                shape = tuple(int(s) for s in z[f"{name}_shape"])
-                return Polynomial(n, shape, tuple(z[f"{name}_{k}"] for k in range(deg + 1)))
-
-            system = PolynomialSystem(
-                poly("f"), poly("gu"), poly("gw"), tuple(header["state_names"]),
-                dict(header.get("system_metadata", {})),
-            )
-            gamma = math.inf if header["gamma"] == "inf" else float(header["gamma"])
-            design = cls(
-                gamma=gamma,
-                degree=int(header["degree"]),
-                P=z["P"],
-                V=poly("V"),
-                u_poly=poly("u"),
-                w_poly=poly("w"),
-                closed_loop_eigenvalues=z["eig"],
-                system=system,
-                h=poly("h"),
-                R=z["R"],
-                riccati_residual=float(header["riccati_residual"]),
-                solve_times={int(k): v for k, v in header["solve_times"].items()},
-                sizes={int(k): v for k, v in header["sizes"].items()},
-                eigenvalue_sum_min={int(k): v for k, v in header["eigenvalue_sum_min"].items()},
-                game_eigenvalues=z["game_eig"] if "game_eig" in z else np.zeros(0, complex),
-                total_time=float(header.get("total_time", 0.0)),
-                metadata=dict(header.get("metadata", {})),
-            )
-        if expect:
-            diffs = [
-                f"{k}: file has {design.metadata.get(k)!r}, expected {v!r}"
-                for k, v in expect.items()
-                if design.metadata.get(k) != v
-            ]
-            if diffs:
-                raise DesignMismatchError(
-                    f"design {path} does not match: " + "; ".join(diffs)
-                )
+        design = read_design(path, expect=expect)
+        assert isinstance(design, cls)
         return design
 
     def __repr__(self) -> str:
@@ -515,18 +440,7 @@ class HinfDesign:
         )
 
 
-def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, np.ndarray):
-            out[k] = v.tolist()
-        elif isinstance(v, (np.floating, np.integer)):
-            out[k] = v.item()
-        elif isinstance(v, (str, int, float, bool, list, dict)) or v is None:
-            out[k] = v
-        else:
-            out[k] = str(v)
-    return out
+register_design_class(HinfDesign)
 
 
 # ------------------------------------------------------------------ solver
@@ -631,9 +545,7 @@ def solve_hji(
     """
     if not isinstance(problem, HinfProblem):
         raise ArgumentError(f"`problem` must be an HinfProblem, got {type(problem).__name__}")
-    if isinstance(degree, bool) or int(degree) != degree or degree < 1:
-        raise DegreeError(f"`degree` must be an integer >= 1 (1 = linear H∞), got {degree!r}")
-    degree = int(degree)
+    degree = as_degree(degree)
     sys_ = problem.sys
     if sys_.degree < degree:
         raise DegreeError(

@@ -703,22 +703,34 @@ class Polynomial:
         expressions (scalar, list, or matrix) in ``symbols``."""
         import sympy as sp
 
+        from fjr_pin.hinf.polyparse import parse_polynomial, terms_to_sympy
+
         syms = list(symbols)
         n = len(syms)
-        if isinstance(exprs, str):
-            exprs = sp.sympify(exprs, locals={str(s): s for s in syms})
-        elif isinstance(exprs, (list, tuple)) and any(isinstance(e, str) for e in exprs):
-            loc = {str(s): s for s in syms}
-            exprs = [sp.sympify(e, locals=loc) if isinstance(e, str) else e for e in exprs]
+        names = [str(s) for s in syms]
+
+        def parsed(text: str, what: str) -> Any:  # never sympify: text is data
+            terms = parse_polynomial(text, names, max_degree=int(degree), what=what,
+                                     truncate=True)
+            return terms_to_sympy(terms, syms)
+
+        def convert(e: Any, where: str) -> Any:
+            if isinstance(e, str):
+                return parsed(e, f"the expression{where}")
+            if isinstance(e, (list, tuple)):
+                return [convert(v, f"{where}[{i}]") for i, v in enumerate(e)]
+            return e
+
+        exprs = convert(exprs, "")
         arr = sp.Array(exprs) if not isinstance(exprs, sp.Expr) else None
         shape: tuple[int, ...] = () if arr is None else tuple(arr.shape)
-        flat_exprs = [sp.sympify(exprs)] if arr is None else list(sp.flatten(arr))
+        flat_exprs = [sp.sympify(exprs, strict=True)] if arr is None else list(sp.flatten(arr))
         bas = basis(n)
         cs = [np.zeros((bas.size(k), max(len(flat_exprs), 1))) for k in range(degree + 1)]
         t = sp.Symbol("_fjr_t")
         shift = {s: s + p for s, p in zip(syms, point or [0.0] * n, strict=True)}
         for j, e in enumerate(flat_exprs):
-            e = sp.sympify(e)
+            e = sp.sympify(e, strict=True)
             if point is not None:
                 e = e.xreplace(shift)
             poly = _as_poly(e, syms)

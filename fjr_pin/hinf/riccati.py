@@ -46,7 +46,9 @@ every test below is made in *balanced* coordinates and relative to the spectrum:
 from __future__ import annotations
 
 import math
+import sys
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -482,16 +484,37 @@ def gamma_star(
     R: FloatArray,
     *,
     rtol: float = 1e-7,
+    progress: bool | None = None,
 ) -> float:
     """γ*: infimum of the γ for which the game Riccati equation has a stabilising P ⪰ 0.
 
     Bisection (geometric) on the solvability test, to relative accuracy ``rtol``.
-    Returns 0.0 if the equation is solvable for every γ > 1e-12·γ_hi.
+    Returns 0.0 if the equation is solvable for every γ > 1e-12·γ_hi.  Each test is one
+    Schur factorisation of the 2n × 2n Hamiltonian (O(n³)), about 40 tests in all; with
+    ``progress`` (default: when stderr is a terminal) each test is shown, which matters
+    from a few hundred states on.
     """
+    from fjr_pin._progress import progress as _progress
+
+    # bracket search ≤ 2·41 tests, then ⌈log₂(log(hi/lo)/log(1+rtol))⌉ ≤ 24 halvings
+    steps = iter(_progress(range(10**6), total=2 + 24 + 2 * 41, label="γ* bisection",
+                           enabled=progress))
 
     def ok(g: float) -> bool:
+        next(steps, None)
         return _try_riccati(A, B_u, B_w, Q, R, g, refine=1, quick=True)[0] is not None
 
+    try:
+        return _bisect(ok, rtol, A, B_u, B_w, Q, R)
+    finally:
+        if (sys.stderr.isatty() if progress is None else progress):
+            sys.stderr.write("\n")
+
+
+def _bisect(
+    ok: Callable[[float], bool], rtol: float, A: FloatArray, B_u: FloatArray, B_w: FloatArray,
+    Q: FloatArray, R: FloatArray,
+) -> float:
     if not ok(math.inf):
         check_stabilizable(A, B_u)
         raise SolverError("the Riccati equation has no stabilising solution at γ = ∞")

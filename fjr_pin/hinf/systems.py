@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fjr_pin._validation import as_states
+from fjr_pin._validation import as_degree, as_states
 from fjr_pin.exceptions import DegreeError, DimensionError
 from fjr_pin.hinf.polynomials import Polynomial
 
@@ -185,8 +185,7 @@ class PolynomialSystem:
         """
         import sympy as sp
 
-        if int(degree) != degree or degree < 1:
-            raise DegreeError(f"`degree` must be an integer >= 1, got {degree!r}")
+        as_degree(degree)
         syms = list(states)
         n = len(syms)
         fs = list(sp.Matrix(f)) if not isinstance(f, sp.Expr) else [f]

@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pinocchio as pin
 
 from fjr_pin._validation import did_you_mean
@@ -98,6 +99,8 @@ def prepare_urdf_text(text: str, where: str) -> tuple[str, list[str]]:
                     f"unique: rename one of them."
                 )
             seen.add(el_name)
+    for link in root.findall("link"):
+        check_inertial(link, where)
     converted: list[str] = []
     for joint in root.findall("joint"):  # not the <joint> references inside <transmission>
         jtype = joint.get("type", "")
@@ -143,6 +146,98 @@ def prepare_urdf_text(text: str, where: str) -> tuple[str, list[str]]:
     if not converted:
         return text, converted
     return ET.tostring(root, encoding="unicode"), converted
+
+
+def _number(el: ET.Element, attr: str, what: str) -> float:
+    raw = el.get(attr, "0")
+    try:
+        v = float(raw)
+    except ValueError:
+        v = math.nan
+    if not math.isfinite(v):
+        raise ModelError(f"{what} has {attr}='{raw}'; it must be a finite number.")
+    return v
+
+
+def check_inertial(link: ET.Element, where: str) -> None:
+    """Refuse a physically impossible ``<inertial>``: a negative mass, or an inertia tensor
+    that is not positive semidefinite or breaks the triangle inequality of principal
+    moments (each ≤ the sum of the other two: ``ixx ≤ iyy + izz`` in principal axes).
+
+    Point masses (zero inertia) are allowed; a relative tolerance of 1e-6 of the trace
+    absorbs rounding in published URDFs.
+    """
+    inertial = link.find("inertial")
+    if inertial is None:
+        return
+    what = f"link '{link.get('name', '?')}' in {where}"
+    mass = inertial.find("mass")
+    if mass is not None and _number(mass, "value", f"the <mass> of {what}") < 0:
+        raise ModelError(f"{what} has a negative mass {mass.get('value')} kg; a mass is >= 0.")
+    el = inertial.find("inertia")
+    if el is None:
+        return
+    v = {k: _number(el, k, f"the <inertia> of {what}")
+         for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+    tensor = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
+                       [v["ixz"], v["iyz"], v["izz"]]])
+    lam = np.linalg.eigvalsh(tensor)  # ascending principal moments
+    tol = 1e-6 * float(np.sum(np.abs(lam)))
+    moments = ", ".join(f"{x:.6g}" for x in lam)
+    if lam[0] < -tol:
+        raise ModelError(
+            f"{what} has an inertia tensor that is not positive semidefinite (principal "
+            f"moments {moments} kg·m²); no body has a negative moment of inertia: check the "
+            f"signs of ixx, iyy, izz and the size of the products ixy, ixz, iyz."
+        )
+    if lam[2] > lam[0] + lam[1] + tol:
+        raise ModelError(
+            f"{what} has a physically impossible inertia tensor: its largest principal "
+            f"moment {lam[2]:.6g} exceeds the sum of the other two ({lam[0]:.6g} + "
+            f"{lam[1]:.6g}) kg·m²; a rigid body has each principal moment <= the sum of the "
+            f"other two (e.g. ixx <= iyy + izz). Fix the <inertia> of this link."
+        )
+
+
+def mimic_joints(text: str) -> dict[str, str]:
+    """``{joint: joint it mimics}`` for the ``<mimic>`` elements of a URDF text."""
+    root = ET.fromstring(text)
+    out: dict[str, str] = {}
+    for joint in root.findall("joint"):
+        m = joint.find("mimic")
+        if m is not None:
+            out[joint.get("name", "?")] = m.get("joint", "?")
+    return out
+
+
+def check_mimic(model: pin.Model, text: str, where: str) -> None:
+    """Refuse ``<mimic>`` couplings the flexible-joint model cannot keep.
+
+    Pinocchio reads a mimic joint as an independent joint; the flexible-joint model would
+    give it its own spring and motor, breaking the coupling q_m = a·q + b silently.  A
+    mimic joint may be locked together with the joint it mimics (the Panda's fingers);
+    an actuated mimic joint, or a locked one whose leader moves, is refused.
+    """
+    actuated = set(list(model.names)[1:])
+    for name, leader in mimic_joints(text).items():
+        if name in actuated:
+            raise UnsupportedJointError(
+                f"joint '{name}' in {where} mimics joint '{leader}' (<mimic>); the "
+                f"flexible-joint model would make it an independent actuated joint with its "
+                f"own spring and motor. Lock it and '{leader}' (leave both out of `joints=`), "
+                f"remove the <mimic> element to actuate it independently, or make it "
+                f"'fixed'.",
+                joint=name,
+                joint_type="mimic",
+            )
+        if leader in actuated:
+            raise UnsupportedJointError(
+                f"joint '{name}' in {where} mimics the actuated joint '{leader}', but is "
+                f"locked, which breaks the coupling; lock '{leader}' too, or remove the "
+                f"<mimic> element.",
+                joint=name,
+                joint_type="mimic",
+            )
 
 
 def check_joint_types(model: pin.Model) -> None:
@@ -224,7 +319,9 @@ def build_model(text: str, where: str, joints: Sequence[str] | None) -> pin.Mode
         model = pin.buildModelFromXML(prepared)
     except (RuntimeError, ValueError) as exc:
         raise ModelError(f"Pinocchio cannot build a model from {where}: {exc}") from exc
-    return select_joints(model, joints)
+    model = select_joints(model, joints)
+    check_mimic(model, text, where)
+    return model
 
 
 def urdf_parameters(

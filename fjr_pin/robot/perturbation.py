@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from fjr_pin._validation import FloatArray, did_you_mean, per_joint
+from fjr_pin._validation import FloatArray, as_count, as_real_array, did_you_mean, per_joint
 from fjr_pin.exceptions import ParameterError
 
 __all__ = ["PERTURBABLE", "check_factors", "random_factors", "scale_model"]
@@ -46,13 +46,15 @@ def random_factors(
     relative: float, seed: int | np.random.Generator | None, parameters: Sequence[str], n: int
 ) -> dict[str, FloatArray]:
     """Independent factors U[1 − relative, 1 + relative] per joint for each of ``parameters``."""
-    rel = float(relative)
+    rel = float(as_real_array(relative, "relative"))
     if not np.isfinite(rel) or rel < 0 or rel >= 1:
         raise ParameterError(
             f"`relative` must be in [0, 1) (a fraction, 0.1 = ±10 %), but is {relative}."
         )
     params = [parameters] if isinstance(parameters, str) else list(parameters)
     _check_keys(params, "parameters")
+    if not (seed is None or isinstance(seed, np.random.Generator)):
+        seed = as_count(seed, "seed", 0, hint=" (it seeds numpy's default_rng)")
     rng = np.random.default_rng(seed)
     return {key: rng.uniform(1.0 - rel, 1.0 + rel, size=n) for key in params}
 

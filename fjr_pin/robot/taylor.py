@@ -81,7 +81,7 @@ import pinocchio as pin
 from numpy.polynomial import chebyshev as cheb
 from numpy.typing import ArrayLike, NDArray
 
-from fjr_pin._validation import as_vector
+from fjr_pin._validation import as_degree, as_vector
 from fjr_pin.exceptions import DegreeError, ParameterError
 from fjr_pin.hinf.polynomials import Polynomial, basis
 from fjr_pin.hinf.systems import PolynomialSystem
@@ -281,8 +281,7 @@ def robot_taylor(
         raise ParameterError(
             f"`max_relative_error` must be > 0, got {max_relative_error!r}"
         )
-    if isinstance(degree, bool) or int(degree) != degree or degree < 1:
-        raise DegreeError(f"`degree` must be an integer >= 1, got {degree!r}")
+    as_degree(degree)
     d = int(degree)
     n = robot.n_joints
     nx = 4 * n

@@ -39,15 +39,15 @@ directions of :func:`fjr_pin.roa.region_of_attraction`.
 
 from __future__ import annotations
 
+import contextlib
 import copy
-import hashlib
 import inspect
 import json
 import math
 import os
 import pickle
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,9 +56,24 @@ from typing import TYPE_CHECKING, Any, Literal, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from fjr_pin._io import atomic_path, atomic_write_text
+from fjr_pin._io import atomic_path
+from fjr_pin._memory import check_memory
 from fjr_pin._progress import progress as _progress
-from fjr_pin.exceptions import FjrPinError, NotFoundError, ParameterError
+from fjr_pin._validation import as_count
+from fjr_pin.exceptions import ArgumentError, CampaignError, NotFoundError, ParameterError
+from fjr_pin.sim.samples import (
+    CAMPAIGN_FORMAT_VERSION,
+    SampleRecord,
+    _atomic_write_text,
+    _campaign_key,
+    _FolderLock,
+    _Keyer,
+    _prepare_folder,
+    _read_done,
+    _read_sample,
+    _sample_files,
+    _sample_path,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -76,8 +91,9 @@ __all__ = [
     "CAMPAIGN_FORMAT_VERSION",
 ]
 
-#: Version of the per-sample JSON files.
-CAMPAIGN_FORMAT_VERSION = 1
+#: Memory a campaign holds per sample (its seed, record and table rows) [bytes]; a
+#: conservative figure (measured: ≈ 1.5 kB per sample for a 1-joint robot).
+BYTES_PER_SAMPLE = 4096
 
 #: Percentiles reported by :meth:`CampaignResult.summary`.
 PERCENTILES = (5.0, 50.0, 95.0)
@@ -156,68 +172,6 @@ def sample_seeds(seed: int, n_samples: int) -> list[int]:
     """
     children = np.random.SeedSequence(int(seed)).spawn(int(n_samples))
     return [int(c.generate_state(1, dtype=np.uint64)[0]) for c in children]
-
-
-# ------------------------------------------------------------------ results
-
-
-@dataclass(frozen=True)
-class SampleRecord:
-    """The outcome of one sample of a campaign (what is written to ``sample_NNNNN.json``).
-
-    ``metrics`` are the scalar metrics of the run (NaN when ``status == "error"``: the
-    controller could not be built or the run could not be set up; ``message`` says why).
-    ``perturbation`` maps each perturbed parameter to its (n,) factors.
-    """
-
-    index: int
-    seed: int
-    success: bool
-    status: str
-    message: str
-    metrics: dict[str, float]
-    perturbation: dict[str, list[float]]
-    wall_time: float
-    t_fail: float | None = None
-
-    def to_json(self, key: str) -> dict[str, Any]:
-        return {
-            "format": "fjr_pin.campaign.sample",
-            "format_version": CAMPAIGN_FORMAT_VERSION,
-            "campaign_key": key,
-            "index": self.index,
-            "seed": str(self.seed),  # 64-bit: keep exact in any JSON reader
-            "success": self.success,
-            "status": self.status,
-            "message": self.message,
-            "t_fail": self.t_fail,
-            "wall_time": self.wall_time,
-            "metrics": {k: _json_float(v) for k, v in self.metrics.items()},
-            "perturbation": self.perturbation,
-        }
-
-    @classmethod
-    def from_json(cls, d: Mapping[str, Any]) -> SampleRecord:
-        return cls(
-            index=int(d["index"]),
-            seed=int(d["seed"]),
-            success=bool(d["success"]),
-            status=str(d["status"]),
-            message=str(d["message"]),
-            metrics={k: _from_json_float(v) for k, v in d["metrics"].items()},
-            perturbation={k: [float(x) for x in v] for k, v in d["perturbation"].items()},
-            wall_time=float(d["wall_time"]),
-            t_fail=None if d.get("t_fail") is None else float(d["t_fail"]),
-        )
-
-
-def _json_float(v: float) -> float | str:
-    v = float(v)
-    return v if math.isfinite(v) else repr(v)  # "nan", "inf" (JSON has no NaN)
-
-
-def _from_json_float(v: float | str) -> float:
-    return float(v)
 
 
 @dataclass(frozen=True)
@@ -467,7 +421,7 @@ def _run_sample(job: _Job) -> SampleRecord:
         else:
             ctrl = copy.deepcopy(job.controller)
         res = simulate(plant, ctrl, job.t_final, **job.options)
-    except FjrPinError as exc:  # e.g. no admissible design for this plant
+    except Exception as exc:  # e.g. no admissible design for this plant, a failing factory
         return SampleRecord(
             index=job.index, seed=job.seed, success=False, status="error",
             message=f"{type(exc).__name__}: {exc}", metrics={}, perturbation=pert,
@@ -484,69 +438,6 @@ def _run_sample(job: _Job) -> SampleRecord:
         wall_time=time.perf_counter() - t0,
         t_fail=None if res.t_fail is None else float(res.t_fail),
     )
-
-
-# ------------------------------------------------------------------ files
-
-
-def _atomic_write_text(path: Path, text: str) -> Path:
-    return atomic_write_text(path, text)
-
-
-def _sample_path(out_dir: Path, index: int) -> Path:
-    return out_dir / f"sample_{index:05d}.json"
-
-
-def _describe(obj: Any) -> Any:
-    """A stable, address-free description of an option value (for the campaign key)."""
-    if obj is None or isinstance(obj, (bool, int, float, str)):
-        return obj
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer)):
-        return obj.item()
-    if isinstance(obj, Mapping):
-        return {str(k): _describe(v) for k, v in sorted(obj.items(), key=lambda kv: str(kv[0]))}
-    if isinstance(obj, (list, tuple)):
-        return [_describe(v) for v in obj]
-    if hasattr(obj, "describe") and callable(obj.describe):
-        try:
-            return {"type": type(obj).__qualname__, **_describe(obj.describe())}
-        except Exception:  # pragma: no cover - a describe() that fails
-            pass
-    if hasattr(obj, "func") and hasattr(obj, "keywords"):  # functools.partial
-        return {"partial": _describe(obj.func), "args": _describe(list(obj.args)),
-                "keywords": _describe(dict(obj.keywords))}
-    name = getattr(obj, "__qualname__", None) or type(obj).__qualname__
-    return f"{getattr(obj, '__module__', '')}.{name}"
-
-
-def _campaign_key(settings: Mapping[str, Any]) -> str:
-    payload = json.dumps(_describe(dict(settings)), sort_keys=True, default=str)
-    return hashlib.sha256(payload.encode()).hexdigest()[:32]
-
-
-def _read_done(out_dir: Path, key: str, seeds: Sequence[int]) -> dict[int, SampleRecord]:
-    done: dict[int, SampleRecord] = {}
-    for i, s in enumerate(seeds):
-        p = _sample_path(out_dir, i)
-        if not p.is_file():
-            continue
-        try:
-            d = json.loads(p.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
-            continue  # unreadable: run the sample again (its file is replaced atomically)
-        if d.get("campaign_key") != key:
-            raise ParameterError(
-                f"`out_dir` '{out_dir.name}' holds '{p.name}' of a different campaign "
-                f"(other robot, relative, seed, t_final, controller or simulate options); "
-                f"use another `out_dir`, or `resume=False` to overwrite its samples."
-            )
-        rec = SampleRecord.from_json(d)
-        if rec.index != i or rec.seed != s:  # pragma: no cover - excluded by the key
-            raise ParameterError(f"'{p.name}' does not hold sample {i}; remove it.")
-        done[i] = rec
-    return done
 
 
 # ------------------------------------------------------------------ entry point
@@ -566,7 +457,9 @@ def monte_carlo(
     parameters: Sequence[str] | None = None,
     out_dir: str | os.PathLike[str] | None = None,
     resume: bool = False,
+    overwrite: bool = False,
     progress: bool | None = None,
+    memory_limit: int | None = None,
     **simulate_options: Any,
 ) -> CampaignResult:
     r"""Simulate one controller against ``n_samples`` perturbed plants (see the module doc).
@@ -602,11 +495,23 @@ def monte_carlo(
     parameters : sequence of str, optional
         Perturbed parameters (default those of :meth:`FlexibleJointRobot.perturbed`).
     out_dir : path, optional
-        Write ``sample_NNNNN.json`` per finished sample (atomically).
+        Write ``sample_NNNNN.json`` per finished sample (atomically).  The folder is
+        locked while the campaign runs (``.campaign.lock``, :class:`_FolderLock`): a
+        second campaign on it is refused with :class:`~fjr_pin.exceptions.CampaignError`
+        naming the holder.
     resume : bool
-        Read finished samples from ``out_dir`` and run only the missing ones.
+        Read finished samples from ``out_dir`` and run only the missing ones.  Samples of
+        another campaign (another key) are refused; so is resuming when a setting (e.g.
+        a ``disturbance`` object) cannot be keyed.
+    overwrite : bool
+        With ``resume=False``: delete the samples already in ``out_dir`` first.  Without
+        it a folder that holds samples is refused (its stale files would mix with the
+        new ones).
     progress : bool, optional
         Progress bar (default: when stderr is a terminal).
+    memory_limit : int, optional
+        Byte budget for the per-sample records (default 80 % of the memory available);
+        ``n_samples · BYTES_PER_SAMPLE`` above it is refused before any work.
     **simulate_options
         Passed to :func:`fjr_pin.sim.simulate` (``control_period``, ``torque_limit``,
         ``disturbance``, ``max_wall_time``, ...).
@@ -620,11 +525,21 @@ def monte_carlo(
     t_start = time.perf_counter()
     if not isinstance(robot, FlexibleJointRobot):
         raise ParameterError(f"`robot` must be a FlexibleJointRobot, got {type(robot).__name__}.")
-    if isinstance(n_samples, bool) or int(n_samples) != n_samples or n_samples < 1:
-        raise ParameterError(f"`n_samples` must be an integer >= 1, got {n_samples!r}.")
-    n_samples = int(n_samples)
+    n_samples = as_count(n_samples, "n_samples")
+    check_memory(n_samples * BYTES_PER_SAMPLE, memory_limit,
+                 f"a campaign of n_samples = {n_samples} (≈ {BYTES_PER_SAMPLE} bytes each)",
+                 fix="lower `n_samples` (or run it in parts with `seed` fixed and "
+                     "`resume=True`)")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ParameterError(f"`seed` must be a non-negative integer, got {seed!r}.")
+        raise ParameterError(
+            f"`seed` must be a non-negative integer (it seeds numpy's SeedSequence), got "
+            f"{seed!r}; pass e.g. seed=0.")
+    for flag, value in (("resume", resume), ("overwrite", overwrite)):
+        if not isinstance(value, (bool, np.bool_)):
+            raise ParameterError(f"`{flag}` must be True or False, got {value!r}.")
+    if resume and overwrite:
+        raise ParameterError("`resume=True` keeps the samples in `out_dir` and "
+                             "`overwrite=True` deletes them; pass one of them.")
     try:
         t_final = float(t_final)
     except (TypeError, ValueError):
@@ -639,6 +554,7 @@ def monte_carlo(
         raise ParameterError(
             "`x0` cannot be set for a campaign: each run starts at the controller's x*(0)."
         )
+    _check_simulate_options(simulate_options)
     params = None if parameters is None else tuple(
         [parameters] if isinstance(parameters, str) else parameters
     )
@@ -671,6 +587,7 @@ def monte_carlo(
         )
 
     seeds = sample_seeds(int(seed), n_samples)
+    keyer = _Keyer()
     settings: dict[str, Any] = {
         "robot": robot.model_hash(),
         "relative": float(relative),
@@ -678,63 +595,111 @@ def monte_carlo(
         "t_final": t_final,
         "design": design,
         "parameters": None if params is None else list(params),
-        "controller": _describe(controller),
-        "reference": _describe(reference),
-        "simulate_options": _describe(simulate_options),
+        "controller": keyer(controller, "the controller"),
+        "reference": keyer(reference, "`reference`"),
+        "simulate_options": keyer(simulate_options, "simulate options"),
     }
     key = _campaign_key(settings)
     settings["campaign_key"] = key
 
     out = None if out_dir is None else Path(out_dir)
-    done: dict[int, SampleRecord] = {}
-    if out is not None and resume and out.is_dir():
-        done = _read_done(out, key, seeds)
-    todo = [i for i in range(n_samples) if i not in done]
-    jobs = [
-        _Job(
-            index=i, seed=seeds[i], robot=robot, relative=float(relative), parameters=params,
-            controller=controller, reference=reference, design=design, t_final=t_final,
-            options=dict(simulate_options),
-        )
-        for i in todo
-    ]
-    if jobs and isinstance(executor, ProcessPoolExecutor):
-        try:
-            pickle.dumps(jobs[0])
-        except Exception as exc:
-            what = "make_controller" if design == "plant" else "the controller"
-            raise ParameterError(
-                f"{what} cannot be pickled for a process pool ({type(exc).__name__}: {exc}); "
-                f"use a module-level function, a class or a functools.partial instead of a "
-                f"lambda or local function, or run with executor=None / a thread pool."
-            ) from exc
-
-    def save(_: int, rec: SampleRecord) -> None:
+    if out is not None:
+        if os.fspath(out_dir) == "":  # type: ignore[arg-type]
+            raise ParameterError("`out_dir` is empty; pass a folder name (e.g. 'mc').")
+        if out.exists() and not out.is_dir():
+            raise ParameterError(f"`out_dir` '{out}' exists and is not a folder; pass a "
+                                 "folder (it is created if missing).")
+        if out.is_symlink():
+            raise ParameterError(f"`out_dir` '{out}' is a symbolic link; pass the real "
+                                 "folder.")
+        out.mkdir(parents=True, exist_ok=True)
+    lock = contextlib.nullcontext() if out is None else _FolderLock(out, key)
+    with lock:
+        done: dict[int, SampleRecord] = {}
         if out is not None:
-            _atomic_write_text(
-                _sample_path(out, rec.index), json.dumps(rec.to_json(key), indent=1)
+            _prepare_folder(out, key, bool(resume), bool(overwrite), keyer.unkeyable)
+            if resume:
+                done = _read_done(out, key, seeds)
+        todo = [i for i in range(n_samples) if i not in done]
+        jobs = [
+            _Job(
+                index=i, seed=seeds[i], robot=robot, relative=float(relative),
+                parameters=params, controller=controller, reference=reference,
+                design=design, t_final=t_final, options=dict(simulate_options),
             )
+            for i in todo
+        ]
+        if jobs and isinstance(executor, ProcessPoolExecutor):
+            try:
+                pickle.dumps(jobs[0])
+            except Exception as exc:
+                what = "make_controller" if design == "plant" else "the controller"
+                raise ParameterError(
+                    f"{what} cannot be pickled for a process pool ({type(exc).__name__}: "
+                    f"{exc}); use a module-level function, a class or a functools.partial "
+                    f"instead of a lambda or local function, or run with executor=None / a "
+                    f"thread pool."
+                ) from exc
 
-    new = map_samples(
-        _run_sample, jobs, executor, progress=progress, label="campaign", on_result=save
-    )
+        def save(_: int, rec: SampleRecord) -> None:
+            if out is not None:
+                _atomic_write_text(
+                    _sample_path(out, rec.index), json.dumps(rec.to_json(key), indent=1)
+                )
+
+        new = map_samples(
+            _run_sample, jobs, executor, progress=progress, label="campaign", on_result=save
+        )
     records = list(done.values()) + list(new)
     return CampaignResult.from_samples(
         records, settings, wall_time=time.perf_counter() - t_start, n_resumed=len(done)
     )
 
 
-def _iter_records(out_dir: str | os.PathLike[str]) -> Iterable[SampleRecord]:
-    for p in sorted(Path(out_dir).glob("sample_*.json")):
-        yield SampleRecord.from_json(json.loads(p.read_text(encoding="utf-8")))
+def _check_simulate_options(options: Mapping[str, Any]) -> None:
+    """Unknown options of :func:`fjr_pin.sim.simulate` are refused before any sample runs."""
+    from fjr_pin.sim.simulate import simulate
+
+    params = inspect.signature(simulate).parameters
+    if any(p.kind is p.VAR_KEYWORD for p in params.values()):  # pragma: no cover
+        return
+    unknown = sorted(k for k in options if k not in params)
+    if unknown:
+        import difflib
+
+        hints = [f"'{k}'" + (f" (did you mean '{m[0]}'?)" if (m := difflib.get_close_matches(
+            k, list(params), 1)) else "") for k in unknown]
+        raise ArgumentError(
+            f"monte_carlo() got unexpected simulate option(s) {', '.join(hints)}; valid "
+            f"options are those of fjr_pin.sim.simulate.")
 
 
 def load_campaign(out_dir: str | os.PathLike[str]) -> CampaignResult:
-    """Read the samples written to ``out_dir`` (complete or not) into a CampaignResult."""
+    """Read the samples written to ``out_dir`` (complete or not) into a CampaignResult.
+
+    Raises
+    ------
+    NotFoundError
+        No such folder (a ``FileNotFoundError``).
+    CampaignError
+        A sample file is damaged (named), or the folder mixes samples of two campaigns.
+    """
     d = Path(out_dir)
     if not d.is_dir():
         raise NotFoundError(f"campaign folder '{os.fspath(out_dir)}' does not exist.")
-    return CampaignResult.from_samples(list(_iter_records(d)))
+    keys: dict[str, str] = {}
+    records = []
+    for p in _sample_files(d):
+        k, rec = _read_sample(p)
+        keys.setdefault(k, p.name)
+        records.append(rec)
+    if len(keys) > 1:
+        which = ", ".join(f"'{name}' (key {k[:12]}…)" for k, name in keys.items())
+        raise CampaignError(
+            f"campaign folder '{d}' mixes samples of {len(keys)} campaigns: {which}; keep "
+            f"one campaign per folder (delete the others' samples).", out_dir=str(d))
+    key = next(iter(keys), None)
+    return CampaignResult.from_samples(records, {} if key is None else {"campaign_key": key})
 
 
 __all__ += ["load_campaign"]
