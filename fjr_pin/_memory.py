@@ -6,7 +6,11 @@ import os
 
 from fjr_pin.exceptions import MemoryBudgetError
 
-__all__ = ["available_memory", "check_memory"]
+__all__ = ["PREPARE_BYTES", "available_memory", "check_memory", "check_run_size"]
+
+#: Bytes a tracking controller's preparation (tabulated feedforward at the hold nodes)
+#: and the time grid take per hold interval (conservative: a few (n,) arrays each).
+PREPARE_BYTES = 1024
 
 
 def available_memory() -> int:
@@ -47,3 +51,22 @@ def _gib(b: float) -> str:
     """Bytes as GiB (``1.2e+12 GiB`` for astronomically large estimates)."""
     g = float(b) / 2**30
     return f"{g:.2f} GiB" if g < 1e6 else f"{g:.3g} GiB"
+
+
+def check_run_size(
+    n_intervals: int, nx: int, record_every: int, t_final: float, sampled: bool,
+    memory_limit: int | None,
+) -> None:
+    """Size a simulation before it starts: ``n_intervals`` hold intervals (or output steps)
+    of a 4n = ``nx`` state plant keep ``8·(6 + 2·nx + nx)`` bytes per recorded row (t, x,
+    u, w, x*, u*) and :data:`PREPARE_BYTES` per interval; above the budget
+    (``t_final = 1e9`` s, ``control_period = 1e-9`` s) :class:`MemoryBudgetError` gives the
+    estimate and the limit."""
+    per = 8 * (6 + 3 * nx) / record_every + PREPARE_BYTES
+    check_memory(
+        int(n_intervals * per), memory_limit,
+        f"a simulation of t_final = {t_final:g} s in {n_intervals:.3g} "
+        f"{'hold intervals' if sampled else 'output steps'}",
+        fix="shorten `t_final`, lengthen `control_period` (or `output_period`), or raise "
+            "`record_every`",
+    )

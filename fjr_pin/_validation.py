@@ -84,6 +84,18 @@ def _check_scalars(value: Any, name: str, depth: int = 0) -> None:
         raise ParameterError(f"`{name}` must be a number, got {_short(value)}.")
 
 
+def positive_number(value: Any, name: str, unit: str = "") -> float:
+    """``value`` as a finite float > 0 (not a bool or complex), else ParameterError naming
+    ``name`` (``unit`` e.g. ``" [s]"`` for the message)."""
+    try:
+        v = float(as_real_array(value, name))
+    except (ParameterError, TypeError, ValueError):
+        raise ParameterError(f"`{name}` must be a positive number{unit}, got {value!r}.") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ParameterError(f"`{name}` must be a finite number > 0{unit}, got {value!r}.")
+    return v
+
+
 def as_real(value: Any, name: str, *, allow_inf: bool = False) -> float:
     """A real scalar: refuses bool, complex, strings, NaN (and ±inf unless ``allow_inf``)."""
     arr = as_real_array(value, name)

@@ -84,8 +84,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_pin._memory import check_memory
+from fjr_pin._memory import check_run_size
 from fjr_pin._validation import FloatArray, as_real_array, as_vector, per_joint
+from fjr_pin._validation import positive_number as _positive
 from fjr_pin.control.base import Controller, TrackingController
 from fjr_pin.control.sampled import warn_if_undersampled
 from fjr_pin.exceptions import DimensionError, ParameterError
@@ -121,24 +122,6 @@ class _FunctionController(Controller):
 
 
 # ---------------------------------------------------------------------- validation
-
-
-#: Bytes the controller's preparation (tabulated feedforward, hold nodes) and the time grid
-#: take per hold interval; with the recorded rows this sizes a run before it starts
-#: (a conservative figure: the interval-average feedforward keeps a few (n,) arrays per
-#: interval).
-PREPARE_BYTES = 1024
-
-
-def _positive(value: Any, name: str, unit: str = "") -> float:
-    """``value`` as a finite float > 0, else ParameterError naming ``name``."""
-    try:
-        v = float(as_real_array(value, name))  # refuses True/False and complex numbers
-    except (ParameterError, TypeError, ValueError):
-        raise ParameterError(f"`{name}` must be a positive number{unit}, got {value!r}.") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ParameterError(f"`{name}` must be a finite number > 0{unit}, got {value!r}.")
-    return v
 
 
 def _optional_positive(value: Any, name: str, unit: str = "") -> float | None:
@@ -252,10 +235,7 @@ def simulate(
     sensors : Sensors, optional
         Output feedback: the controller gets y_k instead of x_k (:mod:`fjr_pin.sim.sensors`).
     memory_limit : int, optional
-        Byte budget (default 80 % of the memory available).  The run is sized before it
-        starts, ``intervals · (8·(6 + 2·4n + 4n)/record_every + PREPARE_BYTES)``, and a run
-        above the budget (``t_final = 1e9`` s, ``control_period = 1e-9`` s) is refused
-        with :class:`~fjr_pin.exceptions.MemoryBudgetError` giving the estimate.
+        Byte budget for the run, sized before it starts (:func:`fjr_pin._memory.check_run_size`).
 
     Returns
     -------
@@ -356,12 +336,7 @@ def simulate(
     steps_cap = int(max_steps) if max_steps is not None else 100 * n_int + 100_000
     if steps_cap < 1:
         raise ParameterError(f"`max_steps` must be >= 1, got {max_steps!r}.")
-    check_memory(
-        int(n_int * (8 * (6 + 2 * nx + 4 * n) / m + PREPARE_BYTES)), memory_limit,
-        f"a simulation of t_final = {tf:g} s in {n_int:.3g} "
-        f"{'hold intervals' if h is not None else 'output steps'}",
-        fix="shorten `t_final`, lengthen `control_period` (or `output_period`), or raise "
-            "`record_every`")
+    check_run_size(n_int, nx, m, tf, h is not None, memory_limit)
 
     log = measurement_log(sensors, controller, n, h)
     opts = _Options(
