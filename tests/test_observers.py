@@ -384,3 +384,22 @@ def test_experiment_sensors_table(old, new, match, tmp_path) -> None:  # type: i
         return
     with pytest.raises(ConfigError, match=match):
         run_experiment(load_experiment(path), write=False, progress=False)
+
+
+def test_animation_shows_the_estimate_as_a_ghost(yang_fu: FlexibleJointRobot, pd: MotorPD,
+                                                 tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """An output-feedback run animates a fourth copy at q̂; a full-state run does not."""
+    from fjr_pin import viz
+
+    sensors = Sensors(("theta",), noise_std=1e-5, seed=1)
+    x0 = pd.desired(0.0)[0]
+    wrong = x0 + np.repeat([0.05, 0.0, 0.0, 0.0], 2)
+    res = fp.simulate(yang_fu, ObserverBased(pd, sensors, initial_estimate=wrong), 0.05,
+                      x0=x0, sensors=sensors)
+    layers = {p.lower().split("/")[3] for p in viz.build_animation(yang_fu, res).clips}
+    assert "estimate" in layers
+    page = viz.save_html(yang_fu, res, tmp_path / "anim.html")  # draws the fourth copy too
+    assert page.stat().st_size > 100_000
+    full = fp.simulate(yang_fu, pd, 0.05, x0=x0)
+    assert "estimate" not in {p.lower().split("/")[3]
+                              for p in viz.build_animation(yang_fu, full).clips}

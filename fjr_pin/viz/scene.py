@@ -8,7 +8,9 @@ Meshcat
 * the links at q(t), opaque;
 * the motors at θ(t), a translucent orange "motor ghost" (the spring twist q − θ is the
   gap between the two);
-* the reference q_d(t), a translucent green ghost.
+* the reference q_d(t), a translucent green ghost;
+* for an output-feedback run (``simulate(..., sensors=)``), the observer's estimate q̂(t),
+  a translucent purple ghost.
 
 The visual geometry is the URDF's (cylinders, spheres, boxes, meshes through
 ``package://`` URIs), reduced with the same locked joints as the robot; when it cannot be
@@ -67,6 +69,8 @@ LAYERS: dict[str, tuple[float, float, float, float]] = {
     "motor": (1.00, 0.55, 0.00, 0.35),
     "reference": (0.10, 0.70, 0.25, 0.35),
 }
+#: Colours of every layer, including the estimate q̂ drawn for output-feedback runs.
+_COLORS = {**LAYERS, "estimate": (0.55, 0.25, 0.75, 0.35)}
 _ROOT = "fjr"
 _MAX_FPS = 60.0
 _BACKGROUND = (1.0, 1.0, 1.0)
@@ -465,6 +469,12 @@ def _layer_trajectories(
         q_d = _reference_array(robot, result, t.size)
         if q_d is not None:
             layers["reference"] = _interp(t, q_d, ti)
+    x_hat = getattr(result, "x_hat", None)
+    if x_hat is not None:  # output feedback: q̂ where the observer gave one
+        q_hat = np.asarray(x_hat, dtype=float)[:, :n]
+        ok = np.all(np.isfinite(q_hat), axis=1)
+        if ok.any():
+            layers["estimate"] = _interp(t[ok], q_hat[ok], ti)
     return tau, rate, layers
 
 
@@ -635,10 +645,10 @@ def _draw(
     colors: Mapping[str, Sequence[float]] | None,
 ) -> dict[str, list[float]]:
     """Body of :func:`animate`; returns the camera view."""
-    unknown = set(colors or {}) - set(LAYERS)
+    unknown = set(colors or {}) - set(_COLORS)
     if unknown:
         raise ParameterError(f"unknown layer(s) {sorted(unknown)} in `colors`; "
-                             f"valid: {', '.join(LAYERS)}.")
+                             f"valid: {', '.join(_COLORS)}.")
     anim = build_animation(robot, result, vis=vis, show_motor=show_motor,
                            show_reference=show_reference, fps=fps)
     _, _, layers = _layer_trajectories(robot, result, show_motor=show_motor,
@@ -649,9 +659,9 @@ def _draw(
     root = vis[_ROOT]
     root.delete()
     for layer, Q in layers.items():
-        base_color = tuple((colors or {}).get(layer, LAYERS[layer]))
+        base_color = tuple((colors or {}).get(layer, _COLORS[layer]))
         if len(base_color) == 3:
-            base_color = (*base_color, LAYERS[layer][3])
+            base_color = (*base_color, _COLORS[layer][3])
         pin.forwardKinematics(model, data, Q[0])
         for j in range(1, model.njoints):
             node = root[layer][_joint_node(model, j)]
