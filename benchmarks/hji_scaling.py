@@ -1,16 +1,26 @@
-"""HJI solver scaling on flexible-joint planar chains (issue targets in the README).
+"""HJI solver scaling on flexible-joint planar chains (issue 12 targets, README "Performance").
 
-Prints n (states), design degree, number of unknowns (monomial basis, all degrees of V),
-the Taylor-expansion time, the HJI solve time and the peak memory of the process, then the
-cost of one ``design.feedback(x)`` call as a ratio to ``pinocchio.aba`` on the same arm.
+Each case runs in a fresh process: Taylor expansion of the chain at q = 0.2 rad, the game
+Riccati equation (γ = 2γ*, or γ = ∞ for the HJB cases), then ``solve_hji``.  In the same
+process ``pinocchio.aba`` on the same chain is timed before and after the solve, and the
+solve is quoted as a ratio to it (wall clock and CPU time), so that figures taken on a busy
+machine stay comparable.  The scaling columns divide the time of the top degree ``k`` by
+``N_k·n`` (unknowns of that degree times states): flat means the cost grows like
+unknowns × n.
 
-Run:  python benchmarks/hji_scaling.py            (all cases, several minutes)
-      python benchmarks/hji_scaling.py --quick    (the n = 28, degree 3 case only)
+Run:  python benchmarks/hji_scaling.py                   (all cases; minutes)
+      python benchmarks/hji_scaling.py --quick           (n = 28, degree 4, and feedback)
+      python benchmarks/hji_scaling.py --cases hji28d4 hjb64d3 --json runs.jsonl
+``--json`` appends one JSON row per case (commit, machine, aba calibration, figures).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -20,38 +30,77 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _util import isolated, table  # noqa: E402
 
-CASES = [  # (links, degree, target seconds, target GiB)
-    (7, 3, 2.0, None),
-    (7, 5, 120.0, 8.0),
-    (24, 3, 120.0, None),
-]
+# name: (links, degree, gamma: "2x" = 2γ*, "inf" = HJB; target kind, target value)
+CASES: dict[str, tuple[int, int, str, str, float]] = {
+    "hji28d4": (7, 4, "2x", "aba", 1.5e6),
+    "hji28d5": (7, 5, "2x", "s", 20.0),
+    "hji96d3": (24, 3, "2x", "s", 16.0),
+    "hjb8d3": (2, 3, "inf", "", 0.0),
+    "hjb28d3": (7, 3, "inf", "", 0.0),
+    "hjb48d3": (12, 3, "inf", "", 0.0),
+    "hjb64d3": (16, 3, "inf", "s", 2.7),
+}
+QUICK = ["hji28d4"]
 
 
-def run_case(links: int, degree: int) -> dict[str, Any]:
+def _aba_timer(links: int, reps: int = 20000) -> tuple[float, float]:
+    """Seconds per ``pinocchio.aba`` call on the ``links``-joint chain (wall, CPU; best of 3)."""
+    import numpy as np
+    import pinocchio as pin
+
+    import fjr_pin as fp
+
+    robot = fp.FlexibleJointRobot.planar_chain(links, stiffness=100.0, motor_inertia=0.1)
+    model, data = robot.model, robot.model.createData()
+    q, v, tau = np.random.default_rng(0).standard_normal((3, links))
+    wall, cpu = [], []
+    for _ in range(3):
+        w0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(reps):
+            pin.aba(model, data, q, v, tau)
+        wall.append((time.perf_counter() - w0) / reps)
+        cpu.append((time.process_time() - c0) / reps)
+    return min(wall), min(cpu)
+
+
+def run_case(links: int, degree: int, gamma: str) -> dict[str, Any]:
     import numpy as np
 
     import fjr_pin as fp
+    from fjr_pin.hinf.polynomials import n_monomials
 
     robot = fp.FlexibleJointRobot.planar_chain(links, stiffness=100.0, motor_inertia=0.1)
     x0, u0 = robot.equilibrium(np.full(links, 0.2))
     t0 = time.perf_counter()
     sys_ = robot.taylor(x0, u0, degree)
     t_taylor = time.perf_counter() - t0
-    problem = fp.HinfProblem(sys_, 1e3)
-    gamma = 2.0 * problem.gamma_star
-    problem = fp.HinfProblem(sys_, gamma)
-    t0 = time.perf_counter()
+    g = float("inf") if gamma == "inf" else 2.0 * fp.optimal_gamma(sys_)
+    problem = fp.HinfProblem(sys_, g)
+    problem.riccati()
+    aba_w0, aba_c0 = _aba_timer(links)
+    w0, c0 = time.perf_counter(), time.process_time()
     design = fp.solve_hji(problem, degree=degree)
-    t_solve = time.perf_counter() - t0
-    unknowns = sum(problem.unknowns(degree).values())
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    aba_w1, aba_c1 = _aba_timer(links)
+    aba_w, aba_c = 0.5 * (aba_w0 + aba_w1), 0.5 * (aba_c0 + aba_c1)
+    n = robot.nx
+    top = degree + 1
+    n_top = n_monomials(n, top)
     return {
-        "n": robot.nx,
+        "n": n,
         "degree": degree,
-        "unknowns": unknowns,
+        "gamma": "∞" if gamma == "inf" else "2γ*",
+        "unknowns": sum(problem.unknowns(degree).values()),
         "taylor_s": t_taylor,
-        "solve_s": t_solve,
-        "top_degree_s": design.solve_times[degree + 1] if degree >= 2 else 0.0,
-        "gamma": gamma,
+        "solve_s": wall,
+        "solve_cpu_s": cpu,
+        "aba_us": aba_w * 1e6,
+        "aba_cpu_us": aba_c * 1e6,
+        "ratio": wall / aba_w,
+        "ratio_cpu": cpu / aba_c,
+        "top_s": design.solve_times[top],
+        "top_ns_per_unknown_n": design.solve_times[top] / (n_top * n) * 1e9,
+        "top_aba_per_unknown_n": design.solve_times[top] / (n_top * n) / aba_w,
     }
 
 
@@ -80,42 +129,86 @@ def feedback_timing(links: int = 7, degree: int = 3, reps: int = 20000) -> dict[
             out.append((time.perf_counter() - t0) / reps)
         return min(out)
 
+    t_aba0 = best(lambda: pin.aba(model, data, q, v, tau))
     t_fb = best(lambda: design.feedback(x))
-    t_aba = best(lambda: pin.aba(model, data, q, v, tau))
+    t_aba1 = best(lambda: pin.aba(model, data, q, v, tau))
+    t_aba = 0.5 * (t_aba0 + t_aba1)
     return {"n": robot.nx, "degree": degree, "feedback_us": t_fb * 1e6, "aba_us": t_aba * 1e6,
-            "ratio": t_fb / t_aba}
+            "ratio": t_fb / t_aba, "target": "≤ 5× aba",
+            "met": "yes" if t_fb / t_aba <= 5.0 else "NO"}
+
+
+def _target(kind: str, value: float, row: dict[str, Any]) -> tuple[str, str]:
+    if "error" in row:
+        return "", "NO: " + str(row["error"])
+    if kind == "aba":
+        return f"≤ {value:.2g} aba", "yes" if row["ratio"] <= value else "NO"
+    if kind == "s":
+        return f"≤ {value:g} s", "yes" if row["solve_s"] <= value else "NO"
+    return "(scaling)", ""
+
+
+def _machine() -> dict[str, Any]:
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+            cwd=Path(__file__).resolve().parent, check=False,
+        ).stdout.strip()
+    except OSError:
+        commit = ""
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return {"commit": commit, "machine": platform.node(), "cpus": os.cpu_count(),
+            "load_1min": load, "python": platform.python_version(),
+            "time": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="only the n = 28, degree 3 case")
+    ap.add_argument("--quick", action="store_true", help="only n = 28, degree 4, and feedback")
+    ap.add_argument("--cases", nargs="*", choices=sorted(CASES), help="cases to run")
+    ap.add_argument("--no-feedback", action="store_true", help="skip the feedback(x) timing")
+    ap.add_argument("--json", type=Path, help="append one JSON row per case to this file")
     args = ap.parse_args(argv)
-    cases = CASES[:1] if args.quick else CASES
+    names = args.cases or (QUICK if args.quick else list(CASES))
+    meta = _machine()
     rows = []
-    for links, degree, target_s, target_gib in cases:
-        print(f"running {links}-joint chain (n = {4 * links}), degree {degree} ...", flush=True)
-        r = isolated(run_case, links, degree)
+    for name in names:
+        links, degree, gamma, kind, value = CASES[name]
+        print(f"running {name}: {links}-joint chain (n = {4 * links}), degree {degree}, "
+              f"γ = {gamma} ...", flush=True)
+        r = isolated(run_case, links, degree, gamma)
         r.setdefault("n", 4 * links)
         r.setdefault("degree", degree)
-        r["target"] = f"≤ {target_s:g} s" + (f", ≤ {target_gib:g} GiB" if target_gib else "")
-        if "error" in r:
-            r["met"] = "NO: " + r["error"]
-        else:
-            ok = r["solve_s"] <= target_s and (
-                target_gib is None or r["peak_rss_gib"] <= target_gib
-            )
-            r["met"] = "yes" if ok else "NO"
+        r["case"] = name
+        r["target"], r["met"] = _target(kind, value, r)
         rows.append(r)
-    print()
-    print(table(rows, [("n", "n"), ("degree", "degree"), ("unknowns", "unknowns (V)"),
-                       ("taylor_s", "Taylor [s]"), ("solve_s", "HJI solve [s]"),
-                       ("peak_rss_gib", "peak RSS [GiB]"), ("target", "target"),
-                       ("met", "met")]))
-    fb = isolated(feedback_timing)
-    print()
-    print(table([fb], [("n", "n"), ("degree", "degree"), ("feedback_us", "feedback(x) [µs]"),
-                       ("aba_us", "pin.aba [µs]"), ("ratio", "ratio")]))
-    print(f"feedback target ≤ 50 µs: {'met' if fb['feedback_us'] <= 50 else 'NOT met'}")
+    print(f"\ncommit {meta['commit']}, {meta['cpus']} CPUs, load average "
+          f"{meta['load_1min']:.1f} at start\n")
+    print(table(rows, [
+        ("case", "case"), ("n", "n"), ("degree", "degree"), ("gamma", "γ"),
+        ("unknowns", "unknowns (V)"), ("taylor_s", "Taylor [s]"), ("solve_s", "solve [s]"),
+        ("solve_cpu_s", "solve CPU [s]"), ("aba_us", "aba [µs]"), ("ratio", "solve / aba"),
+        ("ratio_cpu", "CPU / aba CPU"), ("peak_rss_gib", "peak RSS [GiB]"),
+        ("target", "target"), ("met", "met"),
+    ]))
+    print("\nCost of the top degree k = degree + 1 per unknown of that degree per state:")
+    print(table(rows, [
+        ("case", "case"), ("n", "n"), ("top_s", "top degree [s]"),
+        ("top_ns_per_unknown_n", "ns / (N_k·n)"), ("top_aba_per_unknown_n", "aba / (N_k·n)"),
+    ]))
+    if not (args.no_feedback or args.cases):
+        fb = isolated(feedback_timing)
+        print()
+        print(table([fb], [("n", "n"), ("degree", "degree"), ("feedback_us", "feedback(x) [µs]"),
+                           ("aba_us", "pin.aba [µs]"), ("ratio", "ratio"), ("target", "target"),
+                           ("met", "met")]))
+        rows.append({"case": "feedback28d3", **fb})
+    if args.json:
+        from fjr_pin._io import atomic_write_text
+
+        old = args.json.read_text(encoding="utf-8") if args.json.exists() else ""
+        new = "".join(json.dumps({**meta, **r}, default=str) + "\n" for r in rows)
+        atomic_write_text(args.json, old + new)
     return 0
 
 

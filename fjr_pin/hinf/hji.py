@@ -490,27 +490,32 @@ def _hamiltonian_part(
                 :, 0, 0
             ]
 
-    def quad(parts: dict[int, NDArray[Any]]) -> NDArray[Any]:
+    def quad(parts: dict[int, NDArray[Any]], weights: FloatArray) -> NDArray[Any]:
+        """Degree-k part of Σ_c weights_c · P_c(x)², P = Σ_a parts[a] (homogeneous)."""
         acc = np.zeros(basis(n).size(k))
         for a in range(1, k):
             b = k - a
             if a > b or a not in parts or b not in parts:
                 continue
-            pa, pb = parts[a], parts[b]
+            pa, pb = parts[a], parts[b] * weights
             term = hom_product(n, a, pa[:, None, :], b, pb[:, :, None])[:, 0, 0]
             acc += term if a == b else 2.0 * term
         return acc
 
-    p_parts = {
-        a: _matrix_times_gradient(sys_.g_u, grads, a, n, k - 1) @ Rinv_half
-        for a in range(1, k)
-    }
-    out -= 0.5 * quad(p_parts)
-    if ig2 != 0.0:
-        s_parts = {a: _matrix_times_gradient(sys_.g_w, grads, a, n, k - 1) for a in range(1, k)}
-        out += 0.5 * ig2 * quad(s_parts)
+    # −½|R^{-1/2} G_uᵀ∇V|² + ½γ⁻²|G_wᵀ∇V|² as one weighted sum of squares (one product per
+    # pair of degrees instead of two)
+    m, p = sys_.n_inputs, sys_.n_disturbances
+    weights = np.concatenate([np.full(m, -0.5), np.full(p if ig2 != 0.0 else 0, 0.5 * ig2)])
+    parts = {}
+    for a in range(1, k):
+        pu = _matrix_times_gradient(sys_.g_u, grads, a, n, k - 1) @ Rinv_half
+        if ig2 != 0.0:
+            pu = np.concatenate([pu, _matrix_times_gradient(sys_.g_w, grads, a, n, k - 1)], axis=1)
+        parts[a] = pu
+    out += quad(parts, weights)
     h_parts = {a: np.asarray(h.coeffs[a]) for a in range(1, min(h.degree, k - 1) + 1)}
-    out += 0.5 * quad(h_parts)
+    if h_parts:
+        out += quad(h_parts, np.full(next(iter(h_parts.values())).shape[1], 0.5))
     return out
 
 

@@ -187,11 +187,21 @@ class MonomialBasis:
         if k not in self._varmul:
             ms = self.multisets(k)
             n = self.n
-            big = np.empty((ms.shape[0], n, k + 1), dtype=np.int64)
-            big[:, :, :k] = ms[:, None, :]
-            big[:, :, k] = np.arange(n)[None, :]
-            big.sort(axis=2)
-            self._varmul[k] = self.rank(big.reshape(-1, k + 1)).reshape(ms.shape[0], n)
+            table = self._binom_table(n + k + 1, k + 1)
+            t = np.arange(k)
+            # inserting i at position p = #{t: β_t ≤ i} keeps the terms C(β_t + t, t + 1)
+            # before p, adds C(i + p, p + 1) and shifts the rest: C(β_t + t + 1, t + 2)
+            pre = np.zeros((ms.shape[0], k + 1), dtype=np.int64)
+            np.cumsum(table[ms + t, t + 1], axis=1, out=pre[:, 1:])
+            suf = np.zeros((ms.shape[0], k + 1), dtype=np.int64)
+            suf[:, :k] = np.cumsum(table[ms + t + 1, t + 2][:, ::-1], axis=1)[:, ::-1]
+            i = np.arange(n)
+            p = np.zeros((ms.shape[0], n), dtype=np.int64)
+            for c in range(k):
+                p += ms[:, c : c + 1] <= i[None, :]
+            out = np.take_along_axis(pre, p, axis=1) + np.take_along_axis(suf, p, axis=1)
+            out += table[i[None, :] + p, p + 1]
+            self._varmul[k] = out
         return self._varmul[k]
 
     def mul_table(self, a: int, b: int) -> IndexArray:
