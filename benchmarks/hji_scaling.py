@@ -182,6 +182,12 @@ def main(argv: list[str] | None = None) -> int:
         r["case"] = name
         r["target"], r["met"] = _target(kind, value, r)
         rows.append(r)
+        if "error" in r:
+            print(f"  {name}: {r['error']}", flush=True)
+        else:
+            print(f"  {name}: solve {r['solve_s']:.3g} s = {r['ratio']:.3g} aba "
+                  f"(CPU {r['solve_cpu_s']:.3g} s = {r['ratio_cpu']:.3g} aba), "
+                  f"target {r['target']}: {r['met']}", flush=True)
     print(f"\ncommit {meta['commit']}, {meta['cpus']} CPUs, load average "
           f"{meta['load_1min']:.1f} at start\n")
     print(table(rows, [
