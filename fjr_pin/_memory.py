@@ -57,11 +57,14 @@ def check_run_size(
     n_intervals: int, nx: int, record_every: int, t_final: float, sampled: bool,
     memory_limit: int | None,
 ) -> None:
-    """Size a simulation before it starts: ``n_intervals`` hold intervals (or output steps)
-    of a 4n = ``nx`` state plant keep ``8·(6 + 2·nx + nx)`` bytes per recorded row (t, x,
-    u, w, x*, u*) and :data:`PREPARE_BYTES` per interval; above the budget
+    """Size a simulation before it starts and refuse one over the memory budget.
+
+    ``n_intervals`` hold intervals (or output steps) of a 4n = ``nx`` state plant keep
+    ``8·(6 + 2·nx + nx)`` bytes per recorded row (t, x, u, w, x*, u*) and
+    :data:`PREPARE_BYTES` per interval; above the budget
     (``t_final = 1e9`` s, ``control_period = 1e-9`` s) :class:`MemoryBudgetError` gives the
-    estimate and the limit."""
+    estimate and the limit.
+    """
     per = 8 * (6 + 3 * nx) / record_every + PREPARE_BYTES
     check_memory(
         int(n_intervals * per), memory_limit,

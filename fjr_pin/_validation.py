@@ -85,8 +85,11 @@ def _check_scalars(value: Any, name: str, depth: int = 0) -> None:
 
 
 def positive_number(value: Any, name: str, unit: str = "") -> float:
-    """``value`` as a finite float > 0 (not a bool or complex), else ParameterError naming
-    ``name`` (``unit`` e.g. ``" [s]"`` for the message)."""
+    """``value`` as a finite float > 0 (not a bool or complex).
+
+    Anything else raises ParameterError naming ``name`` (``unit``, e.g. ``" [s]"``, is
+    appended to the rule in the message).
+    """
     try:
         v = float(as_real_array(value, name))
     except (ParameterError, TypeError, ValueError):
@@ -109,8 +112,10 @@ def as_real(value: Any, name: str, *, allow_inf: bool = False) -> float:
 
 def as_count(value: Any, name: str, minimum: int = 1, maximum: int | None = None,
              hint: str = "") -> int:
-    """An integer ``minimum ≤ value ≤ maximum`` (an integer-valued float such as ``3.0`` is
-    accepted); ``True``/``False``, NaN, fractions, strings are refused naming ``name``.
+    """``value`` as an integer with ``minimum ≤ value ≤ maximum``.
+
+    An integer-valued float such as ``3.0`` is accepted; ``True``/``False``, NaN,
+    fractions and strings are refused naming ``name``.
 
     Raises
     ------

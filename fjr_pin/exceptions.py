@@ -115,8 +115,9 @@ class StabilizabilityError(FjrPinError, ValueError):
 
 
 class ObservabilityError(FjrPinError, ValueError):
-    """A sensor set leaves part of the state unobservable (PBH test), so no observer can
-    reconstruct it.
+    """A sensor set leaves part of the state unobservable (PBH test).
+
+    No observer can reconstruct that part.
 
     Attributes
     ----------
@@ -171,9 +172,11 @@ class DesignMismatchError(FjrPinError, ValueError):
 
 
 class DesignFileError(DesignMismatchError):
-    """A design file cannot be trusted: not a design, damaged, oversized, inconsistent
-    (shapes, degrees, non-finite numbers, γ ≤ γ*, a P that does not solve the Riccati
-    equation).  Raised by the one validated load path, :func:`fjr_pin.designio.read_design`.
+    """A design file cannot be trusted.
+
+    It is not a design, damaged, oversized, or inconsistent (shapes, degrees, non-finite
+    numbers, γ ≤ γ*, a P that does not solve the Riccati equation).  Raised by the one
+    validated load path, :func:`fjr_pin.designio.read_design`.
 
     Attributes
     ----------
@@ -204,8 +207,10 @@ class ExpressionError(ParameterError):
 
 
 class CampaignError(ParameterError):
-    """A campaign folder cannot be used: locked by another campaign, holding samples of
-    another campaign, or holding a damaged sample file.
+    """A campaign folder cannot be used.
+
+    It is locked by another campaign, holds samples of another campaign, or holds a
+    damaged sample file.
 
     Attributes
     ----------

@@ -201,9 +201,11 @@ class SimulationTable:
 
 @dataclass(frozen=True)
 class SensorsTable:
-    """[sensors]: output feedback through :class:`~fjr_pin.control.ObserverBased` (measured
-    signals, noise std [rad, rad/s], encoder counts per revolution, noise seed, observer);
-    without ``measure`` the controller reads the full state."""
+    """[sensors]: output feedback through :class:`~fjr_pin.control.ObserverBased`.
+
+    Measured signals, noise std [rad, rad/s], encoder counts per revolution, noise seed,
+    observer; without ``measure`` the controller reads the full state.
+    """
 
     measure: list[str] | None = None
     noise_std: float | list[float] = 0.0

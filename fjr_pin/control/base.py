@@ -38,9 +38,11 @@ __all__ = ["Controller", "TrackingController", "HoldRule", "hold_nodes"]
 
 
 def hold_nodes(hold: HoldRule, t: float, period: float | None) -> tuple[FloatArray, FloatArray]:
-    """Times and weights of the hold rule on ``[t, t + period)``: the feedforward held there
-    is ``Σ wᵢ f(tᵢ)`` (``"average"``: Simpson on t, t + h/2, t + h; ``"midpoint"``;
-    ``"start"``, or no period: f(t))."""
+    """Times tᵢ [s] and weights wᵢ of the hold rule on ``[t, t + period)``.
+
+    The feedforward held there is ``Σ wᵢ f(tᵢ)`` (``"average"``: Simpson on t, t + h/2,
+    t + h; ``"midpoint"``: f(t + h/2); ``"start"``, or no period: f(t)).
+    """
     if period is None or hold == "start":
         return np.array([t]), np.ones(1)
     if hold == "midpoint":
@@ -173,14 +175,20 @@ class TrackingController(Controller):
         """Feedback part α (n,) given the state and the desired state at ``t``."""
 
     def __call__(self, t: float, x: ArrayLike) -> FloatArray:
+        """Motor torque ``u = u*(t) + α(t, x, x*(t))`` (n,) at ``t`` [s] for the state ``x`` (4n,).
+
+        ``x`` is validated (a finite vector of length 4n).
+        """
         xx = as_vector(x, "x", 4 * self.n_joints)
         x_star, u_star = self.desired(t)
         return u_star + self.feedback(t, xx, x_star)
 
     def sampled(self, t: float, x: ArrayLike, period: float) -> FloatArray:
-        """Input held on ``[t, t + period)``: the hold-rule feedforward plus the feedback at
-        the sample.  Called by the simulator with a finite ``(4n,)`` float array, so the
-        state is not re-validated here (use ``ctrl(t, x)`` for checked calls)."""
+        """Input held on ``[t, t + period)``: hold-rule feedforward plus feedback at the sample.
+
+        Called by the simulator with a finite ``(4n,)`` float array, so the
+        state is not re-validated here (use ``ctrl(t, x)`` for checked calls).
+        """
         xx = x if type(x) is np.ndarray else as_vector(x, "x", 4 * self.n_joints)
         x_star, _ = self.desired(t)
         ff = self._hold.get((t, period))

@@ -111,12 +111,12 @@ _RK4_REACH = 0.5
 
 
 def expm_small(M: FloatArray) -> FloatArray:
-    r"""e^M by scaling and squaring with a degree-8 Taylor polynomial (relative error
-    ≲ 1e-10 once ‖M/2^s‖₁ ≤ ½).
+    r"""e^M by scaling and squaring with a degree-8 Taylor polynomial.
 
-    The observers exponentiate small matrices (‖A h‖ ≲ 1) at every sample; this avoids
-    ``scipy.linalg.expm``'s Padé set-up, which costs milliseconds per call on a busy
-    machine (its BLAS calls stall), for a few µs of numpy products.
+    The relative error is ≲ 1e-10 once ‖M/2^s‖₁ ≤ ½.  The observers exponentiate small
+    matrices (‖A h‖ ≲ 1) at every sample; this avoids ``scipy.linalg.expm``'s Padé set-up,
+    which costs milliseconds per call on a busy machine (its BLAS calls stall), for a few
+    µs of numpy products.
     """
     norm = float(np.max(np.sum(np.abs(M), axis=0))) if M.size else 0.0
     s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
@@ -172,8 +172,11 @@ class EstimationProblem:
         object.__setattr__(self, "_data", self.robot.model.createData())
 
     def rates(self, x: FloatArray, u: FloatArray) -> FloatArray:
-        """ẋ of the design model (same equations as ``robot.dynamics``, unchecked, one
-        ``pinocchio.aba`` on a private Data)."""
+        """ẋ (4n,) of the design model at state ``x`` (4n,) and motor torque ``u`` (n,).
+
+        Same equations as ``robot.dynamics``, unchecked, one ``pinocchio.aba`` on a
+        private Data.
+        """
         r = self.robot
         n = r.n_joints
         q, v, thd = x[:n], x[n : 2 * n], x[3 * n :]
@@ -208,8 +211,11 @@ class EstimationProblem:
 
 # ----------------------------------------------------------------------------- observers
 class Observer(abc.ABC):
-    """A state observer: :meth:`design` once per problem, then :meth:`reset`, and per sample
-    :meth:`predict` (from the previous sample) and :meth:`correct` (with y_k)."""
+    """A state observer for the sampled output-feedback loop.
+
+    :meth:`design` once per problem, then :meth:`reset`, and per sample
+    :meth:`predict` (from the previous sample) and :meth:`correct` (with y_k).
+    """
 
     name: str = "observer"
 
@@ -284,6 +290,7 @@ class ExtendedKalmanFilter(Observer):
     name = "EKF"
 
     def reset(self, x_prior: FloatArray) -> None:
+        """Start a run from the prior x̂₀⁻, with the covariance P reset to ``problem.P0``."""
         super().reset(x_prior)
         self.P = np.array(self.problem.P0, dtype=float)
 
@@ -389,17 +396,21 @@ class HinfFilter(Observer):
         return self.K
 
     def describe(self) -> dict[str, Any]:
+        """Name, γ, γ* (NaN unless ``gamma="auto"``) and the sampled loop's spectral radius."""
         return {"name": self.name, "gamma": self.gamma, "gamma_star": self.gamma_star,
                 "spectral_radius": getattr(self, "spectral_radius", math.nan)}
 
 
 def _bandwidth_capped(problem: EstimationProblem, Q: FloatArray) -> FloatArray:
-    r"""R with each channel's variance raised so that the continuous filter's bandwidth
+    r"""R with each channel's variance raised to keep the filter within the sampling rate.
+
+    Each variance σ² is raised so that the continuous filter's bandwidth
     ω = (q_a / (σ² h))^{1/4} of that channel stays ≤ 1/h (σ² ≥ q_a h³): a sampled filter
     cannot use more, and with nearly noise-free encoders the continuous design would
     otherwise put poles far beyond the sampling rate (e^{Ah}(I − KC) unstable).  q_a is
     the acceleration-noise intensity of the measured coordinate (its rate's entry of
-    G_w S_c G_wᵀ; for a measured rate, its own entry)."""
+    G_w S_c G_wᵀ; for a measured rate, its own entry).
+    """
     C, h = problem.C, problem.period
     n = C.shape[1] // 4
     rate_of = np.arange(C.shape[1])
@@ -414,10 +425,13 @@ def _bandwidth_capped(problem: EstimationProblem, Q: FloatArray) -> FloatArray:
 
 
 def _error_scales(problem: EstimationProblem, B_w: FloatArray) -> FloatArray:
-    r"""Rough estimation-error scales per state, for conditioning only: σ_p (the smallest
-    position noise std) for positions and σ_p·ω for rates, ω = (q_a / (σ_p² h))^{1/4} the
-    bandwidth of a Kalman filter of a double integrator with acceleration noise intensity
-    q_a (the diagonal of G_w S_c G_wᵀ) and position noise intensity σ_p² h."""
+    r"""Rough estimation-error scales per state (4n,), for conditioning only.
+
+    σ_p (the smallest position noise std) for positions and σ_p·ω for rates,
+    ω = (q_a / (σ_p² h))^{1/4} the bandwidth of a Kalman filter of a double integrator with
+    acceleration noise intensity q_a (the diagonal of G_w S_c G_wᵀ) and position noise
+    intensity σ_p² h.
+    """
     nx = B_w.shape[0]
     n = nx // 4
     qa = np.diag(problem.process_intensity(B_w))
@@ -431,8 +445,11 @@ def _error_scales(problem: EstimationProblem, B_w: FloatArray) -> FloatArray:
 
 
 def auto_observer(sensors: Sensors) -> Observer:
-    """The ``observer="auto"`` rule: :class:`HinfFilter` when both ``"q"`` and ``"theta"``
-    are measured, :class:`ExtendedKalmanFilter` otherwise (module docstring)."""
+    """The ``observer="auto"`` rule (module docstring).
+
+    :class:`HinfFilter` when both ``"q"`` and ``"theta"`` are measured,
+    :class:`ExtendedKalmanFilter` otherwise.
+    """
     if "q" in sensors.measure and "theta" in sensors.measure:
         return HinfFilter()
     return ExtendedKalmanFilter()
@@ -623,6 +640,7 @@ class ObserverBased(TrackingController):
         return self._estimate
 
     def __call__(self, t: float, x: ArrayLike) -> FloatArray:
+        """Not available: always raises ParameterError (use :meth:`sampled` with y_k)."""
         raise ParameterError(
             "ObserverBased is a sampled controller over measurements: call "
             "sampled(t, y, period) or simulate it with sensors= and a control_period"
@@ -653,6 +671,7 @@ class ObserverBased(TrackingController):
         return u
 
     def describe(self) -> dict[str, Any]:
+        """Name and the descriptions of the inner controller, the observer and the sensors."""
         return {
             "name": self.name,
             "controller": self.inner.describe(),

@@ -1,4 +1,4 @@
-r"""Sampled-data checks: is a continuous-time design safe at the control period?
+r"""Sampled-data checks: whether a continuous-time design is safe at the control period.
 
 A controller runs as a zero-order hold: :math:`u(t) = u_k` on :math:`[t_k, t_k + h)`.  For the
 linear part of a design, :math:`\delta u_k = K\,\delta x_k`, the error dynamics between
@@ -165,8 +165,10 @@ def check_sampled_design(
 
 
 def undersampled_modes(A: FloatArray, period: float, *, fraction: float = 0.5) -> FloatArray:
-    """Frequencies |λ| [rad/s] of the modes of ``A`` above ``fraction`` × Nyquist (π/h),
-    sorted from the fastest; empty if none."""
+    """Frequencies |λ| [rad/s] of the modes of ``A`` above ``fraction`` × Nyquist (π/h).
+
+    Sorted from the fastest; empty if none.
+    """
     lam = np.linalg.eigvals(np.asarray(A, dtype=float))
     w = np.abs(lam)
     out = np.sort(w[w > fraction * math.pi / float(period)])[::-1]
@@ -176,8 +178,11 @@ def undersampled_modes(A: FloatArray, period: float, *, fraction: float = 0.5) -
 def check_designs(
     designs: Sequence[HinfDesign], period: float | None, *, what: str = "the design"
 ) -> list[SampledCheck]:
-    """:func:`check_sampled_design` for the linear part of every design (``period=None``:
-    continuous control, nothing to check).  δu = K δx with K the degree-1 part of u*(x)."""
+    """:func:`check_sampled_design` for the linear part of every design.
+
+    δu = K δx with K the degree-1 part of u*(x).  ``period=None`` is continuous control:
+    nothing to check, an empty list.
+    """
     if period is None:
         return []
     h = float(period)
@@ -219,9 +224,12 @@ UNDERSAMPLED_FRACTION = 0.5
 def warn_if_undersampled(
     plant: FlexibleJointRobot, x0: FloatArray, period: float | None
 ) -> FloatArray:
-    """Warn (:class:`SamplingWarning`) when the plant linearised at ``x0`` has modes faster
-    than ``UNDERSAMPLED_FRACTION`` × the Nyquist frequency π/h of the hold; returns their
-    frequencies [rad/s] (empty if none, or if ``period`` is None)."""
+    """Warn (:class:`SamplingWarning`) when the plant has modes too fast for the hold.
+
+    The plant is linearised at ``x0``; a mode is too fast above ``UNDERSAMPLED_FRACTION`` ×
+    the Nyquist frequency π/h of the hold.  Returns their frequencies [rad/s] (empty if
+    none, or if ``period`` is None).
+    """
     if period is None:
         return np.zeros(0)
     n = plant.n_joints

@@ -88,8 +88,11 @@ class GainSearch:
         return not self.at_edge
 
     def describe(self) -> str:
-        """One line per gain, e.g. ``omega = 6.3 (interior of [0.75, 12])`` or
-        ``kp = 40 (at edge: upper end of [0.1, 40] after 3 widenings)``."""
+        """Summary of each gain with its search range and whether it ended at an edge.
+
+        E.g. ``omega = 6.3 (interior of [0.75, 12])`` or
+        ``kp = 40 (at edge: upper end of [0.1, 40] after 3 widenings)``.
+        """
         parts = []
         for k, v in self.gains.items():
             lo, hi = self.ranges[k]

@@ -252,8 +252,10 @@ def load_design(path: str | os.PathLike[str], robot: FlexibleJointRobot) -> Hinf
 
 
 def write_design(design: HinfDesign, path: str | os.PathLike[str]) -> Path:
-    """Write ``design`` to an ``.npz`` file atomically (exact round trip through
-    :func:`read_design`)."""
+    """Write ``design`` to an ``.npz`` file atomically and return its path.
+
+    The round trip through :func:`read_design` is exact.
+    """
     path = Path(path)
     arrays: dict[str, NDArray[Any]] = {
         "P": np.asarray(design.P),

@@ -81,12 +81,15 @@ def output_polynomial(
 
 
 def _output_from_list(sys_: PolynomialSystem, output: Any) -> Polynomial:
-    """``h`` from a list of components: polynomial strings (parsed by
-    :func:`fjr_pin.hinf.polyparse.parse_polynomial`, never evaluated) or sympy expressions
-    in the state names.  Components are expanded through the system's degree ``d``: a
+    """The penalty output ``h`` from a list of components.
+
+    Components are polynomial strings (parsed by
+    :func:`fjr_pin.hinf.polyparse.parse_polynomial`, never evaluated) or sympy
+    expressions in the state names.  They are expanded through the system's degree ``d``: a
     design of degree ≤ d uses ``h`` only through degree d, so a polynomial term above it is
     refused (strings: before it is expanded) rather than dropped; an analytic sympy
-    expression (``sin``) is Taylor-truncated at d."""
+    expression (``sin``) is Taylor-truncated at d.
+    """
     import sympy as sp
 
     if isinstance(output, (str, bytes)) or not isinstance(output, (list, tuple)):

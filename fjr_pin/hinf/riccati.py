@@ -83,14 +83,14 @@ _EPS = float(np.finfo(float).eps)
 
 @dataclass(frozen=True)
 class RiccatiSolution:
-    """Stabilising solution of the game Riccati equation and its diagnostics.
+    r"""Stabilising solution of the game Riccati equation and its diagnostics.
 
     Attributes
     ----------
     P : (n, n) array
         The stabilising solution (physical coordinates).
     A_cl : (n, n) array
-        :math:`A + (\\gamma^{-2}B_wB_w^T - B_uR^{-1}B_u^T)P`.
+        :math:`A + (\gamma^{-2}B_wB_w^T - B_uR^{-1}B_u^T)P`.
     residual : float
         Relative residual in balanced coordinates,
         ‖ℛ(P̃)‖_F / (‖Q̃‖_F + 2‖Ã‖_F‖P̃‖_F + ‖W̃‖_F‖P̃‖_F²) (a backward error).

@@ -160,9 +160,11 @@ def _number(el: ET.Element, attr: str, what: str) -> float:
 
 
 def check_inertial(link: ET.Element, where: str) -> None:
-    """Refuse a physically impossible ``<inertial>``: a negative mass, or an inertia tensor
-    that is not positive semidefinite or breaks the triangle inequality of principal
-    moments (each ≤ the sum of the other two: ``ixx ≤ iyy + izz`` in principal axes).
+    """Refuse a physically impossible ``<inertial>`` with a :class:`ModelError`.
+
+    Refused: a negative mass, or an inertia tensor that is not positive semidefinite or
+    breaks the triangle inequality of principal moments (each ≤ the sum of the other two:
+    ``ixx ≤ iyy + izz`` in principal axes).
 
     Point masses (zero inertia) are allowed; a relative tolerance of 1e-6 of the trace
     absorbs rounding in published URDFs.

@@ -103,9 +103,12 @@ __all__ = [
 def _cheb_to_taylor(
     n_samples: int, degree: int, rho: float
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Chebyshev nodes on [−ρ, ρ], the matrix mapping samples to Taylor coefficients
+    """Chebyshev sampling on [−ρ, ρ]: nodes and the two sample-to-coefficient matrices.
+
+    Returns the nodes, the matrix mapping samples to Taylor coefficients
     ``c_0..c_degree`` at 0 of their interpolant, shape ``(degree+1, n_samples)``, and the
-    matrix mapping samples to Chebyshev coefficients, ``(n_samples, n_samples)``."""
+    matrix mapping samples to Chebyshev coefficients, ``(n_samples, n_samples)``.
+    """
     nodes = np.cos(np.pi * (np.arange(n_samples) + 0.5) / n_samples)  # on [-1, 1]
     # interpolation: samples -> Chebyshev coefficients (exact for degree S-1)
     V = cheb.chebvander(nodes, n_samples - 1)
@@ -204,8 +207,10 @@ def directional_taylor_with_error(
 
 
 def _embed(c: FloatArray, n_big: int, k: int) -> FloatArray:
-    """Degree-``k`` coefficients of a polynomial in the first variables, as a polynomial in
-    ``n_big`` variables (colex order lists those monomials first: zero padding)."""
+    """Degree-``k`` coefficients in the first variables, re-indexed for ``n_big`` variables.
+
+    Colex order lists the monomials of the first variables first, so this is zero padding.
+    """
     out = np.zeros((basis(n_big).size(k), *c.shape[1:]))
     out[: c.shape[0]] = c
     return out
@@ -216,8 +221,10 @@ MAX_RELATIVE_ERROR = 1e-3
 
 
 def relative_errors(sizes: list[float], errors: list[float]) -> list[float]:
-    r"""Relative error per degree of a polynomial, from the size ``s_m`` (largest absolute
-    coefficient of its degree-``m`` part) and the estimated absolute error ``e_m``.
+    r"""Relative error per degree of a polynomial.
+
+    Computed from the size ``s_m`` (largest absolute coefficient of its degree-``m`` part)
+    and the estimated absolute error ``e_m``.
 
     A degree is *resolved* when :math:`s_m > 10 e_m`; it is then judged against its own
     size.  Otherwise (a coefficient that is zero by symmetry, like the even terms of sin q

@@ -126,8 +126,11 @@ def _fmt(lam: complex) -> str:
 def _first_unobservable(
     A: ArrayLike, C: FloatArray, names: Sequence[str]
 ) -> tuple[complex, tuple[str, ...]] | None:
-    """The first unobservable mode of (A, C) and the names of the states that carry it
-    (entries ≥ 0.3 of the largest), or ``None``."""
+    """The first unobservable mode of (A, C) and the names of the states carrying it.
+
+    A state carries the mode when its entry of the mode is ≥ 0.3 of the largest; ``None``
+    when (A, C) is observable.
+    """
     modes = pbh_unobservable(A, C)
     if not modes:
         return None
@@ -355,8 +358,11 @@ class Sensors:
     def check_observable(
         self, robot: FlexibleJointRobot, x: ArrayLike, u: ArrayLike
     ) -> None:
-        """PBH test on ``robot.linearize(x, u)``; raise :class:`ObservabilityError` naming the
-        first unobservable mode and the joints and states it lives in."""
+        """PBH test on ``robot.linearize(x, u)``.
+
+        Raises :class:`ObservabilityError` naming the first unobservable mode and the joints
+        and states it lives in.
+        """
         n = robot.n_joints
         names = [f"{s}[{j}]" for s in _STATE_SYMBOLS for j in robot.joint_names]
         found = _first_unobservable(robot.linearize(x, u).A, self.output_matrix(n), names)
@@ -434,8 +440,10 @@ class MeasurementLog:
         self._x_hat.append(None if est is None else np.array(est, dtype=float))
 
     def result_fields(self, t: FloatArray, x: FloatArray) -> dict[str, FloatArray]:
-        """``y``, ``x_hat`` and ``estimation_error`` (x̂ − x) at the recorded times ``t``
-        (NaN where no measurement was taken, e.g. the end state); ``{}`` without sensors."""
+        """``y``, ``x_hat`` and ``estimation_error`` (x̂ − x) at the recorded times ``t``.
+
+        NaN where no measurement was taken (e.g. the end state); ``{}`` without sensors.
+        """
         if self.sensors is None:
             return {}
         y = np.full((t.size, self.sensors.n_outputs(self.n)), np.nan)

@@ -219,6 +219,7 @@ class SuiteOptions:
                    max_joints_high_degree=0, points=3, rounds=1, max_widen=1)
 
     def scaled(self, **changes: Any) -> SuiteOptions:
+        """A copy with the given fields replaced (``dataclasses.replace``)."""
         return replace(self, **changes)
 
 
@@ -247,6 +248,7 @@ class SuiteRow:
               "median t_sat [s]", "settings")
 
     def cells(self) -> list[Any]:
+        """The row's values in :attr:`HEADER` order (settings with the note appended)."""
         return [self.robot, self.reference, self.controller,
                 f"{self.n_success}/{self.n_plants}", self.e_l2_median, self.e_l2_worst,
                 self.e_tail_worst, self.u_linf_max, self.u_l2_median, self.du_l2_median,
@@ -304,9 +306,11 @@ def _batch_simulator() -> Callable[..., list[Any]] | None:
 def _simulate_pairs(pairs: Sequence[tuple[TrackingController, FlexibleJointRobot]],
                     t_final: float, opt: SuiteOptions, limit: Sequence[float]
                     ) -> list[SimulationResult | None]:
-    """Simulate every (controller, plant) pair from x*(0) + the initial link error; in one
-    batch when :func:`simulate_batch` exists, else one at a time.  A run that raises a
-    library error is ``None`` (counted as failed)."""
+    """Simulate every (controller, plant) pair from x*(0) + the initial link error.
+
+    In one batch when :func:`simulate_batch` exists, else one at a time.  A run that raises a
+    library error is ``None`` (counted as failed).
+    """
     if not pairs:
         return []
     kw: dict[str, Any] = {"control_period": opt.control_period, "rtol": opt.rtol,
@@ -338,9 +342,11 @@ def _ok_e_l2(r: SimulationResult | None) -> float:
 
 
 def run_case(robot_name: str, ref_name: str, opt: SuiteOptions) -> list[SuiteRow]:
-    """Every controller on one (robot, reference) pair: H∞ rows at their defaults, the
-    baselines tuned on the nominal + ``tune_plants`` plants, all evaluated on the nominal +
-    ``n_plants`` plants."""
+    """Suite rows of every controller on one (robot, reference) pair.
+
+    H∞ rows at their defaults, the baselines tuned on the nominal + ``tune_plants`` plants,
+    all evaluated on the nominal + ``n_plants`` plants.
+    """
     spec = SUITE_ROBOTS[robot_name]
     robot = spec.build()
     ref = references(spec, opt.t_final)[ref_name]
@@ -571,8 +577,11 @@ def write_report(out_dir: str | Path, opt: SuiteOptions, *, workers: int = 1
 
 
 def suite_study(out_dir: str | Path, *, options: StudyOptions | None = None) -> Path:
-    """``fjr-pin reproduce suite``: the full suite (:class:`SuiteOptions` defaults; two worker
-    processes), or the tiny :meth:`SuiteOptions.quick` scale when ``options.reduced``."""
+    """``fjr-pin reproduce suite``: write the suite report and return its path.
+
+    The full suite (:class:`SuiteOptions` defaults; up to two worker processes), or the
+    tiny :meth:`SuiteOptions.quick` scale when ``options.reduced``.
+    """
     quick = options is not None and options.reduced
     opt = SuiteOptions.quick() if quick else SuiteOptions()
     workers = 1 if quick else min(2, os.cpu_count() or 1)

@@ -41,8 +41,10 @@ Outcome = Literal["better", "worse", "tie"]
 
 @dataclass(frozen=True)
 class Comparison:
-    """``a`` against ``b`` where lower is better: ``outcome`` is a's, ``delta`` = (b − a) /
-    max(|a|, |b|) (> 0: a is lower)."""
+    """``a`` against ``b`` where lower is better.
+
+    ``outcome`` is a's, ``delta`` = (b − a) / max(|a|, |b|) (> 0: a is lower).
+    """
 
     a: float
     b: float
@@ -50,6 +52,7 @@ class Comparison:
     outcome: Outcome
 
     def text(self) -> str:
+        """Both values and the relative difference, e.g. ``1.2 vs 1.5 (20.0% lower)``."""
         if self.outcome == "tie":
             return f"{self.a:.4g} vs {self.b:.4g} (tie: differ by {100 * abs(self.delta):.2g} %)"
         word = "lower" if self.delta > 0 else "higher"
@@ -57,8 +60,11 @@ class Comparison:
 
 
 def compare(a: float, b: float, tie: float = TIE) -> Comparison:
-    """Compare a with b, lower is better; |δ| < ``tie`` is a tie.  Non-finite values: a
-    finite value beats an infinite or NaN one; two non-finite values tie."""
+    """Compare a with b, lower is better; |δ| < ``tie`` is a tie.
+
+    Non-finite values: a finite value beats an infinite or NaN one; two non-finite values
+    tie.
+    """
     fa, fb = math.isfinite(a), math.isfinite(b)
     if not (fa and fb):
         if fa:
