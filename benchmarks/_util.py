@@ -7,6 +7,7 @@ import multiprocessing as mp
 import resource
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 
@@ -56,3 +57,84 @@ def table(rows: Sequence[dict[str, Any]], columns: Sequence[tuple[str, str]]) ->
     sep = "|" + "|".join("---" for _ in columns) + "|"
     body = ["| " + " | ".join(fmt(r.get(k, "")) for k, _ in columns) + " |" for r in rows]
     return "\n".join([head, sep, *body])
+
+
+# ------------------------------------------------------------------ history
+HISTORY = Path(__file__).resolve().parent / "history.jsonl"
+
+
+def aba_seconds(model: Any, reps: int = 2000, rounds: int = 5) -> float:
+    """Seconds per ``pinocchio.aba`` call on ``model`` from Python (median of ``rounds``
+    timings of ``reps`` calls at a fixed state): the unit every figure is quoted in."""
+    import numpy as np
+    import pinocchio as pin
+
+    data = model.createData()
+    q = np.full(model.nq, 0.1)
+    v = np.full(model.nv, 0.2)
+    tau = np.full(model.nv, 0.3)
+    pin.aba(model, data, q, v, tau)
+    times = []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            pin.aba(model, data, q, v, tau)
+        times.append((time.perf_counter() - t0) / reps)
+    return sorted(times)[rounds // 2]
+
+
+def machine() -> dict[str, Any]:
+    """Host, CPU count and load averages (the machine is shared: say how loaded it was)."""
+    import os
+    import platform
+
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    return {"host": platform.node(), "cpus": os.cpu_count(), "python": platform.python_version(),
+            "load_1m": load[0], "load_5m": load[1]}
+
+
+def commit() -> str:
+    """The checked-out commit (``+dirty`` if the work tree has changes), or ``unknown``."""
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=root,
+                              capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=root, capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("+dirty" if dirty.strip() else "")
+
+
+def append_history(benchmark: str, rows: Sequence[dict[str, Any]], *,
+                   calibration: dict[str, float], path: Path = HISTORY) -> dict[str, Any]:
+    """Append one JSON line for this run to ``benchmarks/history.jsonl``.
+
+    The line holds the benchmark name, UTC time, commit, machine (with its load), the
+    ``pin.aba`` calibration [µs] measured in the same run, and the rows.  It is written
+    with a single ``write`` on a descriptor opened with ``O_APPEND`` under an exclusive
+    ``flock``, so concurrent runs never interleave or truncate lines.
+    """
+    import datetime
+    import fcntl
+    import json
+    import os
+
+    record = {
+        "benchmark": benchmark,
+        "utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "commit": commit(),
+        "machine": machine(),
+        "aba_us": calibration,
+        "rows": list(rows),
+    }
+    line = (json.dumps(record, sort_keys=True, default=float) + "\n").encode()
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        os.write(fd, line)
+    finally:
+        os.close(fd)
+    return record

@@ -55,6 +55,9 @@ IndexArray = NDArray[np.int64]
 
 #: evaluations at up to this many points avoid BLAS (see ``Polynomial.__call__``)
 _FEW_POINTS = 8
+#: Evaluation works on chunks of points holding at most this many monomial values
+#: (8 MiB of float64): memory O(points × outputs), never O(points × monomials).
+CHUNK_MONOMIALS = 1 << 20
 
 __all__ = [
     "MonomialBasis",
@@ -630,6 +633,24 @@ class Polynomial:
                 f"`x` must have shape ({self.n_vars},) or (N, {self.n_vars}) "
                 f"but has shape {arr.shape}"
             )
+        chunk = self.chunk_size()
+        if pts.shape[0] > chunk:
+            dtype = np.result_type(pts.dtype, *(c.dtype for c in self.coeffs))
+            res = np.empty((pts.shape[0], *self.shape), dtype=dtype)
+            for s in range(0, pts.shape[0], chunk):
+                res[s : s + chunk] = self._evaluate(pts[s : s + chunk])
+        else:
+            res = self._evaluate(pts)
+        return res[0] if single else res
+
+    evaluate = __call__
+
+    def chunk_size(self) -> int:
+        """Points per evaluation chunk: ``CHUNK_MONOMIALS`` / (monomials through the degree)."""
+        total = sum(n_monomials(self.n_vars, k) for k in range(self.degree + 1))
+        return max(1, CHUNK_MONOMIALS // max(total, 1))
+
+    def _evaluate(self, pts: NDArray[Any]) -> NDArray[Any]:
         mons = basis(self.n_vars).monomials(pts, self.degree)
         flat = int(np.prod(self.shape))
         if pts.shape[0] <= _FEW_POINTS:
@@ -643,10 +664,7 @@ class Polynomial:
             out = sum(
                 m @ c.reshape(c.shape[0], flat) for m, c in zip(mons, self.coeffs, strict=True)
             )
-        res = np.asarray(out).reshape(pts.shape[0], *self.shape)
-        return res[0] if single else res
-
-    evaluate = __call__
+        return np.asarray(out).reshape(pts.shape[0], *self.shape)
 
     # --------------------------------------------------------- conversions
     def substitute_linear(self, matrix: ArrayLike) -> Polynomial:
