@@ -200,7 +200,7 @@ def solve_triangular_operator(n: int, k: int, T: NDArray[Any], r: NDArray[Any]) 
     the symmetric-basis form of the N-way Bartels–Stewart recursion).  The targets
     ``β = γ + e_j`` of level ``ℓ`` with a given ``j`` come from *all* ``γ`` of level
     ``ℓ − j``; with ``G`` stored in level order these are one contiguous block of rows, so
-    each (level, j) step is a strided matrix–vector product ``G[rows, :j] @ T[:j, j]`` with
+    each (level, j) step is a strided matrix–vector product ``G[rows, :j] · T[:j, j]`` with
     no gather, and ``G`` is filled by one scatter per level (:func:`level_tables`).
     Work :math:`\approx N_k\,k\,n/2` multiply-adds.
     """
@@ -227,7 +227,9 @@ def solve_triangular_operator(n: int, k: int, T: NDArray[Any], r: NDArray[Any]) 
         for j in range(max(1, lev - n_lev_g + 1), min(lev, n - 1) + 1):
             s0, s1 = starts_g[lev - j], starts_g[lev - j + 1]
             if s1 > s0:
-                acc[beta_pos[s0:s1, j]] += G2[s0:s1, :j] @ T[:j, j]
+                # einsum, not BLAS: thousands of small gemv calls wake a multithreaded
+                # OpenBLAS each time, which stalls on a busy machine (measured)
+                acc[beta_pos[s0:s1, j]] += np.einsum("ri,i->r", G2[s0:s1, :j], T[:j, j])
         b0, b1 = starts_b[lev], starts_b[lev + 1]
         v[b0:b1] = (rhs[b0:b1] - acc[b0:b1]) / D[b0:b1]
         p0, p1 = pair_starts[lev], pair_starts[lev + 1]
