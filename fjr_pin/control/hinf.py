@@ -41,15 +41,26 @@ import math
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._memory import check_memory
 from fjr_pin._progress import progress as _progress
-from fjr_pin._validation import as_degree, as_real
+from fjr_pin._validation import as_degree, as_real, as_vector, per_joint
 from fjr_pin.control.base import HoldRule, TrackingController
+from fjr_pin.control.auto_penalty import (
+    DESIGN_ERROR,
+    INTEGRAL_RATIO,
+    TRACKING_TOLERANCE,
+    AutoPenalty,
+    auto_penalty,
+    effort_limits,
+    shape_input_weight,
+)
 from fjr_pin.control.sampled import check_designs
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.hinf.hji import HinfDesign, HinfProblem, estimate_memory, solve_hji
+from fjr_pin.hinf.riccati import game_riccati, gamma_star
+from fjr_pin.hinf.systems import PolynomialSystem
 from fjr_pin.robot.reference import PointToPoint, Reference, Sinusoid
 
 #: Most operating points of ``schedule="reference"`` (each is one full HJI design).
@@ -75,6 +86,10 @@ if TYPE_CHECKING:  # pragma: no cover
 
 FloatArray = NDArray[np.float64]
 Schedule = Literal["fixed", "reference"]
+Penalty = Literal["auto", "paper"]
+
+#: default back-calculation time constant T_t [s] of the integral action's anti-windup
+ANTIWINDUP_TIME = 0.02
 
 __all__ = [
     "HinfTrackingController",
@@ -144,7 +159,7 @@ def _key(robot: FlexibleJointRobot, x0: FloatArray, u0: FloatArray, degree: int,
 
 
 class HinfTrackingController(TrackingController):
-    r"""Nonlinear H∞ tracking controller :math:`u = u^*(t) + \alpha(x - x^*(t))`.
+    r"""Nonlinear H∞ tracking controller :math:`u = u^*(t) + \alpha(x - x^*(t)\,[, \xi])`.
 
     Parameters
     ----------
@@ -154,11 +169,39 @@ class HinfTrackingController(TrackingController):
         Joint reference q_d(t).
     gamma : float or "auto"
         Attenuation level γ (> γ* at every design point) or ``"auto"`` =
-        ``gamma_factor · γ*``.
+        ``gamma_factor · γ*`` (γ* of the linearisation with the chosen penalty; the largest
+        over the design points).
     degree : int
         Degree of the feedback polynomial α (1 = linear H∞, 3 = the paper's design).
+    penalty : {"auto", "paper"}
+        ``"auto"`` (default): the robot-aware diagonal Q, R of
+        :mod:`fjr_pin.control.auto_penalty` (Bryson's rule on the tolerated error, the
+        inertia, the springs and the actuator headroom, R scaled so that ``design_error``
+        does not saturate).  ``"paper"``: z = [x; u] (Q = I, R = I), the paper's penalty.
+        Any of ``state_weight`` / ``output`` / ``input_weight`` given explicitly replaces
+        the penalty altogether (the unset ones default to I, as in
+        :class:`fjr_pin.HinfProblem`).
     state_weight, output, input_weight
-        Penalty, as in :class:`fjr_pin.HinfProblem` (default z = [x; u]).
+        Explicit penalty, as in :class:`fjr_pin.HinfProblem` (with ``integral_action`` the
+        state has 5n entries, [δx; ξ]).
+    integral_action : bool
+        Augment the error system with ξ = ∫(q − q_d)dt (n states, ξ̇ = δq,
+        :meth:`fjr_pin.PolynomialSystem.with_integrators`) and solve the HJI on the
+        augmented system.  Anti-windup by back-calculation (see *Integral action*).
+    torque_limit : float or (n,), optional
+        Actuator limits τ̄ [N·m]; default the URDF ``<limit effort>`` (inf where absent).
+        Used by the auto penalty, by the anti-windup, and to clip the output.
+    tracking_tolerance : float or (n,)
+        e [rad] of the auto penalty (default :data:`~fjr_pin.control.auto_penalty.TRACKING_TOLERANCE`).
+    rate_tolerance : float or (n,), optional
+        v [rad/s] of the auto penalty (default ω·e).
+    design_error : float or (n,) or None
+        Initial link error e₀ [rad] the auto penalty keeps within the torque headroom
+        (default :data:`~fjr_pin.control.auto_penalty.DESIGN_ERROR`; None: no such condition).
+    integral_ratio : float
+        ω/ω_I of the auto penalty's integral weight.
+    antiwindup_time : float
+        Back-calculation time constant T_t [s] (> 0).
     schedule : {"fixed", "reference"}
         See the module docstring.
     operating_point : (x0 (4n,), u0 (n,)), optional
@@ -177,7 +220,32 @@ class HinfTrackingController(TrackingController):
         Period h [s] of the zero-order hold the controller will run at (default 1 ms;
         ``None``: continuous control).  The linear closed loop is checked at h
         (:mod:`fjr_pin.control.sampled`): unstable → ``SamplingError``, small margin →
-        ``SamplingWarning``; the results are in ``sampled_checks``.
+        ``SamplingWarning``; the results are in ``sampled_checks``.  The auto penalty
+        is shaped to stay stable at h with a 6 dB gain margin and caps its bandwidth at
+        π/(10h).
+
+    Integral action
+    ---------------
+    The augmented error state is y = [δx; ξ] ∈ ℝ⁵ⁿ, ξ = ∫(q − q_d)dt, and the law is
+    u = u* + α(y).  At a constant reference any stable equilibrium of the closed loop has
+    ξ̇ = δq = 0, so a constant model error leaves no steady link error.  ξ is the
+    controller's state: it advances by the left-rectangle rule at each call at a later time
+    (exactly h·(·) per sample under a zero-order hold, as the composite PID does) and is
+    cleared by :meth:`reset` (also called by :meth:`prepare`, at the start of every
+    simulation).
+
+    *Anti-windup (back-calculation).*  With a finite torque limit, the commanded
+    u is clipped to sat(u) and the integrator is driven back by the excess:
+
+    .. math::  \dot\xi = \delta q - \frac{1}{T_t} F_\xi^{-1}\big(u - \operatorname{sat}(u)\big),
+
+    where F_ξ = ∂α/∂ξ(0) (n×n, the linear gain on ξ).  Then the integral part of the input,
+    F_ξξ, obeys d(F_ξξ)/dt = F_ξδq − (u − sat u)/T_t: while saturated it is pulled back to
+    the limit with time constant T_t instead of growing, so ξ stays bounded (by
+    |F_ξ⁻¹|·(|u_lin| + T_t|F_ξ δq|) for the linear part).  Back-calculation rather than
+    conditional integration because it handles the coupled (non-diagonal) F_ξ of a
+    multi-joint design: clamping one component does not stop another from winding up
+    through the coupling.
     """
 
     def __init__(
@@ -187,9 +255,17 @@ class HinfTrackingController(TrackingController):
         *,
         gamma: float | str = "auto",
         degree: int = 3,
+        penalty: Penalty = "auto",
         state_weight: Any = None,
         output: Any = None,
         input_weight: Any = None,
+        integral_action: bool = False,
+        torque_limit: Any = None,
+        tracking_tolerance: Any = TRACKING_TOLERANCE,
+        rate_tolerance: Any = None,
+        design_error: Any = DESIGN_ERROR,
+        integral_ratio: float = INTEGRAL_RATIO,
+        antiwindup_time: float = ANTIWINDUP_TIME,
         schedule: Schedule = "fixed",
         operating_point: tuple[Any, Any] | None = None,
         n_points: int = 8,
@@ -202,21 +278,37 @@ class HinfTrackingController(TrackingController):
         super().__init__(robot, reference, hold=hold)
         if schedule not in ("fixed", "reference"):
             raise ParameterError(f"`schedule` must be 'fixed' or 'reference', got {schedule!r}")
+        if penalty not in ("auto", "paper"):
+            raise ParameterError(
+                f"`penalty` must be 'auto' (robot-aware Q, R) or 'paper' (z = [x; u]), "
+                f"got {penalty!r}"
+            )
         as_degree(degree)
         if not (gamma_factor > 1.0):
             raise ParameterError(f"`gamma_factor` must be > 1, got {gamma_factor}")
+        if not (antiwindup_time > 0 and math.isfinite(antiwindup_time)):
+            raise ParameterError(
+                f"`antiwindup_time` must be a time > 0 [s], got {antiwindup_time}"
+            )
+        if control_period is not None and not (control_period > 0
+                                               and math.isfinite(control_period)):
+            raise ParameterError(
+                f"`control_period` must be a positive time [s] or None (continuous control), "
+                f"got {control_period!r}"
+            )
+        n = robot.n_joints
         self.degree = int(degree)
         self.schedule: Schedule = schedule
+        self.integral_action = bool(integral_action)
+        self.antiwindup_time = float(antiwindup_time)
+        self.torque_limit: FloatArray = effort_limits(robot) if torque_limit is None else \
+            per_joint(torque_limit, "torque_limit", n, joint_names=robot.joint_names,
+                      unit="N·m", allow_inf=True)
+        explicit = state_weight is not None or output is not None or input_weight is not None
+        self.penalty: str = "explicit" if explicit else penalty
         self.name = ("linear H∞" if degree == 1 else f"nonlinear H∞ (d={degree})") + (
             ", scheduled" if schedule == "reference" else ""
-        )
-        self._weights = {
-            "state_weight": None if state_weight is None else np.asarray(state_weight).tolist(),
-            "output": None if output is None else [str(e) for e in output],
-            "input_weight": None if input_weight is None else np.asarray(input_weight).tolist(),
-        }
-        self._penalty = (state_weight, output, input_weight)
-        n = robot.n_joints
+        ) + (", integral" if self.integral_action else "")
         if schedule == "fixed":
             if operating_point is None:
                 x0, u0 = robot.equilibrium(reference_mean_position(self.reference, horizon))
@@ -247,20 +339,97 @@ class HinfTrackingController(TrackingController):
             )
             points = [self.desired(float(t)) for t in self.times]
         self.operating_points = [(np.asarray(x), np.asarray(u)) for x, u in points]
+        self.auto: AutoPenalty | None = None
+        if self.penalty == "auto":
+            peak = self.feedforward_peak(horizon)
+            base = auto_penalty(
+                robot, self.operating_points[0][0][:n], peak, torque_limit=self.torque_limit,
+                tracking_tolerance=tracking_tolerance, rate_tolerance=rate_tolerance,
+                sample_period=control_period, integral_action=self.integral_action,
+                integral_ratio=integral_ratio,
+            )
+            e0 = None if design_error is None else per_joint(
+                design_error, "design_error", n, joint_names=robot.joint_names, unit="rad")
+            self.auto = self._shape(base, e0, gamma, gamma_factor, control_period)
+            self._penalty: tuple[Any, Any, Any] = (self.auto.state_weight, None,
+                                                   self.auto.input_weight)
+        elif self.penalty == "paper":
+            self._penalty = (None, None, None)
+        else:
+            self._penalty = (state_weight, output, input_weight)
+        sw, out, iw = self._penalty
+        self._weights = {
+            "state_weight": None if sw is None else np.asarray(sw).tolist(),
+            "output": None if out is None else [str(e) for e in out],
+            "input_weight": None if iw is None else np.asarray(iw).tolist(),
+            "integral_action": self.integral_action,
+        }
         self.designs = self._design_all(gamma, gamma_factor, progress)
         self.gamma = self.designs[0].gamma
         self.control_period = control_period
         self.sampled_checks = check_designs(self.designs, control_period,
                                             what=f"the {self.name} design")
+        self._aw_gain = self._antiwindup_gain()
+        self.reset()
 
     # ------------------------------------------------------------------ design
+    def feedforward_peak(self, horizon: float | None = None) -> FloatArray:
+        """P = max_t |u*(t)| [N·m] per joint over one period, the horizon, or 10 s."""
+        try:
+            length, _ = reference_horizon(self.reference, horizon)
+        except ParameterError:
+            length = 10.0
+        ts = np.linspace(0.0, length, 513)
+        _, us = self._inverse.feedforward(self.reference, ts)
+        return np.asarray(np.max(np.abs(us), axis=0), dtype=float)
+
+    def _linear_system(self, x0: FloatArray, u0: FloatArray) -> tuple[FloatArray, ...]:
+        """(A, B_u, B_w) of the (augmented) error system linearised at (x0, u0)."""
+        lin = self.robot.linearize(x0, u0)
+        A, Bu, Bw = lin.A, lin.B_u, lin.B_w
+        if self.integral_action:
+            n = self.n_joints
+            A = np.block([[A, np.zeros((4 * n, n))],
+                          [np.eye(n, 4 * n), np.zeros((n, n))]])
+            Bu = np.vstack([Bu, np.zeros((n, n))])
+            Bw = np.vstack([Bw, np.zeros((n, Bw.shape[1]))])
+        return A, Bu, Bw
+
+    def _shape(self, base: AutoPenalty, e0: FloatArray | None, gamma: float | str,
+               factor: float, sample_period: float | None) -> AutoPenalty:
+        """Choose ρ (module :mod:`~fjr_pin.control.auto_penalty`) at every design point."""
+        systems = [self._linear_system(x, u) for x, u in self.operating_points]
+        Q = np.diag(base.state_weight)
+
+        def gains(rho: float) -> list[FloatArray]:
+            R = np.diag(rho / base.headroom**2)
+            if isinstance(gamma, str):
+                g = factor * max(gamma_star(A, Bu, Bw, Q, R) for A, Bu, Bw in systems)
+            else:
+                g = float(gamma)
+            return [np.asarray(np.linalg.solve(R, Bu.T @ game_riccati(A, Bu, Bw, Q, R, g).P),
+                               dtype=float) for A, Bu, Bw in systems]
+
+        rho = shape_input_weight(
+            gains, [(A, Bu) for A, Bu, _ in systems], base.headroom, e0,
+            sample_period=sample_period,
+        )
+        return base.with_input_scale(rho)
+
+    def _system(self, x0: FloatArray, u0: FloatArray) -> PolynomialSystem:
+        sys_ = self.robot.taylor(x0, u0, max(self.degree, 1))
+        if self.integral_action:
+            n = self.n_joints
+            sys_ = sys_.with_integrators(range(n), [f"int_q{i}" for i in range(n)])
+        return sys_
+
     def _problem(self, x0: FloatArray, u0: FloatArray, gamma: float) -> HinfProblem:
         n = self.robot.n_joints
-        check_memory(estimate_memory(4 * n, self.degree, n, 2 * n), None,
+        nx = (5 if self.integral_action else 4) * n
+        check_memory(estimate_memory(nx, self.degree, n, 2 * n), None,
                      f"a degree-{self.degree} design of a {n}-joint robot")
-        sys_ = self.robot.taylor(x0, u0, max(self.degree, 1))
         sw, out, iw = self._penalty
-        return HinfProblem(sys_, gamma, sw, out, iw)
+        return HinfProblem(self._system(x0, u0), gamma, sw, out, iw)
 
     def _design_all(
         self, gamma: float | str, factor: float, show: bool | None
@@ -291,6 +460,69 @@ class HinfTrackingController(TrackingController):
             out.append(hit[0])
         return out
 
+    def _antiwindup_gain(self) -> FloatArray | None:
+        """L = −F_ξ⁻¹/T_t of the back-calculation (None without integral action or limits)."""
+        if not self.integral_action or not np.any(np.isfinite(self.torque_limit)):
+            return None
+        n = self.n_joints
+        F = np.asarray(self.designs[0].u_poly.homogeneous(1).T, dtype=float)  # (n, 5n)
+        Fxi = F[:, 4 * n:]
+        try:
+            return np.asarray(-np.linalg.inv(Fxi) / self.antiwindup_time, dtype=float)
+        except np.linalg.LinAlgError:  # pragma: no cover - a design without integral gain
+            return np.asarray(-np.linalg.pinv(Fxi) / self.antiwindup_time, dtype=float)
+
+    # -------------------------------------------------------- integral state
+    def reset(self) -> None:
+        """Clear the integral state ξ (and forget the last update)."""
+        n = self.n_joints
+        self._xi = np.zeros(n)
+        self._t_last: float | None = None
+        self._e_last = np.zeros(n)
+        self._excess_last = np.zeros(n)
+
+    @property
+    def integral(self) -> FloatArray:
+        """Current ξ = ∫(q − q_d)dt [rad·s], shape (n,) (a copy; zeros without integral action)."""
+        return self._xi.copy()
+
+    def prepare(self, times: NDArray[np.float64], period: float | None) -> None:
+        """Precompute the feedforward and :meth:`reset` the integral (start of a run)."""
+        super().prepare(times, period)
+        self.reset()
+
+    def _advance(self, t: float, x: FloatArray) -> None:
+        """ξ ← ξ + (t − t_last)(δq_last + L·excess_last), then store δq(t)."""
+        n = self.n_joints
+        e = x[:n] - self.desired(t)[0][:n]
+        if self._t_last is None:
+            self._t_last = t
+        elif t > self._t_last:
+            rate = self._e_last
+            if self._aw_gain is not None:
+                rate = rate + self._aw_gain @ self._excess_last
+            self._xi = self._xi + (t - self._t_last) * rate
+            self._t_last = t
+        self._e_last = e
+
+    def _saturate(self, u: FloatArray) -> FloatArray:
+        """Clip to ±torque_limit and remember the excess u − sat(u) for the anti-windup."""
+        sat = np.clip(u, -self.torque_limit, self.torque_limit)
+        self._excess_last = u - sat
+        return sat
+
+    def __call__(self, t: float, x: ArrayLike) -> FloatArray:
+        xx = as_vector(x, "x", 4 * self.n_joints)
+        if self.integral_action:
+            self._advance(float(t), xx)
+        return self._saturate(super().__call__(t, xx))
+
+    def sampled(self, t: float, x: ArrayLike, period: float) -> FloatArray:
+        xx = x if type(x) is np.ndarray else as_vector(x, "x", 4 * self.n_joints)
+        if self.integral_action:
+            self._advance(float(t), xx)
+        return self._saturate(super().sampled(t, xx, period))
+
     # ----------------------------------------------------------------- control
     def _blend(self, t: float) -> tuple[int, int, float]:
         """Indices of the two designs bracketing ``t`` and the weight of the second."""
@@ -306,9 +538,18 @@ class HinfTrackingController(TrackingController):
         i = min(int(math.floor(s)), m - 2)
         return i, i + 1, s - i
 
+    def design_state(self, x: ArrayLike, x_star: FloatArray) -> FloatArray:
+        """The design's state: δx = x − x*, or [δx; ξ] with integral action ((4n,)/(N, 4n) in)."""
+        e = np.asarray(x, dtype=float) - x_star
+        if not self.integral_action:
+            return e
+        if e.ndim == 1:
+            return np.concatenate([e, self._xi])
+        return np.hstack([e, np.broadcast_to(self._xi, (e.shape[0], self.n_joints))])
+
     def feedback(self, t: float, x: FloatArray, x_star: FloatArray) -> FloatArray:
-        """α(x − x*(t)), blended between the bracketing designs."""
-        e = x - x_star
+        """α(x − x*(t) [, ξ]), blended between the bracketing designs (no side effects)."""
+        e = self.design_state(x, x_star)
         i, j, lam = self._blend(t)
         a = self.designs[i].feedback(e)
         if lam == 0.0 or i == j:
@@ -316,9 +557,9 @@ class HinfTrackingController(TrackingController):
         return (1.0 - lam) * a + lam * self.designs[j].feedback(e)
 
     def worst_disturbance(self, t: float, x: FloatArray) -> FloatArray:
-        """w*(x − x*(t)) of the (blended) design, shape (2n,)."""
+        """w*(x − x*(t) [, ξ]) of the (blended) design, shape (2n,)."""
         x_star, _ = self.desired(t)
-        e = np.asarray(x, dtype=float) - x_star
+        e = self.design_state(x, x_star)
         i, j, lam = self._blend(t)
         w = self.designs[i].worst_disturbance(e)
         if lam == 0.0 or i == j:
@@ -326,9 +567,9 @@ class HinfTrackingController(TrackingController):
         return (1.0 - lam) * w + lam * self.designs[j].worst_disturbance(e)
 
     def value(self, t: float, x: FloatArray) -> float:
-        """V(x − x*(t)) of the (blended) design."""
+        """V(x − x*(t) [, ξ]) of the (blended) design."""
         x_star, _ = self.desired(t)
-        e = np.asarray(x, dtype=float) - x_star
+        e = self.design_state(x, x_star)
         i, j, lam = self._blend(t)
         v = float(self.designs[i].value(e))
         if lam == 0.0 or i == j:
@@ -336,7 +577,7 @@ class HinfTrackingController(TrackingController):
         return (1.0 - lam) * v + lam * float(self.designs[j].value(e))
 
     def describe(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "name": self.name,
             "degree": self.degree,
             "gamma": self.gamma,
@@ -344,10 +585,17 @@ class HinfTrackingController(TrackingController):
             "schedule": self.schedule,
             "n_designs": len(self.designs),
             "hold": self.hold,
+            "penalty": self.penalty,
+            "integral_action": self.integral_action,
+            "torque_limit": self.torque_limit.tolist(),
         }
+        if self.auto is not None:
+            out["auto_penalty"] = self.auto.describe()
+        return out
 
     def __repr__(self) -> str:
         return (
             f"HinfTrackingController(degree={self.degree}, gamma={self.gamma:.4g}, "
+            f"penalty={self.penalty!r}, integral_action={self.integral_action}, "
             f"schedule={self.schedule!r}, designs={len(self.designs)})"
         )

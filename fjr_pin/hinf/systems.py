@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._validation import as_degree, as_states
 from fjr_pin.exceptions import DegreeError, DimensionError
-from fjr_pin.hinf.polynomials import Polynomial
+from fjr_pin.hinf.polynomials import Polynomial, n_monomials
 
 __all__ = ["PolynomialSystem"]
 
@@ -156,6 +156,52 @@ class PolynomialSystem:
             self.g_w.truncate(degree - 1),
             self.state_names,
             dict(self.metadata),
+        )
+
+    def with_integrators(self, indices: Sequence[int],
+                         names: Sequence[str] | None = None) -> PolynomialSystem:
+        r"""The system augmented by integrators of the states ``indices``.
+
+        With ``m = len(indices)`` new states :math:`\xi_j` appended after ``x``,
+
+        .. math::  \dot x = f(x) + G_u(x)u + G_w(x)w, \qquad \dot\xi_j = x_{i_j},
+
+        so the augmented drift is :math:`[f(x);\ S x]` with the selection matrix S, and the
+        augmented input and disturbance matrices are :math:`[G_u(x); 0]`, :math:`[G_w(x); 0]`.
+        Nothing depends on ξ, so by the prefix property of the colex monomial order every
+        coefficient array of ``x`` is copied unchanged into the first rows of the larger basis.
+        The degree is unchanged (``ξ̇`` is linear).  Used for integral action, ξ = ∫(q − q_d)dt.
+        """
+        idx = [int(i) for i in indices]
+        n = self.n_states
+        if not idx or any(not 0 <= i < n for i in idx):
+            raise DimensionError(
+                f"`indices` must be a non-empty list of state indices in [0, {n}), got {idx}"
+            )
+        m = len(idx)
+        big = n + m
+
+        def pad(p: Polynomial, extra_rows: int) -> Polynomial:
+            cs = []
+            for k, c in enumerate(p.coeffs):
+                out = np.zeros((n_monomials(big, k), c.shape[1] + extra_rows, *c.shape[2:]),
+                               dtype=c.dtype)
+                out[: c.shape[0], : c.shape[1]] = c
+                cs.append(out)
+            return Polynomial(big, (p.shape[0] + extra_rows, *p.shape[1:]), tuple(cs))
+
+        f = pad(self.f, m)
+        if f.degree >= 1:
+            c1 = np.array(f.coeffs[1])
+            c1[idx, n + np.arange(m)] = 1.0  # the degree-1 monomial x_i has rank i
+            f = Polynomial(big, f.shape, (f.coeffs[0], c1, *f.coeffs[2:]))
+        new = tuple(names) if names is not None else tuple(f"int_{self.state_names[i]}"
+                                                           for i in idx)
+        if len(new) != m:
+            raise DimensionError(f"`names` must have {m} entries, has {len(new)}")
+        return PolynomialSystem(
+            f, pad(self.g_u, m), pad(self.g_w, m), (*self.state_names, *new),
+            {**self.metadata, "integrators": idx},
         )
 
     # --------------------------------------------------------- construction

@@ -170,7 +170,9 @@ def sublevel_estimate(
     extra_samples: int = 4000,
 ) -> tuple[float, FloatArray]:
     """c* and the extent of ``{V < c*}`` along ``directions`` (see the module docstring)."""
-    if not hasattr(controller, "designs"):
+    if not hasattr(controller, "designs") or getattr(controller, "integral_action", False):
+        # no design, or V(δx, ξ) of an integral design (ξ is the controller's state, not a
+        # function of the plant state): no sublevel certificate
         return float("nan"), np.full(directions.shape[0], np.nan)
     rng = np.random.default_rng(seed)
     nx = directions.shape[1]
