@@ -15,13 +15,15 @@ Cases (every one on the nominal plant, 1 kHz zero-order hold, the default penalt
 Robots: the paper's 1-DOF arm (sin 5t, the paper's reference), the 2-DOF Yang–Fu arm
 (q_d = [1 − 0.5 sin t, 1.2 − 0.4 sin t]) and a flexible UR5 (k = 5·10⁴ N·m/rad,
 J = 0.4 kg·m² on every joint: √(k/J) = 354 rad/s, well below the 1 kHz Nyquist rate
-3142 rad/s; URDF effort limits 150/28 N·m, applied in the simulation).  The 1-DOF and
-2-DOF URDFs have no effort limits and are simulated without saturation.
+3142 rad/s).  Actuator limits: the UR5's URDF efforts (150/28 N·m); the 1-DOF and 2-DOF
+URDFs have none, so their limit is 2× the reference's feedforward peak.  The design and
+the simulation use the same limits.
 
 The table prints each degree's metric, the ratios d3/d1 and d5/d1, and "NL wins" where a
 nonlinear degree is ≥ 10 % better (‖e‖₂ ≤ 0.9× or radius ≥ 1.1×).  Extra rows try the levers
-the theory offers: γ closer to γ* (``gamma_factor = 1.1``), the paper's unit penalty, and
-the scheduled design.
+the theory offers on the paper's unit penalty z = [x; u] (where the feedback is weak enough
+for the nonlinearity to matter): γ closer to γ* (``gamma_factor = 1.1``) and the scheduled
+design.
 
 Run: ``python benchmarks/nonlinear_vs_linear.py [--quick] [--robots 1dof,2dof,ur5]``
 (the full run takes tens of minutes on a loaded 2-core machine; ``--quick`` uses 4
@@ -68,14 +70,18 @@ def _robot(name: str) -> tuple[fp.FlexibleJointRobot, fp.Reference, fp.Reference
             fp.Sinusoid(0.2, 6.0, offset=q0, n_joints=6), 3.0)
 
 
+def _limits(robot: fp.FlexibleJointRobot, ref: fp.Reference) -> np.ndarray:
+    """The URDF effort limits, or 2× the reference's feedforward peak where there are none."""
+    lim = effort_limits(robot)
+    if np.all(np.isfinite(lim)):
+        return lim
+    c = fp.HinfTrackingController(robot, ref, degree=1, penalty="paper")
+    return 2.0 * c.feedforward_peak()
+
+
 def _design(robot: fp.FlexibleJointRobot, ref: fp.Reference, **kw: Any
             ) -> fp.HinfTrackingController:
-    return fp.HinfTrackingController(robot, ref, **kw)
-
-
-def _limit(robot: fp.FlexibleJointRobot) -> np.ndarray | None:
-    lim = effort_limits(robot)
-    return lim if np.all(np.isfinite(lim)) else None
+    return fp.HinfTrackingController(robot, ref, torque_limit=_limits(robot, ref), **kw)
 
 
 def _e_l2(robot: fp.FlexibleJointRobot, c: fp.HinfTrackingController, T: float,
@@ -84,7 +90,7 @@ def _e_l2(robot: fp.FlexibleJointRobot, c: fp.HinfTrackingController, T: float,
     x0 = c.desired(0.0)[0].copy()
     x0[:n] += e0
     x0[2 * n:3 * n] += e0
-    r = fp.simulate(robot, c, T, x0=x0, torque_limit=_limit(robot), max_wall_time=300)
+    r = fp.simulate(robot, c, T, x0=x0, torque_limit=c.torque_limit, max_wall_time=300)
     return r.metrics["e_l2"] if r.success else math.inf
 
 
@@ -96,7 +102,7 @@ def _roa(robot: fp.FlexibleJointRobot, c: fp.HinfTrackingController, n_dir: int)
     D[:, :n], D[:, 2 * n:3 * n] = d[:, :n], d[:, n:]
     roa = fp.region_of_attraction(
         robot, c, directions=D, s_max=S_MAX, rtol=0.05, t_final=2.0, certify=False,
-        progress=False, simulate_options={"torque_limit": _limit(robot), "max_wall_time": 120},
+        progress=False, simulate_options={"torque_limit": c.torque_limit, "max_wall_time": 120},
     )
     return float(np.mean(roa.radii))
 
@@ -142,10 +148,10 @@ def main(argv: list[str] | None = None) -> None:
     for name in robots:
         robot, ref, fast, T = _robot(name)
         degrees = (1, 3) if name == "ur5" else (1, 3, 5)
-        variants: list[tuple[str, dict[str, Any]]] = [("auto", {})]
+        variants: list[tuple[str, dict[str, Any]]] = [("auto", {}),
+                                                      ("paper", {"penalty": "paper"})]
         if name != "ur5":
-            variants += [("auto, γ = 1.1γ*", {"gamma_factor": 1.1}),
-                         ("paper", {"penalty": "paper"})]
+            variants += [("paper, γ = 1.1γ*", {"penalty": "paper", "gamma_factor": 1.1})]
         for vname, kw in variants:
             make: dict[int, Callable[[fp.Reference], fp.HinfTrackingController]] = {
                 d: functools.partial(_design, robot, degree=d, **kw) for d in degrees
@@ -159,7 +165,7 @@ def main(argv: list[str] | None = None) -> None:
                 vals = {d: _e_l2(robot, c, T, e0) for d, c in ctrls.items()}
                 rows.append(_row(f"{name} {vname}: e₀ = {e0} rad", "‖e‖₂", vals, "low"))
                 print(rows[-1], flush=True)
-            if vname == "auto":
+            if vname in ("auto", "paper"):
                 fc = {d: make[d](fast) for d in degrees}
                 vals = {d: _e_l2(robot, c, T, 0.05) for d, c in fc.items()}
                 rows.append(_row(f"{name} {vname}: fast reference", "‖e‖₂", vals, "low"))
@@ -169,10 +175,10 @@ def main(argv: list[str] | None = None) -> None:
                              vals, "high"))
             print(rows[-1], flush=True)
         if name != "ur5":
-            sch = {d: fp.HinfTrackingController(robot, ref, degree=d, schedule="reference")
+            sch = {d: _design(robot, ref, degree=d, schedule="reference", penalty="paper")
                    for d in (1, 3)}
             vals = {d: _e_l2(robot, c, T, 0.5) for d, c in sch.items()}
-            rows.append(_row(f"{name} auto, scheduled: e₀ = 0.5 rad", "‖e‖₂", vals, "low"))
+            rows.append(_row(f"{name} paper, scheduled: e₀ = 0.5 rad", "‖e‖₂", vals, "low"))
             print(rows[-1], flush=True)
     print()
     print(table(rows, cols))

@@ -74,7 +74,8 @@ def test_auto_penalty_follows_the_documented_formulas(yang_fu: fp.FlexibleJointR
     # the shaping holds with the design's own gain ...
     F = _linear_gain(c)
     e0 = np.full(2, pen.DESIGN_ERROR)
-    assert np.all(np.abs(F[:, :2]) @ e0 <= dtau * (1 + 1e-9))
+    assert np.all(np.maximum(np.abs(F[:, :2]) @ e0, np.abs(F[:, :2] + F[:, 4:6]) @ e0)
+                  <= dtau * (1 + 1e-9))
     # ... and is tight: R/1.1 at its own γ = 2γ* violates it (python-control's Riccati)
     import control as ct
 
@@ -86,7 +87,7 @@ def test_auto_penalty_follows_the_documented_formulas(yang_fu: fp.FlexibleJointR
     B = np.hstack([lin.B_u, lin.B_w])
     P, _, _ = ct.care(lin.A, B, np.diag(Q), sla.block_diag(R, -g**2 * np.eye(4)))
     K = np.linalg.solve(R, lin.B_u.T @ P)
-    assert np.any(np.abs(K[:, :2]) @ e0 > dtau)
+    assert np.any(np.maximum(np.abs(K[:, :2]) @ e0, np.abs(K[:, :2] + K[:, 4:6]) @ e0) > dtau)
     # γ rule: 2γ* of the shaped penalty
     assert c.gamma == pytest.approx(2 * c.gamma_star, rel=1e-12)
 

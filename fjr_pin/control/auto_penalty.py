@@ -45,8 +45,13 @@ Then, with ρ ≥ 1 the input scale chosen below,
 Actuator limits shape the penalty (``design_error``)
 ----------------------------------------------------
 With the linear gain K(ρ) = R⁻¹B_uᵀP of the design (γ = factor·γ*(ρ) as chosen by the
-controller), the feedback demanded by a stated initial link error e₀ (``design_error``,
-[rad], every joint, worst sign) is dᵢ(ρ) = Σⱼ |K_{i,qⱼ}| e₀,ⱼ.  ρ is the smallest value in
+controller), the feedback demanded by a stated initial error e₀ (``design_error``, [rad],
+every joint, worst sign; the link alone or the whole joint displaced) is
+
+.. math::  d_i(\rho) = \max\Big(\sum_j |K_{i,q_j}|\,e_{0,j},\
+           \sum_j |K_{i,q_j} + K_{i,\theta_j}|\,e_{0,j}\Big)
+
+(:func:`torque_demand`).  ρ is the smallest value in
 [1, 10¹²] (bisection on log ρ) with dᵢ(ρ) ≤ Δτᵢ for every i, so that the nominal
 reference plus that error stays within the limits; and, for a hold period h, the smallest
 one that also keeps the zero-order-hold discretisation of the linear closed loop
@@ -82,6 +87,7 @@ __all__ = [
     "effort_limits",
     "gravity_scale",
     "shape_input_weight",
+    "torque_demand",
 ]
 
 #: default tolerated link tracking error e [rad]
@@ -241,6 +247,22 @@ def auto_penalty(
     )
 
 
+def torque_demand(K: FloatArray, design_error: FloatArray) -> FloatArray:
+    r"""Worst feedback torque [N·m] per joint for a link error of up to e₀ [rad] per joint.
+
+    Two kinds of initial error are covered, each with the worst signs: the link alone
+    displaced (δq = e₀, δθ = 0: a twisted start) and the whole joint displaced
+    (δq = δθ = e₀: the arm at rest elsewhere),
+
+    .. math::  d_i = \max\Big(\sum_j |K_{i,q_j}|\,e_{0,j},\
+               \sum_j |K_{i,q_j} + K_{i,\theta_j}|\,e_{0,j}\Big).
+    """
+    n = design_error.shape[0]
+    link = np.abs(K[:, :n]) @ design_error
+    rigid = np.abs(K[:, :n] + K[:, 2 * n:3 * n]) @ design_error
+    return np.maximum(link, rigid)
+
+
 def _zoh_radius(A: FloatArray, B: FloatArray, K: FloatArray, h: float) -> float:
     """Spectral radius of the ZOH loop x_{k+1} = (A_d − B_d K) x_k."""
     nx, nu = B.shape
@@ -262,13 +284,13 @@ def shape_input_weight(
 
     ``gains(ρ)`` returns the linear gains K (n, nx) of the design with R = ρR₀ at each design
     point, ``systems`` the matching (A, B_u); the first n columns of K act on the link
-    errors.  Conditions (module docstring), at every design point: Σⱼ|K_{ij}|e₀ⱼ ≤ Δτᵢ for
-    every joint i (if ``design_error`` is given) and the ZOH spectral radius with period h
-    < :data:`ZOH_RADIUS` (if ``sample_period`` is given).  ρ is raised by decades to the first admissible
-    value, then bisected on log ρ to a factor 1.05 (raising ρ lowers the gains, the usual
-    LQR/H∞ behaviour).  If no ρ ≤ ``max_scale`` is admissible, returns ``max_scale``.
+    errors.  Conditions (module docstring), at every design point: the
+    :func:`torque_demand` dᵢ ≤ Δτᵢ for every joint i (if ``design_error`` is given) and
+    the ZOH spectral radius with period h < :data:`ZOH_RADIUS` (if ``sample_period`` is
+    given).  ρ is raised by decades to the first admissible value, then bisected on log ρ
+    to a factor 1.05 (raising ρ lowers the gains, the usual LQR/H∞ behaviour).  If no
+    ρ ≤ ``max_scale`` is admissible, returns ``max_scale``.
     """
-    n = headroom.shape[0]
 
     def ok(rho: float) -> bool:
         try:
@@ -276,7 +298,7 @@ def shape_input_weight(
         except (GammaError, SolverError, StabilizabilityError):
             return False
         for (A, B), K in zip(systems, Ks, strict=True):
-            if design_error is not None and np.any(np.abs(K[:, :n]) @ design_error > headroom):
+            if design_error is not None and np.any(torque_demand(K, design_error) > headroom):
                 return False
             if sample_period is not None and _zoh_radius(A, B, K, sample_period) >= ZOH_RADIUS:
                 return False

@@ -300,6 +300,9 @@ class HinfTrackingController(TrackingController):
         self.degree = int(degree)
         self.schedule: Schedule = schedule
         self.integral_action = bool(integral_action)
+        check_memory(estimate_memory((5 if self.integral_action else 4) * n, self.degree, n,
+                                     2 * n), None,
+                     f"a degree-{self.degree} design of a {n}-joint robot")
         self.antiwindup_time = float(antiwindup_time)
         self.torque_limit: FloatArray = effort_limits(robot) if torque_limit is None else \
             per_joint(torque_limit, "torque_limit", n, joint_names=robot.joint_names,
@@ -424,10 +427,6 @@ class HinfTrackingController(TrackingController):
         return sys_
 
     def _problem(self, x0: FloatArray, u0: FloatArray, gamma: float) -> HinfProblem:
-        n = self.robot.n_joints
-        nx = (5 if self.integral_action else 4) * n
-        check_memory(estimate_memory(nx, self.degree, n, 2 * n), None,
-                     f"a degree-{self.degree} design of a {n}-joint robot")
         sw, out, iw = self._penalty
         return HinfProblem(self._system(x0, u0), gamma, sw, out, iw)
 
