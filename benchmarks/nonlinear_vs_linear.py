@@ -56,7 +56,7 @@ WIN = 0.10
 
 def _robot(name: str) -> tuple[fp.FlexibleJointRobot, fp.Reference, fp.Reference, float]:
     """(robot, reference, fast reference, T)."""
-    from fjr_pin.robots import load_robot
+    from fjr_pin.robot.catalog import load_robot
 
     if name == "1dof":
         return (load_robot("spong_1dof"), fp.Sinusoid(1.0, 5.0), fp.Sinusoid(1.0, 12.0), 5.0)

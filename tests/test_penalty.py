@@ -24,11 +24,11 @@ import pytest
 import scipy.linalg as sla
 
 import fjr_pin as fp
-from fjr_pin.chains import planar_chain_urdf
 from fjr_pin.control import auto_penalty as pen
 from fjr_pin.control.hinf import reference_mean_position
 from fjr_pin.exceptions import DimensionError, ParameterError
-from fjr_pin.feedforward import InverseDynamics
+from fjr_pin.robot.chains import planar_chain_urdf
+from fjr_pin.robot.feedforward import InverseDynamics
 
 REF_2DOF = fp.Sinusoid([-0.5, -0.4], 1.0, offset=[1.0, 1.2])
 
@@ -110,8 +110,9 @@ def test_effort_limits_from_urdf(tmp_path: object, ur5: fp.FlexibleJointRobot,
     np.testing.assert_array_equal(pen.effort_limits(ur5), [150, 150, 150, 28, 28, 28])
     assert np.all(np.isinf(pen.effort_limits(yang_fu)))
     text = planar_chain_urdf(2).replace('effort="1e6"', 'effort="40"', 1)
-    robot = fp.FlexibleJointRobot._from_urdf_text(text, where="test", stiffness=100.0,
-                                                  motor_inertia=0.1)
+    path = tmp_path / "chain.urdf"  # type: ignore[operator]
+    path.write_text(text)
+    robot = fp.FlexibleJointRobot.from_urdf(path, stiffness=100.0, motor_inertia=0.1)
     lim = pen.effort_limits(robot)
     assert lim[0] == 40.0 and math.isinf(lim[1])
 
@@ -240,3 +241,17 @@ def test_feedback_batch_with_integral(yang_fu: fp.FlexibleJointRobot) -> None:
     np.testing.assert_allclose(batch, rows, rtol=1e-12)
     mean = reference_mean_position(c.reference)
     assert mean.shape == (2,)
+
+
+def test_time_saturated_metric(spong: fp.FlexibleJointRobot) -> None:
+    """t_saturated = Σ (t_{k+1} − t_k) over held samples at the limit; 0 without a limit."""
+    ref = fp.Sinusoid(1.0, 5.0)
+    c = fp.HinfTrackingController(spong, ref, degree=1, penalty="paper")
+    x0 = c.desired(0.0)[0] + np.array([0.3, 0.0, 0.0, 0.0])
+    r = fp.simulate(spong, c, 0.3, x0=x0, torque_limit=20.0)
+    at = np.abs(r.u[:-1, 0]) >= 20.0 * (1 - 1e-9)
+    expected = float(np.sum(np.diff(r.t)[at]))
+    assert 0.0 < expected < 0.3
+    assert r.metrics["t_saturated"] == pytest.approx(expected, rel=1e-12)
+    free = fp.simulate(spong, c, 0.3, x0=x0)
+    assert free.metrics["t_saturated"] == 0.0

@@ -55,8 +55,12 @@ every joint, worst sign; the link alone or the whole joint displaced) is
 [1, 10¹²] (bisection on log ρ) with dᵢ(ρ) ≤ Δτᵢ for every i, so that the nominal
 reference plus that error stays within the limits; and, for a hold period h, the smallest
 one that also keeps the zero-order-hold discretisation of the linear closed loop
-(A − B_uK) stable (spectral radius < 1 − 10⁻⁶).  ``design_error=None`` skips the
-torque condition (the design may then saturate on large errors; ``simulate`` clips).
+(A − B_uK) stable with a 6 dB gain margin: spectral radius < 1 − 10⁻⁶ for the gains K and
+2K (:data:`GAIN_MARGIN`).  Without the margin a flexible UR5 at k = 5·10⁴ N·m/rad (wrist
+spring modes near 1800 rad/s, beyond what a 1 kHz hold can damp) got a design that was
+nominally stable (radius 0.998) but chattered between the torque limits.
+``design_error=None`` skips the torque condition (the design may then saturate on large
+errors; ``simulate`` clips).
 """
 
 from __future__ import annotations
@@ -98,6 +102,8 @@ DESIGN_ERROR = 0.05
 INTEGRAL_RATIO = 4.0
 #: largest spectral radius accepted for the zero-order-hold linear closed loop
 ZOH_RADIUS = 1.0 - 1e-6
+#: gains g·K that must all keep the zero-order-hold loop stable (a 6 dB gain margin)
+GAIN_MARGIN = (1.0, 2.0)
 #: URDF efforts at or above this [N·m] are placeholders (model.py writes 1e6 for
 #: continuous joints without a <limit>), not actuator limits
 _NO_LIMIT = 1e6
@@ -286,10 +292,11 @@ def shape_input_weight(
     point, ``systems`` the matching (A, B_u); the first n columns of K act on the link
     errors.  Conditions (module docstring), at every design point: the
     :func:`torque_demand` dᵢ ≤ Δτᵢ for every joint i (if ``design_error`` is given) and
-    the ZOH spectral radius with period h < :data:`ZOH_RADIUS` (if ``sample_period`` is
-    given).  ρ is raised by decades to the first admissible value, then bisected on log ρ
-    to a factor 1.05 (raising ρ lowers the gains, the usual LQR/H∞ behaviour).  If no
-    ρ ≤ ``max_scale`` is admissible, returns ``max_scale``.
+    the ZOH spectral radius with period h < :data:`ZOH_RADIUS` for every gain g·K, g in
+    :data:`GAIN_MARGIN` (if ``sample_period`` is given).  ρ is raised by decades to the
+    first admissible value, then bisected on log ρ to a factor 1.05 (raising ρ lowers the
+    gains, the usual LQR/H∞ behaviour).  If no ρ ≤ ``max_scale`` is admissible, returns
+    ``max_scale``.
     """
 
     def ok(rho: float) -> bool:
@@ -300,7 +307,8 @@ def shape_input_weight(
         for (A, B), K in zip(systems, Ks, strict=True):
             if design_error is not None and np.any(torque_demand(K, design_error) > headroom):
                 return False
-            if sample_period is not None and _zoh_radius(A, B, K, sample_period) >= ZOH_RADIUS:
+            if sample_period is not None and any(
+                    _zoh_radius(A, B, g * K, sample_period) >= ZOH_RADIUS for g in GAIN_MARGIN):
                 return False
         return True
 

@@ -46,7 +46,6 @@ from numpy.typing import ArrayLike, NDArray
 from fjr_pin._memory import check_memory
 from fjr_pin._progress import progress as _progress
 from fjr_pin._validation import as_degree, as_real, as_vector, per_joint
-from fjr_pin.control.base import HoldRule, TrackingController
 from fjr_pin.control.auto_penalty import (
     DESIGN_ERROR,
     INTEGRAL_RATIO,
@@ -56,6 +55,7 @@ from fjr_pin.control.auto_penalty import (
     effort_limits,
     shape_input_weight,
 )
+from fjr_pin.control.base import HoldRule, TrackingController
 from fjr_pin.control.sampled import check_designs
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.hinf.hji import HinfDesign, HinfProblem, estimate_memory, solve_hji
@@ -192,7 +192,8 @@ class HinfTrackingController(TrackingController):
         Actuator limits τ̄ [N·m]; default the URDF ``<limit effort>`` (inf where absent).
         Used by the auto penalty, by the anti-windup, and to clip the output.
     tracking_tolerance : float or (n,)
-        e [rad] of the auto penalty (default :data:`~fjr_pin.control.auto_penalty.TRACKING_TOLERANCE`).
+        e [rad] of the auto penalty (default
+        :data:`~fjr_pin.control.auto_penalty.TRACKING_TOLERANCE`).
     rate_tolerance : float or (n,), optional
         v [rad/s] of the auto penalty (default ω·e).
     design_error : float or (n,) or None
@@ -260,10 +261,10 @@ class HinfTrackingController(TrackingController):
         output: Any = None,
         input_weight: Any = None,
         integral_action: bool = False,
-        torque_limit: Any = None,
-        tracking_tolerance: Any = TRACKING_TOLERANCE,
-        rate_tolerance: Any = None,
-        design_error: Any = DESIGN_ERROR,
+        torque_limit: ArrayLike | None = None,
+        tracking_tolerance: ArrayLike = TRACKING_TOLERANCE,
+        rate_tolerance: ArrayLike | None = None,
+        design_error: ArrayLike | None = DESIGN_ERROR,
         integral_ratio: float = INTEGRAL_RATIO,
         antiwindup_time: float = ANTIWINDUP_TIME,
         schedule: Schedule = "fixed",

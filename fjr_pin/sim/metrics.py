@@ -26,7 +26,8 @@ _TAIL = TAIL_FRACTION
 class TrackingMetrics:
     """Tracking metrics of a run: ``overall`` scalars and ``per_joint`` (n,) arrays.
 
-    Keys (both dicts): ``e_l2, e_linf, e_linf_tail, e_rms, du_l2, du_linf, u_l2, u_linf``.
+    Keys (both dicts): ``e_l2, e_linf, e_linf_tail, e_rms, du_l2, du_linf, u_l2, u_linf,
+    t_saturated``.
     """
 
     overall: dict[str, float]
@@ -40,8 +41,21 @@ def _l2(t: FloatArray, sq: FloatArray) -> FloatArray:
     return np.sqrt(np.trapezoid(sq, t, axis=0))
 
 
+def _saturated_time(t: FloatArray, u: FloatArray, torque_limit: ArrayLike | None
+                    ) -> tuple[FloatArray, float]:
+    """(per joint, any joint) time [s] with |u_j| at its limit, u held on [t_k, t_{k+1})."""
+    n = u.shape[1]
+    if torque_limit is None or t.shape[0] < 2:
+        return np.zeros(n), 0.0
+    lim = np.broadcast_to(np.asarray(torque_limit, dtype=float), (n,))
+    at = np.abs(u[:-1]) >= lim * (1.0 - 1e-9)
+    dt = np.diff(t)
+    return dt @ at.astype(float), float(dt @ np.any(at, axis=1).astype(float))
+
+
 def tracking_metrics(
-    t: ArrayLike, e: ArrayLike, du: ArrayLike, u: ArrayLike, *, tail: float = _TAIL
+    t: ArrayLike, e: ArrayLike, du: ArrayLike, u: ArrayLike, *, tail: float = _TAIL,
+    torque_limit: ArrayLike | None = None,
 ) -> TrackingMetrics:
     r"""Tracking metrics of DESIGN.md on a recorded grid.
 
@@ -52,13 +66,19 @@ def tracking_metrics(
     * ``e_linf = max_{t, j} |e_j(t)|``, likewise ``du_linf`` and ``u_linf``;
     * ``e_linf_tail``: ``max |e|`` over the last ``tail`` fraction of the time span
       (``t ≥ t_0 + (1 − tail)(t_end − t_0)``, "after the transient");
-    * ``e_rms = e_l2 / (t_end − t_0)^½``.
+    * ``e_rms = e_l2 / (t_end − t_0)^½``;
+    * ``t_saturated`` [s]: the time during which some actuator is at its limit,
+      ``Σ_k (t_{k+1} − t_k)·[max_j |u_j(t_k)|/limit_j ≥ 1 − 10⁻⁹]`` (u is held from each
+      recorded time to the next; per joint: the same for joint j alone); 0 without
+      ``torque_limit``.
 
     Parameters
     ----------
     t : (K,) array
         Increasing times [s].
     e, du, u : (K, n) arrays
+    torque_limit : float or (n,) array, optional
+        The saturation ``|u_j| ≤ limit_j`` [N·m] the run was simulated with (inf = none).
 
     Returns
     -------
@@ -86,7 +106,8 @@ def tracking_metrics(
     n = ea.shape[1]
     if tt.shape[0] == 0:
         nan = np.full(n, np.nan)
-        keys = ("e_l2", "e_linf", "e_linf_tail", "e_rms", "du_l2", "du_linf", "u_l2", "u_linf")
+        keys = ("e_l2", "e_linf", "e_linf_tail", "e_rms", "du_l2", "du_linf", "u_l2", "u_linf",
+                "t_saturated")
         return TrackingMetrics({k: math.nan for k in keys}, {k: nan.copy() for k in keys})
     span = float(tt[-1] - tt[0])
     tail_mask = tt >= tt[0] + (1.0 - tail) * span - 1e-12 * max(span, 1.0)
@@ -115,6 +136,7 @@ def tracking_metrics(
         "u_linf": float(np.max(per["u_linf"])),
     }
     overall["e_rms"] = overall["e_l2"] / math.sqrt(span) if span > 0 else overall["e_linf"]
+    per["t_saturated"], overall["t_saturated"] = _saturated_time(tt, ua, torque_limit)
     for v in per.values():
         v.setflags(write=False)
     return TrackingMetrics(overall, per)

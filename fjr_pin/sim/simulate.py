@@ -370,7 +370,7 @@ def simulate(
     q_d = x_star[:, :n].copy()
     e = run.x[:, :n] - q_d
     du = run.u - u_star
-    met = tracking_metrics(t_arr, e, du, run.u)
+    met = tracking_metrics(t_arr, e, du, run.u, torque_limit=limit)
     run.timings["record"] = run.timings.get("record", 0.0) + time.perf_counter() - t_rec0
     return SimulationResult(
         t=t_arr, x=run.x, u=run.u, w=run.w, x_star=x_star, u_star=u_star, q_d=q_d, e=e,

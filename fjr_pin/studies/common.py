@@ -309,11 +309,12 @@ def comparison_controllers(robot: FlexibleJointRobot, ref: Reference, horizon: f
                 robot, ref, degree=3, horizon=horizon, state_weight=Q),
         }
     return {
-        "linear H∞": lambda: HinfTrackingController(robot, ref, degree=1, horizon=horizon),
-        "nonlinear H∞ (d=3)": lambda: HinfTrackingController(robot, ref, degree=3,
+        "linear H∞": lambda: HinfTrackingController(robot, ref, penalty="paper", degree=1,
+                                                    horizon=horizon),
+        "nonlinear H∞ (d=3)": lambda: HinfTrackingController(robot, ref, penalty="paper", degree=3,
                                                              horizon=horizon),
         "nonlinear H∞, schedule=reference": lambda: HinfTrackingController(
-            robot, ref, degree=3, schedule="reference", horizon=horizon),
+            robot, ref, penalty="paper", degree=3, schedule="reference", horizon=horizon),
         "composite PID": lambda: CompositePID(robot, ref),
         "composite H∞": lambda: CompositeHinf(robot, ref, horizon=horizon),
         "motor PD": lambda: MotorPD(robot, ref),

@@ -60,9 +60,9 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
     # ---------------------------------------------------------------- Table I
     next(bar)
     ctrls = {
-        "linear H∞ (d=1)": HinfTrackingController(robot, ref5, degree=1),
-        "nonlinear H∞ (d=3)": HinfTrackingController(robot, ref5, degree=3),
-        "nonlinear H∞ (d=5)": HinfTrackingController(robot, ref5, degree=5),
+        "linear H∞ (d=1)": HinfTrackingController(robot, ref5, penalty="paper", degree=1),
+        "nonlinear H∞ (d=3)": HinfTrackingController(robot, ref5, penalty="paper", degree=3),
+        "nonlinear H∞ (d=5)": HinfTrackingController(robot, ref5, penalty="paper", degree=5),
     }
     gstar = ctrls["linear H∞ (d=1)"].gamma_star
     x_star0, _ = ctrls["linear H∞ (d=1)"].desired(0.0)
@@ -109,7 +109,7 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
     for f in opt.gamma_grid:
         row: list[Any] = [f, f * gstar]
         for deg in (1, 3):
-            c = HinfTrackingController(robot, ref5, degree=deg, gamma=f * gstar)
+            c = HinfTrackingController(robot, ref5, penalty="paper", degree=deg, gamma=f * gstar)
             conv = _converges(robot, c, np.zeros(4), min(T, 5.0), 1e-2, {})
             roa = region_of_attraction(robot, c, directions=d0[None, :], s_max=2.0 * s0,
                                        rtol=0.02, t_final=min(T, 5.0), certify=False)
@@ -301,9 +301,10 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
 
     ref8 = Sinusoid(1.0, 8.0)
     hinf8 = {
-        "linear H∞": HinfTrackingController(robot, ref8, degree=1),
-        "nonlinear H∞ (d=3)": HinfTrackingController(robot, ref8, degree=3),
-        "nonlinear H∞, schedule=reference": HinfTrackingController(robot, ref8, degree=3,
+        "linear H∞": HinfTrackingController(robot, ref8, penalty="paper", degree=1),
+        "nonlinear H∞ (d=3)": HinfTrackingController(robot, ref8, penalty="paper", degree=3),
+        "nonlinear H∞, schedule=reference": HinfTrackingController(robot, ref8, penalty="paper",
+                                                                   degree=3,
                                                                    schedule="reference"),
     }
     free = {k: run_closed_loop(robot, c, T) for k, c in hinf8.items()}
@@ -399,7 +400,7 @@ def _schedule_section(robot: FlexibleJointRobot, opt: StudyOptions, rep: Report)
     rows = []
     out: dict[str, dict[str, float]] = {}
     for label in ("fixed", "reference"):
-        c = HinfTrackingController(robot, ref, degree=3,
+        c = HinfTrackingController(robot, ref, penalty="paper", degree=3,
                                    schedule="reference" if label == "reference" else "fixed")
         x0 = c.desired(0.0)[0] + e0
         for plant_label, plant in (("nominal", robot),
