@@ -129,6 +129,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--robots", default="1dof,2dof,ur5")
     ap.add_argument("--directions", type=int, default=16)
+    ap.add_argument("--skip-roa", action="store_true", help="no region-of-attraction rows")
     args = ap.parse_args(argv)
     warnings.filterwarnings("ignore")
     robots = ["1dof"] if args.quick else args.robots.split(",")
@@ -170,6 +171,8 @@ def main(argv: list[str] | None = None) -> None:
                 vals = {d: _e_l2(robot, c, T, 0.05) for d, c in fc.items()}
                 rows.append(_row(f"{name} {vname}: fast reference", "‖e‖₂", vals, "low"))
                 print(rows[-1], flush=True)
+            if args.skip_roa:
+                continue
             vals = {d: _roa(robot, c, n_dir) for d, c in ctrls.items()}
             rows.append(_row(f"{name} {vname}: ROA, {n_dir} directions", "mean radius [rad]",
                              vals, "high"))
