@@ -71,10 +71,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._validation import per_joint
+from fjr_pin.control.sampled import discretize_zoh
 from fjr_pin.exceptions import GammaError, ParameterError, SolverError, StabilizabilityError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -271,9 +271,7 @@ def torque_demand(K: FloatArray, design_error: FloatArray) -> FloatArray:
 
 def _zoh_radius(A: FloatArray, B: FloatArray, K: FloatArray, h: float) -> float:
     """Spectral radius of the ZOH loop x_{k+1} = (A_d − B_d K) x_k."""
-    nx, nu = B.shape
-    E = sla.expm(np.block([[A, B], [np.zeros((nu, nx + nu))]]) * h)
-    Ad, Bd = E[:nx, :nx], E[:nx, nx:]
+    Ad, Bd = discretize_zoh(A, B, h)
     return float(np.max(np.abs(np.linalg.eigvals(Ad - Bd @ K))))
 
 
