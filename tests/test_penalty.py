@@ -122,7 +122,7 @@ def test_effort_limits_from_urdf(tmp_path: object, ur5: fp.FlexibleJointRobot,
     [
         ({"penalty": "bryson"}, ParameterError, "penalty"),
         ({"antiwindup_time": 0.0}, ParameterError, "antiwindup_time"),
-        ({"sample_period": -1.0}, ParameterError, "sample_period"),
+        ({"control_period": -1.0}, ParameterError, "control_period"),
         ({"torque_limit": 20.0}, ParameterError, "reference alone needs"),
         ({"tracking_tolerance": 0.0}, ParameterError, "tracking_tolerance"),
         ({"torque_limit": [50.0, 50.0, 50.0]}, DimensionError, "torque_limit"),
