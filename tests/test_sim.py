@@ -27,9 +27,10 @@ def spong() -> FlexibleJointRobot:
 
 @pytest.fixture(scope="module")
 def hinf(spong: FlexibleJointRobot) -> HinfTrackingController:
-    """The paper's design (degree 3) tracking q_d = sin 5t; shared so its feedforward
-    cache is computed once."""
-    return HinfTrackingController(spong, Sinusoid(1.0, 5.0), degree=3, progress=False)
+    """The paper's design (degree 3, z = [x; u]) tracking q_d = sin 5t; shared so its
+    feedforward cache is computed once."""
+    return HinfTrackingController(spong, Sinusoid(1.0, 5.0), degree=3, penalty="paper",
+                                  progress=False)
 
 
 @pytest.fixture(scope="module")
