@@ -50,6 +50,7 @@ from fjr_pin.sim import (
     monte_carlo,
     region_of_attraction,
     simulate,
+    simulate_batch,
     tracking_metrics,
 )
 
@@ -81,6 +82,7 @@ __all__ = [
     "optimal_gamma",
     "region_of_attraction",
     "simulate",
+    "simulate_batch",
     "solve_hji",
     "tracking_metrics",
 ]

@@ -18,6 +18,7 @@ plus the feedback on ``x_k − x*(t_k)``; ``hold="start"`` restores the naive la
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
@@ -33,8 +34,11 @@ if TYPE_CHECKING:  # pragma: no cover
 
 FloatArray = NDArray[np.float64]
 HoldRule = Literal["average", "midpoint", "start"]
+#: ``law(k, X) -> U``: the inputs held on ``[t_k, t_k + h_k)`` for states ``X`` (B, 4n),
+#: shape (B, n) (or (n,) when B = 1); see :meth:`Controller.sampled_law`.
+SampledLaw = Callable[[int, NDArray[np.float64]], NDArray[np.float64]]
 
-__all__ = ["Controller", "TrackingController", "HoldRule", "hold_nodes"]
+__all__ = ["Controller", "TrackingController", "HoldRule", "SampledLaw", "hold_nodes"]
 
 
 def hold_nodes(hold: HoldRule, t: float, period: float | None) -> tuple[FloatArray, FloatArray]:
@@ -62,6 +66,10 @@ class Controller(abc.ABC):
     n_joints: int
     #: a short name for tables and plots
     name: str = "controller"
+    #: whether one instance may drive several closed loops of a batch at once: True only
+    #: for laws without an internal state that evolves during a run (an integral, an
+    #: observer).  :func:`fjr_pin.simulate_batch` gives each loop its own copy otherwise.
+    batch_safe: bool = False
 
     @abc.abstractmethod
     def __call__(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -73,6 +81,26 @@ class Controller(abc.ABC):
 
     def prepare(self, times: NDArray[np.float64], period: float | None) -> None:  # noqa: B027
         """Called once by the simulator with every sample time (optional precomputation)."""
+
+    def sampled_law(self, times: NDArray[np.float64], periods: NDArray[np.float64]
+                    ) -> SampledLaw:
+        """Prepare a sampled run and return its law ``law(k, X) -> U``.
+
+        ``times`` (K,) are the sample times t_k [s] and ``periods`` (K,) the hold periods
+        h_k [s]; ``law(k, X)`` returns the inputs held on ``[t_k, t_k + h_k)`` for the
+        states ``X`` (B, 4n) of B loops at ``t_k``, shape (B, n).  The simulators call it
+        once per run, then the law once per sample with finite, float64 states (no
+        validation in the loop).  This default calls :meth:`prepare` and then
+        :meth:`sampled` row by row; controllers override it to evaluate a batch at once.
+        """
+        self.prepare(times, float(periods[0]) if periods.size else None)
+        sampled = self.sampled
+
+        def law(k: int, X: NDArray[np.float64]) -> NDArray[np.float64]:
+            t, h = float(times[k]), float(periods[k])
+            return np.array([sampled(t, x, h) for x in X], dtype=float)
+
+        return law
 
     def worst_disturbance(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """The disturbance the design considers worst at ``(t, x)``, shape ``(2n,)``."""
@@ -168,6 +196,34 @@ class TrackingController(Controller):
         return cast(
             FloatArray, sum(w * self.desired(float(ti))[1] for ti, w in zip(ts, wts, strict=True))
         )
+
+    #: whether :meth:`feedback` accepts stacked states (B, 4n) -> (B, n)
+    vector_feedback: bool = False
+
+    def sampled_law(self, times: NDArray[np.float64], periods: NDArray[np.float64]
+                    ) -> SampledLaw:
+        """The sampled law with x*(t_k) and the hold-rule feedforward of every interval
+        precomputed as arrays: ``law(k, X) = u*_hold[k] + feedback(t_k, X, x*(t_k))``,
+        one :meth:`feedback` call for the whole batch when :attr:`vector_feedback`."""
+        if not self.vector_feedback:
+            return super().sampled_law(times, periods)
+        tt = np.asarray(times, dtype=float)
+        self.prepare(tt, float(periods[0]) if periods.size else None)
+        xs = np.array([self.desired(float(t))[0] for t in tt]).reshape(tt.size, -1)
+        ff = np.array([
+            self._hold.get((float(t), float(p))) if (float(t), float(p)) in self._hold
+            else self.hold_feedforward(float(t), float(p))
+            for t, p in zip(tt, periods, strict=True)
+        ]).reshape(tt.size, -1)
+        feedback = self.feedback
+        ts = tt.tolist()
+
+        def law(k: int, X: NDArray[np.float64]) -> NDArray[np.float64]:
+            if X.shape[0] == 1:
+                return ff[k] + feedback(ts[k], X[0], xs[k])  # type: ignore[no-any-return]
+            return ff[k] + feedback(ts[k], X, xs[k])  # type: ignore[no-any-return]
+
+        return law
 
     # ---------------------------------------------------------------- control
     @abc.abstractmethod

@@ -385,6 +385,7 @@ class CompositeHinf(_Composite):
     """
 
     name = "composite H∞"
+    batch_safe = True
 
     def __init__(
         self,
@@ -590,6 +591,8 @@ class MotorPD(TrackingController):
     """
 
     name = "motor PD"
+    batch_safe = True
+    vector_feedback = True
 
     def __init__(
         self,
@@ -605,10 +608,10 @@ class MotorPD(TrackingController):
         self.derivative_gain = _gain(derivative_gain, "derivative_gain", robot, "N·m·s/rad")
 
     def feedback(self, t: float, x: FloatArray, x_star: FloatArray) -> FloatArray:
-        """K_p(θ* − θ) + K_d(θ̇* − θ̇)."""
+        """K_p(θ* − θ) + K_d(θ̇* − θ̇); ``x`` may be stacked states (B, 4n)."""
         n = self.n_joints
-        return self.proportional_gain * (x_star[2 * n:3 * n] - x[2 * n:3 * n]) \
-            + self.derivative_gain * (x_star[3 * n:] - x[3 * n:])
+        return self.proportional_gain * (x_star[2 * n:3 * n] - x[..., 2 * n:3 * n]) \
+            + self.derivative_gain * (x_star[3 * n:] - x[..., 3 * n:])
 
     def describe(self) -> dict[str, Any]:
         return {

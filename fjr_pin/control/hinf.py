@@ -249,6 +249,9 @@ class HinfTrackingController(TrackingController):
     through the coupling.
     """
 
+    batch_safe = True
+    vector_feedback = True
+
     def __init__(
         self,
         robot: FlexibleJointRobot,

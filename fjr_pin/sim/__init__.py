@@ -1,5 +1,6 @@
 """Stage 6, validation: closed-loop simulation, metrics, regions of attraction, campaigns."""
 
+from fjr_pin.sim.batch import simulate_batch
 from fjr_pin.sim.campaign import CampaignResult, map_samples, monte_carlo
 from fjr_pin.sim.metrics import TrackingMetrics, tracking_metrics
 from fjr_pin.sim.result import STATUSES, SimulationResult
@@ -18,5 +19,6 @@ __all__ = [
     "monte_carlo",
     "region_of_attraction",
     "simulate",
+    "simulate_batch",
     "tracking_metrics",
 ]

@@ -99,6 +99,7 @@ from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
 from fjr_pin.sim.integrators import SAFETY as _SAFETY
 from fjr_pin.sim.integrators import HoldStep, Tableau, get_tableau, integrate_hold
 from fjr_pin.sim.metrics import TrackingMetrics, tracking_metrics
+from fjr_pin.sim.options import _check_disturbance
 from fjr_pin.sim.plant import Plant as _Plant
 from fjr_pin.sim.result import STATUSES, SimulationResult
 from fjr_pin.sim.sensors import Sensors, measurement_log
@@ -287,42 +288,7 @@ def simulate(
     else:
         xinit = as_vector(x0, "x0", nx).copy()
 
-    dist_fn: Callable[[float], ArrayLike] | None = None
-    worst = False
-    if disturbance is None:
-        pass
-    elif isinstance(disturbance, str):
-        if disturbance != "worst_case":
-            raise ParameterError(
-                f"`disturbance` must be None, a function w(t) or 'worst_case', got "
-                f"{disturbance!r}."
-            )
-        worst = True
-        try:
-            w_test = np.asarray(controller.worst_disturbance(0.0, xinit), dtype=float)
-        except NotImplementedError as exc:
-            raise ParameterError(
-                f"`disturbance='worst_case'` needs a controller with a worst-case "
-                f"disturbance: {exc}"
-            ) from None
-        if w_test.shape != (2 * n,):
-            raise DimensionError(
-                f"`controller.worst_disturbance` must return shape ({2 * n},), got "
-                f"{w_test.shape}."
-            )
-    elif callable(disturbance):
-        dist_fn = disturbance
-        w_test = np.asarray(disturbance(0.0), dtype=float)
-        if w_test.shape != (2 * n,):
-            raise DimensionError(
-                f"`disturbance(t)` must return w = [w_l; w_m] of shape ({2 * n},), but "
-                f"returned shape {w_test.shape}."
-            )
-    else:
-        raise ParameterError(
-            f"`disturbance` must be None, a function w(t) or 'worst_case', got "
-            f"{type(disturbance).__name__}."
-        )
+    dist_fn, worst = _check_disturbance(disturbance, controller, xinit, n)
 
     tab = None if h is None or method in (None, "DOPRI5", "RK45") else get_tableau(method)
     ivp = "RK45" if method == "DOPRI5" else (method or "DOP853")

@@ -1,0 +1,705 @@
+r"""Batched lockstep simulation: B sampled closed loops stepped together.
+
+:func:`simulate_batch` runs B closed loops ``(plant_b, controller_b, x0_b)`` on one sample
+grid ``t_k = k·h``.  At every sample the inputs of all B loops are computed together
+(one :meth:`~fjr_pin.control.Controller.sampled_law` call per distinct controller, on the
+stacked states: for the H∞ tracking controller one polynomial evaluation over the batch
+and one shared feedforward table), then every loop is integrated to ``t_{k+1}`` by the
+same embedded Dormand–Prince 5(4) pair as :func:`fjr_pin.sim.simulate`.
+
+Step control is **per sample, with masking**: each loop keeps its own step size, error
+norm, accept/reject decision, step counters and status, exactly as if it ran alone; the
+Runge–Kutta stages are evaluated on the stacked states (one ``pinocchio.aba`` per live
+loop per stage, the linear part of the Spong model as one stacked matrix product), and a
+loop that has reached ``t_{k+1}`` or failed is masked out.  A loop of the batch therefore
+follows the step sequence of its one-at-a-time run, and its result agrees with
+:func:`~fjr_pin.sim.simulate` to rounding (the stacked polynomial evaluation and matrix
+products may round differently from the single-state ones; the adaptive steps keep such
+differences at the level of the integrator tolerance — tested).
+
+The plant's right-hand side, per loop b (the model of :meth:`FlexibleJointRobot.dynamics`):
+
+.. math::
+    \dot x = L_b x + \begin{bmatrix}0\\ w_l\\ 0\\ J_b^{-1}(u + w_m)\end{bmatrix},\qquad
+    \ddot q = \mathrm{ABA}_b\big(q, \dot q, K_b(\theta - q) - D_{l,b}\dot q + w_l\big),
+
+where :math:`L_b` holds the constant (linear) part — the rows of q̈ carry the spring and
+damping torque τ that ABA turns into q̈.
+
+Memory is O(B × recorded samples × states).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections.abc import Iterable, Sequence
+from typing import Any, cast
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from fjr_pin._validation import FloatArray
+from fjr_pin.control.base import Controller, SampledLaw
+from fjr_pin.exceptions import DimensionError, ParameterError
+from fjr_pin.robot.model import FlexibleJointRobot
+from fjr_pin.sim.batch_setup import (
+    DormandPrince54,
+    EmbeddedRK,
+    _check_options,
+    _reference_rows,
+    _result,
+    _sample_grid,
+    linear_part,
+)
+from fjr_pin.sim.integrators import FAC_MAX as _FAC_MAX
+from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
+from fjr_pin.sim.integrators import SAFETY as _SAFETY
+from fjr_pin.sim.result import SimulationResult
+from fjr_pin.sim.simulate import _Options, _Run, simulate
+
+__all__ = ["BatchPlant", "run_lockstep", "simulate_batch"]
+
+_UNDERFLOW = 1e-12
+
+
+# ------------------------------------------------------------------ stacked plants
+class BatchPlant:
+    """Right-hand sides of B plants on stacked states (see the module docstring).
+
+    The plant works on buffers it owns: ``src[i]`` (B, 4n) state buffers and the stage
+    array ``KY`` (s+1, B, 4n).  ``rhs(i, j, live)`` writes ẋ of every row of ``src[i]`` into
+    ``KY[j]`` — the linear part for all rows as one matrix product, plus ``bias`` (B, 4n),
+    the input and disturbance terms — and q̈ by one ``pinocchio.aba`` for each row index in
+    ``live`` (the other rows keep intermediate values).  Per-row views are made once, so
+    the inner loop does no slicing.  Loops that share a plant object share its ``Data``.
+    """
+
+    def __init__(self, plants: Sequence[FlexibleJointRobot], n_src: int, n_stages: int) -> None:
+        n = plants[0].n_joints
+        self.n = n
+        seen: dict[int, tuple[Any, Any]] = {}
+        models, datas = [], []
+        for p in plants:
+            hit = seen.get(id(p))
+            if hit is None:
+                hit = (p.model, p.model.createData())
+                seen[id(p)] = hit
+            models.append(hit[0])
+            datas.append(hit[1])
+        self.models, self.datas = models, datas
+        self.K = np.array([np.broadcast_to(p.stiffness, n) for p in plants], dtype=float)
+        self.Jinv = 1.0 / np.array([np.broadcast_to(p.motor_inertia, n) for p in plants],
+                                   dtype=float)
+        Dl = np.array([np.broadcast_to(p.link_damping, n) for p in plants], dtype=float)
+        Dm = np.array([np.broadcast_to(p.motor_damping, n) for p in plants], dtype=float)
+        L = linear_part(self.K, self.Jinv, Dl, Dm)
+        self.shared = bool(np.all(L == L[:1]))
+        # transposed: rows as states, ẋ = x Lᵀ; one matrix when every loop shares it
+        self.LT = np.ascontiguousarray(np.swapaxes(L[:1] if self.shared else L, 1, 2))
+        self._alloc(len(plants), n_src, n_stages)
+
+    def _alloc(self, B: int, n_src: int, n_stages: int) -> None:
+        n, nx = self.n, 4 * self.n
+        self.src = [np.zeros((B, nx)) for _ in range(n_src)]
+        self.KY = np.zeros((n_stages + 1, B, nx))
+        self.bias = np.zeros((B, nx))
+        self._qv = [[(s[r, :n], s[r, n:2 * n]) for r in range(B)] for s in self.src]
+        self._tau = [[self.KY[j, r, n:2 * n] for r in range(B)] for j in range(n_stages + 1)]
+        self._tmp = np.empty((B, nx))
+
+    def take(self, keep: FloatArray) -> None:
+        """Keep only the rows ``keep`` (indices, in order) of every buffer and parameter."""
+        idx = [int(i) for i in keep]
+        self.models = [self.models[i] for i in idx]
+        self.datas = [self.datas[i] for i in idx]
+        self.K, self.Jinv = self.K[keep], self.Jinv[keep]
+        if not self.shared:
+            self.LT = self.LT[keep]
+        src, KY, bias = self.src, self.KY, self.bias
+        self._alloc(len(idx), len(src), KY.shape[0] - 1)
+        for a, b in zip(self.src, src, strict=True):
+            a[...] = b[keep]
+        self.KY[...] = KY[:, keep]
+        self.bias[...] = bias[keep]
+
+    def rhs(self, i: int, j: int, live: Iterable[Any]) -> None:
+        y, out = self.src[i], self.KY[j]
+        if self.shared:
+            np.matmul(y, self.LT[0], out=out)
+        else:
+            np.matmul(y[:, None, :], self.LT, out=self._tmp[:, None, :])
+            out[...] = self._tmp
+        out += self.bias
+        aba, models, datas, qv, tau = pin.aba, self.models, self.datas, self._qv[i], self._tau[j]
+        for r in live:
+            q, v = qv[r]
+            t = tau[r]
+            t[:] = aba(models[r], datas[r], q, v, t)
+
+
+# ------------------------------------------------------------------ runs
+def _check_u(u: Any, shape: tuple[int, int], where: str) -> FloatArray:
+    arr = np.asarray(u, dtype=float)
+    if arr.shape != shape and arr.shape != shape[1:]:
+        raise DimensionError(
+            f"the controller returned shape {arr.shape[1:] if arr.ndim == 2 else arr.shape} "
+            f"{where}; expected ({shape[1]},)."
+        )
+    return arr
+
+
+def _fail_text(status: str, t: float, **kw: Any) -> str:
+    """The message of a failed loop (the texts of :func:`fjr_pin.sim.simulate`)."""
+    if status == "diverged":
+        return (f"the state diverged at t = {t:.6g} s: |x|∞ = {kw['amax']:.3g} > "
+                f"divergence_threshold = {kw['thr']:g}")
+    if status == "diverged_nonfinite":
+        return (f"the state diverged at t = {t:.6g} s: every trial step gives a non-finite "
+                f"state, down to a step of {kw['hs']:.3g} s")
+    if status == "step_underflow":
+        return (f"the step size fell to {kw['hs']:.3g} s < 1e-12·h at t = {t:.6g} s (error "
+                f"norm {kw['en']:.3g}): the closed loop is too stiff")
+    if status == "max_steps":
+        return (f"max_steps = {kw['cap']} integrator steps used up at t = {t:.6g} s; raise "
+                f"it, or the closed loop is too stiff for rtol = {kw['rtol']}")
+    if status == "timeout":
+        return f"max_wall_time = {kw['limit']:g} s elapsed at t = {t:.6g} s"
+    exc = kw.get("exc")  # "controller_error"
+    if exc is not None:
+        return f"the controller failed at t = {t:.6g} s: {type(exc).__name__}: {exc}"
+    return (f"the controller returned a non-finite input u = {kw['u']} (or worst-case "
+            f"disturbance) at t = {t:.6g} s")
+
+
+def run_lockstep(
+    plants: Sequence[FlexibleJointRobot],
+    laws: Sequence[tuple[Controller, SampledLaw, Sequence[int]]],
+    X0: FloatArray,
+    times: FloatArray,
+    periods: FloatArray,
+    o: _Options,
+    t_prepare: float = 0.0,
+    method: EmbeddedRK = DormandPrince54,
+) -> list[_Run]:
+    """Integrate B sampled loops in lockstep (see the module docstring).
+
+    ``laws`` lists ``(controller, law, loops)``: the sampled law of one controller and the
+    loop indices it drives (every loop exactly once).  Returns one raw run per loop, in
+    order.
+    """
+    perf = time.perf_counter
+    B, nx = X0.shape
+    n = nx // 4
+    n2, n3 = 2 * n, 3 * n
+    n_int = times.shape[0] - 1
+    h = float(periods[0])
+    meth = method
+    S = meth.stages
+    TAB = meth.coefficient_table()   # (S, S+1) on [y, k_1 … k_S]
+    A_ROWS = [TAB[i, 1 : i + 2].copy() for i in range(S - 2)]
+    B_ROW, E_ROW = TAB[S - 2, 1:S].copy(), TAB[S - 1, 1:].copy()
+    Cn = meth.c
+    expo = -1.0 / (meth.order + 1)
+    rtol, atol, thr, hmax = o.rtol, o.atol, o.thr, o.hmax
+    limit, dist_fn, scale, worst = o.limit, o.dist_fn, o.scale, o.worst
+    hmin = _UNDERFLOW * h
+    cap = o.steps_cap
+    # buffers: src[0] the stage state, src[1], src[2] the current and the new state
+    plant = BatchPlant(plants, 3, S)
+
+    # ---- per loop (index b): records and counters
+    m = o.record_every
+    R = n_int // m + 2
+    T_rec = np.empty(R)
+    X_rec = np.empty((B, R, nx))
+    U_rec = np.empty((B, R, n))
+    W_rec = np.zeros((B, R, 2 * n))
+    n_rec = np.zeros(B, dtype=int)
+    T_last = np.full(B, math.nan)  # time of a loop's extra last record (failure/end)
+    n_steps = np.zeros(B, dtype=np.int64)
+    n_rej = np.zeros(B, dtype=np.int64)
+    status = ["completed"] * B
+    message = [""] * B
+    t_fail: list[float | None] = [None] * B
+    r_common = 0  # records of the loops still running
+
+    # ---- per active row (compacted when loops end)
+    ids = np.arange(B)              # loop of each row
+    row_of = np.arange(B)           # row of each loop (−1 once it ended)
+    members = [np.asarray(rows, dtype=int) for _, _, rows in laws]
+    group_rows = [mb.copy() for mb in members]
+    cur = 1
+    plant.src[cur][...] = X0
+    plant.KY[0] = X0
+    U = np.zeros((B, n))
+    U_prev = np.zeros((B, n))
+    WH: FloatArray | None = np.zeros((B, 2 * n)) if worst else None
+    hs = np.full(B, min(h, hmax))
+    have_k0 = False
+    t_ctrl = 0.0
+    t_int0 = perf()
+
+    def w_at(tt: FloatArray, held: FloatArray | None) -> FloatArray | None:
+        """Disturbance of each row at its time ``tt`` (rows,), plus the held part."""
+        if dist_fn is None:
+            return held
+        if np.all(tt == tt[0]):
+            w = np.broadcast_to(scale * np.asarray(dist_fn(float(tt[0])), dtype=float),
+                                (tt.size, 2 * n))
+        else:
+            w = np.array([scale * np.asarray(dist_fn(float(ti)), dtype=float) for ti in tt])
+        return w if held is None else w + held
+
+    def set_bias(w: FloatArray | None) -> None:
+        bias = plant.bias
+        bias[:, n3:] = U
+        if w is not None:
+            bias[:, n:n2] = w[:, :n]
+            bias[:, n3:] += w[:, n:]
+        bias[:, n3:] *= plant.Jinv
+
+    ended: dict[int, tuple[str, str, float, bool]] = {}  # row -> (status, msg, t, u applied)
+
+    def end(r: int, st: str, t_: float, applied: bool = True, **kw: Any) -> None:
+        if r not in ended:
+            ended[r] = ("diverged" if st == "diverged_nonfinite" else st,
+                        _fail_text(st, t_, **kw), t_, applied)
+
+    coef_cache: dict[float, list[FloatArray]] = {}
+
+    def coefficients(hh: float) -> list[FloatArray]:
+        """Rows [1, hh·a_i] (stages), [1, hh·b] (solution), hh·e (error) on [y, k_1 …]."""
+        c = coef_cache.get(hh)
+        if c is None:
+            if len(coef_cache) > 64:
+                coef_cache.clear()
+            c = [np.concatenate([[1.0], hh * a]) for a in A_ROWS]
+            c.append(np.concatenate([[1.0], hh * B_ROW]))
+            c.append(hh * E_ROW)
+            coef_cache[hh] = c
+        return c
+
+    def trial(hh: FloatArray, equal: bool, L: NDArray[np.intp], Y: FloatArray, ynew: FloatArray,
+              t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """One Dormand–Prince trial step of every row (rows not in ``L`` have hh = 0);
+        writes the stages into KY and the solution into ``ynew``; returns (en, |ynew|)."""
+        KY = plant.KY
+        Bn = Y.shape[0]
+        flat = KY.reshape(S + 1, Bn * nx)
+        stage = plant.src[0]
+        if equal:
+            cs = coefficients(float(hh[0]))
+            for i in range(S - 2):
+                np.matmul(cs[i], flat[: i + 2], out=stage.reshape(Bn * nx))
+                if dist_fn is not None:
+                    set_bias(w_at(t + Cn[i + 1] * hh, WH))
+                plant.rhs(0, i + 2, L)
+            np.matmul(cs[S - 2], flat[:S], out=ynew.reshape(Bn * nx))
+            if dist_fn is not None:
+                set_bias(w_at(t + hh, WH))
+            plant.rhs(nxt_of(ynew), S, L)
+            err = np.matmul(cs[S - 1], flat[1:]).reshape(Bn, nx)
+        else:
+            hcol = hh[:, None]
+            for i in range(S - 2):
+                np.matmul(A_ROWS[i], flat[1 : i + 2], out=stage.reshape(Bn * nx))
+                stage *= hcol
+                stage += Y
+                if dist_fn is not None:
+                    set_bias(w_at(t + Cn[i + 1] * hh, WH))
+                plant.rhs(0, i + 2, L)
+            np.matmul(B_ROW, flat[1:S], out=ynew.reshape(Bn * nx))
+            ynew *= hcol
+            ynew += Y
+            if dist_fn is not None:
+                set_bias(w_at(t + hh, WH))
+            plant.rhs(nxt_of(ynew), S, L)
+            err = np.matmul(E_ROW, flat[1:]).reshape(Bn, nx)
+            err *= hcol
+        an = np.abs(ynew)
+        sc = np.maximum(np.abs(Y), an)
+        sc *= rtol
+        sc += atol
+        err /= sc
+        en = np.sqrt(np.einsum("ij,ij->i", err, err) / nx)
+        return en, an
+
+    def nxt_of(buf: FloatArray) -> int:
+        return 1 if buf is plant.src[1] else 2
+
+    k = 0
+    it = 0
+    stop_all = False
+    for k in range(n_int):
+        t0 = float(times[k])
+        t1 = float(times[k + 1])
+        Y = plant.src[cur]
+        Ba = Y.shape[0]
+        Yk = Y.copy()
+        # ---------------------------------------------------- controllers: u_k (B, n)
+        c0 = perf()
+        for (ctrl, law, _), rows in zip(laws, group_rows, strict=True):
+            if rows.size == 0:
+                continue
+            try:
+                Ug = law(k, Y if rows.size == Ba else Y[rows])
+                if k == 0:
+                    Ug = _check_u(Ug, (rows.size, n), f"at t = {t0}")
+                U[rows] = Ug
+            except Exception as exc:
+                if k == 0:
+                    raise
+                for r in rows:  # isolate the loops whose input cannot be computed
+                    try:
+                        U[r] = law(k, Y[r : r + 1])
+                    except Exception as exc_r:  # noqa: BLE001 - a result, not a crash
+                        end(int(r), "controller_error", t0, False, exc=exc_r)
+                del exc
+            if WH is not None:
+                for r in rows:
+                    try:
+                        WH[r] = scale * np.asarray(ctrl.worst_disturbance(t0, Y[r]), dtype=float)
+                    except Exception as exc_r:  # noqa: BLE001
+                        if k == 0:
+                            raise
+                        end(int(r), "controller_error", t0, False, exc=exc_r)
+        if limit is not None:
+            np.clip(U, -limit, limit, out=U)
+        t_ctrl += perf() - c0
+        finite = np.isfinite(U).all(axis=1)
+        if WH is not None:
+            finite &= np.isfinite(WH).all(axis=1)
+        if not finite.all():
+            for r in np.flatnonzero(~finite):
+                end(int(r), "controller_error", t0, False, u=U[r])
+        live = np.ones(Ba, dtype=bool)
+        for r in ended:
+            live[r] = False
+        if k % m == 0:
+            T_rec[r_common] = t0
+            X_rec[ids, r_common] = Y
+            U_rec[ids, r_common] = U if live.all() else np.where(live[:, None], U, U_prev)
+            w0 = w_at(np.full(Ba, t0), WH)
+            if w0 is not None:
+                W_rec[ids, r_common] = w0
+            r_common += 1
+        # ---------------------------------------------------- first stage (FSAL)
+        KY = plant.KY
+        if have_k0 and not worst:
+            # the held torque enters only θ̈, through J⁻¹: correct the reused stage exactly
+            KY[1, :, n3:] += (U - U_prev) * plant.Jinv
+        else:
+            set_bias(w_at(np.full(Ba, t0), WH))
+            plant.rhs(cur, 1, np.flatnonzero(live))
+        U_prev[:] = U
+        if dist_fn is None:
+            set_bias(WH)
+        # ---------------------------------------------------- adaptive steps to t1
+        t = np.full(Ba, t0)
+        rejected = np.zeros(Ba, dtype=bool)
+        first_trial = True
+        while True:
+            L = np.flatnonzero(live)
+            if L.size == 0:
+                break
+            if not first_trial or k * 2 >= cap:
+                over = (n_steps + n_rej)[ids[L]] >= cap
+                if over.any():
+                    for r in L[over]:
+                        end(int(r), "max_steps", float(t[r]), cap=cap, rtol=rtol)
+                        live[r] = False
+                    continue
+            Y = plant.src[cur]
+            nxt = 3 - cur
+            ynew = plant.src[nxt]
+            all_live = L.size == Ba
+            if first_trial and all_live and bool(np.all(t0 + 1.05 * hs >= t1)):
+                hh = np.full(Ba, t1 - t0)       # the usual case: one step to t1 for all
+                last = np.ones(Ba, dtype=bool)
+                equal = True
+            else:
+                last = t + 1.05 * hs >= t1
+                hh = np.where(last, t1 - t, hs)
+                if not all_live:
+                    hh[~live] = 0.0
+                equal = all_live and bool(hh.max() == hh.min())
+            first_trial = False
+            en, an = trial(hh, equal, L, Y, ynew, t)
+            it += 1
+            KY = plant.KY
+            if all_live and bool(np.all(en <= 1.0)):
+                # every row accepts
+                with np.errstate(divide="ignore"):
+                    fac = np.minimum(_FAC_MAX, np.maximum(_FAC_MIN, _SAFETY * en**expo))
+                fac[en == 0.0] = _FAC_MAX
+                if rejected.any():
+                    fac[rejected] = np.minimum(fac[rejected], 1.0)
+                h_next = np.minimum(hh * fac, hmax)
+                n_steps[ids] += 1
+                cur = nxt
+                KY[0] = ynew
+                KY[1] = KY[S]
+                amax = an.max(axis=1)
+                if not bool(np.all(amax <= thr)):
+                    for r in np.flatnonzero(~(amax <= thr)):
+                        tf_ = t1 if last[r] else float(t[r] + hh[r])
+                        end(int(r), "diverged", tf_, amax=float(amax[r]), thr=thr)
+                        live[r] = False
+                hs = np.where(last & (hh < hs), np.minimum(np.maximum(hs, h_next), hmax),
+                              h_next)
+                if last.all():
+                    break
+                live &= ~last
+                t = np.where(last, t, t + hh)
+                rejected[:] = False
+            else:
+                for r in L:
+                    e_r = float(en[r])
+                    b = ids[r]
+                    if e_r <= 1.0:
+                        n_steps[b] += 1
+                        fac_r = _FAC_MAX if e_r == 0.0 else min(
+                            _FAC_MAX, max(_FAC_MIN, _SAFETY * e_r**expo))
+                        if rejected[r]:
+                            fac_r = min(fac_r, 1.0)
+                        hn = min(float(hh[r]) * fac_r, hmax)
+                        Y[r] = ynew[r]
+                        KY[0, r] = ynew[r]
+                        KY[1, r] = KY[S, r]
+                        amax_r = float(an[r].max())
+                        if not amax_r <= thr:
+                            tf_ = t1 if last[r] else float(t[r] + hh[r])
+                            end(int(r), "diverged", tf_, amax=amax_r, thr=thr)
+                            live[r] = False
+                        elif last[r]:
+                            hs[r] = min(max(hs[r], hn), hmax) if hh[r] < hs[r] else hn
+                            live[r] = False
+                        else:
+                            t[r] += hh[r]
+                            hs[r] = hn
+                            rejected[r] = False
+                    else:
+                        n_rej[b] += 1
+                        rejected[r] = True
+                        ok = math.isfinite(e_r)
+                        hs[r] = float(hh[r]) * (max(_FAC_MIN, _SAFETY * e_r**expo) if ok
+                                                else _FAC_MIN)
+                        if hs[r] < hmin:
+                            if ok:
+                                end(int(r), "step_underflow", float(t[r]), hs=float(hs[r]),
+                                    en=e_r)
+                            else:
+                                end(int(r), "diverged_nonfinite", float(t[r]),
+                                    hs=float(hs[r]))
+                            live[r] = False
+            if o.wall_limit is not None and (it & 63) == 0 and perf() - o.t_start > o.wall_limit:
+                stop_all = True
+                for r in np.flatnonzero(live):
+                    end(int(r), "timeout", float(t[r]), limit=o.wall_limit)
+                break
+        have_k0 = True
+        Y = plant.src[cur]
+        if (not stop_all and o.wall_limit is not None and k + 1 < n_int
+                and perf() - o.t_start > o.wall_limit):
+            stop_all = True
+            for r in range(Ba):
+                end(r, "timeout", t1, limit=o.wall_limit)
+        # ---------------------------------------------------- retire the ended loops
+        if ended:
+            for r, (st, msg, tf_, applied) in ended.items():
+                b = int(ids[r])
+                status[b], message[b], t_fail[b] = st, msg, tf_
+                n_rec[b] = r_common
+                j = r_common
+                if st == "timeout" and tf_ == t1:
+                    # stopped at the end of a good interval: its end state is kept
+                    xe, ue, te = Y[r], U_prev[r], t1
+                elif k % m != 0:
+                    # failed in interval k: keep its (good) start sample
+                    xe, ue, te = Yk[r], (U[r] if applied else U_prev[r]), t0
+                else:
+                    continue
+                X_rec[b, j], U_rec[b, j], T_last[b] = xe, ue, te
+                we = w_at(np.array([te]), None if WH is None else WH[r : r + 1])
+                if we is not None:
+                    W_rec[b, j] = we[0]
+                n_rec[b] += 1
+            keep = np.array([r for r in range(Ba) if r not in ended], dtype=int)
+            row_of[ids[list(ended)]] = -1
+            ended.clear()
+            ids = ids[keep]
+            row_of[ids] = np.arange(keep.size)
+            U, U_prev, hs = U[keep], U_prev[keep], hs[keep]
+            if WH is not None:
+                WH = WH[keep]
+            plant.take(keep)
+            group_rows = [row_of[mb][row_of[mb] >= 0] for mb in members]
+            if keep.size == 0:
+                break
+        if stop_all:
+            break
+    t_int = perf() - t_int0 - t_ctrl
+    # loops that completed: the end state (the input is the last held one)
+    tk = float(times[k + 1])
+    Y = plant.src[cur]
+    for r, b in enumerate(ids):
+        n_rec[b] = r_common
+        X_rec[b, r_common], U_rec[b, r_common], T_last[b] = Y[r], U_prev[r], tk
+        we = w_at(np.array([tk]), None if WH is None else WH[r : r + 1])
+        if we is not None:
+            W_rec[b, r_common] = we[0]
+        n_rec[b] += 1
+    timings = {"prepare": t_prepare, "controller": t_ctrl, "integrator": t_int}
+    runs = []
+    for b in range(B):
+        c = int(n_rec[b])
+        tt = T_rec[:c].copy()
+        if c and math.isfinite(T_last[b]):
+            tt[c - 1] = T_last[b]
+        runs.append(_Run(
+            t=tt, x=X_rec[b, :c].copy(), u=U_rec[b, :c].copy(), w=W_rec[b, :c].copy(),
+            status=status[b], message=message[b], t_fail=t_fail[b],
+            n_steps=int(n_steps[b]), n_rejected=int(n_rej[b]), timings=dict(timings),
+        ))
+    return runs
+
+
+# ------------------------------------------------------------------ entry point
+def _as_list(value: Any, kind: type, name: str) -> list[Any] | None:
+    if isinstance(value, kind):
+        return None
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+        raise ParameterError(
+            f"`{name}` must be one {kind.__name__} or a sequence of them, got "
+            f"{type(value).__name__}."
+        )
+    items = list(value)
+    for i, v in enumerate(items):
+        if not isinstance(v, kind):
+            raise ParameterError(
+                f"`{name}[{i}]` must be a {kind.__name__}, got {type(v).__name__}."
+            )
+    return items
+
+
+def simulate_batch(
+    plants: FlexibleJointRobot | Sequence[FlexibleJointRobot],
+    controllers: Controller | Sequence[Controller],
+    t_final: float,
+    x0s: ArrayLike | None = None,
+    *,
+    control_period: float | None = 1e-3,
+    **options: Any,
+) -> list[SimulationResult]:
+    r"""Simulate B closed loops ``(plants[b], controllers[b], x0s[b])`` in lockstep.
+
+    Parameters
+    ----------
+    plants : FlexibleJointRobot or sequence of B
+        One plant shared by every loop, or one per loop (same number of joints).
+    controllers : Controller or sequence of B
+        One controller for every loop, or one per loop.  A controller that is not
+        :attr:`~fjr_pin.control.Controller.batch_safe` (it has a state, e.g. an integral)
+        and drives several loops gets a copy per loop (the first loop runs the original).
+    t_final : float
+        End time [s].
+    x0s : (B, 4n) or (4n,) array, optional
+        Initial states; default each tracking controller's x*(0).
+    control_period : float or None
+        Zero-order-hold period h [s].  ``None`` (continuous control) runs the loops one at
+        a time with :func:`fjr_pin.sim.simulate`.
+    **options
+        Every keyword of :func:`fjr_pin.sim.simulate` (``torque_limit``, ``disturbance``,
+        ``rtol``, ``atol``, ``max_step``, ``divergence_threshold``, ``max_wall_time`` — for
+        the whole batch —, ``max_steps`` — per loop —, ``record_every`` …).
+
+    Returns
+    -------
+    list of SimulationResult
+        One per loop, in order; each as :func:`~fjr_pin.sim.simulate` returns it (its
+        ``wall_time`` is the batch's; ``timings`` are the batch's).
+
+    B is the length of the sequences given (all equal), or of ``x0s`` if only it is
+    stacked.  The loops are integrated as described in the module docstring: per-loop
+    step control, so each loop's result is the one-at-a-time result up to rounding.
+    """
+    t_start = time.perf_counter()
+    plist = _as_list(plants, FlexibleJointRobot, "plants")
+    clist = _as_list(controllers, Controller, "controllers")
+    X0 = None if x0s is None else np.asarray(x0s, dtype=float)
+    sizes = {len(v) for v in (plist, clist) if v is not None}
+    if X0 is not None and X0.ndim == 2:
+        sizes.add(X0.shape[0])
+    if len(sizes) > 1:
+        raise DimensionError(
+            f"`plants`, `controllers` and `x0s` must describe the same number of loops, got "
+            f"{sorted(sizes)}; pass one of each per loop, or a single shared one."
+        )
+    B = sizes.pop() if sizes else 1
+    if B < 1:
+        raise ParameterError("the batch is empty; pass at least one plant/controller/x0.")
+    pl: list[FlexibleJointRobot] = (
+        plist if plist is not None else [cast(FlexibleJointRobot, plants)] * B)
+    cl: list[Controller] = clist if clist is not None else [cast(Controller, controllers)] * B
+    n = pl[0].n_joints
+    for i, p in enumerate(pl):
+        if p.n_joints != n:
+            raise DimensionError(
+                f"every plant of a batch must have {n} joints like plants[0]; plants[{i}] "
+                f"'{p.name}' has {p.n_joints}."
+            )
+    x0_rows: list[FloatArray | None]
+    if X0 is None:
+        x0_rows = [None] * B
+    elif X0.ndim == 1:
+        x0_rows = [X0] * B
+    elif X0.ndim == 2:
+        x0_rows = list(X0)
+    else:
+        raise DimensionError(f"`x0s` must have shape (B, {4 * n}) or ({4 * n},), got {X0.shape}.")
+    if control_period is None:
+        return [simulate(p, c, t_final, x0=x, control_period=None, **options)
+                for p, c, x in zip(pl, cl, x0_rows, strict=True)]
+    # one law per distinct controller (copies of shared stateful ones)
+    first: dict[int, int] = {}
+    ctrls: list[Controller] = []
+    for c in cl:
+        if id(c) in first and not c.batch_safe:
+            c = copy.deepcopy(c)
+        first.setdefault(id(c), len(first))
+        ctrls.append(c)
+    chk = [_check_options(pl[b], ctrls[b], t_final, x0_rows[b], control_period, options,
+                          t_start) for b in range(B)]
+    o, h = chk[0][0], chk[0][2]
+    X = np.array([c[1] for c in chk])
+    times, periods = _sample_grid(o.tf, h)
+    t_p = time.perf_counter()
+    order: dict[int, tuple[Controller, list[int]]] = {}
+    for b, c in enumerate(ctrls):
+        order.setdefault(id(c), (c, []))[1].append(b)
+    laws = [(c, c.sampled_law(times[:-1].copy(), periods), rows) for c, rows in order.values()]
+    t_prepare = time.perf_counter() - t_p
+    with np.errstate(all="ignore"):
+        runs = run_lockstep(pl, laws, X, times, periods, o, t_prepare)
+    wall = time.perf_counter() - t_start
+    # x*, u* on the record grid once per controller; a loop takes its prefix
+    out: list[Any] = [None] * B
+    for c, rows in order.values():
+        longest = max(rows, key=lambda b: runs[b].t.shape[0])
+        full = _reference_rows(c, runs[longest].t, h, n, runs[longest].status == "completed")
+        for b in rows:
+            r = runs[b]
+            K = r.t.shape[0]
+            if r.status == runs[longest].status == "completed" or (
+                    K < runs[longest].t.shape[0] and K and r.t[-1] == runs[longest].t[K - 1]
+                    and r.status != "completed"):
+                ref = (full[0][:K], full[1][:K])
+            else:
+                ref = _reference_rows(c, r.t, h, n, r.status == "completed")
+            res = _result(r, c, h, t_start, ref)
+            object.__setattr__(res, "wall_time", wall)
+            out[b] = res
+    return out

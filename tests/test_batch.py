@@ -1,0 +1,132 @@
+"""Tests of fjr_pin.simulate_batch: B closed loops in lockstep agree with one-at-a-time runs."""
+
+from __future__ import annotations
+
+import importlib.resources
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fjr_pin.control import CompositePID, Controller, HinfTrackingController, MotorPD
+from fjr_pin.exceptions import DimensionError, ParameterError
+from fjr_pin.robot.model import FlexibleJointRobot
+from fjr_pin.robot.reference import Sinusoid
+from fjr_pin.sim.batch import simulate_batch
+from fjr_pin.sim.simulate import simulate
+
+URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
+T = 0.4
+
+
+@pytest.fixture(scope="module")
+def spong() -> FlexibleJointRobot:
+    return FlexibleJointRobot.from_urdf(URDF_DIR / "spong_1dof.urdf")
+
+
+@pytest.fixture(scope="module")
+def ref() -> Sinusoid:
+    return Sinusoid(1.0, 5.0)
+
+
+@pytest.fixture(scope="module")
+def hinf(spong: FlexibleJointRobot, ref: Sinusoid) -> HinfTrackingController:
+    return HinfTrackingController(spong, ref, degree=3, progress=False)
+
+
+class Unstable(Controller):
+    """u = +1e4 θ: drives the motor away exponentially (a loop that diverges)."""
+
+    n_joints = 1
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        return 1e4 * x[2:3]
+
+
+def _agree(a, b, tol: float = 1e-9) -> None:
+    """Same status, times and step sequence; states to the integrator tolerance."""
+    assert a.status == b.status and a.t.shape == b.t.shape
+    np.testing.assert_array_equal(a.t, b.t)
+    assert (a.n_steps, a.n_rejected) == (b.n_steps, b.n_rejected)
+    scale = 1.0 + np.max(np.abs(a.x))
+    assert np.max(np.abs(a.x - b.x)) <= tol * scale
+    np.testing.assert_allclose(a.u, b.u, rtol=1e-7, atol=1e-9)
+    np.testing.assert_array_equal(np.isnan(a.u_star), np.isnan(b.u_star))
+    for k, v in a.metrics.items():
+        assert b.metrics[k] == pytest.approx(v, rel=1e-7, abs=1e-12, nan_ok=True), k
+
+
+def test_batch_of_perturbed_plants_equals_single_runs(spong, hinf):
+    """Four ±10 % plants under one shared H∞ controller, from an initial error, with a
+    torque limit that is active at the start: each loop of the batch is its
+    one-at-a-time run."""
+    plants = [spong.perturbed(0.1, seed=s) for s in range(4)]
+    x0 = hinf.desired(0.0)[0] + np.array([0.1, 0.0, 0.0, 0.0])
+    batch = simulate_batch(plants, hinf, T, x0, torque_limit=20.0)
+    assert max(b.metrics["u_linf"] for b in batch) == pytest.approx(20.0)
+    for p, b in zip(plants, batch, strict=True):
+        _agree(simulate(p, hinf, T, x0=x0, torque_limit=20.0), b)
+        assert b.success and b.metrics["e_linf"] > 0.05
+
+
+def test_mixed_controllers_states_and_a_diverging_loop(spong, ref, hinf):
+    """Different controllers (one stateful, shared by two loops: each loop gets its own
+    integral), different starts, sparse recording and one loop that diverges: the
+    diverging loop ends alone, with the single run's status and time, and the others are
+    unchanged."""
+    pid = CompositePID(spong, ref)
+    pd = MotorPD(spong, ref)
+    x_star0 = hinf.desired(0.0)[0]
+    ctrls = [hinf, pid, Unstable(), pd, pid]
+    x0s = np.array([x_star0 + [0.2, 0, 0, 0], x_star0, np.zeros(4) + 0.01, x_star0 - 0.05,
+                    x_star0 + [0.05, 0, 0, 0]])
+    kw = {"record_every": 3}
+    batch = simulate_batch(spong, ctrls, T, x0s, **kw)
+    assert [r.status for r in batch].count("diverged") == 1
+    for c, x0, b in zip(ctrls, x0s, batch, strict=True):
+        c1 = CompositePID(spong, ref) if c is pid else c
+        _agree(simulate(spong, c1, T, x0=x0, **kw), b)
+    assert batch[2].t_fail is not None and batch[2].t_fail < T
+
+
+def test_a_loop_does_not_depend_on_its_batch(spong, hinf):
+    """The same loop alone and among others gives the same result (to rounding)."""
+    x0 = hinf.desired(0.0)[0] + np.array([0.3, 0.0, 0.1, 0.0])
+    alone = simulate_batch(spong, hinf, T, x0[None, :])[0]
+    others = [spong.perturbed(0.1, seed=s) for s in range(3)]
+    among = simulate_batch([spong, *others], hinf, T, np.tile(x0, (4, 1)))[0]
+    _agree(alone, among, tol=1e-12)
+
+
+def test_disturbance_and_worst_case_agree(spong, hinf):
+    """A time-varying disturbance (evaluated at every stage) and the held worst case."""
+    def w(t: float) -> np.ndarray:
+        return np.array([0.5 * np.sin(20 * t), 0.2])
+
+    plants = [spong, spong.perturbed(0.1, seed=3)]
+    for dist in (w, "worst_case"):
+        batch = simulate_batch(plants, hinf, T, None, disturbance=dist)
+        for p, b in zip(plants, batch, strict=True):
+            _agree(simulate(p, hinf, T, disturbance=dist), b)
+            assert np.any(b.w != 0)
+
+
+@pytest.mark.parametrize(
+    ("args", "exception", "match"),
+    [
+        ({"plants": "spong", "x0s": None}, ParameterError, "plants"),
+        ({"x0s": np.zeros((2, 4)), "controllers": "two"}, DimensionError, "same number"),
+        ({"x0s": np.zeros((2, 3))}, DimensionError, "x0"),
+        ({"bogus": 1}, TypeError, "bogus"),
+    ],
+)
+def test_bad_arguments(spong, hinf, args, exception, match):
+    kw = {"plants": spong, "controllers": hinf, "t_final": 0.01, "x0s": None}
+    if args.get("plants") == "spong":
+        args = {**args, "plants": ["not a robot"]}
+    if args.get("controllers") == "two":
+        args = {**args, "controllers": [hinf, hinf, hinf]}
+    kw.update(args)
+    with pytest.raises(exception, match=match):
+        simulate_batch(kw.pop("plants"), kw.pop("controllers"), kw.pop("t_final"),
+                       kw.pop("x0s"), **kw)
