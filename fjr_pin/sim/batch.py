@@ -699,7 +699,7 @@ def simulate_batch(
                 ref = (full[0][:K], full[1][:K])
             else:
                 ref = _reference_rows(c, r.t, h, n, r.status == "completed")
-            res = _result(r, c, h, t_start, ref)
+            res = _result(r, c, h, t_start, ref, o.limit)
             object.__setattr__(res, "wall_time", wall)
             out[b] = res
     return out

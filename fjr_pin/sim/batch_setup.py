@@ -202,7 +202,8 @@ def _reference_rows(controller: Controller, t: FloatArray, h: float | None, n: i
 
 
 def _result(run: _Run, controller: Controller, h: float | None, t_start: float,
-            rows: tuple[FloatArray, FloatArray] | None = None) -> SimulationResult:
+            rows: tuple[FloatArray, FloatArray] | None = None,
+            limit: FloatArray | None = None) -> SimulationResult:
     """The :class:`SimulationResult` of a raw run: x*, u* on its record and the metrics
     (``rows``: x*, u* already computed)."""
     t_rec0 = time.perf_counter()
@@ -212,7 +213,7 @@ def _result(run: _Run, controller: Controller, h: float | None, t_start: float,
     q_d = x_star[:, :n].copy()
     e = run.x[:, :n] - q_d
     du = run.u - u_star
-    met = tracking_metrics(run.t, e, du, run.u)
+    met = tracking_metrics(run.t, e, du, run.u, torque_limit=limit)
     timings = dict(run.timings)
     timings["record"] = timings.get("record", 0.0) + time.perf_counter() - t_rec0
     return SimulationResult(
