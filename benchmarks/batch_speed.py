@@ -1,0 +1,151 @@
+"""Simulation throughput in units of ``pin.aba``: single runs, lockstep batches, campaigns.
+
+Every figure is a ratio to one ``pinocchio.aba`` call on the same robot, measured in the
+same run (the machine is shared; the load average is printed and stored):
+
+* ``interval``: wall time of one 1 ms control interval of a single run (simulate, or
+  simulate_batch with B = 1) / aba — target ≤ 15 for the 7-joint chain, degree 3;
+* ``batch``: wall time per loop-interval of a lockstep batch of B perturbed plants / aba;
+* ``monte_carlo``: 12 UR5 plants × 2 s on one core, monte_carlo vs 12 simulate() calls
+  of the same controller (each with its own copy, as a campaign needs) — target ≥ 3×;
+* ``memory``: peak traced memory of V(x) over a 20 s, 1 kHz Panda-sized trajectory
+  (n = 28, degree 4) evaluated in chunks, against the unchunked size — target ≤ 1 GB,
+  flat in the number of samples.
+
+Each run appends one JSON line to ``benchmarks/history.jsonl`` (commit, machine, load,
+aba calibration, rows).
+
+Run:  python benchmarks/batch_speed.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _util import aba_seconds, append_history, machine, table  # noqa: E402
+
+import fjr_pin as fp  # noqa: E402
+from fjr_pin.control import HinfTrackingController  # noqa: E402
+from fjr_pin.hinf.polynomials import Polynomial, n_monomials  # noqa: E402
+from fjr_pin.sim.batch import simulate_batch  # noqa: E402
+from fjr_pin.sim.campaign import monte_carlo, sample_seeds  # noqa: E402
+from fjr_pin.sim.simulate import simulate  # noqa: E402
+
+URDF = Path(__file__).resolve().parent.parent / "urdf"
+
+
+def interval_cost(label: str, robot: fp.FlexibleJointRobot, ref: fp.Reference,
+                  t_final: float) -> dict[str, Any]:
+    ctrl = HinfTrackingController(robot, ref, degree=3, progress=False)
+    simulate(robot, ctrl, 0.05)  # warm the caches (feedforward table, design)
+    aba = aba_seconds(robot.model)
+    rows = {}
+    for name, run in (("simulate", lambda: simulate(robot, ctrl, t_final)),
+                      ("simulate_batch B=1",
+                       lambda: simulate_batch(robot, ctrl, t_final)[0])):
+        t0 = time.perf_counter()
+        res = run()
+        wall = time.perf_counter() - t0 - res.timings.get("prepare", 0.0)
+        k = res.t.size - 1
+        rows[name] = wall / k / aba
+        steps = res.n_steps / k
+    return {"case": f"{label}, degree 3, 1 kHz: one interval", "aba_us": 1e6 * aba,
+            "simulate [aba]": rows["simulate"], "batch B=1 [aba]": rows["simulate_batch B=1"],
+            "RK steps / interval": steps}
+
+
+def batch_cost(label: str, robot: fp.FlexibleJointRobot, ref: fp.Reference, t_final: float,
+               B: int) -> dict[str, Any]:
+    ctrl = HinfTrackingController(robot, ref, degree=3, progress=False)
+    plants = [robot.perturbed(0.1, seed=s) for s in range(B)]
+    simulate(robot, ctrl, 0.05)
+    aba = aba_seconds(robot.model)
+    t0 = time.perf_counter()
+    single = [simulate(p, ctrl, t_final) for p in plants]
+    t_single = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    batch = simulate_batch(plants, ctrl, t_final)
+    t_batch = time.perf_counter() - t0
+    k = single[0].t.size - 1
+    dev = max(float(np.max(np.abs(a.x - b.x))) for a, b in zip(single, batch, strict=True))
+    return {"case": f"{label}: B = {B} loops × {t_final:g} s", "aba_us": 1e6 * aba,
+            "simulate [aba/loop-interval]": t_single / (B * k) / aba,
+            "batch [aba/loop-interval]": t_batch / (B * k) / aba,
+            "speed-up": t_single / t_batch, "max |Δx| batch vs single": dev}
+
+
+def campaign_cost(t_final: float, samples: int) -> dict[str, Any]:
+    ur5 = fp.FlexibleJointRobot.from_example_robot_data("ur5", stiffness=500.0,
+                                                         motor_inertia=0.5)
+    ref = fp.Sinusoid(0.2, 2.0, n_joints=ur5.n_joints)
+    ctrl = HinfTrackingController(ur5, ref, degree=3, progress=False)
+    aba = aba_seconds(ur5.model)
+    seeds = sample_seeds(0, samples)
+    t0 = time.perf_counter()
+    for s in seeds:
+        simulate(ur5.perturbed(0.1, seed=s), copy.deepcopy(ctrl), t_final)
+    t_sim = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    res = monte_carlo(ur5, ctrl, t_final=t_final, n_samples=samples, relative=0.1, seed=0,
+                      progress=False)
+    t_mc = time.perf_counter() - t0
+    return {"case": f"monte_carlo, {samples} UR5 plants × {t_final:g} s, one core",
+            "aba_us": 1e6 * aba, "12 simulate() [s]": t_sim, "monte_carlo [s]": t_mc,
+            "speed-up": t_sim / t_mc, "success": res.success_rate}
+
+
+def memory_cost(samples: int) -> dict[str, Any]:
+    """V of degree 4 in n = 28 states on ``samples`` trajectory points, chunked."""
+    rng = np.random.default_rng(0)
+    n = 28
+    coeffs = tuple(rng.standard_normal((n_monomials(n, k),)) * 1e-3 for k in range(5))
+    V = Polynomial(n, (), coeffs)
+    X = rng.standard_normal((samples, n)) * 0.1
+    tracemalloc.start()
+    V(X)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    unchunked = samples * sum(n_monomials(n, k) for k in range(5)) * 8
+    return {"case": f"V(x), n = 28, degree 4, {samples} samples", "peak [MiB]": peak / 2**20,
+            "unchunked monomials [MiB]": unchunked / 2**20,
+            "input [MiB]": X.nbytes / 2**20}
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="shorter runs")
+    a = p.parse_args(argv)
+    T = 1.0 if a.quick else 4.0
+    spong = fp.FlexibleJointRobot.from_urdf(URDF / "spong_1dof.urdf")
+    chain = fp.FlexibleJointRobot.planar_chain(7, stiffness=100.0, motor_inertia=0.1)
+    rows = [
+        interval_cost("7-joint chain", chain, fp.Sinusoid(0.3, 2.0), T),
+        interval_cost("spong_1dof", spong, fp.Sinusoid(1.0, 5.0), T),
+    ]
+    batch_rows = [batch_cost("spong_1dof", spong, fp.Sinusoid(1.0, 5.0), T / 2, 16)]
+    mc_rows = [campaign_cost(2.0, 12)]
+    mem_rows = [memory_cost(s) for s in (5_000, 20_000)]
+    print(f"machine: {machine()}")
+    print(table(rows, [(k, k) for k in rows[0]]))
+    print()
+    print(table(batch_rows, [(k, k) for k in batch_rows[0]]))
+    print()
+    print(table(mc_rows, [(k, k) for k in mc_rows[0]]))
+    print()
+    print(table(mem_rows, [(k, k) for k in mem_rows[0]]))
+    append_history("batch_speed", rows + batch_rows + mc_rows + mem_rows,
+                   calibration={r["case"]: r["aba_us"] for r in rows + batch_rows + mc_rows
+                                if "aba_us" in r})
+
+
+if __name__ == "__main__":
+    main()
