@@ -7,6 +7,7 @@ simulated plant-seconds, and the wall time per simulated 1 ms interval as a rati
 ``pinocchio.aba`` call on the UR5, measured in the same run.
 
 Run: ``python benchmarks/tracking_suite.py [--quick] [--plants 20] [--t-final 10]
+[--tune-plants 2] [--points 4] [--rounds 2] [--max-widen 2]
 [--robots spong_1dof,yang_fu_2dof,ur5,panda] [--workers 2] [--out DIR]``.
 ``fjr-pin reproduce suite --out DIR`` runs the same at the full scale and writes report.md.
 """
@@ -41,7 +42,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="the CI scale (2 plants, 0.6 s)")
     ap.add_argument("--plants", type=int, default=None, help="perturbed plants (default 20)")
     ap.add_argument("--t-final", type=float, default=None, help="run length [s] (default 10)")
-    ap.add_argument("--tune-plants", type=int, default=None)
+    ap.add_argument("--tune-plants", type=int, default=None,
+                    help="perturbed plants used (with the nominal one) for tuning (default 2)")
+    ap.add_argument("--points", type=int, default=None, help="tuning grid points (default 4)")
+    ap.add_argument("--rounds", type=int, default=None, help="tuning rounds (default 2)")
+    ap.add_argument("--max-widen", type=int, default=None,
+                    help="range widenings per gain (default 2)")
     ap.add_argument("--robots", default=None, help="comma-separated suite robots")
     ap.add_argument("--workers", type=int, default=2, help="processes (cases in parallel)")
     ap.add_argument("--out", default=None, help="also write report.md and suite.csv here")
@@ -54,6 +60,9 @@ def main(argv: list[str] | None = None) -> int:
         changes["t_final"] = a.t_final
     if a.tune_plants is not None:
         changes["tune_plants"] = a.tune_plants
+    for key in ("points", "rounds", "max_widen"):
+        if getattr(a, key) is not None:
+            changes[key] = getattr(a, key)
     if a.robots:
         changes["robots"] = tuple(a.robots.split(","))
     opt = opt.scaled(**changes)
