@@ -173,20 +173,27 @@ def as_vector(value: ArrayLike, name: str, length: int) -> FloatArray:
     return arr
 
 
-def as_states(value: ArrayLike, name: str, n: int) -> tuple[FloatArray, bool]:
+def as_states(
+    value: ArrayLike, name: str, n: int, *, layout: str | None = None
+) -> tuple[FloatArray, bool]:
     """Return ``value`` as a finite ``(N, n)`` array and whether the input was a single vector.
 
-    A vector of shape ``(n,)`` is promoted to ``(1, n)``; the flag lets the caller
-    squeeze the result back.
+    A vector of shape ``(n,)`` is promoted to ``(1, n)`` (and, for a one-state system,
+    a scalar to ``(1, 1)``); the flag lets the caller squeeze the result back.
+    ``layout`` describes the state for messages (a robot passes ``"x = [q, q̇, θ, θ̇]"``);
+    by default the message speaks of n components only.
     """
     arr = as_real_array(value, name)
+    if arr.ndim == 0 and n == 1:
+        arr = arr.reshape(1)
     single = arr.ndim == 1
     if single:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != n:
+        what = f"states are {layout}" if layout else f"a state has {n} component(s)"
         raise DimensionError(
             f"`{name}` must have shape ({n},) or (N, {n}) but has shape "
-            f"{np.asarray(value).shape}; states are x = [q, q̇, θ, θ̇] stacked by rows."
+            f"{np.asarray(value).shape}; {what}, several states are stacked by rows."
         )
     if not np.all(np.isfinite(arr)):
         raise ParameterError(

@@ -247,3 +247,7 @@ class SamplingError(FjrPinError, ValueError):
         self.period = period
         self.frequency = frequency
         self.spectral_radius = spectral_radius
+
+
+class ResultFolderError(FjrPinError, ValueError):
+    """A result folder is incomplete, damaged, or holds a symlink (see ``fjr_pin._io``)."""

@@ -213,3 +213,50 @@ def test_callable_reference_reproduces_sinusoid(spong):
     xb, ub = ff(Sinusoid(1.0, 5.0), 0.4)
     np.testing.assert_allclose(xa, xb, rtol=1e-14, atol=1e-14)
     np.testing.assert_allclose(ua, ub, rtol=1e-12)
+
+
+# ----------------------------------------------------------------- several frequencies
+@pytest.mark.parametrize(
+    ("omega", "period"),
+    [([1.0, 2.0], 2 * np.pi), ([2.0, 3.0], 2 * np.pi), ([0.5, 0.75], 8 * np.pi),
+     ([5.0, 5.0], 2 * np.pi / 5), ([1.0, np.sqrt(2.0)], None)],
+)
+def test_common_period_of_several_frequencies(omega, period):
+    """q_d(t + T) = q_d(t) at the common period (and no shorter T of the form T/k works);
+    irrational ratios have none."""
+    ref = Sinusoid([0.3, -0.2], omega, offset=[0.1, 0.2], phase=[0.0, 0.7])
+    T = ref.common_period()
+    if period is None:
+        assert T is None
+        return
+    assert T == pytest.approx(period, rel=1e-12)
+    ts = np.linspace(0.0, 3.0, 7)
+    np.testing.assert_allclose(ref(ts + T), ref(ts), atol=1e-12)
+    for k in (2, 3):
+        assert np.max(np.abs(ref(ts + T / k) - ref(ts))) > 1e-3
+
+
+def test_mean_position_is_the_offset_whatever_the_frequencies():
+    """The time average of offset + A sin(ωt + φ) over a long window tends to the
+    offset (to O(1/T)); a joint with ω = 0 stays at offset + A sin φ."""
+    ref = Sinusoid([0.3, -0.2, 0.5], [1.0, np.sqrt(2.0), 0.0], offset=[0.1, 0.2, 0.3],
+                   phase=[0.0, 0.7, 0.4])
+    ts = np.linspace(0.0, 2000.0, 400_001)
+    np.testing.assert_allclose(ref(ts).mean(axis=0), ref.mean_position(), atol=2e-3)
+    assert ref.mean_position()[2] == pytest.approx(0.3 + 0.5 * np.sin(0.4))
+
+
+def test_fixed_schedule_needs_no_horizon_with_two_frequencies(yang_fu):
+    """The paper's fixed schedule designs at the mean position, which a two-frequency
+    sinusoid has without any horizon; the reference schedule uses the common period."""
+    from fjr_pin.control import HinfTrackingController
+
+    ref = Sinusoid([-0.5, -0.4], [1.0, 1.5], offset=[1.0, 1.2])
+    fixed = HinfTrackingController(yang_fu, ref, degree=1)
+    x0_expected, _ = yang_fu.equilibrium(np.array([1.0, 1.2]))
+    np.testing.assert_allclose(fixed.designs[0].metadata["x0"], x0_expected, atol=1e-12)
+    sched = HinfTrackingController(yang_fu, ref, degree=1, schedule="reference", n_points=4)
+    assert sched.period == pytest.approx(4 * np.pi)
+    irrational = Sinusoid([-0.5, -0.4], [1.0, np.sqrt(2.0)], offset=[1.0, 1.2])
+    with pytest.raises(ParameterError, match="horizon="):
+        HinfTrackingController(yang_fu, irrational, degree=1, schedule="reference")

@@ -24,6 +24,7 @@ from fjr_pin.control.tuning import (
     tune_gain_scale,
     tune_gains,
 )
+from fjr_pin.control.weights import input_weights, weights
 
 __all__ = [
     "BASELINE_SPACES",
@@ -42,8 +43,10 @@ __all__ = [
     "TrackingController",
     "TuningResult",
     "design_cache_clear",
+    "input_weights",
     "median_objective",
     "tomei_margin",
     "tune_gain_scale",
     "tune_gains",
+    "weights",
 ]

@@ -109,32 +109,43 @@ def design_cache_clear() -> None:
 def reference_horizon(reference: Reference, horizon: float | None = None) -> tuple[float, bool]:
     """``(length, periodic)`` of the time window the schedule covers.
 
-    A :class:`Sinusoid` with one frequency is periodic with period 2π/ω; a
-    :class:`PointToPoint` covers ``t_start + duration``; otherwise ``horizon`` is required.
+    A :class:`Sinusoid` is periodic with its common period (2π/ω for one frequency; for
+    several, the least common multiple when the frequency ratios are simple fractions,
+    :meth:`Sinusoid.common_period`); a :class:`PointToPoint` covers
+    ``t_start + duration``; otherwise ``horizon`` is required.
     """
     if isinstance(reference, Sinusoid):
-        om = np.unique(np.asarray(reference.omega, dtype=float))
-        om = om[om != 0]
-        if om.size == 1:
-            return 2.0 * math.pi / float(om[0]), True
-        if om.size == 0:
-            return 1.0, True
+        period = reference.common_period()
+        if period is not None:
+            return period, True
     if horizon is not None:
         if not (horizon > 0 and math.isfinite(horizon)):
             raise ParameterError(f"`horizon` must be a positive time [s], got {horizon}")
         return float(horizon), False
     if isinstance(reference, PointToPoint):
         return float(reference.t_start + reference.duration), False
+    what = (
+        "its joint frequencies have no common period of at most 64 periods of the slowest "
+        f"joint (omega = {np.asarray(reference.omega).tolist()} rad/s)"
+        if isinstance(reference, Sinusoid) else "it is not periodic and has no known end"
+    )
     raise ParameterError(
-        "the schedule needs the time window of this reference: pass `horizon=` [s] "
-        "(for example the simulation's t_final)"
+        f"schedule='reference' places designs along one period of the reference, but {what}; "
+        "pass `horizon=` [s] (for example the simulation's t_final) to place them over "
+        "[0, horizon] instead"
     )
 
 
 def reference_mean_position(reference: Reference, horizon: float | None = None) -> FloatArray:
-    """Time average of q_d over one period or the horizon (10 s if neither is known): the
-    operating point of the fixed schedules."""
-    if horizon is not None or isinstance(reference, (Sinusoid, PointToPoint)):
+    """Time average of q_d: the operating point of the fixed schedules.
+
+    For a :class:`Sinusoid` the exact average over all time (its offset, whatever the
+    frequencies and ``horizon``); otherwise over the horizon, the point-to-point motion,
+    or 10 s.
+    """
+    if isinstance(reference, Sinusoid):
+        return reference.mean_position()
+    if horizon is not None or isinstance(reference, PointToPoint):
         length, _ = reference_horizon(reference, horizon)
     else:
         length = 10.0

@@ -154,6 +154,49 @@ class Sinusoid(Reference):
             )
         return super().for_joints(n)
 
+    def mean_position(self) -> FloatArray:
+        """The time average of q_d over all time [rad], (n,): ``offset`` for a moving
+        joint (ω ≠ 0), ``offset + amplitude·sin(phase)`` for a constant one."""
+        still = (self.omega == 0) | (self.amplitude == 0)
+        return np.asarray(
+            self.offset + np.where(still, self.amplitude * np.sin(self.phase), 0.0),
+            dtype=float,
+        )
+
+    def common_period(self, max_periods: int = 64) -> float | None:
+        """The smallest T [s] after which every joint repeats, or ``None``.
+
+        With ω_i/ω_min rational (to 1e-9, denominators ≤ ``max_periods``), T is
+        2π/ω_f for the largest ω_f that divides every |ω_i|; ``None`` if the ratios are
+        not such fractions or T exceeds ``max_periods`` periods of the slowest joint.
+        A reference that does not move returns 1.0 (any window averages it exactly).
+        """
+        from fractions import Fraction
+        from math import gcd
+
+        om = np.unique(np.abs(self.omega[self.amplitude != 0]))
+        om = om[om != 0]
+        if om.size == 0:
+            return 1.0
+        base = float(om[0])
+        ratios = []
+        for w in om:
+            r = Fraction(float(w) / base).limit_denominator(max_periods)
+            if abs(float(r) - float(w) / base) > 1e-9 * float(w) / base:
+                return None
+            ratios.append(r)
+        lcm = 1
+        for r in ratios:
+            lcm = lcm * r.denominator // gcd(lcm, r.denominator)
+        ints = [int(r * lcm) for r in ratios]
+        g = 0
+        for k in ints:
+            g = gcd(g, k)
+        n_slow = lcm // g  # T = n_slow periods of the slowest joint
+        if n_slow > max_periods:
+            return None
+        return 2.0 * np.pi / base * n_slow
+
     def structure(self) -> tuple[float | None, tuple[float, ...]] | None:
         """(period or None, breakpoints) for the feedforward table (:meth:`Reference.structure`)."""
         om = np.unique(np.abs(self.omega[self.amplitude != 0]))
