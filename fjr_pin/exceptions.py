@@ -251,3 +251,7 @@ class SamplingError(FjrPinError, ValueError):
 
 class ResultFolderError(FjrPinError, ValueError):
     """A result folder is incomplete, damaged, or holds a symlink (see ``fjr_pin._io``)."""
+
+
+class CommandLineError(FjrPinError, ValueError):
+    """A command line of ``fjr-pin`` that cannot be parsed (unknown option, bad value)."""

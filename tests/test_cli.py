@@ -40,8 +40,8 @@ def test_design_writes_a_loadable_design(tmp_path, capsys) -> None:  # type: ign
     ("argv", "match"),
     [
         (["design", "no_such_robot"], "unknown robot"),
-        (["design", "spong_1dof", "--gamma", "0.5", "--quiet"], "γ\\*"),
-        (["design", "spong_1dof", "--stiffness", "-3", "--quiet"], "stiffness"),
+        (["design", "spong_1dof", "--gamma", "0.5", "--quiet"], r"γ\* = .*`--gamma auto`"),
+        (["design", "spong_1dof", "--stiffness", "-3", "--quiet"], "`--stiffness` must be"),
         (["design", "spong_1dof", "--q", "0,0", "--quiet"], "--q"),
     ],
 )
@@ -199,9 +199,9 @@ def test_simulate_refuses_a_design_for_another_robot(tmp_path, capsys) -> None: 
     [
         (["--reference", "cos:1:2"], r"--reference.*sin:AMP:OMEGA"),
         (["--reference", "sin:1:x"], r"OMEGA must be a number"),
-        (["--reference", "sin:1,2:1"], r"\[reference\].*n = 1 joints"),
-        (["--x0-offset", "0.1"], r"x0_offset.*4n = 4"),
-        (["--plant-error", "1.5"], r"relative"),
+        (["--reference", "sin:1,2:1"], r"`--reference`.*n = 1 joints"),
+        (["--x0-offset", "0.1"], r"`--x0-offset`.*4n = 4"),
+        (["--plant-error", "1.5"], r"`--plant-error` must be in \[0, 1\)"),
     ],
 )
 def test_simulate_user_errors(argv, match, tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]

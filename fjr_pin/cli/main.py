@@ -8,32 +8,191 @@ status 2; ``--debug`` shows the traceback instead.
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import re
 import sys
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, NoReturn
 
 from fjr_pin.exceptions import NotFoundError
 
 __all__ = ["close_viewers", "get_argument_parser", "main"]
 
 
-def _floats(text: str, name: str) -> list[float]:
+# ------------------------------------------------------------- option values
+# Every option value is checked when the command line is parsed, so a bad value is one
+# line naming the option (never a Python parameter name, never a traceback).
+
+def _bad(option: str, rule: str, text: str) -> argparse.ArgumentTypeError:
+    # argparse prefixes "argument OPTION: "; ArgumentParser.error turns that into `OPTION`
+    return argparse.ArgumentTypeError(f"must be {rule}, got {text!r}")
+
+
+def _parse_float(text: str, option: str, rule: str) -> float:
     try:
-        return [float(v) for v in text.split(",") if v.strip()]
+        return float(text)
     except ValueError:
-        from fjr_pin.exceptions import ParameterError
-
-        raise ParameterError(
-            f"`{name}` must be a number or a comma-separated list of numbers, got {text!r}"
-        ) from None
+        raise _bad(option, rule, text) from None
 
 
-def _scalar_or_list(text: str | None, name: str) -> Any:
-    if text is None:
+def number(option: str, *, lo: float | None = None, lo_open: bool = True,
+           allow_inf: bool = False) -> Callable[[str], float]:
+    """An argparse ``type``: a finite float (``inf`` too if ``allow_inf``), > ``lo``
+    (``lo_open``) or >= ``lo``."""
+    rule = _rule_of(lo, lo_open, allow_inf)
+
+    def parse(text: str) -> float:
+        v = _parse_float(text, option, rule)
+        if math.isnan(v) or (math.isinf(v) and not (allow_inf and v > 0)):
+            raise _bad(option, rule, text)
+        if lo is not None and (v <= lo if lo_open else v < lo):
+            raise _bad(option, rule, text)
+        return v
+
+    return parse
+
+
+def numbers(option: str, *, lo: float | None = None, lo_open: bool = True,
+            allow_inf: bool = False) -> Callable[[str], list[float]]:
+    """An argparse ``type``: one value or comma-separated values, each as :func:`number`."""
+    one = number(option, lo=lo, lo_open=lo_open, allow_inf=allow_inf)
+
+    def parse(text: str) -> list[float]:
+        parts = [p.strip() for p in text.split(",")]
+        if not parts or any(not p for p in parts):
+            raise _bad(option, "a number or comma-separated numbers (a,b,c)", text)
+        try:
+            return [one(p) for p in parts]
+        except Exception:
+            raise _bad(option, "one value or comma-separated values, each "
+                       + _rule_of(lo, lo_open, allow_inf), text) from None
+
+    return parse
+
+
+def _rule_of(lo: float | None, lo_open: bool, allow_inf: bool) -> str:
+    rule = "a finite number" if not allow_inf else "a number"
+    if lo is not None:
+        rule += f" {'>' if lo_open else '>='} {lo:g}"
+    return rule
+
+
+def integer(option: str, lo: int, hi: int | None = None) -> Callable[[str], int]:
+    """An argparse ``type``: an integer in [lo, hi]."""
+    rule = f"an integer >= {lo}" if hi is None else f"an integer in {lo}..{hi}"
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text.strip())
+        except ValueError:
+            raise _bad(option, rule, text) from None
+        if v < lo or (hi is not None and v > hi):
+            raise _bad(option, rule, text)
+        return v
+
+    return parse
+
+
+def gamma_value(option: str = "--gamma") -> Callable[[str], str | float]:
+    """An argparse ``type``: ``auto`` or a finite γ > 0."""
+    one = number(option, lo=0.0)
+
+    def parse(text: str) -> str | float:
+        if text.strip().lower() == "auto":
+            return "auto"
+        try:
+            return one(text)
+        except Exception:
+            raise _bad(option, "'auto' or a finite number > 0 (above γ*)", text) from None
+
+    return parse
+
+
+def path_value(option: str) -> Callable[[str], str]:
+    """An argparse ``type``: a non-empty path."""
+
+    def parse(text: str) -> str:
+        if not text.strip():
+            raise _bad(option, "a non-empty path", text)
+        return text
+
+    return parse
+
+
+def reference_value(text: str) -> dict[str, Any]:
+    """An argparse ``type`` for ``--reference``: the spec as a [reference] table, every
+    value finite, frequencies >= 0, a duration > 0."""
+    from fjr_pin.cli.experiment import parse_reference_spec
+
+    try:
+        table = parse_reference_spec(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    names = {"amplitude": "AMP", "omega": "OMEGA", "offset": "OFFSET", "start": "Q0",
+             "goal": "Q1", "duration": "DURATION"}
+    for key, value in table.items():
+        if key == "type":
+            continue
+        vals = value if isinstance(value, list) else [value]
+        rule = {"omega": "finite and >= 0 [rad/s]", "duration": "finite and > 0 [s]"}.get(
+            key, "finite")
+        if not all(math.isfinite(v) for v in vals) or (
+                key in ("omega", "duration") and any(v < 0 or (key == "duration" and v == 0)
+                                                     for v in vals)):
+            raise argparse.ArgumentTypeError(f"`--reference {text}`: {names[key]} must be {rule}")
+    return table
+
+
+def _scalar_or_list(values: list[float] | None) -> Any:
+    if values is None:
         return None
-    vals = _floats(text, name)
-    return vals[0] if len(vals) == 1 else vals
+    return values[0] if len(values) == 1 else values
+
+
+#: Python parameter names (as library messages quote them) → the option that sets them.
+_OPTION_OF = {
+    "stiffness": "--stiffness", "motor_inertia": "--motor-inertia", "degree": "--degree",
+    "gamma": "--gamma", "gamma_factor": "--gamma-factor", "input_weight": "--input-weight",
+    "state_weight": "--weights", "relative": "--plant-error", "seed": "--seed",
+    "t_final": "--t-final", "control_period": "--control-period",
+    "torque_limit": "--torque-limit", "x0": "--x0-offset", "out": "--out",
+    "amplitude": "--reference AMP", "omega": "--reference OMEGA",
+    "offset": "--reference OFFSET", "duration": "--reference DURATION",
+    "q_start": "--reference Q0", "q_goal": "--reference Q1",
+    "robot.stiffness": "--stiffness", "robot.motor_inertia": "--motor-inertia",
+    "controller.gamma": "--gamma", "controller.degree": "--degree",
+    "controller.state_weight": "--weights", "controller.input_weight": "--input-weight",
+    "plant.relative_error": "--plant-error", "plant.seed": "--seed",
+    "simulation.t_final": "--t-final", "simulation.control_period": "--control-period",
+    "simulation.torque_limit": "--torque-limit", "simulation.x0_offset": "--x0-offset",
+    "output.dir": "--out",
+}
+
+
+def cli_words(exc: BaseException, command: str | None) -> str:
+    """The message of a library error in the words of the command line: parameter names
+    become options (`stiffness` → `--stiffness`), Python advice becomes CLI advice."""
+    from fjr_pin.exceptions import GammaError
+
+    text = str(exc)
+    if command in ("design", "simulate", "view") or command is None:
+        if isinstance(exc, GammaError) and math.isfinite(exc.gamma_star):
+            gs = exc.gamma_star
+            return (
+                f"`--gamma {exc.gamma:g}` must be above γ* = {gs:.4g} of the linearisation; "
+                f"use `--gamma auto` (γ = 2γ* = {2 * gs:.4g}) or a value above γ*, e.g. "
+                f"`--gamma {float(f'{1.5 * gs:.3g}'):g}`"
+            )
+        text = text.replace(" in '<command line>'", "").replace(" of '<command line>'", "")
+        text = text.replace("[reference]", "`--reference`")
+        text = re.sub(r"`([A-Za-z_][A-Za-z0-9_.]*)`",
+                      lambda m: f"`{_OPTION_OF.get(m.group(1), m.group(1))}`", text)
+        text = re.sub(r"\s*\(try `fp\.[^`]*`\)", "", text)
+    elif isinstance(exc, GammaError) and math.isfinite(exc.gamma_star):
+        text = re.sub(r"\(try `fp\.[^`]*`\)",
+                      '(or set gamma = "auto" in [controller])', text)
+    return text
 
 
 # ---------------------------------------------------------------- subcommands
@@ -53,8 +212,8 @@ def _load(args: argparse.Namespace) -> Any:
     from fjr_pin.robot.catalog import load_robot
 
     kwargs = {
-        "stiffness": _scalar_or_list(args.stiffness, "--stiffness"),
-        "motor_inertia": _scalar_or_list(args.motor_inertia, "--motor-inertia"),
+        "stiffness": _scalar_or_list(args.stiffness),
+        "motor_inertia": _scalar_or_list(args.motor_inertia),
     }
     return load_robot(args.robot, **{k: v for k, v in kwargs.items() if v is not None})
 
@@ -69,7 +228,7 @@ def cmd_design(args: argparse.Namespace) -> int:
 
     robot = _load(args)
     n = robot.n_joints
-    q = np.zeros(n) if args.q is None else np.asarray(_floats(args.q, "--q"))
+    q = np.zeros(n) if args.q is None else np.asarray(args.q)
     if q.shape != (n,):
         from fjr_pin.exceptions import DimensionError
 
@@ -78,9 +237,9 @@ def cmd_design(args: argparse.Namespace) -> int:
         )
     x0, u0 = robot.equilibrium(q)
     sys_ = robot.taylor(x0, u0, args.degree)
-    weights = None if args.weights is None else np.asarray(_floats(args.weights, "--weights"))
+    weights = None if args.weights is None else np.asarray(args.weights)
     state_weight = None if weights is None else weights**2
-    input_weight = _scalar_or_list(args.input_weight, "--input-weight")
+    input_weight = _scalar_or_list(args.input_weight)
     base = HinfProblem(sys_, math.inf, state_weight, None, input_weight)
     gstar = base.gamma_star
     gamma = args.gamma_factor * gstar if args.gamma == "auto" else float(args.gamma)
@@ -186,7 +345,7 @@ def _design_tables(path: str, args: argparse.Namespace) -> tuple[dict[str, Any],
         robot["joints"] = list(rec["joint_names"])
     for key, text in (("stiffness", args.stiffness), ("motor_inertia", args.motor_inertia)):
         if text is not None:
-            robot[key] = _scalar_or_list(text, "--" + key.replace("_", "-"))
+            robot[key] = _scalar_or_list(text)
     kind = args.controller or "hinf"
     ctrl: dict[str, Any] = {"type": kind}
     if kind in ("hinf", "linear"):
@@ -230,27 +389,18 @@ def _name_tables(name: str, args: argparse.Namespace) -> tuple[dict[str, Any], d
     robot: dict[str, Any] = {("path" if os.path.isfile(name) else "name"): name}
     for key, text in (("stiffness", args.stiffness), ("motor_inertia", args.motor_inertia)):
         if text is not None:
-            robot[key] = _scalar_or_list(text, "--" + key.replace("_", "-"))
+            robot[key] = _scalar_or_list(text)
     kind = args.controller or "hinf"
     ctrl: dict[str, Any] = {"type": kind}
     if args.gamma is not None:
         if kind not in ("hinf", "linear", "composite-hinf"):
             raise ParameterError(f"`--gamma` does not apply to --controller {kind}")
-        ctrl["gamma"] = args.gamma if args.gamma == "auto" else _gamma(args.gamma)
+        ctrl["gamma"] = args.gamma
     if args.degree is not None:
         if kind != "hinf":
             raise ParameterError(f"`--degree` applies to --controller hinf, not {kind}")
         ctrl["degree"] = args.degree
     return robot, ctrl
-
-
-def _gamma(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        from fjr_pin.exceptions import ParameterError
-
-        raise ParameterError(f"`--gamma` must be a number > γ* or 'auto', got {text!r}") from None
 
 
 def _print_run(run: Any) -> None:
@@ -269,20 +419,20 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Simulate a design (or a baseline on a robot) tracking a reference; write a result folder."""
     import os
 
-    from fjr_pin.cli.experiment import Experiment, parse_reference_spec, run_experiment
+    from fjr_pin.cli.experiment import Experiment, run_experiment
 
     is_design = os.path.isfile(args.design)
     robot, ctrl = (_design_tables if is_design else _name_tables)(args.design, args)
     sim: dict[str, Any] = {"t_final": args.t_final, "control_period": args.control_period}
     if args.torque_limit is not None:
-        sim["torque_limit"] = _scalar_or_list(args.torque_limit, "--torque-limit")
+        sim["torque_limit"] = _scalar_or_list(args.torque_limit)
     if args.x0_offset is not None:
-        sim["x0_offset"] = _floats(args.x0_offset, "--x0-offset")
+        sim["x0_offset"] = list(args.x0_offset)
     sensors = _sensors_table(args)
     raw = {
         "robot": robot,
         "controller": ctrl,
-        "reference": parse_reference_spec(args.reference),
+        "reference": dict(args.reference),
         "plant": {"relative_error": args.plant_error, "seed": args.seed},
         "simulation": sim,
         "output": {"dir": args.out, "animation": not args.no_animation},
@@ -317,7 +467,7 @@ def _sensors_table(args: argparse.Namespace) -> dict[str, Any] | None:
         "seed": args.seed,
     }
     if args.noise is not None:
-        table["noise_std"] = _scalar_or_list(args.noise, "--noise")
+        table["noise_std"] = _scalar_or_list(args.noise)
     if args.resolution is not None:
         table["resolution"] = args.resolution
     if args.observer is not None:
@@ -455,14 +605,41 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------- parser
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse without the usage block: a parse error raises
+    :class:`~fjr_pin.exceptions.CommandLineError`, which ``main`` prints as one line."""
+
+    def error(self, message: str) -> NoReturn:
+        from fjr_pin.exceptions import CommandLineError
+
+        m = re.match(r"argument ([^:]+): (.*)$", message, flags=re.S)
+        if m:
+            option, rest = m.group(1).split("/")[0], m.group(2)
+            if rest == "expected one argument":
+                rest += f" (write a value starting with '-' as `{option}=VALUE`)"
+            if rest.startswith(f"`{option}"):
+                message = rest
+            else:
+                message = f"`{option}` {rest}" if option.startswith("-") else f"{option}: {rest}"
+        raise CommandLineError(f"{message} (see `{self.prog} --help`)")
+
+
+
+def _robot_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--stiffness", type=numbers("--stiffness", lo=0.0),
+                   help="spring stiffness K [N·m/rad], scalar or a,b,c")
+    p.add_argument("--motor-inertia", type=numbers("--motor-inertia", lo=0.0),
+                   help="motor inertia J [kg·m²], scalar or a,b,c")
+
+
 def get_argument_parser() -> argparse.ArgumentParser:
     """The argument parser of ``fjr-pin`` (one subparser per stage)."""
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="fjr-pin",
         description="Flexible-joint robots from URDF and nonlinear H∞ tracking control.",
     )
     ap.add_argument("--debug", action="store_true", help="show tracebacks on errors")
-    sub = ap.add_subparsers(dest="command", metavar="COMMAND")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND", parser_class=ArgumentParser)
     sub.required = True
 
     p = sub.add_parser("robots", help="list the robots that can be used by name")
@@ -470,23 +647,28 @@ def get_argument_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("design", help="design a nonlinear H∞ feedback for a robot")
     p.add_argument("robot", help="a name from `fjr-pin robots`, a URDF path, or a TOML beside one")
-    p.add_argument("--stiffness", help="spring stiffness K [N·m/rad], scalar or a,b,c")
-    p.add_argument("--motor-inertia", help="motor inertia J [kg·m²], scalar or a,b,c")
-    p.add_argument("--gamma", default="auto", help="attenuation γ > γ*, or 'auto' (default)")
-    p.add_argument("--gamma-factor", type=float, default=2.0,
+    _robot_options(p)
+    p.add_argument("--gamma", default="auto", type=gamma_value(),
+                   help="attenuation γ > γ*, or 'auto' (default)")
+    p.add_argument("--gamma-factor", type=number("--gamma-factor", lo=1.0), default=2.0,
                    help="γ = factor·γ* when --gamma auto (default 2)")
-    p.add_argument("--degree", type=int, default=3, help="degree of the feedback (default 3)")
-    p.add_argument("--q", help="joint positions of the equilibrium [rad], a,b,c (default 0)")
-    p.add_argument("--weights", help="output weights: h_i = w_i x_i, comma list of 4n values")
-    p.add_argument("--input-weight", help="R, scalar or one value per joint")
-    p.add_argument("--out", help="write the design to this .npz file")
+    p.add_argument("--degree", type=integer("--degree", 1), default=3,
+                   help="degree of the feedback (default 3)")
+    p.add_argument("--q", type=numbers("--q"),
+                   help="joint positions of the equilibrium [rad], a,b,c (default 0)")
+    p.add_argument("--weights", type=numbers("--weights", lo=0.0, lo_open=False),
+                   help="output weights: h_i = w_i x_i, comma list of 4n values")
+    p.add_argument("--input-weight", type=numbers("--input-weight", lo=0.0),
+                   help="R, scalar or one value per joint")
+    p.add_argument("--out", type=path_value("--out"), help="write the design to this .npz file")
     p.add_argument("--quiet", action="store_true", help="no per-degree progress lines")
     p.set_defaults(func=cmd_design)
 
     p = sub.add_parser("reproduce", help="reproduce a study of the paper")
     p.add_argument("study", choices=["paper-1dof", "paper-2dof", "ur5", "suite"],
                    help="which study (suite: the tracking benchmark suite)")
-    p.add_argument("--out", required=True, help="output folder (report.md, CSV, PNG, HTML)")
+    p.add_argument("--out", type=path_value("--out"), required=True,
+                   help="output folder (report.md, CSV, PNG, HTML)")
     p.add_argument("--quick", action="store_true",
                    help="reduced length (2 s runs, few samples), as in CI")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -500,33 +682,42 @@ def get_argument_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("design", metavar="DESIGN",
                    help="a design .npz from `fjr-pin design`, or a robot name/URDF")
-    p.add_argument("--reference", required=True,
+    p.add_argument("--reference", required=True, type=reference_value,
                    help="sin:AMP:OMEGA[:OFFSET] or p2p:Q0:Q1:DURATION; per-joint values "
                    "comma-separated (sin:0.5,0.3:2) [rad, rad/s, s]")
-    p.add_argument("--t-final", type=float, required=True, help="simulated time T [s]")
+    p.add_argument("--t-final", type=number("--t-final", lo=0.0), required=True,
+                   help="simulated time T [s]")
     p.add_argument("--controller", choices=["hinf", "linear", "composite-pid",
                                              "composite-hinf", "motor-pd"],
                    help="controller (default hinf; with a design file hinf/linear use its γ)")
-    p.add_argument("--plant-error", type=float, default=0.0,
+    p.add_argument("--plant-error", type=number("--plant-error", lo=0.0, lo_open=False),
+                   default=0.0,
                    help="relative parameter error of the simulated plant, e.g. 0.1 = ±10 %%")
-    p.add_argument("--seed", type=int, default=0, help="seed of the plant error draw")
-    p.add_argument("--robot", help="the robot, when it is not where the design file says")
-    p.add_argument("--stiffness", help="spring stiffness K [N·m/rad], scalar or a,b,c")
-    p.add_argument("--motor-inertia", help="motor inertia J [kg·m²], scalar or a,b,c")
-    p.add_argument("--gamma", help="γ or 'auto' (only when DESIGN is a robot name)")
-    p.add_argument("--degree", type=int, help="feedback degree (only when DESIGN is a robot)")
-    p.add_argument("--control-period", type=float, default=1e-3,
-                   help="zero-order-hold period [s] (default 1e-3)")
-    p.add_argument("--torque-limit", help="saturation |u_j| ≤ limit [N·m], scalar or a,b,c")
-    p.add_argument("--x0-offset", help="x(0) = x*(0) + offset, 4n comma-separated values")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--seed", type=integer("--seed", 0), default=0,
+                   help="seed of the plant error draw")
+    p.add_argument("--robot", type=path_value("--robot"),
+                   help="the robot, when it is not where the design file says")
+    _robot_options(p)
+    p.add_argument("--gamma", type=gamma_value(),
+                   help="γ or 'auto' (only when DESIGN is a robot name)")
+    p.add_argument("--degree", type=integer("--degree", 1),
+                   help="feedback degree (only when DESIGN is a robot)")
+    p.add_argument("--control-period", type=number("--control-period", lo=0.0),
+                   default=1e-3, help="zero-order-hold period [s] (default 1e-3)")
+    p.add_argument("--torque-limit",
+                   type=numbers("--torque-limit", lo=0.0, allow_inf=True),
+                   help="saturation |u_j| ≤ limit [N·m], scalar or a,b,c")
+    p.add_argument("--x0-offset", type=numbers("--x0-offset"),
+                   help="x(0) = x*(0) + offset, 4n comma-separated values")
+    p.add_argument("--out", type=path_value("--out"), required=True, help="output folder")
     p.add_argument("--no-animation", action="store_true", help="do not write animation.html")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--sensors", help="output feedback: measured signals, a comma list of q, "
+    p.add_argument("--sensors", type=path_value("--sensors"), help="output feedback: measured signals, a comma list of q, "
                    "theta, qdot, thetadot (default: the full state)")
-    p.add_argument("--noise", help="white measurement noise std [rad, rad/s], scalar or one "
+    p.add_argument("--noise", type=numbers("--noise", lo=0.0, lo_open=False),
+                   help="white measurement noise std [rad, rad/s], scalar or one "
                    "per signal (with --sensors)")
-    p.add_argument("--resolution", type=float,
+    p.add_argument("--resolution", type=number("--resolution", lo=0.0),
                    help="encoder counts per revolution, e.g. 131072 (with --sensors)")
     p.add_argument("--observer", choices=["auto", "ekf", "hinf"],
                    help="state observer (with --sensors; default auto)")
@@ -536,8 +727,10 @@ def get_argument_parser() -> argparse.ArgumentParser:
                        description="Run an experiment TOML (see experiments/ and "
                        "fjr_pin.experiment for the schema).")
     p.add_argument("experiment", metavar="EXPERIMENT.toml", help="the experiment file")
-    p.add_argument("--t-final", type=float, help="override [simulation] t_final [s]")
-    p.add_argument("--out", help="override [output] dir (default out/<file stem>)")
+    p.add_argument("--t-final", type=number("--t-final", lo=0.0),
+                   help="override [simulation] t_final [s]")
+    p.add_argument("--out", type=path_value("--out"),
+                   help="override [output] dir (default out/<file stem>)")
     p.add_argument("--no-animation", action="store_true", help="do not write animation.html")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
@@ -547,8 +740,10 @@ def get_argument_parser() -> argparse.ArgumentParser:
                        "simulate/run) or of an experiment TOML (run first, nothing written) "
                        "on 127.0.0.1 until Ctrl-C.")
     p.add_argument("target", metavar="RESULT_DIR|EXPERIMENT.toml")
-    p.add_argument("--port", type=int, help="web port (default: the first free one from 7000)")
-    p.add_argument("--t-final", type=float, help="override t_final of an experiment TOML [s]")
+    p.add_argument("--port", type=integer("--port", 1, 65535),
+                   help="web port (default: the first free one from 7000)")
+    p.add_argument("--t-final", type=number("--t-final", lo=0.0),
+                   help="override t_final of an experiment TOML [s]")
     p.add_argument("--no-block", action="store_true",
                    help="return once the URL is printed (the server lives with this process)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -556,11 +751,25 @@ def get_argument_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _one_line(text: str) -> str:
+    """Multi-line messages (lists of differences) joined with "; "."""
+    parts = [p.strip().lstrip("- ").strip() for p in text.splitlines()]
+    return "; ".join(p for p in parts if p).replace(":; ", ": ")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``fjr-pin`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
-    ap = get_argument_parser()
-    args = ap.parse_args(argv)
+    """Run ``fjr-pin`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status.
+
+    0 success, 1 a run that diverged (or an internal error), 2 a user error (one line on
+    stderr in the command line's words), 130 interrupted by Ctrl-C.
+    """
+    from fjr_pin.exceptions import FjrPinError
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv[:1]
+    command = next((a for a in argv if not a.startswith("-")), None)
     try:
+        args = get_argument_parser().parse_args(argv)
         return int(args.func(args))
     except KeyboardInterrupt:
         # Ctrl-C: one line and the shell's convention 128 + SIGINT; files are written
@@ -576,20 +785,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         except OSError:
             pass
         return 0
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print("fjr-pin: interrupted", file=sys.stderr)
+        return 130
+    except MemoryError as exc:
+        if debug:
+            raise
+        print(f"fjr-pin: error: not enough memory for this request ({_one_line(str(exc))}); "
+              "ask for less (a shorter --t-final, a longer --control-period, a lower "
+              "--degree)", file=sys.stderr)
+        return 2
     except Exception as exc:  # noqa: BLE001 - the CLI turns user errors into one line
-        from fjr_pin.exceptions import FjrPinError
-
-        if args.debug:
+        if debug:
             raise
         if isinstance(exc, (FjrPinError, FileNotFoundError, PermissionError)):
-            # one line: multi-line messages (lists of differences) are joined with "; "
-            parts = [p.strip().lstrip("- ").strip() for p in str(exc).splitlines()]
-            text = "; ".join(p for p in parts if p).replace(":; ", ": ")
-            print(f"fjr-pin: error: {text}", file=sys.stderr)
+            print(f"fjr-pin: error: {_one_line(cli_words(exc, command))}", file=sys.stderr)
             return 2
         print(
-            f"fjr-pin: internal error: {type(exc).__name__}: {exc} (rerun with --debug)",
-            file=sys.stderr,
+            f"fjr-pin: internal error: {type(exc).__name__}: {_one_line(str(exc))} "
+            "(rerun with --debug)", file=sys.stderr,
         )
         return 1
 

@@ -56,7 +56,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from fjr_pin.exceptions import GammaError, SolverError, StabilizabilityError
+from fjr_pin.exceptions import GammaError, ParameterError, SolverError, StabilizabilityError
 
 FloatArray = NDArray[np.float64]
 
@@ -119,8 +119,24 @@ def _weights(
 ) -> FloatArray:
     W = -B_u @ np.linalg.solve(R, B_u.T)
     if math.isfinite(gamma):
-        W = W + (B_w @ B_w.T) / gamma**2
+        W = W + (B_w @ B_w.T) * (1.0 / gamma) ** 2  # (1/γ)² underflows to 0, γ² overflows
     return 0.5 * (W + W.T)
+
+
+def check_finite(**matrices: FloatArray) -> None:
+    """Raise :class:`ParameterError` if a matrix of the linearisation is not finite.
+
+    Parameters so large or small that they overflow in floating point (a stiffness of
+    1e308 N·m/rad, a motor inertia of 1e-300 kg·m², an input weight of 1e-308) give
+    inf/NaN entries, on which no Riccati solver can work.
+    """
+    bad = [name for name, M in matrices.items() if not np.all(np.isfinite(M))]
+    if bad:
+        raise ParameterError(
+            f"the linearisation has non-finite entries in {', '.join(bad)}: a parameter "
+            "overflows in floating point (a huge stiffness or weight, a tiny inertia or "
+            "input weight); use physically scaled values"
+        )
 
 
 def symplectic_balance(A: FloatArray, W: FloatArray, Q: FloatArray) -> FloatArray:
@@ -454,6 +470,9 @@ def game_riccati(
             f"`gamma` must be > 0 (or inf for the LQR/HJB case), got {gamma}",
             gamma=gamma, gamma_star=float("nan"),
         )
+    check_finite(A=A, B_u=B_u, B_w=B_w, Q=Q, R=R)
+    with np.errstate(over="ignore", invalid="ignore"):
+        check_finite(**{"B_u R⁻¹ B_uᵀ": _weights(B_u, B_w, R, gamma)})
     sol, why = _try_riccati(A, B_u, B_w, Q, R, gamma)
     if sol is not None:
         return sol
@@ -499,6 +518,10 @@ def gamma_star(
     # bracket search ≤ 2·41 tests, then ⌈log₂(log(hi/lo)/log(1+rtol))⌉ ≤ 24 halvings
     steps = iter(_progress(range(10**6), total=2 + 24 + 2 * 41, label="γ* bisection",
                            enabled=progress))
+
+    check_finite(A=A, B_u=B_u, B_w=B_w, Q=Q, R=R)
+    with np.errstate(over="ignore", invalid="ignore"):
+        check_finite(**{"B_u R⁻¹ B_uᵀ": _weights(B_u, B_w, R, math.inf)})
 
     def ok(g: float) -> bool:
         next(steps, None)

@@ -72,6 +72,7 @@ only through degree ``d − 1``, since they multiply at least one deviation).
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from typing import TYPE_CHECKING, Any
@@ -290,6 +291,13 @@ def robot_taylor(
         )
     as_degree(degree)
     d = int(degree)
+    if d >= n_samples:
+        raise DegreeError(
+            f"`degree` = {d} is above the highest degree the Taylor expansion of a robot "
+            f"resolves with {n_samples} Chebyshev samples per direction ({n_samples - 1}; "
+            "beyond degree 5 roundoff already limits the coefficients to ≈ 1e-6); choose "
+            f"a degree <= {n_samples - 1}"
+        )
     n = robot.n_joints
     nx = 4 * n
     from fjr_pin._memory import check_memory
