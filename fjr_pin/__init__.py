@@ -20,7 +20,7 @@ from __future__ import annotations
 from typing import Any
 
 from fjr_pin import exceptions
-from fjr_pin.control import HinfTrackingController, ObserverBased
+from fjr_pin.control import HinfTrackingController, ObserverBased, input_weights, weights
 from fjr_pin.exceptions import FjrPinError
 from fjr_pin.hinf import (
     HinfDesign,
@@ -76,6 +76,7 @@ __all__ = [
     "SimulationResult",
     "Sinusoid",
     "available_robots",
+    "input_weights",
     "load_robot",
     "map_samples",
     "monte_carlo",
@@ -85,6 +86,7 @@ __all__ = [
     "simulate_batch",
     "solve_hji",
     "tracking_metrics",
+    "weights",
 ]
 
 

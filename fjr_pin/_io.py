@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shutil
 import stat
 import tempfile
@@ -27,6 +28,7 @@ from .exceptions import ParameterError, ResultFolderError
 
 __all__ = [
     "MARKER",
+    "array_text",
     "atomic_path",
     "atomic_write_text",
     "check_output_path",
@@ -38,6 +40,10 @@ __all__ = [
 #: Completion marker of a result folder, written last.
 MARKER = "COMPLETE.json"
 _MARKER_FORMAT = "fjr_pin.result_folder"
+#: Files of a result folder; a folder holding only such files (one written before the
+#: marker existed) may be replaced too.
+_RESULT_FILE = re.compile(r"(metrics|run)\.json|report\.md|result\.npz|animation\.html|"
+                          r"robot\.urdf|[\w-]+\.(png|svg)")
 
 
 def _umask() -> int:
@@ -85,7 +91,8 @@ def check_output_path(path: str | os.PathLike[str] | None, name: str = "out") ->
 
     Refused: an empty path (which would mean the working directory), an existing
     non-folder, and an existing non-empty folder that is not a result folder (it holds
-    no :data:`MARKER`), so that writing a result never deletes unrelated files.
+    no :data:`MARKER`, and files other than a result's), so that writing a result never
+    deletes unrelated files.
     """
     if path is None or not str(path).strip():
         raise ParameterError(
@@ -99,7 +106,8 @@ def check_output_path(path: str | os.PathLike[str] | None, name: str = "out") ->
         )
     if p.is_dir():
         entries = [e for e in os.listdir(p) if not e.startswith(".")]
-        if entries and not (p / MARKER).is_file():
+        if entries and not (p / MARKER).is_file() and not all(
+                _RESULT_FILE.fullmatch(e) and (p / e).is_file() for e in entries):
             raise ParameterError(
                 f"`{name}` = '{p}' is a non-empty folder that is not an fjr_pin result "
                 f"folder (no {MARKER}); choose a new or empty folder (it would be replaced)"
@@ -186,10 +194,11 @@ def check_result_folder(path: str | os.PathLike[str]) -> dict[str, dict[str, obj
     try:
         rec = json.loads(m.read_text(encoding="utf-8"))
         listed = dict(rec["files"])
-        if rec.get("format") != _MARKER_FORMAT:
-            raise ValueError(rec.get("format"))
-    except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
+        fmt = rec.get("format")
+    except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError) as exc:
         raise ResultFolderError(f"'{m}' is not a valid completion marker ({exc})") from None
+    if fmt != _MARKER_FORMAT:
+        raise ResultFolderError(f"'{m}' is not a completion marker (format {fmt!r})")
     found = _listing(d)
     for fname, meta in listed.items():
         if fname not in found:
@@ -216,3 +225,13 @@ def script_json(value: object) -> str:
                     ("\u2028", "\\u2028"), ("\u2029", "\\u2029")):
         text = text.replace(ch, esc)
     return text
+
+
+def array_text(values: object, precision: int = 4) -> str:
+    """``np.array2string`` of ``values`` rounded to ``precision`` digits, with no
+    negative zeros ("-0." for a value that rounds to zero reads as a sign that is not
+    there): ``[0.1235, 0., -2.]``."""
+    import numpy as np
+
+    a = np.round(np.asarray(values, dtype=float), precision) + 0.0  # -0.0 + 0.0 = 0.0
+    return np.array2string(a, precision=precision, suppress_small=True)

@@ -13,6 +13,7 @@ from typing import Any
 __all__ = [
     "ArgumentError",
     "CampaignError",
+    "CommandLineError",
     "ConfigError",
     "DegreeError",
     "DesignFileError",
@@ -26,6 +27,7 @@ __all__ = [
     "NotFoundError",
     "ObservabilityError",
     "ParameterError",
+    "ResultFolderError",
     "SamplingError",
     "SolverError",
     "StabilizabilityError",

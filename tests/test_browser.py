@@ -108,3 +108,57 @@ def test_page_autoplays(page: Path) -> None:
     assert np.count_nonzero(drawn(early)) > MIN_ROBOT_PIXELS
     assert np.count_nonzero(drawn(late)) > MIN_ROBOT_PIXELS
     assert moved(early, late) > MIN_MOVED_PIXELS
+
+
+# ------------------------------------------------------------------ legend and framing
+class BigSwing:
+    """A 2-DOF run that sweeps the arm far: q1 = 1.4 sin t, q2 = 1.2 sin 1.3t [rad],
+    θ = q + 0.15 (a visible spring twist), q_d lagging by 0.3 s."""
+
+    def __init__(self, t_final: float = 6.0) -> None:
+        self.t = np.arange(0.0, t_final + 5e-4, 1e-2)
+        q = np.column_stack([1.4 * np.sin(self.t), 1.2 * np.sin(1.3 * self.t)])
+        dq = np.gradient(q, self.t, axis=0)
+        self.x = np.column_stack([q, dq, q + 0.15, dq])
+        self.q_d = np.column_stack([1.4 * np.sin(self.t - 0.3), 1.2 * np.sin(1.3 * (self.t - 0.3))])
+
+
+@pytest.fixture(scope="module")
+def arm_page(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    robot = FlexibleJointRobot.from_urdf(URDF_DIR / "yang_fu_2dof.urdf")
+    out = tmp_path_factory.mktemp("browser_arm") / "animation.html"
+    return viz.save_html(robot, BigSwing(), out, grid=False)
+
+
+@pytest.mark.parametrize("t", [1.2, 2.9, 4.6])
+def test_robot_stays_inside_the_frame(arm_page: Path, t: float) -> None:
+    """At three seek times the whole drawing (links and both ghosts) is inside the
+    picture: nothing drawn within 6 px of the border, and the robot is drawn."""
+    img = screenshot(arm_page, arm_page.with_name(f"frame_{t}.png"),
+                     fragment=f"t={t}&controls=0&legend=0")
+    mask = drawn(img)
+    assert np.count_nonzero(mask) > 600  # thin links: ~1 700 pixels at this camera
+    m = 6
+    border = np.concatenate([mask[:m].ravel(), mask[-m:].ravel(), mask[:, :m].ravel(),
+                             mask[:, -m:].ravel()])
+    assert np.count_nonzero(border) == 0, f"{np.count_nonzero(border)} pixels on the border"
+
+
+def test_legend_is_visible_and_hides_layers(arm_page: Path) -> None:
+    """The legend shows its three swatches (link blue, motor orange, reference green) in
+    the bottom-left corner; `hide=motor,reference` removes the ghosts from the scene."""
+    img = screenshot(arm_page, arm_page.with_name("legend.png"), fragment="t=2&controls=0")
+    corner = img[HEIGHT - 160:, :420]
+    r, g, b = corner[..., 0], corner[..., 1], corner[..., 2]
+    blue = (b - r > 0.2) & (b - g > 0.1)
+    orange = (r > 0.8) & (g > 0.45) & (g < 0.8) & (b < 0.5)
+    green = (g - r > 0.25) & (g - b > 0.2)
+    text = np.max(corner, axis=-1) < 0.35  # dark legend text
+    for name, sel in (("blue", blue), ("orange", orange), ("green", green), ("text", text)):
+        assert np.count_nonzero(sel) > 40, name
+    bare = screenshot(arm_page, arm_page.with_name("bare.png"),
+                      fragment="t=2&controls=0&legend=0")
+    only = screenshot(arm_page, arm_page.with_name("only_links.png"),
+                      fragment="t=2&controls=0&legend=0&hide=motor,reference")
+    # the two ghosts are more than a third of the drawing (≈ 1 470 → 610 pixels here)
+    assert np.count_nonzero(drawn(only)) < 0.7 * np.count_nonzero(drawn(bare))

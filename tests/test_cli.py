@@ -351,9 +351,9 @@ def test_view_an_experiment_file_writes_nothing(tmp_path, capsys) -> None:  # ty
 
 
 def test_view_of_a_folder_without_a_run_is_one_line(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
-    """A folder with no run.json: exit 2, one line saying what to pass."""
+    """A folder that is not a complete result folder: exit 2, one line saying what to do."""
     assert main(["view", str(tmp_path), "--no-block"]) == 2
-    _one_line_error(capsys, r"run\.json' does not exist; pass a folder written by")
+    _one_line_error(capsys, r"has no completion marker COMPLETE\.json.*write it again")
 
 
 def test_view_on_a_chosen_port_and_a_busy_port(design_run, capsys) -> None:  # type: ignore[no-untyped-def]

@@ -98,7 +98,7 @@ case(["view", "{foreign}", "--no-block"], "--t-final", [*BAD_NUMBERS, "0"])
 case(["view", "--no-block"], "RESULT_DIR|EXPERIMENT.toml", ["{foreign}"], 2, "marker")
 case(["view", "--no-block"], "RESULT_DIR|EXPERIMENT.toml", ["no_such_dir"], 2,
      "does not exist")
-case(["view", "--no-block"], "--host", ["", "no such host!"])
+case(["view", "{foreign}", "--no-block"], "--host", ["", "no such host!", "example.org"])
 
 
 def _argv(prefix: list[str], option: str, value: str, tmp: Path) -> list[str]:

@@ -71,7 +71,8 @@ def page_commands(html: str) -> list[dict[str, Any]]:
     """The meshcat commands embedded in an exported page, decoded from msgpack."""
     import umsgpack
 
-    m = re.search(r"var cmds = (\[.*?\]);", html, flags=re.S)
+    m = re.search(r'<script type="application/json" id="fjr-commands">(.*?)</script>', html,
+                  flags=re.S)
     assert m is not None, "the page has no embedded command list"
     return [umsgpack.unpackb(base64.b64decode(c)) for c in json.loads(m.group(1))]
 

@@ -20,7 +20,8 @@ and the output folder::
     type = "sin"                 # q_d = offset + amplitude·sin(omega·t + phase)
     amplitude = 1.0              # [rad], scalar or one per joint
     omega = 5.0                  # [rad/s]
-    # or: type = "p2p"; start = [...]; goal = [...]; duration = 2.0  (quintic, [rad], [s])
+    # or: type = "p2p"; start = [...]; goal = [...]; duration = 2.0
+    #     (degree-9 rest-to-rest polynomial; [rad], [s])
 
     [plant]
     relative_error = 0.0         # the simulated plant is robot.perturbed(relative_error, seed)
@@ -53,29 +54,15 @@ expected type and the value found.  Values are checked further (signs, lengths) 
 library objects they are passed to.  A robot ``path`` is relative to the TOML file's
 folder.
 
-:func:`run_experiment` builds everything, simulates and writes into the output folder
-
-=================  =====================================================================
-``metrics.json``   the run's metrics (``e_l2``, ``e_linf``, ``du_l2``, ``du_linf``,
-                   ``u_linf``, …) at the top level, plus ``per_joint``, ``success``,
-                   ``status``, ``message``, ``wall_time``
-``report.md``      a short human-readable summary
-``*.png``          :func:`fjr_pin.viz.save_all_plots` (tracking error, effort, twist, V)
-``animation.html`` :func:`fjr_pin.viz.save_html` (self-contained meshcat page)
-``result.npz``     arrays ``t``, ``x``, ``u``, ``x_star``, ``u_star``, ``q_d``
-``run.json``       ``{"format": "fjr_pin.run", "format_version": 1, "experiment": {…},
-                   "design_file", "metrics", "status"}``; ``experiment`` is the full,
-                   validated configuration (same schema as the TOML, defaults filled in,
-                   the robot path absolute), so the run can be rebuilt and viewed
-                   (``fjr-pin view DIR``, :func:`load_run`).
-=================  =====================================================================
+:func:`run_experiment` builds everything, simulates and writes the result folder of
+:mod:`fjr_pin.sim.folder` (metrics.json, report.md, plots, animation.html, result.npz,
+run.json with the full validated configuration under ``experiment``, and the completion
+marker), which ``fjr-pin view DIR`` and :func:`load_run` read back.
 """
 
 from __future__ import annotations
 
 import difflib
-import json
-import math
 import os
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
@@ -99,7 +86,6 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = [
     "CONTROLLERS",
     "REFERENCES",
-    "RUN_FORMAT_VERSION",
     "SCHEMA",
     "Experiment",
     "ExperimentRun",
@@ -113,8 +99,6 @@ __all__ = [
     "run_experiment",
 ]
 
-#: Version of ``run.json``.
-RUN_FORMAT_VERSION = 1
 
 _REQUIRED_TABLES = ("robot", "reference")
 
@@ -432,50 +416,6 @@ class ExperimentRun:
     files: tuple[Path, ...] = field(default_factory=tuple)
 
 
-def _fmt(v: Any) -> str:
-    if isinstance(v, float):
-        return f"{v:.4g}" if math.isfinite(v) else str(v)
-    return str(v)
-
-
-def _report(run: ExperimentRun, files: Sequence[Path]) -> str:
-    cfg = run.experiment.config
-    res = run.result
-    ctrl = run.controller
-    desc = {k: v for k, v in (ctrl.describe() if hasattr(ctrl, "describe") else {}).items()
-            if not (isinstance(v, float) and math.isnan(v))}
-    lines = [
-        f"# fjr-pin run: {getattr(ctrl, 'name', cfg['controller']['type'])} on "
-        f"{run.robot.name}",
-        "",
-        f"- robot: `{run.robot.name}` (n = {run.robot.n_joints}, "
-        f"K = {np.array2string(np.asarray(run.robot.stiffness), precision=4)} N·m/rad, "
-        f"J = {np.array2string(np.asarray(run.robot.motor_inertia), precision=4)} kg·m²)",
-        "- controller: " + ", ".join(f"{k} = {_fmt(v)}" for k, v in desc.items())
-        if desc else f"- controller: {cfg['controller']['type']}",
-        "- reference: " + ", ".join(f"{k} = {v}" for k, v in cfg["reference"].items()),
-        f"- plant error: ±{100 * cfg['plant']['relative_error']:g} % "
-        f"(seed {cfg['plant']['seed']})",
-        f"- simulation: t_final = {cfg['simulation']['t_final']:g} s, control period "
-        f"{cfg['simulation']['control_period']:g} s",
-    ]
-    if run.experiment.design_file:
-        lines.append(f"- design file: `{run.experiment.design_file}`")
-    lines += [
-        "",
-        f"Status: **{res.status}** — {res.message}" if res.message else
-        f"Status: **{res.status}**",
-        "",
-        "| metric | value |",
-        "|---|---|",
-    ]
-    lines += [f"| {k} | {v:.6g} |" for k, v in res.metrics.items()]
-    lines += ["", "e = q − q_d [rad], Δu = u − u* [N·m]; ‖·‖₂ = (∫|·|²dt)^½, ‖·‖∞ = max "
-              "over t and joints.", "", "## Files", ""]
-    lines += [f"- `{p.name}`" for p in sorted(files)]
-    return "\n".join(lines) + "\n"
-
-
 def _x0(exp: Experiment, ctrl: TrackingController, nx: int) -> np.ndarray | None:
     off = exp.config["simulation"].get("x0_offset")
     if off is None:
@@ -549,15 +489,6 @@ def run_experiment(
     return ExperimentRun(exp, robot, plant, ctrl, result, out, tuple(files))
 
 
-def metrics_record(result: SimulationResult) -> dict[str, Any]:
-    """The content of ``metrics.json``: overall metrics at the top level, then details."""
-    rec: dict[str, Any] = {k: float(v) for k, v in result.metrics.items()}
-    rec["per_joint"] = {k: np.asarray(v).tolist() for k, v in result.metrics_per_joint.items()}
-    rec.update(success=bool(result.success), status=result.status, message=result.message,
-               t_fail=result.t_fail, wall_time=float(result.wall_time))
-    return rec
-
-
 def _value_fn(run: ExperimentRun) -> Callable[[float, np.ndarray], float] | None:
     """V(x − x*(t)) for the value plot.  With one design (fixed schedule) V is evaluated
     once on the whole recorded run (a batch is far faster than one state at a time for a
@@ -571,7 +502,11 @@ def _value_fn(run: ExperimentRun) -> Callable[[float, np.ndarray], float] | None
         return value  # type: ignore[no-any-return]
     res = run.result
     t = np.asarray(res.t, dtype=float)
-    v = np.asarray(designs[0].value(np.asarray(res.x) - np.asarray(res.x_star)), dtype=float)
+    dx = np.asarray(res.x) - np.asarray(res.x_star)
+    finite = np.all(np.isfinite(dx), axis=1)
+    v = np.full(t.size, np.nan)
+    if np.any(finite):
+        v[finite] = np.asarray(designs[0].value(dx[finite]), dtype=float)
 
     def lookup(tk: float, xk: np.ndarray) -> float:
         k = min(int(np.searchsorted(t, tk)), t.size - 1)
@@ -581,74 +516,42 @@ def _value_fn(run: ExperimentRun) -> Callable[[float, np.ndarray], float] | None
 
 
 def write_outputs(run: ExperimentRun, out: Path) -> list[Path]:
-    """Write the files of the module docstring into ``out``; returns their paths."""
-    from fjr_pin import viz
+    """Write the result folder (:mod:`fjr_pin.sim.folder`) into ``out``; returns its files."""
+    from fjr_pin.sim.folder import write_result_folder
 
-    out.mkdir(parents=True, exist_ok=True)
-    res = run.result
     cfg = run.experiment.config
-    files: list[Path] = []
-    p = out / "metrics.json"
-    p.write_text(json.dumps(metrics_record(res), indent=2, allow_nan=True) + "\n")
-    files.append(p)
-    p = out / "result.npz"
-    estimates: dict[str, np.ndarray] = {}
-    if res.y is not None and res.x_hat is not None:
-        estimates = {"y": res.y, "x_hat": res.x_hat}
-    np.savez_compressed(p, t=res.t, x=res.x, u=res.u, x_star=res.x_star, u_star=res.u_star,
-                        q_d=res.q_d, **cast("dict[str, Any]", estimates))
-    files.append(p)
-    from fjr_pin import __version__
-
-    record = {
-        "format": "fjr_pin.run",
-        "format_version": RUN_FORMAT_VERSION,
-        "fjr_pin_version": __version__,
-        "experiment": run.experiment.to_dict(),
-        "design_file": run.experiment.design_file,
-        "status": res.status,
-        "metrics": {k: float(v) for k, v in res.metrics.items()},
-    }
-    p = out / "run.json"
-    p.write_text(json.dumps(record, indent=2, allow_nan=True) + "\n")
-    files.append(p)
-    if cfg["output"]["plots"]:
-        files += viz.save_all_plots(res, out, value_fn=_value_fn(run))
-    if cfg["output"]["animation"]:
-        files.append(viz.save_html(run.robot, res, out / "animation.html"))
-    p = out / "report.md"
-    files.append(p)
-    p.write_text(_report(run, files))
-    return files
+    notes = [
+        f"plant error: ±{100 * cfg['plant']['relative_error']:g} % (seed "
+        f"{cfg['plant']['seed']})",
+        f"simulation: t_final = {cfg['simulation']['t_final']:g} s, control period "
+        f"{cfg['simulation']['control_period']:g} s",
+    ]
+    if run.experiment.design_file:
+        notes.append(f"design file: `{run.experiment.design_file}`")
+    return write_result_folder(
+        out, run.result, robot=run.robot, value_fn=_value_fn(run),
+        experiment=run.experiment.to_dict(), design_file=run.experiment.design_file,
+        notes=notes, plots=bool(cfg["output"]["plots"]),
+        animation=bool(cfg["output"]["animation"]),
+    )
 
 
 # ------------------------------------------------------------------ reading runs
-def load_run(result_dir: str | os.PathLike[str]) -> tuple[Experiment, SimpleNamespace]:
-    """Read ``run.json`` and ``result.npz`` of a folder written by :func:`run_experiment`.
+def load_run(result_dir: str | os.PathLike[str]) -> tuple[Experiment | None, SimpleNamespace]:
+    """Read a result folder (:func:`fjr_pin.sim.folder.read_result_folder`: complete,
+    no symlinks, files as recorded).
 
-    Returns the experiment and a result-like object with ``t``, ``x``, ``u``, ``x_star``,
-    ``u_star``, ``q_d`` (enough for :func:`fjr_pin.viz.serve` / :func:`~fjr_pin.viz.animate`).
+    Returns the experiment (None for a folder of :meth:`SimulationResult.save`) and a
+    result-like object with ``t``, ``x``, ``u``, ``x_star``, ``u_star``, ``q_d`` and
+    ``robot`` (the ``[robot]`` table), enough for :func:`fjr_pin.viz.serve`.
     """
+    from fjr_pin.sim.folder import read_result_folder
+
     d = Path(result_dir)
-    rj, rn = d / "run.json", d / "result.npz"
-    for f in (rj, rn):
-        if not f.is_file():
-            raise NotFoundError(
-                f"'{f}' does not exist; pass a folder written by `fjr-pin simulate` or "
-                f"`fjr-pin run` (it holds run.json and result.npz)"
-            )
-    try:
-        rec = json.loads(rj.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"'{rj}' is not valid JSON: {exc}") from None
-    if not isinstance(rec, dict) or rec.get("format") != "fjr_pin.run":
-        raise ConfigError(f"'{rj}' is not an fjr_pin run record")
-    version = rec.get("format_version")
-    if not isinstance(version, int) or version > RUN_FORMAT_VERSION:
-        raise ConfigError(f"'{rj}' has format version {version!r}; this fjr_pin reads "
-                          f"{RUN_FORMAT_VERSION}; upgrade fjr_pin")
-    exp = Experiment.from_dict(rec["experiment"], source=str(rj), base_dir=d,
-                               design_file=rec.get("design_file"))
-    with np.load(rn, allow_pickle=False) as z:
-        arrays = {k: np.asarray(z[k]) for k in z.files}
-    return exp, SimpleNamespace(**arrays)
+    rec, arrays = read_result_folder(d)
+    arrays.robot = rec["robot"]
+    exp = None
+    if isinstance(rec.get("experiment"), dict):
+        exp = Experiment.from_dict(rec["experiment"], source=str(d / "run.json"), base_dir=d,
+                                   design_file=rec.get("design_file"))
+    return exp, arrays

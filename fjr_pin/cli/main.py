@@ -120,6 +120,17 @@ def path_value(option: str) -> Callable[[str], str]:
     return parse
 
 
+def host_value(text: str) -> str:
+    """An argparse ``type`` for ``--host``: an IP address (or localhost)."""
+    from fjr_pin.viz.server import parse_host
+
+    try:
+        return parse_host(text)
+    except ValueError:
+        raise _bad("--host", "an IP address (127.0.0.1, the default; 0.0.0.0 for every "
+                   "interface)", text) from None
+
+
 def reference_value(text: str) -> dict[str, Any]:
     """An argparse ``type`` for ``--reference``: the spec as a [reference] table, every
     value finite, frequencies >= 0, a duration > 0."""
@@ -166,7 +177,7 @@ _OPTION_OF = {
     "plant.relative_error": "--plant-error", "plant.seed": "--seed",
     "simulation.t_final": "--t-final", "simulation.control_period": "--control-period",
     "simulation.torque_limit": "--torque-limit", "simulation.x0_offset": "--x0-offset",
-    "output.dir": "--out",
+    "output.dir": "--out", "port": "--port", "host": "--host",
 }
 
 
@@ -189,7 +200,9 @@ def cli_words(exc: BaseException, command: str | None) -> str:
         text = re.sub(r"`([A-Za-z_][A-Za-z0-9_.]*)`",
                       lambda m: f"`{_OPTION_OF.get(m.group(1), m.group(1))}`", text)
         text = re.sub(r"\s*\(try `fp\.[^`]*`\)", "", text)
-    elif isinstance(exc, GammaError) and math.isfinite(exc.gamma_star):
+    else:
+        text = text.replace("`out`", "`--out`")
+    if command == "run" and isinstance(exc, GammaError) and math.isfinite(exc.gamma_star):
         text = re.sub(r"\(try `fp\.[^`]*`\)",
                       '(or set gamma = "auto" in [controller])', text)
     return text
@@ -507,71 +520,29 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 # -------------------------------------------------------------- live viewer
-_SERVERS: list[Any] = []
-
-_SERVER_CODE = (
-    "import sys\n"
-    "from meshcat.servers.zmqserver import ZMQWebSocketBridge\n"
-    "b = ZMQWebSocketBridge(host='127.0.0.1', port=int(sys.argv[1]))\n"
-    "print('zmq_url=' + b.zmq_url, flush=True)\n"
-    "print('web_url=' + b.web_url, flush=True)\n"
-    "b.run()\n"
-)
-
-
-def _start_server(port: int) -> str:
-    """Start a meshcat server on 127.0.0.1:``port``; returns its ZMQ URL."""
-    import atexit
-    import subprocess
-
-    from fjr_pin.exceptions import ParameterError
-
-    if not 0 < port < 65536:
-        raise ParameterError(f"`--port` must be in 1..65535, got {port}")
-    proc = subprocess.Popen(
-        [sys.executable, "-c", _SERVER_CODE, str(port)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
-    )
-    assert proc.stdout is not None
-    line = proc.stdout.readline().decode().strip()
-    if not line.startswith("zmq_url="):
-        err = proc.communicate(timeout=10)[1].decode().strip().splitlines()
-        raise ParameterError(
-            f"cannot serve on port {port} ({err[-1] if err else 'server exited'}); choose "
-            "another `--port` or omit it to pick a free one"
-        )
-    proc.stdout.readline()
-    _SERVERS.append(proc)
-    if len(_SERVERS) == 1:
-        atexit.register(close_viewers)
-    return line.split("=", 1)[1]
-
-
 def close_viewers() -> None:
-    """Stop the meshcat servers started by ``view`` (in this process)."""
+    """Stop the meshcat servers started by ``view`` in this process (detached ones too)."""
     from fjr_pin import viz
 
     viz.close_servers()
-    while _SERVERS:
-        proc = _SERVERS.pop()
-        if proc.poll() is None:
-            proc.kill()
-        proc.wait(timeout=10)
 
 
 def cmd_view(args: argparse.Namespace) -> int:
     """Serve the animation of a result folder, or of a freshly run experiment, in meshcat."""
     import time
+    import warnings
     from pathlib import Path
 
     from fjr_pin import viz
-    from fjr_pin.cli.experiment import build_robot, load_experiment, load_run, run_experiment
+    from fjr_pin.cli.experiment import load_experiment, load_run, run_experiment
+    from fjr_pin.sim.folder import robot_from_table
+    from fjr_pin.viz.server import ExposedServerWarning, start_server
 
     target = Path(args.target)
     result: Any
     if target.is_dir():
-        exp, result = load_run(target)
-        robot = build_robot(exp)
+        _, result = load_run(target)
+        robot = robot_from_table(result.robot, target)
     elif target.is_file():
         exp = load_experiment(target)
         if args.t_final is not None:
@@ -581,11 +552,22 @@ def cmd_view(args: argparse.Namespace) -> int:
     else:
         raise NotFoundError(
             f"'{target}' does not exist; pass a result folder of `fjr-pin simulate`/`run` "
-            "or an experiment TOML"
+            "(or of `result.save(dir)`) or an experiment TOML"
         )
-    zmq_url = None if args.port is None else _start_server(args.port)
-    url = viz.serve(robot, result, zmq_url=zmq_url)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ExposedServerWarning)
+        server = start_server(args.host, args.port, detach=args.no_block)
+    for w in caught:
+        print(f"fjr-pin: warning: {w.message}", file=sys.stderr)
+    try:
+        viz.serve(robot, result, zmq_url=server.zmq_url)
+    except BaseException:
+        close_viewers()
+        raise
+    print(f"viewer at {server.web_url}", flush=True)
     if args.no_block:
+        print(f"serving in the background (pid {server.pid}); stop it with `kill "
+              f"{server.pid}`", flush=True)
         return 0
     print("serving; press Ctrl-C to stop", flush=True)
     import signal
@@ -598,7 +580,7 @@ def cmd_view(args: argparse.Namespace) -> int:
         while True:
             time.sleep(0.5)
     except KeyboardInterrupt:
-        print(f"\nstopped {url}")
+        print(f"\nstopped {server.web_url}")
     finally:
         close_viewers()
     return 0
@@ -712,8 +694,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=path_value("--out"), required=True, help="output folder")
     p.add_argument("--no-animation", action="store_true", help="do not write animation.html")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--sensors", type=path_value("--sensors"), help="output feedback: measured signals, a comma list of q, "
-                   "theta, qdot, thetadot (default: the full state)")
+    p.add_argument("--sensors", type=path_value("--sensors"),
+                   help="output feedback: measured signals, a comma list of q, theta, qdot, "
+                   "thetadot (default: the full state)")
     p.add_argument("--noise", type=numbers("--noise", lo=0.0, lo_open=False),
                    help="white measurement noise std [rad, rad/s], scalar or one "
                    "per signal (with --sensors)")
@@ -742,10 +725,15 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("target", metavar="RESULT_DIR|EXPERIMENT.toml")
     p.add_argument("--port", type=integer("--port", 1, 65535),
                    help="web port (default: the first free one from 7000)")
+    p.add_argument("--host", default="127.0.0.1", type=host_value,
+                   help="address the web page listens on (default 127.0.0.1, this machine "
+                   "only; another address is reachable from other machines: a warning "
+                   "is printed)")
     p.add_argument("--t-final", type=number("--t-final", lo=0.0),
                    help="override t_final of an experiment TOML [s]")
     p.add_argument("--no-block", action="store_true",
-                   help="return once the URL is printed (the server lives with this process)")
+                   help="start the server in the background and return once its URL "
+                   "answers; prints the URL and the server's pid (stop it with kill PID)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_view)
     return ap
@@ -771,13 +759,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = get_argument_parser().parse_args(argv)
         return int(args.func(args))
-    except KeyboardInterrupt:
-        # Ctrl-C: one line and the shell's convention 128 + SIGINT; files are written
-        # atomically, so an interrupted command leaves no partial file behind
-        if args.debug:
-            raise
-        print("fjr-pin: interrupted", file=sys.stderr)
-        return 130
     except BrokenPipeError:
         # the reader went away (`fjr-pin robots | head`): stop quietly, like other tools
         try:
@@ -786,6 +767,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             pass
         return 0
     except KeyboardInterrupt:
+        # Ctrl-C: one line and the shell's convention 128 + SIGINT; files and result
+        # folders are written atomically, so an interrupted command leaves no partial one
         if debug:
             raise
         print("fjr-pin: interrupted", file=sys.stderr)

@@ -72,7 +72,6 @@ only through degree ``d − 1``, since they multiply at least one deviation).
 
 from __future__ import annotations
 
-import math
 import time
 import warnings
 from typing import TYPE_CHECKING, Any

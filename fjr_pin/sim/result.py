@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -69,6 +71,10 @@ class SimulationResult:
     x_hat, estimation_error : (K+1, 4n) ndarrays or None
         The controller's estimate x̂_k (from its ``estimate``, e.g.
         :class:`~fjr_pin.control.ObserverBased`) and x̂ − x; NaN where there is none.
+    robot, controller, reference : dict or None
+        What the run was made of, as plain data (:mod:`fjr_pin.sim.folder`): a
+        ``[robot]`` table that rebuilds the design robot, the controller's description
+        (name, γ, gains …) and a ``[reference]`` table; :meth:`save` writes them.
     """
 
     t: FloatArray
@@ -94,6 +100,9 @@ class SimulationResult:
     y: FloatArray | None = None
     x_hat: FloatArray | None = None
     estimation_error: FloatArray | None = None
+    robot: dict[str, Any] | None = field(default=None, repr=False, compare=False)
+    controller: dict[str, Any] | None = field(default=None, repr=False, compare=False)
+    reference: dict[str, Any] | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("t", "x", "u", "w", "x_star", "u_star", "q_d", "e", "du"):
@@ -131,6 +140,31 @@ class SimulationResult:
             if arr is not None:
                 out[name] = arr.tolist()
         return out
+
+    def save(
+        self,
+        directory: str | os.PathLike[str],
+        *,
+        robot: Any = None,
+        value_fn: Callable[[float, np.ndarray], float] | None = None,
+        plots: bool = True,
+        animation: bool = True,
+    ) -> Path:
+        """Write the result folder that ``fjr-pin simulate --out`` writes and ``fjr-pin
+        view DIR`` opens (metrics.json, report.md, plots, animation.html, result.npz,
+        run.json and the completion marker; :mod:`fjr_pin.sim.folder`).
+
+        ``robot`` draws the animation (default: the robot rebuilt from :attr:`robot`);
+        ``value_fn(t, x)`` adds the plot of V along the run (e.g.
+        ``HinfTrackingController.value``).  ``directory`` must be new, empty, or an earlier
+        result folder, which is replaced whole; an interruption leaves the earlier one.
+        Returns ``Path(directory)``.
+        """
+        from fjr_pin.sim.folder import write_result_folder
+
+        write_result_folder(directory, self, robot=robot, value_fn=value_fn, plots=plots,
+                            animation=animation)
+        return Path(directory)
 
     def save_csv(self, path: str | Path) -> Path:
         """Write t, x, u, q_d, e, du, one row per recorded time, to ``path`` (CSV).

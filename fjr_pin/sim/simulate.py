@@ -91,6 +91,7 @@ from fjr_pin.control.base import Controller, TrackingController
 from fjr_pin.control.sampled import warn_if_undersampled
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
+from fjr_pin.sim.folder import describe_controller, describe_reference, describe_robot
 from fjr_pin.sim.integrators import DOPRI5_A as _A
 from fjr_pin.sim.integrators import DOPRI5_C as _C
 from fjr_pin.sim.integrators import DOPRI5_E as _E
@@ -344,6 +345,9 @@ def simulate(
         t_fail=run.t_fail, wall_time=time.perf_counter() - t_start, n_steps=run.n_steps,
         n_rejected=run.n_rejected, metrics=met.overall, metrics_per_joint=met.per_joint,
         timings=run.timings, control_period=h, **log.result_fields(t_arr, run.x),
+        robot=describe_robot(getattr(controller, "robot", None) or plant),
+        controller=describe_controller(controller),
+        reference=describe_reference(getattr(controller, "reference", None)),
     )
 
 

@@ -50,15 +50,18 @@ def _figure(rows: int = 1, cols: int = 1, *, height: float = 2.2, width: float =
 
 
 def _save(fig: Any, path: str | os.PathLike[str], svg: bool) -> list[Path]:
+    from fjr_pin._io import atomic_path
+
     out = Path(path)
     if out.suffix.lower() not in (".png", ".svg"):
         out = out.with_suffix(out.suffix + ".png") if out.suffix else out.with_suffix(".png")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=110)
     paths = [out]
     if svg and out.suffix.lower() != ".svg":
         s = out.with_suffix(".svg")
-        fig.savefig(s)
+        with atomic_path(s) as tmp:
+            fig.savefig(tmp)
         paths.append(s)
     return paths
 
@@ -69,7 +72,18 @@ def _arr(result: Any, name: str, width: int | None = None) -> np.ndarray:
     if a.ndim != 2 or a.shape[0] != t.size or (width is not None and a.shape[1] != width):
         want = f"({t.size}, {width if width is not None else 'n'})"
         raise DimensionError(f"`result.{name}` must have shape {want}, found {a.shape}.")
-    return a
+    return _drawable(a)
+
+
+#: Values beyond this magnitude (a diverged run) are not drawn: matplotlib cannot place
+#: ticks on an axis near the float range.
+_DRAW_LIMIT = 1e100
+
+
+def _drawable(a: np.ndarray) -> np.ndarray:
+    """``a`` with non-finite entries and entries beyond ±1e100 replaced by NaN (gaps)."""
+    with np.errstate(invalid="ignore"):
+        return np.where(np.abs(a) <= _DRAW_LIMIT, a, np.nan)
 
 
 def _n(result: Any) -> int:
@@ -110,7 +124,7 @@ def plot_tracking_error(result: Any, path: str | os.PathLike[str], *,
         axes[0].legend(fontsize="small", ncol=2)
     axes[-1].set_xlabel("t [s]")
     m = getattr(result, "metrics", {}) or {}
-    extra = f"  ‖e‖∞ = {m['e_linf']:.3g} rad, ‖e‖₂ = {m['e_l2']:.3g} rad·s^½" if (
+    extra = f"  ‖e‖∞ = {m['e_linf']:.3g} rad, ‖e‖₂ = {m['e_l2']:.3g} rad·√s" if (
         "e_linf" in m and "e_l2" in m) else ""
     fig.suptitle(_title(result, "Link tracking error e = q − q_d") + extra, fontsize="medium")
     return _save(fig, path, svg)
@@ -193,8 +207,10 @@ def plot_value(result: Any, value_fn: Callable[[float, np.ndarray], float],
     (``HinfTrackingController.value`` subtracts x*(t) itself).  Log scale if V > 0."""
     n = _n(result)
     t = np.asarray(result.t, dtype=float)
-    x = _arr(result, "x", 4 * n)
-    v = np.array([float(value_fn(float(tk), xk)) for tk, xk in zip(t, x, strict=True)])
+    _arr(result, "x", 4 * n)  # shape check
+    raw = np.asarray(result.x, dtype=float)  # x of a diverged run may overflow
+    v = _drawable(np.array([float(value_fn(float(tk), xk)) if np.all(np.isfinite(xk))
+                            else math.nan for tk, xk in zip(t, raw, strict=True)]))
     fig, axes = _figure(1, 1, height=3.0)
     ax = axes[0, 0]
     ax.plot(t, v, lw=1.2, color="C3")

@@ -31,8 +31,8 @@ The matplotlib figures are in :mod:`fjr_pin.viz.plots`.
 
 from __future__ import annotations
 
-import base64
-import json
+import contextlib
+import io
 import math
 import os
 import re
@@ -44,7 +44,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from fjr_pin._io import atomic_write_text
 from fjr_pin.exceptions import ArgumentError, DimensionError, ModelError, ParameterError
+from fjr_pin.viz.page import page_html
 
 if TYPE_CHECKING:  # pragma: no cover
     import meshcat
@@ -334,7 +336,8 @@ class _OfflineWindow:
         return out + anims
 
     def get_scene(self) -> str:
-        return _page(self.commands(), self.info)
+        title = f"fjr_pin: {self.info['robot']}" if "robot" in self.info else "fjr_pin"
+        return page_html(self.commands(), self.info, title=title)
 
     def wait(self) -> str:
         raise ParameterError(
@@ -351,56 +354,6 @@ class _OfflineWindow:
 
     def close(self) -> None:
         pass
-
-
-_SEEK_JS = r"""
-(function () {
-  var cmds = %(commands)s;
-  for (var i = 0; i < cmds.length; i++) {
-    var s = atob(cmds[i]), a = new Uint8Array(s.length);
-    for (var k = 0; k < s.length; k++) a[k] = s.charCodeAt(k);
-    viewer.handle_command_bytearray(a);
-  }
-  window.fjrAnimation = %(info)s;
-  var cam = window.fjrAnimation.camera;
-  if (cam) {
-    viewer.camera.position.set(cam.position[0], cam.position[1], cam.position[2]);
-    viewer.controls.target.set(cam.target[0], cam.target[1], cam.target[2]);
-    viewer.controls.update();
-    viewer.set_dirty();
-  }
-  window.fjrSeek = function (t) {
-    var an = viewer.animator;
-    an.pause();
-    an.seek(t);
-    an.display_progress(t);
-  };
-  function fromHash() {
-    var p = new URLSearchParams(window.location.hash.replace(/^#/, ""));
-    if (p.has("t")) window.fjrSeek(parseFloat(p.get("t")));
-    if (p.get("controls") === "0") viewer.gui.domElement.style.display = "none";
-  }
-  fromHash();
-  window.addEventListener("hashchange", fromHash);
-})();
-"""
-
-
-def _page(commands: Sequence[bytes], info: Mapping[str, Any] | None = None) -> str:
-    """A self-contained HTML page: meshcat's viewer inline, the scene, the seek hook."""
-    from meshcat.servers.zmqserver import VIEWER_ROOT
-
-    js = Path(VIEWER_ROOT, "main.min.js").read_text(encoding="utf-8")
-    payload = json.dumps([base64.b64encode(c).decode("ascii") for c in commands])
-    script = _SEEK_JS % {"commands": payload, "info": json.dumps(dict(info or {}))}
-    return (
-        "<!DOCTYPE html>\n<html>\n<head><meta charset=\"utf-8\"><title>fjr_pin</title>\n"
-        "<style>body {margin: 0;} #meshcat-pane {width: 100vw; height: 100vh; "
-        "overflow: hidden;}</style>\n</head>\n<body>\n<div id=\"meshcat-pane\"></div>\n"
-        f"<script>\n{js}\n</script>\n<script>\n"
-        "var viewer = new MeshCat.Viewer(document.getElementById(\"meshcat-pane\"));\n"
-        f"{script}</script>\n</body>\n</html>\n"
-    )
 
 
 def offline_visualizer() -> meshcat.Visualizer:
@@ -532,7 +485,26 @@ def _material(color: Sequence[float]) -> Any:
 
     r, gg, b, a = (float(c) for c in color)
     rgb = (int(round(255 * r)) << 16) | (int(round(255 * gg)) << 8) | int(round(255 * b))
-    return g.MeshLambertMaterial(color=rgb, opacity=a, transparent=a < 1.0)
+    if a >= 1.0:
+        return g.MeshLambertMaterial(color=rgb, opacity=a, transparent=False)
+    # translucent ghosts write no depth: overlapping surfaces of one ghost (and of the
+    # two ghosts) blend evenly instead of hiding each other in a mottled pattern
+    return g.MeshLambertMaterial(color=rgb, opacity=a, transparent=True, depthWrite=False)
+
+
+def _css(color: Sequence[float]) -> str:
+    r, g, b = (float(c) for c in color[:3])
+    a = float(color[3]) if len(color) > 3 else 1.0
+    return f"rgba({round(255 * r)}, {round(255 * g)}, {round(255 * b)}, {max(a, 0.75):.2f})"
+
+
+#: Legend text of each layer (the page shows it beside the layer's colour).
+LAYER_LABELS: dict[str, str] = {
+    "link": "links at q(t)",
+    "motor": "motor ghost at θ(t): offset from the links by the spring twist q − θ, "
+             "not a tracking error",
+    "reference": "reference ghost at q_d(t): its gap to the links is the tracking error",
+}
 
 
 def _geometry(part: VisualPart) -> Any:
@@ -547,35 +519,56 @@ def _geometry(part: VisualPart) -> Any:
     return g.TriangularMeshGeometry(part.vertices, part.faces)
 
 
-def _camera_view(
-    robot: FlexibleJointRobot, parts: Sequence[VisualPart], qs: Sequence[np.ndarray]
-) -> dict[str, list[float]]:
-    """Camera position and orbit target, in the camera parent's frame (meshcat rotates the
-    camera node by Rx(π/2): local (x, y, z) is world (x, −z, y))."""
+def _part_points(p: VisualPart) -> np.ndarray:
+    """Points (M, 3) of a shape in its own frame: the corners of its bounding box, or
+    (for meshes) up to 200 of its vertices."""
+    if p.vertices is not None:
+        return np.asarray(p.vertices[:: max(1, len(p.vertices) // 200)], dtype=float)
+    if p.kind == "cylinder":  # meshcat cylinders run along y
+        half = np.array([p.size[1], p.size[0] / 2, p.size[1]])
+    elif p.kind == "sphere":
+        half = np.full(3, p.size[0])
+    else:
+        half = np.asarray(p.size, dtype=float) / 2
+    signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)])
+    return np.asarray(signs * half, dtype=float)
+
+
+def _extreme_poses(Q: np.ndarray, budget: int = 40) -> np.ndarray:
+    """Frames of ``Q`` (K, n) that bound the motion: each joint's minimum and maximum,
+    plus up to ``budget`` evenly spaced frames."""
+    idx = set(np.linspace(0, len(Q) - 1, min(budget, len(Q))).astype(int).tolist())
+    idx |= set(np.argmin(Q, axis=0).tolist()) | set(np.argmax(Q, axis=0).tolist())
+    return np.asarray(Q[sorted(idx)])
+
+
+def scene_bounds(robot: FlexibleJointRobot, parts: Sequence[VisualPart],
+                 qs: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) corners [m] of the world box holding every shape of ``robot`` at the
+    poses ``qs`` (forward kinematics of each shape's bounding points)."""
     model, data = robot.model, robot.model.createData()
-    pts = [np.zeros(3)]
+    pts = [np.zeros((1, 3))]
+    local = [(p, _part_points(p)) for p in parts]
     for q in qs:
         pin.forwardKinematics(model, data, q)
-        pin.updateFramePlacements(model, data)
-        pts += [np.asarray(data.oMi[j].translation) for j in range(model.njoints)]
-        pts += [np.asarray(f.translation) for f in data.oMf]
-        for p in parts:
+        pts.append(np.array([data.oMi[j].translation for j in range(model.njoints)]))
+        for p, P in local:
             M = np.asarray(data.oMi[p.joint].homogeneous) @ p.placement
-            if p.vertices is not None:
-                pts += list((M[:3, :3] @ p.vertices[:: max(1, len(p.vertices) // 50)].T).T
-                            + M[:3, 3])
-            else:
-                pts.append(M[:3, 3])
-    P = np.array(pts)
-    center = 0.5 * (P.min(axis=0) + P.max(axis=0))
-    reach = max(float(np.max(np.linalg.norm(P - center, axis=1))), 0.2) + 0.1
+            pts.append(P @ M[:3, :3].T + M[:3, 3])
+    allp = np.vstack(pts)
+    return allp.min(axis=0), allp.max(axis=0)
+
+
+def _camera_view(lower: np.ndarray, upper: np.ndarray) -> dict[str, list[float]]:
+    """Camera position and orbit target for a scene whose box [lower, upper] is centred
+    on the origin, in the camera parent's frame (meshcat rotates the camera node by
+    Rx(π/2): local (x, y, z) is world (x, −z, y)).  The distance fits the box's
+    circumscribed sphere into meshcat's 75° vertical field of view with a margin."""
+    radius = max(0.5 * float(np.linalg.norm(upper - lower)), 0.2)
     d = np.array([0.35, -1.0, 0.45])
-    eye = center + 1.6 * reach * d / np.linalg.norm(d)
-
-    def local(w: np.ndarray) -> list[float]:
-        return [float(w[0]), float(w[2]), float(-w[1])]
-
-    return {"position": local(eye), "target": local(center)}
+    eye = 2.0 * radius * d / np.linalg.norm(d)
+    return {"position": [float(eye[0]), float(eye[2]), float(-eye[1])],
+            "target": [0.0, 0.0, 0.0]}
 
 
 def animate(
@@ -678,16 +671,28 @@ def _draw(
     vis["/Background"].set_property("bottom_color", list(_BACKGROUND))
     vis["/Grid"].set_property("visible", bool(grid))
     vis["/Axes"].set_property("visible", False)
-    qs = [Q[k] for Q in layers.values() for k in range(0, len(Q), 5)]
-    view = _camera_view(robot, parts, qs)
-    # meshcat's orbit target stays at the origin in a live viewer; the page moves it
+    lower, upper = scene_bounds(robot, parts, [q for Q in layers.values()
+                                               for q in _extreme_poses(Q)])
+    # centre the scene on the origin, where meshcat's orbit target sits (the live viewer
+    # cannot move it), and put the camera where it sees the whole box
+    shift = np.eye(4)
+    shift[:3, 3] = -0.5 * (lower + upper)
+    root.set_transform(shift)
+    vis["/Grid"].set_transform(shift)
+    view = _camera_view(lower, upper)
     vis["/Cameras/default/rotated/<object>"].set_property("position", view["position"])
     vis.set_animation(anim, play=play, repetitions=math.inf if loop else 1)
     if isinstance(vis.window, _OfflineWindow):
         t = np.asarray(result.t, dtype=float)
+        drawn = [
+            {"name": layer, "label": LAYER_LABELS[layer],
+             "css": _css(tuple((colors or {}).get(layer, LAYERS[layer])))}
+            for layer in layers
+        ]
         vis.window.info = {"robot": robot.name, "n_joints": robot.n_joints,
                            "duration": float(t[-1] - t[0]), "t0": float(t[0]),
-                           "fps": float(anim.default_framerate), "camera": view}
+                           "fps": float(anim.default_framerate), "camera": view,
+                           "bounds": [lower.tolist(), upper.tolist()], "layers": drawn}
     return view
 
 
@@ -704,44 +709,50 @@ def save_html(
     if "vis" in kwargs:
         raise ArgumentError("save_html() builds its own offline visualizer; do not pass `vis`.")
     vis = animate(robot, result, **kwargs)
-    html = vis.static_html()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(html, encoding="utf-8")
-    return out
+    return atomic_write_text(path, vis.static_html())
 
 
 _LIVE: list[Any] = []
 
 
-def serve(robot: FlexibleJointRobot, result: Any, *, zmq_url: str | None = None,
+def serve(robot: FlexibleJointRobot, result: Any, *, host: str = "127.0.0.1",
+          port: int | None = None, zmq_url: str | None = None, detach: bool = False,
           **kwargs: Any) -> str:
     """Start a meshcat server on loopback, animate ``result`` in it and return its URL.
 
-    Does not block; the server runs while this process lives (or until
-    :func:`close_servers`).  ``zmq_url`` connects to a running ``meshcat-server``
-    instead.  ``kwargs`` go to :func:`animate`.
+    The server (:func:`fjr_pin.viz.server.start_server`) listens on ``host`` (default
+    127.0.0.1; another address is a :class:`~fjr_pin.viz.server.ExposedServerWarning`)
+    and ``port`` (default: the first free one from 7000); the scene is sent over ZMQ on
+    127.0.0.1 and is complete when this returns, and the URL answers.  The server stops
+    with :func:`close_servers` or at exit, unless ``detach`` (then it outlives this
+    process).  ``zmq_url`` sends to an already running server instead.  ``kwargs`` go to
+    :func:`animate`.
     """
     import meshcat
 
+    from fjr_pin.viz.server import start_server
+
     _result_arrays(robot, result)  # fail before starting a server
-    vis = meshcat.Visualizer(zmq_url=zmq_url)
+    url = None
+    if zmq_url is None:
+        server = start_server(host, port, detach=detach)
+        zmq_url, url = server.zmq_url, server.web_url
+    with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its URL
+        vis = meshcat.Visualizer(zmq_url=zmq_url)
     _LIVE.append(vis)
     animate(robot, result, vis=vis, **kwargs)
-    url = vis.url()
-    print(f"fjr_pin: meshcat viewer at {url}")
-    return str(url)
+    return str(url or vis.url())
 
 
 def close_servers() -> None:
-    """Stop the meshcat servers started by :func:`serve`."""
+    """Stop the meshcat servers started by :func:`serve` (detached ones too) and close
+    the connections to them."""
+    from fjr_pin.viz.server import stop_servers
+
     while _LIVE:
         vis = _LIVE.pop()
-        proc = getattr(vis.window, "server_proc", None)
         try:
             vis.window.zmq_socket.close(linger=0)
-        except Exception:  # pragma: no cover - best effort
+        except Exception:  # pragma: no cover - best effort  # noqa: S110
             pass
-        if proc is not None:
-            proc.kill()
-            proc.wait(timeout=10)
+    stop_servers()

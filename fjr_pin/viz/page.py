@@ -1,0 +1,141 @@
+"""The self-contained animation page (``animation.html``): meshcat's viewer inline, the
+scene, a legend with a time read-out and layer switches, and the seek hook.
+
+Everything the page shows that comes from data (robot and joint names, the keyframes,
+the camera) is embedded as JSON in ``<script type="application/json">`` elements through
+:func:`fjr_pin._io.script_json` (``<``, ``>``, ``&``, U+2028/9 escaped, so no name can
+close the script or open a comment), read with ``JSON.parse``, and put into the page as
+text nodes (``textContent``), never as markup.
+
+URL fragment (``animation.html#t=1.25&controls=0``):
+
+* ``t=SECONDS`` pauses at that time (seconds from the start of the run);
+* ``controls=0`` hides meshcat's control panel; ``legend=0`` hides the legend;
+* ``hide=motor,reference`` hides layers (the legend's check boxes do the same).
+
+``window.fjrSeek(t)`` seeks from a browser console; ``window.fjrAnimation`` holds the
+page's data (robot, duration, camera, layers).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from fjr_pin._io import script_json
+
+__all__ = ["page_html"]
+
+_STYLE = """
+body {margin: 0;}
+#meshcat-pane {width: 100vw; height: 100vh; overflow: hidden;}
+#fjr-legend {position: absolute; left: 10px; bottom: 10px; padding: 6px 10px;
+  background: rgba(255, 255, 255, 0.9); border: 1px solid #999; border-radius: 4px;
+  font: 13px/1.5 sans-serif; color: #222; max-width: 46em;}
+#fjr-legend .fjr-title {font-weight: bold;}
+#fjr-legend label {display: block; cursor: pointer;}
+#fjr-legend .fjr-swatch {display: inline-block; width: 1.6em; height: 0.9em;
+  margin: 0 0.4em; vertical-align: middle; border: 1px solid #555;}
+#fjr-legend .fjr-time {font-variant-numeric: tabular-nums; margin-top: 2px;}
+"""
+
+_SCRIPT = r"""
+(function () {
+  function data(id) { return JSON.parse(document.getElementById(id).textContent); }
+  var cmds = data("fjr-commands");
+  for (var i = 0; i < cmds.length; i++) {
+    var s = atob(cmds[i]), a = new Uint8Array(s.length);
+    for (var k = 0; k < s.length; k++) a[k] = s.charCodeAt(k);
+    viewer.handle_command_bytearray(a);
+  }
+  var info = data("fjr-info");
+  window.fjrAnimation = info;
+  var cam = info.camera;
+  if (cam) {
+    viewer.camera.position.set(cam.position[0], cam.position[1], cam.position[2]);
+    viewer.controls.target.set(cam.target[0], cam.target[1], cam.target[2]);
+    viewer.controls.update();
+    viewer.set_dirty();
+  }
+  var legend = document.getElementById("fjr-legend");
+  function add(tag, cls, text, parent) {
+    var el = document.createElement(tag);
+    if (cls) el.className = cls;
+    if (text !== null) el.textContent = text;  // text nodes only, never markup
+    (parent || legend).appendChild(el);
+    return el;
+  }
+  if (info.robot !== undefined) {
+    add("div", "fjr-title", info.robot + " (" + info.n_joints + " joint" +
+        (info.n_joints === 1 ? ")" : "s)"));
+  }
+  function setLayer(name, on) {
+    viewer.scene_tree.find(["meshcat", "fjr", name]).object.visible = on;
+    viewer.set_dirty();
+  }
+  (info.layers || []).forEach(function (layer) {
+    var row = add("label", "fjr-row", null);
+    var box = add("input", null, null, row);
+    box.type = "checkbox";
+    box.checked = true;
+    box.setAttribute("data-layer", layer.name);
+    box.addEventListener("change", function () { setLayer(layer.name, box.checked); });
+    add("span", "fjr-swatch", null, row).style.background = layer.css;
+    add("span", null, layer.label, row);
+  });
+  var clock = add("div", "fjr-time", "");
+  var t0 = info.t0 || 0, dur = info.duration || 0;
+  function showTime() {
+    var t = Math.min(dur, viewer.animator.time || 0);
+    clock.textContent = "t = " + (t0 + t).toFixed(2) + " s  (of " + (t0 + dur).toFixed(2) +
+      " s)";
+  }
+  setInterval(showTime, 50);
+  window.fjrSeek = function (t) {
+    var an = viewer.animator;
+    an.pause();
+    an.seek(t);
+    an.display_progress(t);
+    showTime();
+  };
+  function fromHash() {
+    var p = new URLSearchParams(window.location.hash.replace(/^#/, ""));
+    if (p.has("t")) window.fjrSeek(parseFloat(p.get("t")));
+    if (p.get("controls") === "0") viewer.gui.domElement.style.display = "none";
+    legend.style.display = p.get("legend") === "0" ? "none" : "";
+    var hide = (p.get("hide") || "").split(",");
+    legend.querySelectorAll("input[data-layer]").forEach(function (box) {
+      var on = hide.indexOf(box.getAttribute("data-layer")) < 0;
+      box.checked = on;
+      setLayer(box.getAttribute("data-layer"), on);
+    });
+  }
+  fromHash();
+  showTime();
+  window.addEventListener("hashchange", fromHash);
+})();
+"""
+
+
+def page_html(commands: Sequence[bytes], info: Mapping[str, Any] | None = None,
+              *, title: str = "fjr_pin") -> str:
+    """The page: meshcat's ``main.min.js`` inline, ``commands`` (msgpack scene commands)
+    and ``info`` (robot, n_joints, t0, duration, camera, layers) as escaped JSON."""
+    from meshcat.servers.zmqserver import VIEWER_ROOT
+
+    js = Path(VIEWER_ROOT, "main.min.js").read_text(encoding="utf-8")
+    payload = script_json([base64.b64encode(c).decode("ascii") for c in commands])
+    return (
+        "<!DOCTYPE html>\n<html>\n<head><meta charset=\"utf-8\">"
+        f"<title>{html.escape(title)}</title>\n<style>{_STYLE}</style>\n</head>\n<body>\n"
+        "<div id=\"meshcat-pane\"></div>\n<div id=\"fjr-legend\"></div>\n"
+        f"<script type=\"application/json\" id=\"fjr-commands\">{payload}</script>\n"
+        f"<script type=\"application/json\" id=\"fjr-info\">{script_json(dict(info or {}))}"
+        "</script>\n"
+        f"<script>\n{js}\n</script>\n<script>\n"
+        "var viewer = new MeshCat.Viewer(document.getElementById(\"meshcat-pane\"));\n"
+        f"{_SCRIPT}</script>\n</body>\n</html>\n"
+    )
