@@ -200,6 +200,7 @@ def cli_words(exc: BaseException, command: str | None) -> str:
         text = re.sub(r"`([A-Za-z_][A-Za-z0-9_.]*)`",
                       lambda m: f"`{_OPTION_OF.get(m.group(1), m.group(1))}`", text)
         text = re.sub(r"\s*\(try `fp\.[^`]*`\)", "", text)
+        text = re.sub(r"(?<![`\w-])control_period(?![`\w])", "`--control-period`", text)
     else:
         text = text.replace("`out`", "`--out`")
     if command == "run" and isinstance(exc, GammaError) and math.isfinite(exc.gamma_star):
