@@ -324,7 +324,7 @@ def test_cli_simulate_with_sensors_equals_a_direct_run(tmp_path, capsys) -> None
         (["--sensors", "qdot"], "unobservable.*add 'q' or 'theta'"),
         (["--sensors", "q,tehta"], "Did you mean 'theta'"),
         (["--noise", "1e-4"], "needs --sensors"),
-        (["--sensors", "q", "--noise", "-1"], "noise_std"),
+        (["--sensors", "q", "--noise", "-1"], "`--noise` must be .* >= 0"),
     ],
 )
 def test_cli_sensor_errors_are_one_line(extra, match, tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]

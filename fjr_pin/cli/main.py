@@ -177,7 +177,8 @@ _OPTION_OF = {
     "plant.relative_error": "--plant-error", "plant.seed": "--seed",
     "simulation.t_final": "--t-final", "simulation.control_period": "--control-period",
     "simulation.torque_limit": "--torque-limit", "simulation.x0_offset": "--x0-offset",
-    "output.dir": "--out", "port": "--port", "host": "--host",
+    "output.dir": "--out", "port": "--port", "host": "--host", "measure": "--sensors",
+    "noise_std": "--noise", "resolution": "--resolution", "observer": "--observer",
 }
 
 

@@ -504,6 +504,7 @@ LAYER_LABELS: dict[str, str] = {
     "motor": "motor ghost at θ(t): offset from the links by the spring twist q − θ, "
              "not a tracking error",
     "reference": "reference ghost at q_d(t): its gap to the links is the tracking error",
+    "estimate": "estimate ghost at q̂(t): the observer's estimate of the links",
 }
 
 
@@ -686,7 +687,7 @@ def _draw(
         t = np.asarray(result.t, dtype=float)
         drawn = [
             {"name": layer, "label": LAYER_LABELS[layer],
-             "css": _css(tuple((colors or {}).get(layer, LAYERS[layer])))}
+             "css": _css(tuple((colors or {}).get(layer, _COLORS[layer])))}
             for layer in layers
         ]
         vis.window.info = {"robot": robot.name, "n_joints": robot.n_joints,
