@@ -184,11 +184,12 @@ def test_command_lines_are_found() -> None:
 def test_command_line_parses(line: int, command: str) -> None:
     """Every command shown (blocks and prose) is accepted by the argument parser."""
     from fjr_pin.cli import get_argument_parser
+    from fjr_pin.exceptions import CommandLineError
 
     argv = to_argv(command, quick=False)
     try:
         get_argument_parser().parse_args(argv)
-    except SystemExit:
+    except (SystemExit, CommandLineError):
         pytest.fail(f"README.md line {line}: `{command}` does not parse", pytrace=False)
 
 
