@@ -10,7 +10,7 @@
   with quick settings: ``--t-final`` at most 0.3 s, ``view`` with ``--no-block`` on a
   free port, optional ``[...]`` parts included, placeholders (DIR, EXPERIMENT.toml)
   replaced.  ``reproduce`` lines are checked to be run with ``--quick`` by
-  ``tests/test_studies.py`` (a full study takes minutes).  Inline `fjr-pin SUB ARG...`
+  ``tests/test_studies.py`` (a full study takes minutes).  Inline `fjr-pin ... --option`
   code spans in the prose must at least parse.
 """
 
@@ -168,10 +168,10 @@ def to_argv(command: str, *, quick: bool) -> list[str]:
 
 
 CLI_LINES = command_lines(README.read_text(encoding="utf-8"))
-# inline spans that are whole commands (a subcommand and its arguments), not mentions
-# of a subcommand's name such as `fjr-pin simulate`
+# inline spans that are whole commands (with options), not mentions of a subcommand such
+# as `fjr-pin simulate` or `fjr-pin reproduce suite`
 INLINE = [(n, c) for n, c in inline_commands(README.read_text(encoding="utf-8"))
-          if len(c.split()) >= 3 and "…" not in c and "..." not in c]
+          if " --" in c and "…" not in c and "..." not in c]
 
 
 def test_command_lines_are_found() -> None:
