@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -36,6 +38,14 @@ def test_design_writes_a_loadable_design(tmp_path, capsys) -> None:  # type: ign
     np.testing.assert_allclose(d.feedback(x), ref.feedback(x), rtol=1e-10)
 
 
+def test_design_output_has_no_negative_zeros(capsys) -> None:  # type: ignore[no-untyped-def]
+    """`design` at q = -0.0 (and its real eigenvalues, imaginary part ±0) prints no "-0"."""
+    assert main(["design", "spong_1dof", "--degree", "1", "--q", "-0.0", "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "q = [0.]" in text
+    assert re.search(r"-0(?:\.0*)?(?![0-9.])", text) is None, text
+
+
 @pytest.mark.parametrize(
     ("argv", "match"),
     [
@@ -58,7 +68,6 @@ def test_user_errors_are_one_line_and_exit_2(argv, match, capsys) -> None:  # ty
 
 # ------------------------------------------------------------------ simulate
 import json  # noqa: E402
-import re  # noqa: E402
 import tomllib  # noqa: E402
 import urllib.request  # noqa: E402
 from pathlib import Path  # noqa: E402

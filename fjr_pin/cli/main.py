@@ -261,7 +261,8 @@ def cmd_design(args: argparse.Namespace) -> int:
     problem = HinfProblem(sys_, gamma, state_weight, None, input_weight)
     design = solve_hji(problem, degree=args.degree, progress=not args.quiet)
     print(f"robot            {robot.name} ({n} joints, n = {robot.nx} states)")
-    print(f"operating point  q = {np.array2string(q, precision=4)} (equilibrium)")
+    # "+ 0.0" turns IEEE negative zeros into zeros, so nothing prints as "-0."
+    print(f"operating point  q = {np.array2string(np.asarray(q) + 0.0, precision=4)} (equilibrium)")
     print(f"gamma*           {gstar:.6g}")
     print(f"gamma            {gamma:.6g}")
     print(f"degree           {args.degree} (V of degree {args.degree + 1})")
@@ -273,7 +274,8 @@ def cmd_design(args: argparse.Namespace) -> int:
     print(f"solve times      {times}")
     eig = np.sort_complex(design.closed_loop_eigenvalues)
     print(f"closed loop      max Re λ = {eig.real.max():.4g}")
-    print("eigenvalues      " + ", ".join(f"{e.real:.4g}{e.imag:+.4g}j" for e in eig))
+    print("eigenvalues      " + ", ".join(
+        f"{e.real + 0.0:.4g}{e.imag + 0.0:+.4g}j" for e in eig))
     if args.out:
         path = _save_design(design, args, robot, q)
         print(f"wrote            {path}")
