@@ -1,5 +1,6 @@
-"""Atomic file writes and result folders: an interrupted write leaves the old file or
-folder (or none) intact, never a partial one.
+"""Atomic file writes and result folders.
+
+An interrupted write leaves the old file or folder (or none) intact, never a partial one.
 
 * :func:`atomic_path` / :func:`atomic_write_text`: one file, written beside its target
   and renamed over it (``os.replace`` replaces a symlink itself, never the file it points
@@ -54,10 +55,13 @@ def _umask() -> int:
 
 @contextmanager
 def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically
+    """Yield a temporary path that replaces ``path`` atomically on success.
+
+    Yield a temporary path beside ``path``; on success it replaces ``path`` atomically
     (``os.replace``), on any exception it is removed.  The temporary name keeps the
     suffix of ``path`` (so writers that pick a format from it, like matplotlib, work).
-    The final file has mode ``0o666 & ~umask`` (like ``open(path, "w")``)."""
+    The final file has mode ``0o666 & ~umask`` (like ``open(path, "w")``).
+    """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     if target.is_dir() and not target.is_symlink():
@@ -212,11 +216,11 @@ def check_result_folder(path: str | os.PathLike[str]) -> dict[str, dict[str, obj
 
 
 def script_json(value: object) -> str:
-    """``json.dumps(value)`` made safe to embed in an HTML ``<script>`` element.
+    r"""``json.dumps(value)`` made safe to embed in an HTML ``<script>`` element.
 
-    ``<``, ``>`` and ``&`` become ``\\u003c``, ``\\u003e``, ``\\u0026`` (so no ``</script>``
+    ``<``, ``>`` and ``&`` become ``\u003c``, ``\u003e``, ``\u0026`` (so no ``</script>``
     or ``<!--`` can end or alter the script, whatever a robot or joint name holds), and
-    U+2028 / U+2029 become ``\\u2028`` / ``\\u2029`` (line terminators in older
+    U+2028 / U+2029 become ``\u2028`` / ``\u2029`` (line terminators in older
     JavaScript).  The result is a JavaScript literal equal to ``value`` (and, without
     NaN or infinities, JSON that ``json.loads`` reads back unchanged).
     """
@@ -228,9 +232,12 @@ def script_json(value: object) -> str:
 
 
 def array_text(values: object, precision: int = 4) -> str:
-    """``np.array2string`` of ``values`` rounded to ``precision`` digits, with no
+    """Format ``values`` with ``np.array2string``, without negative zeros.
+
+    ``np.array2string`` of ``values`` rounded to ``precision`` digits, with no
     negative zeros ("-0." for a value that rounds to zero reads as a sign that is not
-    there): ``[0.1235, 0., -2.]``."""
+    there): ``[0.1235, 0., -2.]``.
+    """
     import numpy as np
 
     a = np.round(np.asarray(values, dtype=float), precision) + 0.0  # -0.0 + 0.0 = 0.0

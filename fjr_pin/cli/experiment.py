@@ -490,9 +490,12 @@ def run_experiment(
 
 
 def _value_fn(run: ExperimentRun) -> Callable[[float, np.ndarray], float] | None:
-    """V(x − x*(t)) for the value plot.  With one design (fixed schedule) V is evaluated
+    """Return the value function V(x − x*(t)) for the value plot.
+
+    V(x − x*(t)) for the value plot.  With one design (fixed schedule) V is evaluated
     once on the whole recorded run (a batch is far faster than one state at a time for a
-    6-joint arm) and looked up by time; otherwise the controller's ``value``."""
+    6-joint arm) and looked up by time; otherwise the controller's ``value``.
+    """
     ctrl = run.controller
     designs = getattr(ctrl, "designs", None)
     value = getattr(ctrl, "value", None)
@@ -538,7 +541,9 @@ def write_outputs(run: ExperimentRun, out: Path) -> list[Path]:
 
 # ------------------------------------------------------------------ reading runs
 def load_run(result_dir: str | os.PathLike[str]) -> tuple[Experiment | None, SimpleNamespace]:
-    """Read a result folder (:func:`fjr_pin.sim.folder.read_result_folder`: complete,
+    """Read a result folder for ``fjr-pin view``.
+
+    Read a result folder (:func:`fjr_pin.sim.folder.read_result_folder`: complete,
     no symlinks, files as recorded).
 
     Returns the experiment (None for a folder of :meth:`SimulationResult.save`) and a

@@ -38,8 +38,7 @@ def _parse_float(text: str, option: str, rule: str) -> float:
 
 def number(option: str, *, lo: float | None = None, lo_open: bool = True,
            allow_inf: bool = False) -> Callable[[str], float]:
-    """An argparse ``type``: a finite float (``inf`` too if ``allow_inf``), > ``lo``
-    (``lo_open``) or >= ``lo``."""
+    """Argparse ``type``: a float > ``lo`` (>= if not ``lo_open``), finite unless ``allow_inf``."""
     rule = _rule_of(lo, lo_open, allow_inf)
 
     def parse(text: str) -> float:
@@ -132,8 +131,7 @@ def host_value(text: str) -> str:
 
 
 def reference_value(text: str) -> dict[str, Any]:
-    """An argparse ``type`` for ``--reference``: the spec as a [reference] table, every
-    value finite, frequencies >= 0, a duration > 0."""
+    """``--reference`` as a [reference] table: values finite, frequencies >= 0, a duration > 0."""
     from fjr_pin.cli.experiment import parse_reference_spec
 
     try:
@@ -183,8 +181,10 @@ _OPTION_OF = {
 
 
 def cli_words(exc: BaseException, command: str | None) -> str:
-    """The message of a library error in the words of the command line: parameter names
-    become options (`stiffness` → `--stiffness`), Python advice becomes CLI advice."""
+    """The message of a library error in the words of the command line.
+
+    Options for parameter names (`stiffness` → `--stiffness`), CLI advice for Python advice.
+    """
     from fjr_pin.exceptions import GammaError
 
     text = str(exc)
@@ -283,8 +283,7 @@ def cmd_design(args: argparse.Namespace) -> int:
 
 
 def _robot_source(text: str) -> str:
-    """What to record for a robot typed on the command line: an existing file becomes an
-    absolute path (so the design can be simulated from another folder), a name stays."""
+    """What to record for a typed robot: an existing file as an absolute path, a name as it is."""
     import os
 
     return os.path.abspath(text) if os.path.isfile(text) else text
@@ -592,8 +591,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------- parser
 class ArgumentParser(argparse.ArgumentParser):
-    """argparse without the usage block: a parse error raises
-    :class:`~fjr_pin.exceptions.CommandLineError`, which ``main`` prints as one line."""
+    """Argparse without the usage block: a parse error raises a ``CommandLineError``."""
 
     def error(self, message: str) -> NoReturn:
         from fjr_pin.exceptions import CommandLineError

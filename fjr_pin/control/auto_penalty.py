@@ -166,6 +166,7 @@ class AutoPenalty:
                               "input_weight": rho / self.headroom**2})
 
     def describe(self) -> dict[str, list[float] | float]:
+        """Every field as a plain value (arrays as lists), for reports."""
         return {k: (v.tolist() if isinstance(v, np.ndarray) else v)
                 for k, v in self.__dict__.items()}
 

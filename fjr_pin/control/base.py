@@ -202,9 +202,12 @@ class TrackingController(Controller):
 
     def sampled_law(self, times: NDArray[np.float64], periods: NDArray[np.float64]
                     ) -> SampledLaw:
-        """The sampled law with x*(t_k) and the hold-rule feedforward of every interval
+        """Return the sampled law with the reference and feedforward precomputed.
+
+        The sampled law with x*(t_k) and the hold-rule feedforward of every interval
         precomputed as arrays: ``law(k, X) = u*_hold[k] + feedback(t_k, X, x*(t_k))``,
-        one :meth:`feedback` call for the whole batch when :attr:`vector_feedback`."""
+        one :meth:`feedback` call for the whole batch when :attr:`vector_feedback`.
+        """
         if not self.vector_feedback:
             return super().sampled_law(times, periods)
         tt = np.asarray(times, dtype=float)

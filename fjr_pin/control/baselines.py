@@ -303,6 +303,7 @@ class CompositePID(_Composite):
         return self._law(t, x, x_star, period)
 
     def describe(self) -> dict[str, Any]:
+        """Parameters for reports: name, K_p, K_d, K_i, fast damping, twist reference, hold rule."""
         return {
             "name": self.name,
             "proportional_gain": self.proportional_gain.tolist(),
@@ -495,6 +496,11 @@ class CompositeHinf(_Composite):
         return ff - self.gain @ err + self._fast(x, x_star)
 
     def describe(self) -> dict[str, Any]:
+        """Parameters for reports.
+
+        Name, γ, γ*, Q and R (their diagonals), gain, fast damping, twist reference,
+        operating point and hold rule.
+        """
         return {
             "name": self.name,
             "gamma": self.gamma,
@@ -614,6 +620,7 @@ class MotorPD(TrackingController):
             + self.derivative_gain * (x_star[3 * n:] - x[..., 3 * n:])
 
     def describe(self) -> dict[str, Any]:
+        """Parameters for reports: name, K_p, K_d and the hold rule."""
         return {
             "name": self.name,
             "proportional_gain": self.proportional_gain.tolist(),

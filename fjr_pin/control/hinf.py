@@ -68,7 +68,9 @@ MAX_SCHEDULE_POINTS = 1000
 
 
 def stored_design_bytes(nx: int, degree: int, m: int, p: int) -> int:
-    """Bytes one design of ``degree`` keeps (V and ∇V, u*, w*, the system f, G_u, G_w),
+    """Estimate the bytes one design of ``degree`` keeps.
+
+    Bytes one design of ``degree`` keeps (V and ∇V, u*, w*, the system f, G_u, G_w),
     from closed-form sums of monomial counts, doubled for the evaluation tables.
 
     With ``S(k) = Σ_{j≤k} C(nx+j−1, j) = C(nx+k, k)``: V is ``S(d+1)`` numbers, ∇V
@@ -526,12 +528,14 @@ class HinfTrackingController(TrackingController):
         return sat
 
     def __call__(self, t: float, x: ArrayLike) -> FloatArray:
+        """Torque ``u`` (n,) at ``t`` [s], clipped to ±``torque_limit`` (ξ advanced first)."""
         xx = as_vector(x, "x", 4 * self.n_joints)
         if self.integral_action:
             self._advance(float(t), xx)
         return self._saturate(super().__call__(t, xx))
 
     def sampled(self, t: float, x: ArrayLike, period: float) -> FloatArray:
+        """Saturated input held on ``[t, t + period)`` (clipped as in :meth:`__call__`)."""
         xx = x if type(x) is np.ndarray else as_vector(x, "x", 4 * self.n_joints)
         if self.integral_action:
             self._advance(float(t), xx)
@@ -591,6 +595,7 @@ class HinfTrackingController(TrackingController):
         return (1.0 - lam) * v + lam * float(self.designs[j].value(e))
 
     def describe(self) -> dict[str, Any]:
+        """Parameters for reports (and the automatic penalty's, if any)."""
         out: dict[str, Any] = {
             "name": self.name,
             "degree": self.degree,

@@ -90,7 +90,9 @@ __all__ = [
 
 
 def estimate_memory(n: int, degree: int, n_inputs: int, n_disturbances: int) -> int:
-    r"""Peak bytes of a degree-``degree`` HJI solve with ``n`` states (a conservative estimate),
+    r"""Estimate the peak bytes of a degree-``degree`` HJI solve with ``n`` states.
+
+    Peak bytes of a degree-``degree`` HJI solve with ``n`` states (a conservative estimate),
     in closed form: O(1) in ``degree``.
 
     With :math:`N_k = \binom{n+k-1}{k}` (monomials of degree k), ``K = degree + 1`` and
@@ -190,18 +192,22 @@ class HinfProblem:
     # -- linearisation
     @property
     def n_states(self) -> int:
+        """Number of states ``n`` of the system."""
         return self.sys.n_states
 
     @property
     def A(self) -> FloatArray:
+        """Jacobian of the drift at 0, shape ``(n, n)``."""
         return self.sys.A
 
     @property
     def B_u(self) -> FloatArray:
+        """``G_u(0)``, shape ``(n, m)``."""
         return self.sys.B_u
 
     @property
     def B_w(self) -> FloatArray:
+        """``G_w(0)``, shape ``(n, p)``."""
         return self.sys.B_w
 
     @property
@@ -311,8 +317,11 @@ class HinfDesign:
         self._prepare_fast()
 
     def _prepare_fast(self) -> None:
-        """Index chains for evaluating the feedback at one state with no Python loops
-        over monomials: degree-k monomials are ``parent (degree k−1) × x[last]``."""
+        """Build the index chains for evaluating the feedback at one state.
+
+        Index chains for evaluating the feedback at one state with no Python loops
+        over monomials: degree-k monomials are ``parent (degree k−1) × x[last]``.
+        """
         bas = basis(self.n_states)
         steps = []
         offset_prev, offset = 1, 1 + self.n_states
@@ -328,12 +337,16 @@ class HinfDesign:
     # ------------------------------------------------------------- sizes
     @property
     def n_states(self) -> int:
+        """Number of states ``n`` (the variables of V)."""
         return self.V.n_vars
 
     def eigenvalue_sums(self, k: int) -> NDArray[np.complex128]:
-        """The k-fold sums ``α·λ`` (``|α| = k``) of the eigenvalues λ of the game closed loop
+        """Return the diagonal of the degree-``k`` HJI operator.
+
+        The k-fold sums ``α·λ`` (``|α| = k``) of the eigenvalues λ of the game closed loop
         ``A_cl = A + (γ⁻²B_wB_wᵀ − B_uR⁻¹B_uᵀ)P``: the diagonal of the degree-k HJI operator,
-        in the monomial order.  None may vanish; all have negative real part."""
+        in the monomial order.  None may vanish; all have negative real part.
+        """
         lam = np.asarray(self.game_eigenvalues)
         return lam[basis(lam.size).multisets(k)].sum(axis=1)  # type: ignore[no-any-return]
 
@@ -413,7 +426,8 @@ class HinfDesign:
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the design to an ``.npz`` file (atomically; exact round trip).
 
-        The one implementation is :func:`fjr_pin.hinf.designio.write_design`."""
+        The one implementation is :func:`fjr_pin.hinf.designio.write_design`.
+        """
         return write_design(self, path)
 
     @classmethod

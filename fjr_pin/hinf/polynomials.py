@@ -156,8 +156,7 @@ class MonomialBasis:
         return self._exponents[k]
 
     def factorials(self, k: int) -> NDArray[np.float64]:
-        """``α!`` (the product of the factorials of the exponents) of each degree-``k``
-        monomial, shape ``(N_k,)``; from the multisets, without the ``(N_k, n)`` exponents."""
+        """``α!`` (the product of the exponents' factorials) of the degree-``k`` monomials."""
         ms = self.multisets(k)
         out = np.ones(ms.shape[0])
         run = np.ones(ms.shape[0])
@@ -225,8 +224,11 @@ class MonomialBasis:
         return t
 
     def product_matrix(self, a: int, b: int) -> Any:
-        """Sparse 0/1 matrix ``S`` (``N_{a+b} × N_a·N_b``, CSR) with ``S[α+β, (α, β)] = 1``,
-        so that ``S @ vals`` sums the pairwise products ``vals[(α, β)]`` by target."""
+        """Return the sparse summation matrix of products of degrees ``a`` and ``b``.
+
+        Sparse 0/1 matrix ``S`` (``N_{a+b} × N_a·N_b``, CSR) with ``S[α+β, (α, β)] = 1``,
+        so that ``S @ vals`` sums the pairwise products ``vals[(α, β)]`` by target.
+        """
         key = (a, b, "csr")
         if key not in self._mul_sorted:
             import scipy.sparse as sps
@@ -240,8 +242,7 @@ class MonomialBasis:
         return self._mul_sorted[key]
 
     def cached(self, key: Any, build: Callable[[], Any]) -> Any:
-        """The table ``build()`` stored under ``key`` on this basis (built on first use);
-        for tables of other modules (:mod:`fjr_pin.hinf.schur`)."""
+        """The table ``build()`` stored under ``key`` (built on first use), for other modules."""
         if key not in self._mul_sorted:
             self._mul_sorted[key] = build()
         return self._mul_sorted[key]
@@ -372,9 +373,12 @@ def substitute_homogeneous(n: int, k: int, c: NDArray[Any], u: NDArray[Any]) -> 
 
 
 def _sum_times_variables(n: int, k: int, rows: NDArray[Any]) -> NDArray[Any]:
-    """Like :func:`mul_by_variables` with the input already flattened to rows ``(γ, j)``:
+    """Multiply flattened rows by the variables and sum them.
+
+    Like :func:`mul_by_variables` with the input already flattened to rows ``(γ, j)``:
     ``rows`` has shape ``(N_k · n, r)`` (row ``γ·n + j`` holds ``g_j``'s coefficient of
-    monomial ``γ``).  Uses a cached sparse summation matrix."""
+    monomial ``γ``).  Uses a cached sparse summation matrix.
+    """
     if k == 0:
         return rows
     return cast(NDArray[Any], basis(n).product_matrix(k, 1) @ rows)
@@ -475,6 +479,7 @@ class Polynomial:
 
     @property
     def dtype(self) -> np.dtype[Any]:
+        """The common dtype of the coefficient arrays."""
         return np.result_type(*self.coeffs)
 
     def effective_degree(self, tol: float = 0.0) -> int:
@@ -727,8 +732,11 @@ class Polynomial:
         *,
         point: Sequence[float] | None = None,
     ) -> Polynomial:
-        """Exact Taylor polynomial through ``degree`` at ``point`` (default 0) of sympy
-        expressions (scalar, list, or matrix) in ``symbols``."""
+        """Build the exact Taylor polynomial of sympy expressions.
+
+        Exact Taylor polynomial through ``degree`` at ``point`` (default 0) of sympy
+        expressions (scalar, list, or matrix) in ``symbols``.
+        """
         import sympy as sp
 
         from fjr_pin.hinf.polyparse import parse_polynomial, terms_to_sympy

@@ -41,7 +41,9 @@ PairGroups = list[tuple[int, int, IndexArray]]
 
 
 def level_tables(bas: MonomialBasis, k: int) -> LevelTables:
-    """Index tables of the triangular solve in degree ``k ≥ 1``
+    """Return the index tables of the triangular solve in degree ``k``.
+
+    Index tables of the triangular solve in degree ``k ≥ 1``
     (:func:`solve_triangular_operator`), everything in *level order*
     (:meth:`MonomialBasis.levels`).
 
@@ -72,7 +74,9 @@ def _level_tables(bas: MonomialBasis, k: int) -> LevelTables:
 
 
 def pair_groups(bas: MonomialBasis, k: int, firsts: tuple[int, ...]) -> PairGroups:
-    """Orbits of the degree-``k`` monomials under a change of variables acting on the
+    """Return the orbits of the degree-``k`` monomials under pairwise changes of variables.
+
+    Orbits of the degree-``k`` monomials under a change of variables acting on the
     adjacent pairs ``(a, a+1)``, ``a ∈ firsts``, one pair at a time.
 
     For each pair (position ``q`` in ``firsts``) and each ``p ≥ 1``, the monomials
@@ -148,9 +152,12 @@ def _pair_groups(bas: MonomialBasis, k: int, firsts: tuple[int, ...]) -> PairGro
 
 
 def _pair_power_matrix(q: NDArray[Any], p: int) -> NDArray[Any]:
-    r"""The action of ``y = q z`` (``q`` 2 × 2) on homogeneous degree-``p`` polynomials in
+    r"""Return the action of ``y = q z`` on two-variable polynomials of degree ``p``.
+
+    The action of ``y = q z`` (``q`` 2 × 2) on homogeneous degree-``p`` polynomials in
     two variables: ``M[t, s]`` is the coefficient of :math:`z_0^t z_1^{p-t}` in
-    :math:`(q_{00}z_0 + q_{01}z_1)^s (q_{10}z_0 + q_{11}z_1)^{p-s}` (binomial expansion)."""
+    :math:`(q_{00}z_0 + q_{01}z_1)^s (q_{10}z_0 + q_{11}z_1)^{p-s}` (binomial expansion).
+    """
     out = np.zeros((p + 1, p + 1), dtype=np.result_type(q.dtype, float))
     for s_ in range(p + 1):
         t = p - s_
@@ -163,7 +170,9 @@ def _pair_power_matrix(q: NDArray[Any], p: int) -> NDArray[Any]:
 def substitute_pairs(
     n: int, k: int, c: NDArray[Any], firsts: Sequence[int], blocks: NDArray[Any]
 ) -> NDArray[Any]:
-    r"""Coefficients of :math:`z \mapsto p(Q z)` for a homogeneous ``p`` of degree ``k`` and a
+    r"""Return the coefficients of :math:`z \mapsto p(Q z)` for block-diagonal ``Q``.
+
+    Coefficients of :math:`z \mapsto p(Q z)` for a homogeneous ``p`` of degree ``k`` and a
     block-diagonal ``Q`` acting on the adjacent pairs ``(a, a+1)``, ``a ∈ firsts``, as the
     2 × 2 matrices ``blocks[q]`` (identity elsewhere).
 
@@ -186,7 +195,9 @@ def substitute_pairs(
 
 
 def solve_triangular_operator(n: int, k: int, T: NDArray[Any], r: NDArray[Any]) -> NDArray[Any]:
-    r"""Solve :math:`\nabla_y\tilde V\, T y = \tilde R` for homogeneous ``Ṽ`` of degree ``k``
+    r"""Solve the triangular HJI operator equation in degree ``k``.
+
+    Solve :math:`\nabla_y\tilde V\, T y = \tilde R` for homogeneous ``Ṽ`` of degree ``k``
     (``T`` upper triangular ``n × n``, ``r`` the ``N_k`` coefficients of ``R̃``).
 
     In coefficients, with the gradient array :math:`G[\gamma, i] = (\gamma_i + 1)
@@ -283,9 +294,12 @@ class SchurCoordinates:
         return cast(NDArray[np.complex128], out[:, 0])
 
     def from_schur(self, k: int, v: NDArray[np.complex128]) -> tuple[FloatArray, float]:
-        r"""Coefficients of :math:`x \mapsto v(Q^H Z^T x)`, real, and the largest imaginary
+        r"""Transform coefficients back to the original variables.
+
+        Coefficients of :math:`x \mapsto v(Q^H Z^T x)`, real, and the largest imaginary
         part dropped on the way (relative to the largest coefficient; rounding level for a
-        real ``V``)."""
+        real ``V``).
+        """
         v_y = substitute_pairs(self.n, k, v.reshape(-1, 1), self.firsts, self.blocks_h)
         scale = max(1.0, float(np.max(np.abs(v_y), initial=0.0)))
         imag = float(np.max(np.abs(v_y.imag), initial=0.0)) / scale

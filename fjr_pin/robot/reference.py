@@ -155,8 +155,11 @@ class Sinusoid(Reference):
         return super().for_joints(n)
 
     def mean_position(self) -> FloatArray:
-        """The time average of q_d over all time [rad], (n,): ``offset`` for a moving
-        joint (ω ≠ 0), ``offset + amplitude·sin(phase)`` for a constant one."""
+        """Return the time average of q_d over all time [rad].
+
+        The time average of q_d over all time [rad], (n,): ``offset`` for a moving
+        joint (ω ≠ 0), ``offset + amplitude·sin(phase)`` for a constant one.
+        """
         still = (self.omega == 0) | (self.amplitude == 0)
         return np.asarray(
             self.offset + np.where(still, self.amplitude * np.sin(self.phase), 0.0),

@@ -126,6 +126,7 @@ class BatchPlant:
         self.bias[...] = bias[keep]
 
     def rhs(self, i: int, j: int, live: Iterable[Any]) -> None:
+        """Write ẋ of every row of ``src[i]`` into ``KY[j]`` (q̈ by ABA for the rows ``live``)."""
         y, out = self.src[i], self.KY[j]
         if self.shared:
             np.matmul(y, self.LT[0], out=out)
@@ -284,8 +285,11 @@ def run_lockstep(
 
     def trial(hh: FloatArray, equal: bool, L: NDArray[np.intp], Y: FloatArray, ynew: FloatArray,
               t: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """One Dormand–Prince trial step of every row (rows not in ``L`` have hh = 0);
-        writes the stages into KY and the solution into ``ynew``; returns (en, |ynew|)."""
+        """Take one Dormand–Prince trial step of every row.
+
+        One Dormand–Prince trial step of every row (rows not in ``L`` have hh = 0);
+        writes the stages into KY and the solution into ``ynew``; returns (en, |ynew|).
+        """
         KY = plant.KY
         Bn = Y.shape[0]
         flat = KY.reshape(S + 1, Bn * nx)

@@ -1,5 +1,8 @@
-"""Set-up of :func:`fjr_pin.sim.batch.simulate_batch`: the embedded Runge–Kutta pair, the
-plant's linear part, option checks, the sample grid and the result of one loop."""
+"""Set-up of :func:`fjr_pin.sim.batch.simulate_batch`.
+
+The embedded Runge–Kutta pair, the plant's linear part, option checks, the sample grid and
+the result of one loop.
+"""
 
 from __future__ import annotations
 
@@ -64,9 +67,12 @@ class EmbeddedRK:
         return int(self.e.shape[0])
 
     def coefficient_table(self) -> FloatArray:
-        """``(s, s+1)`` table applied to ``[y, k_1 … k_s]``: rows ``0 … s−3`` give the stage
+        """Return the stage table applied to ``[y, k_1 … k_s]``.
+
+        ``(s, s+1)`` table applied to ``[y, k_1 … k_s]``: rows ``0 … s−3`` give the stage
         states (column 0 is y, the others are multiplied by h at run time), row ``s−2``
-        the solution, row ``s−1`` the error (no y)."""
+        the solution, row ``s−1`` the error (no y).
+        """
         s = self.stages
         tab = np.zeros((s, s + 1))
         for i, a in enumerate(self.a):
@@ -166,9 +172,12 @@ def _check_options(plant: FlexibleJointRobot, controller: Controller, t_final: f
 
 
 def _sample_grid(tf: float, h: float) -> tuple[FloatArray, FloatArray]:
-    """Sample times ``t_0 … t_K`` (``t_K = t_final``) and the hold period of each interval:
+    """Return the sample times and the hold period of each interval.
+
+    Sample times ``t_0 … t_K`` (``t_K = t_final``) and the hold period of each interval:
     exactly h (so the controller's precomputed hold values match), except a shortened
-    last interval."""
+    last interval.
+    """
     n_int = max(1, int(math.ceil(tf / h - 1e-9)))
     times = np.arange(n_int + 1, dtype=float) * h
     times[-1] = tf
@@ -204,8 +213,11 @@ def _reference_rows(controller: Controller, t: FloatArray, h: float | None, n: i
 def _result(run: _Run, controller: Controller, h: float | None, t_start: float,
             rows: tuple[FloatArray, FloatArray] | None = None,
             limit: FloatArray | None = None) -> SimulationResult:
-    """The :class:`SimulationResult` of a raw run: x*, u* on its record and the metrics
-    (``rows``: x*, u* already computed)."""
+    """Build the :class:`SimulationResult` of a raw run.
+
+    The :class:`SimulationResult` of a raw run: x*, u* on its record and the metrics
+    (``rows``: x*, u* already computed).
+    """
     t_rec0 = time.perf_counter()
     n = run.u.shape[1]
     x_star, u_star = rows if rows is not None else _reference_rows(

@@ -248,6 +248,7 @@ class CampaignResult:
     # ------------------------------------------------------------- views
     @property
     def n_samples(self) -> int:
+        """Number of samples."""
         return len(self.samples)
 
     @property
@@ -257,10 +258,12 @@ class CampaignResult:
 
     @property
     def success(self) -> NDArray[np.bool_]:
+        """Success flag of each sample, shape ``(n_samples,)``."""
         return self.table["success"]
 
     @property
     def success_rate(self) -> float:
+        """Fraction of successful samples (NaN without samples)."""
         return float(np.mean(self.success)) if self.n_samples else math.nan
 
     def summary(self, *, successful_only: bool = True) -> dict[str, dict[str, float]]:

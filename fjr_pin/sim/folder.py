@@ -1,4 +1,6 @@
-"""Result folders: what ``fjr-pin simulate/run --out`` and :meth:`SimulationResult.save`
+"""Result folders of simulation runs.
+
+What ``fjr-pin simulate/run --out`` and :meth:`SimulationResult.save`
 write, and what ``fjr-pin view`` opens.
 
 =================  =====================================================================
@@ -116,8 +118,11 @@ def _catalog_path(name: str) -> str | None:
 
 def robot_from_table(table: Mapping[str, Any], base_dir: str | os.PathLike[str] = "."
                      ) -> FlexibleJointRobot:
-    """The robot of a ``[robot]`` table (``name`` or ``path`` relative to ``base_dir``,
-    and the keyword parameters of :func:`fjr_pin.load_robot`)."""
+    """Load the robot of a ``[robot]`` table.
+
+    The robot of a ``[robot]`` table (``name`` or ``path`` relative to ``base_dir``,
+    and the keyword parameters of :func:`fjr_pin.load_robot`).
+    """
     from fjr_pin.robot.catalog import load_robot
 
     if "name" in table:
@@ -135,8 +140,11 @@ def robot_from_table(table: Mapping[str, Any], base_dir: str | os.PathLike[str] 
 
 
 def describe_reference(reference: Any) -> dict[str, Any] | None:
-    """A ``[reference]`` table of a :class:`Sinusoid` or :class:`PointToPoint` (per-joint
-    lists), ``{"type": "other", "repr": ...}`` for another reference, None for none."""
+    """Return the ``[reference]`` table of a reference.
+
+    A ``[reference]`` table of a :class:`Sinusoid` or :class:`PointToPoint` (per-joint
+    lists), ``{"type": "other", "repr": ...}`` for another reference, None for none.
+    """
     from fjr_pin.robot.reference import PointToPoint, Sinusoid
 
     if reference is None:

@@ -97,6 +97,7 @@ class Tableau:
 
     @property
     def stages(self) -> int:
+        """Number of stages ``s``."""
         return int(self.b.size)
 
     @property

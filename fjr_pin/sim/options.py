@@ -1,5 +1,7 @@
-"""Checks of simulation options shared by :func:`fjr_pin.sim.simulate` and
-:func:`fjr_pin.sim.batch.simulate_batch`."""
+"""Checks of simulation options shared by the simulators.
+
+Shared by :func:`fjr_pin.sim.simulate` and :func:`fjr_pin.sim.batch.simulate_batch`.
+"""
 
 from __future__ import annotations
 

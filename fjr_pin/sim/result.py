@@ -114,7 +114,7 @@ class SimulationResult:
 
     @property
     def n_joints(self) -> int:
-        """n."""
+        """Number of joints ``n``."""
         return int(self.u.shape[1])
 
     def to_dict(self) -> dict[str, Any]:
@@ -150,7 +150,9 @@ class SimulationResult:
         plots: bool = True,
         animation: bool = True,
     ) -> Path:
-        """Write the result folder that ``fjr-pin simulate --out`` writes and ``fjr-pin
+        """Write the result folder of this run.
+
+        Write the result folder that ``fjr-pin simulate --out`` writes and ``fjr-pin
         view DIR`` opens (metrics.json, report.md, plots, animation.html, result.npz,
         run.json and the completion marker; :mod:`fjr_pin.sim.folder`).
 

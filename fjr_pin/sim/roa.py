@@ -1,4 +1,6 @@
-r"""Domain of attraction of a tracking controller: how large may the initial error be?
+r"""Domain of attraction of a tracking controller.
+
+How large may the initial error be?
 
 Two estimates, both for the initial tracking error :math:`e_0 = x(0) - x^*(0)`:
 
@@ -90,9 +92,15 @@ class RegionOfAttraction:
 
     @property
     def mean_radius(self) -> float:
+        """Mean bisection radius over the directions."""
         return float(np.mean(self.radii)) if self.radii.size else float("nan")
 
     def summary(self) -> dict[str, float]:
+        """Scalar summary of the estimate.
+
+        Smallest, mean and largest bisection radius, the level c* and the smallest finite
+        radius of its sublevel set (NaN where undefined).
+        """
         return {
             "min_radius": self.min_radius,
             "mean_radius": self.mean_radius,
@@ -120,10 +128,13 @@ def _converges(
     options: dict[str, Any],
     contraction: float = 0.5,
 ) -> bool:
-    """The run from ``x0`` succeeds and is attracted: the peak state error
+    """Tell whether the run from ``x0`` succeeds and is attracted.
+
+    The run from ``x0`` succeeds and is attracted: the peak state error
     ``‖x − x*‖`` over the last fifth of the run is below
     ``max(converge_tol, contraction · peak over the first fifth)`` (a decaying error, even
-    through lightly damped spring oscillations)."""
+    through lightly damped spring oscillations).
+    """
     from fjr_pin.sim.simulate import simulate
 
     res = simulate(plant, controller, t_final, x0=x0, **options)

@@ -57,6 +57,7 @@ class SampleRecord:
     t_fail: float | None = None
 
     def to_json(self, key: str) -> dict[str, Any]:
+        """The JSON object of the sample file for campaign ``key`` (the seed as a string)."""
         return {
             "format": "fjr_pin.campaign.sample",
             "format_version": CAMPAIGN_FORMAT_VERSION,
@@ -74,6 +75,7 @@ class SampleRecord:
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> SampleRecord:
+        """Read back a record written by :meth:`to_json`."""
         return cls(
             index=int(d["index"]),
             seed=int(d["seed"]),
@@ -346,8 +348,11 @@ def _sample_files(out_dir: Path) -> list[Path]:
 
 
 def _read_done(out_dir: Path, key: str, seeds: Sequence[int]) -> dict[int, SampleRecord]:
-    """The samples of campaign ``key`` already in ``out_dir``; a damaged file is run again
-    (its file is replaced atomically), a file of another campaign is refused."""
+    """Return the samples of campaign ``key`` already in ``out_dir``.
+
+    The samples of campaign ``key`` already in ``out_dir``; a damaged file is run again
+    (its file is replaced atomically), a file of another campaign is refused.
+    """
     done: dict[int, SampleRecord] = {}
     for p in _sample_files(out_dir):
         try:

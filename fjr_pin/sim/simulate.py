@@ -393,8 +393,11 @@ def _run_sampled(
     plant: _Plant, ctrl: Controller, x0: FloatArray, h: float, n_int: int, o: _Options,
     tab: Tableau | None = None,
 ) -> _Run:
-    """Zero-order-hold loop with Dormand–Prince 5(4) inside each hold interval (inlined), or
-    the stepper ``tab`` of :mod:`fjr_pin.sim.integrators` (e.g. DOP853)."""
+    """Run the zero-order-hold loop with an embedded Runge–Kutta integrator.
+
+    Zero-order-hold loop with Dormand–Prince 5(4) inside each hold interval (inlined), or
+    the stepper ``tab`` of :mod:`fjr_pin.sim.integrators` (e.g. DOP853).
+    """
     n, nx = plant.n, 4 * plant.n
     perf = time.perf_counter
     times = np.arange(n_int + 1, dtype=float) * h
@@ -615,8 +618,11 @@ def _hold_with(
                                                        FloatArray | None] | None,
     t0: float, t1: float, y: FloatArray, f0: FloatArray, hs: float, o: _Options, budget: int,
 ) -> tuple[HoldStep, str, str]:
-    """One hold interval with :func:`~fjr_pin.sim.integrators.integrate_hold`; the status
-    and message in :func:`simulate`'s terms."""
+    """Integrate one hold interval.
+
+    One hold interval with :func:`~fjr_pin.sim.integrators.integrate_hold`; the status
+    and message in :func:`simulate`'s terms.
+    """
 
     def f(t: float, yy: FloatArray, out: FloatArray) -> None:
         rhs(yy, u, wh if w_at is None else w_at(t, wh), out)

@@ -1,5 +1,7 @@
-"""The paper's studies, reproduced: ``fjr-pin reproduce paper-1dof | paper-2dof --out DIR``,
-and the tracking benchmark suite (``fjr-pin reproduce suite``, :mod:`.suite`).
+"""The paper's studies, reproduced, and the tracking benchmark suite.
+
+The studies: ``fjr-pin reproduce paper-1dof | paper-2dof --out DIR``,
+and the suite (``fjr-pin reproduce suite``, :mod:`.suite`).
 
 Each study writes ``report.md`` (our numbers beside the paper's, the caveats of the reading
 notes, and a verdict with numbers for each of the paper's six claims), CSV tables, PNG

@@ -62,6 +62,12 @@ class StudyOptions:
 
 @dataclass
 class Report:
+    """A Markdown report being assembled, written by :meth:`write` as ``out/report.md``.
+
+    The claims (with verdicts) come first as a table, then the sections, tables and
+    figures in the order they were added, then the list of written files.
+    """
+
     title: str
     out: Path
     lines: list[str] = field(default_factory=list)
@@ -69,12 +75,15 @@ class Report:
     files: list[str] = field(default_factory=list)
 
     def h2(self, text: str) -> None:
+        """Start a section titled ``text``."""
         self.lines += ["", f"## {text}", ""]
 
     def para(self, text: str) -> None:
+        """Add a paragraph."""
         self.lines += [text, ""]
 
     def table(self, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
+        """Add a Markdown table (cells formatted by :func:`fmt`)."""
         self.lines.append("| " + " | ".join(header) + " |")
         self.lines.append("|" + "|".join("---" for _ in header) + "|")
         for r in rows:
@@ -82,8 +91,11 @@ class Report:
         self.lines.append("")
 
     def claim(self, text: str, holds: bool | None | str, evidence: str) -> None:
-        """Record a claim: ``holds`` is a verdict of :mod:`fjr_pin.studies.verdicts` or a
-        bool (True: holds, False: does not hold, None: not tested)."""
+        """Record a claim and its verdict.
+
+        ``holds`` is a verdict of :mod:`fjr_pin.studies.verdicts` or a
+        bool (True: holds, False: does not hold, None: not tested).
+        """
         if isinstance(holds, str):
             verdict = holds
         else:
@@ -91,12 +103,15 @@ class Report:
         self.claims.append((text, verdict, evidence))
 
     def figure(self, name: str, caption: str) -> None:
-        """A written plot, shown where it is written with the caption that explains its
-        title."""
+        """Add a written plot and its caption to the report.
+
+        The plot is shown where it is written, with the caption that explains its title.
+        """
         self.files.append(name)
         self.lines += [f"![{name}]({name})", "", f"*{name}*: {caption}", ""]
 
     def write(self, setup: str) -> Path:
+        """Write ``report.md`` (title, ``setup``, claims, body, files) and return its path."""
         out = [f"# {self.title}", "", setup, "", "## The paper's claims in this reproduction", ""]
         out.append("| # | claim | verdict | evidence |")
         out.append("|---|---|---|---|")
@@ -134,6 +149,7 @@ def write_csv(path: Path, header: Sequence[str], rows: Sequence[Sequence[Any]]) 
 
 def run_closed_loop(plant: FlexibleJointRobot, ctrl: TrackingController, t_final: float,
          x0: np.ndarray | None = None, **kw: Any) -> SimulationResult:
+    """Simulate ``ctrl`` on ``plant`` for ``t_final`` [s] (wall-time cap 600 s by default)."""
     kw.setdefault("max_wall_time", 600.0)
     return simulate(plant, ctrl, t_final, x0=x0, **kw)
 
@@ -173,8 +189,11 @@ def saturated_time(result: SimulationResult, limit: Any) -> float:
 
 
 def coincidence(results: dict[str, SimulationResult], field: str, unit: str) -> str:
-    """A caption sentence: whether the runs' ``field`` curves differ visibly, and by how much
-    (:func:`fjr_pin.viz.curve_spread`; below 1 % of the peak they coincide)."""
+    """Return a caption sentence on whether the runs' curves differ.
+
+    A caption sentence: whether the runs' ``field`` curves differ visibly, and by how much
+    (:func:`fjr_pin.viz.curve_spread`; below 1 % of the peak they coincide).
+    """
     from fjr_pin import viz
 
     spread, peak = viz.curve_spread(results, field)
@@ -188,8 +207,11 @@ def coincidence(results: dict[str, SimulationResult], field: str, unit: str) -> 
 
 def comparison_figures(results: dict[str, SimulationResult], out: Path, stem: str,
                        report: Report, what: str, effort: bool = True) -> None:
-    """The tracking-error comparison and (``effort``) the effort comparison of ``results``,
-    each shown in the report with a caption that explains it."""
+    """Plot and report the tracking-error and effort comparisons.
+
+    The tracking-error comparison and (``effort``) the effort comparison of ``results``,
+    each shown in the report with a caption that explains it.
+    """
     from fjr_pin import viz
 
     if not results:
@@ -211,9 +233,12 @@ def comparison_figures(results: dict[str, SimulationResult], out: Path, stem: st
 
 def roa_raised(robot: FlexibleJointRobot, ctrl: HinfTrackingController, n_directions: int,
                caps: Sequence[float], t_final: float, progress: bool | None) -> Any:
-    """:func:`~fjr_pin.sim.roa.region_of_attraction` with the search cap raised: directions
+    """Estimate the region of attraction with a rising search cap.
+
+    :func:`~fjr_pin.sim.roa.region_of_attraction` with the search cap raised: directions
     that still converge at a cap are bisected again under the next cap of ``caps``.  In the
-    result, ``s_max`` is the last cap used and radii equal to it are "≥ cap"."""
+    result, ``s_max`` is the last cap used and radii equal to it are "≥ cap".
+    """
     from fjr_pin.sim.roa import RegionOfAttraction, region_of_attraction
 
     roa = region_of_attraction(robot, ctrl, n_directions=n_directions, seed=0,
@@ -238,9 +263,12 @@ def roa_raised(robot: FlexibleJointRobot, ctrl: HinfTrackingController, n_direct
 
 def roa_plots(roa: Any, ctrl: HinfTrackingController, out: Path, stem: str,
               report: Report) -> None:
-    """Bisection radii per direction, and a (q, θ) slice of a sublevel set of V: {V ≤ c*}
+    """Plot the bisection radii and a sublevel set of V.
+
+    Bisection radii per direction, and a (q, θ) slice of a sublevel set of V: {V ≤ c*}
     if the certificate is non-trivial, else the level V = V(0.1 rad link error); each with
-    a caption that explains its title."""
+    a caption that explains its title.
+    """
     from fjr_pin import viz
 
     n_cap = int(np.sum(roa.radii >= roa.s_max * (1.0 - 1e-12)))
@@ -294,6 +322,12 @@ def animation(robot: FlexibleJointRobot, res: SimulationResult, out: Path,
 def comparison_controllers(robot: FlexibleJointRobot, ref: Reference, horizon: float | None = None,
                  weights: Sequence[float] | None = None
                  ) -> dict[str, Callable[[], TrackingController]]:
+    """Factories of the controllers the studies compare, by name.
+
+    The paper's linear and degree-3 H∞ designs (one scheduled on the reference), composite
+    PID, composite H∞ and motor PD; with ``weights`` (h for q, q̇, θ, θ̇) also linear and
+    degree-3 H∞ designs with the state weight ``Q = diag(h²)``.
+    """
     from fjr_pin.control.baselines import CompositeHinf, CompositePID, MotorPD
 
     extra: dict[str, Callable[[], TrackingController]] = {}
@@ -328,6 +362,13 @@ def comparison(robot: FlexibleJointRobot, ref: Reference, T: float, rep: Report,
                 plant: FlexibleJointRobot | None = None,
                 weights: Sequence[float] | None = None
                 ) -> dict[str, SimulationResult]:
+    """Run every controller of :func:`comparison_controllers` and report the runs.
+
+    Each run is on ``plant`` (default ``robot``) for ``T`` [s], from x*(0) + ``x0_offset``
+    (None: the simulator's default initial state).  One row per controller (a failed
+    design gets a row saying so) goes into ``rep`` and ``{stem}.csv``, with the comparison
+    figures.  Returns the runs by controller name.
+    """
     runs: dict[str, SimulationResult] = {}
     rows = []
     n = robot.n_joints

@@ -1,5 +1,7 @@
-"""The self-contained animation page (``animation.html``): meshcat's viewer inline, the
-scene, a legend with a time read-out and layer switches, and the seek hook.
+"""The self-contained animation page (``animation.html``).
+
+Meshcat's viewer inline, the scene, a legend with a time read-out and layer switches, and
+the seek hook.
 
 Everything the page shows that comes from data (robot and joint names, the keyframes,
 the camera) is embedded as JSON in ``<script type="application/json">`` elements through
@@ -122,8 +124,11 @@ _SCRIPT = r"""
 
 def page_html(commands: Sequence[bytes], info: Mapping[str, Any] | None = None,
               *, title: str = "fjr_pin") -> str:
-    """The page: meshcat's ``main.min.js`` inline, ``commands`` (msgpack scene commands)
-    and ``info`` (robot, n_joints, t0, duration, camera, layers) as escaped JSON."""
+    """Build the animation page.
+
+    The page: meshcat's ``main.min.js`` inline, ``commands`` (msgpack scene commands)
+    and ``info`` (robot, n_joints, t0, duration, camera, layers) as escaped JSON.
+    """
     from meshcat.servers.zmqserver import VIEWER_ROOT
 
     js = Path(VIEWER_ROOT, "main.min.js").read_text(encoding="utf-8")

@@ -175,8 +175,11 @@ def plot_spring_twist(result: Any, path: str | os.PathLike[str], *,
 
 def plot_estimation_error(result: Any, path: str | os.PathLike[str], *,
                           svg: bool = False) -> list[Path]:
-    """|x̂ − x| of an output-feedback run (``simulate(..., sensors=)``), log scale: positions
-    q, θ [rad] on top, rates q̇, θ̇ [rad/s] below, one line per joint and signal."""
+    """Plot the estimation error of an output-feedback run.
+
+    |x̂ − x| of an output-feedback run (``simulate(..., sensors=)``), log scale: positions
+    q, θ [rad] on top, rates q̇, θ̇ [rad/s] below, one line per joint and signal.
+    """
     n = _n(result)
     t = np.asarray(result.t, dtype=float)
     if getattr(result, "estimation_error", None) is None:
@@ -203,8 +206,11 @@ def plot_estimation_error(result: Any, path: str | os.PathLike[str], *,
 
 def plot_value(result: Any, value_fn: Callable[[float, np.ndarray], float],
                path: str | os.PathLike[str], *, svg: bool = False) -> list[Path]:
-    """V(x − x*(t)) along the run; ``value_fn(t, x)`` receives the plant state x (4n,)
-    (``HinfTrackingController.value`` subtracts x*(t) itself).  Log scale if V > 0."""
+    """Plot the value V(x − x*(t)) along the run.
+
+    V(x − x*(t)) along the run; ``value_fn(t, x)`` receives the plant state x (4n,)
+    (``HinfTrackingController.value`` subtracts x*(t) itself).  Log scale if V > 0.
+    """
     n = _n(result)
     t = np.asarray(result.t, dtype=float)
     _arr(result, "x", 4 * n)  # shape check
@@ -224,8 +230,11 @@ def plot_value(result: Any, value_fn: Callable[[float, np.ndarray], float],
 
 
 def plot_roa(roa: Any, path: str | os.PathLike[str], *, svg: bool = False) -> list[Path]:
-    """Bisection radii of a region-of-attraction estimate per direction (bars, sorted),
-    with the extent of the certified sublevel set {V < c*} along the same directions."""
+    """Plot the region-of-attraction radii per direction.
+
+    Bisection radii of a region-of-attraction estimate per direction (bars, sorted),
+    with the extent of the certified sublevel set {V < c*} along the same directions.
+    """
     radii = np.asarray(roa.radii, dtype=float)
     if radii.ndim != 1 or radii.size == 0:
         raise DimensionError(f"`roa.radii` must be a non-empty (M,) array, found {radii.shape}.")
@@ -270,8 +279,11 @@ def _state_labels(nx: int) -> list[str]:
 
 def _axis_extent(value: Callable[[np.ndarray], np.ndarray], nx: int, dim: int,
                  level: float) -> float:
-    """Extent of {V ≤ level} along ±e_dim from 0: the first crossing on a log grid of
-    [1e-4, 1e3], refined by bisection (1e3 if V stays below the level)."""
+    """Return the extent of {V ≤ level} along ±e_dim from 0.
+
+    Extent of {V ≤ level} along ±e_dim from 0: the first crossing on a log grid of
+    [1e-4, 1e3], refined by bisection (1e3 if V stays below the level).
+    """
     s = np.logspace(-4, 3, 141)
 
     def v_along(r: np.ndarray, sign: float) -> np.ndarray:
@@ -352,8 +364,11 @@ def plot_level_slice(
 
 def plot_comparison(results: Mapping[str, Any], path: str | os.PathLike[str], *,
                     svg: bool = False) -> list[Path]:
-    """Tracking errors e = q − q_d [rad] of several runs (e.g. controllers) overlaid, one
-    panel per joint (≤ 4 joints; otherwise max over joints |e|∞)."""
+    """Plot the tracking errors of several runs overlaid.
+
+    Tracking errors e = q − q_d [rad] of several runs (e.g. controllers) overlaid, one
+    panel per joint (≤ 4 joints; otherwise max over joints |e|∞).
+    """
     if not results:
         raise ParameterError("`results` is empty; pass a mapping {name: result}.")
     ns = {name: _n(r) for name, r in results.items()}
@@ -387,10 +402,13 @@ def plot_comparison(results: Mapping[str, Any], path: str | os.PathLike[str], *,
 
 
 def curve_spread(results: Mapping[str, Any], field: str = "e") -> tuple[float, float]:
-    r"""How far apart the runs' curves are: ``(max_{t,i} |y_a − y_b|, max_{t,i} |y|)`` over
+    r"""Measure how far apart the runs' curves are.
+
+    How far apart the runs' curves are: ``(max_{t,i} |y_a − y_b|, max_{t,i} |y|)`` over
     every pair of runs, on the first run's time grid (others interpolated), for ``y`` the
     result's ``field`` (``"e"``: e = q − q_d [rad]).  A spread below 1 % of the peak is
-    invisible in a plot; the studies then say that the curves coincide and by how much."""
+    invisible in a plot; the studies then say that the curves coincide and by how much.
+    """
     items = list(results.values())
     if len(items) < 2:
         return 0.0, 0.0
@@ -415,9 +433,12 @@ def _coincide_note(ax: Any, results: Mapping[str, Any], field: str, unit: str) -
 
 def plot_effort_comparison(results: Mapping[str, Any], path: str | os.PathLike[str], *,
                            svg: bool = False) -> list[Path]:
-    r"""Effort of several runs over time: the total torque |u(t)| and the deviation from the
+    r"""Plot the effort of several runs over time.
+
+    Effort of several runs over time: the total torque |u(t)| and the deviation from the
     feedforward |Δu(t)| = |u − u*| [N·m] (Euclidean norms over the joints), one line per
-    run, with ‖u‖₂ and ‖Δu‖₂ [N·m·s^½] in the legend."""
+    run, with ‖u‖₂ and ‖Δu‖₂ [N·m·s^½] in the legend.
+    """
     if not results:
         raise ParameterError("`results` is empty; pass a mapping {name: result}.")
     fig, axes = _figure(2, 1, height=2.4)
@@ -452,9 +473,12 @@ def save_all_plots(
     *,
     svg: bool = False,
 ) -> list[Path]:
-    """Write ``tracking_error.png``, ``effort.png``, ``spring_twist.png``, with
+    """Write the standard plots of a run.
+
+    Write ``tracking_error.png``, ``effort.png``, ``spring_twist.png``, with
     ``value_fn`` ``value.png``, and for an output-feedback run ``estimation_error.png``
-    into ``out_dir``; returns the written paths."""
+    into ``out_dir``; returns the written paths.
+    """
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
     paths = plot_tracking_error(result, d / "tracking_error.png", svg=svg)

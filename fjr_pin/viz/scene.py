@@ -521,8 +521,11 @@ def _geometry(part: VisualPart) -> Any:
 
 
 def _part_points(p: VisualPart) -> np.ndarray:
-    """Points (M, 3) of a shape in its own frame: the corners of its bounding box, or
-    (for meshes) up to 200 of its vertices."""
+    """Return points of a shape in its own frame.
+
+    Points (M, 3) of a shape in its own frame: the corners of its bounding box, or
+    (for meshes) up to 200 of its vertices.
+    """
     if p.vertices is not None:
         return np.asarray(p.vertices[:: max(1, len(p.vertices) // 200)], dtype=float)
     if p.kind == "cylinder":  # meshcat cylinders run along y
@@ -536,8 +539,11 @@ def _part_points(p: VisualPart) -> np.ndarray:
 
 
 def _extreme_poses(Q: np.ndarray, budget: int = 40) -> np.ndarray:
-    """Frames of ``Q`` (K, n) that bound the motion: each joint's minimum and maximum,
-    plus up to ``budget`` evenly spaced frames."""
+    """Select the frames of ``Q`` that bound the motion.
+
+    Frames of ``Q`` (K, n) that bound the motion: each joint's minimum and maximum,
+    plus up to ``budget`` evenly spaced frames.
+    """
     idx = set(np.linspace(0, len(Q) - 1, min(budget, len(Q))).astype(int).tolist())
     idx |= set(np.argmin(Q, axis=0).tolist()) | set(np.argmax(Q, axis=0).tolist())
     return np.asarray(Q[sorted(idx)])
@@ -545,8 +551,11 @@ def _extreme_poses(Q: np.ndarray, budget: int = 40) -> np.ndarray:
 
 def scene_bounds(robot: FlexibleJointRobot, parts: Sequence[VisualPart],
                  qs: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """(lower, upper) corners [m] of the world box holding every shape of ``robot`` at the
-    poses ``qs`` (forward kinematics of each shape's bounding points)."""
+    """Return the corners of the world box holding the robot's shapes.
+
+    (lower, upper) corners [m] of the world box holding every shape of ``robot`` at the
+    poses ``qs`` (forward kinematics of each shape's bounding points).
+    """
     model, data = robot.model, robot.model.createData()
     pts = [np.zeros((1, 3))]
     local = [(p, _part_points(p)) for p in parts]
@@ -561,10 +570,13 @@ def scene_bounds(robot: FlexibleJointRobot, parts: Sequence[VisualPart],
 
 
 def _camera_view(lower: np.ndarray, upper: np.ndarray) -> dict[str, list[float]]:
-    """Camera position and orbit target for a scene whose box [lower, upper] is centred
+    """Return the camera position and orbit target for a scene.
+
+    Camera position and orbit target for a scene whose box [lower, upper] is centred
     on the origin, in the camera parent's frame (meshcat rotates the camera node by
     Rx(π/2): local (x, y, z) is world (x, −z, y)).  The distance fits the box's
-    circumscribed sphere into meshcat's 75° vertical field of view with a margin."""
+    circumscribed sphere into meshcat's 75° vertical field of view with a margin.
+    """
     radius = max(0.5 * float(np.linalg.norm(upper - lower)), 0.2)
     d = np.array([0.35, -1.0, 0.45])
     eye = 2.0 * radius * d / np.linalg.norm(d)
@@ -746,8 +758,11 @@ def serve(robot: FlexibleJointRobot, result: Any, *, host: str = "127.0.0.1",
 
 
 def close_servers() -> None:
-    """Stop the meshcat servers started by :func:`serve` (detached ones too) and close
-    the connections to them."""
+    """Stop the meshcat servers started by :func:`serve`.
+
+    Stop the meshcat servers started by :func:`serve` (detached ones too) and close
+    the connections to them.
+    """
     from fjr_pin.viz.server import stop_servers
 
     while _LIVE:

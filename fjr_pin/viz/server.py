@@ -77,6 +77,7 @@ class Server:
 
     @property
     def pid(self) -> int:
+        """Process id of the server."""
         return int(self.process.pid)
 
 
@@ -84,8 +85,11 @@ _RUNNING: list[Server] = []
 
 
 def parse_host(host: str) -> str:
-    """The IP address to listen on: ``localhost`` is 127.0.0.1, otherwise an IPv4/IPv6
-    literal (no name lookup); :class:`ParameterError` for anything else."""
+    """Return the IP address to listen on.
+
+    The IP address to listen on: ``localhost`` is 127.0.0.1, otherwise an IPv4/IPv6
+    literal (no name lookup); :class:`ParameterError` for anything else.
+    """
     text = host.strip()
     if text in ("localhost", LOOPBACK):
         return LOOPBACK
@@ -123,7 +127,9 @@ def _answers(url: str, timeout: float) -> bool:
 
 def start_server(host: str = LOOPBACK, port: int | None = None, *, detach: bool = False,
                  timeout: float = 30.0) -> Server:
-    """Start a meshcat server (web on ``host``:``port``, ZMQ on 127.0.0.1) and wait until
+    """Start a meshcat server and wait until its page answers.
+
+    Start a meshcat server (web on ``host``:``port``, ZMQ on 127.0.0.1) and wait until
     its page answers.
 
     ``port`` None picks the first free port from 7000.  ``detach`` lets the server outlive
