@@ -760,13 +760,14 @@ class Polynomial:
         exprs = convert(exprs, "")
         arr = sp.Array(exprs) if not isinstance(exprs, sp.Expr) else None
         shape: tuple[int, ...] = () if arr is None else tuple(arr.shape)
+        # safe: convert() has replaced every string by a parsed expression; no text is left
         flat_exprs = [sp.sympify(exprs, strict=True)] if arr is None else list(sp.flatten(arr))
         bas = basis(n)
         cs = [np.zeros((bas.size(k), max(len(flat_exprs), 1))) for k in range(degree + 1)]
         t = sp.Symbol("_fjr_t")
         shift = {s: s + p for s, p in zip(syms, point or [0.0] * n, strict=True)}
         for j, e in enumerate(flat_exprs):
-            e = sp.sympify(e, strict=True)
+            e = sp.sympify(e, strict=True)  # safe: e is a sympy object or number, not text
             if point is not None:
                 e = e.xreplace(shift)
             poly = _as_poly(e, syms)
