@@ -115,8 +115,7 @@ def _output_from_list(sys_: PolynomialSystem, output: Any) -> Polynomial:
                 f"{what} must be a polynomial string or a sympy expression in the states, "
                 f"got {type(e).__name__} {e!r}."
             )
-        # safe: e is a sympy object or a number here (strings went through the parser above)
-        expr = sp.sympify(e, strict=True)
+        expr = sp.sympify(e, strict=True)  # safe: a sympy object or number; strings parsed above
         unknown = sorted(str(s) for s in expr.free_symbols if str(s) not in names)
         if unknown:
             raise ParameterError(

@@ -760,8 +760,9 @@ class Polynomial:
         exprs = convert(exprs, "")
         arr = sp.Array(exprs) if not isinstance(exprs, sp.Expr) else None
         shape: tuple[int, ...] = () if arr is None else tuple(arr.shape)
-        # safe: convert() has replaced every string by a parsed expression; no text is left
-        flat_exprs = [sp.sympify(exprs, strict=True)] if arr is None else list(sp.flatten(arr))
+        # convert() has replaced every string by a parsed expression; no text is left
+        one = sp.sympify(exprs, strict=True) if arr is None else None  # safe: no text here
+        flat_exprs = [one] if arr is None else list(sp.flatten(arr))
         bas = basis(n)
         cs = [np.zeros((bas.size(k), max(len(flat_exprs), 1))) for k in range(degree + 1)]
         t = sp.Symbol("_fjr_t")
