@@ -45,20 +45,16 @@ from fjr_pin._validation import FloatArray
 from fjr_pin.control.base import Controller, SampledLaw
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
-from fjr_pin.sim.batch_setup import (
-    DormandPrince54,
-    EmbeddedRK,
-    _check_options,
-    _reference_rows,
-    _result,
-    _sample_grid,
-    linear_part,
-)
+from fjr_pin.sim.batch_setup import _check_options, _sample_grid, linear_part
 from fjr_pin.sim.integrators import FAC_MAX as _FAC_MAX
 from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
+from fjr_pin.sim.integrators import METHODS, Tableau
 from fjr_pin.sim.integrators import SAFETY as _SAFETY
-from fjr_pin.sim.result import SimulationResult
-from fjr_pin.sim.simulate import _Options, _Run, simulate
+from fjr_pin.sim.options import _Options
+from fjr_pin.sim.options import failure_message as _fail_text
+from fjr_pin.sim.result import SimulationResult, _reference_rows, _Run
+from fjr_pin.sim.result import run_result as _result
+from fjr_pin.sim.simulate import simulate
 
 __all__ = ["BatchPlant", "run_lockstep", "simulate_batch"]
 
@@ -152,29 +148,6 @@ def _check_u(u: Any, shape: tuple[int, int], where: str) -> FloatArray:
     return arr
 
 
-def _fail_text(status: str, t: float, **kw: Any) -> str:
-    """The message of a failed loop (the texts of :func:`fjr_pin.sim.simulate`)."""
-    if status == "diverged":
-        return (f"the state diverged at t = {t:.6g} s: |x|∞ = {kw['amax']:.3g} > "
-                f"divergence_threshold = {kw['thr']:g}")
-    if status == "diverged_nonfinite":
-        return (f"the state diverged at t = {t:.6g} s: every trial step gives a non-finite "
-                f"state, down to a step of {kw['hs']:.3g} s")
-    if status == "step_underflow":
-        return (f"the step size fell to {kw['hs']:.3g} s < 1e-12·h at t = {t:.6g} s (error "
-                f"norm {kw['en']:.3g}): the closed loop is too stiff")
-    if status == "max_steps":
-        return (f"max_steps = {kw['cap']} integrator steps used up at t = {t:.6g} s; raise "
-                f"it, or the closed loop is too stiff for rtol = {kw['rtol']}")
-    if status == "timeout":
-        return f"max_wall_time = {kw['limit']:g} s elapsed at t = {t:.6g} s"
-    exc = kw.get("exc")  # "controller_error"
-    if exc is not None:
-        return f"the controller failed at t = {t:.6g} s: {type(exc).__name__}: {exc}"
-    return (f"the controller returned a non-finite input u = {kw['u']} (or worst-case "
-            f"disturbance) at t = {t:.6g} s")
-
-
 def run_lockstep(
     plants: Sequence[FlexibleJointRobot],
     laws: Sequence[tuple[Controller, SampledLaw, Sequence[int]]],
@@ -183,13 +156,13 @@ def run_lockstep(
     periods: FloatArray,
     o: _Options,
     t_prepare: float = 0.0,
-    method: EmbeddedRK = DormandPrince54,
+    method: Tableau = METHODS["DOPRI5"],
 ) -> list[_Run]:
     """Integrate B sampled loops in lockstep (see the module docstring).
 
     ``laws`` lists ``(controller, law, loops)``: the sampled law of one controller and the
     loop indices it drives (every loop exactly once).  Returns one raw run per loop, in
-    order.
+    order.  ``method`` is a FSAL pair with one error estimate (not DOP853's two).
     """
     perf = time.perf_counter
     B, nx = X0.shape
@@ -198,12 +171,15 @@ def run_lockstep(
     n_int = times.shape[0] - 1
     h = float(periods[0])
     meth = method
-    S = meth.stages
+    if meth.e3 is not None:
+        raise ParameterError(f"run_lockstep() takes a tableau with one error estimate; "
+                             f"{meth.name} has two: use METHODS['DOPRI5'].")
+    S = meth.stages + 1              # the FSAL stage f(y_{n+1}) included
     TAB = meth.coefficient_table()   # (S, S+1) on [y, k_1 … k_S]
     A_ROWS = [TAB[i, 1 : i + 2].copy() for i in range(S - 2)]
     B_ROW, E_ROW = TAB[S - 2, 1:S].copy(), TAB[S - 1, 1:].copy()
     Cn = meth.c
-    expo = -1.0 / (meth.order + 1)
+    expo = -1.0 / (meth.error_order + 1)
     rtol, atol, thr, hmax = o.rtol, o.atol, o.thr, o.hmax
     limit, dist_fn, scale, worst = o.limit, o.dist_fn, o.scale, o.worst
     hmin = _UNDERFLOW * h
@@ -703,7 +679,7 @@ def simulate_batch(
                 ref = (full[0][:K], full[1][:K])
             else:
                 ref = _reference_rows(c, r.t, h, n, r.status == "completed")
-            res = _result(r, c, h, t_start, ref, o.limit)
+            res = _result(r, c, h, t_start, ref, limit=o.limit)
             object.__setattr__(res, "wall_time", wall)
             out[b] = res
     return out

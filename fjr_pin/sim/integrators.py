@@ -23,8 +23,9 @@ Interface
 ---------
 :func:`get_tableau` (name → :class:`Tableau`) and :func:`integrate_hold` (advance one hold
 interval; the caller owns the controller, the recording and the FSAL torque correction).
-The DOPRI5 constants are also exported as arrays (``DOPRI5_A`` …) for the inlined fast
-loop of :mod:`fjr_pin.sim.simulate`.
+The inlined fast loops of :mod:`fjr_pin.sim.simulate` and :mod:`fjr_pin.sim.batch` read
+the DOPRI5 tableau through :meth:`Tableau.coefficient_table`; its constants are also
+exported as arrays (``DOPRI5_A`` …).
 """
 
 from __future__ import annotations
@@ -104,6 +105,22 @@ class Tableau:
     def evaluations_per_step(self) -> int:
         """New right-hand-side evaluations per step (the first stage is reused)."""
         return self.stages
+
+    def coefficient_table(self) -> FloatArray:
+        """Return the step's weights as one ``(s + 1, s + 2)`` table on ``[y, k_0 … k_s]``.
+
+        With ``k_s = f(y_{n+1})`` the FSAL stage: rows ``0 … s−2`` hold the weights
+        ``a[i]`` of the stages ``1 … s−1`` (column 0 is y, the other columns are multiplied
+        by h at run time), row ``s−1`` the solution weights b and row ``s`` the error
+        weights e (column 0 is 0).
+        """
+        s = self.stages + 1
+        tab = np.zeros((s, s + 1))
+        for i, a in enumerate(self.a):
+            tab[i, 1 : 2 + i] = a
+        tab[s - 2, 1:s] = self.b
+        tab[s - 1, 1:] = self.e
+        return tab
 
 
 def _arr(x: tuple[float, ...] | list[float]) -> FloatArray:

@@ -1,21 +1,192 @@
-"""Checks of simulation options shared by the simulators.
+"""Checks of simulation options: the one validation path of the simulators.
 
-Shared by :func:`fjr_pin.sim.simulate` and :func:`fjr_pin.sim.batch.simulate_batch`.
+:func:`check_run` is shared by :func:`fjr_pin.sim.simulate` and
+:func:`fjr_pin.sim.batch.simulate_batch` (which takes :func:`~fjr_pin.sim.simulate`'s
+keywords and defaults).  :func:`failure_message` words the failure statuses of both.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_pin._validation import FloatArray
-from fjr_pin.control.base import Controller
+from fjr_pin._validation import FloatArray, as_real_array, as_vector, per_joint
+from fjr_pin._validation import positive_number as _positive
+from fjr_pin.control.base import Controller, TrackingController
 from fjr_pin.exceptions import DimensionError, ParameterError
 
+if TYPE_CHECKING:  # pragma: no cover
+    from fjr_pin.robot.model import FlexibleJointRobot
+
 __all__: list[str] = []
+
+
+@dataclass
+class _Options:
+    """The checked options of one run, as the integration loops read them."""
+
+    tf: float
+    rtol: FloatArray | float
+    atol: FloatArray | float
+    hmax: float
+    thr: float
+    wall_limit: float | None
+    t_start: float
+    limit: FloatArray | None
+    dist_fn: Callable[[float], ArrayLike] | None
+    worst: bool
+    scale: float
+    steps_cap: int
+    record_every: int
+
+
+@dataclass(frozen=True)
+class CheckedRun:
+    """What :func:`check_run` returns.
+
+    Attributes
+    ----------
+    options : _Options
+    x0 : (4n,) array
+        The initial state (x*(0) of a tracking controller when ``x0`` was None).
+    h : float or None
+        Control period [s]; None: continuous control.
+    n_int : int
+        Number of hold intervals (sampled) or output intervals (continuous).
+    output_period : float
+        Recording grid of the continuous mode [s].
+    """
+
+    options: _Options
+    x0: FloatArray
+    h: float | None
+    n_int: int
+    output_period: float
+
+
+def _optional_positive(value: Any, name: str, unit: str = "") -> float | None:
+    return None if value is None else _positive(value, name, unit)
+
+
+def _torque_limit(value: ArrayLike | None, n: int) -> FloatArray | None:
+    """``|u_j| ≤ limit_j`` [N·m]: a positive scalar or one value per joint (inf = none)."""
+    if value is None:
+        return None
+    return per_joint(value, "torque_limit", n, unit="N·m", allow_inf=True)
+
+
+def _tolerance(value: ArrayLike, name: str, nx: int, *, positive: bool) -> FloatArray | float:
+    arr = as_real_array(value, name)
+    if arr.ndim == 0:
+        v = float(arr)
+        ok = math.isfinite(v) and (v > 0 if positive else v >= 0)
+        if not ok:
+            rule = "> 0" if positive else ">= 0"
+            raise ParameterError(f"`{name}` must be finite and {rule}, got {value!r}.")
+        return v
+    if arr.shape != (nx,):
+        raise DimensionError(
+            f"`{name}` must be a scalar or have one entry per state ({nx}), but has shape "
+            f"{arr.shape}."
+        )
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ParameterError(f"`{name}` entries must be finite and >= 0, got {arr.tolist()}.")
+    return arr
+
+
+def check_run(
+    plant: FlexibleJointRobot, controller: Controller, t_final: float, *,
+    x0: ArrayLike | None, control_period: float | None, t_start: float,
+    disturbance: Callable[[float], ArrayLike] | str | None, disturbance_scale: float,
+    torque_limit: ArrayLike | None, rtol: ArrayLike, atol: ArrayLike, max_step: float | None,
+    divergence_threshold: float, max_wall_time: float | None, max_steps: int | None,
+    record_every: int, output_period: float,
+) -> CheckedRun:
+    """Check the arguments of one closed-loop run (see :func:`fjr_pin.sim.simulate`).
+
+    Every keyword is required here: the defaults are those of
+    :func:`~fjr_pin.sim.simulate`'s signature, the one place they are written.  The step
+    budget defaults to ``100·n_int + 10⁵`` trial steps.
+    """
+    n, nx = plant.n_joints, plant.nx
+    if getattr(controller, "n_joints", n) != n:
+        raise DimensionError(
+            f"the controller is for {controller.n_joints} joint(s) but the plant "
+            f"'{plant.name}' has {n}; design the controller for the plant's robot."
+        )
+    tf = _positive(t_final, "t_final", " [s]")
+    h = _optional_positive(control_period, "control_period", " [s] (or None)")
+    if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
+        raise ParameterError(f"`record_every` must be an integer >= 1, got {record_every!r}.")
+    rt = _tolerance(rtol, "rtol", nx, positive=True)
+    at = _tolerance(atol, "atol", nx, positive=False)
+    hmax = _optional_positive(max_step, "max_step", " [s]")
+    thr = _positive(divergence_threshold, "divergence_threshold")
+    wall_limit = _optional_positive(max_wall_time, "max_wall_time", " [s]")
+    out_dt = _positive(output_period, "output_period", " [s]")
+    limit = _torque_limit(torque_limit, n)
+    scale = float(disturbance_scale)
+    if not math.isfinite(scale):
+        raise ParameterError(f"`disturbance_scale` must be finite, got {disturbance_scale!r}.")
+    if x0 is None:
+        if not isinstance(controller, TrackingController):
+            raise ParameterError(
+                f"`x0` is required: the controller {type(controller).__name__} has no "
+                f"reference, so x*(0) is undefined; pass x0 = an array of shape ({nx},)."
+            )
+        xinit = np.array(controller.desired(0.0)[0], dtype=float)
+    else:
+        xinit = as_vector(x0, "x0", nx).copy()
+    dist_fn, worst = _check_disturbance(disturbance, controller, xinit, n)
+    n_int = max(1, int(math.ceil(tf / (out_dt if h is None else h) - 1e-9)))
+    steps_cap = int(max_steps) if max_steps is not None else 100 * n_int + 100_000
+    if steps_cap < 1:
+        raise ParameterError(f"`max_steps` must be >= 1, got {max_steps!r}.")
+    options = _Options(
+        tf=tf, rtol=rt, atol=at, hmax=hmax if hmax is not None else math.inf, thr=thr,
+        wall_limit=wall_limit, t_start=t_start, limit=limit, dist_fn=dist_fn, worst=worst,
+        scale=scale, steps_cap=steps_cap, record_every=int(record_every),
+    )
+    return CheckedRun(options, xinit, h, n_int, out_dt)
+
+
+#: The message of each failure status; ``{t}`` is the time [s] and the other fields
+#: are the keywords of :func:`failure_message`.
+_FAILURES = {
+    "diverged": "the state diverged at t = {t:.6g} s: |x|∞ = {amax:.3g} > "
+                "divergence_threshold = {thr:g}",
+    "diverged_nonfinite": "the state diverged at t = {t:.6g} s: every trial step gives a "
+                          "non-finite state, down to a step of {hs:.3g} s",
+    "step_underflow": "the step size fell to {hs:.3g} s < 1e-12·h at t = {t:.6g} s (error "
+                      "norm {en:.3g}): the closed loop is too stiff",
+    "max_steps": "max_steps = {cap} integrator steps used up at t = {t:.6g} s; raise it, or "
+                 "the closed loop is too stiff for rtol = {rtol}",
+    "timeout": "max_wall_time = {limit:g} s elapsed at t = {t:.6g} s",
+    "controller_error": "the controller failed at t = {t:.6g} s: {kind}: {exc}",
+    "controller_nonfinite": "the controller returned a non-finite input u = {u} (or "
+                            "worst-case disturbance) at t = {t:.6g} s",
+}
+
+
+def failure_message(status: str, t: float, **fields: Any) -> str:
+    """The message of a failed sampled run ending with ``status`` at ``t`` [s].
+
+    ``status`` is one of the keys of ``_FAILURES`` (``"diverged_nonfinite"``: every trial
+    step was non-finite); ``fields`` fill its text.  ``"controller_error"`` takes ``exc``,
+    the exception the controller raised, or else ``u``, the non-finite input it returned.
+    """
+    exc = fields.get("exc")
+    if status == "controller_error":
+        if exc is None:
+            status = "controller_nonfinite"
+        else:
+            fields["kind"] = type(exc).__name__
+    return _FAILURES[status].format(t=t, **fields)
 
 
 def _check_disturbance(disturbance: Any, controller: Controller, xinit: FloatArray, n: int

@@ -1,9 +1,14 @@
-"""The immutable outcome of a closed-loop simulation (:class:`SimulationResult`)."""
+"""The immutable outcome of a closed-loop simulation (:class:`SimulationResult`).
+
+:func:`run_result` turns the raw record of an integration loop (``_Run``) into it, for
+:func:`fjr_pin.sim.simulate` and :func:`fjr_pin.sim.batch.simulate_batch` alike.
+"""
 
 from __future__ import annotations
 
 import math
 import os
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,8 +17,10 @@ from typing import Any
 import numpy as np
 
 from fjr_pin._validation import FloatArray
+from fjr_pin.control.base import Controller, TrackingController
+from fjr_pin.sim.metrics import tracking_metrics
 
-__all__ = ["SimulationResult", "STATUSES"]
+__all__ = ["SimulationResult", "STATUSES", "run_result"]
 
 #: Every value of :attr:`SimulationResult.status`.
 STATUSES = ("completed", "diverged", "step_underflow", "max_steps", "timeout", "controller_error")
@@ -200,3 +207,73 @@ class SimulationResult:
         )
 
 
+
+
+@dataclass
+class _Run:
+    """The raw record of one integration loop (before x*, u* and the metrics)."""
+
+    t: FloatArray
+    x: FloatArray
+    u: FloatArray
+    w: FloatArray
+    status: str
+    message: str
+    t_fail: float | None
+    n_steps: int
+    n_rejected: int
+    timings: dict[str, float]
+
+
+def _reference_rows(controller: Controller, t: FloatArray, h: float | None, n: int,
+                    completed: bool) -> tuple[FloatArray, FloatArray]:
+    """x*(t) and the feedforward u* at the recorded times ``t`` (NaN without a reference).
+
+    Sampled mode (``h``): the feedforward the controller's hold rule applies on
+    ``[t_k, t_k + h)``; the end row of a completed run repeats the last held input and is
+    compared with that interval's feedforward, not with the next (never applied) one.
+    """
+    K = t.shape[0]
+    x_star = np.full((K, 4 * n), np.nan)
+    u_star = np.full((K, n), np.nan)
+    if not isinstance(controller, TrackingController):
+        return x_star, u_star
+    desired, hold = controller.desired, controller.hold_feedforward
+    for i, ti in enumerate(t.tolist()):
+        xs, us = desired(ti)
+        x_star[i] = xs
+        u_star[i] = us if h is None else hold(ti, h)
+    if h is not None and completed and K >= 2:
+        t_end = float(t[-1])
+        t_last = max(t_end - h, 0.0)
+        u_star[-1] = hold(t_last, t_end - t_last)
+    return x_star, u_star
+
+
+def run_result(run: _Run, controller: Controller, h: float | None, t_start: float,
+               rows: tuple[FloatArray, FloatArray] | None = None, /, *,
+               limit: FloatArray | None = None, **extra: Any) -> SimulationResult:
+    """Build the :class:`SimulationResult` of a raw run.
+
+    x*, u* on the run's record (``rows``: already computed), e = q − q_d, Δu = u − u*, the
+    metrics (with ``limit`` the torque limit [N·m]) and the time spent recording;
+    ``extra`` are further fields (measurements, descriptions).  ``t_start`` is the
+    ``perf_counter`` time the call began (for ``wall_time``).
+    """
+    t_rec0 = time.perf_counter()
+    n = run.u.shape[1]
+    x_star, u_star = rows if rows is not None else _reference_rows(
+        controller, run.t, h, n, run.status == "completed")
+    q_d = x_star[:, :n].copy()
+    e = run.x[:, :n] - q_d
+    du = run.u - u_star
+    met = tracking_metrics(run.t, e, du, run.u, torque_limit=limit)
+    timings = dict(run.timings)
+    timings["record"] = timings.get("record", 0.0) + time.perf_counter() - t_rec0
+    return SimulationResult(
+        t=run.t, x=run.x, u=run.u, w=run.w, x_star=x_star, u_star=u_star, q_d=q_d, e=e,
+        du=du, success=run.status == "completed", status=run.status, message=run.message,
+        t_fail=run.t_fail, wall_time=time.perf_counter() - t_start, n_steps=run.n_steps,
+        n_rejected=run.n_rejected, metrics=met.overall, metrics_per_joint=met.per_joint,
+        timings=timings, control_period=h, **extra,
+    )

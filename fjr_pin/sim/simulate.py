@@ -78,37 +78,33 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from fjr_pin._memory import check_run_size
-from fjr_pin._validation import FloatArray, as_real_array, as_vector, per_joint
-from fjr_pin._validation import positive_number as _positive
-from fjr_pin.control.base import Controller, TrackingController
+from fjr_pin._validation import FloatArray
+from fjr_pin.control.base import Controller
 from fjr_pin.control.sampled import warn_if_undersampled
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.sim.folder import describe_controller, describe_reference, describe_robot
-from fjr_pin.sim.integrators import DOPRI5_A as _A
-from fjr_pin.sim.integrators import DOPRI5_C as _C
-from fjr_pin.sim.integrators import DOPRI5_E as _E
 from fjr_pin.sim.integrators import FAC_MAX as _FAC_MAX
 from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
+from fjr_pin.sim.integrators import METHODS, HoldStep, Tableau, get_tableau, integrate_hold
 from fjr_pin.sim.integrators import SAFETY as _SAFETY
-from fjr_pin.sim.integrators import HoldStep, Tableau, get_tableau, integrate_hold
 from fjr_pin.sim.metrics import TrackingMetrics, tracking_metrics
-from fjr_pin.sim.options import _check_disturbance
+from fjr_pin.sim.options import _Options, check_run, failure_message
 from fjr_pin.sim.plant import Plant as _Plant
-from fjr_pin.sim.result import STATUSES, SimulationResult
+from fjr_pin.sim.result import STATUSES, SimulationResult, _Run, run_result
 from fjr_pin.sim.sensors import Sensors, measurement_log
 
 __all__ = ["SimulationResult", "TrackingMetrics", "simulate", "tracking_metrics", "STATUSES"]
 
 
 _UNDERFLOW = 1e-12
+_DOPRI5 = METHODS["DOPRI5"]
 
 
 class _FunctionController(Controller):
@@ -121,39 +117,6 @@ class _FunctionController(Controller):
 
     def __call__(self, t: float, x: FloatArray) -> FloatArray:
         return np.asarray(self._fn(t, x), dtype=float)
-
-
-# ---------------------------------------------------------------------- validation
-
-
-def _optional_positive(value: Any, name: str, unit: str = "") -> float | None:
-    return None if value is None else _positive(value, name, unit)
-
-
-def _torque_limit(value: ArrayLike | None, n: int) -> FloatArray | None:
-    """``|u_j| ≤ limit_j`` [N·m]: a positive scalar or one value per joint (inf = none)."""
-    if value is None:
-        return None
-    return per_joint(value, "torque_limit", n, unit="N·m", allow_inf=True)
-
-
-def _tolerance(value: ArrayLike, name: str, nx: int, *, positive: bool) -> FloatArray | float:
-    arr = as_real_array(value, name)
-    if arr.ndim == 0:
-        v = float(arr)
-        ok = math.isfinite(v) and (v > 0 if positive else v >= 0)
-        if not ok:
-            rule = "> 0" if positive else ">= 0"
-            raise ParameterError(f"`{name}` must be finite and {rule}, got {value!r}.")
-        return v
-    if arr.shape != (nx,):
-        raise DimensionError(
-            f"`{name}` must be a scalar or have one entry per state ({nx}), but has shape "
-            f"{arr.shape}."
-        )
-    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
-        raise ParameterError(f"`{name}` entries must be finite and >= 0, got {arr.tolist()}.")
-    return arr
 
 
 # ------------------------------------------------------------------------ simulate
@@ -256,130 +219,34 @@ def simulate(
                 f"{type(controller).__name__}."
             )
         controller = _FunctionController(controller, n)
-    if getattr(controller, "n_joints", n) != n:
-        raise DimensionError(
-            f"the controller is for {controller.n_joints} joint(s) but the plant "
-            f"'{plant.name}' has {n}; design the controller for the plant's robot."
-        )
-    tf = _positive(t_final, "t_final", " [s]")
-    h = _optional_positive(control_period, "control_period", " [s] (or None)")
-    if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
-        raise ParameterError(f"`record_every` must be an integer >= 1, got {record_every!r}.")
-    m = int(record_every)
-    rt = _tolerance(rtol, "rtol", nx, positive=True)
-    at = _tolerance(atol, "atol", nx, positive=False)
-    hmax = _optional_positive(max_step, "max_step", " [s]")
-    thr = _positive(divergence_threshold, "divergence_threshold")
-    wall_limit = _optional_positive(max_wall_time, "max_wall_time", " [s]")
-    out_dt = _positive(output_period, "output_period", " [s]")
-    limit = _torque_limit(torque_limit, n)
-    scale = float(disturbance_scale)
-    if not math.isfinite(scale):
-        raise ParameterError(f"`disturbance_scale` must be finite, got {disturbance_scale!r}.")
-    tracking = isinstance(controller, TrackingController)
-
-    if x0 is None:
-        if not tracking:
-            raise ParameterError(
-                f"`x0` is required: the controller {type(controller).__name__} has no "
-                f"reference, so x*(0) is undefined; pass x0 = an array of shape ({nx},)."
-            )
-        assert isinstance(controller, TrackingController)
-        xinit = np.array(controller.desired(0.0)[0], dtype=float)
-    else:
-        xinit = as_vector(x0, "x0", nx).copy()
-
-    dist_fn, worst = _check_disturbance(disturbance, controller, xinit, n)
-
+    chk = check_run(
+        plant, controller, t_final, x0=x0, control_period=control_period, t_start=t_start,
+        disturbance=disturbance, disturbance_scale=disturbance_scale,
+        torque_limit=torque_limit, rtol=rtol, atol=atol, max_step=max_step,
+        divergence_threshold=divergence_threshold, max_wall_time=max_wall_time,
+        max_steps=max_steps, record_every=record_every, output_period=output_period,
+    )
+    opts, xinit, h, n_int = chk.options, chk.x0, chk.h, chk.n_int
     tab = None if h is None or method in (None, "DOPRI5", "RK45") else get_tableau(method)
     ivp = "RK45" if method == "DOPRI5" else (method or "DOP853")
     if h is not None:
         warn_if_undersampled(plant, xinit, h)
     rhs = _Plant(plant)
-    if h is not None:
-        n_int = max(1, int(math.ceil(tf / h - 1e-9)))
-    else:
-        n_int = max(1, int(math.ceil(tf / out_dt - 1e-9)))
-    steps_cap = int(max_steps) if max_steps is not None else 100 * n_int + 100_000
-    if steps_cap < 1:
-        raise ParameterError(f"`max_steps` must be >= 1, got {max_steps!r}.")
-    check_run_size(n_int, nx, m, tf, h is not None, memory_limit)
+    check_run_size(n_int, nx, opts.record_every, opts.tf, h is not None, memory_limit)
 
     log = measurement_log(sensors, controller, n, h)
-    opts = _Options(
-        tf=tf, rtol=rt, atol=at, hmax=hmax if hmax is not None else math.inf, thr=thr,
-        wall_limit=wall_limit, t_start=t_start, limit=limit, dist_fn=dist_fn, worst=worst,
-        scale=scale, steps_cap=steps_cap, record_every=m,
-    )
     with np.errstate(all="ignore"):
         if h is not None:
             run = _run_sampled(rhs, log.wrap(controller), xinit, h, n_int, opts, tab)
         else:
-            run = _run_continuous(rhs, controller, xinit, out_dt, n_int, opts, ivp)
+            run = _run_continuous(rhs, controller, xinit, chk.output_period, n_int, opts, ivp)
 
-    t_rec0 = time.perf_counter()
-    t_arr = run.t
-    K = t_arr.shape[0]
-    x_star = np.full((K, nx), np.nan)
-    u_star = np.full((K, n), np.nan)
-    if tracking:
-        assert isinstance(controller, TrackingController)
-        for i, ti in enumerate(t_arr):
-            xs, us = controller.desired(float(ti))
-            x_star[i] = xs
-            # sampled: the feedforward the controller holds on [t_k, t_k + h) (hold rule)
-            u_star[i] = us if h is None else controller.hold_feedforward(float(ti), h)
-        if h is not None and run.status == "completed" and K >= 2:
-            # the end row repeats the last held input: compare it with that interval's
-            # feedforward, not with the next (never applied) one
-            t_last = max(float(t_arr[-1]) - h, 0.0)
-            u_star[-1] = controller.hold_feedforward(t_last, float(t_arr[-1]) - t_last)
-    q_d = x_star[:, :n].copy()
-    e = run.x[:, :n] - q_d
-    du = run.u - u_star
-    met = tracking_metrics(t_arr, e, du, run.u, torque_limit=limit)
-    run.timings["record"] = run.timings.get("record", 0.0) + time.perf_counter() - t_rec0
-    return SimulationResult(
-        t=t_arr, x=run.x, u=run.u, w=run.w, x_star=x_star, u_star=u_star, q_d=q_d, e=e,
-        du=du, success=run.status == "completed", status=run.status, message=run.message,
-        t_fail=run.t_fail, wall_time=time.perf_counter() - t_start, n_steps=run.n_steps,
-        n_rejected=run.n_rejected, metrics=met.overall, metrics_per_joint=met.per_joint,
-        timings=run.timings, control_period=h, **log.result_fields(t_arr, run.x),
+    return run_result(
+        run, controller, h, t_start, limit=opts.limit, **log.result_fields(run.t, run.x),
         robot=describe_robot(getattr(controller, "robot", None) or plant),
         controller=describe_controller(controller),
         reference=describe_reference(getattr(controller, "reference", None)),
     )
-
-
-@dataclass
-class _Options:
-    tf: float
-    rtol: FloatArray | float
-    atol: FloatArray | float
-    hmax: float
-    thr: float
-    wall_limit: float | None
-    t_start: float
-    limit: FloatArray | None
-    dist_fn: Callable[[float], ArrayLike] | None
-    worst: bool
-    scale: float
-    steps_cap: int
-    record_every: int
-
-
-@dataclass
-class _Run:
-    t: FloatArray
-    x: FloatArray
-    u: FloatArray
-    w: FloatArray
-    status: str
-    message: str
-    t_fail: float | None
-    n_steps: int
-    n_rejected: int
-    timings: dict[str, float]
 
 
 def _check_u(u: Any, n: int, where: str) -> FloatArray:
@@ -420,13 +287,10 @@ def _run_sampled(
     limit, dist_fn, scale, worst = o.limit, o.dist_fn, o.scale, o.worst
     wall_limit, t_start, steps_cap = o.wall_limit, o.t_start, o.steps_cap
     hmin = _UNDERFLOW * h
-    Cc = _C
+    Cc = _DOPRI5.c
     # KY = [y, k_1 … k_7]; ABIG rows: stage weights a_i (col 1…), b (row 5), E (row 6)
     KY = np.empty((8, nx))
-    ABIG = np.zeros((7, 8))
-    for i, a in enumerate(_A):
-        ABIG[i, 1 : 2 + i] = a
-    ABIG[6, 1:] = _E
+    ABIG = _DOPRI5.coefficient_table()
     COEF = np.empty((7, 8))
     h_coef = math.nan
     ytmp = np.empty(nx)
@@ -479,15 +343,12 @@ def _run_sampled(
             if k == 0:
                 raise
             status, t_fail = "controller_error", t0
-            message = f"the controller failed at t = {t0:.6g} s: {type(exc).__name__}: {exc}"
+            message = failure_message(status, t0, exc=exc)
             break
         t_ctrl += perf() - c0
         if not (np.isfinite(u).all() and (wh is None or np.isfinite(wh).all())):
             status, t_fail = "controller_error", t0
-            message = (
-                f"the controller returned a non-finite input u = {u} (or worst-case "
-                f"disturbance) at t = {t0:.6g} s"
-            )
+            message = failure_message(status, t0, u=u)
             break
         if k % m == 0:
             record(t0, y, u, w_at(t0, wh))
@@ -510,10 +371,7 @@ def _run_sampled(
         while tab is None:
             if trials >= steps_cap:
                 status, t_fail = "max_steps", t
-                message = (
-                    f"max_steps = {steps_cap} integrator steps used up at t = {t:.6g} s; "
-                    f"raise it, or the closed loop is too stiff for rtol = {rtol}"
-                )
+                message = failure_message(status, t, cap=steps_cap, rtol=rtol)
                 break
             if t + 1.05 * hs >= t1:
                 hh = t1 - t
@@ -552,10 +410,7 @@ def _run_sampled(
                 if not amax <= thr:
                     t_fail = t1 if last else t + hh
                     status = "diverged"
-                    message = (
-                        f"the state diverged at t = {t_fail:.6g} s: |x|∞ = {amax:.3g} > "
-                        f"divergence_threshold = {thr:g}"
-                    )
+                    message = failure_message(status, t_fail, amax=amax, thr=thr)
                     break
                 if last:
                     # carry the unclamped step size to the next interval
@@ -571,29 +426,20 @@ def _run_sampled(
                 hs = hh * (max(_FAC_MIN, _SAFETY * en**-0.2) if finite else _FAC_MIN)
                 if hs < hmin:
                     t_fail = t
-                    if finite:
-                        status = "step_underflow"
-                        message = (
-                            f"the step size fell to {hs:.3g} s < 1e-12·h at t = {t:.6g} s "
-                            f"(error norm {en:.3g}): the closed loop is too stiff"
-                        )
-                    else:
-                        status = "diverged"
-                        message = (
-                            f"the state diverged at t = {t:.6g} s: every trial step gives a "
-                            f"non-finite state, down to a step of {hs:.3g} s"
-                        )
+                    status = "step_underflow" if finite else "diverged"
+                    message = failure_message(status if finite else "diverged_nonfinite", t,
+                                              hs=hs, en=en)
                     break
             if wall_limit is not None and (trials & 63) == 0 and perf() - t_start > wall_limit:
                 status, t_fail = "timeout", t
-                message = f"max_wall_time = {wall_limit:g} s elapsed at t = {t:.6g} s"
+                message = failure_message(status, t, limit=wall_limit)
                 break
         if status != "completed":
             break
         have_k0 = True
         if wall_limit is not None and perf() - t_start > wall_limit and k + 1 < n_int:
             status, t_fail = "timeout", t1
-            message = f"max_wall_time = {wall_limit:g} s elapsed at t = {t1:.6g} s"
+            message = failure_message(status, t1, limit=wall_limit)
             break
     timings["integrator"] = perf() - t_int0 - t_ctrl
     timings["controller"] = t_ctrl
