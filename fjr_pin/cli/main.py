@@ -753,8 +753,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     0 success, 1 a run that diverged (or an internal error), 2 a user error (one line on
     stderr in the command line's words), 130 interrupted by Ctrl-C.
     """
-    from fjr_pin.exceptions import FjrPinError
-
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv[:1]
     command = next((a for a in argv if not a.startswith("-")), None)
@@ -785,6 +783,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 - the CLI turns user errors into one line
         if debug:
             raise
+        from fjr_pin.exceptions import FjrPinError
+
         if isinstance(exc, (FjrPinError, FileNotFoundError, PermissionError)):
             print(f"fjr-pin: error: {_one_line(cli_words(exc, command))}", file=sys.stderr)
             return 2
