@@ -38,7 +38,9 @@ HoldRule = Literal["average", "midpoint", "start"]
 #: shape (B, n) (or (n,) when B = 1); see :meth:`Controller.sampled_law`.
 SampledLaw = Callable[[int, NDArray[np.float64]], NDArray[np.float64]]
 
-__all__ = ["Controller", "TrackingController", "HoldRule", "SampledLaw", "hold_nodes"]
+__all__ = [
+    "Controller", "ErrorIntegral", "TrackingController", "HoldRule", "SampledLaw", "hold_nodes",
+]
 
 
 def hold_nodes(hold: HoldRule, t: float, period: float | None) -> tuple[FloatArray, FloatArray]:
@@ -258,3 +260,57 @@ class TrackingController(Controller):
     def describe(self) -> dict[str, Any]:
         """Parameters for reports (override to add gains)."""
         return {"name": self.name, "hold": self.hold}
+
+
+class ErrorIntegral(TrackingController):
+    r"""The integral state ξ = ∫(q − q_d) dt [rad·s] of a tracking controller (a mixin).
+
+    ξ is internal and advances along the times the controller is called: at a call at a
+    time t later than the last update,
+
+    .. math::  \xi \leftarrow \xi + (t - t_{last})\, r,\qquad r = e_{last}
+               \ \text{(plus any correction of} \ :meth:`_integral_rate`\text{)},
+
+    the left-rectangle rule, then ``(t, e(t))`` is stored.  Calls at the same or an earlier
+    time do not change ξ; they replace the stored error only if
+    :attr:`_refresh_error`.  Under ``sampled`` (zero-order hold with period h) ξ therefore
+    advances by exactly h·e_k per sample, the discrete-time integral; in continuous use it
+    is a rectangle-rule approximation along the times the integrator asks for.
+    :meth:`reset` (also called by :meth:`prepare`, i.e. at the start of each simulation)
+    clears it.  List this class before the controller's other bases.
+    """
+
+    #: whether a call at the same or an earlier time replaces the stored error
+    _refresh_error: bool = False
+
+    def reset(self) -> None:
+        """Clear the integral state ξ (and forget the last update)."""
+        n = self.n_joints
+        self._xi = np.zeros(n)
+        self._t_last: float | None = None
+        self._e_last = np.zeros(n)
+
+    @property
+    def integral(self) -> FloatArray:
+        """Current ξ = ∫(q − q_d)dt [rad·s], shape (n,) (a copy)."""
+        return self._xi.copy()
+
+    def prepare(self, times: NDArray[np.float64], period: float | None) -> None:
+        """Precompute the feedforward and :meth:`reset` the integral (start of a run)."""
+        super().prepare(times, period)
+        self.reset()
+
+    def _integral_rate(self) -> FloatArray:
+        """dξ/dt over the interval since the last update: the stored error e_last."""
+        return self._e_last
+
+    def _advance(self, t: float, e: FloatArray) -> None:
+        """Advance ξ to ``t`` [s] and store the link error ``e`` = q − q_d(t) (n,)."""
+        if self._t_last is None:
+            self._t_last, self._e_last = t, e.copy()
+        elif t > self._t_last:
+            self._xi = self._xi + (t - self._t_last) * self._integral_rate()
+            self._t_last, self._e_last = t, e.copy()
+        elif self._refresh_error:
+            self._e_last = e.copy()
+

@@ -61,7 +61,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._validation import as_real, as_vector, per_joint
-from fjr_pin.control.base import HoldRule, TrackingController, hold_nodes
+from fjr_pin.control.base import ErrorIntegral, HoldRule, TrackingController, hold_nodes
 from fjr_pin.control.hinf import HinfTrackingController, reference_mean_position
 from fjr_pin.exceptions import ArgumentError, DimensionError, ParameterError
 from fjr_pin.hinf.riccati import game_riccati, gamma_star
@@ -172,7 +172,7 @@ class _Composite(TrackingController):
 
 
 # --------------------------------------------------------------------------- CompositePID
-class CompositePID(_Composite):
+class CompositePID(ErrorIntegral, _Composite):
     r"""Composite PID: rigid computed torque with PID on the link error, plus twist damping.
 
     In the spirit of ref. [7] of the paper (Taghirad & Khosravi, ICRA 2003, composite
@@ -195,13 +195,11 @@ class CompositePID(_Composite):
 
     Integral state
     --------------
-    ∫e is internal.  At every call at a time t later than the last update it advances by
-    the left-rectangle rule, I ← I + e_last·(t − t_last), then stores (t, e(t)); calls at the
-    same or an earlier time do not change it.  Under :meth:`sampled` (zero-order hold with
-    period h) it therefore advances by exactly h·e_k per sample, the discrete-time PID; in
-    continuous use it is a rectangle-rule approximation along the times the integrator asks
-    for.  :meth:`reset` (also called by :meth:`prepare`, i.e. at the start of each
-    simulation) clears it.
+    ∫e is internal (:class:`~fjr_pin.control.base.ErrorIntegral`): at every call at a time
+    t later than the last update it advances by the left-rectangle rule, I ← I +
+    e_last·(t − t_last), then stores (t, e(t)); calls at the same or an earlier time do not
+    change it.  Under :meth:`sampled` it advances by exactly h·e_k per sample, the
+    discrete-time PID.  :meth:`reset` (also called by :meth:`prepare`) clears it.
 
     Parameters
     ----------
@@ -258,30 +256,6 @@ class CompositePID(_Composite):
         self._damping = robot.link_damping + robot.motor_damping
         self.reset()
 
-    # ---------------------------------------------------------------- integral state
-    def reset(self) -> None:
-        """Clear the integral state ∫e (and forget the last update time)."""
-        self._integral = np.zeros(self.n_joints)
-        self._t_last: float | None = None
-        self._e_last = np.zeros(self.n_joints)
-
-    @property
-    def integral(self) -> FloatArray:
-        """Current ∫e dt [rad·s], shape (n,) (a copy)."""
-        return self._integral.copy()
-
-    def prepare(self, times: NDArray[np.float64], period: float | None) -> None:
-        """Precompute the feedforward and :meth:`reset` the integral (start of a run)."""
-        super().prepare(times, period)
-        self.reset()
-
-    def _advance(self, t: float, e: FloatArray) -> None:
-        if self._t_last is None:
-            self._t_last, self._e_last = t, e.copy()
-        elif t > self._t_last:
-            self._integral = self._integral + self._e_last * (t - self._t_last)
-            self._t_last, self._e_last = t, e.copy()
-
     # ---------------------------------------------------------------- law
     def _law(self, t: float, x: FloatArray, x_star: FloatArray,
              period: float | None, integral: FloatArray | None = None) -> FloatArray:
@@ -290,7 +264,7 @@ class CompositePID(_Composite):
         e, edot = q - x_star[:n], v - x_star[n:2 * n]
         ts, wts = hold_nodes(self.hold, t, period)
         acc_d = wts @ self.reference.derivatives(ts)[2]
-        ii = self._integral if integral is None else integral
+        ii = self._xi if integral is None else integral
         a = acc_d - self.derivative_gain * edot - self.proportional_gain * e \
             - self.integral_gain * ii
         inertia = self.robot.mass_matrix(q) + np.diag(self.robot.motor_inertia)

@@ -55,7 +55,7 @@ from fjr_pin.control.auto_penalty import (
     effort_limits,
     shape_input_weight,
 )
-from fjr_pin.control.base import HoldRule, TrackingController
+from fjr_pin.control.base import ErrorIntegral, HoldRule
 from fjr_pin.control.sampled import check_designs
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.hinf.hji import HinfDesign, HinfProblem, estimate_memory, solve_hji
@@ -171,7 +171,7 @@ def _key(robot: FlexibleJointRobot, x0: FloatArray, u0: FloatArray, degree: int,
     return hashlib.sha256(payload.encode()).hexdigest()
 
 
-class HinfTrackingController(TrackingController):
+class HinfTrackingController(ErrorIntegral):
     r"""Nonlinear H∞ tracking controller :math:`u = u^*(t) + \alpha(x - x^*(t)\,[, \xi])`.
 
     Parameters
@@ -489,37 +489,23 @@ class HinfTrackingController(TrackingController):
             return np.asarray(-np.linalg.pinv(Fxi) / self.antiwindup_time, dtype=float)
 
     # -------------------------------------------------------- integral state
+    #: ξ's stored error is that of the latest call, also at a repeated or earlier time
+    _refresh_error = True
+
     def reset(self) -> None:
-        """Clear the integral state ξ (and forget the last update)."""
+        """Clear the integral state ξ (and forget the last update and saturation excess)."""
+        super().reset()
+        self._excess_last = np.zeros(self.n_joints)
+
+    def _integral_rate(self) -> FloatArray:
+        """dξ/dt = δq_last + L·excess_last: the back-calculation anti-windup of ξ."""
+        if self._aw_gain is None:
+            return self._e_last
+        return self._e_last + self._aw_gain @ self._excess_last
+
+    def _advance_state(self, t: float, x: FloatArray) -> None:
         n = self.n_joints
-        self._xi = np.zeros(n)
-        self._t_last: float | None = None
-        self._e_last = np.zeros(n)
-        self._excess_last = np.zeros(n)
-
-    @property
-    def integral(self) -> FloatArray:
-        """Current ξ = ∫(q − q_d)dt [rad·s], shape (n,) (a copy; zeros without integral action)."""
-        return self._xi.copy()
-
-    def prepare(self, times: NDArray[np.float64], period: float | None) -> None:
-        """Precompute the feedforward and :meth:`reset` the integral (start of a run)."""
-        super().prepare(times, period)
-        self.reset()
-
-    def _advance(self, t: float, x: FloatArray) -> None:
-        """ξ ← ξ + (t − t_last)(δq_last + L·excess_last), then store δq(t)."""
-        n = self.n_joints
-        e = x[:n] - self.desired(t)[0][:n]
-        if self._t_last is None:
-            self._t_last = t
-        elif t > self._t_last:
-            rate = self._e_last
-            if self._aw_gain is not None:
-                rate = rate + self._aw_gain @ self._excess_last
-            self._xi = self._xi + (t - self._t_last) * rate
-            self._t_last = t
-        self._e_last = e
+        self._advance(t, x[:n] - self.desired(t)[0][:n])
 
     def _saturate(self, u: FloatArray) -> FloatArray:
         """Clip to ±torque_limit and remember the excess u − sat(u) for the anti-windup."""
@@ -531,14 +517,14 @@ class HinfTrackingController(TrackingController):
         """Torque ``u`` (n,) at ``t`` [s], clipped to ±``torque_limit`` (ξ advanced first)."""
         xx = as_vector(x, "x", 4 * self.n_joints)
         if self.integral_action:
-            self._advance(float(t), xx)
+            self._advance_state(float(t), xx)
         return self._saturate(super().__call__(t, xx))
 
     def sampled(self, t: float, x: ArrayLike, period: float) -> FloatArray:
         """Saturated input held on ``[t, t + period)`` (clipped as in :meth:`__call__`)."""
         xx = x if type(x) is np.ndarray else as_vector(x, "x", 4 * self.n_joints)
         if self.integral_action:
-            self._advance(float(t), xx)
+            self._advance_state(float(t), xx)
         return self._saturate(super().sampled(t, xx, period))
 
     # ----------------------------------------------------------------- control
