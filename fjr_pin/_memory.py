@@ -1,12 +1,38 @@
-"""Memory budgets: refuse a request before allocating when its estimate exceeds what is free."""
+"""Budgets: refuse a request before work starts when its O(1) estimate exceeds the limit.
+
+Memory (:func:`check_memory`): by default 80 % of the memory available now; the
+environment variable ``FJR_PIN_MEMORY_LIMIT`` (bytes) or a ``memory_limit=`` argument
+sets another budget.  Time (:func:`check_time`): by default :data:`DEFAULT_TIME_LIMIT`
+seconds per step; ``FJR_PIN_TIME_LIMIT`` (seconds, ``inf`` for none) or a
+``time_limit=`` argument sets another.  The environment variables are how a command-line
+user raises a limit.
+"""
 
 from __future__ import annotations
 
+import math
 import os
 
-from fjr_pin.exceptions import MemoryBudgetError
+from fjr_pin.exceptions import MemoryBudgetError, ParameterError, TimeBudgetError
 
-__all__ = ["PREPARE_BYTES", "available_memory", "check_memory", "check_run_size"]
+__all__ = [
+    "DEFAULT_TIME_LIMIT",
+    "MEMORY_LIMIT_ENV",
+    "PREPARE_BYTES",
+    "TIME_LIMIT_ENV",
+    "available_memory",
+    "check_memory",
+    "check_run_size",
+    "check_time",
+    "time_budget",
+]
+
+#: Environment variable: the memory budget [bytes] when no ``memory_limit`` is passed.
+MEMORY_LIMIT_ENV = "FJR_PIN_MEMORY_LIMIT"
+#: Environment variable: the time budget [s] when no ``time_limit`` is passed (``inf``: none).
+TIME_LIMIT_ENV = "FJR_PIN_TIME_LIMIT"
+#: Default time budget of one step (a γ* bisection, a Riccati solve) [s]: ten minutes.
+DEFAULT_TIME_LIMIT = 600.0
 
 #: Bytes a tracking controller's preparation (tabulated feedforward at the hold nodes)
 #: and the time grid take per hold interval (conservative: a few (n,) arrays each).
@@ -34,14 +60,19 @@ def check_memory(
 ) -> None:
     """Raise :class:`MemoryBudgetError` if ``required`` bytes exceed the budget.
 
-    The budget is ``memory_limit`` [bytes], by default 80 % of the memory available now;
-    the message gives the estimate, the limit and ``fix``.
+    The budget is ``memory_limit`` [bytes], by default ``FJR_PIN_MEMORY_LIMIT`` if set,
+    else 80 % of the memory available now; the message gives the estimate, the limit and
+    ``fix``.
     """
-    budget = int(0.8 * available_memory()) if memory_limit is None else int(memory_limit)
+    if memory_limit is not None:
+        budget = int(memory_limit)
+    else:
+        env = _env_limit(MEMORY_LIMIT_ENV, "bytes, e.g. 8e9")
+        budget = int(0.8 * available_memory()) if env is None else int(min(env, 2.0**62))
     if required > budget:
         raise MemoryBudgetError(
             f"{what} needs about {_gib(required)}, more than the {_gib(budget)} allowed; "
-            f"{fix}",
+            f"{fix} (or set the environment variable {MEMORY_LIMIT_ENV}=BYTES)",
             required_bytes=int(required),
             available_bytes=budget,
         )
@@ -73,3 +104,66 @@ def check_run_size(
         fix="shorten `t_final`, lengthen `control_period` (or `output_period`), or raise "
             "`record_every`",
     )
+
+
+def _env_limit(name: str, unit: str) -> float | None:
+    """The positive number (or ``inf``) in environment variable ``name``, None if unset."""
+    text = os.environ.get(name, "").strip()
+    if not text:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not value > 0:
+        raise ParameterError(
+            f"the environment variable {name} must be a number > 0 ({unit}; inf for no "
+            f"limit), got {text!r}; fix or unset it"
+        )
+    return value
+
+
+def time_budget(time_limit: float | None = None) -> float:
+    """The time budget [s]: ``time_limit``, else ``FJR_PIN_TIME_LIMIT``, else the default.
+
+    ``inf`` means no limit.  A ``time_limit`` that is not a number > 0 is refused.
+    """
+    if time_limit is None:
+        env = _env_limit(TIME_LIMIT_ENV, "seconds")
+        return DEFAULT_TIME_LIMIT if env is None else env
+    if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not (
+            float(time_limit) > 0):
+        raise ParameterError(
+            f"`time_limit` must be a number of seconds > 0 (inf for no limit), got "
+            f"{time_limit!r}"
+        )
+    return float(time_limit)
+
+
+def _duration(seconds: float) -> str:
+    """Seconds as a readable duration: ``42 s``, ``1.4 h``, ``3.2e+05 h``."""
+    if seconds < 120:
+        return f"{seconds:.3g} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.3g} min"
+    return f"{seconds / 3600:.3g} h"
+
+
+def check_time(
+    seconds: float, time_limit: float | None, what: str, fix: str,
+) -> None:
+    """Raise :class:`TimeBudgetError` if the estimate ``seconds`` exceeds the time budget.
+
+    The budget is :func:`time_budget` of ``time_limit``.  The message gives the estimate,
+    the limit, ``fix`` and the two ways to raise the limit (``time_limit=`` and
+    ``FJR_PIN_TIME_LIMIT``).
+    """
+    budget = time_budget(time_limit)
+    if seconds > budget:
+        raise TimeBudgetError(
+            f"{what} would take about {_duration(seconds)} (an estimate made before "
+            f"starting), more than the {_duration(budget)} allowed; {fix}, or raise the "
+            f"limit (`time_limit=SECONDS`, or the environment variable "
+            f"{TIME_LIMIT_ENV}=SECONDS; inf for none)",
+            estimated_seconds=float(seconds), limit_seconds=budget,
+        )

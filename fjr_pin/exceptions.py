@@ -31,6 +31,7 @@ __all__ = [
     "SamplingError",
     "SolverError",
     "StabilizabilityError",
+    "TimeBudgetError",
     "URDFNotFoundError",
     "UnsupportedJointError",
 ]
@@ -167,6 +168,24 @@ class MemoryBudgetError(FjrPinError, MemoryError):
         super().__init__(message)
         self.required_bytes = required_bytes
         self.available_bytes = available_bytes
+
+
+class TimeBudgetError(FjrPinError, ValueError):
+    """A computation would take longer than allowed; it was refused before it started.
+
+    Attributes
+    ----------
+    estimated_seconds : float
+        The O(1) estimate of its duration [s].
+    limit_seconds : float
+        The time budget it was compared against [s].
+    """
+
+    def __init__(self, message: str, *, estimated_seconds: float,
+                 limit_seconds: float) -> None:
+        super().__init__(message)
+        self.estimated_seconds = estimated_seconds
+        self.limit_seconds = limit_seconds
 
 
 class DesignMismatchError(FjrPinError, ValueError):

@@ -70,7 +70,7 @@ from fjr_pin.exceptions import (
 from fjr_pin.hinf.designio import FORMAT_VERSION, read_design, register_design_class, write_design
 from fjr_pin.hinf.penalty import GAMMA_MARGIN, check_gamma, input_weight_matrix, output_polynomial
 from fjr_pin.hinf.polynomials import Polynomial, basis, hom_product, n_monomials
-from fjr_pin.hinf.riccati import RiccatiSolution, game_riccati, gamma_star
+from fjr_pin.hinf.riccati import RiccatiSolution, check_riccati_time, game_riccati, gamma_star
 from fjr_pin.hinf.schur import SchurCoordinates, solve_triangular_operator
 from fjr_pin.hinf.systems import PolynomialSystem
 
@@ -217,23 +217,25 @@ class HinfProblem:
             self._gamma_star = gamma_star(self.A, self.B_u, self.B_w, self.Q, self.R)
         return self._gamma_star
 
-    def riccati(self) -> RiccatiSolution:
+    def riccati(self, *, time_limit: float | None = None) -> RiccatiSolution:
         """The stabilising solution of the degree-2 (game Riccati) equation.
 
         A finite γ must exceed γ* by a relative margin of ``GAMMA_MARGIN`` (1e-6): the
         equation is also solved at γ/(1 + margin), and if that fails γ is refused with
-        γ* (near γ* the solution is unbounded and the design meaningless).
+        γ* (near γ* the solution is unbounded and the design meaningless).  Each solve is
+        sized first (``time_limit`` [s], :func:`~fjr_pin.hinf.riccati.check_riccati_time`).
         """
         if self._riccati is None:
             try:
                 sol = game_riccati(
                     self.A, self.B_u, self.B_w, self.Q, self.R, self.gamma,
-                    state_names=self.sys.state_names,
+                    state_names=self.sys.state_names, time_limit=time_limit,
                 )
                 if math.isfinite(self.gamma):
                     try:
                         game_riccati(self.A, self.B_u, self.B_w, self.Q, self.R,
-                                     self.gamma / (1.0 + GAMMA_MARGIN))
+                                     self.gamma / (1.0 + GAMMA_MARGIN),
+                                     time_limit=time_limit)
                     except (GammaError, SolverError):
                         gs = self.gamma_star
                         raise GammaError(
@@ -538,6 +540,7 @@ def solve_hji(
     degree: int = 3,
     *,
     memory_limit: int | None = None,
+    time_limit: float | None = None,
     progress: bool | None = None,
     eigenvalue_warning: float = 1e-8,
 ) -> HinfDesign:
@@ -552,6 +555,10 @@ def solve_hji(
     memory_limit : int, optional
         Byte budget; default 80 % of the memory available now.  A degree whose
         :meth:`HinfProblem.memory_estimate` exceeds it is refused before allocating.
+    time_limit : float, optional
+        Time budget [s] of the Riccati step (4 Schur factorisations of the 2n × 2n
+        Hamiltonian, :func:`~fjr_pin.hinf.riccati.check_riccati_time`), refused before it
+        starts when its estimate is above; default ``FJR_PIN_TIME_LIMIT``, else 10 min.
     progress : bool, optional
         Print one line per degree to stderr (default: when stderr is a terminal).
     eigenvalue_warning : float
@@ -560,7 +567,8 @@ def solve_hji(
 
     Raises
     ------
-    DegreeError, GammaError, StabilizabilityError, SolverError, MemoryBudgetError
+    DegreeError, GammaError, StabilizabilityError, SolverError, MemoryBudgetError,
+    TimeBudgetError
     """
     if not isinstance(problem, HinfProblem):
         raise ArgumentError(f"`problem` must be an HinfProblem, got {type(problem).__name__}")
@@ -577,8 +585,10 @@ def solve_hji(
     )
     show = sys.stderr.isatty() if progress is None else progress
     n = problem.n_states
+    if problem._riccati is None:
+        check_riccati_time(n, 4, time_limit, f"a degree-{degree} design (its Riccati step)")
     t0 = time.perf_counter()
-    ric = problem.riccati()
+    ric = problem.riccati(time_limit=time_limit)
     times = {2: time.perf_counter() - t0}
     sizes = {2: n_monomials(n, 2)}
     P = ric.P

@@ -61,7 +61,9 @@ from fjr_pin.exceptions import GammaError, ParameterError, SolverError, Stabiliz
 FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "RICCATI_TEST_SECONDS",
     "RiccatiSolution",
+    "check_riccati_time",
     "check_stabilizable",
     "game_riccati",
     "gamma_star",
@@ -79,6 +81,15 @@ RESIDUAL_TOL = 1e-8
 #: covers the rounding of ν for near-singular P (measured ≈ 1e-8 at ‖P‖ ≈ 1e9).
 NORM_RTOL = 1e-7
 _EPS = float(np.finfo(float).eps)
+
+#: Seconds per (2n)³ of one solvability test (ordered real Schur form of the 2n × 2n
+#: Hamiltonian, a Newton step, the checks): 3.3e-8 measured for n = 80 states on one core
+#: of the project's 2-core test machine (0.13 s a test); a faster core takes
+#: proportionally less, so the estimates below err on the long side.
+RICCATI_TEST_SECONDS = 3.3e-8
+#: Solvability tests of a γ* bisection (37 measured for 5- to 40-link chains: bracket,
+#: halvings to relative 1e-7, the verified answer).
+GAMMA_STAR_TESTS = 40
 
 
 @dataclass(frozen=True)
@@ -436,6 +447,24 @@ def check_stabilizable(
     _ = n
 
 
+def check_riccati_time(n: int, tests: int, time_limit: float | None, what: str) -> None:
+    r"""Refuse ``tests`` Riccati tests on ``n`` states whose O(1) estimate exceeds the budget.
+
+    The estimate is ``tests`` · :data:`RICCATI_TEST_SECONDS` · (2n)³ seconds (each test
+    factorises the 2n × 2n Hamiltonian); the budget is that of
+    :func:`fjr_pin._memory.check_time` (``time_limit``, else ``FJR_PIN_TIME_LIMIT``, else
+    10 min).  E.g. the γ* bisection of a 200-link arm (n = 800): about 1.5 h, refused.
+    """
+    from fjr_pin._memory import check_time
+
+    check_time(
+        tests * RICCATI_TEST_SECONDS * (2.0 * n) ** 3, time_limit,
+        f"{what} on n = {n} states ({tests} Schur factorisations of the {2 * n} × {2 * n} "
+        "Hamiltonian)",
+        fix="design on a smaller model (lock joints with `joints=[...]`, or fewer links)",
+    )
+
+
 def game_riccati(
     A: FloatArray,
     B_u: FloatArray,
@@ -445,8 +474,11 @@ def game_riccati(
     gamma: float,
     *,
     state_names: tuple[str, ...] | None = None,
+    time_limit: float | None = None,
 ) -> RiccatiSolution:
     """Stabilising solution of the game Riccati equation at ``gamma`` (``inf``: LQR).
+
+    ``time_limit`` [s]: see :func:`check_riccati_time` (the solve is sized before it starts).
 
     Raises
     ------
@@ -470,6 +502,7 @@ def game_riccati(
             f"`gamma` must be > 0 (or inf for the LQR/HJB case), got {gamma}",
             gamma=gamma, gamma_star=float("nan"),
         )
+    check_riccati_time(A.shape[0], 2, time_limit, "the game Riccati equation")
     check_finite(A=A, B_u=B_u, B_w=B_w, Q=Q, R=R)
     with np.errstate(over="ignore", invalid="ignore"):
         check_finite(**{"B_u R⁻¹ B_uᵀ": _weights(B_u, B_w, R, gamma)})
@@ -480,7 +513,7 @@ def game_riccati(
     if math.isfinite(gamma):
         lqr, why_lqr = _try_riccati(A, B_u, B_w, Q, R, math.inf)
         if lqr is not None:
-            gs = gamma_star(A, B_u, B_w, Q, R)
+            gs = gamma_star(A, B_u, B_w, Q, R, time_limit=time_limit)
             raise GammaError(
                 f"γ = {gamma:.6g} is at or below γ* = {gs:.6g} of the linearisation "
                 f"({why}); choose γ > {gs:.6g} (try `fp.optimal_gamma(sys)`)",
@@ -504,6 +537,7 @@ def gamma_star(
     *,
     rtol: float = 1e-7,
     progress: bool | None = None,
+    time_limit: float | None = None,
 ) -> float:
     """γ*: infimum of the γ for which the game Riccati equation has a stabilising P ⪰ 0.
 
@@ -511,10 +545,13 @@ def gamma_star(
     Returns 0.0 if the equation is solvable for every γ > 1e-12·γ_hi.  Each test is one
     Schur factorisation of the 2n × 2n Hamiltonian (O(n³)), about 40 tests in all; with
     ``progress`` (default: when stderr is a terminal) each test is shown, which matters
-    from a few hundred states on.
+    from a few hundred states on.  Before any test, the bisection is sized
+    (:func:`check_riccati_time`, :data:`GAMMA_STAR_TESTS` tests) and refused above
+    ``time_limit`` [s] (default ``FJR_PIN_TIME_LIMIT``, else 10 min).
     """
     from fjr_pin._progress import progress as _progress
 
+    check_riccati_time(A.shape[0], GAMMA_STAR_TESTS, time_limit, "the γ* bisection")
     # bracket search ≤ 2·41 tests, then ⌈log₂(log(hi/lo)/log(1+rtol))⌉ ≤ 24 halvings
     steps = iter(_progress(range(10**6), total=2 + 24 + 2 * 41, label="γ* bisection",
                            enabled=progress))
