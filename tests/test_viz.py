@@ -270,6 +270,7 @@ def test_capsules_when_there_is_no_urdf(yang_fu: FlexibleJointRobot) -> None:
     assert robot.urdf_text is None
     parts = viz.load_robot_geometry(robot)
     assert {p.kind for p in parts} == {"cylinder", "sphere"}
+    assert all(p.color is None for p in parts)  # drawn in the layer colours, not black
     # a segment from joint 1 to joint 2, fixed to joint 1, as long as the link
     L = float(np.linalg.norm(robot.model.jointPlacements[2].translation))
     assert any(p.joint == 1 and p.kind == "cylinder" and p.size[0] == pytest.approx(L)

@@ -15,6 +15,18 @@ Meshcat
 The visual geometry is the URDF's (cylinders, spheres, boxes, meshes through
 ``package://`` URIs), reduced with the same locked joints as the robot; when it cannot be
 loaded (no URDF text, a missing mesh) simple capsules are drawn between the joint frames.
+Either way it is a ``pin.GeometryModel``, and its meshcat shapes are made by
+``pinocchio.visualize.MeshcatVisualizer``'s loaders (``loadPrimitive``, ``loadMesh``).
+
+The scene itself is built here, not by ``MeshcatVisualizer.loadViewerModel``/``display``:
+those put every geometry object at its world pose ``oMg`` under one flat group and move
+it with ``display(q)`` (one transform per geometry object per frame, sent to a viewer),
+while the animation needs one node per joint (``/fjr/<layer>/<jj>_<joint>``, the shapes
+its children at their fixed joint-frame placements) so that a frame is one transform per
+joint and the four layers are copies of one tree in their own colours; and
+``loadViewerGeometryObject`` fixes the material (Phong, the file's own materials for
+``.dae`` meshes) where the translucent ghosts need theirs.  ``initViewer`` without a
+viewer would also start a server; the offline window below needs none.
 
 By default :func:`animate` records into an *offline* visualizer (no server, no network):
 ``vis.static_html()`` then returns a self-contained page (meshcat's JavaScript inline)
@@ -39,12 +51,13 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 
 import numpy as np
 import pinocchio as pin
 
 from fjr_pin._io import atomic_write_text
+from fjr_pin._validation import did_you_mean
 from fjr_pin.exceptions import ArgumentError, DimensionError, ModelError, ParameterError
 from fjr_pin.viz.page import page_html
 
@@ -55,6 +68,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "LAYERS",
+    "LayerOptions",
     "VisualPart",
     "animate",
     "build_animation",
@@ -77,6 +91,8 @@ _ROOT = "fjr"
 _MAX_FPS = 60.0
 _BACKGROUND = (1.0, 1.0, 1.0)
 _PINOCCHIO_DEFAULT_COLOR = (0.9, 0.9, 0.9, 1.0)
+#: every keyword of :func:`animate` (for "did you mean")
+_KEYWORDS = ("vis", "loop", "play", "grid", "colors", "show_motor", "show_reference", "fps")
 
 
 # =============================================================================== checks
@@ -155,9 +171,8 @@ def _parts_from_geometry(gm: Any) -> list[VisualPart]:
     for i, obj in enumerate(gm.geometryObjects):
         geo = obj.geometry
         M = np.asarray(obj.placement.homogeneous, dtype=float)
-        color = tuple(float(c) for c in np.asarray(obj.meshColor))
-        col = None if np.allclose(color, _PINOCCHIO_DEFAULT_COLOR) else color
-        name = f"{i:02d}_{_clean(obj.name)}"
+        col = _own_color(obj)
+        name = _shape_name(i, obj)
         j = int(obj.parentJoint)
         if isinstance(geo, coal.Cylinder):
             parts.append(VisualPart(name, j, M @ _RX90, "cylinder",
@@ -188,12 +203,22 @@ def _parts_from_geometry(gm: Any) -> list[VisualPart]:
     return parts
 
 
+def _own_color(obj: Any) -> tuple[float, ...] | None:
+    """The URDF material's RGBA of a geometry object, None for Pinocchio's default grey."""
+    color = tuple(float(c) for c in np.asarray(obj.meshColor))
+    return None if np.allclose(color, _PINOCCHIO_DEFAULT_COLOR) else color
+
+
+def _shape_name(i: int, obj: Any) -> str:
+    return f"{i:02d}_{_clean(obj.name)}"
+
+
 def _clean(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", "_", name) or "_"
 
 
-def _urdf_parts(robot: FlexibleJointRobot) -> list[VisualPart]:
-    """Visual shapes of the robot's URDF, reduced with the robot's joint selection."""
+def _urdf_model(robot: FlexibleJointRobot) -> pin.GeometryModel:
+    """Visual geometry of the robot's URDF, reduced with the robot's joint selection."""
     from fjr_pin.robot.loading import prepare_urdf_text
 
     text = robot.urdf_text
@@ -215,14 +240,19 @@ def _urdf_parts(robot: FlexibleJointRobot) -> list[VisualPart]:
             f"the visual model of '{robot.name}' has joints {list(reduced.names)}, the robot "
             f"{list(robot.model.names)}."
         )
-    parts = _parts_from_geometry(gm)
-    if not parts:
+    if not _parts_from_geometry(gm):
         raise ModelError(f"the URDF of '{robot.name}' has no visual geometry.")
-    return parts
+    return gm
 
 
-def _capsule_parts(robot: FlexibleJointRobot) -> list[VisualPart]:
-    """Capsules between joint frames (and out to frames attached to the last joints)."""
+def _capsule_model(robot: FlexibleJointRobot) -> pin.GeometryModel:
+    """Capsules between joint frames (and out to frames attached to the last joints).
+
+    A cylinder (coal's z axis along the segment) with a sphere at its far end for each
+    segment, and a sphere at each joint, as a ``pin.GeometryModel`` like the URDF's.
+    """
+    import coal
+
     model = robot.model
     segments: list[tuple[int, np.ndarray]] = []  # (joint the segment is fixed to, end point)
     for j in range(1, model.njoints):
@@ -233,7 +263,14 @@ def _capsule_parts(robot: FlexibleJointRobot) -> list[VisualPart]:
     lengths = [float(np.linalg.norm(p)) for _, p in segments]
     scale = max([v for v in lengths if v > 1e-6], default=0.2)
     radius = max(0.01, min(0.05, 0.08 * scale))
-    parts: list[VisualPart] = []
+    gm = pin.GeometryModel()
+
+    def add(name: str, joint: int, rotation: np.ndarray, position: np.ndarray,
+            shape: Any) -> None:
+        obj = pin.GeometryObject(name, joint, pin.SE3(rotation, position), shape)
+        obj.meshColor = np.array(_PINOCCHIO_DEFAULT_COLOR)  # no colour of its own
+        gm.addGeometryObject(obj)
+
     seen: set[tuple[int, tuple[float, ...]]] = set()
     for i, (j, p) in enumerate(segments):
         L = float(np.linalg.norm(p))
@@ -245,16 +282,22 @@ def _capsule_parts(robot: FlexibleJointRobot) -> list[VisualPart]:
         a = np.array([1.0, 0, 0]) if abs(z[0]) < 0.9 else np.array([0, 1.0, 0])
         xax = np.cross(a, z)
         xax /= np.linalg.norm(xax)
-        T = np.eye(4)
-        T[:3, :3] = np.column_stack([xax, np.cross(z, xax), z])
-        T[:3, 3] = p / 2
-        parts.append(VisualPart(f"seg{i:02d}", j, T @ _RX90, "cylinder", (L, radius)))
-        E = np.eye(4)
-        E[:3, 3] = p
-        parts.append(VisualPart(f"end{i:02d}", j, E, "sphere", (1.3 * radius,)))
+        R = np.column_stack([xax, np.cross(z, xax), z])
+        add(f"seg{i:02d}", j, R, p / 2, coal.Cylinder(radius, L))
+        add(f"end{i:02d}", j, np.eye(3), p, coal.Sphere(1.3 * radius))
     for j in range(1, model.njoints):
-        parts.append(VisualPart(f"joint{j:02d}", j, np.eye(4), "sphere", (1.6 * radius,)))
-    return parts
+        add(f"joint{j:02d}", j, np.eye(3), np.zeros(3), coal.Sphere(1.6 * radius))
+    return gm
+
+
+def _visual_model(robot: FlexibleJointRobot, fallback: bool) -> pin.GeometryModel:
+    """The URDF's visual model, or with ``fallback`` :func:`_capsule_model` if it fails."""
+    try:
+        return _urdf_model(robot)
+    except (ModelError, ValueError, RuntimeError, OSError):
+        if not fallback:
+            raise
+        return _capsule_model(robot)
 
 
 def load_robot_geometry(robot: FlexibleJointRobot, *, fallback: bool = True) -> list[VisualPart]:
@@ -264,12 +307,34 @@ def load_robot_geometry(robot: FlexibleJointRobot, *, fallback: bool = True) -> 
     directories above the URDF, as example-robot-data lays them out); otherwise, with
     ``fallback=True``, capsules between the joint frames.
     """
-    try:
-        return _urdf_parts(robot)
-    except (ModelError, ValueError, RuntimeError, OSError):
-        if not fallback:
-            raise
-        return _capsule_parts(robot)
+    return _parts_from_geometry(_visual_model(robot, fallback))
+
+
+def _meshcat_geometry(loader: Any, obj: Any) -> Any | None:
+    """The meshcat geometry of one ``pin.GeometryObject``, made by Pinocchio's loaders.
+
+    Primitives go through ``MeshcatVisualizer.loadPrimitive`` (cylinders and capsules along
+    z, boxes, spheres, cones, ellipsoids …) and meshes through
+    ``pinocchio.visualize.meshcat_visualizer.loadMesh``, which triangulates the coal mesh
+    that Pinocchio loaded from the URDF (vertices already scaled by ``meshScale``).  Not
+    ``loadViewerGeometryObject``/``loadMeshFromFile``: for a ``.dae`` file they send a
+    ``DaeMeshGeometry`` that keeps the file's own materials (the ghosts could not be
+    recoloured) and they fix the material (Phong, no ``depthWrite`` choice), which the
+    translucent ghosts need (:func:`_material`).
+    """
+    import coal
+    from pinocchio.visualize.meshcat_visualizer import loadMesh
+
+    if isinstance(obj.geometry, coal.ShapeBase):
+        geometry = loader.loadPrimitive(obj)
+    elif getattr(obj.geometry, "num_tris", 0) == 0:
+        return None  # an empty mesh (not drawn, as in load_robot_geometry)
+    else:
+        geometry = loadMesh(obj.geometry)
+    if geometry is None:
+        raise ModelError(f"visual '{obj.name}' has an unsupported shape "
+                         f"{type(obj.geometry).__name__}.")
+    return geometry
 
 
 # =============================================================================== offline
@@ -403,42 +468,59 @@ def _joint_node(model: pin.Model, j: int) -> str:
     return f"{j:02d}_{_clean(model.names[j])}"
 
 
+class LayerOptions(TypedDict, total=False):
+    """Which layers to animate and how often, for :func:`build_animation` and :func:`animate`.
+
+    ``show_motor`` (default True): the motor ghost at θ(t); ``show_reference`` (default
+    True): the reference ghost at q_d(t), skipped if ``q_d`` is absent or NaN; ``fps``
+    (default None): the keyframe rate, ≤ 60 frames/s, None for min(60, the data rate).
+    """
+
+    show_motor: bool
+    show_reference: bool
+    fps: float | None
+
+
 def _layer_trajectories(
-    robot: FlexibleJointRobot,
-    result: Any,
-    *,
-    show_motor: bool,
-    show_reference: bool,
-    fps: float | None,
+    robot: FlexibleJointRobot, result: Any, layers: LayerOptions, caller: str
 ) -> tuple[np.ndarray, float, dict[str, np.ndarray]]:
+    """Keyframe times, rate and the joint positions of each layer.
+
+    ``layers`` are the :class:`LayerOptions` given to ``caller`` (the defaults are here);
+    another keyword raises :class:`~fjr_pin.exceptions.ArgumentError` (a ``TypeError``).
+    """
+    unknown = sorted(set(layers) - set(LayerOptions.__annotations__))
+    if unknown:
+        raise ArgumentError(
+            f"{caller}() got unexpected keyword argument(s) {unknown}; the layer options are "
+            f"{', '.join(LayerOptions.__annotations__)}.{did_you_mean(unknown[0], _KEYWORDS)}"
+        )
+    show_motor = layers.get("show_motor", True)
+    show_reference = layers.get("show_reference", True)
+    fps = layers.get("fps")
     t, x = _result_arrays(robot, result)
     n = robot.n_joints
     tau, rate = _frame_times(t, fps)
     ti = t[0] + tau
-    layers = {"link": _interp(t, x[:, :n], ti)}
+    out = {"link": _interp(t, x[:, :n], ti)}
     if show_motor:
-        layers["motor"] = _interp(t, x[:, 2 * n : 3 * n], ti)
+        out["motor"] = _interp(t, x[:, 2 * n : 3 * n], ti)
     if show_reference:
         q_d = _reference_array(robot, result, t.size)
         if q_d is not None:
-            layers["reference"] = _interp(t, q_d, ti)
+            out["reference"] = _interp(t, q_d, ti)
     x_hat = getattr(result, "x_hat", None)
     if x_hat is not None:  # output feedback: q̂ where the observer gave one
         q_hat = np.asarray(x_hat, dtype=float)[:, :n]
         ok = np.all(np.isfinite(q_hat), axis=1)
         if ok.any():
-            layers["estimate"] = _interp(t[ok], q_hat[ok], ti)
-    return tau, rate, layers
+            out["estimate"] = _interp(t[ok], q_hat[ok], ti)
+    return tau, rate, out
 
 
 def build_animation(
-    robot: FlexibleJointRobot,
-    result: Any,
-    *,
-    vis: meshcat.Visualizer | None = None,
-    show_motor: bool = True,
-    show_reference: bool = True,
-    fps: float | None = None,
+    robot: FlexibleJointRobot, result: Any, *, vis: meshcat.Visualizer | None = None,
+    **layers: Unpack[LayerOptions],
 ) -> meshcat.animation.Animation:
     """The keyframes of :func:`animate` as a ``meshcat.animation.Animation``.
 
@@ -446,20 +528,19 @@ def build_animation(
     ``"motor"`` at θ, ``"reference"`` at q_d) with ``position`` and ``quaternion``
     tracks: the joint placement ``oMi`` from forward kinematics of ``robot.model``.
     Frames are uniform in time at ``fps`` (default: the data rate, at most 60 frames/s);
-    keyframe ``k`` is at ``k / fps`` seconds after ``result.t[0]``.
+    keyframe ``k`` is at ``k / fps`` seconds after ``result.t[0]``.  ``layers``: the
+    keywords of :class:`LayerOptions`.
     """
     import meshcat
     from meshcat.animation import Animation, AnimationClip, AnimationTrack
 
-    tau, rate, layers = _layer_trajectories(
-        robot, result, show_motor=show_motor, show_reference=show_reference, fps=fps
-    )
+    tau, rate, layer_q = _layer_trajectories(robot, result, layers, "build_animation")
     base = (vis if vis is not None else meshcat.Visualizer(window=_OfflineWindow()))[_ROOT]
     model = robot.model
     data = model.createData()
     frames = list(tau * rate)
     anim = Animation(default_framerate=rate)
-    for layer, Q in layers.items():
+    for layer, Q in layer_q.items():
         pos = np.zeros((model.njoints, tau.size, 3))
         quat = np.zeros((model.njoints, tau.size, 4))
         for k in range(tau.size):
@@ -506,18 +587,6 @@ LAYER_LABELS: dict[str, str] = {
     "reference": "reference ghost at q_d(t): its gap to the links is the tracking error",
     "estimate": "estimate ghost at q̂(t): the observer's estimate of the links",
 }
-
-
-def _geometry(part: VisualPart) -> Any:
-    import meshcat.geometry as g
-
-    if part.kind == "cylinder":
-        return g.Cylinder(part.size[0], part.size[1])
-    if part.kind == "sphere":
-        return g.Sphere(part.size[0])
-    if part.kind == "box":
-        return g.Box(list(part.size))
-    return g.TriangularMeshGeometry(part.vertices, part.faces)
 
 
 def _part_points(p: VisualPart) -> np.ndarray:
@@ -589,13 +658,11 @@ def animate(
     result: Any,
     *,
     vis: meshcat.Visualizer | None = None,
-    show_motor: bool = True,
-    show_reference: bool = True,
-    fps: float | None = None,
     loop: bool = True,
     play: bool = True,
     grid: bool = True,
     colors: Mapping[str, Sequence[float]] | None = None,
+    **layers: Unpack[LayerOptions],
 ) -> meshcat.Visualizer:
     """Draw ``robot`` and animate it along ``result`` in real time.
 
@@ -608,17 +675,17 @@ def animate(
     vis : meshcat.Visualizer, optional
         Where to draw (e.g. a live ``meshcat.Visualizer()``); default: a new
         :func:`offline_visualizer`.  The subtree ``/fjr`` is replaced.
-    show_motor, show_reference : bool
-        Draw the motor ghost at θ(t) and the reference ghost at q_d(t) (skipped if
-        ``q_d`` is absent or NaN).
-    fps : float, optional
-        Keyframe rate (≤ 60 frames/s); default min(60, data rate).
     loop, play : bool
         Repeat the animation forever; start playing on load.
     grid : bool
         Show meshcat's ground grid.
     colors : mapping, optional
         RGBA overrides per layer (``"link"``, ``"motor"``, ``"reference"``).
+    **layers
+        ``show_motor``, ``show_reference`` (bool, default True): draw the motor ghost at
+        θ(t) and the reference ghost at q_d(t) (skipped if ``q_d`` is absent or NaN);
+        ``fps``: keyframe rate (≤ 60 frames/s), default min(60, data rate)
+        (:class:`LayerOptions`).
 
     Returns
     -------
@@ -630,41 +697,28 @@ def animate(
     DimensionError
         ``result`` does not fit the robot (e.g. it has a different n).
     """
+    from pinocchio.visualize import MeshcatVisualizer
+
+    _layer_trajectories(robot, result, layers, "animate")  # check the keywords first
     if vis is None:
         vis = offline_visualizer()
-    _draw(robot, result, vis, show_motor=show_motor, show_reference=show_reference, fps=fps,
-          loop=loop, play=play, grid=grid, colors=colors)
-    return vis
-
-
-def _draw(
-    robot: FlexibleJointRobot,
-    result: Any,
-    vis: meshcat.Visualizer,
-    *,
-    show_motor: bool,
-    show_reference: bool,
-    fps: float | None,
-    loop: bool,
-    play: bool,
-    grid: bool,
-    colors: Mapping[str, Sequence[float]] | None,
-) -> dict[str, list[float]]:
-    """Body of :func:`animate`; returns the camera view."""
     unknown = set(colors or {}) - set(_COLORS)
     if unknown:
         raise ParameterError(f"unknown layer(s) {sorted(unknown)} in `colors`; "
                              f"valid: {', '.join(_COLORS)}.")
-    anim = build_animation(robot, result, vis=vis, show_motor=show_motor,
-                           show_reference=show_reference, fps=fps)
-    _, _, layers = _layer_trajectories(robot, result, show_motor=show_motor,
-                                       show_reference=show_reference, fps=fps)
-    parts = load_robot_geometry(robot)
+    anim = build_animation(robot, result, vis=vis, **layers)
+    _, _, layer_q = _layer_trajectories(robot, result, layers, "animate")
+    gm = _visual_model(robot, True)
+    parts = _parts_from_geometry(gm)
     model = robot.model
+    loader = MeshcatVisualizer(model, visual_model=gm)  # its loaders only: no viewer, no server
+    shapes = [(obj, _shape_name(i, obj), geom, _own_color(obj))
+              for i, obj in enumerate(gm.geometryObjects)
+              if (geom := _meshcat_geometry(loader, obj)) is not None]
     data = model.createData()
     root = vis[_ROOT]
     root.delete()
-    for layer, Q in layers.items():
+    for layer, Q in layer_q.items():
         base_color = tuple((colors or {}).get(layer, _COLORS[layer]))
         if len(base_color) == 3:
             base_color = (*base_color, _COLORS[layer][3])
@@ -672,19 +726,18 @@ def _draw(
         for j in range(1, model.njoints):
             node = root[layer][_joint_node(model, j)]
             node.set_transform(np.asarray(data.oMi[j].homogeneous))
-        for p in parts:
-            node = root[layer]["base"] if p.joint == 0 else root[layer][_joint_node(model, p.joint)]
-            color = base_color
-            if layer == "link" and p.color is not None and not colors:
-                color = p.color
-            shape = node[p.name]
-            shape.set_object(_geometry(p), _material(color))
-            shape.set_transform(p.placement)
+        for obj, name, geom, own in shapes:
+            j = int(obj.parentJoint)
+            node = root[layer]["base"] if j == 0 else root[layer][_joint_node(model, j)]
+            color = own if layer == "link" and own is not None and not colors else base_color
+            shape = node[name]
+            shape.set_object(geom, _material(color))
+            shape.set_transform(np.asarray(obj.placement.homogeneous))
     vis["/Background"].set_property("top_color", list(_BACKGROUND))
     vis["/Background"].set_property("bottom_color", list(_BACKGROUND))
     vis["/Grid"].set_property("visible", bool(grid))
     vis["/Axes"].set_property("visible", False)
-    lower, upper = scene_bounds(robot, parts, [q for Q in layers.values()
+    lower, upper = scene_bounds(robot, parts, [q for Q in layer_q.values()
                                                for q in _extreme_poses(Q)])
     # centre the scene on the origin, where meshcat's orbit target sits (the live viewer
     # cannot move it), and put the camera where it sees the whole box
@@ -700,13 +753,13 @@ def _draw(
         drawn = [
             {"name": layer, "label": LAYER_LABELS[layer],
              "css": _css(tuple((colors or {}).get(layer, _COLORS[layer])))}
-            for layer in layers
+            for layer in layer_q
         ]
         vis.window.info = {"robot": robot.name, "n_joints": robot.n_joints,
                            "duration": float(t[-1] - t[0]), "t0": float(t[0]),
                            "fps": float(anim.default_framerate), "camera": view,
                            "bounds": [lower.tolist(), upper.tolist()], "layers": drawn}
-    return view
+    return vis
 
 
 def save_html(
