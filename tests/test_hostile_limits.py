@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+import functools
+import io
 import math
 import os
 import re
@@ -18,6 +20,7 @@ import subprocess
 import sys
 import time
 import tomllib
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -187,3 +190,123 @@ def test_a_200_link_design_on_the_command_line_is_refused_before_the_expansion(t
         r"the limit \(the environment variable FJR_PIN_TIME_LIMIT=SECONDS; inf for none\)\n",
         line), line
     assert elapsed < 10.0
+
+
+# ------------------------------------------------------------ design files: higher degrees
+def _members(path):
+    with zipfile.ZipFile(path) as zf:
+        return {i.filename[:-4]: np.lib.format.read_array(io.BytesIO(zf.read(i)))
+                for i in zf.infolist()}
+
+
+def _write_members(path, members):
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, arr in members.items():
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.asarray(arr), allow_pickle=False)
+            zf.writestr(f"{name}.npy", buf.getvalue())
+    return path
+
+
+@functools.cache
+def _robot_design(q: float = 0.3):
+    """A degree-3 design of the 1-DOF arm away from q = 0 (V₃, u₂ and w₂ nonzero)."""
+    robot = fjr_pin.FlexibleJointRobot.from_urdf(URDF_DIR / "spong_1dof.urdf")
+    x0, u0 = robot.equilibrium([q])
+    return robot, fjr_pin.solve_hji(fjr_pin.HinfProblem(robot.taylor(x0, u0, 3), 5.0), 3)
+
+
+def _bump(arr, rel=1e-4, index=0):
+    out = np.array(arr, dtype=float)
+    out.flat[index] += rel * max(float(np.max(np.abs(out))), 1.0)
+    return out
+
+
+def _edited(tmp_path, q=0.3, **changes):
+    from fjr_pin.hinf.designio import save_design
+
+    robot, design = _robot_design(q)
+    path = save_design(design, tmp_path / "valid.npz", robot)
+    members = _members(path)
+    for name, fn in changes.items():
+        members[name] = fn(members[name])
+    return _write_members(tmp_path / "edited.npz", members)
+
+
+EDITS = [
+    pytest.param({"V_3": lambda a: a * 1.001}, r"member 'V_3' is not the one the recorded "
+                 r"problem gives \(relative residual 0\.000999 of its HJI equation > "
+                 r"1e-07\); solve the design again \(`solve_hji`, `fjr-pin design`\)",
+                 id="V3-scaled"),
+    pytest.param({"V_4": lambda a: _bump(a, 1e-5, 3)}, r"member 'V_4' is not the one .* of "
+                 r"its HJI equation", id="V4-one-coefficient"),
+    pytest.param({"u_2": lambda a: a * 1.01}, r"member 'u_2' is not the one the recorded "
+                 r"problem gives \(relative residual 0\.0099\d* of its saddle-point formula",
+                 id="u2-scaled"),
+    pytest.param({"u_3": lambda a: _bump(a, 1e-3, 1)}, r"member 'u_3' is not the one",
+                 id="u3-one-coefficient"),
+    pytest.param({"w_1": lambda a: a * 1.5}, r"member 'w_1' is not the one", id="w1"),
+    pytest.param({"w_3": lambda a: _bump(a, 1e-3, 2)}, r"member 'w_3' is not the one",
+                 id="w3"),
+    pytest.param({"V_0": lambda a: a + 1.0}, r"member 'V_0' is not zero", id="V0"),
+    pytest.param({"u_0": lambda a: a + 0.1}, r"member 'u_0' is not zero", id="u0"),
+]
+
+
+@pytest.mark.parametrize(("changes", "match"), EDITS)
+@pytest.mark.parametrize("loader", ["HinfDesign.load", "load_design"])
+def test_hand_edited_higher_degree_coefficients_are_refused(changes, match, loader,
+                                                             tmp_path):
+    """A design file whose V₃.., u or w was edited by hand is one DesignFileError naming
+    the member (the degree-k HJI equations and the saddle-point formulas are re-checked)."""
+    from fjr_pin.exceptions import DesignFileError
+    from fjr_pin.hinf.designio import load_design
+
+    path = _edited(tmp_path, **changes)
+    with pytest.raises(DesignFileError, match=match) as info:
+        if loader == "HinfDesign.load":
+            fjr_pin.HinfDesign.load(path)
+        else:
+            load_design(path, _robot_design()[0])
+    assert str(info.value).startswith("design file 'edited.npz' cannot be used: member ")
+    assert info.value.path == str(path)
+
+
+def test_an_edit_of_a_zero_part_is_refused_too(tmp_path):
+    """At q = 0 the odd-degree part V₃ vanishes (a symmetric arm); adding 1e-6 to it is not
+    hidden by the zero scale of its equation."""
+    from fjr_pin.exceptions import DesignFileError
+
+    robot, design = _robot_design(0.0)
+    assert float(np.max(np.abs(design.V.coeffs[3]))) < 1e-9
+    path = _edited(tmp_path, q=0.0, V_3=lambda a: a + 1e-6)
+    with pytest.raises(DesignFileError, match=r"member 'V_3' is not the one"):
+        fjr_pin.HinfDesign.load(path)
+
+
+def test_solved_designs_satisfy_their_coefficient_equations_and_the_edit_is_real(tmp_path):
+    """The check measures something real: a solved design's residuals are round-off, and
+    its HJI residual H(V)(ρv) falls like ρ^{d+2} = ρ⁵ (ratio 32 per halving of ρ), while
+    the V₃ × 1.001 edit the loader refuses leaves a ρ³ term (ratio 8)."""
+    robot, design = _robot_design()
+    res = design.coefficient_residuals()
+    assert set(res) == {"V_3", "V_4", "u_1", "u_2", "u_3", "w_1", "w_2", "w_3"}
+    assert max(res.values()) < 1e-12
+    t0 = time.perf_counter()
+    loaded = fjr_pin.HinfDesign.load(_edited(tmp_path))  # no change: loads
+    assert time.perf_counter() - t0 < 2.0
+    x = np.array([0.1, -0.2, 0.05, 0.3])
+    np.testing.assert_array_equal(loaded.feedback(x), design.feedback(x))
+    import dataclasses
+
+    V = list(design.V.coeffs)
+    V[3] = np.asarray(V[3]) * 1.001
+    edited = dataclasses.replace(design, V=type(design.V)(4, (), tuple(V)), _grad=None)
+    v = np.array([0.3, -0.5, 0.2, 0.4])
+
+    def ratio(d):
+        return float(d.hji_residual(0.05 * v) / d.hji_residual(0.025 * v))
+
+    assert ratio(design) == pytest.approx(32.0, rel=0.05)
+    assert ratio(edited) == pytest.approx(8.0, rel=0.05)
+    assert max(edited.coefficient_residuals()[k] for k in ("V_3", "V_4")) > 1e-4

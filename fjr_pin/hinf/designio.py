@@ -32,7 +32,13 @@ them).  A design file is data from elsewhere, so before it is used:
 * γ exceeds γ* of the recorded linearisation, ``P`` solves the game Riccati equation
   ``AᵀP + PA + P(γ⁻²B_wB_wᵀ − B_uR⁻¹B_uᵀ)P + CᵀC = 0`` to a relative residual
   :data:`RICCATI_TOLERANCE`, with a Hurwitz closed loop, and ``V₂ = ½xᵀPx``,
-  ``u₁ = −R⁻¹B_uᵀP x`` are the ones ``P`` gives.
+  ``u₁ = −R⁻¹B_uᵀP x`` are the ones ``P`` gives;
+* the higher degrees are the recorded problem's: each ``V_k`` (k ≥ 3) solves the
+  degree-k HJI equation ``∇V_k A_cl x + [H(V₂ + … + V_{k−1})]_k = 0`` and ``u``, ``w``
+  are ``−R⁻¹[G_uᵀ∇Vᵀ]`` and ``γ⁻²[G_wᵀ∇Vᵀ]`` degree by degree, to the relative residual
+  :data:`HJI_TOLERANCE` (:meth:`HinfDesign.coefficient_residuals`; about a quarter of the
+  solve's time: no Schur form, no triangular solve), so a hand-edited coefficient is
+  refused, naming its member.
 
 Anything else is one :class:`~fjr_pin.exceptions.DesignFileError` (a
 :class:`~fjr_pin.exceptions.DesignMismatchError` and a ``ValueError``) naming the file
@@ -89,6 +95,10 @@ MAX_HEADER_BYTES = 1 << 20
 RICCATI_TOLERANCE = 1e-6
 #: Relative agreement of V₂ and u₁ with the ones P gives.
 CONSISTENCY_TOLERANCE = 1e-8
+#: Largest relative residual of the degree-k HJI equations (V₃..) and of the saddle-point
+#: formulas (u, w) a loaded design may have (:meth:`HinfDesign.coefficient_residuals`;
+#: solved designs: 1e-14 for 1 and 2 joints, 1e-11 for a 6-joint arm).
+HJI_TOLERANCE = 1e-7
 
 #: Version of the design file format written by :func:`write_design`.
 FORMAT_VERSION = 1
@@ -513,7 +523,11 @@ def _build(r: _Reader, header: Any) -> HinfDesign:
     if system.g_u.degree != gu.degree or system.g_w.degree != gw.degree:
         raise r.fail("the input matrices are stored beyond degree d − 1 of the drift")
     _check_riccati(r, system, h, R, P, gamma, V, u)
-    return _design_class()(
+    for k, name in ((0, "V"), (1, "V"), (0, "u"), (0, "w")):
+        if np.any(r.array(f"{name}_{k}", "f") != 0.0):
+            raise r.fail(f"member '{name}_{k}' is not zero (V starts at degree 2, u and w "
+                         "at degree 1)")
+    design = _design_class()(
         gamma=gamma,
         degree=d,
         P=P,
@@ -532,6 +546,15 @@ def _build(r: _Reader, header: Any) -> HinfDesign:
         total_time=_header_number(r, header, "total_time", 0.0),
         metadata=dict(meta),
     )
+    # the higher degrees: V₃.. solve the HJI degree by degree, u and w follow from V
+    for member, rel in design.coefficient_residuals().items():
+        if not rel <= HJI_TOLERANCE:
+            raise r.fail(
+                f"member '{member}' is not the one the recorded problem gives (relative "
+                f"residual {rel:.3g} of its "
+                f"{'HJI equation' if member.startswith('V') else 'saddle-point formula'} > "
+                f"{HJI_TOLERANCE:g}); solve the design again (`solve_hji`, `fjr-pin design`)")
+    return design
 
 
 def _check_riccati(r: _Reader, system: PolynomialSystem, h: Polynomial, R: NDArray[Any],

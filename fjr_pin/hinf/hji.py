@@ -81,6 +81,7 @@ __all__ = [
     "HinfDesign",
     "HinfProblem",
     "check_memory",
+    "coefficient_residuals",
     "estimate_memory",
     "optimal_gamma",
     "solve_hji",
@@ -424,6 +425,15 @@ class HinfDesign:
         )
         return cast(FloatArray, out[0] if single else out)
 
+    def coefficient_residuals(self) -> dict[str, float]:
+        """How well V₃.., u and w solve the design's own equations (:func:`coefficient_residuals`).
+
+        About 1e-14 for a design :func:`solve_hji` returned (1e-11 for a 6-joint arm); a
+        design file whose higher-degree coefficients were edited by hand shows it here.
+        """
+        return coefficient_residuals(self.system, self.h, self.R, self.gamma, self.P,
+                                     self.V, self.u_poly, self.w_poly)
+
     # --------------------------------------------------------------- I/O
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the design to an ``.npz`` file (atomically; exact round trip).
@@ -483,6 +493,76 @@ def _matrix_times_gradient(
         if not np.any(gm):
             continue
         out = out + hom_product(n, j - 1, gv.reshape(-1, 1, n), m, gm)[:, 0, :]
+    return out
+
+
+def _saddle_point(
+    sys_: PolynomialSystem, V: dict[int, NDArray[Any]], R: FloatArray, ig2: float,
+    degree: int,
+) -> tuple[list[NDArray[Any]], list[NDArray[Any]]]:
+    r"""The saddle point's coefficients, degrees 0..``degree``.
+
+    :math:`u^* = -R^{-1}G_u^T V_x^T` and :math:`w^* = \gamma^{-2} G_w^T V_x^T`, from the
+    parts of ``V`` through ``degree + 1``.
+    """
+    n = sys_.n_states
+    grads = _grad_parts(V, n)
+    Rinv = np.linalg.inv(R)
+    u_coeffs = [np.zeros((1, sys_.n_inputs))]
+    w_coeffs = [np.zeros((1, sys_.n_disturbances))]
+    for a in range(1, degree + 1):
+        u_coeffs.append(-_matrix_times_gradient(sys_.g_u, grads, a, n, degree + 1) @ Rinv.T)
+        w_coeffs.append(ig2 * _matrix_times_gradient(sys_.g_w, grads, a, n, degree + 1))
+    return u_coeffs, w_coeffs
+
+
+def coefficient_residuals(
+    sys_: PolynomialSystem, h: Polynomial, R: FloatArray, gamma: float, P: FloatArray,
+    V: Polynomial, u: Polynomial, w: Polynomial,
+) -> dict[str, float]:
+    r"""Relative residuals of the equations a design's higher-degree coefficients solve.
+
+    For a design of degree ``d`` (``u`` of degree d, ``V`` of degree d + 1) and
+    :math:`A_{cl} = A + (\gamma^{-2}B_wB_w^T - B_uR^{-1}B_u^T)P`:
+
+    * ``"V_k"``, k = 3..d+1: the degree-k HJI equation
+      :math:`\nabla V_k A_{cl}x + [\mathcal H(V_2+\dots+V_{k-1})]_k = 0` (the one
+      :func:`solve_hji` solves), its largest coefficient over the largest of the two terms;
+    * ``"u_a"`` / ``"w_a"``, a = 1..d: the stored saddle point against
+      :math:`-R^{-1}[G_u^T V_x^T]_a` / :math:`\gamma^{-2}[G_w^T V_x^T]_a` recomputed from V.
+
+    A part that is zero in exact arithmetic is judged against 1e-8 times the largest part
+    of its kind (so round-off there never counts).  Costs about one right-hand side of the
+    solve per degree (no Schur form, no triangular solve): a fraction of :func:`solve_hji`.
+    """
+    n = sys_.n_states
+    d = u.degree
+    ig2 = 0.0 if math.isinf(gamma) else gamma**-2
+    w_r, v_r = np.linalg.eigh(R)
+    Rinv_half = (v_r / np.sqrt(w_r)) @ v_r.T
+    Vd = {k: np.asarray(V.coeffs[k]) for k in range(2, d + 2)}
+    W = ig2 * sys_.B_w @ sys_.B_w.T - sys_.B_u @ np.linalg.solve(R, sys_.B_u.T)
+    field = (sys_.A + W @ P).T[:, :, None]  # coefficients of the linear field A_cl x
+    err: dict[str, float] = {}
+    size: dict[str, float] = {}
+    for k in range(3, d + 2):
+        rhs = _hamiltonian_part(k, Vd, sys_, h, Rinv_half, ig2)
+        gv = _grad_parts({k: Vd[k]}, n)[k]
+        lin = hom_product(n, k - 1, gv.reshape(-1, 1, n), 1, field)[:, 0, 0]
+        err[f"V_{k}"] = float(np.max(np.abs(lin + rhs)))
+        size[f"V_{k}"] = max(float(np.max(np.abs(rhs))), float(np.max(np.abs(lin))))
+    u_ref, w_ref = _saddle_point(sys_, Vd, R, ig2, d)
+    for name, stored, ref in (("u", u, u_ref), ("w", w, w_ref)):
+        for a in range(1, d + 1):
+            got = np.asarray(stored.coeffs[a])
+            err[f"{name}_{a}"] = float(np.max(np.abs(got - ref[a]), initial=0.0))
+            size[f"{name}_{a}"] = max(float(np.max(np.abs(got), initial=0.0)),
+                                      float(np.max(np.abs(ref[a]), initial=0.0)))
+    out = {}
+    for key, e in err.items():
+        kind = key.split("_")[0]
+        top = max(v for k2, v in size.items() if k2.split("_")[0] == kind)
+        out[key] = e / max(size[key], 1e-8 * top, 1e-300)
     return out
 
 
@@ -647,15 +727,10 @@ def solve_hji(
     Vpoly = Polynomial(
         n, (), tuple(V.get(k, np.zeros(bas.size(k))) for k in range(dV + 1))
     )
-    grads = _grad_parts(V, n)
-    Rinv = np.linalg.inv(problem.R)
+    u_coeffs, w_coeffs = _saddle_point(sys_, V, problem.R, ig2, degree)
     m = sys_.n_inputs
     p = sys_.n_disturbances
-    u_coeffs = [np.zeros((1, m))]
-    w_coeffs = [np.zeros((1, p))]
-    for a in range(1, degree + 1):
-        u_coeffs.append(-_matrix_times_gradient(sys_.g_u, grads, a, n, dV) @ Rinv.T)
-        w_coeffs.append(ig2 * _matrix_times_gradient(sys_.g_w, grads, a, n, dV))
+    Rinv = np.linalg.inv(problem.R)
     return HinfDesign(
         gamma=problem.gamma,
         degree=degree,
