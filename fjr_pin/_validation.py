@@ -257,6 +257,39 @@ def per_joint(
     return arr
 
 
+def weight_matrix(value: ArrayLike, name: str, size: int, *, definite: bool = False
+                  ) -> FloatArray:
+    """A weight as a symmetric ``(size, size)`` matrix W.
+
+    A scalar s gives s·I, a ``(size,)`` vector its diagonal matrix, a matrix its symmetric
+    part (W + Wᵀ)/2.  Refused: another shape (:class:`DimensionError`), NaN or inf, and a W
+    that is not positive semidefinite (``definite``: positive definite), with a tolerance
+    of 1e-12·max(1, max|W|) on the smallest eigenvalue (:class:`ParameterError`).
+    """
+    arr = as_real_array(value, name)
+    if arr.ndim == 0:
+        arr = float(arr) * np.eye(size)
+    elif arr.shape == (size,):
+        arr = np.diag(arr)
+    if arr.shape != (size, size):
+        raise DimensionError(
+            f"`{name}` must be a scalar, a ({size},) vector or a ({size}, {size}) matrix, but "
+            f"has shape {arr.shape}."
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"`{name}` contains NaN or inf: {_short(value)}.")
+    W = 0.5 * (arr + arr.T)
+    low = float(np.linalg.eigvalsh(W).min())
+    if low <= 0.0 if definite else low < -1e-12 * max(1.0, float(np.abs(W).max())):
+        rule, entries = ("positive definite", "> 0") if definite else (
+            "positive semidefinite", ">= 0")
+        raise ParameterError(
+            f"`{name}` must be {rule}, but its smallest eigenvalue is {low:.3g}; as a vector "
+            f"every entry must be {entries}."
+        )
+    return W
+
+
 def did_you_mean(word: str, options: Sequence[str], *, cutoff: float = 0.6) -> str:
     """`` Did you mean 'x'?`` for the closest of ``options`` to ``word``, or ``""``."""
     close = difflib.get_close_matches(word, list(options), n=1, cutoff=cutoff)

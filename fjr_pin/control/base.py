@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any, Literal, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fjr_pin._validation import as_vector
+from fjr_pin._validation import FloatArray, as_vector
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.robot.feedforward import FeedforwardTable, InverseDynamics
 from fjr_pin.robot.reference import Reference, as_reference
@@ -32,7 +32,6 @@ from fjr_pin.robot.reference import Reference, as_reference
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.robot.model import FlexibleJointRobot
 
-FloatArray = NDArray[np.float64]
 HoldRule = Literal["average", "midpoint", "start"]
 #: ``law(k, X) -> U``: the inputs held on ``[t_k, t_k + h_k)`` for states ``X`` (B, 4n),
 #: shape (B, n) (or (n,) when B = 1); see :meth:`Controller.sampled_law`.

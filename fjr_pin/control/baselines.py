@@ -60,17 +60,23 @@ from typing import TYPE_CHECKING, Any, Literal, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fjr_pin._validation import as_real, as_vector, per_joint
+from fjr_pin._validation import (
+    FloatArray,
+    as_real,
+    as_vector,
+    per_joint,
+    readonly,
+    weight_matrix,
+)
 from fjr_pin.control.base import ErrorIntegral, HoldRule, TrackingController, hold_nodes
 from fjr_pin.control.hinf import HinfTrackingController, reference_mean_position
-from fjr_pin.exceptions import ArgumentError, DimensionError, ParameterError
+from fjr_pin.exceptions import ArgumentError, ParameterError
 from fjr_pin.hinf.riccati import game_riccati, gamma_star
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.robot.model import FlexibleJointRobot
     from fjr_pin.robot.reference import Reference
 
-FloatArray = NDArray[np.float64]
 TwistReference = Literal["zero", "desired"]
 
 __all__ = [
@@ -279,13 +285,12 @@ class CompositePID(ErrorIntegral, _Composite):
     def describe(self) -> dict[str, Any]:
         """Parameters for reports: name, K_p, K_d, K_i, fast damping, twist reference, hold rule."""
         return {
-            "name": self.name,
+            **super().describe(),  # name, hold rule
             "proportional_gain": self.proportional_gain.tolist(),
             "derivative_gain": self.derivative_gain.tolist(),
             "integral_gain": self.integral_gain.tolist(),
             "fast_damping": self.fast_damping.tolist(),
             "twist_reference": self.twist_reference,
-            "hold": self.hold,
         }
 
     def __repr__(self) -> str:
@@ -384,13 +389,12 @@ class CompositeHinf(_Composite):
         if not (isinstance(gamma_factor, (int, float)) and gamma_factor > 1.0
                 and math.isfinite(gamma_factor)):
             raise ParameterError(f"`gamma_factor` must be a finite number > 1, got {gamma_factor}")
-        Q = self._matrix(
+        Q = readonly(weight_matrix(
             np.r_[np.full(n, 324.0), np.full(n, 10.0)] if state_weight is None
             else state_weight, "state_weight", 2 * n,
-        )
-        R = self._matrix(1.0 if input_weight is None else input_weight, "input_weight", n)
-        if np.min(np.linalg.eigvalsh(R)) <= 0:
-            raise ParameterError("`input_weight` R must be positive definite")
+        ))
+        R = readonly(weight_matrix(1.0 if input_weight is None else input_weight,
+                                   "input_weight", n, definite=True))
         if operating_point is None:
             qbar = reference_mean_position(self.reference, horizon)
         else:
@@ -423,33 +427,6 @@ class CompositeHinf(_Composite):
         self.gain = gain
         self._damping = robot.link_damping + robot.motor_damping
 
-    @staticmethod
-    def _matrix(value: ArrayLike, name: str, size: int) -> FloatArray:
-        arr = np.asarray(value, dtype=float)
-        if arr.ndim == 0:
-            arr = np.full(size, float(arr))
-        if arr.ndim == 1:
-            if arr.shape != (size,):
-                raise DimensionError(
-                    f"`{name}` must be a scalar, a ({size},) vector or a ({size}, {size}) "
-                    f"matrix, but has shape {arr.shape}"
-                )
-            if not np.all(np.isfinite(arr)) or np.any(arr < 0):
-                raise ParameterError(f"`{name}` must be finite and >= 0, got {arr.tolist()}")
-            arr = np.diag(arr)
-        if arr.shape != (size, size):
-            raise DimensionError(
-                f"`{name}` must be a scalar, a ({size},) vector or a ({size}, {size}) "
-                f"matrix, but has shape {arr.shape}"
-            )
-        if not np.all(np.isfinite(arr)):
-            raise ParameterError(f"`{name}` must be finite")
-        arr = 0.5 * (arr + arr.T)
-        if np.min(np.linalg.eigvalsh(arr)) < -1e-12 * max(1.0, float(np.abs(arr).max())):
-            raise ParameterError(f"`{name}` must be positive semidefinite")
-        arr.setflags(write=False)
-        return cast(FloatArray, arr)
-
     def rigid_feedforward(self, t: ArrayLike) -> FloatArray:
         """τ_r(t) = (M(q_d) + J) q̈_d + C(q_d, q̇_d) q̇_d + g(q_d) + (D_l + D_m) q̇_d [N·m].
 
@@ -476,7 +453,7 @@ class CompositeHinf(_Composite):
         operating point and hold rule.
         """
         return {
-            "name": self.name,
+            **super().describe(),  # name, hold rule
             "gamma": self.gamma,
             "gamma_star": self.gamma_star,
             "state_weight": np.diag(self.state_weight).tolist(),
@@ -485,7 +462,6 @@ class CompositeHinf(_Composite):
             "fast_damping": self.fast_damping.tolist(),
             "twist_reference": self.twist_reference,
             "operating_point": self.operating_point.tolist(),
-            "hold": self.hold,
         }
 
     def __repr__(self) -> str:
@@ -596,10 +572,9 @@ class MotorPD(TrackingController):
     def describe(self) -> dict[str, Any]:
         """Parameters for reports: name, K_p, K_d and the hold rule."""
         return {
-            "name": self.name,
+            **super().describe(),  # name, hold rule
             "proportional_gain": self.proportional_gain.tolist(),
             "derivative_gain": self.derivative_gain.tolist(),
-            "hold": self.hold,
         }
 
     def __repr__(self) -> str:

@@ -41,11 +41,11 @@ import math
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from fjr_pin._memory import check_memory
 from fjr_pin._progress import progress as _progress
-from fjr_pin._validation import as_degree, as_real, as_vector, per_joint
+from fjr_pin._validation import FloatArray, as_degree, as_real, as_vector, per_joint
 from fjr_pin.control.auto_penalty import (
     DESIGN_ERROR,
     INTEGRAL_RATIO,
@@ -86,7 +86,6 @@ def stored_design_bytes(nx: int, degree: int, m: int, p: int) -> int:
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.robot.model import FlexibleJointRobot
 
-FloatArray = NDArray[np.float64]
 Schedule = Literal["fixed", "reference"]
 Penalty = Literal["auto", "paper"]
 

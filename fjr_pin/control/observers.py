@@ -82,7 +82,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from fjr_pin._validation import as_vector, per_joint
+from fjr_pin._validation import FloatArray, as_vector, per_joint
 from fjr_pin.control.base import TrackingController
 from fjr_pin.control.hinf import reference_horizon, reference_mean_position
 from fjr_pin.exceptions import DimensionError, ParameterError, SolverError
@@ -92,7 +92,6 @@ if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.robot.model import FlexibleJointRobot
     from fjr_pin.sim.sensors import Sensors
 
-FloatArray = NDArray[np.float64]
 ObserverName = Literal["auto", "ekf", "hinf"]
 
 __all__ = [

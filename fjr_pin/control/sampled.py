@@ -35,15 +35,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg as sla
-from numpy.typing import NDArray
 
+from fjr_pin._validation import FloatArray
 from fjr_pin.exceptions import ParameterError, SamplingError
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.hinf.hji import HinfDesign
     from fjr_pin.robot.model import FlexibleJointRobot
 
-FloatArray = NDArray[np.float64]
 
 __all__ = [
     "MARGIN_WARN",

@@ -27,15 +27,14 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from fjr_pin._validation import per_joint
+from fjr_pin._validation import FloatArray, per_joint
 from fjr_pin.exceptions import ParameterError
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.robot.model import FlexibleJointRobot
 
-FloatArray = NDArray[np.float64]
 
 __all__ = ["input_weights", "weights"]
 

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fjr_pin._validation import as_real_array
+from fjr_pin._validation import as_real_array, weight_matrix
 from fjr_pin.exceptions import DegreeError, DimensionError, GammaError, ParameterError
 from fjr_pin.hinf.polynomials import Polynomial
 from fjr_pin.hinf.polyparse import parse_polynomial
@@ -39,31 +39,8 @@ def output_polynomial(
             "give either `state_weight` (h = Q^{1/2} x) or `output` (polynomial h), not both"
         )
     if output is None:
-        if state_weight is None:
-            Q = np.eye(n)
-        else:
-            q = as_real_array(state_weight, "state_weight")
-            if q.ndim == 1:
-                if q.shape != (n,):
-                    raise DimensionError(
-                        f"`state_weight` as a vector must have {n} entries, has {q.shape[0]}"
-                    )
-                Q = np.diag(q)
-            elif q.shape == (n, n):
-                Q = 0.5 * (q + q.T)
-            else:
-                raise DimensionError(
-                    f"`state_weight` must be a ({n}, {n}) matrix or a length-{n} vector, "
-                    f"got shape {q.shape}"
-                )
-            if not np.all(np.isfinite(Q)):
-                raise ParameterError("`state_weight` contains NaN or inf")
+        Q = np.eye(n) if state_weight is None else weight_matrix(state_weight, "state_weight", n)
         w, v = np.linalg.eigh(Q)
-        if np.min(w) < -1e-12 * max(1.0, float(np.max(np.abs(w)))):
-            raise ParameterError(
-                f"`state_weight` must be positive semidefinite; its smallest eigenvalue "
-                f"is {np.min(w):.3g}"
-            )
         C = (v * np.sqrt(np.clip(w, 0.0, None))) @ v.T  # symmetric square root
         return Polynomial.linear(C)
     if isinstance(output, Polynomial):
@@ -141,19 +118,7 @@ def input_weight_matrix(m: int, input_weight: Any) -> FloatArray:
     """R as a symmetric positive definite (m, m) matrix from None (I), a scalar, (m,) or (m, m)."""
     if input_weight is None:
         return np.eye(m)
-    r = as_real_array(input_weight, "input_weight")
-    if r.ndim == 0:
-        r = r * np.eye(m)
-    elif r.ndim == 1:
-        if r.shape != (m,):
-            raise DimensionError(f"`input_weight` vector must have {m} entries, has {r.size}")
-        r = np.diag(r)
-    if r.shape != (m, m):
-        raise DimensionError(f"`input_weight` must be ({m}, {m}), got {r.shape}")
-    r = 0.5 * (r + r.T)
-    if not np.all(np.isfinite(r)) or np.min(np.linalg.eigvalsh(r)) <= 0:
-        raise ParameterError("`input_weight` R must be symmetric positive definite")
-    return r
+    return weight_matrix(input_weight, "input_weight", m, definite=True)
 
 
 def check_gamma(gamma: Any) -> float:

@@ -74,14 +74,14 @@ from __future__ import annotations
 
 import time
 import warnings
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 
 import numpy as np
 import pinocchio as pin
 from numpy.polynomial import chebyshev as cheb
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from fjr_pin._validation import as_degree, as_vector
+from fjr_pin._validation import FloatArray, as_degree, as_vector
 from fjr_pin.exceptions import DegreeError, ParameterError
 from fjr_pin.hinf.polynomials import Polynomial, basis
 from fjr_pin.hinf.systems import PolynomialSystem
@@ -89,10 +89,12 @@ from fjr_pin.hinf.systems import PolynomialSystem
 if TYPE_CHECKING:
     from fjr_pin.robot.model import FlexibleJointRobot
 
-FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "DEFAULT_RHO",
+    "DEFAULT_SAMPLES",
     "MAX_RELATIVE_ERROR",
+    "ChebyshevSampling",
     "directional_taylor",
     "directional_taylor_with_error",
     "relative_errors",
@@ -125,15 +127,24 @@ def _cheb_to_taylor(
     return rho * nodes, mon[: degree + 1] * scale[:, None], to_cheb
 
 
-def directional_taylor(
-    fn: Any,
-    n: int,
-    out_size: int,
-    degree: int,
-    *,
-    rho: float = 0.15,
-    n_samples: int = 14,
-) -> list[FloatArray]:
+#: Defaults of the directional fits: half-width ρ of the sampling interval [rad] and the
+#: number S of Chebyshev samples per direction.
+DEFAULT_RHO, DEFAULT_SAMPLES = 0.15, 14
+
+
+class ChebyshevSampling(TypedDict, total=False):
+    """The sampling keywords of the directional fits (defaults :data:`DEFAULT_RHO`, …).
+
+    ``rho``: half-width of the sampling interval along each direction (in the units of the
+    variables; rad for revolute joints); ``n_samples``: Chebyshev samples per direction.
+    """
+
+    rho: float
+    n_samples: int
+
+
+def directional_taylor(fn: Any, n: int, out_size: int, degree: int,
+                       **sampling: Unpack[ChebyshevSampling]) -> list[FloatArray]:
     r"""Taylor coefficients through ``degree`` at 0 of a smooth map ``R^n → R^r``.
 
     Parameters
@@ -141,11 +152,8 @@ def directional_taylor(
     fn : callable
         ``fn(points)`` with ``points`` of shape ``(M, n)`` returns ``(M, out_size)``.
     n, out_size, degree : int
-    rho : float
-        Half-width of the sampling interval along each direction (in the units of
-        the variables; rad for revolute joints).
-    n_samples : int
-        Chebyshev samples per direction.
+    **sampling
+        ``rho`` and ``n_samples`` (:class:`ChebyshevSampling`).
 
     Returns
     -------
@@ -153,19 +161,12 @@ def directional_taylor(
         Entry ``m`` has shape ``(N_m, out_size)``: monomial-basis coefficients of the
         homogeneous degree-``m`` part.
     """
-    return directional_taylor_with_error(
-        fn, n, out_size, degree, rho=rho, n_samples=n_samples
-    )[0]
+    return directional_taylor_with_error(fn, n, out_size, degree, **sampling)[0]
 
 
 def directional_taylor_with_error(
-    fn: Any,
-    n: int,
-    out_size: int,
-    degree: int,
-    *,
-    rho: float = 0.15,
-    n_samples: int = 14,
+    fn: Any, n: int, out_size: int, degree: int, *, rho: float = DEFAULT_RHO,
+    n_samples: int = DEFAULT_SAMPLES,
 ) -> tuple[list[FloatArray], list[FloatArray]]:
     r""":func:`directional_taylor` and an estimate of the absolute error of its coefficients.
 
@@ -259,8 +260,8 @@ def robot_taylor(
     u0: ArrayLike,
     degree: int,
     *,
-    rho: float = 0.15,
-    n_samples: int = 14,
+    rho: float = DEFAULT_RHO,
+    n_samples: int = DEFAULT_SAMPLES,
     memory_limit: int | None = None,
     max_relative_error: float = MAX_RELATIVE_ERROR,
     on_inaccurate: str = "raise",

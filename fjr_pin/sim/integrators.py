@@ -35,11 +35,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from fjr_pin._validation import FloatArray
 from fjr_pin.exceptions import ParameterError
-
-FloatArray = NDArray[np.float64]
 
 __all__ = [
     "DOPRI5_A", "DOPRI5_C", "DOPRI5_E", "FAC_MAX", "FAC_MIN", "METHODS", "SAFETY", "HoldStep",

@@ -10,7 +10,7 @@ import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -125,28 +125,20 @@ class SimulationResult:
         return int(self.u.shape[1])
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-Python (JSON-serialisable) copy: arrays as nested lists."""
-        out: dict[str, Any] = {}
-        for name in ("t", "x", "u", "w", "x_star", "u_star", "q_d", "e", "du"):
-            out[name] = getattr(self, name).tolist()
-        out.update(
-            success=self.success,
-            status=self.status,
-            message=self.message,
-            t_fail=self.t_fail,
-            wall_time=self.wall_time,
-            n_steps=self.n_steps,
-            n_rejected=self.n_rejected,
-            metrics=dict(self.metrics),
-            metrics_per_joint={k: v.tolist() for k, v in self.metrics_per_joint.items()},
-            timings=dict(self.timings),
-            control_period=self.control_period,
-        )
-        for name in ("y", "x_hat", "estimation_error"):
-            arr = getattr(self, name)
-            if arr is not None:
-                out[name] = arr.tolist()
-        return out
+        """Plain-Python (JSON-serialisable) copy: arrays as nested lists.
+
+        Every field in order, except the descriptions ``robot``, ``controller`` and
+        ``reference`` and the output-feedback arrays that are ``None``.
+        """
+        def plain(v: Any) -> Any:
+            if isinstance(v, np.ndarray):
+                return v.tolist()
+            return {k: plain(x) for k, x in v.items()} if isinstance(v, dict) else v
+
+        return {f.name: plain(getattr(self, f.name)) for f in fields(self)
+                if f.name not in ("robot", "controller", "reference")
+                and not (f.name in ("y", "x_hat", "estimation_error")
+                         and getattr(self, f.name) is None)}
 
     def save(
         self,

@@ -48,13 +48,13 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
+from fjr_pin._validation import FloatArray
 from fjr_pin.control.base import Controller
 from fjr_pin.exceptions import DimensionError, ObservabilityError, ParameterError
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.robot.model import FlexibleJointRobot
 
-FloatArray = NDArray[np.float64]
 
 __all__ = ["SIGNALS", "MeasurementLog", "Sensors", "measurement_log", "pbh_unobservable"]
 
@@ -123,20 +123,22 @@ def _fmt(lam: complex) -> str:
     return f"{lam.real:.4g}" if abs(lam.imag) < 1e-9 * abs(lam) else f"{lam:.4g}"
 
 
-def _first_unobservable(
-    A: ArrayLike, C: FloatArray, names: Sequence[str]
-) -> tuple[complex, tuple[str, ...]] | None:
-    """The first unobservable mode of (A, C) and the names of the states carrying it.
+def _refuse_unobservable(
+    A: ArrayLike, C: FloatArray, names: Sequence[str], why: Callable[[str, str], str]
+) -> None:
+    """Raise :class:`ObservabilityError` for the first unobservable mode of (A, C), if any.
 
-    A state carries the mode when its entry of the mode is ≥ 0.3 of the largest; ``None``
-    when (A, C) is observable.
+    A state carries the mode when its entry of the mode is ≥ 0.3 of the largest;
+    ``why(λ, states)`` words the message from the mode's eigenvalue and those states'
+    ``names`` (as text).
     """
     modes = pbh_unobservable(A, C)
     if not modes:
-        return None
+        return
     lam, v = modes[0]
     mag = np.abs(v)
-    return lam, tuple(names[int(i)] for i in np.flatnonzero(mag >= 0.3 * float(mag.max())))
+    states = tuple(names[int(i)] for i in np.flatnonzero(mag >= 0.3 * float(mag.max())))
+    raise ObservabilityError(why(_fmt(lam), ", ".join(states)), eigenvalue=lam, states=states)
 
 
 class Sensors:
@@ -274,19 +276,15 @@ class Sensors:
 
     def _check_structurally_observable(self) -> None:
         """PBH test on a canonical one-joint arm (no gravity): refuses sets without positions."""
-        found = _first_unobservable(_canonical_linearisation(), self.output_matrix(1),
-                                    _STATE_SYMBOLS)
-        if found is not None:
-            lam, states = found
-            missing = [s for s in _POSITIONS if s not in self.measure]
-            raise ObservabilityError(
+        add = " or ".join(repr(s) for s in _POSITIONS if s not in self.measure)
+        _refuse_unobservable(
+            _canonical_linearisation(), self.output_matrix(1), _STATE_SYMBOLS,
+            lambda lam, states: (
                 f"measure={self.measure} leaves the state unobservable: the PBH test finds "
-                f"the mode λ = {_fmt(lam)} in {', '.join(states)} (a rigid rotation "
-                f"q = θ = const of a joint that gravity does not restore) invisible to these "
-                f"signals, so the positions cannot be reconstructed; add "
-                f"{' or '.join(repr(m) for m in missing)} to `measure`.",
-                eigenvalue=lam, states=states,
-            )
+                f"the mode λ = {lam} in {states} (a rigid rotation q = θ = const of a joint "
+                f"that gravity does not restore) invisible to these signals, so the positions "
+                f"cannot be reconstructed; add {add} to `measure`."),
+        )
 
     # ------------------------------------------------------------------ the model
     @property
@@ -365,17 +363,14 @@ class Sensors:
         """
         n = robot.n_joints
         names = [f"{s}[{j}]" for s in _STATE_SYMBOLS for j in robot.joint_names]
-        found = _first_unobservable(robot.linearize(x, u).A, self.output_matrix(n), names)
-        if found is None:
-            return
-        lam, states = found
-        missing = [s for s in SIGNALS if s not in self.measure]
-        raise ObservabilityError(
-            f"measure={self.measure} leaves the linearisation of '{robot.name}' unobservable "
-            f"(PBH test): the mode λ = {_fmt(lam)} in {', '.join(states)} does not show in y; "
-            f"measure more signals (one of {', '.join(repr(m) for m in missing)}), or design "
-            "about another operating point.",
-            eigenvalue=lam, states=states,
+        more = ", ".join(repr(s) for s in SIGNALS if s not in self.measure)
+        _refuse_unobservable(
+            robot.linearize(x, u).A, self.output_matrix(n), names,
+            lambda lam, states: (
+                f"measure={self.measure} leaves the linearisation of '{robot.name}' "
+                f"unobservable (PBH test): the mode λ = {lam} in {states} does not show in y; "
+                f"measure more signals (one of {more}), or design about another operating "
+                "point."),
         )
 
     # ------------------------------------------------------------------ dunder
