@@ -22,6 +22,7 @@ __all__ = [
     "TIME_LIMIT_ENV",
     "available_memory",
     "check_memory",
+    "check_model_size",
     "check_run_size",
     "check_time",
     "time_budget",
@@ -76,6 +77,26 @@ def check_memory(
             required_bytes=int(required),
             available_bytes=budget,
         )
+
+
+#: Bytes of one Pinocchio ``Data`` per nv³: its second-order derivative tensors (nv × nv
+#: × nv each) dominate; measured 67 MB, 0.51 GB and 4.0 GB for 100-, 200- and 400-joint
+#: chains (pinocchio 3), i.e. 64·nv³ bytes within 5 %.
+PINOCCHIO_DATA_BYTES_PER_NV3 = 64
+
+
+def check_model_size(n_joints: int, name: str, memory_limit: int | None = None) -> None:
+    """Refuse a robot whose Pinocchio data (about 64·n³ bytes a copy) exceeds the budget.
+
+    Checked before the data are allocated, so a 2000-joint chain (477 GiB) is refused at
+    once instead of ending in a bare ``MemoryError`` (or the machine swapping).
+    """
+    n = int(n_joints)
+    check_memory(
+        PINOCCHIO_DATA_BYTES_PER_NV3 * n**3 + 2**20, memory_limit,
+        f"the Pinocchio model data of the {n}-joint robot '{name}' (≈ 64·n³ bytes a copy)",
+        fix="use fewer joints (lock joints with `joints=[...]`, or a shorter chain)",
+    )
 
 
 def _gib(b: float) -> str:

@@ -18,6 +18,7 @@ import re
 import signal
 import subprocess
 import sys
+import textwrap
 import time
 import tomllib
 import zipfile
@@ -310,3 +311,72 @@ def test_solved_designs_satisfy_their_coefficient_equations_and_the_edit_is_real
     assert ratio(design) == pytest.approx(32.0, rel=0.05)
     assert ratio(edited) == pytest.approx(8.0, rel=0.05)
     assert max(edited.coefficient_residuals()[k] for k in ("V_3", "V_4")) > 1e-4
+
+
+# ------------------------------------------------------------ robots sized before allocating
+def _chain_text(n: int) -> str:
+    link = ('<link name="l{i}"><inertial><mass value="1"/><origin xyz="0 0 -0.5"/><inertia '
+            'ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>')
+    joint = ('<joint name="j{i}" type="revolute"><parent link="{p}"/><child link="l{i}"/>'
+             '<origin xyz="0 0 -1"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="10" '
+             'velocity="10"/></joint>')
+    body = ['<robot name="long"><link name="base"/>']
+    for i in range(n):
+        body += [link.format(i=i), joint.format(i=i, p="base" if i == 0 else f"l{i - 1}")]
+    return "\n".join([*body, "</robot>"])
+
+
+@pytest.mark.parametrize(("make", "n"), [
+    pytest.param(lambda tp: fjr_pin.FlexibleJointRobot.planar_chain(2000), 2000, id="chain-2000"),
+    pytest.param(lambda tp: fjr_pin.FlexibleJointRobot.planar_chain(10**6), 10**6,
+                 id="chain-1e6"),
+    pytest.param(lambda tp: fjr_pin.FlexibleJointRobot.from_urdf(
+        _write(tp / "long.urdf", _chain_text(2000)), stiffness=100.0, motor_inertia=1.0),
+        2000, id="urdf-2000"),
+])
+def test_a_robot_too_large_for_pinocchio_data_is_refused_before_allocating(make, n, tmp_path,
+                                                                           monkeypatch):
+    """Pinocchio's data hold n × n × n tensors (64·n³ bytes: 477 GiB for 2000 joints, which
+    used to end in a bare MemoryError after seconds, and 10⁶ links, which hung building
+    the URDF text): refused at once with the estimate, the limit and the fix."""
+    monkeypatch.setenv("FJR_PIN_MEMORY_LIMIT", str(4 * 2**30))
+    t0 = time.perf_counter()
+    with pytest.raises(MemoryBudgetError) as info:
+        make(tmp_path)
+    assert time.perf_counter() - t0 < 5.0
+    gib = (64 * n**3 + 2**20) / 2**30
+    assert re.fullmatch(
+        rf"the Pinocchio model data of the {n}-joint robot '\w+' \(≈ 64·n³ bytes a copy\) "
+        rf"needs about {re.escape(f'{gib:.2f}' if gib < 1e6 else f'{gib:.3g}')} GiB, more "
+        r"than the 4\.00 GiB allowed; use fewer joints \(lock joints with `joints=\[\.\.\.\]`, "
+        r"or a shorter chain\) \(or set the environment variable FJR_PIN_MEMORY_LIMIT=BYTES\)",
+        str(info.value)), str(info.value)
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_the_pinocchio_data_estimate_follows_the_real_allocation(tmp_path):
+    """Pinocchio's Data grows like n³ (its nv³ tensors are not numpy arrays, so the resident
+    memory of a fresh process is measured): 8× from 60 to 120 joints (within [6, 9]), and
+    64·n³ bytes bounds it (measured 0.6 of it resident, 1.1 of it at the allocation peak)."""
+    code = textwrap.dedent("""
+        import sys
+        import pinocchio as pin
+        def rss():
+            with open("/proc/self/statm") as fh:
+                return int(fh.read().split()[1]) * PAGE
+        model = pin.buildModelFromUrdf(sys.argv[1])
+        before = rss()
+        data = model.createData()
+        print(rss() - before)
+        """).replace("PAGE", str(os.sysconf("SC_PAGE_SIZE")))
+    grew = {}
+    for n in (60, 120):
+        urdf = _write(tmp_path / f"c{n}.urdf", _chain_text(n))
+        grew[n] = int(subprocess.run([sys.executable, "-c", code, str(urdf)],
+                                     capture_output=True, text=True, check=True).stdout)
+        assert grew[n] <= 1.1 * 64 * n**3, (n, grew[n])
+    assert 6.0 <= grew[120] / grew[60] <= 9.0, grew

@@ -15,6 +15,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from fjr_pin._io import atomic_write_text
+from fjr_pin._memory import check_model_size
 from fjr_pin._validation import per_joint
 from fjr_pin.exceptions import ParameterError
 
@@ -61,6 +63,7 @@ def planar_chain_urdf(
     if not isinstance(n_links, int | np.integer) or isinstance(n_links, bool) or n_links < 1:
         raise ParameterError(f"`n_links` must be an integer >= 1, but is {n_links!r}.")
     n = int(n_links)
+    check_model_size(n, name or f"planar_{n}")  # before building n links of text
     lengths = _links(link_length, "link_length", n, "m", True)
     masses = _links(link_mass, "link_mass", n, "kg", True)
     if link_inertia is None:
@@ -112,11 +115,10 @@ def planar_chain_urdf(
 
 
 def write_planar_chain(path: str | os.PathLike[str], n_links: int, **kwargs: object) -> str:
-    """Write :func:`planar_chain_urdf` to ``path`` and return the path as a string.
+    """Write :func:`planar_chain_urdf` to ``path`` (atomically) and return the path as a string.
 
     Keyword arguments are those of :func:`planar_chain_urdf`.
     """
     text = planar_chain_urdf(n_links, **kwargs)  # type: ignore[arg-type]
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write(text)
+    atomic_write_text(path, text)
     return os.fspath(path)

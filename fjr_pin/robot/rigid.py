@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from fjr_pin._memory import check_model_size
 from fjr_pin._validation import FloatArray, as_vector
 from fjr_pin.exceptions import ModelError
 from fjr_pin.robot.loading import check_joint_types
@@ -62,6 +63,7 @@ class RigidLinks:
                 stacklevel=4,
             )
             model.armature = np.zeros(n)
+        check_model_size(n, name or model.name or "robot")
         self._model = model
         self._data = model.createData()
         self._n = n

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from fjr_pin._io import atomic_path
 from fjr_pin._validation import FloatArray
 from fjr_pin.control.base import Controller, TrackingController
 from fjr_pin.sim.metrics import tracking_metrics
@@ -168,7 +169,7 @@ class SimulationResult:
         return Path(directory)
 
     def save_csv(self, path: str | Path) -> Path:
-        """Write t, x, u, q_d, e, du, one row per recorded time, to ``path`` (CSV).
+        """Write t, x, u, q_d, e, du, one row per recorded time, to ``path`` (CSV, atomically).
 
         The header names the columns (``q1, dq1, th1, dth1, u1, qd1, e1, du1`` …, joints
         numbered from 1); comment lines starting with ``#`` give the status and metrics.
@@ -184,7 +185,7 @@ class SimulationResult:
         meta = f"status={self.status}; " + "; ".join(
             f"{k}={v:.6g}" for k, v in self.metrics.items()
         )
-        with open(p, "w", encoding="utf-8") as fh:
+        with atomic_path(p) as tmp, open(tmp, "w", encoding="utf-8") as fh:
             fh.write(f"# {meta}\n")
             np.savetxt(fh, data, delimiter=",", header=",".join(cols), comments="")
         return p
