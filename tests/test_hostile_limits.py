@@ -380,3 +380,110 @@ def test_the_pinocchio_data_estimate_follows_the_real_allocation(tmp_path):
                                      capture_output=True, text=True, check=True).stdout)
         assert grew[n] <= 1.1 * 64 * n**3, (n, grew[n])
     assert 6.0 <= grew[120] / grew[60] <= 9.0, grew
+
+
+# ------------------------------------------------------------ re-probed classes 4, 6 and 9
+EXPERIMENT = """
+[robot]
+name = "spong_1dof"
+[controller]
+type = "{ctype}"
+{ctrl}
+[reference]
+type = "sin"
+amplitude = 0.5
+omega = 2.0
+[simulation]
+t_final = 0.05
+[plant]
+{plant}
+[output]
+dir = {out}
+animation = {animation}
+plots = false
+"""
+
+
+def _cli(tmp_path, monkeypatch, *args):
+    import contextlib
+
+    from fjr_pin.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        status = main(list(args))
+    return status, err.getvalue()
+
+
+def _experiment(tmp_path, ctype="motor-pd", ctrl="", plant="", out='"out"', animation="false"):
+    (tmp_path / "e.toml").write_text(EXPERIMENT.format(
+        ctype=ctype, ctrl=ctrl, plant=plant, out=out, animation=animation), encoding="utf-8")
+    return "e.toml"
+
+
+CLI_CASES = [
+    pytest.param(lambda tp: ["run", _experiment(tp, plant="seed = -1")],
+                 "fjr-pin: error: `plant.seed` must be an integer >= 0 (it seeds the parameter "
+                 "draw), got -1.", id="toml-seed-negative-without-plant-error"),
+    pytest.param(lambda tp: ["run", _experiment(tp, ctype="hinf",
+                                                ctrl="degree = 1\nstate_weight = [[1, 0], [0]]")],
+                 "fjr-pin: error: `controller.state_weight` must be a number or a rectangular "
+                 "array of numbers, got [[1, 0], [0]] (", id="toml-state-weight-ragged"),
+    pytest.param(lambda tp: ["run", _experiment(tp, out='""')],
+                 "fjr-pin: error: `output.dir` must name a folder to write the result into, got "
+                 "an empty path ''; give e.g. out/run1", id="toml-dir-empty"),
+    pytest.param(lambda tp: ["design", _non_utf8_urdf(tp), "--stiffness", "100",
+                             "--motor-inertia", "1"],
+                 "fjr-pin: error: URDF file 'arm.urdf' is not UTF-8 text (invalid start byte at "
+                 "byte 5); save it as UTF-8.", id="design-urdf-not-utf8"),
+]
+
+
+def _non_utf8_urdf(tp: Path) -> str:
+    text = (URDF_DIR / "spong_1dof.urdf").read_bytes()
+    (tp / "arm.urdf").write_bytes(b"<!-- \xff -->" + text[text.index(b"<robot"):])
+    return "arm.urdf"
+
+
+@pytest.mark.parametrize(("args", "line"), CLI_CASES)
+def test_cli_mistakes_are_one_line_and_write_nothing(args, line, tmp_path, monkeypatch):
+    """Each mistake: exit 2, exactly one line (the rule, the value, the fix), no file
+    written (the working directory holds only the inputs)."""
+    argv = args(tmp_path)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    status, err = _cli(tmp_path, monkeypatch, *argv)
+    assert status == 2, err
+    assert err.count("\n") == 1 and err.startswith(line), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+@pytest.mark.parametrize(("build", "match"), [
+    (lambda: fjr_pin.Sinusoid(1 + 1j, 5.0),
+     r"^`amplitude` must be real, got the complex number \(1\+1j\); pass a float\.$"),
+    (lambda: fjr_pin.Sinusoid(1.0, True),
+     r"^`omega` must be a number, got True \(a boolean is not read as 1/0\); pass a number\.$"),
+    (lambda: fjr_pin.PointToPoint(0.0, 1.0, True),
+     r"^`duration` must be a positive number \[s\], got True\.$"),
+    (lambda: fjr_pin.PointToPoint(0.0, 1.0, 2 + 0j),
+     r"^`duration` must be a positive number \[s\], got \(2\+0j\)\.$"),
+    (lambda: fjr_pin.PointToPoint(0.0, 1.0, 2.0, math.nan),
+     r"^`t_start` must be finite, got nan; pass a finite number\.$"),
+])
+def test_references_refuse_complex_and_boolean_parameters(build, match):
+    with pytest.raises(ParameterError, match=match):
+        build()
+
+
+def test_ctrl_c_while_run_writes_its_folder_leaves_no_folder(tmp_path, monkeypatch):
+    """Ctrl-C while `fjr-pin run` writes its result folder (in the animation): exit 130,
+    one line, and neither the folder nor a hidden partial one is left."""
+    from fjr_pin import viz
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(viz, "save_html", interrupted)
+    status, err = _cli(tmp_path, monkeypatch, "run", _experiment(tmp_path, animation="true"))
+    assert (status, err) == (130, "fjr-pin: interrupted\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["e.toml"]

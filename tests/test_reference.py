@@ -93,7 +93,8 @@ def test_point_to_point_is_c4_rest_to_rest():
 @pytest.mark.parametrize(
     ("build", "exception", "match"),
     [
-        (lambda: PointToPoint(0.0, 1.0, duration=0.0), ParameterError, "`duration` must be > 0"),
+        (lambda: PointToPoint(0.0, 1.0, duration=0.0), ParameterError,
+         r"`duration` must be a finite number > 0 \[s\], got 0\.0"),
         (lambda: Sinusoid([1.0, 2.0], [1.0, 2.0, 3.0]), DimensionError, "different lengths"),
         (lambda: Sinusoid(np.nan, 1.0), ParameterError, "`amplitude` must be finite"),
         (lambda: Sinusoid(1.0, 1.0).derivatives(np.ones((2, 2))), DimensionError, "`t`"),

@@ -73,6 +73,8 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
+from fjr_pin._io import check_output_path
+from fjr_pin._validation import as_count, as_real_array
 from fjr_pin.cli.schema import CONTROLLER_CLASSES, CONTROLLERS, REFERENCES, SCHEMA
 from fjr_pin.exceptions import ConfigError, NotFoundError, ParameterError
 
@@ -334,10 +336,11 @@ def build_plant(exp: Experiment, robot: FlexibleJointRobot) -> FlexibleJointRobo
     """The simulated plant: ``robot`` itself, or ``robot.perturbed(relative_error, seed)``."""
     p = exp.config["plant"]
     rel = float(p["relative_error"])
+    seed = as_count(p["seed"], "plant.seed", minimum=0, hint=" (it seeds the parameter draw)")
     if rel == 0.0:
         return robot
     kw = {"parameters": tuple(p["parameters"])} if "parameters" in p else {}
-    return robot.perturbed(rel, int(p["seed"]), **kw)
+    return robot.perturbed(rel, seed, **kw)
 
 
 def build_reference(exp: Experiment, n_joints: int) -> Reference:
@@ -385,9 +388,9 @@ def build_controller(exp: Experiment, robot: FlexibleJointRobot, reference: Refe
     c = {k: v for k, v in exp.config["controller"].items() if k != "type"}
     kind = exp.config["controller"]["type"]
     if "state_weight" in c:
-        c["state_weight"] = np.asarray(c["state_weight"], dtype=float)
+        c["state_weight"] = as_real_array(c["state_weight"], "controller.state_weight")
     if "operating_point" in c:
-        q = np.asarray(c.pop("operating_point"), dtype=float)
+        q = as_real_array(c.pop("operating_point"), "controller.operating_point")
         if q.shape != (robot.n_joints,):
             raise ParameterError(
                 f"`controller.operating_point` in '{exp.source}' needs n = {robot.n_joints} "
@@ -449,7 +452,9 @@ def run_experiment(
 
     cfg = exp.config
     target = out_dir if out_dir is not None else cfg["output"].get("dir")
-    out = None if target is None or not write else Path(target)
+    # "" would mean the working directory: refused, in the words of where it came from
+    out = None if target is None or not write else check_output_path(
+        target, "out" if out_dir is not None else "output.dir")
     steps = ["model", "controller", "simulate"]
     if out is not None:
         steps += ["files"]

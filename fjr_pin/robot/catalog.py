@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from fjr_pin.exceptions import ModelError, URDFNotFoundError
-from fjr_pin.robot.loading import ERD_ARMS, erd_urdf_path
+from fjr_pin.robot.loading import ERD_ARMS, erd_urdf_path, read_text
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.parameters import read_parameters_file
 
@@ -82,7 +82,7 @@ def _info_for_file(path: Path, name: str, source: str, joints: tuple[str, ...] |
         n = len(joints)
     else:
         try:
-            n = len(_movable_joints(path.read_text()))
+            n = len(_movable_joints(read_text(path, "URDF")))
         except ET.ParseError as exc:
             raise ModelError(f"URDF '{path.name}' is not valid XML: {exc}") from exc
     return RobotInfo(

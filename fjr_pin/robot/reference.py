@@ -14,7 +14,7 @@ from typing import Any, final
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_pin._validation import FloatArray
+from fjr_pin._validation import FloatArray, as_real, as_real_array, positive_number
 from fjr_pin.exceptions import DimensionError, ParameterError
 
 __all__ = ["Reference", "Sinusoid", "PointToPoint", "Constant", "CallableReference"]
@@ -33,7 +33,7 @@ def _times(t: ArrayLike) -> tuple[FloatArray, bool]:
 
 def _params(n_joints: int | None, **values: ArrayLike) -> tuple[int, bool, dict[str, FloatArray]]:
     """Broadcast per-joint parameters; returns (n, all_scalar, arrays)."""
-    arrays = {k: np.asarray(v, dtype=float) for k, v in values.items()}
+    arrays = {k: as_real_array(v, k) for k, v in values.items()}
     for k, a in arrays.items():
         if a.ndim > 1:
             raise DimensionError(f"`{k}` must be a scalar or a 1-D per-joint array, not {a.shape}.")
@@ -256,11 +256,8 @@ class PointToPoint(Reference):
         *,
         n_joints: int | None = None,
     ) -> None:
-        T = float(duration)
-        if not np.isfinite(T) or T <= 0:
-            raise ParameterError(f"`duration` must be > 0 [s], but is {duration}.")
-        if not np.isfinite(float(t_start)):
-            raise ParameterError(f"`t_start` must be finite, but is {t_start}.")
+        T = positive_number(duration, "duration", " [s]")
+        t_start = as_real(t_start, "t_start")
         n, self._broadcast, p = _params(n_joints, q_start=q_start, q_goal=q_goal)
         self._n = n
         self.q_start, self.q_goal = p["q_start"], p["q_goal"]
