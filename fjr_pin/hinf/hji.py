@@ -71,7 +71,7 @@ from fjr_pin.hinf.designio import FORMAT_VERSION, read_design, register_design_c
 from fjr_pin.hinf.penalty import GAMMA_MARGIN, check_gamma, input_weight_matrix, output_polynomial
 from fjr_pin.hinf.polynomials import Polynomial, basis, hom_product, n_monomials
 from fjr_pin.hinf.riccati import RiccatiSolution, check_riccati_time, game_riccati, gamma_star
-from fjr_pin.hinf.schur import SchurCoordinates, solve_triangular_operator
+from fjr_pin.hinf.schur import SchurCoordinates, eigenvalue_sums, solve_triangular_operator
 from fjr_pin.hinf.systems import PolynomialSystem
 
 FloatArray = NDArray[np.float64]
@@ -351,7 +351,7 @@ class HinfDesign:
         in the monomial order.  None may vanish; all have negative real part.
         """
         lam = np.asarray(self.game_eigenvalues)
-        return lam[basis(lam.size).multisets(k)].sum(axis=1)  # type: ignore[no-any-return]
+        return cast(NDArray[np.complex128], eigenvalue_sums(basis(lam.size), k, lam))
 
     # --------------------------------------------------------- evaluation
     def value(self, x: ArrayLike) -> NDArray[np.float64]:
@@ -693,7 +693,7 @@ def solve_hji(
         for k in range(3, degree + 2):
             tk = time.perf_counter()
             rhs = -_hamiltonian_part(k, V, sys_, problem.h, Rinv_half, ig2)
-            D_min = float(np.min(np.abs(lam[bas.multisets(k)].sum(axis=1))))
+            D_min = float(np.min(np.abs(eigenvalue_sums(bas, k, lam))))
             eig_min[k] = D_min
             if D_min < eigenvalue_warning * k * float(np.max(np.abs(lam))):
                 warnings.warn(

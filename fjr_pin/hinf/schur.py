@@ -33,7 +33,7 @@ from fjr_pin.hinf.polynomials import (
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["SchurCoordinates", "solve_triangular_operator", "substitute_pairs"]
+__all__ = ["SchurCoordinates", "eigenvalue_sums", "solve_triangular_operator", "substitute_pairs"]
 
 
 LevelTables = tuple[NDArray[Any], NDArray[Any], NDArray[Any], FloatArray]
@@ -221,33 +221,133 @@ def solve_triangular_operator(n: int, k: int, T: NDArray[Any], r: NDArray[Any]) 
     order_b, starts_b = bas.levels(k)
     _, starts_g = bas.levels(k - 1)
     beta_pos, flat, flat_beta, mult = level_tables(bas, k)
+    pair_off, pair_target = _pair_targets(bas, k)
     lam = np.diag(T)
     dtype = np.result_type(T.dtype, r.dtype)
-    D = lam[bas.multisets(k)[order_b]].sum(axis=1)
+    D = eigenvalue_sums(bas, k, lam)[order_b]
     rhs = np.asarray(r)[order_b].astype(dtype)
-    acc = np.zeros(order_b.size, dtype=dtype)  # level order, like v
     v = np.zeros(order_b.size, dtype=dtype)
     G = np.zeros(bas.size(k - 1) * n, dtype=dtype)  # level-ordered rows of (N_{k-1}, n)
-    G2 = G.reshape(-1, n)
-    n_lev_g = starts_g.size - 1
-    # pair boundaries per level of β in `flat`: level(γ_r) + j
-    lev_g = np.repeat(np.arange(n_lev_g), np.diff(starts_g))
-    pair_lev = lev_g[flat // n] + flat % n
-    pair_starts = np.searchsorted(pair_lev, np.arange(starts_b.size))
-    for lev in range(starts_b.size - 1):
-        for j in range(max(1, lev - n_lev_g + 1), min(lev, n - 1) + 1):
-            s0, s1 = starts_g[lev - j], starts_g[lev - j + 1]
-            if s1 > s0:
-                # einsum, not BLAS: thousands of small gemv calls wake a multithreaded
-                # OpenBLAS each time, which stalls on a busy machine (measured)
-                acc[beta_pos[s0:s1, j]] += np.einsum("ri,i->r", G2[s0:s1, :j], T[:j, j])
-        b0, b1 = starts_b[lev], starts_b[lev + 1]
-        v[b0:b1] = (rhs[b0:b1] - acc[b0:b1]) / D[b0:b1]
+    G_rows, cols = _real_rows(G, n)
+    T_cols = _real_columns(T, cols)
+    sg = starts_g.tolist()
+    sb = starts_b.tolist()
+    n_lev_g = len(sg) - 1
+    pair_starts = _pair_starts(bas, k, flat, starts_b.size).tolist()
+    widest = max((sg[min(lev - 1, n_lev_g - 1) + 1] - sg[max(0, lev - n + 1)]
+                  for lev in range(1, len(sb) - 1)), default=0)
+    buf = np.empty((max(widest, 1), cols))
+    for lev in range(len(sb) - 1):
+        b0, b1 = sb[lev], sb[lev + 1]
+        lo, hi = max(0, lev - n + 1), min(lev - 1, n_lev_g - 1)
+        if hi >= lo:
+            # the pairs (γ, j) aiming at this level are the rows γ of levels lo..hi, one j
+            # each; the products of each row block land contiguously in `buf`
+            base = sg[lo]
+            for s_ in range(lo, hi + 1):
+                s0, s1 = sg[s_], sg[s_ + 1]
+                if s1 > s0:
+                    j = lev - s_
+                    # a real GEMM (rows × c·j) @ (c·j × c), never a gemv: thousands of
+                    # small gemv calls wake a multithreaded OpenBLAS each time, which
+                    # stalls on a busy machine (measured 20×); einsum was 2× slower
+                    np.matmul(G_rows[s0:s1, : cols * j], T_cols[j, : cols * j],
+                              out=buf[s0 - base : s1 - base])
+            h = buf[: sg[hi + 1] - base]
+            tgt = pair_target[pair_off[lev] : pair_off[lev] + h.shape[0]]
+            acc = np.bincount(tgt, h[:, 0], b1 - b0)
+            if cols == 2:
+                acc = acc + 1j * np.bincount(tgt, h[:, 1], b1 - b0)
+            v[b0:b1] = (rhs[b0:b1] - acc) / D[b0:b1]
+        else:
+            v[b0:b1] = rhs[b0:b1] / D[b0:b1]
         p0, p1 = pair_starts[lev], pair_starts[lev + 1]
         G[flat[p0:p1]] = mult[p0:p1] * v[flat_beta[p0:p1]]
     out = np.empty_like(v)
     out[order_b] = v
     return out
+
+
+def eigenvalue_sums(bas: MonomialBasis, k: int, lam: NDArray[Any]) -> NDArray[Any]:
+    """``α·λ`` of the degree-``k`` monomials (colex order), one multiset column at a time."""
+    ms = bas.multisets(k)
+    out = lam[ms[:, 0]]
+    for t in range(1, k):
+        out += lam[ms[:, t]]
+    return out
+
+
+def _real_rows(G: NDArray[Any], n: int) -> tuple[FloatArray, int]:
+    """Real view of the gradient rows: ``(N, c·n)`` with ``c = 2`` (re, im interleaved) or 1."""
+    c = 2 if np.iscomplexobj(G) else 1
+    return G.view(np.float64).reshape(-1, c * n), c
+
+
+def _real_columns(T: NDArray[Any], c: int) -> FloatArray:
+    r"""Real ``(n, c·n, c)`` array whose slice ``[j, :c·j]`` is the column :math:`T_{:j,\,j}`.
+
+    It acts on interleaved rows: for complex rows ``g = a + ib`` stored as
+    ``[a_0, b_0, a_1, b_1, …]`` the product ``g · t`` (``t = T[:j, j]``) is
+    ``[a·Re t − b·Im t, a·Im t + b·Re t]``, i.e. the rows times the 2 × 2 blocks
+    ``[[Re t_i, Im t_i], [−Im t_i, Re t_i]]`` stacked over ``i``; ``c = 1`` is the real case.
+    The ``(rows, c)`` result viewed as the row dtype is the ``(rows, 1)`` product.
+    """
+    Tt = np.asarray(T).T  # Tt[j, i] = T[i, j]
+    n = Tt.shape[0]
+    if c == 1:
+        return np.ascontiguousarray(Tt.real.reshape(n, n, 1))
+    out = np.empty((n, n, 2, 2))
+    out[:, :, 0, 0] = Tt.real
+    out[:, :, 0, 1] = Tt.imag
+    out[:, :, 1, 0] = -Tt.imag
+    out[:, :, 1, 1] = Tt.real
+    return out.reshape(n, 2 * n, 2)
+
+
+def _pair_targets(bas: MonomialBasis, k: int) -> tuple[list[int], NDArray[np.intp]]:
+    """Targets of the level solve's pair buffers (:func:`solve_triangular_operator`).
+
+    For target level ``ℓ`` of degree ``k`` the pairs ``(γ, j)``, ``j ≥ 1``, with
+    ``level(γ) + j = ℓ`` are the rows ``γ`` of the degree-``k−1`` levels ``ℓ−n+1 … ℓ−1``
+    (a contiguous range in level order, ``j = ℓ − level(γ)``).  Returns the offsets of
+    each level's pairs in one flat array and, there, the position of ``β = γ + e_j``
+    within level ``ℓ`` (for ``bincount``).
+    """
+
+    def build() -> tuple[list[int], NDArray[np.intp]]:
+        n = bas.n
+        _, starts_b = bas.levels(k)
+        _, starts_g = bas.levels(k - 1)
+        beta_pos = level_tables(bas, k)[0]
+        n_lev_g = starts_g.size - 1
+        n_lev = starts_b.size - 1
+        lev = np.arange(n_lev)
+        lo = np.maximum(0, lev - n + 1)
+        hi = np.minimum(lev - 1, n_lev_g - 1)
+        sizes = np.where(hi >= lo, starts_g[np.maximum(hi, -1) + 1] - starts_g[lo], 0)
+        off = np.concatenate([[0], np.cumsum(sizes)])
+        lev_g = np.repeat(np.arange(n_lev_g), np.diff(starts_g))
+        out = np.empty(int(off[-1]), dtype=np.intp)
+        for j in range(1, n):  # column by column: O(N_{k-1}) memory at a time
+            tl = lev_g + j  # target level of (γ, j)
+            pos = off[tl] + np.arange(lev_g.size) - starts_g[np.maximum(0, tl - n + 1)]
+            out[pos] = beta_pos[:, j] - starts_b[tl]
+        return off.tolist(), out
+
+    return cast(tuple[list[int], NDArray[np.intp]], bas.cached(("pair_targets", k), build))
+
+
+def _pair_starts(bas: MonomialBasis, k: int, flat: NDArray[Any], n_starts: int) -> NDArray[Any]:
+    """Boundaries in ``flat`` of the gradient entries that each level of degree ``k`` fills."""
+
+    def build() -> NDArray[Any]:
+        n = bas.n
+        _, starts_g = bas.levels(k - 1)
+        lev_g = np.repeat(np.arange(starts_g.size - 1), np.diff(starts_g))
+        pair_lev = lev_g[flat // n] + flat % n
+        return np.searchsorted(pair_lev, np.arange(n_starts))
+
+    return cast(NDArray[Any], bas.cached(("pair_starts", k), build))
 
 
 class SchurCoordinates:
