@@ -40,18 +40,15 @@ Coefficients are stored exactly as the polynomial is written
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from functools import cache
 from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fjr_pin.exceptions import DegreeError, DimensionError, SolverError
-
-IndexArray = NDArray[np.int64]
+from fjr_pin.exceptions import DimensionError, SolverError
+from fjr_pin.hinf.monomials import IndexArray, MonomialBasis, basis, n_monomials
 
 #: evaluations at up to this many points avoid BLAS (see ``Polynomial.__call__``)
 _FEW_POINTS = 8
@@ -60,221 +57,12 @@ _FEW_POINTS = 8
 CHUNK_MONOMIALS = 1 << 20
 
 __all__ = [
+    "IndexArray",
     "MonomialBasis",
     "Polynomial",
     "basis",
     "n_monomials",
 ]
-
-
-def n_monomials(n: int, k: int) -> int:
-    """Number of monomials of degree exactly ``k`` in ``n`` variables, ``C(n+k-1, k)``."""
-    if k < 0:
-        return 0
-    if n == 0:
-        return 1 if k == 0 else 0
-    return math.comb(n + k - 1, k)
-
-
-class MonomialBasis:
-    """Index tables of the monomials in ``n`` variables, built lazily per degree.
-
-    All tables are cached on the instance; use :func:`basis` to share one instance
-    per ``n``.  Indices are ``int64`` arrays; ``-1`` marks "no such monomial".
-    """
-
-    def __init__(self, n: int) -> None:
-        if n < 1:
-            raise DimensionError(f"a polynomial needs at least one variable, got n = {n}")
-        self.n = int(n)
-        self._multisets: dict[int, IndexArray] = {}
-        self._exponents: dict[int, NDArray[np.int16]] = {}
-        self._varmul: dict[int, IndexArray] = {}
-        self._mul: dict[tuple[int, int], IndexArray] = {}
-        self._mul_sorted: dict[Any, Any] = {}
-        self._levels: dict[int, tuple[IndexArray, IndexArray]] = {}
-
-    # ------------------------------------------------------------------ sizes
-    def size(self, k: int) -> int:
-        """``N_k``, the number of monomials of degree ``k``."""
-        return n_monomials(self.n, k)
-
-    # --------------------------------------------------------------- multisets
-    def multisets(self, k: int) -> IndexArray:
-        """Sorted variable-index multisets of all degree-``k`` monomials, shape ``(N_k, k)``.
-
-        Row ``r`` is the monomial of rank ``r``.
-        """
-        if k in self._multisets:
-            return self._multisets[k]
-        if k == 0:
-            out = np.zeros((1, 0), dtype=np.int64)
-        else:
-            prev = self.multisets(k - 1)
-            n = self.n
-            last = prev[:, -1] if k > 1 else np.zeros(prev.shape[0], dtype=np.int64)
-            # each parent extends with a variable i >= its last variable
-            counts = n - last
-            parent = np.repeat(np.arange(prev.shape[0]), counts)
-            starts = np.repeat(last, counts)
-            offs = np.arange(parent.size) - np.repeat(np.cumsum(counts) - counts, counts)
-            new_var = starts + offs
-            rows = np.concatenate([prev[parent], new_var[:, None]], axis=1)
-            ranks = self.rank(rows)
-            out = np.empty_like(rows)
-            out[ranks] = rows
-        self._multisets[k] = out
-        return out
-
-    @staticmethod
-    @cache
-    def _binom_table(top: int, kmax: int) -> IndexArray:
-        t = np.zeros((top + 1, kmax + 1), dtype=np.int64)
-        for a in range(top + 1):
-            for b in range(min(a, kmax) + 1):
-                t[a, b] = math.comb(a, b)
-        return t
-
-    def rank(self, multisets: ArrayLike) -> IndexArray:
-        """Colex rank of sorted multisets given as rows, shape ``(M, k)`` → ``(M,)``."""
-        s = np.asarray(multisets, dtype=np.int64)
-        k = s.shape[1]
-        if k == 0:
-            return np.zeros(s.shape[0], dtype=np.int64)
-        table = self._binom_table(self.n + k, k)
-        j = np.arange(k)
-        ranks: IndexArray = table[s + j, j + 1].sum(axis=1)
-        return ranks
-
-    def exponents(self, k: int) -> NDArray[np.int16]:
-        """Exponent vectors of the degree-``k`` monomials, shape ``(N_k, n)``."""
-        if k not in self._exponents:
-            ms = self.multisets(k)
-            flat = (np.arange(ms.shape[0])[:, None] * self.n + ms).ravel()
-            counts = np.bincount(flat, minlength=ms.shape[0] * self.n)
-            self._exponents[k] = counts.astype(np.int16).reshape(ms.shape[0], self.n)
-        return self._exponents[k]
-
-    def factorials(self, k: int) -> NDArray[np.float64]:
-        """``α!`` (the product of the exponents' factorials) of the degree-``k`` monomials."""
-        ms = self.multisets(k)
-        out = np.ones(ms.shape[0])
-        run = np.ones(ms.shape[0])
-        for t in range(1, k):
-            # run = multiplicity of ms[:, t] among ms[:, :t+1] (the multiset is sorted)
-            run = np.where(ms[:, t] == ms[:, t - 1], run + 1.0, 1.0)
-            out *= run
-        return out
-
-    def index_of(self, exponents: ArrayLike) -> IndexArray:
-        """Ranks of monomials given by exponent vectors, shape ``(M, n)`` (one degree)."""
-        e = np.atleast_2d(np.asarray(exponents, dtype=np.int64))
-        k = int(e[0].sum()) if e.shape[0] else 0
-        if np.any(e.sum(axis=1) != k) or np.any(e < 0):
-            raise DegreeError("index_of needs non-negative exponents of one total degree")
-        ms = np.repeat(np.tile(np.arange(self.n), (e.shape[0], 1)).ravel(), e.ravel())
-        return self.rank(ms.reshape(e.shape[0], k))
-
-    # ------------------------------------------------------------- structure
-    def parent_and_last(self, k: int) -> tuple[IndexArray, IndexArray]:
-        """For degree ``k ≥ 1``: index of ``x^α / x_last`` (degree k-1) and ``last``."""
-        ms = self.multisets(k)
-        last = ms[:, -1]
-        table = self._binom_table(self.n + k, k)
-        parent = np.arange(ms.shape[0]) - table[last + k - 1, k]
-        return parent, last
-
-    def varmul(self, k: int) -> IndexArray:
-        """Table ``T[β, i]`` = index of ``x^β · x_i`` in degree ``k+1``; shape ``(N_k, n)``."""
-        if k not in self._varmul:
-            ms = self.multisets(k)
-            n = self.n
-            table = self._binom_table(n + k + 1, k + 1)
-            t = np.arange(k)
-            # inserting i at position p = #{t: β_t ≤ i} keeps the terms C(β_t + t, t + 1)
-            # before p, adds C(i + p, p + 1) and shifts the rest: C(β_t + t + 1, t + 2)
-            pre = np.zeros((ms.shape[0], k + 1), dtype=np.int64)
-            np.cumsum(table[ms + t, t + 1], axis=1, out=pre[:, 1:])
-            suf = np.zeros((ms.shape[0], k + 1), dtype=np.int64)
-            suf[:, :k] = np.cumsum(table[ms + t + 1, t + 2][:, ::-1], axis=1)[:, ::-1]
-            i = np.arange(n)
-            p = np.zeros((ms.shape[0], n), dtype=np.int64)
-            for c in range(k):
-                p += ms[:, c : c + 1] <= i[None, :]
-            out = np.take_along_axis(pre, p, axis=1) + np.take_along_axis(suf, p, axis=1)
-            out += table[i[None, :] + p, p + 1]
-            self._varmul[k] = out
-        return self._varmul[k]
-
-    def mul_table(self, a: int, b: int) -> IndexArray:
-        """Table ``T[α, β]`` = index of ``x^α x^β`` in degree ``a+b``; shape ``(N_a, N_b)``."""
-        if (a, b) in self._mul:
-            return self._mul[(a, b)]
-        if a < b:
-            t = self.mul_table(b, a).T
-        elif b == 0:
-            t = np.arange(self.size(a), dtype=np.int64)[:, None]
-        elif b == 1:
-            t = self.varmul(a)
-        else:
-            parent, last = self.parent_and_last(b)
-            prev = self.mul_table(a, b - 1)  # (N_a, N_{b-1})
-            t = self.varmul(a + b - 1)[prev[:, parent], last[None, :]]
-        self._mul[(a, b)] = t
-        return t
-
-    def product_matrix(self, a: int, b: int) -> Any:
-        """Return the sparse summation matrix of products of degrees ``a`` and ``b``.
-
-        Sparse 0/1 matrix ``S`` (``N_{a+b} × N_a·N_b``, CSR) with ``S[α+β, (α, β)] = 1``,
-        so that ``S @ vals`` sums the pairwise products ``vals[(α, β)]`` by target.
-        """
-        key = (a, b, "csr")
-        if key not in self._mul_sorted:
-            import scipy.sparse as sps
-
-            flat = self.mul_table(a, b).ravel()
-            mat = sps.csr_matrix(
-                (np.ones(flat.size), (flat, np.arange(flat.size))),
-                shape=(self.size(a + b), flat.size),
-            )
-            self._mul_sorted[key] = mat
-        return self._mul_sorted[key]
-
-    def cached(self, key: Any, build: Callable[[], Any]) -> Any:
-        """The table ``build()`` stored under ``key`` (built on first use), for other modules."""
-        if key not in self._mul_sorted:
-            self._mul_sorted[key] = build()
-        return self._mul_sorted[key]
-
-    def levels(self, k: int) -> tuple[IndexArray, IndexArray]:
-        """Monomials of degree ``k`` ordered by level ``Σ_j i_j``: (order, level starts)."""
-        if k not in self._levels:
-            lev = self.multisets(k).sum(axis=1)
-            small = lev.astype(np.uint16) if k * self.n < 2**16 else lev
-            order = np.argsort(small, kind="stable")  # a radix sort for 16-bit keys
-            counts = np.bincount(lev, minlength=k * (self.n - 1) + 1)
-            starts = np.concatenate([[0], np.cumsum(counts)])
-            self._levels[k] = (order, starts)
-        return self._levels[k]
-
-    # ------------------------------------------------------------ evaluation
-    def monomials(self, x: NDArray[Any], degree: int) -> list[NDArray[Any]]:
-        """Values of all monomials of degree ``0..degree`` at points ``x`` of shape ``(N, n)``.
-
-        Returns a list whose entry ``k`` has shape ``(N, N_k)``.
-        """
-        out = [np.ones((x.shape[0], 1), dtype=x.dtype)]
-        for k in range(1, degree + 1):
-            parent, last = self.parent_and_last(k)
-            out.append(out[k - 1][:, parent] * x[:, last])
-        return out
-
-
-@cache
-def basis(n: int) -> MonomialBasis:
-    """The shared :class:`MonomialBasis` of ``n`` variables."""
-    return MonomialBasis(n)
 
 
 def hom_product(
@@ -291,18 +79,23 @@ def hom_product(
     nb, s2, t = cb.shape
     if s != s2:
         raise DimensionError(f"contracted axes differ: {s} vs {s2}")
-    # (N_a, r, s) x (N_b, s, t) -> (N_a, N_b, r, t)
-    left = ca.transpose(0, 1, 2).reshape(na * r, s)
+    # (N_a, r, s) x (N_b, s, t) -> (N_a, N_b, r, t), or (N_b, N_a, r, t) when a < b: the
+    # product table is stored (and contiguous) for the larger degree first, so a transposed
+    # table is never copied (the copy of a 15 M-entry table at n = 96 was one pass per call)
+    left = ca.reshape(na * r, s)
     right = cb.transpose(1, 0, 2).reshape(s, nb * t)
-    prod = (left @ right).reshape(na, r, nb, t).transpose(0, 2, 1, 3).reshape(na * nb, r * t)
-    if a == 0 or b == 0:
+    prod4 = (left @ right).reshape(na, r, nb, t)
+    hi, lo = (b, a) if a < b else (a, b)
+    perm = (2, 0, 1, 3) if a < b else (0, 2, 1, 3)
+    prod = prod4.transpose(perm).reshape(na * nb, r * t)
+    if lo == 0:
         # the table is a bijection
-        table = bas.mul_table(a, b).ravel()
+        table = bas.mul_table(hi, lo).ravel()
         out = np.empty((bas.size(a + b), r * t), dtype=prod.dtype)
         out[table] = prod
     elif r * t <= 4:
         # a few columns: bincount over the product table, no sorted copy (cheapest, measured)
-        table = bas.mul_table(a, b).ravel()
+        table = bas.mul_table(hi, lo).ravel()
         size = bas.size(a + b)
         cols = []
         for col in range(r * t):
@@ -314,7 +107,7 @@ def hom_product(
                 cols.append(np.bincount(table, w, size))
         out = np.stack(cols, axis=1)
     else:
-        out = bas.product_matrix(a, b) @ prod
+        out = bas.product_matrix(hi, lo) @ prod
     return out.reshape(-1, r, t)
 
 
