@@ -120,7 +120,7 @@ def mul_by_variables(n: int, k: int, g: NDArray[Any]) -> NDArray[Any]:
     nk, r, nj = g.shape
     if nj != n:
         raise DimensionError(f"last axis must have length {n}, has {nj}")
-    flat = g.transpose(0, 2, 1).reshape(nk * n, r)
+    flat = g.transpose(2, 0, 1).reshape(n * nk, r)
     if k == 0:
         return flat.copy()
     return _sum_times_variables(n, k, flat)
@@ -137,9 +137,10 @@ def substitute_homogeneous(n: int, k: int, c: NDArray[Any], u: NDArray[Any]) -> 
     .. math:: W_m[\beta] = \frac{1}{k-m}\sum_j y_j \sum_i U_{ij}\, W_{m+1}[\beta+e_i].
 
     Layout ``(N'_y, f, N_x)``: one step is a gather ``take(W, vm)`` (contiguous, the index
-    ``i`` last), one GEMM by ``U`` over ``i`` (a single tall product: a batch of small GEMMs
-    stalls a multithreaded BLAS on a busy machine, measured 20×), one transposed copy into
-    the row layout ``(y, j)`` of the sparse sum over ``y_j``, and that sum.  Work
+    ``i`` last), one GEMM ``Uᵀ/(k−m) · gatheredᵀ`` over ``i`` (a single product whose long
+    axis is the columns: a batch of small GEMMs stalls a multithreaded BLAS on a busy
+    machine, measured 20×), whose rows ``(j, y)`` are already in the order of the sparse
+    sum over ``y_j`` (no transposed copy), and that sum.  Work
     :math:`\sum_m N'_{k-m-1} N_m\, n\, n'` multiply-adds, storage
     :math:`\max_m N'_{k-m-1} N_m n`; never an :math:`n^k` tensor.  Real ``c`` and ``U`` stay
     real (a real GEMM is a quarter of a complex one).
@@ -157,24 +158,38 @@ def substitute_homogeneous(n: int, k: int, c: NDArray[Any], u: NDArray[Any]) -> 
         vm = bx.varmul(m)  # (N_m, n): index of β + e_i in degree m + 1
         ny, nm = w.shape[0], vm.shape[0]
         # np.take returns C order (a fancy index may not, and then the reshape copies)
-        h = np.take(w, vm, axis=2).reshape(-1, n) @ um  # (N_y·f·N_m, n'): Σ_i U_ij W[β+e_i]
-        rows = np.ascontiguousarray(h.reshape(ny, flat * nm, n2).transpose(0, 2, 1))
-        w = _sum_times_variables(n2, deg_y, rows.reshape(ny * n2, flat * nm))
+        g = np.take(w, vm, axis=2).reshape(-1, n)  # (N_y·f·N_m, n): W[β+e_i], i last
+        # h[j, (y, β)] = Σ_i U_ij W[y, β+e_i] as Uᵀ·gᵀ (the long axis as the GEMM's columns:
+        # 1.6× the rate of g·U at n = 28, measured), then the rows (y, j) of the sum over y_j
+        h = (um.T / (k - m)) @ g.T  # rows (j, y), the order of the sum over y_j below
+        w = _sum_times_variables(n2, deg_y, h.reshape(n2 * ny, flat * nm))
         w = w.reshape(-1, flat, nm)
-        w /= k - m
     return w[:, :, 0]
 
 
 def _sum_times_variables(n: int, k: int, rows: NDArray[Any]) -> NDArray[Any]:
     """Multiply flattened rows by the variables and sum them.
 
-    Like :func:`mul_by_variables` with the input already flattened to rows ``(γ, j)``:
-    ``rows`` has shape ``(N_k · n, r)`` (row ``γ·n + j`` holds ``g_j``'s coefficient of
-    monomial ``γ``).  Uses a cached sparse summation matrix.
+    Like :func:`mul_by_variables` with the input already flattened to rows ``(j, γ)``:
+    ``rows`` has shape ``(n · N_k, r)`` (row ``j·N_k + γ`` holds ``g_j``'s coefficient of
+    monomial ``γ``; this ``j``-major order is what a GEMM by ``Uᵀ`` produces, so
+    :func:`substitute_homogeneous` needs no transposed copy).  Uses a cached sparse
+    summation matrix.
     """
     if k == 0:
         return rows
-    return cast(NDArray[Any], basis(n).product_matrix(k, 1) @ rows)
+    bas = basis(n)
+
+    def build() -> Any:
+        import scipy.sparse as sps
+
+        target = bas.varmul(k).T.ravel()  # row j·N_k + γ → γ + e_j
+        return sps.csr_matrix(
+            (np.ones(target.size), (target, np.arange(target.size))),
+            shape=(bas.size(k + 1), target.size),
+        )
+
+    return cast(NDArray[Any], bas.cached(("sum_times_variables", k), build) @ rows)
 
 
 @dataclass(frozen=True, eq=False)
