@@ -487,3 +487,44 @@ def test_ctrl_c_while_run_writes_its_folder_leaves_no_folder(tmp_path, monkeypat
     status, err = _cli(tmp_path, monkeypatch, "run", _experiment(tmp_path, animation="true"))
     assert (status, err) == (130, "fjr-pin: interrupted\n")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["e.toml"]
+
+
+def test_the_higher_degrees_of_a_design_are_sized_in_time(monkeypatch):
+    """solve_hji sizes its degrees 3..d+1 (5e-7 s per unit of Σ_k n·M_{k−1} + M_k) before
+    the Riccati step: the 1-DOF arm at degree 5 (2164 units) under a 1e-4 s limit."""
+    monkeypatch.delenv("FJR_PIN_TIME_LIMIT", raising=False)
+    robot = fjr_pin.FlexibleJointRobot.from_urdf(URDF_DIR / "spong_1dof.urdf")
+    x0, u0 = robot.equilibrium([0.3])
+    problem = fjr_pin.HinfProblem(robot.taylor(x0, u0, 5), 5.0)
+    with pytest.raises(TimeBudgetError, match=r"^the degrees 3\.\.6 of a degree-5 design with "
+                       r"n = 4 states would take about 0\.00108 s \(an estimate made before "
+                       r"starting\), more than the 0\.0001 s allowed; lower `degree` or design "
+                       r"on a smaller model, or raise the limit"):
+        fjr_pin.solve_hji(problem, 5, time_limit=1e-4)
+    assert problem._riccati is None  # refused before any work
+
+
+def test_the_hji_time_estimate_is_closed_form_and_agrees_with_exact_counts():
+    """estimate_seconds against the same count in exact integers (math.comb), and O(1):
+    n = 10⁵ at degree 64 in milliseconds per call (63 terms in floating point)."""
+    from math import comb
+
+    from fjr_pin.hinf.hji import estimate_seconds
+
+    def exact(n, d):
+        def N(k):
+            return comb(n + k - 1, k)
+
+        def M(s):
+            return N(s // 2) * N(s - s // 2)
+        return 5e-7 * sum(n * M(k - 1) + M(k) for k in range(3, d + 2))
+
+    for n, d in ((4, 5), (24, 3), (28, 4), (28, 5), (64, 3), (96, 3), (7, 12)):
+        assert estimate_seconds(n, d) == pytest.approx(exact(n, d), rel=1e-9)
+    assert estimate_seconds(800, 1) == 0.0
+    t0 = time.perf_counter()
+    for _ in range(100):
+        estimate_seconds(10**5, 64)
+    assert time.perf_counter() - t0 < 1.0
+    # the default 10-minute budget: n = 28 at degree 6 (≈ 5.5 min) passes, degree 8 does not
+    assert estimate_seconds(28, 6) < 600.0 < estimate_seconds(28, 8)

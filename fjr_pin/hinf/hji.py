@@ -59,7 +59,7 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fjr_pin._memory import check_memory
+from fjr_pin._memory import check_memory, check_time
 from fjr_pin._validation import as_degree, as_states, readonly
 from fjr_pin.exceptions import (
     ArgumentError,
@@ -83,6 +83,7 @@ __all__ = [
     "check_memory",
     "coefficient_residuals",
     "estimate_memory",
+    "estimate_seconds",
     "optimal_gamma",
     "solve_hji",
 ]
@@ -147,6 +148,34 @@ def estimate_memory(n: int, degree: int, n_inputs: int, n_disturbances: int) -> 
     cached = (full - ends + mids) // 2 * 24
     base = 300 * 2**20  # interpreter, numpy, pinocchio
     return int(big + tables + cached + base + C(n + K, K) * 32)
+
+
+#: Seconds per unit of :func:`estimate_seconds`'s work count: 4.7e-7 fits the measured
+#: CPU times of n = 28 at degree 4 (3.2 s) and HJB degree 3 at n = 64 (5.8 s) on the
+#: project's 2-core test machine (README, "HJI solver speed"); it predicts 33 s for n = 28
+#: at degree 5 (measured 35 s).  Small problems take longer than this (fixed overheads).
+HJI_SECONDS_PER_UNIT = 5e-7
+
+
+def estimate_seconds(n: int, degree: int) -> float:
+    r"""Estimate the seconds the degrees 3..``degree + 1`` of an HJI solve take.
+
+    The work of degree k is dominated by the change of variables of the right-hand side
+    (:math:`n M_{k-1}` entries) and the pairwise products of the Hamiltonian
+    (:math:`M_k`), with :math:`M_s = N_{\lfloor s/2\rfloor}N_{\lceil s/2\rceil}` as in
+    :func:`estimate_memory`; the estimate is :data:`HJI_SECONDS_PER_UNIT` ·
+    :math:`\sum_{k=3}^{d+1} (n M_{k-1} + M_k)`.  At most 63 terms (degrees above 64 are
+    refused before), each in floating point: O(1).
+    """
+    def N(k: int) -> float:
+        return math.exp(math.lgamma(n + k) - math.lgamma(k + 1) - math.lgamma(n)) if k > 0 \
+            else 1.0
+
+    def M(s_: int) -> float:
+        return N(s_ // 2) * N(s_ - s_ // 2)
+
+    work = sum(n * M(k - 1) + M(k) for k in range(3, min(int(degree), 64) + 2))
+    return HJI_SECONDS_PER_UNIT * work
 
 
 # ------------------------------------------------------------------ problem
@@ -641,8 +670,9 @@ def solve_hji(
         :meth:`HinfProblem.memory_estimate` exceeds it is refused before allocating.
     time_limit : float, optional
         Time budget [s] of the Riccati step (4 Schur factorisations of the 2n × 2n
-        Hamiltonian, :func:`~fjr_pin.hinf.riccati.check_riccati_time`), refused before it
-        starts when its estimate is above; default ``FJR_PIN_TIME_LIMIT``, else 10 min.
+        Hamiltonian, :func:`~fjr_pin.hinf.riccati.check_riccati_time`) and of the higher
+        degrees (:func:`estimate_seconds`), each refused before it starts when its estimate
+        is above; default ``FJR_PIN_TIME_LIMIT``, else 10 min.
     progress : bool, optional
         Print one line per degree to stderr (default: when stderr is a terminal).
     eigenvalue_warning : float
@@ -669,6 +699,10 @@ def solve_hji(
     )
     show = sys.stderr.isatty() if progress is None else progress
     n = problem.n_states
+    if degree >= 2:
+        check_time(estimate_seconds(n, degree), time_limit,
+                   f"the degrees 3..{degree + 1} of a degree-{degree} design with n = {n} "
+                   "states", fix="lower `degree` or design on a smaller model")
     if problem._riccati is None:
         check_riccati_time(n, 4, time_limit, f"a degree-{degree} design (its Riccati step)")
     t0 = time.perf_counter()
