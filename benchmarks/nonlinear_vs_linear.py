@@ -1,4 +1,4 @@
-"""Where does the nonlinear H∞ design beat the linear one?  Degree 1 vs 3 vs 5.
+r"""Where does the nonlinear H∞ design beat the linear one?  Degree 1 vs 3 vs 5.
 
 Cases (every one on the nominal plant, 1 kHz zero-order hold, the default penalty
 ``"auto"`` unless the row says ``paper``):
@@ -21,9 +21,18 @@ the simulation use the same limits.
 
 The table prints each degree's metric, the ratios d3/d1 and d5/d1, and "NL wins" where a
 nonlinear degree is ≥ 10 % better (‖e‖₂ ≤ 0.9× or radius ≥ 1.1×).  Extra rows try the levers
-the theory offers on the paper's unit penalty z = [x; u] (where the feedback is weak enough
-for the nonlinearity to matter): γ closer to γ* (``gamma_factor = 1.1``) and the scheduled
-design.
+the theory offers: γ closer to γ* (``gamma_factor = 1.1``, on the paper's unit penalty and on
+the auto penalty), the scheduled design, and a **nonlinear penalty** on the auto weights,
+
+.. math::  h(x) = \big[\sqrt{Q_q}\,(\delta q + \delta q^3/\bar e^2),\ \sqrt{Q_{\dot q}}\,
+           \delta\dot q,\ \sqrt{Q_\theta}\,\delta\theta,\ \sqrt{Q_{\dot\theta}}\,
+           \delta\dot\theta\big],
+
+Q and R those of ``penalty="auto"`` (ρ included), ē = :data:`CUBIC_SCALE` rad: the link
+error costs twice its quadratic weight at δq = ē, so only large errors see the cubic term
+(a degree-1 design ignores it: its penalty is the linear part).
+
+``--variants "auto;paper;..."`` runs a subset (names as printed in the row labels).
 
 Run: ``python benchmarks/nonlinear_vs_linear.py [--quick] [--robots 1dof,2dof,ur5]``
 (the full run takes tens of minutes on a loaded 2-core machine; ``--quick`` uses 4
@@ -52,6 +61,8 @@ from _util import table  # noqa: E402
 
 S_MAX = 3.0
 WIN = 0.10
+#: ē [rad] of the nonlinear penalty: the cubic link term equals the linear one at δq = ē
+CUBIC_SCALE = 0.3
 
 
 def _robot(name: str) -> tuple[fp.FlexibleJointRobot, fp.Reference, fp.Reference, float]:
@@ -82,6 +93,20 @@ def _limits(robot: fp.FlexibleJointRobot, ref: fp.Reference) -> np.ndarray:
 def _design(robot: fp.FlexibleJointRobot, ref: fp.Reference, **kw: Any
             ) -> fp.HinfTrackingController:
     return fp.HinfTrackingController(robot, ref, torque_limit=_limits(robot, ref), **kw)
+
+
+def _cubic_penalty(robot: fp.FlexibleJointRobot, ref: fp.Reference) -> dict[str, Any]:
+    """``output`` and ``input_weight`` of the nonlinear penalty (module docstring)."""
+    auto = _design(robot, ref, degree=1).auto
+    assert auto is not None
+    n = robot.n_joints
+    w = [float(x) for x in np.sqrt(auto.state_weight)]
+    names = ([f"q{i + 1}" for i in range(n)] + [f"dq{i + 1}" for i in range(n)]
+             + [f"th{i + 1}" for i in range(n)] + [f"dth{i + 1}" for i in range(n)])
+    out = [f"{w[i]!r}*{v} + {w[i] / CUBIC_SCALE**2!r}*{v}**3" if i < n else f"{w[i]!r}*{v}"
+           for i, v in enumerate(names)]
+    return {"output": out, "input_weight": auto.input_weight,
+            "linear_part": auto.state_weight}
 
 
 def _e_l2(robot: fp.FlexibleJointRobot, c: fp.HinfTrackingController, T: float,
@@ -130,6 +155,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--robots", default="1dof,2dof,ur5")
     ap.add_argument("--directions", type=int, default=16)
     ap.add_argument("--skip-roa", action="store_true", help="no region-of-attraction rows")
+    ap.add_argument("--variants", default=None,
+                    help="semicolon-separated subset of auto; paper; paper, γ = 1.1γ*; "
+                         "auto, γ = 1.1γ*; auto, cubic h(x); scheduled")
     args = ap.parse_args(argv)
     warnings.filterwarnings("ignore")
     robots = ["1dof"] if args.quick else args.robots.split(",")
@@ -153,9 +181,19 @@ def main(argv: list[str] | None = None) -> None:
                                                       ("paper", {"penalty": "paper"})]
         if name != "ur5":
             variants += [("paper, γ = 1.1γ*", {"penalty": "paper", "gamma_factor": 1.1})]
+        variants += [("auto, γ = 1.1γ*", {"gamma_factor": 1.1}),
+                     ("auto, cubic h(x)", _cubic_penalty(robot, ref))]
+        chosen = None if args.variants is None else set(args.variants.split(";"))
         for vname, kw in variants:
+            if chosen is not None and vname not in chosen:
+                continue
+            kws = {d: dict(kw) for d in degrees}
+            for d in degrees:  # a degree-1 design sees only the linear part of h(x)
+                lin = kws[d].pop("linear_part", None)
+                if lin is not None and d == 1:
+                    kws[d] = {"state_weight": lin, "input_weight": kws[d]["input_weight"]}
             make: dict[int, Callable[[fp.Reference], fp.HinfTrackingController]] = {
-                d: functools.partial(_design, robot, degree=d, **kw) for d in degrees
+                d: functools.partial(_design, robot, degree=d, **kws[d]) for d in degrees
             }
             t0 = time.perf_counter()
             ctrls = {d: make[d](ref) for d in degrees}
@@ -177,7 +215,7 @@ def main(argv: list[str] | None = None) -> None:
             rows.append(_row(f"{name} {vname}: ROA, {n_dir} directions", "mean radius [rad]",
                              vals, "high"))
             print(rows[-1], flush=True)
-        if name != "ur5":
+        if name != "ur5" and (chosen is None or "scheduled" in chosen):
             sch = {d: _design(robot, ref, degree=d, schedule="reference", penalty="paper")
                    for d in (1, 3)}
             vals = {d: _e_l2(robot, c, T, 0.5) for d, c in sch.items()}

@@ -107,6 +107,20 @@ def test_done_means(scores: dict[str, dict[str, float]], holds: bool, wins: int)
     assert ("holds" if holds else "does NOT hold") in summary
 
 
+def test_done_means_judges_against_the_tuned_baselines() -> None:
+    """An own H∞ variant (untuned) that is lower is reported, not counted as a loss; a tuned
+    baseline that is lower is."""
+    rows = [_row("r", "slow", D, 1.0), _row("r", "slow", "H∞ scheduled (d=3)", 0.9),
+            _row("r", "slow", "motor PD", 1.2), _row("r", "slow", "composite H∞", 1.1)]
+    (v,), _, _ = S.done_means(rows)
+    assert v.default_wins and v.best == D and v.best_variant == "H∞ scheduled (d=3)"
+    assert v.ratio == pytest.approx(1.0)
+    rows.append(_row("r", "slow", "linear H∞ (tuned weight)", 0.95))
+    (v,), _, _ = S.done_means(rows)
+    assert not v.default_wins and v.best == "linear H∞ (tuned weight)"
+    assert v.ratio == pytest.approx(1.0 / 0.95)
+
+
 def test_done_means_geometric_mean_over_references() -> None:
     """Score = geometric mean over references: 1 and 4 (→ 2) lose to 2.1 and 1.9 (→ 1.998)."""
     rows = [_row("r", "slow", D, 1.0), _row("r", "fast", D, 4.0),
@@ -146,3 +160,47 @@ def test_write_report(tmp_path, rows, monkeypatch) -> None:  # type: ignore[no-u
     assert len(table) == len(rows) == len(out_rows)
     csv_lines = (tmp_path / "suite.csv").read_text().strip().splitlines()
     assert len(csv_lines) == len(rows) + 1
+
+
+def _spong_move_peak(duration: float, amplitude: float = 1.0) -> float:
+    """max_t |u*(t)| of the 1-DOF move −A → A from the closed form, independent of pinocchio:
+    τ = I q̈ + mgL sin q, θ = q + τ/k, u* = J θ̈ + τ (I = 1, mgL = 9.8, k = 100, J = 1)."""
+    import sympy as sp
+
+    t = sp.symbols("t", real=True)
+    s = t / duration
+    p = 126 * s**5 - 420 * s**6 + 540 * s**7 - 315 * s**8 + 70 * s**9
+    q = -amplitude + 2 * amplitude * p
+    tau = sp.diff(q, t, 2) + 9.8 * sp.sin(q)
+    u = sp.diff(q + tau / 100, t, 2) + tau
+    f = sp.lambdify(t, u, "numpy")
+    return float(np.max(np.abs(f(np.linspace(0.0, duration, 4001)))))
+
+
+def test_p2p_duration_from_actuator_limits() -> None:
+    """The 1-DOF move lasts the shortest 0.05 s multiple whose closed-form feedforward peak is
+    ≤ ū/1.5 = 36.67 N·m: it fits at D and not at D − 0.05; D does not depend on the run
+    length (references() takes none)."""
+    spec = S.SUITE_ROBOTS["spong_1dof"]
+    D = S.move_duration(spec)
+    lim = spec.torque_limit[0] / S.P2P_MARGIN
+    assert _spong_move_peak(D) <= lim * (1 + 1e-3)
+    assert _spong_move_peak(D - S.P2P_STEP) > lim
+    ref = S.references(spec)["p2p"]
+    assert isinstance(ref, S.PointToPoint) and ref.duration == D
+
+
+@pytest.mark.parametrize("name", list(S.SUITE_ROBOTS))
+def test_every_suite_reference_is_feasible(name: str) -> None:
+    """Every suite reference's feedforward peak is below the actuator limit (so the auto
+    design accepts it at any run length), the move's within 1/1.5 of it."""
+    spec = S.SUITE_ROBOTS[name]
+    robot = spec.build()
+    lim = np.asarray(spec.torque_limit)
+    for key, ref in S.references(spec, robot).items():
+        length = (ref.duration if isinstance(ref, S.PointToPoint)
+                  else 2 * math.pi / float(np.min(ref.omega)))  # type: ignore[attr-defined]
+        peak = S.feedforward_peak(robot, ref, length)
+        assert np.all(peak < lim), (key, peak, lim)
+        if key == "p2p":
+            assert np.all(peak <= lim / S.P2P_MARGIN)

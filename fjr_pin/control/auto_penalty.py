@@ -26,9 +26,14 @@ The rule, per joint i (all quantities at the design's operating point q̄)
 
   .. math::  \omega_i = \sqrt{\Delta\tau_i / (m_i e_i)},
 
-  capped at ``bandwidth_cap`` (default: half the twist frequency
-  √(kᵢ(1/Jᵢ + 1/mᵢ)), and π/(10h) for a hold period h) so the design does not try to
-  out-run the springs or the sampling.
+  capped at ``bandwidth_cap`` (default: :data:`TWIST_FRACTION` = ½ of the twist frequency
+  ω_t,i = √(kᵢ(1/Jᵢ + 1/mᵢ)), and π/(10h) for a hold period h) so the design does not try
+  to out-run the springs or the sampling.  (Measured alternative, not adopted: a cap at ω_t
+  itself lowers the median ‖e‖₂ of the suite's 1-DOF arm, slow reference, 2 s, nominal + 2
+  ±10 % plants, from 0.0163 to 0.0146 and of the 2-DOF arm from 0.0213 to 0.0205, but it
+  leaves the twist modes lightly damped: with integral action and no torque limit the 2-DOF
+  design's least-damped pair goes from ζ = 0.064 to 0.033 and the steady error on a
+  constant reference is still 1.2e-3 rad after 6 s instead of 2.4e-6.)
 * Tolerated rates vᵢ = ωᵢ eᵢ [rad/s]; tolerated motor error e_θ,i = eᵢ + Δτᵢ/kᵢ (the spring
   twist that carries the whole headroom is allowed on top of the link tolerance) and motor
   rate v_θ,i = ωᵢ e_θ,i.  With integral action, ξᵢ = ∫(qᵢ − q_d,i)dt is tolerated up to
@@ -98,6 +103,8 @@ __all__ = [
 TRACKING_TOLERANCE = 0.01
 #: default initial link error e₀ [rad] that must not saturate the actuators
 DESIGN_ERROR = 0.05
+#: default ω_cap/ω_twist: the bandwidth cap as a fraction of the twist frequency
+TWIST_FRACTION = 0.5
 #: default ω/ω_I, the integral action's bandwidth below the loop's
 INTEGRAL_RATIO = 4.0
 #: largest spectral radius accepted for the zero-order-hold linear closed loop
@@ -228,7 +235,7 @@ def auto_penalty(
     dtau = np.where(finite, lim - peak, fallback)
     k, J = robot.stiffness, robot.motor_inertia
     if bandwidth_cap is None:
-        cap = 0.5 * np.sqrt(k * (1.0 / J + 1.0 / m))
+        cap = TWIST_FRACTION * np.sqrt(k * (1.0 / J + 1.0 / m))
         if sample_period is not None:
             cap = np.minimum(cap, math.pi / (10.0 * float(sample_period)))
     else:

@@ -16,6 +16,7 @@ from fjr_pin.studies.common import (
     comparison,
 )
 from fjr_pin.studies.verdicts import (
+    NOT_TESTED,
     compare,
     verdict_effort_vs_baselines,
     verdict_tracks_with_less_effort,
@@ -56,12 +57,16 @@ def paper_2dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
         tr = {k: bool(runs_e[k].success) and runs_e[k].metrics["e_linf_tail"] <= 0.1 * amp
               for k in comp}
         v, untracked = verdict_effort_vs_baselines(nl_u, comp, tr)
-        rep.claim("much less effort than the composite controllers (2-DOF, default gains)", v,
+        # the rule needs fairly tuned baselines; these run at their default gains, so the
+        # claim is not tested here (the tuned comparison is `reproduce suite`)
+        rep.claim("much less effort than the composite controllers (2-DOF, default gains)",
+                  NOT_TESTED,
                   f"total effort ‖u‖₂ NL {nl_u:.4g} vs "
                   + ", ".join(f"{k} {x:.4g}" + (" (does not track)" if k in untracked else "")
                               for k, x in comp.items())
-                  + "; baselines at their default gains (the fair tuning is in `reproduce "
-                  "suite`)")
+                  + f"; the composite laws run at their default gains, not fairly tuned, so "
+                  f"the rule (which would say \"{v}\") is not applied; the tuned comparison "
+                  "is `fjr-pin reproduce suite`")
     if opt.animation and "nonlinear H∞ (d=3)" in runs_e:
         animation(robot, runs_e["nonlinear H∞ (d=3)"], out, rep)
     setup = (

@@ -8,7 +8,9 @@ Every controller runs on the same robots, references, plants and actuators:
   √(k/J) and the twist-mode frequency √(k(1/J + 1/M_ii)) stay well below the 1 kHz
   hold's Nyquist frequency π/h ≈ 3142 rad/s.
 * **References** (per robot, about a loaded mean pose q̄): ``slow`` q̄ + A sin t,
-  ``fast`` q̄ + A sin 5t, and ``p2p`` a C⁴ rest-to-rest move q̄ − A → q̄ + A.
+  ``fast`` q̄ + A sin 5t, and ``p2p`` a C⁴ rest-to-rest move q̄ − A → q̄ + A whose duration
+  comes from the actuator limits (:func:`move_duration`: the quickest move whose
+  feedforward uses at most 2/3 of every actuator), the same at every run length.
 * **Plants**: the nominal model plus ``n_plants`` seeded ±10 % plants
   (``robot.perturbed(0.1, seed=s)``, s = 0, 1, …).
 * **Conditions**: initial link error 0.05 rad on every joint (x0 = x*(0) + [0.05·1, 0,
@@ -61,11 +63,17 @@ from fjr_pin.studies.common import StudyOptions, saturated_time
 FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "P2P_MARGIN",
+    "P2P_STEP",
     "SUITE_ROBOTS",
     "SuiteOptions",
     "SuiteRobot",
     "SuiteRow",
     "done_means",
+    "is_variant",
+    "feedforward_peak",
+    "move_duration",
+    "references",
     "run_suite",
     "saturated_time",
     "suite_study",
@@ -153,16 +161,78 @@ def mode_frequencies(robot: FlexibleJointRobot, q: Sequence[float]) -> dict[str,
     return {"motor": np.sqrt(k / J), "twist": np.sqrt(k * (1.0 / J + 1.0 / m))}
 
 
-def references(spec: SuiteRobot, duration: float) -> dict[str, Reference]:
+#: the point-to-point move may use at most 1/P2P_MARGIN of each actuator for its feedforward
+#: (the same third left to the feedback as the paper arms' limits leave on the fast sinusoid)
+P2P_MARGIN = 1.5
+#: the move duration is a multiple of this [s]
+P2P_STEP = 0.05
+
+
+def feedforward_peak(robot: FlexibleJointRobot, ref: Reference, length: float,
+                     points: int = 201) -> FloatArray:
+    """P_j = max_t |u*_j(t)| [N·m] of the exact feedforward on ``points`` times in [0, length]."""
+    from fjr_pin.robot.feedforward import InverseDynamics
+
+    _, us = InverseDynamics(robot).feedforward(ref, np.linspace(0.0, length, points))
+    return np.asarray(np.max(np.abs(us), axis=0), dtype=float)
+
+
+def move_duration(spec: SuiteRobot, robot: FlexibleJointRobot | None = None, *,
+                  margin: float = P2P_MARGIN, step: float = P2P_STEP,
+                  longest: float = 10.0) -> float:
+    r"""The point-to-point move's duration D [s], from the actuator limits alone.
+
+    D is the shortest multiple of ``step`` for which the exact feedforward of the C⁴ move
+    q̄ − A → q̄ + A stays within 1/``margin`` of every actuator,
+
+    .. math::  \max_{t \in [0, D]} |u^*_j(t; D)| \le \bar u_j / \text{margin}
+               \quad \forall j,
+
+    so the move is feasible with the same headroom at every run length (it does not depend
+    on the run's T).  The peak falls monotonically with D (inertial terms ∝ D⁻², the
+    spring's jerk and snap terms ∝ D⁻³, D⁻⁴, gravity fixed), so D is found by bisection and
+    checked on the ``step`` grid.
+
+    Raises
+    ------
+    ParameterError
+        If even a ``longest``-second move needs more (gravity alone exceeds the margin).
+    """
+    r = spec.build() if robot is None else robot
+    q, a = np.asarray(spec.mean_pose), np.asarray(spec.amplitude)
+    lim = np.asarray(spec.torque_limit, dtype=float) / margin
+
+    def fits(D: float) -> bool:
+        return bool(np.all(feedforward_peak(r, PointToPoint(q - a, q + a, duration=D), D)
+                           <= lim))
+
+    if not fits(longest):
+        raise ParameterError(
+            f"suite robot {spec.name!r}: even a {longest:g} s point-to-point move needs more "
+            f"than 1/{margin:g} of the torque limits {spec.torque_limit}; raise the limits "
+            f"or lower the amplitude")
+    lo, hi = 0, int(math.ceil(longest / step))  # fits(hi·step), and D = 0 never fits
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if fits(mid * step):
+            hi = mid
+        else:
+            lo = mid
+    return round(hi * step, 10)
+
+
+def references(spec: SuiteRobot, robot: FlexibleJointRobot | None = None
+               ) -> dict[str, Reference]:
     """``slow`` q̄ + A sin t, ``fast`` q̄ + A sin 5t, ``p2p`` q̄ − A → q̄ + A.
 
-    The point-to-point move starts at t = 0 and lasts min(1.5 s, duration/2).
+    The point-to-point move starts at t = 0 and lasts :func:`move_duration` (from the
+    actuator limits, independent of the run length).
     """
     q, a = np.asarray(spec.mean_pose), np.asarray(spec.amplitude)
     return {
         "slow": Sinusoid(a, 1.0, offset=q),
         "fast": Sinusoid(a, 5.0, offset=q),
-        "p2p": PointToPoint(q - a, q + a, duration=min(1.5, 0.5 * duration)),
+        "p2p": PointToPoint(q - a, q + a, duration=move_duration(spec, robot)),
     }
 
 
@@ -349,7 +419,7 @@ def run_case(robot_name: str, ref_name: str, opt: SuiteOptions) -> list[SuiteRow
     """
     spec = SUITE_ROBOTS[robot_name]
     robot = spec.build()
-    ref = references(spec, opt.t_final)[ref_name]
+    ref = references(spec, robot)[ref_name]
     lim = spec.torque_limit
     T = opt.t_final
     plants = [robot] + [robot.perturbed(opt.relative, seed=s) for s in range(opt.n_plants)]
@@ -439,7 +509,12 @@ def run_suite(opt: SuiteOptions, executor: Executor | None = None,
 # ===================================================================== verdict
 @dataclass(frozen=True)
 class RobotVerdict:
-    """The Done-means judgement for one robot."""
+    """The Done-means judgement for one robot.
+
+    ``best`` / ``ratio`` / ``default_wins`` are against the competitors (the tuned
+    baselines); ``best_variant`` is the best of the default's own untuned H∞ alternatives
+    (other degrees, the scheduled design), shown for information.
+    """
 
     robot: str
     scores: Mapping[str, float]
@@ -447,6 +522,12 @@ class RobotVerdict:
     default_score: float
     ratio: float
     default_wins: bool
+    best_variant: str = ""
+
+
+def is_variant(controller: str, default: str = DEFAULT_CONTROLLER) -> bool:
+    """True for the default's own untuned H∞ alternatives (rows named ``"H∞ …"``)."""
+    return controller != default and controller.startswith("H∞ ")
 
 
 def done_means(rows: Sequence[SuiteRow], default: str = DEFAULT_CONTROLLER
@@ -454,8 +535,11 @@ def done_means(rows: Sequence[SuiteRow], default: str = DEFAULT_CONTROLLER
     r"""Judge the Done-means on suite rows.
 
     For each robot and controller the score is the geometric mean over the references of
-    the median ‖e‖₂ (∞ if any is ∞).  The default wins a robot if its score is the lowest
-    (ties within 1e-12 relative count as wins); ``ratio`` = default score / best score.
+    the median ‖e‖₂ (∞ if any is ∞).  The issue's criterion compares the default with "all
+    controllers tuned on the same actuators": the tuned baselines, i.e. every row except
+    the default's own untuned H∞ alternatives (:func:`is_variant`; they are reported as
+    ``best_variant``).  The default wins a robot if its score is the lowest of those (ties
+    within 1e-12 relative count as wins); ``ratio`` = default score / best competitor's.
     The target holds if the default wins on ≥ ⌈3/4⌉ of the robots and is within 1.5× on
     the rest (for four robots: 3 wins, the fourth ≤ 1.5×).
 
@@ -473,18 +557,23 @@ def done_means(rows: Sequence[SuiteRow], default: str = DEFAULT_CONTROLLER
             a = np.asarray(v, dtype=float)
             scores[c] = math.inf if not np.all(np.isfinite(a)) or np.any(a <= 0) else \
                 float(np.exp(np.mean(np.log(a))))
-        best = min(scores, key=lambda c: (scores[c], c != default))
+        field_ = [c for c in scores if not is_variant(c, default)]
+        best = min(field_, key=lambda c: (scores[c], c != default))
+        variants = [c for c in scores if is_variant(c, default)]
+        best_var = min(variants, key=lambda c: scores[c]) if variants else ""
         ds, bs = scores[default], scores[best]
         ratio = ds / bs if math.isfinite(ds) and bs > 0 else math.inf
         wins = ratio <= 1.0 + 1e-12
-        verdicts.append(RobotVerdict(robot, scores, default if wins else best, ds, ratio, wins))
+        verdicts.append(RobotVerdict(robot, scores, default if wins else best, ds, ratio, wins,
+                                     best_var))
     n = len(verdicts)
     need = math.ceil(0.75 * n)
     n_win = sum(v.default_wins for v in verdicts)
     within = all(v.ratio <= 1.5 for v in verdicts)
     holds = n > 0 and n_win >= need and within
-    summary = (f"default H∞ lowest on {n_win}/{n} robots (need {need}); worst ratio to the "
-               f"best {max((v.ratio for v in verdicts), default=math.nan):.3g} (need ≤ 1.5): "
+    summary = (f"default H∞ lowest of the tuned controllers on {n_win}/{n} robots (need "
+               f"{need}); worst ratio to the best "
+               f"{max((v.ratio for v in verdicts), default=math.nan):.3g} (need ≤ 1.5): "
                + ("holds" if holds else "does NOT hold"))
     return verdicts, holds, summary
 
@@ -556,14 +645,19 @@ def write_report(out_dir: str | Path, opt: SuiteOptions, *, workers: int = 1
         f"{wall:.0f} s.", "",
         "## Robots", "", robot_table(), "",
         "## Done means", "",
-        "Robot score = geometric mean over the references of the median ‖e‖₂.", "",
-        "| robot | default H∞ score | best controller | best score | ratio | default lowest |",
-        "|---|---|---|---|---|---|",
+        "Robot score = geometric mean over the references of the median ‖e‖₂.  The default "
+        "is judged against the tuned controllers (the baselines); its own untuned H∞ "
+        "alternatives are listed in the last column.", "",
+        "| robot | default H∞ score | best tuned controller | its score | ratio | default "
+        "lowest | best own H∞ variant (untuned) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for v in verdicts:
+        var = (f"{v.best_variant} {_fmt(v.scores[v.best_variant])}" if v.best_variant
+               else "—")
         lines.append(f"| {v.robot} | {_fmt(v.default_score)} | {v.best} | "
                      f"{_fmt(v.scores[v.best])} | {_fmt(v.ratio)} | "
-                     f"{'yes' if v.default_wins else 'no'} |")
+                     f"{'yes' if v.default_wins else 'no'} | {var} |")
     lines += ["", f"**{summary}**", "", "## Table", "", markdown_table(rows), ""]
     body = "\n".join(lines) + "\n"
     atomic_write_text(out / "report.md", body)
