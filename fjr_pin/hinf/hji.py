@@ -610,29 +610,31 @@ def _hamiltonian_part(
     r"""Degree-``k`` part of :math:`\mathcal H(\sum_{j<k} V_j)`, coefficient array ``(N_k,)``."""
     n = sys_.n_states
     grads = _grad_parts({j: c for j, c in V.items() if j < k}, n)
-    out = np.zeros(basis(n).size(k))
+    # every term is a contraction Σ_s L_s(x) R_s(x) of homogeneous parts of degrees
+    # (a, b), a + b = k; the terms of one (a, b) are stacked along s and done as one
+    # product (one GEMM and one segmented sum instead of one per term: at n = 96 each
+    # (2, 2) sum runs over 2·10⁷ pairwise products)
+    terms: dict[tuple[int, int], list[tuple[NDArray[Any], NDArray[Any]]]] = {}
+
+    def add(a: int, left: NDArray[Any], b: int, right: NDArray[Any]) -> None:
+        key, pair = ((a, b), (left, right)) if a <= b else ((b, a), (right, left))
+        terms.setdefault(key, []).append(pair)
+
     # V_x f
     for j, gv in grads.items():
         m = k - j + 1
         if 2 <= m <= sys_.f.degree:
-            out += hom_product(n, j - 1, gv.reshape(-1, 1, n), m, sys_.f.coeffs[m][:, :, None])[
-                :, 0, 0
-            ]
+            add(j - 1, gv, m, np.asarray(sys_.f.coeffs[m]))
 
-    def quad(parts: dict[int, NDArray[Any]], weights: FloatArray) -> NDArray[Any]:
+    def quad(parts: dict[int, NDArray[Any]], weights: FloatArray) -> None:
         """Degree-k part of Σ_c weights_c · P_c(x)², P = Σ_a parts[a] (homogeneous)."""
-        acc = np.zeros(basis(n).size(k))
         for a in range(1, k):
             b = k - a
             if a > b or a not in parts or b not in parts:
                 continue
-            pa, pb = parts[a], parts[b] * weights
-            term = hom_product(n, a, pa[:, None, :], b, pb[:, :, None])[:, 0, 0]
-            acc += term if a == b else 2.0 * term
-        return acc
+            add(a, parts[a] * (weights if a == b else 2.0 * weights), b, parts[b])
 
-    # −½|R^{-1/2} G_uᵀ∇V|² + ½γ⁻²|G_wᵀ∇V|² as one weighted sum of squares (one product per
-    # pair of degrees instead of two)
+    # −½|R^{-1/2} G_uᵀ∇V|² + ½γ⁻²|G_wᵀ∇V|² as one weighted sum of squares
     m, p = sys_.n_inputs, sys_.n_disturbances
     weights = np.concatenate([np.full(m, -0.5), np.full(p if ig2 != 0.0 else 0, 0.5 * ig2)])
     parts = {}
@@ -641,10 +643,15 @@ def _hamiltonian_part(
         if ig2 != 0.0:
             pu = np.concatenate([pu, _matrix_times_gradient(sys_.g_w, grads, a, n, k - 1)], axis=1)
         parts[a] = pu
-    out += quad(parts, weights)
+    quad(parts, weights)
     h_parts = {a: np.asarray(h.coeffs[a]) for a in range(1, min(h.degree, k - 1) + 1)}
     if h_parts:
-        out += quad(h_parts, np.full(next(iter(h_parts.values())).shape[1], 0.5))
+        quad(h_parts, np.full(next(iter(h_parts.values())).shape[1], 0.5))
+    out = np.zeros(basis(n).size(k))
+    for (a, b), pairs in terms.items():
+        left = np.concatenate([lt for lt, _ in pairs], axis=1)
+        right = np.concatenate([rt for _, rt in pairs], axis=1)
+        out += hom_product(n, a, left[:, None, :], b, right[:, :, None])[:, 0, 0]
     return out
 
 

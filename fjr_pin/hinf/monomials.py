@@ -67,19 +67,16 @@ class MonomialBasis:
         if k == 0:
             out = np.zeros((1, 0), dtype=np.int64)
         else:
+            # colex order is by last variable l, then by the rank of the rest, which is a
+            # degree-(k−1) monomial in x_0..x_l: a prefix of length C(l+k−1, k−1) of the
+            # previous table (prefix property) — rows in rank order, no ranking or scatter
             prev = self.multisets(k - 1)
-            n = self.n
-            last = prev[:, -1] if k > 1 else np.zeros(prev.shape[0], dtype=np.int64)
-            # each parent extends with a variable i >= its last variable
-            counts = n - last
-            parent = np.repeat(np.arange(prev.shape[0]), counts)
-            starts = np.repeat(last, counts)
-            offs = np.arange(parent.size) - np.repeat(np.cumsum(counts) - counts, counts)
-            new_var = starts + offs
-            rows = np.concatenate([prev[parent], new_var[:, None]], axis=1)
-            ranks = self.rank(rows)
-            out = np.empty_like(rows)
-            out[ranks] = rows
+            counts = self._binom_table(self.n + k, k)[np.arange(self.n) + k - 1, k - 1]
+            starts = np.cumsum(counts) - counts
+            parent = np.arange(int(counts.sum())) - np.repeat(starts, counts)
+            out = np.empty((parent.size, k), dtype=np.int64)
+            out[:, : k - 1] = prev[parent]
+            out[:, k - 1] = np.repeat(np.arange(self.n), counts)
         self._multisets[k] = out
         return out
 

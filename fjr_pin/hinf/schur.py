@@ -142,7 +142,9 @@ def _pair_groups(bas: MonomialBasis, k: int, firsts: tuple[int, ...]) -> PairGro
     for pi, chunks in parts.items():
         qq = np.concatenate([c[0] for c in chunks])
         idx = np.concatenate([c[1] for c in chunks])
-        perm = np.argsort(qq, kind="stable")
+        # a radix sort: the pair numbers are small (< n/2)
+        keys = qq.astype(np.int16) if qq.size and int(qq.max()) < 2**15 else qq
+        perm = np.argsort(keys, kind="stable")
         qq, idx = qq[perm], idx[perm]
         cut = np.flatnonzero(np.diff(qq)) + 1
         for lo, hi in zip(np.r_[0, cut], np.r_[cut, qq.size], strict=True):
