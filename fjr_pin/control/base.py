@@ -153,6 +153,13 @@ class TrackingController(Controller):
         return hit
 
     def prepare(self, times: NDArray[np.float64], period: float | None) -> None:
+        """Start a run: precompute the feedforward (:meth:`precompute_feedforward`).
+
+        Subclasses override it to reset their state or precompute less.
+        """
+        self.precompute_feedforward(times, period)
+
+    def precompute_feedforward(self, times: NDArray[np.float64], period: float | None) -> None:
         """Precompute x*, u* at the sample times and the hold-rule nodes.
 
         For references of known structure a :class:`~fjr_pin.feedforward.FeedforwardTable`
@@ -184,19 +191,51 @@ class TrackingController(Controller):
         for t, xx, uu in zip(todo, xs, us, strict=True):
             self._cache[float(t)] = (xx, uu)
         if period is not None:
-            for t in samples:
-                key = (float(t), float(period))
-                if key not in self._hold:
-                    self._hold[key] = self.hold_feedforward(float(t), float(period))
+            for t in samples.tolist():
+                self.hold_feedforward(t, float(period))
 
     def hold_feedforward(self, t: float, period: float) -> FloatArray:
-        """The feedforward to hold on ``[t, t + period)`` under the hold rule."""
-        ts, wts = hold_nodes(self.hold, t, period)
-        if ts.size == 1:
-            return self.desired(float(ts[0]))[1]
-        return cast(
-            FloatArray, sum(w * self.desired(float(ti))[1] for ti, w in zip(ts, wts, strict=True))
-        )
+        """The feedforward to hold on ``[t, t + period)`` under the hold rule (memoised).
+
+        ``Σ_i w_i u*(t + s_i)`` over the nodes and weights of :func:`hold_nodes`.
+        """
+        key = (float(t), float(period))
+        hit = self._hold.get(key)
+        if hit is None:
+            ts, wts = hold_nodes(self.hold, t, period)
+            if ts.size == 1:
+                hit = self.desired(float(ts[0]))[1]
+            else:
+                hit = cast(FloatArray, sum(w * self.desired(float(ti))[1]
+                                           for ti, w in zip(ts, wts, strict=True)))
+            if len(self._hold) > 200_000:
+                self._hold.clear()
+            self._hold[key] = hit
+        return hit
+
+    def reference_rows(self, t: NDArray[np.float64], period: float | None,
+                       completed: bool) -> tuple[FloatArray, FloatArray]:
+        """x*(t) (K, 4n) and the applied feedforward u* (K, n) at recorded times ``t`` [s].
+
+        Sampled mode (``period`` = h): row k holds the hold-rule feedforward of
+        ``[t_k, t_k + h)``; the end row of a completed run repeats the last held input, so
+        it is compared with that interval's feedforward, not with the next (never
+        applied) one.  Continuous mode (``None``): u*(t_k).
+        """
+        tt = np.asarray(t, dtype=float)
+        self.precompute_feedforward(tt, period)
+        K, n = tt.shape[0], self.n_joints
+        x_star = np.empty((K, 4 * n))
+        u_star = np.empty((K, n))
+        for i, ti in enumerate(tt.tolist()):
+            xs, us = self.desired(ti)
+            x_star[i] = xs
+            u_star[i] = us if period is None else self.hold_feedforward(ti, period)
+        if period is not None and completed and K >= 2:
+            t_end = float(tt[-1])
+            t_last = max(t_end - period, 0.0)
+            u_star[-1] = self.hold_feedforward(t_last, t_end - t_last)
+        return x_star, u_star
 
     #: whether :meth:`feedback` accepts stacked states (B, 4n) -> (B, n)
     vector_feedback: bool = False
@@ -214,11 +253,8 @@ class TrackingController(Controller):
         tt = np.asarray(times, dtype=float)
         self.prepare(tt, float(periods[0]) if periods.size else None)
         xs = np.array([self.desired(float(t))[0] for t in tt]).reshape(tt.size, -1)
-        ff = np.array([
-            self._hold.get((float(t), float(p))) if (float(t), float(p)) in self._hold
-            else self.hold_feedforward(float(t), float(p))
-            for t, p in zip(tt, periods, strict=True)
-        ]).reshape(tt.size, -1)
+        ff = np.array([self.hold_feedforward(t, p) for t, p in
+                       zip(tt.tolist(), periods.tolist(), strict=True)]).reshape(tt.size, -1)
         feedback = self.feedback
         ts = tt.tolist()
 
@@ -251,10 +287,7 @@ class TrackingController(Controller):
         """
         xx = x if type(x) is np.ndarray else as_vector(x, "x", 4 * self.n_joints)
         x_star, _ = self.desired(t)
-        ff = self._hold.get((t, period))
-        if ff is None:
-            ff = self.hold_feedforward(t, period)
-        return ff + self.feedback(t, xx, x_star)
+        return self.hold_feedforward(t, period) + self.feedback(t, xx, x_star)
 
     def describe(self) -> dict[str, Any]:
         """Parameters for reports (override to add gains)."""

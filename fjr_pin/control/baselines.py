@@ -55,6 +55,7 @@ older *same effort budget* rule of the 1-DOF study.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
@@ -141,6 +142,7 @@ class _Composite(TrackingController):
 
     fast_damping: FloatArray
     twist_reference: TwistReference
+    _held_memo: dict[tuple[str, float, float | None], FloatArray]
 
     def _fast(self, x: FloatArray, x_star: FloatArray) -> FloatArray:
         """u_f = −K_v (θ̇ − q̇ − r), r = 0 or θ̇* − q̇_d."""
@@ -153,6 +155,24 @@ class _Composite(TrackingController):
     def _law(self, t: float, x: FloatArray, x_star: FloatArray,
              period: float | None) -> FloatArray:
         raise NotImplementedError
+
+    def _held(self, kind: str, t: float, period: float | None,
+              value: Callable[[FloatArray], FloatArray]) -> FloatArray:
+        """Hold-rule average ``Σ_i w_i value(t_i)`` over ``[t, t + period)``, memoised.
+
+        ``value`` maps the node times (m,) to rows (m, n) (e.g. q̈_d, or the rigid
+        feedforward); the memo is keyed by ``(kind, t, period)``, so the B loops of a batch
+        at one sample share one evaluation.
+        """
+        memo = getattr(self, "_held_memo", None)
+        if memo is None or len(memo) > 200_000:
+            memo = self._held_memo = {}
+        key = (kind, t, period)
+        hit = memo.get(key)
+        if hit is None:
+            ts, wts = hold_nodes(self.hold, t, period)
+            hit = memo[key] = np.asarray(wts @ value(ts), dtype=float)
+        return hit
 
     def feedback(self, t: float, x: FloatArray, x_star: FloatArray) -> FloatArray:
         """``u(t, x) − u*(t)``: the composite law expressed as u* + α (no side effects)."""
@@ -268,14 +288,13 @@ class CompositePID(ErrorIntegral, _Composite):
         n = self.n_joints
         q, v = x[:n], x[n:2 * n]
         e, edot = q - x_star[:n], v - x_star[n:2 * n]
-        ts, wts = hold_nodes(self.hold, t, period)
-        acc_d = wts @ self.reference.derivatives(ts)[2]
+        acc_d = self._held("acc_d", t, period, lambda ts: self.reference.derivatives(ts)[2])
         ii = self._xi if integral is None else integral
         a = acc_d - self.derivative_gain * edot - self.proportional_gain * e \
             - self.integral_gain * ii
         inertia = self.robot.mass_matrix(q) + np.diag(self.robot.motor_inertia)
         u_s = inertia @ a + self.robot.nonlinear_effects(q, v) + self._damping * v
-        return cast(FloatArray, u_s + self._fast(x, x_star))
+        return u_s + self._fast(x, x_star)
 
     def _control(self, t: float, x: FloatArray, period: float | None) -> FloatArray:
         x_star, _ = self.desired(t)
@@ -442,8 +461,7 @@ class CompositeHinf(_Composite):
              period: float | None) -> FloatArray:
         n = self.n_joints
         err = x[:2 * n] - x_star[:2 * n]
-        ts, wts = hold_nodes(self.hold, t, period)
-        ff = wts @ self.rigid_feedforward(ts)
+        ff = self._held("rigid", t, period, self.rigid_feedforward)
         return ff - self.gain @ err + self._fast(x, x_star)
 
     def describe(self) -> dict[str, Any]:

@@ -226,21 +226,10 @@ def _reference_rows(controller: Controller, t: FloatArray, h: float | None, n: i
     ``[t_k, t_k + h)``; the end row of a completed run repeats the last held input and is
     compared with that interval's feedforward, not with the next (never applied) one.
     """
-    K = t.shape[0]
-    x_star = np.full((K, 4 * n), np.nan)
-    u_star = np.full((K, n), np.nan)
     if not isinstance(controller, TrackingController):
-        return x_star, u_star
-    desired, hold = controller.desired, controller.hold_feedforward
-    for i, ti in enumerate(t.tolist()):
-        xs, us = desired(ti)
-        x_star[i] = xs
-        u_star[i] = us if h is None else hold(ti, h)
-    if h is not None and completed and K >= 2:
-        t_end = float(t[-1])
-        t_last = max(t_end - h, 0.0)
-        u_star[-1] = hold(t_last, t_end - t_last)
-    return x_star, u_star
+        K = t.shape[0]
+        return np.full((K, 4 * n), np.nan), np.full((K, n), np.nan)
+    return controller.reference_rows(t, h, completed)
 
 
 def run_result(run: _Run, controller: Controller, h: float | None, t_start: float,

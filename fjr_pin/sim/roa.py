@@ -52,7 +52,14 @@ if TYPE_CHECKING:  # pragma: no cover
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["RegionOfAttraction", "region_of_attraction", "sublevel_estimate", "random_directions"]
+__all__ = [
+    "RegionOfAttraction",
+    "bisect_radii",
+    "random_directions",
+    "region_of_attraction",
+    "regions_of_attraction",
+    "sublevel_estimate",
+]
 
 
 
@@ -119,6 +126,21 @@ def random_directions(n: int, count: int, seed: int = 0) -> FloatArray:
     return d / np.linalg.norm(d, axis=1, keepdims=True)  # type: ignore[no-any-return]
 
 
+def _attracted(res: Any, converge_tol: float, contraction: float = 0.5) -> bool:
+    """Tell whether the run succeeded and is attracted.
+
+    Attracted: the peak state error ``‖x − x*‖`` over the last fifth of the run is below
+    ``max(converge_tol, contraction · peak over the first fifth)`` (a decaying error, even
+    through lightly damped spring oscillations).
+    """
+    if not res.success:
+        return False
+    err = np.linalg.norm(res.x - res.x_star, axis=1)
+    k = max(1, err.size // 5)
+    head, tail = float(np.max(err[:k])), float(np.max(err[-k:]))
+    return tail <= max(converge_tol, contraction * head)
+
+
 def _converges(
     plant: FlexibleJointRobot,
     controller: TrackingController,
@@ -128,43 +150,83 @@ def _converges(
     options: dict[str, Any],
     contraction: float = 0.5,
 ) -> bool:
-    """Tell whether the run from ``x0`` succeeds and is attracted.
+    """Whether the run from ``x0`` succeeds and is attracted (:func:`_attracted`)."""
+    from fjr_pin.sim.batch import simulate_batch
 
-    The run from ``x0`` succeeds and is attracted: the peak state error
-    ``‖x − x*‖`` over the last fifth of the run is below
-    ``max(converge_tol, contraction · peak over the first fifth)`` (a decaying error, even
-    through lightly damped spring oscillations).
+    res = simulate_batch([plant], [controller], t_final, x0[None, :], **options)[0]
+    return _attracted(res, converge_tol, contraction)
+
+
+def converges_batch(
+    plants: Sequence[FlexibleJointRobot],
+    controllers: Sequence[TrackingController],
+    x0s: FloatArray,
+    t_final: float,
+    converge_tol: float,
+    options: dict[str, Any],
+) -> list[bool]:
+    """:func:`_converges` of B runs, simulated together (:func:`fjr_pin.simulate_batch`)."""
+    from fjr_pin.sim.batch import simulate_batch
+
+    if len(plants) == 0:
+        return []
+    results = simulate_batch(list(plants), list(controllers), t_final, x0s, **options)
+    return [_attracted(r, converge_tol) for r in results]
+
+
+def bisect_radii(
+    plants: Sequence[FlexibleJointRobot],
+    controllers: Sequence[TrackingController],
+    starts: FloatArray,
+    steps: FloatArray,
+    *,
+    s_max: float,
+    rtol: float,
+    t_final: float,
+    converge_tol: float,
+    options: dict[str, Any],
+    record: list[tuple[int, float, bool]] | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """Largest converging ``s ∈ [0, s_max]`` of ``x0 = starts[j] + s·steps[j]`` for J rays.
+
+    The bisection of each ray is exactly the one-ray bisection (try ``s_max``, then halve
+    ``[lo, hi]`` until ``hi − lo ≤ rtol·s_max``, keeping ``lo`` converging); the rays are
+    advanced together, one :func:`fjr_pin.simulate_batch` per round.  Returns the radii and
+    the number of simulations per ray; ``record`` (if given) receives every
+    ``(ray, s, converged)`` tried.
     """
-    from fjr_pin.sim.simulate import simulate
+    J = len(plants)
+    runs = np.zeros(J, dtype=int)
+    first = converges_batch(plants, controllers, starts + s_max * steps, t_final,
+                            converge_tol, options)
+    runs += 1
+    if record is not None:
+        record.extend((j, s_max, bool(ok)) for j, ok in enumerate(first))
+    lo = np.zeros(J)
+    hi = np.full(J, s_max)
+    active = [j for j in range(J) if not first[j]]
+    while True:
+        active = [j for j in active if hi[j] - lo[j] > rtol * s_max]
+        if not active:
+            break
+        mid = 0.5 * (lo[active] + hi[active])
+        ok = converges_batch([plants[j] for j in active], [controllers[j] for j in active],
+                             starts[active] + mid[:, None] * steps[active], t_final,
+                             converge_tol, options)
+        for j, m_, good in zip(active, mid, ok, strict=True):
+            runs[j] += 1
+            if record is not None:
+                record.append((j, float(m_), bool(good)))
+            if good:
+                lo[j] = m_
+            else:
+                hi[j] = m_
+    return np.where(first, s_max, lo), runs
 
-    res = simulate(plant, controller, t_final, x0=x0, **options)
-    if not res.success:
-        return False
-    err = np.linalg.norm(res.x - res.x_star, axis=1)
-    k = max(1, err.size // 5)
-    head, tail = float(np.max(err[:k])), float(np.max(err[-k:]))
-    return tail <= max(converge_tol, contraction * head)
 
-
-def _bisect_direction(args: tuple[Any, ...]) -> tuple[float, int]:
-    plant, controller, x_star0, d, scale, s_max, rtol, t_final, tol, options = args
-    runs = 0
-
-    def ok(s: float) -> bool:
-        nonlocal runs
-        runs += 1
-        return _converges(plant, controller, x_star0 + s * scale * d, t_final, tol, options)
-
-    if ok(s_max):
-        return s_max, runs
-    lo, hi = 0.0, s_max
-    while hi - lo > rtol * s_max:
-        mid = 0.5 * (lo + hi)
-        if ok(mid):
-            lo = mid
-        else:
-            hi = mid
-    return lo, runs
+def _bisect_rays(args: tuple[Any, ...]) -> tuple[FloatArray, FloatArray]:
+    plants, controllers, starts, steps, kwargs = args
+    return bisect_radii(plants, controllers, starts, steps, **kwargs)
 
 
 def sublevel_estimate(
@@ -241,6 +303,19 @@ def sublevel_estimate(
 def region_of_attraction(
     plant: FlexibleJointRobot,
     controller: TrackingController,
+    **kwargs: Any,
+) -> RegionOfAttraction:
+    r"""Estimate how far the initial tracking error may go (see the module docstring).
+
+    The keywords are those of :func:`regions_of_attraction` (this is its one-controller
+    case).
+    """
+    return regions_of_attraction(plant, [controller], **kwargs)[0]
+
+
+def regions_of_attraction(
+    plant: FlexibleJointRobot,
+    controllers: Sequence[TrackingController],
     *,
     directions: ArrayLike | None = None,
     n_directions: int = 12,
@@ -254,14 +329,15 @@ def region_of_attraction(
     executor: Executor | None = None,
     progress: bool | None = None,
     simulate_options: dict[str, Any] | None = None,
-) -> RegionOfAttraction:
-    r"""Estimate how far the initial tracking error may go (see the module docstring).
+    batch_size: int | None = None,
+) -> list[RegionOfAttraction]:
+    r"""The region of attraction of each controller along the same directions.
 
     Parameters
     ----------
     plant : FlexibleJointRobot
         The simulated plant.
-    controller : TrackingController
+    controllers : sequence of TrackingController
     directions : (M, 4n) array, optional
         Error directions (normalised internally); default ``n_directions`` seeded random ones.
     scale : (4n,) array, optional
@@ -273,7 +349,11 @@ def region_of_attraction(
     certify : bool
         Also compute the V-sublevel inner estimate (controllers with a design only).
     executor : concurrent.futures.Executor, optional
-        Runs the directions in parallel (the controller and plant must be picklable).
+        Runs the rays in parallel (the controllers and plant must be picklable).
+    batch_size : int, optional
+        Rays (controller × direction) bisected together, as one lockstep batch per
+        bisection round (:func:`bisect_radii`); default all of them without an executor,
+        one per job with one.  The radii do not depend on it.
     """
     nx = plant.nx
     if directions is None:
@@ -290,30 +370,40 @@ def region_of_attraction(
     if not (s_max > 0):
         raise ParameterError(f"`s_max` must be > 0, got {s_max}")
     options = dict(simulate_options or {})
-    x_star0, _ = controller.desired(0.0)
-    jobs = [
-        (plant, controller, x_star0, d, sc, float(s_max), rtol, t_final, converge_tol, options)
-        for d in D
-    ]
-    from fjr_pin.sim.campaign import map_samples
+    M, C = D.shape[0], len(controllers)
+    rays_c = [c for c in controllers for _ in range(M)]
+    starts = np.array([c.desired(0.0)[0] for c in rays_c]).reshape(M * C, nx)
+    steps = np.tile(D * sc, (C, 1))
+    size = (M * C if executor is None else 1) if batch_size is None else int(batch_size)
+    if size < 1:
+        raise ParameterError(f"`batch_size` must be >= 1 (or None), got {batch_size}")
+    kw = {"s_max": float(s_max), "rtol": rtol, "t_final": t_final,
+          "converge_tol": converge_tol, "options": options}
+    jobs = [([plant] * len(rays_c[i : i + size]), rays_c[i : i + size], starts[i : i + size],
+             steps[i : i + size], kw) for i in range(0, M * C, size)]
+    from .campaign import map_samples
 
-    results: Sequence[tuple[float, int]] = map_samples(
-        _bisect_direction, jobs, executor, progress=progress, label="region of attraction"
+    results: Sequence[tuple[FloatArray, FloatArray]] = map_samples(
+        _bisect_rays, jobs, executor, progress=progress, label="region of attraction"
     )
-    radii = np.array([r for r, _ in results])
-    runs = int(sum(k for _, k in results))
-    level, level_radii = (
-        sublevel_estimate(plant, controller, D, sc, r_max=float(s_max), seed=seed)
-        if certify
-        else (float("nan"), np.full(D.shape[0], np.nan))
-    )
-    return RegionOfAttraction(
-        directions=D,
-        radii=radii,
-        scale=sc,
-        s_max=float(s_max),
-        level=level,
-        level_radii=level_radii,
-        n_simulations=runs,
-        settings={"t_final": t_final, "converge_tol": converge_tol, "rtol": rtol, "seed": seed},
-    )
+    radii = np.concatenate([r for r, _ in results])
+    runs = np.concatenate([k for _, k in results])
+    out = []
+    for i, controller in enumerate(controllers):
+        level, level_radii = (
+            sublevel_estimate(plant, controller, D, sc, r_max=float(s_max), seed=seed)
+            if certify
+            else (float("nan"), np.full(M, np.nan))
+        )
+        out.append(RegionOfAttraction(
+            directions=D,
+            radii=radii[i * M : (i + 1) * M],
+            scale=sc,
+            s_max=float(s_max),
+            level=level,
+            level_radii=level_radii,
+            n_simulations=int(np.sum(runs[i * M : (i + 1) * M])),
+            settings={"t_final": t_final, "converge_tol": converge_tol, "rtol": rtol,
+                      "seed": seed},
+        ))
+    return out

@@ -154,6 +154,27 @@ def run_closed_loop(plant: FlexibleJointRobot, ctrl: TrackingController, t_final
     return simulate(plant, ctrl, t_final, x0=x0, **kw)
 
 
+def run_closed_loops(
+    runs: Sequence[tuple[FlexibleJointRobot, TrackingController, np.ndarray | None]],
+    t_final: float, **kw: Any,
+) -> list[SimulationResult]:
+    """Simulate every ``(plant, ctrl, x0)`` of ``runs`` for ``t_final`` [s] as one batch.
+
+    ``[run_closed_loop(plant, ctrl, t_final, x0) for plant, ctrl, x0 in runs]``, stepped in
+    lockstep by :func:`fjr_pin.sim.batch.simulate_batch` (each result is its
+    one-at-a-time run to rounding; ``x0 = None`` is the controller's x*(0)).  The wall-time
+    cap is 600 s per run by default.
+    """
+    from fjr_pin.sim.batch import simulate_batch
+
+    if not runs:
+        return []
+    kw.setdefault("max_wall_time", 600.0 * len(runs))
+    x0s = np.array([c.desired(0.0)[0] if x0 is None else x0 for _, c, x0 in runs])
+    return simulate_batch([p for p, _, _ in runs], [c for _, c, _ in runs], t_final, x0s,
+                          **kw)
+
+
 def result_row(name: str, res: SimulationResult, extra: Sequence[Any] = ()) -> list[Any]:
     m = res.metrics
     return [name, *extra, res.success, *(m.get(k, float("nan")) for k in METRICS)]
@@ -231,34 +252,42 @@ def comparison_figures(results: dict[str, SimulationResult], out: Path, stem: st
                           + coincidence(results, "du", "N·m"))
 
 
-def roa_raised(robot: FlexibleJointRobot, ctrl: HinfTrackingController, n_directions: int,
-               caps: Sequence[float], t_final: float, progress: bool | None) -> Any:
-    """Estimate the region of attraction with a rising search cap.
+def roa_raised(robot: FlexibleJointRobot, ctrls: Sequence[HinfTrackingController],
+               n_directions: int, caps: Sequence[float], t_final: float,
+               progress: bool | None) -> list[Any]:
+    """Estimate the region of attraction of each controller with a rising search cap.
 
-    :func:`~fjr_pin.sim.roa.region_of_attraction` with the search cap raised: directions
-    that still converge at a cap are bisected again under the next cap of ``caps``.  In the
+    :func:`~fjr_pin.sim.roa.regions_of_attraction` (every controller's rays bisected
+    together, one lockstep batch per round) with the search cap raised: directions that
+    still converge at a cap are bisected again under the next cap of ``caps``.  In each
     result, ``s_max`` is the last cap used and radii equal to it are "≥ cap".
     """
-    from fjr_pin.sim.roa import RegionOfAttraction, region_of_attraction
+    from fjr_pin.sim.roa import RegionOfAttraction, bisect_radii, regions_of_attraction
 
-    roa = region_of_attraction(robot, ctrl, n_directions=n_directions, seed=0,
-                               s_max=float(caps[0]), t_final=t_final, progress=progress)
-    radii = np.array(roa.radii, dtype=float)
-    runs, cap = roa.n_simulations, float(caps[0])
+    roas = regions_of_attraction(robot, list(ctrls), n_directions=n_directions, seed=0,
+                                 s_max=float(caps[0]), t_final=t_final, progress=progress)
+    radii = [np.array(r.radii, dtype=float) for r in roas]
+    runs = [r.n_simulations for r in roas]
+    cap = float(caps[0])
     for nxt in caps[1:]:
-        at = radii >= cap * (1.0 - 1e-12)
-        if not np.any(at):
+        rays = [(i, j) for i, r in enumerate(radii) for j in np.flatnonzero(
+            r >= cap * (1.0 - 1e-12))]
+        if not rays:
             break
-        more = region_of_attraction(robot, ctrl, directions=roa.directions[at],
-                                    s_max=float(nxt), t_final=t_final, certify=False,
-                                    progress=progress)
-        radii[at] = more.radii
-        runs += more.n_simulations
+        starts = np.array([ctrls[i].desired(0.0)[0] for i, _ in rays])
+        steps = np.array([roas[i].directions[j] * roas[i].scale for i, j in rays])
+        more, counts = bisect_radii(
+            [robot] * len(rays), [ctrls[i] for i, _ in rays], starts, steps,
+            s_max=float(nxt), rtol=float(roas[0].settings["rtol"]), t_final=t_final,
+            converge_tol=float(roas[0].settings["converge_tol"]), options={})
+        for (i, j), r_, k in zip(rays, more, counts, strict=True):
+            radii[i][j] = r_
+            runs[i] += int(k)
         cap = float(nxt)
-    return RegionOfAttraction(directions=roa.directions, radii=radii, scale=roa.scale,
-                              s_max=cap, level=roa.level, level_radii=roa.level_radii,
-                              n_simulations=runs,
-                              settings={**roa.settings, "caps": [float(c) for c in caps]})
+    return [RegionOfAttraction(directions=roa.directions, radii=r, scale=roa.scale, s_max=cap,
+                               level=roa.level, level_radii=roa.level_radii, n_simulations=k,
+                               settings={**roa.settings, "caps": [float(c) for c in caps]})
+            for roa, r, k in zip(roas, radii, runs, strict=True)]
 
 
 def roa_plots(roa: Any, ctrl: HinfTrackingController, out: Path, stem: str,

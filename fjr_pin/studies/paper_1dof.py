@@ -5,13 +5,17 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from fjr_pin._progress import progress as _progress
 from fjr_pin.control import HinfTrackingController
+from fjr_pin.control.base import TrackingController
 from fjr_pin.exceptions import FjrPinError
 from fjr_pin.robot.catalog import load_robot
 from fjr_pin.robot.model import FlexibleJointRobot
@@ -26,7 +30,7 @@ from fjr_pin.studies.common import (
     result_row,
     roa_plots,
     roa_raised,
-    run_closed_loop,
+    run_closed_loops,
     saturated_time,
     settling_time,
     write_csv,
@@ -43,37 +47,97 @@ from fjr_pin.studies.verdicts import (
 
 __all__ = ["paper_1dof"]
 
+_C = TypeVar("_C", bound=TrackingController)
+
+
+@dataclass
+class _Study:
+    """What the sections of the 1-DOF study share: the robot, the setup and the report."""
+
+    robot: FlexibleJointRobot
+    opt: StudyOptions
+    rep: Report
+    out: Path
+    ref5: Sinusoid = field(default_factory=lambda: Sinusoid(1.0, 5.0))
+    e_small: np.ndarray = field(default_factory=lambda: np.array([0.1, 0.0, 0.0, 0.0]))
+    #: the three z = [x; u] designs of Table I (filled by :func:`_table1`)
+    ctrls: dict[str, HinfTrackingController] = field(default_factory=dict)
+    #: their runs from x*(0) + e_small
+    small: dict[str, SimulationResult] = field(default_factory=dict)
+    #: the paper's weighted degree-3 design and its run (filled by Table II, if it builds)
+    weighted: tuple[HinfTrackingController, SimulationResult] | None = None
+
+    @property
+    def T(self) -> float:
+        """Run length [s]."""
+        return self.opt.t_final
+
+    @property
+    def x_star0(self) -> np.ndarray:
+        """x*(0) of q_d = sin 5t."""
+        return self.ctrls["linear H∞ (d=1)"].desired(0.0)[0]
+
+    @property
+    def gstar(self) -> float:
+        """γ* of z = [x; u] at the hanging equilibrium."""
+        return self.ctrls["linear H∞ (d=1)"].gamma_star
+
 
 def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> Path:
-    """Reproduce the paper's 1-DOF studies (Tables I–III, Figure 6, weights, robustness)."""
+    """Reproduce the paper's 1-DOF studies (Tables I–III, Figure 6, weights, robustness).
+
+    Every section runs its closed loops as lockstep batches
+    (:func:`~fjr_pin.studies.common.run_closed_loops`); the bisections of the regions of
+    attraction advance all their rays together, and the gain searches of Table III
+    evaluate each sweep as one batch.
+    """
     opt = options or StudyOptions()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     robot = load_robot("spong_1dof")
-    T = opt.t_final
-    ref5 = Sinusoid(1.0, 5.0)
-    rep = Report("Taghirad & Shaterian (2005) reproduced: the 1-DOF flexible-joint robot", out)
-    steps = ["table1", "figure6", "table2", "weights", "robustness", "table3"]
-    bar = iter(_progress(steps, label="paper-1dof", enabled=opt.progress))
+    st = _Study(robot, opt, Report(
+        "Taghirad & Shaterian (2005) reproduced: the 1-DOF flexible-joint robot", out), out)
+    sections = [("table1", _table1), ("figure6", _figure6), ("table2", _table2_and_weights),
+                ("robustness", _robustness), ("table3", _table3),
+                ("schedule", lambda s: _schedule_section(s.robot, s.opt, s.rep))]
+    for _, section in _progress(sections, label="paper-1dof", enabled=opt.progress):
+        section(st)
+    if opt.animation:
+        animation(robot, st.small["nonlinear H∞ (d=3)"], out, st.rep)
+    setup = (
+        f"Robot `spong_1dof`: m = 1 kg, L = 1 m, I = 1 kg·m², g = 9.8 m/s², k = 100 N·m/rad, "
+        f"J = 1 kg·m², hanging at q = 0.  Runs of {st.T:g} s, 1 kHz zero-order hold with the "
+        "interval-average feedforward, adaptive Dormand–Prince 5(4) integration "
+        "(rtol 1e-8).  Designs at the hanging equilibrium (the reference's mean position), "
+        "z = [x; u] unless stated, γ = 2γ* unless stated.  Reading-notes caveats: the text "
+        "says sin(8t) for Figures 4–9 but x0 = [0 5 0 4.24] is x*(0) of sin(5t), so sin 5t "
+        "is used there and sin 8t only for Table III; table columns ran together in the "
+        "extraction, so the paper's numbers are quoted, not matched.  "
+        f"Wall time {time.perf_counter() - t0:.1f} s."
+    )
+    return st.rep.write(setup)
 
-    # ---------------------------------------------------------------- Table I
-    next(bar)
-    ctrls = {
-        "linear H∞ (d=1)": HinfTrackingController(robot, ref5, penalty="paper", degree=1),
-        "nonlinear H∞ (d=3)": HinfTrackingController(robot, ref5, penalty="paper", degree=3),
-        "nonlinear H∞ (d=5)": HinfTrackingController(robot, ref5, penalty="paper", degree=5),
-    }
-    gstar = ctrls["linear H∞ (d=1)"].gamma_star
-    x_star0, _ = ctrls["linear H∞ (d=1)"].desired(0.0)
-    e_small = np.array([0.1, 0.0, 0.0, 0.0])
-    starts = {"x0 = x*(0)": x_star0, "x0 = x*(0) + [0.1, 0, 0, 0]": x_star0 + e_small}
-    rows, results_small = [], {}
-    for (sname, x0), (cname, c) in itertools.product(starts.items(), ctrls.items()):
-        res = run_closed_loop(robot, c, T, x0)
+
+def _table1(st: _Study) -> None:
+    """Table I: the linear and the nonlinear z = [x; u] designs, from x*(0) and a 0.1 rad error."""
+    robot, rep, out = st.robot, st.rep, st.out
+    st.ctrls.update({
+        "linear H∞ (d=1)": HinfTrackingController(robot, st.ref5, penalty="paper", degree=1),
+        "nonlinear H∞ (d=3)": HinfTrackingController(robot, st.ref5, penalty="paper",
+                                                     degree=3),
+        "nonlinear H∞ (d=5)": HinfTrackingController(robot, st.ref5, penalty="paper",
+                                                     degree=5),
+    })
+    gstar, x_star0 = st.gstar, st.x_star0
+    starts = {"x0 = x*(0)": x_star0, "x0 = x*(0) + [0.1, 0, 0, 0]": x_star0 + st.e_small}
+    pairs = list(itertools.product(starts.items(), st.ctrls.items()))
+    ran = run_closed_loops([(robot, c, x0) for (_, x0), (_, c) in pairs], st.T)
+    rows = []
+    for ((sname, _), (cname, _)), res in zip(pairs, ran, strict=True):
         rows.append(result_row(cname, res, [sname]))
         if sname != "x0 = x*(0)":
-            results_small[cname] = res
+            st.small[cname] = res
     rep.h2("1. Table I analogue: z = [x; u], q_d = sin 5t")
     rep.para(
         f"γ* = {gstar:.6g} for z = [x; u] at the hanging equilibrium; every design uses "
@@ -86,9 +150,9 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
     rep.table(["controller", "start", "success", *METRICS], rows)
     rep.files.append(write_csv(out / "table1.csv", ["controller", "start", "success",
                                                       *METRICS], rows))
-    comparison_figures(results_small, out, "table1_small_error", rep,
-                        "the three designs from x*(0) + [0.1, 0, 0, 0]")
-    lin, nl = results_small["linear H∞ (d=1)"], results_small["nonlinear H∞ (d=3)"]
+    comparison_figures(st.small, out, "table1_small_error", rep,
+                       "the three designs from x*(0) + [0.1, 0, 0, 0]")
+    lin, nl = st.small["linear H∞ (d=1)"], st.small["nonlinear H∞ (d=3)"]
     ce = compare(nl.metrics["e_l2"], lin.metrics["e_l2"])
     cu = compare(nl.metrics["du_l2"], lin.metrics["du_l2"])
     rep.claim(
@@ -99,35 +163,52 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
     )
 
 
-    # --------------------------------------------------------------- Figure 6
-    next(bar)
-    from fjr_pin.sim.roa import _converges, region_of_attraction
+def _figure6(st: _Study) -> None:
+    """Figure 6 (x0 = 0 over a γ grid) and the random-direction regions of attraction."""
+    from fjr_pin.sim.roa import bisect_radii, converges_batch
 
-    d0 = -x_star0 / np.linalg.norm(x_star0)  # the direction of x0 = 0
+    robot, opt, rep, out, T = st.robot, st.opt, st.rep, st.out, st.T
+    gstar, x_star0 = st.gstar, st.x_star0
     s0 = float(np.linalg.norm(x_star0))
-    rows6, fails = [], []
+    grid = [(f, deg, HinfTrackingController(robot, st.ref5, penalty="paper", degree=deg,
+                                            gamma=f * gstar))
+            for f in opt.gamma_grid for deg in (1, 3)]
+    # x0 = x*(0) + s·(−x*(0)): s in units of |x*(0)| along the x0 = 0 direction, capped at
+    # 2 (s = 1 is x0 = 0 exactly).  Every (γ, degree) is bisected together, one batch per
+    # round; the run from x0 = 0 is the bisection's s = 1 trial when it makes one.
+    tried: list[tuple[int, float, bool]] = []
+    ctrls6 = [c for _, _, c in grid]
+    J = len(grid)
+    t5 = min(T, 5.0)
+    radii6, _ = bisect_radii([robot] * J, ctrls6, np.tile(x_star0, (J, 1)),
+                             np.tile(-x_star0, (J, 1)), s_max=2.0, rtol=0.02, t_final=t5,
+                             converge_tol=1e-2, options={}, record=tried)
+    conv6 = {j: ok for j, s, ok in tried if s == 1.0}
+    missing = [j for j in range(J) if j not in conv6]
+    conv6.update(zip(missing, converges_batch(
+        [robot] * len(missing), [ctrls6[j] for j in missing], np.zeros((len(missing), 4)),
+        t5, 1e-2, {}), strict=True))
+    rows6: list[list[Any]] = []
+    fails: list[tuple[float, int, bool, float]] = []
     for f in opt.gamma_grid:
         row: list[Any] = [f, f * gstar]
-        for deg in (1, 3):
-            c = HinfTrackingController(robot, ref5, penalty="paper", degree=deg, gamma=f * gstar)
-            conv = _converges(robot, c, np.zeros(4), min(T, 5.0), 1e-2, {})
-            roa = region_of_attraction(robot, c, directions=d0[None, :], s_max=2.0 * s0,
-                                       rtol=0.02, t_final=min(T, 5.0), certify=False)
-            row += [conv, roa.radii[0] / s0]
-            fails.append((f, deg, conv, roa.radii[0] / s0))
+        for j, (fj, deg, _) in enumerate(grid):
+            if fj == f:
+                row += [conv6[j], float(radii6[j])]
+                fails.append((f, deg, conv6[j], float(radii6[j])))
         rows6.append(row)
     rep.h2("2. Figure 6: starting from x0 = 0 (an initial error of |x*(0)| = "
            f"{s0:.3f}) over a grid of γ")
     rep.para("`converges` = the 5 s run from x0 = 0 succeeds and is attracted (the peak state "
-             "error ‖x − x*‖ over its last second is below half the peak over its first "
-             "second, or 0.01); `radius` = the largest such initial error along the x0 = 0 "
+             "error ‖x − x*‖ over its last fifth is below half the peak over its first "
+             "fifth, or 0.01); `radius` = the largest such initial error along the x0 = 0 "
              "direction, in units of |x*(0)| (1.0 reaches x0 = 0; bisection by simulation, "
              "capped at 2).")
     rep.table(["γ/γ*", "γ", "linear converges", "linear radius", "NL converges",
                "NL radius"], rows6)
     rep.files.append(write_csv(out / "figure6_gamma_grid.csv",
-                                ["gamma_factor", "gamma", "linear_converges", "linear_radius",
-                                 "nl_converges", "nl_radius"], rows6))
+                               ["gamma_factor", "gamma", "linear_converges", "linear_radius",
+                                "nl_converges", "nl_radius"], rows6))
     lin_r = {f: r for f, d, _, r in fails if d == 1}
     nl_r = {f: r for f, d, _, r in fails if d == 3}
     # NL larger by more than the 1 % tie band (compare: lower is better, so lin vs NL)
@@ -145,13 +226,10 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
         f"NL converges from x0 = 0: {'yes' if lin_fail_nl_ok else 'none'}",
     )
     # random-direction region of attraction at the default γ (with the V certificate)
+    pair = [st.ctrls["linear H∞ (d=1)"], st.ctrls["nonlinear H∞ (d=3)"]]
+    roas = roa_raised(robot, pair, opt.roa_directions, opt.roa_caps, t5, opt.progress)
     roa_rows = []
-    roas: list[tuple[Any, HinfTrackingController, int]] = []
-    for deg in (1, 3):
-        c = ctrls["linear H∞ (d=1)" if deg == 1 else "nonlinear H∞ (d=3)"]
-        roa = roa_raised(robot, c, opt.roa_directions, opt.roa_caps, min(T, 5.0),
-                          opt.progress)
-        roas.append((roa, c, deg))
+    for roa, c in zip(roas, pair, strict=True):
         s = roa.summary()
         n_cap = int(np.sum(roa.radii >= roa.s_max * (1.0 - 1e-12)))
         roa_rows.append([c.name, s["min_radius"], s["mean_radius"], f"{n_cap} (≥ {roa.s_max:g})",
@@ -163,24 +241,50 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
              "on samples):")
     rep.table(["controller", "min radius", "mean radius", "directions at the cap", "c*",
                "min radius of {V < c*}", "simulations"], roa_rows)
-    for roa, c, deg in roas:
+    for roa, c, deg in zip(roas, pair, (1, 3), strict=True):
         roa_plots(roa, c, out, f"roa_d{deg}", rep)
 
 
-    # ---------------------------------------------------------------- Table II
-    next(bar)
-    w2 = np.array([10000.0, 100.0, 100.0, 100.0])
-    rows2, res2 = [], {}
-    for deg in (1, 3):
+def _built(make: Mapping[Any, Callable[[], _C]]) -> dict[Any, _C | FjrPinError]:
+    """``{key: make[key]()}``, a design that fails recorded as its error."""
+    built: dict[Any, _C | FjrPinError] = {}
+    for key, fn in make.items():
         try:
-            c = HinfTrackingController(robot, ref5, degree=deg, state_weight=w2**2)
+            built[key] = fn()
         except FjrPinError as exc:
-            rows2.append([f"d={deg}", "failed: " + str(exc)[:80]] + [float("nan")] * 7)
+            built[key] = exc
+    return built
+
+
+def _table2_and_weights(st: _Study) -> None:
+    """Table II (the weighted penalty) and the nonlinear weighting of z1, run as one batch."""
+    robot, rep, out, T, ref5 = st.robot, st.rep, st.out, st.T, st.ref5
+    w2 = np.array([10000.0, 100.0, 100.0, 100.0])
+    lin_w = ["5000*q1", "100*dq1", "100*th1", "100*dth1"]
+    nl_w = ["5000*q1 + 12000*q1**2 + 15000*q1**3", "100*dq1", "100*th1", "100*dth1"]
+    w4 = {"linear weight 5000x1": lin_w, "nonlinear weight": nl_w}
+    built = _built({
+        **{("t2", deg): partial(HinfTrackingController, robot, ref5, degree=deg,
+                                state_weight=w2**2) for deg in (1, 3)},
+        **{("w", label): partial(HinfTrackingController, robot, ref5, degree=3, output=outp)
+           for label, outp in w4.items()},
+    })
+    ok = {k: c for k, c in built.items() if isinstance(c, HinfTrackingController)}
+    x0 = st.x_star0 + st.e_small
+    ran = dict(zip(ok, run_closed_loops([(robot, c, x0) for c in ok.values()], T),
+                   strict=True))
+    rows2: list[list[Any]] = []
+    res2: dict[int, tuple[HinfTrackingController, SimulationResult]] = {}
+    for deg in (1, 3):
+        c = built[("t2", deg)]
+        if not isinstance(c, HinfTrackingController):
+            rows2.append([f"d={deg}", "failed: " + str(c)[:80]] + [float("nan")] * 7)
             continue
-        r = run_closed_loop(robot, c, T, x_star0 + e_small)
+        r = ran[("t2", deg)]
         res2[deg] = (c, r)
         rows2.append([c.name, c.gamma_star, c.gamma, r.success,
                       *(r.metrics[k] for k in METRICS)])
+    st.weighted = res2.get(3)
     rep.h2("3. Table II: weighted penalty z = [10000x1, 100x2, 100x3, 100x4, u]")
     rep.para("Paper (reading uncertain): linear H∞ ‖e‖∞ 0.42, ‖e‖₂ 0.137, ‖Δu‖₂ 5375, "
              "‖Δu‖∞ 362; nonlinear H∞ 0.41, 0.132, 4030, 353.  Ours, same start "
@@ -190,35 +294,33 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
                                                       "success", *METRICS], rows2))
     if 3 in res2:
         cw, rw = res2[3]
-        base = results_small["nonlinear H∞ (d=3)"]
+        base = st.small["nonlinear H∞ (d=3)"]
         ts_w, ts_b = settling_time(rw, 0.01), settling_time(base, 0.01)
         c3 = (ts_w < ts_b and rw.metrics["du_l2"] > base.metrics["du_l2"]
-              and cw.gamma_star > ctrls["nonlinear H∞ (d=3)"].gamma_star)
+              and cw.gamma_star > st.ctrls["nonlinear H∞ (d=3)"].gamma_star)
         rep.claim(
             "heavier weights settle faster at the cost of effort, and need a higher γ", c3,
             f"settling (|e| < 0.01) {ts_w:.3g} s vs {ts_b:.3g} s, ‖Δu‖₂ "
             f"{rw.metrics['du_l2']:.4g} vs {base.metrics['du_l2']:.4g}, γ* "
-            f"{cw.gamma_star:.4g} vs {ctrls['nonlinear H∞ (d=3)'].gamma_star:.4g}",
+            f"{cw.gamma_star:.4g} vs {st.ctrls['nonlinear H∞ (d=3)'].gamma_star:.4g}",
         )
     else:
         rep.claim("heavier weights settle faster at the cost of effort", None,
                   "the weighted design failed (see section 3)")
 
     # ------------------------------------------------------ nonlinear weighting
-    next(bar)
-    rows4, peaks = [], {}
+    rows4: list[list[Any]] = []
+    peaks: dict[str, float] = {}
     res4: dict[str, SimulationResult] = {}
-    lin_w = ["5000*q1", "100*dq1", "100*th1", "100*dth1"]
-    nl_w = ["5000*q1 + 12000*q1**2 + 15000*q1**3", "100*dq1", "100*th1", "100*dth1"]
-    for label, outp in (("linear weight 5000x1", lin_w), ("nonlinear weight", nl_w)):
-        try:
-            c = HinfTrackingController(robot, ref5, degree=3, output=outp)
-            r = run_closed_loop(robot, c, T, x_star0 + e_small)
-            peaks[label] = r.metrics["u_linf"]
-            res4[label] = r
-            rows4.append([label, c.gamma, r.success, *(r.metrics[k] for k in METRICS)])
-        except FjrPinError as exc:
-            rows4.append([label, "failed: " + str(exc)[:80]] + [float("nan")] * 7)
+    for label in w4:
+        c = built[("w", label)]
+        if not isinstance(c, HinfTrackingController):
+            rows4.append([label, "failed: " + str(c)[:80]] + [float("nan")] * 7)
+            continue
+        r = ran[("w", label)]
+        peaks[label] = r.metrics["u_linf"]
+        res4[label] = r
+        rows4.append([label, c.gamma, r.success, *(r.metrics[k] for k in METRICS)])
     rep.h2("4. Nonlinear weighting z1 = 5000x1 + 12000x1² + 15000x1³")
     rep.para("Both designs degree 3, other outputs 100x2, 100x3, 100x4, same start. "
              "(For |x1| < 0.1 the quadratic and cubic terms change the weight by < 25 %.)")
@@ -235,8 +337,10 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
     else:
         rep.claim("nonlinear weights lower the peak effort", None, "a design failed")
 
-    # --------------------------------------------------------------- robustness
-    next(bar)
+
+def _robustness(st: _Study) -> None:
+    """±10 % corners and Monte Carlo plants for the default and the weighted design."""
+    robot, opt, rep, out, T = st.robot, st.opt, st.rep, st.out, st.T
     keys = ("mass", "length", "stiffness", "motor_inertia")
     corners = list(itertools.product((-1.0, 1.0), repeat=len(keys)))
     if not opt.all_corners:
@@ -248,15 +352,19 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
     plants5 += [(f"random (seed {1000 + i})", robot.perturbed(0.1, seed=1000 + i))
                 for i in range(opt.monte_carlo)]
     designs5: list[tuple[str, HinfTrackingController, SimulationResult]] = [
-        ("default z = [x; u] (d=3)", ctrls["nonlinear H∞ (d=3)"],
-         results_small["nonlinear H∞ (d=3)"])]
-    if 3 in res2:
+        ("default z = [x; u] (d=3)", st.ctrls["nonlinear H∞ (d=3)"],
+         st.small["nonlinear H∞ (d=3)"])]
+    if st.weighted is not None:
         designs5.append(("paper's weighted z = [10⁴x1, 100x2, 100x3, 100x4, u] (d=3)",
-                         res2[3][0], res2[3][1]))
-    rows5, judged = [], {}
-    for label, c5, nominal in designs5:
-        runs5 = [(pname, run_closed_loop(plant, c5, T, x_star0 + e_small))
-                 for pname, plant in plants5]
+                         *st.weighted))
+    x0 = st.x_star0 + st.e_small
+    # every design on every plant: one lockstep batch
+    ran = iter(run_closed_loops([(plant, c5, x0) for _, c5, _ in designs5
+                                 for _, plant in plants5], T))
+    rows5: list[list[Any]] = []
+    judged = {}
+    for label, _, nominal in designs5:
+        runs5 = [(pname, next(ran)) for pname, _ in plants5]
         rows5.append([label, "nominal", nominal.success, *(nominal.metrics[k] for k in METRICS)])
         rows5 += [[label, pname, r.success, *(r.metrics[k] for k in METRICS)]
                   for pname, r in runs5]
@@ -295,10 +403,38 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
               + f"; verdict from the {'weighted' if len(designs5) > 1 else 'default'} design "
               "(paper: ‖e‖₂ 0.17, ‖e‖∞ 0.44)")
 
-    # ---------------------------------------------------------------- Table III
-    next(bar)
+
+
+def _tuned_objective(space: Any, robot: FlexibleJointRobot, ref: Sinusoid,
+                     plants: Sequence[FlexibleJointRobot], T: float,
+                     budget: float) -> Any:
+    """The fair-tuning objective of one baseline family, vectorised over gain sets.
+
+    For each gain set: the median ‖e‖₂ over ``plants`` at ``|u| ≤ budget`` (+∞ for a run
+    that fails or a design that cannot be built).  Every (gain set, plant) run of one sweep
+    is one lockstep batch.
+    """
+    def objective(gains: Sequence[Mapping[str, float]]) -> list[float]:
+        built = _built({i: partial(space.build, robot, ref, g, None)
+                        for i, g in enumerate(gains)})
+        ok = {i: c for i, c in built.items() if not isinstance(c, FjrPinError)}
+        ran = iter(run_closed_loops([(p, c, None) for c in ok.values() for p in plants], T,
+                                    torque_limit=budget))
+        value = dict.fromkeys(range(len(gains)), math.inf)
+        for i in ok:
+            e = [r.metrics["e_l2"] if r.success else math.inf
+                 for r in (next(ran) for _ in plants)]
+            value[i] = float(np.median(e))
+        return [value[i] for i in range(len(gains))]
+
+    return objective
+
+
+def _table3(st: _Study) -> None:
+    """Table III: q_d = sin 8t, the fairly tuned composite laws against the H∞ designs."""
     from fjr_pin.control.tuning import BASELINE_SPACES, tune_gains
 
+    robot, opt, rep, out, T = st.robot, st.opt, st.rep, st.out, st.T
     ref8 = Sinusoid(1.0, 8.0)
     hinf8 = {
         "linear H∞": HinfTrackingController(robot, ref8, penalty="paper", degree=1),
@@ -307,10 +443,11 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
                                                                    degree=3,
                                                                    schedule="reference"),
     }
-    free = {k: run_closed_loop(robot, c, T) for k, c in hinf8.items()}
-    budget = 1.5 * max(r.metrics["u_linf"] for r in free.values())
+    free = run_closed_loops([(robot, c, None) for c in hinf8.values()], T)
+    budget = 1.5 * max(r.metrics["u_linf"] for r in free)
     # same actuators for everybody: |u| ≤ budget
-    runs8 = {k: run_closed_loop(robot, c, T, torque_limit=budget) for k, c in hinf8.items()}
+    runs8 = dict(zip(hinf8, run_closed_loops([(robot, c, None) for c in hinf8.values()], T,
+                                             torque_limit=budget), strict=True))
     tune_plants = [robot] + [robot.perturbed(0.1, seed=s_) for s_ in range(opt.tuning_plants)]
     notes6: list[str] = []
     tuned: dict[str, Any] = {}
@@ -318,21 +455,12 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
     for name, space_name in (("composite PID [7]", "composite PID"),
                              ("composite H∞ [8]", "composite H∞")):
         space = BASELINE_SPACES[space_name]
-
-        def objective(g: Any, space: Any = space) -> float:
-            try:
-                c = space.build(robot, ref8, g, None)
-            except FjrPinError:
-                return math.inf
-            return float(np.median([
-                r.metrics["e_l2"] if r.success else math.inf
-                for r in (run_closed_loop(p, c, T, torque_limit=budget) for p in tune_plants)]))
-
-        search = tune_gains(objective, space.ranges, points=opt.tuning_points,
-                            rounds=opt.tuning_rounds, max_widen=2, start=space.defaults)
+        search = tune_gains(_tuned_objective(space, robot, ref8, tune_plants, T, budget),
+                            space.ranges, points=opt.tuning_points, rounds=opt.tuning_rounds,
+                            max_widen=2, start=space.defaults, vectorized=True)
         tuned[name] = search
-        r8 = run_closed_loop(robot, space.build(robot, ref8, search.gains, None), T,
-                             torque_limit=budget)
+        r8 = run_closed_loops([(robot, space.build(robot, ref8, search.gains, None), None)],
+                              T, torque_limit=budget)[0]
         runs8[name] = r8
         tracks[name] = bool(r8.success) and r8.metrics["e_linf_tail"] <= 0.1 * 1.0
         notes6.append(f"{name}: {search.describe()}; median ‖e‖₂ over the tuning plants "
@@ -374,23 +502,6 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
               + ", ".join(f"{k} {v:.4g}" + (" (does not track)" if k in untracked else "")
                           for k, v in comp.items())
               + f"; rule: ≤ ½ of every tracking composite law at |u| ≤ {budget:.4g} N·m")
-    _schedule_section(robot, opt, rep)
-    for _ in bar:
-        pass
-    if opt.animation:
-        animation(robot, results_small["nonlinear H∞ (d=3)"], out, rep)
-    setup = (
-        f"Robot `spong_1dof`: m = 1 kg, L = 1 m, I = 1 kg·m², g = 9.8 m/s², k = 100 N·m/rad, "
-        f"J = 1 kg·m², hanging at q = 0.  Runs of {T:g} s, 1 kHz zero-order hold with the "
-        "interval-average feedforward, adaptive Dormand–Prince 5(4) integration "
-        "(rtol 1e-8).  Designs at the hanging equilibrium (the reference's mean position), "
-        "z = [x; u] unless stated, γ = 2γ* unless stated.  Reading-notes caveats: the text "
-        "says sin(8t) for Figures 4–9 but x0 = [0 5 0 4.24] is x*(0) of sin(5t), so sin 5t "
-        "is used there and sin 8t only for Table III; table columns ran together in the "
-        "extraction, so the paper's numbers are quoted, not matched.  "
-        f"Wall time {time.perf_counter() - t0:.1f} s."
-    )
-    return rep.write(setup)
 
 
 def _schedule_section(robot: FlexibleJointRobot, opt: StudyOptions, rep: Report) -> None:
@@ -399,13 +510,15 @@ def _schedule_section(robot: FlexibleJointRobot, opt: StudyOptions, rep: Report)
     e0 = np.array([0.2, 0.0, 0.0, 0.0])
     rows = []
     out: dict[str, dict[str, float]] = {}
-    for label in ("fixed", "reference"):
-        c = HinfTrackingController(robot, ref, penalty="paper", degree=3,
-                                   schedule="reference" if label == "reference" else "fixed")
-        x0 = c.desired(0.0)[0] + e0
-        for plant_label, plant in (("nominal", robot),
-                                   ("perturbed (seed 7)", robot.perturbed(0.1, seed=7))):
-            r = run_closed_loop(plant, c, opt.t_final, x0)
+    plants = (("nominal", robot), ("perturbed (seed 7)", robot.perturbed(0.1, seed=7)))
+    cases = [(label, HinfTrackingController(robot, ref, penalty="paper", degree=3,
+                                            schedule=label))
+             for label in ("fixed", "reference")]
+    ran = iter(run_closed_loops([(plant, c, c.desired(0.0)[0] + e0) for _, c in cases
+                                 for _, plant in plants], opt.t_final))
+    for label, c in cases:
+        for plant_label, _ in plants:
+            r = next(ran)
             out[f"{label}/{plant_label}"] = r.metrics
             rows.append([f"schedule={label}", plant_label, len(c.designs), r.success,
                          *(r.metrics[k] for k in METRICS)])
