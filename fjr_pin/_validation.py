@@ -159,6 +159,9 @@ def as_vector(value: ArrayLike, name: str, length: int) -> FloatArray:
     ParameterError
         If an entry is NaN or infinite.
     """
+    if (type(value) is np.ndarray and value.dtype == np.float64
+            and value.shape == (length,) and np.isfinite(value).all()):
+        return value  # the common case, checked without copies
     arr = as_real_array(value, name)
     if arr.shape != (length,):
         raise DimensionError(

@@ -53,10 +53,14 @@ def serial(spong, ctrl) -> CampaignResult:
 
 
 def _same(a: CampaignResult, b: CampaignResult) -> None:
-    """Bit-identical tables, sample by sample."""
+    """The same tables, sample by sample: plants, seeds and outcomes bit-identical, metrics
+    to rounding (the samples run in lockstep batches whose size depends on the executor,
+    and a stacked matrix product may round differently from a smaller one)."""
     assert a.metric_names == b.metric_names and a.parameter_names == b.parameter_names
-    for k in (*a.metric_names, *a.parameter_names, "success", "seed"):
+    for k in (*a.parameter_names, "success", "seed"):
         np.testing.assert_array_equal(a.table[k], b.table[k], err_msg=k)
+    for k in a.metric_names:
+        np.testing.assert_allclose(a.table[k], b.table[k], rtol=1e-12, atol=1e-14, err_msg=k)
     assert a.status == b.status
 
 
@@ -90,14 +94,14 @@ def test_table_has_metrics_and_drawn_parameters(serial, spong):
 
 def test_sample_is_reproducible_from_its_seed(serial, spong, ctrl):
     """Plant i is robot.perturbed(relative, seed=seeds[i]) and its metrics are those of a
-    direct simulation."""
+    direct simulation (to rounding: the campaign steps its samples as one lockstep batch)."""
     i = 4
     plant = spong.perturbed(REL, seed=serial.seeds[i])
     for k, v in plant.perturbation.items():
         np.testing.assert_array_equal(serial.table[k][i], v)
     res = simulate(plant, ctrl, T_FINAL)
     for k in METRICS:
-        assert serial.table[k][i] == res.metrics[k]
+        assert serial.table[k][i] == pytest.approx(res.metrics[k], rel=1e-9, abs=1e-12)
 
 
 def test_summary_statistics_match_numpy(serial):
@@ -223,31 +227,39 @@ def test_samples_are_written_and_a_campaign_resumes(spong, ctrl, serial, tmp_pat
     """An interrupted campaign keeps its finished samples (no temporary files left) and
     resume=True runs only the missing ones; the result equals an uninterrupted run."""
     out = tmp_path / "mc"
-    real = campaign._run_sample
+    real = campaign._run_chunk
     calls: list[int] = []
 
-    def interrupted(job):
+    def interrupted(jobs):
         if len(calls) == 3:
             raise KeyboardInterrupt
-        calls.append(job.index)
-        return real(job)
+        calls.extend(j.index for j in jobs)
+        return real(jobs)
 
-    monkeypatch.setattr(campaign, "_run_sample", interrupted)
+    # batches of one sample: the interrupt comes after three finished batches
+    monkeypatch.setattr(campaign, "_run_chunk", interrupted)
     with pytest.raises(KeyboardInterrupt):
         monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=6, relative=REL, seed=7,
-                    out_dir=out)
+                    out_dir=out, batch_size=1)
     assert sorted(p.name for p in out.iterdir()) == [f"sample_{i:05d}.json" for i in range(3)]
     d = json.loads((out / "sample_00001.json").read_text())
     assert d["format_version"] == campaign.CAMPAIGN_FORMAT_VERSION and d["index"] == 1
 
     calls.clear()
-    monkeypatch.setattr(campaign, "_run_sample", lambda job: (calls.append(job.index),
-                                                              real(job))[1])
+    monkeypatch.setattr(campaign, "_run_chunk", lambda jobs: (
+        calls.extend(j.index for j in jobs), real(jobs))[1])
     res = monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=6, relative=REL, seed=7,
                       out_dir=out, resume=True)
     assert calls == [3, 4, 5] and res.n_resumed == 3
     _same(serial, res)
     _same(serial, load_campaign(out))
+
+
+def test_batch_size_does_not_change_the_samples(serial, spong, ctrl):
+    """Lockstep batches of 1, 4 or all samples: the same campaign, to rounding."""
+    for size in (1, 4):
+        _same(serial, monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=6, relative=REL,
+                                  seed=7, batch_size=size))
 
 
 def test_resume_refuses_samples_of_another_campaign(spong, ctrl, tmp_path):

@@ -443,6 +443,65 @@ def _run_sample(job: _Job) -> SampleRecord:
     )
 
 
+def _run_chunk(jobs: Sequence[_Job]) -> list[SampleRecord]:
+    """Run a chunk of samples as one lockstep batch (:func:`fjr_pin.sim.simulate_batch`).
+
+    Each sample's plant is drawn and its controller built (``design="plant"``) or taken
+    from one copy of the shared controller; the runs are stepped together, so each
+    result is its one-at-a-time run (:func:`_run_sample`) to rounding.  A sample whose
+    controller cannot be built is recorded as ``status="error"``; if the batch as a whole
+    raises (e.g. a controller that fails at t = 0), the chunk's samples are run one at a
+    time so that each failure is recorded with its own sample.
+    """
+    from fjr_pin.sim.batch import simulate_batch
+
+    t0 = time.perf_counter()
+    records: dict[int, SampleRecord] = {}
+    ready: list[tuple[_Job, FlexibleJointRobot, Any, dict[str, list[float]]]] = []
+    shared = None
+    for job in jobs:
+        kwargs = {} if job.parameters is None else {"parameters": job.parameters}
+        plant = job.robot.perturbed(job.relative, seed=job.seed, **kwargs)
+        pert = {k: [float(x) for x in v] for k, v in (plant.perturbation or {}).items()}
+        try:
+            if job.design == "plant":
+                ctrl = _build_controller(job.controller, plant, job.reference)
+            else:
+                shared = copy.deepcopy(job.controller) if shared is None else shared
+                ctrl = shared
+        except Exception as exc:  # e.g. no admissible design for this plant
+            records[job.index] = SampleRecord(
+                index=job.index, seed=job.seed, success=False, status="error",
+                message=f"{type(exc).__name__}: {exc}", metrics={}, perturbation=pert,
+                wall_time=time.perf_counter() - t0)
+            continue
+        ready.append((job, plant, ctrl, pert))
+    if ready:
+        opts = dict(jobs[0].options)
+        if opts.get("max_wall_time") is not None:
+            opts["max_wall_time"] = float(opts["max_wall_time"]) * len(ready)
+        try:
+            results = simulate_batch([p for _, p, _, _ in ready], [c for _, _, c, _ in ready],
+                                     jobs[0].t_final, **opts)
+        except Exception:  # isolate the failing sample(s): one at a time
+            for job, _, _, _ in ready:
+                records[job.index] = _run_sample(job)
+        else:
+            wall = (time.perf_counter() - t0) / len(ready)
+            for (job, _, _, pert), res in zip(ready, results, strict=True):
+                records[job.index] = SampleRecord(
+                    index=job.index, seed=job.seed, success=bool(res.success),
+                    status=str(res.status), message=str(res.message),
+                    metrics={k: float(v) for k, v in res.metrics.items()},
+                    perturbation=pert, wall_time=wall,
+                    t_fail=None if res.t_fail is None else float(res.t_fail))
+    return [records[job.index] for job in jobs]
+
+
+#: Samples per lockstep batch of :func:`monte_carlo` (the default ``batch_size``).
+BATCH_SIZE = 32
+
+
 # ------------------------------------------------------------------ entry point
 
 
@@ -463,6 +522,7 @@ def monte_carlo(
     overwrite: bool = False,
     progress: bool | None = None,
     memory_limit: int | None = None,
+    batch_size: int | None = None,
     **simulate_options: Any,
 ) -> CampaignResult:
     r"""Simulate one controller against ``n_samples`` perturbed plants (see the module doc).
@@ -515,6 +575,12 @@ def monte_carlo(
     memory_limit : int, optional
         Byte budget for the per-sample records (default 80 % of the memory available);
         ``n_samples · BYTES_PER_SAMPLE`` above it is refused before any work.
+    batch_size : int, optional
+        Samples simulated together as one lockstep batch
+        (:func:`fjr_pin.sim.simulate_batch`; results equal the one-at-a-time runs to
+        rounding).  Default :data:`BATCH_SIZE`, and with an ``executor`` at most
+        ⌈n/8⌉ so that the workers share the chunks.  ``1`` runs every sample alone.
+        A batch's ``max_wall_time`` is the per-sample one times its size.
     **simulate_options
         Passed to :func:`fjr_pin.sim.simulate` (``control_period``, ``torque_limit``,
         ``disturbance``, ``max_wall_time``, ...).
@@ -558,6 +624,8 @@ def monte_carlo(
             "`x0` cannot be set for a campaign: each run starts at the controller's x*(0)."
         )
     _check_simulate_options(simulate_options)
+    if batch_size is not None:
+        batch_size = as_count(batch_size, "batch_size")
     params = None if parameters is None else tuple(
         [parameters] if isinstance(parameters, str) else parameters
     )
@@ -632,6 +700,9 @@ def monte_carlo(
             )
             for i in todo
         ]
+        size = batch_size or (BATCH_SIZE if executor is None else
+                              max(1, min(BATCH_SIZE, math.ceil(len(jobs) / 8))))
+        chunks = [jobs[i : i + size] for i in range(0, len(jobs), size)]
         if jobs and isinstance(executor, ProcessPoolExecutor):
             try:
                 pickle.dumps(jobs[0])
@@ -644,16 +715,18 @@ def monte_carlo(
                     f"thread pool."
                 ) from exc
 
-        def save(_: int, rec: SampleRecord) -> None:
+        def save(_: int, recs: list[SampleRecord]) -> None:
             if out is not None:
-                _atomic_write_text(
-                    _sample_path(out, rec.index), json.dumps(rec.to_json(key), indent=1)
-                )
+                for rec in recs:
+                    _atomic_write_text(
+                        _sample_path(out, rec.index), json.dumps(rec.to_json(key), indent=1)
+                    )
 
         new = map_samples(
-            _run_sample, jobs, executor, progress=progress, label="campaign", on_result=save
+            _run_chunk, chunks, executor, progress=progress,
+            label=f"campaign ({len(jobs)} samples, batches of ≤ {size})", on_result=save
         )
-    records = list(done.values()) + list(new)
+    records = list(done.values()) + [rec for recs in new for rec in recs]
     return CampaignResult.from_samples(
         records, settings, wall_time=time.perf_counter() - t_start, n_resumed=len(done)
     )
