@@ -4,7 +4,9 @@ The campaign: the shipped 1-DOF arm (urdf/spong_1dof.urdf), the paper's degree-3
 tracking controller designed on the nominal model, q_d = sin 5t, ±10 % parameter errors,
 ``--samples`` plants (default 200) of ``--t-final`` seconds (default 2 s) each.  Prints the
 wall time of each executor, its speed-up over the serial run, and checks that every
-sample's metrics and drawn parameters are bit-identical across executors.
+sample's drawn parameters are bit-identical across executors and its metrics equal to
+rounding (1e-12 relative: the samples run in lockstep batches whose size depends on the
+executor).
 
 Run:  python benchmarks/campaign_scaling.py              (200 plants, a few minutes)
       python benchmarks/campaign_scaling.py --samples 20 (quick)
@@ -34,11 +36,12 @@ from fjr_pin.sim.campaign import CampaignResult, monte_carlo  # noqa: E402
 
 
 def identical(a: CampaignResult, b: CampaignResult) -> bool:
-    keys = (*a.metric_names, *a.parameter_names, "success", "seed")
+    """Same plants, seeds and outcomes; the same metrics to rounding (1e-12 relative)."""
+    exact = (*a.parameter_names, "success", "seed")
     return a.metric_names == b.metric_names and all(
-        np.array_equal(a.table[k], b.table[k], equal_nan=k not in ("success", "seed"))
-        for k in keys
-    )
+        np.array_equal(a.table[k], b.table[k]) for k in exact
+    ) and all(np.allclose(a.table[k], b.table[k], rtol=1e-12, atol=1e-14, equal_nan=True)
+              for k in a.metric_names)
 
 
 def main(argv: list[str] | None = None) -> int:
