@@ -624,6 +624,15 @@ class ObserverBased(TrackingController):
         """The wrapped controller's held feedforward."""
         return self.inner.hold_feedforward(t, period)
 
+    def precompute_feedforward(self, times: NDArray[np.float64], period: float | None) -> None:
+        """The wrapped controller's feedforward precomputation."""
+        self.inner.precompute_feedforward(times, period)
+
+    def reference_rows(self, t: NDArray[np.float64], period: float | None,
+                       completed: bool) -> tuple[FloatArray, FloatArray]:
+        """The wrapped controller's x*, u* records."""
+        return self.inner.reference_rows(t, period, completed)
+
     def feedback(self, t: float, x: FloatArray, x_star: FloatArray) -> FloatArray:
         """The wrapped controller's feedback at a state (or an estimate)."""
         return self.inner.feedback(t, x, x_star)
