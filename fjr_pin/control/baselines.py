@@ -140,9 +140,15 @@ def _fast_damping(value: ArrayLike | str, robot: FlexibleJointRobot) -> FloatArr
 class _Composite(TrackingController):
     """Shared parts of the composite (slow + fast) laws."""
 
-    fast_damping: FloatArray
-    twist_reference: TwistReference
     _held_memo: dict[tuple[str, float, float | None], FloatArray]
+
+    def __init__(self, robot: FlexibleJointRobot, reference: Reference, *,
+                 fast_damping: ArrayLike | str, twist_reference: TwistReference,
+                 hold: HoldRule) -> None:
+        super().__init__(robot, reference, hold=hold)
+        self.fast_damping = _fast_damping(fast_damping, robot)
+        self.twist_reference = _check_twist_reference(twist_reference)
+        self._damping = robot.link_damping + robot.motor_damping  # D_l + D_m
 
     def _fast(self, x: FloatArray, x_star: FloatArray) -> FloatArray:
         """u_f = −K_v (θ̇ − q̇ − r), r = 0 or θ̇* − q̇_d."""
@@ -271,15 +277,13 @@ class CompositePID(ErrorIntegral, _Composite):
         twist_reference: TwistReference = "zero",
         hold: HoldRule = "average",
     ) -> None:
-        super().__init__(robot, reference, hold=hold)
+        super().__init__(robot, reference, fast_damping=fast_damping,
+                         twist_reference=twist_reference, hold=hold)
         self.proportional_gain = _gain(proportional_gain, "proportional_gain", robot, "1/s²")
         self.derivative_gain = _gain(derivative_gain, "derivative_gain", robot, "1/s")
         self.integral_gain = _gain(integral_gain, "integral_gain", robot, "1/s³")
-        self.fast_damping = _fast_damping(fast_damping, robot)
-        self.twist_reference = _check_twist_reference(twist_reference)
         if not np.any(self.integral_gain):
             self.name = "composite PD"
-        self._damping = robot.link_damping + robot.motor_damping
         self.reset()
 
     # ---------------------------------------------------------------- law
@@ -401,10 +405,9 @@ class CompositeHinf(_Composite):
         horizon: float | None = None,
         hold: HoldRule = "average",
     ) -> None:
-        super().__init__(robot, reference, hold=hold)
+        super().__init__(robot, reference, fast_damping=fast_damping,
+                         twist_reference=twist_reference, hold=hold)
         n = robot.n_joints
-        self.fast_damping = _fast_damping(fast_damping, robot)
-        self.twist_reference = _check_twist_reference(twist_reference)
         if not (isinstance(gamma_factor, (int, float)) and gamma_factor > 1.0
                 and math.isfinite(gamma_factor)):
             raise ParameterError(f"`gamma_factor` must be a finite number > 1, got {gamma_factor}")
@@ -422,7 +425,7 @@ class CompositeHinf(_Composite):
         Mbar = robot.mass_matrix(qbar) + np.diag(robot.motor_inertia)
         G = robot.rnea_derivatives(qbar, np.zeros(n), np.zeros(n))[0]
         Mi = np.linalg.inv(Mbar)
-        D = np.diag(robot.link_damping + robot.motor_damping)
+        D = np.diag(self._damping)
         A = np.block([[np.zeros((n, n)), np.eye(n)], [-Mi @ G, -Mi @ D]])
         B = np.vstack([np.zeros((n, n)), Mi])
         self.A, self.B = A, B
@@ -444,7 +447,6 @@ class CompositeHinf(_Composite):
         gain = np.linalg.solve(R, B.T @ self.riccati.P)
         gain.setflags(write=False)
         self.gain = gain
-        self._damping = robot.link_damping + robot.motor_damping
 
     def rigid_feedforward(self, t: ArrayLike) -> FloatArray:
         """τ_r(t) = (M(q_d) + J) q̈_d + C(q_d, q̇_d) q̇_d + g(q_d) + (D_l + D_m) q̇_d [N·m].
