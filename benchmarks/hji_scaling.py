@@ -10,8 +10,10 @@ unknowns × n.
 
 Run:  python benchmarks/hji_scaling.py                   (all cases; minutes)
       python benchmarks/hji_scaling.py --quick           (n = 28, degree 4, and feedback)
-      python benchmarks/hji_scaling.py --cases hji28d4 hjb64d3 --json runs.jsonl
-``--json`` appends one JSON row per case (commit, machine, aba calibration, figures).
+      python benchmarks/hji_scaling.py --cases hji28d4 hjb64d3 --feedback
+Every run appends one line to ``benchmarks/history.jsonl`` (commit, machine and load, the
+``pin.aba`` calibration of each case, the figures); ``--json FILE`` also appends one row
+per case to ``FILE``.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _util import isolated, table  # noqa: E402
+from _util import append_history, isolated, table  # noqa: E402
 
 # name: (links, degree, gamma: "2x" = 2γ*, "inf" = HJB; target kind, target value)
 CASES: dict[str, tuple[int, int, str, str, float]] = {
@@ -111,7 +113,9 @@ def feedback_timing(links: int = 7, degree: int = 3, reps: int = 20000) -> dict[
     import fjr_pin as fp
 
     robot = fp.FlexibleJointRobot.planar_chain(links, stiffness=100.0, motor_inertia=0.1)
-    x0, u0 = robot.equilibrium(np.zeros(links))
+    # the cases' equilibrium: at q = 0 the chain's degree-2 terms vanish by symmetry and the
+    # Taylor accuracy check refuses degree 3
+    x0, u0 = robot.equilibrium(np.full(links, 0.2))
     sys_ = robot.taylor(x0, u0, degree)
     gamma = 2.0 * fp.optimal_gamma(sys_)
     design = fp.solve_hji(fp.HinfProblem(sys_, gamma), degree=degree)
@@ -167,6 +171,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="only n = 28, degree 4, and feedback")
     ap.add_argument("--cases", nargs="*", choices=sorted(CASES), help="cases to run")
     ap.add_argument("--no-feedback", action="store_true", help="skip the feedback(x) timing")
+    ap.add_argument("--feedback", action="store_true",
+                    help="time feedback(x) also when --cases is given")
     ap.add_argument("--json", type=Path, help="append one JSON row per case to this file")
     args = ap.parse_args(argv)
     names = args.cases or (QUICK if args.quick else list(CASES))
@@ -202,13 +208,15 @@ def main(argv: list[str] | None = None) -> int:
         ("case", "case"), ("n", "n"), ("top_s", "top degree [s]"),
         ("top_ns_per_unknown_n", "ns / (N_k·n)"), ("top_aba_per_unknown_n", "aba / (N_k·n)"),
     ]))
-    if not (args.no_feedback or args.cases):
+    if args.feedback or not (args.no_feedback or args.cases):
         fb = isolated(feedback_timing)
         print()
         print(table([fb], [("n", "n"), ("degree", "degree"), ("feedback_us", "feedback(x) [µs]"),
                            ("aba_us", "pin.aba [µs]"), ("ratio", "ratio"), ("target", "target"),
                            ("met", "met")]))
         rows.append({"case": "feedback28d3", **fb})
+    append_history("hji_scaling", rows,
+                   calibration={str(r["case"]): float(r["aba_us"]) for r in rows if "aba_us" in r})
     if args.json:
         from fjr_pin._io import atomic_write_text
 
