@@ -53,6 +53,10 @@ def test_design_output_has_no_negative_zeros(capsys) -> None:  # type: ignore[no
         (["design", "spong_1dof", "--gamma", "0.5", "--quiet"], r"γ\* = .*`--gamma auto`"),
         (["design", "spong_1dof", "--stiffness", "-3", "--quiet"], "`--stiffness` must be"),
         (["design", "spong_1dof", "--q", "0,0", "--quiet"], "--q"),
+        # options in the words of the command line, the TOML key as a key
+        (["simulate", "panda", "--reference", "sin:0.1:1", "--t-final", "1", "--out", "x"],
+         r"pass `--stiffness` or write a file 'panda\.toml' beside the URDF with the key "
+         r"`stiffness`"),
     ],
 )
 def test_user_errors_are_one_line_and_exit_2(argv, match, capsys) -> None:  # type: ignore[no-untyped-def]

@@ -74,7 +74,10 @@ def cli_words(exc: BaseException, command: str | None) -> str:
             )
         text = text.replace(" in '<command line>'", "").replace(" of '<command line>'", "")
         text = text.replace("[reference]", "`--reference`")
-        text = re.sub(r"`([A-Za-z_][A-Za-z0-9_.]*)`",
+        text = re.sub(r"`([A-Za-z_][A-Za-z0-9_]*)=`",
+                      lambda m: f"`{_OPTION_OF.get(m.group(1), m.group(1) + '=')}`", text)
+        # a TOML key stays a key ("write a file ... with the key `stiffness`")
+        text = re.sub(r"(?<!key )`([A-Za-z_][A-Za-z0-9_.]*)`",
                       lambda m: f"`{_OPTION_OF.get(m.group(1), m.group(1))}`", text)
         text = re.sub(r"\s*\(try `fp\.[^`]*`\)", "", text)
         text = re.sub(r"(?<![`\w-])control_period(?![`\w])", "`--control-period`", text)
