@@ -8,7 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fjr_pin.control import CompositePID, Controller, HinfTrackingController, MotorPD
+from fjr_pin.control import (
+    CompositeHinf,
+    CompositePID,
+    Controller,
+    HinfTrackingController,
+    MotorPD,
+)
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.reference import Sinusoid
@@ -87,6 +93,20 @@ def test_mixed_controllers_states_and_a_diverging_loop(spong, ref, hinf):
         c1 = CompositePID(spong, ref) if c is pid else c
         _agree(simulate(spong, c1, T, x0=x0, **kw), b)
     assert batch[2].t_fail is not None and batch[2].t_fail < T
+
+
+@pytest.mark.parametrize("twist", ["zero", "desired"])
+def test_composite_hinf_batched_law_equals_single_runs(twist):
+    """CompositeHinf's stacked law (one matrix product per sample for the batch) gives each
+    loop its one-at-a-time run, on a 2-DOF arm with coupled gains, two plants."""
+    robot = FlexibleJointRobot.from_urdf(URDF_DIR / "yang_fu_2dof.urdf")
+    ref2 = Sinusoid([0.5, 0.4], 2.0, offset=[1.0, 1.2])
+    c = CompositeHinf(robot, ref2, twist_reference=twist)
+    x0 = c.desired(0.0)[0] + 0.05
+    plants = [robot, robot.perturbed(0.1, seed=1)]
+    batch = simulate_batch(plants, c, T, np.tile(x0, (2, 1)), torque_limit=60.0)
+    for p, b in zip(plants, batch, strict=True):
+        _agree(simulate(p, c, T, x0=x0, torque_limit=60.0), b)
 
 
 def test_a_loop_does_not_depend_on_its_batch(spong, hinf):

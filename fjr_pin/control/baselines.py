@@ -69,7 +69,13 @@ from fjr_pin._validation import (
     readonly,
     weight_matrix,
 )
-from fjr_pin.control.base import ErrorIntegral, HoldRule, TrackingController, hold_nodes
+from fjr_pin.control.base import (
+    ErrorIntegral,
+    HoldRule,
+    SampledLaw,
+    TrackingController,
+    hold_nodes,
+)
 from fjr_pin.control.hinf import HinfTrackingController, reference_mean_position
 from fjr_pin.exceptions import ArgumentError, ParameterError
 from fjr_pin.hinf.riccati import game_riccati, gamma_star
@@ -465,6 +471,31 @@ class CompositeHinf(_Composite):
         err = x[:2 * n] - x_star[:2 * n]
         ff = self._held("rigid", t, period, self.rigid_feedforward)
         return ff - self.gain @ err + self._fast(x, x_star)
+
+    def sampled_law(self, times: NDArray[np.float64], periods: NDArray[np.float64]
+                    ) -> SampledLaw:
+        """The law on stacked states: one matrix product per sample for the whole batch.
+
+        ``U = u_ff,k − (X_{q,q̇} − x*_{q,q̇}(t_k)) Gᵀ − (Ẋ_θ − Ẋ_q − r_k) K_v`` with the
+        held rigid feedforward u_ff,k of every interval precomputed (the law has no
+        state, so B loops share it); row by row it equals :meth:`sampled`.
+        """
+        self.prepare(times, float(periods[0]) if periods.size else None)
+        n = self.n_joints
+        ts, ps = times.tolist(), periods.tolist()
+        ff = np.array([self._held("rigid", t, p, self.rigid_feedforward)
+                       for t, p in zip(ts, ps, strict=True)]).reshape(len(ts), n)
+        xs = np.array([self.desired(t)[0] for t in ts]).reshape(len(ts), 4 * n)
+        r = (xs[:, 3 * n:] - xs[:, n:2 * n] if self.twist_reference == "desired"
+             else np.zeros((len(ts), n)))
+        GT, Kv = np.ascontiguousarray(self.gain.T), self.fast_damping
+
+        def law(k: int, X: NDArray[np.float64]) -> NDArray[np.float64]:
+            U = np.asarray(ff[k] - (X[:, :2 * n] - xs[k, :2 * n]) @ GT, dtype=float)
+            U -= Kv * (X[:, 3 * n:] - X[:, n:2 * n] - r[k])
+            return U
+
+        return law
 
     def describe(self) -> dict[str, Any]:
         """Parameters for reports.
