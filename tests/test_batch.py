@@ -109,6 +109,18 @@ def test_composite_hinf_batched_law_equals_single_runs(twist):
         _agree(simulate(p, c, T, x0=x0, torque_limit=60.0), b)
 
 
+def test_rejected_steps_row_by_row_match_single_runs(spong, hinf):
+    """A much stiffer plant (k × 400) among ordinary ones forces sub-steps, rejections and
+    a divergence in its row only: every loop keeps its one-at-a-time step sequence."""
+    stiff = spong.scaled({"stiffness": 400.0})
+    plants = [spong, stiff, spong.perturbed(0.1, seed=2)]
+    x0 = hinf.desired(0.0)[0] + np.array([0.3, 0.0, 0.2, 0.0])
+    batch = simulate_batch(plants, hinf, T, np.tile(x0, (3, 1)))
+    assert batch[1].n_rejected > 0 and batch[0].n_rejected == 0
+    for p, b in zip(plants, batch, strict=True):
+        _agree(simulate(p, hinf, T, x0=x0), b)
+
+
 def test_a_loop_does_not_depend_on_its_batch(spong, hinf):
     """The same loop alone and among others gives the same result (to rounding)."""
     x0 = hinf.desired(0.0)[0] + np.array([0.3, 0.0, 0.1, 0.0])

@@ -436,45 +436,54 @@ def run_lockstep(
                 t = np.where(last, t, t + hh)
                 rejected[:] = False
             else:
-                for r in L:
-                    e_r = float(en[r])
-                    b = ids[r]
-                    if e_r <= 1.0:
-                        n_steps[b] += 1
-                        fac_r = _FAC_MAX if e_r == 0.0 else min(
-                            _FAC_MAX, max(_FAC_MIN, _SAFETY * e_r**expo))
-                        if rejected[r]:
-                            fac_r = min(fac_r, 1.0)
-                        hn = min(float(hh[r]) * fac_r, hmax)
-                        Y[r] = ynew[r]
-                        KY[0, r] = ynew[r]
-                        KY[1, r] = KY[S, r]
-                        amax_r = float(an[r].max())
-                        if not amax_r <= thr:
-                            tf_ = t1 if last[r] else float(t[r] + hh[r])
-                            end(int(r), "diverged", tf_, amax=amax_r, thr=thr)
-                            live[r] = False
-                        elif last[r]:
-                            hs[r] = min(max(hs[r], hn), hmax) if hh[r] < hs[r] else hn
-                            live[r] = False
-                        else:
-                            t[r] += hh[r]
-                            hs[r] = hn
-                            rejected[r] = False
-                    else:
-                        n_rej[b] += 1
-                        rejected[r] = True
-                        ok = math.isfinite(e_r)
-                        hs[r] = float(hh[r]) * (max(_FAC_MIN, _SAFETY * e_r**expo) if ok
-                                                else _FAC_MIN)
-                        if hs[r] < hmin:
-                            if ok:
-                                end(int(r), "step_underflow", float(t[r]), hs=float(hs[r]),
+                # some row rejects: accept/reject row by row, as arrays
+                e = en[L]
+                acc = e <= 1.0
+                A, R = L[acc], L[~acc]
+                if A.size:
+                    eA = e[acc]
+                    with np.errstate(divide="ignore"):
+                        facA = np.where(eA == 0.0, _FAC_MAX, np.minimum(
+                            _FAC_MAX, np.maximum(_FAC_MIN, _SAFETY * eA**expo)))
+                    facA = np.where(rejected[A], np.minimum(facA, 1.0), facA)
+                    hn = np.minimum(hh[A] * facA, hmax)
+                    n_steps[ids[A]] += 1
+                    Y[A] = ynew[A]
+                    KY[0, A] = ynew[A]
+                    KY[1, A] = KY[S, A]
+                    amaxA = an[A].max(axis=1)
+                    good = amaxA <= thr
+                    for ra, am in zip(A[~good].tolist(), amaxA[~good].tolist(), strict=True):
+                        tf_ = t1 if last[ra] else float(t[ra] + hh[ra])
+                        end(ra, "diverged", tf_, amax=am, thr=thr)
+                        live[ra] = False
+                    fin = good & last[A]
+                    rl, hl = A[fin], hn[fin]
+                    hs[rl] = np.where(hh[rl] < hs[rl], np.minimum(np.maximum(hs[rl], hl), hmax),
+                                      hl)
+                    live[rl] = False
+                    mid = good & ~last[A]
+                    rm = A[mid]
+                    t[rm] += hh[rm]
+                    hs[rm] = hn[mid]
+                    rejected[rm] = False
+                if R.size:
+                    eR = e[~acc]
+                    n_rej[ids[R]] += 1
+                    rejected[R] = True
+                    ok = np.isfinite(eR)
+                    with np.errstate(invalid="ignore", over="ignore"):
+                        facR = np.where(ok, np.maximum(_FAC_MIN, _SAFETY * eR**expo), _FAC_MIN)
+                    hs[R] = hh[R] * facR
+                    for rj, e_r, ok_r in zip(R.tolist(), eR.tolist(), ok.tolist(), strict=True):
+                        if hs[rj] < hmin:
+                            if ok_r:
+                                end(rj, "step_underflow", float(t[rj]), hs=float(hs[rj]),
                                     en=e_r)
                             else:
-                                end(int(r), "diverged_nonfinite", float(t[r]),
-                                    hs=float(hs[r]))
-                            live[r] = False
+                                end(rj, "diverged_nonfinite", float(t[rj]),
+                                    hs=float(hs[rj]))
+                            live[rj] = False
             if o.wall_limit is not None and (it & 63) == 0 and perf() - o.t_start > o.wall_limit:
                 stop_all = True
                 for r in np.flatnonzero(live):
@@ -525,10 +534,10 @@ def run_lockstep(
     # loops that completed: the end state (the input is the last held one)
     tk = float(times[k + 1])
     Y = plant.src[cur]
-    for r, b in enumerate(ids):
+    for re_, b in enumerate(ids.tolist()):
         n_rec[b] = r_common
-        X_rec[b, r_common], U_rec[b, r_common], T_last[b] = Y[r], U_prev[r], tk
-        we = w_at(np.array([tk]), None if WH is None else WH[r : r + 1])
+        X_rec[b, r_common], U_rec[b, r_common], T_last[b] = Y[re_], U_prev[re_], tk
+        we = w_at(np.array([tk]), None if WH is None else WH[re_ : re_ + 1])
         if we is not None:
             W_rec[b, r_common] = we[0]
         n_rec[b] += 1
