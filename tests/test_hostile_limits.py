@@ -528,3 +528,23 @@ def test_the_hji_time_estimate_is_closed_form_and_agrees_with_exact_counts():
     assert time.perf_counter() - t0 < 1.0
     # the default 10-minute budget: n = 28 at degree 6 (≈ 5.5 min) passes, degree 8 does not
     assert estimate_seconds(28, 6) < 600.0 < estimate_seconds(28, 8)
+
+
+def test_a_high_degree_design_on_the_command_line_is_refused_before_the_expansion(
+        tmp_path, monkeypatch):
+    """`fjr-pin design` of a 7-link chain (n = 28) at degree 8: exit 2 in seconds, before the
+    (minutes-long) Taylor expansion, with the estimate (about 5.46 h) and the fix."""
+    from fjr_pin.robot.chains import write_planar_chain
+
+    monkeypatch.delenv("FJR_PIN_TIME_LIMIT", raising=False)
+    write_planar_chain(tmp_path / "seven.urdf", 7)
+    t0 = time.perf_counter()
+    status, err = _cli(tmp_path, monkeypatch, "design", "seven.urdf", "--degree", "8",
+                       "--stiffness", "100", "--motor-inertia", "0.1", "--quiet")
+    assert time.perf_counter() - t0 < 10.0
+    assert status == 2
+    assert err == (
+        "fjr-pin: error: the degrees 3..9 of a degree-8 design with n = 28 states would take "
+        "about 5.46 h (an estimate made before starting), more than the 10 min allowed; lower "
+        "`--degree`, or raise the limit (the environment variable FJR_PIN_TIME_LIMIT=SECONDS; "
+        "inf for none)\n")

@@ -121,13 +121,18 @@ def cmd_design(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from fjr_pin.hinf.hji import HinfProblem, solve_hji
+    from fjr_pin._memory import check_time
+    from fjr_pin.hinf.hji import HinfProblem, estimate_seconds, solve_hji
     from fjr_pin.hinf.riccati import GAMMA_STAR_TESTS, check_riccati_time
 
     robot = _load(args)
     # sized before the Taylor expansion: this command always bisects for γ*
     check_riccati_time(robot.nx, GAMMA_STAR_TESTS + 4, None,
                        f"a design for {robot.name} (γ* bisection and Riccati solve)")
+    if args.degree >= 2:
+        check_time(estimate_seconds(robot.nx, args.degree), None,
+                   f"the degrees 3..{args.degree + 1} of a degree-{args.degree} design with "
+                   f"n = {robot.nx} states", fix="lower `--degree`")
     n = robot.n_joints
     q = np.zeros(n) if args.q is None else np.asarray(args.q)
     if q.shape != (n,):
