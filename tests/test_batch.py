@@ -162,3 +162,25 @@ def test_bad_arguments(spong, hinf, args, exception, match):
     with pytest.raises(exception, match=match):
         simulate_batch(kw.pop("plants"), kw.pop("controllers"), kw.pop("t_final"),
                        kw.pop("x0s"), **kw)
+
+
+def test_integral_action_and_torque_limit_of_the_controller_act_in_a_batch(spong, ref):
+    """An H∞ controller with integral action and its own torque limit, shared by two
+    loops from an initial motor error: ξ advances and u is clipped in each loop of the batch as
+    in its one-at-a-time run (the limit is active at the start)."""
+    probe = HinfTrackingController(spong, ref, degree=1, progress=False)
+    limit = 1.2 * float(probe.feedforward_peak()[0])
+    ctrl = HinfTrackingController(spong, ref, degree=1, integral_action=True,
+                                  torque_limit=limit, progress=False)
+    plants = [spong.perturbed(0.1, seed=s) for s in range(2)]
+    x0 = ctrl.desired(0.0)[0] + np.array([0.0, 0.0, 0.3, 0.0])  # a motor offset
+    batch = simulate_batch(plants, ctrl, T, x0)
+    for p, b in zip(plants, batch, strict=True):
+        single = simulate(p, ctrl, T, x0=x0)
+        assert single.metrics["u_linf"] == pytest.approx(limit)
+        _agree(single, b)
+    lim_only = HinfTrackingController(spong, ref, degree=1, torque_limit=limit, progress=False)
+    assert lim_only.batch_safe and not ctrl.batch_safe
+    b = simulate_batch(spong, lim_only, T, x0)[0]
+    _agree(simulate(spong, lim_only, T, x0=x0), b)
+    assert b.metrics["u_linf"] == pytest.approx(limit)

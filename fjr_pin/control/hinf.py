@@ -41,7 +41,7 @@ import math
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._memory import check_memory
 from fjr_pin._progress import progress as _progress
@@ -55,7 +55,7 @@ from fjr_pin.control.auto_penalty import (
     effort_limits,
     shape_input_weight,
 )
-from fjr_pin.control.base import ErrorIntegral, HoldRule
+from fjr_pin.control.base import Controller, ErrorIntegral, HoldRule, SampledLaw
 from fjr_pin.control.sampled import check_designs
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.hinf.hji import HinfDesign, HinfProblem, estimate_memory, solve_hji
@@ -152,6 +152,14 @@ def reference_mean_position(reference: Reference, horizon: float | None = None) 
         length = 10.0
     ts = np.linspace(0.0, length, 257)[:-1]
     return np.asarray(reference.derivatives(ts)[0].mean(axis=0), dtype=float)
+
+
+def _clipped(law: SampledLaw, limit: FloatArray) -> SampledLaw:
+    """``law`` with its inputs clipped to ±``limit`` [N·m]."""
+    def clipped(k: int, X: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.clip(law(k, X), -limit, limit)
+
+    return clipped
 
 
 def _key(robot: FlexibleJointRobot, x0: FloatArray, u0: FloatArray, degree: int,
@@ -316,6 +324,7 @@ class HinfTrackingController(ErrorIntegral):
         self.degree = int(degree)
         self.schedule: Schedule = schedule
         self.integral_action = bool(integral_action)
+        self.batch_safe = not self.integral_action  # ξ evolves during a run
         check_memory(estimate_memory((5 if self.integral_action else 4) * n, self.degree, n,
                                      2 * n), None,
                      f"a degree-{self.degree} design of a {n}-joint robot")
@@ -505,6 +514,19 @@ class HinfTrackingController(ErrorIntegral):
     def _advance_state(self, t: float, x: FloatArray) -> None:
         n = self.n_joints
         self._advance(t, x[:n] - self.desired(t)[0][:n])
+
+    def sampled_law(self, times: NDArray[np.float64], periods: NDArray[np.float64]
+                    ) -> SampledLaw:
+        """The batched law with the integral and the torque limit of :meth:`sampled`.
+
+        With integral action :meth:`sampled` runs row by row (ξ advances; such a controller
+        is not :attr:`batch_safe`); with a torque limit the batched law is clipped to it.
+        """
+        if self.integral_action:
+            return Controller.sampled_law(self, times, periods)
+        law = super().sampled_law(times, periods)
+        return _clipped(law, self.torque_limit) if np.any(np.isfinite(self.torque_limit)) \
+            else law
 
     def _saturate(self, u: FloatArray) -> FloatArray:
         """Clip to ±torque_limit and remember the excess u − sat(u) for the anti-windup."""
