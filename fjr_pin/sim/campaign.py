@@ -410,14 +410,19 @@ def _takes_two(fn: Callable[..., Any]) -> bool:
     return count >= 2
 
 
+def _job_plant(job: _Job) -> tuple[FlexibleJointRobot, dict[str, list[float]]]:
+    """Sample ``job.index``'s plant and its drawn parameter factors (JSON-ready)."""
+    kwargs = {} if job.parameters is None else {"parameters": job.parameters}
+    plant = job.robot.perturbed(job.relative, seed=job.seed, **kwargs)
+    return plant, {k: [float(x) for x in v] for k, v in (plant.perturbation or {}).items()}
+
+
 def _run_sample(job: _Job) -> SampleRecord:
     """Draw plant ``job.index``, (build and) copy the controller, simulate, record."""
     from fjr_pin.sim.simulate import simulate
 
     t0 = time.perf_counter()
-    kwargs = {} if job.parameters is None else {"parameters": job.parameters}
-    plant = job.robot.perturbed(job.relative, seed=job.seed, **kwargs)
-    pert = {k: [float(x) for x in v] for k, v in (plant.perturbation or {}).items()}
+    plant, pert = _job_plant(job)
     try:
         if job.design == "plant":
             ctrl = _build_controller(job.controller, plant, job.reference)
@@ -460,9 +465,7 @@ def _run_chunk(jobs: Sequence[_Job]) -> list[SampleRecord]:
     ready: list[tuple[_Job, FlexibleJointRobot, Any, dict[str, list[float]]]] = []
     shared = None
     for job in jobs:
-        kwargs = {} if job.parameters is None else {"parameters": job.parameters}
-        plant = job.robot.perturbed(job.relative, seed=job.seed, **kwargs)
-        pert = {k: [float(x) for x in v] for k, v in (plant.perturbation or {}).items()}
+        plant, pert = _job_plant(job)
         try:
             if job.design == "plant":
                 ctrl = _build_controller(job.controller, plant, job.reference)

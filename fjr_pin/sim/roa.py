@@ -41,16 +41,15 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from fjr_pin._validation import readonly
+from fjr_pin._validation import FloatArray, readonly
 from fjr_pin.exceptions import ParameterError
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.control.base import TrackingController
     from fjr_pin.robot.model import FlexibleJointRobot
 
-FloatArray = NDArray[np.float64]
 
 __all__ = [
     "RegionOfAttraction",
