@@ -352,7 +352,7 @@ def _robustness(st: _Study) -> None:
     plants5 += [(f"random (seed {1000 + i})", robot.perturbed(0.1, seed=1000 + i))
                 for i in range(opt.monte_carlo)]
     designs5: list[tuple[str, HinfTrackingController, SimulationResult]] = [
-        ("default z = [x; u] (d=3)", st.ctrls["nonlinear H∞ (d=3)"],
+        ("paper's z = [x; u] (d=3)", st.ctrls["nonlinear H∞ (d=3)"],
          st.small["nonlinear H∞ (d=3)"])]
     if st.weighted is not None:
         designs5.append(("paper's weighted z = [10⁴x1, 100x2, 100x3, 100x4, u] (d=3)",
@@ -400,7 +400,7 @@ def _robustness(st: _Study) -> None:
               "; ".join(f"{lab}: worst ‖e‖₂ {w['e_l2']:.4g} vs nominal {nom['e_l2']:.4g} "
                         f"(×{w['e_l2'] / nom['e_l2']:.3g}) — {v}"
                         for lab, (v, nom, w) in judged.items())
-              + f"; verdict from the {'weighted' if len(designs5) > 1 else 'default'} design "
+              + f"; verdict from the {'weighted' if len(designs5) > 1 else 'unweighted'} design "
               "(paper: ‖e‖₂ 0.17, ‖e‖∞ 0.44)")
 
 
