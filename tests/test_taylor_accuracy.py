@@ -87,3 +87,26 @@ def test_accurate_degree_passes_silently(yang_fu):
 def test_bad_policy_arguments(spong, kw, match):
     with pytest.raises(fp.ParameterError, match=match):
         robot_taylor(spong, np.zeros(4), np.zeros(1), 3, **kw)
+
+
+def test_zero_odd_degree_below_the_first_resolved_one_is_judged_against_the_constant():
+    """M⁻¹(q) of a planar chain at q = 0: its degree-1 part is zero by symmetry (size at
+    round-off), degree 2 is resolved.  The degree-1 error is judged against the resolved
+    constant term, not against its own round-off-sized coefficient."""
+    from fjr_pin.robot.taylor import relative_errors
+
+    sizes = [5.82, 3.4e-13, 25.5]
+    errors = [8.7e-9, 2.0e-7, 1.6e-5]
+    rel = relative_errors(sizes, errors)
+    assert rel[1] == pytest.approx(2.0e-7 / 5.82)
+    assert rel[2] == pytest.approx(1.6e-5 / 25.5)
+    # without a resolved constant there is no base: the unresolved degree stays refused
+    assert relative_errors([1e-20, 3.4e-13, 25.5], [1e-18, 2.0e-7, 1.6e-5])[1] > 1e3
+
+
+def test_planar_chain_degree_3_design_at_the_symmetric_point():
+    """The 7-joint planar chain at q = 0 (odd terms of M⁻¹ zero by symmetry) expands to
+    degree 3 within the default tolerance."""
+    chain = fp.FlexibleJointRobot.planar_chain(7, stiffness=100.0, motor_inertia=0.1)
+    sys_ = robot_taylor(chain, np.zeros(28), np.zeros(7), 3)
+    assert sys_.degree == 3

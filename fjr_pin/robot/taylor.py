@@ -233,7 +233,9 @@ def relative_errors(sizes: list[float], errors: list[float]) -> list[float]:
     :math:`s_k r^{m-k}` extrapolated from the last resolved lower degree ``k`` with the
     geometric decay ``r`` of the resolved sizes.  A polynomial with no resolved
     non-constant degree (M⁻¹ of a 1-DOF arm, which is constant) is judged against its
-    largest coefficient.
+    largest coefficient.  An unresolved degree below every resolved non-constant one (the
+    odd terms of M⁻¹(q) at a symmetric q, say) is judged against the envelope from the
+    constant term :math:`s_0 r^m` when the constant is resolved.
     """
     tiny = 1e-300
     d = len(sizes) - 1
@@ -243,9 +245,10 @@ def relative_errors(sizes: list[float], errors: list[float]) -> list[float]:
         return [e / ref for e in errors]
     k0, k1 = resolved[0], resolved[-1]
     r = (sizes[k1] / sizes[k0]) ** (1.0 / (k1 - k0)) if k1 > k0 else 1.0
+    base0 = [0] if sizes[0] > 10.0 * errors[0] else []
     out = []
     for m in range(d + 1):
-        lower = [k for k in resolved if k < m]
+        lower = [k for k in resolved if k < m] or (base0 if m > 0 else [])
         if m in resolved or m == 0 or not lower:
             env = sizes[m]
         else:
