@@ -13,12 +13,19 @@ Applying the feedforward ``u*(t_k)`` there makes the held input lag the desired 
 :meth:`TrackingController.sampled` therefore applies the *interval-average*
 feedforward (Simpson's rule on ``u*(t_k)``, ``u*(t_k + h/2)``, ``u*(t_k + h)``)
 plus the feedback on ``x_k − x*(t_k)``; ``hold="start"`` restores the naive law.
+
+Controllers of one design robot and one reference object share their feedforward
+memo (x*, u* by time, the feedforward table, the held feedforward by hold rule, time and
+period; :func:`shared_feedforward`): a gain search that builds many controllers, or the
+per-loop copies of a stateful controller in a batch, compute the trajectory once.
 """
 
 from __future__ import annotations
 
 import abc
+import weakref
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
@@ -111,6 +118,41 @@ class Controller(abc.ABC):
         )
 
 
+@dataclass
+class FeedforwardMemo:
+    """The feedforward memo of one (design robot, reference) pair, shared by controllers.
+
+    ``states``: ``t -> (x*(t), u*(t))``; ``table``: the :class:`FeedforwardTable` covering
+    the times asked so far; ``held``: ``(hold rule, t, h) -> held feedforward``.
+    """
+
+    states: dict[float, tuple[FloatArray, FloatArray]] = field(default_factory=dict)
+    table: FeedforwardTable | None = None
+    held: dict[tuple[str, float, float], FloatArray] = field(default_factory=dict)
+    #: other hold-rule averages, ``(kind, hold rule, t, h) -> value`` (e.g. q̈_d, rigid u*)
+    averages: dict[tuple[str, str, float, float | None], FloatArray] = field(
+        default_factory=dict)
+
+
+_MEMOS: weakref.WeakKeyDictionary[Any, weakref.WeakKeyDictionary[Any, FeedforwardMemo]] = (
+    weakref.WeakKeyDictionary())
+
+
+def shared_feedforward(robot: FlexibleJointRobot, reference: Reference) -> FeedforwardMemo:
+    """The memo shared by every controller of ``robot`` (the design model) and ``reference``.
+
+    Keyed by the two objects themselves (weakly: the memo goes with them); robots and
+    references are immutable, so equal keys mean equal trajectories.
+    """
+    per_robot = _MEMOS.get(robot)
+    if per_robot is None:
+        per_robot = _MEMOS[robot] = weakref.WeakKeyDictionary()
+    memo = per_robot.get(reference)
+    if memo is None:
+        memo = per_robot[reference] = FeedforwardMemo()
+    return memo
+
+
 class TrackingController(Controller):
     """A controller that tracks a joint reference with the design model's feedforward.
 
@@ -136,9 +178,8 @@ class TrackingController(Controller):
         self.reference = as_reference(reference, robot.n_joints)
         self.hold: HoldRule = hold
         self._inverse = InverseDynamics(robot)
-        self._cache: dict[float, tuple[FloatArray, FloatArray]] = {}
-        self._hold: dict[tuple[float, float], FloatArray] = {}
-        self._table: FeedforwardTable | None = None
+        self._ff = shared_feedforward(robot, self.reference)
+        self._cache = self._ff.states
 
     # ------------------------------------------------------------ feedforward
     def desired(self, t: float) -> tuple[FloatArray, FloatArray]:
@@ -176,14 +217,15 @@ class TrackingController(Controller):
         xs = us = None
         if todo.size > 64:
             try:
-                if self._table is None or not (
-                    self._table.period
-                    or (self._table.edges[0] <= todo.min() and todo.max() <= self._table.edges[-1])
+                table = self._ff.table
+                if table is None or not (
+                    table.period
+                    or (table.edges[0] <= todo.min() and todo.max() <= table.edges[-1])
                 ):
-                    self._table = FeedforwardTable(
+                    table = self._ff.table = FeedforwardTable(
                         self._inverse, self.reference, float(todo.min()), float(todo.max())
                     )
-                xs, us = self._table(todo)
+                xs, us = table(todo)
             except (ArithmeticError, ValueError):
                 xs = us = None
         if xs is None or us is None:
@@ -199,8 +241,9 @@ class TrackingController(Controller):
 
         ``Σ_i w_i u*(t + s_i)`` over the nodes and weights of :func:`hold_nodes`.
         """
-        key = (float(t), float(period))
-        hit = self._hold.get(key)
+        key = (self.hold, float(t), float(period))
+        held = self._ff.held
+        hit = held.get(key)
         if hit is None:
             ts, wts = hold_nodes(self.hold, t, period)
             if ts.size == 1:
@@ -208,9 +251,9 @@ class TrackingController(Controller):
             else:
                 hit = cast(FloatArray, sum(w * self.desired(float(ti))[1]
                                            for ti, w in zip(ts, wts, strict=True)))
-            if len(self._hold) > 200_000:
-                self._hold.clear()
-            self._hold[key] = hit
+            if len(held) > 200_000:
+                held.clear()
+            held[key] = hit
         return hit
 
     def reference_rows(self, t: NDArray[np.float64], period: float | None,

@@ -55,7 +55,7 @@ older *same effort budget* rule of the 1-DOF study.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
@@ -146,8 +146,6 @@ def _fast_damping(value: ArrayLike | str, robot: FlexibleJointRobot) -> FloatArr
 class _Composite(TrackingController):
     """Shared parts of the composite (slow + fast) laws."""
 
-    _held_memo: dict[tuple[str, float, float | None], FloatArray]
-
     def __init__(self, robot: FlexibleJointRobot, reference: Reference, *,
                  fast_damping: ArrayLike | str, twist_reference: TwistReference,
                  hold: HoldRule) -> None:
@@ -172,19 +170,34 @@ class _Composite(TrackingController):
               value: Callable[[FloatArray], FloatArray]) -> FloatArray:
         """Hold-rule average ``Σ_i w_i value(t_i)`` over ``[t, t + period)``, memoised.
 
-        ``value`` maps the node times (m,) to rows (m, n) (e.g. q̈_d, or the rigid
-        feedforward); the memo is keyed by ``(kind, t, period)``, so the B loops of a batch
-        at one sample share one evaluation.
+        ``value`` maps node times (m,) to rows (m, n) (q̈_d, or the rigid feedforward: a
+        function of the design robot and the reference only); the memo is the one shared
+        by every controller of this robot and reference (``kind`` names the quantity), so
+        the B loops of a batch, and the candidates of a gain search, share one evaluation.
         """
-        memo = getattr(self, "_held_memo", None)
-        if memo is None or len(memo) > 200_000:
-            memo = self._held_memo = {}
-        key = (kind, t, period)
-        hit = memo.get(key)
-        if hit is None:
-            ts, wts = hold_nodes(self.hold, t, period)
-            hit = memo[key] = np.asarray(wts @ value(ts), dtype=float)
-        return hit
+        return np.asarray(self._held_many(kind, [t], [period], value)[0], dtype=float)
+
+    def _held_many(self, kind: str, times: Sequence[float], periods: Sequence[float | None],
+                   value: Callable[[FloatArray], FloatArray]) -> FloatArray:
+        """Return :meth:`_held` at many (t, period) at once.
+
+        ``value`` is called once, on every node time not yet in the memo.
+        """
+        memo = self._ff.averages
+        if len(memo) > 400_000:
+            memo.clear()
+        keys = [(kind, self.hold, float(t), None if p is None else float(p))
+                for t, p in zip(times, periods, strict=True)]
+        todo = list(dict.fromkeys(k for k in keys if k not in memo))
+        if todo:
+            nodes = [hold_nodes(self.hold, k[2], k[3]) for k in todo]
+            rows = np.asarray(value(np.concatenate([ts for ts, _ in nodes])), dtype=float)
+            rows = rows.reshape(-1, self.n_joints)
+            at = 0
+            for k, (ts, wts) in zip(todo, nodes, strict=True):
+                memo[k] = wts @ rows[at : at + ts.size]
+                at += ts.size
+        return np.array([memo[k] for k in keys]).reshape(len(keys), self.n_joints)
 
     def feedback(self, t: float, x: FloatArray, x_star: FloatArray) -> FloatArray:
         """``u(t, x) − u*(t)``: the composite law expressed as u* + α (no side effects)."""
@@ -483,8 +496,7 @@ class CompositeHinf(_Composite):
         self.prepare(times, float(periods[0]) if periods.size else None)
         n = self.n_joints
         ts, ps = times.tolist(), periods.tolist()
-        ff = np.array([self._held("rigid", t, p, self.rigid_feedforward)
-                       for t, p in zip(ts, ps, strict=True)]).reshape(len(ts), n)
+        ff = self._held_many("rigid", ts, ps, self.rigid_feedforward)
         xs = np.array([self.desired(t)[0] for t in ts]).reshape(len(ts), 4 * n)
         r = (xs[:, 3 * n:] - xs[:, n:2 * n] if self.twist_reference == "desired"
              else np.zeros((len(ts), n)))

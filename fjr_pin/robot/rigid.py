@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import hashlib
 import warnings
+from functools import cache
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._memory import check_model_size
 from fjr_pin._validation import FloatArray, as_vector
@@ -23,11 +24,18 @@ from fjr_pin.robot.loading import check_joint_types
 __all__ = ["RigidLinks", "symmetrize_upper"]
 
 
+@cache
+def _lower(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Indices of the strict lower triangle of an (n, n) matrix (computed once per n)."""
+    return np.tril_indices(n, -1)
+
+
 def symmetrize_upper(M: ArrayLike) -> FloatArray:
     """Copy of M with the strict lower triangle replaced by the upper one."""
     out = np.array(M, dtype=float, copy=True)
-    il = np.tril_indices(out.shape[0], -1)
-    out[il] = out.T[il]
+    if out.shape[0] > 1:
+        il = _lower(out.shape[0])
+        out[il] = out.T[il]
     return out
 
 
