@@ -360,8 +360,10 @@ def _write(path: Path, text: str) -> Path:
 
 def test_the_pinocchio_data_estimate_follows_the_real_allocation(tmp_path):
     """Pinocchio's Data grows like n³ (its nv³ tensors are not numpy arrays, so the resident
-    memory of a fresh process is measured): 8× from 60 to 120 joints (within [6, 9]), and
-    64·n³ bytes bounds it (measured 0.6 of it resident, 1.1 of it at the allocation peak)."""
+    memory of a fresh process is measured): from 60 to 150 joints faster than n² would
+    (6.25×; n³ gives 15.6×, a fixed overhead lowers it), and 64·n³ bytes bounds it while
+    staying within 4× of it at 150 joints (measured 0.6 of it resident, 1.1 of it at the
+    allocation peak)."""
     code = textwrap.dedent("""
         import sys
         import pinocchio as pin
@@ -374,12 +376,13 @@ def test_the_pinocchio_data_estimate_follows_the_real_allocation(tmp_path):
         print(rss() - before)
         """).replace("PAGE", str(os.sysconf("SC_PAGE_SIZE")))
     grew = {}
-    for n in (60, 120):
+    for n in (60, 150):
         urdf = _write(tmp_path / f"c{n}.urdf", _chain_text(n))
         grew[n] = int(subprocess.run([sys.executable, "-c", code, str(urdf)],
                                      capture_output=True, text=True, check=True).stdout)
         assert grew[n] <= 1.1 * 64 * n**3, (n, grew[n])
-    assert 6.0 <= grew[120] / grew[60] <= 9.0, grew
+    assert grew[150] >= 0.25 * 64 * 150**3, grew
+    assert 6.25 < grew[150] / grew[60] <= 16.0, grew
 
 
 # ------------------------------------------------------------ re-probed classes 4, 6 and 9

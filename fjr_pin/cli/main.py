@@ -122,6 +122,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     import numpy as np
 
     from fjr_pin._memory import check_time
+    from fjr_pin._validation import as_degree
     from fjr_pin.hinf.hji import HinfProblem, estimate_seconds, solve_hji
     from fjr_pin.hinf.riccati import GAMMA_STAR_TESTS, check_riccati_time
 
@@ -129,6 +130,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     # sized before the Taylor expansion: this command always bisects for γ*
     check_riccati_time(robot.nx, GAMMA_STAR_TESTS + 4, None,
                        f"a design for {robot.name} (γ* bisection and Riccati solve)")
+    as_degree(args.degree)  # the range first: its message is clearer than a time estimate
     if args.degree >= 2:
         check_time(estimate_seconds(robot.nx, args.degree), None,
                    f"the degrees 3..{args.degree + 1} of a degree-{args.degree} design with "
