@@ -179,18 +179,17 @@ class TrackingController(Controller):
         self.hold: HoldRule = hold
         self._inverse = InverseDynamics(robot)
         self._ff = shared_feedforward(robot, self.reference)
-        self._cache = self._ff.states
 
     # ------------------------------------------------------------ feedforward
     def desired(self, t: float) -> tuple[FloatArray, FloatArray]:
         """``(x*(t), u*(t))`` of the design model, memoised by time."""
         key = float(t)
-        hit = self._cache.get(key)
+        hit = self._ff.states.get(key)
         if hit is None:
             hit = self._inverse(self.reference, key)
-            if len(self._cache) > 200_000:
-                self._cache.clear()
-            self._cache[key] = hit
+            if len(self._ff.states) > 200_000:
+                self._ff.states.clear()
+            self._ff.states[key] = hit
         return hit
 
     def prepare(self, times: NDArray[np.float64], period: float | None) -> None:
@@ -211,7 +210,7 @@ class TrackingController(Controller):
         # x* at every sample time, u* also at the hold-rule nodes (offsets from each sample)
         nodes, _ = hold_nodes(self.hold, 0.0, period)
         allt = np.unique(np.concatenate([samples, (samples[:, None] + nodes[None, :]).ravel()]))
-        todo = np.array([t for t in allt if float(t) not in self._cache])
+        todo = np.array([t for t in allt if float(t) not in self._ff.states])
         if todo.size == 0:
             return
         xs = us = None
@@ -231,7 +230,7 @@ class TrackingController(Controller):
         if xs is None or us is None:
             xs, us = self._inverse.feedforward(self.reference, todo)
         for t, xx, uu in zip(todo, xs, us, strict=True):
-            self._cache[float(t)] = (xx, uu)
+            self._ff.states[float(t)] = (xx, uu)
         if period is not None:
             for t in samples.tolist():
                 self.hold_feedforward(t, float(period))

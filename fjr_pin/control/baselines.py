@@ -175,7 +175,14 @@ class _Composite(TrackingController):
         by every controller of this robot and reference (``kind`` names the quantity), so
         the B loops of a batch, and the candidates of a gain search, share one evaluation.
         """
+        hit = self._ff.averages.get(self._average_key(kind, t, period))
+        if hit is not None:  # the law's hot path: one lookup
+            return hit
         return np.asarray(self._held_many(kind, [t], [period], value)[0], dtype=float)
+
+    def _average_key(self, kind: str, t: float, period: float | None
+                     ) -> tuple[str, str, float, float | None]:
+        return (kind, self.hold, float(t), None if period is None else float(period))
 
     def _held_many(self, kind: str, times: Sequence[float], periods: Sequence[float | None],
                    value: Callable[[FloatArray], FloatArray]) -> FloatArray:
@@ -186,8 +193,7 @@ class _Composite(TrackingController):
         memo = self._ff.averages
         if len(memo) > 400_000:
             memo.clear()
-        keys = [(kind, self.hold, float(t), None if p is None else float(p))
-                for t, p in zip(times, periods, strict=True)]
+        keys = [self._average_key(kind, t, p) for t, p in zip(times, periods, strict=True)]
         todo = list(dict.fromkeys(k for k in keys if k not in memo))
         if todo:
             nodes = [hold_nodes(self.hold, k[2], k[3]) for k in todo]

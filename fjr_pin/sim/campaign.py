@@ -430,11 +430,22 @@ def _run_sample(job: _Job) -> SampleRecord:
             ctrl = copy.deepcopy(job.controller)
         res = simulate(plant, ctrl, job.t_final, **job.options)
     except Exception as exc:  # e.g. no admissible design for this plant, a failing factory
-        return SampleRecord(
-            index=job.index, seed=job.seed, success=False, status="error",
-            message=f"{type(exc).__name__}: {exc}", metrics={}, perturbation=pert,
-            wall_time=time.perf_counter() - t0,
-        )
+        return _error_record(job, pert, exc, time.perf_counter() - t0)
+    return _result_record(job, pert, res, time.perf_counter() - t0)
+
+
+def _error_record(job: _Job, pert: dict[str, list[float]], exc: BaseException,
+                  wall: float) -> SampleRecord:
+    """The record of a sample that raised ``exc`` (``status="error"``) after ``wall`` [s]."""
+    return SampleRecord(
+        index=job.index, seed=job.seed, success=False, status="error",
+        message=f"{type(exc).__name__}: {exc}", metrics={}, perturbation=pert, wall_time=wall,
+    )
+
+
+def _result_record(job: _Job, pert: dict[str, list[float]], res: Any,
+                   wall: float) -> SampleRecord:
+    """The record of a sample's :class:`~fjr_pin.sim.SimulationResult` ``res``."""
     return SampleRecord(
         index=job.index,
         seed=job.seed,
@@ -443,7 +454,7 @@ def _run_sample(job: _Job) -> SampleRecord:
         message=str(res.message),
         metrics={k: float(v) for k, v in res.metrics.items()},
         perturbation=pert,
-        wall_time=time.perf_counter() - t0,
+        wall_time=wall,
         t_fail=None if res.t_fail is None else float(res.t_fail),
     )
 
@@ -473,10 +484,7 @@ def _run_chunk(jobs: Sequence[_Job]) -> list[SampleRecord]:
                 shared = copy.deepcopy(job.controller) if shared is None else shared
                 ctrl = shared
         except Exception as exc:  # e.g. no admissible design for this plant
-            records[job.index] = SampleRecord(
-                index=job.index, seed=job.seed, success=False, status="error",
-                message=f"{type(exc).__name__}: {exc}", metrics={}, perturbation=pert,
-                wall_time=time.perf_counter() - t0)
+            records[job.index] = _error_record(job, pert, exc, time.perf_counter() - t0)
             continue
         ready.append((job, plant, ctrl, pert))
     if ready:
@@ -492,12 +500,7 @@ def _run_chunk(jobs: Sequence[_Job]) -> list[SampleRecord]:
         else:
             wall = (time.perf_counter() - t0) / len(ready)
             for (job, _, _, pert), res in zip(ready, results, strict=True):
-                records[job.index] = SampleRecord(
-                    index=job.index, seed=job.seed, success=bool(res.success),
-                    status=str(res.status), message=str(res.message),
-                    metrics={k: float(v) for k, v in res.metrics.items()},
-                    perturbation=pert, wall_time=wall,
-                    t_fail=None if res.t_fail is None else float(res.t_fail))
+                records[job.index] = _result_record(job, pert, res, wall)
     return [records[job.index] for job in jobs]
 
 
