@@ -184,3 +184,37 @@ def test_integral_action_and_torque_limit_of_the_controller_act_in_a_batch(spong
     b = simulate_batch(spong, lim_only, T, x0)[0]
     _agree(simulate(spong, lim_only, T, x0=x0), b)
     assert b.metrics["u_linf"] == pytest.approx(limit)
+
+
+def test_sampled_law_rows_equal_sampled():
+    """simulate() and simulate_batch() call a controller's sampled_law; row by row (and on a
+    batch of one) it equals the controller's own sampled(t_k, x, h_k) — the H∞ law with and
+    without a finite torque limit, its linear variant, CompositeHinf, MotorPD and the
+    row-by-row default of a stateless CompositePID — at random states and samples."""
+    from fjr_pin.control import LinearHinf
+
+    robot = FlexibleJointRobot.from_urdf(URDF_DIR / "yang_fu_2dof.urdf")
+    ref2 = Sinusoid([0.5, 0.4], 2.0, offset=[1.0, 1.2])
+    ctrls = [HinfTrackingController(robot, ref2, degree=3, progress=False),
+             HinfTrackingController(robot, ref2, degree=3, progress=False, torque_limit=40.0),
+             LinearHinf(robot, ref2, progress=False), CompositeHinf(robot, ref2),
+             MotorPD(robot, ref2), CompositePID(robot, ref2, integral_gain=0.0)]
+    times = np.arange(40) * 1e-3
+    periods = np.full(40, 1e-3)
+    periods[-1] = 0.4e-3  # a shortened last interval
+    rng = np.random.default_rng(5)
+    clipped = False
+    for c in ctrls:
+        law = c.sampled_law(times, periods)
+        for k in (0, 17, 39):
+            X = c.desired(float(times[k]))[0] + 0.2 * rng.standard_normal((3, 8))
+            U = np.asarray(law(k, X))
+            rows = [np.asarray(c.sampled(float(times[k]), x, float(periods[k]))) for x in X]
+            assert U.shape == (3, 2), c.name
+            np.testing.assert_allclose(U, rows, rtol=1e-12, atol=1e-12, err_msg=c.name)
+            one = np.asarray(law(k, X[:1])).reshape(2)
+            np.testing.assert_allclose(one, rows[0], rtol=1e-12, atol=1e-12, err_msg=c.name)
+            if c is ctrls[1]:
+                assert np.max(np.abs(U)) <= 40.0
+                clipped |= bool(np.any(np.abs(U) == 40.0))
+    assert clipped  # the limit was active at some of the states

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import math
+import warnings
+from fractions import Fraction
 
 import numpy as np
 import pytest
 import scipy.linalg as sla
 
 from fjr_pin.exceptions import ParameterError
-from fjr_pin.sim.integrators import METHODS, get_tableau, integrate_hold
+from fjr_pin.sim.integrators import get_tableau, integrate_hold
 
 
 def oscillator(omega, zeta=0.0):
@@ -21,7 +23,7 @@ def oscillator(omega, zeta=0.0):
     return A, rhs
 
 
-@pytest.mark.parametrize("method,order", [("DOPRI5", 5), ("DOP853", 8)])
+@pytest.mark.parametrize("method,order", [("DOPRI5", 5), ("RK4", 4), ("DOP853", 8)])
 def test_order_of_convergence(method, order):
     """With fixed steps (tolerance never binding, hmax = h) the error at t = 2 of a harmonic
     oscillator falls with the declared order: log-log slope within 0.4 of 5 / 8."""
@@ -29,6 +31,8 @@ def test_order_of_convergence(method, order):
     y0 = np.array([1.0, 0.0])
     exact = sla.expm(2.0 * A) @ y0
     hs = [0.5, 0.25, 0.125] if order == 8 else [0.25, 0.125, 0.0625]
+    if order == 4:
+        hs = [0.125, 0.0625, 0.03125]
     errs = []
     for h in hs:
         r = integrate_hold(get_tableau(method), rhs, 0.0, 2.0, y0, A @ y0, h,
@@ -47,7 +51,7 @@ def test_stiff_spring_fewer_evaluations_same_accuracy():
     y0 = np.array([1e-3, 0.0])
     exact = sla.expm(0.1 * A) @ y0
     counts = {}
-    for method in METHODS:
+    for method in ("DOPRI5", "DOP853"):
         tab = get_tableau(method)
         y, f, h, n_eval = y0.copy(), A @ y0, 1e-3, 0
         for k in range(100):
@@ -73,7 +77,7 @@ def test_divergence_and_underflow_are_statuses():
                            1e-3, rtol=1e-8, atol=1e-10, hmin=1e-15, threshold=1e3)
     assert r.status in ("diverged", "step_underflow")
     with pytest.raises(ParameterError, match="DOPRI5"):
-        get_tableau("RK4")
+        get_tableau("RK23")
     assert math.isclose(sum(get_tableau("DOP853").b), 1.0)
 
 
@@ -95,7 +99,7 @@ def test_simulate_dop853_agrees_with_dopri5_and_needs_fewer_evaluations():
     res = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        for method in METHODS:
+        for method in ("DOPRI5", "DOP853"):
             res[method] = fp.simulate(robot, ctrl, 0.05, x0=x0, control_period=1e-3,
                                       method=method)
     a, b = res["DOPRI5"], res["DOP853"]
@@ -118,4 +122,77 @@ def test_simulate_warns_when_the_plant_is_undersampled():
     with pytest.warns(SamplingWarning, match=r"control_period = 0.001 s"):
         fp.simulate(robot, lambda t, x: u0, 0.002, x0=x0)
     with pytest.raises(ParameterError, match="DOP853"):
-        fp.simulate(robot, lambda t, x: u0, 0.002, x0=x0, control_period=1e-5, method="RK4")
+        fp.simulate(robot, lambda t, x: u0, 0.002, x0=x0, control_period=1e-5, method="RK23")
+
+
+def _order_conditions(c, A, b):
+    """Residuals of the eight Runge–Kutta order conditions up to order 4 (exact fractions)."""
+    c = [Fraction(x) for x in c]
+    s = len(b)
+    Ac = [sum(A[i][j] * c[j] for j in range(s)) for i in range(s)]
+    Acc = [sum(A[i][j] * c[j] ** 2 for j in range(s)) for i in range(s)]
+    AAc = [sum(A[i][j] * Ac[j] for j in range(s)) for i in range(s)]
+    return {
+        1: [sum(b) - 1],
+        2: [sum(b[i] * c[i] for i in range(s)) - Fraction(1, 2)],
+        3: [sum(b[i] * c[i] ** 2 for i in range(s)) - Fraction(1, 3),
+            sum(b[i] * Ac[i] for i in range(s)) - Fraction(1, 6)],
+        4: [sum(b[i] * c[i] ** 3 for i in range(s)) - Fraction(1, 4),
+            sum(b[i] * c[i] * Ac[i] for i in range(s)) - Fraction(1, 8),
+            sum(b[i] * Acc[i] for i in range(s)) - Fraction(1, 12),
+            sum(b[i] * AAc[i] for i in range(s)) - Fraction(1, 24)],
+    }
+
+
+def test_rk4_pair_satisfies_its_order_conditions():
+    """RK4's propagated weights meet every condition up to order 4 and its embedded weights
+    (b - e, on the FSAL tableau whose last stage is y_{n+1}) every condition up to order 3
+    but not all of order 4 (else the error estimate would vanish to 4th order)."""
+    tab = get_tableau("RK4")
+    frac = [Fraction(1, 6), Fraction(1, 3), Fraction(1, 3), Fraction(1, 6)]
+    assert np.allclose(tab.b, [float(f) for f in frac], rtol=0, atol=1e-16)
+    # the 5-stage FSAL tableau: stage 5 is y_{n+1} (weights b), node 1
+    A = [[Fraction(0)] * 5 for _ in range(5)]
+    for i, row in enumerate(tab.a):
+        for j, v in enumerate(row):
+            A[i + 1][j] = Fraction(v).limit_denominator(1000)
+    A[4][:4] = frac
+    c = [0, Fraction(1, 2), Fraction(1, 2), 1, 1]
+    assert all(abs(float(sum(A[i])) - float(c[i])) < 1e-15 for i in range(5))
+    b_main = frac + [Fraction(0)]
+    e = [Fraction(v).limit_denominator(1000) for v in tab.e]
+    assert np.allclose([float(x) for x in e], tab.e, rtol=0, atol=1e-16)
+    b_emb = [bm - ei for bm, ei in zip(b_main, e, strict=True)]
+    main, emb = _order_conditions(c, A, b_main), _order_conditions(c, A, b_emb)
+    assert all(r == 0 for k in (1, 2, 3, 4) for r in main[k])
+    assert all(r == 0 for k in (1, 2, 3) for r in emb[k])
+    assert any(r != 0 for r in emb[4])
+
+
+@pytest.mark.parametrize("method,order", [("DOPRI5", 5), ("RK4", 4)])
+def test_simulate_fast_loop_converges_with_its_order(method, order):
+    """simulate()'s inlined loop, one step per hold interval (tolerances never binding), on
+    a 2-link chain with the input held at zero: the final-state error against a DOP853 run
+    at rtol = 1e-13 falls like h^order (log-log slope within 0.5 of 5 / 4)."""
+    import fjr_pin as fp
+
+    robot = fp.FlexibleJointRobot.planar_chain(2, stiffness=100.0, motor_inertia=0.1)
+    x_eq, _ = robot.equilibrium([0.3, -0.2])
+    x0 = x_eq + 0.05
+
+    def zero(t, x):
+        return np.zeros(2)
+
+    tf = 0.24
+    ref = fp.simulate(robot, zero, tf, x0=x0, control_period=tf / 8, method="DOP853",
+                      rtol=1e-13, atol=1e-15).x[-1]
+    hs, errs = [0.04, 0.02, 0.01], []
+    for h in hs:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            r = fp.simulate(robot, zero, tf, x0=x0, control_period=h, method=method,
+                            rtol=1e300, atol=1e300)
+        assert r.success and r.n_steps == round(tf / h)
+        errs.append(np.max(np.abs(r.x[-1] - ref)))
+    slope = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+    assert abs(slope - order) < 0.5, (slope, errs)

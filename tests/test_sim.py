@@ -285,6 +285,38 @@ def test_controller_error_ends_the_run(spong: FlexibleJointRobot) -> None:
         simulate(spong, FailsAtOnce(), 1.0, x0=X0)
 
 
+class GoesNonFinite(PD):
+    """The PD law, but u = bad from t ≥ 0.1 s on (a controller that returns nan or inf)."""
+
+    def __init__(self, bad: float) -> None:
+        super().__init__()
+        self.bad = bad
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        return np.full(1, self.bad) if t >= 0.1 - 1e-12 else super().__call__(t, x)
+
+
+@pytest.mark.parametrize("method", ["DOPRI5", "RK4", "DOP853"])
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("every", [1, 3])
+def test_non_finite_input_ends_the_run_at_its_sample(
+    spong: FlexibleJointRobot, method: str, bad: float, every: int
+) -> None:
+    """A non-finite u at t = 0.1 s ends the run as "controller_error" at 0.1 s, whatever the
+    integrator and the recording stride: the last record is the (finite) state at 0.1 s of
+    the PD run with the previous input, never the bad one; nothing after it is recorded."""
+    good = simulate(spong, PD(), 0.1, x0=X0, method=method)
+    res = simulate(spong, GoesNonFinite(bad), 1.0, x0=X0, method=method, record_every=every)
+    assert res.status == "controller_error" and not res.success
+    assert res.t_fail == pytest.approx(0.1)
+    assert "non-finite" in res.message
+    assert res.t[-1] == pytest.approx(0.1) and np.all(np.isfinite(res.u))
+    np.testing.assert_allclose(res.x[-1], good.x[-1], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(res.u[-1], good.u[-2])  # the input held on [0.099, 0.1)
+    expected = np.vstack([good.x[:100:every], good.x[-1:]])  # the strided records, then 0.1 s
+    np.testing.assert_allclose(res.x, expected, rtol=0, atol=1e-12)
+
+
 def test_timeout_and_step_budget(spong: FlexibleJointRobot) -> None:
     """max_wall_time and max_steps stop a long run early with their status."""
     t0 = time.perf_counter()

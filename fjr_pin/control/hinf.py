@@ -156,8 +156,11 @@ def reference_mean_position(reference: Reference, horizon: float | None = None) 
 
 def _clipped(law: SampledLaw, limit: FloatArray) -> SampledLaw:
     """``law`` with its inputs clipped to ±``limit`` [N·m]."""
+    low = -limit
+    minimum, maximum = np.minimum, np.maximum
+
     def clipped(k: int, X: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.clip(law(k, X), -limit, limit)
+        return minimum(maximum(law(k, X), low), limit)  # np.clip, without its overhead
 
     return clipped
 

@@ -45,13 +45,14 @@ from fjr_pin._validation import FloatArray
 from fjr_pin.control.base import Controller, SampledLaw
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
-from fjr_pin.sim.batch_setup import _check_options, _sample_grid, linear_part
+from fjr_pin.sim.batch_setup import _check_options, linear_part
 from fjr_pin.sim.integrators import FAC_MAX as _FAC_MAX
 from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
 from fjr_pin.sim.integrators import METHODS, Tableau
 from fjr_pin.sim.integrators import SAFETY as _SAFETY
 from fjr_pin.sim.options import _Options
 from fjr_pin.sim.options import failure_message as _fail_text
+from fjr_pin.sim.options import sample_grid as _sample_grid
 from fjr_pin.sim.result import SimulationResult, _reference_rows, _Run
 from fjr_pin.sim.result import run_result as _result
 from fjr_pin.sim.simulate import simulate

@@ -9,42 +9,19 @@ The plant's linear part, the option checks (those of :func:`fjr_pin.sim.simulate
 from __future__ import annotations
 
 import inspect
-import math
 from typing import Any
 
-import numpy as np
 from numpy.typing import ArrayLike
 
 from fjr_pin._validation import FloatArray, positive_number
 from fjr_pin.control.base import Controller
 from fjr_pin.exceptions import ArgumentError
 from fjr_pin.robot.model import FlexibleJointRobot
-from fjr_pin.sim.options import _Options, check_run
+from fjr_pin.sim.options import _Options, check_run, sample_grid
+from fjr_pin.sim.plant import linear_part
 from fjr_pin.sim.simulate import simulate
 
-__all__ = ["linear_part"]
-
-
-def linear_part(K: FloatArray, Jinv: FloatArray, Dl: FloatArray, Dm: FloatArray) -> FloatArray:
-    r"""The constant matrix L of the Spong model's right-hand side, ``(..., 4n, 4n)``.
-
-    With x = [q, q̇, θ, θ̇] the model is ẋ = L x + [0, w_l, 0, J⁻¹(u + w_m)] except in the
-    rows of q̈, where L x holds the spring and damping torque τ = K(θ − q) − D_l q̇ that
-    ABA turns into q̈ = ABA(q, q̇, τ + w_l).  ``K, Jinv, Dl, Dm`` are (n,) or stacked (B, n).
-    """
-    K, Jinv, Dl, Dm = (np.asarray(a, dtype=float) for a in (K, Jinv, Dl, Dm))
-    n = K.shape[-1]
-    L = np.zeros((*K.shape[:-1], 4 * n, 4 * n))
-    i = np.arange(n)
-    L[..., i, n + i] = 1.0                  # q̇
-    L[..., n + i, i] = -K                   # τ = K(θ − q) − D_l q̇
-    L[..., n + i, n + i] = -Dl
-    L[..., n + i, 2 * n + i] = K
-    L[..., 2 * n + i, 3 * n + i] = 1.0      # θ̇
-    L[..., 3 * n + i, i] = Jinv * K         # θ̈ = J⁻¹(K(q − θ) − D_m θ̇) (+ J⁻¹u)
-    L[..., 3 * n + i, 2 * n + i] = -Jinv * K
-    L[..., 3 * n + i, 3 * n + i] = -Jinv * Dm
-    return L
+__all__ = ["linear_part", "sample_grid"]
 
 
 def _simulate_defaults() -> dict[str, Any]:
@@ -79,17 +56,3 @@ def _check_options(plant: FlexibleJointRobot, controller: Controller, t_final: f
     chk = check_run(plant, controller, t_final, x0=x0, control_period=h, t_start=t_start,
                     **kw)
     return chk.options, chk.x0, h
-
-
-def _sample_grid(tf: float, h: float) -> tuple[FloatArray, FloatArray]:
-    """Return the sample times and the hold period of each interval.
-
-    Sample times ``t_0 … t_K`` (``t_K = t_final``) and the hold period of each interval:
-    exactly h (so the controller's precomputed hold values match), except a shortened
-    last interval.
-    """
-    n_int = max(1, int(math.ceil(tf / h - 1e-9)))
-    times = np.arange(n_int + 1, dtype=float) * h
-    times[-1] = tf
-    dt = np.diff(times)
-    return times, np.where(np.abs(dt - h) <= 1e-9 * h, h, dt)

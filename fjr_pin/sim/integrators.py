@@ -1,12 +1,23 @@
 r"""Explicit embedded Runge–Kutta steppers for the zero-order-hold simulation loop.
 
 Inside one hold interval the closed-loop right-hand side is smooth (the input is constant),
-so an adaptive explicit pair is run from :math:`t_k` to exactly :math:`t_{k+1}`.  Two
+so an adaptive explicit pair is run from :math:`t_k` to exactly :math:`t_{k+1}`.  Three
 tableaux are offered (``simulate(..., method=...)``):
 
 ``"DOPRI5"``
     Dormand–Prince 5(4), 7 stages with FSAL: 6 new evaluations per step.  Error
     :math:`h\sum_i E_i k_i` (5th minus 4th order), step exponent 1/5.
+``"RK4"``
+    The classical 4th-order Runge–Kutta method (nodes 0, ½, ½, 1, weights 1/6, 1/3, 1/3,
+    1/6) with its last evaluation reused (FSAL): 4 new evaluations per step.  The
+    embedded 3rd-order solution has the weights ``(1/6, 1/3, 1/3, 0, 1/6)`` on
+    ``k_1 … k_4, f(y_{n+1})`` (the unique such solution with ``b̂_4 = 0``; it satisfies
+    the four order-3 conditions), so the error estimate is
+    :math:`\mathrm{err} = \tfrac{h}{6}\,(k_4 - f(y_{n+1}))`, step exponent 1/4.  Where
+    the plant is smooth on the hold interval and one step per interval meets the
+    tolerance (e.g. ``rtol = 1e-6`` on a 7-joint chain at 1 kHz), a control interval
+    costs 4 ``aba`` calls instead of DOPRI5's 6; at tight tolerances its steps are
+    shorter than DOPRI5's and it costs more.
 ``"DOP853"``
     Dormand–Prince 8(5,3), 12 stages, the last evaluation reused as the next first stage:
     12 new evaluations per step.  Error: Hairer's combination of the 5th- and 3rd-order
@@ -201,8 +212,15 @@ _DOP853 = Tableau(
     e3=_arr(_DOP853_E3),
 )
 
+# classical RK4 with the FSAL evaluation f(y_{n+1}) and the embedded 3rd-order weights
+_RK4 = Tableau(
+    name="RK4", order=4, error_order=3, c=_arr((0.0, 0.5, 0.5, 1.0)),
+    a=(_arr((0.5,)), _arr((0.0, 0.5)), _arr((0.0, 0.0, 1.0))),
+    b=_arr((1 / 6, 1 / 3, 1 / 3, 1 / 6)), e=_arr((0.0, 0.0, 0.0, 1 / 6, -1 / 6)),
+)
+
 #: The tableaux by name.
-METHODS: dict[str, Tableau] = {"DOPRI5": _DOPRI5, "DOP853": _DOP853}
+METHODS: dict[str, Tableau] = {"DOPRI5": _DOPRI5, "RK4": _RK4, "DOP853": _DOP853}
 
 
 def get_tableau(method: str | Tableau) -> Tableau:

@@ -229,3 +229,17 @@ def _check_disturbance(disturbance: Any, controller: Controller, xinit: FloatArr
             f"{type(disturbance).__name__}."
         )
     return dist_fn, worst
+
+
+def sample_grid(tf: float, h: float) -> tuple[FloatArray, FloatArray]:
+    """Return the sample times and the hold period of each interval.
+
+    Sample times ``t_0 … t_K`` (``t_k = k·h``, ``t_K = t_final``, ``K = ⌈t_final/h⌉``) and
+    the hold period of each interval [s]: exactly h (so the controller's precomputed hold
+    values match), except a shortened last interval.
+    """
+    n_int = max(1, int(math.ceil(tf / h - 1e-9)))
+    times = np.arange(n_int + 1, dtype=float) * h
+    times[-1] = tf
+    dt = np.diff(times)
+    return times, np.where(np.abs(dt - h) <= 1e-9 * h, h, dt)

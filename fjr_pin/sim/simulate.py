@@ -41,9 +41,16 @@ are constant), so an embedded Dormand–Prince 5(4) pair (the ``RK45`` tableau o
   corrected for the jump of the held torque, which enters only θ̈ through J⁻¹ (exact).
   A held link-side disturbance (``"worst_case"``) forces a fresh evaluation instead.
 
-The plant's right-hand side calls ``pinocchio.aba`` directly on a private ``Data``
-(no per-call validation); it is the same model as :meth:`FlexibleJointRobot.dynamics`
-(checked in the tests).
+``method="RK4"`` runs the same loop with the classical 4th-order pair (4 evaluations per
+step instead of 6, error exponent 1/4; :mod:`fjr_pin.sim.integrators`), ``"DOP853"`` its
+own stepper.  The loop works on preallocated buffers holding the augmented state
+``[x, 1]``: a stage is ``[x, 1] @ LTa`` — the constant linear part of the Spong model
+(:func:`fjr_pin.sim.plant.linear_part`) and, in the last row, the held input
+``J⁻¹(u + w_m)`` and ``w_l`` — plus one ``pinocchio.aba`` on a private ``Data`` (no
+per-call validation) that turns the τ rows into q̈; it is the same model as
+:meth:`FlexibleJointRobot.dynamics` (checked in the tests).  The controller is called
+through its :meth:`~fjr_pin.control.Controller.sampled_law` (x*, the hold-rule
+feedforward precomputed), the law :func:`fjr_pin.simulate_batch` uses.
 
 Disturbances
 ------------
@@ -81,6 +88,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from fjr_pin._memory import check_run_size
@@ -95,7 +103,7 @@ from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
 from fjr_pin.sim.integrators import METHODS, HoldStep, Tableau, get_tableau, integrate_hold
 from fjr_pin.sim.integrators import SAFETY as _SAFETY
 from fjr_pin.sim.metrics import TrackingMetrics, tracking_metrics
-from fjr_pin.sim.options import _Options, check_run, failure_message
+from fjr_pin.sim.options import _Options, check_run, failure_message, sample_grid
 from fjr_pin.sim.plant import Plant as _Plant
 from fjr_pin.sim.result import STATUSES, SimulationResult, _Run, run_result
 from fjr_pin.sim.sensors import Sensors, measurement_log
@@ -192,8 +200,10 @@ def simulate(
     output_period : float
         Recording grid [s] of the continuous mode.
     method : str, optional
-        Sampled mode: ``"DOPRI5"`` (default) or ``"DOP853"`` (8th order, fewer evaluations
-        on stiff springs), see :mod:`fjr_pin.sim.integrators`.  Continuous mode: a
+        Sampled mode: ``"DOPRI5"`` (default, 5th order, 6 evaluations per step), ``"RK4"``
+        (4th order, 4 evaluations per step: cheaper where one step per interval meets the
+        tolerance, e.g. ``rtol=1e-6``) or ``"DOP853"`` (8th order, fewer evaluations on
+        stiff springs), see :mod:`fjr_pin.sim.integrators`.  Continuous mode: a
         ``solve_ivp`` method (default ``"DOP853"``; ``"DOPRI5"`` means ``"RK45"``).
         The sampled mode warns (``SamplingWarning``) when the plant linearised at x0 has
         modes above half the Nyquist frequency π/h.
@@ -227,7 +237,7 @@ def simulate(
         max_steps=max_steps, record_every=record_every, output_period=output_period,
     )
     opts, xinit, h, n_int = chk.options, chk.x0, chk.h, chk.n_int
-    tab = None if h is None or method in (None, "DOPRI5", "RK45") else get_tableau(method)
+    tab = _DOPRI5 if h is None or method in (None, "DOPRI5", "RK45") else get_tableau(method)
     ivp = "RK45" if method == "DOPRI5" else (method or "DOP853")
     if h is not None:
         warn_if_undersampled(plant, xinit, h)
@@ -249,8 +259,15 @@ def simulate(
     )
 
 
+def _finite(u: FloatArray, w: FloatArray | None) -> bool:
+    """Whether the input ``u`` and the held disturbance ``w`` (or None) are finite."""
+    return bool(np.isfinite(u).all()) and (w is None or bool(np.isfinite(w).all()))
+
+
 def _check_u(u: Any, n: int, where: str) -> FloatArray:
     arr = np.asarray(u, dtype=float)
+    if arr.shape == (1, n):  # a sampled law's batch of one
+        arr = arr[0]
     if arr.shape != (n,):
         raise DimensionError(f"the controller returned shape {arr.shape} {where}; expected ({n},).")
     return arr
@@ -258,19 +275,23 @@ def _check_u(u: Any, n: int, where: str) -> FloatArray:
 
 def _run_sampled(
     plant: _Plant, ctrl: Controller, x0: FloatArray, h: float, n_int: int, o: _Options,
-    tab: Tableau | None = None,
+    tab: Tableau = _DOPRI5,
 ) -> _Run:
-    """Run the zero-order-hold loop with an embedded Runge–Kutta integrator.
+    """Run the zero-order-hold loop with an embedded Runge–Kutta pair.
 
-    Zero-order-hold loop with Dormand–Prince 5(4) inside each hold interval (inlined), or
-    the stepper ``tab`` of :mod:`fjr_pin.sim.integrators` (e.g. DOP853).
+    A pair with one error estimate (DOPRI5, RK4) runs inlined on the augmented state
+    ``[x, 1]``: each stage is ``[x, 1] @ LTa`` (the linear part and the held input, one
+    product) and one ``pinocchio.aba`` for q̈, on preallocated buffers; DOP853 runs
+    through :func:`~fjr_pin.sim.integrators.integrate_hold`.  The controller is its
+    :meth:`~fjr_pin.control.Controller.sampled_law` (x* and the held feedforward
+    precomputed), called on the (1, 4n) state.
     """
     n, nx = plant.n, 4 * plant.n
+    n2, n3 = 2 * n, 3 * n
     perf = time.perf_counter
-    times = np.arange(n_int + 1, dtype=float) * h
-    times[-1] = o.tf
+    times, periods = sample_grid(o.tf, h)
     t_prep = perf()
-    ctrl.prepare(times[:-1].copy(), h)
+    law = ctrl.sampled_law(times[:-1].copy(), periods)
     timings = {"prepare": perf() - t_prep, "controller": 0.0, "integrator": 0.0}
 
     m = o.record_every
@@ -281,21 +302,46 @@ def _run_sampled(
     W = np.zeros((R, 2 * n))
     n_rec = 0
 
-    rhs = plant.rhs
-    Jinv = plant.Jinv
+    model, data, aba = plant.model, plant.data, pin.aba
+    LTa, set_bias = plant.LTa, plant.bias
+    brow_m = LTa[nx, n3:]                  # J⁻¹(u + w_m) of the bias row
     rtol, atol, thr, hmax = o.rtol, o.atol, o.thr, o.hmax
     limit, dist_fn, scale, worst = o.limit, o.dist_fn, o.scale, o.worst
+    nlimit = None if limit is None else -limit
     wall_limit, t_start, steps_cap = o.wall_limit, o.t_start, o.steps_cap
     hmin = _UNDERFLOW * h
-    Cc = _DOPRI5.c
-    # KY = [y, k_1 … k_7]; ABIG rows: stage weights a_i (col 1…), b (row 5), E (row 6)
-    KY = np.empty((8, nx))
-    ABIG = _DOPRI5.coefficient_table()
-    COEF = np.empty((7, 8))
+    inline = tab.e3 is None
+    S = tab.stages + 1                     # evaluations of a step, the FSAL one included
+    Cc = tab.c
+    expo = -1.0 / (tab.error_order + 1)
+    # KY = [y, k_1 … k_S] on [x, 1] (the k's end in 0); ABIG rows: [1, a_i], [1, b], e
+    nxa = nx + 1
+    KY = np.zeros((S + 1, nxa))
+    KY[0, nx] = 1.0
+    ABIG = tab.coefficient_table()
+    COEF = np.empty_like(ABIG)
     h_coef = math.nan
-    ytmp = np.empty(nx)
-    y = x0.copy()
-    KY[0] = y
+    ytmp = np.empty(nxa)
+    ynew = np.empty(nxa)
+    err = np.empty(nxa)
+    sc = np.empty(nxa)
+    ay = np.empty(nxa)                     # |y| and |y_new|, swapped on acceptance
+    an = np.empty(nxa)
+    ay_x, an_x = ay[:nx], an[:nx]
+    rt = np.append(np.broadcast_to(rtol, nx), 1.0)   # per entry: vector ops are faster
+    at = np.append(np.broadcast_to(atol, nx), 1.0)
+    # views made once: the stage rows [1, hh·a_i] on KY[: i + 2], the solution and error rows
+    crow = [(COEF[i, : i + 2], KY[: i + 2]) for i in range(S - 2)]
+    c_sol, k_sol, c_err, k_err = COEF[S - 2, :S], KY[:S], COEF[S - 1, 1:], KY[1:]
+    kout = [KY[j, :nx] for j in range(S + 1)]
+    ktau = [KY[j, n:n2] for j in range(S + 1)]
+    q_tmp, v_tmp, q_new, v_new = ytmp[:n], ytmp[n:n2], ynew[:n], ynew[n:n2]
+    max_reduce = np.maximum.reduce
+    qv_y = (KY[0, :n], KY[0, n:n2])
+    y_x = KY[0, :nx]                       # the state (a view)
+    Y2 = KY[0:1, :nx]                      # the state as a batch of one, for the law
+    KY[0, :nx] = x0
+    np.abs(KY[0], out=ay)
     u = u_prev = np.zeros(n)
     wh: FloatArray | None = None
     have_k0 = False
@@ -321,24 +367,24 @@ def _run_sampled(
         n_rec += 1
 
     k = 0
-    y_k = y
+    y_k = x0
     for k in range(n_int):  # noqa: B007 - k is used after the loop
         t0 = float(times[k])
         t1 = float(times[k + 1])
-        y_k = y
+        if k % m:
+            y_k = y_x.copy()  # the start of an unrecorded interval, kept for a failure
         # ---- controller: u_k (and the held worst-case disturbance)
         c0 = perf()
         try:
-            # the nominal period (exactly h, so the controller's precomputed hold values
-            # match) except for a shortened last interval
-            hk = h if abs((t1 - t0) - h) <= 1e-9 * h else t1 - t0
-            u = ctrl.sampled(t0, y, hk)
+            u = law(k, Y2)
             if k == 0:
                 u = _check_u(u, n, f"at t = {t0}")
-            if limit is not None:
-                u = np.clip(u, -limit, limit)
+            elif u.ndim != 1:
+                u = u.reshape(n)
+            if nlimit is not None and limit is not None:
+                u = np.minimum(np.maximum(u, nlimit), limit)
             if worst:
-                wh = scale * np.asarray(ctrl.worst_disturbance(t0, y), dtype=float)
+                wh = scale * np.asarray(ctrl.worst_disturbance(t0, y_x.copy()), dtype=float)
         except Exception as exc:
             if k == 0:
                 raise
@@ -346,29 +392,39 @@ def _run_sampled(
             message = failure_message(status, t0, exc=exc)
             break
         t_ctrl += perf() - c0
-        if not (np.isfinite(u).all() and (wh is None or np.isfinite(wh).all())):
+        # a non-finite u makes the first trial step non-finite: it is caught there (inline
+        # loop, below) instead of being checked here on every interval
+        if (not inline or k == 0 or wh is not None) and not _finite(u, wh):
             status, t_fail = "controller_error", t0
             message = failure_message(status, t0, u=u)
             break
         if k % m == 0:
-            record(t0, y, u, w_at(t0, wh))
+            record(t0, y_x, u, w_at(t0, wh))
         # ---- first stage: FSAL, corrected for the torque jump (u enters θ̈ as J⁻¹u)
         if have_k0 and not worst:
-            KY[1, 3 * n :] += (u - u_prev) * Jinv
+            kf = KY[1, n3:nx]
+            kf -= brow_m
+            set_bias(u, None if dist_fn is None else w_at(t0, wh))
+            kf += brow_m
         else:
-            rhs(y, u, wh if dist_fn is None else w_at(t0, wh), KY[1])
-        u_prev = u
-        if tab is not None:
-            hold, status, message = _hold_with(tab, rhs, u, wh, w_at if dist_fn else None,
-                                               t0, t1, y, KY[1], hs, o, steps_cap - trials)
+            set_bias(u, wh if dist_fn is None else w_at(t0, wh))
+            np.matmul(KY[0], LTa, out=kout[1])
+            ktau[1][:] = aba(model, data, qv_y[0], qv_y[1], ktau[1])
+        u_k_prev, u_prev = u_prev, u
+        if not inline:
+            hold, status, message = _hold_with(tab, plant.rhs, u, wh, w_at if dist_fn else None,
+                                               t0, t1, y_x.copy(), kout[1].copy(), hs, o,
+                                               steps_cap - trials)
             n_steps, n_rej = n_steps + hold.steps, n_rej + hold.rejected
             trials += hold.steps + hold.rejected
-            y, KY[1], hs = hold.y, hold.f, hold.h_next
+            y_x[:] = hold.y
+            kout[1][:] = hold.f
+            hs = hold.h_next
             t_fail = None if status == "completed" else hold.t
-        # ---- adaptive Dormand–Prince steps from t0 to exactly t1 (tab is None)
+        # ---- adaptive steps from t0 to exactly t1 (pairs with one error estimate)
         t = t0
         rejected = False
-        while tab is None:
+        while inline:
             if trials >= steps_cap:
                 status, t_fail = "max_steps", t
                 message = failure_message(status, t, cap=steps_cap, rtol=rtol)
@@ -380,33 +436,41 @@ def _run_sampled(
                 hh = hs
                 last = False
             if hh != h_coef:
-                # rows i: [1, hh·a_i] applied to [y, k_1 … k_7]; last row: hh·E
+                # rows i: [1, hh·a_i] applied to [y, k_1 … k_S]; last row: hh·E
                 np.multiply(ABIG, hh, out=COEF)
-                COEF[:6, 0] = 1.0
+                COEF[: S - 1, 0] = 1.0
                 h_coef = hh
-            for i in range(5):
-                np.dot(COEF[i, : i + 2], KY[: i + 2], out=ytmp)
-                rhs(ytmp, u, wh if dist_fn is None else w_at(t + Cc[i + 1] * hh, wh), KY[i + 2])
-            ynew = np.dot(COEF[5, :7], KY[:7])
-            rhs(ynew, u, wh if dist_fn is None else w_at(t + hh, wh), KY[7])
-            err = np.dot(COEF[6, 1:], KY[1:])
-            an = np.abs(ynew)
-            sc = np.maximum(np.abs(y), an)
-            sc *= rtol
-            sc += atol
+            for i in range(S - 2):
+                np.dot(crow[i][0], crow[i][1], out=ytmp)
+                if dist_fn is not None:
+                    set_bias(u, w_at(t + Cc[i + 1] * hh, wh))
+                np.dot(ytmp, LTa, out=kout[i + 2])
+                tq = ktau[i + 2]
+                tq[:] = aba(model, data, q_tmp, v_tmp, tq)
+            np.dot(c_sol, k_sol, out=ynew)
+            if dist_fn is not None:
+                set_bias(u, w_at(t + hh, wh))
+            np.dot(ynew, LTa, out=kout[S])
+            tq = ktau[S]
+            tq[:] = aba(model, data, q_new, v_new, tq)
+            np.dot(c_err, k_err, out=err)
+            np.abs(ynew, out=an)
+            np.maximum(ay, an, out=sc)
+            sc *= rt
+            sc += at
             err /= sc
             en = math.sqrt(float(np.dot(err, err)) / nx)
             trials += 1
             if en <= 1.0:
                 n_steps += 1
-                fac = _FAC_MAX if en == 0.0 else min(_FAC_MAX, max(_FAC_MIN, _SAFETY * en**-0.2))
+                fac = _FAC_MAX if en == 0.0 else min(_FAC_MAX, max(_FAC_MIN, _SAFETY * en**expo))
                 if rejected:
                     fac = min(fac, 1.0)
                 h_next = min(hh * fac, hmax)
-                y = ynew
                 KY[0] = ynew
-                KY[1] = KY[7]
-                amax = float(an.max())
+                KY[1] = KY[S]
+                ay, an, ay_x, an_x = an, ay, an_x, ay_x
+                amax = float(max_reduce(ay_x))
                 if not amax <= thr:
                     t_fail = t1 if last else t + hh
                     status = "diverged"
@@ -420,10 +484,19 @@ def _run_sampled(
                 hs = h_next
                 rejected = False
             else:
+                finite = math.isfinite(en)
+                if not finite and t == t0 and not _finite(u, wh):
+                    # the held input itself is not finite: end as the controller's failure,
+                    # with the interval's start sample unrecorded (as if checked up front)
+                    status, t_fail = "controller_error", t0
+                    message = failure_message(status, t0, u=u)
+                    if k % m == 0:
+                        n_rec -= 1
+                    u_prev = u_k_prev
+                    break
                 n_rej += 1
                 rejected = True
-                finite = math.isfinite(en)
-                hs = hh * (max(_FAC_MIN, _SAFETY * en**-0.2) if finite else _FAC_MIN)
+                hs = hh * (max(_FAC_MIN, _SAFETY * en**expo) if finite else _FAC_MIN)
                 if hs < hmin:
                     t_fail = t
                     status = "step_underflow" if finite else "diverged"
@@ -446,11 +519,12 @@ def _run_sampled(
     if status == "completed" or (status == "timeout" and t_fail == float(times[k + 1])):
         # end state (input: the last held one repeats)
         tk = float(times[k + 1])
-        record(tk, y, u_prev, w_at(tk, wh))
+        record(tk, y_x, u_prev, w_at(tk, wh))
     elif n_rec == 0 or T[n_rec - 1] != float(times[k]):
         # failure in interval k: keep its (good) start sample if it fell between records
         tk = float(times[k])
-        record(tk, y_k, u if status != "controller_error" else u_prev, w_at(tk, wh))
+        record(tk, y_k if k % m else y_x, u if status != "controller_error" else u_prev,
+               w_at(tk, wh))
     return _Run(
         t=T[:n_rec].copy(), x=X[:n_rec].copy(), u=U[:n_rec].copy(),
         w=W[:n_rec].copy(), status=status, message=message, t_fail=t_fail,
