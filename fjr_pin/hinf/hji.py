@@ -68,6 +68,7 @@ from fjr_pin.exceptions import (
     SolverError,
 )
 from fjr_pin.hinf.designio import FORMAT_VERSION, read_design, register_design_class, write_design
+from fjr_pin.hinf.fastpoly import FastEvaluator
 from fjr_pin.hinf.penalty import GAMMA_MARGIN, check_gamma, input_weight_matrix, output_polynomial
 from fjr_pin.hinf.polynomials import Polynomial, basis, hom_product, n_monomials
 from fjr_pin.hinf.riccati import RiccatiSolution, check_riccati_time, game_riccati, gamma_star
@@ -349,26 +350,8 @@ class HinfDesign:
         self._prepare_fast()
 
     def _prepare_fast(self) -> None:
-        """Build the index chains for evaluating the feedback at one state.
-
-        Index chains for evaluating the feedback at one state with no Python loops
-        over monomials: degree-k monomials are ``parent (degree k−1) × x[last]``.  In colex
-        order ``last`` is non-decreasing, so ``x[last]`` is ``x.repeat(counts)`` (no index
-        array to read; 3× faster than the gather, measured).
-        """
-        bas = basis(self.n_states)
-        steps = []
-        offset_prev, offset = 1, 1 + self.n_states
-        for k in range(2, self.degree + 1):
-            parent, last = bas.parent_and_last(k)
-            size = parent.size
-            counts = np.bincount(last, minlength=self.n_states)
-            steps.append(((parent + offset_prev).astype(np.intp), counts,
-                          slice(offset, offset + size)))
-            offset_prev, offset = offset, offset + size
-        # (m, total), row-major: a gemv with this layout is fastest (measured)
-        coef_t = np.ascontiguousarray(np.concatenate(list(self.u_poly.coeffs), axis=0).T)
-        object.__setattr__(self, "_fast", (steps, coef_t, offset))
+        """Build the one-state evaluator of the feedback (:class:`~.fastpoly.FastEvaluator`)."""
+        object.__setattr__(self, "_fast", FastEvaluator.build(self.n_states, self.u_poly.coeffs))
 
     # ------------------------------------------------------------- sizes
     @property
@@ -417,16 +400,8 @@ class HinfDesign:
         return out[0] if single else out
 
     def _feedback_one(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        steps, coef_t, total = self._fast  # type: ignore[attr-defined]
-        buf = np.empty(total)
-        buf[0] = 1.0
-        buf[1 : 1 + x.shape[0]] = x
-        for parent, counts, out in steps:
-            np.multiply(buf[parent], x.repeat(counts), out=buf[out])
-        if coef_t.size <= 100_000:
-            return coef_t @ buf  # type: ignore[no-any-return]
-        # large: a multithreaded BLAS gemv can stall on a busy machine; einsum does not
-        return np.einsum("fk,k->f", coef_t, buf)  # type: ignore[no-any-return]
+        fast: FastEvaluator = self._fast  # type: ignore[attr-defined]
+        return fast(x if x.flags.c_contiguous and x.flags.writeable else np.array(x))
 
     def worst_disturbance(self, x: ArrayLike) -> NDArray[np.float64]:
         """``w*(x) = γ⁻² G_wᵀ ∇Vᵀ`` truncated at the design degree, ``(p,)`` or ``(N, p)``."""

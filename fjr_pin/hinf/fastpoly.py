@@ -1,0 +1,159 @@
+r"""Fast evaluation of a polynomial map at one point (the controller's ``feedback(x)``).
+
+A polynomial :math:`u(x) = \sum_{k\le d} C_k\, m_k(x)` (``m_k`` the ``N_k`` monomials of
+degree ``k`` in colex order, :mod:`fjr_pin.hinf.monomials`) is evaluated in one pass:
+
+* **Monomials by contiguous blocks.**  In colex order the degree-``k`` monomials whose last
+  variable is ``x_l`` are ``x_l`` times the *prefix* ``m_{k-1}[:C(l+k-1, k-1)]`` (prefix
+  property), so all monomials of degree ``k`` follow from those of degree ``k − 1`` by
+  ``n`` scaled copies of contiguous ranges — no index array is read.
+* **One product per output.**  ``u_f = Σ_r C[f, r] m[r]`` over all ``Σ_k N_k`` monomials,
+  one long contiguous dot product per output ``f``: each coefficient is read once.
+
+Compiled with numba (``cache=True``: the first call after an install compiles, about 6 s
+CPU on the project's loaded 2-core machine; later processes load the cached machine code,
+about 0.5 s CPU plus 0.5 s for importing numba), the whole evaluation is one
+call with no Python or numpy overhead per step.  Without numba (or for small
+polynomials, :data:`KERNEL_MIN_COEFFICIENTS`) the evaluation is numpy,
+:func:`evaluate_numpy`, one parent gather per degree — also the reference the tests compare
+the kernel with.  Work: :math:`\sum_{k\ge2} N_k` multiplications and :math:`m\sum_k N_k`
+multiply-adds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fjr_pin.hinf.monomials import basis
+
+FloatArray = NDArray[np.float64]
+#: per degree k ≥ 2: (parent positions, counts of each last variable, start in the buffer)
+Steps = list[tuple[NDArray[np.intp], NDArray[np.int64], int]]
+
+__all__ = ["KERNEL_MIN_COEFFICIENTS", "FastEvaluator", "compiled_kernel", "evaluate_numpy"]
+
+
+def _kernel(x: FloatArray, blocks: NDArray[np.int64], coef_t: FloatArray,
+            buf: FloatArray, out: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """Fill ``buf`` with all monomials at ``x`` and return ``out = coef_t @ buf``.
+
+    ``blocks[b] = (dst, length, src, l)``: ``buf[dst : dst+length] = x[l] ·
+    buf[src : src+length]``, in increasing degree.  Plain loops over views (numba
+    vectorises them; an index offset inside the loop would not be).
+    """
+    n = x.shape[0]
+    buf[0] = 1.0
+    buf[1 : 1 + n] = x
+    for b in range(blocks.shape[0]):
+        d0 = blocks[b, 0]
+        ln = blocks[b, 1]
+        s0 = blocks[b, 2]
+        dst = buf[d0 : d0 + ln]
+        src = buf[s0 : s0 + ln]
+        xl = x[blocks[b, 3]]
+        for r in range(ln):
+            dst[r] = xl * src[r]
+    total = buf.shape[0]
+    for f in range(coef_t.shape[0]):
+        row = coef_t[f]
+        s = 0.0
+        for r in range(total):
+            s += row[r] * buf[r]
+        out[f] = s
+    return out
+
+
+_COMPILED: list[Callable[..., FloatArray] | None] = []
+
+
+def compiled_kernel() -> Callable[..., FloatArray] | None:
+    """The numba-compiled :func:`_kernel` (compiled or loaded from cache once), or ``None``.
+
+    ``None`` when numba is not installed; then :class:`FastEvaluator` uses
+    :func:`evaluate_numpy`.  ``fastmath`` lets the dot products be reassociated (summation
+    order differs from numpy's at rounding level, about 1e-16 relative).
+    """
+    if not _COMPILED:
+        try:
+            import numba
+        except ImportError:  # pragma: no cover - numba is a dependency
+            _COMPILED.append(None)
+        else:
+            _COMPILED.append(numba.njit(cache=True, fastmath=True, nogil=True)(_kernel))
+    return _COMPILED[0]
+
+
+def evaluate_numpy(x: FloatArray, steps: Steps, coef_t: FloatArray, total: int) -> FloatArray:
+    """The same evaluation by numpy, one gather per degree (the reference of the kernel).
+
+    ``steps[k−2] = (parent, counts, start)``: the degree-``k`` monomials at ``start`` are
+    ``buf[parent] · x[last]``, and since ``last`` is non-decreasing in colex order,
+    ``x[last]`` is ``x.repeat(counts)``.
+    """
+    buf = np.empty(total)
+    n = x.shape[0]
+    buf[0] = 1.0
+    buf[1 : 1 + n] = x
+    for parent, counts, start in steps:
+        np.multiply(buf[parent], x.repeat(counts), out=buf[start : start + parent.size])
+    return np.asarray(coef_t @ buf)
+
+
+#: Polynomials with fewer coefficients than this are evaluated by numpy (a handful of
+#: numpy calls, a few µs): the compiled kernel's one-off cost (numba import and cache
+#: load, ≈ 1 s CPU per process; ≈ 6 s to compile once) is not worth it for them.
+KERNEL_MIN_COEFFICIENTS = 4096
+
+
+@dataclass(frozen=True)
+class FastEvaluator:
+    """Evaluates a polynomial map with ``coeffs[k]`` of shape ``(N_k, m)`` at one point.
+
+    ``blocks`` are the scaled copies that build the monomials (module docstring) for the
+    compiled kernel, ``steps`` the per-degree gathers of :func:`evaluate_numpy`,
+    ``coef_t`` the coefficients as one row-major ``(m, Σ_k N_k)`` array.
+    """
+
+    n: int
+    blocks: NDArray[np.int64]
+    steps: Steps
+    coef_t: FloatArray
+    total: int
+    compiled: bool
+
+    @classmethod
+    def build(cls, n: int, coeffs: tuple[NDArray[Any], ...]) -> FastEvaluator:
+        """Index tables and stacked coefficients for ``coeffs`` (degrees 0..d, ``(N_k, m)``)."""
+        bas = basis(n)
+        degree = len(coeffs) - 1
+        starts = np.cumsum([0] + [bas.size(k) for k in range(degree + 1)]).tolist()
+        rows = []
+        steps = []
+        for k in range(2, degree + 1):
+            table = bas._binom_table(n + k, k)
+            for last in range(n):
+                lo, hi = int(table[last + k - 1, k]), int(table[last + k, k])
+                rows.append((starts[k] + lo, hi - lo, starts[k - 1], last))
+            parent, last_var = bas.parent_and_last(k)
+            steps.append(((parent + starts[k - 1]).astype(np.intp),
+                          np.bincount(last_var, minlength=n), int(starts[k])))
+        blocks = np.array(rows, dtype=np.int64).reshape(-1, 4)
+        coef_t = np.ascontiguousarray(
+            np.concatenate([np.asarray(c, dtype=np.float64).reshape(c.shape[0], -1)
+                            for c in coeffs], axis=0).T
+        )
+        return cls(n, blocks, steps, coef_t, int(starts[-1]),
+                   coef_t.size >= KERNEL_MIN_COEFFICIENTS)
+
+    def __call__(self, x: FloatArray) -> FloatArray:
+        """``u(x)`` for one state ``x`` of shape ``(n,)`` (float64, C-contiguous)."""
+        kernel = compiled_kernel() if self.compiled else None
+        if kernel is None:
+            return evaluate_numpy(x, self.steps, self.coef_t, self.total)
+        return kernel(x, self.blocks, self.coef_t, np.empty(self.total),
+                      np.empty(self.coef_t.shape[0]))
