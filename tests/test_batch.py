@@ -218,3 +218,101 @@ def test_sampled_law_rows_equal_sampled():
                 assert np.max(np.abs(U)) <= 40.0
                 clipped |= bool(np.any(np.abs(U) == 40.0))
     assert clipped  # the limit was active at some of the states
+
+
+def test_composite_pid_stacked_law_keeps_one_integral_per_loop(spong, ref):
+    """One CompositePID drives four loops through its stacked law (no copies): the first
+    loop, on a plant 100× stiffer, hits its step limit early and leaves the batch, so the
+    other loops' positions shift; each loop is still its one-at-a-time run with a fresh
+    controller (its own integral), and the controller's own ξ followed loop 0."""
+    pid = CompositePID(spong, ref)
+    assert pid.batch_safe and pid.loop_positions
+    stiff = spong.scaled({"stiffness": 1e4})
+    plants = [stiff, spong, spong.perturbed(0.1, seed=2), spong.perturbed(0.1, seed=3)]
+    x0 = pid.desired(0.0)[0] + np.array([0.3, 0.0, 0.2, 0.0])
+    kw = {"max_steps": 3000, "torque_limit": 40.0}
+    batch = simulate_batch(plants, pid, T, x0, **kw)
+    assert batch[0].status == "max_steps" and batch[0].t_fail < 0.5 * T
+    assert all(b.success for b in batch[1:])
+    assert len({round(b.metrics["e_l2"], 9) for b in batch[1:]}) == 3  # different plants
+    for p, b in zip(plants, batch, strict=True):
+        _agree(simulate(p, CompositePID(spong, ref), T, x0=x0, **kw), b)
+    fresh = CompositePID(spong, ref)
+    simulate(stiff, fresh, T, x0=x0, **kw)
+    np.testing.assert_allclose(pid.integral, fresh.integral, rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.parametrize("twist", ["zero", "desired"])
+def test_composite_pid_stacked_law_on_two_joints(twist):
+    """On a 2-DOF arm (M(q) and C(q, q̇)q̇ + g(q) from Pinocchio row by row) the stacked
+    law gives each loop its one-at-a-time run, two plants, one controller."""
+    robot = FlexibleJointRobot.from_urdf(URDF_DIR / "yang_fu_2dof.urdf")
+    ref2 = Sinusoid([0.5, 0.4], 2.0, offset=[1.0, 1.2])
+    c = CompositePID(robot, ref2, twist_reference=twist)
+    x0 = c.desired(0.0)[0] + 0.05
+    plants = [robot, robot.perturbed(0.1, seed=1)]
+    batch = simulate_batch(plants, c, T, np.tile(x0, (2, 1)))
+    for p, b in zip(plants, batch, strict=True):
+        _agree(simulate(p, CompositePID(robot, ref2, twist_reference=twist), T, x0=x0), b)
+        assert np.max(np.abs(b.e)) > 1e-3
+
+
+def test_one_joint_closed_form_equals_aba():
+    """q̈ = M₀⁻¹(τ − a − b cos q − c sin q) of fjr_pin.robot.stacked against pinocchio.aba
+    at random states of the paper's arm and of perturbed copies; the paper's arm is a point
+    mass, so M₀ = mL² = 1 kg·m² and g(q) = mgL sin q (a = b = 0, c = 9.8 N·m); a 2-DOF arm
+    has no such form."""
+    import pinocchio as pin
+
+    from fjr_pin.robot.stacked import StackedRigid, one_joint_terms
+
+    arm = FlexibleJointRobot.from_urdf(URDF_DIR / "spong_1dof.urdf")
+    M0, a, b, c = one_joint_terms(arm.model)
+    assert (M0, c) == pytest.approx((1.0, 9.8), rel=1e-12)
+    assert abs(a) < 1e-12 and abs(b) < 1e-12
+    rng = np.random.default_rng(4)
+    for plant in (arm, arm.perturbed(0.1, seed=5), arm.perturbed(0.1, seed=6)):
+        M0, a, b, c = one_joint_terms(plant.model)
+        data = plant.model.createData()
+        for q, v, tau in rng.uniform(-1, 1, (50, 3)) * [7.0, 30.0, 200.0]:
+            ref = pin.aba(plant.model, data, np.array([q]), np.array([v]), np.array([tau]))[0]
+            assert (tau - a - b * np.cos(q) - c * np.sin(q)) / M0 == pytest.approx(
+                ref, rel=1e-12, abs=1e-12)
+        Q, V = rng.normal(size=(5, 1)), rng.normal(size=(5, 1))
+        st = StackedRigid(plant.model)
+        nle = [plant.nonlinear_effects(q, v)[0] for q, v in zip(Q, V, strict=True)]
+        np.testing.assert_allclose(st.nonlinear_effects(Q, V)[:, 0], nle, rtol=1e-12,
+                                   atol=1e-13)
+        np.testing.assert_allclose(st.mass_matrix(Q)[:, 0, 0], plant.mass_matrix([0.3])[0, 0],
+                                   rtol=1e-12)
+    two = FlexibleJointRobot.from_urdf(URDF_DIR / "yang_fu_2dof.urdf")
+    assert one_joint_terms(two.model) is None
+
+
+def test_composite_pid_positional_law_equals_fresh_controllers_sampled():
+    """The stacked CompositePID law against the plain per-loop path: three loops, each with
+    its own fresh controller calling sampled(t_k, x_k, h) (ξ advanced by _advance), at
+    random states over 30 samples; loop 1 leaves after sample 9 (positions [0, 2] after),
+    and a call that raises (a wrong state width) changes no integral."""
+    robot = FlexibleJointRobot.from_urdf(URDF_DIR / "yang_fu_2dof.urdf")
+    ref2 = Sinusoid([0.5, 0.4], 2.0, offset=[1.0, 1.2])
+    gains = {"integral_gain": 40.0, "twist_reference": "desired"}
+    stacked = CompositePID(robot, ref2, **gains)
+    times, periods = np.arange(30) * 1e-3, np.full(30, 1e-3)
+    law = stacked.sampled_law(times, periods)
+    fresh = [CompositePID(robot, ref2, **gains) for _ in range(3)]
+    for c in fresh:
+        c.prepare(times, 1e-3)
+    rng = np.random.default_rng(11)
+    for k in range(30):
+        pos = np.arange(3) if k <= 9 else np.array([0, 2])
+        X = np.array([stacked.desired(float(times[k]))[0] + 0.3 * rng.standard_normal(8)
+                      for _ in pos])
+        if k == 15:
+            with pytest.raises(ValueError):
+                law(k, X[:, :5], pos)
+        U = law(k, X, pos)
+        rows = [fresh[p].sampled(float(times[k]), x, 1e-3) for p, x in zip(pos, X, strict=True)]
+        np.testing.assert_allclose(U, rows, rtol=1e-11, atol=1e-10)
+    assert np.max(np.abs(fresh[2].integral)) > 1e-4
+    np.testing.assert_allclose(stacked.integral, fresh[0].integral, rtol=1e-12)

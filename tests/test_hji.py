@@ -464,3 +464,19 @@ def test_one_state_feedback_equals_plain_evaluation():
     batch = design.u_poly(X)
     for x, ref in zip(X, batch, strict=True):
         np.testing.assert_allclose(design.feedback(x), ref, rtol=1e-12, atol=1e-15)
+
+
+def test_stacked_feedback_chains_equal_plain_evaluation():
+    """feedback() of stacked states (the monomial chains as columns, then one product) equals
+    u_poly evaluated the plain way (one batch matrix product per degree), for degrees 1, 3
+    and 5, at states of very different sizes; a single row and a huge batch take u_poly."""
+    sys_ = random_system(3)[0]
+    rng = np.random.default_rng(9)
+    X = rng.normal(size=(60, 3)) * np.logspace(-3, 0.5, 60)[:, None]
+    for degree in (1, 3, 5):
+        design = solve_hji(HinfProblem(sys_, 2.0 * optimal_gamma(sys_)), degree=degree)
+        plain = design.u_poly(X)
+        assert np.max(np.abs(plain)) > 0
+        np.testing.assert_allclose(design.feedback(X), plain, rtol=1e-12,
+                                   atol=1e-14 * np.max(np.abs(plain)))
+        np.testing.assert_allclose(design.feedback(X[:1]), plain[:1], rtol=1e-12, atol=1e-15)

@@ -43,9 +43,15 @@ HoldRule = Literal["average", "midpoint", "start"]
 #: ``law(k, X) -> U``: the inputs held on ``[t_k, t_k + h_k)`` for states ``X`` (B, 4n),
 #: shape (B, n) (or (n,) when B = 1); see :meth:`Controller.sampled_law`.
 SampledLaw = Callable[[int, NDArray[np.float64]], NDArray[np.float64]]
+#: ``law(k, X, pos) -> U``: the sampled law of a controller with
+#: :attr:`Controller.loop_positions`; ``pos`` (B,) are the positions of the rows' loops among
+#: the loops the law drives (0 … B₀−1, in the batch's order; None: every loop, in order).
+PositionalLaw = Callable[[int, NDArray[np.float64], "NDArray[np.intp] | None"],
+                         NDArray[np.float64]]
 
 __all__ = [
-    "Controller", "ErrorIntegral", "TrackingController", "HoldRule", "SampledLaw", "hold_nodes",
+    "Controller", "ErrorIntegral", "TrackingController", "HoldRule", "PositionalLaw",
+    "SampledLaw", "hold_nodes",
 ]
 
 
@@ -78,6 +84,10 @@ class Controller(abc.ABC):
     #: for laws without an internal state that evolves during a run (an integral, an
     #: observer).  :func:`fjr_pin.simulate_batch` gives each loop its own copy otherwise.
     batch_safe: bool = False
+    #: whether :meth:`sampled_law` keeps one state per loop itself: its law then also takes
+    #: the positions of the rows' loops (:data:`PositionalLaw`), which
+    #: :func:`fjr_pin.simulate_batch` passes (such a controller is :attr:`batch_safe`)
+    loop_positions: bool = False
 
     @abc.abstractmethod
     def __call__(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -289,6 +289,8 @@ class CompositePID(ErrorIntegral, _Composite):
     """
 
     name = "composite PID"
+    batch_safe = True      # the stacked law keeps one integral per loop
+    loop_positions = True
 
     def __init__(
         self,
@@ -329,6 +331,61 @@ class CompositePID(ErrorIntegral, _Composite):
         x_star, _ = self.desired(t)
         self._advance(t, x[: self.n_joints] - x_star[: self.n_joints])
         return self._law(t, x, x_star, period)
+
+    def sampled_law(self, times: NDArray[np.float64], periods: NDArray[np.float64]
+                    ) -> SampledLaw:
+        r"""The law on stacked states with one integral ξ_b per loop (a :data:`PositionalLaw`).
+
+        Row b of ``law(k, X, pos)`` is :meth:`sampled` of a fresh controller driving loop
+        ``pos[b]`` alone: for k > 0, ξ_b ← ξ_b + (t_k − t_{k−1}) e_{b,k−1}; then
+
+        .. math:: U_b = (M(q_b) + J)(\ddot q_{d,k} − K_d\dot e_b − K_p e_b − K_i ξ_b)
+                  + C(q_b, \dot q_b)\dot q_b + g(q_b) + (D_l + D_m)\dot q_b + u_{f,b},
+
+        with q̈_d held by the hold rule and M, C q̇ + g of every row from
+        :class:`~fjr_pin.robot.stacked.StackedRigid` (closed form for one joint).  A call that
+        raises changes no state.  The controller's own :attr:`integral` follows loop 0.
+        """
+        from fjr_pin.robot.stacked import StackedRigid
+
+        self.prepare(times, float(periods[0]) if periods.size else None)
+        n = self.n_joints
+        ts, ps = times.tolist(), periods.tolist()
+        acc = self._held_many("acc_d", ts, ps, lambda t: self.reference.derivatives(t)[2])
+        xs = np.array([self.desired(t)[0] for t in ts]).reshape(len(ts), 4 * n)
+        r = (xs[:, 3 * n:] - xs[:, n:2 * n] if self.twist_reference == "desired"
+             else np.zeros((len(ts), n)))
+        rigid = StackedRigid(self.robot.model)
+        J, damping, Kv = self.robot.motor_inertia, self._damping, self.fast_damping
+        Kp, Kd, Ki = self.proportional_gain, self.derivative_gain, self.integral_gain
+        st: dict[str, FloatArray] = {"xi": np.zeros((0, n)), "e": np.zeros((0, n))}
+
+        def law(k: int, X: NDArray[np.float64], pos: NDArray[np.intp] | None = None
+                ) -> NDArray[np.float64]:
+            Q, V = X[:, :n], X[:, n:2 * n]
+            E, Ed = Q - xs[k, :n], V - xs[k, n:2 * n]
+            p = np.arange(X.shape[0]) if pos is None else pos
+            size = int(p.max(initial=-1)) + 1
+            if k == 0:  # a new run
+                st["xi"], st["e"] = np.zeros((size, n)), np.zeros((size, n))
+            elif size > st["xi"].shape[0]:  # a loop not seen before starts with ξ = 0
+                extra = np.zeros((size - st["xi"].shape[0], n))
+                st["xi"], st["e"] = np.vstack([st["xi"], extra]), np.vstack([st["e"], extra])
+            xi = st["xi"][p] + (ts[k] - ts[k - 1]) * st["e"][p] if k else st["xi"][p]
+            a = acc[k] - Kd * Ed - Kp * E - Ki * xi
+            M = rigid.mass_matrix(Q)
+            M[:, np.arange(n), np.arange(n)] += J
+            U: NDArray[np.float64] = np.einsum("bij,bj->bi", M, a)
+            U += rigid.nonlinear_effects(Q, V)
+            U += damping * V
+            U -= Kv * (X[:, 3 * n:] - V - r[k])
+            # commit ξ and e_k (the call succeeded)
+            st["xi"][p], st["e"][p] = xi, E
+            if pos is None or pos[0] == 0:
+                self._xi, self._t_last, self._e_last = xi[0].copy(), ts[k], E[0].copy()
+            return U
+
+        return law
 
     def describe(self) -> dict[str, Any]:
         """Parameters for reports: name, K_p, K_d, K_i, fast damping, twist reference, hold rule."""

@@ -314,6 +314,9 @@ def optimal_gamma(
 # ------------------------------------------------------------------- design
 
 
+#: largest N × (monomials) evaluated by the feedback chains at once (else chunked u_poly)
+_CHAIN_VALUES = 1 << 20
+
 @dataclass(frozen=True, eq=False)
 class HinfDesign:
     r"""A solved nonlinear H∞ design: :math:`V`, :math:`u^*(x)`, :math:`w^*(x)` and diagnostics.
@@ -396,8 +399,28 @@ class HinfDesign:
                 as_states(x, "x", self.n_states)  # raises with a clear message on NaN/inf
             return out
         pts, single = as_states(x, "x", self.n_states)
-        out = self.u_poly(pts)
-        return out[0] if single else out
+        fast: FastEvaluator = self._fast  # type: ignore[attr-defined]
+        if single or pts.shape[0] * fast.total > _CHAIN_VALUES:
+            out = self.u_poly(pts)
+            return out[0] if single else out
+        return self._feedback_many(pts, fast)
+
+    @staticmethod
+    def _feedback_many(X: NDArray[np.float64], fast: FastEvaluator) -> NDArray[np.float64]:
+        """The feedback at the rows of ``X`` (N, n), by the gathers of ``evaluate_numpy``.
+
+        The monomials of every row are built as columns of one (total, N) buffer (degree k
+        from degree k − 1: ``buf[parent] · Xᵀ[last]``, ``last`` non-decreasing), then one
+        matrix product with the coefficients; O(N · total) memory (bounded by the caller).
+        """
+        XT = X.T
+        buf = np.empty((fast.total, X.shape[0]))
+        buf[0] = 1.0
+        buf[1 : 1 + XT.shape[0]] = XT
+        for parent, counts, start in fast.steps:
+            np.multiply(buf[parent], XT.repeat(counts, axis=0),
+                        out=buf[start : start + parent.size])
+        return (fast.coef_t @ buf).T
 
     def _feedback_one(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         fast: FastEvaluator = self._fast  # type: ignore[attr-defined]

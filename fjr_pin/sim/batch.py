@@ -10,7 +10,9 @@ same embedded Dormand–Prince 5(4) pair as :func:`fjr_pin.sim.simulate`.
 Step control is **per sample, with masking**: each loop keeps its own step size, error
 norm, accept/reject decision, step counters and status, exactly as if it ran alone; the
 Runge–Kutta stages are evaluated on the stacked states (one ``pinocchio.aba`` per live
-loop per stage, the linear part of the Spong model as one stacked matrix product), and a
+loop per stage — for one-joint plants the closed form of :mod:`fjr_pin.robot.stacked`
+for all rows at once, checked against ``pinocchio.aba`` —, the linear part of the Spong
+model as one stacked matrix product), and a
 loop that has reached ``t_{k+1}`` or failed is masked out.  A loop of the batch therefore
 follows the step sequence of its one-at-a-time run, and its result agrees with
 :func:`~fjr_pin.sim.simulate` to rounding (the stacked polynomial evaluation and matrix
@@ -34,6 +36,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+import weakref
 from collections.abc import Iterable, Sequence
 from typing import Any, cast
 
@@ -42,9 +45,10 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._validation import FloatArray
-from fjr_pin.control.base import Controller, SampledLaw
+from fjr_pin.control.base import Controller, PositionalLaw, SampledLaw
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
+from fjr_pin.robot.stacked import OneJointTerms, one_joint_terms
 from fjr_pin.sim.batch_setup import _check_options, linear_part
 from fjr_pin.sim.integrators import FAC_MAX as _FAC_MAX
 from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
@@ -63,6 +67,18 @@ _UNDERFLOW = 1e-12
 
 
 # ------------------------------------------------------------------ stacked plants
+_TERMS: weakref.WeakKeyDictionary[FlexibleJointRobot, tuple[OneJointTerms | None]] = (
+    weakref.WeakKeyDictionary())
+
+
+def _one_joint(plant: FlexibleJointRobot) -> OneJointTerms | None:
+    """The closed-form terms of a one-joint plant (memoised per plant; None: use ABA)."""
+    hit = _TERMS.get(plant)
+    if hit is None:
+        hit = _TERMS[plant] = (one_joint_terms(plant.model),)
+    return hit[0]
+
+
 class BatchPlant:
     """Right-hand sides of B plants on stacked states (see the module docstring).
 
@@ -70,8 +86,10 @@ class BatchPlant:
     array ``KY`` (s+1, B, 4n).  ``rhs(i, j, live)`` writes ẋ of every row of ``src[i]`` into
     ``KY[j]`` — the linear part for all rows as one matrix product, plus ``bias`` (B, 4n),
     the input and disturbance terms — and q̈ by one ``pinocchio.aba`` for each row index in
-    ``live`` (the other rows keep intermediate values).  Per-row views are made once, so
-    the inner loop does no slicing.  Loops that share a plant object share its ``Data``.
+    ``live`` (the other rows keep intermediate values); for one-joint plants q̈ of every
+    row is one array expression, the closed form of :mod:`fjr_pin.robot.stacked`.  Per-row
+    views are made once, so the inner loop does no slicing.  Loops that share a plant object
+    share its ``Data``.
     """
 
     def __init__(self, plants: Sequence[FlexibleJointRobot], n_src: int, n_stages: int) -> None:
@@ -92,6 +110,12 @@ class BatchPlant:
                                    dtype=float)
         Dl = np.array([np.broadcast_to(p.link_damping, n) for p in plants], dtype=float)
         Dm = np.array([np.broadcast_to(p.motor_damping, n) for p in plants], dtype=float)
+        # one-joint plants: q̈ in closed form (fjr_pin.robot.stacked), one array expression
+        terms = [_one_joint(p) for p in plants] if n == 1 else [None]
+        self.closed: FloatArray | None = None
+        if all(t is not None for t in terms):
+            T = np.array(terms, dtype=float)
+            self.closed = np.vstack([1.0 / T[:, 0], T[:, 1:].T])  # rows M₀⁻¹, a, b, c
         L = linear_part(self.K, self.Jinv, Dl, Dm)
         self.shared = bool(np.all(L == L[:1]))
         # transposed: rows as states, ẋ = x Lᵀ; one matrix when every loop shares it
@@ -113,6 +137,8 @@ class BatchPlant:
         self.models = [self.models[i] for i in idx]
         self.datas = [self.datas[i] for i in idx]
         self.K, self.Jinv = self.K[keep], self.Jinv[keep]
+        if self.closed is not None:
+            self.closed = self.closed[:, keep]
         if not self.shared:
             self.LT = self.LT[keep]
         src, KY, bias = self.src, self.KY, self.bias
@@ -131,6 +157,16 @@ class BatchPlant:
             np.matmul(y[:, None, :], self.LT, out=self._tmp[:, None, :])
             out[...] = self._tmp
         out += self.bias
+        if self.closed is not None:
+            # q̈ = M₀⁻¹(τ − a − b cos q − c sin q) for every row (the others are discarded)
+            Minv, a, b, c = self.closed
+            q = y[:, 0]
+            tau = out[:, 1]
+            tau -= a
+            tau -= b * np.cos(q)
+            tau -= c * np.sin(q)
+            tau *= Minv
+            return
         aba, models, datas, qv, tau = pin.aba, self.models, self.datas, self._qv[i], self._tau[j]
         for r in live:
             q, v = qv[r]
@@ -209,6 +245,9 @@ def run_lockstep(
     row_of = np.arange(B)           # row of each loop (−1 once it ended)
     members = [np.asarray(rows, dtype=int) for _, _, rows in laws]
     group_rows = [mb.copy() for mb in members]
+    # positional laws (per-loop state in the law) get the positions of their live loops
+    positional = [cast(PositionalLaw, law) if c.loop_positions else None for c, law, _ in laws]
+    group_pos: list[NDArray[np.intp] | None] = [None] * len(laws)
     cur = 1
     plant.src[cur][...] = X0
     plant.KY[0] = X0
@@ -322,20 +361,23 @@ def run_lockstep(
         Yk = Y.copy()
         # ---------------------------------------------------- controllers: u_k (B, n)
         c0 = perf()
-        for (ctrl, law, _), rows in zip(laws, group_rows, strict=True):
+        for (ctrl, law, _), rows, plaw, pos in zip(laws, group_rows, positional, group_pos,
+                                                  strict=True):
             if rows.size == 0:
                 continue
             try:
-                Ug = law(k, Y if rows.size == Ba else Y[rows])
+                Xg = Y if rows.size == Ba else Y[rows]
+                Ug = law(k, Xg) if plaw is None else plaw(k, Xg, pos)
                 if k == 0:
                     Ug = _check_u(Ug, (rows.size, n), f"at t = {t0}")
                 U[rows] = Ug
             except Exception as exc:
                 if k == 0:
                     raise
-                for r in rows:  # isolate the loops whose input cannot be computed
+                for i, r in enumerate(rows):  # isolate the loops whose input cannot be computed
                     try:
-                        U[r] = law(k, Y[r : r + 1])
+                        U[r] = law(k, Y[r : r + 1]) if plaw is None else plaw(
+                            k, Y[r : r + 1], np.arange(i, i + 1) if pos is None else pos[i : i + 1])
                     except Exception as exc_r:  # noqa: BLE001 - a result, not a crash
                         end(int(r), "controller_error", t0, False, exc=exc_r)
                 del exc
@@ -527,6 +569,7 @@ def run_lockstep(
                 WH = WH[keep]
             plant.take(keep)
             group_rows = [row_of[mb][row_of[mb] >= 0] for mb in members]
+            group_pos = [np.flatnonzero(row_of[mb] >= 0) for mb in members]
             if keep.size == 0:
                 break
         if stop_all:
