@@ -60,7 +60,7 @@ def test_auto_penalty_follows_the_documented_formulas(yang_fu: fp.FlexibleJointR
     m = np.diag(yang_fu.mass_matrix(qbar)) + yang_fu.motor_inertia
     k, J = yang_fu.stiffness, yang_fu.motor_inertia
     dtau = lim - peak
-    omega = np.minimum.reduce([np.sqrt(dtau / (m * e)), 0.5 * np.sqrt(k * (1 / J + 1 / m)),
+    omega = np.minimum.reduce([np.sqrt(dtau / (m * e)), np.sqrt(k * (1 / J + 1 / m)),
                                np.full(2, math.pi / (10 * h))])
     v = omega * e
     e_th = e + dtau / k
@@ -74,7 +74,8 @@ def test_auto_penalty_follows_the_documented_formulas(yang_fu: fp.FlexibleJointR
     # the shaping holds with the design's own gain ...
     F = _linear_gain(c)
     e0 = np.full(2, pen.DESIGN_ERROR)
-    assert np.all(np.maximum(np.abs(F[:, :2]) @ e0, np.abs(F[:, :2] + F[:, 4:6]) @ e0)
+    assert np.all(np.maximum(np.linalg.norm(F[:, :2] * e0, axis=1),
+                             np.linalg.norm((F[:, :2] + F[:, 4:6]) * e0, axis=1))
                   <= dtau * (1 + 1e-9))
     # ... and is tight: R/1.1 at its own γ = 2γ* violates it (python-control's Riccati)
     import control as ct
@@ -87,9 +88,31 @@ def test_auto_penalty_follows_the_documented_formulas(yang_fu: fp.FlexibleJointR
     B = np.hstack([lin.B_u, lin.B_w])
     P, _, _ = ct.care(lin.A, B, np.diag(Q), sla.block_diag(R, -g**2 * np.eye(4)))
     K = np.linalg.solve(R, lin.B_u.T @ P)
-    assert np.any(np.maximum(np.abs(K[:, :2]) @ e0, np.abs(K[:, :2] + K[:, 4:6]) @ e0) > dtau)
+    assert np.any(np.maximum(np.linalg.norm(K[:, :2] * e0, axis=1),
+                             np.linalg.norm((K[:, :2] + K[:, 4:6]) * e0, axis=1)) > dtau)
     # γ rule: 2γ* of the shaped penalty
     assert c.gamma == pytest.approx(2 * c.gamma_star, rel=1e-12)
+
+
+def test_torque_demand_is_the_worst_case_over_the_error_ellipsoid() -> None:
+    """d_i = max over δq = diag(e₀)s, |s|₂ ≤ 1 (δθ = 0 or δθ = δq) of |K_i δx|, by sampling:
+    no sampled error exceeds it, the extremal direction reaches it, and the box rule
+    (worst signs, |δq_j| ≤ e₀,ⱼ) is larger by up to √n."""
+    rng = np.random.default_rng(4)
+    n = 3
+    K = rng.normal(size=(n, 4 * n))
+    e0 = np.array([0.05, 0.02, 0.1])
+    d = pen.torque_demand(K, e0)
+    s = rng.normal(size=(20000, n))
+    s /= np.linalg.norm(s, axis=1, keepdims=True)
+    dq = s * e0
+    link = np.abs(dq @ K[:, :n].T)
+    rigid = np.abs(dq @ (K[:, :n] + K[:, 2 * n:3 * n]).T)
+    sampled = np.maximum(link.max(axis=0), rigid.max(axis=0))
+    assert np.all(sampled <= d * (1 + 1e-12))
+    np.testing.assert_allclose(sampled, d, rtol=2e-3)
+    box = np.maximum(np.abs(K[:, :n]) @ e0, np.abs(K[:, :n] + K[:, 2 * n:3 * n]) @ e0)
+    assert np.all(d <= box * (1 + 1e-12)) and np.all(box <= math.sqrt(n) * d * (1 + 1e-12))
 
 
 def test_paper_and_explicit_penalties(spong: fp.FlexibleJointRobot) -> None:

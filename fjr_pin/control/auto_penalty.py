@@ -26,14 +26,16 @@ The rule, per joint i (all quantities at the design's operating point q̄)
 
   .. math::  \omega_i = \sqrt{\Delta\tau_i / (m_i e_i)},
 
-  capped at ``bandwidth_cap`` (default: :data:`TWIST_FRACTION` = ½ of the twist frequency
+  capped at ``bandwidth_cap`` (default: :data:`TWIST_FRACTION` = 1 × the twist frequency
   ω_t,i = √(kᵢ(1/Jᵢ + 1/mᵢ)), and π/(10h) for a hold period h) so the design does not try
-  to out-run the springs or the sampling.  (Measured alternative, not adopted: a cap at ω_t
-  itself lowers the median ‖e‖₂ of the suite's 1-DOF arm, slow reference, 2 s, nominal + 2
-  ±10 % plants, from 0.0163 to 0.0146 and of the 2-DOF arm from 0.0213 to 0.0205, but it
-  leaves the twist modes lightly damped: with integral action and no torque limit the 2-DOF
-  design's least-damped pair goes from ζ = 0.064 to 0.033 and the steady error on a
-  constant reference is still 1.2e-3 rad after 6 s instead of 2.4e-6.)
+  to out-run the springs or the sampling.  (Measured on the tracking suite, 1 s, nominal +
+  2 ±10 % plants, degree 1: a cap at ½ω_t, the earlier default, gave the 1-DOF arm a median
+  ‖e‖₂ of 0.0161 / 0.0202 / 0.0231 on the slow / fast / point-to-point references against
+  0.0145 / 0.0200 / 0.0212 at ω_t, and was 0.8–4 % worse on every other suite robot and
+  reference except the UR5 move (0.4 % better).  The full cap lowers the least closed-loop damping
+  ratio of the 2-DOF design from 0.12 to 0.088; with integral action at the earlier
+  ω/ω_I = 4 it fell to 0.033 and the steady error on a constant reference was still
+  1.2e-3 rad after 6 s, hence :data:`INTEGRAL_RATIO` = 8: ζ = 0.049, 1.8e-4 rad after 4 s.)
 * Tolerated rates vᵢ = ωᵢ eᵢ [rad/s]; tolerated motor error e_θ,i = eᵢ + Δτᵢ/kᵢ (the spring
   twist that carries the whole headroom is allowed on top of the link tolerance) and motor
   rate v_θ,i = ωᵢ e_θ,i.  With integral action, ξᵢ = ∫(qᵢ − q_d,i)dt is tolerated up to
@@ -50,11 +52,12 @@ Then, with ρ ≥ 1 the input scale chosen below,
 Actuator limits shape the penalty (``design_error``)
 ----------------------------------------------------
 With the linear gain K(ρ) = R⁻¹B_uᵀP of the design (γ = factor·γ*(ρ) as chosen by the
-controller), the feedback demanded by a stated initial error e₀ (``design_error``, [rad],
-every joint, worst sign; the link alone or the whole joint displaced) is
+controller), the feedback demanded by a stated initial error (``design_error`` e₀ [rad]:
+any link error δq in the ellipsoid Σⱼ(δq_j/e₀,ⱼ)² ≤ 1, worst direction; the link alone or
+the whole joint displaced) is, by Cauchy–Schwarz,
 
-.. math::  d_i(\rho) = \max\Big(\sum_j |K_{i,q_j}|\,e_{0,j},\
-           \sum_j |K_{i,q_j} + K_{i,\theta_j}|\,e_{0,j}\Big)
+.. math::  d_i(\rho) = \max\Big(\big\|(K_{i,q_j}e_{0,j})_j\big\|_2,\
+           \big\|((K_{i,q_j} + K_{i,\theta_j})e_{0,j})_j\big\|_2\Big)
 
 (:func:`torque_demand`).  ρ is the smallest value in
 [1, 10¹²] (bisection on log ρ) with dᵢ(ρ) ≤ Δτᵢ for every i, so that the nominal
@@ -104,9 +107,11 @@ TRACKING_TOLERANCE = 0.01
 #: default initial link error e₀ [rad] that must not saturate the actuators
 DESIGN_ERROR = 0.05
 #: default ω_cap/ω_twist: the bandwidth cap as a fraction of the twist frequency
-TWIST_FRACTION = 0.5
-#: default ω/ω_I, the integral action's bandwidth below the loop's
-INTEGRAL_RATIO = 4.0
+#: (measured choice, see the module docstring; it was ½ before 2026-12-16)
+TWIST_FRACTION = 1.0
+#: default ω/ω_I, the integral action's bandwidth below the loop's (8 since the cap at the
+#: full twist frequency: 4 left the twist modes at ζ = 0.033)
+INTEGRAL_RATIO = 8.0
 #: largest spectral radius accepted for the zero-order-hold linear closed loop
 ZOH_RADIUS = 1.0 - 1e-6
 #: gains g·K that must all keep the zero-order-hold loop stable (a 6 dB gain margin)
@@ -262,19 +267,26 @@ def auto_penalty(
 
 
 def torque_demand(K: FloatArray, design_error: FloatArray) -> FloatArray:
-    r"""Worst feedback torque [N·m] per joint for a link error of up to e₀ [rad] per joint.
+    r"""Worst feedback torque [N·m] per joint over the design-error ellipsoid.
 
-    Two kinds of initial error are covered, each with the worst signs: the link alone
-    displaced (δq = e₀, δθ = 0: a twisted start) and the whole joint displaced
-    (δq = δθ = e₀: the arm at rest elsewhere),
+    The link errors are δq = diag(e₀)s with |s|₂ ≤ 1 (every joint up to e₀,ⱼ alone, or a
+    combination of the same Euclidean size).  Two kinds of initial error are covered, each
+    in the worst direction: the link alone displaced (δθ = 0: a twisted start) and the
+    whole joint displaced (δθ = δq: the arm at rest elsewhere).  The largest demand of a
+    linear map over a ball is its row norm (Cauchy–Schwarz),
 
-    .. math::  d_i = \max\Big(\sum_j |K_{i,q_j}|\,e_{0,j},\
-               \sum_j |K_{i,q_j} + K_{i,\theta_j}|\,e_{0,j}\Big).
+    .. math::  d_i = \max\Big(\big\|(K_{i,q_j}e_{0,j})_j\big\|_2,\
+               \big\|((K_{i,q_j} + K_{i,\theta_j})e_{0,j})_j\big\|_2\Big).
+
+    (The box |δq_j| ≤ e₀,ⱼ, worst signs — the 1-norm of the same rows — was the rule before
+    2026-12-16.  It is up to √n times larger, and on the 6- and 7-joint suite arms it kept
+    every gain low: median ‖e‖₂ on the Panda, slow reference, 0.0235 with the box vs 0.0210
+    with the ball; for one joint the two agree.)
     """
     n = design_error.shape[0]
-    link = np.abs(K[:, :n]) @ design_error
-    rigid = np.abs(K[:, :n] + K[:, 2 * n:3 * n]) @ design_error
-    return np.maximum(link, rigid)
+    link = np.linalg.norm(K[:, :n] * design_error, axis=1)
+    rigid = np.linalg.norm((K[:, :n] + K[:, 2 * n:3 * n]) * design_error, axis=1)
+    return np.asarray(np.maximum(link, rigid), dtype=float)
 
 
 def _zoh_radius(A: FloatArray, B: FloatArray, K: FloatArray, h: float) -> float:
