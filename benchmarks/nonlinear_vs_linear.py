@@ -74,6 +74,8 @@ def _robot(name: str) -> tuple[fp.FlexibleJointRobot, fp.Reference, fp.Reference
     if name == "2dof":
         return (load_robot("yang_fu_2dof"), fp.Sinusoid([-0.5, -0.4], 1.0, offset=[1.0, 1.2]),
                 fp.Sinusoid([-0.5, -0.4], 4.0, offset=[1.0, 1.2]), 5.0)
+    if name != "ur5":
+        raise SystemExit(f"unknown robot {name!r}: choose from 1dof, 2dof, ur5")
     robot = fp.FlexibleJointRobot.from_example_robot_data(
         "ur5", stiffness=5e4, motor_inertia=0.4, motor_damping=0.0, link_damping=0.0)
     q0 = [0.0, -0.8, 0.8, 0.0, 0.0, 0.0]
