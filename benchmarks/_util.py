@@ -63,9 +63,11 @@ def table(rows: Sequence[dict[str, Any]], columns: Sequence[tuple[str, str]]) ->
 HISTORY = Path(__file__).resolve().parent / "history.jsonl"
 
 
-def aba_seconds(model: Any, reps: int = 2000, rounds: int = 5) -> float:
+def aba_seconds(model: Any, reps: int = 2000, rounds: int = 5,
+                clock: Callable[[], float] = time.perf_counter) -> float:
     """Seconds per ``pinocchio.aba`` call on ``model`` from Python (median of ``rounds``
-    timings of ``reps`` calls at a fixed state): the unit every figure is quoted in."""
+    timings of ``reps`` calls at a fixed state, on ``clock``: wall time by default,
+    ``time.process_time`` for CPU time): the unit every figure is quoted in."""
     import numpy as np
     import pinocchio as pin
 
@@ -76,10 +78,10 @@ def aba_seconds(model: Any, reps: int = 2000, rounds: int = 5) -> float:
     pin.aba(model, data, q, v, tau)
     times = []
     for _ in range(rounds):
-        t0 = time.perf_counter()
+        t0 = clock()
         for _ in range(reps):
             pin.aba(model, data, q, v, tau)
-        times.append((time.perf_counter() - t0) / reps)
+        times.append((clock() - t0) / reps)
     return sorted(times)[rounds // 2]
 
 

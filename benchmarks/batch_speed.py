@@ -3,11 +3,14 @@
 Every figure is a ratio to one ``pinocchio.aba`` call on the same robot, measured in the
 same run (the machine is shared; the load average is printed and stored):
 
-* ``interval``: wall time of one 1 ms control interval of a single run (simulate, or
-  simulate_batch with B = 1) / aba — target ≤ 15 for the 7-joint chain, degree 3;
-* ``batch``: wall time per loop-interval of a lockstep batch of B perturbed plants / aba;
+* ``interval``: CPU time of one 1 ms control interval of a single run (simulate with the
+  default DOPRI5, with ``method="RK4", rtol=1e-6``, or simulate_batch with B = 1) / aba
+  CPU time, the median of interleaved rounds — target ≤ 15 for the 7-joint chain, degree 3;
+* ``batch``: CPU time per loop-interval of a lockstep batch of B perturbed plants / aba;
 * ``monte_carlo``: 12 UR5 plants × 2 s on one core, monte_carlo vs 12 simulate() calls
-  of the same controller (each with its own copy, as a campaign needs) — target ≥ 3×;
+  of the same controller (each with its own copy, as a campaign needs), CPU time, a first
+  pass from a fresh controller and a second one with its memo warm; and against 12 calls
+  that share one warm controller — target ≥ 3×;
 * ``memory``: peak traced memory of V(x) over a 20 s, 1 kHz Panda-sized trajectory
   (n = 28, degree 4) evaluated in chunks, against the unchunked size — target ≤ 1 GB,
   flat in the number of samples.
@@ -35,6 +38,7 @@ from _util import aba_seconds, append_history, machine, table  # noqa: E402
 
 import fjr_pin as fp  # noqa: E402
 from fjr_pin.control import HinfTrackingController  # noqa: E402
+from fjr_pin.exceptions import ParameterError  # noqa: E402
 from fjr_pin.hinf.polynomials import Polynomial, n_monomials  # noqa: E402
 from fjr_pin.sim.batch import simulate_batch  # noqa: E402
 from fjr_pin.sim.campaign import monte_carlo, sample_seeds  # noqa: E402
@@ -43,64 +47,100 @@ from fjr_pin.sim.simulate import simulate  # noqa: E402
 URDF = Path(__file__).resolve().parent.parent / "urdf"
 
 
+def _cpu(run: Any) -> tuple[float, Any]:
+    """CPU seconds [s] of ``run()`` less its result's ``prepare`` time, and the result."""
+    t0 = time.process_time()
+    res = run()
+    return time.process_time() - t0 - res.timings.get("prepare", 0.0), res
+
+
 def interval_cost(label: str, robot: fp.FlexibleJointRobot, ref: fp.Reference,
-                  t_final: float) -> dict[str, Any]:
+                  t_final: float, rounds: int = 7) -> dict[str, Any]:
+    """CPU time of one 1 ms interval / aba CPU time, median over ``rounds`` interleaved
+    rounds (each: an aba calibration, then every case): robust to a varying load."""
     ctrl = HinfTrackingController(robot, ref, degree=3, progress=False)
-    simulate(robot, ctrl, 0.05)  # warm the caches (feedforward table, design)
-    aba = aba_seconds(robot.model)
-    rows = {}
-    for name, run in (("simulate", lambda: simulate(robot, ctrl, t_final)),
-                      ("simulate_batch B=1",
-                       lambda: simulate_batch(robot, ctrl, t_final)[0])):
-        t0 = time.perf_counter()
-        res = run()
-        wall = time.perf_counter() - t0 - res.timings.get("prepare", 0.0)
-        k = res.t.size - 1
-        rows[name] = wall / k / aba
-        steps = res.n_steps / k
-    return {"case": f"{label}, degree 3, 1 kHz: one interval", "aba_us": 1e6 * aba,
-            "simulate [aba]": rows["simulate"], "batch B=1 [aba]": rows["simulate_batch B=1"],
-            "RK steps / interval": steps}
+    simulate(robot, ctrl, t_final)  # warm the caches (feedforward table, memo of x*, u*)
+    cases: dict[str, Any] = {
+        "simulate [aba]": lambda: simulate(robot, ctrl, t_final),
+        "RK4, rtol 1e-6 [aba]": lambda: simulate(robot, ctrl, t_final, method="RK4",
+                                                  rtol=1e-6),
+        "batch B=1 [aba]": lambda: simulate_batch(robot, ctrl, t_final)[0],
+    }
+    try:  # an older fjr_pin (a "before" run) has no RK4
+        cases["RK4, rtol 1e-6 [aba]"]()
+    except ParameterError:
+        del cases["RK4, rtol 1e-6 [aba]"]
+    ratios: dict[str, list[float]] = {name: [] for name in cases}
+    abas, res = [], {}
+    for _ in range(rounds):
+        aba = aba_seconds(robot.model, reps=1000, rounds=3, clock=time.process_time)
+        abas.append(aba)
+        for name, run in cases.items():
+            cpu, res[name] = _cpu(run)
+            ratios[name].append(cpu / (res[name].t.size - 1) / aba)
+    ref_x = res["simulate [aba]"].x
+    return {"case": f"{label}, degree 3, 1 kHz: one interval (CPU)",
+            "aba_us": 1e6 * float(np.median(abas)),
+            **{name: float(np.median(v)) for name, v in ratios.items()},
+            "RK steps / interval": res["simulate [aba]"].n_steps / (ref_x.shape[0] - 1),
+            "RK4 steps / interval": res["RK4, rtol 1e-6 [aba]"].n_steps / (ref_x.shape[0] - 1),
+            "RK4 max |Δx| vs DOPRI5": float(np.max(np.abs(res["RK4, rtol 1e-6 [aba]"].x
+                                                          - ref_x)))}
 
 
 def batch_cost(label: str, robot: fp.FlexibleJointRobot, ref: fp.Reference, t_final: float,
                B: int) -> dict[str, Any]:
     ctrl = HinfTrackingController(robot, ref, degree=3, progress=False)
     plants = [robot.perturbed(0.1, seed=s) for s in range(B)]
-    simulate(robot, ctrl, 0.05)
-    aba = aba_seconds(robot.model)
-    t0 = time.perf_counter()
+    simulate(robot, ctrl, t_final)
+    aba = aba_seconds(robot.model, clock=time.process_time)
+    t0 = time.process_time()
     single = [simulate(p, ctrl, t_final) for p in plants]
-    t_single = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t_single = time.process_time() - t0
+    t0 = time.process_time()
     batch = simulate_batch(plants, ctrl, t_final)
-    t_batch = time.perf_counter() - t0
+    t_batch = time.process_time() - t0
     k = single[0].t.size - 1
     dev = max(float(np.max(np.abs(a.x - b.x))) for a, b in zip(single, batch, strict=True))
-    return {"case": f"{label}: B = {B} loops × {t_final:g} s", "aba_us": 1e6 * aba,
+    return {"case": f"{label}: B = {B} loops × {t_final:g} s (CPU)", "aba_us": 1e6 * aba,
             "simulate [aba/loop-interval]": t_single / (B * k) / aba,
             "batch [aba/loop-interval]": t_batch / (B * k) / aba,
             "speed-up": t_single / t_batch, "max |Δx| batch vs single": dev}
 
 
 def campaign_cost(t_final: float, samples: int) -> dict[str, Any]:
+    """CPU time of ``samples`` simulate() calls (each with its own deep copy of the
+    controller, as a campaign needs) against monte_carlo on one core, in two passes: the
+    first starts from a fresh controller (every copy, and the campaign, build the
+    feedforward table), the second reuses the controller (monte_carlo's batches share its
+    memo, now warm).  Also: the same simulate() calls sharing the one (warm) controller."""
     ur5 = fp.FlexibleJointRobot.from_example_robot_data("ur5", stiffness=500.0,
                                                          motor_inertia=0.5)
     ref = fp.Sinusoid(0.2, 2.0, n_joints=ur5.n_joints)
     ctrl = HinfTrackingController(ur5, ref, degree=3, progress=False)
-    aba = aba_seconds(ur5.model)
+    aba = aba_seconds(ur5.model, clock=time.process_time)
     seeds = sample_seeds(0, samples)
-    t0 = time.perf_counter()
+    t_sim, t_mc = [], []
+    for _ in range(2):
+        t0 = time.process_time()
+        for s in seeds:
+            simulate(ur5.perturbed(0.1, seed=s), copy.deepcopy(ctrl), t_final)
+        t_sim.append(time.process_time() - t0)
+        t0 = time.process_time()
+        res = monte_carlo(ur5, ctrl, t_final=t_final, n_samples=samples, relative=0.1,
+                          seed=0, progress=False)
+        t_mc.append(time.process_time() - t0)
+    t0 = time.process_time()
     for s in seeds:
-        simulate(ur5.perturbed(0.1, seed=s), copy.deepcopy(ctrl), t_final)
-    t_sim = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    res = monte_carlo(ur5, ctrl, t_final=t_final, n_samples=samples, relative=0.1, seed=0,
-                      progress=False)
-    t_mc = time.perf_counter() - t0
-    return {"case": f"monte_carlo, {samples} UR5 plants × {t_final:g} s, one core",
-            "aba_us": 1e6 * aba, "12 simulate() [s]": t_sim, "monte_carlo [s]": t_mc,
-            "speed-up": t_sim / t_mc, "success": res.success_rate}
+        simulate(ur5.perturbed(0.1, seed=s), ctrl, t_final)
+    t_shared = time.process_time() - t0
+    return {"case": f"monte_carlo, {samples} UR5 plants × {t_final:g} s, one core (CPU)",
+            "aba_us": 1e6 * aba, f"{samples} simulate() [s]": t_sim[0],
+            "monte_carlo [s]": t_mc[0], "speed-up": t_sim[0] / t_mc[0],
+            "2nd pass: simulate() [s]": t_sim[1], "2nd pass: monte_carlo [s]": t_mc[1],
+            "2nd pass speed-up": t_sim[1] / t_mc[1],
+            f"{samples} simulate(), one shared controller [s]": t_shared,
+            "speed-up vs shared": t_shared / t_mc[1], "success": res.success_rate}
 
 
 def memory_cost(samples: int) -> dict[str, Any]:

@@ -316,3 +316,44 @@ def test_composite_pid_positional_law_equals_fresh_controllers_sampled():
         np.testing.assert_allclose(U, rows, rtol=1e-11, atol=1e-10)
     assert np.max(np.abs(fresh[2].integral)) > 1e-4
     np.testing.assert_allclose(stacked.integral, fresh[0].integral, rtol=1e-12)
+
+
+def test_copies_share_the_feedforward_memo_not_the_state(spong, ref, monkeypatch):
+    """copy_sharing_feedforward (a campaign's batches, the per-loop copies of a stateful
+    controller) keeps the robot, the reference and the feedforward memo but copies ξ: the
+    copy's integral advances alone, and it simulates exactly as a full deep copy does; the
+    per-loop copies of a batch build no feedforward table of their own."""
+    import copy
+
+    from fjr_pin.control.base import copy_sharing_feedforward
+
+    ctrl = HinfTrackingController(spong, ref, degree=1, integral_action=True, progress=False)
+    dup = copy_sharing_feedforward(ctrl)
+    assert dup._ff is ctrl._ff and dup.robot is ctrl.robot and dup.reference is ctrl.reference
+    assert dup.designs[0] is not ctrl.designs[0]  # the rest is copied
+    dup._advance(0.0, np.ones(1))
+    dup._advance(0.1, np.ones(1))
+    assert dup.integral == pytest.approx([0.1]) and np.all(ctrl.integral == 0.0)
+    full = copy.deepcopy(ctrl)
+    assert full._ff is not ctrl._ff
+    x0 = ctrl.desired(0.0)[0] + np.array([0.0, 0.0, 0.3, 0.0])
+    a, b = simulate(spong, full, T, x0=x0), simulate(spong, dup, T, x0=x0)
+    # to rounding: x*(0) may come from the table in one memo and exactly in the other
+    np.testing.assert_allclose(a.x, b.x, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a.u, b.u, rtol=1e-12, atol=1e-12)
+    assert ctrl._ff.table is not None  # built by dup's run, in the shared memo
+    # three loops of a fresh stateful controller: three copies, one feedforward table
+    import fjr_pin.control.base as base
+
+    built = []
+
+    class Counted(base.FeedforwardTable):
+        def __init__(self, *args, **kwargs):
+            built.append(1)
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(base, "FeedforwardTable", Counted)
+    fresh = HinfTrackingController(spong, Sinusoid(1.0, 5.0), degree=1, integral_action=True,
+                                   progress=False)
+    simulate_batch([spong] * 3, fresh, T, x0)
+    assert len(built) == 1

@@ -23,6 +23,7 @@ per-loop copies of a stateful controller in a batch, compute the trajectory once
 from __future__ import annotations
 
 import abc
+import copy
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -51,7 +52,7 @@ PositionalLaw = Callable[[int, NDArray[np.float64], "NDArray[np.intp] | None"],
 
 __all__ = [
     "Controller", "ErrorIntegral", "TrackingController", "HoldRule", "PositionalLaw",
-    "SampledLaw", "hold_nodes",
+    "SampledLaw", "copy_sharing_feedforward", "hold_nodes",
 ]
 
 
@@ -161,6 +162,24 @@ def shared_feedforward(robot: FlexibleJointRobot, reference: Reference) -> Feedf
     if memo is None:
         memo = per_robot[reference] = FeedforwardMemo()
     return memo
+
+
+def copy_sharing_feedforward(controller: Controller) -> Controller:
+    """A deep copy of ``controller`` that keeps its design robot, reference and feedforward memo.
+
+    The robot and the reference are immutable and the memo (:class:`FeedforwardMemo`) is a
+    pure cache of x*, u*, the table and the held feedforward, so the copy computes the
+    same inputs; everything else (an integral state, an observer) is copied, so no state
+    leaks between the copies.  Copies made this way — a campaign's batches, the per-loop
+    copies of a stateful controller in :func:`fjr_pin.simulate_batch` — compute the
+    trajectory once, where ``copy.deepcopy`` would rebuild the table for each copy.
+    """
+    memo: dict[int, Any] = {}
+    for name in ("robot", "reference", "_ff"):
+        obj = getattr(controller, name, None)
+        if obj is not None:
+            memo[id(obj)] = obj
+    return copy.deepcopy(controller, memo)
 
 
 class TrackingController(Controller):

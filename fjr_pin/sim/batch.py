@@ -33,11 +33,10 @@ Memory is O(B × recorded samples × states).
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 import weakref
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from typing import Any, cast
 
 import numpy as np
@@ -45,7 +44,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._validation import FloatArray
-from fjr_pin.control.base import Controller, PositionalLaw, SampledLaw
+from fjr_pin.control.base import Controller, PositionalLaw, SampledLaw, copy_sharing_feedforward
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.stacked import OneJointTerms, one_joint_terms
@@ -127,9 +126,14 @@ class BatchPlant:
         self.src = [np.zeros((B, nx)) for _ in range(n_src)]
         self.KY = np.zeros((n_stages + 1, B, nx))
         self.bias = np.zeros((B, nx))
-        self._qv = [[(s[r, :n], s[r, n:2 * n]) for r in range(B)] for s in self.src]
-        self._tau = [[self.KY[j, r, n:2 * n] for r in range(B)] for j in range(n_stages + 1)]
-        self._tmp = np.empty((B, nx))
+        # the arguments of each row's pin.aba, per (source buffer, stage): (model, data, q, q̇,
+        # τ → q̈), views made once (the inner loop only unpacks them)
+        self._args = [[[(self.models[r], self.datas[r], s[r, :n], s[r, n:2 * n],
+                         self.KY[j, r, n:2 * n]) for r in range(B)]
+                       for j in range(n_stages + 1)] for s in self.src]
+        # (B, 1, 4n) views for the per-loop linear parts, made once
+        self._src3 = [s[:, None, :] for s in self.src]
+        self._KY3 = [self.KY[j][:, None, :] for j in range(n_stages + 1)]
 
     def take(self, keep: FloatArray) -> None:
         """Keep only the rows ``keep`` (indices, in order) of every buffer and parameter."""
@@ -148,30 +152,29 @@ class BatchPlant:
         self.KY[...] = KY[:, keep]
         self.bias[...] = bias[keep]
 
-    def rhs(self, i: int, j: int, live: Iterable[Any]) -> None:
+    def rhs(self, i: int, j: int, live: Sequence[int] | NDArray[np.intp]) -> None:
         """Write ẋ of every row of ``src[i]`` into ``KY[j]`` (q̈ by ABA for the rows ``live``)."""
-        y, out = self.src[i], self.KY[j]
+        out = self.KY[j]
         if self.shared:
-            np.matmul(y, self.LT[0], out=out)
+            np.dot(self.src[i], self.LT[0], out=out)
         else:
-            np.matmul(y[:, None, :], self.LT, out=self._tmp[:, None, :])
-            out[...] = self._tmp
+            np.matmul(self._src3[i], self.LT, out=self._KY3[j])
         out += self.bias
         if self.closed is not None:
             # q̈ = M₀⁻¹(τ − a − b cos q − c sin q) for every row (the others are discarded)
             Minv, a, b, c = self.closed
-            q = y[:, 0]
+            q = self.src[i][:, 0]
             tau = out[:, 1]
             tau -= a
             tau -= b * np.cos(q)
             tau -= c * np.sin(q)
             tau *= Minv
             return
-        aba, models, datas, qv, tau = pin.aba, self.models, self.datas, self._qv[i], self._tau[j]
-        for r in live:
-            q, v = qv[r]
-            t = tau[r]
-            t[:] = aba(models[r], datas[r], q, v, t)
+        aba, args = pin.aba, self._args[i][j]
+        if len(live) != len(args):
+            args = [args[r] for r in np.asarray(live).tolist()]
+        for model, data, q, v, t in args:
+            t[:] = aba(model, data, q, v, t)
 
 
 # ------------------------------------------------------------------ runs
@@ -185,6 +188,7 @@ def _check_u(u: Any, shape: tuple[int, int], where: str) -> FloatArray:
     return arr
 
 
+@np.errstate(all="ignore")  # non-finite trial steps are statuses, not warnings
 def run_lockstep(
     plants: Sequence[FlexibleJointRobot],
     laws: Sequence[tuple[Controller, SampledLaw, Sequence[int]]],
@@ -221,6 +225,7 @@ def run_lockstep(
     limit, dist_fn, scale, worst = o.limit, o.dist_fn, o.scale, o.worst
     hmin = _UNDERFLOW * h
     cap = o.steps_cap
+    nlimit = None if limit is None else -limit
     # buffers: src[0] the stage state, src[1], src[2] the current and the new state
     plant = BatchPlant(plants, 3, S)
 
@@ -242,6 +247,7 @@ def run_lockstep(
 
     # ---- per active row (compacted when loops end)
     ids = np.arange(B)              # loop of each row
+    rows_all = np.arange(B)         # every row index (while no loop has ended)
     row_of = np.arange(B)           # row of each loop (−1 once it ended)
     members = [np.asarray(rows, dtype=int) for _, _, rows in laws]
     group_rows = [mb.copy() for mb in members]
@@ -272,10 +278,12 @@ def run_lockstep(
 
     def set_bias(w: FloatArray | None) -> None:
         bias = plant.bias
+        if w is None:
+            np.multiply(U, plant.Jinv, out=bias[:, n3:])
+            return
         bias[:, n3:] = U
-        if w is not None:
-            bias[:, n:n2] = w[:, :n]
-            bias[:, n3:] += w[:, n:]
+        bias[:, n:n2] = w[:, :n]
+        bias[:, n3:] += w[:, n:]
         bias[:, n3:] *= plant.Jinv
 
     ended: dict[int, tuple[str, str, float, bool]] = {}  # row -> (status, msg, t, u applied)
@@ -312,16 +320,17 @@ def run_lockstep(
         stage = plant.src[0]
         if equal:
             cs = coefficients(float(hh[0]))
+            stage_flat = stage.reshape(Bn * nx)
             for i in range(S - 2):
-                np.matmul(cs[i], flat[: i + 2], out=stage.reshape(Bn * nx))
+                np.dot(cs[i], flat[: i + 2], out=stage_flat)
                 if dist_fn is not None:
                     set_bias(w_at(t + Cn[i + 1] * hh, WH))
                 plant.rhs(0, i + 2, L)
-            np.matmul(cs[S - 2], flat[:S], out=ynew.reshape(Bn * nx))
+            np.dot(cs[S - 2], flat[:S], out=ynew.reshape(Bn * nx))
             if dist_fn is not None:
                 set_bias(w_at(t + hh, WH))
             plant.rhs(nxt_of(ynew), S, L)
-            err = np.matmul(cs[S - 1], flat[1:]).reshape(Bn, nx)
+            err = np.dot(cs[S - 1], flat[1:]).reshape(Bn, nx)
         else:
             hcol = hh[:, None]
             for i in range(S - 2):
@@ -340,12 +349,14 @@ def run_lockstep(
             err = np.matmul(E_ROW, flat[1:]).reshape(Bn, nx)
             err *= hcol
         an = np.abs(ynew)
-        sc = np.maximum(np.abs(Y), an)
+        sc = np.abs(Y)
+        np.maximum(sc, an, out=sc)
         sc *= rtol
         sc += atol
         err /= sc
-        en = np.sqrt(np.einsum("ij,ij->i", err, err) / nx)
-        return en, an
+        en = np.einsum("ij,ij->i", err, err)
+        en /= nx
+        return np.sqrt(en, out=en), an
 
     def nxt_of(buf: FloatArray) -> int:
         return 1 if buf is plant.src[1] else 2
@@ -358,7 +369,7 @@ def run_lockstep(
         t1 = float(times[k + 1])
         Y = plant.src[cur]
         Ba = Y.shape[0]
-        Yk = Y.copy()
+        Yk = Y.copy() if k % m else Y  # the start state of an unrecorded interval
         # ---------------------------------------------------- controllers: u_k (B, n)
         c0 = perf()
         for (ctrl, law, _), rows, plaw, pos in zip(laws, group_rows, positional, group_pos,
@@ -366,11 +377,15 @@ def run_lockstep(
             if rows.size == 0:
                 continue
             try:
-                Xg = Y if rows.size == Ba else Y[rows]
+                whole = rows.size == Ba
+                Xg = Y if whole else Y[rows]
                 Ug = law(k, Xg) if plaw is None else plaw(k, Xg, pos)
                 if k == 0:
                     Ug = _check_u(Ug, (rows.size, n), f"at t = {t0}")
-                U[rows] = Ug
+                if whole:
+                    U[...] = Ug
+                else:
+                    U[rows] = Ug
             except Exception as exc:
                 if k == 0:
                     raise
@@ -389,13 +404,15 @@ def run_lockstep(
                         if k == 0:
                             raise
                         end(int(r), "controller_error", t0, False, exc=exc_r)
-        if limit is not None:
-            np.clip(U, -limit, limit, out=U)
+        if limit is not None and nlimit is not None:
+            np.minimum(np.maximum(U, nlimit, out=U), limit, out=U)
         t_ctrl += perf() - c0
-        finite = np.isfinite(U).all(axis=1)
-        if WH is not None:
-            finite &= np.isfinite(WH).all(axis=1)
-        if not finite.all():
+        # one sum tells whether every input is finite (a nan or ±inf makes it non-finite)
+        if not math.isfinite(float(np.add.reduce(U, axis=None))) or (
+                WH is not None and not np.isfinite(WH).all()):
+            finite = np.isfinite(U).all(axis=1)
+            if WH is not None:
+                finite &= np.isfinite(WH).all(axis=1)
             for r in np.flatnonzero(~finite):
                 end(int(r), "controller_error", t0, False, u=U[r])
         live = np.ones(Ba, dtype=bool)
@@ -403,17 +420,20 @@ def run_lockstep(
             live[r] = False
         if k % m == 0:
             T_rec[r_common] = t0
-            X_rec[ids, r_common] = Y
-            U_rec[ids, r_common] = U if live.all() else np.where(live[:, None], U, U_prev)
-            w0 = w_at(np.full(Ba, t0), WH)
+            every = ids if Ba < B else slice(None)  # basic indexing while no loop ended
+            X_rec[every, r_common] = Y
+            U_rec[every, r_common] = U if not ended else np.where(live[:, None], U, U_prev)
+            w0 = None if dist_fn is None and WH is None else w_at(np.full(Ba, t0), WH)
             if w0 is not None:
-                W_rec[ids, r_common] = w0
+                W_rec[every, r_common] = w0
             r_common += 1
         # ---------------------------------------------------- first stage (FSAL)
         KY = plant.KY
         if have_k0 and not worst:
             # the held torque enters only θ̈, through J⁻¹: correct the reused stage exactly
-            KY[1, :, n3:] += (U - U_prev) * plant.Jinv
+            dU = U - U_prev
+            dU *= plant.Jinv
+            KY[1, :, n3:] += dU
         else:
             set_bias(w_at(np.full(Ba, t0), WH))
             plant.rhs(cur, 1, np.flatnonzero(live))
@@ -421,11 +441,13 @@ def run_lockstep(
         if dist_fn is None:
             set_bias(WH)
         # ---------------------------------------------------- adaptive steps to t1
-        t = np.full(Ba, t0)
+        t = np.empty_like(hs)
+        t.fill(t0)
         rejected = np.zeros(Ba, dtype=bool)
+        any_rejected = False
         first_trial = True
         while True:
-            L = np.flatnonzero(live)
+            L = rows_all if first_trial and not ended else np.flatnonzero(live)
             if L.size == 0:
                 break
             if not first_trial or k * 2 >= cap:
@@ -439,12 +461,14 @@ def run_lockstep(
             nxt = 3 - cur
             ynew = plant.src[nxt]
             all_live = L.size == Ba
-            if first_trial and all_live and bool(np.all(t0 + 1.05 * hs >= t1)):
-                hh = np.full(Ba, t1 - t0)       # the usual case: one step to t1 for all
-                last = np.ones(Ba, dtype=bool)
-                equal = True
+            if first_trial and all_live and t0 + 1.05 * float(np.minimum.reduce(hs)) >= t1:
+                hh = np.empty_like(hs)          # the usual case: one step to t1 for all
+                hh.fill(t1 - t0)
+                last = live.copy()
+                equal = every_last = True
             else:
                 last = t + 1.05 * hs >= t1
+                every_last = False
                 hh = np.where(last, t1 - t, hs)
                 if not all_live:
                     hh[~live] = 0.0
@@ -453,24 +477,35 @@ def run_lockstep(
             en, an = trial(hh, equal, L, Y, ynew, t)
             it += 1
             KY = plant.KY
-            if all_live and bool(np.all(en <= 1.0)):
-                # every row accepts
-                with np.errstate(divide="ignore"):
-                    fac = np.minimum(_FAC_MAX, np.maximum(_FAC_MIN, _SAFETY * en**expo))
-                fac[en == 0.0] = _FAC_MAX
-                if rejected.any():
+            if all_live and float(np.maximum.reduce(en)) <= 1.0:
+                # every row accepts (en = 0 gives en**expo = inf, clipped to FAC_MAX)
+                fac = en**expo
+                fac *= _SAFETY
+                np.minimum(np.maximum(fac, _FAC_MIN, out=fac), _FAC_MAX, out=fac)
+                if any_rejected:
                     fac[rejected] = np.minimum(fac[rejected], 1.0)
-                h_next = np.minimum(hh * fac, hmax)
-                n_steps[ids] += 1
+                h_next = hh * fac
+                if hmax != math.inf:
+                    np.minimum(h_next, hmax, out=h_next)
+                if Ba == B:
+                    n_steps += 1
+                else:
+                    n_steps[ids] += 1
                 cur = nxt
                 KY[0] = ynew
                 KY[1] = KY[S]
-                amax = an.max(axis=1)
-                if not bool(np.all(amax <= thr)):
+                if not float(np.maximum.reduce(an, axis=None)) <= thr:
+                    amax = an.max(axis=1)
                     for r in np.flatnonzero(~(amax <= thr)):
                         tf_ = t1 if last[r] else float(t[r] + hh[r])
                         end(int(r), "diverged", tf_, amax=float(amax[r]), thr=thr)
                         live[r] = False
+                if every_last:
+                    carry = np.maximum(hs, h_next)
+                    if hmax != math.inf:
+                        np.minimum(carry, hmax, out=carry)
+                    hs = np.where(hh < hs, carry, h_next)
+                    break
                 hs = np.where(last & (hh < hs), np.minimum(np.maximum(hs, h_next), hmax),
                               h_next)
                 if last.all():
@@ -478,6 +513,7 @@ def run_lockstep(
                 live &= ~last
                 t = np.where(last, t, t + hh)
                 rejected[:] = False
+                any_rejected = False
             else:
                 # some row rejects: accept/reject row by row, as arrays
                 e = en[L]
@@ -514,6 +550,7 @@ def run_lockstep(
                     eR = e[~acc]
                     n_rej[ids[R]] += 1
                     rejected[R] = True
+                    any_rejected = True
                     ok = np.isfinite(eR)
                     with np.errstate(invalid="ignore", over="ignore"):
                         facR = np.where(ok, np.maximum(_FAC_MIN, _SAFETY * eR**expo), _FAC_MIN)
@@ -568,6 +605,7 @@ def run_lockstep(
             if WH is not None:
                 WH = WH[keep]
             plant.take(keep)
+            rows_all = np.arange(keep.size)
             group_rows = [row_of[mb][row_of[mb] >= 0] for mb in members]
             group_pos = [np.flatnonzero(row_of[mb] >= 0) for mb in members]
             if keep.size == 0:
@@ -701,7 +739,7 @@ def simulate_batch(
     ctrls: list[Controller] = []
     for c in cl:
         if id(c) in first and not c.batch_safe:
-            c = copy.deepcopy(c)
+            c = copy_sharing_feedforward(c)
         first.setdefault(id(c), len(first))
         ctrls.append(c)
     chk = [_check_options(pl[b], ctrls[b], t_final, x0_rows[b], control_period, options,

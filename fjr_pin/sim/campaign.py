@@ -40,7 +40,6 @@ directions of :func:`fjr_pin.roa.region_of_attraction`.
 from __future__ import annotations
 
 import contextlib
-import copy
 import inspect
 import json
 import math
@@ -60,6 +59,7 @@ from fjr_pin._io import atomic_path
 from fjr_pin._memory import check_memory
 from fjr_pin._progress import progress as _progress
 from fjr_pin._validation import as_count
+from fjr_pin.control.base import copy_sharing_feedforward
 from fjr_pin.exceptions import ArgumentError, CampaignError, NotFoundError, ParameterError
 from fjr_pin.sim.samples import (
     CAMPAIGN_FORMAT_VERSION,
@@ -427,7 +427,7 @@ def _run_sample(job: _Job) -> SampleRecord:
         if job.design == "plant":
             ctrl = _build_controller(job.controller, plant, job.reference)
         else:
-            ctrl = copy.deepcopy(job.controller)
+            ctrl = copy_sharing_feedforward(job.controller)
         res = simulate(plant, ctrl, job.t_final, **job.options)
     except Exception as exc:  # e.g. no admissible design for this plant, a failing factory
         return _error_record(job, pert, exc, time.perf_counter() - t0)
@@ -481,7 +481,8 @@ def _run_chunk(jobs: Sequence[_Job]) -> list[SampleRecord]:
             if job.design == "plant":
                 ctrl = _build_controller(job.controller, plant, job.reference)
             else:
-                shared = copy.deepcopy(job.controller) if shared is None else shared
+                # one copy per chunk, sharing the nominal controller's feedforward memo
+                shared = copy_sharing_feedforward(job.controller) if shared is None else shared
                 ctrl = shared
         except Exception as exc:  # e.g. no admissible design for this plant
             records[job.index] = _error_record(job, pert, exc, time.perf_counter() - t0)
