@@ -35,7 +35,9 @@ FloatArray = NDArray[np.float64]
 #: per degree k ≥ 2: (parent positions, counts of each last variable, start in the buffer)
 Steps = list[tuple[NDArray[np.intp], NDArray[np.int64], int]]
 
-__all__ = ["KERNEL_MIN_COEFFICIENTS", "FastEvaluator", "compiled_kernel", "evaluate_numpy"]
+__all__ = [
+    "KERNEL_MIN_COEFFICIENTS", "FastEvaluator", "compiled_kernel", "evaluate_numpy", "jit",
+]
 
 
 def _kernel(x: FloatArray, blocks: NDArray[np.int64], coef_t: FloatArray,
@@ -68,24 +70,35 @@ def _kernel(x: FloatArray, blocks: NDArray[np.int64], coef_t: FloatArray,
     return out
 
 
-_COMPILED: list[Callable[..., FloatArray] | None] = []
+#: numba's fast-math flags for the kernels: reassociation and contraction only (no
+#: "no NaN / no inf" assumptions, so non-finite inputs still propagate)
+FASTMATH = frozenset({"reassoc", "contract", "nsz"})
+_COMPILED: dict[Callable[..., Any], Callable[..., Any] | None] = {}
 
 
-def compiled_kernel() -> Callable[..., FloatArray] | None:
-    """The numba-compiled :func:`_kernel` (compiled or loaded from cache once), or ``None``.
+def jit(fn: Callable[..., Any]) -> Callable[..., Any] | None:
+    """``fn`` compiled by numba (``cache=True``, :data:`FASTMATH`), once per process, or ``None``.
 
-    ``None`` when numba is not installed; then :class:`FastEvaluator` uses
-    :func:`evaluate_numpy`.  ``fastmath`` lets the dot products be reassociated (summation
-    order differs from numpy's at rounding level, about 1e-16 relative).
+    ``None`` when numba is not installed; the callers then run their numpy path.  numba is
+    imported only here, on first use, so ``import fjr_pin`` does not pay for it.
     """
-    if not _COMPILED:
+    if fn not in _COMPILED:
         try:
             import numba
         except ImportError:  # pragma: no cover - numba is a dependency
-            _COMPILED.append(None)
+            _COMPILED[fn] = None
         else:
-            _COMPILED.append(numba.njit(cache=True, fastmath=True, nogil=True)(_kernel))
-    return _COMPILED[0]
+            _COMPILED[fn] = numba.njit(cache=True, fastmath=set(FASTMATH), nogil=True)(fn)
+    return _COMPILED[fn]
+
+
+def compiled_kernel() -> Callable[..., FloatArray] | None:
+    """The compiled :func:`_kernel` (:func:`jit`), or ``None`` without numba.
+
+    Fast math lets the dot products be reassociated (summation order differs from numpy's
+    at rounding level, about 1e-16 relative).
+    """
+    return jit(_kernel)
 
 
 def evaluate_numpy(x: FloatArray, steps: Steps, coef_t: FloatArray, total: int) -> FloatArray:

@@ -70,7 +70,14 @@ from fjr_pin.exceptions import (
 from fjr_pin.hinf.designio import FORMAT_VERSION, read_design, register_design_class, write_design
 from fjr_pin.hinf.fastpoly import FastEvaluator
 from fjr_pin.hinf.penalty import GAMMA_MARGIN, check_gamma, input_weight_matrix, output_polynomial
-from fjr_pin.hinf.polynomials import Polynomial, basis, hom_product, n_monomials
+from fjr_pin.hinf.polynomials import (
+    Polynomial,
+    basis,
+    hom_product,
+    hom_product_rows,
+    n_monomials,
+    sparse_rows,
+)
 from fjr_pin.hinf.riccati import RiccatiSolution, check_riccati_time, game_riccati, gamma_star
 from fjr_pin.hinf.schur import SchurCoordinates, eigenvalue_sums, solve_triangular_operator
 from fjr_pin.hinf.systems import PolynomialSystem
@@ -523,7 +530,11 @@ def _matrix_times_gradient(
         gm = G.coeffs[m]
         if not np.any(gm):
             continue
-        out = out + hom_product(n, j - 1, gv.reshape(-1, 1, n), m, gm)[:, 0, :]
+        rows = sparse_rows(gm) if m >= 1 and j >= 2 else None
+        if rows is not None:  # only the nonzero monomials of G's part enter the product
+            out = out + hom_product_rows(n, j - 1, gv, m, gm[rows], rows)
+        else:
+            out = out + hom_product(n, j - 1, gv.reshape(-1, 1, n), m, gm)[:, 0, :]
     return out
 
 
@@ -618,11 +629,17 @@ def _hamiltonian_part(
         key, pair = ((a, b), (left, right)) if a <= b else ((b, a), (right, left))
         terms.setdefault(key, []).append(pair)
 
-    # V_x f
+    # V_x f; a sparse part of f (few nonzero monomials) is a product of its nonzero rows
+    out = np.zeros(basis(n).size(k))
     for j, gv in grads.items():
         m = k - j + 1
         if 2 <= m <= sys_.f.degree:
-            add(j - 1, gv, m, np.asarray(sys_.f.coeffs[m]))
+            fm = np.asarray(sys_.f.coeffs[m])
+            rows = sparse_rows(fm)
+            if rows is None:
+                add(j - 1, gv, m, fm)
+            else:
+                out += hom_product_rows(n, j - 1, gv, m, fm[rows][:, :, None], rows)[:, 0]
 
     def quad(parts: dict[int, NDArray[Any]], weights: FloatArray) -> None:
         """Degree-k part of Σ_c weights_c · P_c(x)², P = Σ_a parts[a] (homogeneous)."""
@@ -645,7 +662,6 @@ def _hamiltonian_part(
     h_parts = {a: np.asarray(h.coeffs[a]) for a in range(1, min(h.degree, k - 1) + 1)}
     if h_parts:
         quad(h_parts, np.full(next(iter(h_parts.values())).shape[1], 0.5))
-    out = np.zeros(basis(n).size(k))
     for (a, b), pairs in terms.items():
         left = np.concatenate([lt for lt, _ in pairs], axis=1)
         right = np.concatenate([rt for _, rt in pairs], axis=1)

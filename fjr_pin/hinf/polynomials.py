@@ -49,6 +49,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin.exceptions import DimensionError, SolverError
 from fjr_pin.hinf.monomials import IndexArray, MonomialBasis, basis, n_monomials
+from fjr_pin.hinf.trikernels import KERNEL_MIN_UNKNOWNS, compiled
 
 #: evaluations at up to this many points avoid BLAS (see ``Polynomial.__call__``)
 _FEW_POINTS = 8
@@ -111,6 +112,51 @@ def hom_product(
     return out.reshape(-1, r, t)
 
 
+#: A factor of :func:`hom_product_rows` is compressed when at most this fraction of its
+#: monomials has a nonzero coefficient
+SPARSE_ROWS = 0.5
+
+
+def sparse_rows(c: NDArray[Any]) -> NDArray[np.intp] | None:
+    """Monomials (rows) of ``c`` with a nonzero coefficient, or ``None`` if they are many.
+
+    ``None`` when more than :data:`SPARSE_ROWS` of the rows are nonzero (then the dense
+    product is cheaper).  The Taylor systems of robots are sparse this way: at n = 96 the
+    drift's cubic part has 17 000 nonzero rows of 152 096.
+    """
+    nz = np.flatnonzero(np.any(c.reshape(c.shape[0], -1) != 0, axis=1))
+    return nz if nz.size <= SPARSE_ROWS * c.shape[0] else None
+
+
+def hom_product_rows(
+    n: int, a: int, left: NDArray[Any], b: int, right: NDArray[Any], rows: NDArray[np.intp]
+) -> NDArray[Any]:
+    r""":func:`hom_product` with a factor given by its nonzero rows only.
+
+    ``left`` ``(N_a, s)`` (all monomials of degree ``a``), ``right`` ``(R, s, t)`` the rows
+    ``rows`` of a degree-``b`` part (the others zero); returns the ``(N_{a+b}, t)``
+    coefficients of :math:`\sum_s L_s(x) R_{st}(x)`.  Work ``N_a·R·s`` instead of
+    ``N_a·N_b·s``: the products of the zero rows are never formed (same sum otherwise).
+    """
+    bas = basis(n)
+    na, s = left.shape
+    nr, s2, t = right.shape
+    if s != s2 or nr != rows.size:
+        raise DimensionError(f"factor shapes do not match: {left.shape}, {right.shape}, "
+                             f"{rows.size} rows")
+    prod = (left @ right.transpose(1, 0, 2).reshape(s, nr * t)).reshape(na * nr, t)
+    # the targets α + β for all α and the given β, in the order of `prod` (α-major)
+    table = (bas.mul_table(a, b)[:, rows] if a >= b else bas.mul_table(b, a)[rows].T).ravel()
+    size = bas.size(a + b)
+    if t == 1:
+        return np.bincount(table, prod[:, 0], size)[:, None]
+    import scipy.sparse as sps
+
+    summation = sps.csr_matrix((np.ones(table.size), (table, np.arange(table.size))),
+                               shape=(size, table.size))
+    return np.asarray(summation @ prod)
+
+
 def mul_by_variables(n: int, k: int, g: NDArray[Any]) -> NDArray[Any]:
     r"""Coefficients of :math:`\sum_j x_j\, g_j(x)` for homogeneous ``g`` of degree ``k``.
 
@@ -137,8 +183,9 @@ def substitute_homogeneous(n: int, k: int, c: NDArray[Any], u: NDArray[Any]) -> 
     .. math:: W_m[\beta] = \frac{1}{k-m}\sum_j y_j \sum_i U_{ij}\, W_{m+1}[\beta+e_i].
 
     Layout ``(N'_y, f, N_x)``: one step is a gather ``take(W, vm)`` (contiguous, the index
-    ``i`` last), one GEMM ``Uᵀ/(k−m) · gatheredᵀ`` over ``i`` (a single product whose long
-    axis is the columns: a batch of small GEMMs stalls a multithreaded BLAS on a busy
+    ``i`` last; compiled for large degrees, :func:`fjr_pin.hinf.trikernels.take_last`), one
+    GEMM ``Uᵀ/(k−m) · gatheredᵀ`` over ``i`` (a single product whose long axis is the
+    columns: a batch of small GEMMs stalls a multithreaded BLAS on a busy
     machine, measured 20×), whose rows ``(j, y)`` are already in the order of the sparse
     sum over ``y_j`` (no transposed copy), and that sum.  Work
     :math:`\sum_m N'_{k-m-1} N_m\, n\, n'` multiply-adds, storage
@@ -153,12 +200,17 @@ def substitute_homogeneous(n: int, k: int, c: NDArray[Any], u: NDArray[Any]) -> 
     flat = c.shape[1]
     um = u.astype(dtype, copy=False)
     w = np.ascontiguousarray((c * bx.factorials(k)[:, None]).astype(dtype, copy=False).T)[None]
+    gather = (compiled("take_last")
+              if bx.size(k) >= KERNEL_MIN_UNKNOWNS and dtype == np.float64 else None)
     for m in range(k - 1, -1, -1):
         deg_y = k - m - 1
         vm = bx.varmul(m)  # (N_m, n): index of β + e_i in degree m + 1
         ny, nm = w.shape[0], vm.shape[0]
-        # np.take returns C order (a fancy index may not, and then the reshape copies)
-        g = np.take(w, vm, axis=2).reshape(-1, n)  # (N_y·f·N_m, n): W[β+e_i], i last
+        if gather is not None:
+            g = gather(w, vm, np.empty((ny, flat, nm, n))).reshape(-1, n)
+        else:
+            # np.take returns C order (a fancy index may not, and then the reshape copies)
+            g = np.take(w, vm, axis=2).reshape(-1, n)  # (N_y·f·N_m, n): W[β+e_i], i last
         # h[j, (y, β)] = Σ_i U_ij W[y, β+e_i] as Uᵀ·gᵀ (the long axis as the GEMM's columns:
         # 1.6× the rate of g·U at n = 28, measured), then the rows (y, j) of the sum over y_j
         h = (um.T / (k - m)) @ g.T  # rows (j, y), the order of the sum over y_j below

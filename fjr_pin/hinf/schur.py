@@ -30,6 +30,7 @@ from fjr_pin.hinf.polynomials import (
     basis,
     substitute_homogeneous,
 )
+from fjr_pin.hinf.trikernels import KERNEL_MIN_UNKNOWNS, compiled
 
 FloatArray = NDArray[np.float64]
 
@@ -59,18 +60,29 @@ def level_tables(bas: MonomialBasis, k: int) -> LevelTables:
 
 def _level_tables(bas: MonomialBasis, k: int) -> LevelTables:
     n = bas.n
-    order_b, _ = bas.levels(k)
-    pos_b = np.empty_like(order_b)
-    pos_b[order_b] = np.arange(order_b.size)
     order_g, starts_g = bas.levels(k - 1)
-    idx_t = np.int32 if bas.size(k) < 2**31 and bas.size(k - 1) * n < 2**31 else np.int64
-    beta_pos = pos_b[bas.varmul(k - 1)[order_g]].astype(idx_t)  # (N_{k-1}, n)
+    beta_pos = _beta_positions(bas, k)  # (N_{k-1}, n)
+    idx_t = beta_pos.dtype
     lev_g = np.repeat(np.arange(starts_g.size - 1), np.diff(starts_g))
     keys = (lev_g[:, None] + np.arange(n)[None, :]).ravel()
     small = keys.astype(np.uint16) if k * n < 2**16 else keys
     flat = np.argsort(small, kind="stable").astype(idx_t)
     mult = (bas.exponents(k - 1)[order_g].ravel()[flat] + 1).astype(np.float64)
     return beta_pos, flat, beta_pos.ravel()[flat], mult
+
+
+def _beta_positions(bas: MonomialBasis, k: int) -> NDArray[Any]:
+    """``[r, j]`` = level-order position of ``γ_r + e_j`` (``γ_r``: degree ``k−1``, level order)."""
+
+    def build() -> NDArray[Any]:
+        order_b, _ = bas.levels(k)
+        pos_b = np.empty_like(order_b)
+        pos_b[order_b] = np.arange(order_b.size)
+        order_g, _ = bas.levels(k - 1)
+        small = bas.size(k) < 2**31 and bas.size(k - 1) * bas.n < 2**31
+        return pos_b[bas.varmul(k - 1)[order_g]].astype(np.int32 if small else np.int64)
+
+    return cast(NDArray[Any], bas.cached(("beta_positions", k), build))
 
 
 def pair_groups(bas: MonomialBasis, k: int, firsts: tuple[int, ...]) -> PairGroups:
@@ -153,6 +165,24 @@ def _pair_groups(bas: MonomialBasis, k: int, firsts: tuple[int, ...]) -> PairGro
     return out
 
 
+def _compiled_pair_groups(bas: MonomialBasis, k: int, firsts: tuple[int, ...]
+                          ) -> tuple[IndexArray, IndexArray]:
+    """The groups of :func:`fjr_pin.hinf.trikernels.pair_groups` (compiled, cached)."""
+
+    def build() -> tuple[IndexArray, IndexArray]:
+        kernel = compiled("pair_groups")
+        assert kernel is not None
+        pair_of = np.full(bas.n, -1, dtype=np.int64)
+        for q, a in enumerate(firsts):
+            pair_of[a] = pair_of[a + 1] = q
+        return cast(tuple[IndexArray, IndexArray],
+                    kernel(bas.multisets(k), pair_of, np.asarray(firsts, dtype=np.int64),
+                           bas._binom_table(bas.n + k, k)))
+
+    return cast(tuple[IndexArray, IndexArray],
+                bas.cached(("compiled_pairs", k, firsts), build))
+
+
 def _pair_power_matrix(q: NDArray[Any], p: int) -> NDArray[Any]:
     r"""Return the action of ``y = q z`` on two-variable polynomials of degree ``p``.
 
@@ -185,8 +215,17 @@ def substitute_pairs(
     blocks) into a triangular one.
     """
     bas = basis(n)
-    groups = pair_groups(bas, k, tuple(int(a) for a in firsts))
     out = np.array(c, dtype=np.result_type(c.dtype, blocks.dtype), copy=True)
+    kernel = compiled("pair_transform") if bas.size(k) >= KERNEL_MIN_UNKNOWNS else None
+    if kernel is not None and out.dtype == np.complex128 and out.ndim == 2 and len(firsts):
+        starts, members = _compiled_pair_groups(bas, k, tuple(int(a) for a in firsts))
+        mats = np.zeros((len(firsts), k + 1, k + 1, k + 1), dtype=np.complex128)
+        for q in range(len(firsts)):
+            for p in range(1, k + 1):
+                mats[q, p, : p + 1, : p + 1] = _pair_power_matrix(np.asarray(blocks[q]), p)
+        kernel(starts, members, mats, out)
+        return out
+    groups = pair_groups(bas, k, tuple(int(a) for a in firsts))
     cache: dict[tuple[int, int], NDArray[Any]] = {}
     for q, p, idx in groups:
         key = (q, p)
@@ -220,6 +259,20 @@ def solve_triangular_operator(n: int, k: int, T: NDArray[Any], r: NDArray[Any]) 
     if k < 1:
         raise DegreeError(f"the triangular solve needs degree k >= 1, got k = {k}")
     bas = basis(n)
+    kernel = compiled("level_solve") if bas.size(k) >= KERNEL_MIN_UNKNOWNS else None
+    if kernel is not None:
+        Tt = np.asarray(T).T
+        order_b, starts_b = bas.levels(k)
+        order_g, starts_g = bas.levels(k - 1)
+        v = np.empty(bas.size(k), dtype=np.complex128)
+        kernel(bas.multisets(k)[order_b], starts_b, starts_g, _beta_positions(bas, k),
+               bas.exponents(k - 1)[order_g], np.ascontiguousarray(Tt.real),
+               np.ascontiguousarray(Tt.imag), np.diag(T).astype(np.complex128),
+               np.asarray(r, dtype=np.complex128)[order_b], np.zeros((bas.size(k - 1), n)),
+               np.zeros((bas.size(k - 1), n)), v)
+        out = np.empty_like(v)
+        out[order_b] = v
+        return out if np.iscomplexobj(T) or np.iscomplexobj(r) else out.real.copy()
     order_b, starts_b = bas.levels(k)
     _, starts_g = bas.levels(k - 1)
     beta_pos, flat, flat_beta, mult = level_tables(bas, k)
