@@ -70,14 +70,7 @@ from fjr_pin.exceptions import (
 from fjr_pin.hinf.designio import FORMAT_VERSION, read_design, register_design_class, write_design
 from fjr_pin.hinf.fastpoly import FastEvaluator
 from fjr_pin.hinf.penalty import GAMMA_MARGIN, check_gamma, input_weight_matrix, output_polynomial
-from fjr_pin.hinf.polynomials import (
-    Polynomial,
-    basis,
-    hom_product,
-    hom_product_rows,
-    n_monomials,
-    sparse_rows,
-)
+from fjr_pin.hinf.polynomials import Polynomial, basis, hom_product, hom_product_sparse, n_monomials
 from fjr_pin.hinf.riccati import RiccatiSolution, check_riccati_time, game_riccati, gamma_star
 from fjr_pin.hinf.schur import SchurCoordinates, eigenvalue_sums, solve_triangular_operator
 from fjr_pin.hinf.systems import PolynomialSystem
@@ -95,8 +88,6 @@ __all__ = [
     "optimal_gamma",
     "solve_hji",
 ]
-
-
 
 
 def estimate_memory(n: int, degree: int, n_inputs: int, n_disturbances: int) -> int:
@@ -530,11 +521,7 @@ def _matrix_times_gradient(
         gm = G.coeffs[m]
         if not np.any(gm):
             continue
-        rows = sparse_rows(gm) if m >= 1 and j >= 2 else None
-        if rows is not None:  # only the nonzero monomials of G's part enter the product
-            out = out + hom_product_rows(n, j - 1, gv, m, gm[rows], rows)
-        else:
-            out = out + hom_product(n, j - 1, gv.reshape(-1, 1, n), m, gm)[:, 0, :]
+        out = out + cast(NDArray[Any], hom_product_sparse(n, j - 1, gv, m, gm))
     return out
 
 
@@ -635,11 +622,11 @@ def _hamiltonian_part(
         m = k - j + 1
         if 2 <= m <= sys_.f.degree:
             fm = np.asarray(sys_.f.coeffs[m])
-            rows = sparse_rows(fm)
-            if rows is None:
+            part = hom_product_sparse(n, j - 1, gv, m, fm[:, :, None], dense=False)
+            if part is None:
                 add(j - 1, gv, m, fm)
             else:
-                out += hom_product_rows(n, j - 1, gv, m, fm[rows][:, :, None], rows)[:, 0]
+                out += part[:, 0]
 
     def quad(parts: dict[int, NDArray[Any]], weights: FloatArray) -> None:
         """Degree-k part of Σ_c weights_c · P_c(x)², P = Σ_a parts[a] (homogeneous)."""

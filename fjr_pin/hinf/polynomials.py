@@ -157,6 +157,21 @@ def hom_product_rows(
     return np.asarray(summation @ prod)
 
 
+def hom_product_sparse(
+    n: int, a: int, left: NDArray[Any], b: int, right: NDArray[Any], *, dense: bool = True
+) -> NDArray[Any] | None:
+    """Coefficients ``(N_{a+b}, t)`` of ``Σ_s L_s(x) R_st(x)`` (``L`` (N_a, s), ``R`` (N_b, s, t)).
+
+    By :func:`hom_product_rows` when ``right`` has few nonzero monomials
+    (:func:`sparse_rows`), else by :func:`hom_product` — or ``None`` if ``dense=False``
+    (the caller then stacks the term with others into one dense product).
+    """
+    rows = sparse_rows(right) if a >= 1 and b >= 1 else None
+    if rows is not None:
+        return hom_product_rows(n, a, left, b, right[rows], rows)
+    return hom_product(n, a, left[:, None, :], b, right)[:, 0, :] if dense else None
+
+
 def mul_by_variables(n: int, k: int, g: NDArray[Any]) -> NDArray[Any]:
     r"""Coefficients of :math:`\sum_j x_j\, g_j(x)` for homogeneous ``g`` of degree ``k``.
 
