@@ -296,3 +296,36 @@ def test_bad_arguments(spong, ctrl, kwargs, exception, match, tmp_path, monkeypa
     with pytest.raises(exception, match=match):
         monte_carlo(spong, ctrl, **args)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_bisection_lookahead_gives_the_plain_bisection_in_half_the_rounds(monkeypatch):
+    """bisect_radii with lookahead tries, with each midpoint m, the two midpoints the next
+    halving could need; with a synthetic convergence test (a ray converges iff
+    s ≤ its true radius, one of them everywhere, one nowhere) the radii are exactly the
+    plain bisection's, every plain trial is among the lookahead's, in half the rounds."""
+    import fjr_pin.sim.roa as roa
+
+    true = np.array([0.37, 1.91, 2.5, 0.0, 1.0, 0.0625])
+
+    def fake(plants, controllers, x0s, t_final, converge_tol, options):  # noqa: ANN001
+        calls.append(len(plants))
+        s = x0s[:, 0]
+        return [bool(si <= true[int(j)]) for si, j in zip(s, x0s[:, 1], strict=True)]
+
+    monkeypatch.setattr(roa, "converges_batch", fake)
+    J = true.size
+    starts = np.column_stack([np.zeros(J), np.arange(J)])
+    steps = np.column_stack([np.ones(J), np.zeros(J)])
+    out = {}
+    for look in (False, True):
+        calls: list[int] = []
+        tried: list[tuple[int, float, bool]] = []
+        radii, runs = roa.bisect_radii([None] * J, [None] * J, starts, steps, s_max=2.0,
+                                       rtol=0.02, t_final=1.0, converge_tol=1e-2, options={},
+                                       record=tried, lookahead=look)
+        out[look] = (radii, runs, len(calls), {(j, s) for j, s, _ in tried})
+    (r0, n0, c0, t0), (r1, n1, c1, t1) = out[False], out[True]
+    np.testing.assert_array_equal(r0, r1)
+    assert r0[2] == 2.0 and r0[3] == 0.0 and abs(r0[0] - 0.37) <= 0.04
+    assert t0 <= t1 and np.all(n1 >= n0)
+    assert c1 - 1 == math.ceil((c0 - 1) / 2)

@@ -13,7 +13,12 @@ import numpy as np
 import pytest
 
 from fjr_pin.control.baselines import CompositePID, MotorPD, auto_fast_damping
-from fjr_pin.control.tuning import BASELINE_SPACES, median_objective, tune_gains
+from fjr_pin.control.tuning import (
+    BASELINE_SPACES,
+    median_objective,
+    tune_gains,
+    tune_gains_together,
+)
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.robot.reference import Sinusoid
 
@@ -158,3 +163,62 @@ def test_vectorized_objective_same_result() -> None:
 def test_vectorized_objective_wrong_length() -> None:
     with pytest.raises(ParameterError, match="one value per gain set"):
         tune_gains(lambda gs: [0.0], {"g": (1.0, 2.0)}, vectorized=True)
+
+
+def _counted(J):  # type: ignore[no-untyped-def]
+    calls: list[int] = []
+
+    def Jv(gs: list[Mapping[str, float]]) -> list[float]:
+        calls.append(len(gs))
+        return [J(g) for g in gs]
+    return Jv, calls
+
+
+@pytest.mark.parametrize("centre", [{"a": 0.02, "b": 3.0}, {"a": 2.0, "b": 400.0},
+                                    {"a": 1.5, "b": 3.0}])
+def test_speculative_widening_same_search_in_fewer_calls(centre) -> None:  # type: ignore[no-untyped-def]
+    """speculate=True evaluates a first widening's points with each sweep: the same gains,
+    value, ranges, widenings and edges as the plain search (optima below, above and inside
+    the initial ranges; widening needed twice for a = 0.02), in fewer calls when it widens,
+    and every plain evaluation is among the speculative ones."""
+    J = bowl(centre)
+    ranges = {"a": (0.5, 8.0), "b": (1.0, 10.0)}
+    Jp, plain_calls = _counted(J)
+    Js, spec_calls = _counted(J)
+    plain = tune_gains(Jp, ranges, points=4, rounds=2, max_widen=2, vectorized=True)
+    spec = tune_gains(Js, ranges, points=4, rounds=2, max_widen=2, vectorized=True,
+                      speculate=True)
+    assert (spec.gains, spec.value, spec.ranges, spec.widened, spec.at_edge) == (
+        plain.gains, plain.value, plain.ranges, plain.widened, plain.at_edge)
+    seen = {tuple(sorted(g.items())) for g, _ in spec.evaluations}
+    assert all(tuple(sorted(g.items())) in seen for g, _ in plain.evaluations)
+    if any(plain.widened.values()):
+        assert len(spec_calls) < len(plain_calls)
+    assert len(spec_calls) <= len(plain_calls)
+
+
+def test_searches_together_equal_separate_searches() -> None:
+    """Two searches run together (one objective call per round, requests tagged by search)
+    are each their own tune_gains, and need only as many calls as the longer one."""
+    Ja, Jb = bowl({"a": 0.1, "b": 3.0}), bowl({"c": 7.0})
+    ra, rb = {"a": (0.5, 8.0), "b": (1.0, 10.0)}, {"c": (1.0, 100.0)}
+    calls: list[int] = []
+
+    def joint(requests):  # type: ignore[no-untyped-def]
+        calls.append(len(requests))
+        return [(Ja if i == 0 else Jb)(g) for i, g in requests]
+    both = tune_gains_together(joint, [ra, rb], points=4, rounds=2, max_widen=2,
+                               starts=[{"a": 1.0}, None], speculate=True)
+    Jav, ca = _counted(Ja)
+    Jbv, cb = _counted(Jb)
+    alone = [tune_gains(Jav, ra, points=4, rounds=2, max_widen=2, start={"a": 1.0},
+                        vectorized=True, speculate=True),
+             tune_gains(Jbv, rb, points=4, rounds=2, max_widen=2, vectorized=True,
+                        speculate=True)]
+    for t, a in zip(both, alone, strict=True):
+        assert (t.gains, t.value, t.ranges, t.at_edge) == (a.gains, a.value, a.ranges,
+                                                            a.at_edge)
+    assert len(calls) == max(len(ca), len(cb))
+    assert sum(calls) == sum(ca) + sum(cb)
+    with pytest.raises(ParameterError, match="one entry per search"):
+        tune_gains_together(joint, [ra, rb], starts=[None])

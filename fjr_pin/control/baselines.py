@@ -356,6 +356,7 @@ class CompositePID(ErrorIntegral, _Composite):
         r = (xs[:, 3 * n:] - xs[:, n:2 * n] if self.twist_reference == "desired"
              else np.zeros((len(ts), n)))
         rigid = StackedRigid(self.robot.model)
+        one = None if rigid.terms is None else rigid.terms[0] + self.robot.motor_inertia
         J, damping, Kv = self.robot.motor_inertia, self._damping, self.fast_damping
         Kp, Kd, Ki = self.proportional_gain, self.derivative_gain, self.integral_gain
         st: dict[str, FloatArray] = {"xi": np.zeros((0, n)), "e": np.zeros((0, n))}
@@ -373,9 +374,12 @@ class CompositePID(ErrorIntegral, _Composite):
                 st["xi"], st["e"] = np.vstack([st["xi"], extra]), np.vstack([st["e"], extra])
             xi = st["xi"][p] + (ts[k] - ts[k - 1]) * st["e"][p] if k else st["xi"][p]
             a = acc[k] - Kd * Ed - Kp * E - Ki * xi
-            M = rigid.mass_matrix(Q)
-            M[:, np.arange(n), np.arange(n)] += J
-            U: NDArray[np.float64] = np.einsum("bij,bj->bi", M, a)
+            if one is not None:  # one joint: M(q) + J is the constant M₀ + J
+                U: NDArray[np.float64] = one * a
+            else:
+                M = rigid.mass_matrix(Q)
+                M[:, np.arange(n), np.arange(n)] += J
+                U = np.einsum("bij,bj->bi", M, a)
             U += rigid.nonlinear_effects(Q, V)
             U += damping * V
             U -= Kv * (X[:, 3 * n:] - V - r[k])

@@ -28,7 +28,7 @@ Table III of the 1-DOF study.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Generator, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -49,6 +49,7 @@ __all__ = [
     "median_objective",
     "tune_gain_scale",
     "tune_gains",
+    "tune_gains_together",
 ]
 
 
@@ -124,6 +125,115 @@ def _check_ranges(ranges: Mapping[str, tuple[float, float]]) -> dict[str, tuple[
     return out
 
 
+def _check_search(ranges: Mapping[str, tuple[float, float]], points: int, rounds: int,
+                  max_widen: int, start: Mapping[str, float] | None
+                  ) -> tuple[dict[str, tuple[float, float]], dict[str, float]]:
+    """Checked ranges and the start point of a search (see :func:`tune_gains`)."""
+    rng = _check_ranges(ranges)
+    for name, val, low in (("points", points, 3), ("rounds", rounds, 1),
+                           ("max_widen", max_widen, 0)):
+        if isinstance(val, bool) or int(val) != val or val < low:
+            raise ParameterError(f"`{name}` must be an integer >= {low}, got {val!r}")
+    cur = {k: math.sqrt(lo * hi) for k, (lo, hi) in rng.items()}
+    if start is not None:
+        for k, v in start.items():
+            if k not in rng:
+                raise ParameterError(f"`start` names {k!r}, which is not in `ranges` "
+                                     f"({sorted(rng)})")
+            if not (v > 0 and math.isfinite(v)):
+                raise ParameterError(f"`start[{k!r}]` must be a gain > 0, got {v}")
+            cur[k] = float(v)
+    return rng, cur
+
+
+#: the search's requests: each ``yield`` hands out gain sets and receives their values
+_Search = Generator[list[dict[str, float]], Sequence[float], GainSearch]
+_Ask = Generator[list[dict[str, float]], Sequence[float], list[float]]
+
+
+def _coordinate_search(rng: dict[str, tuple[float, float]], cur: dict[str, float],
+                       points: int, rounds: int, max_widen: int, speculate: bool) -> _Search:
+    """The search of :func:`tune_gains` as a generator: it yields the gain sets it needs.
+
+    Every yielded list is evaluated by the driver, which sends back one value per set.
+    With ``speculate`` a sweep's request also holds the ``points − 1`` values a first
+    widening past each edge of the grid would try (only while widening is allowed): the
+    same search (every decision reads the same cached values), in fewer rounds of requests
+    and with more evaluations.
+    """
+    initial = dict(rng)
+    cache: dict[tuple[float, ...], float] = {}
+    order: list[tuple[Mapping[str, float], float]] = []
+    widened = dict.fromkeys(rng, 0)
+
+    def key(g: Mapping[str, float]) -> tuple[float, ...]:
+        return tuple(float(f"{g[k]:.12g}") for k in rng)
+
+    def J_many(gs: Sequence[Mapping[str, float]],
+               extra: Sequence[Mapping[str, float]] = ()) -> _Ask:
+        todo: dict[tuple[float, ...], dict[str, float]] = {}
+        for g in [*gs, *extra]:
+            if key(g) not in cache:
+                todo.setdefault(key(g), dict(g))
+        if todo:
+            new = list(todo.values())
+            vals = [float(v) for v in (yield new)]
+            for g, v in zip(new, vals, strict=True):
+                cache[key(g)] = v if math.isfinite(v) else math.inf
+                order.append((g, cache[key(g)]))
+        return [cache[key(g)] for g in gs]
+
+    def extension(k: str, edge_value: float, edge: str) -> list[float]:
+        return [edge_value * step[k] ** (i if edge == "upper" else -i)
+                for i in range(1, int(points))]
+
+    step = {k: (hi / lo) ** (1.0 / (int(points) - 1)) for k, (lo, hi) in rng.items()}
+    for r in range(int(rounds)):
+        for k in rng:
+            lo, hi = rng[k]
+            if r == 0:
+                grid = list(np.geomspace(lo, hi, int(points)))
+            else:
+                rho = step[k] ** (1.0 / 2 ** (r - 1))
+                a, b = max(lo, cur[k] / rho), min(hi, cur[k] * rho)
+                grid = list(np.geomspace(a, b, int(points))) if b > a else [cur[k]]
+            guess: list[float] = []
+            if speculate and widened[k] < max_widen:
+                if math.isclose(grid[0], lo, rel_tol=1e-9):
+                    guess += extension(k, grid[0], "lower")
+                if math.isclose(grid[-1], hi, rel_tol=1e-9):
+                    guess += extension(k, grid[-1], "upper")
+            got = yield from J_many([{**cur, k: g} for g in grid],
+                                    [{**cur, k: g} for g in guess])
+            vals = dict(zip(grid, got, strict=True))
+            while True:
+                best = min(vals, key=lambda g: (vals[g], abs(math.log(g / cur[k]))))
+                lo, hi = rng[k]
+                edge = ("lower" if math.isclose(best, lo, rel_tol=1e-9) else
+                        "upper" if math.isclose(best, hi, rel_tol=1e-9) else None)
+                if edge is None or widened[k] >= max_widen or not math.isfinite(vals[best]):
+                    break
+                widened[k] += 1
+                ext = extension(k, best, edge)
+                rng[k] = (lo, ext[-1]) if edge == "upper" else (ext[-1], hi)
+                more = []
+                if speculate and widened[k] < max_widen:
+                    more = [{**cur, k: g} for g in extension(k, ext[-1], edge)]
+                got = yield from J_many([{**cur, k: g} for g in ext], more)
+                vals.update(zip(ext, got, strict=True))
+            if math.isfinite(vals[best]):
+                cur[k] = float(best)
+    value = (yield from J_many([cur]))[0]
+    at_edge = {}
+    for k, (lo, hi) in rng.items():
+        if math.isfinite(value) and math.isclose(cur[k], lo, rel_tol=1e-9):
+            at_edge[k] = "lower"
+        elif math.isfinite(value) and math.isclose(cur[k], hi, rel_tol=1e-9):
+            at_edge[k] = "upper"
+    return GainSearch(gains=dict(cur), value=value, initial_ranges=initial, ranges=dict(rng),
+                      widened=widened, at_edge=at_edge, evaluations=tuple(order))
+
+
 def tune_gains(
     objective: Callable[[Any], Any],
     ranges: Mapping[str, tuple[float, float]],
@@ -133,6 +243,7 @@ def tune_gains(
     max_widen: int = 3,
     start: Mapping[str, float] | None = None,
     vectorized: bool = False,
+    speculate: bool = False,
 ) -> GainSearch:
     r"""Minimise ``objective(gains)`` over positive gains by a log-spaced coordinate search.
 
@@ -148,92 +259,81 @@ def tune_gains(
     significant digits), so repeated points cost nothing.  With ``vectorized=True``
     ``objective`` takes a list of gain mappings and returns a list of values: each sweep's
     new points are evaluated in one call (e.g. one batched simulation).  At most about
-    ``m·points·(rounds + max_widen)`` evaluations for m gains.
+    ``m·points·(rounds + max_widen)`` evaluations for m gains.  ``speculate=True`` also
+    evaluates, with each sweep, the points of a first widening past an edge of its grid:
+    the same gains, value and ranges, in fewer calls of more points (see
+    :func:`tune_gains_together`, which runs several searches with one call per round).
 
     Returns
     -------
     GainSearch
         The gains, J, the ranges before and after widening and the gains left at an edge.
     """
-    rng = _check_ranges(ranges)
-    for name, val, low in (("points", points, 3), ("rounds", rounds, 1),
-                           ("max_widen", max_widen, 0)):
-        if isinstance(val, bool) or int(val) != val or val < low:
-            raise ParameterError(f"`{name}` must be an integer >= {low}, got {val!r}")
-    initial = dict(rng)
-    cur = {k: math.sqrt(lo * hi) for k, (lo, hi) in rng.items()}
-    if start is not None:
-        for k, v in start.items():
-            if k not in rng:
-                raise ParameterError(f"`start` names {k!r}, which is not in `ranges` "
-                                     f"({sorted(rng)})")
-            if not (v > 0 and math.isfinite(v)):
-                raise ParameterError(f"`start[{k!r}]` must be a gain > 0, got {v}")
-            cur[k] = float(v)
-    cache: dict[tuple[float, ...], float] = {}
-    order: list[tuple[Mapping[str, float], float]] = []
-    widened = dict.fromkeys(rng, 0)
+    def joint(requests: Sequence[tuple[int, Mapping[str, float]]]) -> list[float]:
+        gs = [g for _, g in requests]
+        if not vectorized:
+            return [float(objective(g)) for g in gs]
+        vals = [float(v) for v in objective(gs)]
+        if len(vals) != len(gs):
+            raise ParameterError(
+                f"a vectorized `objective` must return one value per gain set: got "
+                f"{len(vals)} values for {len(gs)} sets")
+        return vals
 
-    def key(g: Mapping[str, float]) -> tuple[float, ...]:
-        return tuple(float(f"{g[k]:.12g}") for k in rng)
+    return tune_gains_together(joint, [ranges], points=points, rounds=rounds,
+                               max_widen=max_widen, starts=[start], speculate=speculate)[0]
 
-    def J_many(gs: Sequence[Mapping[str, float]]) -> list[float]:
-        todo: dict[tuple[float, ...], dict[str, float]] = {}
-        for g in gs:
-            if key(g) not in cache:
-                todo.setdefault(key(g), dict(g))
-        if todo:
-            new = list(todo.values())
-            if vectorized:
-                vals = [float(v) for v in objective(new)]
-                if len(vals) != len(new):
-                    raise ParameterError(
-                        f"a vectorized `objective` must return one value per gain set: got "
-                        f"{len(vals)} values for {len(new)} sets")
-            else:
-                vals = [float(objective(g)) for g in new]
-            for g, v in zip(new, vals, strict=True):
-                cache[key(g)] = v if math.isfinite(v) else math.inf
-                order.append((g, cache[key(g)]))
-        return [cache[key(g)] for g in gs]
 
-    def J(g: Mapping[str, float]) -> float:
-        return J_many([g])[0]
+def tune_gains_together(
+    objective: Callable[[Sequence[tuple[int, Mapping[str, float]]]], Sequence[float]],
+    ranges: Sequence[Mapping[str, tuple[float, float]]],
+    *,
+    points: int = 5,
+    rounds: int = 2,
+    max_widen: int = 3,
+    starts: Sequence[Mapping[str, float] | None] | None = None,
+    speculate: bool = False,
+) -> list[GainSearch]:
+    """Run one :func:`tune_gains` search per entry of ``ranges``, their requests together.
 
-    step = {k: (hi / lo) ** (1.0 / (int(points) - 1)) for k, (lo, hi) in rng.items()}
-    for r in range(int(rounds)):
-        for k in rng:
-            lo, hi = rng[k]
-            if r == 0:
-                grid = list(np.geomspace(lo, hi, int(points)))
-            else:
-                rho = step[k] ** (1.0 / 2 ** (r - 1))
-                a, b = max(lo, cur[k] / rho), min(hi, cur[k] * rho)
-                grid = list(np.geomspace(a, b, int(points))) if b > a else [cur[k]]
-            vals = dict(zip(grid, J_many([{**cur, k: g} for g in grid]), strict=True))
-            while True:
-                best = min(vals, key=lambda g: (vals[g], abs(math.log(g / cur[k]))))
-                lo, hi = rng[k]
-                edge = ("lower" if math.isclose(best, lo, rel_tol=1e-9) else
-                        "upper" if math.isclose(best, hi, rel_tol=1e-9) else None)
-                if edge is None or widened[k] >= max_widen or not math.isfinite(vals[best]):
-                    break
-                widened[k] += 1
-                ext = [best * step[k] ** (i if edge == "upper" else -i)
-                       for i in range(1, int(points))]
-                rng[k] = (lo, ext[-1]) if edge == "upper" else (ext[-1], hi)
-                vals.update(zip(ext, J_many([{**cur, k: g} for g in ext]), strict=True))
-            if math.isfinite(vals[best]):
-                cur[k] = float(best)
-    value = J(cur)
-    at_edge = {}
-    for k, (lo, hi) in rng.items():
-        if math.isfinite(value) and math.isclose(cur[k], lo, rel_tol=1e-9):
-            at_edge[k] = "lower"
-        elif math.isfinite(value) and math.isclose(cur[k], hi, rel_tol=1e-9):
-            at_edge[k] = "upper"
-    return GainSearch(gains=dict(cur), value=value, initial_ranges=initial, ranges=dict(rng),
-                      widened=widened, at_edge=at_edge, evaluations=tuple(order))
+    ``objective(requests)`` receives ``(search index, gains)`` pairs — the pending gain
+    sets of every search still running, e.g. to simulate them as one batch — and returns
+    one value per pair.  Each search is exactly its own :func:`tune_gains` (same options,
+    its ``starts[i]``); only the calls are shared, so a round of requests costs one call
+    whatever the number of searches.
+    """
+    st = list(starts) if starts is not None else [None] * len(ranges)
+    if len(st) != len(ranges):
+        raise ParameterError(f"`starts` must have one entry per search ({len(ranges)}), "
+                             f"got {len(st)}")
+    searches = []
+    for rg, s0 in zip(ranges, st, strict=True):
+        rng, cur = _check_search(rg, points, rounds, max_widen, s0)
+        searches.append(_coordinate_search(rng, cur, int(points), int(rounds),
+                                           int(max_widen), speculate))
+    done: dict[int, GainSearch] = {}
+    pending: dict[int, list[dict[str, float]]] = {}
+    for i, gen in enumerate(searches):
+        try:
+            pending[i] = next(gen)
+        except StopIteration as stop:
+            done[i] = stop.value
+    while pending:
+        requests = [(i, g) for i, gs in pending.items() for g in gs]
+        vals = [float(v) for v in objective(requests)]
+        if len(vals) != len(requests):
+            raise ParameterError(f"`objective` must return one value per request: got "
+                                 f"{len(vals)} values for {len(requests)}")
+        at = 0
+        for i in list(pending):
+            n_i = len(pending[i])
+            try:
+                pending[i] = searches[i].send(vals[at : at + n_i])
+            except StopIteration as stop:
+                done[i] = stop.value
+                del pending[i]
+            at += n_i
+    return [done[i] for i in range(len(searches))]
 
 
 def median_objective(values: Iterable[float | None]) -> float:

@@ -397,11 +397,21 @@ class HinfDesign:
                 as_states(x, "x", self.n_states)  # raises with a clear message on NaN/inf
             return out
         pts, single = as_states(x, "x", self.n_states)
+        if single:
+            return self.u_poly(pts)[0]  # type: ignore[no-any-return]
+        return self.feedback_rows(pts)
+
+    def feedback_rows(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`feedback` at stacked states ``X`` (N, n), finite float64, not validated.
+
+        The simulators' hot path (their states are checked already).  Up to
+        ``_CHAIN_VALUES`` monomial values by the chains of :meth:`_feedback_many`, beyond
+        that by the chunked ``u_poly``.
+        """
         fast: FastEvaluator = self._fast  # type: ignore[attr-defined]
-        if single or pts.shape[0] * fast.total > _CHAIN_VALUES:
-            out = self.u_poly(pts)
-            return out[0] if single else out
-        return self._feedback_many(pts, fast)
+        if X.shape[0] * fast.total > _CHAIN_VALUES:
+            return self.u_poly(X)
+        return self._feedback_many(X, fast)
 
     @staticmethod
     def _feedback_many(X: NDArray[np.float64], fast: FastEvaluator) -> NDArray[np.float64]:

@@ -48,6 +48,7 @@ from fjr_pin.control.base import Controller, PositionalLaw, SampledLaw, copy_sha
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.stacked import OneJointTerms, one_joint_terms
+from fjr_pin.sim import kernels as kn
 from fjr_pin.sim.batch_setup import _check_options, linear_part
 from fjr_pin.sim.integrators import FAC_MAX as _FAC_MAX
 from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
@@ -112,9 +113,13 @@ class BatchPlant:
         # one-joint plants: q̈ in closed form (fjr_pin.robot.stacked), one array expression
         terms = [_one_joint(p) for p in plants] if n == 1 else [None]
         self.closed: FloatArray | None = None
+        #: rows K, J⁻¹, D_l, D_m, M₀⁻¹, a, b, c of one-joint plants (the compiled trial step)
+        self.params: FloatArray | None = None
         if all(t is not None for t in terms):
             T = np.array(terms, dtype=float)
             self.closed = np.vstack([1.0 / T[:, 0], T[:, 1:].T])  # rows M₀⁻¹, a, b, c
+            self.params = np.ascontiguousarray(np.vstack([self.K.T, self.Jinv.T, Dl.T, Dm.T,
+                                                          self.closed]))
         L = linear_part(self.K, self.Jinv, Dl, Dm)
         self.shared = bool(np.all(L == L[:1]))
         # transposed: rows as states, ẋ = x Lᵀ; one matrix when every loop shares it
@@ -141,8 +146,9 @@ class BatchPlant:
         self.models = [self.models[i] for i in idx]
         self.datas = [self.datas[i] for i in idx]
         self.K, self.Jinv = self.K[keep], self.Jinv[keep]
-        if self.closed is not None:
+        if self.closed is not None and self.params is not None:
             self.closed = self.closed[:, keep]
+            self.params = np.ascontiguousarray(self.params[:, keep])
         if not self.shared:
             self.LT = self.LT[keep]
         src, KY, bias = self.src, self.KY, self.bias
@@ -307,6 +313,44 @@ def run_lockstep(
             coef_cache[hh] = c
         return c
 
+    # one-joint plants without a time-varying disturbance: each interval is one compiled
+    # call (fjr_pin.sim.kernels: the same per-row step control as the loop below)
+    kernel = kn.one_joint_interval() if plant.params is not None and dist_fn is None else None
+    if kernel is not None:
+        A_pad = np.zeros((S - 2, S - 2))
+        for i, a_row in enumerate(A_ROWS):
+            A_pad[i, : a_row.size] = a_row
+        rtol_v = np.ascontiguousarray(np.broadcast_to(rtol, (nx,)), dtype=float)
+        atol_v = np.ascontiguousarray(np.broadcast_to(atol, (nx,)), dtype=float)
+        ctl = np.array([hmax, hmin, thr, cap, expo, _SAFETY, _FAC_MIN, _FAC_MAX], dtype=float)
+        k_aux = np.zeros((3, B))
+        k_code = np.zeros(B, dtype=np.int64)
+        k_tend = np.zeros(B)
+        codes = {kn.MAX_STEPS: "max_steps", kn.DIVERGED: "diverged",
+                 kn.UNDERFLOW: "step_underflow", kn.NONFINITE: "diverged_nonfinite"}
+
+    def interval_kernel(k: int, t0: float, t1: float, live: NDArray[np.bool_]) -> None:
+        """Integrate the live rows to t1 by the compiled kernel and end the failed ones."""
+        Ba = live.size
+        ns, nr = n_steps[ids], n_rej[ids]
+        code, tend, aux = k_code[:Ba], k_tend[:Ba], k_aux[:, :Ba]
+        assert kernel is not None and plant.params is not None
+        kernel(plant.KY, plant.src[cur], plant.src[3 - cur], t0, t1, hs, live, A_pad, B_ROW,
+               E_ROW, plant.params, plant.bias, rtol_v, atol_v, ctl, k * 2 >= cap, ns, nr,
+               code, tend, aux)
+        n_steps[ids], n_rej[ids] = ns, nr
+        for r in np.flatnonzero(code).tolist():
+            st_, tf_ = codes[int(code[r])], float(tend[r])
+            if st_ == "max_steps":
+                end(r, st_, tf_, cap=cap, rtol=rtol)
+            elif st_ == "diverged":
+                end(r, st_, tf_, amax=float(aux[0, r]), thr=thr)
+            elif st_ == "step_underflow":
+                end(r, st_, tf_, hs=float(aux[1, r]), en=float(aux[2, r]))
+            else:
+                end(r, st_, tf_, hs=float(aux[1, r]))
+        live[:] = False
+
     def trial(hh: FloatArray, equal: bool, L: NDArray[np.intp], Y: FloatArray, ynew: FloatArray,
               t: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Take one Dormand–Prince trial step of every row.
@@ -446,6 +490,9 @@ def run_lockstep(
         rejected = np.zeros(Ba, dtype=bool)
         any_rejected = False
         first_trial = True
+        if kernel is not None:
+            interval_kernel(k, t0, t1, live)   # leaves no row live: the loop is skipped
+            first_trial = False
         while True:
             L = rows_all if first_trial and not ended else np.flatnonzero(live)
             if L.size == 0:

@@ -185,14 +185,18 @@ def bisect_radii(
     converge_tol: float,
     options: dict[str, Any],
     record: list[tuple[int, float, bool]] | None = None,
+    lookahead: bool = False,
 ) -> tuple[FloatArray, FloatArray]:
     """Largest converging ``s ∈ [0, s_max]`` of ``x0 = starts[j] + s·steps[j]`` for J rays.
 
     The bisection of each ray is exactly the one-ray bisection (try ``s_max``, then halve
     ``[lo, hi]`` until ``hi − lo ≤ rtol·s_max``, keeping ``lo`` converging); the rays are
-    advanced together, one :func:`fjr_pin.simulate_batch` per round.  Returns the radii and
-    the number of simulations per ray; ``record`` (if given) receives every
-    ``(ray, s, converged)`` tried.
+    advanced together, one :func:`fjr_pin.simulate_batch` per round.  With ``lookahead``
+    a round also tries the two midpoints the next halving could need, ½(lo + m) and
+    ½(m + hi) beside m = ½(lo + hi), and takes two halvings: the same radii (the same
+    decisions on the same points) in half the rounds, for up to 3 simulations per round.
+    Returns the radii and the number of simulations per ray; ``record`` (if given) receives
+    every ``(ray, s, converged)`` tried.
     """
     J = len(plants)
     runs = np.zeros(J, dtype=int)
@@ -203,23 +207,41 @@ def bisect_radii(
         record.extend((j, s_max, bool(ok)) for j, ok in enumerate(first))
     lo = np.zeros(J)
     hi = np.full(J, s_max)
+    tol = rtol * s_max
     active = [j for j in range(J) if not first[j]]
     while True:
-        active = [j for j in active if hi[j] - lo[j] > rtol * s_max]
+        active = [j for j in active if hi[j] - lo[j] > tol]
         if not active:
             break
-        mid = 0.5 * (lo[active] + hi[active])
-        ok = converges_batch([plants[j] for j in active], [controllers[j] for j in active],
-                             starts[active] + mid[:, None] * steps[active], t_final,
+        # the points of this round: each ray's midpoint, and with lookahead the next ones
+        tries: list[tuple[int, float]] = []
+        for j in active:
+            m_ = 0.5 * (lo[j] + hi[j])
+            tries.append((j, m_))
+            if lookahead:
+                tries += [(j, s_) for s_, width in ((0.5 * (lo[j] + m_), m_ - lo[j]),
+                                                    (0.5 * (m_ + hi[j]), hi[j] - m_))
+                          if width > tol]
+        idx = [j for j, _ in tries]
+        mid = np.array([s_ for _, s_ in tries])
+        ok = converges_batch([plants[j] for j in idx], [controllers[j] for j in idx],
+                             starts[idx] + mid[:, None] * steps[idx], t_final,
                              converge_tol, options)
-        for j, m_, good in zip(active, mid, ok, strict=True):
+        seen: dict[int, dict[float, bool]] = {}
+        for j, m_, good in zip(idx, mid.tolist(), ok, strict=True):
             runs[j] += 1
+            seen.setdefault(j, {})[m_] = bool(good)
             if record is not None:
                 record.append((j, float(m_), bool(good)))
-            if good:
-                lo[j] = m_
-            else:
-                hi[j] = m_
+        for j in active:  # one halving, then (lookahead) the second on a tried point
+            for _ in range(2 if lookahead else 1):
+                m_ = 0.5 * (lo[j] + hi[j])
+                if hi[j] - lo[j] <= tol or m_ not in seen[j]:
+                    break
+                if seen[j][m_]:
+                    lo[j] = m_
+                else:
+                    hi[j] = m_
     return np.where(first, s_max, lo), runs
 
 
@@ -329,6 +351,7 @@ def regions_of_attraction(
     progress: bool | None = None,
     simulate_options: dict[str, Any] | None = None,
     batch_size: int | None = None,
+    lookahead: bool = False,
 ) -> list[RegionOfAttraction]:
     r"""The region of attraction of each controller along the same directions.
 
@@ -353,6 +376,9 @@ def regions_of_attraction(
         Rays (controller × direction) bisected together, as one lockstep batch per
         bisection round (:func:`bisect_radii`); default all of them without an executor,
         one per job with one.  The radii do not depend on it.
+    lookahead : bool
+        Bisect with :func:`bisect_radii`'s lookahead: the same radii in half the rounds
+        (batches), with up to three simulations per ray and round.
     """
     nx = plant.nx
     if directions is None:
@@ -377,7 +403,7 @@ def regions_of_attraction(
     if size < 1:
         raise ParameterError(f"`batch_size` must be >= 1 (or None), got {batch_size}")
     kw = {"s_max": float(s_max), "rtol": rtol, "t_final": t_final,
-          "converge_tol": converge_tol, "options": options}
+          "converge_tol": converge_tol, "options": options, "lookahead": bool(lookahead)}
     jobs = [([plant] * len(rays_c[i : i + size]), rays_c[i : i + size], starts[i : i + size],
              steps[i : i + size], kw) for i in range(0, M * C, size)]
     from .campaign import map_samples

@@ -260,12 +260,15 @@ def roa_raised(robot: FlexibleJointRobot, ctrls: Sequence[HinfTrackingController
     :func:`~fjr_pin.sim.roa.regions_of_attraction` (every controller's rays bisected
     together, one lockstep batch per round) with the search cap raised: directions that
     still converge at a cap are bisected again under the next cap of ``caps``.  In each
-    result, ``s_max`` is the last cap used and radii equal to it are "≥ cap".
+    result, ``s_max`` is the last cap used and radii equal to it are "≥ cap".  The
+    bisections look ahead (:func:`~fjr_pin.sim.roa.bisect_radii`): the radii of the plain
+    bisection in half the rounds.
     """
     from fjr_pin.sim.roa import RegionOfAttraction, bisect_radii, regions_of_attraction
 
     roas = regions_of_attraction(robot, list(ctrls), n_directions=n_directions, seed=0,
-                                 s_max=float(caps[0]), t_final=t_final, progress=progress)
+                                 s_max=float(caps[0]), t_final=t_final, progress=progress,
+                                 lookahead=True)
     radii = [np.array(r.radii, dtype=float) for r in roas]
     runs = [r.n_simulations for r in roas]
     cap = float(caps[0])
@@ -279,7 +282,7 @@ def roa_raised(robot: FlexibleJointRobot, ctrls: Sequence[HinfTrackingController
         more, counts = bisect_radii(
             [robot] * len(rays), [ctrls[i] for i, _ in rays], starts, steps,
             s_max=float(nxt), rtol=float(roas[0].settings["rtol"]), t_final=t_final,
-            converge_tol=float(roas[0].settings["converge_tol"]), options={})
+            converge_tol=float(roas[0].settings["converge_tol"]), options={}, lookahead=True)
         for (i, j), r_, k in zip(rays, more, counts, strict=True):
             radii[i][j] = r_
             runs[i] += int(k)

@@ -182,7 +182,7 @@ def _figure6(st: _Study) -> None:
     t5 = min(T, 5.0)
     radii6, _ = bisect_radii([robot] * J, ctrls6, np.tile(x_star0, (J, 1)),
                              np.tile(-x_star0, (J, 1)), s_max=2.0, rtol=0.02, t_final=t5,
-                             converge_tol=1e-2, options={}, record=tried)
+                             converge_tol=1e-2, options={}, record=tried, lookahead=True)
     conv6 = {j: ok for j, s, ok in tried if s == 1.0}
     missing = [j for j in range(J) if j not in conv6]
     conv6.update(zip(missing, converges_batch(
@@ -405,34 +405,34 @@ def _robustness(st: _Study) -> None:
 
 
 
-def _tuned_objective(space: Any, robot: FlexibleJointRobot, ref: Sinusoid,
+def _tuned_objective(spaces: Sequence[Any], robot: FlexibleJointRobot, ref: Sinusoid,
                      plants: Sequence[FlexibleJointRobot], T: float,
                      budget: float) -> Any:
-    """The fair-tuning objective of one baseline family, vectorised over gain sets.
+    """The fair-tuning objective of several baseline families, over all their requests.
 
-    For each gain set: the median ‖e‖₂ over ``plants`` at ``|u| ≤ budget`` (+∞ for a run
-    that fails or a design that cannot be built).  Every (gain set, plant) run of one sweep
-    is one lockstep batch.
+    For each request ``(i, gains)`` (family ``spaces[i]``): the median ‖e‖₂ over ``plants``
+    at ``|u| ≤ budget`` (+∞ for a run that fails or a design that cannot be built).  Every
+    (request, plant) run of one round of the searches is one lockstep batch.
     """
-    def objective(gains: Sequence[Mapping[str, float]]) -> list[float]:
-        built = _built({i: partial(space.build, robot, ref, g, None)
-                        for i, g in enumerate(gains)})
-        ok = {i: c for i, c in built.items() if not isinstance(c, FjrPinError)}
+    def objective(requests: Sequence[tuple[int, Mapping[str, float]]]) -> list[float]:
+        built = _built({j: partial(spaces[i].build, robot, ref, g, None)
+                        for j, (i, g) in enumerate(requests)})
+        ok = {j: c for j, c in built.items() if not isinstance(c, FjrPinError)}
         ran = iter(run_closed_loops([(p, c, None) for c in ok.values() for p in plants], T,
                                     torque_limit=budget))
-        value = dict.fromkeys(range(len(gains)), math.inf)
-        for i in ok:
+        value = dict.fromkeys(range(len(requests)), math.inf)
+        for j in ok:
             e = [r.metrics["e_l2"] if r.success else math.inf
                  for r in (next(ran) for _ in plants)]
-            value[i] = float(np.median(e))
-        return [value[i] for i in range(len(gains))]
+            value[j] = float(np.median(e))
+        return [value[j] for j in range(len(requests))]
 
     return objective
 
 
 def _table3(st: _Study) -> None:
     """Table III: q_d = sin 8t, the fairly tuned composite laws against the H∞ designs."""
-    from fjr_pin.control.tuning import BASELINE_SPACES, tune_gains
+    from fjr_pin.control.tuning import BASELINE_SPACES, tune_gains_together
 
     robot, opt, rep, out, T = st.robot, st.opt, st.rep, st.out, st.T
     ref8 = Sinusoid(1.0, 8.0)
@@ -450,17 +450,21 @@ def _table3(st: _Study) -> None:
                                              torque_limit=budget), strict=True))
     tune_plants = [robot] + [robot.perturbed(0.1, seed=s_) for s_ in range(opt.tuning_plants)]
     notes6: list[str] = []
-    tuned: dict[str, Any] = {}
     tracks: dict[str, bool] = {}
-    for name, space_name in (("composite PID [7]", "composite PID"),
-                             ("composite H∞ [8]", "composite H∞")):
-        space = BASELINE_SPACES[space_name]
-        search = tune_gains(_tuned_objective(space, robot, ref8, tune_plants, T, budget),
-                            space.ranges, points=opt.tuning_points, rounds=opt.tuning_rounds,
-                            max_widen=2, start=space.defaults, vectorized=True)
-        tuned[name] = search
-        r8 = run_closed_loops([(robot, space.build(robot, ref8, search.gains, None), None)],
-                              T, torque_limit=budget)[0]
+    families = {"composite PID [7]": BASELINE_SPACES["composite PID"],
+                "composite H∞ [8]": BASELINE_SPACES["composite H∞"]}
+    # both searches together: one batch per round of their requests; speculate=True also
+    # runs, with each sweep, the points a first widening would try (same search, fewer rounds)
+    spaces = list(families.values())
+    searches = tune_gains_together(
+        _tuned_objective(spaces, robot, ref8, tune_plants, T, budget),
+        [sp.ranges for sp in spaces], points=opt.tuning_points, rounds=opt.tuning_rounds,
+        max_widen=2, starts=[sp.defaults for sp in spaces], speculate=True)
+    tuned: dict[str, Any] = dict(zip(families, searches, strict=True))
+    finals = run_closed_loops([(robot, sp.build(robot, ref8, tuned[name].gains, None), None)
+                               for name, sp in families.items()], T, torque_limit=budget)
+    for name, r8 in zip(families, finals, strict=True):
+        search = tuned[name]
         runs8[name] = r8
         tracks[name] = bool(r8.success) and r8.metrics["e_linf_tail"] <= 0.1 * 1.0
         notes6.append(f"{name}: {search.describe()}; median ‖e‖₂ over the tuning plants "
