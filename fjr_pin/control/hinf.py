@@ -165,6 +165,28 @@ def _clipped(law: SampledLaw, limit: FloatArray) -> SampledLaw:
     return clipped
 
 
+def _stacked_law(ctrl: HinfTrackingController, law: SampledLaw, times: NDArray[np.float64],
+                 periods: NDArray[np.float64]) -> SampledLaw:
+    """``law`` of a one-design ``ctrl`` with batches of two or more rows in one pass.
+
+    ``U = u*_hold[k] + α(X − x*(t_k))`` by :meth:`HinfDesign.feedback_rows` (no per-call
+    validation or blending); a single row keeps ``law`` (the one-state path).
+    """
+    design = ctrl.designs[0]
+    xs = np.array([ctrl.desired(float(t))[0] for t in times]).reshape(times.size, -1)
+    ff = np.array([ctrl.hold_feedforward(float(t), float(p)) for t, p in
+                   zip(times, periods, strict=True)]).reshape(times.size, -1)
+    rows = design.feedback_rows
+
+    def stacked(k: int, X: NDArray[np.float64]) -> NDArray[np.float64]:
+        if X.shape[0] == 1:
+            return law(k, X)
+        out: NDArray[np.float64] = ff[k] + rows(X - xs[k])
+        return out
+
+    return stacked
+
+
 def _key(robot: FlexibleJointRobot, x0: FloatArray, u0: FloatArray, degree: int,
          weights: dict[str, Any]) -> str:
     payload = json.dumps(
@@ -529,30 +551,9 @@ class HinfTrackingController(ErrorIntegral):
             return Controller.sampled_law(self, times, periods)
         law = super().sampled_law(times, periods)
         if len(self.designs) == 1:
-            law = self._stacked_law(law, times, periods)
+            law = _stacked_law(self, law, times, periods)
         return _clipped(law, self.torque_limit) if np.any(np.isfinite(self.torque_limit)) \
             else law
-
-    def _stacked_law(self, law: SampledLaw, times: NDArray[np.float64],
-                     periods: NDArray[np.float64]) -> SampledLaw:
-        """``law`` with batches of two or more rows evaluated in one pass.
-
-        ``U = u*_hold[k] + α(X − x*(t_k))`` by :meth:`HinfDesign.feedback_rows` (no per-call
-        validation or blending: one design); a single row keeps ``law`` (the one-state path).
-        """
-        design = self.designs[0]
-        xs = np.array([self.desired(float(t))[0] for t in times]).reshape(times.size, -1)
-        ff = np.array([self.hold_feedforward(float(t), float(p)) for t, p in
-                       zip(times, periods, strict=True)]).reshape(times.size, -1)
-        rows = design.feedback_rows
-
-        def stacked(k: int, X: NDArray[np.float64]) -> NDArray[np.float64]:
-            if X.shape[0] == 1:
-                return law(k, X)
-            out: NDArray[np.float64] = ff[k] + rows(X - xs[k])
-            return out
-
-        return stacked
 
     def _saturate(self, u: FloatArray) -> FloatArray:
         """Clip to ±torque_limit and remember the excess u − sat(u) for the anti-windup."""

@@ -36,7 +36,8 @@ FloatArray = NDArray[np.float64]
 Steps = list[tuple[NDArray[np.intp], NDArray[np.int64], int]]
 
 __all__ = [
-    "KERNEL_MIN_COEFFICIENTS", "FastEvaluator", "compiled_kernel", "evaluate_numpy", "jit",
+    "KERNEL_MIN_COEFFICIENTS", "FastEvaluator", "compiled_kernel", "evaluate_numpy",
+    "evaluate_rows", "jit",
 ]
 
 
@@ -115,6 +116,21 @@ def evaluate_numpy(x: FloatArray, steps: Steps, coef_t: FloatArray, total: int) 
     for parent, counts, start in steps:
         np.multiply(buf[parent], x.repeat(counts), out=buf[start : start + parent.size])
     return np.asarray(coef_t @ buf)
+
+
+def evaluate_rows(X: FloatArray, steps: Steps, coef_t: FloatArray, total: int) -> FloatArray:
+    """:func:`evaluate_numpy` at the N rows of ``X`` (N, n) at once, shape (N, m).
+
+    The monomials of every row are the columns of one (total, N) buffer (degree k from
+    degree k − 1: ``buf[parent] · Xᵀ[last]``), then one matrix product; O(N · total) memory.
+    """
+    XT = X.T
+    buf = np.empty((total, X.shape[0]))
+    buf[0] = 1.0
+    buf[1 : 1 + XT.shape[0]] = XT
+    for parent, counts, start in steps:
+        np.multiply(buf[parent], XT.repeat(counts, axis=0), out=buf[start : start + parent.size])
+    return np.asarray((coef_t @ buf).T)
 
 
 #: Polynomials with fewer coefficients than this are evaluated by numpy (a handful of

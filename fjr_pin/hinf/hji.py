@@ -68,7 +68,7 @@ from fjr_pin.exceptions import (
     SolverError,
 )
 from fjr_pin.hinf.designio import FORMAT_VERSION, read_design, register_design_class, write_design
-from fjr_pin.hinf.fastpoly import FastEvaluator
+from fjr_pin.hinf.fastpoly import FastEvaluator, evaluate_rows
 from fjr_pin.hinf.penalty import GAMMA_MARGIN, check_gamma, input_weight_matrix, output_polynomial
 from fjr_pin.hinf.polynomials import Polynomial, basis, hom_product, hom_product_sparse, n_monomials
 from fjr_pin.hinf.riccati import RiccatiSolution, check_riccati_time, game_riccati, gamma_star
@@ -405,30 +405,13 @@ class HinfDesign:
         """:meth:`feedback` at stacked states ``X`` (N, n), finite float64, not validated.
 
         The simulators' hot path (their states are checked already).  Up to
-        ``_CHAIN_VALUES`` monomial values by the chains of :meth:`_feedback_many`, beyond
-        that by the chunked ``u_poly``.
+        ``_CHAIN_VALUES`` monomial values by :func:`~fjr_pin.hinf.fastpoly.evaluate_rows`,
+        beyond that by the chunked ``u_poly``.
         """
         fast: FastEvaluator = self._fast  # type: ignore[attr-defined]
         if X.shape[0] * fast.total > _CHAIN_VALUES:
             return self.u_poly(X)
-        return self._feedback_many(X, fast)
-
-    @staticmethod
-    def _feedback_many(X: NDArray[np.float64], fast: FastEvaluator) -> NDArray[np.float64]:
-        """The feedback at the rows of ``X`` (N, n), by the gathers of ``evaluate_numpy``.
-
-        The monomials of every row are built as columns of one (total, N) buffer (degree k
-        from degree k − 1: ``buf[parent] · Xᵀ[last]``, ``last`` non-decreasing), then one
-        matrix product with the coefficients; O(N · total) memory (bounded by the caller).
-        """
-        XT = X.T
-        buf = np.empty((fast.total, X.shape[0]))
-        buf[0] = 1.0
-        buf[1 : 1 + XT.shape[0]] = XT
-        for parent, counts, start in fast.steps:
-            np.multiply(buf[parent], XT.repeat(counts, axis=0),
-                        out=buf[start : start + parent.size])
-        return (fast.coef_t @ buf).T
+        return evaluate_rows(X, fast.steps, fast.coef_t, fast.total)
 
     def _feedback_one(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         fast: FastEvaluator = self._fast  # type: ignore[attr-defined]

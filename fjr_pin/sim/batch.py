@@ -48,12 +48,12 @@ from fjr_pin.control.base import Controller, PositionalLaw, SampledLaw, copy_sha
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.stacked import OneJointTerms, one_joint_terms
-from fjr_pin.sim import kernels as kn
 from fjr_pin.sim.batch_setup import _check_options, linear_part
 from fjr_pin.sim.integrators import FAC_MAX as _FAC_MAX
 from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
 from fjr_pin.sim.integrators import METHODS, Tableau
 from fjr_pin.sim.integrators import SAFETY as _SAFETY
+from fjr_pin.sim.kernels import DIVERGED, MAX_STEPS, NONFINITE, UNDERFLOW, one_joint_interval
 from fjr_pin.sim.options import _Options
 from fjr_pin.sim.options import failure_message as _fail_text
 from fjr_pin.sim.options import sample_grid as _sample_grid
@@ -315,7 +315,7 @@ def run_lockstep(
 
     # one-joint plants without a time-varying disturbance: each interval is one compiled
     # call (fjr_pin.sim.kernels: the same per-row step control as the loop below)
-    kernel = kn.one_joint_interval() if plant.params is not None and dist_fn is None else None
+    kernel = one_joint_interval() if plant.params is not None and dist_fn is None else None
     if kernel is not None:
         A_pad = np.zeros((S - 2, S - 2))
         for i, a_row in enumerate(A_ROWS):
@@ -326,8 +326,8 @@ def run_lockstep(
         k_aux = np.zeros((3, B))
         k_code = np.zeros(B, dtype=np.int64)
         k_tend = np.zeros(B)
-        codes = {kn.MAX_STEPS: "max_steps", kn.DIVERGED: "diverged",
-                 kn.UNDERFLOW: "step_underflow", kn.NONFINITE: "diverged_nonfinite"}
+        codes = {MAX_STEPS: "max_steps", DIVERGED: "diverged", UNDERFLOW: "step_underflow",
+                 NONFINITE: "diverged_nonfinite"}
 
     def interval_kernel(k: int, t0: float, t1: float, live: NDArray[np.bool_]) -> None:
         """Integrate the live rows to t1 by the compiled kernel and end the failed ones."""
