@@ -53,7 +53,9 @@ from fjr_pin.sim.integrators import FAC_MAX as _FAC_MAX
 from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
 from fjr_pin.sim.integrators import METHODS, Tableau
 from fjr_pin.sim.integrators import SAFETY as _SAFETY
-from fjr_pin.sim.kernels import DIVERGED, MAX_STEPS, NONFINITE, UNDERFLOW, one_joint_interval
+from fjr_pin.sim.kernels import (
+    IntervalKernel,
+)
 from fjr_pin.sim.options import _Options
 from fjr_pin.sim.options import failure_message as _fail_text
 from fjr_pin.sim.options import sample_grid as _sample_grid
@@ -315,41 +317,9 @@ def run_lockstep(
 
     # one-joint plants without a time-varying disturbance: each interval is one compiled
     # call (fjr_pin.sim.kernels: the same per-row step control as the loop below)
-    kernel = one_joint_interval() if plant.params is not None and dist_fn is None else None
-    if kernel is not None:
-        A_pad = np.zeros((S - 2, S - 2))
-        for i, a_row in enumerate(A_ROWS):
-            A_pad[i, : a_row.size] = a_row
-        rtol_v = np.ascontiguousarray(np.broadcast_to(rtol, (nx,)), dtype=float)
-        atol_v = np.ascontiguousarray(np.broadcast_to(atol, (nx,)), dtype=float)
-        ctl = np.array([hmax, hmin, thr, cap, expo, _SAFETY, _FAC_MIN, _FAC_MAX], dtype=float)
-        k_aux = np.zeros((3, B))
-        k_code = np.zeros(B, dtype=np.int64)
-        k_tend = np.zeros(B)
-        codes = {MAX_STEPS: "max_steps", DIVERGED: "diverged", UNDERFLOW: "step_underflow",
-                 NONFINITE: "diverged_nonfinite"}
-
-    def interval_kernel(k: int, t0: float, t1: float, live: NDArray[np.bool_]) -> None:
-        """Integrate the live rows to t1 by the compiled kernel and end the failed ones."""
-        Ba = live.size
-        ns, nr = n_steps[ids], n_rej[ids]
-        code, tend, aux = k_code[:Ba], k_tend[:Ba], k_aux[:, :Ba]
-        assert kernel is not None and plant.params is not None
-        kernel(plant.KY, plant.src[cur], plant.src[3 - cur], t0, t1, hs, live, A_pad, B_ROW,
-               E_ROW, plant.params, plant.bias, rtol_v, atol_v, ctl, k * 2 >= cap, ns, nr,
-               code, tend, aux)
-        n_steps[ids], n_rej[ids] = ns, nr
-        for r in np.flatnonzero(code).tolist():
-            st_, tf_ = codes[int(code[r])], float(tend[r])
-            if st_ == "max_steps":
-                end(r, st_, tf_, cap=cap, rtol=rtol)
-            elif st_ == "diverged":
-                end(r, st_, tf_, amax=float(aux[0, r]), thr=thr)
-            elif st_ == "step_underflow":
-                end(r, st_, tf_, hs=float(aux[1, r]), en=float(aux[2, r]))
-            else:
-                end(r, st_, tf_, hs=float(aux[1, r]))
-        live[:] = False
+    kernel = (IntervalKernel.make(A_ROWS, B_ROW, E_ROW, rtol, atol, nx, B,
+                                  (hmax, hmin, thr, cap, expo))
+              if plant.params is not None and dist_fn is None else None)
 
     def trial(hh: FloatArray, equal: bool, L: NDArray[np.intp], Y: FloatArray, ynew: FloatArray,
               t: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -490,8 +460,13 @@ def run_lockstep(
         rejected = np.zeros(Ba, dtype=bool)
         any_rejected = False
         first_trial = True
-        if kernel is not None:
-            interval_kernel(k, t0, t1, live)   # leaves no row live: the loop is skipped
+        if kernel is not None and plant.params is not None:  # every row to t1, none left live
+            ns, nr = n_steps[ids], n_rej[ids]
+            for r, st_, tf_, kw in kernel(plant.KY, plant.src[cur], plant.src[3 - cur], t0, t1,
+                                          hs, live, plant.params, plant.bias, k * 2 >= cap,
+                                          ns, nr):
+                end(r, st_, tf_, **kw)
+            n_steps[ids], n_rej[ids] = ns, nr
             first_trial = False
         while True:
             L = rows_all if first_trial and not ended else np.flatnonzero(live)

@@ -28,7 +28,7 @@ arithmetic, dominates batches of 1-DOF loops).  :func:`one_joint_interval` retur
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["interval_reference", "one_joint_interval"]
+__all__ = ["IntervalKernel", "interval_reference", "one_joint_interval"]
 
 
 def _rhs(x: FloatArray, P: FloatArray, r: int, bias: FloatArray,
@@ -184,3 +184,60 @@ def one_joint_interval() -> Callable[..., None] | None:
             _trial_impl = jit(_trial_row)
             _COMPILED.append(jit(interval_reference))
     return _COMPILED[0]
+
+
+class IntervalKernel:
+    """The compiled interval of :func:`fjr_pin.sim.batch.run_lockstep`, set up for one run.
+
+    ``make`` returns ``None`` without numba.  Calling it integrates every live row to t1
+    (``live`` is cleared) and returns the rows that ended, as ``(row, status, time,
+    message keywords)`` for :func:`fjr_pin.sim.options.failure_message`.
+    """
+
+    _STATUS = {MAX_STEPS: "max_steps", DIVERGED: "diverged", UNDERFLOW: "step_underflow",
+               NONFINITE: "diverged_nonfinite"}
+
+    def __init__(self, fn: Callable[..., None], A_rows: Sequence[FloatArray], b: FloatArray,
+                 e: FloatArray, rtol: Any, atol: Any, nx: int, B: int,
+                 control: tuple[float, float, float, int, float]) -> None:
+        from fjr_pin.sim.integrators import FAC_MAX, FAC_MIN, SAFETY
+
+        self.fn, self.b, self.e = fn, b, e
+        self.A = np.zeros((len(A_rows), len(A_rows)))
+        for i, row in enumerate(A_rows):
+            self.A[i, : row.size] = row
+        self.rtol, self.atol = rtol, atol
+        self.rtol_v = np.ascontiguousarray(np.broadcast_to(rtol, (nx,)), dtype=float)
+        self.atol_v = np.ascontiguousarray(np.broadcast_to(atol, (nx,)), dtype=float)
+        self.cap, self.thr = int(control[3]), float(control[2])
+        self.ctl = np.array([*control, SAFETY, FAC_MIN, FAC_MAX], dtype=float)
+        self.code, self.t_end, self.aux = np.zeros(B, dtype=np.int64), np.zeros(B), np.zeros((3, B))
+
+    @classmethod
+    def make(cls, A_rows: Sequence[FloatArray], b: FloatArray, e: FloatArray, rtol: Any,
+             atol: Any, nx: int, B: int, control: tuple[float, float, float, int, float]
+             ) -> IntervalKernel | None:
+        """The kernel for a tableau (stage rows, b, error weights) and step control, or None."""
+        fn = one_joint_interval()
+        return None if fn is None else cls(fn, A_rows, b, e, rtol, atol, nx, B, control)
+
+    def __call__(self, KY: FloatArray, Y: FloatArray, scratch: FloatArray, t0: float,
+                 t1: float, hs: FloatArray, live: NDArray[np.bool_], params: FloatArray,
+                 bias: FloatArray, check_cap: bool, n_steps: NDArray[np.int64],
+                 n_rej: NDArray[np.int64]) -> list[tuple[int, str, float, dict[str, Any]]]:
+        """Run :func:`interval_reference` on the live rows; the rows that ended."""
+        Ba = live.size
+        code, t_end, aux = self.code[:Ba], self.t_end[:Ba], self.aux[:, :Ba]
+        self.fn(KY, Y, scratch, t0, t1, hs, live, self.A, self.b, self.e, params, bias,
+                self.rtol_v, self.atol_v, self.ctl, check_cap, n_steps, n_rej, code, t_end, aux)
+        live[:] = False
+        out = []
+        for r in np.flatnonzero(code).tolist():
+            c = int(code[r])
+            kw: dict[str, Any] = (
+                {"cap": self.cap, "rtol": self.rtol} if c == MAX_STEPS else
+                {"amax": float(aux[0, r]), "thr": self.thr} if c == DIVERGED else
+                {"hs": float(aux[1, r]), "en": float(aux[2, r])} if c == UNDERFLOW else
+                {"hs": float(aux[1, r])})
+            out.append((r, self._STATUS[c], float(t_end[r]), kw))
+        return out
