@@ -55,10 +55,11 @@ def _cpu(run: Any) -> tuple[float, Any]:
 
 
 def interval_cost(label: str, robot: fp.FlexibleJointRobot, ref: fp.Reference,
-                  t_final: float, rounds: int = 7) -> dict[str, Any]:
+                  t_final: float, rounds: int = 7, penalty: str = "auto") -> dict[str, Any]:
     """CPU time of one 1 ms interval / aba CPU time, median over ``rounds`` interleaved
     rounds (each: an aba calibration, then every case): robust to a varying load."""
-    ctrl = HinfTrackingController(robot, ref, degree=3, progress=False)
+    ctrl = HinfTrackingController(robot, ref, degree=3, progress=False,
+                                  penalty=penalty)  # type: ignore[arg-type]
     simulate(robot, ctrl, t_final)  # warm the caches (feedforward table, memo of x*, u*)
     cases: dict[str, Any] = {
         "simulate [aba]": lambda: simulate(robot, ctrl, t_final),
@@ -83,9 +84,16 @@ def interval_cost(label: str, robot: fp.FlexibleJointRobot, ref: fp.Reference,
             "aba_us": 1e6 * float(np.median(abas)),
             **{name: float(np.median(v)) for name, v in ratios.items()},
             "RK steps / interval": res["simulate [aba]"].n_steps / (ref_x.shape[0] - 1),
-            "RK4 steps / interval": res["RK4, rtol 1e-6 [aba]"].n_steps / (ref_x.shape[0] - 1),
-            "RK4 max |Δx| vs DOPRI5": float(np.max(np.abs(res["RK4, rtol 1e-6 [aba]"].x
-                                                          - ref_x)))}
+            **_rk4_columns(res, ref_x)}
+
+
+def _rk4_columns(res: dict[str, Any], ref_x: Any) -> dict[str, float]:
+    """RK4's steps per interval and its largest state difference to the DOPRI5 run."""
+    rk4 = res.get("RK4, rtol 1e-6 [aba]")
+    if rk4 is None:
+        return {}
+    return {"RK4 steps / interval": rk4.n_steps / (ref_x.shape[0] - 1),
+            "RK4 max |Δx| vs DOPRI5": float(np.max(np.abs(rk4.x - ref_x)))}
 
 
 def batch_cost(label: str, robot: fp.FlexibleJointRobot, ref: fp.Reference, t_final: float,
@@ -168,7 +176,10 @@ def main(argv: list[str] | None = None) -> None:
     spong = fp.FlexibleJointRobot.from_urdf(URDF / "spong_1dof.urdf")
     chain = fp.FlexibleJointRobot.planar_chain(7, stiffness=100.0, motor_inertia=0.1)
     rows = [
-        interval_cost("7-joint chain", chain, fp.Sinusoid(0.3, 2.0), T),
+        # the paper's penalty: the automatic one's degree-3 design of this chain is refused
+        # by the HJI accuracy check (imaginary part 1.4e-6) since 2026-12-16; the cost of an
+        # interval depends on n, the degree and the steps, not on the weights
+        interval_cost("7-joint chain", chain, fp.Sinusoid(0.3, 2.0), T, penalty="paper"),
         interval_cost("spong_1dof", spong, fp.Sinusoid(1.0, 5.0), T),
     ]
     batch_rows = [batch_cost("spong_1dof", spong, fp.Sinusoid(1.0, 5.0), T / 2, 16)]

@@ -357,3 +357,18 @@ def test_copies_share_the_feedforward_memo_not_the_state(spong, ref, monkeypatch
                                    progress=False)
     simulate_batch([spong] * 3, fresh, T, x0)
     assert len(built) == 1
+
+
+def test_rk4_batch_equals_rk4_single_runs(spong, hinf):
+    """method="RK4" in a batch: each loop follows its one-at-a-time RK4 run (same steps,
+    states to 1e-9), and differs from the DOPRI5 batch by more than rounding (the method
+    is really used) but by less than the tolerance-driven error (rtol = 1e-6)."""
+    plants = [spong.perturbed(0.1, seed=s) for s in range(3)]
+    batch = simulate_batch(plants, hinf, T, method="RK4", rtol=1e-6)
+    dopri = simulate_batch(plants, hinf, T, rtol=1e-6)
+    for p, b, d in zip(plants, batch, dopri, strict=True):
+        _agree(simulate(p, hinf, T, method="RK4", rtol=1e-6), b)
+        dev = float(np.max(np.abs(b.x - d.x)))
+        assert 1e-12 < dev < 1e-4, dev
+    with pytest.raises(ParameterError, match="DOPRI5"):
+        simulate_batch(plants, hinf, T, method="RK23")

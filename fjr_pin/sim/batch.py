@@ -51,7 +51,7 @@ from fjr_pin.robot.stacked import OneJointTerms, one_joint_terms
 from fjr_pin.sim.batch_setup import _check_options, linear_part
 from fjr_pin.sim.integrators import FAC_MAX as _FAC_MAX
 from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
-from fjr_pin.sim.integrators import METHODS, Tableau
+from fjr_pin.sim.integrators import METHODS, Tableau, get_tableau
 from fjr_pin.sim.integrators import SAFETY as _SAFETY
 from fjr_pin.sim.kernels import (
     IntervalKernel,
@@ -661,6 +661,19 @@ def run_lockstep(
 
 
 # ------------------------------------------------------------------ entry point
+def _batch_method(method: Any) -> Tableau:
+    """The pair a batch runs for simulate()'s ``method``: ``"RK4"`` as asked, DOPRI5 else.
+
+    DOP853's two error estimates are not stepped in lockstep: ``"DOP853"`` (like the
+    default) runs DOPRI5.  A name simulate() does not know is refused.
+    """
+    if method is None or isinstance(method, Tableau):
+        tab = METHODS["DOPRI5"] if method is None else method
+    else:
+        tab = get_tableau(str(method))
+    return tab if tab.e3 is None else METHODS["DOPRI5"]
+
+
 def _as_list(value: Any, kind: type, name: str) -> list[Any] | None:
     if isinstance(value, kind):
         return None
@@ -707,7 +720,8 @@ def simulate_batch(
     **options
         Every keyword of :func:`fjr_pin.sim.simulate` (``torque_limit``, ``disturbance``,
         ``rtol``, ``atol``, ``max_step``, ``divergence_threshold``, ``max_wall_time`` — for
-        the whole batch —, ``max_steps`` — per loop —, ``record_every`` …).
+        the whole batch —, ``max_steps`` — per loop —, ``record_every`` …); ``method="RK4"``
+        runs the RK4 pair, every other method Dormand–Prince 5(4).
 
     Returns
     -------
@@ -776,7 +790,8 @@ def simulate_batch(
     laws = [(c, c.sampled_law(times[:-1].copy(), periods), rows) for c, rows in order.values()]
     t_prepare = time.perf_counter() - t_p
     with np.errstate(all="ignore"):
-        runs = run_lockstep(pl, laws, X, times, periods, o, t_prepare)
+        runs = run_lockstep(pl, laws, X, times, periods, o, t_prepare,
+                            _batch_method(options.get("method")))
     wall = time.perf_counter() - t_start
     # x*, u* on the record grid once per controller; a loop takes its prefix
     out: list[Any] = [None] * B

@@ -41,8 +41,8 @@ def _check_options(plant: FlexibleJointRobot, controller: Controller, t_final: f
     """Validate the options of a sampled run: ``(options, x(0), h)``.
 
     The checks are :func:`~fjr_pin.sim.options.check_run`'s, with the defaults of
-    :func:`~fjr_pin.sim.simulate` (``method`` is accepted and not used: a batch always
-    runs Dormand–Prince 5(4)).
+    :func:`~fjr_pin.sim.simulate` (``method`` is checked by the batch: ``"RK4"`` runs RK4,
+    anything else Dormand–Prince 5(4)).
     """
     unknown = sorted(set(options) - _KNOWN)
     if unknown:
