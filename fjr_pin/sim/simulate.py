@@ -305,11 +305,13 @@ def _run_sampled(
     model, data, aba = plant.model, plant.data, pin.aba
     LTa, set_bias = plant.LTa, plant.bias
     brow_m = LTa[nx, n3:]                  # J⁻¹(u + w_m) of the bias row
+    Jinv = plant.Jinv
     rtol, atol, thr, hmax = o.rtol, o.atol, o.thr, o.hmax
     limit, dist_fn, scale, worst = o.limit, o.dist_fn, o.scale, o.worst
     nlimit = None if limit is None else -limit
     wall_limit, t_start, steps_cap = o.wall_limit, o.t_start, o.steps_cap
     hmin = _UNDERFLOW * h
+    thr2 = thr * thr
     inline = tab.e3 is None
     S = tab.stages + 1                     # evaluations of a step, the FSAL one included
     Cc = tab.c
@@ -331,7 +333,8 @@ def _run_sampled(
     rt = np.append(np.broadcast_to(rtol, nx), 1.0)   # per entry: vector ops are faster
     at = np.append(np.broadcast_to(atol, nx), 1.0)
     # views made once: the stage rows [1, hh·a_i] on KY[: i + 2], the solution and error rows
-    crow = [(COEF[i, : i + 2], KY[: i + 2]) for i in range(S - 2)]
+    c_st = [COEF[i, : i + 2] for i in range(S - 2)]
+    k_st = [KY[: i + 2] for i in range(S - 2)]
     c_sol, k_sol, c_err, k_err = COEF[S - 2, :S], KY[:S], COEF[S - 1, 1:], KY[1:]
     kout = [KY[j, :nx] for j in range(S + 1)]
     ktau = [KY[j, n:n2] for j in range(S + 1)]
@@ -339,6 +342,7 @@ def _run_sampled(
     max_reduce = np.maximum.reduce
     qv_y = (KY[0, :n], KY[0, n:n2])
     y_x = KY[0, :nx]                       # the state (a view)
+    kf = KY[1, n3:nx]                      # θ̈ of the reused first stage
     Y2 = KY[0:1, :nx]                      # the state as a batch of one, for the law
     KY[0, :nx] = x0
     np.abs(KY[0], out=ay)
@@ -399,12 +403,20 @@ def _run_sampled(
             message = failure_message(status, t0, u=u)
             break
         if k % m == 0:
-            record(t0, y_x, u, w_at(t0, wh))
+            if wh is None and dist_fn is None:  # the usual case, inlined
+                T[n_rec] = t0
+                X[n_rec] = y_x
+                U[n_rec] = u
+                n_rec += 1
+            else:
+                record(t0, y_x, u, w_at(t0, wh))
         # ---- first stage: FSAL, corrected for the torque jump (u enters θ̈ as J⁻¹u)
         if have_k0 and not worst:
-            kf = KY[1, n3:nx]
             kf -= brow_m
-            set_bias(u, None if dist_fn is None else w_at(t0, wh))
+            if dist_fn is None:
+                np.multiply(u, Jinv, out=brow_m)
+            else:
+                set_bias(u, w_at(t0, wh))
             kf += brow_m
         else:
             set_bias(u, wh if dist_fn is None else w_at(t0, wh))
@@ -441,7 +453,7 @@ def _run_sampled(
                 COEF[: S - 1, 0] = 1.0
                 h_coef = hh
             for i in range(S - 2):
-                np.dot(crow[i][0], crow[i][1], out=ytmp)
+                np.dot(c_st[i], k_st[i], out=ytmp)
                 if dist_fn is not None:
                     set_bias(u, w_at(t + Cc[i + 1] * hh, wh))
                 np.dot(ytmp, LTa, out=kout[i + 2])
@@ -470,8 +482,9 @@ def _run_sampled(
                 KY[0] = ynew
                 KY[1] = KY[S]
                 ay, an, ay_x, an_x = an, ay, an_x, ay_x
-                amax = float(max_reduce(ay_x))
-                if not amax <= thr:
+                # |y|∞ ≤ thr: Σ y² ≤ thr² is enough (one dot); else the exact max (nan: fails)
+                if not float(np.dot(ay, ay)) <= thr2 and not float(max_reduce(ay_x)) <= thr:
+                    amax = float(max_reduce(ay_x))
                     t_fail = t1 if last else t + hh
                     status = "diverged"
                     message = failure_message(status, t_fail, amax=amax, thr=thr)
