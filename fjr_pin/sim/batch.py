@@ -48,10 +48,10 @@ from fjr_pin.control.base import Controller, PositionalLaw, SampledLaw, copy_sha
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.stacked import OneJointTerms, one_joint_terms
-from fjr_pin.sim.batch_setup import _check_options, linear_part
+from fjr_pin.sim.batch_setup import _batch_method, _check_options, linear_part
 from fjr_pin.sim.integrators import FAC_MAX as _FAC_MAX
 from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
-from fjr_pin.sim.integrators import METHODS, Tableau, get_tableau
+from fjr_pin.sim.integrators import METHODS, Tableau
 from fjr_pin.sim.integrators import SAFETY as _SAFETY
 from fjr_pin.sim.kernels import (
     IntervalKernel,
@@ -661,19 +661,6 @@ def run_lockstep(
 
 
 # ------------------------------------------------------------------ entry point
-def _batch_method(method: Any) -> Tableau:
-    """The pair a batch runs for simulate()'s ``method``: ``"RK4"`` as asked, DOPRI5 else.
-
-    DOP853's two error estimates are not stepped in lockstep: ``"DOP853"`` (like the
-    default) runs DOPRI5.  A name simulate() does not know is refused.
-    """
-    if method is None or isinstance(method, Tableau):
-        tab = METHODS["DOPRI5"] if method is None else method
-    else:
-        tab = get_tableau(str(method))
-    return tab if tab.e3 is None else METHODS["DOPRI5"]
-
-
 def _as_list(value: Any, kind: type, name: str) -> list[Any] | None:
     if isinstance(value, kind):
         return None

@@ -17,6 +17,7 @@ from fjr_pin._validation import FloatArray, positive_number
 from fjr_pin.control.base import Controller
 from fjr_pin.exceptions import ArgumentError
 from fjr_pin.robot.model import FlexibleJointRobot
+from fjr_pin.sim.integrators import METHODS, Tableau, get_tableau
 from fjr_pin.sim.options import _Options, check_run, sample_grid
 from fjr_pin.sim.plant import linear_part
 from fjr_pin.sim.simulate import simulate
@@ -56,3 +57,16 @@ def _check_options(plant: FlexibleJointRobot, controller: Controller, t_final: f
     chk = check_run(plant, controller, t_final, x0=x0, control_period=h, t_start=t_start,
                     **kw)
     return chk.options, chk.x0, h
+
+
+def _batch_method(method: Any) -> Tableau:
+    """The pair a batch runs for simulate()'s ``method``: ``"RK4"`` as asked, DOPRI5 else.
+
+    DOP853's two error estimates are not stepped in lockstep: ``"DOP853"`` (like the
+    default) runs DOPRI5.  A name simulate() does not know is refused.
+    """
+    if method is None or isinstance(method, Tableau):
+        tab = METHODS["DOPRI5"] if method is None else method
+    else:
+        tab = get_tableau(str(method))
+    return tab if tab.e3 is None else METHODS["DOPRI5"]
