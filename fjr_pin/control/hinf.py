@@ -242,10 +242,12 @@ class HinfTrackingController(ErrorIntegral):
     rate_tolerance : float or (n,), optional
         v [rad/s] of the auto penalty (default ω·e).
     design_error : float or (n,) or None
-        Initial link error e₀ [rad] the auto penalty keeps within the torque headroom
-        (default :data:`~fjr_pin.control.auto_penalty.DESIGN_ERROR`; None: no such condition).
+        Initial link error e₀ [rad] the auto penalty keeps within the torque headroom: every
+        δq with Σⱼ(δqⱼ/e₀,ⱼ)² ≤ 1 (default :data:`~fjr_pin.control.auto_penalty.DESIGN_ERROR`;
+        None: no such condition).
     integral_ratio : float
-        ω/ω_I of the auto penalty's integral weight.
+        ω/ω_I of the auto penalty's integral weight (default
+        :data:`~fjr_pin.control.auto_penalty.INTEGRAL_RATIO` = 8).
     antiwindup_time : float
         Back-calculation time constant T_t [s] (> 0).
     schedule : {"fixed", "reference"}
