@@ -372,3 +372,27 @@ def test_rk4_batch_equals_rk4_single_runs(spong, hinf):
         assert 1e-12 < dev < 1e-4, dev
     with pytest.raises(ParameterError, match="DOPRI5"):
         simulate_batch(plants, hinf, T, method="RK23")
+
+
+def test_gain_candidates_share_one_group_law(spong, ref):
+    """Several CompositePID (and CompositeHinf) gain sets of one robot and reference in one
+    batch share one stacked group law (per-position gains, one integral per loop): each
+    loop is its one-at-a-time run with its own controller; the first candidate (ω = 40, an
+    unstable loop) diverges early, which shifts the positions of all later loops."""
+    from fjr_pin.control.tuning import BASELINE_SPACES
+
+    for space, gains in (("composite PID", [(40.0, 0.05), (1.0, 0.3), (3.0, 0.7)]),
+                         ("composite H∞", [(40.0, 0.05), (1.0, 0.3), (3.0, 0.7)])):
+        sp = BASELINE_SPACES[space]
+        ctrls = [sp.build(spong, ref, {"omega": w, "zeta_fast": z}, None) for w, z in gains]
+        assert len({c.group_key() for c in ctrls}) == 1
+        plants = [spong, spong.perturbed(0.1, seed=2)]
+        runs = [(p, c) for c in ctrls for p in plants]
+        x0 = ctrls[0].desired(0.0)[0] + np.array([0.2, 0.0, 0.1, 0.0])
+        batch = simulate_batch([p for p, _ in runs], [c for _, c in runs], T, x0)
+        assert batch[0].status == "diverged" and all(b.success for b in batch[2:])
+        for (p, _), b, (w, z) in zip(runs, batch, [g for g in gains for _ in plants],
+                                     strict=True):
+            fresh = sp.build(spong, ref, {"omega": w, "zeta_fast": z}, None)
+            _agree(simulate(p, fresh, T, x0=x0), b)
+        assert len({round(b.metrics["e_l2"], 8) for b in batch[2:]}) == 4

@@ -25,7 +25,7 @@ from __future__ import annotations
 import abc
 import copy
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal, cast
 
@@ -120,6 +120,19 @@ class Controller(abc.ABC):
             return np.array([sampled(t, x, h) for x in X], dtype=float)
 
         return law
+
+    def group_key(self) -> Hashable | None:
+        """Controllers of a batch with one equal key share one :meth:`group_law` (None: never)."""
+        return None
+
+    def group_law(self, ctrls: Sequence[Controller] | None, times: NDArray[np.float64],
+                  periods: NDArray[np.float64]) -> SampledLaw:
+        """One :data:`PositionalLaw` for loops of several controllers of this one's group.
+
+        ``ctrls[p]`` drives position p; :func:`fjr_pin.simulate_batch` calls it for the
+        controllers whose :meth:`group_key` is equal and not None.
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no group law")
 
     def worst_disturbance(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """The disturbance the design considers worst at ``(t, x)``, shape ``(2n,)``."""

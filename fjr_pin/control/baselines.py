@@ -55,8 +55,8 @@ older *same effort budget* rule of the 1-DOF study.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any, Literal
+from collections.abc import Callable, Hashable, Sequence
+from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -70,6 +70,7 @@ from fjr_pin._validation import (
     weight_matrix,
 )
 from fjr_pin.control.base import (
+    Controller,
     ErrorIntegral,
     HoldRule,
     SampledLaw,
@@ -205,6 +206,10 @@ class _Composite(TrackingController):
                 at += ts.size
         return np.array([memo[k] for k in keys]).reshape(len(keys), self.n_joints)
 
+    def group_key(self) -> Hashable | None:
+        """Same class, shared feedforward memo (design robot, reference), hold, twist rule."""
+        return (type(self), id(self._ff), self.hold, self.twist_reference)
+
     def feedback(self, t: float, x: FloatArray, x_star: FloatArray) -> FloatArray:
         """``u(t, x) − u*(t)``: the composite law expressed as u* + α (no side effects)."""
         return self._law(t, x, x_star, None) - self.desired(t)[1]
@@ -334,6 +339,11 @@ class CompositePID(ErrorIntegral, _Composite):
 
     def sampled_law(self, times: NDArray[np.float64], periods: NDArray[np.float64]
                     ) -> SampledLaw:
+        """The law on stacked states with one integral per loop (see :meth:`group_law`)."""
+        return self.group_law(None, times, periods)
+
+    def group_law(self, ctrls: Sequence[Controller] | None, times: NDArray[np.float64],
+                  periods: NDArray[np.float64]) -> SampledLaw:
         r"""The law on stacked states with one integral ξ_b per loop (a :data:`PositionalLaw`).
 
         Row b of ``law(k, X, pos)`` is :meth:`sampled` of a fresh controller driving loop
@@ -344,7 +354,9 @@ class CompositePID(ErrorIntegral, _Composite):
 
         with q̈_d held by the hold rule and M, C q̇ + g of every row from
         :class:`~fjr_pin.robot.stacked.StackedRigid` (closed form for one joint).  A call that
-        raises changes no state.  The controller's own :attr:`integral` follows loop 0.
+        raises changes no state.  With ``ctrls`` (controllers of one :meth:`group_key`,
+        one per position) position p has the gains of ``ctrls[p]``; without, every loop has
+        this controller's gains and its own :attr:`integral` follows loop 0.
         """
         from fjr_pin.robot.stacked import StackedRigid
 
@@ -357,8 +369,11 @@ class CompositePID(ErrorIntegral, _Composite):
              else np.zeros((len(ts), n)))
         rigid = StackedRigid(self.robot.model)
         one = None if rigid.terms is None else rigid.terms[0] + self.robot.motor_inertia
-        J, damping, Kv = self.robot.motor_inertia, self._damping, self.fast_damping
-        Kp, Kd, Ki = self.proportional_gain, self.derivative_gain, self.integral_gain
+        J, damping = self.robot.motor_inertia, self._damping
+        gains = np.array([self.proportional_gain, self.derivative_gain, self.integral_gain,
+                          self.fast_damping] if ctrls is None else
+                         [[c.proportional_gain, c.derivative_gain, c.integral_gain,
+                           c.fast_damping] for c in cast(Sequence[CompositePID], ctrls)])
         st: dict[str, FloatArray] = {"xi": np.zeros((0, n)), "e": np.zeros((0, n))}
 
         def law(k: int, X: NDArray[np.float64], pos: NDArray[np.intp] | None = None
@@ -373,6 +388,8 @@ class CompositePID(ErrorIntegral, _Composite):
                 extra = np.zeros((size - st["xi"].shape[0], n))
                 st["xi"], st["e"] = np.vstack([st["xi"], extra]), np.vstack([st["e"], extra])
             xi = st["xi"][p] + (ts[k] - ts[k - 1]) * st["e"][p] if k else st["xi"][p]
+            g = gains if ctrls is None else gains[p].transpose(1, 0, 2)  # (4, [B,] n)
+            Kp, Kd, Ki, Kv = g[0], g[1], g[2], g[3]
             a = acc[k] - Kd * Ed - Kp * E - Ki * xi
             if one is not None:  # one joint: M(q) + J is the constant M₀ + J
                 U: NDArray[np.float64] = one * a
@@ -385,7 +402,7 @@ class CompositePID(ErrorIntegral, _Composite):
             U -= Kv * (X[:, 3 * n:] - V - r[k])
             # commit ξ and e_k (the call succeeded)
             st["xi"][p], st["e"][p] = xi, E
-            if pos is None or pos[0] == 0:
+            if ctrls is None and (pos is None or pos[0] == 0):
                 self._xi, self._t_last, self._e_last = xi[0].copy(), ts[k], E[0].copy()
             return U
 
@@ -475,6 +492,7 @@ class CompositeHinf(_Composite):
 
     name = "composite H∞"
     batch_safe = True
+    loop_positions = True  # its law takes positions (used by a group law)
 
     def __init__(
         self,
@@ -554,11 +572,18 @@ class CompositeHinf(_Composite):
 
     def sampled_law(self, times: NDArray[np.float64], periods: NDArray[np.float64]
                     ) -> SampledLaw:
+        """The law on stacked states (see :meth:`group_law`)."""
+        return self.group_law(None, times, periods)
+
+    def group_law(self, ctrls: Sequence[Controller] | None, times: NDArray[np.float64],
+                  periods: NDArray[np.float64]) -> SampledLaw:
         """The law on stacked states: one matrix product per sample for the whole batch.
 
         ``U = u_ff,k − (X_{q,q̇} − x*_{q,q̇}(t_k)) Gᵀ − (Ẋ_θ − Ẋ_q − r_k) K_v`` with the
         held rigid feedforward u_ff,k of every interval precomputed (the law has no
-        state, so B loops share it); row by row it equals :meth:`sampled`.
+        state, so B loops share it); row by row it equals :meth:`sampled`.  With ``ctrls``
+        (controllers of one :meth:`group_key`, one per position; a :data:`PositionalLaw`)
+        position p has the gain G and K_v of ``ctrls[p]``.
         """
         self.prepare(times, float(periods[0]) if periods.size else None)
         n = self.n_joints
@@ -568,10 +593,20 @@ class CompositeHinf(_Composite):
         r = (xs[:, 3 * n:] - xs[:, n:2 * n] if self.twist_reference == "desired"
              else np.zeros((len(ts), n)))
         GT, Kv = np.ascontiguousarray(self.gain.T), self.fast_damping
+        if ctrls is not None:
+            hs_ = cast(Sequence[CompositeHinf], ctrls)
+            GTs, Kvs = np.array([c.gain.T for c in hs_]), np.array([c.fast_damping for c in hs_])
 
-        def law(k: int, X: NDArray[np.float64]) -> NDArray[np.float64]:
-            U = np.asarray(ff[k] - (X[:, :2 * n] - xs[k, :2 * n]) @ GT, dtype=float)
-            U -= Kv * (X[:, 3 * n:] - X[:, n:2 * n] - r[k])
+        def law(k: int, X: NDArray[np.float64], pos: NDArray[np.intp] | None = None
+                ) -> NDArray[np.float64]:
+            E = X[:, :2 * n] - xs[k, :2 * n]
+            if ctrls is None:
+                U = np.asarray(ff[k] - E @ GT, dtype=float)
+                U -= Kv * (X[:, 3 * n:] - X[:, n:2 * n] - r[k])
+                return U
+            p = np.arange(X.shape[0]) if pos is None else pos
+            U = np.asarray(ff[k] - np.einsum("bi,bij->bj", E, GTs[p]), dtype=float)
+            U -= Kvs[p] * (X[:, 3 * n:] - X[:, n:2 * n] - r[k])
             return U
 
         return law

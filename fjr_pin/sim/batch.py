@@ -48,7 +48,7 @@ from fjr_pin.control.base import Controller, PositionalLaw, SampledLaw, copy_sha
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.stacked import OneJointTerms, one_joint_terms
-from fjr_pin.sim.batch_setup import _batch_method, _check_options, linear_part
+from fjr_pin.sim.batch_setup import _batch_method, _check_options, linear_part, sampled_laws
 from fjr_pin.sim.integrators import FAC_MAX as _FAC_MAX
 from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
 from fjr_pin.sim.integrators import METHODS, Tableau
@@ -774,7 +774,7 @@ def simulate_batch(
     order: dict[int, tuple[Controller, list[int]]] = {}
     for b, c in enumerate(ctrls):
         order.setdefault(id(c), (c, []))[1].append(b)
-    laws = [(c, c.sampled_law(times[:-1].copy(), periods), rows) for c, rows in order.values()]
+    laws = sampled_laws(list(order.values()), times[:-1].copy(), periods, o.worst)
     t_prepare = time.perf_counter() - t_p
     with np.errstate(all="ignore"):
         runs = run_lockstep(pl, laws, X, times, periods, o, t_prepare,

@@ -22,7 +22,7 @@ from fjr_pin.sim.options import _Options, check_run, sample_grid
 from fjr_pin.sim.plant import linear_part
 from fjr_pin.sim.simulate import simulate
 
-__all__ = ["linear_part", "sample_grid"]
+__all__ = ["linear_part", "sample_grid", "sampled_laws"]
 
 
 def _simulate_defaults() -> dict[str, Any]:
@@ -70,3 +70,28 @@ def _batch_method(method: Any) -> Tableau:
     else:
         tab = get_tableau(str(method))
     return tab if tab.e3 is None else METHODS["DOPRI5"]
+
+
+def sampled_laws(order: list[tuple[Controller, list[int]]], times: FloatArray,
+                 periods: FloatArray, worst: bool) -> list[tuple[Controller, Any, list[int]]]:
+    """The laws of a batch: ``(controller, law, loops)`` per distinct controller or group.
+
+    Controllers whose :meth:`~fjr_pin.control.Controller.group_key` is equal (and not None)
+    share one :meth:`~fjr_pin.control.Controller.group_law` over the loops of all of them
+    (e.g. the candidates of a gain search: one stacked evaluation per sample instead of one
+    per candidate), except with the worst-case disturbance, which asks each controller.
+    """
+    groups: dict[Any, list[tuple[Controller, list[int]]]] = {}
+    for c, rows in order:
+        key = c.group_key()
+        groups.setdefault(id(c) if worst or key is None else key, []).append((c, rows))
+    laws: list[tuple[Controller, Any, list[int]]] = []
+    for grp in groups.values():
+        c = grp[0][0]
+        if len(grp) == 1:
+            laws.append((c, c.sampled_law(times, periods), grp[0][1]))
+        else:
+            each = [ci for ci, rows in grp for _ in rows]
+            laws.append((c, c.group_law(each, times, periods),
+                         [b for _, rows in grp for b in rows]))
+    return laws
