@@ -156,6 +156,8 @@ class FeedforwardMemo:
     #: other hold-rule averages, ``(kind, hold rule, t, h) -> value`` (e.g. q̈_d, rigid u*)
     averages: dict[tuple[str, str, float, float | None], FloatArray] = field(
         default_factory=dict)
+    #: x*(t_k) and the held feedforward on a sample grid, by hold rule and grid
+    arrays: dict[tuple[Any, ...], tuple[FloatArray, FloatArray]] = field(default_factory=dict)
 
 
 _MEMOS: weakref.WeakKeyDictionary[Any, weakref.WeakKeyDictionary[Any, FeedforwardMemo]] = (
@@ -336,9 +338,7 @@ class TrackingController(Controller):
             return super().sampled_law(times, periods)
         tt = np.asarray(times, dtype=float)
         self.prepare(tt, float(periods[0]) if periods.size else None)
-        xs = np.array([self.desired(float(t))[0] for t in tt]).reshape(tt.size, -1)
-        ff = np.array([self.hold_feedforward(t, p) for t, p in
-                       zip(tt.tolist(), periods.tolist(), strict=True)]).reshape(tt.size, -1)
+        xs, ff = self.sample_arrays(tt, periods)
         feedback = self.feedback
         ts = tt.tolist()
 
@@ -348,6 +348,28 @@ class TrackingController(Controller):
             return ff[k] + feedback(ts[k], X, xs[k])  # type: ignore[no-any-return]
 
         return law
+
+    def sample_arrays(self, times: NDArray[np.float64], periods: NDArray[np.float64]
+                      ) -> tuple[FloatArray, FloatArray]:
+        """x*(t_k) (K, 4n) and the hold-rule feedforward of every interval (K, n), read-only.
+
+        Memoised in the shared feedforward memo by the hold rule and the sample grid, so the
+        controllers of one robot and reference (a batch's candidates, a bisection's rounds)
+        build them once.
+        """
+        key = (self.hold, times.tobytes(), periods.tobytes())
+        hit = self._ff.arrays.get(key)
+        if hit is None:
+            if len(self._ff.arrays) > 64:
+                self._ff.arrays.clear()
+            xs = np.array([self.desired(t)[0] for t in times.tolist()]).reshape(times.size, -1)
+            ff = np.array([self.hold_feedforward(t, p) for t, p in
+                           zip(times.tolist(), periods.tolist(), strict=True)]
+                          ).reshape(times.size, -1)
+            xs.setflags(write=False)
+            ff.setflags(write=False)
+            hit = self._ff.arrays[key] = (xs, ff)
+        return hit
 
     # ---------------------------------------------------------------- control
     @abc.abstractmethod

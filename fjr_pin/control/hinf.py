@@ -173,9 +173,7 @@ def _stacked_law(ctrl: HinfTrackingController, law: SampledLaw, times: NDArray[n
     validation or blending); a single row keeps ``law`` (the one-state path).
     """
     design = ctrl.designs[0]
-    xs = np.array([ctrl.desired(float(t))[0] for t in times]).reshape(times.size, -1)
-    ff = np.array([ctrl.hold_feedforward(float(t), float(p)) for t, p in
-                   zip(times, periods, strict=True)]).reshape(times.size, -1)
+    xs, ff = ctrl.sample_arrays(np.asarray(times, dtype=float), periods)
     rows = design.feedback_rows
 
     def stacked(k: int, X: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -551,9 +549,8 @@ class HinfTrackingController(ErrorIntegral):
         """
         if self.integral_action:
             return Controller.sampled_law(self, times, periods)
-        law = super().sampled_law(times, periods)
-        if len(self.designs) == 1:
-            law = _stacked_law(self, law, times, periods)
+        base = super().sampled_law(times, periods)
+        law = _stacked_law(self, base, times, periods) if len(self.designs) == 1 else base
         return _clipped(law, self.torque_limit) if np.any(np.isfinite(self.torque_limit)) \
             else law
 

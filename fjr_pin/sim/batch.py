@@ -315,8 +315,7 @@ def run_lockstep(
             coef_cache[hh] = c
         return c
 
-    # one-joint plants without a time-varying disturbance: each interval is one compiled
-    # call (fjr_pin.sim.kernels: the same per-row step control as the loop below)
+    # one-joint plants, no time-varying disturbance: one compiled call per interval (kernels)
     kernel = (IntervalKernel.make(A_ROWS, B_ROW, E_ROW, rtol, atol, nx, B,
                                   (hmax, hmin, thr, cap, expo))
               if plant.params is not None and dist_fn is None else None)
@@ -780,11 +779,12 @@ def simulate_batch(
         runs = run_lockstep(pl, laws, X, times, periods, o, t_prepare,
                             _batch_method(options.get("method")))
     wall = time.perf_counter() - t_start
-    # x*, u* on the record grid once per controller; a loop takes its prefix
+    refs: dict[Any, Any] = {}  # x*, u* on the record grid once per memo; loops take prefixes
     out: list[Any] = [None] * B
     for c, rows in order.values():
         longest = max(rows, key=lambda b: runs[b].t.shape[0])
-        full = _reference_rows(c, runs[longest].t, h, n, runs[longest].status == "completed")
+        full = _reference_rows(c, runs[longest].t, h, n, runs[longest].status == "completed",
+                               refs)
         for b in rows:
             r = runs[b]
             K = r.t.shape[0]
@@ -793,7 +793,7 @@ def simulate_batch(
                     and r.status != "completed"):
                 ref = (full[0][:K], full[1][:K])
             else:
-                ref = _reference_rows(c, r.t, h, n, r.status == "completed")
+                ref = _reference_rows(c, r.t, h, n, r.status == "completed", refs)
             res = _result(r, c, h, t_start, ref, limit=o.limit)
             object.__setattr__(res, "wall_time", wall)
             out[b] = res

@@ -102,7 +102,7 @@ def interval_reference(KY: FloatArray, Y: FloatArray, ynew: FloatArray, t0: floa
                        atol: FloatArray, ctl: FloatArray, check_cap: bool,
                        n_steps: NDArray[np.int64], n_rej: NDArray[np.int64],
                        code: NDArray[np.int64], t_end: FloatArray,
-                       aux: FloatArray) -> None:  # pragma: no cover - compiled
+                       aux: FloatArray) -> int:  # pragma: no cover - compiled
     """Integrate every live row of ``Y`` from t0 to t1 with step control, in place.
 
     Row by row, the loop of :func:`fjr_pin.sim.batch.run_lockstep`: a trial step of
@@ -113,12 +113,14 @@ def interval_reference(KY: FloatArray, Y: FloatArray, ynew: FloatArray, t0: floa
     SAFETY·e^expo)``.  ``ctl`` = (hmax, hmin, thr, cap, expo, SAFETY, FAC_MIN, FAC_MAX);
     the step cap is checked before every trial but the first (before the first too if
     ``check_cap``).  A row that ends gets ``code`` (MAX_STEPS, DIVERGED, UNDERFLOW,
-    NONFINITE), ``t_end`` and ``aux`` = (max |y|, hs, e) for the failure message.
+    NONFINITE), ``t_end`` and ``aux`` = (max |y|, hs, e) for the failure message.  Returns
+    the number of rows that ended.
     """
     hmax, hmin, thr, cap, expo = ctl[0], ctl[1], ctl[2], ctl[3], ctl[4]
     safety, fac_min, fac_max = ctl[5], ctl[6], ctl[7]
     S = KY.shape[0] - 1
     st = np.empty(4)
+    failed = 0
     for r in range(Y.shape[0]):
         code[r] = 0
         if not live[r]:
@@ -162,15 +164,18 @@ def interval_reference(KY: FloatArray, Y: FloatArray, ynew: FloatArray, t0: floa
                     code[r] = UNDERFLOW if ok else NONFINITE
                     t_end[r], aux[1, r], aux[2, r] = t, hs[r], en
                     break
+        if code[r] != 0:
+            failed += 1
+    return failed
 
 
 #: what :func:`_trial_row` calls: :func:`_rhs`, or its compiled version
 _rhs_impl: Any = _rhs
 _trial_impl: Any = _trial_row
-_COMPILED: list[Callable[..., None] | None] = []
+_COMPILED: list[Callable[..., int] | None] = []
 
 
-def one_joint_interval() -> Callable[..., None] | None:
+def one_joint_interval() -> Callable[..., int] | None:
     """:func:`interval_reference` compiled by numba (once; cached on disk), or ``None``."""
     if not _COMPILED:
         try:
@@ -197,7 +202,7 @@ class IntervalKernel:
     _STATUS = {MAX_STEPS: "max_steps", DIVERGED: "diverged", UNDERFLOW: "step_underflow",
                NONFINITE: "diverged_nonfinite"}
 
-    def __init__(self, fn: Callable[..., None], A_rows: Sequence[FloatArray], b: FloatArray,
+    def __init__(self, fn: Callable[..., int], A_rows: Sequence[FloatArray], b: FloatArray,
                  e: FloatArray, rtol: Any, atol: Any, nx: int, B: int,
                  control: tuple[float, float, float, int, float]) -> None:
         from fjr_pin.sim.integrators import FAC_MAX, FAC_MIN, SAFETY
@@ -226,13 +231,15 @@ class IntervalKernel:
                  bias: FloatArray, check_cap: bool, n_steps: NDArray[np.int64],
                  n_rej: NDArray[np.int64]) -> list[tuple[int, str, float, dict[str, Any]]]:
         """Run :func:`interval_reference` on the live rows; the rows that ended."""
-        Ba = live.size
-        code, t_end, aux = self.code[:Ba], self.t_end[:Ba], self.aux[:, :Ba]
-        self.fn(KY, Y, scratch, t0, t1, hs, live, self.A, self.b, self.e, params, bias,
-                self.rtol_v, self.atol_v, self.ctl, check_cap, n_steps, n_rej, code, t_end, aux)
+        code, t_end, aux = self.code, self.t_end, self.aux  # rows beyond Y's are not touched
+        failed = self.fn(KY, Y, scratch, t0, t1, hs, live, self.A, self.b, self.e, params, bias,
+                         self.rtol_v, self.atol_v, self.ctl, check_cap, n_steps, n_rej, code,
+                         t_end, aux)
         live[:] = False
+        if not failed:
+            return []
         out = []
-        for r in np.flatnonzero(code).tolist():
+        for r in np.flatnonzero(code[: live.size]).tolist():
             c = int(code[r])
             kw: dict[str, Any] = (
                 {"cap": self.cap, "rtol": self.rtol} if c == MAX_STEPS else

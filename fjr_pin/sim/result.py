@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -219,17 +219,29 @@ class _Run:
 
 
 def _reference_rows(controller: Controller, t: FloatArray, h: float | None, n: int,
-                    completed: bool) -> tuple[FloatArray, FloatArray]:
+                    completed: bool, cache: dict[Any, Any] | None = None
+                    ) -> tuple[FloatArray, FloatArray]:
     """x*(t) and the feedforward u* at the recorded times ``t`` (NaN without a reference).
 
     Sampled mode (``h``): the feedforward the controller's hold rule applies on
     ``[t_k, t_k + h)``; the end row of a completed run repeats the last held input and is
     compared with that interval's feedforward, not with the next (never applied) one.
+    With ``cache`` (a dict kept by the caller for one record grid) controllers that share
+    their feedforward memo and hold rule share the rows (read-only arrays).
     """
     if not isinstance(controller, TrackingController):
         K = t.shape[0]
         return np.full((K, 4 * n), np.nan), np.full((K, n), np.nan)
-    return controller.reference_rows(t, h, completed)
+    if cache is None:
+        return controller.reference_rows(t, h, completed)
+    key = (id(controller._ff), controller.hold, t.shape[0], float(t[-1]) if t.size else 0.0,
+           h, completed)
+    hit = cache.get(key)
+    if hit is None:
+        hit = cache[key] = controller.reference_rows(t, h, completed)
+        for a in hit:
+            a.setflags(write=False)
+    return cast(tuple[FloatArray, FloatArray], hit)
 
 
 def run_result(run: _Run, controller: Controller, h: float | None, t_start: float,
