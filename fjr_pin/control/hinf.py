@@ -201,6 +201,24 @@ def _key(robot: FlexibleJointRobot, x0: FloatArray, u0: FloatArray, degree: int,
     return hashlib.sha256(payload.encode()).hexdigest()
 
 
+def linear_error_system(robot: FlexibleJointRobot, x0: FloatArray, u0: FloatArray,
+                        integral_action: bool) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(A, B_u, B_w) of the error system linearised at (x0, u0).
+
+    With ``integral_action`` the state is augmented by ξ = ∫(q − q_d)dt, ξ̇ = δq:
+    A ← [[A, 0], [S, 0]] with S = [I_n 0 0 0], and B_u, B_w get n zero rows.
+    """
+    lin = robot.linearize(x0, u0)
+    A, Bu, Bw = lin.A, lin.B_u, lin.B_w
+    if integral_action:
+        n = robot.n_joints
+        A = np.block([[A, np.zeros((4 * n, n))],
+                      [np.eye(n, 4 * n), np.zeros((n, n))]])
+        Bu = np.vstack([Bu, np.zeros((n, n))])
+        Bw = np.vstack([Bw, np.zeros((n, Bw.shape[1]))])
+    return A, Bu, Bw
+
+
 class HinfTrackingController(ErrorIntegral):
     r"""Nonlinear H∞ tracking controller :math:`u = u^*(t) + \alpha(x - x^*(t)\,[, \xi])`.
 
@@ -436,22 +454,11 @@ class HinfTrackingController(ErrorIntegral):
         _, us = self._inverse.feedforward(self.reference, ts)
         return np.asarray(np.max(np.abs(us), axis=0), dtype=float)
 
-    def _linear_system(self, x0: FloatArray, u0: FloatArray) -> tuple[FloatArray, ...]:
-        """(A, B_u, B_w) of the (augmented) error system linearised at (x0, u0)."""
-        lin = self.robot.linearize(x0, u0)
-        A, Bu, Bw = lin.A, lin.B_u, lin.B_w
-        if self.integral_action:
-            n = self.n_joints
-            A = np.block([[A, np.zeros((4 * n, n))],
-                          [np.eye(n, 4 * n), np.zeros((n, n))]])
-            Bu = np.vstack([Bu, np.zeros((n, n))])
-            Bw = np.vstack([Bw, np.zeros((n, Bw.shape[1]))])
-        return A, Bu, Bw
-
     def _shape(self, base: AutoPenalty, e0: FloatArray | None, gamma: float | str,
                factor: float, sample_period: float | None) -> AutoPenalty:
         """Choose ρ (module :mod:`~fjr_pin.control.auto_penalty`) at every design point."""
-        systems = [self._linear_system(x, u) for x, u in self.operating_points]
+        systems = [linear_error_system(self.robot, x, u, self.integral_action)
+                   for x, u in self.operating_points]
         Q = np.diag(base.state_weight)
 
         def gains(rho: float) -> list[FloatArray]:
