@@ -52,7 +52,7 @@ from fjr_pin.exceptions import ParameterError
 
 __all__ = [
     "DOPRI5_A", "DOPRI5_C", "DOPRI5_E", "FAC_MAX", "FAC_MIN", "METHODS", "SAFETY", "HoldStep",
-    "Tableau", "get_tableau", "integrate_hold",
+    "Tableau", "get_tableau", "integrate_hold", "step_factor",
 ]
 
 # ------------------------------------------------------------------ Dormand–Prince 5(4)
@@ -71,6 +71,20 @@ DOPRI5_E = np.array(
 )
 SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 10.0
 _SAFETY, _FAC_MIN, _FAC_MAX = SAFETY, FAC_MIN, FAC_MAX
+
+
+def step_factor(en: float, expo: float, after_reject: bool = False) -> float:
+    """Next-step factor h_new/h after a trial step with error norm ``en`` (scalar rule).
+
+    Accepted (en ≤ 1): min(FAC_MAX, max(FAC_MIN, SAFETY·en^expo)) (FAC_MAX for en = 0), and
+    at most 1 right after a rejection; rejected (en > 1): max(FAC_MIN, SAFETY·en^expo), and
+    FAC_MIN for a non-finite norm.  ``expo`` = −1/(q + 1) for an embedded order q.  The
+    batched simulator applies the same rule row-wise.
+    """
+    if en <= 1.0:
+        fac = _FAC_MAX if en == 0.0 else min(_FAC_MAX, max(_FAC_MIN, _SAFETY * en**expo))
+        return min(fac, 1.0) if after_reject else fac
+    return max(_FAC_MIN, _SAFETY * en**expo) if math.isfinite(en) else _FAC_MIN
 
 
 @dataclass(frozen=True)
@@ -320,10 +334,7 @@ def integrate_hold(
             en = 0.0 if den == 0.0 else abs(hh) * n5 / math.sqrt(den * nx)
         if en <= 1.0:
             steps += 1
-            fac = _FAC_MAX if en == 0.0 else min(_FAC_MAX, max(_FAC_MIN, _SAFETY * en**expo))
-            if rejected_last:
-                fac = min(fac, 1.0)
-            h_new = min(hh * fac, hmax)
+            h_new = min(hh * step_factor(en, expo, rejected_last), hmax)
             y = ynew
             K[0] = K[s]
             if not float(np.max(np.abs(y))) <= threshold:
@@ -339,7 +350,7 @@ def integrate_hold(
             rejected += 1
             rejected_last = True
             finite = math.isfinite(en)
-            hs = hh * (max(_FAC_MIN, _SAFETY * en**expo) if finite else _FAC_MIN)
+            hs = hh * step_factor(en, expo)
             if hs < hmin:
                 status = "step_underflow" if finite else "diverged"
                 return HoldStep(status, t, y, K[0], hs, steps, rejected, evals, en)

@@ -98,10 +98,14 @@ from fjr_pin.control.sampled import warn_if_undersampled
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.sim.folder import describe_controller, describe_reference, describe_robot
-from fjr_pin.sim.integrators import FAC_MAX as _FAC_MAX
-from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
-from fjr_pin.sim.integrators import METHODS, HoldStep, Tableau, get_tableau, integrate_hold
-from fjr_pin.sim.integrators import SAFETY as _SAFETY
+from fjr_pin.sim.integrators import (
+    METHODS,
+    HoldStep,
+    Tableau,
+    get_tableau,
+    integrate_hold,
+    step_factor,
+)
 from fjr_pin.sim.metrics import TrackingMetrics, tracking_metrics
 from fjr_pin.sim.options import _Options, check_run, failure_message, sample_grid
 from fjr_pin.sim.plant import Plant as _Plant
@@ -475,10 +479,7 @@ def _run_sampled(
             trials += 1
             if en <= 1.0:
                 n_steps += 1
-                fac = _FAC_MAX if en == 0.0 else min(_FAC_MAX, max(_FAC_MIN, _SAFETY * en**expo))
-                if rejected:
-                    fac = min(fac, 1.0)
-                h_next = min(hh * fac, hmax)
+                h_next = min(hh * step_factor(en, expo, rejected), hmax)
                 KY[0] = ynew
                 KY[1] = KY[S]
                 ay, an, ay_x, an_x = an, ay, an_x, ay_x
@@ -509,7 +510,7 @@ def _run_sampled(
                     break
                 n_rej += 1
                 rejected = True
-                hs = hh * (max(_FAC_MIN, _SAFETY * en**expo) if finite else _FAC_MIN)
+                hs = hh * step_factor(en, expo)
                 if hs < hmin:
                     t_fail = t
                     status = "step_underflow" if finite else "diverged"
