@@ -215,7 +215,11 @@ def test_hji_residual_vanishes_at_order_degree_plus_two(n, degree, seed):
     # residual may nearly vanish, and the next order then shows in the slope
     X = rng.standard_normal((16, n))
     X /= np.linalg.norm(X, axis=1, keepdims=True)
-    s = np.array([0.01, 0.02, 0.04])
+    # small enough to be asymptotic: at s = 0.01 … 0.04 a system whose degree-(d+3) residual
+    # coefficient is 20× its degree-(d+2) one gave slope 4.31 for d = 2 (hypothesis seed
+    # 251218); here 4.09, and over 240 seeded systems the slope is within 0.09 of d + 2
+    # (a design of degree d − 1 gives d + 1, so the check still fails on a wrong order)
+    s = np.array([0.0025, 0.005, 0.01])
     r = np.array([np.max(np.abs(design.hji_residual(si * X))) for si in s])
     assert np.all(r > 0)
     slope = np.polyfit(np.log(s), np.log(r), 1)[0]
