@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -74,23 +74,31 @@ def _kernel(x: FloatArray, blocks: NDArray[np.int64], coef_t: FloatArray,
 #: numba's fast-math flags for the kernels: reassociation and contraction only (no
 #: "no NaN / no inf" assumptions, so non-finite inputs still propagate)
 FASTMATH = frozenset({"reassoc", "contract", "nsz"})
-_COMPILED: dict[Callable[..., Any], Callable[..., Any] | None] = {}
+_ErrorModel = Literal["python", "numpy"]
+_COMPILED: dict[tuple[Callable[..., Any], bool, _ErrorModel], Callable[..., Any] | None] = {}
 
 
-def jit(fn: Callable[..., Any]) -> Callable[..., Any] | None:
-    """``fn`` compiled by numba (``cache=True``, :data:`FASTMATH`), once per process, or ``None``.
+def jit(fn: Callable[..., Any], *, fastmath: bool = True,
+        error_model: _ErrorModel = "python") -> Callable[..., Any] | None:
+    """``fn`` compiled by numba (``cache=True``, ``nogil``), once per process, or ``None``.
 
-    ``None`` when numba is not installed; the callers then run their numpy path.  numba is
-    imported only here, on first use, so ``import fjr_pin`` does not pay for it.
+    ``fastmath`` selects :data:`FASTMATH` (else strict IEEE order); ``error_model`` is
+    numba's (``"numpy"``: a division by zero gives inf/nan instead of raising).  ``None``
+    when numba is not installed; the callers then run their numpy path.  numba is imported
+    only here, on first use, so ``import fjr_pin`` does not pay for it.  The one loader of
+    the package's compiled kernels (:mod:`fjr_pin.hinf.trikernels`,
+    :mod:`fjr_pin.sim.kernels`).
     """
-    if fn not in _COMPILED:
+    key = (fn, fastmath, error_model)
+    if key not in _COMPILED:
         try:
             import numba
         except ImportError:  # pragma: no cover - numba is a dependency
-            _COMPILED[fn] = None
+            _COMPILED[key] = None
         else:
-            _COMPILED[fn] = numba.njit(cache=True, fastmath=set(FASTMATH), nogil=True)(fn)
-    return _COMPILED[fn]
+            _COMPILED[key] = numba.njit(cache=True, nogil=True, error_model=error_model,
+                                        fastmath=set(FASTMATH) if fastmath else False)(fn)
+    return _COMPILED[key]
 
 
 def compiled_kernel() -> Callable[..., FloatArray] | None:

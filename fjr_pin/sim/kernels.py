@@ -34,6 +34,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from fjr_pin.hinf.fastpoly import jit
+
 FloatArray = NDArray[np.float64]
 
 __all__ = ["IntervalKernel", "interval_reference", "one_joint_interval"]
@@ -172,23 +174,22 @@ def interval_reference(KY: FloatArray, Y: FloatArray, ynew: FloatArray, t0: floa
 #: what :func:`_trial_row` calls: :func:`_rhs`, or its compiled version
 _rhs_impl: Any = _rhs
 _trial_impl: Any = _trial_row
-_COMPILED: list[Callable[..., int] | None] = []
 
 
 def one_joint_interval() -> Callable[..., int] | None:
-    """:func:`interval_reference` compiled by numba (once; cached on disk), or ``None``."""
-    if not _COMPILED:
-        try:
-            import numba
-        except ImportError:  # pragma: no cover - numba is a dependency
-            _COMPILED.append(None)
-        else:
-            global _rhs_impl, _trial_impl
-            jit = numba.njit(cache=True, nogil=True, error_model="numpy")
-            _rhs_impl = jit(_rhs)
-            _trial_impl = jit(_trial_row)
-            _COMPILED.append(jit(interval_reference))
-    return _COMPILED[0]
+    """:func:`interval_reference` compiled by numba (once; cached on disk), or ``None``.
+
+    Compiled by :func:`fjr_pin.hinf.fastpoly.jit` without fast math and with numba's
+    ``"numpy"`` error model; :func:`_rhs` and :func:`_trial_row` are compiled first and
+    bound to ``_rhs_impl`` / ``_trial_impl``, so the compiled caller calls them compiled.
+    """
+    global _rhs_impl, _trial_impl
+    rhs = jit(_rhs, fastmath=False, error_model="numpy")
+    if rhs is None:  # pragma: no cover - numba is a dependency
+        return None
+    _rhs_impl = rhs
+    _trial_impl = jit(_trial_row, fastmath=False, error_model="numpy")
+    return jit(interval_reference, fastmath=False, error_model="numpy")
 
 
 class IntervalKernel:
