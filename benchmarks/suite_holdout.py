@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     medians: dict[str, list[float]] = {}
     for ref_name, ref in S.references(spec, robot).items():
         ctrls: dict[str, TrackingController] = {
-            S.DEFAULT_CONTROLLER: S._hinf(robot, ref, spec.torque_limit, a.t_final)}
+            S.DEFAULT_CONTROLLER: S.default_controller(robot, ref, spec.torque_limit, a.t_final)}
         for r in rows:
             if (r["robot"], r["reference"]) == (a.robot, ref_name) \
                     and r["controller"] in BASELINE_SPACES:
@@ -68,9 +68,9 @@ def main(argv: list[str] | None = None) -> int:
             raise SystemExit(f"{a.csv} has no tuned baseline rows for {a.robot}/{ref_name}")
         for name, c in ctrls.items():
             t0 = time.process_time()
-            res = S._simulate_pairs([(c, p) for p in plants], a.t_final, opt,
+            res = S.evaluate([(c, p) for p in plants], a.t_final, opt,
                                     spec.torque_limit)
-            e = [S._ok_e_l2(r) for r in res]
+            e = [S.e_l2_or_inf(r) for r in res]
             medians.setdefault(name, []).append(median_objective(e))
             print(f"{a.robot} {ref_name:5s} {name:26s} median {median_objective(e):.4g} "
                   f"worst {max(e):.4g}  ({time.process_time() - t0:.0f} s CPU)", flush=True)

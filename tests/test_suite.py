@@ -204,3 +204,44 @@ def test_every_suite_reference_is_feasible(name: str) -> None:
         assert np.all(peak < lim), (key, peak, lim)
         if key == "p2p":
             assert np.all(peak <= lim / S.P2P_MARGIN)
+
+
+def test_evaluate_matches_single_runs_and_isolates_failures() -> None:
+    """``evaluate`` = one ``simulate`` per pair from x*(0) + e₀ (batched to integrator
+    tolerance); a pair whose run raises becomes ``None`` and scores ∞ without losing the
+    others."""
+    from fjr_pin.exceptions import ParameterError
+    from fjr_pin.sim import simulate
+
+    spec = S.SUITE_ROBOTS["spong_1dof"]
+    robot = spec.build()
+    ref = S.references(spec, robot)["slow"]
+    opt = S.SuiteOptions.quick().scaled(t_final=0.3)
+    c = S.default_controller(robot, ref, spec.torque_limit, opt.t_final, degree=1)
+    plants = [robot, robot.perturbed(0.1, seed=0)]
+    got = S.evaluate([(c, p) for p in plants], opt.t_final, opt, spec.torque_limit)
+    for p, r in zip(plants, got, strict=True):
+        x0 = np.array(c.desired(0.0)[0])
+        x0[0] += opt.initial_error
+        one = simulate(p, c, opt.t_final, x0=x0, control_period=opt.control_period,
+                       rtol=opt.rtol, torque_limit=np.asarray(spec.torque_limit))
+        assert r is not None and r.success
+        np.testing.assert_allclose(r.x, one.x, rtol=0, atol=1e-7)
+
+    class Broken:
+        """A controller whose every call raises a library error."""
+        n_joints = 1
+        batch_safe = True
+
+        def desired(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+            return c.desired(t)
+
+        def __call__(self, *args: object, **kw: object) -> np.ndarray:
+            raise ParameterError("broken on purpose")
+
+    mixed = S.evaluate([(c, robot), (Broken(), robot)], opt.t_final, opt,  # type: ignore[list-item]
+                       spec.torque_limit)
+    assert mixed[0] is not None and mixed[0].success
+    assert mixed[1] is None
+    assert S.e_l2_or_inf(mixed[1]) == math.inf and S.e_l2_or_inf(None) == math.inf
+    assert S.e_l2_or_inf(mixed[0]) == pytest.approx(mixed[0].metrics["e_l2"])

@@ -38,7 +38,6 @@ median ‖e‖₂ (:func:`done_means`).
 
 from __future__ import annotations
 
-import inspect
 import math
 import os
 import time
@@ -57,7 +56,7 @@ from fjr_pin.control.tuning import BASELINE_SPACES, GainSearch, median_objective
 from fjr_pin.exceptions import FjrPinError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.reference import PointToPoint, Reference, Sinusoid
-from fjr_pin.sim import SimulationResult, simulate
+from fjr_pin.sim import SimulationResult, simulate, simulate_batch
 from fjr_pin.studies.common import StudyOptions, saturated_time
 
 FloatArray = NDArray[np.float64]
@@ -69,7 +68,10 @@ __all__ = [
     "SuiteOptions",
     "SuiteRobot",
     "SuiteRow",
+    "default_controller",
     "done_means",
+    "e_l2_or_inf",
+    "evaluate",
     "is_variant",
     "feedforward_peak",
     "move_duration",
@@ -352,34 +354,37 @@ def _not_run(robot: str, ref: str, name: str, n: int, note: str) -> SuiteRow:
 
 
 # ===================================================================== running
-def _hinf(robot: FlexibleJointRobot, ref: Reference, limit: Sequence[float],
-          horizon: float, **kw: Any) -> HinfTrackingController:
-    params = inspect.signature(HinfTrackingController).parameters
-    if "torque_limit" in params:
-        kw["torque_limit"] = np.asarray(limit, dtype=float)
-    return HinfTrackingController(robot, ref, horizon=horizon, **kw)
+def default_controller(robot: FlexibleJointRobot, ref: Reference, limit: Sequence[float],
+                       horizon: float, **kw: Any) -> HinfTrackingController:
+    """The suite's H∞ design: ``HinfTrackingController`` at its defaults (or ``kw``).
+
+    Parameters
+    ----------
+    robot, ref
+        Design model and reference.
+    limit : (n,) sequence
+        Torque limits ū_j [N·m], the same the simulations clip to.
+    horizon : float
+        Run length [s] the feedforward table is built for.
+    **kw
+        Any other :class:`~fjr_pin.control.HinfTrackingController` option (``degree``,
+        ``schedule``, …).
+    """
+    return HinfTrackingController(robot, ref, horizon=horizon,
+                                  torque_limit=np.asarray(limit, dtype=float), **kw)
 
 
-def _batch_simulator() -> Callable[..., list[Any]] | None:
-    """The batched lockstep simulator, if this version of the library has one."""
-    for mod in ("fjr_pin.sim", "fjr_pin.sim.batch"):
-        try:
-            m = __import__(mod, fromlist=["simulate_batch"])
-        except ImportError:
-            continue
-        fn = getattr(m, "simulate_batch", None)
-        if fn is not None:
-            return fn  # type: ignore[no-any-return]
-    return None
+def evaluate(pairs: Sequence[tuple[TrackingController, FlexibleJointRobot]],
+             t_final: float, opt: SuiteOptions, limit: Sequence[float]
+             ) -> list[SimulationResult | None]:
+    """Simulate every (controller, plant) pair under the suite's conditions.
 
-
-def _simulate_pairs(pairs: Sequence[tuple[TrackingController, FlexibleJointRobot]],
-                    t_final: float, opt: SuiteOptions, limit: Sequence[float]
-                    ) -> list[SimulationResult | None]:
-    """Simulate every (controller, plant) pair from x*(0) + the initial link error.
-
-    In one batch when :func:`simulate_batch` exists, else one at a time.  A run that raises a
-    library error is ``None`` (counted as failed).
+    Each loop starts at x*(0) plus ``opt.initial_error`` [rad] on every link, with the
+    ``opt.control_period`` hold, ``opt.rtol`` and the torque limits ``limit`` [N·m].  The
+    pairs run as one lockstep batch (:func:`~fjr_pin.sim.simulate_batch`); if the batch
+    raises a library error the pairs run one at a time, so that only the failing pair is
+    lost.  A pair whose run raises a library error is ``None`` (counted as failed; see
+    :func:`e_l2_or_inf`).
     """
     if not pairs:
         return []
@@ -390,12 +395,11 @@ def _simulate_pairs(pairs: Sequence[tuple[TrackingController, FlexibleJointRobot
         x0 = np.array(c.desired(0.0)[0], dtype=float)
         x0[: c.n_joints] += opt.initial_error
         x0s.append(x0)
-    batch = _batch_simulator()
-    if batch is not None and len(pairs) > 1:
+    if len(pairs) > 1:
         try:
-            return list(batch([p for _, p in pairs], [c for c, _ in pairs], t_final,
-                              np.array(x0s), max_wall_time=opt.max_wall_time * len(pairs),
-                              **kw))
+            return list(simulate_batch([p for _, p in pairs], [c for c, _ in pairs], t_final,
+                                       np.array(x0s),
+                                       max_wall_time=opt.max_wall_time * len(pairs), **kw))
         except FjrPinError:
             pass  # fall back to single runs, which isolate the failing pair
     out: list[SimulationResult | None] = []
@@ -407,7 +411,8 @@ def _simulate_pairs(pairs: Sequence[tuple[TrackingController, FlexibleJointRobot
     return out
 
 
-def _ok_e_l2(r: SimulationResult | None) -> float:
+def e_l2_or_inf(r: SimulationResult | None) -> float:
+    """‖e‖₂ [rad·s^½] of a successful run; ∞ for a failed or missing one."""
     return r.metrics["e_l2"] if (r is not None and r.success) else math.inf
 
 
@@ -438,11 +443,11 @@ def run_case(robot_name: str, ref_name: str, opt: SuiteOptions) -> list[SuiteRow
                           f"{opt.max_joints_high_degree})"))
             continue
         try:
-            built.append((name, _hinf(robot, ref, lim, T, **kw), ""))
+            built.append((name, default_controller(robot, ref, lim, T, **kw), ""))
         except FjrPinError as exc:
             built.append((name, None, f"design failed: {exc}"))
     live = [c for _, c, _ in built if c is not None]
-    res = _simulate_pairs([(c, p) for c in live for p in plants], T, opt, lim)
+    res = evaluate([(c, p) for c in live for p in plants], T, opt, lim)
     per = {id(c): res[i * len(plants):(i + 1) * len(plants)] for i, c in enumerate(live)}
     for name, c, note in built:
         if c is None:
@@ -461,14 +466,14 @@ def run_case(robot_name: str, ref_name: str, opt: SuiteOptions) -> list[SuiteRow
                 except FjrPinError:
                     ctrls.append(None)
             ok = [c for c in ctrls if c is not None]
-            rr = _simulate_pairs([(c, p) for c in ok for p in tune_set], t_tune, opt, lim)
+            rr = evaluate([(c, p) for c in ok for p in tune_set], t_tune, opt, lim)
             vals, i = [], 0
             for c in ctrls:
                 if c is None:
                     vals.append(math.inf)
                     continue
                 vals.append(median_objective(
-                    [_ok_e_l2(r) for r in rr[i * len(tune_set):(i + 1) * len(tune_set)]]))
+                    [e_l2_or_inf(r) for r in rr[i * len(tune_set):(i + 1) * len(tune_set)]]))
                 i += 1
             return vals
 
@@ -481,7 +486,7 @@ def run_case(robot_name: str, ref_name: str, opt: SuiteOptions) -> list[SuiteRow
             continue
         tuned = space.build(robot, ref, search.gains, T)
         rows.append(_summary(robot_name, ref_name, bname, "tuned: " + search.describe(),
-                             _simulate_pairs([(tuned, p) for p in plants], T, opt, lim), lim,
+                             evaluate([(tuned, p) for p in plants], T, opt, lim), lim,
                              tuning=search))
     return rows
 
