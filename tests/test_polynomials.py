@@ -142,6 +142,17 @@ def test_mul_table_and_varmul_are_products_of_monomials(n, a, b):
             np.testing.assert_array_equal(e1[vm[i, v]], ea[i] + np.eye(n, dtype=int)[v])
 
 
+@pytest.mark.parametrize("n", [1, 2, 9])
+def test_varmul_blocks_match_exponents(n):
+    """varmul(k) (built block by block of the last variable) adds e_i to the exponents,
+    for every degree k = 0..4 at once."""
+    bas = basis(n)
+    eye = np.eye(n, dtype=np.int64)
+    for k in range(5):
+        got = bas.exponents(k + 1)[bas.varmul(k)]  # (N_k, n, n)
+        np.testing.assert_array_equal(got, bas.exponents(k)[:, None, :] + eye[None])
+
+
 def test_monomials_are_products_of_coordinates():
     """monomials(X, d)[k][:, r] = Π_j X[:, i_j] for the r-th colex multiset of size k."""
     rng = np.random.default_rng(1)

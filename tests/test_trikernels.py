@@ -123,3 +123,26 @@ def test_sparse_rows_product_equals_dense(a, b, t):
     got = hom_product_rows(n, a, left, b, right[rows], rows)
     np.testing.assert_allclose(got, dense, rtol=0, atol=1e-13 * np.max(np.abs(dense)))
     assert sparse_rows(np.ones((bas.size(b), s))) is None  # dense: no compression
+
+
+@pytest.mark.parametrize(("n", "n2", "k", "chunk"), [(6, 6, 4, 1 << 22), (5, 7, 5, 64),
+                                                    (8, 3, 3, 1), (4, 4, 1, 1), (3, 3, 0, 1)])
+def test_substitute_homogeneous_gathers_and_chunks_agree(monkeypatch, n, n2, k, chunk):
+    """The mode-product chain of substitute_homogeneous, with the compiled gather and with
+    numpy's, whole and in chunks of rows, is the polynomial y ↦ p(Uy) (evaluated at points)."""
+    rng = np.random.default_rng(n + 10 * k)
+    bas = basis(n)
+    c = rng.normal(size=(bas.size(k), 1))
+    U = rng.normal(size=(n, n2))
+    results = []
+    for on in (False, True):
+        kernels(monkeypatch, on)
+        monkeypatch.setattr(polynomials, "SUBSTITUTE_CHUNK", chunk)
+        results.append(polynomials.substitute_homogeneous(n, k, c, U)[:, 0])
+    np.testing.assert_allclose(results[1], results[0], rtol=0,
+                               atol=1e-13 * np.max(np.abs(results[0])))
+    y = rng.uniform(-1, 1, size=(5, n2))
+    mono_y = basis(n2).monomials(y, k)[k]
+    mono_x = bas.monomials(y @ U.T, k)[k]
+    np.testing.assert_allclose(mono_y @ results[1], mono_x @ c[:, 0], rtol=1e-12,
+                               atol=1e-12 * np.max(np.abs(mono_x @ c[:, 0])))

@@ -139,24 +139,30 @@ class MonomialBasis:
         return parent, last
 
     def varmul(self, k: int) -> IndexArray:
-        """Table ``T[β, i]`` = index of ``x^β · x_i`` in degree ``k+1``; shape ``(N_k, n)``."""
+        r"""Table ``T[β, i]`` = index of ``x^β · x_i`` in degree ``k+1``; shape ``(N_k, n)``.
+
+        Built block by block of the last variable ``l`` of ``β`` (colex: the rows of one
+        ``l`` are contiguous, their parents ``β − e_l`` the prefix of degree ``k − 1``):
+        for ``i ≥ l`` the product's last variable is ``i`` and its rank
+        :math:`\binom{i+k}{k+1} + \operatorname{rank}\beta`; for ``i < l`` it is
+        :math:`\operatorname{varmul}_{k-1}[\beta - e_l, i] + \binom{l+k}{k+1}`.  Two
+        slice assignments per ``l``: O(N_k n), no per-entry search.
+        """
         if k not in self._varmul:
-            ms = self.multisets(k)
             n = self.n
-            table = self._binom_table(n + k + 1, k + 1)
-            t = np.arange(k)
-            # inserting i at position p = #{t: β_t ≤ i} keeps the terms C(β_t + t, t + 1)
-            # before p, adds C(i + p, p + 1) and shifts the rest: C(β_t + t + 1, t + 2)
-            pre = np.zeros((ms.shape[0], k + 1), dtype=np.int64)
-            np.cumsum(table[ms + t, t + 1], axis=1, out=pre[:, 1:])
-            suf = np.zeros((ms.shape[0], k + 1), dtype=np.int64)
-            suf[:, :k] = np.cumsum(table[ms + t + 1, t + 2][:, ::-1], axis=1)[:, ::-1]
-            i = np.arange(n)
-            p = np.zeros((ms.shape[0], n), dtype=np.int64)
-            for c in range(k):
-                p += ms[:, c : c + 1] <= i[None, :]
-            out = np.take_along_axis(pre, p, axis=1) + np.take_along_axis(suf, p, axis=1)
-            out += table[i[None, :] + p, p + 1]
+            if k == 0:
+                out = np.arange(n, dtype=np.int64)[None, :]
+            else:
+                prev = self.varmul(k - 1)
+                table = self._binom_table(n + k + 1, k + 1)
+                top = table[np.arange(n) + k, k + 1]  # C(i + k, k + 1)
+                out = np.empty((self.size(k), n), dtype=np.int64)
+                lo = 0
+                for last in range(n):
+                    hi = lo + int(table[last + k - 1, k - 1])  # C(l + k − 1, k − 1) end in l
+                    out[lo:hi, :last] = prev[: hi - lo, :last] + top[last]
+                    out[lo:hi, last:] = top[last:] + np.arange(lo, hi)[:, None]
+                    lo = hi
             self._varmul[k] = out
         return self._varmul[k]
 

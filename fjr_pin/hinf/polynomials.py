@@ -191,47 +191,90 @@ def substitute_homogeneous(n: int, k: int, c: NDArray[Any], u: NDArray[Any]) -> 
     r"""Coefficients of :math:`y \mapsto p(U y)` for a homogeneous ``p`` of degree ``k``.
 
     ``c`` has shape ``(N_k, f)`` (``f`` outputs), ``u`` shape ``(n, n')``; the result has
-    shape ``(N'_k, f)`` in the ``n'`` variables ``y``.  The partial derivatives
-    :math:`W_m[\beta](y) = (\partial^\beta p)(U y)`, ``|β| = m``, run from ``m = k``
-    (the constants ``β! c_β``) down to ``m = 0``:
+    shape ``(N'_k, f)`` in the ``n'`` variables ``y``.  A chain of partially symmetric
+    mode products: with the symmetric tensor :math:`T[i_1..i_k] = c_\beta\,\beta!/k!` of
+    ``p``, the arrays
 
-    .. math:: W_m[\beta] = \frac{1}{k-m}\sum_j y_j \sum_i U_{ij}\, W_{m+1}[\beta+e_i].
+    .. math:: S_d[a, b] = \sum_{i_1..i_d} U_{i_1a_1}\cdots U_{i_da_d}\,T[i_1..i_d, b]
 
-    Layout ``(N'_y, f, N_x)``: one step is a gather ``take(W, vm)`` (contiguous, the index
-    ``i`` last; compiled for large degrees, :func:`fjr_pin.hinf.trikernels.take_last`), one
-    GEMM ``Uᵀ/(k−m) · gatheredᵀ`` over ``i`` (a single product whose long axis is the
-    columns: a batch of small GEMMs stalls a multithreaded BLAS on a busy
-    machine, measured 20×), whose rows ``(j, y)`` are already in the order of the sparse
-    sum over ``y_j`` (no transposed copy), and that sum.  Work
-    :math:`\sum_m N'_{k-m-1} N_m\, n\, n'` multiply-adds, storage
-    :math:`\max_m N'_{k-m-1} N_m n`; never an :math:`n^k` tensor.  Real ``c`` and ``U`` stay
-    real (a real GEMM is a quarter of a complex one).
+    are symmetric in the ``d`` new indices ``a`` (rows: the degree-``d`` monomials in ``y``)
+    and in the ``k − d`` old ones ``b`` (columns: degree ``k − d`` in ``x``), so each is
+    stored once per pair of sorted multisets.  One step peels off the *smallest* new index
+    ``c = min(a')``:
+
+    .. math:: S_{d+1}[\{c\}\cup a, b'] = \sum_i U_{ic}\, S_d[a, b' + e_i],
+              \qquad c \le \min a,
+
+    and in colex order the rows ``{c} ∪ a``, ``c = 0..min a``, of one ``a`` are contiguous,
+    in the order of the ``a``: a step is, for each group of rows ``a`` with the same
+    ``min a``, one gather ``S_d[a, b' + e_i]`` (index ``varmul(k−d−1)ᵀ``; compiled for large
+    degrees, :func:`fjr_pin.hinf.trikernels.take_last`) and one batched GEMM by
+    :math:`U_{:, :\min a + 1}^T`.  The last step is a single GEMM ``S_{k−1} U`` whose
+    entries ``c ≤ min a`` are, row by row, the result in colex order; finally
+    :math:`c'_\alpha = S_k[\alpha]\,/\alpha!` (the ``k!`` cancels).  Work
+    :math:`\sum_{d<k} n\,N'_{d+1} N_{k-d-1}` multiply-adds per output — every product
+    computed once per pair of multisets, about half the work of differentiating
+    :math:`p(Uy)` monomial by monomial — no sparse sums, storage
+    :math:`\max_d N'_d N_{k-d}` plus one gather of at most :data:`SUBSTITUTE_CHUNK`
+    entries; never an :math:`n^k` tensor.  Real ``c`` and ``U`` stay real.
     """
     n2 = u.shape[1]
     dtype = np.result_type(c.dtype, u.dtype)
     if k == 0:
         return c.astype(dtype)
-    bx = basis(n)
+    bx, by = basis(n), basis(n2)
     flat = c.shape[1]
-    um = u.astype(dtype, copy=False)
-    w = np.ascontiguousarray((c * bx.factorials(k)[:, None]).astype(dtype, copy=False).T)[None]
-    gather = (compiled("take_last")
-              if bx.size(k) >= KERNEL_MIN_UNKNOWNS and dtype == np.float64 else None)
-    for m in range(k - 1, -1, -1):
-        deg_y = k - m - 1
-        vm = bx.varmul(m)  # (N_m, n): index of β + e_i in degree m + 1
-        ny, nm = w.shape[0], vm.shape[0]
-        if gather is not None:
-            g = gather(w, vm, np.empty((ny, flat, nm, n))).reshape(-1, n)
-        else:
-            # np.take returns C order (a fancy index may not, and then the reshape copies)
-            g = np.take(w, vm, axis=2).reshape(-1, n)  # (N_y·f·N_m, n): W[β+e_i], i last
-        # h[j, (y, β)] = Σ_i U_ij W[y, β+e_i] as Uᵀ·gᵀ (the long axis as the GEMM's columns:
-        # 1.6× the rate of g·U at n = 28, measured), then the rows (y, j) of the sum over y_j
-        h = (um.T / (k - m)) @ g.T  # rows (j, y), the order of the sum over y_j below
-        w = _sum_times_variables(n2, deg_y, h.reshape(n2 * ny, flat * nm))
-        w = w.reshape(-1, flat, nm)
-    return w[:, :, 0]
+    ut = np.ascontiguousarray(u.T.astype(dtype, copy=False))  # (n', n)
+    s = (c * _factorials(bx, k)[:, None]).astype(dtype, copy=False)[None]  # (1, N_k, f)
+    mins = np.array([n2 - 1])
+    for d in range(k - 1):
+        vm_t = _varmul_t(bx, k - d - 1)  # (n, N_m): index of b' + e_i in degree m + 1
+        nm = vm_t.shape[1]
+        gather = (compiled("take_last") if flat == 1 and dtype == np.float64
+                  and bx.size(k) >= KERNEL_MIN_UNKNOWNS else None)
+        counts = mins + 1
+        off = np.cumsum(counts) - counts
+        new = np.empty((int(counts.sum()) if d else 0, nm, flat), dtype=dtype)
+        order = np.argsort(mins, kind="stable")
+        cuts = np.flatnonzero(np.diff(mins[order])) + 1
+        step = max(1, SUBSTITUTE_CHUNK // (n * nm * flat))
+        for grp in np.split(order, cuts):
+            top = int(mins[grp[0]]) + 1
+            for lo in range(0, grp.size, step):
+                rows = grp[lo : lo + step]
+                if gather is not None:
+                    g = gather(s[rows, :, 0][:, None], vm_t, np.empty((rows.size, 1, n, nm)))
+                else:
+                    g = np.take(s[rows], vm_t, axis=1)  # (rows, n, N_m, f)
+                res = np.matmul(ut[:top], g.reshape(rows.size, n, nm * flat))
+                if d == 0:
+                    new = res.reshape(top, nm, flat)
+                else:
+                    tgt = (off[rows][:, None] + np.arange(top)).ravel()
+                    new[tgt] = res.reshape(-1, nm, flat)
+        s = new
+        mins = by.multisets(d + 1)[:, 0]
+    # last step: S_k[{c} ∪ a] = Σ_i U_ic S_{k−1}[a, i] for c ≤ min a (row-major = colex)
+    full = np.matmul(ut, s)  # (N'_{k−1}, n', f)
+    keep = np.arange(n2)[None, :] <= mins[:, None]
+    out: NDArray[Any] = full[keep]
+    out /= _factorials(by, k)[:, None]
+    return out
+
+
+#: Largest gather (entries) of one step of :func:`substitute_homogeneous` (32 MiB of float64).
+SUBSTITUTE_CHUNK = 1 << 22
+
+
+def _factorials(bas: MonomialBasis, k: int) -> NDArray[np.float64]:
+    """``α!`` of the degree-``k`` monomials (:meth:`MonomialBasis.factorials`, cached)."""
+    return cast(NDArray[np.float64], bas.cached(("factorials", k), lambda: bas.factorials(k)))
+
+
+def _varmul_t(bas: MonomialBasis, m: int) -> IndexArray:
+    """``varmul(m)ᵀ``, contiguous ``(n, N_m)`` (cached): row ``i`` indexes ``β + e_i``."""
+    return cast(IndexArray, bas.cached(("varmul_t", m),
+                                       lambda: np.ascontiguousarray(bas.varmul(m).T)))
 
 
 def _sum_times_variables(n: int, k: int, rows: NDArray[Any]) -> NDArray[Any]:
@@ -550,11 +593,9 @@ class Polynomial:
     def substitute_linear(self, matrix: ArrayLike) -> Polynomial:
         r"""The polynomial :math:`y \mapsto p(U y)` for a matrix ``U`` of shape ``(n, n')``.
 
-        Works degree by degree through the partial derivatives
-        :math:`W_m[\beta](y) = (\partial^\beta p_k)(U y)`, ``|β| = m``, from ``m = k``
-        (constants ``β! c_β``) down to ``m = 0``, using
-        :math:`W_m[\beta] = \frac{1}{k-m}\sum_j y_j \sum_i U_{ij} W_{m+1}[\beta+e_i]`.
-        Peak storage is ``max_m N_m · n · N_{k-m-1}`` rather than ``n^k``.
+        Works degree by degree, each a chain of partially symmetric mode products
+        (:func:`substitute_homogeneous`); peak storage ``max_d N'_d N_{k-d}`` rather than
+        ``n^k``.
         """
         u = np.asarray(matrix)
         if u.ndim != 2 or u.shape[0] != self.n_vars:
