@@ -106,6 +106,7 @@ from fjr_pin.sim.integrators import (
     integrate_hold,
     step_factor,
 )
+from fjr_pin.sim.kernels_n import CompiledInterval
 from fjr_pin.sim.metrics import TrackingMetrics, tracking_metrics
 from fjr_pin.sim.options import _Options, check_run, failure_message, sample_grid
 from fjr_pin.sim.plant import Plant as _Plant
@@ -354,6 +355,9 @@ def _run_sampled(
     wh: FloatArray | None = None
     have_k0 = False
     hs = min(h, hmax)
+    # the compiled interval (multi-joint plants, no disturbance function; else None)
+    fast = CompiledInterval.make(plant, KY, LTa[nx], ABIG, inline, dist_fn is None and not worst,
+                                 (hmax, hmin, thr, steps_cap, expo), rtol, atol, hs)
     n_steps = n_rej = trials = 0
     status, message, t_fail = "completed", "", None
     t_ctrl = 0.0
@@ -438,9 +442,17 @@ def _run_sampled(
             hs = hold.h_next
             t_fail = None if status == "completed" else hold.t
         # ---- adaptive steps from t0 to exactly t1 (pairs with one error estimate)
+        if fast is not None and (code := fast(t0, t1)):
+            status, t_fail, kw = fast.failure(code)
+            if status == "controller_error":  # as the numpy loop's check below
+                kw = {"u": u}
+                n_rec -= k % m == 0
+                u_prev = u_k_prev
+            message = failure_message(status, t_fail, **kw)
+            status = "diverged" if status == "diverged_nonfinite" else status
         t = t0
         rejected = False
-        while inline:
+        while inline and fast is None:
             if trials >= steps_cap:
                 status, t_fail = "max_steps", t
                 message = failure_message(status, t, cap=steps_cap, rtol=rtol)
@@ -528,6 +540,8 @@ def _run_sampled(
             status, t_fail = "timeout", t1
             message = failure_message(status, t1, limit=wall_limit)
             break
+    if fast is not None:
+        n_steps, n_rej, trials = fast.counts()
     timings["integrator"] = perf() - t_int0 - t_ctrl
     timings["controller"] = t_ctrl
     if status == "completed" or (status == "timeout" and t_fail == float(times[k + 1])):

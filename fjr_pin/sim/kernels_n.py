@@ -1,0 +1,508 @@
+r"""A compiled hold interval of :func:`fjr_pin.simulate` for multi-joint plants (numba).
+
+:func:`fjr_pin.simulate`'s sampled loop advances the plant through each hold interval
+[t_k, t_{k+1}] with embedded Runge–Kutta trial steps (DOPRI5 or RK4) on the augmented
+state buffers ``KY = [y, k_1 … k_S]`` (rows of ``[x, 1]``); every stage is a few numpy
+calls and one ``pinocchio.aba``.  For a 7-joint arm those calls' fixed Python cost, not
+the arithmetic, is most of an interval.  :func:`interval_reference` is the same loop — the
+same stages, error norm, accept/reject rule, step-size controller
+(:func:`fjr_pin.sim.integrators.step_factor`), landing on t_{k+1} (a remainder of ≤ 1.05
+steps is one step), divergence and underflow checks — for one plant, with the Spong
+right-hand side
+
+.. math::
+    \ddot q = \mathrm{ABA}\big(q, \dot q, K(\theta - q) - D_l\dot q + w_l\big),\qquad
+    \ddot\theta = J^{-1}\big(K(q - \theta) - D_m\dot\theta\big) + J^{-1}(u + w_m)
+
+evaluated by a compiled articulated-body algorithm (:func:`aba_reference`, the passes of
+:mod:`fjr_pin.robot.fastaba`, on the arrays it reads from the Pinocchio model); compiled,
+a whole interval is one call.  The held input enters through the bias row of
+:class:`~fjr_pin.sim.plant.Plant` (``LTa[4n] = [0, w_l, 0, J⁻¹(u + w_m)]``), which
+:func:`fjr_pin.simulate` keeps up to date (it also keeps the FSAL first stage, corrected
+for the input's jump).  The loop differs from the numpy one only by rounding (the tests
+compare both paths' trajectories) and in checking ``max_wall_time`` once per interval
+instead of every 64 trial steps.
+
+:meth:`CompiledInterval.make` returns None — :func:`fjr_pin.simulate` keeps the numpy
+loop with ``pinocchio.aba`` — when the plant has fewer than :data:`MIN_JOINTS` joints (a
+one-joint loop is cheap either way, and a 1-DOF job should not import numba for it), when
+the integrator is DOP853 or a disturbance is a function of time or the worst case (their
+stages are not in the kernel), when numba is missing, and when the model is not supported
+by :mod:`fjr_pin.robot.fastaba` (continuous, spherical, free-flyer or mimic joints…).
+Compiled once per install (``cache=True``; about 6 s of CPU the first time, then a cached
+load).  The ABA, the right-hand side and the interval are in this one module because
+numba's on-disk cache of a function is invalidated by changes to its own file only.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from fjr_pin.hinf.fastpoly import jit
+from fjr_pin.robot.fastaba import REVOLUTE, WORK_COLUMNS, Articulated, articulated
+from fjr_pin.sim.plant import Plant
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+__all__ = ["MIN_JOINTS", "CompiledInterval", "FastABA", "aba_reference", "compiled_aba",
+           "compiled_interval", "interval_reference", "spong_rhs"]
+
+#: the compiled interval is used from this many joints on
+MIN_JOINTS = 2
+#: end codes of :func:`interval_reference` (0: the plant reached t1)
+MAX_STEPS, DIVERGED, UNDERFLOW, NONFINITE, BAD_INPUT = 1, 2, 3, 4, 5
+#: largest |q̈ − pinocchio.aba|/(1 + |q̈|) FastABA.make accepts at its check states
+_CHECK_TOL = 1e-10
+
+
+def aba_reference(q: FloatArray, v: FloatArray, tau: FloatArray, parent: IntArray,
+                  kind: IntArray, placement: FloatArray, axis: FloatArray,
+                  inertia: FloatArray, armature: FloatArray, gravity: FloatArray,
+                  W: FloatArray, IA: FloatArray,
+                  out: FloatArray) -> None:  # pragma: no cover - compiled
+    """q̈ = ABA(q, q̇, τ) into ``out`` (n,): :mod:`fjr_pin.robot.fastaba`'s three passes.
+
+    ``W`` (n, :data:`WORK_COLUMNS`) and ``IA`` (n, 6, 6) are work arrays; ``out`` may be
+    ``tau`` itself (τ_i is read before q̈_i is written).  Scalar code (compiled by numba;
+    run as Python only by the tests' small cases): per body the pose, S, v, c and p^A are
+    kept in locals and stored once.
+    """
+    n = q.shape[0]
+    for i in range(n):
+        par = parent[i]
+        pl = placement[i]
+        # pose of the joint's zero in the world: (Rp·R0, pp + Rp·p0)
+        if par < 0:
+            b0, b1, b2, b3, b4, b5, b6, b7, b8 = (pl[0], pl[1], pl[2], pl[3], pl[4], pl[5],
+                                                  pl[6], pl[7], pl[8])
+            px, py, pz = pl[9], pl[10], pl[11]
+            vl0 = vl1 = vl2 = vw0 = vw1 = vw2 = 0.0
+        else:
+            wp = W[par]
+            r0, r1, r2, r3, r4, r5, r6, r7, r8 = (wp[0], wp[1], wp[2], wp[3], wp[4], wp[5],
+                                                  wp[6], wp[7], wp[8])
+            b0 = r0 * pl[0] + r1 * pl[3] + r2 * pl[6]
+            b1 = r0 * pl[1] + r1 * pl[4] + r2 * pl[7]
+            b2 = r0 * pl[2] + r1 * pl[5] + r2 * pl[8]
+            b3 = r3 * pl[0] + r4 * pl[3] + r5 * pl[6]
+            b4 = r3 * pl[1] + r4 * pl[4] + r5 * pl[7]
+            b5 = r3 * pl[2] + r4 * pl[5] + r5 * pl[8]
+            b6 = r6 * pl[0] + r7 * pl[3] + r8 * pl[6]
+            b7 = r6 * pl[1] + r7 * pl[4] + r8 * pl[7]
+            b8 = r6 * pl[2] + r7 * pl[5] + r8 * pl[8]
+            px = wp[9] + r0 * pl[9] + r1 * pl[10] + r2 * pl[11]
+            py = wp[10] + r3 * pl[9] + r4 * pl[10] + r5 * pl[11]
+            pz = wp[11] + r6 * pl[9] + r7 * pl[10] + r8 * pl[11]
+            vl0, vl1, vl2, vw0, vw1, vw2 = wp[18], wp[19], wp[20], wp[21], wp[22], wp[23]
+        e0, e1, e2 = axis[i, 0], axis[i, 1], axis[i, 2]
+        # world axis (X_J leaves the axis unchanged)
+        a0 = b0 * e0 + b1 * e1 + b2 * e2
+        a1 = b3 * e0 + b4 * e1 + b5 * e2
+        a2 = b6 * e0 + b7 * e1 + b8 * e2
+        qi = q[i]
+        if kind[i] == REVOLUTE:
+            # R = Rb·(cos q·1 + sin q·[e]× + (1 − cos q)·e eᵀ) (Rodrigues), p = pb
+            cq, sq = math.cos(qi), math.sin(qi)
+            vq = 1.0 - cq
+            j0 = cq + vq * e0 * e0
+            j1 = vq * e0 * e1 - sq * e2
+            j2 = vq * e0 * e2 + sq * e1
+            j3 = vq * e0 * e1 + sq * e2
+            j4 = cq + vq * e1 * e1
+            j5 = vq * e1 * e2 - sq * e0
+            j6 = vq * e0 * e2 - sq * e1
+            j7 = vq * e1 * e2 + sq * e0
+            j8 = cq + vq * e2 * e2
+            R0 = b0 * j0 + b1 * j3 + b2 * j6
+            R1 = b0 * j1 + b1 * j4 + b2 * j7
+            R2 = b0 * j2 + b1 * j5 + b2 * j8
+            R3 = b3 * j0 + b4 * j3 + b5 * j6
+            R4 = b3 * j1 + b4 * j4 + b5 * j7
+            R5 = b3 * j2 + b4 * j5 + b5 * j8
+            R6 = b6 * j0 + b7 * j3 + b8 * j6
+            R7 = b6 * j1 + b7 * j4 + b8 * j7
+            R8 = b6 * j2 + b7 * j5 + b8 * j8
+            s0, s1, s2 = py * a2 - pz * a1, pz * a0 - px * a2, px * a1 - py * a0
+            s3, s4, s5 = a0, a1, a2
+        else:
+            R0, R1, R2, R3, R4, R5, R6, R7, R8 = b0, b1, b2, b3, b4, b5, b6, b7, b8
+            px, py, pz = px + qi * a0, py + qi * a1, pz + qi * a2
+            s0, s1, s2 = a0, a1, a2
+            s3 = s4 = s5 = 0.0
+        # v_i = v_λ + S q̇, c_i = v_i × (S q̇)
+        qd = v[i]
+        l0, l1, l2, m0, m1, m2 = s0 * qd, s1 * qd, s2 * qd, s3 * qd, s4 * qd, s5 * qd
+        vl0, vl1, vl2 = vl0 + l0, vl1 + l1, vl2 + l2
+        vw0, vw1, vw2 = vw0 + m0, vw1 + m1, vw2 + m2
+        w = W[i]
+        w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8] = R0, R1, R2, R3, R4, R5, R6, R7, R8
+        w[9], w[10], w[11] = px, py, pz
+        w[12], w[13], w[14], w[15], w[16], w[17] = s0, s1, s2, s3, s4, s5
+        w[18], w[19], w[20], w[21], w[22], w[23] = vl0, vl1, vl2, vw0, vw1, vw2
+        w[24] = vw1 * l2 - vw2 * l1 + vl1 * m2 - vl2 * m1
+        w[25] = vw2 * l0 - vw0 * l2 + vl2 * m0 - vl0 * m2
+        w[26] = vw0 * l1 - vw1 * l0 + vl0 * m1 - vl1 * m0
+        w[27] = vw1 * m2 - vw2 * m1
+        w[28] = vw2 * m0 - vw0 * m2
+        w[29] = vw0 * m1 - vw1 * m0
+        # the body: mass, centre of mass c and I_w = R I_c Rᵀ in world axes
+        inn = inertia[i]
+        m = inn[0]
+        cx = px + R0 * inn[1] + R1 * inn[2] + R2 * inn[3]
+        cy = py + R3 * inn[1] + R4 * inn[2] + R5 * inn[3]
+        cz = pz + R6 * inn[1] + R7 * inn[2] + R8 * inn[3]
+        # T = I_c Rᵀ (column c of T is I_c · row c of R)
+        t0 = inn[4] * R0 + inn[5] * R1 + inn[6] * R2
+        t3 = inn[7] * R0 + inn[8] * R1 + inn[9] * R2
+        t6 = inn[10] * R0 + inn[11] * R1 + inn[12] * R2
+        t1 = inn[4] * R3 + inn[5] * R4 + inn[6] * R5
+        t4 = inn[7] * R3 + inn[8] * R4 + inn[9] * R5
+        t7 = inn[10] * R3 + inn[11] * R4 + inn[12] * R5
+        t2 = inn[4] * R6 + inn[5] * R7 + inn[6] * R8
+        t5 = inn[7] * R6 + inn[8] * R7 + inn[9] * R8
+        t8 = inn[10] * R6 + inn[11] * R7 + inn[12] * R8
+        i00 = R0 * t0 + R1 * t3 + R2 * t6
+        i01 = R0 * t1 + R1 * t4 + R2 * t7
+        i02 = R0 * t2 + R1 * t5 + R2 * t8
+        i11 = R3 * t1 + R4 * t4 + R5 * t7
+        i12 = R3 * t2 + R4 * t5 + R5 * t8
+        i22 = R6 * t2 + R7 * t5 + R8 * t8
+        # h = I v: h_l = m(v_l + ω × c), h_a = c × h_l + I_w ω; p^A = v ×* h
+        hl0 = m * (vl0 + vw1 * cz - vw2 * cy)
+        hl1 = m * (vl1 + vw2 * cx - vw0 * cz)
+        hl2 = m * (vl2 + vw0 * cy - vw1 * cx)
+        ha0 = cy * hl2 - cz * hl1 + i00 * vw0 + i01 * vw1 + i02 * vw2
+        ha1 = cz * hl0 - cx * hl2 + i01 * vw0 + i11 * vw1 + i12 * vw2
+        ha2 = cx * hl1 - cy * hl0 + i02 * vw0 + i12 * vw1 + i22 * vw2
+        w[30] = vw1 * hl2 - vw2 * hl1
+        w[31] = vw2 * hl0 - vw0 * hl2
+        w[32] = vw0 * hl1 - vw1 * hl0
+        w[33] = vw1 * ha2 - vw2 * ha1 + vl1 * hl2 - vl2 * hl1
+        w[34] = vw2 * ha0 - vw0 * ha2 + vl2 * hl0 - vl0 * hl2
+        w[35] = vw0 * ha1 - vw1 * ha0 + vl0 * hl1 - vl1 * hl0
+        # I^A = [[m1, −m[c]×], [m[c]×, I_w + m(|c|²1 − c cᵀ)]]
+        Y = IA[i]
+        mcx, mcy, mcz = m * cx, m * cy, m * cz
+        Y[0, 0], Y[0, 1], Y[0, 2], Y[0, 3], Y[0, 4], Y[0, 5] = m, 0.0, 0.0, 0.0, mcz, -mcy
+        Y[1, 0], Y[1, 1], Y[1, 2], Y[1, 3], Y[1, 4], Y[1, 5] = 0.0, m, 0.0, -mcz, 0.0, mcx
+        Y[2, 0], Y[2, 1], Y[2, 2], Y[2, 3], Y[2, 4], Y[2, 5] = 0.0, 0.0, m, mcy, -mcx, 0.0
+        y01, y02, y12 = i01 - mcx * cy, i02 - mcx * cz, i12 - mcy * cz
+        Y[3, 0], Y[3, 1], Y[3, 2] = 0.0, -mcz, mcy
+        Y[3, 3], Y[3, 4], Y[3, 5] = i00 + mcy * cy + mcz * cz, y01, y02
+        Y[4, 0], Y[4, 1], Y[4, 2] = mcz, 0.0, -mcx
+        Y[4, 3], Y[4, 4], Y[4, 5] = y01, i11 + mcx * cx + mcz * cz, y12
+        Y[5, 0], Y[5, 1], Y[5, 2] = -mcy, mcx, 0.0
+        Y[5, 3], Y[5, 4], Y[5, 5] = y02, y12, i22 + mcx * cx + mcy * cy
+    for i in range(n - 1, -1, -1):
+        w = W[i]
+        Y = IA[i]
+        s0, s1, s2, s3, s4, s5 = w[12], w[13], w[14], w[15], w[16], w[17]
+        U = w[36:42]
+        for r in range(6):
+            U[r] = (Y[r, 0] * s0 + Y[r, 1] * s1 + Y[r, 2] * s2 + Y[r, 3] * s3 + Y[r, 4] * s4
+                    + Y[r, 5] * s5)
+        D = armature[i] + s0 * U[0] + s1 * U[1] + s2 * U[2] + s3 * U[3] + s4 * U[4] + s5 * U[5]
+        u = tau[i] - (s0 * w[30] + s1 * w[31] + s2 * w[32] + s3 * w[33] + s4 * w[34]
+                      + s5 * w[35])
+        w[42], w[43] = D, u
+        par = parent[i]
+        if par < 0:
+            continue
+        # I^a = I^A − U Uᵀ/D goes to the parent, and p^a = p^A + I^a c + U u/D
+        Yp = IA[par]
+        wp = W[par]
+        c0, c1, c2, c3, c4, c5 = w[24], w[25], w[26], w[27], w[28], w[29]
+        uc = (U[0] * c0 + U[1] * c1 + U[2] * c2 + U[3] * c3 + U[4] * c4 + U[5] * c5)
+        g = (u - uc) / D
+        for r in range(6):
+            Ur = U[r]
+            Uq = Ur / D
+            yr = Y[r]
+            ypr = Yp[r]
+            ypr[0] += yr[0] - Uq * U[0]
+            ypr[1] += yr[1] - Uq * U[1]
+            ypr[2] += yr[2] - Uq * U[2]
+            ypr[3] += yr[3] - Uq * U[3]
+            ypr[4] += yr[4] - Uq * U[4]
+            ypr[5] += yr[5] - Uq * U[5]
+            wp[30 + r] += (w[30 + r] + yr[0] * c0 + yr[1] * c1 + yr[2] * c2 + yr[3] * c3
+                           + yr[4] * c4 + yr[5] * c5 + Ur * g)
+    for i in range(n):
+        w = W[i]
+        par = parent[i]
+        if par < 0:
+            x0, x1, x2, x3, x4, x5 = -gravity[0], -gravity[1], -gravity[2], 0.0, 0.0, 0.0
+        else:
+            wp = W[par]
+            x0, x1, x2, x3, x4, x5 = wp[44], wp[45], wp[46], wp[47], wp[48], wp[49]
+        x0, x1, x2 = x0 + w[24], x1 + w[25], x2 + w[26]
+        x3, x4, x5 = x3 + w[27], x4 + w[28], x5 + w[29]
+        qdd = (w[43] - (w[36] * x0 + w[37] * x1 + w[38] * x2 + w[39] * x3 + w[40] * x4
+                        + w[41] * x5)) / w[42]
+        out[i] = qdd
+        w[44], w[45], w[46] = x0 + w[12] * qdd, x1 + w[13] * qdd, x2 + w[14] * qdd
+        w[47], w[48], w[49] = x3 + w[15] * qdd, x4 + w[16] * qdd, x5 + w[17] * qdd
+
+
+def spong_rhs(y: FloatArray, bias: FloatArray, P: FloatArray, arts: tuple[Any, ...],
+              W: FloatArray, IA: FloatArray, out: FloatArray) -> None:  # pragma: no cover
+    """ẋ at ``y`` (≥ 4n) into ``out[:4n]`` (module docstring); ``P`` (4, n) = K, J⁻¹, D_l, D_m.
+
+    ``bias`` (4n,) is the held ``[0, w_l, 0, J⁻¹(u + w_m)]``; ``arts`` the model's arrays
+    (:meth:`fjr_pin.robot.fastaba.Articulated.arrays`), ``W``, ``IA`` the ABA's work arrays.
+    """
+    n = P.shape[1]
+    n2, n3 = 2 * n, 3 * n
+    tau = out[n:n2]  # τ first, then q̈ over it (aba reads τ[i] before writing q̈[i])
+    for i in range(n):
+        q, v, th, thd = y[i], y[n + i], y[n2 + i], y[n3 + i]
+        spring = P[0, i] * (th - q)
+        out[i] = v
+        tau[i] = spring - P[2, i] * v + bias[n + i]
+        out[n2 + i] = thd
+        out[n3 + i] = P[1, i] * (-spring - P[3, i] * thd) + bias[n3 + i]
+    _aba_impl(y[:n], y[n:n2], tau, arts[0], arts[1], arts[2], arts[3], arts[4], arts[5],
+              arts[6], W, IA, tau)
+
+
+def interval_reference(KY: FloatArray, bias: FloatArray, t0: float, t1: float,
+                       st: FloatArray, C: FloatArray, rt: FloatArray, at: FloatArray,
+                       ctl: FloatArray, P: FloatArray, arts: tuple[Any, ...], W: FloatArray,
+                       IA: FloatArray, Z: FloatArray) -> int:  # pragma: no cover - compiled
+    """Integrate ``KY[0, :4n]`` from t0 to t1 in place; 0, or the code of the failure.
+
+    ``KY`` (S+1, ≥ 4n): row 0 the state, row 1 f(state) on entry (both updated), rows
+    2…S the stages.  ``C`` (S, S+1) is :meth:`~fjr_pin.sim.integrators.Tableau.
+    coefficient_table`; ``rt``, ``at`` (4n,) the tolerances; ``ctl`` = (hmax, hmin, thr,
+    cap, expo, SAFETY, FAC_MIN, FAC_MAX); ``st`` = (hs, n_steps, n_rej, trials, t_end, aux0,
+    aux1) is read and updated (``t_end``, ``aux`` on a failure: the time, and max |y| for
+    DIVERGED or (hs, e) for UNDERFLOW / NONFINITE); ``Z`` (2, ≥ 4n) holds a stage's state
+    and the solution.  Codes: MAX_STEPS, DIVERGED, UNDERFLOW,
+    NONFINITE (a non-finite norm drove the step below hmin), BAD_INPUT (the first trial
+    step is non-finite and so is the held bias).
+    """
+    n4 = rt.shape[0]
+    S = KY.shape[0] - 1
+    hmax, hmin, thr, cap, expo = ctl[0], ctl[1], ctl[2], ctl[3], ctl[4]
+    safety, fac_min, fac_max = ctl[5], ctl[6], ctl[7]
+    hs = st[0]
+    y = KY[0]
+    ytmp = Z[0]
+    ynew = Z[1]
+    t = t0
+    rejected = False
+    code = 0
+    while True:
+        if st[3] >= cap:
+            code, st[4] = MAX_STEPS, t
+            break
+        last = t + 1.05 * hs >= t1
+        hh = t1 - t if last else hs
+        for i in range(S - 2):
+            for c in range(n4):
+                acc = 0.0
+                for j in range(i + 1):
+                    acc += C[i, 1 + j] * KY[1 + j, c]
+                ytmp[c] = y[c] + hh * acc
+            _rhs_impl(ytmp, bias, P, arts, W, IA, KY[i + 2])
+        for c in range(n4):
+            acc = 0.0
+            for j in range(S - 1):
+                acc += C[S - 2, 1 + j] * KY[1 + j, c]
+            ynew[c] = y[c] + hh * acc
+        _rhs_impl(ynew, bias, P, arts, W, IA, KY[S])
+        s2 = 0.0
+        amax = 0.0
+        bad = False
+        for c in range(n4):
+            acc = 0.0
+            for j in range(S):
+                acc += C[S - 1, 1 + j] * KY[1 + j, c]
+            a_new = abs(ynew[c])
+            z = hh * acc / (max(abs(y[c]), a_new) * rt[c] + at[c])
+            s2 += z * z
+            if a_new != a_new:
+                bad = True
+            elif a_new > amax:
+                amax = a_new
+        en = math.sqrt(s2 / n4)
+        st[3] += 1.0
+        if en <= 1.0:
+            fac = fac_max if en == 0.0 else min(fac_max, max(fac_min, safety * en**expo))
+            if rejected:
+                fac = min(fac, 1.0)
+            h_next = min(hh * fac, hmax)
+            st[1] += 1.0
+            for c in range(n4):
+                y[c] = ynew[c]
+                KY[1, c] = KY[S, c]
+            if bad or not amax <= thr:
+                code, st[4], st[5] = DIVERGED, (t1 if last else t + hh), (
+                    math.nan if bad else amax)
+                break
+            if last:
+                hs = min(max(hs, h_next), hmax) if hh < hs else h_next
+                break
+            t += hh
+            hs = h_next
+            rejected = False
+        else:
+            ok = math.isfinite(en)
+            if not ok and t == t0:
+                finite = True
+                for c in range(n4):
+                    if not math.isfinite(bias[c]):
+                        finite = False
+                if not finite:
+                    code, st[4] = BAD_INPUT, t0
+                    break
+            st[2] += 1.0
+            rejected = True
+            hs = hh * (max(fac_min, safety * en**expo) if ok else fac_min)
+            if hs < hmin:
+                code = UNDERFLOW if ok else NONFINITE
+                st[4], st[5], st[6] = t, hs, en
+                break
+    st[0] = hs
+    return code
+
+
+#: what the functions above call: the Python versions, or (once compiled) the compiled ones
+_aba_impl: Any = aba_reference
+_rhs_impl: Any = spong_rhs
+
+
+def compiled_aba() -> Callable[..., None] | None:
+    """:func:`aba_reference` compiled (strict IEEE order, numpy error model), or None."""
+    return jit(aba_reference, fastmath=True, error_model="numpy")
+
+
+def compiled_interval() -> Callable[..., int] | None:
+    """:func:`interval_reference` compiled (once; cached on disk), or None without numba.
+
+    The compiled ABA and :func:`spong_rhs` are compiled first and bound to ``_aba_impl`` /
+    ``_rhs_impl``, so the compiled caller calls them compiled (strict IEEE order, numpy's
+    error model, as :mod:`fjr_pin.sim.kernels`).
+    """
+    global _aba_impl, _rhs_impl
+    aba = compiled_aba()
+    if aba is None:  # pragma: no cover - numba is a dependency
+        return None
+    _aba_impl = aba
+    _rhs_impl = jit(spong_rhs, fastmath=False, error_model="numpy")
+    return jit(interval_reference, fastmath=False, error_model="numpy")
+
+
+class CompiledInterval:
+    """The compiled interval of one :func:`fjr_pin.simulate` run (see the module docstring).
+
+    ``__call__(t0, t1)`` integrates ``KY[0]`` (the loop's state buffer) to t1 and returns
+    the end code; :meth:`failure` turns a code into simulate's (status, time, message
+    keywords); :meth:`counts` gives (steps, rejected, trials) so far.
+    """
+
+    _STATUS = {MAX_STEPS: "max_steps", DIVERGED: "diverged", UNDERFLOW: "step_underflow",
+               NONFINITE: "diverged_nonfinite", BAD_INPUT: "controller_error"}
+
+    def __init__(self, fn: Callable[..., int], fast: FastABA, plant: Plant,
+                 KY: FloatArray, bias: FloatArray, coef: FloatArray,
+                 control: tuple[float, float, float, int, float], rtol: Any, atol: Any,
+                 hs: float) -> None:
+        from fjr_pin.sim.integrators import FAC_MAX, FAC_MIN, SAFETY
+
+        nx = 4 * plant.n
+        P = np.array([np.broadcast_to(a, (plant.n,)) for a in (plant.K, plant.Jinv, plant.Dl,
+                                                               plant.Dm)], dtype=float)
+        self.cap, self.rtol = int(control[3]), rtol
+        self.st = np.array([hs, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        rt = np.ascontiguousarray(np.broadcast_to(rtol, (nx,)), dtype=float)
+        at = np.ascontiguousarray(np.broadcast_to(atol, (nx,)), dtype=float)
+        ctl = np.array([*control, SAFETY, FAC_MIN, FAC_MAX], dtype=float)
+        self.fn = fn
+        self.args = (self.st, coef, rt, at, ctl, P, fast.args, fast.work, fast.inertia_work,
+                     np.zeros((2, KY.shape[1])))
+        self.KY, self.bias = KY, bias
+
+    @classmethod
+    def make(cls, plant: Plant, KY: FloatArray, bias: FloatArray,
+             coef: FloatArray, inline: bool, plain: bool,
+             control: tuple[float, float, float, int, float], rtol: Any, atol: Any,
+             hs: float) -> CompiledInterval | None:
+        """The kernel for this run, or None (module docstring: when the numpy loop stays).
+
+        ``inline``: the pair has one error estimate (DOPRI5, RK4); ``plain``: no
+        disturbance function and no worst case; ``control`` = (hmax, hmin, thr, cap, expo).
+        """
+        if plant.n < MIN_JOINTS or not inline or not plain:
+            return None
+        fast = FastABA.make(plant.model)
+        fn = None if fast is None else compiled_interval()
+        if fast is None or fn is None:
+            return None
+        return cls(fn, fast, plant, KY, bias, coef, control, rtol, atol, hs)
+
+    def __call__(self, t0: float, t1: float) -> int:
+        """Integrate the state from t0 to t1; 0 or the end code."""
+        return int(self.fn(self.KY, self.bias, t0, t1, *self.args))
+
+    def counts(self) -> tuple[int, int, int]:
+        """(accepted steps, rejected steps, trial steps) of the run so far."""
+        st = self.st
+        return int(st[1]), int(st[2]), int(st[3])
+
+    def failure(self, code: int) -> tuple[str, float, dict[str, Any]]:
+        """(status, time, :func:`~fjr_pin.sim.options.failure_message` keywords) of a code."""
+        st = self.st
+        kw: dict[str, Any] = (
+            {"cap": self.cap, "rtol": self.rtol} if code == MAX_STEPS else
+            {"amax": float(st[5]), "thr": float(self.args[4][2])} if code == DIVERGED else
+            {"hs": float(st[5]), "en": float(st[6])} if code in (UNDERFLOW, NONFINITE) else
+            {})
+        return self._STATUS[code], float(st[4]), kw
+
+
+class FastABA:
+    """q̈ = ABA(q, q̇, τ) of one Pinocchio model by the compiled kernel, with its work arrays.
+
+    Built by :meth:`make`, which returns None when the model is unsupported
+    (:func:`unsupported_reason`), numba is missing, or the kernel disagrees with
+    ``pinocchio.aba`` at 16 seeded random states (beyond 1e-10 relative): the callers then
+    keep ``pinocchio.aba``.
+    """
+
+    def __init__(self, arts: Articulated, fn: Callable[..., None]) -> None:
+        self.arts = arts
+        self.fn = fn
+        self.work = np.zeros((arts.n, WORK_COLUMNS))
+        self.inertia_work = np.zeros((arts.n, 6, 6))
+        self.args = arts.arrays()
+
+    @classmethod
+    def make(cls, model: pin.Model) -> FastABA | None:
+        """The compiled ABA of ``model``, checked against ``pinocchio.aba``, or None."""
+        arts = articulated(model)
+        fn = None if arts is None else compiled_aba()
+        if arts is None or fn is None:
+            return None
+        fast = cls(arts, fn)
+        data = model.createData()
+        rng = np.random.default_rng(0)
+        for _ in range(16):
+            q, v, tau = rng.uniform(-1.0, 1.0, (3, arts.n)) * np.array([[3.0], [5.0], [20.0]])
+            ref = pin.aba(model, data, q, v, tau)
+            if not np.all(np.abs(fast(q, v, tau) - ref) <= _CHECK_TOL * (1.0 + np.abs(ref))):
+                return None
+        return fast
+
+    def __call__(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray:
+        """q̈ (n,) [rad/s² or m/s²] at ``q``, ``v``, ``tau`` (n,) (float64, contiguous)."""
+        out = np.empty(self.arts.n)
+        self.fn(q, v, tau, *self.args, self.work, self.inertia_work, out)
+        return out
