@@ -380,7 +380,7 @@ _rhs_impl: Any = spong_rhs
 
 
 def compiled_aba() -> Callable[..., None] | None:
-    """:func:`aba_reference` compiled (strict IEEE order, numpy error model), or None."""
+    """:func:`aba_reference` compiled (fast math: reassociation; numpy error model), or None."""
     return jit(aba_reference, fastmath=True, error_model="numpy")
 
 
@@ -388,8 +388,10 @@ def compiled_interval() -> Callable[..., int] | None:
     """:func:`interval_reference` compiled (once; cached on disk), or None without numba.
 
     The compiled ABA and :func:`spong_rhs` are compiled first and bound to ``_aba_impl`` /
-    ``_rhs_impl``, so the compiled caller calls them compiled (strict IEEE order, numpy's
-    error model, as :mod:`fjr_pin.sim.kernels`).
+    ``_rhs_impl``, so the compiled caller calls them compiled (numpy's error model; the
+    right-hand side and the step control in strict IEEE order as :mod:`fjr_pin.sim.kernels`,
+    the ABA with :data:`~fjr_pin.hinf.fastpoly.FASTMATH`: sums may be reassociated, at
+    rounding level).
     """
     global _aba_impl, _rhs_impl
     aba = compiled_aba()
