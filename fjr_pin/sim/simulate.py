@@ -357,7 +357,7 @@ def _run_sampled(
     hs = min(h, hmax)
     # the compiled interval (multi-joint plants, no disturbance function; else None)
     fast = CompiledInterval.make(plant, KY, LTa[nx], ABIG, inline, dist_fn is None and not worst,
-                                 (hmax, hmin, thr, steps_cap, expo), rtol, atol, hs)
+                                 n_int, (hmax, hmin, thr, steps_cap, expo), rtol, atol, hs)
     n_steps = n_rej = trials = 0
     status, message, t_fail = "completed", "", None
     t_ctrl = 0.0
