@@ -396,3 +396,67 @@ def test_gain_candidates_share_one_group_law(spong, ref):
             fresh = sp.build(spong, ref, {"omega": w, "zeta_fast": z}, None)
             _agree(simulate(p, fresh, T, x0=x0), b)
         assert len({round(b.metrics["e_l2"], 8) for b in batch[2:]}) == 4
+
+
+def test_hinf_designs_share_one_group_law(spong, ref):
+    """H∞ tracking controllers of one robot and reference — degrees 1, 3, 5 over two γ
+    and a scheduled one — share one group law in a batch (one monomial table, one
+    product per degree), their loops interleaved in the batch and the first loop
+    leaving early (a 3 rad motor error against a 10 rad divergence threshold, which shifts
+    the positions of the later loops): each loop is its one-at-a-time run (same steps,
+    states to 1e-9), and the designs really differ (their inputs by more than 1e-11, far
+    above rounding; degrees 3 and 5 differ by about 5e-10 at these errors)."""
+    from fjr_pin.sim.batch_setup import sampled_laws
+
+    ctrls = [HinfTrackingController(spong, ref, penalty="paper", degree=d, gamma=g)
+             for d in (1, 3, 5) for g in (3.0, 6.0)]
+    ctrls.append(HinfTrackingController(spong, ref, penalty="paper", degree=3,
+                                        schedule="reference"))
+    assert len({c.group_key() for c in ctrls}) == 1
+    xs = ctrls[0].desired(0.0)[0]
+    starts = [xs + np.array([0.1, 0.0, 0.0, 0.0]), xs + np.array([0.0, 0.0, -0.05, 0.0])]
+    runs = [(ctrls[0], xs + np.array([0.0, 0.0, 3.0, 0.0]))]
+    runs += [(c, x0) for x0 in starts for c in ctrls]  # each controller's loops apart
+    cl = [c for c, _ in runs]
+    order = {id(c): (c, [b for b, ci in enumerate(cl) if ci is c]) for c in cl}
+    laws = sampled_laws(list(order.values()), np.arange(3) * 1e-3, np.full(3, 1e-3), False)
+    assert len(laws) == 1
+    opts = {"divergence_threshold": 10.0}
+    batch = simulate_batch(spong, cl, T, np.array([x for _, x in runs]), **opts)
+    assert batch[0].status == "diverged" and batch[0].t[-1] < 0.1
+    assert all(b.success for b in batch[1:])
+    for (c, x0), b in zip(runs, batch, strict=True):
+        _agree(simulate(spong, c, T, x0=x0, **opts), b)
+    n = len(ctrls)
+    for s0 in (1, 1 + n):  # per start, every pair of designs gives other inputs
+        u = [batch[s0 + i].u for i in range(n)]
+        assert min(np.max(np.abs(u[i] - u[j])) for i in range(n) for j in range(i)) > 1e-11
+
+
+def test_hinf_group_law_dense_and_per_controller_paths_agree(spong, ref, monkeypatch):
+    """Above DENSE_COEFFICIENTS the group law evaluates each controller's rows by its own
+    sampled law, and above CHUNK_VALUES in row chunks: all paths give the same inputs (to
+    rounding) on random states, with and without positions, and equal each controller's
+    own sampled() row by row (fixed designs of degrees 1 and 5, a blended schedule)."""
+    import fjr_pin.control.hinf_group as hg
+
+    ctrls = [HinfTrackingController(spong, ref, penalty="paper", degree=d) for d in (1, 5)]
+    ctrls.append(HinfTrackingController(spong, ref, penalty="paper", degree=3,
+                                        schedule="reference"))
+    times, periods = np.arange(50) * 1e-3, np.full(50, 1e-3)
+    pos_ctrl = [ctrls[i % 3] for i in range(6)]
+    dense = hg.hinf_group_law(pos_ctrl, times, periods)
+    monkeypatch.setattr(hg, "CHUNK_VALUES", 200)  # 126 monomials: one row at a time
+    chunked = hg.hinf_group_law(pos_ctrl, times, periods)
+    monkeypatch.setattr(hg, "DENSE_COEFFICIENTS", 0)
+    each = hg.hinf_group_law(pos_ctrl, times, periods)
+    rng = np.random.default_rng(3)
+    X = ctrls[0].desired(0.0)[0] + 0.3 * rng.standard_normal((6, 4))
+    pos = np.array([1, 2, 5])
+    for k in (0, 17, 49):
+        np.testing.assert_allclose(dense(k, X), each(k, X), rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(chunked(k, X), dense(k, X), rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(dense(k, X[pos], pos), each(k, X[pos], pos), rtol=1e-13,
+                                   atol=1e-13)
+        own = np.array([pos_ctrl[p].sampled(float(times[k]), X[p], 1e-3) for p in pos])
+        np.testing.assert_allclose(dense(k, X[pos], pos), own, rtol=1e-12, atol=1e-12)

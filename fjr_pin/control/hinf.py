@@ -56,6 +56,7 @@ from fjr_pin.control.auto_penalty import (
     shape_input_weight,
 )
 from fjr_pin.control.base import Controller, ErrorIntegral, HoldRule, SampledLaw
+from fjr_pin.control.hinf_group import hinf_group_law
 from fjr_pin.control.sampled import check_designs
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.hinf.hji import HinfDesign, HinfProblem, estimate_memory, solve_hji
@@ -159,7 +160,7 @@ def _clipped(law: SampledLaw, limit: FloatArray) -> SampledLaw:
     low = -limit
     minimum, maximum = np.minimum, np.maximum
 
-    def clipped(k: int, X: NDArray[np.float64]) -> NDArray[np.float64]:
+    def clipped(k: int, X: NDArray[np.float64], pos: Any = None) -> NDArray[np.float64]:
         return minimum(maximum(law(k, X), low), limit)  # np.clip, without its overhead
 
     return clipped
@@ -170,13 +171,14 @@ def _stacked_law(ctrl: HinfTrackingController, law: SampledLaw, times: NDArray[n
     """``law`` of a one-design ``ctrl`` with batches of two or more rows in one pass.
 
     ``U = u*_hold[k] + α(X − x*(t_k))`` by :meth:`HinfDesign.feedback_rows` (no per-call
-    validation or blending); a single row keeps ``law`` (the one-state path).
+    validation or blending); a single row keeps ``law`` (the one-state path).  Like every
+    law of the controller it takes (and ignores) the loops' positions of a batch.
     """
     design = ctrl.designs[0]
     xs, ff = ctrl.sample_arrays(np.asarray(times, dtype=float), periods)
     rows = design.feedback_rows
 
-    def stacked(k: int, X: NDArray[np.float64]) -> NDArray[np.float64]:
+    def stacked(k: int, X: NDArray[np.float64], pos: Any = None) -> NDArray[np.float64]:
         if X.shape[0] == 1:
             return law(k, X)
         out: NDArray[np.float64] = ff[k] + rows(X - xs[k])
@@ -367,7 +369,7 @@ class HinfTrackingController(ErrorIntegral):
         self.degree = int(degree)
         self.schedule: Schedule = schedule
         self.integral_action = bool(integral_action)
-        self.batch_safe = not self.integral_action  # ξ evolves during a run
+        self.batch_safe = self.loop_positions = not self.integral_action  # ξ evolves
         check_memory(estimate_memory((5 if self.integral_action else 4) * n, self.degree, n,
                                      2 * n), None,
                      f"a degree-{self.degree} design of a {n}-joint robot")
@@ -556,10 +558,21 @@ class HinfTrackingController(ErrorIntegral):
         """
         if self.integral_action:
             return Controller.sampled_law(self, times, periods)
-        base = super().sampled_law(times, periods)
-        law = _stacked_law(self, base, times, periods) if len(self.designs) == 1 else base
+        if len(self.designs) > 1:
+            return hinf_group_law([self], times, periods)
+        law = _stacked_law(self, super().sampled_law(times, periods), times, periods)
         return _clipped(law, self.torque_limit) if np.any(np.isfinite(self.torque_limit)) \
             else law
+
+    def group_key(self) -> tuple[Any, ...] | None:
+        """One design robot and reference (feedforward memo), hold rule and torque limit."""
+        return None if self.integral_action else (
+            HinfTrackingController, id(self._ff), self.hold, self.torque_limit.tobytes())
+
+    def group_law(self, ctrls: Any, times: NDArray[np.float64],
+                  periods: NDArray[np.float64]) -> SampledLaw:
+        """The loops of several controllers of one key (:mod:`fjr_pin.control.hinf_group`)."""
+        return hinf_group_law(ctrls, times, periods)
 
     def _saturate(self, u: FloatArray) -> FloatArray:
         """Clip to ±torque_limit and remember the excess u − sat(u) for the anti-windup."""

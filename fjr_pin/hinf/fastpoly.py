@@ -37,7 +37,7 @@ Steps = list[tuple[NDArray[np.intp], NDArray[np.int64], int]]
 
 __all__ = [
     "KERNEL_MIN_COEFFICIENTS", "FastEvaluator", "compiled_kernel", "evaluate_numpy",
-    "evaluate_rows", "jit",
+    "evaluate_rows", "jit", "monomial_rows",
 ]
 
 
@@ -126,11 +126,12 @@ def evaluate_numpy(x: FloatArray, steps: Steps, coef_t: FloatArray, total: int) 
     return np.asarray(coef_t @ buf)
 
 
-def evaluate_rows(X: FloatArray, steps: Steps, coef_t: FloatArray, total: int) -> FloatArray:
-    """:func:`evaluate_numpy` at the N rows of ``X`` (N, n) at once, shape (N, m).
+def monomial_rows(X: FloatArray, steps: Steps, total: int) -> FloatArray:
+    """The ``total`` monomials of degree ≤ d at the N rows of ``X`` (N, n), shape (total, N).
 
-    The monomials of every row are the columns of one (total, N) buffer (degree k from
-    degree k − 1: ``buf[parent] · Xᵀ[last]``), then one matrix product; O(N · total) memory.
+    Column b holds the monomials of row b in colex order, degree by degree (degree k from
+    degree k − 1: ``buf[parent] · Xᵀ[last]``).  By the prefix property the first
+    ``Σ_{j≤d'} N_j`` rows are the monomials of degree ≤ d' < d.
     """
     XT = X.T
     buf = np.empty((total, X.shape[0]))
@@ -138,7 +139,16 @@ def evaluate_rows(X: FloatArray, steps: Steps, coef_t: FloatArray, total: int) -
     buf[1 : 1 + XT.shape[0]] = XT
     for parent, counts, start in steps:
         np.multiply(buf[parent], XT.repeat(counts, axis=0), out=buf[start : start + parent.size])
-    return np.asarray((coef_t @ buf).T)
+    return buf
+
+
+def evaluate_rows(X: FloatArray, steps: Steps, coef_t: FloatArray, total: int) -> FloatArray:
+    """:func:`evaluate_numpy` at the N rows of ``X`` (N, n) at once, shape (N, m).
+
+    The monomials of every row are the columns of one (total, N) buffer
+    (:func:`monomial_rows`), then one matrix product; O(N · total) memory.
+    """
+    return np.asarray((coef_t @ monomial_rows(X, steps, total)).T)
 
 
 #: Polynomials with fewer coefficients than this are evaluated by numpy (a handful of

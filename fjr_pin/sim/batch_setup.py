@@ -91,7 +91,9 @@ def sampled_laws(order: list[tuple[Controller, list[int]]], times: FloatArray,
         if len(grp) == 1:
             laws.append((c, c.sampled_law(times, periods), grp[0][1]))
         else:
-            each = [ci for ci, rows in grp for _ in rows]
-            laws.append((c, c.group_law(each, times, periods),
-                         [b for _, rows in grp for b in rows]))
+            # positions in increasing loop order: a group covering every row of the batch
+            # gets the stacked states as they are (run_lockstep passes them unpermuted)
+            pairs = sorted((b, ci) for ci, rows in grp for b in rows)
+            laws.append((c, c.group_law([ci for _, ci in pairs], times, periods),
+                         [b for b, _ in pairs]))
     return laws
