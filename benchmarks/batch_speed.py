@@ -4,8 +4,10 @@ Every figure is a ratio to one ``pinocchio.aba`` call on the same robot, measure
 same run (the machine is shared; the load average is printed and stored):
 
 * ``interval``: CPU time of one 1 ms control interval of a single run (simulate with the
-  default DOPRI5, with ``method="RK4", rtol=1e-6``, or simulate_batch with B = 1) / aba
-  CPU time, the median of interleaved rounds — target ≤ 15 for the 7-joint chain, degree 3;
+  default DOPRI5, with ``method="RK4", rtol=1e-6``, with the numpy loop and
+  ``pinocchio.aba`` instead of the compiled interval of :mod:`fjr_pin.sim.kernels_n`, or
+  simulate_batch with B = 1) / aba CPU time, the median of interleaved rounds — target
+  ≤ 15 for the 7-joint chain, degree 3;
 * ``batch``: CPU time per loop-interval of a lockstep batch of B perturbed plants / aba;
 * ``monte_carlo``: 12 UR5 plants × 2 s on one core, monte_carlo vs 12 simulate() calls
   of the same controller (each with its own copy, as a campaign needs), CPU time, a first
@@ -18,7 +20,7 @@ same run (the machine is shared; the load average is printed and stored):
 Each run appends one JSON line to ``benchmarks/history.jsonl`` (commit, machine, load,
 aba calibration, rows).
 
-Run:  python benchmarks/batch_speed.py [--quick]
+Run:  python benchmarks/batch_speed.py [--quick] [--interval-only]
 """
 
 from __future__ import annotations
@@ -54,6 +56,18 @@ def _cpu(run: Any) -> tuple[float, Any]:
     return time.process_time() - t0 - res.timings.get("prepare", 0.0), res
 
 
+def _numpy_loop(run: Any) -> Any:
+    """``run()`` with simulate's compiled interval switched off (the numpy loop)."""
+    from fjr_pin.sim import kernels_n
+
+    saved = kernels_n.MIN_JOINTS
+    kernels_n.MIN_JOINTS = 10**9
+    try:
+        return run()
+    finally:
+        kernels_n.MIN_JOINTS = saved
+
+
 def interval_cost(label: str, robot: fp.FlexibleJointRobot, ref: fp.Reference,
                   t_final: float, rounds: int = 7, penalty: str = "auto") -> dict[str, Any]:
     """CPU time of one 1 ms interval / aba CPU time, median over ``rounds`` interleaved
@@ -67,6 +81,12 @@ def interval_cost(label: str, robot: fp.FlexibleJointRobot, ref: fp.Reference,
                                                   rtol=1e-6),
         "batch B=1 [aba]": lambda: simulate_batch(robot, ctrl, t_final)[0],
     }
+    try:  # an older fjr_pin has no compiled interval
+        import fjr_pin.sim.kernels_n  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        cases["numpy loop [aba]"] = lambda: _numpy_loop(lambda: simulate(robot, ctrl, t_final))
     try:  # an older fjr_pin (a "before" run) has no RK4
         cases["RK4, rtol 1e-6 [aba]"]()
     except ParameterError:
@@ -171,6 +191,7 @@ def memory_cost(samples: int) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="shorter runs")
+    p.add_argument("--interval-only", action="store_true", help="only the interval rows")
     a = p.parse_args(argv)
     T = 1.0 if a.quick else 4.0
     spong = fp.FlexibleJointRobot.from_urdf(URDF / "spong_1dof.urdf")
@@ -182,6 +203,12 @@ def main(argv: list[str] | None = None) -> None:
         interval_cost("7-joint chain", chain, fp.Sinusoid(0.3, 2.0), T, penalty="paper"),
         interval_cost("spong_1dof", spong, fp.Sinusoid(1.0, 5.0), T),
     ]
+    if a.interval_only:
+        print(f"machine: {machine()}")
+        print(table(rows, [(k, k) for k in rows[0]]))
+        append_history("batch_speed", rows,
+                       calibration={r["case"]: r["aba_us"] for r in rows})
+        return
     batch_rows = [batch_cost("spong_1dof", spong, fp.Sinusoid(1.0, 5.0), T / 2, 16)]
     mc_rows = [campaign_cost(2.0, 12)]
     mem_rows = [memory_cost(s) for s in (5_000, 20_000)]

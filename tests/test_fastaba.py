@@ -149,6 +149,7 @@ def test_unsupported_joints_are_declined(joint: Any, why: str) -> None:
 
 @pytest.fixture(scope="module")
 def chain_run() -> tuple[fp.FlexibleJointRobot, HinfTrackingController]:
+    assert kernels_n.compiled_interval() is not None  # numba loaded: short runs use it
     chain = fp.FlexibleJointRobot.planar_chain(7, stiffness=100.0, motor_inertia=0.1)
     ctrl = HinfTrackingController(chain, fp.Sinusoid(0.3, 2.0), degree=3, progress=False,
                                   penalty="paper")

@@ -54,7 +54,7 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 __all__ = ["MIN_JOINTS", "MIN_WORK", "CompiledInterval", "FastABA", "aba_reference", "compiled_aba",
-           "compiled_interval", "interval_reference", "spong_rhs"]
+           "compiled_interval", "interval_packed", "interval_reference", "spong_rhs"]
 
 #: the compiled interval is used from this many joints on
 MIN_JOINTS = 2
@@ -381,9 +381,52 @@ def interval_reference(KY: FloatArray, bias: FloatArray, t0: float, t1: float,
     return code
 
 
+#: segments of the packed float array of :func:`interval_packed`, in order
+_SEGMENTS = ("st", "C", "rt", "at", "ctl", "P", "placement", "axis", "inertia", "armature",
+             "gravity", "W", "IA", "Z")
+#: the packed int array: n, S, row length of KY, the segments' offsets (and the end),
+#: parents, kinds
+_I_OFFSETS = 3
+
+
+def interval_packed(KY: FloatArray, bias: FloatArray, u: FloatArray, t0: float, t1: float,
+                    F: FloatArray, I: IntArray) -> int:  # pragma: no cover - compiled
+    """Hold ``u`` (n,) from t0 to t1: :func:`interval_reference` on packed arguments.
+
+    ``F`` holds :data:`_SEGMENTS` back to back and ``I`` their layout
+    (:meth:`CompiledInterval.pack`): seven arguments instead of twenty, since each array a
+    compiled function receives from Python costs ≈ 0.2 µs to unpack.  First the FSAL stage
+    ``KY[1]`` and the bias row are moved to the new input: θ̈ changes by J⁻¹(u − u_prev)
+    (u enters θ̈ only, linearly).
+    """
+    n, S, m = I[0], I[1], I[2]
+    o = I[_I_OFFSETS:]
+    st = F[o[0]:o[1]]
+    C = F[o[1]:o[2]].reshape((S, S + 1))
+    rt, at, ctl = F[o[2]:o[3]], F[o[3]:o[4]], F[o[4]:o[5]]
+    P = F[o[5]:o[6]].reshape((4, n))
+    pl = F[o[6]:o[7]].reshape((n, 12))
+    ax = F[o[7]:o[8]].reshape((n, 3))
+    inn = F[o[8]:o[9]].reshape((n, 13))
+    arm, grav = F[o[9]:o[10]], F[o[10]:o[11]]
+    W = F[o[11]:o[12]].reshape((n, WORK_COLUMNS))
+    IA = F[o[12]:o[13]].reshape((n, 6, 6))
+    Z = F[o[13]:o[14]].reshape((2, m))
+    k0 = _I_OFFSETS + len(_SEGMENTS) + 1
+    arts = (I[k0:k0 + n], I[k0 + n:k0 + 2 * n], pl, ax, inn, arm, grav)
+    n3 = 3 * n
+    for i in range(n):
+        b = P[1, i] * u[i]
+        KY[1, n3 + i] += b - bias[n3 + i]
+        bias[n3 + i] = b
+    code: int = _interval_impl(KY, bias, t0, t1, st, C, rt, at, ctl, P, arts, W, IA, Z)
+    return code
+
+
 #: what the functions above call: the Python versions, or (once compiled) the compiled ones
 _aba_impl: Any = aba_reference
 _rhs_impl: Any = spong_rhs
+_interval_impl: Any = interval_reference
 
 
 def compiled_aba() -> Callable[..., None] | None:
@@ -392,29 +435,30 @@ def compiled_aba() -> Callable[..., None] | None:
 
 
 def compiled_interval() -> Callable[..., int] | None:
-    """:func:`interval_reference` compiled (once; cached on disk), or None without numba.
+    """:func:`interval_packed` compiled (once; cached on disk), or None without numba.
 
-    The compiled ABA and :func:`spong_rhs` are compiled first and bound to ``_aba_impl`` /
-    ``_rhs_impl``, so the compiled caller calls them compiled (numpy's error model; the
-    right-hand side and the step control in strict IEEE order as :mod:`fjr_pin.sim.kernels`,
-    the ABA with :data:`~fjr_pin.hinf.fastpoly.FASTMATH`: sums may be reassociated, at
-    rounding level).
+    The compiled ABA, :func:`spong_rhs` and :func:`interval_reference` are compiled first
+    and bound to ``_aba_impl``, ``_rhs_impl``, ``_interval_impl``, so the compiled caller
+    calls them compiled (numpy's error model; the right-hand side and the step control in
+    strict IEEE order as :mod:`fjr_pin.sim.kernels`, the ABA with
+    :data:`~fjr_pin.hinf.fastpoly.FASTMATH`: sums may be reassociated, at rounding level).
     """
-    global _aba_impl, _rhs_impl
+    global _aba_impl, _rhs_impl, _interval_impl
     aba = compiled_aba()
     if aba is None:  # pragma: no cover - numba is a dependency
         return None
     _aba_impl = aba
     _rhs_impl = jit(spong_rhs, fastmath=False, error_model="numpy")
-    return jit(interval_reference, fastmath=False, error_model="numpy")
+    _interval_impl = jit(interval_reference, fastmath=False, error_model="numpy")
+    return jit(interval_packed, fastmath=False, error_model="numpy")
 
 
 class CompiledInterval:
     """The compiled interval of one :func:`fjr_pin.simulate` run (see the module docstring).
 
-    ``__call__(t0, t1)`` integrates ``KY[0]`` (the loop's state buffer) to t1 and returns
-    the end code; :meth:`failure` turns a code into simulate's (status, time, message
-    keywords); :meth:`counts` gives (steps, rejected, trials) so far.
+    ``__call__(u, t0, t1)`` holds ``u`` and integrates ``KY[0]`` (the loop's state buffer)
+    to t1 and returns the end code; :meth:`failure` turns a code into simulate's (status,
+    time, message keywords); :meth:`counts` gives (steps, rejected, trials) so far.
     """
 
     _STATUS = {MAX_STEPS: "max_steps", DIVERGED: "diverged", UNDERFLOW: "step_underflow",
@@ -426,18 +470,37 @@ class CompiledInterval:
                  hs: float) -> None:
         from fjr_pin.sim.integrators import FAC_MAX, FAC_MIN, SAFETY
 
-        nx = 4 * plant.n
-        P = np.array([np.broadcast_to(a, (plant.n,)) for a in (plant.K, plant.Jinv, plant.Dl,
-                                                               plant.Dm)], dtype=float)
+        n = plant.n
+        nx = 4 * n
+        arts = fast.arts
+        parts = {
+            "st": np.array([hs, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]), "C": coef,
+            "rt": np.broadcast_to(rtol, (nx,)), "at": np.broadcast_to(atol, (nx,)),
+            "ctl": np.array([*control, SAFETY, FAC_MIN, FAC_MAX], dtype=float),
+            "P": np.array([np.broadcast_to(a, (n,)) for a in (plant.K, plant.Jinv, plant.Dl,
+                                                              plant.Dm)], dtype=float),
+            "placement": arts.placement, "axis": arts.axis, "inertia": arts.inertia,
+            "armature": arts.armature, "gravity": arts.gravity,
+            "W": np.zeros((n, WORK_COLUMNS)), "IA": np.zeros((n, 6, 6)),
+            "Z": np.zeros((2, KY.shape[1])),
+        }
+        self.F, self.I, views = self.pack([parts[k] for k in _SEGMENTS], n, coef.shape[0],
+                                          KY.shape[1], arts)
+        self.st, self.thr = views[0], float(control[2])
         self.cap, self.rtol = int(control[3]), rtol
-        self.st = np.array([hs, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-        rt = np.ascontiguousarray(np.broadcast_to(rtol, (nx,)), dtype=float)
-        at = np.ascontiguousarray(np.broadcast_to(atol, (nx,)), dtype=float)
-        ctl = np.array([*control, SAFETY, FAC_MIN, FAC_MAX], dtype=float)
-        self.fn = fn
-        self.args = (self.st, coef, rt, at, ctl, P, fast.args, fast.work, fast.inertia_work,
-                     np.zeros((2, KY.shape[1])))
-        self.KY, self.bias = KY, bias
+        self.fn, self.KY, self.bias = fn, KY, bias
+
+    @staticmethod
+    def pack(parts: list[Any], n: int, S: int, m: int, arts: Articulated
+             ) -> tuple[FloatArray, IntArray, list[FloatArray]]:
+        """``F`` (the parts back to back), ``I`` (n, S, m, offsets, parents, kinds), views."""
+        sizes = [int(np.size(p)) for p in parts]
+        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        F = np.zeros(int(offsets[-1]))
+        for p, a, b in zip(parts, offsets[:-1], offsets[1:], strict=True):
+            F[a:b] = np.ravel(p)
+        I = np.concatenate([[n, S, m], offsets, arts.parent, arts.kind]).astype(np.int64)
+        return F, I, [F[a:b] for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
 
     @classmethod
     def make(cls, plant: Plant, KY: FloatArray, bias: FloatArray,
@@ -460,9 +523,9 @@ class CompiledInterval:
             return None
         return cls(fn, fast, plant, KY, bias, coef, control, rtol, atol, hs)
 
-    def __call__(self, t0: float, t1: float) -> int:
-        """Integrate the state from t0 to t1; 0 or the end code."""
-        return int(self.fn(self.KY, self.bias, t0, t1, *self.args))
+    def __call__(self, u: FloatArray, t0: float, t1: float) -> int:
+        """Hold ``u`` (n,) and integrate the state from t0 to t1; 0 or the end code."""
+        return int(self.fn(self.KY, self.bias, u, t0, t1, self.F, self.I))
 
     def counts(self) -> tuple[int, int, int]:
         """(accepted steps, rejected steps, trial steps) of the run so far."""
@@ -474,7 +537,7 @@ class CompiledInterval:
         st = self.st
         kw: dict[str, Any] = (
             {"cap": self.cap, "rtol": self.rtol} if code == MAX_STEPS else
-            {"amax": float(st[5]), "thr": float(self.args[4][2])} if code == DIVERGED else
+            {"amax": float(st[5]), "thr": self.thr} if code == DIVERGED else
             {"hs": float(st[5]), "en": float(st[6])} if code in (UNDERFLOW, NONFINITE) else
             {})
         return self._STATUS[code], float(st[4]), kw

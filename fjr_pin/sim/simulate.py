@@ -419,7 +419,9 @@ def _run_sampled(
             else:
                 record(t0, y_x, u, w_at(t0, wh))
         # ---- first stage: FSAL, corrected for the torque jump (u enters θ̈ as J⁻¹u)
-        if have_k0 and not worst:
+        if have_k0 and fast is not None:
+            pass  # the compiled interval moves k_1 and the bias row to the new input
+        elif have_k0 and not worst:
             kf -= brow_m
             if dist_fn is None:
                 np.multiply(u, Jinv, out=brow_m)
@@ -442,7 +444,7 @@ def _run_sampled(
             hs = hold.h_next
             t_fail = None if status == "completed" else hold.t
         # ---- adaptive steps from t0 to exactly t1 (pairs with one error estimate)
-        if fast is not None and (code := fast(t0, t1)):
+        if fast is not None and (code := fast(u, t0, t1)):
             status, t_fail, kw = fast.failure(code)
             if status == "controller_error":  # as the numpy loop's check below
                 kw = {"u": u}
