@@ -233,7 +233,7 @@ def test_the_numpy_loop_is_kept(case: str, monkeypatch: pytest.MonkeyPatch) -> N
 def test_a_short_run_without_numba_loaded_keeps_the_numpy_loop(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """In a process that has not imported numba, the kernel is made only for a run of at
-    least MIN_WORK joint-intervals (numba's start would not be repaid by a short one)."""
+    least MIN_WORK hold intervals (numba's start would not be repaid by a short one)."""
     robot = fp.FlexibleJointRobot.planar_chain(3)
     plant = Plant(robot)
     KY = np.zeros((8, 13))
@@ -242,5 +242,5 @@ def test_a_short_run_without_numba_loaded_keeps_the_numpy_loop(
     args = (plant, KY, plant.LTa[12], METHODS["DOPRI5"].coefficient_table(), True, True)
     rest = ((1.0, 1e-15, 1e3, 10**6, -0.2), 1e-8, 1e-10, 1e-3)
     monkeypatch.delitem(sys.modules, "numba")
-    assert CompiledInterval.make(*args, kernels_n.MIN_WORK // 3 - 1, *rest) is None
-    assert CompiledInterval.make(*args, kernels_n.MIN_WORK // 3 + 1, *rest) is not None
+    assert CompiledInterval.make(*args, kernels_n.MIN_WORK - 1, *rest) is None
+    assert CompiledInterval.make(*args, kernels_n.MIN_WORK, *rest) is not None

@@ -171,16 +171,20 @@ def _stacked_law(ctrl: HinfTrackingController, law: SampledLaw, times: NDArray[n
     """``law`` of a one-design ``ctrl`` with batches of two or more rows in one pass.
 
     ``U = u*_hold[k] + α(X − x*(t_k))`` by :meth:`HinfDesign.feedback_rows` (no per-call
-    validation or blending); a single row keeps ``law`` (the one-state path).  Like every
-    law of the controller it takes (and ignores) the loops' positions of a batch.
+    validation or blending); a single row is ``u*_hold[k] + α(x − x*(t_k))`` by
+    :meth:`HinfDesign.feedback` (the one-state path of ``law``, without its calls through
+    the controller's blending: one design).  Like every law of the controller it takes
+    (and ignores) the loops' positions of a batch.
     """
     design = ctrl.designs[0]
     xs, ff = ctrl.sample_arrays(np.asarray(times, dtype=float), periods)
-    rows = design.feedback_rows
+    rows, one = design.feedback_rows, design.feedback
+    del law  # the one-design law, evaluated here without its indirections
 
     def stacked(k: int, X: NDArray[np.float64], pos: Any = None) -> NDArray[np.float64]:
         if X.shape[0] == 1:
-            return law(k, X)
+            u: NDArray[np.float64] = ff[k] + one(X[0] - xs[k])
+            return u
         out: NDArray[np.float64] = ff[k] + rows(X - xs[k])
         return out
 

@@ -28,8 +28,9 @@ loop with ``pinocchio.aba`` — when the plant has fewer than :data:`MIN_JOINTS`
 one-joint loop is cheap either way, and a 1-DOF job should not import numba for it), when
 the integrator is DOP853 or a disturbance is a function of time or the worst case (their
 stages are not in the kernel), for a short run in a process without numba yet
-(:data:`MIN_WORK`), when numba is missing, and when the model is not supported
-by :mod:`fjr_pin.robot.fastaba` (continuous, spherical, free-flyer or mimic joints…).
+(:data:`MIN_WORK`: a 1-DOF or 2-DOF job with small polynomials never imports it), when
+numba is missing, and when the model is not supported by :mod:`fjr_pin.robot.fastaba`
+(continuous, spherical, free-flyer or mimic joints…).
 Compiled once per install (``cache=True``; about 6 s of CPU the first time, then a cached
 load).  The ABA, the right-hand side and the interval are in this one module because
 numba's on-disk cache of a function is invalidated by changes to its own file only.
@@ -53,16 +54,17 @@ from fjr_pin.sim.plant import Plant
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-__all__ = ["MIN_JOINTS", "MIN_WORK", "CompiledInterval", "FastABA", "aba_reference", "compiled_aba",
-           "compiled_interval", "interval_packed", "interval_reference", "spong_rhs"]
+__all__ = ["MIN_JOINTS", "MIN_WORK", "CompiledInterval", "FastABA", "aba_reference",
+           "compiled_aba", "compiled_interval", "interval_packed", "interval_reference",
+           "spong_rhs"]
 
 #: the compiled interval is used from this many joints on
 MIN_JOINTS = 2
-#: ... and, in a process that has not imported numba yet, from this many joint-intervals
-#: (n × intervals) on: numba's start (≈ 1 s of CPU: import and LLVM set-up) is then repaid
-#: by the ≈ 4 µs saved per joint-interval; once numba is loaded (e.g. by a large
-#: controller's compiled feedback) loading the cached kernel costs ≈ 0.05 s
-MIN_WORK = 200_000
+#: ... and, if numba is not loaded once the first input is computed (a large controller's
+#: compiled feedback loads it), from this many hold intervals on: numba's start (≈ 1 s of
+#: CPU: import and LLVM set-up) is then repaid by the ≥ 50 µs saved per interval; with
+#: numba loaded, loading the cached kernel costs ≈ 0.05 s
+MIN_WORK = 20_000
 #: end codes of :func:`interval_reference` (0: the plant reached t1)
 MAX_STEPS, DIVERGED, UNDERFLOW, NONFINITE, BAD_INPUT = 1, 2, 3, 4, 5
 #: largest |q̈ − pinocchio.aba|/(1 + |q̈|) FastABA.make accepts at its check states
@@ -511,11 +513,12 @@ class CompiledInterval:
 
         ``inline``: the pair has one error estimate (DOPRI5, RK4); ``plain``: no
         disturbance function and no worst case; ``n_int`` hold intervals (see
-        :data:`MIN_WORK`); ``control`` = (hmax, hmin, thr, cap, expo).
+        :data:`MIN_WORK`; :func:`fjr_pin.simulate` asks after the first input);
+        ``control`` = (hmax, hmin, thr, cap, expo).
         """
         if plant.n < MIN_JOINTS or not inline or not plain:
             return None
-        if "numba" not in sys.modules and n_int * plant.n < MIN_WORK:
+        if "numba" not in sys.modules and n_int < MIN_WORK:
             return None
         fast = FastABA.make(plant.model)
         fn = None if fast is None else compiled_interval()

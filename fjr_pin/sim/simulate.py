@@ -355,9 +355,7 @@ def _run_sampled(
     wh: FloatArray | None = None
     have_k0 = False
     hs = min(h, hmax)
-    # the compiled interval (multi-joint plants, no disturbance function; else None)
-    fast = CompiledInterval.make(plant, KY, LTa[nx], ABIG, inline, dist_fn is None and not worst,
-                                 n_int, (hmax, hmin, thr, steps_cap, expo), rtol, atol, hs)
+    fast: CompiledInterval | None = None  # made after the first input (kernels_n.MIN_WORK)
     n_steps = n_rej = trials = 0
     status, message, t_fail = "completed", "", None
     t_ctrl = 0.0
@@ -410,6 +408,10 @@ def _run_sampled(
             status, t_fail = "controller_error", t0
             message = failure_message(status, t0, u=u)
             break
+        if k == 0:  # the compiled interval (multi-joint, no disturbance function) or None
+            fast = CompiledInterval.make(plant, KY, LTa[nx], ABIG, inline, dist_fn is None and
+                                         not worst, n_int, (hmax, hmin, thr, steps_cap, expo),
+                                         rtol, atol, hs)
         if k % m == 0:
             if wh is None and dist_fn is None:  # the usual case, inlined
                 T[n_rec] = t0
