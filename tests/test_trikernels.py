@@ -146,3 +146,19 @@ def test_substitute_homogeneous_gathers_and_chunks_agree(monkeypatch, n, n2, k, 
     mono_x = bas.monomials(y @ U.T, k)[k]
     np.testing.assert_allclose(mono_y @ results[1], mono_x @ c[:, 0], rtol=1e-12,
                                atol=1e-12 * np.max(np.abs(mono_x @ c[:, 0])))
+
+
+def test_level_solve_blocks_agree_with_numpy(monkeypatch):
+    """The blocked compiled level solve (far/near split of the sums) equals the numpy
+    level-by-level solve for blocks of 1, 3, 8 and more levels than there are."""
+    n, k = 7, 4
+    S = SchurCoordinates(with_complex_pairs(n, seed=5))
+    r = np.random.default_rng(2).normal(size=basis(n).size(k)) + 0j
+    kernels(monkeypatch, False)
+    ref = solve_triangular_operator(n, k, S.T, r)
+    kernels(monkeypatch, True)
+    for block in (1, 3, 8, 100):
+        monkeypatch.setattr(schur, "LEVEL_BLOCK", block)
+        got = solve_triangular_operator(n, k, S.T, r)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)),
+                                   err_msg=f"block {block}")

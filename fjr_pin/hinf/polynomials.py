@@ -228,7 +228,7 @@ def substitute_homogeneous(n: int, k: int, c: NDArray[Any], u: NDArray[Any]) -> 
     s = (c * _factorials(bx, k)[:, None]).astype(dtype, copy=False)[None]  # (1, N_k, f)
     mins = np.array([n2 - 1])
     for d in range(k - 1):
-        vm_t = _varmul_t(bx, k - d - 1)  # (n, N_m): index of b' + e_i in degree m + 1
+        vm_t = bx.varmul_t(k - d - 1)  # (n, N_m): index of b' + e_i in degree m + 1
         nm = vm_t.shape[1]
         gather = (compiled("take_last") if flat == 1 and dtype == np.float64
                   and bx.size(k) >= KERNEL_MIN_UNKNOWNS else None)
@@ -269,12 +269,6 @@ SUBSTITUTE_CHUNK = 1 << 22
 def _factorials(bas: MonomialBasis, k: int) -> NDArray[np.float64]:
     """``α!`` of the degree-``k`` monomials (:meth:`MonomialBasis.factorials`, cached)."""
     return cast(NDArray[np.float64], bas.cached(("factorials", k), lambda: bas.factorials(k)))
-
-
-def _varmul_t(bas: MonomialBasis, m: int) -> IndexArray:
-    """``varmul(m)ᵀ``, contiguous ``(n, N_m)`` (cached): row ``i`` indexes ``β + e_i``."""
-    return cast(IndexArray, bas.cached(("varmul_t", m),
-                                       lambda: np.ascontiguousarray(bas.varmul(m).T)))
 
 
 def _sum_times_variables(n: int, k: int, rows: NDArray[Any]) -> NDArray[Any]:

@@ -30,7 +30,7 @@ from fjr_pin.hinf.polynomials import (
     basis,
     substitute_homogeneous,
 )
-from fjr_pin.hinf.trikernels import KERNEL_MIN_UNKNOWNS, compiled
+from fjr_pin.hinf.trikernels import KERNEL_MIN_UNKNOWNS, LEVEL_BLOCK, compiled
 
 FloatArray = NDArray[np.float64]
 
@@ -265,11 +265,13 @@ def solve_triangular_operator(n: int, k: int, T: NDArray[Any], r: NDArray[Any]) 
         order_b, starts_b = bas.levels(k)
         order_g, starts_g = bas.levels(k - 1)
         v = np.empty(bas.size(k), dtype=np.complex128)
-        kernel(bas.multisets(k)[order_b], starts_b, starts_g, _beta_positions(bas, k),
+        lam_g = (eigenvalue_sums(bas, k - 1, np.diag(T))[order_g] if k > 1
+                 else np.zeros(1)).astype(np.complex128)
+        kernel(lam_g, starts_b, starts_g, _beta_positions(bas, k),
                bas.exponents(k - 1)[order_g], np.ascontiguousarray(Tt.real),
                np.ascontiguousarray(Tt.imag), np.diag(T).astype(np.complex128),
-               np.asarray(r, dtype=np.complex128)[order_b], np.zeros((bas.size(k - 1), n)),
-               np.zeros((bas.size(k - 1), n)), v)
+               np.asarray(r, dtype=np.complex128)[order_b], np.zeros((n, bas.size(k - 1))),
+               np.zeros((n, bas.size(k - 1))), v, LEVEL_BLOCK)
         out = np.empty_like(v)
         out[order_b] = v
         return out if np.iscomplexobj(T) or np.iscomplexobj(r) else out.real.copy()

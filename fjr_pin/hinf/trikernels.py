@@ -13,9 +13,11 @@ numba and the reference the tests compare these kernels with.
   to its target :math:`\beta = \gamma + e_j` of level ``ℓ`` (a small, cache-resident
   block).  After the level is solved, the same window of rows receives
   :math:`G[\gamma, j] = (\gamma_j+1) v_{\gamma+e_j}` (one column per source level, rows
-  in sequence).  No pair buffers and no scatter tables.  Work :math:`\approx N_k\,k\,n/2`
-  complex multiply-adds; ``G`` is stored as separate real and imaginary parts (the dot
-  products vectorise).
+  in sequence).  No pair buffers and no scatter tables.  ``G`` is stored transposed and
+  the levels are solved in blocks of :data:`LEVEL_BLOCK` (:func:`level_solve`), so
+  each column segment of ``G`` is read once per block, not once per level.  Work
+  :math:`\approx N_k\,k\,n/2` complex multiply-adds; ``G`` is stored as separate real and
+  imaginary parts (the loops over rows vectorise).
 * :func:`pair_transform` — the change of variables :math:`z\mapsto p(Qz)` for a
   block-diagonal ``Q`` of 2 × 2 blocks on the pairs ``(a, a+1)``: for each pair (in turn:
   the per-pair maps commute only as a whole), every group of monomials that differ only in
@@ -37,8 +39,8 @@ from numpy.typing import NDArray
 from fjr_pin.hinf.fastpoly import jit
 
 __all__ = [
-    "KERNEL_MIN_UNKNOWNS", "compiled", "level_solve", "pair_groups", "pair_transform",
-    "take_last",
+    "KERNEL_MIN_UNKNOWNS", "LEVEL_BLOCK", "compiled", "level_solve", "pair_groups",
+    "pair_transform", "take_last",
 ]
 
 #: Degrees with fewer monomials than this use the numpy paths.  The kernels' gain is mostly
@@ -48,65 +50,132 @@ __all__ = [
 KERNEL_MIN_UNKNOWNS = 1_000_000
 
 
-def level_solve(ms: NDArray[np.int64], starts_b: NDArray[np.int64],
+#: Target levels per block of :func:`level_solve` (8: 2.7 s instead of 4.4 s unblocked at
+#: n = 96, k = 4, measured; 4 and 16 within 10 %)
+LEVEL_BLOCK = 8
+
+
+def level_solve(lam_g: NDArray[np.complex128], starts_b: NDArray[np.int64],
                 starts_g: NDArray[np.int64], beta_pos: NDArray[np.int32],
                 mult: NDArray[np.int16], t_re: NDArray[np.float64],
                 t_im: NDArray[np.float64], lam: NDArray[np.complex128],
                 rhs: NDArray[np.complex128], g_re: NDArray[np.float64],
-                g_im: NDArray[np.float64], v: NDArray[np.complex128]) -> None:  # pragma: no cover
-    """Solve ``∇Ṽ·Ty = r̃`` in degree ``k`` (module docstring), everything in level order.
+                g_im: NDArray[np.float64], v: NDArray[np.complex128],
+                block: int) -> None:  # pragma: no cover - compiled
+    r"""Solve ``∇Ṽ·Ty = r̃`` in degree ``k`` (module docstring), everything in level order.
 
-    ``ms`` (N_k, k) multisets, ``rhs`` and the result ``v`` of degree ``k`` and
-    ``starts_b`` its level starts; ``starts_g`` the level starts of degree ``k − 1``;
+    ``rhs`` and the result ``v`` of degree ``k`` and ``starts_b`` its level starts;
+    ``starts_g`` the level starts of degree ``k − 1`` and ``lam_g`` its eigenvalue sums
+    ``γ·λ`` (the diagonal of degree ``k`` follows as ``β·λ = γ·λ + λ_j``);
     ``beta_pos[γ, j]`` the position of ``γ + e_j`` and ``mult[γ, j] = γ_j`` (``γ`` of
     degree ``k − 1``); ``t_re + i·t_im`` the transpose of ``T``, ``lam`` its diagonal;
-    ``g_re``/``g_im`` zeroed ``(N_{k−1}, n)`` work arrays.
+    ``g_re``/``g_im`` zeroed ``(n, N_{k−1})`` work arrays: the gradient array *transposed*,
+    so that the rows ``γ`` of one source level are contiguous in every column ``i`` (the
+    innermost loops run over them and vectorise).
+
+    The target levels are taken ``block`` at a time, ``[L, L + block)``.  For a source
+    level ``s`` the sums :math:`\sum_{i<j} G[\gamma, i]\,T_{ij}` of all ``j`` aiming into
+    the block split into the *far* terms ``i < L − s`` — entries filled before the block,
+    accumulated for all the block's ``j`` in one pass over the columns ``i`` (each column
+    segment read once per block instead of once per level) — and the *near* terms
+    ``L − s ≤ i < j``, at most ``block`` per sum, added level by level as the block is
+    solved.  Same sums as the unblocked recursion, in another order.
     """
-    k = ms.shape[1]
     n = t_re.shape[0]
+    n_lev_b = starts_b.shape[0] - 1
     n_lev_g = starts_g.shape[0] - 1
     width = 0
-    for lev in range(starts_b.shape[0] - 1):
-        width = max(width, starts_b[lev + 1] - starts_b[lev])
-    acc_re = np.empty(width)
-    acc_im = np.empty(width)
-    for lev in range(starts_b.shape[0] - 1):
-        b0 = starts_b[lev]
-        b1 = starts_b[lev + 1]
-        acc_re[: b1 - b0] = 0.0
-        acc_im[: b1 - b0] = 0.0
-        lo = max(0, lev - n + 1)
-        hi = min(lev - 1, n_lev_g - 1)
-        # the rows γ of the source levels lo … hi (contiguous), one j = lev − level(γ) each
-        for s_lev in range(lo, hi + 1):
-            j = lev - s_lev
-            tr = t_re[j]
-            ti = t_im[j]
-            for row in range(starts_g[s_lev], starts_g[s_lev + 1]):
-                gr = g_re[row]
-                gi = g_im[row]
-                s_re = 0.0
-                s_im = 0.0
-                for i in range(j):
-                    s_re += gr[i] * tr[i] - gi[i] * ti[i]
-                    s_im += gr[i] * ti[i] + gi[i] * tr[i]
-                tgt = beta_pos[row, j] - b0
-                acc_re[tgt] += s_re
-                acc_im[tgt] += s_im
-        for p in range(b0, b1):
-            m = ms[p]
-            d = 0j
-            for t in range(k):
-                d += lam[m[t]]
-            v[p] = (rhs[p] - complex(acc_re[p - b0], acc_im[p - b0])) / d
-        # G[γ, j] = (γ_j + 1) v[γ + e_j] for the pairs aiming at this level (also j = 0)
-        for s_lev in range(max(0, lev - n + 1), min(lev, n_lev_g - 1) + 1):
-            j = lev - s_lev
-            for row in range(starts_g[s_lev], starts_g[s_lev + 1]):
-                val = v[beta_pos[row, j]]
-                c = float(mult[row, j] + 1)
-                g_re[row, j] = c * val.real
-                g_im[row, j] = c * val.imag
+    for lev in range(0, n_lev_b, block):
+        width = max(width, starts_b[min(lev + block, n_lev_b)] - starts_b[lev])
+    wg = 0
+    for lev in range(n_lev_g):
+        wg = max(wg, starts_g[lev + 1] - starts_g[lev])
+    acc_re = np.zeros(width)
+    acc_im = np.zeros(width)
+    diag = np.empty(width, dtype=np.complex128)
+    fb_re = np.empty((block, wg))
+    fb_im = np.empty((block, wg))
+    for L in range(0, n_lev_b, block):
+        L1 = min(L + block, n_lev_b)
+        a0 = starts_b[L]
+        # far terms: i < L − s (entries of G filled before this block), all j of the block
+        for s_lev in range(max(0, L - n + 1), min(L, n_lev_g)):
+            j_lo = L - s_lev
+            j_hi = min(n - 1, L1 - 1 - s_lev)
+            if j_hi < j_lo:
+                continue
+            nb = j_hi - j_lo + 1
+            r0 = starts_g[s_lev]
+            r1 = starts_g[s_lev + 1]
+            m = r1 - r0
+            fr = fb_re[:nb, :m]
+            fi = fb_im[:nb, :m]
+            fr[:, :] = 0.0
+            fi[:, :] = 0.0
+            for i in range(j_lo):
+                gr = g_re[i, r0:r1]
+                gi = g_im[i, r0:r1]
+                for jj in range(nb):
+                    cr = t_re[j_lo + jj, i]
+                    ci = t_im[j_lo + jj, i]
+                    br = fr[jj]
+                    bi = fi[jj]
+                    for q in range(m):
+                        br[q] += cr * gr[q] - ci * gi[q]
+                        bi[q] += cr * gi[q] + ci * gr[q]
+            for jj in range(nb):
+                j = j_lo + jj
+                br = fr[jj]
+                bi = fi[jj]
+                for q in range(m):
+                    tgt = beta_pos[r0 + q, j] - a0
+                    acc_re[tgt] += br[q]
+                    acc_im[tgt] += bi[q]
+        for lev in range(L, L1):
+            # near terms L − s ≤ i < j of the sources of this level
+            for s_lev in range(max(0, lev - n + 1), min(lev - 1, n_lev_g - 1) + 1):
+                j = lev - s_lev
+                i0 = max(0, L - s_lev)
+                if i0 >= j:
+                    continue
+                r0 = starts_g[s_lev]
+                r1 = starts_g[s_lev + 1]
+                m = r1 - r0
+                br = fb_re[0, :m]
+                bi = fb_im[0, :m]
+                br[:] = 0.0
+                bi[:] = 0.0
+                for i in range(i0, j):
+                    cr = t_re[j, i]
+                    ci = t_im[j, i]
+                    gr = g_re[i, r0:r1]
+                    gi = g_im[i, r0:r1]
+                    for q in range(m):
+                        br[q] += cr * gr[q] - ci * gi[q]
+                        bi[q] += cr * gi[q] + ci * gr[q]
+                for q in range(m):
+                    tgt = beta_pos[r0 + q, j] - a0
+                    acc_re[tgt] += br[q]
+                    acc_im[tgt] += bi[q]
+            b0 = starts_b[lev]
+            for s_lev in range(max(0, lev - n + 1), min(lev, n_lev_g - 1) + 1):
+                j = lev - s_lev
+                for row in range(starts_g[s_lev], starts_g[s_lev + 1]):
+                    diag[beta_pos[row, j] - b0] = lam_g[row] + lam[j]
+            for p in range(b0, starts_b[lev + 1]):
+                v[p] = (rhs[p] - complex(acc_re[p - a0], acc_im[p - a0])) / diag[p - b0]
+                acc_re[p - a0] = 0.0
+                acc_im[p - a0] = 0.0
+            # G[γ, j] = (γ_j + 1) v[γ + e_j] for the pairs aiming at this level (also j = 0)
+            for s_lev in range(max(0, lev - n + 1), min(lev, n_lev_g - 1) + 1):
+                j = lev - s_lev
+                gr = g_re[j]
+                gi = g_im[j]
+                for row in range(starts_g[s_lev], starts_g[s_lev + 1]):
+                    val = v[beta_pos[row, j]]
+                    c = float(mult[row, j] + 1)
+                    gr[row] = c * val.real
+                    gi[row] = c * val.imag
 
 
 def pair_groups(ms: NDArray[np.int64], pair_of: NDArray[np.int64], firsts: NDArray[np.int64],
