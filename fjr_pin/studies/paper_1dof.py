@@ -66,6 +66,13 @@ class _Study:
     small: dict[str, SimulationResult] = field(default_factory=dict)
     #: the paper's weighted degree-3 design and its run (filled by Table II, if it builds)
     weighted: tuple[HinfTrackingController, SimulationResult] | None = None
+    #: the designs of Tables II and the weights section (a design that fails: its error)
+    built2: dict[Any, HinfTrackingController | FjrPinError] = field(default_factory=dict)
+    #: the runs of the sections that run T seconds without a torque limit, by section
+    ran: dict[str, list[SimulationResult]] = field(default_factory=dict)
+    #: section 7: its plants and its (schedule, design) cases
+    schedule_plants: list[tuple[str, FlexibleJointRobot]] = field(default_factory=list)
+    schedule_cases: list[tuple[str, HinfTrackingController]] = field(default_factory=list)
 
     @property
     def T(self) -> float:
@@ -98,9 +105,9 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
     robot = load_robot("spong_1dof")
     st = _Study(robot, opt, Report(
         "Taghirad & Shaterian (2005) reproduced: the 1-DOF flexible-joint robot", out), out)
-    sections = [("table1", _table1), ("figure6", _figure6), ("table2", _table2_and_weights),
-                ("robustness", _robustness), ("table3", _table3),
-                ("schedule", lambda s: _schedule_section(s.robot, s.opt, s.rep))]
+    sections = [("runs", _common_runs), ("table1", _table1), ("figure6", _figure6),
+                ("table2", _table2_and_weights), ("robustness", _robustness),
+                ("table3", _table3), ("schedule", _schedule_section)]
     for _, section in _progress(sections, label="paper-1dof", enabled=opt.progress):
         section(st)
     if opt.animation:
@@ -119,9 +126,30 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
     return st.rep.write(setup)
 
 
-def _table1(st: _Study) -> None:
-    """Table I: the linear and the nonlinear z = [x; u] designs, from x*(0) and a 0.1 rad error."""
-    robot, rep, out = st.robot, st.rep, st.out
+def _common_runs(st: _Study) -> None:
+    """Every run of Tables I, II, the weights, the robustness and the schedule sections.
+
+    They all run ``T`` seconds without a torque limit, so they are one lockstep batch (the
+    H∞ designs of one reference share one group law); ``st.ran[section]`` keeps each
+    section's results in the order of its runs.
+    """
+    plan = {"table1": _table1_runs(st), "table2": _table2_runs(st),
+            "robustness": _robustness_runs(st), "schedule": _schedule_runs(st)}
+    ran = iter(run_closed_loops([r for runs in plan.values() for r in runs], st.T))
+    st.ran = {name: [next(ran) for _ in runs] for name, runs in plan.items()}
+
+
+_Runs = list[tuple[FlexibleJointRobot, TrackingController, np.ndarray | None]]
+
+
+def _table1_starts(st: _Study) -> dict[str, np.ndarray]:
+    """The two starts of Table I: x*(0) and x*(0) + [0.1, 0, 0, 0]."""
+    return {"x0 = x*(0)": st.x_star0, "x0 = x*(0) + [0.1, 0, 0, 0]": st.x_star0 + st.e_small}
+
+
+def _table1_runs(st: _Study) -> _Runs:
+    """Build Table I's three designs; its runs (every design from both starts)."""
+    robot = st.robot
     st.ctrls.update({
         "linear H∞ (d=1)": HinfTrackingController(robot, st.ref5, penalty="paper", degree=1),
         "nonlinear H∞ (d=3)": HinfTrackingController(robot, st.ref5, penalty="paper",
@@ -129,10 +157,15 @@ def _table1(st: _Study) -> None:
         "nonlinear H∞ (d=5)": HinfTrackingController(robot, st.ref5, penalty="paper",
                                                      degree=5),
     })
-    gstar, x_star0 = st.gstar, st.x_star0
-    starts = {"x0 = x*(0)": x_star0, "x0 = x*(0) + [0.1, 0, 0, 0]": x_star0 + st.e_small}
-    pairs = list(itertools.product(starts.items(), st.ctrls.items()))
-    ran = run_closed_loops([(robot, c, x0) for (_, x0), (_, c) in pairs], st.T)
+    return [(robot, c, x0) for x0 in _table1_starts(st).values() for c in st.ctrls.values()]
+
+
+def _table1(st: _Study) -> None:
+    """Table I: the linear and the nonlinear z = [x; u] designs, from x*(0) and a 0.1 rad error."""
+    rep, out = st.rep, st.out
+    gstar = st.gstar
+    pairs = list(itertools.product(_table1_starts(st).items(), st.ctrls.items()))
+    ran = st.ran["table1"]
     rows = []
     for ((sname, _), (cname, _)), res in zip(pairs, ran, strict=True):
         rows.append(result_row(cname, res, [sname]))
@@ -256,23 +289,33 @@ def _built(make: Mapping[Any, Callable[[], _C]]) -> dict[Any, _C | FjrPinError]:
     return built
 
 
-def _table2_and_weights(st: _Study) -> None:
-    """Table II (the weighted penalty) and the nonlinear weighting of z1, run as one batch."""
-    robot, rep, out, T, ref5 = st.robot, st.rep, st.out, st.T, st.ref5
+_W4 = {"linear weight 5000x1": ["5000*q1", "100*dq1", "100*th1", "100*dth1"],
+       "nonlinear weight": ["5000*q1 + 12000*q1**2 + 15000*q1**3", "100*dq1", "100*th1",
+                            "100*dth1"]}
+
+
+def _table2_ok(st: _Study) -> dict[Any, HinfTrackingController]:
+    """The designs of Table II and the weights section that built."""
+    return {k: c for k, c in st.built2.items() if isinstance(c, HinfTrackingController)}
+
+
+def _table2_runs(st: _Study) -> _Runs:
+    """Build the weighted designs (Table II, weights); their runs from x*(0) + e_small."""
+    robot, ref5 = st.robot, st.ref5
     w2 = np.array([10000.0, 100.0, 100.0, 100.0])
-    lin_w = ["5000*q1", "100*dq1", "100*th1", "100*dth1"]
-    nl_w = ["5000*q1 + 12000*q1**2 + 15000*q1**3", "100*dq1", "100*th1", "100*dth1"]
-    w4 = {"linear weight 5000x1": lin_w, "nonlinear weight": nl_w}
-    built = _built({
+    st.built2 = _built({
         **{("t2", deg): partial(HinfTrackingController, robot, ref5, degree=deg,
                                 state_weight=w2**2) for deg in (1, 3)},
         **{("w", label): partial(HinfTrackingController, robot, ref5, degree=3, output=outp)
-           for label, outp in w4.items()},
+           for label, outp in _W4.items()},
     })
-    ok = {k: c for k, c in built.items() if isinstance(c, HinfTrackingController)}
-    x0 = st.x_star0 + st.e_small
-    ran = dict(zip(ok, run_closed_loops([(robot, c, x0) for c in ok.values()], T),
-                   strict=True))
+    return [(robot, c, st.x_star0 + st.e_small) for c in _table2_ok(st).values()]
+
+
+def _table2_and_weights(st: _Study) -> None:
+    """Table II (the weighted penalty) and the nonlinear weighting of z1."""
+    rep, out, built, w4 = st.rep, st.out, st.built2, _W4
+    ran = dict(zip(_table2_ok(st), st.ran["table2"], strict=True))
     rows2: list[list[Any]] = []
     res2: dict[int, tuple[HinfTrackingController, SimulationResult]] = {}
     for deg in (1, 3):
@@ -338,32 +381,54 @@ def _table2_and_weights(st: _Study) -> None:
         rep.claim("nonlinear weights lower the peak effort", None, "a design failed")
 
 
-def _robustness(st: _Study) -> None:
-    """±10 % corners and Monte Carlo plants for the default and the weighted design."""
-    robot, opt, rep, out, T = st.robot, st.opt, st.rep, st.out, st.T
-    keys = ("mass", "length", "stiffness", "motor_inertia")
-    corners = list(itertools.product((-1.0, 1.0), repeat=len(keys)))
-    if not opt.all_corners:
-        corners = [corners[0], corners[-1]]
+_KEYS5 = ("mass", "length", "stiffness", "motor_inertia")
+
+
+def _corners(st: _Study) -> list[tuple[float, ...]]:
+    """The sign combinations of the ±10 % corners (all, or the first and the last)."""
+    corners = list(itertools.product((-1.0, 1.0), repeat=len(_KEYS5)))
+    return corners if st.opt.all_corners else [corners[0], corners[-1]]
+
+
+def _plants5(st: _Study) -> list[tuple[str, FlexibleJointRobot]]:
+    """The perturbed plants of the robustness section: the corners, then Monte Carlo."""
+    robot, keys = st.robot, _KEYS5
     plants5 = [("corner " + " ".join(f"{k}{'+' if s_ > 0 else '−'}" for k, s_
                                      in zip(keys, signs, strict=True)),
                 robot.scaled({k: 1.0 + 0.1 * s_ for k, s_ in zip(keys, signs, strict=True)}))
-               for signs in corners]
-    plants5 += [(f"random (seed {1000 + i})", robot.perturbed(0.1, seed=1000 + i))
-                for i in range(opt.monte_carlo)]
-    designs5: list[tuple[str, HinfTrackingController, SimulationResult]] = [
-        ("paper's z = [x; u] (d=3)", st.ctrls["nonlinear H∞ (d=3)"],
-         st.small["nonlinear H∞ (d=3)"])]
-    if st.weighted is not None:
-        designs5.append(("paper's weighted z = [10⁴x1, 100x2, 100x3, 100x4, u] (d=3)",
-                         *st.weighted))
+               for signs in _corners(st)]
+    return plants5 + [(f"random (seed {1000 + i})", robot.perturbed(0.1, seed=1000 + i))
+                      for i in range(st.opt.monte_carlo)]
+
+
+def _designs5(st: _Study) -> list[tuple[str, HinfTrackingController]]:
+    """The designs of the robustness section: the paper's z = [x; u] and the weighted one."""
+    out = [("paper's z = [x; u] (d=3)", st.ctrls["nonlinear H∞ (d=3)"])]
+    weighted = st.built2.get(("t2", 3))
+    if isinstance(weighted, HinfTrackingController):
+        out.append(("paper's weighted z = [10⁴x1, 100x2, 100x3, 100x4, u] (d=3)", weighted))
+    return out
+
+
+def _robustness_runs(st: _Study) -> _Runs:
+    """Every robustness design on every perturbed plant, from x*(0) + e_small."""
     x0 = st.x_star0 + st.e_small
-    # every design on every plant: one lockstep batch
-    ran = iter(run_closed_loops([(plant, c5, x0) for _, c5, _ in designs5
-                                 for _, plant in plants5], T))
+    return [(plant, c5, x0) for _, c5 in _designs5(st) for _, plant in _plants5(st)]
+
+
+def _robustness(st: _Study) -> None:
+    """±10 % corners and Monte Carlo plants for the default and the weighted design."""
+    opt, rep, out = st.opt, st.rep, st.out
+    corners, plants5 = _corners(st), _plants5(st)
+    nominal_of = {"paper's z = [x; u] (d=3)": st.small["nonlinear H∞ (d=3)"]}
+    designs5 = [(label, c5, nominal_of[label] if label in nominal_of else
+                 st.weighted[1] if st.weighted is not None else None)
+                for label, c5 in _designs5(st)]
+    ran = iter(st.ran["robustness"])
     rows5: list[list[Any]] = []
     judged = {}
     for label, _, nominal in designs5:
+        assert nominal is not None  # the weighted design's run is Table II's
         runs5 = [(pname, next(ran)) for pname, _ in plants5]
         rows5.append([label, "nominal", nominal.success, *(nominal.metrics[k] for k in METRICS)])
         rows5 += [[label, pname, r.success, *(r.metrics[k] for k in METRICS)]
@@ -405,29 +470,47 @@ def _robustness(st: _Study) -> None:
 
 
 
-def _tuned_objective(spaces: Sequence[Any], robot: FlexibleJointRobot, ref: Sinusoid,
-                     plants: Sequence[FlexibleJointRobot], T: float,
-                     budget: float) -> Any:
+@dataclass
+class _TunedObjective:
     """The fair-tuning objective of several baseline families, over all their requests.
 
     For each request ``(i, gains)`` (family ``spaces[i]``): the median ‖e‖₂ over ``plants``
     at ``|u| ≤ budget`` (+∞ for a run that fails or a design that cannot be built).  Every
-    (request, plant) run of one round of the searches is one lockstep batch.
+    (request, plant) run of one round of the searches is one lockstep batch; the first
+    batch also runs ``extra`` (other runs at the same budget, results in
+    ``extra_results``).  The run of each request on ``plants[0]`` is kept in ``first``
+    (by family and gains), so the tuned law's run there need not be repeated.
     """
-    def objective(requests: Sequence[tuple[int, Mapping[str, float]]]) -> list[float]:
-        built = _built({j: partial(spaces[i].build, robot, ref, g, None)
+
+    spaces: Sequence[Any]
+    robot: FlexibleJointRobot
+    ref: Sinusoid
+    plants: Sequence[FlexibleJointRobot]
+    T: float
+    budget: float
+    extra: _Runs = field(default_factory=list)
+    extra_results: list[SimulationResult] = field(default_factory=list)
+    first: dict[tuple[int, tuple[tuple[str, float], ...]], SimulationResult] = field(
+        default_factory=dict)
+
+    def __call__(self, requests: Sequence[tuple[int, Mapping[str, float]]]) -> list[float]:
+        """One value per request (the median ‖e‖₂ over the plants)."""
+        spaces, plants = self.spaces, self.plants
+        built = _built({j: partial(spaces[i].build, self.robot, self.ref, g, None)
                         for j, (i, g) in enumerate(requests)})
         ok = {j: c for j, c in built.items() if not isinstance(c, FjrPinError)}
-        ran = iter(run_closed_loops([(p, c, None) for c in ok.values() for p in plants], T,
-                                    torque_limit=budget))
+        extra, self.extra = self.extra, []
+        ran = iter(run_closed_loops([(p, c, None) for c in ok.values() for p in plants]
+                                    + extra, self.T, torque_limit=self.budget))
         value = dict.fromkeys(range(len(requests)), math.inf)
         for j in ok:
-            e = [r.metrics["e_l2"] if r.success else math.inf
-                 for r in (next(ran) for _ in plants)]
-            value[j] = float(np.median(e))
+            runs = [next(ran) for _ in plants]
+            i, g = requests[j]
+            self.first[(i, tuple(sorted(g.items())))] = runs[0]
+            value[j] = float(np.median([r.metrics["e_l2"] if r.success else math.inf
+                                        for r in runs]))
+        self.extra_results += list(ran)
         return [value[j] for j in range(len(requests))]
-
-    return objective
 
 
 def _table3(st: _Study) -> None:
@@ -445,9 +528,6 @@ def _table3(st: _Study) -> None:
     }
     free = run_closed_loops([(robot, c, None) for c in hinf8.values()], T)
     budget = 1.5 * max(r.metrics["u_linf"] for r in free)
-    # same actuators for everybody: |u| ≤ budget
-    runs8 = dict(zip(hinf8, run_closed_loops([(robot, c, None) for c in hinf8.values()], T,
-                                             torque_limit=budget), strict=True))
     tune_plants = [robot] + [robot.perturbed(0.1, seed=s_) for s_ in range(opt.tuning_plants)]
     notes6: list[str] = []
     tracks: dict[str, bool] = {}
@@ -456,14 +536,27 @@ def _table3(st: _Study) -> None:
     # both searches together: one batch per round of their requests; speculate=True also
     # runs, with each sweep, the points a first widening would try (same search, fewer rounds)
     spaces = list(families.values())
+    # same actuators for everybody: |u| ≤ budget (the H∞ runs go with the first round)
+    objective = _TunedObjective(spaces, robot, ref8, tune_plants, T, budget,
+                                extra=[(robot, c, None) for c in hinf8.values()])
     searches = tune_gains_together(
-        _tuned_objective(spaces, robot, ref8, tune_plants, T, budget),
-        [sp.ranges for sp in spaces], points=opt.tuning_points, rounds=opt.tuning_rounds,
-        max_widen=2, starts=[sp.defaults for sp in spaces], speculate=True)
+        objective, [sp.ranges for sp in spaces], points=opt.tuning_points,
+        rounds=opt.tuning_rounds, max_widen=2, starts=[sp.defaults for sp in spaces],
+        speculate=True)
+    if objective.extra:  # no round ran (nothing to tune)
+        objective([])
+    runs8 = dict(zip(hinf8, objective.extra_results, strict=True))
     tuned: dict[str, Any] = dict(zip(families, searches, strict=True))
-    finals = run_closed_loops([(robot, sp.build(robot, ref8, tuned[name].gains, None), None)
-                               for name, sp in families.items()], T, torque_limit=budget)
+    # the tuned law's run on the nominal plant is the search's own (same plant, x0, budget)
+    finals = [objective.first.get((i, tuple(sorted(tuned[name].gains.items()))))
+              for i, name in enumerate(families)]
+    todo = [i for i, r in enumerate(finals) if r is None]
+    for i, r in zip(todo, run_closed_loops(
+            [(robot, spaces[i].build(robot, ref8, tuned[list(families)[i]].gains, None), None)
+             for i in todo], T, torque_limit=budget), strict=True):
+        finals[i] = r
     for name, r8 in zip(families, finals, strict=True):
+        assert r8 is not None
         search = tuned[name]
         runs8[name] = r8
         tracks[name] = bool(r8.success) and r8.metrics["e_linf_tail"] <= 0.1 * 1.0
@@ -508,18 +601,27 @@ def _table3(st: _Study) -> None:
               + f"; rule: ≤ ½ of every tracking composite law at |u| ≤ {budget:.4g} N·m")
 
 
-def _schedule_section(robot: FlexibleJointRobot, opt: StudyOptions, rep: Report) -> None:
-    """schedule="reference" vs "fixed" where the operating point moves a lot."""
+def _schedule_runs(st: _Study) -> _Runs:
+    """Build the fixed and the scheduled design of section 7; their runs on both plants."""
+    robot = st.robot
     ref = Sinusoid(1.0, 2.0, offset=1.2)  # 0.2 … 2.2 rad: through the horizontal
     e0 = np.array([0.2, 0.0, 0.0, 0.0])
+    st.schedule_plants = [("nominal", robot),
+                          ("perturbed (seed 7)", robot.perturbed(0.1, seed=7))]
+    st.schedule_cases = [(label, HinfTrackingController(robot, ref, penalty="paper",
+                                                        degree=3, schedule=label))
+                         for label in ("fixed", "reference")]
+    return [(plant, c, c.desired(0.0)[0] + e0) for _, c in st.schedule_cases
+            for _, plant in st.schedule_plants]
+
+
+def _schedule_section(st: _Study) -> None:
+    """schedule="reference" vs "fixed" where the operating point moves a lot."""
+    rep = st.rep
     rows = []
     out: dict[str, dict[str, float]] = {}
-    plants = (("nominal", robot), ("perturbed (seed 7)", robot.perturbed(0.1, seed=7)))
-    cases = [(label, HinfTrackingController(robot, ref, penalty="paper", degree=3,
-                                            schedule=label))
-             for label in ("fixed", "reference")]
-    ran = iter(run_closed_loops([(plant, c, c.desired(0.0)[0] + e0) for _, c in cases
-                                 for _, plant in plants], opt.t_final))
+    plants, cases = st.schedule_plants, st.schedule_cases
+    ran = iter(st.ran["schedule"])
     for label, c in cases:
         for plant_label, _ in plants:
             r = next(ran)
