@@ -59,11 +59,14 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-__all__ = ["PRISMATIC", "REVOLUTE", "WORK_COLUMNS", "Articulated", "articulated",
-           "unsupported_reason"]
+__all__ = ["ALONG_X", "ALONG_Y", "ALONG_Z", "PLACED_IDENTITY", "PRISMATIC", "REVOLUTE",
+           "WORK_COLUMNS", "Articulated", "articulated", "unsupported_reason"]
 
-#: joint kinds of :class:`Articulated`
+#: joint kinds of :class:`Articulated`: bit 0 the type, bits 1–2 the axis (0 unaligned,
+#: 1–3 along x, y, z of the joint frame), bit 3 set when the placement's rotation is 1
 REVOLUTE, PRISMATIC = 0, 1
+ALONG_X, ALONG_Y, ALONG_Z = 2, 4, 6
+PLACED_IDENTITY = 8
 _AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
 #: columns of the per-body work array: R (9), p (3), S (6), v (6), c (6), pA (6), U (6),
 #: D and u (2), a (6)
@@ -79,7 +82,9 @@ class Articulated:
     parent : (n,) int64
         Index of the parent body, −1 for the world.
     kind : (n,) int64
-        :data:`REVOLUTE` or :data:`PRISMATIC`.
+        :data:`REVOLUTE` or :data:`PRISMATIC`, plus :data:`ALONG_X` … :data:`ALONG_Z` for an
+        axis along a joint-frame axis and :data:`PLACED_IDENTITY` for a placement without
+        rotation (shortcuts of the kernel; the arrays below are complete either way).
     placement : (n, 12)
         Joint placement in the parent's joint frame: rotation (row-major, 9) then
         translation [m] (3).
@@ -156,8 +161,11 @@ def articulated(model: pin.Model) -> Articulated | None:
             axis[b] = np.asarray(j.extract().axis, dtype=float)
         else:
             axis[b] = _AXES[k[1]]
+            kind[b] += {"X": ALONG_X, "Y": ALONG_Y, "Z": ALONG_Z}[k[1]]
         axis[b] /= np.linalg.norm(axis[b])
         M = model.jointPlacements[b + 1]
+        if np.array_equal(np.asarray(M.rotation), np.eye(3)):
+            kind[b] += PLACED_IDENTITY
         placement[b, :9] = np.asarray(M.rotation).reshape(9)
         placement[b, 9:] = np.asarray(M.translation)
         Y = model.inertias[b + 1]

@@ -48,7 +48,13 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from fjr_pin.hinf.fastpoly import jit
-from fjr_pin.robot.fastaba import REVOLUTE, WORK_COLUMNS, Articulated, articulated
+from fjr_pin.robot.fastaba import (
+    PLACED_IDENTITY,
+    REVOLUTE,
+    WORK_COLUMNS,
+    Articulated,
+    articulated,
+)
 from fjr_pin.sim.plant import Plant
 
 FloatArray = NDArray[np.float64]
@@ -88,6 +94,7 @@ def aba_reference(q: FloatArray, v: FloatArray, tau: FloatArray, parent: IntArra
         par = parent[i]
         pl = placement[i]
         # pose of the joint's zero in the world: (Rp·R0, pp + Rp·p0)
+        kd = kind[i]
         if par < 0:
             b0, b1, b2, b3, b4, b5, b6, b7, b8 = (pl[0], pl[1], pl[2], pl[3], pl[4], pl[5],
                                                   pl[6], pl[7], pl[8])
@@ -97,47 +104,71 @@ def aba_reference(q: FloatArray, v: FloatArray, tau: FloatArray, parent: IntArra
             wp = W[par]
             r0, r1, r2, r3, r4, r5, r6, r7, r8 = (wp[0], wp[1], wp[2], wp[3], wp[4], wp[5],
                                                   wp[6], wp[7], wp[8])
-            b0 = r0 * pl[0] + r1 * pl[3] + r2 * pl[6]
-            b1 = r0 * pl[1] + r1 * pl[4] + r2 * pl[7]
-            b2 = r0 * pl[2] + r1 * pl[5] + r2 * pl[8]
-            b3 = r3 * pl[0] + r4 * pl[3] + r5 * pl[6]
-            b4 = r3 * pl[1] + r4 * pl[4] + r5 * pl[7]
-            b5 = r3 * pl[2] + r4 * pl[5] + r5 * pl[8]
-            b6 = r6 * pl[0] + r7 * pl[3] + r8 * pl[6]
-            b7 = r6 * pl[1] + r7 * pl[4] + r8 * pl[7]
-            b8 = r6 * pl[2] + r7 * pl[5] + r8 * pl[8]
+            if kd & PLACED_IDENTITY:
+                b0, b1, b2, b3, b4, b5, b6, b7, b8 = r0, r1, r2, r3, r4, r5, r6, r7, r8
+            else:
+                b0 = r0 * pl[0] + r1 * pl[3] + r2 * pl[6]
+                b1 = r0 * pl[1] + r1 * pl[4] + r2 * pl[7]
+                b2 = r0 * pl[2] + r1 * pl[5] + r2 * pl[8]
+                b3 = r3 * pl[0] + r4 * pl[3] + r5 * pl[6]
+                b4 = r3 * pl[1] + r4 * pl[4] + r5 * pl[7]
+                b5 = r3 * pl[2] + r4 * pl[5] + r5 * pl[8]
+                b6 = r6 * pl[0] + r7 * pl[3] + r8 * pl[6]
+                b7 = r6 * pl[1] + r7 * pl[4] + r8 * pl[7]
+                b8 = r6 * pl[2] + r7 * pl[5] + r8 * pl[8]
             px = wp[9] + r0 * pl[9] + r1 * pl[10] + r2 * pl[11]
             py = wp[10] + r3 * pl[9] + r4 * pl[10] + r5 * pl[11]
             pz = wp[11] + r6 * pl[9] + r7 * pl[10] + r8 * pl[11]
             vl0, vl1, vl2, vw0, vw1, vw2 = wp[18], wp[19], wp[20], wp[21], wp[22], wp[23]
+        # world axis a = Rb·e (X_J leaves the axis unchanged): a column of Rb if aligned
+        along = (kd >> 1) & 3
         e0, e1, e2 = axis[i, 0], axis[i, 1], axis[i, 2]
-        # world axis (X_J leaves the axis unchanged)
-        a0 = b0 * e0 + b1 * e1 + b2 * e2
-        a1 = b3 * e0 + b4 * e1 + b5 * e2
-        a2 = b6 * e0 + b7 * e1 + b8 * e2
+        if along == 1:
+            a0, a1, a2 = b0, b3, b6
+        elif along == 2:
+            a0, a1, a2 = b1, b4, b7
+        elif along == 3:
+            a0, a1, a2 = b2, b5, b8
+        else:
+            a0 = b0 * e0 + b1 * e1 + b2 * e2
+            a1 = b3 * e0 + b4 * e1 + b5 * e2
+            a2 = b6 * e0 + b7 * e1 + b8 * e2
         qi = q[i]
-        if kind[i] == REVOLUTE:
-            # R = Rb·(cos q·1 + sin q·[e]× + (1 − cos q)·e eᵀ) (Rodrigues), p = pb
+        if kd & 1 == REVOLUTE:
             cq, sq = math.cos(qi), math.sin(qi)
-            vq = 1.0 - cq
-            j0 = cq + vq * e0 * e0
-            j1 = vq * e0 * e1 - sq * e2
-            j2 = vq * e0 * e2 + sq * e1
-            j3 = vq * e0 * e1 + sq * e2
-            j4 = cq + vq * e1 * e1
-            j5 = vq * e1 * e2 - sq * e0
-            j6 = vq * e0 * e2 - sq * e1
-            j7 = vq * e1 * e2 + sq * e0
-            j8 = cq + vq * e2 * e2
-            R0 = b0 * j0 + b1 * j3 + b2 * j6
-            R1 = b0 * j1 + b1 * j4 + b2 * j7
-            R2 = b0 * j2 + b1 * j5 + b2 * j8
-            R3 = b3 * j0 + b4 * j3 + b5 * j6
-            R4 = b3 * j1 + b4 * j4 + b5 * j7
-            R5 = b3 * j2 + b4 * j5 + b5 * j8
-            R6 = b6 * j0 + b7 * j3 + b8 * j6
-            R7 = b6 * j1 + b7 * j4 + b8 * j7
-            R8 = b6 * j2 + b7 * j5 + b8 * j8
+            if along == 1:  # R = Rb·R_x(q): columns (b_x, c b_y + s b_z, −s b_y + c b_z)
+                R0, R3, R6 = b0, b3, b6
+                R1, R4, R7 = cq * b1 + sq * b2, cq * b4 + sq * b5, cq * b7 + sq * b8
+                R2, R5, R8 = cq * b2 - sq * b1, cq * b5 - sq * b4, cq * b8 - sq * b7
+            elif along == 2:  # R_y(q): (c b_x − s b_z, b_y, s b_x + c b_z)
+                R1, R4, R7 = b1, b4, b7
+                R2, R5, R8 = cq * b2 + sq * b0, cq * b5 + sq * b3, cq * b8 + sq * b6
+                R0, R3, R6 = cq * b0 - sq * b2, cq * b3 - sq * b5, cq * b6 - sq * b8
+            elif along == 3:  # R_z(q): (c b_x + s b_y, −s b_x + c b_y, b_z)
+                R2, R5, R8 = b2, b5, b8
+                R0, R3, R6 = cq * b0 + sq * b1, cq * b3 + sq * b4, cq * b6 + sq * b7
+                R1, R4, R7 = cq * b1 - sq * b0, cq * b4 - sq * b3, cq * b7 - sq * b6
+            else:
+                # R = Rb·(cos q·1 + sin q·[e]× + (1 − cos q)·e eᵀ) (Rodrigues)
+                vq = 1.0 - cq
+                j0 = cq + vq * e0 * e0
+                j1 = vq * e0 * e1 - sq * e2
+                j2 = vq * e0 * e2 + sq * e1
+                j3 = vq * e0 * e1 + sq * e2
+                j4 = cq + vq * e1 * e1
+                j5 = vq * e1 * e2 - sq * e0
+                j6 = vq * e0 * e2 - sq * e1
+                j7 = vq * e1 * e2 + sq * e0
+                j8 = cq + vq * e2 * e2
+                R0 = b0 * j0 + b1 * j3 + b2 * j6
+                R1 = b0 * j1 + b1 * j4 + b2 * j7
+                R2 = b0 * j2 + b1 * j5 + b2 * j8
+                R3 = b3 * j0 + b4 * j3 + b5 * j6
+                R4 = b3 * j1 + b4 * j4 + b5 * j7
+                R5 = b3 * j2 + b4 * j5 + b5 * j8
+                R6 = b6 * j0 + b7 * j3 + b8 * j6
+                R7 = b6 * j1 + b7 * j4 + b8 * j7
+                R8 = b6 * j2 + b7 * j5 + b8 * j8
             s0, s1, s2 = py * a2 - pz * a1, pz * a0 - px * a2, px * a1 - py * a0
             s3, s4, s5 = a0, a1, a2
         else:
