@@ -424,7 +424,7 @@ def test_solve_hji_equals_dense_degree_by_degree_reference():
     """solve_hji on a random 4-state system whose game closed loop has complex eigenvalues
     equals a degree-by-degree dense solve (the same right-hand sides, the operator matrix
     solved by LU) to rtol 1e-9 for V_3 … V_5."""
-    from fjr_pin.hinf.hji import _hamiltonian_part
+    from fjr_pin.hinf.hamiltonian import hamiltonian_part
 
     rng = np.random.default_rng(5)
     n = 4
@@ -447,7 +447,7 @@ def test_solve_hji_equals_dense_degree_by_degree_reference():
     w, vr = np.linalg.eigh(problem.R)
     Rinv_half = (vr / np.sqrt(w)) @ vr.T
     for k in (3, 4, 5):
-        rhs = -_hamiltonian_part(k, V, sys_, problem.h, Rinv_half, problem.gamma**-2)
+        rhs = -hamiltonian_part(k, V, sys_, problem.h, Rinv_half, problem.gamma**-2)
         V[k] = np.linalg.solve(dense_operator(ric.A_cl, k), rhs)
         assert np.max(np.abs(V[k])) > 1e-4
         np.testing.assert_allclose(design.V.coeffs[k], V[k], rtol=0,
@@ -480,3 +480,76 @@ def test_stacked_feedback_chains_equal_plain_evaluation():
         np.testing.assert_allclose(design.feedback(X), plain, rtol=1e-12,
                                    atol=1e-14 * np.max(np.abs(plain)))
         np.testing.assert_allclose(design.feedback(X[:1]), plain[:1], rtol=1e-12, atol=1e-15)
+
+
+def _random_game(seed: int = 5) -> HinfProblem:
+    """A random 4-state system with a complex-eigenvalue game closed loop, degree 4."""
+    rng = np.random.default_rng(seed)
+    n = 4
+    A = np.array([[0, 1, 0, 0], [-4, -0.3, 1, 0], [0, 0, 0, 1], [1, 0, -9, -0.2]], float)
+    sizes = [math.comb(n + j - 1, j) for j in range(5)]
+    f = Polynomial(n, (n,), tuple([np.zeros((1, n)), A.T.copy()]
+                                  + [0.3 * rng.normal(size=(sizes[j], n)) for j in (2, 3, 4)]))
+    gu = Polynomial(n, (n, 1), (np.array([[[0.0], [1.0], [0.0], [0.5]]]),))
+    gw = Polynomial(n, (n, 1), (np.array([[[0.0], [0.3], [0.0], [0.2]]]),))
+    sys_ = PolynomialSystem(f, gu, gw, tuple(f"x{i}" for i in range(n)), {})
+    return HinfProblem(sys_, 2.0 * optimal_gamma(sys_))
+
+
+def test_degree_residual_equals_the_dense_operator_residual():
+    """degree_residual(v, H) = max |L_k v + H| with L_k the dense Kronecker-sum operator
+    (independent construction), for the solution (≈ 0) and for a perturbed v."""
+    from fjr_pin.hinf.hamiltonian import degree_residual
+
+    problem = _random_game()
+    ric = problem.riccati()
+    n, k = 4, 3
+    L = dense_operator(ric.A_cl, k)
+    rng = np.random.default_rng(1)
+    h = rng.normal(size=L.shape[0])
+    v = np.linalg.solve(L, -h)
+    err, size = degree_residual(n, k, v, h, ric.A_cl)
+    assert err <= 1e-12 * size and size == pytest.approx(max(np.abs(h).max(), np.abs(L @ v).max()))
+    dv = 1e-3 * rng.normal(size=v.size)
+    err, _ = degree_residual(n, k, v + dv, h, ric.A_cl)
+    assert err == pytest.approx(np.max(np.abs(L @ (v + dv) + h)), rel=1e-9)
+
+
+def test_a_large_imaginary_part_is_judged_by_the_residual(monkeypatch):
+    """When the change of variables reports a large imaginary part, solve_hji checks the
+    real part against its equation: an accurate real part is kept (the same V as without
+    the report), a wrong one is refused with a SolverError that says so."""
+    import fjr_pin.hinf.hji as H
+    from fjr_pin.exceptions import SolverError
+
+    problem = _random_game()
+    clean = solve_hji(problem, degree=3)
+    orig = SchurCoordinates.from_schur
+
+    def noisy(bump: float):
+        def from_schur(self, k, v):
+            vx, _ = orig(self, k, v)
+            return vx * (1.0 + bump * np.cos(np.arange(vx.size))), 10 * H.IMAG_CHECK
+        return from_schur
+
+    monkeypatch.setattr(SchurCoordinates, "from_schur", noisy(0.0))
+    kept = solve_hji(problem, degree=3)
+    for k in (3, 4):
+        np.testing.assert_array_equal(kept.V.coeffs[k], clean.V.coeffs[k])
+    monkeypatch.setattr(SchurCoordinates, "from_schur", noisy(1e-6))
+    with pytest.raises(SolverError, match="lost accuracy.*relative residual"):
+        solve_hji(problem, degree=3)
+
+
+def test_default_design_of_the_seven_joint_chain_solves_its_equations():
+    """The 7-joint planar chain's default degree-3 design (``benchmarks/sim_speed.py``'s
+    case; its degree-4 change of variables leaves an imaginary part of about 2e-6) is
+    accepted and its V₃, V₄, u and w solve their equations to 1e-9."""
+    from fjr_pin.control import HinfTrackingController
+    from fjr_pin.robot.reference import Sinusoid
+
+    chain = FlexibleJointRobot.planar_chain(7, stiffness=100.0, motor_inertia=0.1)
+    ctrl = HinfTrackingController(chain, Sinusoid(0.3, 2.0), degree=3, progress=False)
+    res = ctrl.designs[0].coefficient_residuals()
+    assert set(res) >= {"V_3", "V_4", "u_3", "w_3"}
+    assert max(res.values()) <= 1e-9

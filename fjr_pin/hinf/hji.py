@@ -69,13 +69,26 @@ from fjr_pin.exceptions import (
 )
 from fjr_pin.hinf.designio import FORMAT_VERSION, read_design, register_design_class, write_design
 from fjr_pin.hinf.fastpoly import FastEvaluator, evaluate_rows
+from fjr_pin.hinf.hamiltonian import (
+    coefficient_residuals,
+    degree_residual,
+    hamiltonian_part,
+    saddle_point,
+)
 from fjr_pin.hinf.penalty import GAMMA_MARGIN, check_gamma, input_weight_matrix, output_polynomial
-from fjr_pin.hinf.polynomials import Polynomial, basis, hom_product, hom_product_sparse, n_monomials
+from fjr_pin.hinf.polynomials import Polynomial, basis, n_monomials
 from fjr_pin.hinf.riccati import RiccatiSolution, check_riccati_time, game_riccati, gamma_star
 from fjr_pin.hinf.schur import SchurCoordinates, eigenvalue_sums, solve_triangular_operator
 from fjr_pin.hinf.systems import PolynomialSystem
 
 FloatArray = NDArray[np.float64]
+
+#: the imaginary part (relative to the largest coefficient) above which a degree's real
+#: solution is checked against its equation (:func:`~fjr_pin.hinf.hamiltonian.degree_residual`)
+IMAG_CHECK = 1e-6
+#: largest relative residual of a degree's equation that :func:`solve_hji` accepts: below
+#: :data:`~fjr_pin.hinf.designio.HJI_TOLERANCE` (1e-7), so every solved design can be loaded
+SOLVE_TOLERANCE = 1e-9
 
 __all__ = [
     "FORMAT_VERSION",
@@ -492,163 +505,6 @@ register_design_class(HinfDesign)
 
 
 # ------------------------------------------------------------------ solver
-def _grad_parts(V: dict[int, NDArray[Any]], n: int) -> dict[int, NDArray[Any]]:
-    """∇V_j for each stored homogeneous part: ``(N_{j-1}, n)`` coefficient arrays."""
-    out = {}
-    for j, c in V.items():
-        p = Polynomial(n, (), tuple([np.zeros(basis(n).size(i)) for i in range(j)] + [c]))
-        out[j] = p.jacobian().coeffs[j - 1]
-    return out
-
-
-def _matrix_times_gradient(
-    G: Polynomial, grads: dict[int, NDArray[Any]], a: int, n: int, jmax: int
-) -> NDArray[Any]:
-    """Degree-``a`` part of ``G(x)ᵀ ∇V(x)ᵀ`` using ``V_j`` for ``j ≤ jmax``: ``(N_a, cols)``."""
-    cols = G.shape[1]
-    out = np.zeros((basis(n).size(a), cols))
-    for j, gv in grads.items():
-        m = a - (j - 1)
-        if j > jmax or m < 0 or m > G.degree:
-            continue
-        gm = G.coeffs[m]
-        if not np.any(gm):
-            continue
-        out = out + cast(NDArray[Any], hom_product_sparse(n, j - 1, gv, m, gm))
-    return out
-
-
-def _saddle_point(
-    sys_: PolynomialSystem, V: dict[int, NDArray[Any]], R: FloatArray, ig2: float,
-    degree: int,
-) -> tuple[list[NDArray[Any]], list[NDArray[Any]]]:
-    r"""The saddle point's coefficients, degrees 0..``degree``.
-
-    :math:`u^* = -R^{-1}G_u^T V_x^T` and :math:`w^* = \gamma^{-2} G_w^T V_x^T`, from the
-    parts of ``V`` through ``degree + 1``.
-    """
-    n = sys_.n_states
-    grads = _grad_parts(V, n)
-    Rinv = np.linalg.inv(R)
-    u_coeffs = [np.zeros((1, sys_.n_inputs))]
-    w_coeffs = [np.zeros((1, sys_.n_disturbances))]
-    for a in range(1, degree + 1):
-        u_coeffs.append(-_matrix_times_gradient(sys_.g_u, grads, a, n, degree + 1) @ Rinv.T)
-        w_coeffs.append(ig2 * _matrix_times_gradient(sys_.g_w, grads, a, n, degree + 1))
-    return u_coeffs, w_coeffs
-
-
-def coefficient_residuals(
-    sys_: PolynomialSystem, h: Polynomial, R: FloatArray, gamma: float, P: FloatArray,
-    V: Polynomial, u: Polynomial, w: Polynomial,
-) -> dict[str, float]:
-    r"""Relative residuals of the equations a design's higher-degree coefficients solve.
-
-    For a design of degree ``d`` (``u`` of degree d, ``V`` of degree d + 1) and
-    :math:`A_{cl} = A + (\gamma^{-2}B_wB_w^T - B_uR^{-1}B_u^T)P`:
-
-    * ``"V_k"``, k = 3..d+1: the degree-k HJI equation
-      :math:`\nabla V_k A_{cl}x + [\mathcal H(V_2+\dots+V_{k-1})]_k = 0` (the one
-      :func:`solve_hji` solves), its largest coefficient over the largest of the two terms;
-    * ``"u_a"`` / ``"w_a"``, a = 1..d: the stored saddle point against
-      :math:`-R^{-1}[G_u^T V_x^T]_a` / :math:`\gamma^{-2}[G_w^T V_x^T]_a` recomputed from V.
-
-    A part that is zero in exact arithmetic is judged against 1e-8 times the largest part
-    of its kind (so round-off there never counts).  Costs about one right-hand side of the
-    solve per degree (no Schur form, no triangular solve): a fraction of :func:`solve_hji`.
-    """
-    n = sys_.n_states
-    d = u.degree
-    ig2 = 0.0 if math.isinf(gamma) else gamma**-2
-    w_r, v_r = np.linalg.eigh(R)
-    Rinv_half = (v_r / np.sqrt(w_r)) @ v_r.T
-    Vd = {k: np.asarray(V.coeffs[k]) for k in range(2, d + 2)}
-    W = ig2 * sys_.B_w @ sys_.B_w.T - sys_.B_u @ np.linalg.solve(R, sys_.B_u.T)
-    field = (sys_.A + W @ P).T[:, :, None]  # coefficients of the linear field A_cl x
-    err: dict[str, float] = {}
-    size: dict[str, float] = {}
-    for k in range(3, d + 2):
-        rhs = _hamiltonian_part(k, Vd, sys_, h, Rinv_half, ig2)
-        gv = _grad_parts({k: Vd[k]}, n)[k]
-        lin = hom_product(n, k - 1, gv.reshape(-1, 1, n), 1, field)[:, 0, 0]
-        err[f"V_{k}"] = float(np.max(np.abs(lin + rhs)))
-        size[f"V_{k}"] = max(float(np.max(np.abs(rhs))), float(np.max(np.abs(lin))))
-    u_ref, w_ref = _saddle_point(sys_, Vd, R, ig2, d)
-    for name, stored, ref in (("u", u, u_ref), ("w", w, w_ref)):
-        for a in range(1, d + 1):
-            got = np.asarray(stored.coeffs[a])
-            err[f"{name}_{a}"] = float(np.max(np.abs(got - ref[a]), initial=0.0))
-            size[f"{name}_{a}"] = max(float(np.max(np.abs(got), initial=0.0)),
-                                      float(np.max(np.abs(ref[a]), initial=0.0)))
-    out = {}
-    for key, e in err.items():
-        kind = key.split("_")[0]
-        top = max(v for k2, v in size.items() if k2.split("_")[0] == kind)
-        out[key] = e / max(size[key], 1e-8 * top, 1e-300)
-    return out
-
-
-def _hamiltonian_part(
-    k: int,
-    V: dict[int, NDArray[Any]],
-    sys_: PolynomialSystem,
-    h: Polynomial,
-    Rinv_half: FloatArray,
-    ig2: float,
-) -> NDArray[Any]:
-    r"""Degree-``k`` part of :math:`\mathcal H(\sum_{j<k} V_j)`, coefficient array ``(N_k,)``."""
-    n = sys_.n_states
-    grads = _grad_parts({j: c for j, c in V.items() if j < k}, n)
-    # every term is a contraction Σ_s L_s(x) R_s(x) of homogeneous parts of degrees
-    # (a, b), a + b = k; the terms of one (a, b) are stacked along s and done as one
-    # product (one GEMM and one segmented sum instead of one per term: at n = 96 each
-    # (2, 2) sum runs over 2·10⁷ pairwise products)
-    terms: dict[tuple[int, int], list[tuple[NDArray[Any], NDArray[Any]]]] = {}
-
-    def add(a: int, left: NDArray[Any], b: int, right: NDArray[Any]) -> None:
-        key, pair = ((a, b), (left, right)) if a <= b else ((b, a), (right, left))
-        terms.setdefault(key, []).append(pair)
-
-    # V_x f; a sparse part of f (few nonzero monomials) is a product of its nonzero rows
-    out = np.zeros(basis(n).size(k))
-    for j, gv in grads.items():
-        m = k - j + 1
-        if 2 <= m <= sys_.f.degree:
-            fm = np.asarray(sys_.f.coeffs[m])
-            part = hom_product_sparse(n, j - 1, gv, m, fm[:, :, None], dense=False)
-            if part is None:
-                add(j - 1, gv, m, fm)
-            else:
-                out += part[:, 0]
-
-    def quad(parts: dict[int, NDArray[Any]], weights: FloatArray) -> None:
-        """Degree-k part of Σ_c weights_c · P_c(x)², P = Σ_a parts[a] (homogeneous)."""
-        for a in range(1, k):
-            b = k - a
-            if a > b or a not in parts or b not in parts:
-                continue
-            add(a, parts[a] * (weights if a == b else 2.0 * weights), b, parts[b])
-
-    # −½|R^{-1/2} G_uᵀ∇V|² + ½γ⁻²|G_wᵀ∇V|² as one weighted sum of squares
-    m, p = sys_.n_inputs, sys_.n_disturbances
-    weights = np.concatenate([np.full(m, -0.5), np.full(p if ig2 != 0.0 else 0, 0.5 * ig2)])
-    parts = {}
-    for a in range(1, k):
-        pu = _matrix_times_gradient(sys_.g_u, grads, a, n, k - 1) @ Rinv_half
-        if ig2 != 0.0:
-            pu = np.concatenate([pu, _matrix_times_gradient(sys_.g_w, grads, a, n, k - 1)], axis=1)
-        parts[a] = pu
-    quad(parts, weights)
-    h_parts = {a: np.asarray(h.coeffs[a]) for a in range(1, min(h.degree, k - 1) + 1)}
-    if h_parts:
-        quad(h_parts, np.full(next(iter(h_parts.values())).shape[1], 0.5))
-    for (a, b), pairs in terms.items():
-        left = np.concatenate([lt for lt, _ in pairs], axis=1)
-        right = np.concatenate([rt for _, rt in pairs], axis=1)
-        out += hom_product(n, a, left[:, None, :], b, right[:, :, None])[:, 0, 0]
-    return out
-
-
 def solve_hji(
     problem: HinfProblem,
     degree: int = 3,
@@ -731,7 +587,7 @@ def solve_hji(
         lam = schur.eigenvalues
         for k in range(3, degree + 2):
             tk = time.perf_counter()
-            rhs = -_hamiltonian_part(k, V, sys_, problem.h, Rinv_half, ig2)
+            rhs = -hamiltonian_part(k, V, sys_, problem.h, Rinv_half, ig2)
             D_min = float(np.min(np.abs(eigenvalue_sums(bas, k, lam))))
             eig_min[k] = D_min
             if D_min < eigenvalue_warning * k * float(np.max(np.abs(lam))):
@@ -743,13 +599,18 @@ def solve_hji(
                 )
             v_z = solve_triangular_operator(n, k, schur.T, schur.to_schur(k, rhs))
             vx, imag = schur.from_schur(k, v_z)
-            if imag > 1e-6:
-                raise SolverError(
-                    f"degree {k}: the solution has a large imaginary part (relative "
-                    f"{imag:.3g}); the Schur transformation lost accuracy",
-                    degree=k,
-                    problem=problem,
-                )
+            if imag > IMAG_CHECK:  # rounding showed: is the real part still a solution?
+                err, size = degree_residual(n, k, vx, -rhs, ric.A_cl)
+                if not err <= SOLVE_TOLERANCE * size:
+                    raise SolverError(
+                        f"degree {k}: the Schur transformation lost accuracy (relative "
+                        f"residual {err / max(size, 1e-300):.3g} > {SOLVE_TOLERANCE:g}; "
+                        f"imaginary part {imag:.3g}); an eigenvalue sum of A_cl near zero "
+                        f"(smallest {D_min:.3g}) or nearly equal eigenvalues make it ill "
+                        "conditioned: choose a larger γ or another state_weight",
+                        degree=k,
+                        problem=problem,
+                    )
             if not np.all(np.isfinite(vx)):
                 raise SolverError(f"degree {k}: non-finite coefficients", degree=k, problem=problem)
             V[k] = vx
@@ -766,7 +627,7 @@ def solve_hji(
     Vpoly = Polynomial(
         n, (), tuple(V.get(k, np.zeros(bas.size(k))) for k in range(dV + 1))
     )
-    u_coeffs, w_coeffs = _saddle_point(sys_, V, problem.R, ig2, degree)
+    u_coeffs, w_coeffs = saddle_point(sys_, V, problem.R, ig2, degree)
     m = sys_.n_inputs
     p = sys_.n_disturbances
     Rinv = np.linalg.inv(problem.R)

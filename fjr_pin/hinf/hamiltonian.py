@@ -1,0 +1,200 @@
+r"""The degree-k parts of the HJI Hamiltonian, the saddle point, and residuals.
+
+With :math:`V = \sum_{k\ge2} V_k` and the system :math:`\dot x = f(x) + G_u(x)u +
+G_w(x)w` (coefficient arrays of :class:`~fjr_pin.hinf.systems.PolynomialSystem`), the
+solver of :mod:`fjr_pin.hinf.hji` needs, degree by degree,
+
+* :func:`hamiltonian_part`: :math:`[\mathcal H(V_2 + \dots + V_{k-1})]_k`, the right-hand
+  side of the degree-k equation :math:`\nabla V_k A_{cl} x = -[\mathcal H(\dots)]_k`;
+* :func:`saddle_point`: :math:`u^* = -R^{-1}G_u^T V_x^T`, :math:`w^* = \gamma^{-2}G_w^T
+  V_x^T` degree by degree;
+* :func:`degree_residual` and :func:`coefficient_residuals`: how well stored coefficients
+  solve those equations (no Schur form, no triangular solve).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, cast
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fjr_pin.hinf.polynomials import Polynomial, basis, hom_product, hom_product_sparse
+from fjr_pin.hinf.systems import PolynomialSystem
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["coefficient_residuals", "degree_residual", "grad_parts", "hamiltonian_part",
+           "matrix_times_gradient", "saddle_point"]
+
+
+def grad_parts(V: dict[int, NDArray[Any]], n: int) -> dict[int, NDArray[Any]]:
+    """∇V_j for each stored homogeneous part: ``(N_{j-1}, n)`` coefficient arrays."""
+    out = {}
+    for j, c in V.items():
+        p = Polynomial(n, (), tuple([np.zeros(basis(n).size(i)) for i in range(j)] + [c]))
+        out[j] = p.jacobian().coeffs[j - 1]
+    return out
+
+
+def matrix_times_gradient(
+    G: Polynomial, grads: dict[int, NDArray[Any]], a: int, n: int, jmax: int
+) -> NDArray[Any]:
+    """Degree-``a`` part of ``G(x)ᵀ ∇V(x)ᵀ`` using ``V_j`` for ``j ≤ jmax``: ``(N_a, cols)``."""
+    cols = G.shape[1]
+    out = np.zeros((basis(n).size(a), cols))
+    for j, gv in grads.items():
+        m = a - (j - 1)
+        if j > jmax or m < 0 or m > G.degree:
+            continue
+        gm = G.coeffs[m]
+        if not np.any(gm):
+            continue
+        out = out + cast(NDArray[Any], hom_product_sparse(n, j - 1, gv, m, gm))
+    return out
+
+
+def saddle_point(
+    sys_: PolynomialSystem, V: dict[int, NDArray[Any]], R: FloatArray, ig2: float,
+    degree: int,
+) -> tuple[list[NDArray[Any]], list[NDArray[Any]]]:
+    r"""The saddle point's coefficients, degrees 0..``degree``.
+
+    :math:`u^* = -R^{-1}G_u^T V_x^T` and :math:`w^* = \gamma^{-2} G_w^T V_x^T`, from the
+    parts of ``V`` through ``degree + 1``.
+    """
+    n = sys_.n_states
+    grads = grad_parts(V, n)
+    Rinv = np.linalg.inv(R)
+    u_coeffs = [np.zeros((1, sys_.n_inputs))]
+    w_coeffs = [np.zeros((1, sys_.n_disturbances))]
+    for a in range(1, degree + 1):
+        u_coeffs.append(-matrix_times_gradient(sys_.g_u, grads, a, n, degree + 1) @ Rinv.T)
+        w_coeffs.append(ig2 * matrix_times_gradient(sys_.g_w, grads, a, n, degree + 1))
+    return u_coeffs, w_coeffs
+
+
+def degree_residual(n: int, k: int, v_k: NDArray[Any], h_k: NDArray[Any],
+                    A_cl: FloatArray) -> tuple[float, float]:
+    r"""Residual of the degree-k HJI equation :math:`\nabla V_k A_{cl}x + H_k = 0`.
+
+    ``v_k`` and ``h_k`` are the ``(N_k,)`` coefficients of :math:`V_k` and of
+    :math:`H_k = [\mathcal H(V_2+\dots+V_{k-1})]_k` (:func:`hamiltonian_part`); ``A_cl`` is
+    the game closed loop (n, n).  Returns ``(max |∇V_k A_cl x + H_k|, max(max |H_k|,
+    max |∇V_k A_cl x|))`` over the coefficients: their ratio is the relative residual.
+    Costs one product of the (k−1)-degree gradient with the linear field, about
+    :math:`N_k\,n\,k` multiply-adds.
+    """
+    gv = grad_parts({k: v_k}, n)[k]
+    lin = hom_product(n, k - 1, gv.reshape(-1, 1, n), 1, A_cl.T[:, :, None])[:, 0, 0]
+    return (float(np.max(np.abs(lin + h_k), initial=0.0)),
+            max(float(np.max(np.abs(h_k), initial=0.0)), float(np.max(np.abs(lin), initial=0.0))))
+
+
+def coefficient_residuals(
+    sys_: PolynomialSystem, h: Polynomial, R: FloatArray, gamma: float, P: FloatArray,
+    V: Polynomial, u: Polynomial, w: Polynomial,
+) -> dict[str, float]:
+    r"""Relative residuals of the equations a design's higher-degree coefficients solve.
+
+    For a design of degree ``d`` (``u`` of degree d, ``V`` of degree d + 1) and
+    :math:`A_{cl} = A + (\gamma^{-2}B_wB_w^T - B_uR^{-1}B_u^T)P`:
+
+    * ``"V_k"``, k = 3..d+1: the degree-k HJI equation
+      :math:`\nabla V_k A_{cl}x + [\mathcal H(V_2+\dots+V_{k-1})]_k = 0` (the one
+      :func:`solve_hji` solves), its largest coefficient over the largest of the two terms;
+    * ``"u_a"`` / ``"w_a"``, a = 1..d: the stored saddle point against
+      :math:`-R^{-1}[G_u^T V_x^T]_a` / :math:`\gamma^{-2}[G_w^T V_x^T]_a` recomputed from V.
+
+    A part that is zero in exact arithmetic is judged against 1e-8 times the largest part
+    of its kind (so round-off there never counts).  Costs about one right-hand side of the
+    solve per degree (no Schur form, no triangular solve): a fraction of :func:`solve_hji`.
+    """
+    n = sys_.n_states
+    d = u.degree
+    ig2 = 0.0 if math.isinf(gamma) else gamma**-2
+    w_r, v_r = np.linalg.eigh(R)
+    Rinv_half = (v_r / np.sqrt(w_r)) @ v_r.T
+    Vd = {k: np.asarray(V.coeffs[k]) for k in range(2, d + 2)}
+    W = ig2 * sys_.B_w @ sys_.B_w.T - sys_.B_u @ np.linalg.solve(R, sys_.B_u.T)
+    field = sys_.A + W @ P  # A_cl
+    err: dict[str, float] = {}
+    size: dict[str, float] = {}
+    for k in range(3, d + 2):
+        err[f"V_{k}"], size[f"V_{k}"] = degree_residual(
+            n, k, Vd[k], hamiltonian_part(k, Vd, sys_, h, Rinv_half, ig2), field)
+    u_ref, w_ref = saddle_point(sys_, Vd, R, ig2, d)
+    for name, stored, ref in (("u", u, u_ref), ("w", w, w_ref)):
+        for a in range(1, d + 1):
+            got = np.asarray(stored.coeffs[a])
+            err[f"{name}_{a}"] = float(np.max(np.abs(got - ref[a]), initial=0.0))
+            size[f"{name}_{a}"] = max(float(np.max(np.abs(got), initial=0.0)),
+                                      float(np.max(np.abs(ref[a]), initial=0.0)))
+    out = {}
+    for key, e in err.items():
+        kind = key.split("_")[0]
+        top = max(v for k2, v in size.items() if k2.split("_")[0] == kind)
+        out[key] = e / max(size[key], 1e-8 * top, 1e-300)
+    return out
+
+
+def hamiltonian_part(
+    k: int,
+    V: dict[int, NDArray[Any]],
+    sys_: PolynomialSystem,
+    h: Polynomial,
+    Rinv_half: FloatArray,
+    ig2: float,
+) -> NDArray[Any]:
+    r"""Degree-``k`` part of :math:`\mathcal H(\sum_{j<k} V_j)`, coefficient array ``(N_k,)``."""
+    n = sys_.n_states
+    grads = grad_parts({j: c for j, c in V.items() if j < k}, n)
+    # every term is a contraction Σ_s L_s(x) R_s(x) of homogeneous parts of degrees
+    # (a, b), a + b = k; the terms of one (a, b) are stacked along s and done as one
+    # product (one GEMM and one segmented sum instead of one per term: at n = 96 each
+    # (2, 2) sum runs over 2·10⁷ pairwise products)
+    terms: dict[tuple[int, int], list[tuple[NDArray[Any], NDArray[Any]]]] = {}
+
+    def add(a: int, left: NDArray[Any], b: int, right: NDArray[Any]) -> None:
+        key, pair = ((a, b), (left, right)) if a <= b else ((b, a), (right, left))
+        terms.setdefault(key, []).append(pair)
+
+    # V_x f; a sparse part of f (few nonzero monomials) is a product of its nonzero rows
+    out = np.zeros(basis(n).size(k))
+    for j, gv in grads.items():
+        m = k - j + 1
+        if 2 <= m <= sys_.f.degree:
+            fm = np.asarray(sys_.f.coeffs[m])
+            part = hom_product_sparse(n, j - 1, gv, m, fm[:, :, None], dense=False)
+            if part is None:
+                add(j - 1, gv, m, fm)
+            else:
+                out += part[:, 0]
+
+    def quad(parts: dict[int, NDArray[Any]], weights: FloatArray) -> None:
+        """Degree-k part of Σ_c weights_c · P_c(x)², P = Σ_a parts[a] (homogeneous)."""
+        for a in range(1, k):
+            b = k - a
+            if a > b or a not in parts or b not in parts:
+                continue
+            add(a, parts[a] * (weights if a == b else 2.0 * weights), b, parts[b])
+
+    # −½|R^{-1/2} G_uᵀ∇V|² + ½γ⁻²|G_wᵀ∇V|² as one weighted sum of squares
+    m, p = sys_.n_inputs, sys_.n_disturbances
+    weights = np.concatenate([np.full(m, -0.5), np.full(p if ig2 != 0.0 else 0, 0.5 * ig2)])
+    parts = {}
+    for a in range(1, k):
+        pu = matrix_times_gradient(sys_.g_u, grads, a, n, k - 1) @ Rinv_half
+        if ig2 != 0.0:
+            pu = np.concatenate([pu, matrix_times_gradient(sys_.g_w, grads, a, n, k - 1)], axis=1)
+        parts[a] = pu
+    quad(parts, weights)
+    h_parts = {a: np.asarray(h.coeffs[a]) for a in range(1, min(h.degree, k - 1) + 1)}
+    if h_parts:
+        quad(h_parts, np.full(next(iter(h_parts.values())).shape[1], 0.5))
+    for (a, b), pairs in terms.items():
+        left = np.concatenate([lt for lt, _ in pairs], axis=1)
+        right = np.concatenate([rt for _, rt in pairs], axis=1)
+        out += hom_product(n, a, left[:, None, :], b, right[:, :, None])[:, 0, 0]
+    return out
