@@ -162,3 +162,15 @@ def test_level_solve_blocks_agree_with_numpy(monkeypatch):
         got = solve_triangular_operator(n, k, S.T, r)
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)),
                                    err_msg=f"block {block}")
+
+
+@pytest.mark.parametrize("n", [1, 4, 9])
+def test_eigenvalue_sums_are_sums_over_the_multisets(n):
+    """eigenvalue_sums (built from contiguous colex prefixes) is Σ_t λ[i_t] of each multiset."""
+    rng = np.random.default_rng(n)
+    lam = rng.normal(size=n) + 1j * rng.normal(size=n)
+    bas = basis(n)
+    for k in range(6):
+        want = lam[bas.multisets(k)].sum(axis=1)
+        np.testing.assert_allclose(schur.eigenvalue_sums(bas, k, lam), want, rtol=1e-14,
+                                   atol=1e-14)

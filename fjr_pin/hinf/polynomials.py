@@ -255,7 +255,8 @@ def substitute_homogeneous(n: int, k: int, c: NDArray[Any], u: NDArray[Any]) -> 
         s = new
         mins = by.multisets(d + 1)[:, 0]
     # last step: S_k[{c} ∪ a] = Σ_i U_ic S_{k−1}[a, i] for c ≤ min a (row-major = colex)
-    full = np.matmul(ut, s)  # (N'_{k−1}, n', f)
+    rows_f = s.transpose(0, 2, 1).reshape(-1, n)  # (N'_{k−1}·f, n), a view when f = 1
+    full = (rows_f @ u.astype(dtype, copy=False)).reshape(s.shape[0], flat, n2).transpose(0, 2, 1)
     keep = np.arange(n2)[None, :] <= mins[:, None]
     out: NDArray[Any] = full[keep]
     out /= _factorials(by, k)[:, None]
