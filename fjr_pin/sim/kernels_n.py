@@ -323,8 +323,8 @@ def interval_reference(KY: FloatArray, bias: FloatArray, t0: float, t1: float,
     coefficient_table`; ``rt``, ``at`` (4n,) the tolerances; ``ctl`` = (hmax, hmin, thr,
     cap, expo, SAFETY, FAC_MIN, FAC_MAX); ``st`` = (hs, n_steps, n_rej, trials, t_end, aux0,
     aux1) is read and updated (``t_end``, ``aux`` on a failure: the time, and max |y| for
-    DIVERGED or (hs, e) for UNDERFLOW / NONFINITE); ``Z`` (2, ≥ 4n) holds a stage's state
-    and the solution.  Codes: MAX_STEPS, DIVERGED, UNDERFLOW,
+    DIVERGED or (hs, e) for UNDERFLOW / NONFINITE); ``Z`` (3, ≥ 4n) holds a stage's state,
+    the solution and the error estimate.  Codes: MAX_STEPS, DIVERGED, UNDERFLOW,
     NONFINITE (a non-finite norm drove the step below hmin), BAD_INPUT (the first trial
     step is non-finite and so is the held bias).
     """
@@ -334,8 +334,7 @@ def interval_reference(KY: FloatArray, bias: FloatArray, t0: float, t1: float,
     safety, fac_min, fac_max = ctl[5], ctl[6], ctl[7]
     hs = st[0]
     y = KY[0]
-    ytmp = Z[0]
-    ynew = Z[1]
+    ytmp, ynew, err = Z[0], Z[1], Z[2]
     t = t0
     rejected = False
     code = 0
@@ -345,28 +344,36 @@ def interval_reference(KY: FloatArray, bias: FloatArray, t0: float, t1: float,
             break
         last = t + 1.05 * hs >= t1
         hh = t1 - t if last else hs
+        # y + Σ_j (hh a_ij) k_j, one row k_j at a time (contiguous rows: vectorised)
         for i in range(S - 2):
             for c in range(n4):
-                acc = 0.0
-                for j in range(i + 1):
-                    acc += C[i, 1 + j] * KY[1 + j, c]
-                ytmp[c] = y[c] + hh * acc
+                ytmp[c] = y[c]
+            for j in range(i + 1):
+                cj = hh * C[i, 1 + j]
+                kj = KY[1 + j]
+                for c in range(n4):
+                    ytmp[c] += cj * kj[c]
             _rhs_impl(ytmp, bias, P, arts, W, IA, KY[i + 2])
         for c in range(n4):
-            acc = 0.0
-            for j in range(S - 1):
-                acc += C[S - 2, 1 + j] * KY[1 + j, c]
-            ynew[c] = y[c] + hh * acc
+            ynew[c] = y[c]
+            err[c] = 0.0
+        for j in range(S - 1):
+            cj = hh * C[S - 2, 1 + j]
+            kj = KY[1 + j]
+            for c in range(n4):
+                ynew[c] += cj * kj[c]
         _rhs_impl(ynew, bias, P, arts, W, IA, KY[S])
+        for j in range(S):
+            cj = hh * C[S - 1, 1 + j]
+            kj = KY[1 + j]
+            for c in range(n4):
+                err[c] += cj * kj[c]
         s2 = 0.0
         amax = 0.0
         bad = False
         for c in range(n4):
-            acc = 0.0
-            for j in range(S):
-                acc += C[S - 1, 1 + j] * KY[1 + j, c]
             a_new = abs(ynew[c])
-            z = hh * acc / (max(abs(y[c]), a_new) * rt[c] + at[c])
+            z = err[c] / (max(abs(y[c]), a_new) * rt[c] + at[c])
             s2 += z * z
             if a_new != a_new:
                 bad = True
@@ -444,7 +451,7 @@ def interval_packed(KY: FloatArray, bias: FloatArray, u: FloatArray, t0: float, 
     arm, grav = F[o[9]:o[10]], F[o[10]:o[11]]
     W = F[o[11]:o[12]].reshape((n, WORK_COLUMNS))
     IA = F[o[12]:o[13]].reshape((n, 6, 6))
-    Z = F[o[13]:o[14]].reshape((2, m))
+    Z = F[o[13]:o[14]].reshape((3, m))
     k0 = _I_OFFSETS + len(_SEGMENTS) + 1
     arts = (I[k0:k0 + n], I[k0 + n:k0 + 2 * n], pl, ax, inn, arm, grav)
     n3 = 3 * n
@@ -515,7 +522,7 @@ class CompiledInterval:
             "placement": arts.placement, "axis": arts.axis, "inertia": arts.inertia,
             "armature": arts.armature, "gravity": arts.gravity,
             "W": np.zeros((n, WORK_COLUMNS)), "IA": np.zeros((n, 6, 6)),
-            "Z": np.zeros((2, KY.shape[1])),
+            "Z": np.zeros((3, KY.shape[1])),
         }
         self.F, self.I, views = self.pack([parts[k] for k in _SEGMENTS], n, coef.shape[0],
                                           KY.shape[1], arts)
