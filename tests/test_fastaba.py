@@ -101,7 +101,7 @@ def test_the_python_reference_is_the_compiled_aba() -> None:
     out = np.empty(n)
     for q, v, tau in _random_states(n, 5, 2):
         kernels_n.aba_reference(q, v, tau, *arts.arrays(), np.zeros((n, 50)),
-                                np.zeros((n, 6, 6)), out)
+                                np.zeros((n, 36)), out)
         assert np.allclose(out, fast(q, v, tau), rtol=1e-13, atol=1e-12)
 
 

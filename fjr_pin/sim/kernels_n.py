@@ -84,42 +84,44 @@ def aba_reference(q: FloatArray, v: FloatArray, tau: FloatArray, parent: IntArra
                   out: FloatArray) -> None:  # pragma: no cover - compiled
     """q̈ = ABA(q, q̇, τ) into ``out`` (n,): :mod:`fjr_pin.robot.fastaba`'s three passes.
 
-    ``W`` (n, :data:`WORK_COLUMNS`) and ``IA`` (n, 6, 6) are work arrays; ``out`` may be
-    ``tau`` itself (τ_i is read before q̈_i is written).  Scalar code (compiled by numba;
-    run as Python only by the tests' small cases): per body the pose, S, v, c and p^A are
-    kept in locals and stored once.
+    ``W`` (n, :data:`WORK_COLUMNS`) and ``IA`` (n, 36) (row-major 6×6) are work arrays;
+    ``out`` may be ``tau`` itself (τ_i is read before q̈_i is written).  Scalar code
+    (compiled by numba; run as Python only by the tests' small cases): per body the pose, S,
+    v, c and p^A are kept in locals and stored once, and the arrays are indexed directly
+    (a row view costs two atomic reference-count updates in compiled code).
     """
     n = q.shape[0]
     for i in range(n):
         par = parent[i]
-        pl = placement[i]
         # pose of the joint's zero in the world: (Rp·R0, pp + Rp·p0)
         kd = kind[i]
         if par < 0:
-            b0, b1, b2, b3, b4, b5, b6, b7, b8 = (pl[0], pl[1], pl[2], pl[3], pl[4], pl[5],
-                                                  pl[6], pl[7], pl[8])
-            px, py, pz = pl[9], pl[10], pl[11]
+            b0, b1, b2 = placement[i, 0], placement[i, 1], placement[i, 2]
+            b3, b4, b5 = placement[i, 3], placement[i, 4], placement[i, 5]
+            b6, b7, b8 = placement[i, 6], placement[i, 7], placement[i, 8]
+            px, py, pz = placement[i, 9], placement[i, 10], placement[i, 11]
             vl0 = vl1 = vl2 = vw0 = vw1 = vw2 = 0.0
         else:
-            wp = W[par]
-            r0, r1, r2, r3, r4, r5, r6, r7, r8 = (wp[0], wp[1], wp[2], wp[3], wp[4], wp[5],
-                                                  wp[6], wp[7], wp[8])
+            r0, r1, r2 = W[par, 0], W[par, 1], W[par, 2]
+            r3, r4, r5 = W[par, 3], W[par, 4], W[par, 5]
+            r6, r7, r8 = W[par, 6], W[par, 7], W[par, 8]
             if kd & PLACED_IDENTITY:
                 b0, b1, b2, b3, b4, b5, b6, b7, b8 = r0, r1, r2, r3, r4, r5, r6, r7, r8
             else:
-                b0 = r0 * pl[0] + r1 * pl[3] + r2 * pl[6]
-                b1 = r0 * pl[1] + r1 * pl[4] + r2 * pl[7]
-                b2 = r0 * pl[2] + r1 * pl[5] + r2 * pl[8]
-                b3 = r3 * pl[0] + r4 * pl[3] + r5 * pl[6]
-                b4 = r3 * pl[1] + r4 * pl[4] + r5 * pl[7]
-                b5 = r3 * pl[2] + r4 * pl[5] + r5 * pl[8]
-                b6 = r6 * pl[0] + r7 * pl[3] + r8 * pl[6]
-                b7 = r6 * pl[1] + r7 * pl[4] + r8 * pl[7]
-                b8 = r6 * pl[2] + r7 * pl[5] + r8 * pl[8]
-            px = wp[9] + r0 * pl[9] + r1 * pl[10] + r2 * pl[11]
-            py = wp[10] + r3 * pl[9] + r4 * pl[10] + r5 * pl[11]
-            pz = wp[11] + r6 * pl[9] + r7 * pl[10] + r8 * pl[11]
-            vl0, vl1, vl2, vw0, vw1, vw2 = wp[18], wp[19], wp[20], wp[21], wp[22], wp[23]
+                b0 = r0 * placement[i, 0] + r1 * placement[i, 3] + r2 * placement[i, 6]
+                b1 = r0 * placement[i, 1] + r1 * placement[i, 4] + r2 * placement[i, 7]
+                b2 = r0 * placement[i, 2] + r1 * placement[i, 5] + r2 * placement[i, 8]
+                b3 = r3 * placement[i, 0] + r4 * placement[i, 3] + r5 * placement[i, 6]
+                b4 = r3 * placement[i, 1] + r4 * placement[i, 4] + r5 * placement[i, 7]
+                b5 = r3 * placement[i, 2] + r4 * placement[i, 5] + r5 * placement[i, 8]
+                b6 = r6 * placement[i, 0] + r7 * placement[i, 3] + r8 * placement[i, 6]
+                b7 = r6 * placement[i, 1] + r7 * placement[i, 4] + r8 * placement[i, 7]
+                b8 = r6 * placement[i, 2] + r7 * placement[i, 5] + r8 * placement[i, 8]
+            px = W[par, 9] + r0 * placement[i, 9] + r1 * placement[i, 10] + r2 * placement[i, 11]
+            py = W[par, 10] + r3 * placement[i, 9] + r4 * placement[i, 10] + r5 * placement[i, 11]
+            pz = W[par, 11] + r6 * placement[i, 9] + r7 * placement[i, 10] + r8 * placement[i, 11]
+            vl0, vl1, vl2 = W[par, 18], W[par, 19], W[par, 20]
+            vw0, vw1, vw2 = W[par, 21], W[par, 22], W[par, 23]
         # world axis a = Rb·e (X_J leaves the axis unchanged): a column of Rb if aligned
         along = (kd >> 1) & 3
         e0, e1, e2 = axis[i, 0], axis[i, 1], axis[i, 2]
@@ -181,33 +183,32 @@ def aba_reference(q: FloatArray, v: FloatArray, tau: FloatArray, parent: IntArra
         l0, l1, l2, m0, m1, m2 = s0 * qd, s1 * qd, s2 * qd, s3 * qd, s4 * qd, s5 * qd
         vl0, vl1, vl2 = vl0 + l0, vl1 + l1, vl2 + l2
         vw0, vw1, vw2 = vw0 + m0, vw1 + m1, vw2 + m2
-        w = W[i]
-        w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8] = R0, R1, R2, R3, R4, R5, R6, R7, R8
-        w[9], w[10], w[11] = px, py, pz
-        w[12], w[13], w[14], w[15], w[16], w[17] = s0, s1, s2, s3, s4, s5
-        w[18], w[19], w[20], w[21], w[22], w[23] = vl0, vl1, vl2, vw0, vw1, vw2
-        w[24] = vw1 * l2 - vw2 * l1 + vl1 * m2 - vl2 * m1
-        w[25] = vw2 * l0 - vw0 * l2 + vl2 * m0 - vl0 * m2
-        w[26] = vw0 * l1 - vw1 * l0 + vl0 * m1 - vl1 * m0
-        w[27] = vw1 * m2 - vw2 * m1
-        w[28] = vw2 * m0 - vw0 * m2
-        w[29] = vw0 * m1 - vw1 * m0
+        W[i, 0], W[i, 1], W[i, 2], W[i, 3], W[i, 4], W[i, 5] = R0, R1, R2, R3, R4, R5
+        W[i, 6], W[i, 7], W[i, 8] = R6, R7, R8
+        W[i, 9], W[i, 10], W[i, 11] = px, py, pz
+        W[i, 12], W[i, 13], W[i, 14], W[i, 15], W[i, 16], W[i, 17] = s0, s1, s2, s3, s4, s5
+        W[i, 18], W[i, 19], W[i, 20], W[i, 21], W[i, 22], W[i, 23] = vl0, vl1, vl2, vw0, vw1, vw2
+        W[i, 24] = vw1 * l2 - vw2 * l1 + vl1 * m2 - vl2 * m1
+        W[i, 25] = vw2 * l0 - vw0 * l2 + vl2 * m0 - vl0 * m2
+        W[i, 26] = vw0 * l1 - vw1 * l0 + vl0 * m1 - vl1 * m0
+        W[i, 27] = vw1 * m2 - vw2 * m1
+        W[i, 28] = vw2 * m0 - vw0 * m2
+        W[i, 29] = vw0 * m1 - vw1 * m0
         # the body: mass, centre of mass c and I_w = R I_c Rᵀ in world axes
-        inn = inertia[i]
-        m = inn[0]
-        cx = px + R0 * inn[1] + R1 * inn[2] + R2 * inn[3]
-        cy = py + R3 * inn[1] + R4 * inn[2] + R5 * inn[3]
-        cz = pz + R6 * inn[1] + R7 * inn[2] + R8 * inn[3]
+        m = inertia[i, 0]
+        cx = px + R0 * inertia[i, 1] + R1 * inertia[i, 2] + R2 * inertia[i, 3]
+        cy = py + R3 * inertia[i, 1] + R4 * inertia[i, 2] + R5 * inertia[i, 3]
+        cz = pz + R6 * inertia[i, 1] + R7 * inertia[i, 2] + R8 * inertia[i, 3]
         # T = I_c Rᵀ (column c of T is I_c · row c of R)
-        t0 = inn[4] * R0 + inn[5] * R1 + inn[6] * R2
-        t3 = inn[7] * R0 + inn[8] * R1 + inn[9] * R2
-        t6 = inn[10] * R0 + inn[11] * R1 + inn[12] * R2
-        t1 = inn[4] * R3 + inn[5] * R4 + inn[6] * R5
-        t4 = inn[7] * R3 + inn[8] * R4 + inn[9] * R5
-        t7 = inn[10] * R3 + inn[11] * R4 + inn[12] * R5
-        t2 = inn[4] * R6 + inn[5] * R7 + inn[6] * R8
-        t5 = inn[7] * R6 + inn[8] * R7 + inn[9] * R8
-        t8 = inn[10] * R6 + inn[11] * R7 + inn[12] * R8
+        t0 = inertia[i, 4] * R0 + inertia[i, 5] * R1 + inertia[i, 6] * R2
+        t3 = inertia[i, 7] * R0 + inertia[i, 8] * R1 + inertia[i, 9] * R2
+        t6 = inertia[i, 10] * R0 + inertia[i, 11] * R1 + inertia[i, 12] * R2
+        t1 = inertia[i, 4] * R3 + inertia[i, 5] * R4 + inertia[i, 6] * R5
+        t4 = inertia[i, 7] * R3 + inertia[i, 8] * R4 + inertia[i, 9] * R5
+        t7 = inertia[i, 10] * R3 + inertia[i, 11] * R4 + inertia[i, 12] * R5
+        t2 = inertia[i, 4] * R6 + inertia[i, 5] * R7 + inertia[i, 6] * R8
+        t5 = inertia[i, 7] * R6 + inertia[i, 8] * R7 + inertia[i, 9] * R8
+        t8 = inertia[i, 10] * R6 + inertia[i, 11] * R7 + inertia[i, 12] * R8
         i00 = R0 * t0 + R1 * t3 + R2 * t6
         i01 = R0 * t1 + R1 * t4 + R2 * t7
         i02 = R0 * t2 + R1 * t5 + R2 * t8
@@ -221,74 +222,74 @@ def aba_reference(q: FloatArray, v: FloatArray, tau: FloatArray, parent: IntArra
         ha0 = cy * hl2 - cz * hl1 + i00 * vw0 + i01 * vw1 + i02 * vw2
         ha1 = cz * hl0 - cx * hl2 + i01 * vw0 + i11 * vw1 + i12 * vw2
         ha2 = cx * hl1 - cy * hl0 + i02 * vw0 + i12 * vw1 + i22 * vw2
-        w[30] = vw1 * hl2 - vw2 * hl1
-        w[31] = vw2 * hl0 - vw0 * hl2
-        w[32] = vw0 * hl1 - vw1 * hl0
-        w[33] = vw1 * ha2 - vw2 * ha1 + vl1 * hl2 - vl2 * hl1
-        w[34] = vw2 * ha0 - vw0 * ha2 + vl2 * hl0 - vl0 * hl2
-        w[35] = vw0 * ha1 - vw1 * ha0 + vl0 * hl1 - vl1 * hl0
+        W[i, 30] = vw1 * hl2 - vw2 * hl1
+        W[i, 31] = vw2 * hl0 - vw0 * hl2
+        W[i, 32] = vw0 * hl1 - vw1 * hl0
+        W[i, 33] = vw1 * ha2 - vw2 * ha1 + vl1 * hl2 - vl2 * hl1
+        W[i, 34] = vw2 * ha0 - vw0 * ha2 + vl2 * hl0 - vl0 * hl2
+        W[i, 35] = vw0 * ha1 - vw1 * ha0 + vl0 * hl1 - vl1 * hl0
         # I^A = [[m1, −m[c]×], [m[c]×, I_w + m(|c|²1 − c cᵀ)]]
-        Y = IA[i]
         mcx, mcy, mcz = m * cx, m * cy, m * cz
-        Y[0, 0], Y[0, 1], Y[0, 2], Y[0, 3], Y[0, 4], Y[0, 5] = m, 0.0, 0.0, 0.0, mcz, -mcy
-        Y[1, 0], Y[1, 1], Y[1, 2], Y[1, 3], Y[1, 4], Y[1, 5] = 0.0, m, 0.0, -mcz, 0.0, mcx
-        Y[2, 0], Y[2, 1], Y[2, 2], Y[2, 3], Y[2, 4], Y[2, 5] = 0.0, 0.0, m, mcy, -mcx, 0.0
+        IA[i, 0], IA[i, 1], IA[i, 2], IA[i, 3], IA[i, 4], IA[i, 5] = m, 0.0, 0.0, 0.0, mcz, -mcy
+        IA[i, 6], IA[i, 7], IA[i, 8], IA[i, 9], IA[i, 10], IA[i, 11] = 0.0, m, 0.0, -mcz, 0.0, mcx
+        IA[i, 12], IA[i, 13], IA[i, 14] = 0.0, 0.0, m
+        IA[i, 15], IA[i, 16], IA[i, 17] = mcy, -mcx, 0.0
         y01, y02, y12 = i01 - mcx * cy, i02 - mcx * cz, i12 - mcy * cz
-        Y[3, 0], Y[3, 1], Y[3, 2] = 0.0, -mcz, mcy
-        Y[3, 3], Y[3, 4], Y[3, 5] = i00 + mcy * cy + mcz * cz, y01, y02
-        Y[4, 0], Y[4, 1], Y[4, 2] = mcz, 0.0, -mcx
-        Y[4, 3], Y[4, 4], Y[4, 5] = y01, i11 + mcx * cx + mcz * cz, y12
-        Y[5, 0], Y[5, 1], Y[5, 2] = -mcy, mcx, 0.0
-        Y[5, 3], Y[5, 4], Y[5, 5] = y02, y12, i22 + mcx * cx + mcy * cy
+        IA[i, 18], IA[i, 19], IA[i, 20] = 0.0, -mcz, mcy
+        IA[i, 21], IA[i, 22], IA[i, 23] = i00 + mcy * cy + mcz * cz, y01, y02
+        IA[i, 24], IA[i, 25], IA[i, 26] = mcz, 0.0, -mcx
+        IA[i, 27], IA[i, 28], IA[i, 29] = y01, i11 + mcx * cx + mcz * cz, y12
+        IA[i, 30], IA[i, 31], IA[i, 32] = -mcy, mcx, 0.0
+        IA[i, 33], IA[i, 34], IA[i, 35] = y02, y12, i22 + mcx * cx + mcy * cy
     for i in range(n - 1, -1, -1):
-        w = W[i]
-        Y = IA[i]
-        s0, s1, s2, s3, s4, s5 = w[12], w[13], w[14], w[15], w[16], w[17]
-        U = w[36:42]
+        s0, s1, s2, s3, s4, s5 = W[i, 12], W[i, 13], W[i, 14], W[i, 15], W[i, 16], W[i, 17]
+        D = armature[i]
         for r in range(6):
-            U[r] = (Y[r, 0] * s0 + Y[r, 1] * s1 + Y[r, 2] * s2 + Y[r, 3] * s3 + Y[r, 4] * s4
-                    + Y[r, 5] * s5)
-        D = armature[i] + s0 * U[0] + s1 * U[1] + s2 * U[2] + s3 * U[3] + s4 * U[4] + s5 * U[5]
-        u = tau[i] - (s0 * w[30] + s1 * w[31] + s2 * w[32] + s3 * w[33] + s4 * w[34]
-                      + s5 * w[35])
-        w[42], w[43] = D, u
+            k = 6 * r
+            Ur = (IA[i, k] * s0 + IA[i, k + 1] * s1 + IA[i, k + 2] * s2 + IA[i, k + 3] * s3
+                  + IA[i, k + 4] * s4 + IA[i, k + 5] * s5)
+            W[i, 36 + r] = Ur
+            D += W[i, 12 + r] * Ur
+        u = tau[i] - (s0 * W[i, 30] + s1 * W[i, 31] + s2 * W[i, 32] + s3 * W[i, 33] + s4 * W[i, 34]
+                      + s5 * W[i, 35])
+        W[i, 42], W[i, 43] = D, u
         par = parent[i]
         if par < 0:
             continue
         # I^a = I^A − U Uᵀ/D goes to the parent, and p^a = p^A + I^a c + U u/D
-        Yp = IA[par]
-        wp = W[par]
-        c0, c1, c2, c3, c4, c5 = w[24], w[25], w[26], w[27], w[28], w[29]
-        uc = (U[0] * c0 + U[1] * c1 + U[2] * c2 + U[3] * c3 + U[4] * c4 + U[5] * c5)
-        g = (u - uc) / D
+        #     = p^A + I^A c + U (u − Uᵀc)/D
+        c0, c1, c2, c3, c4, c5 = W[i, 24], W[i, 25], W[i, 26], W[i, 27], W[i, 28], W[i, 29]
+        U0, U1, U2, U3, U4, U5 = W[i, 36], W[i, 37], W[i, 38], W[i, 39], W[i, 40], W[i, 41]
+        iD = 1.0 / D
+        g = (u - (U0 * c0 + U1 * c1 + U2 * c2 + U3 * c3 + U4 * c4 + U5 * c5)) * iD
         for r in range(6):
-            Ur = U[r]
-            Uq = Ur / D
-            yr = Y[r]
-            ypr = Yp[r]
-            ypr[0] += yr[0] - Uq * U[0]
-            ypr[1] += yr[1] - Uq * U[1]
-            ypr[2] += yr[2] - Uq * U[2]
-            ypr[3] += yr[3] - Uq * U[3]
-            ypr[4] += yr[4] - Uq * U[4]
-            ypr[5] += yr[5] - Uq * U[5]
-            wp[30 + r] += (w[30 + r] + yr[0] * c0 + yr[1] * c1 + yr[2] * c2 + yr[3] * c3
-                           + yr[4] * c4 + yr[5] * c5 + Ur * g)
+            Ur = W[i, 36 + r]
+            Uq = Ur * iD
+            k = 6 * r
+            y0, y1, y2 = IA[i, k], IA[i, k + 1], IA[i, k + 2]
+            y3, y4, y5 = IA[i, k + 3], IA[i, k + 4], IA[i, k + 5]
+            IA[par, k] += y0 - Uq * U0
+            IA[par, k + 1] += y1 - Uq * U1
+            IA[par, k + 2] += y2 - Uq * U2
+            IA[par, k + 3] += y3 - Uq * U3
+            IA[par, k + 4] += y4 - Uq * U4
+            IA[par, k + 5] += y5 - Uq * U5
+            W[par, 30 + r] += (W[i, 30 + r] + y0 * c0 + y1 * c1 + y2 * c2 + y3 * c3 + y4 * c4
+                           + y5 * c5 + Ur * g)
     for i in range(n):
-        w = W[i]
         par = parent[i]
         if par < 0:
             x0, x1, x2, x3, x4, x5 = -gravity[0], -gravity[1], -gravity[2], 0.0, 0.0, 0.0
         else:
-            wp = W[par]
-            x0, x1, x2, x3, x4, x5 = wp[44], wp[45], wp[46], wp[47], wp[48], wp[49]
-        x0, x1, x2 = x0 + w[24], x1 + w[25], x2 + w[26]
-        x3, x4, x5 = x3 + w[27], x4 + w[28], x5 + w[29]
-        qdd = (w[43] - (w[36] * x0 + w[37] * x1 + w[38] * x2 + w[39] * x3 + w[40] * x4
-                        + w[41] * x5)) / w[42]
+            x0, x1, x2 = W[par, 44], W[par, 45], W[par, 46]
+            x3, x4, x5 = W[par, 47], W[par, 48], W[par, 49]
+        x0, x1, x2 = x0 + W[i, 24], x1 + W[i, 25], x2 + W[i, 26]
+        x3, x4, x5 = x3 + W[i, 27], x4 + W[i, 28], x5 + W[i, 29]
+        qdd = (W[i, 43] - (W[i, 36] * x0 + W[i, 37] * x1 + W[i, 38] * x2 + W[i, 39] * x3
+                           + W[i, 40] * x4 + W[i, 41] * x5)) / W[i, 42]
         out[i] = qdd
-        w[44], w[45], w[46] = x0 + w[12] * qdd, x1 + w[13] * qdd, x2 + w[14] * qdd
-        w[47], w[48], w[49] = x3 + w[15] * qdd, x4 + w[16] * qdd, x5 + w[17] * qdd
+        W[i, 44], W[i, 45], W[i, 46] = x0 + W[i, 12] * qdd, x1 + W[i, 13] * qdd, x2 + W[i, 14] * qdd
+        W[i, 47], W[i, 48], W[i, 49] = x3 + W[i, 15] * qdd, x4 + W[i, 16] * qdd, x5 + W[i, 17] * qdd
 
 
 def spong_rhs(y: FloatArray, bias: FloatArray, P: FloatArray, arts: tuple[Any, ...],
@@ -350,24 +351,21 @@ def interval_reference(KY: FloatArray, bias: FloatArray, t0: float, t1: float,
                 ytmp[c] = y[c]
             for j in range(i + 1):
                 cj = hh * C[i, 1 + j]
-                kj = KY[1 + j]
                 for c in range(n4):
-                    ytmp[c] += cj * kj[c]
+                    ytmp[c] += cj * KY[1 + j, c]
             _rhs_impl(ytmp, bias, P, arts, W, IA, KY[i + 2])
         for c in range(n4):
             ynew[c] = y[c]
             err[c] = 0.0
         for j in range(S - 1):
             cj = hh * C[S - 2, 1 + j]
-            kj = KY[1 + j]
             for c in range(n4):
-                ynew[c] += cj * kj[c]
+                ynew[c] += cj * KY[1 + j, c]
         _rhs_impl(ynew, bias, P, arts, W, IA, KY[S])
         for j in range(S):
             cj = hh * C[S - 1, 1 + j]
-            kj = KY[1 + j]
             for c in range(n4):
-                err[c] += cj * kj[c]
+                err[c] += cj * KY[1 + j, c]
         s2 = 0.0
         amax = 0.0
         bad = False
@@ -450,7 +448,7 @@ def interval_packed(KY: FloatArray, bias: FloatArray, u: FloatArray, t0: float, 
     inn = F[o[8]:o[9]].reshape((n, 13))
     arm, grav = F[o[9]:o[10]], F[o[10]:o[11]]
     W = F[o[11]:o[12]].reshape((n, WORK_COLUMNS))
-    IA = F[o[12]:o[13]].reshape((n, 6, 6))
+    IA = F[o[12]:o[13]].reshape((n, 36))
     Z = F[o[13]:o[14]].reshape((3, m))
     k0 = _I_OFFSETS + len(_SEGMENTS) + 1
     arts = (I[k0:k0 + n], I[k0 + n:k0 + 2 * n], pl, ax, inn, arm, grav)
@@ -521,7 +519,7 @@ class CompiledInterval:
                                                               plant.Dm)], dtype=float),
             "placement": arts.placement, "axis": arts.axis, "inertia": arts.inertia,
             "armature": arts.armature, "gravity": arts.gravity,
-            "W": np.zeros((n, WORK_COLUMNS)), "IA": np.zeros((n, 6, 6)),
+            "W": np.zeros((n, WORK_COLUMNS)), "IA": np.zeros((n, 36)),
             "Z": np.zeros((3, KY.shape[1])),
         }
         self.F, self.I, views = self.pack([parts[k] for k in _SEGMENTS], n, coef.shape[0],
@@ -597,7 +595,7 @@ class FastABA:
         self.arts = arts
         self.fn = fn
         self.work = np.zeros((arts.n, WORK_COLUMNS))
-        self.inertia_work = np.zeros((arts.n, 6, 6))
+        self.inertia_work = np.zeros((arts.n, 36))
         self.args = arts.arrays()
 
     @classmethod
