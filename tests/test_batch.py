@@ -434,10 +434,11 @@ def test_hinf_designs_share_one_group_law(spong, ref):
 
 
 def test_hinf_group_law_dense_and_per_controller_paths_agree(spong, ref, monkeypatch):
-    """Above DENSE_COEFFICIENTS the group law evaluates each controller's rows by its own
-    sampled law, and above CHUNK_VALUES in row chunks: all paths give the same inputs (to
-    rounding) on random states, with and without positions, and equal each controller's
-    own sampled() row by row (fixed designs of degrees 1 and 5, a blended schedule)."""
+    """The group law's compiled row kernel, its numpy path (COMPILED = False), the numpy
+    path in row chunks (above CHUNK_VALUES) and the per-controller path (above
+    DENSE_COEFFICIENTS) give the same inputs (to rounding) on random states, with and
+    without positions, equal to each controller's own sampled() row by row (fixed designs
+    of degrees 1 and 5, a blended schedule)."""
     import fjr_pin.control.hinf_group as hg
 
     ctrls = [HinfTrackingController(spong, ref, penalty="paper", degree=d) for d in (1, 5)]
@@ -445,6 +446,8 @@ def test_hinf_group_law_dense_and_per_controller_paths_agree(spong, ref, monkeyp
                                         schedule="reference"))
     times, periods = np.arange(50) * 1e-3, np.full(50, 1e-3)
     pos_ctrl = [ctrls[i % 3] for i in range(6)]
+    compiled = hg.hinf_group_law(pos_ctrl, times, periods)
+    monkeypatch.setattr(hg, "COMPILED", False)
     dense = hg.hinf_group_law(pos_ctrl, times, periods)
     monkeypatch.setattr(hg, "CHUNK_VALUES", 200)  # 126 monomials: one row at a time
     chunked = hg.hinf_group_law(pos_ctrl, times, periods)
@@ -456,7 +459,33 @@ def test_hinf_group_law_dense_and_per_controller_paths_agree(spong, ref, monkeyp
     for k in (0, 17, 49):
         np.testing.assert_allclose(dense(k, X), each(k, X), rtol=1e-13, atol=1e-13)
         np.testing.assert_allclose(chunked(k, X), dense(k, X), rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(compiled(k, X), dense(k, X), rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(compiled(k, X[pos], pos), dense(k, X[pos], pos),
+                                   rtol=1e-13, atol=1e-13)
         np.testing.assert_allclose(dense(k, X[pos], pos), each(k, X[pos], pos), rtol=1e-13,
                                    atol=1e-13)
         own = np.array([pos_ctrl[p].sampled(float(times[k]), X[p], 1e-3) for p in pos])
         np.testing.assert_allclose(dense(k, X[pos], pos), own, rtol=1e-12, atol=1e-12)
+
+
+def test_hinf_group_law_clips_to_the_torque_limit(spong, ref, monkeypatch):
+    """Controllers with one torque limit share a group law whose inputs are clipped to it,
+    compiled and numpy path alike, equal to their own (clipped) sampled() row by row, and
+    the limit is really active (some inputs sit at ±0.3 N·m, others inside)."""
+    import fjr_pin.control.hinf_group as hg
+
+    ctrls = [HinfTrackingController(spong, ref, penalty="paper", degree=d, torque_limit=0.3)
+             for d in (1, 3)]
+    times, periods = np.arange(20) * 1e-3, np.full(20, 1e-3)
+    pos_ctrl = [ctrls[i % 2] for i in range(8)]
+    compiled = hg.hinf_group_law(pos_ctrl, times, periods)
+    monkeypatch.setattr(hg, "COMPILED", False)
+    dense = hg.hinf_group_law(pos_ctrl, times, periods)
+    scale = np.geomspace(1e-4, 5.0, 8)[:, None]  # small errors inside, large ones clipped
+    X = ctrls[0].desired(0.0)[0] + scale * np.random.default_rng(5).standard_normal((8, 4))
+    for k in (0, 11):
+        own = np.array([c.sampled(float(times[k]), x, 1e-3)
+                        for c, x in zip(pos_ctrl, X, strict=True)])
+        np.testing.assert_allclose(compiled(k, X), own, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(dense(k, X), own, rtol=1e-12, atol=1e-12)
+        assert np.any(np.abs(own) == 0.3) and np.any(np.abs(own) < 0.3)

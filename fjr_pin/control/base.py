@@ -158,6 +158,8 @@ class FeedforwardMemo:
         default_factory=dict)
     #: x*(t_k) and the held feedforward on a sample grid, by hold rule and grid
     arrays: dict[tuple[Any, ...], tuple[FloatArray, FloatArray]] = field(default_factory=dict)
+    #: the grids ``(hold rule, period, sample times)`` whose x*, u* are all in ``states``
+    grids: set[tuple[str, float | None, bytes]] = field(default_factory=set)
 
 
 _MEMOS: weakref.WeakKeyDictionary[Any, weakref.WeakKeyDictionary[Any, FeedforwardMemo]] = (
@@ -233,6 +235,7 @@ class TrackingController(Controller):
             hit = self._inverse(self.reference, key)
             if len(self._ff.states) > 200_000:
                 self._ff.states.clear()
+                self._ff.grids.clear()
             self._ff.states[key] = hit
         return hit
 
@@ -251,11 +254,15 @@ class TrackingController(Controller):
         references are evaluated exactly at every needed time.
         """
         samples = np.asarray(times, dtype=float)
+        done = (self.hold, None if period is None else float(period), samples.tobytes())
+        if done in self._ff.grids:  # a controller of this memo precomputed this grid
+            return
         # x* at every sample time, u* also at the hold-rule nodes (offsets from each sample)
         nodes, _ = hold_nodes(self.hold, 0.0, period)
         allt = np.unique(np.concatenate([samples, (samples[:, None] + nodes[None, :]).ravel()]))
         todo = np.array([t for t in allt if float(t) not in self._ff.states])
         if todo.size == 0:
+            self._ff.grids.add(done)
             return
         xs = us = None
         if todo.size > 64:
@@ -278,6 +285,7 @@ class TrackingController(Controller):
         if period is not None:
             for t in samples.tolist():
                 self.hold_feedforward(t, float(period))
+        self._ff.grids.add(done)
 
     def hold_feedforward(self, t: float, period: float) -> FloatArray:
         """The feedforward to hold on ``[t, t + period)`` under the hold rule (memoised).

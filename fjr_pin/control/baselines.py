@@ -233,6 +233,25 @@ class _Composite(TrackingController):
         super().prepare(times, None)
 
 
+_GAMMA_STARS: dict[bytes, float] = {}
+
+
+def _gamma_star_memo(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray) -> float:
+    """γ* of the slow model with B_w = B_u (:func:`~fjr_pin.hinf.riccati.gamma_star`), memoised.
+
+    A gain search builds many candidates with one (A, B, Q, R) — only K_v changes — whose
+    γ* bisection (tens of Riccati solves) is then done once.
+    """
+    key = b"|".join(np.ascontiguousarray(M, dtype=float).tobytes() + str(M.shape).encode()
+                    for M in (A, B, Q, R))
+    hit = _GAMMA_STARS.get(key)
+    if hit is None:
+        if len(_GAMMA_STARS) > 4096:
+            _GAMMA_STARS.clear()
+        hit = _GAMMA_STARS[key] = float(gamma_star(A, B, B, Q, R))
+    return hit
+
+
 # --------------------------------------------------------------------------- CompositePID
 class CompositePID(ErrorIntegral, _Composite):
     r"""Composite PID: rigid computed torque with PID on the link error, plus twist damping.
@@ -537,7 +556,7 @@ class CompositeHinf(_Composite):
         if isinstance(gamma, str):
             if gamma != "auto":
                 raise ParameterError(f"`gamma` must be a number > γ* or 'auto', got {gamma!r}")
-            self.gamma_star = gamma_star(A, B, B, Q, R)
+            self.gamma_star = _gamma_star_memo(A, B, Q, R)
             g = gamma_factor * self.gamma_star if self.gamma_star > 0 else math.inf
         else:
             g = as_real(gamma, "gamma", allow_inf=True)

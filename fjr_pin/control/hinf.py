@@ -101,11 +101,28 @@ __all__ = [
 ]
 
 _DESIGNS: dict[str, tuple[HinfDesign, float]] = {}
+#: the γ = ∞ problems (Taylor system and γ*) by robot, operating point, degree and weights
+_PROBLEMS: dict[str, HinfProblem] = {}
 
 
 def design_cache_clear() -> None:
-    """Forget every cached design."""
+    """Forget every cached design (and the cached Taylor systems and γ*)."""
     _DESIGNS.clear()
+    _PROBLEMS.clear()
+
+
+def _problem_at(ctrl: HinfTrackingController, x0: FloatArray, u0: FloatArray) -> HinfProblem:
+    """``ctrl``'s γ = ∞ problem at (x0, u0), shared by designs of equal inputs.
+
+    The Taylor expansion and γ* depend only on the robot, the point, the degree and the
+    penalty (not on γ or the reference), so the controllers of a study that differ in γ or
+    reference expand the system and bisect γ* once.
+    """
+    key = _key(ctrl.robot, x0, u0, ctrl.degree, ctrl._weights)
+    hit = _PROBLEMS.get(key)
+    if hit is None:
+        hit = _PROBLEMS[key] = ctrl._problem(x0, u0, math.inf)
+    return hit
 
 
 def reference_horizon(reference: Reference, horizon: float | None = None) -> tuple[float, bool]:
@@ -496,7 +513,7 @@ class HinfTrackingController(ErrorIntegral):
     def _design_all(
         self, gamma: float | str, factor: float, show: bool | None
     ) -> list[HinfDesign]:
-        problems = [self._problem(x, u, math.inf) for x, u in self.operating_points]
+        problems = [_problem_at(self, x, u) for x, u in self.operating_points]
         if isinstance(gamma, str):
             if gamma != "auto":
                 raise ParameterError(f"`gamma` must be a number > γ* or 'auto', got {gamma!r}")

@@ -40,17 +40,67 @@ from numpy.typing import NDArray
 from fjr_pin._validation import FloatArray
 from fjr_pin.control.base import SampledLaw, TrackingController
 from fjr_pin.exceptions import ParameterError
-from fjr_pin.hinf.fastpoly import FastEvaluator, monomial_rows
+from fjr_pin.hinf.fastpoly import FastEvaluator, jit, monomial_rows
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.control.hinf import HinfTrackingController
 
-__all__ = ["CHUNK_VALUES", "DENSE_COEFFICIENTS", "hinf_group_law"]
+__all__ = ["CHUNK_VALUES", "COMPILED", "DENSE_COEFFICIENTS", "hinf_group_law"]
+
+#: evaluate the rows by the compiled kernel :func:`_rows_kernel` when numba is there
+COMPILED = True
 
 #: most monomial values (rows × monomials) evaluated at once; larger batches are chunked
 CHUNK_VALUES = 1 << 20
 #: most stacked coefficients (all designs of a group) evaluated on every row
 DENSE_COEFFICIENTS = 1 << 14
+
+
+def _rows_kernel(X: FloatArray, xk: FloatArray, ffk: FloatArray, own: NDArray[np.intp],
+                 Ik: NDArray[np.intp], Jk: NDArray[np.intp], Lk: FloatArray,
+                 blocks: NDArray[np.int64], C: FloatArray, tot: NDArray[np.int64],
+                 limit: FloatArray, clip: bool, buf: FloatArray,
+                 out: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """The numpy path of :func:`hinf_group_law` row by row, in one compiled call.
+
+    Row b: e = X_b − x*(t_k), its monomials in ``buf`` by the scaled copies ``blocks``
+    (:func:`fjr_pin.hinf.fastpoly._kernel`), α of the designs of its owner o = own[b]
+    (coefficient rows ``Ik[o] + f`` and ``Jk[o] + f`` of ``C``, the first ``tot[row]``
+    monomials), blended by ``Lk[o]`` where it is not 0, plus the held feedforward, clipped
+    to ±limit if ``clip`` (a NaN stays NaN).
+    """
+    n = X.shape[1]
+    m = out.shape[1]
+    for b in range(X.shape[0]):
+        buf[0] = 1.0
+        for c in range(n):
+            buf[1 + c] = X[b, c] - xk[c]
+        for q in range(blocks.shape[0]):
+            d0, ln, s0 = blocks[q, 0], blocks[q, 1], blocks[q, 2]
+            xl = buf[1 + blocks[q, 3]]
+            for r in range(ln):
+                buf[d0 + r] = xl * buf[s0 + r]
+        o = own[b]
+        lam = Lk[o]
+        for f in range(m):
+            row = Ik[o] + f
+            acc = 0.0
+            for r in range(tot[row]):
+                acc += C[row, r] * buf[r]
+            if lam != 0.0:
+                row = Jk[o] + f
+                acc2 = 0.0
+                for r in range(tot[row]):
+                    acc2 += C[row, r] * buf[r]
+                acc = (1.0 - lam) * acc + lam * acc2
+            u = ffk[f] + acc
+            if clip:
+                if u < -limit[f]:
+                    u = -limit[f]
+                elif u > limit[f]:
+                    u = limit[f]
+            out[b, f] = u
+    return out
 
 
 def _evaluator(design: Any) -> FastEvaluator:
@@ -147,6 +197,29 @@ def hinf_group_law(ctrls: Sequence[HinfTrackingController], times: NDArray[np.fl
         if clip:
             U = np.minimum(np.maximum(U, low), limit)
         return U
+
+    kernel = jit(_rows_kernel, fastmath=False, error_model="numpy") if COMPILED else None
+    if kernel is not None:
+        # per sample, rows by owner: first coefficient rows and blend weights (contiguous)
+        Ik_, Jk_, Lk_ = (np.ascontiguousarray(a.T) for a in (I_, J_, LAM))
+        C_all = np.zeros((sum(C.shape[0] for C, _ in products), total))
+        tot = np.empty(C_all.shape[0], dtype=np.int64)
+        at = 0
+        for C, tc in products:
+            C_all[at : at + C.shape[0], :tc] = C
+            tot[at : at + C.shape[0]] = tc
+            at += C.shape[0]
+        blocks, lim = np.ascontiguousarray(top.blocks), np.ascontiguousarray(limit, dtype=float)
+        buf = np.empty(total)
+
+        def compiled(k: int, X: NDArray[np.float64], pos: NDArray[np.intp] | None = None
+                     ) -> NDArray[np.float64]:
+            own = ctrl_of_pos if pos is None else ctrl_of_pos[pos]
+            return cast(NDArray[np.float64], kernel(
+                X, xs[k], ff[k], own, Ik_[k], Jk_[k], Lk_[k], blocks, C_all, tot, lim, clip,
+                buf, np.empty((X.shape[0], m))))
+
+        return compiled
 
     def law(k: int, X: NDArray[np.float64], pos: NDArray[np.intp] | None = None
             ) -> NDArray[np.float64]:
