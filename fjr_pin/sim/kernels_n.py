@@ -80,17 +80,19 @@ _CHECK_TOL = 1e-10
 def aba_reference(q: FloatArray, v: FloatArray, tau: FloatArray, parent: IntArray,
                   kind: IntArray, placement: FloatArray, axis: FloatArray,
                   inertia: FloatArray, armature: FloatArray, gravity: FloatArray,
-                  W: FloatArray, IA: FloatArray,
-                  out: FloatArray) -> None:  # pragma: no cover - compiled
+                  W: FloatArray, IA: FloatArray, out: FloatArray, qo: int = 0, vo: int = 0,
+                  to: int = 0, oo: int = 0) -> None:  # pragma: no cover - compiled
     """q̈ = ABA(q, q̇, τ) into ``out`` (n,): :mod:`fjr_pin.robot.fastaba`'s three passes.
 
     ``W`` (n, :data:`WORK_COLUMNS`) and ``IA`` (n, 36) (row-major 6×6) are work arrays;
-    ``out`` may be ``tau`` itself (τ_i is read before q̈_i is written).  Scalar code
+    ``out`` may be ``tau`` itself (τ_i is read before q̈_i is written).  ``qo``, ``vo``,
+    ``to``, ``oo``: offsets of q, q̇, τ, q̈ in their arrays (the right-hand side passes the
+    state and ẋ themselves: a slice would cost reference-count updates).  Scalar code
     (compiled by numba; run as Python only by the tests' small cases): per body the pose, S,
     v, c and p^A are kept in locals and stored once, and the arrays are indexed directly
     (a row view costs two atomic reference-count updates in compiled code).
     """
-    n = q.shape[0]
+    n = parent.shape[0]
     for i in range(n):
         par = parent[i]
         # pose of the joint's zero in the world: (Rp·R0, pp + Rp·p0)
@@ -135,7 +137,7 @@ def aba_reference(q: FloatArray, v: FloatArray, tau: FloatArray, parent: IntArra
             a0 = b0 * e0 + b1 * e1 + b2 * e2
             a1 = b3 * e0 + b4 * e1 + b5 * e2
             a2 = b6 * e0 + b7 * e1 + b8 * e2
-        qi = q[i]
+        qi = q[qo + i]
         if kd & 1 == REVOLUTE:
             cq, sq = math.cos(qi), math.sin(qi)
             if along == 1:  # R = Rb·R_x(q): columns (b_x, c b_y + s b_z, −s b_y + c b_z)
@@ -179,7 +181,7 @@ def aba_reference(q: FloatArray, v: FloatArray, tau: FloatArray, parent: IntArra
             s0, s1, s2 = a0, a1, a2
             s3 = s4 = s5 = 0.0
         # v_i = v_λ + S q̇, c_i = v_i × (S q̇)
-        qd = v[i]
+        qd = v[vo + i]
         l0, l1, l2, m0, m1, m2 = s0 * qd, s1 * qd, s2 * qd, s3 * qd, s4 * qd, s5 * qd
         vl0, vl1, vl2 = vl0 + l0, vl1 + l1, vl2 + l2
         vw0, vw1, vw2 = vw0 + m0, vw1 + m1, vw2 + m2
@@ -250,8 +252,8 @@ def aba_reference(q: FloatArray, v: FloatArray, tau: FloatArray, parent: IntArra
                   + IA[i, k + 4] * s4 + IA[i, k + 5] * s5)
             W[i, 36 + r] = Ur
             D += W[i, 12 + r] * Ur
-        u = tau[i] - (s0 * W[i, 30] + s1 * W[i, 31] + s2 * W[i, 32] + s3 * W[i, 33] + s4 * W[i, 34]
-                      + s5 * W[i, 35])
+        u = tau[to + i] - (s0 * W[i, 30] + s1 * W[i, 31] + s2 * W[i, 32] + s3 * W[i, 33]
+                           + s4 * W[i, 34] + s5 * W[i, 35])
         W[i, 42], W[i, 43] = D, u
         par = parent[i]
         if par < 0:
@@ -287,7 +289,7 @@ def aba_reference(q: FloatArray, v: FloatArray, tau: FloatArray, parent: IntArra
         x3, x4, x5 = x3 + W[i, 27], x4 + W[i, 28], x5 + W[i, 29]
         qdd = (W[i, 43] - (W[i, 36] * x0 + W[i, 37] * x1 + W[i, 38] * x2 + W[i, 39] * x3
                            + W[i, 40] * x4 + W[i, 41] * x5)) / W[i, 42]
-        out[i] = qdd
+        out[oo + i] = qdd
         W[i, 44], W[i, 45], W[i, 46] = x0 + W[i, 12] * qdd, x1 + W[i, 13] * qdd, x2 + W[i, 14] * qdd
         W[i, 47], W[i, 48], W[i, 49] = x3 + W[i, 15] * qdd, x4 + W[i, 16] * qdd, x5 + W[i, 17] * qdd
 
@@ -301,16 +303,15 @@ def spong_rhs(y: FloatArray, bias: FloatArray, P: FloatArray, arts: tuple[Any, .
     """
     n = P.shape[1]
     n2, n3 = 2 * n, 3 * n
-    tau = out[n:n2]  # τ first, then q̈ over it (aba reads τ[i] before writing q̈[i])
-    for i in range(n):
+    for i in range(n):  # τ into out[n:2n] first, then q̈ over it (τ_i is read first)
         q, v, th, thd = y[i], y[n + i], y[n2 + i], y[n3 + i]
         spring = P[0, i] * (th - q)
         out[i] = v
-        tau[i] = spring - P[2, i] * v + bias[n + i]
+        out[n + i] = spring - P[2, i] * v + bias[n + i]
         out[n2 + i] = thd
         out[n3 + i] = P[1, i] * (-spring - P[3, i] * thd) + bias[n3 + i]
-    _aba_impl(y[:n], y[n:n2], tau, arts[0], arts[1], arts[2], arts[3], arts[4], arts[5],
-              arts[6], W, IA, tau)
+    _aba_impl(y, y, out, arts[0], arts[1], arts[2], arts[3], arts[4], arts[5], arts[6], W, IA,
+              out, 0, n, n, n)
 
 
 def interval_reference(KY: FloatArray, bias: FloatArray, t0: float, t1: float,
