@@ -158,6 +158,8 @@ class FeedforwardMemo:
         default_factory=dict)
     #: x*(t_k) and the held feedforward on a sample grid, by hold rule and grid
     arrays: dict[tuple[Any, ...], tuple[FloatArray, FloatArray]] = field(default_factory=dict)
+    #: hold-rule averages on whole sample grids, ``(kind, hold rule, t, h bytes) -> rows``
+    held_grids: dict[tuple[str, str, bytes, bytes], FloatArray] = field(default_factory=dict)
     #: the grids ``(hold rule, period, sample times)`` whose x*, u* are all in ``states``
     grids: set[tuple[str, float | None, bytes]] = field(default_factory=set)
 

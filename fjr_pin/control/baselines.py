@@ -189,8 +189,14 @@ class _Composite(TrackingController):
                    value: Callable[[FloatArray], FloatArray]) -> FloatArray:
         """Return :meth:`_held` at many (t, period) at once.
 
-        ``value`` is called once, on every node time not yet in the memo.
+        ``value`` is called once, on every node time not yet in the memo; a whole sample
+        grid (more than 64 times) is memoised as one read-only array.
         """
+        grid = None if len(times) <= 64 or None in periods else (
+            kind, self.hold, np.asarray(times, dtype=float).tobytes(),
+            np.asarray(periods, dtype=float).tobytes())
+        if grid is not None and grid in self._ff.held_grids:
+            return self._ff.held_grids[grid]
         memo = self._ff.averages
         if len(memo) > 400_000:
             memo.clear()
@@ -204,7 +210,13 @@ class _Composite(TrackingController):
             for k, (ts, wts) in zip(todo, nodes, strict=True):
                 memo[k] = wts @ rows[at : at + ts.size]
                 at += ts.size
-        return np.array([memo[k] for k in keys]).reshape(len(keys), self.n_joints)
+        out = np.array([memo[k] for k in keys]).reshape(len(keys), self.n_joints)
+        if grid is not None:
+            out.setflags(write=False)
+            if len(self._ff.held_grids) > 64:
+                self._ff.held_grids.clear()
+            self._ff.held_grids[grid] = out
+        return out
 
     def group_key(self) -> Hashable | None:
         """Same class, shared feedforward memo (design robot, reference), hold, twist rule."""
@@ -237,11 +249,7 @@ _GAMMA_STARS: dict[bytes, float] = {}
 
 
 def _gamma_star_memo(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray) -> float:
-    """γ* of the slow model with B_w = B_u (:func:`~fjr_pin.hinf.riccati.gamma_star`), memoised.
-
-    A gain search builds many candidates with one (A, B, Q, R) — only K_v changes — whose
-    γ* bisection (tens of Riccati solves) is then done once.
-    """
+    """γ* with B_w = B_u (:func:`~fjr_pin.hinf.riccati.gamma_star`), memoised by (A, B, Q, R)."""
     key = b"|".join(np.ascontiguousarray(M, dtype=float).tobytes() + str(M.shape).encode()
                     for M in (A, B, Q, R))
     hit = _GAMMA_STARS.get(key)
