@@ -47,6 +47,12 @@ def test_reproduce_quick_writes_report_csv_plots_and_animation(study: str, tmp_p
                     float(r["e_l2"])
     pngs = list(out.glob("*.png"))
     assert pngs and all(p.stat().st_size > 5000 for p in pngs)
+    # the completion marker lists every file the study wrote, with its size
+    from fjr_pin.studies import DONE, study_done
+
+    done = study_done(out)
+    assert done is not None and done["study"] == study and done["quick"] is True
+    assert set(done["files"]) == {f.name for f in out.iterdir()} - {DONE}
     html = (out / "animation.html").read_text()
     assert "<html" in html.lower() and len(html) > 10_000
     # every plot is shown in the report with a caption that explains its title
@@ -62,3 +68,38 @@ def test_reproduce_quick_writes_report_csv_plots_and_animation(study: str, tmp_p
         assert "composite PID [7]:" in sec6 and "composite H∞ [8]:" in sec6
         sec5 = report.split("## 5. Robustness", 1)[1].split("\n## ", 1)[0]
         assert "composite PID [7]:" not in sec5
+
+
+def test_completion_marker_only_after_a_finished_run(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """DONE.json is written last: a run that stops midway (here a study that raises after
+    writing a file, like a Ctrl-C) leaves none — also where a finished run had left one —
+    and a finished run leaves one whose files, sizes and timings match; changing a listed
+    file afterwards makes study_done() refuse the folder."""
+    import fjr_pin.studies as studies
+
+    def fake(out_dir: Path, *, options: object, fail: bool) -> Path:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "table.csv").write_text("a,b\n1,2\n")
+        if fail:
+            raise KeyboardInterrupt
+        (out / "report.md").write_text("# report\n")
+        return out / "report.md"
+
+    out = tmp_path / "study"
+    monkeypatch.setitem(studies.STUDIES, "fake", lambda o, options: fake(o, options=options,
+                                                                         fail=False))
+    studies.run_study("fake", out, quick=True)
+    done = studies.study_done(out)
+    assert done is not None
+    assert done["files"] == {"table.csv": 8, "report.md": 9}
+    assert done["study"] == "fake" and done["wall_time_s"] >= 0 and done["cpu_time_s"] >= 0
+    assert done["commit"] is None or len(done["commit"]) == 40
+    (out / "report.md").write_text("# edited afterwards\n")
+    assert studies.study_done(out) is None
+    monkeypatch.setitem(studies.STUDIES, "fake", lambda o, options: fake(o, options=options,
+                                                                         fail=True))
+    with pytest.raises(KeyboardInterrupt):
+        studies.run_study("fake", out, quick=True)
+    assert not (out / studies.DONE).exists() and studies.study_done(out) is None
+    assert studies.study_done(tmp_path / "never-written") is None

@@ -40,9 +40,14 @@ that rests on a tie is reported as "tie — not reproduced", never as "holds".
 
 from __future__ import annotations
 
+import json
+import subprocess
+import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
+from fjr_pin._io import atomic_write_text
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.studies.arm import arm_study
 from fjr_pin.studies.common import StudyOptions
@@ -50,8 +55,11 @@ from fjr_pin.studies.paper_1dof import paper_1dof
 from fjr_pin.studies.paper_2dof import paper_2dof
 from fjr_pin.studies.suite import suite_study
 
-__all__ = ["STUDIES", "StudyOptions", "arm_study", "paper_1dof", "paper_2dof", "run_study",
-           "suite_study"]
+__all__ = ["DONE", "STUDIES", "StudyOptions", "arm_study", "paper_1dof", "paper_2dof",
+           "run_study", "study_done", "suite_study"]
+
+#: the completion marker of a study folder, written last by :func:`run_study`
+DONE = "DONE.json"
 
 STUDIES: dict[str, Callable[..., Path]] = {
     "paper-1dof": paper_1dof,
@@ -68,5 +76,52 @@ def run_study(name: str, out_dir: str | Path, *, quick: bool = False,
         raise ParameterError(f"unknown study {name!r}; choose one of {sorted(STUDIES)}")
     base = StudyOptions.quick() if quick else StudyOptions()
     opt = StudyOptions(**{**base.__dict__, "progress": progress})
-    return STUDIES[name](out_dir, options=opt)
+    out = Path(out_dir)
+    (out / DONE).unlink(missing_ok=True)  # a re-run is unfinished until it ends
+    t0, c0 = time.perf_counter(), time.process_time()
+    path = STUDIES[name](out_dir, options=opt)
+    files = {f.name: f.stat().st_size for f in sorted(out.iterdir())
+             if f.is_file() and f.name != DONE}
+    record = {"study": name, "quick": bool(quick), "version": _version(),
+              "commit": _commit(), "wall_time_s": round(time.perf_counter() - t0, 3),
+              "cpu_time_s": round(time.process_time() - c0, 3), "files": files}
+    atomic_write_text(out / DONE, json.dumps(record, indent=2) + "\n")
+    return path
+
+
+def study_done(out_dir: str | Path) -> dict[str, Any] | None:
+    """The completion record of a study folder, or None if its run did not finish.
+
+    :func:`run_study` deletes ``DONE.json`` when it starts and writes it atomically as its
+    last step (study, quick, package version and commit, wall and CPU time [s], every
+    file with its size in bytes).  None: no marker, an unreadable one, or a listed file
+    missing or of another size (the folder was changed after the run).
+    """
+    try:
+        rec = json.loads((Path(out_dir) / DONE).read_text(encoding="utf-8"))
+        files = dict(rec["files"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    for fname, size in files.items():
+        f = Path(out_dir) / str(fname)
+        if not f.is_file() or f.stat().st_size != size:
+            return None
+    return dict(rec)
+
+
+def _version() -> str:
+    from fjr_pin import __version__
+
+    return str(__version__)
+
+
+def _commit() -> str | None:
+    """The git commit of the package's checkout (None outside one or without git)."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
+                             capture_output=True, text=True, timeout=5, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    text = out.stdout.strip()
+    return text if out.returncode == 0 and len(text) == 40 else None
 
