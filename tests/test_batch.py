@@ -489,3 +489,31 @@ def test_hinf_group_law_clips_to_the_torque_limit(spong, ref, monkeypatch):
         np.testing.assert_allclose(compiled(k, X), own, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(dense(k, X), own, rtol=1e-12, atol=1e-12)
         assert np.any(np.abs(own) == 0.3) and np.any(np.abs(own) < 0.3)
+
+
+def test_composite_pid_compiled_rows_equal_the_numpy_law(spong, ref, monkeypatch):
+    """The one-joint composite PID group law in one compiled call (composite_kernels) gives
+    the inputs of the numpy law, sample after sample (so the integrals ξ it stores agree
+    too), with every position and with a subset of positions (loops that ended), and for
+    a single controller's own law; the integral really acts (inputs change with ξ)."""
+    import fjr_pin.control.baselines as bl
+    from fjr_pin.control.tuning import BASELINE_SPACES
+
+    sp = BASELINE_SPACES["composite PID"]
+    ctrls = [sp.build(spong, ref, {"omega": w, "zeta_fast": z}, None)
+             for w, z in ((1.0, 0.3), (3.0, 0.7), (2.0, 0.5))]
+    times, periods = np.arange(40) * 1e-3, np.full(40, 1e-3)
+    pos_ctrl = [ctrls[i % 3] for i in range(6)]
+    X = ctrls[0].desired(0.0)[0] + 0.2 * np.random.default_rng(7).standard_normal((6, 4))
+    laws = [ctrls[0].group_law(pos_ctrl, times, periods), ctrls[1].sampled_law(times, periods)]
+    monkeypatch.setattr(bl, "pid_rows", lambda: None)
+    refs = [ctrls[0].group_law(pos_ctrl, times, periods), ctrls[1].sampled_law(times, periods)]
+    sub = np.array([0, 3, 4])
+    for k in range(40):
+        rows, pos = (X, None) if k < 20 else (X[sub], sub)
+        for law, ref_law in zip(laws, refs, strict=True):
+            np.testing.assert_allclose(law(k, rows, pos), ref_law(k, rows, pos), rtol=1e-13,
+                                       atol=1e-13)
+    assert ctrls[0].integral_gain[0] > 0  # ξ enters the law
+    xi = ctrls[1].integral
+    assert np.all(np.isfinite(xi)) and np.any(xi != 0.0)

@@ -77,9 +77,10 @@ from fjr_pin.control.base import (
     TrackingController,
     hold_nodes,
 )
+from fjr_pin.control.composite_kernels import gamma_star_memo, pid_rows
 from fjr_pin.control.hinf import HinfTrackingController, reference_mean_position
 from fjr_pin.exceptions import ArgumentError, ParameterError
-from fjr_pin.hinf.riccati import game_riccati, gamma_star
+from fjr_pin.hinf.riccati import game_riccati
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.robot.model import FlexibleJointRobot
@@ -245,21 +246,6 @@ class _Composite(TrackingController):
         super().prepare(times, None)
 
 
-_GAMMA_STARS: dict[bytes, float] = {}
-
-
-def _gamma_star_memo(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray) -> float:
-    """γ* with B_w = B_u (:func:`~fjr_pin.hinf.riccati.gamma_star`), memoised by (A, B, Q, R)."""
-    key = b"|".join(np.ascontiguousarray(M, dtype=float).tobytes() + str(M.shape).encode()
-                    for M in (A, B, Q, R))
-    hit = _GAMMA_STARS.get(key)
-    if hit is None:
-        if len(_GAMMA_STARS) > 4096:
-            _GAMMA_STARS.clear()
-        hit = _GAMMA_STARS[key] = float(gamma_star(A, B, B, Q, R))
-    return hit
-
-
 # --------------------------------------------------------------------------- CompositePID
 class CompositePID(ErrorIntegral, _Composite):
     r"""Composite PID: rigid computed torque with PID on the link error, plus twist damping.
@@ -402,11 +388,13 @@ class CompositePID(ErrorIntegral, _Composite):
                          [[c.proportional_gain, c.derivative_gain, c.integral_gain,
                            c.fast_damping] for c in cast(Sequence[CompositePID], ctrls)])
         st: dict[str, FloatArray] = {"xi": np.zeros((0, n)), "e": np.zeros((0, n))}
+        # one joint: the rows in one compiled call (composite_kernels.pid_rows)
+        kernel = pid_rows() if one is not None and n == 1 else None
+        G1 = np.ascontiguousarray(gains.reshape(-1, 4))  # (positions or 1, 4) for n = 1
+        terms1 = np.array(rigid.terms[1:] if rigid.terms is not None else (), dtype=float)
 
         def law(k: int, X: NDArray[np.float64], pos: NDArray[np.intp] | None = None
                 ) -> NDArray[np.float64]:
-            Q, V = X[:, :n], X[:, n:2 * n]
-            E, Ed = Q - xs[k, :n], V - xs[k, n:2 * n]
             p = np.arange(X.shape[0]) if pos is None else pos
             size = int(p.max(initial=-1)) + 1
             if k == 0:  # a new run
@@ -414,6 +402,17 @@ class CompositePID(ErrorIntegral, _Composite):
             elif size > st["xi"].shape[0]:  # a loop not seen before starts with ξ = 0
                 extra = np.zeros((size - st["xi"].shape[0], n))
                 st["xi"], st["e"] = np.vstack([st["xi"], extra]), np.vstack([st["e"], extra])
+            if kernel is not None and one is not None:
+                Uk = cast(NDArray[np.float64], kernel(
+                    X, xs[k], float(acc[k, 0]), float(r[k, 0]), p, G1, ctrls is not None,
+                    st["xi"][:, 0], st["e"][:, 0], ts[k] - ts[k - 1] if k else 0.0, k > 0,
+                    float(one[0]), terms1, float(damping[0]), np.empty((X.shape[0], 1))))
+                if ctrls is None and (pos is None or pos[0] == 0):
+                    self._xi, self._t_last = st["xi"][0].copy(), ts[k]
+                    self._e_last = X[0, :n] - xs[k, :n]
+                return Uk
+            Q, V = X[:, :n], X[:, n:2 * n]
+            E, Ed = Q - xs[k, :n], V - xs[k, n:2 * n]
             xi = st["xi"][p] + (ts[k] - ts[k - 1]) * st["e"][p] if k else st["xi"][p]
             g = gains if ctrls is None else gains[p].transpose(1, 0, 2)  # (4, [B,] n)
             Kp, Kd, Ki, Kv = g[0], g[1], g[2], g[3]
@@ -564,7 +563,7 @@ class CompositeHinf(_Composite):
         if isinstance(gamma, str):
             if gamma != "auto":
                 raise ParameterError(f"`gamma` must be a number > γ* or 'auto', got {gamma!r}")
-            self.gamma_star = _gamma_star_memo(A, B, Q, R)
+            self.gamma_star = gamma_star_memo(A, B, Q, R)
             g = gamma_factor * self.gamma_star if self.gamma_star > 0 else math.inf
         else:
             g = as_real(gamma, "gamma", allow_inf=True)

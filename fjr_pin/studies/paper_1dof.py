@@ -59,6 +59,9 @@ class _Study:
     rep: Report
     out: Path
     ref5: Sinusoid = field(default_factory=lambda: Sinusoid(1.0, 5.0))
+    ref8: Sinusoid = field(default_factory=lambda: Sinusoid(1.0, 8.0))
+    #: Table III's H∞ designs (:func:`_hinf8`)
+    hinf8: dict[str, HinfTrackingController] = field(default_factory=dict)
     e_small: np.ndarray = field(default_factory=lambda: np.array([0.1, 0.0, 0.0, 0.0]))
     #: the three z = [x; u] designs of Table I (filled by :func:`_table1`)
     ctrls: dict[str, HinfTrackingController] = field(default_factory=dict)
@@ -130,11 +133,14 @@ def _common_runs(st: _Study) -> None:
     """Every run of Tables I, II, the weights, the robustness and the schedule sections.
 
     They all run ``T`` seconds without a torque limit, so they are one lockstep batch (the
-    H∞ designs of one reference share one group law); ``st.ran[section]`` keeps each
-    section's results in the order of its runs.
+    H∞ designs of one reference share one group law), with Table III's unlimited H∞ runs
+    (their peak torque sets its budget); ``st.ran[section]`` keeps each section's results
+    in the order of its runs.
     """
-    plan = {"table1": _table1_runs(st), "table2": _table2_runs(st),
-            "robustness": _robustness_runs(st), "schedule": _schedule_runs(st)}
+    plan: dict[str, _Runs] = {
+        "table1": _table1_runs(st), "table2": _table2_runs(st),
+        "robustness": _robustness_runs(st), "schedule": _schedule_runs(st),
+        "table3": [(st.robot, c, None) for c in _hinf8(st).values()]}
     ran = iter(run_closed_loops([r for runs in plan.values() for r in runs], st.T))
     st.ran = {name: [next(ran) for _ in runs] for name, runs in plan.items()}
 
@@ -513,20 +519,28 @@ class _TunedObjective:
         return [value[j] for j in range(len(requests))]
 
 
+def _hinf8(st: _Study) -> dict[str, HinfTrackingController]:
+    """Table III's H∞ designs for q_d = sin 8t (built once, kept in ``st.hinf8``)."""
+    if not st.hinf8:
+        robot, ref8 = st.robot, st.ref8
+        st.hinf8 = {
+            "linear H∞": HinfTrackingController(robot, ref8, penalty="paper", degree=1),
+            "nonlinear H∞ (d=3)": HinfTrackingController(robot, ref8, penalty="paper",
+                                                         degree=3),
+            "nonlinear H∞, schedule=reference": HinfTrackingController(
+                robot, ref8, penalty="paper", degree=3, schedule="reference"),
+        }
+    return st.hinf8
+
+
 def _table3(st: _Study) -> None:
     """Table III: q_d = sin 8t, the fairly tuned composite laws against the H∞ designs."""
     from fjr_pin.control.tuning import BASELINE_SPACES, tune_gains_together
 
     robot, opt, rep, out, T = st.robot, st.opt, st.rep, st.out, st.T
-    ref8 = Sinusoid(1.0, 8.0)
-    hinf8 = {
-        "linear H∞": HinfTrackingController(robot, ref8, penalty="paper", degree=1),
-        "nonlinear H∞ (d=3)": HinfTrackingController(robot, ref8, penalty="paper", degree=3),
-        "nonlinear H∞, schedule=reference": HinfTrackingController(robot, ref8, penalty="paper",
-                                                                   degree=3,
-                                                                   schedule="reference"),
-    }
-    free = run_closed_loops([(robot, c, None) for c in hinf8.values()], T)
+    ref8 = st.ref8
+    hinf8 = _hinf8(st)
+    free = st.ran["table3"]
     budget = 1.5 * max(r.metrics["u_linf"] for r in free)
     tune_plants = [robot] + [robot.perturbed(0.1, seed=s_) for s_ in range(opt.tuning_plants)]
     notes6: list[str] = []
