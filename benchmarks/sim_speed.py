@@ -106,9 +106,7 @@ def main(argv: list[str] | None = None) -> None:
         yf = fp.FlexibleJointRobot.from_urdf(URDF_DIR / "yang_fu_2dof.urdf")
         rows.append(case("yang_fu_2dof", yf, fp.Sinusoid(0.5, 2.0), a.t_final))
     chain = fp.FlexibleJointRobot.planar_chain(7, stiffness=100.0, motor_inertia=0.1)
-    # the paper's penalty, as in batch_speed.py: the automatic one's degree-3 design of this
-    # chain is refused by the HJI accuracy check; an interval's cost does not depend on it
-    rows.append(case("planar_chain(7)", chain, fp.Sinusoid(0.3, 2.0), a.t_final, "paper"))
+    rows.append(case("planar_chain(7)", chain, fp.Sinusoid(0.3, 2.0), a.t_final))
     print(f"1 kHz zero-order hold, DOP5(4) rtol=1e-8 atol=1e-10; t_final = {a.t_final} s")
     print(
         table(
