@@ -197,10 +197,9 @@ def main(argv: list[str] | None = None) -> None:
     spong = fp.FlexibleJointRobot.from_urdf(URDF / "spong_1dof.urdf")
     chain = fp.FlexibleJointRobot.planar_chain(7, stiffness=100.0, motor_inertia=0.1)
     rows = [
-        # the paper's penalty: the automatic one's degree-3 design of this chain is refused
-        # by the HJI accuracy check (imaginary part 1.4e-6) since 2026-12-16; the cost of an
-        # interval depends on n, the degree and the steps, not on the weights
-        interval_cost("7-joint chain", chain, fp.Sinusoid(0.3, 2.0), T, penalty="paper"),
+        # the default (automatic) penalty, what a user gets; ``penalty="paper"`` gives the
+        # same monomials and about the same steps per interval
+        interval_cost("7-joint chain", chain, fp.Sinusoid(0.3, 2.0), T),
         interval_cost("spong_1dof", spong, fp.Sinusoid(1.0, 5.0), T),
     ]
     if a.interval_only:
