@@ -83,12 +83,18 @@ def hom_product(
     # (N_a, r, s) x (N_b, s, t) -> (N_a, N_b, r, t), or (N_b, N_a, r, t) when a < b: the
     # product table is stored (and contiguous) for the larger degree first, so a transposed
     # table is never copied (the copy of a 15 M-entry table at n = 96 was one pass per call)
-    left = ca.reshape(na * r, s)
-    right = cb.transpose(1, 0, 2).reshape(s, nb * t)
-    prod4 = (left @ right).reshape(na, r, nb, t)
     hi, lo = (b, a) if a < b else (a, b)
-    perm = (2, 0, 1, 3) if a < b else (0, 2, 1, 3)
-    prod = prod4.transpose(perm).reshape(na * nb, r * t)
+    if r == 1 and t == 1:
+        # one output: the product in the table's order straight from the GEMM (no
+        # transposed copy of the N_a·N_b products)
+        first, second = (cb[:, :, 0], ca[:, 0, :]) if a < b else (ca[:, 0, :], cb[:, :, 0])
+        prod = (first @ second.T).reshape(na * nb, 1)
+    else:
+        left = ca.reshape(na * r, s)
+        right = cb.transpose(1, 0, 2).reshape(s, nb * t)
+        prod4 = (left @ right).reshape(na, r, nb, t)
+        perm = (2, 0, 1, 3) if a < b else (0, 2, 1, 3)
+        prod = prod4.transpose(perm).reshape(na * nb, r * t)
     if lo == 0:
         # the table is a bijection
         table = bas.mul_table(hi, lo).ravel()
