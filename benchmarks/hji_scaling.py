@@ -11,6 +11,11 @@ unknowns × n.
 Run:  python benchmarks/hji_scaling.py                   (all cases; minutes)
       python benchmarks/hji_scaling.py --quick           (n = 28, degree 4, and feedback)
       python benchmarks/hji_scaling.py --cases hji28d4 hjb64d3 --feedback
+      python benchmarks/hji_scaling.py --cases hjb64d3 hji96d3 --loaded
+                                  (each case also after a 2-link solve has loaded numba
+                                  and the solver kernels; their load is reported apart)
+The targets in seconds are judged on the solve's CPU time (one thread: ``--threads 1``, the
+default, sets the BLAS and numba thread counts of every case's process).
 Every run appends one line to ``benchmarks/history.jsonl`` (commit, machine and load, the
 ``pin.aba`` calibration of each case, the figures); ``--json FILE`` also appends one row
 per case to ``FILE``.
@@ -65,12 +70,36 @@ def _aba_timer(links: int, reps: int = 20000) -> tuple[float, float]:
     return min(wall), min(cpu)
 
 
-def run_case(links: int, degree: int, gamma: str) -> dict[str, Any]:
+def preload_kernels() -> float:
+    """Import numba and load every cached solver kernel: one solve of the 2-link chain with
+    the kernel threshold at 0.  Returns its CPU seconds (the one-off cost per process)."""
+    import numpy as np
+
+    import fjr_pin as fp
+    from fjr_pin.hinf import polynomials, schur, trikernels
+
+    c0 = time.process_time()
+    saved = trikernels.KERNEL_MIN_UNKNOWNS
+    mods = (trikernels, schur, polynomials)
+    try:
+        for m in mods:
+            m.KERNEL_MIN_UNKNOWNS = 0  # type: ignore[attr-defined]
+        robot = fp.FlexibleJointRobot.planar_chain(2, stiffness=100.0, motor_inertia=0.1)
+        x0, u0 = robot.equilibrium(np.full(2, 0.2))
+        fp.solve_hji(fp.HinfProblem(robot.taylor(x0, u0, 3), float("inf")), degree=3)
+    finally:
+        for m in mods:
+            m.KERNEL_MIN_UNKNOWNS = saved  # type: ignore[attr-defined]
+    return time.process_time() - c0
+
+
+def run_case(links: int, degree: int, gamma: str, preload: bool = False) -> dict[str, Any]:
     import numpy as np
 
     import fjr_pin as fp
     from fjr_pin.hinf.polynomials import n_monomials
 
+    preload_s = preload_kernels() if preload else float("nan")
     robot = fp.FlexibleJointRobot.planar_chain(links, stiffness=100.0, motor_inertia=0.1)
     x0, u0 = robot.equilibrium(np.full(links, 0.2))
     t0 = time.perf_counter()
@@ -92,6 +121,8 @@ def run_case(links: int, degree: int, gamma: str) -> dict[str, Any]:
         "n": n,
         "degree": degree,
         "gamma": "∞" if gamma == "inf" else "2γ*",
+        "start": "kernels loaded" if preload else "fresh process",
+        "preload_cpu_s": preload_s,
         "unknowns": sum(problem.unknowns(degree).values()),
         "taylor_s": t_taylor,
         "solve_s": wall,
@@ -147,8 +178,8 @@ def _target(kind: str, value: float, row: dict[str, Any]) -> tuple[str, str]:
         return "", "NO: " + str(row["error"])
     if kind == "aba":
         return f"≤ {value:.2g} aba", "yes" if row["ratio"] <= value else "NO"
-    if kind == "s":
-        return f"≤ {value:g} s", "yes" if row["solve_s"] <= value else "NO"
+    if kind == "s":  # CPU time of the single-threaded solve: what it takes on a free core
+        return f"≤ {value:g} s CPU", "yes" if row["solve_cpu_s"] <= value else "NO"
     return "(scaling)", ""
 
 
@@ -173,16 +204,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-feedback", action="store_true", help="skip the feedback(x) timing")
     ap.add_argument("--feedback", action="store_true",
                     help="time feedback(x) also when --cases is given")
+    ap.add_argument("--loaded", action="store_true",
+                    help="also run each case after numba and the solver kernels are loaded "
+                         "(a 2-link solve first, its CPU time reported as 'kernel load')")
     ap.add_argument("--json", type=Path, help="append one JSON row per case to this file")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="BLAS and numba threads of the solve (default 1: PPR ran on one)")
     args = ap.parse_args(argv)
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                "NUMBA_NUM_THREADS"):
+        os.environ[var] = str(args.threads)  # inherited by every case's fresh process
     names = args.cases or (QUICK if args.quick else list(CASES))
     meta = _machine()
     rows = []
-    for name in names:
+    for name, preload in [(nm, p) for nm in names for p in ((False, True) if args.loaded
+                                                           else (False,))]:
         links, degree, gamma, kind, value = CASES[name]
         print(f"running {name}: {links}-joint chain (n = {4 * links}), degree {degree}, "
-              f"γ = {gamma} ...", flush=True)
-        r = isolated(run_case, links, degree, gamma)
+              f"γ = {gamma}{', kernels loaded' if preload else ''} ...", flush=True)
+        r = isolated(run_case, links, degree, gamma, preload)
         r.setdefault("n", 4 * links)
         r.setdefault("degree", degree)
         r["case"] = name
@@ -197,8 +237,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\ncommit {meta['commit']}, {meta['cpus']} CPUs, load average "
           f"{meta['load_1min']:.1f} at start\n")
     print(table(rows, [
-        ("case", "case"), ("n", "n"), ("degree", "degree"), ("gamma", "γ"),
-        ("unknowns", "unknowns (V)"), ("taylor_s", "Taylor [s]"), ("solve_s", "solve [s]"),
+        ("case", "case"), ("start", "start"), ("n", "n"), ("degree", "degree"), ("gamma", "γ"),
+        ("unknowns", "unknowns (V)"), ("preload_cpu_s", "kernel load CPU [s]"),
+        ("taylor_s", "Taylor [s]"), ("solve_s", "solve [s]"),
         ("solve_cpu_s", "solve CPU [s]"), ("aba_us", "aba [µs]"), ("ratio", "solve / aba"),
         ("ratio_cpu", "CPU / aba CPU"), ("peak_rss_gib", "peak RSS [GiB]"),
         ("target", "target"), ("met", "met"),

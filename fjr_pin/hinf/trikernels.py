@@ -44,10 +44,13 @@ __all__ = [
 ]
 
 #: Degrees with fewer monomials than this use the numpy paths.  The kernels' gain is mostly
-#: the index tables of the numpy paths they do not need (3–5 s at n = 96, k = 4; ≈ 0.9 s at
-#: n = 64, k = 4, where their steady-state speed is the same as numpy's), against a one-off
-#: ≈ 1 s CPU per process for importing numba and loading the cached kernels.
-KERNEL_MIN_UNKNOWNS = 1_000_000
+#: the index tables of the numpy paths they do not need (3–5 s at n = 96, k = 4), against a
+#: one-off ≈ 1 s CPU per process for importing numba and loading the cached kernels.  At
+#: n = 64, k = 4 (814 320 monomials; HJB degree 3, ``benchmarks/hji_scaling.py``) the kernel
+#: path took 2.98–3.18 s CPU for the whole solve in a fresh process against 3.13–3.92 s for
+#: numpy, and 1.80–2.08 s against 2.74–3.73 s once numba is loaded: the break-even is near
+#: 5e5 monomials.
+KERNEL_MIN_UNKNOWNS = 500_000
 
 
 #: Target levels per block of :func:`level_solve` (8: 2.7 s instead of 4.4 s unblocked at
