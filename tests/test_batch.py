@@ -104,7 +104,8 @@ def test_composite_hinf_batched_law_equals_single_runs(twist):
     c = CompositeHinf(robot, ref2, twist_reference=twist)
     x0 = c.desired(0.0)[0] + 0.05
     plants = [robot, robot.perturbed(0.1, seed=1)]
-    batch = simulate_batch(plants, c, T, np.tile(x0, (2, 1)), torque_limit=60.0)
+    batch = simulate_batch(plants, c, T, np.tile(x0, (2, 1)), torque_limit=60.0,
+                           engine="lockstep")
     for p, b in zip(plants, batch, strict=True):
         _agree(simulate(p, c, T, x0=x0, torque_limit=60.0), b)
 
@@ -251,7 +252,7 @@ def test_composite_pid_stacked_law_on_two_joints(twist):
     c = CompositePID(robot, ref2, twist_reference=twist)
     x0 = c.desired(0.0)[0] + 0.05
     plants = [robot, robot.perturbed(0.1, seed=1)]
-    batch = simulate_batch(plants, c, T, np.tile(x0, (2, 1)))
+    batch = simulate_batch(plants, c, T, np.tile(x0, (2, 1)), engine="lockstep")
     for p, b in zip(plants, batch, strict=True):
         _agree(simulate(p, CompositePID(robot, ref2, twist_reference=twist), T, x0=x0), b)
         assert np.max(np.abs(b.e)) > 1e-3
@@ -517,3 +518,41 @@ def test_composite_pid_compiled_rows_equal_the_numpy_law(spong, ref, monkeypatch
     assert ctrls[0].integral_gain[0] > 0  # ξ enters the law
     xi = ctrls[1].integral
     assert np.all(np.isfinite(xi)) and np.any(xi != 0.0)
+
+
+def test_multi_joint_batches_run_compiled_single_runs(monkeypatch):
+    """``engine="auto"`` runs a batch of 2-DOF loops as one compiled simulate() each (once
+    numba is loaded): the results are those runs exactly, and the lockstep engine gives them
+    to the integrator tolerance.  A disturbance function, one joint or ``engine="lockstep"``
+    keep the lockstep loop; an unknown engine is refused."""
+    pytest.importorskip("numba")
+    import fjr_pin.sim.batch as batch_mod
+    from fjr_pin.control import HinfTrackingController
+
+    robot = FlexibleJointRobot.from_urdf(URDF_DIR / "yang_fu_2dof.urdf")
+    ref2 = Sinusoid([0.5, 0.4], 2.0, offset=[1.0, 1.2])
+    c = HinfTrackingController(robot, ref2, degree=1, progress=False)
+    x0 = c.desired(0.0)[0] + 0.05
+    plants = [robot, robot.perturbed(0.1, seed=1), robot.perturbed(0.1, seed=2)]
+    calls: list[str] = []
+    real_singles, real_lockstep = batch_mod.run_singles, batch_mod.run_lockstep
+    monkeypatch.setattr(batch_mod, "run_singles",
+                        lambda *a, **k: calls.append("singles") or real_singles(*a, **k))
+    monkeypatch.setattr(batch_mod, "run_lockstep",
+                        lambda *a, **k: calls.append("lockstep") or real_lockstep(*a, **k))
+    auto = simulate_batch(plants, c, T, np.tile(x0, (3, 1)))
+    lock = simulate_batch(plants, c, T, np.tile(x0, (3, 1)), engine="lockstep")
+    assert calls == ["singles", "lockstep"]
+    for p, a, b in zip(plants, auto, lock, strict=True):
+        one = simulate(p, c, T, x0=x0)
+        np.testing.assert_array_equal(a.x, one.x)
+        _agree(one, b)
+    calls.clear()
+    simulate_batch(plants[:2], c, T, np.tile(x0, (2, 1)),
+                   disturbance=lambda t: np.zeros(4))
+    one_joint = FlexibleJointRobot.from_urdf(URDF_DIR / "spong_1dof.urdf")
+    simulate_batch([one_joint] * 2, HinfTrackingController(one_joint, Sinusoid(1.0, 5.0),
+                                                           degree=1, progress=False), T)
+    assert calls == ["lockstep", "lockstep"]
+    with pytest.raises(ParameterError, match="engine"):
+        simulate_batch(plants, c, T, engine="fast")

@@ -48,7 +48,16 @@ from fjr_pin.control.base import Controller, PositionalLaw, SampledLaw, copy_sha
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.stacked import OneJointTerms, one_joint_terms
-from fjr_pin.sim.batch_setup import _batch_method, _check_options, linear_part, sampled_laws
+from fjr_pin.sim.batch_setup import (
+    ENGINES,
+    _batch_method,
+    _check_options,
+    batch_rows,
+    linear_part,
+    run_singles,
+    sampled_laws,
+    singles_pay,
+)
 from fjr_pin.sim.integrators import FAC_MAX as _FAC_MAX
 from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
 from fjr_pin.sim.integrators import METHODS, Tableau
@@ -660,23 +669,6 @@ def run_lockstep(
 
 
 # ------------------------------------------------------------------ entry point
-def _as_list(value: Any, kind: type, name: str) -> list[Any] | None:
-    if isinstance(value, kind):
-        return None
-    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
-        raise ParameterError(
-            f"`{name}` must be one {kind.__name__} or a sequence of them, got "
-            f"{type(value).__name__}."
-        )
-    items = list(value)
-    for i, v in enumerate(items):
-        if not isinstance(v, kind):
-            raise ParameterError(
-                f"`{name}[{i}]` must be a {kind.__name__}, got {type(v).__name__}."
-            )
-    return items
-
-
 def simulate_batch(
     plants: FlexibleJointRobot | Sequence[FlexibleJointRobot],
     controllers: Controller | Sequence[Controller],
@@ -684,6 +676,7 @@ def simulate_batch(
     x0s: ArrayLike | None = None,
     *,
     control_period: float | None = 1e-3,
+    engine: str = "auto",
     **options: Any,
 ) -> list[SimulationResult]:
     r"""Simulate B closed loops ``(plants[b], controllers[b], x0s[b])`` in lockstep.
@@ -703,6 +696,10 @@ def simulate_batch(
     control_period : float or None
         Zero-order-hold period h [s].  ``None`` (continuous control) runs the loops one at
         a time with :func:`fjr_pin.sim.simulate`.
+    engine : {"auto", "lockstep", "singles"}
+        ``"auto"``: one :func:`~fjr_pin.sim.simulate` per loop where its compiled interval
+        is faster (:func:`~fjr_pin.sim.batch_setup.singles_pay`: multi-joint arms), else
+        the lockstep loop.  The results are the one-at-a-time ones either way.
     **options
         Every keyword of :func:`fjr_pin.sim.simulate` (``torque_limit``, ``disturbance``,
         ``rtol``, ``atol``, ``max_step``, ``divergence_threshold``, ``max_wall_time`` — for
@@ -720,39 +717,8 @@ def simulate_batch(
     step control, so each loop's result is the one-at-a-time result up to rounding.
     """
     t_start = time.perf_counter()
-    plist = _as_list(plants, FlexibleJointRobot, "plants")
-    clist = _as_list(controllers, Controller, "controllers")
-    X0 = None if x0s is None else np.asarray(x0s, dtype=float)
-    sizes = {len(v) for v in (plist, clist) if v is not None}
-    if X0 is not None and X0.ndim == 2:
-        sizes.add(X0.shape[0])
-    if len(sizes) > 1:
-        raise DimensionError(
-            f"`plants`, `controllers` and `x0s` must describe the same number of loops, got "
-            f"{sorted(sizes)}; pass one of each per loop, or a single shared one."
-        )
-    B = sizes.pop() if sizes else 1
-    if B < 1:
-        raise ParameterError("the batch is empty; pass at least one plant/controller/x0.")
-    pl: list[FlexibleJointRobot] = (
-        plist if plist is not None else [cast(FlexibleJointRobot, plants)] * B)
-    cl: list[Controller] = clist if clist is not None else [cast(Controller, controllers)] * B
-    n = pl[0].n_joints
-    for i, p in enumerate(pl):
-        if p.n_joints != n:
-            raise DimensionError(
-                f"every plant of a batch must have {n} joints like plants[0]; plants[{i}] "
-                f"'{p.name}' has {p.n_joints}."
-            )
-    x0_rows: list[FloatArray | None]
-    if X0 is None:
-        x0_rows = [None] * B
-    elif X0.ndim == 1:
-        x0_rows = [X0] * B
-    elif X0.ndim == 2:
-        x0_rows = list(X0)
-    else:
-        raise DimensionError(f"`x0s` must have shape (B, {4 * n}) or ({4 * n},), got {X0.shape}.")
+    pl, cl, x0_rows = batch_rows(plants, controllers, x0s)
+    B, n = len(pl), pl[0].n_joints
     if control_period is None:
         return [simulate(p, c, t_final, x0=x, control_period=None, **options)
                 for p, c, x in zip(pl, cl, x0_rows, strict=True)]
@@ -767,6 +733,11 @@ def simulate_batch(
     chk = [_check_options(pl[b], ctrls[b], t_final, x0_rows[b], control_period, options,
                           t_start) for b in range(B)]
     o, h = chk[0][0], chk[0][2]
+    if engine not in ENGINES:
+        raise ParameterError(f"`engine` must be one of {ENGINES}, got {engine!r}.")
+    if engine == "singles" or (engine == "auto" and singles_pay(
+            pl, o, options.get("method"), B * int(round(o.tf / h)))):
+        return run_singles(pl, ctrls, t_final, x0_rows, h, options, t_start)
     X = np.array([c[1] for c in chk])
     times, periods = _sample_grid(o.tf, h)
     t_p = time.perf_counter()

@@ -9,20 +9,30 @@ The plant's linear part, the option checks (those of :func:`fjr_pin.sim.simulate
 from __future__ import annotations
 
 import inspect
-from typing import Any
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any, cast
 
+import numpy as np
 from numpy.typing import ArrayLike
 
 from fjr_pin._validation import FloatArray, positive_number
 from fjr_pin.control.base import Controller
-from fjr_pin.exceptions import ArgumentError
+from fjr_pin.exceptions import ArgumentError, DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.sim.integrators import METHODS, Tableau, get_tableau
 from fjr_pin.sim.options import _Options, check_run, sample_grid
 from fjr_pin.sim.plant import linear_part
 from fjr_pin.sim.simulate import simulate
 
-__all__ = ["linear_part", "sample_grid", "sampled_laws"]
+__all__ = ["ENGINES", "batch_rows", "linear_part", "run_singles", "sample_grid", "sampled_laws",
+           "singles_pay"]
+
+#: the engines of :func:`~fjr_pin.sim.simulate_batch`: ``"auto"`` picks one by
+#: :func:`singles_pay`; ``"lockstep"`` steps the loops together; ``"singles"`` runs them one
+#: after the other with :func:`~fjr_pin.sim.simulate`
+ENGINES = ("auto", "lockstep", "singles")
 
 
 def _simulate_defaults() -> dict[str, Any]:
@@ -97,3 +107,115 @@ def sampled_laws(order: list[tuple[Controller, list[int]]], times: FloatArray,
             laws.append((c, c.group_law([ci for _, ci in pairs], times, periods),
                          [b for b, _ in pairs]))
     return laws
+
+
+def singles_pay(plants: Sequence[FlexibleJointRobot], o: _Options, method: Any,
+                n_loop_intervals: int) -> bool:
+    """Whether the loops of a batch are faster as one :func:`~fjr_pin.sim.simulate` each.
+
+    :func:`~fjr_pin.sim.simulate` integrates a hold interval of a plant with
+    :data:`~fjr_pin.sim.kernels_n.MIN_JOINTS` or more joints in one compiled call (six
+    compiled ABA per DOPRI5 step) when the pair has one error estimate (DOPRI5, RK4), there
+    is no disturbance function and no worst case, and the model is one the compiled ABA
+    reads (:func:`fjr_pin.robot.fastaba.articulated`); the lockstep loop calls
+    ``pinocchio.aba`` from Python once per loop and stage.  Measured: 12 perturbed UR5
+    plants × 2 s under one degree-3 controller, 1.25 s CPU as 12 ``simulate()`` calls
+    against 2.09 s as one lockstep batch (``benchmarks/batch_speed.py``).  Only when numba
+    is loaded already, or the batch has at least :data:`~fjr_pin.sim.kernels_n.MIN_WORK`
+    loop-intervals (its ≈ 1 s start is then repaid); numba is loaded here so that every
+    run takes the compiled interval.
+    """
+    from fjr_pin.robot.fastaba import articulated
+    from fjr_pin.sim.kernels_n import MIN_JOINTS, MIN_WORK, compiled_interval
+
+    if plants[0].n_joints < MIN_JOINTS or o.dist_fn is not None or o.worst:
+        return False
+    tab = method if isinstance(method, Tableau) else METHODS["DOPRI5"] if method is None \
+        else get_tableau(str(method))
+    if tab.e3 is not None or ("numba" not in sys.modules and n_loop_intervals < MIN_WORK):
+        return False
+    models = {id(p.model): p.model for p in plants}
+    return all(articulated(m) is not None for m in models.values()) \
+        and compiled_interval() is not None
+
+
+def run_singles(plants: Sequence[FlexibleJointRobot], controllers: Sequence[Controller],
+                t_final: float, x0s: Sequence[FloatArray | None], control_period: float,
+                options: dict[str, Any], t_start: float) -> list[Any]:
+    """The loops of a batch one after the other (:func:`~fjr_pin.sim.simulate` each).
+
+    ``max_wall_time`` is the batch's: each run gets what is left of it.  Every result's
+    ``wall_time`` is the batch's, as in the lockstep engine.
+    """
+    budget = options.get("max_wall_time")
+    out = []
+    for p, c, x in zip(plants, controllers, x0s, strict=True):
+        kw = dict(options)
+        if budget is not None:
+            kw["max_wall_time"] = max(float(budget) - (time.perf_counter() - t_start), 1e-9)
+        out.append(simulate(p, c, t_final, x0=x, control_period=control_period, **kw))
+    wall = time.perf_counter() - t_start
+    for r in out:
+        object.__setattr__(r, "wall_time", wall)
+    return out
+
+
+def _as_list(value: Any, kind: type, name: str) -> list[Any] | None:
+    if isinstance(value, kind):
+        return None
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+        raise ParameterError(
+            f"`{name}` must be one {kind.__name__} or a sequence of them, got "
+            f"{type(value).__name__}."
+        )
+    items = list(value)
+    for i, v in enumerate(items):
+        if not isinstance(v, kind):
+            raise ParameterError(
+                f"`{name}[{i}]` must be a {kind.__name__}, got {type(v).__name__}."
+            )
+    return items
+
+
+def batch_rows(plants: Any, controllers: Any, x0s: ArrayLike | None
+               ) -> tuple[list[FlexibleJointRobot], list[Controller], list[FloatArray | None]]:
+    """The B loops of a batch: one plant, controller and x(0) (or None) per loop.
+
+    A single plant, controller or (4n,) state is shared by every loop; sequences (and a
+    (B, 4n) array) must agree on B ≥ 1, and every plant must have plants[0]'s joints.
+    """
+    plist = _as_list(plants, FlexibleJointRobot, "plants")
+    clist = _as_list(controllers, Controller, "controllers")
+    X0 = None if x0s is None else np.asarray(x0s, dtype=float)
+    sizes = {len(v) for v in (plist, clist) if v is not None}
+    if X0 is not None and X0.ndim == 2:
+        sizes.add(X0.shape[0])
+    if len(sizes) > 1:
+        raise DimensionError(
+            f"`plants`, `controllers` and `x0s` must describe the same number of loops, got "
+            f"{sorted(sizes)}; pass one of each per loop, or a single shared one."
+        )
+    B = sizes.pop() if sizes else 1
+    if B < 1:
+        raise ParameterError("the batch is empty; pass at least one plant/controller/x0.")
+    pl: list[FlexibleJointRobot] = (
+        plist if plist is not None else [cast(FlexibleJointRobot, plants)] * B)
+    cl: list[Controller] = clist if clist is not None else [cast(Controller, controllers)] * B
+    n = pl[0].n_joints
+    for i, p in enumerate(pl):
+        if p.n_joints != n:
+            raise DimensionError(
+                f"every plant of a batch must have {n} joints like plants[0]; plants[{i}] "
+                f"'{p.name}' has {p.n_joints}."
+            )
+    x0_rows: list[FloatArray | None]
+    if X0 is None:
+        x0_rows = [None] * B
+    elif X0.ndim == 1:
+        x0_rows = [X0] * B
+    elif X0.ndim == 2:
+        x0_rows = list(X0)
+    else:
+        raise DimensionError(
+            f"`x0s` must have shape (B, {4 * n}) or ({4 * n},), got {X0.shape}.")
+    return pl, cl, x0_rows
