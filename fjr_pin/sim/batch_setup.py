@@ -9,7 +9,6 @@ The plant's linear part, the option checks (those of :func:`fjr_pin.sim.simulate
 from __future__ import annotations
 
 import inspect
-import sys
 import time
 from collections.abc import Sequence
 from typing import Any, cast
@@ -69,16 +68,19 @@ def _check_options(plant: FlexibleJointRobot, controller: Controller, t_final: f
     return chk.options, chk.x0, h
 
 
+def _requested_method(method: Any) -> Tableau:
+    """The pair ``method`` names (a :class:`Tableau`, a name, or None: DOPRI5)."""
+    return METHODS["DOPRI5"] if method is None else get_tableau(
+        method if isinstance(method, Tableau) else str(method))
+
+
 def _batch_method(method: Any) -> Tableau:
     """The pair a batch runs for simulate()'s ``method``: ``"RK4"`` as asked, DOPRI5 else.
 
     DOP853's two error estimates are not stepped in lockstep: ``"DOP853"`` (like the
     default) runs DOPRI5.  A name simulate() does not know is refused.
     """
-    if method is None or isinstance(method, Tableau):
-        tab = METHODS["DOPRI5"] if method is None else method
-    else:
-        tab = get_tableau(str(method))
+    tab = _requested_method(method)
     return tab if tab.e3 is None else METHODS["DOPRI5"]
 
 
@@ -126,13 +128,10 @@ def singles_pay(plants: Sequence[FlexibleJointRobot], o: _Options, method: Any,
     run takes the compiled interval.
     """
     from fjr_pin.robot.fastaba import articulated
-    from fjr_pin.sim.kernels_n import MIN_JOINTS, MIN_WORK, compiled_interval
+    from fjr_pin.sim.kernels_n import CompiledInterval, compiled_interval
 
-    if plants[0].n_joints < MIN_JOINTS or o.dist_fn is not None or o.worst:
-        return False
-    tab = method if isinstance(method, Tableau) else METHODS["DOPRI5"] if method is None \
-        else get_tableau(str(method))
-    if tab.e3 is not None or ("numba" not in sys.modules and n_loop_intervals < MIN_WORK):
+    if not CompiledInterval.applies(plants[0].n_joints, _requested_method(method).e3 is None,
+                                    o.dist_fn is None and not o.worst, n_loop_intervals):
         return False
     models = {id(p.model): p.model for p in plants}
     return all(articulated(m) is not None for m in models.values()) \

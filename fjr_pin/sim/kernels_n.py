@@ -541,6 +541,18 @@ class CompiledInterval:
         I = np.concatenate([[n, S, m], offsets, arts.parent, arts.kind]).astype(np.int64)
         return F, I, [F[a:b] for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
 
+    @staticmethod
+    def applies(n_joints: int, inline: bool, plain: bool, work: int) -> bool:
+        """Whether a run meets the compiled interval's run-level conditions.
+
+        At least :data:`MIN_JOINTS` joints, a pair with one error estimate (``inline``), no
+        disturbance function and no worst case (``plain``), and numba loaded already or at
+        least :data:`MIN_WORK` hold intervals of ``work``; the model's conditions are
+        :meth:`FastABA.make`'s.
+        """
+        return (n_joints >= MIN_JOINTS and inline and plain
+                and ("numba" in sys.modules or work >= MIN_WORK))
+
     @classmethod
     def make(cls, plant: Plant, KY: FloatArray, bias: FloatArray,
              coef: FloatArray, inline: bool, plain: bool, n_int: int,
@@ -553,9 +565,7 @@ class CompiledInterval:
         :data:`MIN_WORK`; :func:`fjr_pin.simulate` asks after the first input);
         ``control`` = (hmax, hmin, thr, cap, expo).
         """
-        if plant.n < MIN_JOINTS or not inline or not plain:
-            return None
-        if "numba" not in sys.modules and n_int < MIN_WORK:
+        if not cls.applies(plant.n, inline, plain, n_int):
             return None
         fast = FastABA.make(plant.model)
         fn = None if fast is None else compiled_interval()
