@@ -76,20 +76,17 @@ def preload_kernels() -> float:
     import numpy as np
 
     import fjr_pin as fp
-    from fjr_pin.hinf import polynomials, schur, trikernels
+    from fjr_pin.hinf import trikernels
 
     c0 = time.process_time()
     saved = trikernels.KERNEL_MIN_UNKNOWNS
-    mods = (trikernels, schur, polynomials)
     try:
-        for m in mods:
-            m.KERNEL_MIN_UNKNOWNS = 0  # type: ignore[attr-defined]
+        trikernels.KERNEL_MIN_UNKNOWNS = 0
         robot = fp.FlexibleJointRobot.planar_chain(2, stiffness=100.0, motor_inertia=0.1)
         x0, u0 = robot.equilibrium(np.full(2, 0.2))
         fp.solve_hji(fp.HinfProblem(robot.taylor(x0, u0, 3), float("inf")), degree=3)
     finally:
-        for m in mods:
-            m.KERNEL_MIN_UNKNOWNS = saved  # type: ignore[attr-defined]
+        trikernels.KERNEL_MIN_UNKNOWNS = saved
     return time.process_time() - c0
 
 

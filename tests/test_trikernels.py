@@ -33,8 +33,7 @@ def with_complex_pairs(n: int, seed: int) -> np.ndarray:
 
 def kernels(monkeypatch: pytest.MonkeyPatch, on: bool) -> None:
     limit = 0 if on else 10**18
-    monkeypatch.setattr(schur, "KERNEL_MIN_UNKNOWNS", limit)
-    monkeypatch.setattr(polynomials, "KERNEL_MIN_UNKNOWNS", limit)
+    monkeypatch.setattr(trikernels, "KERNEL_MIN_UNKNOWNS", limit)
 
 
 @pytest.mark.parametrize(("n", "k"), [(7, 3), (6, 4), (5, 5)])

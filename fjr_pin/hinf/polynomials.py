@@ -49,7 +49,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin.exceptions import DimensionError, SolverError
 from fjr_pin.hinf.monomials import IndexArray, MonomialBasis, basis, n_monomials
-from fjr_pin.hinf.trikernels import KERNEL_MIN_UNKNOWNS, compiled
+from fjr_pin.hinf.trikernels import large_kernel
 
 #: evaluations at up to this many points avoid BLAS (see ``Polynomial.__call__``)
 _FEW_POINTS = 8
@@ -236,8 +236,8 @@ def substitute_homogeneous(n: int, k: int, c: NDArray[Any], u: NDArray[Any]) -> 
     for d in range(k - 1):
         vm_t = bx.varmul_t(k - d - 1)  # (n, N_m): index of b' + e_i in degree m + 1
         nm = vm_t.shape[1]
-        gather = (compiled("take_last") if flat == 1 and dtype == np.float64
-                  and bx.size(k) >= KERNEL_MIN_UNKNOWNS else None)
+        gather = (large_kernel("take_last", bx.size(k)) if flat == 1 and dtype == np.float64
+                  else None)
         counts = mins + 1
         off = np.cumsum(counts) - counts
         new = np.empty((int(counts.sum()) if d else 0, nm, flat), dtype=dtype)

@@ -30,7 +30,7 @@ from fjr_pin.hinf.polynomials import (
     basis,
     substitute_homogeneous,
 )
-from fjr_pin.hinf.trikernels import KERNEL_MIN_UNKNOWNS, LEVEL_BLOCK, compiled
+from fjr_pin.hinf.trikernels import LEVEL_BLOCK, compiled, large_kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -217,7 +217,7 @@ def substitute_pairs(
     """
     bas = basis(n)
     out = np.array(c, dtype=np.result_type(c.dtype, blocks.dtype), copy=True)
-    kernel = compiled("pair_transform") if bas.size(k) >= KERNEL_MIN_UNKNOWNS else None
+    kernel = large_kernel("pair_transform", bas.size(k))
     if kernel is not None and out.dtype == np.complex128 and out.ndim == 2 and len(firsts):
         starts, members = _compiled_pair_groups(bas, k, tuple(int(a) for a in firsts))
         mats = np.zeros((len(firsts), k + 1, k + 1, k + 1), dtype=np.complex128)
@@ -260,7 +260,7 @@ def solve_triangular_operator(n: int, k: int, T: NDArray[Any], r: NDArray[Any]) 
     if k < 1:
         raise DegreeError(f"the triangular solve needs degree k >= 1, got k = {k}")
     bas = basis(n)
-    kernel = compiled("level_solve") if bas.size(k) >= KERNEL_MIN_UNKNOWNS else None
+    kernel = large_kernel("level_solve", bas.size(k))
     if kernel is not None:
         Tt = np.asarray(T).T
         order_b, starts_b = bas.levels(k)

@@ -39,7 +39,8 @@ from numpy.typing import NDArray
 from fjr_pin.hinf.fastpoly import jit
 
 __all__ = [
-    "KERNEL_MIN_UNKNOWNS", "LEVEL_BLOCK", "compiled", "level_solve", "pair_groups",
+    "KERNEL_MIN_UNKNOWNS", "LEVEL_BLOCK", "compiled", "large_kernel", "level_solve",
+    "pair_groups",
     "pair_transform", "take_last",
 ]
 
@@ -284,3 +285,12 @@ def compiled(name: str) -> Callable[..., Any] | None:
         "pair_transform": pair_transform, "take_last": take_last,
     }
     return jit(kernels[name])
+
+
+def large_kernel(name: str, size: int) -> Callable[..., Any] | None:
+    """The compiled kernel ``name`` for a degree of ``size`` monomials, or ``None``.
+
+    ``None`` below :data:`KERNEL_MIN_UNKNOWNS` (the numpy path is used; it is read here at
+    each call, so the one threshold governs every caller) and without numba.
+    """
+    return compiled(name) if size >= KERNEL_MIN_UNKNOWNS else None
