@@ -26,7 +26,13 @@ from fjr_pin.hinf.systems import PolynomialSystem
 FloatArray = NDArray[np.float64]
 
 __all__ = ["coefficient_residuals", "degree_residual", "grad_parts", "hamiltonian_part",
-           "matrix_times_gradient", "saddle_point"]
+           "inverse_sqrt", "matrix_times_gradient", "saddle_point"]
+
+
+def inverse_sqrt(R: FloatArray) -> FloatArray:
+    """R^{-1/2} of a symmetric positive definite R (by its eigendecomposition)."""
+    w, v = np.linalg.eigh(R)
+    return cast(FloatArray, (v / np.sqrt(w)) @ v.T)
 
 
 def grad_parts(V: dict[int, NDArray[Any]], n: int) -> dict[int, NDArray[Any]]:
@@ -114,8 +120,7 @@ def coefficient_residuals(
     n = sys_.n_states
     d = u.degree
     ig2 = 0.0 if math.isinf(gamma) else gamma**-2
-    w_r, v_r = np.linalg.eigh(R)
-    Rinv_half = (v_r / np.sqrt(w_r)) @ v_r.T
+    Rinv_half = inverse_sqrt(R)
     Vd = {k: np.asarray(V.coeffs[k]) for k in range(2, d + 2)}
     W = ig2 * sys_.B_w @ sys_.B_w.T - sys_.B_u @ np.linalg.solve(R, sys_.B_u.T)
     field = sys_.A + W @ P  # A_cl

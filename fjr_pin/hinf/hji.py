@@ -73,6 +73,7 @@ from fjr_pin.hinf.hamiltonian import (
     coefficient_residuals,
     degree_residual,
     hamiltonian_part,
+    inverse_sqrt,
     saddle_point,
 )
 from fjr_pin.hinf.penalty import GAMMA_MARGIN, check_gamma, input_weight_matrix, output_polynomial
@@ -575,8 +576,7 @@ def solve_hji(
     V: dict[int, NDArray[Any]] = {2: v2}
     eig_min: dict[int, float] = {}
     ig2 = 0.0 if math.isinf(problem.gamma) else problem.gamma**-2
-    w_r, v_r = np.linalg.eigh(problem.R)
-    Rinv_half = (v_r / np.sqrt(w_r)) @ v_r.T
+    Rinv_half = inverse_sqrt(problem.R)
     if show:
         print(
             f"[fjr_pin] degree 2 (Riccati): n = {n}, {sizes[2]} unknowns, "
