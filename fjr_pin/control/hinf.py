@@ -183,20 +183,23 @@ def _clipped(law: SampledLaw, limit: FloatArray) -> SampledLaw:
     return clipped
 
 
-def _stacked_law(ctrl: HinfTrackingController, law: SampledLaw, times: NDArray[np.float64],
+def _stacked_law(ctrl: HinfTrackingController, times: NDArray[np.float64],
                  periods: NDArray[np.float64]) -> SampledLaw:
-    """``law`` of a one-design ``ctrl`` with batches of two or more rows in one pass.
+    """The sampled law of a one-design ``ctrl``, any number of rows in one pass.
 
     ``U = u*_hold[k] + α(X − x*(t_k))`` by :meth:`HinfDesign.feedback_rows` (no per-call
     validation or blending); a single row is ``u*_hold[k] + α(x − x*(t_k))`` by
-    :meth:`HinfDesign.feedback` (the one-state path of ``law``, without its calls through
-    the controller's blending: one design).  Like every law of the controller it takes
-    (and ignores) the loops' positions of a batch.
+    :meth:`HinfDesign.feedback` (what the controller's own law computes, without its calls
+    through the blending: one design).  x* and the feedforward are the controller's
+    :meth:`~fjr_pin.control.base.TrackingController.sample_arrays` after
+    :meth:`~fjr_pin.control.base.TrackingController.prepare`.  Like every law of the
+    controller it takes (and ignores) the loops' positions of a batch.
     """
     design = ctrl.designs[0]
-    xs, ff = ctrl.sample_arrays(np.asarray(times, dtype=float), periods)
+    tt = np.asarray(times, dtype=float)
+    ctrl.prepare(tt, float(periods[0]) if periods.size else None)
+    xs, ff = ctrl.sample_arrays(tt, periods)
     rows, one = design.feedback_rows, design.feedback
-    del law  # the one-design law, evaluated here without its indirections
 
     def stacked(k: int, X: NDArray[np.float64], pos: Any = None) -> NDArray[np.float64]:
         if X.shape[0] == 1:
@@ -581,7 +584,7 @@ class HinfTrackingController(ErrorIntegral):
             return Controller.sampled_law(self, times, periods)
         if len(self.designs) > 1:
             return hinf_group_law([self], times, periods)
-        law = _stacked_law(self, super().sampled_law(times, periods), times, periods)
+        law = _stacked_law(self, times, periods)
         return _clipped(law, self.torque_limit) if np.any(np.isfinite(self.torque_limit)) \
             else law
 
