@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sympy as sp
+from spectra import assert_same_spectrum
 from sympy.polys.rings import ring
 
 from fjr_pin.exceptions import DegreeError, DesignMismatchError, MemoryBudgetError
@@ -340,8 +341,7 @@ def test_closed_loop_linearisation_hurwitz(case, request, random_design):
     A_cl = sys_.A - sys_.B_u @ np.linalg.solve(design.R, sys_.B_u.T) @ design.P
     ev = np.linalg.eigvals(A_cl)
     assert np.max(ev.real) < 0
-    got = np.sort_complex(np.asarray(design.closed_loop_eigenvalues))
-    np.testing.assert_allclose(got, np.sort_complex(ev), rtol=1e-8, atol=1e-10)
+    assert_same_spectrum(design.closed_loop_eigenvalues, ev, rtol=1e-8, atol=1e-10)
     # the linear part of the feedback is −R⁻¹B_uᵀP
     K = -np.linalg.solve(design.R, sys_.B_u.T) @ design.P
     np.testing.assert_allclose(design.u_poly.coeffs[1].T, K, rtol=1e-12, atol=1e-12)
@@ -408,8 +408,7 @@ def test_schur_change_of_variables_equals_dense_solve():
     X = rng.normal(size=(n, n)) + 3 * np.eye(n)
     for A in (X @ base @ np.linalg.inv(X), np.triu(rng.normal(size=(n, n)), 1) - np.eye(n)):
         schur = SchurCoordinates(A)
-        lam = np.sort_complex(schur.eigenvalues)
-        np.testing.assert_allclose(lam, np.sort_complex(np.linalg.eigvals(A)), atol=1e-10)
+        assert_same_spectrum(schur.eigenvalues, np.linalg.eigvals(A), atol=1e-10)
         for k in (2, 3, 4):
             r = rng.normal(size=math.comb(n + k - 1, k))
             v, imag = schur.from_schur(k, solve_triangular_operator(n, k, schur.T,

@@ -22,6 +22,7 @@ import warnings
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from spectra import assert_same_spectrum
 
 import fjr_pin as fp
 from fjr_pin.control import auto_penalty as pen
@@ -215,8 +216,7 @@ def test_integral_closed_loop_is_stable(yang_fu: fp.FlexibleJointRobot) -> None:
     B = np.vstack([lin.B_u, np.zeros((2, 2))])
     eig = np.linalg.eigvals(A + B @ _linear_gain(c))
     assert np.max(eig.real) < -0.5
-    np.testing.assert_allclose(np.sort_complex(eig),
-                               np.sort_complex(c.designs[0].closed_loop_eigenvalues), rtol=1e-6)
+    assert_same_spectrum(eig, c.designs[0].closed_loop_eigenvalues, rtol=1e-6)
 
 
 class _Recorder(fp.HinfTrackingController):

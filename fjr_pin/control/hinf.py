@@ -635,7 +635,7 @@ class HinfTrackingController(ErrorIntegral):
 
     def design_state(self, x: ArrayLike, x_star: FloatArray) -> FloatArray:
         """The design's state: δx = x − x*, or [δx; ξ] with integral action ((4n,)/(N, 4n) in)."""
-        e = np.asarray(x, dtype=float) - x_star
+        e: FloatArray = np.asarray(x, dtype=float) - x_star
         if not self.integral_action:
             return e
         if e.ndim == 1:

@@ -566,7 +566,8 @@ class ObserverBased(TrackingController):
             ts = np.linspace(0.0, length, 65)
             u_max = np.max(np.abs([self.inner.desired(float(t))[1] for t in ts]), axis=0)
             sig = np.maximum(0.1 * u_max, 1e-3)
-            return np.concatenate([sig, sig]) ** 2
+            var: FloatArray = np.concatenate([sig, sig]) ** 2
+            return var
         arr = np.asarray(value, dtype=float)
         if arr.ndim == 1 and arr.shape == (2 * n,):
             sig = per_joint(arr[:n], "process_std", n, unit="N·m", positive=False)

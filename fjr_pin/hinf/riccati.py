@@ -131,7 +131,8 @@ def _weights(
     W = -B_u @ np.linalg.solve(R, B_u.T)
     if math.isfinite(gamma):
         W = W + (B_w @ B_w.T) * (1.0 / gamma) ** 2  # (1/γ)² underflows to 0, γ² overflows
-    return 0.5 * (W + W.T)
+    sym: FloatArray = 0.5 * (W + W.T)
+    return sym
 
 
 def check_finite(**matrices: FloatArray) -> None:

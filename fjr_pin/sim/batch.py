@@ -151,8 +151,9 @@ class BatchPlant:
         self._src3 = [s[:, None, :] for s in self.src]
         self._KY3 = [self.KY[j][:, None, :] for j in range(n_stages + 1)]
 
-    def take(self, keep: FloatArray) -> None:
+    def take(self, keep: Sequence[int] | NDArray[np.intp]) -> None:
         """Keep only the rows ``keep`` (indices, in order) of every buffer and parameter."""
+        keep = np.asarray(keep, dtype=np.intp)
         idx = [int(i) for i in keep]
         self.models = [self.models[i] for i in idx]
         self.datas = [self.datas[i] for i in idx]

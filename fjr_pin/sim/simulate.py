@@ -364,7 +364,7 @@ def _run_sampled(
     def w_at(t: float, held: FloatArray | None) -> FloatArray | None:
         if dist_fn is None:
             return held
-        wt = scale * np.asarray(dist_fn(t), dtype=float)
+        wt: FloatArray = scale * np.asarray(dist_fn(t), dtype=float)
         return wt if held is None else wt + held
 
     def record(t: float, yy: FloatArray, uu: FloatArray, ww: FloatArray | None) -> None:
