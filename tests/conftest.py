@@ -1,4 +1,9 @@
-"""Shared fixtures: the shipped robots and a damped flexible-joint UR5."""
+"""Shared fixtures: the shipped robots, a damped flexible-joint UR5, the 1-DOF sine
+reference and its default H∞ tracking design.
+
+Every fixture is module-scoped: a test module gets its own copy, so modules stay
+independent of each other and of the order pytest-xdist runs them in.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +12,9 @@ from pathlib import Path
 
 import pytest
 
+from fjr_pin.control import HinfTrackingController
 from fjr_pin.robot.model import FlexibleJointRobot
+from fjr_pin.robot.reference import Sinusoid
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
 
@@ -28,3 +35,35 @@ def ur5() -> FlexibleJointRobot:
         "ur5", stiffness=[800, 800, 500, 200, 200, 100], motor_inertia=0.5,
         motor_damping=0.3, link_damping=0.1,
     )
+
+
+@pytest.fixture(scope="module")
+def ref() -> Sinusoid:
+    """q_d = sin 5t [rad], the 1-DOF tracking reference of the batch and campaign tests."""
+    return Sinusoid(1.0, 5.0)
+
+
+@pytest.fixture(scope="module")
+def spong_hinf(spong: FlexibleJointRobot, ref: Sinusoid) -> HinfTrackingController:
+    """The default degree-3 H∞ tracking design of the 1-DOF arm for ``ref``."""
+    return HinfTrackingController(spong, ref, degree=3, progress=False)
+
+
+# ------------------------------------------------------------- the slow tier
+SLOW_LIST = Path(__file__).resolve().parent / "slow_tests.txt"
+
+
+def _slow_ids() -> frozenset[str]:
+    """Node ids of ``tests/slow_tests.txt`` (written by ``tests/measure_slow.py``)."""
+    lines = SLOW_LIST.read_text(encoding="utf-8").splitlines()
+    return frozenset(s for s in (ln.strip() for ln in lines) if s and not s.startswith("#"))
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark ``slow`` every test listed in ``tests/slow_tests.txt`` (by its node id, or by
+    its function's id for all its parametrisations)."""
+    slow = _slow_ids()
+    for item in items:
+        rel = item.nodeid
+        if rel in slow or rel.split("[", 1)[0] in slow:
+            item.add_marker(pytest.mark.slow)

@@ -38,16 +38,6 @@ except ImportError:  # pragma: no cover - only before fjr_pin.sim exists
     _simulate = None
 
 
-@pytest.fixture(scope="module")
-def spong() -> fp.FlexibleJointRobot:
-    return fp.FlexibleJointRobot.from_urdf(URDF_DIR / "spong_1dof.urdf")
-
-
-@pytest.fixture(scope="module")
-def yang_fu() -> fp.FlexibleJointRobot:
-    return fp.FlexibleJointRobot.from_urdf(URDF_DIR / "yang_fu_2dof.urdf")
-
-
 def closed_loop(
     plant: fp.FlexibleJointRobot,
     ctrl: Any,

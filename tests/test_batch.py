@@ -25,21 +25,6 @@ URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
 T = 0.4
 
 
-@pytest.fixture(scope="module")
-def spong() -> FlexibleJointRobot:
-    return FlexibleJointRobot.from_urdf(URDF_DIR / "spong_1dof.urdf")
-
-
-@pytest.fixture(scope="module")
-def ref() -> Sinusoid:
-    return Sinusoid(1.0, 5.0)
-
-
-@pytest.fixture(scope="module")
-def hinf(spong: FlexibleJointRobot, ref: Sinusoid) -> HinfTrackingController:
-    return HinfTrackingController(spong, ref, degree=3, progress=False)
-
-
 class Unstable(Controller):
     """u = +1e4 θ: drives the motor away exponentially (a loop that diverges)."""
 
@@ -62,28 +47,28 @@ def _agree(a, b, tol: float = 1e-9) -> None:
         assert b.metrics[k] == pytest.approx(v, rel=1e-7, abs=1e-12, nan_ok=True), k
 
 
-def test_batch_of_perturbed_plants_equals_single_runs(spong, hinf):
+def test_batch_of_perturbed_plants_equals_single_runs(spong, spong_hinf):
     """Four ±10 % plants under one shared H∞ controller, from an initial error, with a
     torque limit that is active at the start: each loop of the batch is its
     one-at-a-time run."""
     plants = [spong.perturbed(0.1, seed=s) for s in range(4)]
-    x0 = hinf.desired(0.0)[0] + np.array([0.1, 0.0, 0.0, 0.0])
-    batch = simulate_batch(plants, hinf, T, x0, torque_limit=20.0)
+    x0 = spong_hinf.desired(0.0)[0] + np.array([0.1, 0.0, 0.0, 0.0])
+    batch = simulate_batch(plants, spong_hinf, T, x0, torque_limit=20.0)
     assert max(b.metrics["u_linf"] for b in batch) == pytest.approx(20.0)
     for p, b in zip(plants, batch, strict=True):
-        _agree(simulate(p, hinf, T, x0=x0, torque_limit=20.0), b)
+        _agree(simulate(p, spong_hinf, T, x0=x0, torque_limit=20.0), b)
         assert b.success and b.metrics["e_linf"] > 0.05
 
 
-def test_mixed_controllers_states_and_a_diverging_loop(spong, ref, hinf):
+def test_mixed_controllers_states_and_a_diverging_loop(spong, ref, spong_hinf):
     """Different controllers (one stateful, shared by two loops: each loop gets its own
     integral), different starts, sparse recording and one loop that diverges: the
     diverging loop ends alone, with the single run's status and time, and the others are
     unchanged."""
     pid = CompositePID(spong, ref)
     pd = MotorPD(spong, ref)
-    x_star0 = hinf.desired(0.0)[0]
-    ctrls = [hinf, pid, Unstable(), pd, pid]
+    x_star0 = spong_hinf.desired(0.0)[0]
+    ctrls = [spong_hinf, pid, Unstable(), pd, pid]
     x0s = np.array([x_star0 + [0.2, 0, 0, 0], x_star0, np.zeros(4) + 0.01, x_star0 - 0.05,
                     x_star0 + [0.05, 0, 0, 0]])
     kw = {"record_every": 3}
@@ -110,37 +95,37 @@ def test_composite_hinf_batched_law_equals_single_runs(twist):
         _agree(simulate(p, c, T, x0=x0, torque_limit=60.0), b)
 
 
-def test_rejected_steps_row_by_row_match_single_runs(spong, hinf):
+def test_rejected_steps_row_by_row_match_single_runs(spong, spong_hinf):
     """A much stiffer plant (k × 400) among ordinary ones forces sub-steps, rejections and
     a divergence in its row only: every loop keeps its one-at-a-time step sequence."""
     stiff = spong.scaled({"stiffness": 400.0})
     plants = [spong, stiff, spong.perturbed(0.1, seed=2)]
-    x0 = hinf.desired(0.0)[0] + np.array([0.3, 0.0, 0.2, 0.0])
-    batch = simulate_batch(plants, hinf, T, np.tile(x0, (3, 1)))
+    x0 = spong_hinf.desired(0.0)[0] + np.array([0.3, 0.0, 0.2, 0.0])
+    batch = simulate_batch(plants, spong_hinf, T, np.tile(x0, (3, 1)))
     assert batch[1].n_rejected > 0 and batch[0].n_rejected == 0
     for p, b in zip(plants, batch, strict=True):
-        _agree(simulate(p, hinf, T, x0=x0), b)
+        _agree(simulate(p, spong_hinf, T, x0=x0), b)
 
 
-def test_a_loop_does_not_depend_on_its_batch(spong, hinf):
+def test_a_loop_does_not_depend_on_its_batch(spong, spong_hinf):
     """The same loop alone and among others gives the same result (to rounding)."""
-    x0 = hinf.desired(0.0)[0] + np.array([0.3, 0.0, 0.1, 0.0])
-    alone = simulate_batch(spong, hinf, T, x0[None, :])[0]
+    x0 = spong_hinf.desired(0.0)[0] + np.array([0.3, 0.0, 0.1, 0.0])
+    alone = simulate_batch(spong, spong_hinf, T, x0[None, :])[0]
     others = [spong.perturbed(0.1, seed=s) for s in range(3)]
-    among = simulate_batch([spong, *others], hinf, T, np.tile(x0, (4, 1)))[0]
+    among = simulate_batch([spong, *others], spong_hinf, T, np.tile(x0, (4, 1)))[0]
     _agree(alone, among, tol=1e-12)
 
 
-def test_disturbance_and_worst_case_agree(spong, hinf):
+def test_disturbance_and_worst_case_agree(spong, spong_hinf):
     """A time-varying disturbance (evaluated at every stage) and the held worst case."""
     def w(t: float) -> np.ndarray:
         return np.array([0.5 * np.sin(20 * t), 0.2])
 
     plants = [spong, spong.perturbed(0.1, seed=3)]
     for dist in (w, "worst_case"):
-        batch = simulate_batch(plants, hinf, T, None, disturbance=dist)
+        batch = simulate_batch(plants, spong_hinf, T, None, disturbance=dist)
         for p, b in zip(plants, batch, strict=True):
-            _agree(simulate(p, hinf, T, disturbance=dist), b)
+            _agree(simulate(p, spong_hinf, T, disturbance=dist), b)
             assert np.any(b.w != 0)
 
 
@@ -153,12 +138,12 @@ def test_disturbance_and_worst_case_agree(spong, hinf):
         ({"bogus": 1}, TypeError, "bogus"),
     ],
 )
-def test_bad_arguments(spong, hinf, args, exception, match):
-    kw = {"plants": spong, "controllers": hinf, "t_final": 0.01, "x0s": None}
+def test_bad_arguments(spong, spong_hinf, args, exception, match):
+    kw = {"plants": spong, "controllers": spong_hinf, "t_final": 0.01, "x0s": None}
     if args.get("plants") == "spong":
         args = {**args, "plants": ["not a robot"]}
     if args.get("controllers") == "two":
-        args = {**args, "controllers": [hinf, hinf, hinf]}
+        args = {**args, "controllers": [spong_hinf, spong_hinf, spong_hinf]}
     kw.update(args)
     with pytest.raises(exception, match=match):
         simulate_batch(kw.pop("plants"), kw.pop("controllers"), kw.pop("t_final"),
@@ -360,19 +345,19 @@ def test_copies_share_the_feedforward_memo_not_the_state(spong, ref, monkeypatch
     assert len(built) == 1
 
 
-def test_rk4_batch_equals_rk4_single_runs(spong, hinf):
+def test_rk4_batch_equals_rk4_single_runs(spong, spong_hinf):
     """method="RK4" in a batch: each loop follows its one-at-a-time RK4 run (same steps,
     states to 1e-9), and differs from the DOPRI5 batch by more than rounding (the method
     is really used) but by less than the tolerance-driven error (rtol = 1e-6)."""
     plants = [spong.perturbed(0.1, seed=s) for s in range(3)]
-    batch = simulate_batch(plants, hinf, T, method="RK4", rtol=1e-6)
-    dopri = simulate_batch(plants, hinf, T, rtol=1e-6)
+    batch = simulate_batch(plants, spong_hinf, T, method="RK4", rtol=1e-6)
+    dopri = simulate_batch(plants, spong_hinf, T, rtol=1e-6)
     for p, b, d in zip(plants, batch, dopri, strict=True):
-        _agree(simulate(p, hinf, T, method="RK4", rtol=1e-6), b)
+        _agree(simulate(p, spong_hinf, T, method="RK4", rtol=1e-6), b)
         dev = float(np.max(np.abs(b.x - d.x)))
         assert 1e-12 < dev < 1e-4, dev
     with pytest.raises(ParameterError, match="DOPRI5"):
-        simulate_batch(plants, hinf, T, method="RK23")
+        simulate_batch(plants, spong_hinf, T, method="RK23")
 
 
 def test_gain_candidates_share_one_group_law(spong, ref):

@@ -15,8 +15,7 @@ import pytest
 import fjr_pin.sim.campaign as campaign
 from fjr_pin.control import HinfTrackingController
 from fjr_pin.exceptions import ParameterError
-from fjr_pin.robot.model import PERTURBABLE, FlexibleJointRobot
-from fjr_pin.robot.reference import Sinusoid
+from fjr_pin.robot.model import PERTURBABLE
 from fjr_pin.sim.campaign import (
     CampaignResult,
     load_campaign,
@@ -33,23 +32,8 @@ METRICS = ("e_l2", "e_linf", "du_l2", "du_linf", "u_linf", "e_linf_tail")
 
 
 @pytest.fixture(scope="module")
-def spong() -> FlexibleJointRobot:
-    return FlexibleJointRobot.from_urdf(URDF_DIR / "spong_1dof.urdf")
-
-
-@pytest.fixture(scope="module")
-def ref() -> Sinusoid:
-    return Sinusoid(1.0, 5.0)
-
-
-@pytest.fixture(scope="module")
-def ctrl(spong, ref) -> HinfTrackingController:
-    return HinfTrackingController(spong, ref, degree=3, progress=False)
-
-
-@pytest.fixture(scope="module")
-def serial(spong, ctrl) -> CampaignResult:
-    return monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=6, relative=REL, seed=7)
+def serial(spong, spong_hinf) -> CampaignResult:
+    return monte_carlo(spong, spong_hinf, t_final=T_FINAL, n_samples=6, relative=REL, seed=7)
 
 
 def _same(a: CampaignResult, b: CampaignResult) -> None:
@@ -92,14 +76,14 @@ def test_table_has_metrics_and_drawn_parameters(serial, spong):
     assert serial.table["seed"].dtype == np.uint64
 
 
-def test_sample_is_reproducible_from_its_seed(serial, spong, ctrl):
+def test_sample_is_reproducible_from_its_seed(serial, spong, spong_hinf):
     """Plant i is robot.perturbed(relative, seed=seeds[i]) and its metrics are those of a
     direct simulation (to rounding: the campaign steps its samples as one lockstep batch)."""
     i = 4
     plant = spong.perturbed(REL, seed=serial.seeds[i])
     for k, v in plant.perturbation.items():
         np.testing.assert_array_equal(serial.table[k][i], v)
-    res = simulate(plant, ctrl, T_FINAL)
+    res = simulate(plant, spong_hinf, T_FINAL)
     for k in METRICS:
         assert serial.table[k][i] == pytest.approx(res.metrics[k], rel=1e-9, abs=1e-12)
 
@@ -131,10 +115,10 @@ def test_plot_and_csv_are_written(serial, tmp_path):
 # ------------------------------------------------------------------ executors
 
 
-def test_thread_pool_gives_identical_samples(serial, spong, ctrl):
+def test_thread_pool_gives_identical_samples(serial, spong, spong_hinf):
     """Threads share nothing: each sample runs its own copy of the controller."""
     with ThreadPoolExecutor(2) as ex:
-        par = monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=6, relative=REL, seed=7,
+        par = monte_carlo(spong, spong_hinf, t_final=T_FINAL, n_samples=6, relative=REL, seed=7,
                           executor=ex)
     _same(serial, par)
 
@@ -148,13 +132,13 @@ def test_process_pool_with_factory_gives_identical_samples(serial, spong, ref):
     _same(serial, par)
 
 
-def test_dask_local_cluster_gives_identical_samples(serial, spong, ctrl):
+def test_dask_local_cluster_gives_identical_samples(serial, spong, spong_hinf):
     """dask.distributed LocalCluster(2 processes, 1 thread each) via Client.get_executor()."""
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
                                   dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
-        par = monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=6, relative=REL, seed=7,
+        par = monte_carlo(spong, spong_hinf, t_final=T_FINAL, n_samples=6, relative=REL, seed=7,
                           executor=client.get_executor())
     _same(serial, par)
 
@@ -177,15 +161,15 @@ def test_map_samples_keeps_job_order_and_reports_each_result():
         map_samples(math.sqrt, [4.0], executor="threads")  # type: ignore[arg-type]
 
 
-def test_region_of_attraction_runs_on_a_process_pool(spong, ctrl):
+def test_region_of_attraction_runs_on_a_process_pool(spong, spong_hinf):
     """roa's executor path gives the same radii as the serial one."""
     from fjr_pin.sim.roa import region_of_attraction
 
     kw = dict(n_directions=2, s_max=0.5, rtol=0.3, t_final=0.3, converge_tol=0.5,
               certify=False, seed=1)
-    a = region_of_attraction(spong, ctrl, **kw)
+    a = region_of_attraction(spong, spong_hinf, **kw)
     with ProcessPoolExecutor(2) as ex:
-        b = region_of_attraction(spong, ctrl, executor=ex, **kw)
+        b = region_of_attraction(spong, spong_hinf, executor=ex, **kw)
     np.testing.assert_array_equal(a.radii, b.radii)
 
 
@@ -211,9 +195,9 @@ def test_plant_designs_record_library_errors_as_samples(spong, ref):
     assert res.summary()["e_linf"]["count"] == int(np.sum(~stiff))
 
 
-def test_diverging_samples_are_results(spong, ctrl):
+def test_diverging_samples_are_results(spong, spong_hinf):
     """A run that diverges is success=False with its status, not an exception."""
-    res = monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=3, divergence_threshold=1e-3)
+    res = monte_carlo(spong, spong_hinf, t_final=T_FINAL, n_samples=3, divergence_threshold=1e-3)
     assert not np.any(res.success)
     assert set(res.status) == {"diverged"}
     assert math.isnan(res.summary()["e_linf"]["mean"])
@@ -222,7 +206,7 @@ def test_diverging_samples_are_results(spong, ctrl):
 # ------------------------------------------------------------------ resume
 
 
-def test_samples_are_written_and_a_campaign_resumes(spong, ctrl, serial, tmp_path,
+def test_samples_are_written_and_a_campaign_resumes(spong, spong_hinf, serial, tmp_path,
                                                     monkeypatch):
     """An interrupted campaign keeps its finished samples (no temporary files left) and
     resume=True runs only the missing ones; the result equals an uninterrupted run."""
@@ -239,7 +223,7 @@ def test_samples_are_written_and_a_campaign_resumes(spong, ctrl, serial, tmp_pat
     # batches of one sample: the interrupt comes after three finished batches
     monkeypatch.setattr(campaign, "_run_chunk", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=6, relative=REL, seed=7,
+        monte_carlo(spong, spong_hinf, t_final=T_FINAL, n_samples=6, relative=REL, seed=7,
                     out_dir=out, batch_size=1)
     assert sorted(p.name for p in out.iterdir()) == [f"sample_{i:05d}.json" for i in range(3)]
     d = json.loads((out / "sample_00001.json").read_text())
@@ -248,25 +232,25 @@ def test_samples_are_written_and_a_campaign_resumes(spong, ctrl, serial, tmp_pat
     calls.clear()
     monkeypatch.setattr(campaign, "_run_chunk", lambda jobs: (
         calls.extend(j.index for j in jobs), real(jobs))[1])
-    res = monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=6, relative=REL, seed=7,
+    res = monte_carlo(spong, spong_hinf, t_final=T_FINAL, n_samples=6, relative=REL, seed=7,
                       out_dir=out, resume=True)
     assert calls == [3, 4, 5] and res.n_resumed == 3
     _same(serial, res)
     _same(serial, load_campaign(out))
 
 
-def test_batch_size_does_not_change_the_samples(serial, spong, ctrl):
+def test_batch_size_does_not_change_the_samples(serial, spong, spong_hinf):
     """Lockstep batches of 1, 4 or all samples: the same campaign, to rounding."""
     for size in (1, 4):
-        _same(serial, monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=6, relative=REL,
+        _same(serial, monte_carlo(spong, spong_hinf, t_final=T_FINAL, n_samples=6, relative=REL,
                                   seed=7, batch_size=size))
 
 
-def test_resume_refuses_samples_of_another_campaign(spong, ctrl, tmp_path):
+def test_resume_refuses_samples_of_another_campaign(spong, spong_hinf, tmp_path):
     out = tmp_path / "mc"
-    monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=1, seed=1, out_dir=out)
+    monte_carlo(spong, spong_hinf, t_final=T_FINAL, n_samples=1, seed=1, out_dir=out)
     with pytest.raises(ParameterError, match="different campaign"):
-        monte_carlo(spong, ctrl, t_final=T_FINAL, n_samples=2, seed=2, out_dir=out,
+        monte_carlo(spong, spong_hinf, t_final=T_FINAL, n_samples=2, seed=2, out_dir=out,
                     resume=True)
 
 
@@ -288,13 +272,13 @@ BAD_ARGUMENTS = [
 
 
 @pytest.mark.parametrize(("kwargs", "exception", "match"), BAD_ARGUMENTS)
-def test_bad_arguments(spong, ctrl, kwargs, exception, match, tmp_path, monkeypatch):
+def test_bad_arguments(spong, spong_hinf, kwargs, exception, match, tmp_path, monkeypatch):
     """Each bad argument is refused up front (or, for an unknown simulate option, by
     simulate's own TypeError) and no file is written."""
     monkeypatch.chdir(tmp_path)
     args = dict(t_final=T_FINAL, n_samples=2) | kwargs
     with pytest.raises(exception, match=match):
-        monte_carlo(spong, ctrl, **args)
+        monte_carlo(spong, spong_hinf, **args)
     assert list(tmp_path.iterdir()) == []
 
 

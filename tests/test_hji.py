@@ -41,16 +41,6 @@ EPS = np.finfo(float).eps
 
 
 # ----------------------------------------------------------------- fixtures
-@pytest.fixture(scope="module")
-def spong():
-    return FlexibleJointRobot.from_urdf(URDF / "spong_1dof.urdf")
-
-
-@pytest.fixture(scope="module")
-def yang_fu():
-    return FlexibleJointRobot.from_urdf(URDF / "yang_fu_2dof.urdf")
-
-
 def robot_system(robot, q, degree):
     x0, u0 = robot.equilibrium(q)
     return robot.taylor(x0, u0, degree)

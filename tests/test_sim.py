@@ -21,11 +21,6 @@ G = 9.8  # gravity torque amplitude of the shipped 1-DOF arm, g(q) = 9.8 sin q
 
 
 @pytest.fixture(scope="module")
-def spong() -> FlexibleJointRobot:
-    return FlexibleJointRobot.from_urdf(URDF_DIR / "spong_1dof.urdf")
-
-
-@pytest.fixture(scope="module")
 def hinf(spong: FlexibleJointRobot) -> HinfTrackingController:
     """The paper's design (degree 3, z = [x; u]) tracking q_d = sin 5t; shared so its
     feedforward cache is computed once."""

@@ -57,16 +57,6 @@ def fake_result(n: int, t_final: float = 3.0, dt: float = 1e-3) -> FakeResult:
     return FakeResult(t, x, u, q_d, x_star, u_star, e, u - u_star, metrics)
 
 
-@pytest.fixture(scope="module")
-def spong() -> FlexibleJointRobot:
-    return FlexibleJointRobot.from_urdf(URDF_DIR / "spong_1dof.urdf")
-
-
-@pytest.fixture(scope="module")
-def yang_fu() -> FlexibleJointRobot:
-    return FlexibleJointRobot.from_urdf(URDF_DIR / "yang_fu_2dof.urdf")
-
-
 def page_commands(html: str) -> list[dict[str, Any]]:
     """The meshcat commands embedded in an exported page, decoded from msgpack."""
     import umsgpack
