@@ -110,6 +110,22 @@ def as_real(value: Any, name: str, *, allow_inf: bool = False) -> float:
     return v
 
 
+def as_bool(value: Any, name: str) -> bool:
+    """``value`` if it is ``True`` or ``False`` (a Python or numpy bool), else refused.
+
+    ``bool("no")`` is ``True``, so a string, a number or ``None`` is refused naming
+    ``name`` rather than read by its truth value.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``name`` and the value found.
+    """
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise ParameterError(f"`{name}` must be True or False, got {value!r}; pass a boolean.")
+
+
 def as_count(value: Any, name: str, minimum: int = 1, maximum: int | None = None,
              hint: str = "") -> int:
     """``value`` as an integer with ``minimum ≤ value ≤ maximum``.

@@ -21,10 +21,11 @@ def test_robots_lists_the_shipped_robots(capsys: pytest.CaptureFixture[str]) -> 
 
 
 def test_design_writes_a_loadable_design(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
-    """`design --out` prints γ* and writes a design whose γ is twice the printed γ*, and
-    whose feedback equals a design computed through the Python API."""
+    """`design --penalty paper --out` prints γ* and writes a design whose γ is twice the
+    printed γ*, and whose feedback equals a design computed through the Python API."""
     out = tmp_path / "d.npz"
-    assert main(["design", "spong_1dof", "--degree", "3", "--quiet", "--out", str(out)]) == 0
+    assert main(["design", "spong_1dof", "--degree", "3", "--penalty", "paper", "--quiet",
+                 "--out", str(out)]) == 0
     text = capsys.readouterr().out
     gstar = float(next(line.split()[1] for line in text.splitlines()
                        if line.startswith("gamma*")))
@@ -146,7 +147,8 @@ def test_value_plot_lookup_equals_the_controller_value(design_run) -> None:  # t
 
 
 def test_run_json_rebuilds_the_robot_of_the_design(design_run) -> None:  # type: ignore[no-untyped-def]
-    """run.json names the robot and its parameters, and the design's γ and degree."""
+    """run.json names the robot and its parameters, the design file the controller ran,
+    and the design's γ, degree and penalty."""
     design_path, out = design_run
     rec = json.loads((out / "run.json").read_text())
     assert rec["format"] == "fjr_pin.run"
@@ -154,7 +156,9 @@ def test_run_json_rebuilds_the_robot_of_the_design(design_run) -> None:  # type:
     assert exp["robot"]["name"] == "spong_1dof"
     assert exp["robot"]["stiffness"] == [100.0]
     d = fp.HinfDesign.load(design_path)
-    assert exp["controller"]["gamma"] == d.gamma and exp["controller"]["degree"] == 3
+    assert exp["controller"]["design"] == str(design_path.resolve())
+    assert rec["controller"]["gamma"] == d.gamma and rec["controller"]["degree"] == 3
+    assert rec["controller"]["penalty"] == "explicit"  # --weights 1,1,2,1
     assert exp["plant"] == {"relative_error": 0.1, "seed": 3}
 
 

@@ -14,6 +14,8 @@ and the output folder::
     degree = 3                   # hinf only
     # operating_point = [0.0]    # q [rad] of the equilibrium the fixed schedule designs
     #                            # at (default: the reference's mean position)
+    # design = "d.npz"           # run a saved design (`fjr-pin design --out`) as it is,
+    #                            # with no solve; it must be a design of [robot]
     gamma = "auto"               # "auto" (= gamma_factor·γ*) or a number > γ*
 
     [reference]
@@ -150,6 +152,12 @@ def _validate(raw: Mapping[str, Any], source: str) -> dict[str, dict[str, Any]]:
     return out
 
 
+#: [controller] keys a saved design fixes (``design = "file.npz"``): no defaults for them.
+_DESIGN_FIXED = ("gamma", "degree", "penalty", "integral_action", "schedule", "gamma_factor",
+                 "tracking_tolerance", "rate_tolerance", "design_error", "integral_ratio",
+                 "n_points")
+
+
 def _check_variants(cfg: dict[str, dict[str, Any]], where: str) -> None:
     """Per-type keys of [controller] / [reference], required keys, defaults."""
     robot = cfg["robot"]
@@ -178,6 +186,8 @@ def _check_variants(cfg: dict[str, dict[str, Any]], where: str) -> None:
                 )
         for key in allowed:
             default = allowed[key] if isinstance(allowed, Mapping) else SCHEMA[table][key][1]
+            if "design" in sect and key in _DESIGN_FIXED:
+                continue  # the design file's, not a default (run.json records what ran)
             if key not in sect:
                 if default is ...:
                     raise ConfigError(
@@ -397,6 +407,10 @@ def build_controller(exp: Experiment, robot: FlexibleJointRobot, reference: Refe
                 f"joint positions [rad], got {q.size}"
             )
         c["operating_point"] = robot.equilibrium(q)
+    if "design" in c:
+        from fjr_pin.hinf.designio import load_design
+
+        c["design"] = load_design(Path(exp.base_dir) / str(c["design"]), robot)
     cls = CONTROLLER_CLASSES[kind]
     if kind in ("hinf", "linear"):
         is_p2p = exp.config["reference"]["type"] == "p2p"

@@ -123,8 +123,10 @@ def cmd_design(args: argparse.Namespace) -> int:
 
     from fjr_pin._memory import check_time
     from fjr_pin._validation import as_degree
-    from fjr_pin.hinf.hji import HinfProblem, estimate_seconds, solve_hji
-    from fjr_pin.hinf.riccati import GAMMA_STAR_TESTS, check_riccati_time
+    from fjr_pin.control.hinf import HinfTrackingController
+    from fjr_pin.hinf.hji import estimate_seconds
+    from fjr_pin.hinf.riccati import GAMMA_STAR_TESTS, check_riccati_time, gamma_star
+    from fjr_pin.robot.reference import Constant
 
     robot = _load(args)
     # sized before the Taylor expansion: this command always bisects for γ*
@@ -144,15 +146,21 @@ def cmd_design(args: argparse.Namespace) -> int:
             f"`--q` needs {n} comma-separated values (one per joint), got {q.size}"
         )
     x0, u0 = robot.equilibrium(q)
-    sys_ = robot.taylor(x0, u0, args.degree)
     weights = None if args.weights is None else np.asarray(args.weights)
-    state_weight = None if weights is None else weights**2
-    input_weight = _scalar_or_list(args.input_weight)
-    base = HinfProblem(sys_, math.inf, state_weight, None, input_weight)
-    gstar = base.gamma_star
-    gamma = args.gamma_factor * gstar if args.gamma == "auto" else float(args.gamma)
-    problem = HinfProblem(sys_, gamma, state_weight, None, input_weight)
-    design = solve_hji(problem, degree=args.degree, progress=not args.quiet)
+    # the library's controller designs it: one default penalty for both
+    ctrl = HinfTrackingController(
+        robot, Constant(q), gamma=args.gamma if args.gamma == "auto" else float(args.gamma),
+        degree=args.degree, penalty=args.penalty,
+        state_weight=None if weights is None else weights**2,
+        input_weight=_scalar_or_list(args.input_weight), gamma_factor=args.gamma_factor,
+        operating_point=(x0, u0), control_period=args.control_period,
+        progress=not args.quiet)
+    design = ctrl.designs[0]
+    gamma = design.gamma
+    C = np.asarray(design.h.homogeneous(1).T, dtype=float)  # z = C x + (0, u)
+    gstar = ctrl.gamma_star if math.isfinite(ctrl.gamma_star) else gamma_star(
+        design.system.A, design.system.B_u, design.system.B_w, C.T @ C, design.R)
+    print(f"penalty          {ctrl.penalty}")
     print(f"robot            {robot.name} ({n} joints, n = {robot.nx} states)")
     # "+ 0.0" turns IEEE negative zeros into zeros, so nothing prints as "-0."
     print(f"operating point  q = {np.array2string(np.asarray(q) + 0.0, precision=4)} (equilibrium)")
@@ -223,8 +231,6 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _design_tables(path: str, args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
     """[robot] and [controller] tables for ``simulate`` from a design file."""
-    import numpy as np
-
     from fjr_pin.exceptions import ParameterError
     from fjr_pin.hinf.hji import HinfDesign
 
@@ -257,29 +263,37 @@ def _design_tables(path: str, args: argparse.Namespace) -> tuple[dict[str, Any],
             robot[key] = _scalar_or_list(text)
     kind = args.controller or "hinf"
     ctrl: dict[str, Any] = {"type": kind}
-    if kind in ("hinf", "linear"):
-        ctrl["gamma"] = float(design.gamma)
-        if kind == "hinf":
-            ctrl["degree"] = int(design.degree)
-        if "x0" in meta:
-            n = design.n_states // 4
-            ctrl["operating_point"] = [float(v) for v in np.asarray(meta["x0"])[:n]]
-        if design.h.degree > 1:
-            raise ParameterError(
-                f"design '{path}' has a polynomial output h(x); `simulate` rebuilds linear "
-                "penalties only: write an experiment TOML with [controller] output = [...] "
-                "and use `fjr-pin run`"
-            )
-        C = np.asarray(design.h.coeffs[1], dtype=float)
-        Q = C.T @ C
-        if not np.allclose(Q, np.eye(Q.shape[0]), rtol=0, atol=1e-12):
-            diag = np.allclose(Q, np.diag(np.diag(Q)), rtol=0, atol=1e-12)
-            ctrl["state_weight"] = np.diag(Q).tolist() if diag else Q.tolist()
-        R = np.asarray(design.R, dtype=float)
-        if not np.allclose(R, np.eye(R.shape[0]), rtol=0, atol=1e-12):
-            ctrl["input_weight"] = np.diag(R).tolist() if np.allclose(
-                R, np.diag(np.diag(R)), rtol=0, atol=1e-12) else R.tolist()
+    if kind == "hinf":  # the saved design itself, no solve
+        ctrl["design"] = os.path.abspath(path)
+    elif kind == "linear":
+        ctrl.update(_linear_table(design, meta, path))
     return robot, ctrl
+
+
+def _linear_table(design: Any, meta: dict[str, Any], path: str) -> dict[str, Any]:
+    """[controller] keys of the linear H∞ design at the file's γ, penalty and point."""
+    import numpy as np
+
+    from fjr_pin.exceptions import ParameterError
+
+    ctrl: dict[str, Any] = {"gamma": float(design.gamma)}
+    if "x0" in meta:
+        n = design.n_states // 4
+        ctrl["operating_point"] = [float(v) for v in np.asarray(meta["x0"])[:n]]
+    if design.h.degree > 1:
+        raise ParameterError(
+            f"design '{path}' has a polynomial output h(x); `simulate` rebuilds linear "
+            "penalties only: write an experiment TOML with [controller] output = [...] "
+            "and use `fjr-pin run`"
+        )
+    C = np.asarray(design.h.coeffs[1], dtype=float)
+    Q = C.T @ C
+    diag = np.allclose(Q, np.diag(np.diag(Q)), rtol=0, atol=1e-12)
+    ctrl["state_weight"] = np.diag(Q).tolist() if diag else Q.tolist()
+    R = np.asarray(design.R, dtype=float)
+    ctrl["input_weight"] = np.diag(R).tolist() if np.allclose(
+        R, np.diag(np.diag(R)), rtol=0, atol=1e-12) else R.tolist()
+    return ctrl
 
 
 def _name_tables(name: str, args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -351,7 +365,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raw, source="<command line>", base_dir=os.getcwd(),
         design_file=os.path.abspath(args.design) if is_design else None,
     )
-    if is_design:
+    if is_design and "design" not in ctrl:  # else building the controller checks it
         _check_design(args.design, exp)
     run = run_experiment(exp, progress=False if args.quiet else None)
     _print_run(run)
@@ -537,6 +551,12 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    help="output weights: h_i = w_i x_i, comma list of 4n values")
     p.add_argument("--input-weight", type=numbers("--input-weight", lo=0.0),
                    help="R, scalar or one value per joint")
+    p.add_argument("--penalty", choices=["auto", "paper"], default="auto",
+                   help="without --weights/--input-weight: 'auto' (default, the library's "
+                   "robot-aware Q, R) or 'paper' (z = [x; u], Q = I, R = I)")
+    p.add_argument("--control-period", type=number("--control-period", lo=0.0), default=1e-3,
+                   help="zero-order-hold period [s] the design is checked (and the auto "
+                   "penalty shaped) for (default 1e-3)")
     p.add_argument("--out", type=path_value("--out"), help="write the design to this .npz file")
     p.add_argument("--quiet", action="store_true", help="no per-degree progress lines")
     p.set_defaults(func=cmd_design)

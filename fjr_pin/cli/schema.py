@@ -229,6 +229,7 @@ TOML_KINDS: dict[str, str] = {
     "output": "list[str]",
     "input_weight": "float | list[float]",
     "operating_point": "list[float]",  # q [rad]; the builder turns it into robot.equilibrium(q)
+    "design": "str",  # a design file; the builder loads it for the robot (load_design)
 }
 
 #: Keyword parameters the experiment runner sets itself, never read from a file.

@@ -35,6 +35,7 @@ building the same controller twice, or a campaign of them, designs once.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -45,7 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._memory import check_memory
 from fjr_pin._progress import progress as _progress
-from fjr_pin._validation import FloatArray, as_degree, as_real, as_vector, per_joint
+from fjr_pin._validation import FloatArray, as_bool, as_degree, as_real, as_vector, per_joint
 from fjr_pin.control.auto_penalty import (
     DESIGN_ERROR,
     INTEGRAL_RATIO,
@@ -245,6 +246,54 @@ def linear_error_system(robot: FlexibleJointRobot, x0: FloatArray, u0: FloatArra
     return A, Bu, Bw
 
 
+def _adopted(design: HinfDesign, robot: FlexibleJointRobot, *, gamma: float | str,
+             degree: int, schedule: str, integral_action: bool,
+             operating_point: tuple[Any, Any] | None, explicit: tuple[Any, Any, Any]
+             ) -> tuple[int, bool, tuple[FloatArray, FloatArray]]:
+    """Check a given ``design`` against ``robot`` and the other arguments.
+
+    Returns the degree, the integral action and the operating point the design was solved
+    at.  The design must be a robot design of ``robot`` (its record and its plant
+    polynomials, :func:`fjr_pin.hinf.designio.check_design`); the arguments that would
+    choose another design are refused.
+    """
+    from fjr_pin.exceptions import DesignMismatchError
+    from fjr_pin.hinf.designio import check_design
+
+    if not isinstance(design, HinfDesign):
+        raise ParameterError(f"`design` must be an HinfDesign (e.g. from `load_design`), got "
+                             f"{type(design).__name__}")
+    check_design(design, robot)
+    n = robot.n_joints
+    integral = design.n_states == 5 * n
+    bad = [name for name, v in zip(("state_weight", "output", "input_weight"), explicit,
+                                   strict=True) if v is not None]
+    if schedule != "fixed":
+        bad.append("schedule")
+    if not isinstance(gamma, str) and not math.isclose(float(gamma), design.gamma,
+                                                       rel_tol=1e-12):
+        bad.append(f"gamma (the design's is {design.gamma:.8g})")
+    if degree not in (3, design.degree):
+        bad.append(f"degree (the design's is {design.degree})")
+    if integral_action and not integral:
+        bad.append("integral_action (the design has no integrator states)")
+    x0 = np.asarray(design.metadata["x0"], dtype=float)
+    u0 = np.asarray(design.metadata["u0"], dtype=float)
+    if operating_point is not None and not (
+            np.allclose(np.asarray(operating_point[0], dtype=float).ravel(), x0, rtol=0,
+                        atol=1e-12)
+            and np.allclose(np.asarray(operating_point[1], dtype=float).ravel(), u0, rtol=0,
+                            atol=1e-12)):
+        bad.append("operating_point (the design's is x0 = "
+                   f"{np.array2string(x0, precision=6)})")
+    if bad:
+        raise DesignMismatchError(
+            "`design` fixes the penalty, γ, degree, integral action and operating point, "
+            "but these arguments ask for another design: " + "; ".join(bad)
+            + "; leave them out to run the design as it is, or drop `design` to solve anew")
+    return design.degree, integral, (x0, u0)
+
+
 class HinfTrackingController(ErrorIntegral):
     r"""Nonlinear H∞ tracking controller :math:`u = u^*(t) + \alpha(x - x^*(t)\,[, \xi])`.
 
@@ -272,7 +321,8 @@ class HinfTrackingController(ErrorIntegral):
         Explicit penalty, as in :class:`fjr_pin.HinfProblem` (with ``integral_action`` the
         state has 5n entries, [δx; ξ]).
     integral_action : bool
-        Augment the error system with ξ = ∫(q − q_d)dt (n states, ξ̇ = δq,
+        ``True`` or ``False`` only (other values are refused).  Augment the error
+        system with ξ = ∫(q − q_d)dt (n states, ξ̇ = δq,
         :meth:`fjr_pin.PolynomialSystem.with_integrators`) and solve the HJI on the
         augmented system.  Anti-windup by back-calculation (see *Integral action*).
     torque_limit : float or (n,), optional
@@ -313,6 +363,15 @@ class HinfTrackingController(ErrorIntegral):
         ``SamplingWarning``; the results are in ``sampled_checks``.  The auto penalty
         is shaped to stay stable at h with a 6 dB gain margin and caps its bandwidth at
         π/(10h).
+    design : HinfDesign, optional
+        A solved design to run as it is, with no solve (e.g. ``load_design(path, robot)``
+        of a file from ``fjr-pin design`` or :func:`~fjr_pin.hinf.designio.save_design`).
+        It must be a design of ``robot``: its robot record and its plant polynomials are
+        checked (:func:`~fjr_pin.hinf.designio.check_design`).  Its γ, degree, penalty,
+        integral action and operating point are used; arguments that ask for others
+        (explicit weights, another γ or degree, ``schedule="reference"``, another
+        ``operating_point``) are refused with a
+        :class:`~fjr_pin.exceptions.DesignMismatchError`.
 
     Integral action
     ---------------
@@ -367,6 +426,7 @@ class HinfTrackingController(ErrorIntegral):
         hold: HoldRule = "average",
         progress: bool | None = None,
         control_period: float | None = 1e-3,
+        design: HinfDesign | None = None,
     ) -> None:
         super().__init__(robot, reference, hold=hold)
         if schedule not in ("fixed", "reference"):
@@ -390,9 +450,15 @@ class HinfTrackingController(ErrorIntegral):
                 f"got {control_period!r}"
             )
         n = robot.n_joints
+        integral_action = as_bool(integral_action, "integral_action")
+        if design is not None:
+            degree, integral_action, operating_point = _adopted(
+                design, robot, gamma=gamma, degree=degree, schedule=schedule,
+                integral_action=integral_action, operating_point=operating_point,
+                explicit=(state_weight, output, input_weight))
         self.degree = int(degree)
         self.schedule: Schedule = schedule
-        self.integral_action = bool(integral_action)
+        self.integral_action = integral_action
         self.batch_safe = self.loop_positions = not self.integral_action  # ξ evolves
         check_memory(estimate_memory((5 if self.integral_action else 4) * n, self.degree, n,
                                      2 * n), None,
@@ -403,6 +469,8 @@ class HinfTrackingController(ErrorIntegral):
                       unit="N·m", allow_inf=True)
         explicit = state_weight is not None or output is not None or input_weight is not None
         self.penalty: str = "explicit" if explicit else penalty
+        if design is not None:
+            self.penalty = str(design.metadata.get("penalty", {}).get("name", "explicit"))
         self.name = ("linear H∞" if degree == 1 else f"nonlinear H∞ (d={degree})") + (
             ", scheduled" if schedule == "reference" else ""
         ) + (", integral" if self.integral_action else "")
@@ -437,7 +505,9 @@ class HinfTrackingController(ErrorIntegral):
             points = [self.desired(float(t)) for t in self.times]
         self.operating_points = [(np.asarray(x), np.asarray(u)) for x, u in points]
         self.auto: AutoPenalty | None = None
-        if self.penalty == "auto":
+        if design is not None:
+            self._penalty: tuple[Any, Any, Any] = (None, None, None)
+        elif self.penalty == "auto":
             peak = self.feedforward_peak(horizon)
             base = auto_penalty(
                 robot, self.operating_points[0][0][:n], peak, torque_limit=self.torque_limit,
@@ -448,8 +518,7 @@ class HinfTrackingController(ErrorIntegral):
             e0 = None if design_error is None else per_joint(
                 design_error, "design_error", n, joint_names=robot.joint_names, unit="rad")
             self.auto = self._shape(base, e0, gamma, gamma_factor, control_period)
-            self._penalty: tuple[Any, Any, Any] = (self.auto.state_weight, None,
-                                                   self.auto.input_weight)
+            self._penalty = (self.auto.state_weight, None, self.auto.input_weight)
         elif self.penalty == "paper":
             self._penalty = (None, None, None)
         else:
@@ -461,9 +530,14 @@ class HinfTrackingController(ErrorIntegral):
             "input_weight": None if iw is None else np.asarray(iw).tolist(),
             "integral_action": self.integral_action,
         }
-        self.designs = self._design_all(gamma, gamma_factor, progress)
-        self.gamma = self.designs[0].gamma
         self.control_period = control_period
+        self._options = {"degree": self.degree, "integral_action": self.integral_action}
+        if design is not None:
+            self.gamma_star = float("nan")
+            self.designs = [design]
+        else:
+            self.designs = self._design_all(gamma, gamma_factor, progress)
+        self.gamma = self.designs[0].gamma
         self.sampled_checks = check_designs(self.designs, control_period,
                                             what=f"the {self.name} design")
         self._aw_gain = self._antiwindup_gain()
@@ -531,16 +605,31 @@ class HinfTrackingController(ErrorIntegral):
             list(zip(self.operating_points, problems, strict=True)), label=label,
             enabled=show if len(problems) > 1 else False,
         ):
-            key = _key(self.robot, x0, u0, self.degree, {**self._weights, "gamma": g})
+            key = _key(self.robot, x0, u0, self.degree,
+                       {**self._weights, "gamma": g, **self.design_record()})
             hit = _DESIGNS.get(key)
             if hit is None:
                 problem = HinfProblem(p.sys, g, *self._penalty)
                 problem._gamma_star = p._gamma_star  # known already (gamma="auto")
-                design = solve_hji(problem, degree=self.degree, progress=False)
+                design = solve_hji(problem, degree=self.degree,
+                                   progress=show is True and len(problems) == 1)
+                design = dataclasses.replace(design, metadata={
+                    **design.metadata, **self.design_record()})
                 _DESIGNS[key] = (design, g)
                 hit = _DESIGNS[key]
             out.append(hit[0])
         return out
+
+    def design_record(self) -> dict[str, Any]:
+        """The penalty and options a design of this controller is solved with.
+
+        ``{"penalty": {"name", "state_weight", "output", "input_weight"}, "options":
+        {"degree", "integral_action"}}``, stored in each design's ``metadata`` (and so in a
+        saved design file, beside the robot's record).
+        """
+        return {"penalty": {"name": self.penalty, **{k: v for k, v in self._weights.items()
+                                                      if k != "integral_action"}},
+                "options": dict(self._options)}
 
     def _antiwindup_gain(self) -> FloatArray | None:
         """L = −F_ξ⁻¹/T_t of the back-calculation (None without integral action or limits)."""

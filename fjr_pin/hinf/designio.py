@@ -78,6 +78,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = [
     "MAX_DESIGN_BYTES",
     "ROBOT_RECORD_VERSION",
+    "check_design",
     "load_design",
     "read_design",
     "robot_record",
@@ -211,51 +212,129 @@ def load_design(path: str | os.PathLike[str], robot: FlexibleJointRobot) -> Hinf
         No such file.
     DesignMismatchError
         The file is not a design, is of a newer format, or was saved for a robot that
-        differs from ``robot``; the message lists every difference.
+        differs from ``robot`` (:func:`check_design`); the message lists every difference.
     """
     design = read_design(path)
+    check_design(design, robot, what=f"design '{Path(path).name}'", path=path)
+    return design
+
+
+#: Relative difference per degree allowed between a design's plant polynomials and the
+#: robot's own expansion (on top of the expansions' recorded error estimates).
+PLANT_TOLERANCE = 1e-6
+
+
+def check_design(design: HinfDesign, robot: FlexibleJointRobot, *, what: str = "the design",
+                 path: str | os.PathLike[str] | None = None) -> None:
+    """Refuse ``design`` unless it was solved for ``robot``.
+
+    Two checks, both naming what differs:
+
+    * the robot record (:func:`robot_record`, written by :func:`save_design`) or, for an
+      unsaved design, the ``model_hash`` that ``robot.taylor`` recorded, against
+      ``robot``;
+    * the design's plant polynomials f, G_u, G_w against ``robot``'s own Taylor expansion
+      at the recorded operating point (with the integrators of an integral-action design):
+      per degree k, ``‖c_k(file) − c_k(robot)‖ ≤ (PLANT_TOLERANCE + 10·ε_k)·max(1, ‖c_k‖)``
+      with ε_k the expansions' recorded error estimates.  A record edited to name another
+      robot therefore does not pass: the polynomials are the ones it was solved on.
+
+    Raises
+    ------
+    DesignMismatchError
+        The design records no robot, or another one (a :class:`DesignFileError` for a
+        malformed record).
+    """
+    name = what
     rec = design.metadata.get("robot_record")
     if rec is None:
         own = design.metadata.get("model_hash")
         if own is None:
             raise DesignMismatchError(
-                f"design '{Path(path).name}' records no robot (saved with HinfDesign.save "
-                f"from a user system?); load it with `HinfDesign.load`, or re-save it with "
+                f"{name} records no robot (saved with HinfDesign.save from a user system?); "
+                f"load it with `HinfDesign.load`, or re-save it with "
                 f"`save_design(design, path, robot)`."
             )
         if own != robot.model_hash():
             raise DesignMismatchError(
-                f"design '{Path(path).name}' does not belong to this robot: model_hash: file "
+                f"{name} does not belong to this robot: model_hash: file "
                 f"{str(own)[:12]}…, robot {robot.model_hash()[:12]}… (the file has no "
                 f"parameter record; re-save it with `save_design` to see what differs)."
             )
-        return design
+    else:
+        _check_record(rec, robot, name, path)
+    diffs = _plant_differences(design, robot)
+    if diffs:
+        raise DesignMismatchError(
+            f"{name} was not solved for this robot: its plant polynomials differ from "
+            f"'{robot.name}''s own expansion ({'; '.join(diffs)}); its header may have been "
+            f"edited.  Solve a design for this robot (`fjr-pin design`, `solve_hji`)."
+        )
+
+
+def _check_record(rec: Any, robot: FlexibleJointRobot, name: str,
+                  path: str | os.PathLike[str] | None) -> None:
+    def malformed() -> DesignFileError:
+        return DesignFileError(f"{name} has a malformed robot record; re-save it with "
+                               f"`save_design(design, path, robot)`.",
+                               path="" if path is None else str(path))
+
     version = rec.get("format_version") if isinstance(rec, dict) else None
     if not isinstance(rec, dict) or not isinstance(version, int) or isinstance(version, bool):
-        raise DesignFileError(f"design '{Path(path).name}' has a malformed robot record; "
-                              f"re-save it with `save_design(design, path, robot)`.",
-                              path=str(path))
+        raise malformed()
     if version > ROBOT_RECORD_VERSION:
         raise DesignMismatchError(
-            f"design '{Path(path).name}' has a robot record of version {version}, newer than "
+            f"{name} has a robot record of version {version}, newer than "
             f"this fjr_pin ({ROBOT_RECORD_VERSION}); upgrade fjr_pin."
         )
     try:
         diffs = _differences(rec, robot)
     except (TypeError, ValueError, AttributeError):
-        raise DesignFileError(f"design '{Path(path).name}' has a malformed robot record; "
-                              f"re-save it with `save_design(design, path, robot)`.",
-                              path=str(path)) from None
+        raise malformed() from None
     if diffs:
         raise DesignMismatchError(
-            f"design '{Path(path).name}' was saved for a different robot "
-            f"('{rec.get('name')}'); {len(diffs)} difference(s):\n  - " + "\n  - ".join(diffs)
+            f"{name} was saved for a different robot ('{rec.get('name')}'); "
+            f"{len(diffs)} difference(s):\n  - " + "\n  - ".join(diffs)
         )
-    if design.metadata.get("model_hash", rec["model_hash"]) != rec["model_hash"]:
-        raise DesignMismatchError(  # pragma: no cover - save_design refuses such files
-            f"design '{Path(path).name}' is inconsistent: its model_hash and robot record differ."
-        )
-    return design
+
+
+def _plant_differences(design: HinfDesign, robot: FlexibleJointRobot) -> list[str]:
+    """What differs between ``design.system`` and ``robot``'s expansion (see check_design)."""
+    meta = design.metadata
+    sys_ = design.system
+    n = robot.n_joints
+    if "x0" not in meta or "u0" not in meta:
+        return ["the design records no operating point (x0, u0)"]
+    try:
+        x0 = np.asarray(meta["x0"], dtype=float).reshape(robot.nx)
+        u0 = np.asarray(meta["u0"], dtype=float).reshape(n)
+    except (TypeError, ValueError):
+        return [f"its operating point has not the shapes (4n,) = ({robot.nx},), (n,) = ({n},)"]
+    extra = sys_.n_states - robot.nx
+    if extra not in (0, n):
+        return [f"{sys_.n_states} states, robot 4n = {robot.nx}"]
+    own = robot.taylor(x0, u0, sys_.f.degree)
+    if extra:
+        own = own.with_integrators(range(n), sys_.state_names[robot.nx:])
+    est = {int(k): float(v) for k, v in own.metadata.get("relative_error", {}).items()}
+    saved = {int(k): float(v) for k, v in
+             (sys_.metadata.get("relative_error") or {}).items()
+             if isinstance(v, (int, float))}
+    diffs: list[str] = []
+    for label, a, b in (("f", sys_.f, own.f), ("G_u", sys_.g_u, own.g_u),
+                        ("G_w", sys_.g_w, own.g_w)):
+        if a.shape != b.shape or a.degree != b.degree:
+            diffs.append(f"{label}: shape/degree {a.shape}/{a.degree}, robot "
+                         f"{b.shape}/{b.degree}")
+            continue
+        for k, (ca, cb) in enumerate(zip(a.coeffs, b.coeffs, strict=True)):
+            kk = k + (label != "f")  # G's degree-k terms are f's degree k + 1
+            tol = PLANT_TOLERANCE + 10.0 * max(est.get(kk, 0.0), saved.get(kk, 0.0))
+            scale = max(1.0, float(np.linalg.norm(cb)))
+            rel = float(np.linalg.norm(np.asarray(ca) - np.asarray(cb))) / scale
+            if not rel <= tol:
+                diffs.append(f"{label} degree {k}: relative difference {rel:.3g} > {tol:.3g}")
+    return diffs
 
 
 # ------------------------------------------------------------------ the one I/O path
