@@ -58,7 +58,7 @@ from numpy.typing import NDArray
 from fjr_pin._io import atomic_path
 from fjr_pin._memory import check_memory
 from fjr_pin._progress import progress as _progress
-from fjr_pin._validation import as_count
+from fjr_pin._validation import as_bool, as_count
 from fjr_pin.control.base import copy_sharing_feedforward
 from fjr_pin.exceptions import ArgumentError, CampaignError, NotFoundError, ParameterError
 from fjr_pin.sim.samples import (
@@ -610,9 +610,7 @@ def monte_carlo(
         raise ParameterError(
             f"`seed` must be a non-negative integer (it seeds numpy's SeedSequence), got "
             f"{seed!r}; pass e.g. seed=0.")
-    for flag, value in (("resume", resume), ("overwrite", overwrite)):
-        if not isinstance(value, (bool, np.bool_)):
-            raise ParameterError(f"`{flag}` must be True or False, got {value!r}.")
+    resume, overwrite = as_bool(resume, "resume"), as_bool(overwrite, "overwrite")
     if resume and overwrite:
         raise ParameterError("`resume=True` keeps the samples in `out_dir` and "
                              "`overwrite=True` deletes them; pass one of them.")

@@ -43,7 +43,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_pin._validation import FloatArray, readonly
+from fjr_pin._validation import FloatArray, as_bool, readonly
 from fjr_pin.exceptions import ParameterError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -394,6 +394,7 @@ def regions_of_attraction(
     sc = np.ones(nx) if scale is None else np.asarray(scale, dtype=float).reshape(nx)
     if not (s_max > 0):
         raise ParameterError(f"`s_max` must be > 0, got {s_max}")
+    lookahead, certify = as_bool(lookahead, "lookahead"), as_bool(certify, "certify")
     options = dict(simulate_options or {})
     M, C = D.shape[0], len(controllers)
     rays_c = [c for c in controllers for _ in range(M)]
@@ -403,7 +404,7 @@ def regions_of_attraction(
     if size < 1:
         raise ParameterError(f"`batch_size` must be >= 1 (or None), got {batch_size}")
     kw = {"s_max": float(s_max), "rtol": rtol, "t_final": t_final,
-          "converge_tol": converge_tol, "options": options, "lookahead": bool(lookahead)}
+          "converge_tol": converge_tol, "options": options, "lookahead": lookahead}
     jobs = [([plant] * len(rays_c[i : i + size]), rays_c[i : i + size], starts[i : i + size],
              steps[i : i + size], kw) for i in range(0, M * C, size)]
     from .campaign import map_samples
