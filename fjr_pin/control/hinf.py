@@ -29,15 +29,13 @@ time varying along :math:`x^*(t)`; two schedules are offered.
 enough from γ* that the Riccati solution is well conditioned, close enough that the
 design still attenuates (γ → ∞ would be the nonlinear LQR).
 
-Designs are cached by their inputs (model hash, operating point, degree, γ, weights), so
-building the same controller twice, or a campaign of them, designs once.
+The designs are solved by :mod:`fjr_pin.control.hinf_design`, which caches them by their
+inputs (model hash, operating point, degree, γ, penalty), so building the same controller
+twice, or a campaign of them, designs once.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
-import json
 import math
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -45,8 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._memory import check_memory
-from fjr_pin._progress import progress as _progress
-from fjr_pin._validation import FloatArray, as_bool, as_degree, as_real, as_vector, per_joint
+from fjr_pin._validation import FloatArray, as_bool, as_degree, as_vector, per_joint
 from fjr_pin.control.auto_penalty import (
     DESIGN_ERROR,
     INTEGRAL_RATIO,
@@ -54,36 +51,24 @@ from fjr_pin.control.auto_penalty import (
     AutoPenalty,
     auto_penalty,
     effort_limits,
-    shape_input_weight,
 )
 from fjr_pin.control.base import Controller, ErrorIntegral, HoldRule, SampledLaw
+from fjr_pin.control.hinf_design import (
+    DesignSpec,
+    design_cache_clear,
+    design_record,
+    shaped_penalty,
+    solve_designs,
+    stored_design_bytes,
+)
 from fjr_pin.control.hinf_group import hinf_group_law
 from fjr_pin.control.sampled import check_designs
 from fjr_pin.exceptions import ParameterError
-from fjr_pin.hinf.hji import HinfDesign, HinfProblem, estimate_memory, solve_hji
-from fjr_pin.hinf.riccati import game_riccati, gamma_star
-from fjr_pin.hinf.systems import PolynomialSystem
+from fjr_pin.hinf.hji import HinfDesign, estimate_memory
 from fjr_pin.robot.reference import PointToPoint, Reference, Sinusoid
 
 #: Most operating points of ``schedule="reference"`` (each is one full HJI design).
 MAX_SCHEDULE_POINTS = 1000
-
-
-def stored_design_bytes(nx: int, degree: int, m: int, p: int) -> int:
-    """Estimate the bytes one design of ``degree`` keeps.
-
-    Bytes one design of ``degree`` keeps (V and ∇V, u*, w*, the system f, G_u, G_w),
-    from closed-form sums of monomial counts, doubled for the evaluation tables.
-
-    With ``S(k) = Σ_{j≤k} C(nx+j−1, j) = C(nx+k, k)``: V is ``S(d+1)`` numbers, ∇V
-    ``nx·S(d)``, u* and w* ``(m+p)·S(d)``, f ``nx·S(d)``, G_u and G_w ``nx·(m+p)·S(d−1)``.
-    """
-    def S(k: int) -> int:
-        return math.comb(nx + k, k) if k >= 0 else 0
-
-    d = int(degree)
-    numbers = S(d + 1) + (2 * nx + m + p) * S(d) + nx * (m + p) * S(d - 1)
-    return 2 * 8 * numbers
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.robot.model import FlexibleJointRobot
@@ -101,29 +86,18 @@ __all__ = [
     "reference_mean_position",
 ]
 
-_DESIGNS: dict[str, tuple[HinfDesign, float]] = {}
-#: the γ = ∞ problems (Taylor system and γ*) by robot, operating point, degree and weights
-_PROBLEMS: dict[str, HinfProblem] = {}
 
 
-def design_cache_clear() -> None:
-    """Forget every cached design (and the cached Taylor systems and γ*)."""
-    _DESIGNS.clear()
-    _PROBLEMS.clear()
 
 
-def _problem_at(ctrl: HinfTrackingController, x0: FloatArray, u0: FloatArray) -> HinfProblem:
-    """``ctrl``'s γ = ∞ problem at (x0, u0), shared by designs of equal inputs.
 
-    The Taylor expansion and γ* depend only on the robot, the point, the degree and the
-    penalty (not on γ or the reference), so the controllers of a study that differ in γ or
-    reference expand the system and bisect γ* once.
-    """
-    key = _key(ctrl.robot, x0, u0, ctrl.degree, ctrl._weights)
-    hit = _PROBLEMS.get(key)
-    if hit is None:
-        hit = _PROBLEMS[key] = ctrl._problem(x0, u0, math.inf)
-    return hit
+
+
+
+
+
+
+
 
 
 def reference_horizon(reference: Reference, horizon: float | None = None) -> tuple[float, bool]:
@@ -212,38 +186,8 @@ def _stacked_law(ctrl: HinfTrackingController, times: NDArray[np.float64],
     return stacked
 
 
-def _key(robot: FlexibleJointRobot, x0: FloatArray, u0: FloatArray, degree: int,
-         weights: dict[str, Any]) -> str:
-    payload = json.dumps(
-        {
-            "robot": robot.model_hash(),
-            "x0": np.round(x0, 12).tolist(),
-            "u0": np.round(u0, 12).tolist(),
-            "degree": degree,
-            "weights": weights,
-        },
-        sort_keys=True,
-        default=str,
-    )
-    return hashlib.sha256(payload.encode()).hexdigest()
 
 
-def linear_error_system(robot: FlexibleJointRobot, x0: FloatArray, u0: FloatArray,
-                        integral_action: bool) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """(A, B_u, B_w) of the error system linearised at (x0, u0).
-
-    With ``integral_action`` the state is augmented by ξ = ∫(q − q_d)dt, ξ̇ = δq:
-    A ← [[A, 0], [S, 0]] with S = [I_n 0 0 0], and B_u, B_w get n zero rows.
-    """
-    lin = robot.linearize(x0, u0)
-    A, Bu, Bw = lin.A, lin.B_u, lin.B_w
-    if integral_action:
-        n = robot.n_joints
-        A = np.block([[A, np.zeros((4 * n, n))],
-                      [np.eye(n, 4 * n), np.zeros((n, n))]])
-        Bu = np.vstack([Bu, np.zeros((n, n))])
-        Bw = np.vstack([Bw, np.zeros((n, Bw.shape[1]))])
-    return A, Bu, Bw
 
 
 def _adopted(design: HinfDesign, robot: FlexibleJointRobot, *, gamma: float | str,
@@ -505,38 +449,31 @@ class HinfTrackingController(ErrorIntegral):
             points = [self.desired(float(t)) for t in self.times]
         self.operating_points = [(np.asarray(x), np.asarray(u)) for x, u in points]
         self.auto: AutoPenalty | None = None
-        if design is not None:
-            self._penalty: tuple[Any, Any, Any] = (None, None, None)
-        elif self.penalty == "auto":
-            peak = self.feedforward_peak(horizon)
-            base = auto_penalty(
-                robot, self.operating_points[0][0][:n], peak, torque_limit=self.torque_limit,
-                tracking_tolerance=tracking_tolerance, rate_tolerance=rate_tolerance,
-                sample_period=control_period, integral_action=self.integral_action,
-                integral_ratio=integral_ratio,
-            )
-            e0 = None if design_error is None else per_joint(
-                design_error, "design_error", n, joint_names=robot.joint_names, unit="rad")
-            self.auto = self._shape(base, e0, gamma, gamma_factor, control_period)
-            self._penalty = (self.auto.state_weight, None, self.auto.input_weight)
-        elif self.penalty == "paper":
-            self._penalty = (None, None, None)
-        else:
-            self._penalty = (state_weight, output, input_weight)
-        sw, out, iw = self._penalty
-        self._weights = {
-            "state_weight": None if sw is None else np.asarray(sw).tolist(),
-            "output": None if out is None else [str(e) for e in out],
-            "input_weight": None if iw is None else np.asarray(iw).tolist(),
-            "integral_action": self.integral_action,
-        }
         self.control_period = control_period
-        self._options = {"degree": self.degree, "integral_action": self.integral_action}
         if design is not None:
             self.gamma_star = float("nan")
             self.designs = [design]
         else:
-            self.designs = self._design_all(gamma, gamma_factor, progress)
+            penalty_weights: tuple[Any, Any, Any] = (state_weight, output, input_weight)
+            if self.penalty == "auto":
+                peak = self.feedforward_peak(horizon)
+                base = auto_penalty(
+                    robot, self.operating_points[0][0][:n], peak,
+                    torque_limit=self.torque_limit, tracking_tolerance=tracking_tolerance,
+                    rate_tolerance=rate_tolerance, sample_period=control_period,
+                    integral_action=self.integral_action, integral_ratio=integral_ratio,
+                )
+                e0 = None if design_error is None else per_joint(
+                    design_error, "design_error", n, joint_names=robot.joint_names, unit="rad")
+                self.auto = shaped_penalty(robot, self.operating_points, base, e0, gamma,
+                                           gamma_factor, self.integral_action, control_period)
+                penalty_weights = (self.auto.state_weight, None, self.auto.input_weight)
+            spec = DesignSpec(robot, self.degree, self.integral_action, penalty_weights,
+                              design_record(self.penalty, penalty_weights, self.degree,
+                                            self.integral_action))
+            self.designs, self.gamma_star = solve_designs(
+                spec, self.operating_points, gamma, gamma_factor,
+                label=f"designing {self.name}", show=progress)
         self.gamma = self.designs[0].gamma
         self.sampled_checks = check_designs(self.designs, control_period,
                                             what=f"the {self.name} design")
@@ -553,83 +490,6 @@ class HinfTrackingController(ErrorIntegral):
         ts = np.linspace(0.0, length, 513)
         _, us = self._inverse.feedforward(self.reference, ts)
         return np.asarray(np.max(np.abs(us), axis=0), dtype=float)
-
-    def _shape(self, base: AutoPenalty, e0: FloatArray | None, gamma: float | str,
-               factor: float, sample_period: float | None) -> AutoPenalty:
-        """Choose ρ (module :mod:`~fjr_pin.control.auto_penalty`) at every design point."""
-        systems = [linear_error_system(self.robot, x, u, self.integral_action)
-                   for x, u in self.operating_points]
-        Q = np.diag(base.state_weight)
-
-        def gains(rho: float) -> list[FloatArray]:
-            R = np.diag(rho / base.headroom**2)
-            if isinstance(gamma, str):
-                g = factor * max(gamma_star(A, Bu, Bw, Q, R) for A, Bu, Bw in systems)
-            else:
-                g = float(gamma)
-            return [np.asarray(np.linalg.solve(R, Bu.T @ game_riccati(A, Bu, Bw, Q, R, g).P),
-                               dtype=float) for A, Bu, Bw in systems]
-
-        rho = shape_input_weight(
-            gains, [(A, Bu) for A, Bu, _ in systems], base.headroom, e0,
-            sample_period=sample_period,
-        )
-        return base.with_input_scale(rho)
-
-    def _system(self, x0: FloatArray, u0: FloatArray) -> PolynomialSystem:
-        sys_ = self.robot.taylor(x0, u0, max(self.degree, 1))
-        if self.integral_action:
-            n = self.n_joints
-            sys_ = sys_.with_integrators(range(n), [f"int_q{i}" for i in range(n)])
-        return sys_
-
-    def _problem(self, x0: FloatArray, u0: FloatArray, gamma: float) -> HinfProblem:
-        sw, out, iw = self._penalty
-        return HinfProblem(self._system(x0, u0), gamma, sw, out, iw)
-
-    def _design_all(
-        self, gamma: float | str, factor: float, show: bool | None
-    ) -> list[HinfDesign]:
-        problems = [_problem_at(self, x, u) for x, u in self.operating_points]
-        if isinstance(gamma, str):
-            if gamma != "auto":
-                raise ParameterError(f"`gamma` must be a number > γ* or 'auto', got {gamma!r}")
-            self.gamma_star = max(p.gamma_star for p in problems)
-            g = factor * self.gamma_star
-        else:
-            g = as_real(gamma, "gamma", allow_inf=True)
-            self.gamma_star = float("nan")
-        out = []
-        label = f"designing {self.name}"
-        for (x0, u0), p in _progress(
-            list(zip(self.operating_points, problems, strict=True)), label=label,
-            enabled=show if len(problems) > 1 else False,
-        ):
-            key = _key(self.robot, x0, u0, self.degree,
-                       {**self._weights, "gamma": g, **self.design_record()})
-            hit = _DESIGNS.get(key)
-            if hit is None:
-                problem = HinfProblem(p.sys, g, *self._penalty)
-                problem._gamma_star = p._gamma_star  # known already (gamma="auto")
-                design = solve_hji(problem, degree=self.degree,
-                                   progress=show is True and len(problems) == 1)
-                design = dataclasses.replace(design, metadata={
-                    **design.metadata, **self.design_record()})
-                _DESIGNS[key] = (design, g)
-                hit = _DESIGNS[key]
-            out.append(hit[0])
-        return out
-
-    def design_record(self) -> dict[str, Any]:
-        """The penalty and options a design of this controller is solved with.
-
-        ``{"penalty": {"name", "state_weight", "output", "input_weight"}, "options":
-        {"degree", "integral_action"}}``, stored in each design's ``metadata`` (and so in a
-        saved design file, beside the robot's record).
-        """
-        return {"penalty": {"name": self.penalty, **{k: v for k, v in self._weights.items()
-                                                      if k != "integral_action"}},
-                "options": dict(self._options)}
 
     def _antiwindup_gain(self) -> FloatArray | None:
         """L = −F_ξ⁻¹/T_t of the back-calculation (None without integral action or limits)."""

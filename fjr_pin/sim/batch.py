@@ -65,6 +65,7 @@ from fjr_pin.sim.integrators import SAFETY as _SAFETY
 from fjr_pin.sim.kernels import (
     IntervalKernel,
 )
+from fjr_pin.sim.laws import needs_measurements, shares_loops
 from fjr_pin.sim.options import _Options
 from fjr_pin.sim.options import failure_message as _fail_text
 from fjr_pin.sim.options import sample_grid as _sample_grid
@@ -727,7 +728,7 @@ def simulate_batch(
     first: dict[int, int] = {}
     ctrls: list[Controller] = []
     for c in cl:
-        if id(c) in first and not c.batch_safe:
+        if id(c) in first and not shares_loops(c):
             c = copy_sharing_feedforward(c)
         first.setdefault(id(c), len(first))
         ctrls.append(c)
@@ -736,7 +737,8 @@ def simulate_batch(
     o, h = chk[0][0], chk[0][2]
     if engine not in ENGINES:
         raise ParameterError(f"`engine` must be one of {ENGINES}, got {engine!r}.")
-    if engine == "singles" or (engine == "auto" and singles_pay(
+    if engine == "singles" or options.get("sensors") is not None or any(
+            needs_measurements(c) for c in ctrls) or (engine == "auto" and singles_pay(
             pl, o, options.get("method"), B * int(round(o.tf / h)))):
         return run_singles(pl, ctrls, t_final, x0_rows, h, options, t_start)
     X = np.array([c[1] for c in chk])

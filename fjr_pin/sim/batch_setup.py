@@ -21,6 +21,7 @@ from fjr_pin.control.base import Controller
 from fjr_pin.exceptions import ArgumentError, DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.sim.integrators import METHODS, Tableau, get_tableau
+from fjr_pin.sim.laws import group_key_of, law_of
 from fjr_pin.sim.options import _Options, check_run, sample_grid
 from fjr_pin.sim.plant import linear_part
 from fjr_pin.sim.simulate import simulate
@@ -36,7 +37,7 @@ ENGINES = ("auto", "lockstep", "singles")
 
 def _simulate_defaults() -> dict[str, Any]:
     """The keyword options of :func:`~fjr_pin.sim.simulate` and their defaults."""
-    skip = {"x0", "control_period", "sensors", "memory_limit"}  # not options of a batch
+    skip = {"x0", "control_period", "memory_limit"}  # not options of a batch
     return {name: p.default for name, p in inspect.signature(simulate).parameters.items()
             if p.kind is inspect.Parameter.KEYWORD_ONLY and name not in skip}
 
@@ -61,7 +62,7 @@ def _check_options(plant: FlexibleJointRobot, controller: Controller, t_final: f
             f"those of simulate(): {', '.join(sorted(_KNOWN))}."
         )
     kw = {**_DEFAULTS, **options}
-    del kw["method"]
+    del kw["method"], kw["sensors"]  # the method is the batch's; sensors run as singles
     h = positive_number(control_period, "control_period", " [s] (or None)")
     chk = check_run(plant, controller, t_final, x0=x0, control_period=h, t_start=t_start,
                     **kw)
@@ -95,13 +96,13 @@ def sampled_laws(order: list[tuple[Controller, list[int]]], times: FloatArray,
     """
     groups: dict[Any, list[tuple[Controller, list[int]]]] = {}
     for c, rows in order:
-        key = c.group_key()
+        key = group_key_of(c)
         groups.setdefault(id(c) if worst or key is None else key, []).append((c, rows))
     laws: list[tuple[Controller, Any, list[int]]] = []
     for grp in groups.values():
         c = grp[0][0]
         if len(grp) == 1:
-            laws.append((c, c.sampled_law(times, periods), grp[0][1]))
+            laws.append((c, law_of(c, times, periods), grp[0][1]))
         else:
             # positions in increasing loop order: a group covering every row of the batch
             # gets the stacked states as they are (run_lockstep passes them unpermuted)

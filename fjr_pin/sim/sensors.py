@@ -42,7 +42,7 @@ from __future__ import annotations
 import difflib
 import math
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 import scipy.linalg as sla
@@ -196,6 +196,16 @@ class Sensors:
 
     def __setattr__(self, name: str, value: object) -> None:
         raise AttributeError(f"Sensors is immutable; build a new one instead of setting {name}")
+
+    # immutable: copies share it, pickles rebuild it through the validating constructor
+    def __copy__(self) -> Sensors:
+        return self
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> Sensors:
+        return self
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_sensors, (self.measure, self.noise_std, self.resolution, self.seed))
 
     # ------------------------------------------------------------------ validation
     @staticmethod
@@ -515,3 +525,9 @@ def measurement_log(
             "`sensors` needs sampled control: pass a control_period (e.g. 1e-3), not None"
         )
     return MeasurementLog(sensors, n_joints)
+
+
+def _sensors(measure: tuple[str, ...], noise_std: tuple[float, ...], resolution: float | None,
+             seed: int | None) -> Sensors:
+    """Unpickle a :class:`Sensors` (through its checks)."""
+    return Sensors(measure, noise_std=noise_std, resolution=resolution, seed=seed)

@@ -107,6 +107,7 @@ from fjr_pin.sim.integrators import (
     step_factor,
 )
 from fjr_pin.sim.kernels_n import CompiledInterval
+from fjr_pin.sim.laws import law_of
 from fjr_pin.sim.metrics import TrackingMetrics, tracking_metrics
 from fjr_pin.sim.options import _Options, check_run, failure_message, sample_grid
 from fjr_pin.sim.plant import Plant as _Plant
@@ -296,7 +297,7 @@ def _run_sampled(
     perf = time.perf_counter
     times, periods = sample_grid(o.tf, h)
     t_prep = perf()
-    law = ctrl.sampled_law(times[:-1].copy(), periods)
+    law = law_of(ctrl, times[:-1].copy(), periods)
     timings = {"prepare": perf() - t_prep, "controller": 0.0, "integrator": 0.0}
 
     m = o.record_every

@@ -1,0 +1,117 @@
+"""The loops' side of the controller protocol: every loop honours what a controller is.
+
+An :class:`~fjr_pin.control.ObserverBased` controller runs in ``simulate_batch`` and
+``monte_carlo`` as it runs in ``simulate`` (its sensors feed it); a user subclass that
+overrides ``sampled`` is called by every loop, not bypassed by its parent's batched law.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import fjr_pin as fp
+from fjr_pin.sim.laws import overrides_sampled
+from fjr_pin.sim.sensors import Sensors
+
+T_FINAL = 0.2
+BIAS = 0.3  # [N·m]
+
+
+class Biased(fp.HinfTrackingController):
+    """The H∞ law plus a constant motor torque, counting its calls."""
+
+    calls = 0
+
+    def sampled(self, t, x, period):  # type: ignore[no-untyped-def]
+        Biased.calls += 1
+        return super().sampled(t, x, period) + BIAS
+
+
+@pytest.fixture(scope="module")
+def linear(spong, ref):  # type: ignore[no-untyped-def]
+    return fp.HinfTrackingController(spong, ref, degree=1)
+
+
+@pytest.fixture(scope="module")
+def biased(spong, ref):  # type: ignore[no-untyped-def]
+    return Biased(spong, ref, degree=1)
+
+
+@pytest.fixture(scope="module")
+def observer(linear):  # type: ignore[no-untyped-def]
+    return fp.ObserverBased(linear, Sensors(measure=["q", "theta"], noise_std=1e-4, seed=0),
+                            "auto")
+
+
+def test_observer_based_runs_in_simulate_batch(spong, observer) -> None:  # type: ignore[no-untyped-def]
+    """One shared ObserverBased drives two loops (own copies, its own sensors): each result
+    is the single simulate()'s, with the estimates recorded."""
+    single = fp.simulate(spong, observer, T_FINAL)
+    out = fp.simulate_batch([spong, spong.perturbed(0.05, 1)], observer, T_FINAL)
+    assert [r.status for r in out] == ["completed", "completed"]
+    np.testing.assert_allclose(out[0].x, single.x, rtol=1e-12, atol=1e-14)
+    assert out[0].x_hat is not None and np.isfinite(out[0].x_hat[:-1]).all()
+    other = fp.simulate(spong.perturbed(0.05, 1), observer, T_FINAL)
+    np.testing.assert_allclose(out[1].x, other.x, rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.slow
+def test_observer_based_runs_in_monte_carlo(spong, observer) -> None:  # type: ignore[no-untyped-def]
+    """monte_carlo of an ObserverBased controller: every sample completes (it used to fail
+    every one), with the e_l2 of a single simulate() on the sample's plant."""
+    res = fp.monte_carlo(spong, observer, t_final=T_FINAL, n_samples=3, relative=0.05, seed=0)
+    assert res.success_rate == 1.0, res.message
+    assert len(res.seeds) == 3
+    for i, seed in enumerate(res.seeds):
+        e = fp.simulate(spong.perturbed(0.05, seed=int(seed)), observer, T_FINAL).metrics["e_l2"]
+        assert res.table["e_l2"][i] == pytest.approx(e, rel=1e-9)
+
+
+def test_a_subclass_overriding_sampled_is_recognised(biased, linear) -> None:  # type: ignore[no-untyped-def]
+    assert overrides_sampled(biased) and not overrides_sampled(linear)
+
+
+def test_simulate_honours_an_overridden_sampled(spong, biased, linear) -> None:  # type: ignore[no-untyped-def]
+    """A bias of b on the motor torque is a motor-side disturbance w_m = b: the subclass's
+    run equals the parent's under that disturbance, and sampled ran once per interval."""
+    Biased.calls = 0
+    got = fp.simulate(spong, biased, T_FINAL)
+    assert Biased.calls == round(T_FINAL / 1e-3)
+    ref = fp.simulate(spong, linear, T_FINAL, disturbance=lambda t: np.array([0.0, BIAS]))
+    np.testing.assert_allclose(got.x, ref.x, rtol=1e-9, atol=1e-12)
+    assert np.max(np.abs(got.x - fp.simulate(spong, linear, T_FINAL).x)) > 1e-4
+
+
+def test_simulate_batch_honours_an_overridden_sampled(spong, biased) -> None:  # type: ignore[no-untyped-def]
+    """The lockstep batch calls the subclass's sampled for each of its loops, and each loop
+    is the single run."""
+    single = fp.simulate(spong, biased, T_FINAL)
+    Biased.calls = 0
+    out = fp.simulate_batch([spong, spong], biased, T_FINAL, engine="lockstep")
+    assert Biased.calls == 2 * round(T_FINAL / 1e-3)
+    for r in out:
+        np.testing.assert_allclose(r.x, single.x, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_monte_carlo_honours_an_overridden_sampled(spong, biased) -> None:  # type: ignore[no-untyped-def]
+    """Every sample of a campaign runs the subclass's sampled."""
+    res = fp.monte_carlo(spong, biased, t_final=T_FINAL, n_samples=2, relative=0.0, seed=0)
+    assert res.success_rate == 1.0
+    single = fp.simulate(spong, biased, T_FINAL).metrics["e_l2"]
+    np.testing.assert_allclose(res.table["e_l2"], single, rtol=1e-9)
+
+
+def test_the_design_cache_is_bounded() -> None:
+    """The design cache keeps its `size` most recently used entries, dropping the oldest."""
+    from fjr_pin.control.hinf_design import DESIGN_CACHE_SIZE, BoundedCache
+
+    assert 1 <= DESIGN_CACHE_SIZE <= 10_000
+    c: BoundedCache[int] = BoundedCache(3)
+    for i in range(5):
+        c[str(i)] = i
+    assert len(c) == 3 and c.get("0") is None and c.get("1") is None
+    assert c.get("2") == 2  # now the most recent: "3" is dropped next
+    c["5"] = 5
+    assert c.get("3") is None and [c.get(k) for k in ("2", "4", "5")] == [2, 4, 5]
