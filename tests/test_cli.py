@@ -6,6 +6,7 @@ import re
 
 import numpy as np
 import pytest
+from spectra import assert_same_spectrum
 
 import fjr_pin as fp
 from fjr_pin.cli.main import main
@@ -44,6 +45,25 @@ def test_design_output_has_no_negative_zeros(capsys) -> None:  # type: ignore[no
     text = capsys.readouterr().out
     assert "q = [0.]" in text
     assert re.search(r"-0(?:\.0*)?(?![0-9.])", text) is None, text
+
+
+def test_design_prints_the_spectrum_in_an_order_round_off_cannot_flip(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """`design` prints the closed loop's eigenvalues (the saved design's, matched as a set),
+    ordered by real part with each conjugate pair together, +imag first."""
+    out = tmp_path / "d.npz"
+    assert main(["design", "yang_fu_2dof", "--degree", "1", "--quiet", "--out", str(out)]) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines()
+                if ln.startswith("eigenvalues"))
+    printed = [complex(tok.strip().replace("+-", "-")) for tok in line.split(None, 1)[1].split(",")]
+    assert_same_spectrum(printed, fp.HinfDesign.load(out).closed_loop_eigenvalues, rtol=1e-3)
+    pairs = 0
+    for a, b in zip(printed, printed[1:], strict=False):
+        if abs(a.imag) > 0 and abs(a.conjugate() - b) <= 1e-3 * abs(a):
+            assert a.imag > 0, line
+            pairs += 1
+    assert pairs >= 1, line  # the 2-DOF arm's closed loop has complex modes
+    assert all(printed[i + 1].real >= printed[i].real - 1e-3 * abs(printed[i])
+               for i in range(len(printed) - 1)), line
 
 
 @pytest.mark.parametrize(

@@ -165,7 +165,11 @@ def cmd_design(args: argparse.Namespace) -> int:
     )
     print(f"unknowns         {sizes}")
     print(f"solve times      {times}")
-    eig = np.sort_complex(design.closed_loop_eigenvalues)
+    eig = np.asarray(design.closed_loop_eigenvalues, dtype=complex)
+    # display order that round-off cannot flip: real parts rounded to 1e-9 of the spectral
+    # radius (a conjugate pair, or real parts equal up to round-off, tie), then +imag first
+    tol = 1e-9 * max(float(np.max(np.abs(eig), initial=0.0)), 1e-300)
+    eig = eig[np.lexsort((-eig.imag, np.round(eig.real / tol)))]
     print(f"closed loop      max Re λ = {eig.real.max():.4g}")
     print("eigenvalues      " + ", ".join(
         f"{e.real + 0.0:.4g}{e.imag + 0.0:+.4g}j" for e in eig))
