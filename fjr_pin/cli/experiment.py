@@ -11,6 +11,7 @@ and the output folder::
 
     [controller]
     type = "hinf"                # hinf | linear | composite-pid | composite-hinf | motor-pd
+                                 # | sp-composite
     degree = 3                   # hinf only
     # operating_point = [0.0]    # q [rad] of the equilibrium the fixed schedule designs
     #                            # at (default: the reference's mean position)

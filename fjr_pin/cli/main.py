@@ -569,7 +569,7 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--t-final", type=number("--t-final", lo=0.0), required=True,
                    help="simulated time T [s]")
     p.add_argument("--controller", choices=["hinf", "linear", "composite-pid",
-                                             "composite-hinf", "motor-pd"],
+                                             "composite-hinf", "motor-pd", "sp-composite"],
                    help="controller (default hinf; with a design file hinf/linear use its γ)")
     p.add_argument("--plant-error", type=number("--plant-error", lo=0.0, lo_open=False),
                    default=0.0,

@@ -244,6 +244,7 @@ def _controller_classes() -> dict[str, type]:
         "composite-pid": control.CompositePID,
         "composite-hinf": control.CompositeHinf,
         "motor-pd": control.MotorPD,
+        "sp-composite": control.SPComposite,
     }
 
 

@@ -6,6 +6,7 @@ from fjr_pin.control.baselines import (
     CompositePID,
     LinearHinf,
     MotorPD,
+    SPComposite,
     tomei_margin,
 )
 from fjr_pin.control.hinf import HinfTrackingController, design_cache_clear
@@ -40,6 +41,7 @@ __all__ = [
     "MotorPD",
     "Observer",
     "ObserverBased",
+    "SPComposite",
     "TrackingController",
     "TuningResult",
     "design_cache_clear",

@@ -383,6 +383,15 @@ def _composite_pid(robot: FlexibleJointRobot, ref: Reference, g: Mapping[str, fl
                         fast_damping=auto_fast_damping(robot, ratio=g["zeta_fast"]))
 
 
+def _sp_composite(robot: FlexibleJointRobot, ref: Reference, g: Mapping[str, float],
+                  horizon: float | None) -> TrackingController:
+    from fjr_pin.control.baselines import SPComposite, auto_fast_damping
+
+    w = g["omega"]
+    return SPComposite(robot, ref, proportional_gain=w**2, derivative_gain=2.0 * w,
+                       fast_damping=auto_fast_damping(robot, ratio=g["zeta_fast"]))
+
+
 def _composite_hinf(robot: FlexibleJointRobot, ref: Reference, g: Mapping[str, float],
                     horizon: float | None) -> TrackingController:
     from fjr_pin.control.baselines import CompositeHinf, auto_fast_damping
@@ -420,6 +429,13 @@ BASELINE_SPACES: dict[str, BaselineSpace] = {
         {"omega": 3.0, "zeta_fast": 0.7},
         "rigid computed torque, triple pole at −ω (K_p = 3ω², K_d = 3ω, K_i = ω³), "
         "twist damping ratio ζ_fast",
+    ),
+    "SP composite": BaselineSpace(
+        "SP composite", _sp_composite, {"omega": (0.5, 20.0), "zeta_fast": (0.2, 2.0)},
+        {"omega": 3.0, "zeta_fast": 0.7},
+        "computed torque on the rigid model with rotor inertia, double pole at −ω "
+        "(K_p = ω², K_d = 2ω), flexible feedforward J K⁻¹τ̈_d, twist damping ratio ζ_fast "
+        "about K⁻¹τ̇_d",
     ),
     "composite H∞": BaselineSpace(
         "composite H∞", _composite_hinf, {"omega": (0.5, 20.0), "zeta_fast": (0.2, 2.0)},

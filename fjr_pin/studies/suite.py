@@ -277,7 +277,9 @@ class SuiteOptions:
     max_widen: int = 2
     robots: tuple[str, ...] = tuple(SUITE_ROBOTS)
     references: tuple[str, ...] = ("slow", "fast", "p2p")
-    baselines: tuple[str, ...] = tuple(BASELINE_SPACES)
+    # the suite's recorded tables compare these four; "SP composite" joins on request
+    baselines: tuple[str, ...] = ("motor PD", "composite PID", "composite H∞",
+                                  "linear H∞ (tuned weight)")
     relative: float = 0.1
     initial_error: float = 0.05
     control_period: float = 1e-3
