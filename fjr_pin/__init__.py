@@ -38,6 +38,7 @@ from fjr_pin.robot import (
     PointToPoint,
     Reference,
     Sinusoid,
+    Superposition,
     available_robots,
     load_robot,
 )
@@ -75,6 +76,7 @@ __all__ = [
     "Sensors",
     "SimulationResult",
     "Sinusoid",
+    "Superposition",
     "available_robots",
     "input_weights",
     "load_robot",

@@ -7,7 +7,14 @@ inverse-dynamics feedforward.
 from fjr_pin.robot.catalog import available_robots, load_robot
 from fjr_pin.robot.feedforward import InverseDynamics
 from fjr_pin.robot.model import FlexibleJointRobot
-from fjr_pin.robot.reference import CallableReference, Constant, PointToPoint, Reference, Sinusoid
+from fjr_pin.robot.reference import (
+    CallableReference,
+    Constant,
+    PointToPoint,
+    Reference,
+    Sinusoid,
+    Superposition,
+)
 
 __all__ = [
     "CallableReference",
@@ -17,6 +24,7 @@ __all__ = [
     "PointToPoint",
     "Reference",
     "Sinusoid",
+    "Superposition",
     "available_robots",
     "load_robot",
 ]

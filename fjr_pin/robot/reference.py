@@ -17,7 +17,14 @@ from numpy.typing import ArrayLike
 from fjr_pin._validation import FloatArray, as_real, as_real_array, positive_number
 from fjr_pin.exceptions import DimensionError, ParameterError
 
-__all__ = ["Reference", "Sinusoid", "PointToPoint", "Constant", "CallableReference"]
+__all__ = [
+    "CallableReference",
+    "Constant",
+    "PointToPoint",
+    "Reference",
+    "Sinusoid",
+    "Superposition",
+]
 
 
 def _times(t: ArrayLike) -> tuple[FloatArray, bool]:
@@ -101,6 +108,82 @@ class Reference(abc.ABC):
             f"the reference has {self.n_joints} joint(s) but the robot has {n}; give one "
             f"value per joint, or scalars (they broadcast)."
         )
+
+    def __add__(self, other: object) -> Reference:
+        """``a + b``: the :class:`Superposition` q_d(t) = a(t) + b(t)."""
+        if not isinstance(other, Reference):
+            return NotImplemented
+        return Superposition(self, other)
+
+
+@final
+class Superposition(Reference):
+    """q_d(t) = Σᵢ rᵢ(t): the sum of references, e.g. a two-frequency sine.
+
+    ``Sinusoid(0.3, 1.0) + Sinusoid(0.1, 4.3)`` builds one.  Parts defined by scalars
+    broadcast to the size of the others (or to any robot, if all of them broadcast).
+
+    Parameters
+    ----------
+    *parts : Reference
+        At least one reference; all of one size once broadcast.
+    """
+
+    def __init__(self, *parts: Reference) -> None:
+        if not parts or not all(isinstance(p, Reference) for p in parts):
+            raise ParameterError(
+                "`Superposition` takes one or more fjr_pin references (Sinusoid, "
+                "PointToPoint, ...)"
+            )
+        flat: list[Reference] = []
+        for p in parts:
+            flat.extend(p.parts if isinstance(p, Superposition) else (p,))
+        fixed = {p.n_joints for p in flat if not getattr(p, "_broadcast", False)}
+        if len(fixed) > 1:
+            raise DimensionError(
+                f"the parts of a sum have different sizes {sorted(fixed)}; give every part "
+                "one value per joint of the same robot"
+            )
+        self._broadcast = not fixed
+        n = fixed.pop() if fixed else flat[0].n_joints
+        self.parts: tuple[Reference, ...] = tuple(
+            p if self._broadcast else p.for_joints(n) for p in flat)
+        self._n = n
+
+    @property
+    def n_joints(self) -> int:
+        """n, the number of joints."""
+        return self._n
+
+    def for_joints(self, n: int) -> Reference:
+        """The sum for an n-joint robot (every part sized to n)."""
+        if n == self._n and not self._broadcast:
+            return self
+        if not self._broadcast:
+            return super().for_joints(n)
+        return Superposition(*(p.for_joints(n) for p in self.parts))
+
+    def structure(self) -> tuple[float | None, tuple[float, ...]] | None:
+        """The union of the parts' breakpoints; their common period, if they share one."""
+        infos = [p.structure() for p in self.parts]
+        if any(i is None for i in infos):
+            return None
+        known = [i for i in infos if i is not None]
+        periods = [i[0] for i in known]
+        first = periods[0]
+        same = first is not None and all(
+            q is not None and abs(q - first) <= 1e-12 * first for q in periods)
+        breaks = sorted({b for i in known for b in i[1]})
+        return (first if same else None), tuple(breaks)
+
+    def _derivatives(self, t: FloatArray) -> FloatArray:
+        out = np.zeros((5, t.shape[0], self._n))
+        for p in self.parts:
+            out += p.derivatives(t)
+        return out
+
+    def __repr__(self) -> str:
+        return " + ".join(repr(p) for p in self.parts)
 
 
 @final
