@@ -23,7 +23,7 @@ def test_population_is_reproducible_and_split_in_two_disjoint_halves() -> None:
 
 def test_draws_respect_the_documented_distribution() -> None:
     """Joints 2–7, axes z then y then x/y/z, l ∈ [0.15, 0.6] m, k ∈ [3e3, 3e4] N·m/rad,
-    J ∈ [0.05, 1] kg·m², D_m ∈ [0, 1], payload ∈ [0, 2] kg, over 60 arms."""
+    J ∈ [0.05, 1] kg·m², D_m ∈ [0, 1], payload ∈ [0.5, 2] kg, |d| ∈ [0.03, 0.15] m, over 60 arms."""
     arms = random_arms(60)
     assert {a.n_joints for a in arms} <= set(range(2, 8))
     assert len({a.n_joints for a in arms}) >= 5
@@ -33,7 +33,8 @@ def test_draws_respect_the_documented_distribution() -> None:
         assert np.all((a.stiffness >= 3e3) & (a.stiffness <= 3e4))
         assert np.all((a.motor_inertia >= 0.05) & (a.motor_inertia <= 1.0))
         assert np.all((a.motor_damping >= 0.0) & (a.motor_damping <= 1.0))
-        assert 0.0 <= a.payload <= 2.0
+        assert 0.5 <= a.payload <= 2.0
+        assert np.all((np.abs(a.link_offset) >= 0.03) & (np.abs(a.link_offset) <= 0.15))
 
 
 @pytest.mark.parametrize("index", [0, 1, 2])

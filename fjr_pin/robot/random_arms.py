@@ -18,12 +18,17 @@ joint axes           joint 1 about the vertical z (base yaw), joint 2 about y
                      (shoulder pitch); each later joint about y (p = 0.5), z
                      (p = 0.3) or x (p = 0.2) of its link frame
 link length l_j      uniform on [0.15, 0.6] m, along the link's z (up at q = 0)
+link offset d_j      the next joint sits d_j to the side (link x), d_j uniform on
+                     [0.03, 0.15] m with alternating sign, as the shoulder and elbow
+                     offsets of industrial arms (no joint axis carries a coaxial chain)
 link mass m_j        l_j · ρ_j · 0.8^(j−1), ρ_j uniform on [4, 12] kg/m (links get
                      lighter toward the tool)
 link inertia         a rod of radius r_j = 0.03 + 0.05·l_j m about its centre:
                      m(3r² + l²)/12 across, m r²/2 along
-tool                 a point payload uniform on [0, 2] kg at the last link's tip
-                     (merged into that link's inertial by the parallel-axis rule)
+tool                 a payload p uniform on [0.5, 2] kg: a solid cylinder of radius
+                     0.1 m and height 0.1 m whose centre is 0.08 m to the side of
+                     and 0.1 m beyond the last link's tip (merged into that link's
+                     inertial by the parallel-axis rule)
 stiffness k_j        log-uniform on [3e3, 3e4] N·m/rad (harmonic drives)
 rotor inertia J_j    log-uniform on [0.05, 1] kg·m² (reflected through the gear)
 motor damping D_m    uniform on [0, 1] N·m·s/rad; link damping 0
@@ -36,6 +41,8 @@ limits are the benchmark's to set (its rule: twice the task's feedforward peak).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -66,8 +73,9 @@ class RandomArm:
         Which half the arm belongs to.
     axes : tuple of str
         Joint axes ``"x"``, ``"y"`` or ``"z"`` of the link frames.
-    link_length, link_mass, stiffness, motor_inertia, motor_damping : (n,) arrays
-        l [m], m [kg] (payload excluded), k [N·m/rad], J [kg·m²], D_m [N·m·s/rad].
+    link_length, link_offset, link_mass, stiffness, motor_inertia, motor_damping : (n,)
+        l [m], d [m], m [kg] (payload excluded), k [N·m/rad], J [kg·m²],
+        D_m [N·m·s/rad].
     payload : float
         Tool mass at the last link's tip [kg].
     urdf : str
@@ -78,6 +86,7 @@ class RandomArm:
     half: Half
     axes: tuple[str, ...]
     link_length: FloatArray
+    link_offset: FloatArray
     link_mass: FloatArray
     payload: float
     stiffness: FloatArray
@@ -105,48 +114,74 @@ class RandomArm:
             link_damping=np.zeros(self.n_joints), name=self.name)
 
 
-def _inertial(mass: float, length: float, radius: float, payload: float
-              ) -> tuple[float, float, float, float]:
-    """(mass, com height, inertia across, inertia along) of a rod plus a tip payload."""
-    m = mass + payload
-    c = (mass * length / 2.0 + payload * length) / m
-    across = (mass * (3.0 * radius**2 + length**2) / 12.0 + mass * (length / 2.0 - c) ** 2
-              + payload * (length - c) ** 2)
-    along = mass * radius**2 / 2.0
-    return m, c, across, along
+#: the tool: radius and height [m] of its cylinder, its centre from the flange [m]
+TOOL_RADIUS, TOOL_HEIGHT, TOOL_CENTRE = 0.1, 0.1, (0.08, 0.0, 0.1)
 
 
-def _urdf(name: str, axes: tuple[str, ...], lengths: FloatArray, masses: FloatArray,
-          payload: float) -> str:
+def _inertial(mass: float, length: float, offset: float, radius: float, payload: float
+              ) -> tuple[float, FloatArray, FloatArray]:
+    """(mass [kg], centre of mass (3,) [m], inertia about it (3, 3) [kg·m²]) of link j.
+
+    The link is a rod of the given radius from its joint to (offset, 0, length), plus, on
+    the last link, the tool cylinder; parts are combined by the parallel-axis rule.
+    """
+    parts: list[tuple[float, FloatArray, FloatArray]] = []
+    c = np.array([offset / 2.0, 0.0, length / 2.0])
+    rod_len = math.hypot(offset, length)
+    across = mass * (3.0 * radius**2 + rod_len**2) / 12.0
+    parts.append((mass, c, np.diag([across, across, mass * radius**2 / 2.0])))
+    if payload > 0.0:
+        tc = np.array([offset, 0.0, length]) + np.array(TOOL_CENTRE)
+        t_across = payload * (3.0 * TOOL_RADIUS**2 + TOOL_HEIGHT**2) / 12.0
+        parts.append((payload, tc, np.diag([t_across, t_across,
+                                            payload * TOOL_RADIUS**2 / 2.0])))
+    m = float(sum(p[0] for p in parts))
+    com: FloatArray = np.sum([p[0] * p[1] for p in parts], axis=0) / m
+    inertia: FloatArray = np.zeros((3, 3))
+    for mi, ci, Ii in parts:
+        r = ci - com
+        inertia += Ii + mi * (float(r @ r) * np.eye(3) - np.outer(r, r))
+    return m, com, inertia
+
+
+def _xyz(v: Sequence[float] | FloatArray) -> str:
+    """Three numbers as URDF text (exact repr of each float)."""
+    return " ".join(repr(float(x)) for x in v)
+
+
+def _urdf(name: str, axes: tuple[str, ...], lengths: FloatArray, offsets: FloatArray,
+          masses: FloatArray, payload: float) -> str:
     n = len(axes)
     lines = ['<?xml version="1.0"?>', f'<robot name="{name}">', '  <link name="base"/>']
     for j in range(n):
-        li = float(lengths[j])
-        m, c, across, along = _inertial(float(masses[j]), li, 0.03 + 0.05 * li,
-                                        payload if j == n - 1 else 0.0)
+        li, di = float(lengths[j]), float(offsets[j])
+        radius = 0.03 + 0.05 * li
+        m, c, I = _inertial(float(masses[j]), li, di, radius, payload if j == n - 1 else 0.0)
         lines += [
             f'  <link name="link{j + 1}">',
             "    <inertial>",
-            f'      <origin xyz="0 0 {c!r}" rpy="0 0 0"/>',
-            f'      <mass value="{m!r}"/>',
-            f'      <inertia ixx="{across!r}" ixy="0" ixz="0" iyy="{across!r}" iyz="0" '
-            f'izz="{along!r}"/>',
+            f'      <origin xyz="{_xyz(c)}" rpy="0 0 0"/>',
+            f'      <mass value="{float(m)!r}"/>',
+            "      <inertia " + " ".join(
+                f'i{a}{b}="{float(I["xyz".index(a), "xyz".index(b)])!r}"'
+                for a, b in ("xx", "xy", "xz", "yy", "yz", "zz")) + "/>",
             "    </inertial>",
             "    <visual>",
-            f'      <origin xyz="0 0 {li / 2!r}" rpy="0 0 0"/>',
-            f'      <geometry><cylinder radius="{0.03 + 0.05 * li!r}" length="{li!r}"/>'
-            "</geometry>",
+            f'      <origin xyz="{_xyz([di / 2, 0.0, li / 2])}" '
+            f'rpy="0 {float(math.atan2(di, li))!r} 0"/>',
+            f'      <geometry><cylinder radius="{float(radius)!r}" '
+            f'length="{float(math.hypot(di, li))!r}"/></geometry>',
             "    </visual>",
             "  </link>",
         ]
     for j in range(n):
         parent = "base" if j == 0 else f"link{j}"
-        z = 0.0 if j == 0 else float(lengths[j - 1])
+        x, z = (0.0, 0.0) if j == 0 else (float(offsets[j - 1]), float(lengths[j - 1]))
         lines += [
             f'  <joint name="joint{j + 1}" type="revolute">',
             f'    <parent link="{parent}"/>',
             f'    <child link="link{j + 1}"/>',
-            f'    <origin xyz="0 0 {z!r}" rpy="0 0 0"/>',
+            f'    <origin xyz="{float(x)!r} 0 {float(z)!r}" rpy="0 0 0"/>',
             f'    <axis xyz="{_AXES[axes[j]]}"/>',
             '    <limit lower="-1e6" upper="1e6" effort="1e6" velocity="1e6"/>',
             "  </joint>",
@@ -165,15 +200,16 @@ def random_arm(index: int) -> RandomArm:
     later = rng.choice(np.array(["y", "z", "x"]), size=max(n - 2, 0), p=[0.5, 0.3, 0.2])
     axes = ("z", "y", *(str(a) for a in later))[:n]
     lengths = rng.uniform(0.15, 0.6, n)
+    offsets = rng.uniform(0.03, 0.15, n) * (-1.0) ** np.arange(n)
     masses = lengths * rng.uniform(4.0, 12.0, n) * 0.8 ** np.arange(n)
-    payload = float(rng.uniform(0.0, 2.0))
+    payload = float(rng.uniform(0.5, 2.0))
     stiffness = np.exp(rng.uniform(np.log(3e3), np.log(3e4), n))
     inertia = np.exp(rng.uniform(np.log(0.05), np.log(1.0), n))
     damping = rng.uniform(0.0, 1.0, n)
     half: Half = "tune" if i % 2 == 0 else "report"
     name = f"arm{i:02d}_{n}dof"
-    return RandomArm(i, half, axes, lengths, masses, payload, stiffness, inertia, damping,
-                     _urdf(name, axes, lengths, masses, payload))
+    return RandomArm(i, half, axes, lengths, offsets, masses, payload, stiffness, inertia,
+                     damping, _urdf(name, axes, lengths, offsets, masses, payload))
 
 
 def random_arms(count: int = 30, half: Half | None = None) -> list[RandomArm]:
