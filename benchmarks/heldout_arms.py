@@ -15,8 +15,10 @@ Tasks, around the pose q_c = (0, 0.3, −0.3, 0.3, …) [rad]:
 - ``step``: q_d = q_c with a link-side torque step at t = 1 s of 20 % of each joint's
   torque limit.
 
-Torque limits: |u_j| ≤ 2·max_t |u*_j(t)| + 1 N·m (twice the task's feedforward peak, plus
-1 N·m so that a task near zero gravity torque keeps some authority).  Every run starts at
+Torque limits: ū_j = max over i ≥ j of 2·max(max_t |u*_i(t)|, G_i) + 1 N·m, G_i the
+largest gravity torque of joint i over random poses (a drive sized to hold the arm in any
+pose and to give the task's feedforward, twice over, and no weaker than a drive it
+carries; see :func:`torque_limit`).  Every run starts at
 x*(0) + 0.05 rad on every link, with a 1 kHz hold.  Plants: the nominal one plus
 ``--plants`` ±10 % plants (seeds 100, 101, …).
 
@@ -96,10 +98,21 @@ def reference(task: str, n: int) -> fp.Reference:
 
 def torque_limit(robot: fp.FlexibleJointRobot, ref: fp.Reference, t_final: float
                  ) -> np.ndarray:
-    """2·max_t |u*_j(t)| + 1 N·m over the run."""
+    """ū_j = max_{i ≥ j} (2·max(max_t |u*_i(t)|, G_i) + 1 N·m).
+
+    G_i = max |g_i(q)| over 64 random poses (uniform in [−π, π] per joint): a drive is
+    sized to hold the arm against gravity in any pose, and to give the task's feedforward,
+    twice over; and, as in industrial arms, no drive is weaker than one it carries (the
+    maximum over the joints after it), so a base yaw that gravity does not load gets the
+    shoulder's rating.
+    """
     inv = fp.InverseDynamics(robot)
     _, us = inv.feedforward(ref, np.linspace(0.0, t_final, 401))
-    return 2.0 * np.max(np.abs(us), axis=0) + 1.0
+    n = robot.n_joints
+    poses = np.random.default_rng(0).uniform(-np.pi, np.pi, (64, n))
+    grav = np.max([np.abs(robot.nonlinear_effects(q, np.zeros(n))) for q in poses], axis=0)
+    own = 2.0 * np.maximum(np.max(np.abs(us), axis=0), grav) + 1.0
+    return np.maximum.accumulate(own[::-1])[::-1]
 
 
 def run(plant: fp.FlexibleJointRobot, ctrl: Any, task: str, t_final: float,
@@ -183,6 +196,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--plants", type=int, default=5, help="±10 %% plants besides nominal")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--catalogue", action="store_true", help="add the UR5 and the Panda")
+    ap.add_argument("--record", action="store_true",
+                    help="append the per-arm rows to benchmarks/history.jsonl")
     a = ap.parse_args(argv)
     tasks: tuple[str, ...] = TASKS
     points, rounds = 4, 2
@@ -214,6 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'arm':<8} {'half':<7} {'n':>2}  " + "  ".join(f"{m:>13}" for m in names)
           + f"  {'ratio':>6}  {'tail def.':>9}  {'tail best':>9}")
     by_half: dict[str, list[float]] = {"tune": [], "report": []}
+    records: list[dict[str, Any]] = []
     for arm in arms:
         rs = [r for r in rows if r["arm"] == arm]
         scores = {m: gmean([r[m][0] for r in rs]) for m in names}
@@ -222,6 +238,11 @@ def main(argv: list[str] | None = None) -> int:
         tail_d = float(np.median([r["default H∞"][1] for r in rs]))
         tail_b = float(np.median([r[best][1] for r in rs]))
         by_half[rs[0]["half"]].append(ratio)
+        records.append({"case": f"{arm} ({rs[0]['n']} joints, {rs[0]['half']} half)",
+                        **{f"score {m}": scores[m] for m in names}, "ratio": ratio,
+                        "tail default [rad]": tail_d, "tail best [rad]": tail_b,
+                        "tasks": len(rs), "t_final [s]": a.t_final,
+                        "plants": a.plants + 1})
         print(f"{arm:<8} {rs[0]['half']:<7} {rs[0]['n']:>2}  "
               + "  ".join(f"{scores[m]:>13.4g}" for m in names)
               + f"  {ratio:>6.2f}  {tail_d:>9.3g}  {tail_b:>9.3g}")
@@ -232,6 +253,12 @@ def main(argv: list[str] | None = None) -> int:
                   f"{np.mean(r <= 1.0):.0%}, <= 1.25x on {np.mean(r <= 1.25):.0%}, "
                   f"worst {np.nanmax(r):.2f}x")
     print(f"wall {time.perf_counter() - t0:.0f} s")
+    if a.record:
+        from _util import append_history
+
+        append_history("heldout_arms" + ("_quick" if a.quick else ""), records,
+                       calibration={})
+        print("appended to benchmarks/history.jsonl")
     return 0
 
 
