@@ -1,31 +1,41 @@
 """Atomic file writes and result folders.
 
-An interrupted write leaves the old file or folder (or none) intact, never a partial one.
+An interrupted write leaves the old file or folder (or none) intact, never a partial one,
+and a folder is written into only where every file that would be replaced is ours.
 
 * :func:`atomic_path` / :func:`atomic_write_text`: one file, written beside its target
   and renamed over it (``os.replace`` replaces a symlink itself, never the file it points
-  to).  The file gets the usual ``0o666 & ~umask`` mode, not ``mkstemp``'s 0600.
-* :func:`result_folder`: a whole folder, written into a hidden sibling and renamed into
-  place after a completion marker (:data:`MARKER`) that lists every file with its size
-  and SHA-256.  :func:`check_result_folder` is what readers (``fjr-pin view``) call: it
-  refuses a folder without the marker, with a symlink, or with a file that does not
-  match the marker.
+  to).  The file gets the usual ``0o666 & ~umask`` mode, not ``mkstemp``'s 0600.  A
+  failed write (full disk, no permission) is an :class:`~fjr_pin.exceptions.OutputError`.
+* :func:`result_folder`: a whole folder of files.  They are written into a hidden staging
+  folder inside the target, then moved into place; the ownership marker :data:`MARKER`
+  (a regular file listing every file written, with its size and SHA-256) is written
+  last.  A folder is *ours* only if it carries that marker: only the files it lists, and
+  only while their SHA-256 is unchanged, are ever replaced or removed.  Every other
+  entry is kept, and a save that would overwrite one is refused
+  (:class:`~fjr_pin.exceptions.ResultFolderError`).  A folder without the marker is
+  written into only if it is empty (no entries at all, hidden ones included).
+* :func:`check_result_folder` is what readers (``fjr-pin view``) call: it refuses a
+  folder without the marker, with a listed file that is a symlink or does not match the
+  marker, or whose writing was interrupted.
 """
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
 import re
 import shutil
+import socket
 import stat
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from .exceptions import ParameterError, ResultFolderError
+from .exceptions import FjrPinError, OutputError, ParameterError, ResultFolderError
 
 __all__ = [
     "MARKER",
@@ -34,17 +44,42 @@ __all__ = [
     "atomic_write_text",
     "check_output_path",
     "check_result_folder",
+    "output_error",
     "result_folder",
     "script_json",
 ]
 
-#: Completion marker of a result folder, written last.
+#: Ownership and completion marker of a result folder, written last.
 MARKER = "COMPLETE.json"
 _MARKER_FORMAT = "fjr_pin.result_folder"
-#: Files of a result folder; a folder holding only such files (one written before the
-#: marker existed) may be replaced too.
-_RESULT_FILE = re.compile(r"(metrics|run)\.json|report\.md|result\.npz|animation\.html|"
-                          r"robot\.urdf|[\w-]+\.(png|svg)")
+#: Largest marker read [bytes] (a real one has about 2 kB).
+_MAX_MARKER_BYTES = 1 << 24
+#: Hidden staging folders of :func:`result_folder`: ``.fjr_pin-writing-<pid>-<random>``.
+_STAGING = re.compile(r"\.fjr_pin-writing-(\d+)-[A-Za-z0-9_]+")
+_OWNER = ".owner"
+
+_FIXES = {
+    errno.ENOSPC: "the disk is full: free some space or write to another disk",
+    errno.EDQUOT: "the disk quota is exceeded: free some space or write to another disk",
+    errno.EACCES: "permission denied: choose a folder you can write to",
+    errno.EPERM: "permission denied: choose a folder you can write to",
+    errno.EROFS: "the file system is read-only: choose a folder on a writable disk",
+    errno.EISDIR: "a folder is in the way: remove it or choose another file name",
+    errno.ENOTDIR: "a part of the path is a file, not a folder: choose another path",
+    errno.ELOOP: "a part of the path is a symbolic link loop: choose another path",
+    errno.ENAMETOOLONG: "the name is too long: choose a shorter path",
+}
+
+
+def output_error(path: str | os.PathLike[str], exc: OSError) -> OutputError:
+    """The :class:`~fjr_pin.exceptions.OutputError` for a failed write of ``path``.
+
+    The message names the file, the system's reason and what to do (free space, choose a
+    writable folder …), chosen by ``exc.errno``.
+    """
+    why = exc.strerror or str(exc) or type(exc).__name__
+    fix = _FIXES.get(exc.errno or 0, "check the path and try again")
+    return OutputError(f"cannot write '{os.fspath(path)}': {why}; {fix}", path=os.fspath(path))
 
 
 def _umask() -> int:
@@ -60,23 +95,34 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     Yield a temporary path beside ``path``; on success it replaces ``path`` atomically
     (``os.replace``), on any exception it is removed.  The temporary name keeps the
     suffix of ``path`` (so writers that pick a format from it, like matplotlib, work).
-    The final file has mode ``0o666 & ~umask`` (like ``open(path, "w")``).
+    The final file has mode ``0o666 & ~umask`` (like ``open(path, "w")``).  An
+    ``OSError`` while writing (full disk, no permission) becomes
+    :class:`~fjr_pin.exceptions.OutputError` naming ``path``.
     """
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
+    if not str(path).strip():
+        raise ParameterError(f"the file name to write is empty ({os.fspath(path)!r}); "
+                             "give a file name")
     if target.is_dir() and not target.is_symlink():
-        raise ParameterError(f"'{target}' is a folder; give a file name to write to")
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.",
-                               suffix=target.suffix + ".tmp" if not target.suffix
-                               else ".tmp" + target.suffix)
-    os.close(fd)
+        raise OutputError(f"'{target}' is a folder; give a file name to write to",
+                          path=str(target))
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.",
+                                   suffix=target.suffix + ".tmp" if not target.suffix
+                                   else ".tmp" + target.suffix)
+        os.close(fd)
+    except OSError as exc:
+        raise output_error(target, exc) from exc
     try:
         os.chmod(tmp, 0o666 & ~_umask())
         yield Path(tmp)
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as exc:
         if os.path.lexists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and not isinstance(exc, FjrPinError):
+            raise output_error(target, exc) from exc
         raise
 
 
@@ -90,35 +136,6 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
     return Path(path)
 
 
-def check_output_path(path: str | os.PathLike[str] | None, name: str = "out") -> Path:
-    """``path`` as a folder to (re)write, or :class:`ParameterError`.
-
-    Refused: an empty path (which would mean the working directory), an existing
-    non-folder, and an existing non-empty folder that is not a result folder (it holds
-    no :data:`MARKER`, and files other than a result's), so that writing a result never
-    deletes unrelated files.
-    """
-    if path is None or not str(path).strip():
-        raise ParameterError(
-            f"`{name}` must name a folder to write the result into, got an empty path "
-            f"{str(path or '')!r}; give e.g. out/run1"
-        )
-    p = Path(path)
-    if os.path.lexists(p) and not p.is_dir():
-        raise ParameterError(
-            f"`{name}` = '{p}' exists and is not a folder; choose another folder name"
-        )
-    if p.is_dir():
-        entries = [e for e in os.listdir(p) if not e.startswith(".")]
-        if entries and not (p / MARKER).is_file() and not all(
-                _RESULT_FILE.fullmatch(e) and (p / e).is_file() for e in entries):
-            raise ParameterError(
-                f"`{name}` = '{p}' is a non-empty folder that is not an fjr_pin result "
-                f"folder (no {MARKER}); choose a new or empty folder (it would be replaced)"
-            )
-    return p
-
-
 def _digest(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as fh:
@@ -127,63 +144,238 @@ def _digest(path: Path) -> str:
     return h.hexdigest()
 
 
-def _listing(folder: Path) -> dict[str, dict[str, object]]:
-    files: dict[str, dict[str, object]] = {}
-    for entry in sorted(os.listdir(folder)):
+def _file_meta(path: Path) -> dict[str, object] | None:
+    """``{"size", "sha256"}`` of a regular file (not a link), or None for anything else."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return None
+    if not stat.S_ISREG(st.st_mode):
+        return None
+    return {"size": st.st_size, "sha256": _digest(path)}
+
+
+def _read_marker(folder: Path, name: str) -> dict[str, object] | None:
+    """The marker record of ``folder``, None without one; ParameterError if not ours.
+
+    The marker must be a regular file (a symlink never makes a folder ours) holding a
+    JSON object of format :data:`_MARKER_FORMAT` with a ``files`` table.
+    """
+    m = folder / MARKER
+    try:
+        st = os.lstat(m)
+    except FileNotFoundError:
+        return None
+    refuse = (f"`{name}` = '{folder}' is not an fjr_pin result folder: its {MARKER} ")
+    fix = "; choose a new or empty folder"
+    if not stat.S_ISREG(st.st_mode):
+        raise ParameterError(refuse + "is not a regular file (a symlink or a folder)" + fix)
+    if st.st_size > _MAX_MARKER_BYTES:
+        raise ParameterError(refuse + f"has {st.st_size} bytes, more than a marker has" + fix)
+    try:
+        fd = os.open(m, os.O_RDONLY | os.O_NOFOLLOW)
+        with os.fdopen(fd, "rb") as fh:
+            rec = json.loads(fh.read().decode("utf-8"))
+    except (OSError, ValueError, UnicodeDecodeError):
+        raise ParameterError(refuse + "is not a readable marker" + fix) from None
+    if not isinstance(rec, dict) or rec.get("format") != _MARKER_FORMAT:
+        raise ParameterError(refuse + "was not written by fjr_pin" + fix)
+    for table in ("files", "previous"):
+        files = rec.get(table, {})
+        if not isinstance(files, dict) or not all(
+                isinstance(k, str) and isinstance(v, dict) for k, v in files.items()):
+            raise ParameterError(refuse + f"has an invalid `{table}` table" + fix)
+    return rec
+
+
+def _owned(folder: Path, name: str) -> dict[str, list[dict[str, object]]]:
+    """The files of ``folder`` that are ours: name -> the (size, SHA-256) they may have.
+
+    Those listed in :data:`MARKER` (and, for a write that was interrupted, those of the
+    folder before it).  A folder without the marker owns nothing.
+    """
+    rec = _read_marker(folder, name)
+    owned: dict[str, list[dict[str, object]]] = {}
+    if rec is None:
+        return owned
+    for table in ("files", "previous"):
+        for fname, meta in dict(rec.get(table, {})).items():  # type: ignore[call-overload]
+            owned.setdefault(fname, []).append(
+                {"size": meta.get("size"), "sha256": meta.get("sha256")})
+    return owned
+
+
+def _is_ours(path: Path, allowed: list[dict[str, object]] | None) -> bool:
+    return bool(allowed) and _file_meta(path) in (allowed or [])
+
+
+def _clean_stale(folder: Path) -> None:
+    """Remove staging folders of :func:`result_folder` left by a process that died.
+
+    Only hidden folders named like ours, holding our owner record of this host whose
+    process is gone, are removed.
+    """
+    try:
+        entries = os.listdir(folder)
+    except OSError:
+        return
+    for entry in entries:
+        m = _STAGING.fullmatch(entry)
         p = folder / entry
-        st = os.lstat(p)
-        if entry == MARKER:
+        if m is None or p.is_symlink() or not p.is_dir():
             continue
-        if stat.S_ISLNK(st.st_mode):
-            raise ResultFolderError(f"'{p}' is a symlink; a result folder holds plain files")
-        if stat.S_ISREG(st.st_mode):
-            files[entry] = {"size": st.st_size, "sha256": _digest(p)}
-    return files
+        try:
+            owner = json.loads((p / _OWNER).read_text(encoding="utf-8"))
+            pid, host = int(owner["pid"]), str(owner["host"])
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        if host != socket.gethostname() or pid != int(m.group(1)) or _alive(pid):
+            continue
+        shutil.rmtree(p, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # another user's process
+        return True
+    return True
+
+
+def check_output_path(path: str | os.PathLike[str] | None, name: str = "out") -> Path:
+    """``path`` as a folder to write a result into, or :class:`ParameterError`.
+
+    Refused: an empty path (which would mean the working directory), an existing
+    non-folder, a symbolic link, and an existing folder that is neither empty (no entries
+    at all, hidden ones included, apart from our own staging folders) nor ours (it has
+    no :data:`MARKER`, or one that is a symlink or not fjr_pin's).
+    """
+    if path is None or not str(path).strip():
+        raise ParameterError(
+            f"`{name}` must name a folder to write the result into, got an empty path "
+            f"{str(path or '')!r}; give e.g. out/run1"
+        )
+    p = Path(path)
+    if p.is_symlink():
+        raise ParameterError(
+            f"`{name}` = '{p}' is a symbolic link; give the folder it points to"
+        )
+    if os.path.lexists(p) and not p.is_dir():
+        raise ParameterError(
+            f"`{name}` = '{p}' exists and is not a folder; choose another folder name"
+        )
+    if p.is_dir():
+        try:
+            entries = [e for e in os.listdir(p) if not _STAGING.fullmatch(e)]
+        except OSError as exc:
+            raise output_error(p, exc) from exc
+        if entries and _read_marker(p, name) is None:
+            shown = ", ".join(sorted(entries)[:3]) + (", …" if len(entries) > 3 else "")
+            raise ParameterError(
+                f"`{name}` = '{p}' is a non-empty folder ({shown}) that is not an fjr_pin "
+                f"result folder (no {MARKER}); choose a new or empty folder"
+            )
+    return p
 
 
 @contextmanager
 def result_folder(path: str | os.PathLike[str], name: str = "out") -> Iterator[Path]:
-    """Yield a fresh hidden folder beside ``path`` to write a result into.
+    """Yield a staging folder whose files become the result folder ``path``.
 
-    On success the marker :data:`MARKER` (every file with its size and SHA-256) is
-    written last, and the folder replaces ``path``: an old result folder at ``path`` is
-    renamed aside, the new one renamed into place, and the old one deleted.  At every
-    instant ``path`` is either the old complete folder, absent, or the new complete
-    folder.  On any exception (Ctrl-C, a full disk) the hidden folder is deleted.
-    ``path`` is checked by :func:`check_output_path` first.
+    ``path`` is checked by :func:`check_output_path` and created if missing.  The
+    caller writes plain files into the yielded hidden folder (inside ``path``).  On
+    success each file is moved into ``path``, files of the previous result that the new
+    one does not have are removed (only if unchanged since written), and :data:`MARKER`
+    (every new file with its size and SHA-256) is written last.  Before anything is
+    moved, every entry that would be replaced is checked to be ours (listed in the
+    marker, SHA-256 unchanged); otherwise :class:`ResultFolderError` names it and
+    nothing is changed.  Entries that are not ours are never touched.  While files are
+    moved the marker says the writing is under way (readers refuse the folder, the next
+    save still knows the files as ours).  On any exception (Ctrl-C, a full disk) the
+    staging folder is removed, and ``path`` too if this call created it.
     """
     target = check_output_path(path, name)
-    parent = target.parent if str(target.parent) else Path(".")
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{target.name}.partial-"))
-    old: Path | None = None
+    created = not os.path.lexists(target)
     try:
-        os.chmod(tmp, 0o777 & ~_umask())
-        yield tmp
-        record = {"format": _MARKER_FORMAT, "format_version": 1, "files": _listing(tmp)}
-        atomic_write_text(tmp / MARKER, json.dumps(record, indent=2) + "\n")
-        if os.path.lexists(target):
-            check_output_path(target, name)  # still a result folder (or empty)?
-            old = Path(tempfile.mkdtemp(dir=parent, prefix=f".{target.name}.old-"))
-            os.rmdir(old)
-            os.rename(target, old)
-        os.rename(tmp, target)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if old is not None and not os.path.lexists(target):
-            os.rename(old, target)  # put the old folder back
-            old = None
+        target.mkdir(parents=True, exist_ok=True)
+        _clean_stale(target)
+        stage = Path(tempfile.mkdtemp(dir=target, prefix=f".fjr_pin-writing-{os.getpid()}-"))
+    except OSError as exc:
+        raise output_error(target, exc) from exc
+    try:
+        os.chmod(stage, 0o777 & ~_umask())
+        atomic_write_text(stage / _OWNER, json.dumps(
+            {"pid": os.getpid(), "host": socket.gethostname()}) + "\n")
+        yield stage
+        _commit(target, stage, name)
+    except BaseException as exc:
+        shutil.rmtree(stage, ignore_errors=True)
+        if created:
+            try:
+                os.rmdir(target)  # only if nothing else was put there meanwhile
+            except OSError:
+                pass
+        cause = exc.__cause__ if isinstance(exc, OutputError) else exc
+        if isinstance(cause, OSError) and not isinstance(cause, FjrPinError):
+            raise output_error(target, cause) from cause  # name the folder, not the staging
         raise
-    finally:
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+    shutil.rmtree(stage, ignore_errors=True)
+
+
+def _marker_text(files: dict[str, dict[str, object]],
+                 previous: dict[str, dict[str, object]] | None = None) -> str:
+    rec: dict[str, object] = {"format": _MARKER_FORMAT, "format_version": 1,
+                              "status": "writing" if previous is not None else "complete",
+                              "files": files}
+    if previous is not None:
+        rec["previous"] = previous
+    return json.dumps(rec, indent=2) + "\n"
+
+
+def _commit(target: Path, stage: Path, name: str) -> None:
+    """Move the files of ``stage`` into ``target`` (see :func:`result_folder`)."""
+    new: dict[str, dict[str, object]] = {}
+    for entry in sorted(os.listdir(stage)):
+        if entry == _OWNER:
+            continue
+        meta = _file_meta(stage / entry)
+        if meta is None or entry == MARKER:
+            raise ResultFolderError(  # pragma: no cover - our writers write plain files
+                f"'{entry}' in the result is not a plain file; a result folder holds files")
+        new[entry] = meta
+    owned = _owned(target, name)  # read again: the folder may have changed meanwhile
+    fix = (f"move or rename it, or save to another folder (fjr_pin replaces only the "
+           f"files it wrote, as listed in {MARKER})")
+    for fname in new:
+        dest = target / fname
+        if not os.path.lexists(dest) or _is_ours(dest, owned.get(fname)):
+            continue
+        if fname not in owned:
+            why = "was not written by fjr_pin"
+        elif dest.is_symlink() or not dest.is_file():
+            why = "is a symlink or a folder where fjr_pin wrote a file"
+        else:
+            why = "was changed after fjr_pin wrote it (its SHA-256 differs)"
+        raise ResultFolderError(f"'{dest}' {why}; saving would replace it: {fix}")
+    present = {f: meta for f, allowed in owned.items()
+               if (meta := _file_meta(target / f)) is not None and meta in allowed}
+    atomic_write_text(target / MARKER, _marker_text(new, present))
+    for fname in new:
+        os.replace(stage / fname, target / fname)
+    for fname in present:
+        if fname not in new and _is_ours(target / fname, [present[fname]]):
+            os.unlink(target / fname)  # a file of the previous result only, unchanged
+    atomic_write_text(target / MARKER, _marker_text(new))
 
 
 def check_result_folder(path: str | os.PathLike[str]) -> dict[str, dict[str, object]]:
     """The files of a complete result folder, or :class:`ResultFolderError`.
 
-    The folder must hold :data:`MARKER`, no symlinks, and every file the marker lists with
-    its recorded size and SHA-256 (a truncated or swapped file is refused).
+    The folder must hold :data:`MARKER` (a regular file, whose writing finished), and
+    every file the marker lists as a regular file with its recorded size and SHA-256 (a
+    truncated, swapped or symlinked file is refused).  Other entries are ignored.
     """
     d = Path(path)
     if d.is_symlink() or not d.is_dir():
@@ -196,20 +388,24 @@ def check_result_folder(path: str | os.PathLike[str]) -> dict[str, dict[str, obj
             "`result.save(dir)`)"
         )
     try:
-        rec = json.loads(m.read_text(encoding="utf-8"))
-        listed = dict(rec["files"])
-        fmt = rec.get("format")
-    except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError) as exc:
+        rec = _read_marker(d, "folder")
+    except ParameterError as exc:
         raise ResultFolderError(f"'{m}' is not a valid completion marker ({exc})") from None
-    if fmt != _MARKER_FORMAT:
-        raise ResultFolderError(f"'{m}' is not a completion marker (format {fmt!r})")
-    found = _listing(d)
+    assert rec is not None
+    if rec.get("status", "complete") != "complete":
+        raise ResultFolderError(
+            f"the writing of '{d}' was interrupted ({MARKER} says it is under way); write "
+            "it again (`fjr-pin simulate/run --out`, `result.save(dir)`)")
+    listed: dict[str, dict[str, object]] = dict(rec["files"])  # type: ignore[call-overload]
     for fname, meta in listed.items():
-        if fname not in found:
-            raise ResultFolderError(f"'{d / fname}' is listed in {MARKER} but missing")
-        if found[fname] != meta:
+        p = d / fname
+        if p.is_symlink():
+            raise ResultFolderError(f"'{p}' is a symlink; a result folder holds plain files")
+        if not os.path.lexists(p):
+            raise ResultFolderError(f"'{p}' is listed in {MARKER} but missing")
+        if _file_meta(p) != {"size": meta.get("size"), "sha256": meta.get("sha256")}:
             raise ResultFolderError(
-                f"'{d / fname}' does not match {MARKER} (size or checksum differs: the "
+                f"'{p}' does not match {MARKER} (size or checksum differs: the "
                 "folder was changed or damaged after it was written); write it again"
             )
     return listed

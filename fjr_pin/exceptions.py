@@ -26,6 +26,7 @@ __all__ = [
     "ModelError",
     "NotFoundError",
     "ObservabilityError",
+    "OutputError",
     "ParameterError",
     "ResultFolderError",
     "SamplingError",
@@ -268,6 +269,26 @@ class SamplingError(FjrPinError, ValueError):
         self.period = period
         self.frequency = frequency
         self.spectral_radius = spectral_radius
+
+
+class OutputError(FjrPinError, OSError):
+    """A file or folder cannot be written (an ``OSError``).
+
+    The disk is full, no permission, a read-only file system, or a folder where a file
+    is expected.
+
+    Attributes
+    ----------
+    path : str
+        The file or folder that could not be written.
+    """
+
+    def __init__(self, message: str, *, path: str = "") -> None:
+        super().__init__(message)
+        self.path = path
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
 
 
 class ResultFolderError(FjrPinError, ValueError):

@@ -64,12 +64,15 @@ def test_result_folder_appears_complete_with_its_marker(tmp_path: Path) -> None:
     out = tmp_path / "run"
     with result_folder(out) as d:
         _write(d, {"metrics.json": "{}", "result.npz": "data"})
-        assert not out.exists()  # nothing at the target while writing
+        with pytest.raises(ResultFolderError, match="no completion marker"):
+            check_result_folder(out)  # not readable while writing
     listed = check_result_folder(out)
     assert set(listed) == {"metrics.json", "result.npz"}
     rec = json.loads((out / MARKER).read_text())
     assert rec["files"]["result.npz"]["size"] == 4
     assert [p.name for p in tmp_path.iterdir()] == ["run"]  # no hidden leftovers
+    assert sorted(p.name for p in out.iterdir()) == ["COMPLETE.json", "metrics.json",
+                                                      "result.npz"]
 
 
 def test_ctrl_c_leaves_no_folder_and_keeps_the_old_one(tmp_path: Path) -> None:
@@ -152,3 +155,214 @@ def test_script_json_cannot_close_or_comment_the_script(name: str) -> None:
     assert "</" not in low and "<!--" not in low and "<" not in text and ">" not in text
     assert "\u2028" not in text and "\u2029" not in text
     assert json.loads(text) == {"robot": name}
+
+
+# ------------------------------------------------------------ ownership: never touch theirs
+
+
+def _snapshot(d: Path) -> dict[str, str]:
+    """Every entry under ``d`` (recursively, hidden ones too) with its content."""
+    out = {}
+    for p in sorted(d.rglob("*")):
+        rel = str(p.relative_to(d))
+        out[rel] = ("link:" + os.readlink(p)) if p.is_symlink() else (
+            "dir" if p.is_dir() else p.read_text())
+    return out
+
+
+def _result(d: Path, files: dict[str, str]) -> None:
+    with result_folder(d) as tmp:
+        _write(tmp, files)
+
+
+@pytest.mark.parametrize("user_files", [
+    {"figure.png": "my plot", "diagram.svg": "<svg/>"},     # only images, like ours
+    {".git/HEAD": "ref: refs/heads/main", ".env": "TOKEN=1"},  # only hidden entries
+    {".keep": ""},
+])
+def test_a_folder_without_our_marker_is_never_written(tmp_path: Path,
+                                                      user_files: dict[str, str]) -> None:
+    d = tmp_path / "mine"
+    for rel, text in user_files.items():
+        (d / rel).parent.mkdir(parents=True, exist_ok=True)
+        (d / rel).write_text(text)
+    before = _snapshot(d)
+    with pytest.raises(ParameterError, match=r"is a non-empty folder .* that is not an "
+                                             r"fjr_pin result folder \(no COMPLETE.json\)"):
+        _result(d, {"metrics.json": "{}", "figure.png": "ours"})
+    assert _snapshot(d) == before
+
+
+def test_a_symlinked_marker_does_not_make_a_folder_ours(tmp_path: Path) -> None:
+    ours = tmp_path / "ours"
+    _result(ours, {"metrics.json": "{}"})
+    d = tmp_path / "mine"
+    d.mkdir()
+    (d / "metrics.json").write_text("my metrics")
+    (d / "notes.txt").write_text("notes")
+    (d / MARKER).symlink_to(ours / MARKER)
+    before = _snapshot(d)
+    with pytest.raises(ParameterError, match="its COMPLETE.json is not a regular file"):
+        _result(d, {"metrics.json": "{}"})
+    assert _snapshot(d) == before
+    with pytest.raises(ResultFolderError, match="no completion marker"):
+        check_result_folder(d)
+
+
+def test_a_forged_marker_is_not_ours(tmp_path: Path) -> None:
+    d = tmp_path / "mine"
+    d.mkdir()
+    (d / "report.md").write_text("my report")
+    (d / MARKER).write_text('{"format": "something.else", "files": {}}')
+    before = _snapshot(d)
+    with pytest.raises(ParameterError, match="its COMPLETE.json was not written by fjr_pin"):
+        _result(d, {"report.md": "ours"})
+    assert _snapshot(d) == before
+
+
+@pytest.mark.parametrize("name", ["report.md", "metrics.json"])
+def test_the_users_own_file_in_a_result_folder_is_not_replaced(tmp_path: Path,
+                                                               name: str) -> None:
+    """A result folder that did not have report.md / metrics.json, into which the user
+    put their own: the next save that writes that name is refused, nothing changes."""
+    d = tmp_path / "run"
+    _result(d, {"result.npz": "data"})
+    (d / name).write_text("the user's own")
+    before = _snapshot(d)
+    with pytest.raises(ResultFolderError, match=rf"'{d / name}' was not written by "
+                                                r"fjr_pin; saving would replace it: move "
+                                                r"or rename it, or save to another folder"):
+        _result(d, {"result.npz": "new", name: "ours"})
+    assert _snapshot(d) == before
+    check_result_folder(d)  # still the complete earlier result
+
+
+def test_a_file_we_wrote_and_the_user_edited_is_not_replaced(tmp_path: Path) -> None:
+    d = tmp_path / "run"
+    _result(d, {"report.md": "ours", "result.npz": "data"})
+    (d / "report.md").write_text("ours, with the user's notes")
+    before = _snapshot(d)
+    with pytest.raises(ResultFolderError, match="was changed after fjr_pin wrote it"):
+        _result(d, {"report.md": "new", "result.npz": "new"})
+    assert _snapshot(d) == before
+    # a result that no longer writes the edited file keeps it, and does not fail
+    _result(d, {"result.npz": "new"})
+    assert (d / "report.md").read_text() == "ours, with the user's notes"
+    assert set(check_result_folder(d)) == {"result.npz"}
+
+
+def test_a_symlink_the_user_put_at_one_of_our_names_is_kept(tmp_path: Path) -> None:
+    d = tmp_path / "run"
+    _result(d, {"metrics.json": "{}"})
+    victim = tmp_path / "victim.json"
+    victim.write_text("precious")
+    (d / "metrics.json").unlink()
+    (d / "metrics.json").symlink_to(victim)
+    with pytest.raises(ResultFolderError, match="is a symlink or a folder where fjr_pin "
+                                                "wrote a file"):
+        _result(d, {"metrics.json": "new"})
+    assert victim.read_text() == "precious" and (d / "metrics.json").is_symlink()
+
+
+def test_a_file_added_to_a_result_folder_survives_the_next_save(tmp_path: Path) -> None:
+    d = tmp_path / "run"
+    _result(d, {"metrics.json": "1", "old.png": "1"})
+    (d / "my_notes.md").write_text("notes")
+    (d / ".hidden").mkdir()
+    (d / ".hidden" / "x").write_text("x")
+    _result(d, {"metrics.json": "2"})
+    assert _snapshot(d) == {".hidden": "dir", ".hidden/x": "x", MARKER: (d / MARKER).read_text(),
+                            "metrics.json": "2", "my_notes.md": "notes"}
+    assert set(check_result_folder(d)) == {"metrics.json"}  # old.png (ours) is gone
+
+
+def test_a_symlink_as_the_output_folder_is_refused(tmp_path: Path) -> None:
+    real = tmp_path / "real"
+    _result(real, {"metrics.json": "1"})
+    link = tmp_path / "link"
+    link.symlink_to(real)
+    with pytest.raises(ParameterError, match="is a symbolic link; give the folder it "
+                                             "points to"):
+        _result(link, {"metrics.json": "2"})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]  # no .link.old-*
+    assert (real / "metrics.json").read_text() == "1"
+
+
+def test_an_interrupted_move_is_finished_by_the_next_save(tmp_path: Path,
+                                                          monkeypatch: pytest.MonkeyPatch
+                                                          ) -> None:
+    """Killed between moving two files: the marker says "writing" (readers refuse), and
+    the next save still knows both the old and the new files as ours."""
+    d = tmp_path / "run"
+    _result(d, {"a.png": "1", "b.png": "1"})
+    real_replace = os.replace
+
+    def dying(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> None:
+        if Path(dst) == d / "b.png":
+            raise KeyboardInterrupt
+        real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", dying)
+    with pytest.raises(KeyboardInterrupt):
+        _result(d, {"a.png": "2", "b.png": "2"})
+    monkeypatch.setattr(os, "replace", real_replace)
+    assert (d / "a.png").read_text() == "2" and (d / "b.png").read_text() == "1"
+    with pytest.raises(ResultFolderError, match="was interrupted"):
+        check_result_folder(d)
+    _result(d, {"a.png": "3", "b.png": "3"})
+    assert set(check_result_folder(d)) == {"a.png", "b.png"}
+    assert sorted(p.name for p in d.iterdir()) == [MARKER, "a.png", "b.png"]
+
+
+def test_a_staging_folder_of_a_dead_writer_is_removed(tmp_path: Path) -> None:
+    import socket
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    d = tmp_path / "run"
+    _result(d, {"a.png": "1"})
+    stale = d / f".fjr_pin-writing-{proc.pid}-abc123"
+    stale.mkdir()
+    (stale / ".owner").write_text(json.dumps({"pid": proc.pid, "host": socket.gethostname()}))
+    (stale / "a.png").write_text("half")
+    live = d / f".fjr_pin-writing-{os.getpid()}-zzz"  # a writer still running: kept
+    live.mkdir()
+    (live / ".owner").write_text(json.dumps({"pid": os.getpid(),
+                                             "host": socket.gethostname()}))
+    _result(d, {"a.png": "2"})
+    assert sorted(p.name for p in d.iterdir()) == [live.name, MARKER, "a.png"]
+
+
+def test_a_full_disk_is_an_output_error_and_keeps_the_old_result(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import errno
+
+    from fjr_pin.exceptions import OutputError
+
+    d = tmp_path / "run"
+    _result(d, {"a.png": "1"})
+
+    def full(*args: object, **kwargs: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", full)
+    with pytest.raises(OutputError, match=r"cannot write '.*run': No space left on device; "
+                                          r"the disk is full: free some space or write to "
+                                          r"another disk"):
+        _result(d, {"a.png": "2"})
+    monkeypatch.undo()
+    assert (d / "a.png").read_text() == "1"
+    check_result_folder(d)
+    assert sorted(p.name for p in d.iterdir()) == [MARKER, "a.png"]
+
+
+def test_a_folder_where_a_file_is_expected_is_an_output_error(tmp_path: Path) -> None:
+    from fjr_pin.exceptions import OutputError
+
+    (tmp_path / "x.json").mkdir()
+    with pytest.raises(OutputError, match="is a folder; give a file name to write to"):
+        atomic_write_text(tmp_path / "x.json", "{}")
+    with pytest.raises(ParameterError, match="the file name to write is empty"):
+        atomic_write_text("", "{}")

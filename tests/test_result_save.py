@@ -81,8 +81,11 @@ def test_view_refuses_a_damaged_or_unfinished_folder(saved, tmp_path, capsys) ->
 
 def test_out_never_follows_a_symlink_or_writes_into_the_cwd(saved, tmp_path, capsys,  # type: ignore[no-untyped-def]
                                                              monkeypatch) -> None:
-    """A symlinked metrics.json in an earlier result folder is replaced, not followed;
-    `--out ""` is refused instead of writing into the working directory."""
+    """A symlinked metrics.json in an earlier result folder is neither followed nor
+    replaced (the save is refused); `--out ""` and `result.save("")` are refused instead
+    of writing into the working directory."""
+    from fjr_pin.exceptions import ParameterError, ResultFolderError
+
     _, _, res = saved
     out = tmp_path / "run"
     res.save(out, plots=False, animation=False)
@@ -90,9 +93,13 @@ def test_out_never_follows_a_symlink_or_writes_into_the_cwd(saved, tmp_path, cap
     victim.write_text("precious")
     (out / "metrics.json").unlink()
     (out / "metrics.json").symlink_to(victim)
-    res.save(out, plots=False, animation=False)
+    with pytest.raises(ResultFolderError, match="metrics.json' is a symlink or a folder"):
+        res.save(out, plots=False, animation=False)
     assert victim.read_text() == "precious"
-    assert not (out / "metrics.json").is_symlink()
+    assert (out / "metrics.json").is_symlink()
+    with pytest.raises(ParameterError, match="`out` must name a folder to write the result "
+                                             "into, got an empty path ''"):
+        res.save("", plots=False, animation=False)
     monkeypatch.chdir(tmp_path)
     before = sorted(p.name for p in tmp_path.iterdir())
     assert main(["simulate", "spong_1dof", "--reference", "sin:0.1:1", "--t-final", "0.05",
@@ -128,3 +135,28 @@ def test_hostile_robot_name_stays_text(tmp_path: Path) -> None:
     assert "textContent" in ours and "innerHTML" not in ours and "insertAdjacentHTML" not in ours
     folder = res.save(tmp_path / "evil_run")
     assert (folder / MARKER).is_file()
+
+
+def test_save_keeps_the_users_files(saved, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """result.save into a folder of the user's images is refused (nothing deleted); a
+    file the user adds to a result folder survives the next save, and `view` still opens
+    the folder."""
+    from fjr_pin.exceptions import ParameterError
+
+    _, _, res = saved
+    pics = tmp_path / "pics"
+    pics.mkdir()
+    (pics / "tracking_error.png").write_bytes(b"my own png")
+    (pics / "logo.svg").write_text("<svg/>")
+    with pytest.raises(ParameterError, match="not an fjr_pin result folder"):
+        res.save(pics, plots=False, animation=False)
+    assert sorted(p.name for p in pics.iterdir()) == ["logo.svg", "tracking_error.png"]
+    assert (pics / "tracking_error.png").read_bytes() == b"my own png"
+
+    out = tmp_path / "run"
+    res.save(out, plots=False, animation=False)
+    (out / "my_analysis.ipynb").write_text("{}")
+    res.save(out, plots=False, animation=False)
+    assert (out / "my_analysis.ipynb").read_text() == "{}"
+    assert main(["view", str(out), "--no-block"]) == 0
+    close_viewers()

@@ -72,9 +72,10 @@ def test_reproduce_quick_writes_report_csv_plots_and_animation(study: str, tmp_p
 
 def test_completion_marker_only_after_a_finished_run(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
     """DONE.json is written last: a run that stops midway (here a study that raises after
-    writing a file, like a Ctrl-C) leaves none — also where a finished run had left one —
-    and a finished run leaves one whose files, sizes and timings match; changing a listed
-    file afterwards makes study_done() refuse the folder."""
+    writing a file, like a Ctrl-C) leaves none in a new folder, and leaves the earlier
+    finished study untouched; a finished run leaves one whose files, sizes and timings
+    match; changing a listed file afterwards makes study_done() refuse the folder, and a
+    file the user adds to the folder survives the next run."""
     import fjr_pin.studies as studies
 
     def fake(out_dir: Path, *, options: object, fail: bool) -> Path:
@@ -95,11 +96,30 @@ def test_completion_marker_only_after_a_finished_run(tmp_path: Path, monkeypatch
     assert done["files"] == {"table.csv": 8, "report.md": 9}
     assert done["study"] == "fake" and done["wall_time_s"] >= 0 and done["cpu_time_s"] >= 0
     assert done["commit"] is None or len(done["commit"]) == 40
-    (out / "report.md").write_text("# edited afterwards\n")
-    assert studies.study_done(out) is None
+    (out / "notes.txt").write_text("the user's notes")
+    assert studies.run_study("fake", out, quick=True) == out / "report.md"
+    assert (out / "notes.txt").read_text() == "the user's notes"
+    done_text = (out / studies.DONE).read_text()
     monkeypatch.setitem(studies.STUDIES, "fake", lambda o, options: fake(o, options=options,
                                                                          fail=True))
     with pytest.raises(KeyboardInterrupt):
         studies.run_study("fake", out, quick=True)
-    assert not (out / studies.DONE).exists() and studies.study_done(out) is None
+    assert (out / studies.DONE).read_text() == done_text  # the earlier study, untouched
+    assert studies.study_done(out) is not None
+    with pytest.raises(KeyboardInterrupt):
+        studies.run_study("fake", tmp_path / "new", quick=True)
+    assert not (tmp_path / "new").exists()
+    (out / "report.md").write_text("# edited afterwards\n")
+    assert studies.study_done(out) is None
+    monkeypatch.setitem(studies.STUDIES, "fake", lambda o, options: fake(o, options=options,
+                                                                         fail=False))
+    from fjr_pin.exceptions import ParameterError, ResultFolderError
+
+    with pytest.raises(ResultFolderError, match="report.md' was changed after fjr_pin wrote"):
+        studies.run_study("fake", out, quick=True)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "report.md").write_text("my report")
+    with pytest.raises(ParameterError, match="not an fjr_pin result folder"):
+        studies.run_study("fake", mine, quick=True)
     assert studies.study_done(tmp_path / "never-written") is None

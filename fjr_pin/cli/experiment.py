@@ -41,7 +41,7 @@ and the output folder::
     observer = "auto"            # auto | ekf | hinf  (fjr_pin.control.observers)
 
     [output]
-    dir = "out/experiment"       # relative to the working directory
+    dir = "out/experiment"       # relative to this file's folder, and inside it
     animation = true             # write animation.html
     plots = true                 # write the PNG plots
 
@@ -433,28 +433,65 @@ def _x0(exp: Experiment, ctrl: TrackingController, nx: int) -> np.ndarray | None
     return cast(np.ndarray, np.asarray(x_star, dtype=float) + o)
 
 
+def output_dir(exp: Experiment, *, allow_outside: bool = False) -> Path | None:
+    """The folder ``[output] dir`` of ``exp`` names, or None if it names none.
+
+    A relative ``dir`` is relative to the experiment file's folder
+    (:attr:`Experiment.base_dir`), and the folder it names, symlinks resolved, must lie
+    inside that folder: an experiment file is often someone else's, and must not write
+    elsewhere on the reader's disk.  An absolute or escaping (``../x``) ``dir`` is a
+    :class:`~fjr_pin.exceptions.ConfigError` unless ``allow_outside``.  The folder is also
+    checked by :func:`fjr_pin._io.check_output_path`.
+    """
+    raw = exp.config["output"].get("dir")
+    if raw is None:
+        return None
+    if not str(raw).strip():  # "" would mean the working directory
+        check_output_path(raw, "output.dir")
+    base = Path(exp.base_dir).resolve()
+    p = Path(str(raw))
+    full = p if p.is_absolute() else base / p
+    if not allow_outside:
+        resolved = full.resolve()
+        if resolved == base or not resolved.is_relative_to(base):
+            where = ("is an absolute path" if p.is_absolute() else
+                     "is the experiment file's own folder" if resolved == base else
+                     "leads outside the experiment file's folder")
+            raise ConfigError(
+                f"`output.dir` = {str(raw)!r} in '{exp.source}' {where} ('{base}'): an "
+                f"experiment file writes only into a folder inside its own folder; use a "
+                f"relative path such as \"out/run1\", give the folder on the command line "
+                f"with --out DIR, or pass --allow-outside-output to write there anyway"
+            )
+    return check_output_path(full, "output.dir")
+
+
 def run_experiment(
     exp: Experiment,
     out_dir: str | os.PathLike[str] | None = None,
     *,
     write: bool = True,
     progress: bool | None = None,
+    allow_outside_output: bool = False,
 ) -> ExperimentRun:
     """Build the robot, plant, reference and controller of ``exp``, simulate, write files.
 
     ``out_dir`` overrides ``[output] dir``; if both are missing, or ``write=False``,
     nothing is written.  The
     files are listed in the module docstring.  ``progress`` shows a bar of the stages on a
-    terminal (``None``: only when stderr is one).
+    terminal (``None``: only when stderr is one).  ``[output] dir`` is relative to the
+    experiment file's folder and must stay inside it (:func:`output_dir`) unless
+    ``allow_outside_output`` (the CLI's ``--allow-outside-output``).
     """
     from fjr_pin._progress import progress as _progress
     from fjr_pin.sim.simulate import simulate
 
     cfg = exp.config
-    target = out_dir if out_dir is not None else cfg["output"].get("dir")
-    # "" would mean the working directory: refused, in the words of where it came from
-    out = None if target is None or not write else check_output_path(
-        target, "out" if out_dir is not None else "output.dir")
+    out: Path | None = None
+    if write and out_dir is not None:
+        out = check_output_path(out_dir, "out")
+    elif write:
+        out = output_dir(exp, allow_outside=allow_outside_output)
     steps = ["model", "controller", "simulate"]
     if out is not None:
         steps += ["files"]

@@ -353,7 +353,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     )
     if is_design:
         _check_design(args.design, exp)
-    run = run_experiment(exp, progress=False if args.quiet else None)
+    # `--out` comes from the user's own command line, not from a file: any folder goes
+    run = run_experiment(exp, progress=False if args.quiet else None,
+                         allow_outside_output=True)
     _print_run(run)
     return 0 if run.result.success else 1
 
@@ -410,7 +412,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = args.out
     if out is None and exp.config["output"].get("dir") is None:
         out = str(Path("out") / Path(args.experiment).stem)
-    run = run_experiment(exp, out, progress=False if args.quiet else None)
+    run = run_experiment(exp, out, progress=False if args.quiet else None,
+                         allow_outside_output=bool(args.allow_outside_output))
     _print_run(run)
     return 0 if run.result.success else 1
 
@@ -610,6 +613,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=path_value("--out"),
                    help="override [output] dir (default out/<file stem>)")
     p.add_argument("--no-animation", action="store_true", help="do not write animation.html")
+    p.add_argument("--allow-outside-output", action="store_true",
+                   help="let [output] dir be an absolute path or lead outside the "
+                   "experiment file's folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
 

@@ -216,7 +216,7 @@ class SensorsTable:
 
 @dataclass(frozen=True)
 class OutputTable:
-    """[output]: the folder (relative to the working directory) and what to write there."""
+    """[output]: the folder (relative to the experiment file's folder) and what to write."""
 
     dir: str | None = None
     animation: bool = True

@@ -22,10 +22,11 @@ write, and what ``fjr-pin view`` opens.
                    SHA-256 (:mod:`fjr_pin._io`)
 =================  =====================================================================
 
-The folder is written whole (:func:`fjr_pin._io.result_folder`): into a hidden sibling
-that is renamed into place after the marker, so an interrupted write (Ctrl-C, a full
-disk) leaves the previous folder or none, and a reader refuses a folder without the
-marker, with a file that does not match it, or with a symlink.
+The folder is written by :func:`fjr_pin._io.result_folder`: into a hidden staging
+folder, whose files are moved into place before the marker is written, so a reader
+refuses a folder whose writing was interrupted (Ctrl-C, a full disk).  The marker is also
+the folder's ownership record: a later save replaces only the files it lists (while
+unchanged), keeps every other file, and refuses to overwrite one it did not write.
 """
 
 from __future__ import annotations
@@ -233,7 +234,10 @@ def write_result_folder(
 
     ``robot`` draws the animation (default: rebuilt from ``result.robot``); ``value_fn``
     adds the V plot; ``experiment``, ``design_file`` and ``notes`` (report lines) come
-    from the command line.  ``out`` must be empty, new, or an earlier result folder.
+    from the command line.  ``out`` must be new, empty, or an earlier result folder
+    (:func:`fjr_pin._io.result_folder`: only the files of the earlier result are
+    replaced, other files are kept, and a file that would be replaced but is not ours is
+    a :class:`~fjr_pin.exceptions.ResultFolderError`).
     """
     from fjr_pin import __version__, viz
 
@@ -243,7 +247,7 @@ def write_result_folder(
             "this result does not record its robot; pass `robot=` to save it"
         )
     target = Path(out)
-    with _result_folder(target, "out") as tmp:
+    with _result_folder(out, "out") as tmp:  # not Path(out): Path("") is the cwd
         if "urdf_text" in table:
             atomic_write_text(tmp / "robot.urdf", str(table.pop("urdf_text")))
             table["path"] = "robot.urdf"

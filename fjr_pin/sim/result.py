@@ -158,8 +158,11 @@ class SimulationResult:
 
         ``robot`` draws the animation (default: the robot rebuilt from :attr:`robot`);
         ``value_fn(t, x)`` adds the plot of V along the run (e.g.
-        ``HinfTrackingController.value``).  ``directory`` must be new, empty, or an earlier
-        result folder, which is replaced whole; an interruption leaves the earlier one.
+        ``HinfTrackingController.value``).  ``directory`` must be new, empty (no entries at
+        all), or an earlier result folder: only the files the earlier result wrote are
+        replaced, any other file is kept, and a save that would overwrite a file fjr_pin
+        did not write (or one changed since) is refused with
+        :class:`~fjr_pin.exceptions.ResultFolderError`.
         Returns ``Path(directory)``.
         """
         from fjr_pin.sim.folder import write_result_folder

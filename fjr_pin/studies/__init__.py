@@ -47,7 +47,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from fjr_pin._io import atomic_write_text
+from fjr_pin._io import atomic_write_text, result_folder
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.studies.arm import arm_study
 from fjr_pin.studies.common import StudyOptions
@@ -71,30 +71,37 @@ STUDIES: dict[str, Callable[..., Path]] = {
 
 def run_study(name: str, out_dir: str | Path, *, quick: bool = False,
               progress: bool | None = None) -> Path:
-    """Run a study by name (``paper-1dof``, ``paper-2dof``, ``ur5``, ``suite``)."""
+    """Run a study by name (``paper-1dof``, ``paper-2dof``, ``ur5``, ``suite``).
+
+    The study folder ``out_dir`` is written like a result folder
+    (:func:`fjr_pin._io.result_folder`): it must be new, empty, or the folder of an
+    earlier study; the files are written into a hidden staging folder and moved into
+    place at the end, only files of the earlier study are replaced, any other file is
+    kept, and an interrupted run leaves the earlier study as it was.  Returns the path
+    of the study's report.
+    """
     if name not in STUDIES:
         raise ParameterError(f"unknown study {name!r}; choose one of {sorted(STUDIES)}")
     base = StudyOptions.quick() if quick else StudyOptions()
     opt = StudyOptions(**{**base.__dict__, "progress": progress})
-    out = Path(out_dir)
-    (out / DONE).unlink(missing_ok=True)  # a re-run is unfinished until it ends
-    t0, c0 = time.perf_counter(), time.process_time()
-    path = STUDIES[name](out_dir, options=opt)
-    files = {f.name: f.stat().st_size for f in sorted(out.iterdir())
-             if f.is_file() and f.name != DONE}
-    record = {"study": name, "quick": bool(quick), "version": _version(),
-              "commit": _commit(), "wall_time_s": round(time.perf_counter() - t0, 3),
-              "cpu_time_s": round(time.process_time() - c0, 3), "files": files}
-    atomic_write_text(out / DONE, json.dumps(record, indent=2) + "\n")
-    return path
+    with result_folder(out_dir, "out") as stage:
+        t0, c0 = time.perf_counter(), time.process_time()
+        path = Path(STUDIES[name](stage, options=opt))
+        files = {f.name: f.stat().st_size for f in sorted(stage.iterdir())
+                 if f.is_file() and f.name != DONE and not f.name.startswith(".")}
+        record = {"study": name, "quick": bool(quick), "version": _version(),
+                  "commit": _commit(), "wall_time_s": round(time.perf_counter() - t0, 3),
+                  "cpu_time_s": round(time.process_time() - c0, 3), "files": files}
+        atomic_write_text(stage / DONE, json.dumps(record, indent=2) + "\n")
+    return Path(out_dir) / path.relative_to(stage)
 
 
 def study_done(out_dir: str | Path) -> dict[str, Any] | None:
     """The completion record of a study folder, or None if its run did not finish.
 
-    :func:`run_study` deletes ``DONE.json`` when it starts and writes it atomically as its
-    last step (study, quick, package version and commit, wall and CPU time [s], every
-    file with its size in bytes).  None: no marker, an unreadable one, or a listed file
+    :func:`run_study` writes ``DONE.json`` as the last file of the study (study, quick,
+    package version and commit, wall and CPU time [s], every file with its size in
+    bytes).  None: no marker, an unreadable one, or a listed file
     missing or of another size (the folder was changed after the run).
     """
     try:
