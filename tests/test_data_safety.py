@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 from pathlib import Path
 
 import pytest
@@ -106,3 +107,94 @@ def test_out_on_the_command_line_may_go_anywhere(tmp_path: Path,
     assert status == 0, err
     assert (tmp_path / "mine" / "COMPLETE.json").is_file()
     assert not (tmp_path.parent / "never").exists()
+
+
+# ------------------------------------------------------------ campaign locks and files
+def _campaign(out: Path, **kw: object):  # type: ignore[no-untyped-def]
+    import fjr_pin as fp
+    from fjr_pin.control.baselines import MotorPD
+
+    robot = fp.load_robot("spong_1dof")
+    ref = fp.Sinusoid(0.3, 2.0)
+    args: dict[str, object] = dict(t_final=0.02, n_samples=2, seed=0, out_dir=out,
+                                   progress=False) | kw
+    return fp.monte_carlo(robot, MotorPD(robot, ref), **args)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("kind", ["hardlink", "symlink", "folder", "foreign"])
+def test_the_campaign_lock_never_writes_through_what_is_in_its_place(tmp_path: Path,
+                                                                     kind: str) -> None:
+    from fjr_pin.exceptions import CampaignError
+    from fjr_pin.sim.samples import LOCK_NAME
+
+    out = tmp_path / "mc"
+    out.mkdir()
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious data")
+    lock = out / LOCK_NAME
+    why = {"hardlink": "has other hard links", "symlink": "is a symbolic link",
+           "folder": "is a folder", "foreign": "holds something else than an fjr_pin lock"}
+    if kind == "hardlink":
+        os.link(victim, lock)
+    elif kind == "symlink":
+        lock.symlink_to(victim)
+    elif kind == "folder":
+        lock.mkdir()
+    else:
+        lock.write_text("my own notes")
+    with pytest.raises(CampaignError, match=rf"'{LOCK_NAME}' in `out_dir` '.*' {why[kind]}"
+                                            r".*; it is not a lock of fjr_pin and was left "
+                                            r"untouched: remove it \(or use another "
+                                            r"`out_dir`\)\."):
+        _campaign(out)
+    assert victim.read_text() == "precious data"
+    assert os.path.lexists(lock)
+    if kind == "foreign":
+        assert lock.read_text() == "my own notes"
+    assert not list(out.glob("sample_*.json"))
+
+
+def test_a_stale_lock_and_temporary_sample_of_a_killed_campaign_are_cleaned(
+        tmp_path: Path) -> None:
+    """What a killed campaign leaves (its lock record, a half-written sample) is removed
+    by the resume; a user's file with a similar name is not."""
+    from fjr_pin.sim.samples import LOCK_NAME
+
+    out = tmp_path / "mc"
+    _campaign(out)
+    (out / LOCK_NAME).write_text("pid 99999999 on host, started 2020-01-01 00:00:00, "
+                                 "campaign key abc123")
+    (out / ".sample_00001.k3j_9xq2.tmp.json").write_text('{"index": ')
+    (out / "sample_00001.json").unlink()
+    (out / ".sample_notes.tmp.json").write_text("mine")
+    res = _campaign(out, resume=True)
+    assert res.n_resumed == 1
+    assert sorted(p.name for p in out.iterdir()) == [".sample_notes.tmp.json",
+                                                     "sample_00000.json", "sample_00001.json"]
+
+
+@pytest.mark.parametrize(("edit", "why"), [
+    (lambda d: d | {"status": "completed", "success": False}, "success = False contradicts status .completed."),
+    (lambda d: d | {"status": "flawless"}, "unknown status 'flawless'"),
+    (lambda d: d | {"seed": 12}, "seed 12 is not a 64-bit seed written as a string"),
+    (lambda d: d | {"seed": str(2**64)}, "seed '18446744073709551616' is not a 64-bit"),
+    (lambda d: d | {"wall_time": -1.0}, "wall_time -1.0 is not a duration"),
+    (lambda d: d | {"success": 1}, "`success` is not true/false"),
+    (lambda d: d | {"metrics": {"e_l2": "tiny"}}, "a metric is not a number"),
+    (lambda d: d | {"perturbation": {"stiffness": [-1.0]}}, "a perturbation factor is not"),
+    (lambda d: d | {"t_fail": 0.01}, "t_fail 0.01 is not the time of a failure"),
+], ids=["success-vs-status", "status", "seed-int", "seed-range", "wall", "success-int",
+        "metric-text", "factor-negative", "t_fail-of-success"])
+def test_forged_campaign_samples_are_refused(tmp_path: Path, edit, why: str) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    from fjr_pin.exceptions import CampaignError
+    from fjr_pin.sim.campaign import load_campaign
+
+    out = tmp_path / "mc"
+    _campaign(out)
+    p = out / "sample_00001.json"
+    p.write_text(json.dumps(edit(json.loads(p.read_text()))))
+    with pytest.raises(CampaignError, match=rf"'sample_00001\.json' in '.*' is damaged "
+                                            rf"\({why}"):
+        load_campaign(out)

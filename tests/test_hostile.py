@@ -601,11 +601,23 @@ def test_resume_keys_functions_by_code_and_closure(tmp_path):
      "field 'index' is missing or of the wrong type"),
 ], ids=["not-utf8", "not-json", "not-a-sample", "missing-fields"])
 def test_damaged_campaign_samples_are_named(content, why, tmp_path):
+    """A damaged sample of ours is run again by a resume; a file named like a sample that
+    fjr_pin did not write (not even tagged as a sample) is refused and kept."""
     out = tmp_path / "mc"
     _mc(out)
     (out / "sample_00001.json").write_bytes(content)
     with pytest.raises(CampaignError, match=rf"'sample_00001\.json' .* is damaged \({why}"):
         load_campaign(out)
+    if b"fjr_pin.campaign.sample" not in content:
+        with pytest.raises(CampaignError, match=r"holds 'sample_00001\.json', which is not a "
+                                                r"campaign sample written by fjr_pin; resuming "
+                                                r"would replace it: move it away"):
+            _mc(out, resume=True)
+        assert (out / "sample_00001.json").read_bytes() == content
+        with pytest.raises(CampaignError, match="`overwrite=True` would delete it"):
+            _mc(out, overwrite=True)
+        assert (out / "sample_00001.json").read_bytes() == content
+        return
     res = _mc(out, resume=True)  # resuming runs the damaged sample again
     assert res.n_resumed == 1 and load_campaign(out).n_samples == 2
 

@@ -10,13 +10,16 @@ that names it.
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import functools
 import hashlib
 import json
 import math
 import os
+import re
 import socket
+import stat
 import time
 import types
 from collections.abc import Mapping, Sequence
@@ -258,6 +261,12 @@ class _FolderLock:
     :class:`~fjr_pin.exceptions.CampaignError` naming the holder.  The lock dies with its
     process (the kernel releases ``flock`` locks), so a crashed campaign never blocks
     the folder; the file is removed on release.
+
+    The file is created with ``O_CREAT | O_EXCL | O_NOFOLLOW``; an existing one (left by
+    a crashed campaign) is reused only if it is a regular file with a single link whose
+    content is empty or a holder record of ours, checked on the opened descriptor.  A
+    symlink, a folder, a hard link or another file in its place is a
+    :class:`~fjr_pin.exceptions.CampaignError`, and is never written to.
     """
 
     def __init__(self, out_dir: Path, key: str) -> None:
@@ -266,9 +275,62 @@ class _FolderLock:
         self.key = key
         self.fd: int | None = None
 
+    def _refuse(self, why: str) -> CampaignError:
+        return CampaignError(
+            f"'{LOCK_NAME}' in `out_dir` '{self.out_dir}' {why}; it is not a lock of "
+            f"fjr_pin and was left untouched: remove it (or use another `out_dir`).",
+            out_dir=str(self.out_dir))
+
+    def _open(self) -> int | None:
+        """A descriptor of the lock file, created or reused; None if it vanished."""
+        flags = os.O_RDWR | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+        try:
+            return os.open(self.path, flags | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            pass
+        except OSError as exc:
+            raise CampaignError(
+                f"cannot create the lock '{self.path}': {exc.strerror}; choose an `out_dir` "
+                f"you can write to.", out_dir=str(self.out_dir)) from None
+        try:
+            st = os.lstat(self.path)
+        except FileNotFoundError:
+            return None
+        if stat.S_ISLNK(st.st_mode):
+            raise self._refuse("is a symbolic link")
+        if stat.S_ISDIR(st.st_mode):
+            raise self._refuse("is a folder")
+        if not stat.S_ISREG(st.st_mode):
+            raise self._refuse("is not a regular file")
+        try:
+            fd = os.open(self.path, flags)
+        except FileNotFoundError:
+            return None
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                raise self._refuse("is a symbolic link") from None
+            raise CampaignError(
+                f"cannot open the lock '{self.path}': {exc.strerror} (another user's "
+                f"campaign?); use another `out_dir`.", out_dir=str(self.out_dir)) from None
+        fst = os.fstat(fd)
+        why = ("is not a regular file" if not stat.S_ISREG(fst.st_mode) else
+               "has other hard links (it is also the name of another file)"
+               if fst.st_nlink != 1 else None)
+        if why is None:
+            head = os.pread(fd, 4096, 0)
+            if head and not re.fullmatch(rb"pid \d+ on .*, campaign key [0-9a-zA-Z]+", head,
+                                         flags=re.S):
+                why = "holds something else than an fjr_pin lock record"
+        if why is not None:
+            os.close(fd)
+            raise self._refuse(why)
+        return fd
+
     def __enter__(self) -> _FolderLock:
         for _ in range(10):
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+            fd = self._open()
+            if fd is None:
+                continue
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
@@ -280,14 +342,16 @@ class _FolderLock:
                     out_dir=str(self.out_dir),
                 ) from None
             try:  # the file may have been removed by its previous holder meanwhile
-                same = os.fstat(fd).st_ino == os.stat(self.path, follow_symlinks=False).st_ino
+                st = os.stat(self.path, follow_symlinks=False)
+                fst = os.fstat(fd)
+                same = (fst.st_ino, fst.st_dev, fst.st_nlink) == (st.st_ino, st.st_dev, 1)
             except FileNotFoundError:
                 same = False
             if same:
                 os.ftruncate(fd, 0)
-                os.write(fd, (f"pid {os.getpid()} on {socket.gethostname()}, started "
-                              f"{time.strftime('%Y-%m-%d %H:%M:%S')}, campaign key "
-                              f"{self.key}").encode())
+                os.pwrite(fd, (f"pid {os.getpid()} on {socket.gethostname()}, started "
+                               f"{time.strftime('%Y-%m-%d %H:%M:%S')}, campaign key "
+                               f"{self.key}").encode(), 0)
                 self.fd = fd
                 return self
             os.close(fd)
@@ -297,7 +361,12 @@ class _FolderLock:
     def __exit__(self, *exc: object) -> None:
         if self.fd is not None:
             try:
-                os.unlink(self.path)
+                st = os.stat(self.path, follow_symlinks=False)
+                fst = os.fstat(self.fd)
+                if (st.st_ino, st.st_dev) == (fst.st_ino, fst.st_dev):
+                    os.unlink(self.path)  # still our file: remove it
+            except FileNotFoundError:
+                pass
             finally:
                 os.close(self.fd)  # releases the lock
                 self.fd = None
@@ -334,17 +403,103 @@ def _read_sample(p: Path) -> tuple[str, SampleRecord]:
     if version > CAMPAIGN_FORMAT_VERSION:
         raise _corrupt(p, f"format_version {version} is newer than this fjr_pin's "
                           f"{CAMPAIGN_FORMAT_VERSION}; upgrade fjr_pin")
+    missing = [k for k in ("index", "seed", "success", "status", "message", "metrics",
+                           "perturbation", "wall_time") if k not in d]
+    if missing:
+        raise _corrupt(p, f"field {missing[0]!r} is missing or of the wrong type")
+    why = _forged(d)
+    if why is not None:
+        raise _corrupt(p, why)
     try:
         rec = SampleRecord.from_json(d)
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:  # pragma: no cover
         raise _corrupt(p, f"field {exc} is missing or of the wrong type") from None
     if _sample_path(p.parent, rec.index).name != p.name:
         raise _corrupt(p, f"it holds sample {rec.index}")
     return str(d.get("campaign_key")), rec
 
 
+#: Statuses a sample may have: those of a run, and ``error`` (no run).
+_SAMPLE_STATUSES = ("completed", "diverged", "step_underflow", "max_steps", "timeout",
+                    "controller_error", "error")
+
+
+def _forged(d: Mapping[str, Any]) -> str | None:
+    """Why the fields of a sample file cannot have been written by a campaign, or None.
+
+    Types exactly as :meth:`SampleRecord.to_json` writes them (no numbers as strings or
+    booleans as numbers), a known status agreeing with ``success``, a 64-bit seed,
+    numbers finite where a run gives finite numbers (wall time, t_fail, factors > 0).
+    """
+    def real(v: object) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    index, seed, status, success = d["index"], d["seed"], d["status"], d["success"]
+    if not isinstance(index, int) or isinstance(index, bool) or index < 0:
+        return f"index {index!r} is not a sample number"
+    if not isinstance(seed, str) or not seed.isdigit() or not 0 <= int(seed) < 2**64:
+        return f"seed {seed!r} is not a 64-bit seed written as a string"
+    if not isinstance(success, bool) or not isinstance(d["message"], str):
+        return "`success` is not true/false or `message` is not text"
+    if status not in _SAMPLE_STATUSES:
+        return f"unknown status {status!r}"
+    if success != (status == "completed"):
+        return f"success = {success} contradicts status {status!r}"
+    wall, t_fail = d["wall_time"], d.get("t_fail")
+    if not real(wall) or not math.isfinite(wall) or wall < 0:
+        return f"wall_time {wall!r} is not a duration"
+    if t_fail is not None and (not real(t_fail) or not math.isfinite(t_fail)
+                               or t_fail < 0 or success):
+        return f"t_fail {t_fail!r} is not the time of a failure"
+    metrics = d.get("metrics")
+    if not isinstance(metrics, dict) or not all(
+            isinstance(k, str) and (real(v) or v in ("nan", "inf", "-inf"))
+            for k, v in metrics.items()):
+        return "a metric is not a number"
+    pert = d.get("perturbation")
+    if not isinstance(pert, dict) or not all(
+            isinstance(v, list) and all(real(x) and math.isfinite(x) and x > 0 for x in v)
+            for v in pert.values()) or len({len(v) for v in pert.values()}) > 1:
+        return "a perturbation factor is not a positive number, or their lengths differ"
+    return None
+
+
 def _sample_files(out_dir: Path) -> list[Path]:
     return sorted(out_dir.glob("sample_*.json"))
+
+
+#: The temporary file of a sample being written (:func:`fjr_pin._io.atomic_path`).
+_TEMP_SAMPLE = re.compile(r"\.sample_\d{5}\.[A-Za-z0-9_]+\.tmp\.json")
+
+
+def _remove_temporaries(out_dir: Path) -> None:
+    """Remove the temporary sample files a killed campaign left (with the lock held)."""
+    for entry in os.listdir(out_dir):
+        p = out_dir / entry
+        if _TEMP_SAMPLE.fullmatch(entry) and stat.S_ISREG(os.lstat(p).st_mode):
+            p.unlink()
+
+
+def _is_ours(p: Path) -> bool:
+    """Whether ``p`` is a regular file tagged as a campaign sample of fjr_pin.
+
+    Such a file may be replaced (a damaged sample is run again) or deleted
+    (``overwrite=True``); any other file named like a sample is the user's.
+    """
+    try:
+        st = os.lstat(p)
+        if not stat.S_ISREG(st.st_mode) or st.st_size > MAX_SAMPLE_BYTES:
+            return False
+        d = json.loads(p.read_bytes().decode("utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(d, dict) and d.get("format") == "fjr_pin.campaign.sample"
+
+
+def _not_ours(out_dir: Path, p: Path, would: str) -> CampaignError:
+    return CampaignError(
+        f"`out_dir` '{out_dir}' holds '{p.name}', which is not a campaign sample written by "
+        f"fjr_pin; {would} it: move it away, or use another `out_dir`.", out_dir=str(out_dir))
 
 
 def _read_done(out_dir: Path, key: str, seeds: Sequence[int]) -> dict[int, SampleRecord]:
@@ -358,6 +513,8 @@ def _read_done(out_dir: Path, key: str, seeds: Sequence[int]) -> dict[int, Sampl
         try:
             k, rec = _read_sample(p)
         except CampaignError:
+            if not _is_ours(p):
+                raise _not_ours(out_dir, p, "resuming would replace") from None
             continue
         if k != key:
             raise CampaignError(
@@ -374,7 +531,12 @@ def _read_done(out_dir: Path, key: str, seeds: Sequence[int]) -> dict[int, Sampl
 
 def _prepare_folder(out: Path, key: str, resume: bool, overwrite: bool,
                     unkeyable: Sequence[str]) -> None:
-    """Check ``out`` may be written by campaign ``key`` (called with the lock held)."""
+    """Check ``out`` may be written by campaign ``key`` (called with the lock held).
+
+    Temporary files of a killed campaign are removed; with ``overwrite``, only sample
+    files of fjr_pin are deleted (:func:`_is_ours`), any other is refused.
+    """
+    _remove_temporaries(out)
     existing = _sample_files(out)
     if resume:
         if unkeyable:
@@ -391,6 +553,9 @@ def _prepare_folder(out: Path, key: str, resume: bool, overwrite: bool,
             f"`out_dir` '{out}' already holds {len(existing)} campaign sample(s) (e.g. "
             f"'{existing[0].name}'); pass `resume=True` to continue that campaign, "
             f"`overwrite=True` to delete them, or use another `out_dir`.", out_dir=str(out))
+    foreign = [p for p in existing if not _is_ours(p)]
+    if foreign:
+        raise _not_ours(out, foreign[0], "`overwrite=True` would delete")
     for p in existing:
         p.unlink()
 
