@@ -174,7 +174,8 @@ def test_a_stale_lock_and_temporary_sample_of_a_killed_campaign_are_cleaned(
 
 
 @pytest.mark.parametrize(("edit", "why"), [
-    (lambda d: d | {"status": "completed", "success": False}, "success = False contradicts status .completed."),
+    (lambda d: d | {"status": "completed", "success": False},
+     "success = False contradicts status .completed."),
     (lambda d: d | {"status": "flawless"}, "unknown status 'flawless'"),
     (lambda d: d | {"seed": 12}, "seed 12 is not a 64-bit seed written as a string"),
     (lambda d: d | {"seed": str(2**64)}, "seed '18446744073709551616' is not a 64-bit"),
