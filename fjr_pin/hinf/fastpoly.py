@@ -82,6 +82,9 @@ def jit(fn: Callable[..., Any], *, fastmath: bool = True,
         error_model: _ErrorModel = "python") -> Callable[..., Any] | None:
     """``fn`` compiled by numba (``cache=True``, ``nogil``), once per process, or ``None``.
 
+    The cache falls back to a private folder, or to none, with one warning, when numba's
+    cache cannot be written or read (:func:`fjr_pin._jitcache.njit_cached`).
+
     ``fastmath`` selects :data:`FASTMATH` (else strict IEEE order); ``error_model`` is
     numba's (``"numpy"``: a division by zero gives inf/nan instead of raising).  ``None``
     when numba is not installed; the callers then run their numpy path.  numba is imported
@@ -96,8 +99,10 @@ def jit(fn: Callable[..., Any], *, fastmath: bool = True,
         except ImportError:  # pragma: no cover - numba is a dependency
             _COMPILED[key] = None
         else:
-            _COMPILED[key] = numba.njit(cache=True, nogil=True, error_model=error_model,
-                                        fastmath=set(FASTMATH) if fastmath else False)(fn)
+            from fjr_pin._jitcache import njit_cached  # a cache that cannot fail a run
+
+            _COMPILED[key] = njit_cached(numba, fn, nogil=True, error_model=error_model,
+                                         fastmath=set(FASTMATH) if fastmath else False)
     return _COMPILED[key]
 
 
