@@ -35,6 +35,7 @@ __all__ = [
     "TimeBudgetError",
     "URDFNotFoundError",
     "UnsupportedJointError",
+    "UserCodeError",
 ]
 
 
@@ -289,6 +290,33 @@ class OutputError(FjrPinError, OSError):
 
     def __str__(self) -> str:
         return str(self.args[0]) if self.args else ""
+
+
+class UserCodeError(FjrPinError, RuntimeError):
+    """The user's own code (controller, disturbance or reference) raised inside a run.
+
+    The original exception is this error's ``__cause__``.
+
+    Attributes
+    ----------
+    where : str
+        ``"controller"``, ``"disturbance"`` or ``"reference"`` (the controller's
+        precomputation of x*, u* from its reference).
+    t : float | None
+        Simulated time [s] of the failing call (None if not at one time).
+    x : numpy.ndarray | None
+        The state (4n,) at that call, or at the last sample before it.
+    result : SimulationResult | None
+        The run up to the failure (None if it failed before the first step).
+    """
+
+    def __init__(self, message: str, *, where: str, t: float | None = None, x: Any = None,
+                 result: Any = None) -> None:
+        super().__init__(message)
+        self.where = where
+        self.t = t
+        self.x = x
+        self.result = result
 
 
 class ResultFolderError(FjrPinError, ValueError):

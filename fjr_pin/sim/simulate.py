@@ -71,8 +71,13 @@ The run stops cleanly and returns ``success=False`` with ``status``
   plant too stiff for an explicit method: the run can never hang);
 * ``"timeout"``: ``max_wall_time`` seconds elapsed;
 * ``"controller_error"``: the controller raised, or returned a non-finite input, after
-  the first sample.  An exception at the (validated) initial state is a set-up error
-  and propagates.
+  the first sample.
+
+The user's own code failing where no result can be made of it is a
+:class:`~fjr_pin.exceptions.UserCodeError` (the original exception as its
+``__cause__``, the time and state in its message and attributes): the controller at the
+initial state, the controller's precomputation from its reference, and a
+``disturbance`` function (at any time: the run up to then is the error's ``result``).
 
 ``message`` gives the time and reason and ``t_fail`` the time.  The arrays hold the
 recorded samples up to the last good one; ``metrics`` describe that part.  Invalid
@@ -91,11 +96,12 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from fjr_pin._io import array_text
 from fjr_pin._memory import check_run_size
 from fjr_pin._validation import FloatArray
 from fjr_pin.control.base import Controller
 from fjr_pin.control.sampled import warn_if_undersampled
-from fjr_pin.exceptions import DimensionError, ParameterError
+from fjr_pin.exceptions import DimensionError, FjrPinError, ParameterError, UserCodeError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.sim.folder import describe_controller, describe_reference, describe_robot
 from fjr_pin.sim.integrators import (
@@ -136,13 +142,64 @@ class _FunctionController(Controller):
 
 
 class _Stop(Exception):
-    """Internal: ends the continuous-mode integration with a status."""
+    """Internal: ends the continuous-mode integration with a status.
 
-    def __init__(self, status: str, message: str, t: float) -> None:
+    Raised before the first step (the controller at x0, the controller's precomputation
+    from its reference), it ends :func:`simulate` with a
+    :class:`~fjr_pin.exceptions.UserCodeError`.
+    """
+
+    def __init__(self, status: str, message: str, t: float | None, where: str = "controller",
+                 x: FloatArray | None = None) -> None:
         super().__init__(message)
         self.status = status
         self.message = message
         self.t = t
+        self.where = where
+        self.x = x
+
+
+class _Fault:
+    """The first exception of the user's disturbance function in a run.
+
+    :meth:`guard` wraps ``w(t)``: before the run (the argument check) an exception is a
+    :class:`UserCodeError` at once; during the run it is recorded and ``w`` becomes NaN,
+    so the integrator stops at that time with the recorded part of the run, which
+    :func:`simulate` then attaches to the :class:`UserCodeError` it raises.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.nan = np.full(2 * n, np.nan)
+        self.running = False
+        self.exc: Exception | None = None
+        self.t = math.nan
+
+    def guard(self, fn: Callable[[float], ArrayLike]) -> Callable[[float], ArrayLike]:
+        def w(t: float) -> ArrayLike:
+            if self.exc is not None:
+                return self.nan
+            try:
+                return fn(t)
+            except Exception as exc:
+                if isinstance(exc, FjrPinError):
+                    raise
+                if not self.running:
+                    raise user_code_error("disturbance", float(t), None, exc) from exc
+                self.exc, self.t = exc, float(t)
+                return self.nan
+        return w
+
+
+def user_code_error(where: str, t: float | None, x: FloatArray | None, exc: BaseException,
+                    result: Any = None) -> UserCodeError:
+    """The :class:`UserCodeError` for ``exc`` raised by the user's ``where`` at ``t``."""
+    at = "" if t is None else f" at t = {t:.6g} s"
+    state = "" if x is None else f" (state x = {array_text(x)})"
+    kept = "; the run up to then is the error's `result`" if result is not None else ""
+    return UserCodeError(
+        f"the {where} raised {type(exc).__name__}: {exc}{at}{state}; fix the {where} "
+        f"(the original exception is this error's __cause__{kept})",
+        where=where, t=t, x=None if x is None else np.array(x, dtype=float), result=result)
 
 
 def simulate(
@@ -234,6 +291,9 @@ def simulate(
                 f"{type(controller).__name__}."
             )
         controller = _FunctionController(controller, n)
+    fault = _Fault(n)
+    if callable(disturbance) and not isinstance(disturbance, str):
+        disturbance = fault.guard(disturbance)
     chk = check_run(
         plant, controller, t_final, x0=x0, control_period=control_period, t_start=t_start,
         disturbance=disturbance, disturbance_scale=disturbance_scale,
@@ -250,18 +310,29 @@ def simulate(
     check_run_size(n_int, nx, opts.record_every, opts.tf, h is not None, memory_limit)
 
     log = measurement_log(sensors, controller, n, h)
-    with np.errstate(all="ignore"):
-        if h is not None:
-            run = _run_sampled(rhs, log.wrap(controller), xinit, h, n_int, opts, tab)
-        else:
-            run = _run_continuous(rhs, controller, xinit, chk.output_period, n_int, opts, ivp)
+    fault.running = True
+    try:
+        with np.errstate(all="ignore"):
+            if h is not None:
+                run = _run_sampled(rhs, log.wrap(controller), xinit, h, n_int, opts, tab)
+            else:
+                run = _run_continuous(rhs, controller, xinit, chk.output_period, n_int, opts,
+                                      ivp)
+    except _Stop as stop:  # the user's code failed before the first step
+        cause = stop.__cause__ if stop.__cause__ is not None else stop
+        raise user_code_error(stop.where, stop.t, stop.x, cause) from cause
 
-    return run_result(
+    result = run_result(
         run, controller, h, t_start, limit=opts.limit, **log.result_fields(run.t, run.x),
         robot=describe_robot(getattr(controller, "robot", None) or plant),
         controller=describe_controller(controller),
         reference=describe_reference(getattr(controller, "reference", None)),
     )
+    if fault.exc is not None:  # the disturbance function raised during the run
+        x_last = result.x[-1] if len(result.x) else xinit
+        raise user_code_error("disturbance", fault.t, x_last, fault.exc,
+                              result) from fault.exc
+    return result
 
 
 def _finite(u: FloatArray, w: FloatArray | None) -> bool:
@@ -296,7 +367,12 @@ def _run_sampled(
     perf = time.perf_counter
     times, periods = sample_grid(o.tf, h)
     t_prep = perf()
-    law = ctrl.sampled_law(times[:-1].copy(), periods)
+    try:
+        law = ctrl.sampled_law(times[:-1].copy(), periods)
+    except Exception as exc:
+        if isinstance(exc, FjrPinError):
+            raise
+        raise _Stop("controller_error", str(exc), None, "reference") from exc
     timings = {"prepare": perf() - t_prep, "controller": 0.0, "integrator": 0.0}
 
     m = o.record_every
@@ -397,7 +473,9 @@ def _run_sampled(
                 wh = scale * np.asarray(ctrl.worst_disturbance(t0, y_x.copy()), dtype=float)
         except Exception as exc:
             if k == 0:
-                raise
+                if isinstance(exc, FjrPinError):
+                    raise
+                raise _Stop("controller_error", str(exc), t0, "controller", y_x.copy()) from exc
             status, t_fail = "controller_error", t0
             message = failure_message(status, t0, exc=exc)
             break
@@ -611,7 +689,12 @@ def _run_continuous(
         grid[:: o.record_every], o.tf
     )
     t_prep = perf()
-    ctrl.prepare(grid.copy(), None)
+    try:
+        ctrl.prepare(grid.copy(), None)
+    except Exception as exc:
+        if isinstance(exc, FjrPinError):
+            raise
+        raise _Stop("controller_error", str(exc), None, "reference") from exc
     timings = {"prepare": perf() - t_prep, "controller": 0.0, "integrator": 0.0}
     limit, dist_fn, scale, worst = o.limit, o.dist_fn, o.scale, o.worst
     clock = {"ctrl": 0.0, "calls": 0}
@@ -644,7 +727,11 @@ def _run_continuous(
 
     # the first evaluation (inside the solver's constructor) is at the validated x0:
     # exceptions there are set-up errors and propagate.
-    u0, _ = control(0.0, x0)
+    try:
+        u0, _ = control(0.0, x0)
+    except _Stop as stop:
+        stop.x = x0
+        raise
     t0_int = perf()
     solver = METHODS[method](
         fun, 0.0, x0, o.tf, rtol=o.rtol, atol=o.atol, max_step=o.hmax,
