@@ -44,6 +44,7 @@ __all__ = [
     "atomic_write_text",
     "check_output_path",
     "check_result_folder",
+    "missing_file",
     "output_error",
     "result_folder",
     "script_json",
@@ -71,15 +72,31 @@ _FIXES = {
 }
 
 
-def output_error(path: str | os.PathLike[str], exc: OSError) -> OutputError:
+def output_error(path: str | os.PathLike[str], exc: OSError, verb: str = "write"
+                 ) -> OutputError:
     """The :class:`~fjr_pin.exceptions.OutputError` for a failed write of ``path``.
 
     The message names the file, the system's reason and what to do (free space, choose a
-    writable folder …), chosen by ``exc.errno``.
+    writable folder …), chosen by ``exc.errno``; ``verb`` says what failed.
     """
     why = exc.strerror or str(exc) or type(exc).__name__
     fix = _FIXES.get(exc.errno or 0, "check the path and try again")
-    return OutputError(f"cannot write '{os.fspath(path)}': {why}; {fix}", path=os.fspath(path))
+    return OutputError(f"cannot {verb} '{os.fspath(path)}': {why}; {fix}",
+                       path=os.fspath(path))
+
+
+def missing_file(path: str | os.PathLike[str], what: str) -> str:
+    """Why ``path`` is not a readable ``what`` file, as the start of an error message.
+
+    "… is a folder, not a file", "… is not a regular file" or "… does not exist"; the
+    caller adds the fix.
+    """
+    p = Path(path)
+    if p.is_dir():
+        return f"{what} '{os.fspath(path)}' is a folder, not a file"
+    if os.path.lexists(p) and not p.is_file():
+        return f"{what} '{os.fspath(path)}' is not a regular file"
+    return f"{what} '{os.fspath(path)}' does not exist"
 
 
 def _umask() -> int:

@@ -20,6 +20,7 @@ __all__ = [
     "MEMORY_LIMIT_ENV",
     "PREPARE_BYTES",
     "TIME_LIMIT_ENV",
+    "as_memory_limit",
     "available_memory",
     "check_memory",
     "check_model_size",
@@ -55,6 +56,22 @@ def available_memory() -> int:
         return 8 * 2**30
 
 
+def as_memory_limit(value: object, name: str = "memory_limit") -> int:
+    """``value`` as a memory budget [bytes] (an integer >= 0), or :class:`ParameterError`.
+
+    Numbers as such (``8e9`` is 8 GB); NaN, infinities, negative numbers, booleans and
+    non-numbers are refused with the parameter's name.
+    """
+    import numbers
+
+    if (isinstance(value, bool) or not isinstance(value, numbers.Real)
+            or not math.isfinite(float(value)) or float(value) < 0):
+        raise ParameterError(
+            f"`{name}` must be a number of bytes >= 0 (e.g. 8e9 for 8 GB) or None for the "
+            f"default budget, got {value!r}")
+    return int(min(float(value), 2.0**62))
+
+
 def check_memory(
     required: int, memory_limit: int | None, what: str,
     fix: str = "lower `degree` or raise `memory_limit`",
@@ -66,7 +83,7 @@ def check_memory(
     ``fix``.
     """
     if memory_limit is not None:
-        budget = int(memory_limit)
+        budget = as_memory_limit(memory_limit)
     else:
         env = _env_limit(MEMORY_LIMIT_ENV, "bytes, e.g. 8e9")
         budget = int(0.8 * available_memory()) if env is None else int(min(env, 2.0**62))

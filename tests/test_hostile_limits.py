@@ -427,8 +427,9 @@ def _experiment(tmp_path, ctype="motor-pd", ctrl="", plant="", out='"out"', anim
 
 CLI_CASES = [
     pytest.param(lambda tp: ["run", _experiment(tp, plant="seed = -1")],
-                 "fjr-pin: error: `plant.seed` must be an integer >= 0 (it seeds the parameter "
-                 "draw), got -1.", id="toml-seed-negative-without-plant-error"),
+                 "fjr-pin: error: `plant.seed` must be an integer >= 0 (it seeds the plant's "
+                 "parameter draw, not [sensors]), got -1.",
+                 id="toml-seed-negative-without-plant-error"),
     pytest.param(lambda tp: ["run", _experiment(tp, ctype="hinf",
                                                 ctrl="degree = 1\nstate_weight = [[1, 0], [0]]")],
                  "fjr-pin: error: `controller.state_weight` must be a number or a rectangular "

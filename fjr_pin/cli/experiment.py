@@ -73,7 +73,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from fjr_pin._io import check_output_path
+from fjr_pin._io import check_output_path, missing_file
 from fjr_pin._validation import as_count, as_real_array
 from fjr_pin.cli.schema import CONTROLLER_CLASSES, CONTROLLERS, REFERENCES, SCHEMA
 from fjr_pin.exceptions import ConfigError, NotFoundError, ParameterError
@@ -261,7 +261,7 @@ def load_experiment(path: str | os.PathLike[str]) -> Experiment:
     """
     p = Path(path)
     if not p.is_file():
-        raise NotFoundError(f"experiment file '{p}' does not exist")
+        raise NotFoundError(missing_file(p, "experiment file") + "; check the path")
     try:
         raw = tomllib.loads(p.read_text(encoding="utf-8"))
     except UnicodeDecodeError as exc:
@@ -336,7 +336,8 @@ def build_plant(exp: Experiment, robot: FlexibleJointRobot) -> FlexibleJointRobo
     """The simulated plant: ``robot`` itself, or ``robot.perturbed(relative_error, seed)``."""
     p = exp.config["plant"]
     rel = float(p["relative_error"])
-    seed = as_count(p["seed"], "plant.seed", minimum=0, hint=" (it seeds the parameter draw)")
+    seed = as_count(p["seed"], "plant.seed", minimum=0,
+                    hint=" (it seeds the plant's parameter draw, not [sensors])")
     if rel == 0.0:
         return robot
     kw = {"parameters": tuple(p["parameters"])} if "parameters" in p else {}
@@ -374,8 +375,10 @@ def build_sensors(exp: Experiment) -> Sensors | None:
                 f"\"theta\"] (or any of q, theta, qdot, thetadot), or drop the table"
             )
         return None
+    seed = as_count(sens.get("seed", 0), "sensors.seed", minimum=0,
+                    hint=" (it seeds the measurement noise, not [plant])")
     return Sensors(sens["measure"], noise_std=sens.get("noise_std", 0.0),
-                   resolution=sens.get("resolution"), seed=sens.get("seed", 0))
+                   resolution=sens.get("resolution"), seed=seed)
 
 
 def _horizon(exp: Experiment) -> float:

@@ -289,8 +289,10 @@ def _name_tables(name: str, args: argparse.Namespace) -> tuple[dict[str, Any], d
     from fjr_pin.exceptions import ParameterError
 
     if name.endswith(".npz"):
-        raise NotFoundError(f"design file '{name}' does not exist; make one with "
-                                "`fjr-pin design ROBOT --out FILE.npz`")
+        from fjr_pin._io import missing_file
+
+        raise NotFoundError(missing_file(name, "design file") + "; make one with "
+                            "`fjr-pin design ROBOT --out FILE.npz`")
     if args.robot is not None:
         raise ParameterError(
             f"DESIGN '{name}' is not a design file, so it names the robot; drop `--robot`"
@@ -675,9 +677,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MemoryError as exc:
         if debug:
             raise
+        less = {
+            "run": "a shorter --t-final, or in the experiment file a longer [simulation] "
+                   "control_period or output_period, a larger record_every, a lower "
+                   "[controller] degree",
+            "design": "a lower --degree",
+        }.get(command or "", "a shorter --t-final, a longer --control-period, a lower "
+                             "--degree")
         print(f"fjr-pin: error: not enough memory for this request ({_one_line(str(exc))}); "
-              "ask for less (a shorter --t-final, a longer --control-period, a lower "
-              "--degree)", file=sys.stderr)
+              f"ask for less ({less})", file=sys.stderr)
         return 2
     except Exception as exc:  # noqa: BLE001 - the CLI turns user errors into one line
         if debug:
@@ -686,6 +694,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         if isinstance(exc, (FjrPinError, FileNotFoundError, PermissionError)):
             print(f"fjr-pin: error: {_one_line(cli_words(exc, command))}", file=sys.stderr)
+            return 2
+        if isinstance(exc, OSError) and exc.errno is not None:  # a full disk, a device …
+            from fjr_pin._io import output_error
+
+            where = exc.filename if exc.filename is not None else "a file"
+            print(f"fjr-pin: error: {_one_line(str(output_error(where, exc, 'use')))}",
+                  file=sys.stderr)
             return 2
         print(
             f"fjr-pin: internal error: {type(exc).__name__}: {_one_line(str(exc))} "

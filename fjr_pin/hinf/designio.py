@@ -59,7 +59,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fjr_pin._io import atomic_path
+from fjr_pin._io import atomic_path, missing_file
 from fjr_pin.exceptions import (
     DesignFileError,
     DesignMismatchError,
@@ -428,8 +428,8 @@ def read_design(
         ``expect`` is not met.
     """
     path = Path(path)
-    if not path.exists():
-        raise NotFoundError(f"design file {str(path)!r} does not exist; check the path.")
+    if not path.is_file():
+        raise NotFoundError(missing_file(path, "design file") + "; check the path.")
     with _open_archive(path, int(max_bytes)) as zf:
         r = _Reader(path, zf)
         if r.names["header"].file_size > MAX_HEADER_BYTES:

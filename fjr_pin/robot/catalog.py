@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from fjr_pin._io import missing_file
 from fjr_pin.exceptions import ModelError, URDFNotFoundError
 from fjr_pin.robot.loading import ERD_ARMS, erd_urdf_path, read_text
 from fjr_pin.robot.model import FlexibleJointRobot
@@ -137,7 +138,7 @@ def resolve_robot(name_or_path: str | os.PathLike[str]) -> RobotInfo:
         if p.suffix.lower() == ".toml":
             urdf = p.with_suffix(".urdf")
             if not p.is_file():
-                raise URDFNotFoundError(f"parameter file '{text}' does not exist.")
+                raise URDFNotFoundError(missing_file(text, "parameter file") + ".")
             if not urdf.is_file():
                 raise URDFNotFoundError(
                     f"parameter file '{text}' has no URDF beside it: expected '{urdf.name}' "
@@ -146,8 +147,8 @@ def resolve_robot(name_or_path: str | os.PathLike[str]) -> RobotInfo:
             p = urdf
         if not p.is_file():
             raise URDFNotFoundError(
-                f"URDF file '{text}' does not exist; check the path, or pass a robot name "
-                f"(see `fjr-pin robots`)."
+                missing_file(text, "URDF file") + "; check the path, or pass a robot name "
+                "(see `fjr-pin robots`)."
             )
         return _info_for_file(p, p.stem, "file", None)
     shipped = _shipped()

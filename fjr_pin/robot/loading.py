@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from fjr_pin._io import missing_file
 from fjr_pin._validation import did_you_mean
 from fjr_pin.exceptions import ModelError, ParameterError, UnsupportedJointError, URDFNotFoundError
 from fjr_pin.robot.parameters import read_parameters_file
@@ -101,6 +102,7 @@ def prepare_urdf_text(text: str, where: str) -> tuple[str, list[str]]:
             seen.add(el_name)
     for link in root.findall("link"):
         check_inertial(link, where)
+    check_joint_elements(root, where)
     converted: list[str] = []
     for joint in root.findall("joint"):  # not the <joint> references inside <transmission>
         jtype = joint.get("type", "")
@@ -148,6 +150,64 @@ def prepare_urdf_text(text: str, where: str) -> tuple[str, list[str]]:
     return ET.tostring(root, encoding="unicode"), converted
 
 
+def _triple(el: ET.Element, attr: str, what: str) -> None:
+    """Refuse an ``xyz``/``rpy`` attribute that is not three finite numbers."""
+    raw = el.get(attr)
+    if raw is None:
+        return
+    try:
+        vec = [float(v) for v in raw.split()]
+    except ValueError:
+        vec = []
+    if len(vec) != 3 or not all(math.isfinite(v) for v in vec):
+        raise ModelError(f"{what} has {attr}='{raw}'; it must be three finite numbers "
+                         f"(e.g. {attr}='0 0 0').")
+
+
+def check_joint_elements(root: ET.Element, where: str) -> None:
+    """Refuse joints that name a missing link, or have a bad origin or limit.
+
+    Each ``<parent link>`` / ``<child link>`` must be a ``<link>`` of the file; every
+    ``<origin>`` (of joints, inertials, visuals) three finite numbers per attribute; a
+    ``<limit>``'s ``effort`` and ``velocity`` finite and >= 0, and ``lower <= upper``.
+    Each message names the joint or link.
+    """
+    links = {el.get("name", "") for el in root.findall("link")}
+    for link in root.findall("link"):
+        for origin in link.iter("origin"):
+            for attr in ("xyz", "rpy"):
+                _triple(origin, attr, f"an <origin> of link '{link.get('name', '?')}' in {where}")
+    for joint in root.findall("joint"):
+        what = f"joint '{joint.get('name', '?')}' in {where}"
+        for tag in ("parent", "child"):
+            el = joint.find(tag)
+            name = None if el is None else el.get("link")
+            if name is None:
+                raise ModelError(f"{what} has no <{tag} link=\"…\"/>; a joint connects a "
+                                 f"parent link to a child link: add it.")
+            if name not in links:
+                raise ModelError(
+                    f"{what} names the {tag} link '{name}', which is not a <link> of the "
+                    f"file; fix the name, or add <link name=\"{name}\"/>.")
+        j_origin = joint.find("origin")
+        if j_origin is not None:
+            for attr in ("xyz", "rpy"):
+                _triple(j_origin, attr, f"the <origin> of {what}")
+        limit = joint.find("limit")
+        if limit is None:
+            continue
+        for attr, unit in (("effort", "N·m or N"), ("velocity", "rad/s or m/s")):
+            if limit.get(attr) is not None and _number(limit, attr, f"the <limit> of {what}") < 0:
+                raise ModelError(f"the <limit> of {what} has {attr}='{limit.get(attr)}'; "
+                                 f"the {attr} limit must be >= 0 [{unit}].")
+        if limit.get("lower") is not None and limit.get("upper") is not None:
+            lo = _number(limit, "lower", f"the <limit> of {what}")
+            hi = _number(limit, "upper", f"the <limit> of {what}")
+            if lo > hi:
+                raise ModelError(f"the <limit> of {what} has lower='{limit.get('lower')}' > "
+                                 f"upper='{limit.get('upper')}'; swap them.")
+
+
 def _number(el: ET.Element, attr: str, what: str) -> float:
     raw = el.get(attr, "0")
     try:
@@ -162,7 +222,8 @@ def _number(el: ET.Element, attr: str, what: str) -> float:
 def check_inertial(link: ET.Element, where: str) -> None:
     """Refuse a physically impossible ``<inertial>`` with a :class:`ModelError`.
 
-    Refused: a negative mass, or an inertia tensor that is not positive semidefinite or
+    Refused: an ``<inertial>`` without ``<mass>``, a negative mass, a zero mass with a
+    non-zero inertia tensor, or an inertia tensor that is not positive semidefinite or
     breaks the triangle inequality of principal moments (each ≤ the sum of the other two:
     ``ixx ≤ iyy + izz`` in principal axes).
 
@@ -174,7 +235,11 @@ def check_inertial(link: ET.Element, where: str) -> None:
         return
     what = f"link '{link.get('name', '?')}' in {where}"
     mass = inertial.find("mass")
-    if mass is not None and _number(mass, "value", f"the <mass> of {what}") < 0:
+    if mass is None:
+        raise ModelError(f"{what} has an <inertial> without a <mass>; add "
+                         f"<mass value=\"…\"/> [kg] to it (or remove the <inertial>).")
+    m = _number(mass, "value", f"the <mass> of {what}")
+    if m < 0:
         raise ModelError(f"{what} has a negative mass {mass.get('value')} kg; a mass is >= 0.")
     el = inertial.find("inertia")
     if el is None:
@@ -183,6 +248,11 @@ def check_inertial(link: ET.Element, where: str) -> None:
          for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
     tensor = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
                        [v["ixz"], v["iyz"], v["izz"]]])
+    if m == 0 and np.any(tensor != 0):
+        raise ModelError(
+            f"{what} has zero mass but a non-zero inertia tensor; a body with rotational "
+            f"inertia has mass: give its <mass>, or set its <inertia> to zero."
+        )
     lam = np.linalg.eigvalsh(tensor)  # ascending principal moments
     tol = 1e-6 * float(np.sum(np.abs(lam)))
     moments = ", ".join(f"{x:.6g}" for x in lam)
@@ -336,12 +406,12 @@ def urdf_parameters(
     """
     if not path.is_file():
         raise URDFNotFoundError(
-            f"URDF file '{os.fspath(path)}' does not exist; check the path, or use "
-            f"`fjr_pin.available_robots()` for the shipped and example-robot-data arms."
+            missing_file(path, "URDF file") + "; check the path, or use "
+            "`fjr_pin.available_robots()` for the shipped and example-robot-data arms."
         )
     toml = Path(parameters_file) if parameters_file is not None else path.with_suffix(".toml")
     if parameters_file is not None and not toml.is_file():
-        raise URDFNotFoundError(f"parameter file '{os.fspath(parameters_file)}' does not exist.")
+        raise URDFNotFoundError(missing_file(parameters_file, "parameter file") + ".")
     params = read_parameters_file(toml) if toml.is_file() else {}
     merged = {k: (v if v is not None else params.get(k)) for k, v in given.items()}
     for key in ("stiffness", "motor_inertia"):

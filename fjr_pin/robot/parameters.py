@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 import os
 import tomllib
 from collections.abc import Sequence
@@ -19,7 +20,7 @@ from typing import Any, TypedDict
 from numpy.typing import ArrayLike
 
 from fjr_pin._validation import FloatArray, as_vector, did_you_mean, per_joint, readonly
-from fjr_pin.exceptions import ArgumentError, ConfigError
+from fjr_pin.exceptions import ArgumentError, ConfigError, ParameterError
 
 __all__ = [
     "DEFAULT_GRAVITY",
@@ -31,6 +32,8 @@ __all__ = [
 
 #: Gravity acceleration in the base frame [m/s²] when none is given.
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+#: Largest accepted |gravity| [m/s²] (about 100 g).
+MAX_GRAVITY = 1.0e3
 
 #: Keys accepted in the TOML parameter file beside a URDF.
 PARAMETER_KEYS = (
@@ -98,6 +101,14 @@ class RobotParameters:
             )
 
         g = as_vector(DEFAULT_GRAVITY if gravity is None else gravity, "gravity", 3)
+        g_norm = math.hypot(*(float(v) for v in g))  # no overflow for huge entries
+        if not g_norm <= MAX_GRAVITY:
+            raise ParameterError(
+                f"`gravity` = {[float(v) for v in g]} has |g| = {g_norm:.4g} m/s², more than "
+                f"{MAX_GRAVITY:g} m/s² (about 100 g): no robot is modelled there, and the "
+                "equilibria and torques would be meaningless; give the acceleration in m/s², "
+                "e.g. (0, 0, -9.81)"
+            )
         return cls(
             stiffness=joint(stiffness, "stiffness", "N·m/rad"),
             motor_inertia=joint(motor_inertia, "motor_inertia", "kg·m²"),

@@ -85,10 +85,20 @@ class RigidLinks:
         scale = max(float(np.max(np.abs(np.diag(M)))), 1e-300)
         eig = np.linalg.eigvalsh(M)
         if not np.all(np.isfinite(eig)) or eig[0] <= 1e-12 * scale or scale <= 1e-300:
+            where = ""
+            if np.all(np.isfinite(M)):
+                _, vec = np.linalg.eigh(M)  # the joint that moves along the null direction
+                j = int(np.argmax(np.abs(vec[:, 0])))
+                links = [f.name for f in self._model.frames
+                         if f.parentJoint == j + 1 and f.type == pin.FrameType.BODY]
+                where = (f": joint '{self._joint_names[j]}' moves nothing with mass or "
+                         f"inertia about its axis" + (f" (its link '{links[0]}' and the links "
+                                                      f"it carries)" if links else ""))
             raise ModelError(
                 f"the mass matrix M(q) of '{self._name}' is singular at q = 0 (eigenvalues "
-                f"{np.array2string(eig, precision=3)}); every moving link needs a positive mass "
-                f"or rotational inertia about its joint axis."
+                f"{np.array2string(eig, precision=3)}){where}; every moving link needs a "
+                f"positive mass or rotational inertia about its joint axis: give that link an "
+                f"<inertial> with a positive <mass>."
             )
 
     @property

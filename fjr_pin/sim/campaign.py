@@ -769,7 +769,8 @@ def load_campaign(out_dir: str | os.PathLike[str]) -> CampaignResult:
     """
     d = Path(out_dir)
     if not d.is_dir():
-        raise NotFoundError(f"campaign folder '{os.fspath(out_dir)}' does not exist.")
+        what = "is a file, not a folder" if os.path.lexists(d) else "does not exist"
+        raise NotFoundError(f"campaign folder '{os.fspath(out_dir)}' {what}.")
     keys: dict[str, str] = {}
     records = []
     for p in _sample_files(d):

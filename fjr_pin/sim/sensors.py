@@ -189,7 +189,9 @@ class Sensors:
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
                                  or seed < 0):
             raise ParameterError(
-                f"`seed` must be a non-negative integer or None, got {seed!r}."
+                f"the sensor noise seed `Sensors(seed=)` must be a non-negative integer or "
+                f"None, got {seed!r} (it seeds the measurement noise, not the plant's "
+                f"parameter draw)."
             )
         object.__setattr__(self, "seed", None if seed is None else int(seed))
         self._check_structurally_observable()
@@ -271,6 +273,13 @@ class Sensors:
             raise ParameterError(
                 f"`resolution` must be finite and > 0 [counts/rev], got {value!r}; for a "
                 "17-bit encoder pass 2**17, for no quantisation None."
+            )
+        if r < 1.0:
+            raise ParameterError(
+                f"`resolution` = {value!r} counts per revolution is less than one count per "
+                f"revolution (a step of {360.0 / r:.4g}°): every reading would round to 0; "
+                "pass encoder counts per revolution (>= 1, e.g. 2**17 for a 17-bit "
+                "encoder), or None for no quantisation."
             )
         return r
 
