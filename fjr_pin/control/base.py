@@ -221,9 +221,15 @@ class TrackingController(Controller):
             raise ParameterError(
                 f"`hold` must be 'average', 'midpoint' or 'start', got {hold!r}"
             )
+        from fjr_pin.robot.model import FlexibleJointRobot  # noqa: F811 - at run time
+
+        if not isinstance(robot, FlexibleJointRobot):
+            raise ParameterError(
+                f"`robot` must be a FlexibleJointRobot (fjr_pin.load_robot(...)), got "
+                f"{type(robot).__name__}.")
         self.robot = robot
         self.n_joints = robot.n_joints
-        self.reference = as_reference(reference, robot.n_joints)
+        self.reference = as_reference(reference, robot.n_joints, "reference")
         self.hold: HoldRule = hold
         self._inverse = InverseDynamics(robot)
         self._ff = shared_feedforward(robot, self.reference)

@@ -45,7 +45,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._memory import check_memory
 from fjr_pin._progress import progress as _progress
-from fjr_pin._validation import FloatArray, as_degree, as_real, as_vector, per_joint
+from fjr_pin._validation import (
+    FloatArray,
+    as_degree,
+    as_real,
+    as_vector,
+    per_joint,
+    positive_number,
+)
 from fjr_pin.control.auto_penalty import (
     DESIGN_ERROR,
     INTEGRAL_RATIO,
@@ -377,18 +384,16 @@ class HinfTrackingController(ErrorIntegral):
                 f"got {penalty!r}"
             )
         as_degree(degree)
-        if not (gamma_factor > 1.0):
+        if not (as_real(gamma_factor, "gamma_factor") > 1.0):
             raise ParameterError(f"`gamma_factor` must be > 1, got {gamma_factor}")
-        if not (antiwindup_time > 0 and math.isfinite(antiwindup_time)):
+        positive_number(antiwindup_time, "antiwindup_time", " [s]")
+        positive_number(integral_ratio, "integral_ratio", " (ω/ω_I)")
+        if control_period is not None:
+            positive_number(control_period, "control_period",
+                            " [s] or None (continuous control)")
+        if not isinstance(integral_action, (bool, np.bool_)):
             raise ParameterError(
-                f"`antiwindup_time` must be a time > 0 [s], got {antiwindup_time}"
-            )
-        if control_period is not None and not (control_period > 0
-                                               and math.isfinite(control_period)):
-            raise ParameterError(
-                f"`control_period` must be a positive time [s] or None (continuous control), "
-                f"got {control_period!r}"
-            )
+                f"`integral_action` must be True or False, got {integral_action!r}")
         n = robot.n_joints
         self.degree = int(degree)
         self.schedule: Schedule = schedule

@@ -371,12 +371,12 @@ class CallableReference(Reference):
         return out
 
 
-def as_reference(ref: Reference, n: int) -> Reference:
-    """Check that ``ref`` is a :class:`Reference` and size it for n joints."""
+def as_reference(ref: Reference, n: int, name: str = "ref") -> Reference:
+    """Check that ``ref`` (the parameter ``name``) is a :class:`Reference`, size it for n."""
     if not isinstance(ref, Reference):
         raise ParameterError(
-            f"`ref` must be a fjr_pin Reference (Sinusoid, PointToPoint, CallableReference, ...), "
-            f"got {type(ref).__name__}."
+            f"`{name}` must be a fjr_pin Reference (Sinusoid, PointToPoint, "
+            f"CallableReference, ...), got {type(ref).__name__}."
         )
     return ref.for_joints(n)
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_pin._validation import FloatArray
+from fjr_pin._validation import FloatArray, as_real, as_real_array, per_joint
 from fjr_pin.exceptions import DimensionError, ParameterError
 
 __all__ = ["TrackingMetrics", "tracking_metrics", "TAIL_FRACTION"]
@@ -45,9 +45,11 @@ def _saturated_time(t: FloatArray, u: FloatArray, torque_limit: ArrayLike | None
                     ) -> tuple[FloatArray, float]:
     """(per joint, any joint) time [s] with |u_j| at its limit, u held on [t_k, t_{k+1})."""
     n = u.shape[1]
-    if torque_limit is None or t.shape[0] < 2:
+    if torque_limit is None:
         return np.zeros(n), 0.0
-    lim = np.broadcast_to(np.asarray(torque_limit, dtype=float), (n,))
+    lim = per_joint(torque_limit, "torque_limit", n, unit="N·m", allow_inf=True)
+    if t.shape[0] < 2:
+        return np.zeros(n), 0.0
     at = np.abs(u[:-1]) >= lim * (1.0 - 1e-9)
     dt = np.diff(t)
     return dt @ at.astype(float), float(dt @ np.any(at, axis=1).astype(float))
@@ -86,12 +88,12 @@ def tracking_metrics(
         ``overall`` (floats) and ``per_joint`` ((n,) arrays, each maximum/integral per
         joint).
     """
-    tt = np.asarray(t, dtype=float)
+    tt = as_real_array(t, "t")
     if tt.ndim != 1:
         raise DimensionError(f"`t` must be 1-D (K,), but has shape {tt.shape}.")
     arrays = {}
     for name, val in (("e", e), ("du", du), ("u", u)):
-        a = np.asarray(val, dtype=float)
+        a = as_real_array(val, name)
         if a.ndim == 1:
             a = a[:, None]
         if a.ndim != 2 or a.shape[0] != tt.shape[0]:
@@ -100,6 +102,7 @@ def tracking_metrics(
                 f"{np.asarray(val).shape}."
             )
         arrays[name] = a
+    tail = as_real(tail, "tail")
     if not 0.0 < tail <= 1.0:
         raise ParameterError(f"`tail` must be a fraction in (0, 1], got {tail}.")
     ea, da, ua = arrays["e"], arrays["du"], arrays["u"]

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_pin._validation import FloatArray, as_real_array, as_vector, per_joint
+from fjr_pin._validation import FloatArray, as_count, as_real, as_real_array, as_vector, per_joint
 from fjr_pin._validation import positive_number as _positive
 from fjr_pin.control.base import Controller, TrackingController
 from fjr_pin.exceptions import DimensionError, ParameterError
@@ -121,8 +121,7 @@ def check_run(
         )
     tf = _positive(t_final, "t_final", " [s]")
     h = _optional_positive(control_period, "control_period", " [s] (or None)")
-    if isinstance(record_every, bool) or int(record_every) != record_every or record_every < 1:
-        raise ParameterError(f"`record_every` must be an integer >= 1, got {record_every!r}.")
+    record_every = as_count(record_every, "record_every")
     rt = _tolerance(rtol, "rtol", nx, positive=True)
     at = _tolerance(atol, "atol", nx, positive=False)
     hmax = _optional_positive(max_step, "max_step", " [s]")
@@ -130,9 +129,7 @@ def check_run(
     wall_limit = _optional_positive(max_wall_time, "max_wall_time", " [s]")
     out_dt = _positive(output_period, "output_period", " [s]")
     limit = _torque_limit(torque_limit, n)
-    scale = float(disturbance_scale)
-    if not math.isfinite(scale):
-        raise ParameterError(f"`disturbance_scale` must be finite, got {disturbance_scale!r}.")
+    scale = as_real(disturbance_scale, "disturbance_scale")
     if x0 is None:
         if not isinstance(controller, TrackingController):
             raise ParameterError(
@@ -144,9 +141,8 @@ def check_run(
         xinit = as_vector(x0, "x0", nx).copy()
     dist_fn, worst = _check_disturbance(disturbance, controller, xinit, n)
     n_int = max(1, int(math.ceil(tf / (out_dt if h is None else h) - 1e-9)))
-    steps_cap = int(max_steps) if max_steps is not None else 100 * n_int + 100_000
-    if steps_cap < 1:
-        raise ParameterError(f"`max_steps` must be >= 1, got {max_steps!r}.")
+    steps_cap = (as_count(max_steps, "max_steps") if max_steps is not None
+                 else 100 * n_int + 100_000)
     options = _Options(
         tf=tf, rtol=rt, atol=at, hmax=hmax if hmax is not None else math.inf, thr=thr,
         wall_limit=wall_limit, t_start=t_start, limit=limit, dist_fn=dist_fn, worst=worst,

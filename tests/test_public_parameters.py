@@ -1,0 +1,120 @@
+"""Every public entry point, every parameter, a bad value of its type: a library error
+(FjrPinError) whose message names the parameter, never a builtin exception."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+
+import fjr_pin as fp
+from fjr_pin.control.baselines import MotorPD
+from fjr_pin.exceptions import FjrPinError
+
+
+class _Opaque:
+    """A value of no type any parameter accepts."""
+
+    def __repr__(self) -> str:
+        return "<opaque>"
+
+
+OPAQUE = _Opaque()
+
+
+def _robot() -> fp.FlexibleJointRobot:
+    return fp.load_robot("spong_1dof")
+
+
+def _pd() -> MotorPD:
+    return MotorPD(_robot(), fp.Sinusoid(0.1, 1.0))
+
+
+T = np.linspace(0.0, 1.0, 11)
+Z = np.zeros((11, 1))
+
+# entry point, its good keyword arguments, and {parameter: kind}; kinds: "real" (a
+# number or per-joint numbers), "count" (an integer), "text", "flag"
+ENTRIES: list[tuple[str, Callable[..., Any], Callable[[], dict[str, Any]], dict[str, str]]] = [
+    ("Sinusoid", fp.Sinusoid, lambda: dict(amplitude=0.1, omega=1.0, offset=0.0, phase=0.0),
+     {"amplitude": "real", "omega": "real", "offset": "real", "phase": "real"}),
+    ("PointToPoint", fp.PointToPoint,
+     lambda: dict(q_start=0.0, q_goal=0.5, duration=1.0, t_start=0.0),
+     {"q_start": "real", "q_goal": "real", "duration": "real", "t_start": "real"}),
+    ("Constant", fp.Constant, lambda: dict(q=0.1), {"q": "real"}),
+    ("Sensors", fp.Sensors,
+     lambda: dict(measure=["q"], noise_std=0.0, resolution=4096.0, seed=0),
+     {"measure": "text", "noise_std": "real", "resolution": "real", "seed": "count"}),
+    ("load_robot", fp.load_robot,
+     lambda: dict(name_or_path="spong_1dof", stiffness=100.0, motor_inertia=1.0,
+                  motor_damping=0.0, link_damping=0.0, gravity=(0.0, 0.0, -9.81)),
+     {"stiffness": "real", "motor_inertia": "real", "motor_damping": "real",
+      "link_damping": "real", "gravity": "real"}),
+    ("simulate", fp.simulate,
+     lambda: dict(plant=_robot(), controller=_pd(), t_final=0.01, x0=np.zeros(4),
+                  control_period=1e-3, disturbance_scale=1.0, torque_limit=10.0, rtol=1e-8,
+                  atol=1e-10, max_step=1e-3, divergence_threshold=1e3, max_wall_time=60.0,
+                  max_steps=10**6, record_every=1, output_period=1e-3, memory_limit=10**9),
+     {"t_final": "real", "x0": "real", "control_period": "real", "disturbance_scale": "real",
+      "torque_limit": "real", "rtol": "real", "atol": "real", "max_step": "real",
+      "divergence_threshold": "real", "max_wall_time": "real", "max_steps": "count",
+      "record_every": "count", "output_period": "real", "memory_limit": "real",
+      "plant": "object", "controller": "object", "method": "text"}),
+    ("tracking_metrics", fp.tracking_metrics,
+     lambda: dict(t=T, e=Z, du=Z, u=Z, tail=0.2, torque_limit=1.0),
+     {"t": "real", "e": "real", "du": "real", "u": "real", "tail": "real",
+      "torque_limit": "real"}),
+    ("weights", fp.weights, lambda: dict(robot=_robot(), q=1.0, qdot=1.0, theta=1.0,
+                                         thetadot=1.0),
+     {"q": "real", "qdot": "real", "theta": "real", "thetadot": "real"}),
+    ("input_weights", fp.input_weights, lambda: dict(robot=_robot(), u=1.0), {"u": "real"}),
+    ("monte_carlo", fp.monte_carlo,
+     lambda: dict(robot=_robot(), make_controller=_pd(), t_final=0.01, n_samples=1,
+                  relative=0.1, seed=0, memory_limit=10**9, batch_size=1, progress=False),
+     {"t_final": "real", "n_samples": "count", "relative": "real", "seed": "count",
+      "memory_limit": "real", "batch_size": "count", "resume": "flag", "overwrite": "flag",
+      "design": "text", "robot": "object"}),
+    ("HinfTrackingController", fp.HinfTrackingController,
+     lambda: dict(robot=_robot(), reference=fp.Sinusoid(0.1, 1.0), gamma="auto", degree=1,
+                  tracking_tolerance=0.01, design_error=0.05, integral_ratio=8.0,
+                  antiwindup_time=0.02, n_points=8, gamma_factor=2.0, control_period=1e-3,
+                  torque_limit=10.0, progress=False),
+     {"degree": "count", "tracking_tolerance": "real", "design_error": "real",
+      "integral_ratio": "real", "antiwindup_time": "real", "gamma_factor": "real",
+      "control_period": "real", "torque_limit": "real", "integral_action": "flag",
+      "hold": "text", "schedule": "text", "penalty": "text", "robot": "object",
+      "reference": "object"}),
+    ("simulate_batch", fp.simulate_batch,
+     lambda: dict(plants=_robot(), controllers=_pd(), t_final=0.01, control_period=1e-3,
+                  engine="auto"),
+     {"t_final": "real", "control_period": "real", "engine": "text", "plants": "object",
+      "controllers": "object"}),
+]
+
+BAD = {
+    "real": [OPAQUE, "text", math.nan, [[1.0, 2.0], [3.0]]],
+    "count": [OPAQUE, "text", math.nan, 2.5, -1, True],
+    "text": [OPAQUE, 12345],
+    "flag": [OPAQUE, "yes", 2],
+    "object": [OPAQUE],
+}
+
+CASES = [pytest.param(call, good, name, bad, id=f"{entry}-{name}-{bad!r}")
+         for entry, call, good, kinds in ENTRIES
+         for name, kind in kinds.items()
+         for bad in BAD[kind]]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("call", "good", "name", "bad"), CASES)
+def test_a_bad_value_is_a_library_error_naming_the_parameter(
+        call: Callable[..., Any], good: Callable[[], dict[str, Any]], name: str,
+        bad: object) -> None:
+    kwargs = good()
+    kwargs[name] = bad
+    with pytest.raises(FjrPinError) as info:
+        call(**kwargs)
+    assert name in str(info.value), str(info.value)
