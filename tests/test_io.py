@@ -366,3 +366,52 @@ def test_a_folder_where_a_file_is_expected_is_an_output_error(tmp_path: Path) ->
         atomic_write_text(tmp_path / "x.json", "{}")
     with pytest.raises(ParameterError, match="the file name to write is empty"):
         atomic_write_text("", "{}")
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,
+                    reason="switching to another user needs root")
+def test_a_save_as_another_user_changes_nothing_it_may_not_and_leaves_nothing(
+        tmp_path: Path) -> None:
+    """Root's result folder, saved into by another user (euid nobody): in root's 0755
+    folder the save is an OutputError and nothing changes (no hidden `.old-*` left); in a
+    folder the other user may write, the save succeeds and leaves no leftovers."""
+    import shutil
+    import tempfile
+
+    from fjr_pin.exceptions import OutputError
+
+    base = Path(tempfile.mkdtemp(prefix="fjr_pin-other-user-"))  # /tmp: reachable by nobody
+    try:
+        base.chmod(0o755)
+        run = base / "run"
+        _result(run, {"a.png": "1", "b.png": "1"})
+        before = _snapshot(base)
+
+        def as_nobody(fn: object) -> BaseException | None:
+            os.setegid(65534)
+            os.seteuid(65534)
+            try:
+                fn()  # type: ignore[operator]
+            except BaseException as exc:  # noqa: BLE001 - returned to the test
+                return exc
+            finally:
+                os.seteuid(0)
+                os.setegid(0)
+            return None
+
+        err = as_nobody(lambda: _result(run, {"a.png": "2"}))
+        assert isinstance(err, OutputError), err
+        assert str(err) == (f"cannot write '{run}': Permission denied; permission denied: "
+                            "choose a folder you can write to")
+        err = as_nobody(lambda: _result(base / "new", {"a.png": "2"}))
+        assert isinstance(err, OutputError) and "Permission denied" in str(err)
+        assert _snapshot(base) == before
+
+        run.chmod(0o777)  # a shared folder: the other user may replace our files
+        assert as_nobody(lambda: _result(run, {"a.png": "2"})) is None
+        assert sorted(p.name for p in base.iterdir()) == ["run"]
+        assert sorted(p.name for p in run.iterdir()) == [MARKER, "a.png"]
+        assert set(check_result_folder(run)) == {"a.png"}
+        assert (run / "a.png").stat().st_uid == 65534
+    finally:
+        shutil.rmtree(base, ignore_errors=True)
