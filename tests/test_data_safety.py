@@ -199,3 +199,30 @@ def test_forged_campaign_samples_are_refused(tmp_path: Path, edit, why: str) -> 
     with pytest.raises(CampaignError, match=rf"'sample_00001\.json' in '.*' is damaged "
                                             rf"\({why}"):
         load_campaign(out)
+
+
+def test_a_design_file_replaces_only_a_design_file(tmp_path: Path) -> None:
+    import fjr_pin as fp
+    from fjr_pin.exceptions import ParameterError
+    from fjr_pin.hinf.designio import read_design, write_design
+
+    robot = fp.load_robot("spong_1dof")
+    design = fp.HinfTrackingController(robot, fp.Sinusoid(0.2, 1.0), degree=1,
+                                       progress=False).designs[0]
+    path = tmp_path / "d.npz"
+    write_design(design, path)
+    write_design(design, path)  # our own file: replaced
+    assert read_design(path).degree == 1
+    for name, content in (("notes.npz", b"my notes"), ("thesis.txt", b"years of work")):
+        mine = tmp_path / name
+        mine.write_bytes(content)
+        with pytest.raises(ParameterError, match=rf"^'{mine}' exists and is not an fjr_pin "
+                                                 r"design file; fjr_pin replaces only files "
+                                                 r"it wrote: choose another file name, or "
+                                                 r"move that file away\.$"):
+            write_design(design, mine)
+        assert mine.read_bytes() == content
+    link = tmp_path / "link.npz"
+    link.symlink_to(path)
+    with pytest.raises(ParameterError, match="is not an fjr_pin design file"):
+        write_design(design, link)

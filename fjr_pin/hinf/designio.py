@@ -264,9 +264,15 @@ def load_design(path: str | os.PathLike[str], robot: FlexibleJointRobot) -> Hinf
 def write_design(design: HinfDesign, path: str | os.PathLike[str]) -> Path:
     """Write ``design`` to an ``.npz`` file atomically and return its path.
 
-    The round trip through :func:`read_design` is exact.
+    The round trip through :func:`read_design` is exact.  An existing file at ``path``
+    is replaced only if it is an fjr_pin design file (its header says so); any other
+    file is refused with :class:`~fjr_pin.exceptions.ParameterError` and kept.
     """
     path = Path(path)
+    if os.path.lexists(path) and not _is_design_file(path):
+        raise ParameterError(
+            f"'{path}' exists and is not an fjr_pin design file; fjr_pin replaces only files "
+            f"it wrote: choose another file name, or move that file away.")
     arrays: dict[str, NDArray[Any]] = {
         "P": np.asarray(design.P),
         "R": np.asarray(design.R),
@@ -299,6 +305,18 @@ def write_design(design: HinfDesign, path: str | os.PathLike[str]) -> Path:
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         np.savez(fh, **arrays)  # type: ignore[arg-type]
     return path
+
+
+def _is_design_file(path: Path) -> bool:
+    """Whether ``path`` is a regular file whose ``header`` says it is an fjr_pin design."""
+    try:
+        if not path.is_file() or path.is_symlink():
+            return False
+        with zipfile.ZipFile(path) as zf, zf.open("header.npy") as fh:
+            header = json.loads(str(np.lib.format.read_array(fh, allow_pickle=False)))
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+        return False
+    return isinstance(header, dict) and header.get("format") == "fjr_pin.HinfDesign"
 
 
 def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
