@@ -6,29 +6,14 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
 from fjr_pin.cli import main
 
-EXPERIMENT = """
-[robot]
-name = "spong_1dof"
-[controller]
-type = "motor-pd"
-[reference]
-type = "sin"
-amplitude = 0.5
-omega = 2.0
-[simulation]
-t_final = 0.02
-[output]
-dir = {out!r}
-animation = false
-plots = false
-"""
-
+Writer = Callable[..., Path]
 
 def _run(*args: str) -> tuple[int, str]:
     err = io.StringIO()
@@ -37,17 +22,10 @@ def _run(*args: str) -> tuple[int, str]:
     return status, err.getvalue()
 
 
-def _toml(folder: Path, out: str) -> Path:
-    folder.mkdir(parents=True, exist_ok=True)
-    p = folder / "e.toml"
-    p.write_text(EXPERIMENT.format(out=out), encoding="utf-8")
-    return p
-
-
-def test_output_dir_is_relative_to_the_experiment_file(tmp_path: Path,
-                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+def test_output_dir_is_relative_to_the_experiment_file(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, experiment_file: Writer) -> None:
     """Run from another working directory: the result lands beside the TOML."""
-    toml = _toml(tmp_path / "shared", "results/r1")
+    toml = experiment_file(tmp_path / "shared", "results/r1")
     cwd = tmp_path / "elsewhere"
     cwd.mkdir()
     monkeypatch.chdir(cwd)
@@ -64,10 +42,11 @@ def test_output_dir_is_relative_to_the_experiment_file(tmp_path: Path,
     (".", "is the experiment file's own folder"),
 ])
 def test_output_dir_outside_the_experiment_folder_needs_the_flag(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, out: str, where: str) -> None:
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, out: str, where: str,
+        experiment_file: Writer) -> None:
     target = tmp_path / "abs_target"
     out = str(target) if out == "ABS" else out
-    toml = _toml(tmp_path / "a" / "b", out)
+    toml = experiment_file(tmp_path / "a" / "b", out)
     monkeypatch.chdir(tmp_path)
     before = sorted(str(p) for p in tmp_path.rglob("*"))
     status, err = _run("run", str(toml), "--quiet")
@@ -87,10 +66,10 @@ def test_output_dir_outside_the_experiment_folder_needs_the_flag(
 
 
 def test_a_symlink_inside_the_folder_that_leads_out_is_refused(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, experiment_file: Writer) -> None:
     outside = tmp_path / "outside"
     outside.mkdir()
-    toml = _toml(tmp_path / "exp", "link/run")
+    toml = experiment_file(tmp_path / "exp", "link/run")
     (tmp_path / "exp" / "link").symlink_to(outside)
     monkeypatch.chdir(tmp_path)
     status, err = _run("run", str(toml), "--quiet")
@@ -98,10 +77,10 @@ def test_a_symlink_inside_the_folder_that_leads_out_is_refused(
     assert list(outside.iterdir()) == []
 
 
-def test_out_on_the_command_line_may_go_anywhere(tmp_path: Path,
-                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+def test_out_on_the_command_line_may_go_anywhere(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, experiment_file: Writer) -> None:
     """`--out` is the user's own choice, not the file's: no flag needed."""
-    toml = _toml(tmp_path / "exp", "../../never")
+    toml = experiment_file(tmp_path / "exp", "../../never")
     monkeypatch.chdir(tmp_path / "exp")
     status, err = _run("run", str(toml), "--quiet", "--out", "../mine")
     assert status == 0, err

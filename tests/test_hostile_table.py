@@ -146,31 +146,6 @@ def test_hostile_python_input(tmp_path: Path, call: Callable[[Path], Any],
         assert str(info.value) == message.replace("{tmp}", str(tmp_path))
 
 
-EXPERIMENT = """
-[robot]
-name = "spong_1dof"
-[controller]
-type = "motor-pd"
-[reference]
-type = "sin"
-amplitude = 0.5
-omega = 2.0
-[simulation]
-t_final = 0.02
-{simulation}
-{extra}
-[output]
-dir = "out"
-plots = false
-animation = false
-"""
-
-
-def _toml(tp: Path, simulation: str = "", extra: str = "") -> str:
-    (tp / "e.toml").write_text(EXPERIMENT.format(simulation=simulation, extra=extra))
-    return "e.toml"
-
-
 def _full_disk(monkeypatch: pytest.MonkeyPatch) -> None:
     def full(*args: object, **kwargs: object) -> None:
         raise OSError(errno.ENOSPC, "No space left on device")
@@ -179,34 +154,34 @@ def _full_disk(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 # (id, argv(tmp_path), setup(monkeypatch) or None, exit status, exact stderr line)
-CLI_CASES: list[tuple[str, Callable[[Path], list[str]],
+Writer = Callable[..., Path]
+CLI_CASES: list[tuple[str, Callable[[Path, Writer], list[str]],
                       Callable[[pytest.MonkeyPatch], None] | None, int, str]] = [
     ("reproduce-out-is-a-file",
-     lambda tp: ((tp / "report.txt").write_text("mine") and
+     lambda tp, w: ((tp / "report.txt").write_text("mine") and
                  ["reproduce", "suite", "--out", "report.txt", "--quick"]), None, 2,
      "fjr-pin: error: `--out` = 'report.txt' exists and is not a folder; choose another "
      "folder name"),
     ("toml-control-period-1e-12",
-     lambda tp: ["run", _toml(tp, "control_period = 1e-12")], None, 2,
+     lambda tp, w: ["run", w(tp, simulation="control_period = 1e-12").name], None, 2,
      None),  # checked below: the fix names the experiment file's keys
     ("toml-sensors-seed",
-     lambda tp: ["run", _toml(tp, "", '[sensors]\nmeasure = ["q"]\nseed = -1')], None, 2,
+     lambda tp, w: ["run", w(tp, extra='[sensors]\nmeasure = ["q"]\nseed = -1').name],
+     None, 2,
      "fjr-pin: error: `sensors.seed` must be an integer >= 0 (it seeds the measurement "
      "noise, not [plant]), got -1."),
     ("toml-output-dir-escapes",
-     lambda tp: ["run", (tp / "e.toml").write_text(
-         EXPERIMENT.format(simulation="", extra="").replace('dir = "out"', 'dir = "../x"'))
-                 and "e.toml"], None, 2,
+     lambda tp, w: ["run", w(tp, out="../x").name], None, 2,
      "fjr-pin: error: `output.dir` = '../x' in 'e.toml' leads outside the experiment "
      "file's folder ('{tmp}'): an experiment file writes only into a folder inside its own "
      "folder; use a relative path such as \"out/run1\", give the folder on the command "
      "line with --out DIR, or pass --allow-outside-output to write there anyway"),
     ("folder-as-experiment-file",
-     lambda tp: ["run", _folder(tp, "exp.toml")], None, 2,
+     lambda tp, w: ["run", _folder(tp, "exp.toml")], None, 2,
      "fjr-pin: error: experiment file '{tmp}/exp.toml' is a folder, not a file; check the "
      "path"),
     ("disk-full-while-writing-the-result",
-     lambda tp: ["run", _toml(tp)], _full_disk, 2,
+     lambda tp, w: ["run", w(tp).name], _full_disk, 2,
      "fjr-pin: error: cannot write '{tmp}/out': No space left on device; the disk is full: free "
      "some space or write to another disk"),
 ]
@@ -215,11 +190,12 @@ CLI_CASES: list[tuple[str, Callable[[Path], list[str]],
 @pytest.mark.parametrize(("argv", "setup", "status", "line"),
                          [pytest.param(a, s, st, ln, id=i) for i, a, s, st, ln in CLI_CASES])
 def test_hostile_command_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                              argv: Callable[[Path], list[str]],
+                              experiment_file: Writer,
+                              argv: Callable[[Path, Writer], list[str]],
                               setup: Callable[[pytest.MonkeyPatch], None] | None,
                               status: int, line: str | None) -> None:
     monkeypatch.chdir(tmp_path)
-    args = argv(tmp_path)
+    args = argv(tmp_path, experiment_file)
     before = sorted(str(p) for p in tmp_path.rglob("*"))
     if setup is not None:
         setup(monkeypatch)
