@@ -101,3 +101,30 @@ def test_library_errors_of_the_controller_are_not_rewrapped(spong: FlexibleJoint
 
     with pytest.raises(fp.ParameterError, match="^`gain` must be positive$"):
         fp.simulate(spong, law, 0.1, x0=X0)
+
+
+@pytest.mark.parametrize("engine", ["lockstep", "singles"])
+def test_simulate_batch_wraps_the_users_code_too(spong: FlexibleJointRobot,
+                                                 engine: str) -> None:
+    class FailingLaw(MotorPD):
+        def sampled_law(self, times: np.ndarray, periods: np.ndarray):  # type: ignore[no-untyped-def]
+            def law(k: int, X: np.ndarray) -> np.ndarray:
+                raise KeyError("gain table")
+            return law
+
+    ctrl = FailingLaw(spong, fp.Sinusoid(0.1, 1.0))
+    with pytest.raises(UserCodeError, match=r"^the controller raised KeyError: 'gain table' "
+                                            r"at t = 0 s \(state x = \[") as info:
+        fp.simulate_batch([spong, spong], ctrl, 0.05, engine=engine)
+    assert isinstance(info.value.__cause__, KeyError)
+
+    def w(t: float) -> np.ndarray:
+        if t > 0.02:
+            raise Boom("wind data ends")
+        return np.zeros(2)
+
+    with pytest.raises(UserCodeError, match=r"^the disturbance raised Boom: wind data ends "
+                                            r"at t = 0\.02\d* s") as info:
+        fp.simulate_batch([spong, spong], MotorPD(spong, fp.Sinusoid(0.1, 1.0)), 0.05,
+                          disturbance=w, engine=engine)
+    assert isinstance(info.value.__cause__, Boom) and 0.02 < (info.value.t or 0) < 0.022

@@ -45,7 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._validation import FloatArray
 from fjr_pin.control.base import Controller, PositionalLaw, SampledLaw, copy_sharing_feedforward
-from fjr_pin.exceptions import DimensionError, ParameterError
+from fjr_pin.exceptions import DimensionError, FjrPinError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.stacked import OneJointTerms, one_joint_terms
 from fjr_pin.sim.batch_setup import (
@@ -70,7 +70,7 @@ from fjr_pin.sim.options import failure_message as _fail_text
 from fjr_pin.sim.options import sample_grid as _sample_grid
 from fjr_pin.sim.result import SimulationResult, _reference_rows, _Run
 from fjr_pin.sim.result import run_result as _result
-from fjr_pin.sim.simulate import simulate
+from fjr_pin.sim.simulate import _Fault, simulate, user_code_error
 
 __all__ = ["BatchPlant", "run_lockstep", "simulate_batch"]
 
@@ -410,7 +410,9 @@ def run_lockstep(
                     U[rows] = Ug
             except Exception as exc:
                 if k == 0:
-                    raise
+                    if isinstance(exc, FjrPinError):
+                        raise
+                    raise user_code_error("controller", t0, Y[rows[0]].copy(), exc) from exc
                 for i, r in enumerate(rows):  # isolate the loops whose input cannot be computed
                     try:
                         U[r] = law(k, Y[r : r + 1]) if plaw is None else plaw(
@@ -730,6 +732,9 @@ def simulate_batch(
             c = copy_sharing_feedforward(c)
         first.setdefault(id(c), len(first))
         ctrls.append(c)
+    singles_options = options
+    if callable(options.get("disturbance")):  # the user's w(t) raising: a UserCodeError
+        options = {**options, "disturbance": _Fault(n).guard(options["disturbance"])}
     chk = [_check_options(pl[b], ctrls[b], t_final, x0_rows[b], control_period, options,
                           t_start) for b in range(B)]
     o, h = chk[0][0], chk[0][2]
@@ -737,14 +742,19 @@ def simulate_batch(
         raise ParameterError(f"`engine` must be one of {ENGINES}, got {engine!r}.")
     if engine == "singles" or (engine == "auto" and singles_pay(
             pl, o, options.get("method"), B * int(round(o.tf / h)))):
-        return run_singles(pl, ctrls, t_final, x0_rows, h, options, t_start)
+        return run_singles(pl, ctrls, t_final, x0_rows, h, singles_options, t_start)
     X = np.array([c[1] for c in chk])
     times, periods = _sample_grid(o.tf, h)
     t_p = time.perf_counter()
     order: dict[int, tuple[Controller, list[int]]] = {}
     for b, c in enumerate(ctrls):
         order.setdefault(id(c), (c, []))[1].append(b)
-    laws = sampled_laws(list(order.values()), times[:-1].copy(), periods, o.worst)
+    try:
+        laws = sampled_laws(list(order.values()), times[:-1].copy(), periods, o.worst)
+    except Exception as exc:  # the controllers' precomputation from their references
+        if isinstance(exc, FjrPinError):
+            raise
+        raise user_code_error("reference", None, None, exc) from exc
     t_prepare = time.perf_counter() - t_p
     with np.errstate(all="ignore"):
         runs = run_lockstep(pl, laws, X, times, periods, o, t_prepare,
