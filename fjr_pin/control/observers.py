@@ -82,7 +82,13 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from fjr_pin._validation import FloatArray, as_vector, per_joint
+from fjr_pin._validation import (
+    FloatArray,
+    as_real_array,
+    as_vector,
+    per_joint,
+    positive_number,
+)
 from fjr_pin.control.base import TrackingController
 from fjr_pin.control.hinf import reference_horizon, reference_mean_position
 from fjr_pin.exceptions import DimensionError, ParameterError, SolverError
@@ -553,7 +559,7 @@ class ObserverBased(TrackingController):
         self._t_prev: float | None = None
         self._u_prev = np.zeros(n)
         self._estimate = np.full(4 * n, np.nan)
-        self._design(float(control_period))
+        self._design(positive_number(control_period, "control_period", " [s]"))
 
     # ---------------------------------------------------------------- set-up
     def _process_variance(self, value: ArrayLike | str) -> FloatArray:
@@ -567,7 +573,7 @@ class ObserverBased(TrackingController):
             u_max = np.max(np.abs([self.inner.desired(float(t))[1] for t in ts]), axis=0)
             sig = np.maximum(0.1 * u_max, 1e-3)
             return np.concatenate([sig, sig]) ** 2
-        arr = np.asarray(value, dtype=float)
+        arr = as_real_array(value, "process_std")
         if arr.ndim == 1 and arr.shape == (2 * n,):
             sig = per_joint(arr[:n], "process_std", n, unit="N·m", positive=False)
             sig_m = per_joint(arr[n:], "process_std", n, unit="N·m", positive=False)

@@ -14,7 +14,7 @@ from typing import Any, final
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_pin._validation import FloatArray, as_real, as_real_array, positive_number
+from fjr_pin._validation import FloatArray, as_count, as_real, as_real_array, positive_number
 from fjr_pin.exceptions import DimensionError, ParameterError
 
 __all__ = ["Reference", "Sinusoid", "PointToPoint", "Constant", "CallableReference"]
@@ -346,10 +346,8 @@ class CallableReference(Reference):
             raise ParameterError(
                 f"`fn` must be callable t -> (5, n) array, got {type(fn).__name__}."
             )
-        if int(n_joints) < 1:
-            raise ParameterError(f"`n_joints` must be >= 1, but is {n_joints}.")
         self._fn = fn
-        self._n = int(n_joints)
+        self._n = as_count(n_joints, "n_joints")
 
     @property
     def n_joints(self) -> int:

@@ -43,7 +43,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_pin._validation import FloatArray, readonly
+from fjr_pin._validation import (
+    FloatArray,
+    as_count,
+    as_real_array,
+    as_vector,
+    positive_number,
+    readonly,
+)
 from fjr_pin.exceptions import ParameterError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -380,20 +387,42 @@ def regions_of_attraction(
         Bisect with :func:`bisect_radii`'s lookahead: the same radii in half the rounds
         (batches), with up to three simulations per ray and round.
     """
+    from fjr_pin.control.base import TrackingController
+    from fjr_pin.robot.model import FlexibleJointRobot
+
+    if not isinstance(plant, FlexibleJointRobot):
+        raise ParameterError(f"`plant` must be a FlexibleJointRobot, got {type(plant).__name__}")
+    controllers = list(controllers)
+    for c in controllers:
+        if not isinstance(c, TrackingController):
+            raise ParameterError(f"`controller` must be a TrackingController (one with a "
+                                 f"reference), got {type(c).__name__}")
+    seed = as_count(seed, "seed", minimum=0)
+    s_max = positive_number(s_max, "s_max")
+    rtol = positive_number(rtol, "rtol")
+    t_final = positive_number(t_final, "t_final", " [s]")
+    converge_tol = positive_number(converge_tol, "converge_tol", " [rad]")
+    for flag, value in (("certify", certify), ("lookahead", lookahead)):
+        if not isinstance(value, (bool, np.bool_)):
+            raise ParameterError(f"`{flag}` must be True or False, got {value!r}")
+    if batch_size is not None:
+        batch_size = as_count(batch_size, "batch_size")
     nx = plant.nx
     if directions is None:
-        D = random_directions(nx, int(n_directions), seed)
+        D = random_directions(nx, as_count(n_directions, "n_directions"), seed)
     else:
-        D = np.atleast_2d(np.asarray(directions, dtype=float))
+        D = np.atleast_2d(as_real_array(directions, "directions"))
+        if D.ndim != 2 or not np.all(np.isfinite(D)):
+            raise ParameterError("`directions` must be a finite (M, 4n) array")
         if D.shape[1] != nx:
             raise ParameterError(f"`directions` must have {nx} columns, has {D.shape[1]}")
         norms = np.linalg.norm(D, axis=1, keepdims=True)
         if np.any(norms == 0):
             raise ParameterError("`directions` contains a zero vector")
         D = D / norms
-    sc = np.ones(nx) if scale is None else np.asarray(scale, dtype=float).reshape(nx)
-    if not (s_max > 0):
-        raise ParameterError(f"`s_max` must be > 0, got {s_max}")
+    sc = np.ones(nx) if scale is None else as_vector(scale, "scale", nx)
+    if not (np.all(np.isfinite(sc)) and np.all(sc > 0)):
+        raise ParameterError(f"`scale` must hold finite numbers > 0, got {sc.tolist()}")
     options = dict(simulate_options or {})
     M, C = D.shape[0], len(controllers)
     rays_c = [c for c in controllers for _ in range(M)]
