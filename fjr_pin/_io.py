@@ -202,7 +202,18 @@ def _read_marker(folder: Path, name: str) -> dict[str, object] | None:
         if not isinstance(files, dict) or not all(
                 isinstance(k, str) and isinstance(v, dict) for k, v in files.items()):
             raise ParameterError(refuse + f"has an invalid `{table}` table" + fix)
+        bad = [k for k in files if not _plain_name(k)]
+        if bad:  # a forged marker naming "../x" must not make a file elsewhere ours
+            raise ParameterError(refuse + f"lists {bad[0]!r}, which is not a file name in "
+                                 "the folder" + fix)
     return rec
+
+
+def _plain_name(name: str) -> bool:
+    """Whether ``name`` names an entry of the folder itself (no separator, not . or ..)."""
+    seps = [os.sep] + ([os.altsep] if os.altsep else [])
+    return (name not in ("", ".", "..", MARKER) and "\0" not in name
+            and not any(sep in name for sep in seps) and not _STAGING.fullmatch(name))
 
 
 def _owned(folder: Path, name: str) -> dict[str, list[dict[str, object]]]:

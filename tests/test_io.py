@@ -415,3 +415,28 @@ def test_a_save_as_another_user_changes_nothing_it_may_not_and_leaves_nothing(
         assert (run / "a.png").stat().st_uid == 65534
     finally:
         shutil.rmtree(base, ignore_errors=True)
+
+
+@pytest.mark.parametrize("name", ["../victim.txt", "/abs/victim.txt", "..", "sub/x.png",
+                                  MARKER])
+def test_a_forged_marker_cannot_claim_a_file_outside_the_folder(tmp_path: Path,
+                                                                name: str) -> None:
+    """A marker listing "../victim.txt" with that file's true SHA-256: the save is refused
+    and the file outside the folder is not deleted."""
+    import hashlib
+
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    d = tmp_path / "run"
+    d.mkdir()
+    meta = {"size": victim.stat().st_size,
+            "sha256": hashlib.sha256(victim.read_bytes()).hexdigest()}
+    (d / MARKER).write_text(json.dumps({"format": "fjr_pin.result_folder",
+                                        "format_version": 1, "files": {name: meta}}))
+    with pytest.raises(ParameterError, match=r"is not an fjr_pin result folder: its "
+                                             r"COMPLETE.json lists .*, which is not a file "
+                                             r"name in the folder"):
+        _result(d, {"a.png": "1"})
+    assert victim.read_text() == "precious"
+    with pytest.raises(ResultFolderError, match="is not a valid completion marker"):
+        check_result_folder(d)
