@@ -70,7 +70,8 @@ from fjr_pin.sim.options import failure_message as _fail_text
 from fjr_pin.sim.options import sample_grid as _sample_grid
 from fjr_pin.sim.result import SimulationResult, _reference_rows, _Run
 from fjr_pin.sim.result import run_result as _result
-from fjr_pin.sim.simulate import _Fault, simulate, user_code_error
+from fjr_pin.sim.simulate import simulate
+from fjr_pin.sim.usercode import _Fault, user_code_error
 
 __all__ = ["BatchPlant", "run_lockstep", "simulate_batch"]
 

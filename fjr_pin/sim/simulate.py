@@ -96,12 +96,11 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from fjr_pin._io import array_text
 from fjr_pin._memory import check_run_size
 from fjr_pin._validation import FloatArray
 from fjr_pin.control.base import Controller
 from fjr_pin.control.sampled import warn_if_undersampled
-from fjr_pin.exceptions import DimensionError, FjrPinError, ParameterError, UserCodeError
+from fjr_pin.exceptions import DimensionError, FjrPinError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.sim.folder import describe_controller, describe_reference, describe_robot
 from fjr_pin.sim.integrators import (
@@ -118,6 +117,7 @@ from fjr_pin.sim.options import _Options, check_run, failure_message, sample_gri
 from fjr_pin.sim.plant import Plant as _Plant
 from fjr_pin.sim.result import STATUSES, SimulationResult, _Run, run_result
 from fjr_pin.sim.sensors import Sensors, measurement_log
+from fjr_pin.sim.usercode import _Fault, user_code_error
 
 __all__ = ["SimulationResult", "TrackingMetrics", "simulate", "tracking_metrics", "STATUSES"]
 
@@ -157,49 +157,6 @@ class _Stop(Exception):
         self.t = t
         self.where = where
         self.x = x
-
-
-class _Fault:
-    """The first exception of the user's disturbance function in a run.
-
-    :meth:`guard` wraps ``w(t)``: before the run (the argument check) an exception is a
-    :class:`UserCodeError` at once; during the run it is recorded and ``w`` becomes NaN,
-    so the integrator stops at that time with the recorded part of the run, which
-    :func:`simulate` then attaches to the :class:`UserCodeError` it raises.
-    """
-
-    def __init__(self, n: int) -> None:
-        self.nan = np.full(2 * n, np.nan)
-        self.running = False
-        self.exc: Exception | None = None
-        self.t = math.nan
-
-    def guard(self, fn: Callable[[float], ArrayLike]) -> Callable[[float], ArrayLike]:
-        def w(t: float) -> ArrayLike:
-            if self.exc is not None:
-                return self.nan
-            try:
-                return fn(t)
-            except Exception as exc:
-                if isinstance(exc, FjrPinError):
-                    raise
-                if not self.running:
-                    raise user_code_error("disturbance", float(t), None, exc) from exc
-                self.exc, self.t = exc, float(t)
-                return self.nan
-        return w
-
-
-def user_code_error(where: str, t: float | None, x: FloatArray | None, exc: BaseException,
-                    result: Any = None) -> UserCodeError:
-    """The :class:`UserCodeError` for ``exc`` raised by the user's ``where`` at ``t``."""
-    at = "" if t is None else f" at t = {t:.6g} s"
-    state = "" if x is None else f" (state x = {array_text(x)})"
-    kept = "; the run up to then is the error's `result`" if result is not None else ""
-    return UserCodeError(
-        f"the {where} raised {type(exc).__name__}: {exc}{at}{state}; fix the {where} "
-        f"(the original exception is this error's __cause__{kept})",
-        where=where, t=t, x=None if x is None else np.array(x, dtype=float), result=result)
 
 
 def simulate(
