@@ -182,7 +182,7 @@ CLI_CASES: list[tuple[str, Callable[[Path, Writer], list[str]],
      "path"),
     ("disk-full-while-writing-the-result",
      lambda tp, w: ["run", w(tp).name], _full_disk, 2,
-     "fjr-pin: error: cannot write '{tmp}/out': No space left on device; the disk is full: free "
+     "fjr-pin: error: cannot write 'out': No space left on device; the disk is full: free "
      "some space or write to another disk"),
 ]
 

@@ -466,6 +466,8 @@ def output_dir(exp: Experiment, *, allow_outside: bool = False) -> Path | None:
                 f"relative path such as \"out/run1\", give the folder on the command line "
                 f"with --out DIR, or pass --allow-outside-output to write there anyway"
             )
+    if not p.is_absolute() and base == Path.cwd().resolve():
+        full = p  # the same folder, in the user's words
     return check_output_path(full, "output.dir")
 
 

@@ -269,6 +269,9 @@ def write_design(design: HinfDesign, path: str | os.PathLike[str]) -> Path:
     file is refused with :class:`~fjr_pin.exceptions.ParameterError` and kept.
     """
     path = Path(path)
+    if path.is_dir() and not path.is_symlink():
+        raise ParameterError(f"'{path}' is a folder; give a file name to write the design "
+                             f"to (e.g. '{path / 'design.npz'}').")
     if os.path.lexists(path) and not _is_design_file(path):
         raise ParameterError(
             f"'{path}' exists and is not an fjr_pin design file; fjr_pin replaces only files "
