@@ -24,7 +24,7 @@ from fjr_pin.exceptions import (
     ParameterError,
     URDFNotFoundError,
 )
-from fjr_pin.hinf.designio import read_design
+from fjr_pin.hinf.designio import read_design, write_design
 from fjr_pin.sim.campaign import load_campaign
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,6 +48,12 @@ def _urdf(tmp: Path, *edits: tuple[str, str]) -> str:
 
 def _load(path: str) -> object:
     return fp.load_robot(path, stiffness=100.0, motor_inertia=1.0)
+
+
+def _design() -> object:
+    robot = fp.load_robot("spong_1dof")
+    return fp.HinfTrackingController(robot, fp.Sinusoid(0.2, 1.0), degree=1,
+                                     progress=False).designs[0]
 
 
 def _folder(tmp: Path, name: str) -> str:
@@ -119,6 +125,15 @@ PYTHON_CASES: list[tuple[str, Callable[[Path], Any], type[Exception], str]] = [
     ("folder-as-design-file",
      lambda tp: read_design(_folder(tp, "d.npz")), NotFoundError,
      "design file '{tmp}/d.npz' is a folder, not a file; check the path."),
+    ("folder-as-design-output",
+     lambda tp: write_design(_design(), _folder(tp, "out.npz")), ParameterError,
+     "'{tmp}/out.npz' is a folder; give a file name to write the design to (e.g. "
+     "'{tmp}/out.npz/design.npz')."),
+    ("users-file-as-design-output",
+     lambda tp: write_design(_design(), (tp / "notes.npz").write_text("mine") and
+                             tp / "notes.npz"), ParameterError,
+     "'{tmp}/notes.npz' exists and is not an fjr_pin design file; fjr_pin replaces only "
+     "files it wrote: choose another file name, or move that file away."),
     ("file-as-campaign-folder",
      lambda tp: load_campaign((tp / "mc").write_text("x") and tp / "mc"), NotFoundError,
      "campaign folder '{tmp}/mc' is a file, not a folder."),
