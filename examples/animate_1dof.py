@@ -2,8 +2,9 @@
 controller and write its plots and a meshcat animation page.
 
 Run:  python examples/animate_1dof.py [--out DIR] [--t-final SECONDS]
-Writes DIR/tracking_error.png, effort.png, spring_twist.png, value.png and
-animation.html (default DIR: out/animate_1dof).  Open animation.html in a browser (no
+Writes the result folder DIR (default out/animate_1dof): tracking_error.png, effort.png,
+spring_twist.png, value.png, animation.html, metrics.json, report.md, result.npz, run.json
+and COMPLETE.json.  Open animation.html in a browser (no
 network needed); append ``#t=1.5`` to the URL to hold the animation at t = 1.5 s.
 The link is drawn opaque, the motor (θ) as an orange ghost, the reference as a green one.
 """
@@ -14,7 +15,6 @@ import argparse
 from pathlib import Path
 
 import fjr_pin as fp
-from fjr_pin import viz
 
 URDF = Path(__file__).resolve().parents[1] / "urdf" / "spong_1dof.urdf"
 
@@ -34,9 +34,9 @@ def main(argv: list[str] | None = None) -> int:
     plant = robot.perturbed(relative=0.1, seed=0)  # the "true" robot: ±10 % parameters
     result = simulate(plant, controller, args.t_final)
 
-    out = Path(args.out)
-    paths = viz.save_all_plots(result, out, value_fn=controller.value)
-    paths.append(viz.save_html(robot, result, out / "animation.html"))
+    # the result folder (plots, animation, metrics): a later run replaces only its own files
+    out = result.save(Path(args.out), robot=robot, value_fn=controller.value)
+    paths = sorted(out.iterdir())
     m = result.metrics
     print(f"{controller.name}, gamma = {controller.gamma:.3f}: success = {result.success}, "
           f"|e|inf = {m['e_linf']:.3g} rad, |du|inf = {m['du_linf']:.3g} N·m")

@@ -398,3 +398,20 @@ def test_level_slice_of_an_ellipse(tmp_path: Path) -> None:
         viz.plot_level_slice(design, 2.0, tmp_path / "bad.png", dims=(0, 0))
     with pytest.raises(ParameterError, match="level"):
         viz.plot_level_slice(design, -1.0, tmp_path / "bad.png")
+
+
+def test_save_all_plots_does_not_replace_files(tmp_path: Path) -> None:
+    """A folder already holding a file of one of its names is refused, nothing written,
+    unless overwrite=True."""
+    from fjr_pin.exceptions import ParameterError
+
+    (tmp_path / "effort.png").write_bytes(b"my own figure")
+    with pytest.raises(ParameterError, match=r"already holds effort\.png; save_all_plots "
+                                             r"does not replace files unless "
+                                             r"`overwrite=True`"):
+        viz.save_all_plots(fake_result(1), tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["effort.png"]
+    assert (tmp_path / "effort.png").read_bytes() == b"my own figure"
+    paths = viz.save_all_plots(fake_result(1), tmp_path, overwrite=True)
+    assert [p.name for p in paths] == ["tracking_error.png", "effort.png", "spring_twist.png"]
+    assert_png(tmp_path / "effort.png")

@@ -472,14 +472,31 @@ def save_all_plots(
     value_fn: Callable[[float, np.ndarray], float] | None = None,
     *,
     svg: bool = False,
+    overwrite: bool = False,
 ) -> list[Path]:
     """Write the standard plots of a run.
 
     Write ``tracking_error.png``, ``effort.png``, ``spring_twist.png``, with
     ``value_fn`` ``value.png``, and for an output-feedback run ``estimation_error.png``
-    into ``out_dir``; returns the written paths.
+    into ``out_dir``; returns the written paths.  A file of these names already in
+    ``out_dir`` is refused with :class:`~fjr_pin.exceptions.ParameterError` (nothing is
+    written) unless ``overwrite``; :meth:`fjr_pin.SimulationResult.save` writes a result
+    folder that replaces only its own earlier files.
     """
+    from fjr_pin.exceptions import ParameterError
+
     d = Path(out_dir)
+    names = ["tracking_error", "effort", "spring_twist"]
+    names += ["value"] if value_fn is not None else []
+    names += ["estimation_error"] if getattr(result, "estimation_error", None) is not None \
+        else []
+    taken = [f"{n}.{ext}" for n in names for ext in (("png", "svg") if svg else ("png",))
+             if os.path.lexists(d / f"{n}.{ext}")]
+    if taken and not overwrite:
+        raise ParameterError(
+            f"`out_dir` '{d}' already holds {', '.join(taken)}; save_all_plots does not "
+            f"replace files unless `overwrite=True`: choose a new or empty folder, or use "
+            f"result.save(dir), which replaces only the files of its own earlier result.")
     d.mkdir(parents=True, exist_ok=True)
     paths = plot_tracking_error(result, d / "tracking_error.png", svg=svg)
     paths += plot_effort(result, d / "effort.png", svg=svg)
