@@ -205,3 +205,36 @@ def test_a_design_file_replaces_only_a_design_file(tmp_path: Path) -> None:
     link.symlink_to(path)
     with pytest.raises(ParameterError, match="is not an fjr_pin design file"):
         write_design(design, link)
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,
+                    reason="switching to another user needs root")
+def test_another_users_stale_lock_is_refused_not_taken(tmp_path: Path) -> None:
+    """A lock record left by root's killed campaign, met by another user (euid nobody) in
+    a shared folder: a CampaignError, and the record is neither truncated nor removed."""
+    import shutil
+    import tempfile
+
+    from fjr_pin.exceptions import CampaignError
+    from fjr_pin.sim.samples import LOCK_NAME, _FolderLock
+
+    base = Path(tempfile.mkdtemp(prefix="fjr_pin-other-user-"))  # /tmp: reachable by nobody
+    try:
+        base.chmod(0o777)
+        record = "pid 99999999 on host, started 2020-01-01 00:00:00, campaign key abc"
+        (base / LOCK_NAME).write_text(record)
+        os.chmod(base / LOCK_NAME, 0o644)
+        os.setegid(65534)
+        os.seteuid(65534)
+        try:
+            with pytest.raises(CampaignError, match=r"cannot open the lock '.*': Permission "
+                                                    r"denied \(another user's campaign\?\); "
+                                                    r"use another `out_dir`\."):
+                with _FolderLock(base, "k1"):
+                    pass
+        finally:
+            os.seteuid(0)
+            os.setegid(0)
+        assert (base / LOCK_NAME).read_text() == record
+    finally:
+        shutil.rmtree(base, ignore_errors=True)
