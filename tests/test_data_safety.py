@@ -133,6 +133,7 @@ def test_the_campaign_lock_never_writes_through_what_is_in_its_place(tmp_path: P
     assert not list(out.glob("sample_*.json"))
 
 
+@pytest.mark.slow
 def test_a_stale_lock_and_temporary_sample_of_a_killed_campaign_are_cleaned(
         tmp_path: Path) -> None:
     """What a killed campaign leaves (its lock record, a half-written sample) is removed

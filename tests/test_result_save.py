@@ -137,6 +137,7 @@ def test_hostile_robot_name_stays_text(tmp_path: Path) -> None:
     assert (folder / MARKER).is_file()
 
 
+@pytest.mark.slow
 def test_save_keeps_the_users_files(saved, tmp_path) -> None:  # type: ignore[no-untyped-def]
     """result.save into a folder of the user's images is refused (nothing deleted); a
     file the user adds to a result folder survives the next save, and `view` still opens

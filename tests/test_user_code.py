@@ -18,6 +18,7 @@ class Boom(Exception):
     """The user's own exception type."""
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("period", [1e-3, None], ids=["sampled", "continuous"])
 def test_a_disturbance_that_raises_mid_run_keeps_the_run_so_far(
         spong: FlexibleJointRobot, period: float | None) -> None:
