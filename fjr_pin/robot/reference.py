@@ -14,7 +14,7 @@ from typing import Any, final
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_pin._validation import FloatArray, as_real, as_real_array, positive_number
+from fjr_pin._validation import FloatArray, as_count, as_real, as_real_array, positive_number
 from fjr_pin.exceptions import DimensionError, ParameterError
 
 __all__ = [
@@ -429,10 +429,8 @@ class CallableReference(Reference):
             raise ParameterError(
                 f"`fn` must be callable t -> (5, n) array, got {type(fn).__name__}."
             )
-        if int(n_joints) < 1:
-            raise ParameterError(f"`n_joints` must be >= 1, but is {n_joints}.")
         self._fn = fn
-        self._n = int(n_joints)
+        self._n = as_count(n_joints, "n_joints")
 
     @property
     def n_joints(self) -> int:
@@ -454,12 +452,12 @@ class CallableReference(Reference):
         return out
 
 
-def as_reference(ref: Reference, n: int) -> Reference:
-    """Check that ``ref`` is a :class:`Reference` and size it for n joints."""
+def as_reference(ref: Reference, n: int, name: str = "ref") -> Reference:
+    """Check that ``ref`` (the parameter ``name``) is a :class:`Reference`, size it for n."""
     if not isinstance(ref, Reference):
         raise ParameterError(
-            f"`ref` must be a fjr_pin Reference (Sinusoid, PointToPoint, CallableReference, ...), "
-            f"got {type(ref).__name__}."
+            f"`{name}` must be a fjr_pin Reference (Sinusoid, PointToPoint, "
+            f"CallableReference, ...), got {type(ref).__name__}."
         )
     return ref.for_joints(n)
 
