@@ -61,7 +61,7 @@ def cli_words(exc: BaseException, command: str | None) -> str:
 
     Options for parameter names (`stiffness` → `--stiffness`), CLI advice for Python advice.
     """
-    from fjr_pin.exceptions import GammaError
+    from fjr_pin.exceptions import DegreeError, GammaError
 
     text = str(exc)
     if command in ("design", "simulate", "view") or command is None:
@@ -86,6 +86,10 @@ def cli_words(exc: BaseException, command: str | None) -> str:
     # the command line raises a time limit through the environment only
     text = text.replace("`time_limit=SECONDS`, or the environment variable ",
                         "the environment variable ")
+    if command == "run" and isinstance(exc, DegreeError):
+        # a TOML run sets the degree with the key `degree` of [controller]
+        text = re.sub(r"\s*\(try `fp\.[^`]*`\)", "", text)
+        text = re.sub(r"`degree` <= (\d+)", r"`degree` <= \1 in [controller]", text)
     if command == "run" and isinstance(exc, GammaError) and math.isfinite(exc.gamma_star):
         text = re.sub(r"\(try `fp\.[^`]*`\)",
                       '(or set gamma = "auto" in [controller])', text)

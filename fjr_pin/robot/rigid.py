@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from fjr_pin._memory import check_model_size
 from fjr_pin._validation import FloatArray, as_vector
 from fjr_pin.exceptions import ModelError
+from fjr_pin.robot.jets import JointGeometry, chain_geometry
 from fjr_pin.robot.loading import check_joint_types
 
 __all__ = ["RigidLinks", "symmetrize_upper"]
@@ -77,6 +78,14 @@ class RigidLinks:
         self._n = n
         self._joint_names: tuple[str, ...] = tuple(list(model.names)[1:])
         self._name: str = name or model.name or "robot"
+
+    def _jet_joints(self) -> list[JointGeometry]:
+        """The joint geometry Taylor-mode differentiation uses (built once)."""
+        geom: list[JointGeometry] | None = getattr(self, "_jet_geometry", None)
+        if geom is None:
+            geom = chain_geometry(self._model)
+            self._jet_geometry = geom
+        return geom
 
     def _check_mass_matrix(self) -> None:
         """Refuse a chain whose M(q) is singular at q = 0 (a link without mass or inertia)."""

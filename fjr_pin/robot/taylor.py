@@ -72,8 +72,10 @@ only through degree ``d − 1``, since they multiply at least one deviation).
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
+from functools import cache
 from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 
 import numpy as np
@@ -257,16 +259,252 @@ def relative_errors(sizes: list[float], errors: list[float]) -> list[float]:
     return out
 
 
+#: Largest condition number of the lattice interpolation accepted before the directions
+#: switch to an oversampled random set (see :func:`_lattice`).
+LATTICE_CONDITION = 1e3
+
+
+def _pinvs(mons: list[FloatArray]) -> list[FloatArray]:
+    """``R⁻¹Qᵀ`` (QR) pseudo-inverses of the interpolation matrices of each degree."""
+    out = []
+    for m in range(len(mons)):
+        Q, R = np.linalg.qr(mons[m])
+        out.append(np.linalg.solve(R, Q.T))
+    return out
+
+
+@cache
+def _lattice(n: int, d: int) -> tuple[FloatArray, tuple[FloatArray, ...], tuple[FloatArray, ...]]:
+    r"""The directions of the Taylor jets and the pseudo-inverses of their interpolation.
+
+    The degree-``m`` Taylor coefficient along ξ is :math:`p_m(\xi) = \sum_\alpha c_\alpha
+    \xi^\alpha`; with ``Ξ_m[ξ, α] = ξ^α`` of full column rank, ``c = pinv(Ξ_m) p_m(ξ)``.
+    The directions are the lattice points ``i ∈ ℕⁿ``, ``|i| = d``, scaled to unit length
+    (unisolvent for every degree ``m ≤ d``, Griewank–Utke–Walther 2000).  The lattice lies
+    in the positive orthant, and its condition number grows with the degree (4.5e4 for
+    degree 10 of 2 variables, 1.2e4 for degree 6 of 7); above :data:`LATTICE_CONDITION`
+    the directions are instead ``2 N_d`` random unit vectors (fixed seed), whose least
+    squares interpolation has condition numbers of a few hundred there.  Returns the
+    directions and, per degree, the pseudo-inverse and its entrywise absolute value.
+    """
+    bas = basis(n)
+    lat = bas.exponents(d).astype(float)
+    xi = lat / np.linalg.norm(lat, axis=1)[:, None]
+    mons = bas.monomials(xi, d)
+    conds = [np.linalg.cond(mons[m]) for m in range(1, d + 1)]
+    if max(conds, default=1.0) > LATTICE_CONDITION:
+        rng = np.random.default_rng(1000 * n + d)
+        xi = rng.standard_normal((2 * lat.shape[0], n))
+        xi /= np.linalg.norm(xi, axis=1)[:, None]
+        mons = bas.monomials(xi, d)
+    pinvs = _pinvs(mons)
+    return xi, tuple(pinvs), tuple(np.abs(p) for p in pinvs)
+
+
+def _interpolate(jets: FloatArray, d: int, n: int
+                 ) -> tuple[list[FloatArray], list[FloatArray]]:
+    """Monomial coefficients and round-off bounds of jets ``(d+1, B, out)`` on the degree-d lattice.
+
+    Round-off per direction: ``64(n+1)ε max_{j≤m}|φ_j|`` (largest coefficient of degree
+    ≤ m over the outputs), times ``|pinv(Ξ_m)|`` row-wise (see :func:`jet_coefficients`).
+    """
+    _, pinvs, apinvs = _lattice(n, d)
+    eps = np.finfo(float).eps
+    delta = np.maximum.accumulate(np.abs(jets).max(axis=2), axis=0) * (64.0 * (n + 1) * eps)
+    parts = [jets[0, :1].copy()]
+    errs = [np.full(jets.shape[2], float(delta[0].max()))]
+    for m in range(1, d + 1):
+        parts.append(pinvs[m] @ jets[m])
+        errs.append(np.full(jets.shape[2], float((apinvs[m] @ delta[m]).max())))
+    return parts, errs
+
+
+def jet_coefficients(
+    robot: FlexibleJointRobot, q0: FloatArray, v0: FloatArray, tau_c: FloatArray, degree: int
+) -> tuple[list[FloatArray], list[FloatArray]]:
+    r"""Monomial Taylor coefficients of :math:`F_0`, :math:`M^{-1}`, :math:`\hat\Gamma` at ``q0``.
+
+    Taylor-mode differentiation (:mod:`fjr_pin.robot.jets`) along the lattice directions of
+    :func:`_lattice`, then the homogeneous interpolation of each degree: :math:`F_0` through
+    degree ``d`` on the degree-``d`` lattice, :math:`M^{-1}` and :math:`\hat\Gamma` (which
+    multiply at least one deviation) through ``d − 1`` on the degree-``(d−1)`` lattice.
+
+    Round-off estimate, per direction and function: the degree-``m`` coefficient errs by at
+    most :math:`\delta_m = 64(n+1)\epsilon\max_{j\le m}|\varphi_j|` (ε the machine epsilon,
+    :math:`\varphi_j` the largest degree-``j`` coefficient of that function along the
+    direction: the products that form :math:`\varphi_m` combine lower-degree terms), and the
+    interpolation multiplies it by :math:`|\mathrm{pinv}(\Xi_m)|` row-wise.
+
+    Returns
+    -------
+    (parts, errors)
+        As :func:`directional_taylor_with_error`: ``parts[m]`` of shape
+        ``(N_m, n + n² + n³)`` (the outputs ``F0 | M⁻¹ | Γ̂`` flattened in C order; the
+        degree-``d`` parts of ``M⁻¹`` and ``Γ̂`` are 0), ``errors[m]`` of shape
+        ``(n + n² + n³,)``.
+    """
+    from fjr_pin.robot.jets import drift_jets, matrix_jets
+
+    n = q0.size
+    d = int(degree)
+    geom = robot._jet_joints()
+    F0 = drift_jets(robot.model, q0, _lattice(n, d)[0], d, v0, tau_c, geom)
+    f_parts, f_errs = _interpolate(F0, d, n)
+    dm = max(d - 1, 0)
+    xi_m = _lattice(n, dm)[0] if dm >= 1 else np.zeros((1, n))
+    Mi, Gh = matrix_jets(robot.model, q0, xi_m, dm, geom)
+    D, B = Mi.shape[:2]
+    mi_parts, mi_errs = _interpolate(Mi.reshape(D, B, n * n), dm, n)
+    g_parts, g_errs = _interpolate(Gh.reshape(D, B, n**3), dm, n)
+    parts, errs = [], []
+    width = n * n + n**3
+    for m in range(d + 1):
+        if m <= dm:
+            parts.append(np.concatenate([f_parts[m], mi_parts[m], g_parts[m]], axis=1))
+            errs.append(np.concatenate([f_errs[m], mi_errs[m], g_errs[m]]))
+        else:
+            parts.append(np.concatenate([f_parts[m], np.zeros((f_parts[m].shape[0], width))],
+                                        axis=1))
+            errs.append(np.concatenate([f_errs[m], np.zeros(width)]))
+    return parts, errs
+
+
+def region_errors(
+    parts: list[FloatArray], errors: list[FloatArray], robot: FlexibleJointRobot,
+    v0: FloatArray, rho: float, degree: int,
+) -> dict[int, float]:
+    r"""Error of the truncated model on the design region, per degree, relative to its size.
+
+    The design region is the box :math:`|\delta x_i| \le \rho` around the expansion point.
+    On it a homogeneous part :math:`p_m` is bounded by :math:`\rho^m\|p_m\|_1` (the sum of
+    its coefficients' magnitudes).  With the link acceleration
+
+    .. math:: \ddot q = F_0(q) + M^{-1}(q)[K(\delta\theta - \delta q) - D_l\delta v + w_l]
+              + 2\hat\Gamma(q)[v_0, \delta v] + \hat\Gamma(q)[\delta v, \delta v],
+
+    the size of its deviation on the region is, row ``i``,
+
+    .. math:: S_i = \sum_{m=1}^{d}\rho^m\|F_{0,m}\|_1
+              + \sum_{m=0}^{d-1}\rho^{m+1}\sum_j (2K_j + D_{l,j} + 1)\|M^{-1}_{m,ij}\|_1
+              + \sum_{m=0}^{d-1}\rho^{m+1}(2|v_0|_\infty + \rho)\sum_{ab}\|\hat\Gamma_{m,iab}\|_1,
+
+    and the error of the system's degree ``k`` is the same sum restricted to its degree-``k``
+    terms with the coefficients replaced by their error estimates.  The estimate of degree
+    ``k`` is :math:`\max_i E_{k,i} / \max_i S_i` (relative to the size of the dynamics on the
+    region, not to the degree-``k`` part, which may vanish by symmetry).  The ``M⁻¹`` block
+    of :math:`G_w` is judged the same way against :math:`\sum_m \rho^m\|M^{-1}_m\|_1`.
+    Degree 1 is the analytic Jacobian (error 0).
+    """
+    n = robot.n_joints
+    d = int(degree)
+    nn = n * n
+    gain = 2.0 * robot.stiffness + robot.link_damping + 1.0  # (n,) per column j
+    vmax = float(np.max(np.abs(v0))) if v0.size else 0.0
+
+    def l1(m: int, sl: slice, shape: tuple[int, ...], err: bool) -> FloatArray:
+        """Per output: ‖part_m‖₁ over monomials (or the error bound of it)."""
+        if m < 0 or m >= len(parts):
+            return np.zeros(shape)
+        if err:
+            e = errors[m]
+            vals = (np.broadcast_to(e[sl], (parts[m].shape[0], sl.stop - sl.start))
+                    if e.size > 1 else np.zeros((1, sl.stop - sl.start)))
+        else:
+            vals = np.abs(parts[m][:, sl])
+        return np.asarray(vals.sum(axis=0), dtype=float).reshape(shape)
+
+    sF, sM, sG = slice(0, n), slice(n, n + nn), slice(n + nn, n + nn + n**3)
+
+    def row(k: int, err: bool) -> FloatArray:
+        """Row-wise bound of the degree-k terms of q̈ on the region (without ρ^k)."""
+        out = l1(k, sF, (n,), err) if k >= 1 else np.zeros(n)
+        out = out + l1(k - 1, sM, (n, n), err) @ gain
+        g_prev = l1(k - 1, sG, (n, nn), err).sum(axis=1)
+        g_prev2 = l1(k - 2, sG, (n, nn), err).sum(axis=1)
+        res: FloatArray = out + 2.0 * vmax * g_prev + g_prev2
+        return res
+
+    size = sum(rho**k * row(k, False) for k in range(1, d + 1))
+    size_mi = sum(rho**m * float(l1(m, sM, (n, n), False).sum(axis=1).max())
+                  for m in range(d))
+    big = max(float(np.max(size)), 1e-300)
+    out = {1: 0.0}
+    for k in range(2, d + 1):
+        acc = rho**k * float(np.max(row(k, True))) / big
+        gw = rho ** (k - 1) * float(l1(k - 1, sM, (n, n), True).sum(axis=1).max()) / max(
+            size_mi, 1e-300)
+        out[k] = max(acc, gw)
+    return out
+
+
+#: The methods of :func:`robot_taylor`: Taylor-mode differentiation (exact) and the
+#: Chebyshev fit of sampled Pinocchio calls (an independent check of the first).
+TAYLOR_METHODS = ("jets", "chebyshev")
+
+
+def _q_parts(
+    robot: FlexibleJointRobot, q0: FloatArray, v0: FloatArray, tau_c: FloatArray, d: int,
+    method: str, rho: float, n_samples: int,
+) -> tuple[list[FloatArray], list[FloatArray]]:
+    """Monomial coefficients (and error estimates) of ``F0 | M⁻¹ | Γ̂`` by ``method``."""
+    if method == "jets":
+        return jet_coefficients(robot, q0, v0, tau_c, d)
+    n = robot.n_joints
+    model = robot.model
+    data = model.createData()
+    eye = np.eye(n)
+    iu = np.triu_indices(n)
+
+    def samples(dq: FloatArray) -> FloatArray:
+        out = np.empty((dq.shape[0], n + n * n + n**3))
+        gam = np.empty((n, n, n))
+        for r in range(dq.shape[0]):
+            q = q0 + dq[r]
+            out[r, :n] = pin.aba(model, data, q, v0, tau_c)
+            mi = np.array(pin.computeMinverse(model, data, q))
+            mi[iu[1], iu[0]] = mi[iu]
+            out[r, n : n + n * n] = mi.ravel()
+            for a in range(n):
+                _, dv, _ = pin.computeABADerivatives(model, data, q, eye[a], np.zeros(n))
+                gam[:, a, :] = 0.5 * np.asarray(dv)
+            out[r, n + n * n :] = gam.ravel()
+        return out
+
+    return directional_taylor_with_error(samples, n, n + n * n + n**3, d, rho=rho,
+                                         n_samples=n_samples)
+
+
+def taylor_accuracy(
+    robot: FlexibleJointRobot, x0: ArrayLike, u0: ArrayLike, degree: int, *,
+    method: str = "jets", rho: float = DEFAULT_RHO, n_samples: int = DEFAULT_SAMPLES,
+) -> dict[int, float]:
+    """The estimates :func:`robot_taylor` judges a degree by, without building the expansion.
+
+    Returns ``{k: relative error of degree k on the design region}`` for ``k = 1..degree``
+    (:func:`region_errors`); cheap even where the assembled expansion is large (it works
+    with the ``n``-variable functions of ``q`` only).
+    """
+    d = as_degree(degree)
+    n = robot.n_joints
+    x0 = as_vector(x0, "x0", 4 * n)
+    as_vector(u0, "u0", n)
+    q0, v0, th0 = x0[:n], x0[n : 2 * n], x0[2 * n : 3 * n]
+    tau_c = robot.stiffness * (th0 - q0) - robot.link_damping * v0
+    parts, errs = _q_parts(robot, q0, v0, tau_c, d, method, rho, n_samples)
+    return region_errors(parts, errs, robot, v0, rho, d)
+
+
 def robot_taylor(
     robot: FlexibleJointRobot,
     x0: ArrayLike,
     u0: ArrayLike,
     degree: int,
     *,
+    method: str = "jets",
     rho: float = DEFAULT_RHO,
     n_samples: int = DEFAULT_SAMPLES,
     memory_limit: int | None = None,
-    max_relative_error: float = MAX_RELATIVE_ERROR,
+    max_relative_error: float | None = None,
     on_inaccurate: str = "raise",
 ) -> PolynomialSystem:
     r"""Taylor expansion of the deviation dynamics of ``robot`` about ``(x0, u0)``.
@@ -276,30 +514,48 @@ def robot_taylor(
     with the drift kept through ``degree`` and ``G_w`` through ``degree − 1``.  ``(x0, u0)``
     need not be an equilibrium.  See the module docstring for the method and its error.
 
-    Accuracy policy: every degree's relative coefficient error is estimated
-    (:func:`directional_taylor_with_error`, :func:`relative_errors`) and stored in
-    ``metadata["relative_error"]`` (system degree → estimate) with
-    ``metadata["achievable_degree"]``.  If a degree's estimate exceeds
-    ``max_relative_error`` (default 1e-3), ``on_inaccurate="raise"`` raises
-    :class:`~fjr_pin.exceptions.DegreeError` with the estimates; ``"cap"`` warns and returns
-    the expansion truncated at the highest degree within tolerance.
+    Parameters
+    ----------
+    method : {"jets", "chebyshev"}
+        ``"jets"`` (default): Taylor-mode differentiation of the rigid-body algorithms,
+        exact to round-off at every degree.  ``"chebyshev"``: the earlier fit of sampled
+        Pinocchio calls (``n_samples`` Chebyshev points on ``±rho``), kept as an
+        independent check.
+    rho : float
+        Half-width of the design region (a box in every state deviation) on which the
+        accuracy is judged [rad, rad/s]; also the Chebyshev sampling half-width.
+    max_relative_error : float, optional
+        Largest accepted error of the truncated model on the design region, relative to
+        the size of the dynamics there (:func:`region_errors`); default
+        :data:`MAX_RELATIVE_ERROR` (1e-3).
+    on_inaccurate : {"raise", "cap"}
+        What to do when the errors of the degrees up to ``degree`` sum above
+        ``max_relative_error``: raise :class:`~fjr_pin.exceptions.DegreeError`, or warn
+        (:class:`TaylorAccuracyWarning`) and return the highest degree within tolerance.
+
+    The estimates are stored in ``metadata["relative_error"]`` (system degree → estimate)
+    with ``metadata["achievable_degree"]``.
     """
     if on_inaccurate not in ("raise", "cap"):
         raise ParameterError(
             f"`on_inaccurate` must be 'raise' or 'cap', got {on_inaccurate!r}"
         )
-    if not (max_relative_error > 0):
+    if method not in TAYLOR_METHODS:
+        raise ParameterError(f"`method` must be 'jets' or 'chebyshev', got {method!r}")
+    tol = MAX_RELATIVE_ERROR if max_relative_error is None else max_relative_error
+    if not (tol > 0):
         raise ParameterError(
             f"`max_relative_error` must be > 0, got {max_relative_error!r}"
         )
+    if not (math.isfinite(rho) and rho > 0):
+        raise ParameterError(f"`rho` must be a finite number > 0 [rad], got {rho!r}")
     as_degree(degree)
     d = int(degree)
-    if d >= n_samples:
+    if method == "chebyshev" and d >= n_samples:
         raise DegreeError(
-            f"`degree` = {d} is above the highest degree the Taylor expansion of a robot "
-            f"resolves with {n_samples} Chebyshev samples per direction ({n_samples - 1}; "
-            "beyond degree 5 roundoff already limits the coefficients to ≈ 1e-6); choose "
-            f"a degree <= {n_samples - 1}"
+            f"`degree` = {d} is above the highest degree the Chebyshev fit resolves with "
+            f"{n_samples} samples per direction ({n_samples - 1}); choose a degree <= "
+            f"{n_samples - 1} or method='jets'"
         )
     n = robot.n_joints
     nx = 4 * n
@@ -321,50 +577,34 @@ def robot_taylor(
     K, J = robot.stiffness, robot.motor_inertia
     Dl, Dm = robot.link_damping, robot.motor_damping
     tau_c = K * (th0 - q0) - Dl * v0
-    model = robot.model
-    data = model.createData()
     eye = np.eye(n)
-    iu = np.triu_indices(n)
-
-    def drift_samples(dq: FloatArray) -> FloatArray:
-        out = np.empty((dq.shape[0], n))
-        for r in range(dq.shape[0]):
-            out[r] = pin.aba(model, data, q0 + dq[r], v0, tau_c)
-        return out
-
-    def matrix_samples(dq: FloatArray) -> FloatArray:
-        out = np.empty((dq.shape[0], n * n + n * n * n))
-        gam = np.empty((n, n, n))
-        for r in range(dq.shape[0]):
-            q = q0 + dq[r]
-            mi = np.array(pin.computeMinverse(model, data, q))
-            mi[iu[1], iu[0]] = mi[iu]
-            out[r, : n * n] = mi.ravel()
-            for a in range(n):
-                _, dv, _ = pin.computeABADerivatives(model, data, q, eye[a], np.zeros(n))
-                gam[:, a, :] = 0.5 * np.asarray(dv)
-            out[r, n * n :] = gam.ravel()
-        return out
-
-    # F0 is needed through degree d; M⁻¹ and Γ̂ multiply at least one δx, so d − 1 suffices
-    zero_err = [np.zeros(1)]
-    f_parts, f_err = (
-        directional_taylor_with_error(drift_samples, n, n, d, rho=rho, n_samples=n_samples)
-        if d >= 2 or np.any(v0 != 0)
-        else ([drift_samples(np.zeros((1, n)))], zero_err)
-    )
-    m_parts, m_err = (
-        directional_taylor_with_error(
-            matrix_samples, n, n * n + n**3, d - 1, rho=rho, n_samples=n_samples
-        ) if d >= 2
-        else ([matrix_samples(np.zeros((1, n)))], zero_err)
-    )
-    parts = [
-        np.concatenate([f_parts[k], m_parts[k] if k < len(m_parts) else
-                        np.zeros((f_parts[k].shape[0], n * n + n**3))], axis=1)
-        for k in range(len(f_parts))
-    ]
+    parts, q_err = _q_parts(robot, q0, v0, tau_c, d, method, rho, n_samples)
     t_samples = time.perf_counter() - t_start
+    sys_rel = region_errors(parts, q_err, robot, v0, rho, d)
+    total = 0.0
+    achievable = 1
+    for k in range(2, d + 1):
+        total += sys_rel[k]
+        if total > tol:
+            break
+        achievable = k
+    if achievable < d:
+        table = ", ".join(f"{k}: {sys_rel[k]:.1e}" for k in range(2, d + 1))
+        why = (
+            f"the degree-{d} Taylor expansion of '{robot.name}' is not accurate to "
+            f"`max_relative_error` = {tol:g} on its design region (±{rho:g} about the "
+            f"expansion point): the estimated errors by degree, relative to the size of the "
+            f"dynamics there, are {table}; the highest degree within tolerance is {achievable}"
+        )
+        if on_inaccurate == "raise":
+            raise DegreeError(
+                f"{why}. Ask for `degree` <= {achievable} (try `fp.robot_taylor(..., "
+                "on_inaccurate='cap')`)"
+            )
+        warnings.warn(f"{why}; returning degree {achievable}", TaylorAccuracyWarning,
+                      stacklevel=2)
+    d_req, d = d, achievable
+    parts = parts[: d + 1]
 
     def poly(sl: slice, shape: tuple[int, ...], deg: int) -> Polynomial:
         cs = tuple(
@@ -378,7 +618,8 @@ def robot_taylor(
     Mi = poly(slice(n, n + n * n), (n, n), max(d - 1, 0))
     Gam = poly(slice(n + n * n, None), (n, n, n), max(d - 1, 0))
     # exact constant terms from Pinocchio
-    F0 = _with_constant(F0, np.asarray(pin.aba(model, data, q0, v0, tau_c)))
+    F0 = _with_constant(F0, np.asarray(pin.aba(robot.model, robot.model.createData(), q0, v0,
+                                               tau_c)))
     Mi = _with_constant(Mi, robot.minverse(q0))
 
     sel = np.zeros((n, nx))
@@ -410,12 +651,6 @@ def robot_taylor(
     cs[0] = np.zeros_like(cs[0])
     cs[1] = np.asarray(lin.A).T.copy()
     f = Polynomial(nx, (nx,), tuple(cs))
-    sys_rel = _system_errors(
-        f, f_err, m_err, Mi, n, float(np.max(np.maximum(K, Dl))), float(np.max(np.abs(v0)))
-    )
-    ok = [k for k in range(1, d + 1) if all(sys_rel[j] <= max_relative_error
-                                            for j in range(1, k + 1))]
-    achievable = ok[-1]
     G_u = Polynomial.constant(nx, robot.input_matrix()).truncate(d - 1)
     zero_nn = Polynomial.zeros(nx, (n, n), d - 1)
     Jinv = Polynomial.constant(nx, np.diag(1.0 / J)).truncate(d - 1)
@@ -428,85 +663,28 @@ def robot_taylor(
         [f"q{i + 1}" for i in range(n)] + [f"dq{i + 1}" for i in range(n)]
         + [f"th{i + 1}" for i in range(n)] + [f"dth{i + 1}" for i in range(n)]
     )
-    meta = {
+    label = ("Taylor-mode differentiation of RNEA on lattice directions" if method == "jets"
+             else f"lattice-directional Chebyshev Taylor (rho={rho}, samples={n_samples})")
+    meta: dict[str, Any] = {
         "source": "robot",
         "robot": robot.name,
         "model_hash": robot.model_hash(),
         "x0": x0.tolist(),
         "u0": u0.tolist(),
         "degree": d,
-        "method": f"lattice-directional Chebyshev Taylor (rho={rho}, samples={n_samples})",
+        "method": label,
         "sampling_seconds": t_samples,
         "seconds": time.perf_counter() - t_start,
-        "relative_error": {k: float(sys_rel[k]) for k in range(1, d + 1)},
+        "relative_error": {k: float(sys_rel[k]) for k in range(1, d_req + 1)},
         "achievable_degree": achievable,
     }
-    if achievable < d:
-        bad = min(k for k in range(1, d + 1) if sys_rel[k] > max_relative_error)
-        table = ", ".join(f"{k}: {sys_rel[k]:.1e}" for k in range(2, d + 1))
-        why = (
-            f"the degree-{d} Taylor expansion of '{robot.name}' is not accurate to "
-            f"max_relative_error = {max_relative_error:g}: the degree-{bad} terms have an "
-            f"estimated relative error of {sys_rel[bad]:.2g} (estimates by degree: {table}; "
-            f"round-off of the {n_samples} Chebyshev samples on ±{rho} rad grows like "
-            f"rho^-m); the highest degree within tolerance is {achievable}"
-        )
-        if on_inaccurate == "raise":
-            raise DegreeError(
-                f"{why}. Ask for degree <= {achievable}, or pass on_inaccurate='cap' to get "
-                "that degree with a warning"
-            )
-        warnings.warn(f"{why}; returning degree {achievable}", TaylorAccuracyWarning,
-                      stacklevel=2)
-        meta["degree"] = achievable
-        meta["requested_degree"] = d
-        return PolynomialSystem(
-            f.truncate(achievable), G_u.truncate(achievable - 1),
-            G_w.truncate(achievable - 1), names, meta,
-        )
+    if d < d_req:
+        meta["requested_degree"] = d_req
     return PolynomialSystem(f, G_u, G_w, names, meta)
 
 
 class TaylorAccuracyWarning(UserWarning):
     """A Taylor degree was capped because its estimated error exceeded the tolerance."""
-
-
-def _system_errors(
-    f: Polynomial, f_err: list[FloatArray], m_err: list[FloatArray], Mi: Polynomial,
-    n: int, gain_tau: float, v0_max: float,
-) -> dict[int, float]:
-    r"""Relative error estimate per *system* degree k.
-
-    The link-acceleration row of degree k errs by
-    :math:`e^{F_0}_k + n\,\max(K, D_l)\,e^{M^{-1}}_{k-1} + 2n^2|v_0|\,e^{\hat\Gamma}_{k-1}
-    + n^2 e^{\hat\Gamma}_{k-2}` (how the three fitted functions enter it), judged against
-    the assembled row's coefficients (:func:`relative_errors`); the M⁻¹ block of G_w of
-    degree k − 1 against M⁻¹'s own coefficients.  Degree 1 is the analytic Jacobian.
-    """
-    d = f.degree
-    nn = n * n
-
-    def err(errs: list[FloatArray], k: int, sl: slice) -> float:
-        if k < 0 or k >= len(errs) or errs[k].size <= 1:
-            return 0.0
-        return float(np.max(errs[k][sl], initial=0.0))
-
-    e_row = [0.0, 0.0] + [
-        err(f_err, k, slice(0, n)) + n * gain_tau * err(m_err, k - 1, slice(0, nn))
-        + 2 * nn * v0_max * err(m_err, k - 1, slice(nn, None))
-        + nn * err(m_err, k - 2, slice(nn, None))
-        for k in range(2, d + 1)
-    ]
-    s_row = [float(np.max(np.abs(f.homogeneous(k)[:, n : 2 * n]), initial=0.0))
-             for k in range(d + 1)]
-    rel_row = relative_errors(s_row, e_row[: d + 1])
-    s_mi = [float(np.max(np.abs(Mi.homogeneous(k)), initial=0.0)) for k in range(Mi.degree + 1)]
-    e_mi = [err(m_err, k, slice(0, nn)) for k in range(Mi.degree + 1)]
-    rel_mi = relative_errors(s_mi, e_mi)
-    out = {1: 0.0}
-    for k in range(2, d + 1):
-        out[k] = max(rel_row[k], rel_mi[k - 1] if k - 1 < len(rel_mi) else 0.0)
-    return out
 
 
 def _with_constant(p: Polynomial, value: FloatArray) -> Polynomial:
