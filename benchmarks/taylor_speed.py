@@ -1,8 +1,9 @@
-"""Speed of the robot Taylor expansions (issue targets: degree 3 of a 7-joint arm and degree
-5 of the 2-DOF arm, each within 2 s on this 2-core machine).
+"""Speed of the robot Taylor expansions: Taylor-mode differentiation against the Chebyshev fit.
 
-Prints robot, joints, degree, the number of Pinocchio sample points, the expansion time
-(best of 3) and the target.  Run:  python benchmarks/taylor_speed.py
+Targets: degree 3 of a 7-joint arm and degree 5 of the 2-DOF arm, each within 2 s, and the
+default method (``jets``, exact) no slower than the fit (``chebyshev``) at degree 3 on 7
+joints.  Prints robot, joints, degree, the expansion time of each method (best of 3), their
+ratio and the targets.  Run:  python benchmarks/taylor_speed.py
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 import fjr_pin as fp
+from fjr_pin.robot.taylor import robot_taylor
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -48,18 +50,21 @@ def main() -> int:
         x0 = np.concatenate([0.3 * rng.standard_normal(n), 0.5 * rng.standard_normal(n),
                              0.3 * rng.standard_normal(n), 0.5 * rng.standard_normal(n)])
         u0 = rng.standard_normal(n)
-        sec = best_of(lambda r=robot, x=x0, u=u0, d=degree: r.taylor(x, u, d))
-        n_dirs = fp.polynomials.n_monomials(n, degree)
-        target = 2.0 if (n == 7 and degree == 3) or (n == 2 and degree == 5) else None
+        robot.taylor(x0, u0, degree)  # the direction tables, built once per (n, degree)
+        sec = best_of(lambda r=robot, x=x0, u=u0, d=degree: robot_taylor(r, x, u, d))
+        fit = best_of(lambda r=robot, x=x0, u=u0, d=degree:
+                      robot_taylor(r, x, u, d, method="chebyshev"))
+        target = (n == 7 and degree == 3) or (n == 2 and degree == 5)
+        met = sec <= 2.0 and (sec <= fit or not (n == 7 and degree == 3))
         rows.append({
-            "robot": name, "joints": n, "degree": degree,
-            "samples": n_dirs * 14, "seconds": sec,
-            "target": "≤ 2 s" if target else "(info)",
-            "met": ("yes" if sec <= 2.0 else "NO") if target else "",
+            "robot": name, "joints": n, "degree": degree, "jets": sec, "fit": fit,
+            "ratio": f"{sec / fit:.2f}",
+            "target": ("≤ 2 s, ≤ fit" if n == 7 else "≤ 2 s") if target else "(info)",
+            "met": ("yes" if met else "NO") if target else "",
         })
     print(table(rows, [("robot", "robot"), ("joints", "joints"), ("degree", "degree"),
-                       ("samples", "sample points"), ("seconds", "time [s]"),
-                       ("target", "target"), ("met", "met")]))
+                       ("jets", "jets [s]"), ("fit", "Chebyshev fit [s]"),
+                       ("ratio", "jets / fit"), ("target", "target"), ("met", "met")]))
     return 0
 
 

@@ -515,10 +515,11 @@ def test_degree_residual_equals_the_dense_operator_residual():
     assert err == pytest.approx(np.max(np.abs(L @ (v + dv) + h)), rel=1e-9)
 
 
-def test_a_large_imaginary_part_is_judged_by_the_residual(monkeypatch):
-    """When the change of variables reports a large imaginary part, solve_hji checks the
-    real part against its equation: an accurate real part is kept (the same V as without
-    the report), a wrong one is refused with a SolverError that says so."""
+def test_a_degree_is_judged_by_its_own_residual(monkeypatch):
+    """A degree is accepted by the residual of its own equation, whatever the imaginary
+    part the change of variables reports: an exact real part is kept as it is (the same V);
+    a Schur solve with a relative error of 1e-6 is repaired by iterative refinement; one
+    that does not converge falls back to the dense solve; with neither, SolverError."""
     import fjr_pin.hinf.hji as H
     from fjr_pin.exceptions import SolverError
 
@@ -536,8 +537,21 @@ def test_a_large_imaginary_part_is_judged_by_the_residual(monkeypatch):
     kept = solve_hji(problem, degree=3)
     for k in (3, 4):
         np.testing.assert_array_equal(kept.V.coeffs[k], clean.V.coeffs[k])
+    assert kept.metadata["hji_solves"] == {3: "schur", 4: "schur"}
     monkeypatch.setattr(SchurCoordinates, "from_schur", noisy(1e-6))
-    with pytest.raises(SolverError, match="lost accuracy.*relative residual"):
+    refined = solve_hji(problem, degree=3)
+    assert set(refined.metadata["hji_solves"].values()) == {"refined"}
+    assert max(refined.metadata["hji_residuals"].values()) <= H.SOLVE_TOLERANCE
+    for k in (3, 4):
+        np.testing.assert_allclose(refined.V.coeffs[k], clean.V.coeffs[k], rtol=1e-8,
+                                   atol=1e-10 * np.abs(clean.V.coeffs[k]).max())
+    monkeypatch.setattr(SchurCoordinates, "from_schur", noisy(1.5))
+    dense = solve_hji(problem, degree=3)
+    assert set(dense.metadata["hji_solves"].values()) == {"dense"}
+    assert max(dense.metadata["hji_residuals"].values()) <= H.SOLVE_TOLERANCE
+    monkeypatch.setattr(H, "DENSE_UNKNOWNS", 0)
+    with pytest.raises(SolverError, match=r"degree 3: the HJI equation of this degree is "
+                       r"solved only to a relative residual of .* > 1e-09"):
         solve_hji(problem, degree=3)
 
 

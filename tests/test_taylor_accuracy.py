@@ -170,3 +170,16 @@ def test_no_catalogue_robot_is_refused_at_the_poses_people_use(name):
                 worst = max(worst, total)
                 assert total <= MAX_RELATIVE_ERROR, f"{name} k/J={kj:g} d={d}: {est}"
     print(f"\n{name}: largest summed estimate {worst:.1e}")
+
+
+def test_the_panda_of_the_command_line_defaults_is_not_refused():
+    """The Panda with k = 500, J = 0.5 at its zero pose, degree 3 (the expansion behind
+    `fjr-pin simulate panda --stiffness 500 --motor-inertia 0.5`), is accepted: its
+    degree-2 part is nearly zero by symmetry, which the fit's per-degree rule refused."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        panda = fp.FlexibleJointRobot.from_example_robot_data("panda", stiffness=500.0,
+                                                              motor_inertia=0.5)
+    x0, u0 = panda.equilibrium(np.zeros(7))
+    sys_ = panda.taylor(x0, u0, 3)
+    assert sys_.degree == 3 and max(sys_.metadata["relative_error"].values()) < 1e-10

@@ -57,7 +57,7 @@ from fjr_pin.control.auto_penalty import (
 )
 from fjr_pin.control.base import Controller, ErrorIntegral, HoldRule, SampledLaw
 from fjr_pin.control.hinf_group import hinf_group_law
-from fjr_pin.control.sampled import check_designs
+from fjr_pin.control.sampled import check_designs, check_sampled_design
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.hinf.hji import HinfDesign, HinfProblem, estimate_memory, solve_hji
 from fjr_pin.hinf.riccati import game_riccati, gamma_star
@@ -461,9 +461,9 @@ class HinfTrackingController(ErrorIntegral):
             "input_weight": None if iw is None else np.asarray(iw).tolist(),
             "integral_action": self.integral_action,
         }
+        self.control_period = control_period
         self.designs = self._design_all(gamma, gamma_factor, progress)
         self.gamma = self.designs[0].gamma
-        self.control_period = control_period
         self.sampled_checks = check_designs(self.designs, control_period,
                                             what=f"the {self.name} design")
         self._aw_gain = self._antiwindup_gain()
@@ -525,7 +525,7 @@ class HinfTrackingController(ErrorIntegral):
         else:
             g = as_real(gamma, "gamma", allow_inf=True)
             self.gamma_star = float("nan")
-        out = []
+        out: list[HinfDesign] = []
         label = f"designing {self.name}"
         for (x0, u0), p in _progress(
             list(zip(self.operating_points, problems, strict=True)), label=label,
@@ -536,11 +536,28 @@ class HinfTrackingController(ErrorIntegral):
             if hit is None:
                 problem = HinfProblem(p.sys, g, *self._penalty)
                 problem._gamma_star = p._gamma_star  # known already (gamma="auto")
+                self._check_linear_sampling(problem, len(out), len(problems))
                 design = solve_hji(problem, degree=self.degree, progress=False)
                 _DESIGNS[key] = (design, g)
                 hit = _DESIGNS[key]
             out.append(hit[0])
         return out
+
+    def _check_linear_sampling(self, problem: HinfProblem, index: int, count: int) -> None:
+        """Refuse, before the higher degrees are solved, a design its period cannot sample.
+
+        The linear part of u*(x) is the Riccati gain −R⁻¹B_uᵀP (the same for every degree),
+        so :func:`~fjr_pin.control.sampled.check_sampled_design` can judge it from the
+        degree-2 solve alone; :func:`~fjr_pin.control.sampled.check_designs` repeats it on
+        the finished designs (and warns on small margins).
+        """
+        period = getattr(self, "control_period", None)
+        if period is None or self.degree < 2:
+            return
+        ric = problem.riccati()
+        K = np.asarray(-np.linalg.solve(problem.R, problem.B_u.T @ ric.P), dtype=float)
+        what = f"the {self.name} design" + (f" (design point {index})" if count > 1 else "")
+        check_sampled_design(problem.A, problem.B_u, K, float(period), what=what, warn=False)
 
     def _antiwindup_gain(self) -> FloatArray | None:
         """L = −F_ξ⁻¹/T_t of the back-calculation (None without integral action or limits)."""

@@ -81,6 +81,13 @@ def saddle_point(
     return u_coeffs, w_coeffs
 
 
+def degree_operator(n: int, k: int, v_k: NDArray[Any], A_cl: FloatArray) -> NDArray[Any]:
+    r"""Coefficients ``(N_k,)`` of :math:`\nabla V_k(x)\,A_{cl}x` (the degree-k HJI operator)."""
+    gv = grad_parts({k: v_k}, n)[k]
+    out: NDArray[Any] = hom_product(n, k - 1, gv.reshape(-1, 1, n), 1, A_cl.T[:, :, None])[:, 0, 0]
+    return out
+
+
 def degree_residual(n: int, k: int, v_k: NDArray[Any], h_k: NDArray[Any],
                     A_cl: FloatArray) -> tuple[float, float]:
     r"""Residual of the degree-k HJI equation :math:`\nabla V_k A_{cl}x + H_k = 0`.
@@ -92,8 +99,7 @@ def degree_residual(n: int, k: int, v_k: NDArray[Any], h_k: NDArray[Any],
     Costs one product of the (k−1)-degree gradient with the linear field, about
     :math:`N_k\,n\,k` multiply-adds.
     """
-    gv = grad_parts({k: v_k}, n)[k]
-    lin = hom_product(n, k - 1, gv.reshape(-1, 1, n), 1, A_cl.T[:, :, None])[:, 0, 0]
+    lin = degree_operator(n, k, v_k, A_cl)
     return (float(np.max(np.abs(lin + h_k), initial=0.0)),
             max(float(np.max(np.abs(h_k), initial=0.0)), float(np.max(np.abs(lin), initial=0.0))))
 

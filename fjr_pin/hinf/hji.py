@@ -57,6 +57,7 @@ from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
+import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._memory import check_memory, check_time
@@ -71,7 +72,6 @@ from fjr_pin.hinf.designio import FORMAT_VERSION, read_design, register_design_c
 from fjr_pin.hinf.fastpoly import FastEvaluator, evaluate_rows
 from fjr_pin.hinf.hamiltonian import (
     coefficient_residuals,
-    degree_residual,
     hamiltonian_part,
     inverse_sqrt,
     saddle_point,
@@ -84,8 +84,8 @@ from fjr_pin.hinf.systems import PolynomialSystem
 
 FloatArray = NDArray[np.float64]
 
-#: the imaginary part (relative to the largest coefficient) above which a degree's real
-#: solution is checked against its equation (:func:`~fjr_pin.hinf.hamiltonian.degree_residual`)
+#: kept for compatibility: a degree is no longer judged by its imaginary part but by its own
+#: residual (:func:`_solve_degree`)
 IMAG_CHECK = 1e-6
 #: largest relative residual of a degree's equation that :func:`solve_hji` accepts: below
 #: :data:`~fjr_pin.hinf.designio.HJI_TOLERANCE` (1e-7), so every solved design can be loaded
@@ -575,6 +575,7 @@ def solve_hji(
     v2 = np.where(i == j, 0.5 * P[i, j], P[i, j])
     V: dict[int, NDArray[Any]] = {2: v2}
     eig_min: dict[int, float] = {}
+    accuracy: dict[int, tuple[float, str]] = {}
     ig2 = 0.0 if math.isinf(problem.gamma) else problem.gamma**-2
     Rinv_half = inverse_sqrt(problem.R)
     if show:
@@ -597,20 +598,19 @@ def solve_hji(
                     RuntimeWarning,
                     stacklevel=2,
                 )
-            v_z = solve_triangular_operator(n, k, schur.T, schur.to_schur(k, rhs))
-            vx, imag = schur.from_schur(k, v_z)
-            if imag > IMAG_CHECK:  # rounding showed: is the real part still a solution?
-                err, size = degree_residual(n, k, vx, -rhs, ric.A_cl)
-                if not err <= SOLVE_TOLERANCE * size:
-                    raise SolverError(
-                        f"degree {k}: the Schur transformation lost accuracy (relative "
-                        f"residual {err / max(size, 1e-300):.3g} > {SOLVE_TOLERANCE:g}; "
-                        f"imaginary part {imag:.3g}); an eigenvalue sum of A_cl near zero "
-                        f"(smallest {D_min:.3g}) or nearly equal eigenvalues make it ill "
-                        "conditioned: choose a larger γ or another state_weight",
-                        degree=k,
-                        problem=problem,
-                    )
+            vx, rel, how = _solve_degree(n, k, schur, rhs, ric.A_cl)
+            accuracy[k] = (rel, how)
+            if not rel <= SOLVE_TOLERANCE:
+                raise SolverError(
+                    f"degree {k}: the HJI equation of this degree is solved only to a "
+                    f"relative residual of {rel:.3g} > {SOLVE_TOLERANCE:g} (Schur solve, "
+                    f"iterative refinement{' and the dense solve' if how == 'dense' else ''}"
+                    f"); an eigenvalue sum of A_cl near zero (smallest {D_min:.3g}) or "
+                    "nearly equal eigenvalues make it ill conditioned: choose a larger γ or "
+                    "another state_weight",
+                    degree=k,
+                    problem=problem,
+                )
             if not np.all(np.isfinite(vx)):
                 raise SolverError(f"degree {k}: non-finite coefficients", degree=k, problem=problem)
             V[k] = vx
@@ -650,5 +650,74 @@ def solve_hji(
         eigenvalue_sum_min=eig_min,
         game_eigenvalues=np.linalg.eigvals(ric.A_cl).astype(np.complex128),
         total_time=time.perf_counter() - t0,
-        metadata=dict(sys_.metadata),
+        metadata={**sys_.metadata,
+                  "hji_residuals": {k: r for k, (r, _) in accuracy.items()},
+                  "hji_solves": {k: h for k, (_, h) in accuracy.items()}},
     )
+
+
+#: Iterative-refinement steps of a degree's Schur solve before the dense fallback.
+REFINE_STEPS = 3
+#: Largest number of unknowns of a degree solved densely when the Schur solve stalls.
+DENSE_UNKNOWNS = 3000
+
+
+def _solve_degree(n: int, k: int, schur: SchurCoordinates, rhs: FloatArray,
+                  A_cl: FloatArray) -> tuple[FloatArray, float, str]:
+    r"""Solve :math:`\nabla V_k A_{cl}x = \text{rhs}` and judge it by its own residual.
+
+    The Schur-coordinates solve (:func:`solve_triangular_operator`) is followed by
+    iterative refinement: the residual :math:`r = \nabla V_k A_{cl}x - \text{rhs}` is
+    computed in the original (real) coordinates and the correction solves the same
+    equation with :math:`-r`, up to :data:`REFINE_STEPS` times while the relative residual
+    is above :data:`SOLVE_TOLERANCE` (where the change of variables loses accuracy, e.g. on
+    stiff drives with widely spread eigenvalues).  If it still is, a degree with at most
+    :data:`DENSE_UNKNOWNS` unknowns is solved densely (the operator assembled column by
+    column, LU, then refined).  Returns the real coefficients, the relative residual
+    ``max|r| / max(max|rhs|, max|∇V_k A_cl x|)`` and the method (``"schur"``,
+    ``"refined"`` or ``"dense"``).  A degree is accepted by this residual only.
+    """
+    from fjr_pin.hinf.hamiltonian import degree_operator
+
+    def schur_solve(b: FloatArray) -> FloatArray:
+        v_z = solve_triangular_operator(n, k, schur.T, schur.to_schur(k, b))
+        return schur.from_schur(k, v_z)[0]
+
+    def residual(v: FloatArray) -> tuple[FloatArray, float]:
+        lin = degree_operator(n, k, v, A_cl)
+        r = lin - rhs
+        size = max(float(np.max(np.abs(rhs), initial=0.0)),
+                   float(np.max(np.abs(lin), initial=0.0)), 1e-300)
+        bad = not np.all(np.isfinite(r))
+        return r, math.inf if bad else float(np.max(np.abs(r), initial=0.0)) / size
+
+    v = schur_solve(rhs)
+    r, rel = residual(v)
+    how = "schur"
+    for _ in range(REFINE_STEPS):
+        if rel <= SOLVE_TOLERANCE or not math.isfinite(rel):
+            break
+        v2 = v - schur_solve(r)
+        r2, rel2 = residual(v2)
+        if not rel2 < rel:
+            break
+        v, r, rel, how = v2, r2, rel2, "refined"
+    N = rhs.size
+    if not rel <= SOLVE_TOLERANCE and N <= DENSE_UNKNOWNS:
+        L = np.empty((N, N))
+        e = np.zeros(N)
+        for j in range(N):
+            e[j] = 1.0
+            L[:, j] = degree_operator(n, k, e, A_cl)
+            e[j] = 0.0
+        lu = sla.lu_factor(L)
+        vd = sla.lu_solve(lu, rhs)
+        rd, reld = residual(vd)
+        for _ in range(REFINE_STEPS):
+            if reld <= SOLVE_TOLERANCE:
+                break
+            vd = vd - sla.lu_solve(lu, rd)
+            rd, reld = residual(vd)
+        if reld < rel:
+            v, rel, how = vd, reld, "dense"
+    return np.asarray(v, dtype=float), rel, how
