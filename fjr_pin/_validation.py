@@ -214,6 +214,7 @@ def per_joint(
     positive: bool = True,
     unit: str = "",
     allow_inf: bool = False,
+    bounds: tuple[float, float] | None = None,
 ) -> FloatArray:
     """Broadcast a scalar or per-joint array to shape ``(n,)`` and check its sign.
 
@@ -233,6 +234,9 @@ def per_joint(
         Physical unit for messages, e.g. ``"N·m/rad"``.
     allow_inf : bool
         Accept ``+inf`` entries (e.g. "no torque limit on this joint").
+    bounds : (low, high), optional
+        The range of finite entries the model resolves in floating point (e.g.
+        :data:`STIFFNESS_RANGE`); a finite entry outside it is refused naming the range.
     """
     arr = as_real_array(value, name)
     if arr.ndim == 0:
@@ -257,7 +261,23 @@ def per_joint(
             raise ParameterError(
                 f"`{name}` must be >= 0 for every joint; joint '{names[i]}' has {v}{u}."
             )
+        if bounds is not None and np.isfinite(v) and not bounds[0] <= v <= bounds[1]:
+            raise ParameterError(
+                f"`{name}` of joint '{names[i]}' is {v:g}{u}, outside [{bounds[0]:g}, "
+                f"{bounds[1]:g}]{u}: a value this small or large overflows or vanishes in the "
+                f"floating-point model (singular matrices, lost modes); use a physical value "
+                f"within that range"
+                + (" (or inf for no limit)" if allow_inf else "")
+            )
     return arr
+
+
+#: Ranges of per-joint parameters the flexible-joint model resolves in floating point:
+#: spring stiffness K [N·m/rad] (harmonic drives are 1e3–1e6), reflected motor inertia J
+#: [kg·m²], actuator torque limit [N·m] (inf: no limit).
+STIFFNESS_RANGE = (1e-6, 1e12)
+MOTOR_INERTIA_RANGE = (1e-12, 1e6)
+TORQUE_LIMIT_RANGE = (1e-9, 1e12)
 
 
 def weight_matrix(value: ArrayLike, name: str, size: int, *, definite: bool = False

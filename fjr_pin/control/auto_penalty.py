@@ -81,7 +81,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fjr_pin._validation import per_joint
+from fjr_pin._validation import TORQUE_LIMIT_RANGE, per_joint
 from fjr_pin.control.sampled import discretize_zoh
 from fjr_pin.exceptions import GammaError, ParameterError, SolverError, StabilizabilityError
 
@@ -224,7 +224,8 @@ def auto_penalty(
     peak = per_joint(feedforward_peak, "feedforward_peak", n, joint_names=names,
                      positive=False, unit="N·m")
     lim = effort_limits(robot) if torque_limit is None else per_joint(
-        torque_limit, "torque_limit", n, joint_names=names, unit="N·m", allow_inf=True)
+        torque_limit, "torque_limit", n, joint_names=names, unit="N·m", allow_inf=True,
+        bounds=TORQUE_LIMIT_RANGE)
     e = per_joint(tracking_tolerance, "tracking_tolerance", n, joint_names=names, unit="rad")
     m = np.diag(robot.mass_matrix(qb)) + robot.motor_inertia
     finite = np.isfinite(lim)

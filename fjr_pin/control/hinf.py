@@ -45,7 +45,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._memory import check_memory
 from fjr_pin._progress import progress as _progress
-from fjr_pin._validation import FloatArray, as_degree, as_real, as_vector, per_joint
+from fjr_pin._validation import (
+    TORQUE_LIMIT_RANGE,
+    FloatArray,
+    as_degree,
+    as_real,
+    as_vector,
+    per_joint,
+)
 from fjr_pin.control.auto_penalty import (
     DESIGN_ERROR,
     INTEGRAL_RATIO,
@@ -400,7 +407,7 @@ class HinfTrackingController(ErrorIntegral):
         self.antiwindup_time = float(antiwindup_time)
         self.torque_limit: FloatArray = effort_limits(robot) if torque_limit is None else \
             per_joint(torque_limit, "torque_limit", n, joint_names=robot.joint_names,
-                      unit="N·m", allow_inf=True)
+                      unit="N·m", allow_inf=True, bounds=TORQUE_LIMIT_RANGE)
         explicit = state_weight is not None or output is not None or input_weight is not None
         self.penalty: str = "explicit" if explicit else penalty
         self.name = ("linear H∞" if degree == 1 else f"nonlinear H∞ (d={degree})") + (

@@ -82,7 +82,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from fjr_pin._validation import FloatArray, as_vector, per_joint
+from fjr_pin._validation import TORQUE_LIMIT_RANGE, FloatArray, as_vector, per_joint
 from fjr_pin.control.base import TrackingController
 from fjr_pin.control.hinf import reference_horizon, reference_mean_position
 from fjr_pin.exceptions import DimensionError, ParameterError, SolverError
@@ -548,7 +548,8 @@ class ObserverBased(TrackingController):
         self._x0 = None if initial_estimate is None else as_vector(
             initial_estimate, "initial_estimate", 4 * n)
         self._limit = None if torque_limit is None else per_joint(
-            torque_limit, "torque_limit", n, unit="N·m", allow_inf=True)
+            torque_limit, "torque_limit", n, unit="N·m", allow_inf=True,
+            bounds=TORQUE_LIMIT_RANGE)
         self._period: float | None = None
         self._t_prev: float | None = None
         self._u_prev = np.zeros(n)

@@ -18,7 +18,15 @@ from typing import Any, TypedDict
 
 from numpy.typing import ArrayLike
 
-from fjr_pin._validation import FloatArray, as_vector, did_you_mean, per_joint, readonly
+from fjr_pin._validation import (
+    MOTOR_INERTIA_RANGE,
+    STIFFNESS_RANGE,
+    FloatArray,
+    as_vector,
+    did_you_mean,
+    per_joint,
+    readonly,
+)
 from fjr_pin.exceptions import ArgumentError, ConfigError
 
 __all__ = [
@@ -92,15 +100,18 @@ class RobotParameters:
         names = list(joint_names)
         n = len(names)
 
-        def joint(value: ArrayLike, key: str, unit: str, positive: bool = True) -> FloatArray:
+        def joint(value: ArrayLike, key: str, unit: str, positive: bool = True,
+                  bounds: tuple[float, float] | None = None) -> FloatArray:
             return readonly(
-                per_joint(value, key, n, joint_names=names, positive=positive, unit=unit)
+                per_joint(value, key, n, joint_names=names, positive=positive, unit=unit,
+                          bounds=bounds)
             )
 
         g = as_vector(DEFAULT_GRAVITY if gravity is None else gravity, "gravity", 3)
         return cls(
-            stiffness=joint(stiffness, "stiffness", "N·m/rad"),
-            motor_inertia=joint(motor_inertia, "motor_inertia", "kg·m²"),
+            stiffness=joint(stiffness, "stiffness", "N·m/rad", bounds=STIFFNESS_RANGE),
+            motor_inertia=joint(motor_inertia, "motor_inertia", "kg·m²",
+                                bounds=MOTOR_INERTIA_RANGE),
             motor_damping=joint(motor_damping, "motor_damping", "N·m·s/rad", positive=False),
             link_damping=joint(link_damping, "link_damping", "N·m·s/rad", positive=False),
             gravity=readonly(g),

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_pin._validation import FloatArray, as_real_array, as_vector, per_joint
+from fjr_pin._validation import TORQUE_LIMIT_RANGE, FloatArray, as_real_array, as_vector, per_joint
 from fjr_pin._validation import positive_number as _positive
 from fjr_pin.control.base import Controller, TrackingController
 from fjr_pin.exceptions import DimensionError, ParameterError
@@ -77,7 +77,8 @@ def _torque_limit(value: ArrayLike | None, n: int) -> FloatArray | None:
     """``|u_j| ≤ limit_j`` [N·m]: a positive scalar or one value per joint (inf = none)."""
     if value is None:
         return None
-    return per_joint(value, "torque_limit", n, unit="N·m", allow_inf=True)
+    return per_joint(value, "torque_limit", n, unit="N·m", allow_inf=True,
+                     bounds=TORQUE_LIMIT_RANGE)
 
 
 def _tolerance(value: ArrayLike, name: str, nx: int, *, positive: bool) -> FloatArray | float:
