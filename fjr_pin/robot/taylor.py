@@ -22,52 +22,45 @@ the dependence on ``q`` needs approximation, through the functions
   :math:`v = e_a`: :math:`\partial_v\mathrm{ABA}(q, e_a, 0) = 2\hat\Gamma(q)[e_a,\cdot]`
   (analytic, since the velocity term is quadratic).
 
-Method for the q-dependence: univariate Taylor series on lattice directions
------------------------------------------------------------------------------
-Pinocchio's Python API has first derivatives only.  For a function ``F`` of ``q`` and a
-direction ξ, :math:`\varphi(t) = F(q_0 + t\xi)` is analytic, and its ``m``-th Taylor
-coefficient is the degree-``m`` homogeneous part :math:`p_m(\xi)`.  We
+Method for the q-dependence: Taylor-mode differentiation on lattice directions
+------------------------------------------------------------------------------
+For a function ``F`` of ``q`` and a direction ξ, :math:`\varphi(t) = F(q_0 + t\xi)` is
+analytic, and its ``m``-th Taylor coefficient is the degree-``m`` homogeneous part
+:math:`p_m(\xi)`.  We
 
-1. sample φ at ``S`` Chebyshev points on ``[−ρ, ρ]`` and read off its Taylor coefficients
-   from the Chebyshev interpolant (spectrally accurate: the error falls like
-   :math:`(\rho/R)^S` with ``R`` the distance to the nearest complex singularity of the
-   dynamics, and roundoff is amplified by about :math:`\rho^{-m}`);
-2. do this for the ``C(n+d−1, d)`` lattice directions ``ξ = i/d``, ``i ∈ ℕⁿ``, ``|i| = d``
+1. compute :math:`\varphi_0..\varphi_d` exactly (to round-off) by running the recursive
+   Newton–Euler algorithm on truncated power series in ``t``
+   (:mod:`fjr_pin.robot.jets`: Cauchy products, sin and cos by recurrence, the series
+   inverse of ``M``), for all directions at once;
+2. do this for the ``C(n+d−1, d)`` lattice directions ``i/‖i‖``, ``i ∈ ℕⁿ``, ``|i| = d``
    (Griewank–Utke–Walther 2000), on which homogeneous interpolation of every degree
-   ``m ≤ d`` is unisolvent, and solve for the monomial coefficients of each ``p_m``.
+   ``m ≤ d`` is unisolvent, and solve for the monomial coefficients of each ``p_m``
+   (:func:`_lattice`; an oversampled random set where the lattice is ill conditioned).
 
-Defaults ``ρ = 0.15`` rad and ``S = 14``.  Measured on the 2-DOF arm against a closed-form
-sympy model at three non-equilibrium points (``tests/test_taylor.py``), worst relative
-error of the evaluated homogeneous parts:
-
-========  =========  =========  =========  =========  =========
-degree    1          2          3          4          5
-========  =========  =========  =========  =========  =========
-drift     4e-16      1.5e-11    1.2e-10    6e-8       2.7e-6
-M⁻¹(q)    2.5e-12    4.8e-11    4.2e-7     1.2e-5     —
-========  =========  =========  =========  =========  =========
-
-The error is set by roundoff amplified by the Chebyshev-to-monomial conversion
-(≈ ρ⁻ᵐ) and the lattice interpolation; other (ρ, S) pairs from 0.1/14 to 0.35/24 do not
-improve degree 5 beyond ~1e-6.  The degree-1 part of the drift is then replaced by the
-analytic Jacobian of :meth:`FlexibleJointRobot.linearize`.
+Measured against closed-form models of the 1-DOF and 2-DOF arms
+(``tests/test_taylor_jets.py``): every monomial coefficient through degree 10 within
+1.4e-13 relative.  The earlier method, a Chebyshev fit of sampled Pinocchio calls
+(:func:`directional_taylor_with_error`, round-off amplified like ρ⁻ᵐ: 2.7e-6 at degree 5),
+remains available as ``method="chebyshev"`` as an independent check.  The degree-1 part of
+the drift is the analytic Jacobian of :meth:`FlexibleJointRobot.linearize`.
 
 Error estimate and the accuracy policy
 --------------------------------------
-Each expansion estimates its own error per degree (:func:`directional_taylor_with_error`:
-Chebyshev tail plus round-off of the samples, propagated through the Chebyshev-to-Taylor
-map and the lattice solve; then assembled as the fitted functions enter q̈, where M⁻¹'s
-error is multiplied by K).  On the 1-DOF arm, against the exact sympy series, the estimate
-is 1.5–25× above the true error at every degree 2–12 (``tests/test_taylor_accuracy.py``).
-Estimates are in ``metadata["relative_error"]``; a degree above ``max_relative_error``
-(1e-3) is refused with :class:`~fjr_pin.exceptions.DegreeError` or, with
-``on_inaccurate="cap"``, capped with a :class:`TaylorAccuracyWarning`.  Measured achievable
-degree (estimate ≤ 1e-3, random equilibrium): 1-DOF 6 (degree 7: 1.3e-2), 2-DOF 6
-(degree 7: 4.6e-3), 7-joint chain ≥ 4 (degree 4: 2.8e-7; higher not measured).
+Each expansion bounds the round-off of its coefficients (:func:`jet_coefficients`) and
+judges it on the design region :math:`|\delta x_i| \le \rho` relative to the size of the
+dynamics there (:func:`region_errors`), not degree by degree: a degree that vanishes by
+symmetry (the degree-2 terms of an arm hanging at rest) is not judged against itself.
+Estimates are in ``metadata["relative_error"]``; when they sum above
+``max_relative_error`` (1e-3) the degree is refused with
+:class:`~fjr_pin.exceptions.DegreeError` or, with ``on_inaccurate="cap"``, capped with a
+:class:`TaylorAccuracyWarning`.  With exact coefficients this does not happen at the
+tolerances people use (every catalogue robot, degrees 1–6, k/J from 1e2 to 1e9, stays
+below 1e-10).
 
-Cost: ``C(n+d−1, d) · S`` ``pin.aba`` calls for :math:`F_0` and ``C(n+d−2, d−1) · S``
-sample points of ``n + 1`` calls each for :math:`M^{-1}` and :math:`\hat\Gamma` (needed
-only through degree ``d − 1``, since they multiply at least one deviation).
+Cost: one jet RNEA pass of ``1 + n`` entries over ``C(n+d−1, d)`` directions for
+:math:`F_0`, and of ``n + n(n+1)/2`` entries over ``C(n+d−2, d−1)`` directions (degree
+``d − 1``) for :math:`M^{-1}` and :math:`\hat\Gamma`; 0.06 s at degree 3 of 7 joints
+(``benchmarks/taylor_speed.py``).
 """
 
 from __future__ import annotations
@@ -289,7 +282,7 @@ def _lattice(n: int, d: int) -> tuple[FloatArray, tuple[FloatArray, ...], tuple[
     """
     bas = basis(n)
     lat = bas.exponents(d).astype(float)
-    xi = lat / np.linalg.norm(lat, axis=1)[:, None]
+    xi = lat / np.linalg.norm(lat, axis=1)[:, None] if d >= 1 else lat  # degree 0: q0 only
     mons = bas.monomials(xi, d)
     conds = [np.linalg.cond(mons[m]) for m in range(1, d + 1)]
     if max(conds, default=1.0) > LATTICE_CONDITION:
