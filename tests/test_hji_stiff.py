@@ -84,3 +84,26 @@ def test_unsampleable_stiff_ur5_is_refused_by_the_sampling_check_first(monkeypat
                           "0.001 s (zero-order hold)")
     assert "a shorter control_period" in msg
     assert info.value.period == 0.001
+
+
+@pytest.mark.slow
+def test_where_the_schur_solve_loses_accuracy_refinement_restores_it(monkeypatch):
+    """The same stiff UR5 with the sampling checks switched off: its degree-4 Schur solve
+    leaves a relative residual of about 2e-7 (the change of variables of a closed loop
+    whose eigenvalues span 1e-2..1e4 rad/s loses digits); iterative refinement brings both
+    degrees below the tolerance, and the finished design's own coefficient residuals agree."""
+    import fjr_pin.control.hinf as ctrl_mod
+
+    monkeypatch.setattr(ctrl_mod.HinfTrackingController, "_check_linear_sampling",
+                        lambda *args: None)
+    monkeypatch.setattr(ctrl_mod, "check_designs", lambda *args, **kwargs: [])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ur5 = FlexibleJointRobot.from_example_robot_data("ur5", stiffness=1e5,
+                                                         motor_inertia=1e-3)
+    ctrl = fp.HinfTrackingController(ur5, fp.Sinusoid(0.2, 1.0), degree=3, progress=False)
+    design = ctrl.designs[0]
+    assert design.metadata["hji_solves"][4] == "refined"
+    assert max(design.metadata["hji_residuals"].values()) <= SOLVE_TOLERANCE
+    res = design.coefficient_residuals()
+    assert max(res["V_3"], res["V_4"]) <= SOLVE_TOLERANCE
