@@ -674,7 +674,8 @@ def _solve_degree(n: int, k: int, schur: SchurCoordinates, rhs: FloatArray,
     is above :data:`SOLVE_TOLERANCE` (where the change of variables loses accuracy, e.g. on
     stiff drives with widely spread eigenvalues); the best iterate is kept.  If the residual
     is still above, a degree with at most :data:`DENSE_UNKNOWNS` unknowns is solved densely
-    (the operator assembled column by column, LU, then refined).  Returns the real coefficients, the relative residual
+    (the operator assembled column by column, LU, then refined).  Returns the real
+    coefficients, the relative residual
     ``max|r| / max(max|rhs|, max|∇V_k A_cl x|)`` and the method (``"schur"``,
     ``"refined"`` or ``"dense"``).  A degree is accepted by this residual only.
     """
