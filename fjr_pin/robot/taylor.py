@@ -55,7 +55,7 @@ Estimates are in ``metadata["relative_error"]``; when they sum above
 :class:`~fjr_pin.exceptions.DegreeError` or, with ``on_inaccurate="cap"``, capped with a
 :class:`TaylorAccuracyWarning`.  With exact coefficients this does not happen at the
 tolerances people use (every catalogue robot, degrees 1–6, k/J from 1e2 to 1e9, stays
-below 1e-10).
+below 1e-9; the largest, 3.7e-10, is the Panda's at degree 6).
 
 Cost: one jet RNEA pass of ``1 + n`` entries over ``C(n+d−1, d)`` directions for
 :math:`F_0`, and of ``n + n(n+1)/2`` entries over ``C(n+d−2, d−1)`` directions (degree
