@@ -183,3 +183,20 @@ def test_the_panda_of_the_command_line_defaults_is_not_refused():
     x0, u0 = panda.equilibrium(np.zeros(7))
     sys_ = panda.taylor(x0, u0, 3)
     assert sys_.degree == 3 and max(sys_.metadata["relative_error"].values()) < 1e-10
+
+
+@pytest.mark.slow
+def test_the_command_line_panda_simulation_runs(tmp_path, capsys):
+    """`fjr-pin simulate panda --stiffness 500 --motor-inertia 0.5 --reference sin:0.2:1`
+    (here 0.05 s of it) runs to completion and writes its result folder: the expansion is
+    no longer refused (about 8 s, half of it the design, a third the plots)."""
+    from fjr_pin.cli import main
+
+    out = tmp_path / "panda"
+    rc = main(["simulate", "panda", "--stiffness", "500", "--motor-inertia", "0.5",
+               "--reference", "sin:0.2:1", "--t-final", "0.05", "--quiet", "--no-animation",
+               "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert "error" not in err
+    assert (out / "COMPLETE.json").is_file() and (out / "result.npz").is_file()
