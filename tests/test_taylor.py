@@ -26,8 +26,8 @@ G = sp.Rational(98, 10)
 K2, J2 = 100, sp.Rational(1, 10)  # yang_fu_2dof
 K1, J1 = 100, 1  # spong_1dof
 
-# Relative-error bounds per homogeneous degree m (from the issue).
-BOUNDS = {1: 1e-8, 2: 1e-8, 3: 1e-6, 4: 1e-4, 5: 1e-4}
+# Relative-error bound per homogeneous degree m: the coefficients are exact, so round-off.
+BOUNDS = {1: 1e-11, 2: 1e-11, 3: 1e-11, 4: 1e-11, 5: 1e-11}
 
 
 @pytest.fixture(scope="module")
@@ -142,7 +142,7 @@ def test_sympy_model_agrees_with_robot_dynamics(arm2, seed):
 def test_drift_homogeneous_parts_match_sympy_line_derivatives(arm2, seed):
     """For degree 5 at a non-equilibrium point, the degree-m part of the drift at δx equals
     (1/m!) d^m/dt^m [f(x0 + t δx, u0) − f(x0, u0)] at t = 0 (sympy), with relative error
-    ≤ 1e-8 (m = 1, 2), 1e-6 (m = 3), 1e-4 (m = 4, 5)."""
+    ≤ 1e-11 at every degree (round-off: the coefficients are exact)."""
     x0, dx, u0, fc, _, _ = sympy_line_data(seed)
     sys = arm2.taylor(x0, u0, 5)
     errs = {}
@@ -176,7 +176,7 @@ def test_disturbance_matrix_minverse_block_matches_sympy(arm2, seed):
     print(f"\n2-DOF G_w M⁻¹ block, seed {seed}: relative errors by degree "
           + ", ".join(f"m={m}: {e:.2e}" for m, e in errs.items()))
     for m, e in errs.items():
-        bound = BOUNDS.get(m, 1e-8)
+        bound = BOUNDS.get(m, 1e-11)
         assert e <= bound, f"degree {m}: relative error {e:.3e} > {bound:.0e}; all {errs}"
 
 
