@@ -63,7 +63,7 @@ def test_an_inaccurate_degree_is_refused_with_the_reason(spong, monkeypatch):
         "there, are 2: ")
     assert msg.endswith(
         "; the highest degree within tolerance is 1. Ask for `degree` <= 1 (try "
-        "`fp.robot_taylor(..., on_inaccurate='cap')`)")
+        "`fp.robot.taylor.robot_taylor(..., on_inaccurate='cap')`)")
 
 
 def test_the_refusal_speaks_the_command_line_on_the_command_line(spong, monkeypatch):

@@ -591,7 +591,7 @@ def robot_taylor(
         )
         if on_inaccurate == "raise":
             raise DegreeError(
-                f"{why}. Ask for `degree` <= {achievable} (try `fp.robot_taylor(..., "
+                f"{why}. Ask for `degree` <= {achievable} (try `fp.robot.taylor.robot_taylor(..., "
                 "on_inaccurate='cap')`)"
             )
         warnings.warn(f"{why}; returning degree {achievable}", TaylorAccuracyWarning,
