@@ -26,6 +26,7 @@ __all__ = [
     "ModelError",
     "NotFoundError",
     "ObservabilityError",
+    "OutputError",
     "ParameterError",
     "ResultFolderError",
     "SamplingError",
@@ -34,6 +35,7 @@ __all__ = [
     "TimeBudgetError",
     "URDFNotFoundError",
     "UnsupportedJointError",
+    "UserCodeError",
 ]
 
 
@@ -268,6 +270,53 @@ class SamplingError(FjrPinError, ValueError):
         self.period = period
         self.frequency = frequency
         self.spectral_radius = spectral_radius
+
+
+class OutputError(FjrPinError, OSError):
+    """A file or folder cannot be written (an ``OSError``).
+
+    The disk is full, no permission, a read-only file system, or a folder where a file
+    is expected.
+
+    Attributes
+    ----------
+    path : str
+        The file or folder that could not be written.
+    """
+
+    def __init__(self, message: str, *, path: str = "") -> None:
+        super().__init__(message)
+        self.path = path
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+class UserCodeError(FjrPinError, RuntimeError):
+    """The user's own code (controller, disturbance or reference) raised inside a run.
+
+    The original exception is this error's ``__cause__``.
+
+    Attributes
+    ----------
+    where : str
+        ``"controller"``, ``"disturbance"`` or ``"reference"`` (the controller's
+        precomputation of x*, u* from its reference).
+    t : float | None
+        Simulated time [s] of the failing call (None if not at one time).
+    x : numpy.ndarray | None
+        The state (4n,) at that call, or at the last sample before it.
+    result : SimulationResult | None
+        The run up to the failure (None if it failed before the first step).
+    """
+
+    def __init__(self, message: str, *, where: str, t: float | None = None, x: Any = None,
+                 result: Any = None) -> None:
+        super().__init__(message)
+        self.where = where
+        self.t = t
+        self.x = x
+        self.result = result
 
 
 class ResultFolderError(FjrPinError, ValueError):

@@ -1,13 +1,15 @@
 """Shared fixtures: the shipped robots, a damped flexible-joint UR5, the 1-DOF sine
-reference and its default H∞ tracking design.
+reference and its default H∞ tracking design, a fast experiment file.
 
-Every fixture is module-scoped: a test module gets its own copy, so modules stay
-independent of each other and of the order pytest-xdist runs them in.
+Every fixture is module-scoped or function-scoped: a test module gets its own copy, so
+modules stay independent of each other and of the order pytest-xdist runs them in.
 """
 
 from __future__ import annotations
 
 import importlib.resources
+import json
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -67,3 +69,38 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         rel = item.nodeid
         if rel in slow or rel.split("[", 1)[0] in slow:
             item.add_marker(pytest.mark.slow)
+
+
+#: A fast experiment file: motor PD on the 1-DOF arm for 0.02 s, no plots, no animation.
+FAST_EXPERIMENT = """
+[robot]
+name = "spong_1dof"
+[controller]
+type = "motor-pd"
+[reference]
+type = "sin"
+amplitude = 0.5
+omega = 2.0
+[simulation]
+t_final = 0.02
+{simulation}
+{extra}
+[output]
+dir = {out}
+animation = false
+plots = false
+"""
+
+
+@pytest.fixture
+def experiment_file() -> Callable[..., Path]:
+    """``write(folder, out="out", simulation="", extra="")``: the fast experiment as
+    ``folder/e.toml`` (``simulation``: more [simulation] lines, ``extra``: more tables)."""
+    def write(folder: Path, out: str = "out", simulation: str = "", extra: str = "") -> Path:
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / "e.toml"
+        path.write_text(FAST_EXPERIMENT.format(out=json.dumps(out), simulation=simulation,
+                                               extra=extra), encoding="utf-8")
+        return path
+
+    return write

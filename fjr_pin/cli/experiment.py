@@ -11,6 +11,7 @@ and the output folder::
 
     [controller]
     type = "hinf"                # hinf | linear | composite-pid | composite-hinf | motor-pd
+                                 # | sp-composite
     degree = 3                   # hinf only
     # operating_point = [0.0]    # q [rad] of the equilibrium the fixed schedule designs
     #                            # at (default: the reference's mean position)
@@ -43,7 +44,7 @@ and the output folder::
     observer = "auto"            # auto | ekf | hinf  (fjr_pin.control.observers)
 
     [output]
-    dir = "out/experiment"       # relative to the working directory
+    dir = "out/experiment"       # relative to this file's folder, and inside it
     animation = true             # write animation.html
     plots = true                 # write the PNG plots
 
@@ -75,7 +76,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from fjr_pin._io import check_output_path
+from fjr_pin._io import check_output_path, missing_file
 from fjr_pin._validation import as_count, as_real_array
 from fjr_pin.cli.schema import CONTROLLER_CLASSES, CONTROLLERS, REFERENCES, SCHEMA
 from fjr_pin.exceptions import ConfigError, NotFoundError, ParameterError
@@ -271,7 +272,7 @@ def load_experiment(path: str | os.PathLike[str]) -> Experiment:
     """
     p = Path(path)
     if not p.is_file():
-        raise NotFoundError(f"experiment file '{p}' does not exist")
+        raise NotFoundError(missing_file(p, "experiment file") + "; check the path")
     try:
         raw = tomllib.loads(p.read_text(encoding="utf-8"))
     except UnicodeDecodeError as exc:
@@ -346,7 +347,8 @@ def build_plant(exp: Experiment, robot: FlexibleJointRobot) -> FlexibleJointRobo
     """The simulated plant: ``robot`` itself, or ``robot.perturbed(relative_error, seed)``."""
     p = exp.config["plant"]
     rel = float(p["relative_error"])
-    seed = as_count(p["seed"], "plant.seed", minimum=0, hint=" (it seeds the parameter draw)")
+    seed = as_count(p["seed"], "plant.seed", minimum=0,
+                    hint=" (it seeds the plant's parameter draw, not [sensors])")
     if rel == 0.0:
         return robot
     kw = {"parameters": tuple(p["parameters"])} if "parameters" in p else {}
@@ -384,8 +386,10 @@ def build_sensors(exp: Experiment) -> Sensors | None:
                 f"\"theta\"] (or any of q, theta, qdot, thetadot), or drop the table"
             )
         return None
+    seed = as_count(sens.get("seed", 0), "sensors.seed", minimum=0,
+                    hint=" (it seeds the measurement noise, not [plant])")
     return Sensors(sens["measure"], noise_std=sens.get("noise_std", 0.0),
-                   resolution=sens.get("resolution"), seed=sens.get("seed", 0))
+                   resolution=sens.get("resolution"), seed=seed)
 
 
 def _horizon(exp: Experiment) -> float:
@@ -447,28 +451,67 @@ def _x0(exp: Experiment, ctrl: TrackingController, nx: int) -> np.ndarray | None
     return cast(np.ndarray, np.asarray(x_star, dtype=float) + o)
 
 
+def output_dir(exp: Experiment, *, allow_outside: bool = False) -> Path | None:
+    """The folder ``[output] dir`` of ``exp`` names, or None if it names none.
+
+    A relative ``dir`` is relative to the experiment file's folder
+    (:attr:`Experiment.base_dir`), and the folder it names, symlinks resolved, must lie
+    inside that folder: an experiment file is often someone else's, and must not write
+    elsewhere on the reader's disk.  An absolute or escaping (``../x``) ``dir`` is a
+    :class:`~fjr_pin.exceptions.ConfigError` unless ``allow_outside``.  The folder is also
+    checked by :func:`fjr_pin._io.check_output_path`.
+    """
+    raw = exp.config["output"].get("dir")
+    if raw is None:
+        return None
+    if not str(raw).strip():  # "" would mean the working directory
+        check_output_path(raw, "output.dir")
+    base = Path(exp.base_dir).resolve()
+    p = Path(str(raw))
+    full = p if p.is_absolute() else base / p
+    if not allow_outside:
+        resolved = full.resolve()
+        if resolved == base or not resolved.is_relative_to(base):
+            where = ("is an absolute path" if p.is_absolute() else
+                     "is the experiment file's own folder" if resolved == base else
+                     "leads outside the experiment file's folder")
+            raise ConfigError(
+                f"`output.dir` = {str(raw)!r} in '{exp.source}' {where} ('{base}'): an "
+                f"experiment file writes only into a folder inside its own folder; use a "
+                f"relative path such as \"out/run1\", give the folder on the command line "
+                f"with --out DIR, or pass --allow-outside-output to write there anyway"
+            )
+    if not p.is_absolute() and base == Path.cwd().resolve():
+        full = p  # the same folder, in the user's words
+    return check_output_path(full, "output.dir")
+
+
 def run_experiment(
     exp: Experiment,
     out_dir: str | os.PathLike[str] | None = None,
     *,
     write: bool = True,
     progress: bool | None = None,
+    allow_outside_output: bool = False,
 ) -> ExperimentRun:
     """Build the robot, plant, reference and controller of ``exp``, simulate, write files.
 
     ``out_dir`` overrides ``[output] dir``; if both are missing, or ``write=False``,
     nothing is written.  The
     files are listed in the module docstring.  ``progress`` shows a bar of the stages on a
-    terminal (``None``: only when stderr is one).
+    terminal (``None``: only when stderr is one).  ``[output] dir`` is relative to the
+    experiment file's folder and must stay inside it (:func:`output_dir`) unless
+    ``allow_outside_output`` (the CLI's ``--allow-outside-output``).
     """
     from fjr_pin._progress import progress as _progress
     from fjr_pin.sim.simulate import simulate
 
     cfg = exp.config
-    target = out_dir if out_dir is not None else cfg["output"].get("dir")
-    # "" would mean the working directory: refused, in the words of where it came from
-    out = None if target is None or not write else check_output_path(
-        target, "out" if out_dir is not None else "output.dir")
+    out: Path | None = None
+    if write and out_dir is not None:
+        out = check_output_path(out_dir, "out")
+    elif write:
+        out = output_dir(exp, allow_outside=allow_outside_output)
     steps = ["model", "controller", "simulate"]
     if out is not None:
         steps += ["files"]

@@ -43,7 +43,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._memory import check_memory
-from fjr_pin._validation import FloatArray, as_bool, as_degree, as_vector, per_joint
+from fjr_pin._validation import (
+    TORQUE_LIMIT_RANGE,
+    FloatArray,
+    as_bool,
+    as_degree,
+    as_real,
+    as_vector,
+    per_joint,
+    positive_number,
+)
 from fjr_pin.control.auto_penalty import (
     DESIGN_ERROR,
     INTEGRAL_RATIO,
@@ -381,18 +390,13 @@ class HinfTrackingController(ErrorIntegral):
                 f"got {penalty!r}"
             )
         as_degree(degree)
-        if not (gamma_factor > 1.0):
+        if not (as_real(gamma_factor, "gamma_factor") > 1.0):
             raise ParameterError(f"`gamma_factor` must be > 1, got {gamma_factor}")
-        if not (antiwindup_time > 0 and math.isfinite(antiwindup_time)):
-            raise ParameterError(
-                f"`antiwindup_time` must be a time > 0 [s], got {antiwindup_time}"
-            )
-        if control_period is not None and not (control_period > 0
-                                               and math.isfinite(control_period)):
-            raise ParameterError(
-                f"`control_period` must be a positive time [s] or None (continuous control), "
-                f"got {control_period!r}"
-            )
+        positive_number(antiwindup_time, "antiwindup_time", " [s]")
+        positive_number(integral_ratio, "integral_ratio", " (ω/ω_I)")
+        if control_period is not None:
+            positive_number(control_period, "control_period",
+                            " [s] or None (continuous control)")
         n = robot.n_joints
         integral_action = as_bool(integral_action, "integral_action")
         if design is not None:
@@ -410,7 +414,7 @@ class HinfTrackingController(ErrorIntegral):
         self.antiwindup_time = float(antiwindup_time)
         self.torque_limit: FloatArray = effort_limits(robot) if torque_limit is None else \
             per_joint(torque_limit, "torque_limit", n, joint_names=robot.joint_names,
-                      unit="N·m", allow_inf=True)
+                      unit="N·m", allow_inf=True, bounds=TORQUE_LIMIT_RANGE)
         explicit = state_weight is not None or output is not None or input_weight is not None
         self.penalty: str = "explicit" if explicit else penalty
         if design is not None:
@@ -473,7 +477,8 @@ class HinfTrackingController(ErrorIntegral):
                                             self.integral_action))
             self.designs, self.gamma_star = solve_designs(
                 spec, self.operating_points, gamma, gamma_factor,
-                label=f"designing {self.name}", show=progress)
+                label=f"designing {self.name}", show=progress, period=control_period,
+                what=f"the {self.name} design")
         self.gamma = self.designs[0].gamma
         self.sampled_checks = check_designs(self.designs, control_period,
                                             what=f"the {self.name} design")

@@ -27,6 +27,7 @@ import numpy as np
 from fjr_pin._progress import progress as _progress
 from fjr_pin._validation import FloatArray, as_real
 from fjr_pin.control.auto_penalty import AutoPenalty, shape_input_weight
+from fjr_pin.control.sampled import check_sampled_design
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.hinf.hji import HinfDesign, HinfProblem, solve_hji
 from fjr_pin.hinf.riccati import game_riccati, gamma_star
@@ -39,6 +40,7 @@ __all__ = [
     "DESIGN_CACHE_SIZE",
     "BoundedCache",
     "DesignSpec",
+    "check_linear_sampling",
     "design_cache_clear",
     "design_record",
     "linear_error_system",
@@ -173,13 +175,33 @@ def problem_at(spec: DesignSpec, x0: FloatArray, u0: FloatArray) -> HinfProblem:
     return hit
 
 
+def check_linear_sampling(problem: HinfProblem, degree: int, period: float | None,
+                          what: str) -> None:
+    """Refuse, before the higher degrees are solved, a design its period cannot sample.
+
+    The linear part of u*(x) is the Riccati gain −R⁻¹B_uᵀP (the same for every degree),
+    so :func:`~fjr_pin.control.sampled.check_sampled_design` can judge it from the
+    degree-2 solve alone; :func:`~fjr_pin.control.sampled.check_designs` repeats it on
+    the finished designs (and warns on small margins).
+    """
+    if period is None or degree < 2:
+        return
+    ric = problem.riccati()
+    K = np.asarray(-np.linalg.solve(problem.R, problem.B_u.T @ ric.P), dtype=float)
+    check_sampled_design(problem.A, problem.B_u, K, float(period), what=what, warn=False)
+
+
 def solve_designs(spec: DesignSpec, points: list[tuple[FloatArray, FloatArray]],
-                  gamma: float | str, factor: float, *, label: str,
-                  show: bool | None) -> tuple[list[HinfDesign], float]:
+                  gamma: float | str, factor: float, *, label: str, show: bool | None,
+                  period: float | None = None, what: str = "the design",
+                  ) -> tuple[list[HinfDesign], float]:
     """The designs of ``spec`` at ``points`` and γ* (NaN unless ``gamma="auto"``).
 
     ``gamma="auto"`` is ``factor`` times the largest γ* over the points.  Designs are
-    cached by their inputs; each carries ``spec.record`` in its metadata.
+    cached by their inputs; each carries ``spec.record`` in its metadata.  With a
+    ``period`` [s], a design whose linear part that period cannot sample is refused
+    before its higher degrees are solved (:func:`check_linear_sampling`; ``what`` names
+    it in the error).
     """
     problems = [problem_at(spec, x, u) for x, u in points]
     if isinstance(gamma, str):
@@ -190,7 +212,7 @@ def solve_designs(spec: DesignSpec, points: list[tuple[FloatArray, FloatArray]],
     else:
         g = as_real(gamma, "gamma", allow_inf=True)
         g_star = float("nan")
-    out = []
+    out: list[HinfDesign] = []
     for (x0, u0), p in _progress(list(zip(points, problems, strict=True)), label=label,
                                  enabled=show if len(problems) > 1 else False):
         key = spec.key(x0, u0, gamma=g)
@@ -198,6 +220,8 @@ def solve_designs(spec: DesignSpec, points: list[tuple[FloatArray, FloatArray]],
         if hit is None:
             problem = HinfProblem(p.sys, g, *spec.penalty)
             problem._gamma_star = p._gamma_star  # known already (gamma="auto")
+            check_linear_sampling(problem, spec.degree, period, what + (
+                f" (design point {len(out)})" if len(problems) > 1 else ""))
             design = solve_hji(problem, degree=spec.degree,
                                progress=show is True and len(problems) == 1)
             design = dataclasses.replace(design, metadata={**design.metadata, **spec.record})

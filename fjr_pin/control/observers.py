@@ -82,7 +82,14 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from fjr_pin._validation import FloatArray, as_vector, per_joint
+from fjr_pin._validation import (
+    TORQUE_LIMIT_RANGE,
+    FloatArray,
+    as_real_array,
+    as_vector,
+    per_joint,
+    positive_number,
+)
 from fjr_pin.control.base import TrackingController
 from fjr_pin.control.hinf import reference_horizon, reference_mean_position
 from fjr_pin.exceptions import DimensionError, ParameterError, SolverError
@@ -548,12 +555,13 @@ class ObserverBased(TrackingController):
         self._x0 = None if initial_estimate is None else as_vector(
             initial_estimate, "initial_estimate", 4 * n)
         self._limit = None if torque_limit is None else per_joint(
-            torque_limit, "torque_limit", n, unit="N·m", allow_inf=True)
+            torque_limit, "torque_limit", n, unit="N·m", allow_inf=True,
+            bounds=TORQUE_LIMIT_RANGE)
         self._period: float | None = None
         self._t_prev: float | None = None
         self._u_prev = np.zeros(n)
         self._estimate = np.full(4 * n, np.nan)
-        self._design(float(control_period))
+        self._design(positive_number(control_period, "control_period", " [s]"))
 
     # ---------------------------------------------------------------- set-up
     def _process_variance(self, value: ArrayLike | str) -> FloatArray:
@@ -568,7 +576,7 @@ class ObserverBased(TrackingController):
             sig = np.maximum(0.1 * u_max, 1e-3)
             var: FloatArray = np.concatenate([sig, sig]) ** 2
             return var
-        arr = np.asarray(value, dtype=float)
+        arr = as_real_array(value, "process_std")
         if arr.ndim == 1 and arr.shape == (2 * n,):
             sig = per_joint(arr[:n], "process_std", n, unit="N·m", positive=False)
             sig_m = per_joint(arr[n:], "process_std", n, unit="N·m", positive=False)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 import os
 import tomllib
 from collections.abc import Sequence
@@ -18,8 +19,20 @@ from typing import Any, TypedDict
 
 from numpy.typing import ArrayLike
 
-from fjr_pin._validation import FloatArray, as_vector, did_you_mean, per_joint, readonly
-from fjr_pin.exceptions import ArgumentError, ConfigError
+from fjr_pin._validation import (
+    MOTOR_INERTIA_RANGE,
+    STIFFNESS_RANGE,
+    FloatArray,
+    as_vector,
+    did_you_mean,
+    per_joint,
+    readonly,
+)
+from fjr_pin.exceptions import (
+    ArgumentError,
+    ConfigError,
+    ParameterError,
+)
 
 __all__ = [
     "DEFAULT_GRAVITY",
@@ -31,6 +44,8 @@ __all__ = [
 
 #: Gravity acceleration in the base frame [m/s²] when none is given.
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+#: Largest accepted |gravity| [m/s²] (about 100 g).
+MAX_GRAVITY = 1.0e3
 
 #: Keys accepted in the TOML parameter file beside a URDF.
 PARAMETER_KEYS = (
@@ -92,15 +107,26 @@ class RobotParameters:
         names = list(joint_names)
         n = len(names)
 
-        def joint(value: ArrayLike, key: str, unit: str, positive: bool = True) -> FloatArray:
+        def joint(value: ArrayLike, key: str, unit: str, positive: bool = True,
+                  bounds: tuple[float, float] | None = None) -> FloatArray:
             return readonly(
-                per_joint(value, key, n, joint_names=names, positive=positive, unit=unit)
+                per_joint(value, key, n, joint_names=names, positive=positive, unit=unit,
+                          bounds=bounds)
             )
 
         g = as_vector(DEFAULT_GRAVITY if gravity is None else gravity, "gravity", 3)
+        g_norm = math.hypot(*(float(v) for v in g))  # no overflow for huge entries
+        if not g_norm <= MAX_GRAVITY:
+            raise ParameterError(
+                f"`gravity` = {[float(v) for v in g]} has |g| = {g_norm:.4g} m/s², more than "
+                f"{MAX_GRAVITY:g} m/s² (about 100 g): no robot is modelled there, and the "
+                "equilibria and torques would be meaningless; give the acceleration in m/s², "
+                "e.g. (0, 0, -9.81)"
+            )
         return cls(
-            stiffness=joint(stiffness, "stiffness", "N·m/rad"),
-            motor_inertia=joint(motor_inertia, "motor_inertia", "kg·m²"),
+            stiffness=joint(stiffness, "stiffness", "N·m/rad", bounds=STIFFNESS_RANGE),
+            motor_inertia=joint(motor_inertia, "motor_inertia", "kg·m²",
+                                bounds=MOTOR_INERTIA_RANGE),
             motor_damping=joint(motor_damping, "motor_damping", "N·m·s/rad", positive=False),
             link_damping=joint(link_damping, "link_damping", "N·m·s/rad", positive=False),
             gravity=readonly(g),

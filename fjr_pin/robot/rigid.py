@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from fjr_pin._memory import check_model_size
 from fjr_pin._validation import FloatArray, as_vector
 from fjr_pin.exceptions import ModelError
+from fjr_pin.robot.jets import JointGeometry, chain_geometry
 from fjr_pin.robot.loading import check_joint_types
 
 __all__ = ["RigidLinks", "symmetrize_upper"]
@@ -78,6 +79,14 @@ class RigidLinks:
         self._joint_names: tuple[str, ...] = tuple(list(model.names)[1:])
         self._name: str = name or model.name or "robot"
 
+    def _jet_joints(self) -> list[JointGeometry]:
+        """The joint geometry Taylor-mode differentiation uses (built once)."""
+        geom: list[JointGeometry] | None = getattr(self, "_jet_geometry", None)
+        if geom is None:
+            geom = chain_geometry(self._model)
+            self._jet_geometry = geom
+        return geom
+
     def _check_mass_matrix(self) -> None:
         """Refuse a chain whose M(q) is singular at q = 0 (a link without mass or inertia)."""
         q = pin.neutral(self._model)
@@ -85,10 +94,20 @@ class RigidLinks:
         scale = max(float(np.max(np.abs(np.diag(M)))), 1e-300)
         eig = np.linalg.eigvalsh(M)
         if not np.all(np.isfinite(eig)) or eig[0] <= 1e-12 * scale or scale <= 1e-300:
+            where = ""
+            if np.all(np.isfinite(M)):
+                _, vec = np.linalg.eigh(M)  # the joint that moves along the null direction
+                j = int(np.argmax(np.abs(vec[:, 0])))
+                links = [f.name for f in self._model.frames
+                         if f.parentJoint == j + 1 and f.type == pin.FrameType.BODY]
+                where = (f": joint '{self._joint_names[j]}' moves nothing with mass or "
+                         f"inertia about its axis" + (f" (its link '{links[0]}' and the links "
+                                                      f"it carries)" if links else ""))
             raise ModelError(
                 f"the mass matrix M(q) of '{self._name}' is singular at q = 0 (eigenvalues "
-                f"{np.array2string(eig, precision=3)}); every moving link needs a positive mass "
-                f"or rotational inertia about its joint axis."
+                f"{np.array2string(eig, precision=3)}){where}; every moving link needs a "
+                f"positive mass or rotational inertia about its joint axis: give that link an "
+                f"<inertial> with a positive <mass>."
             )
 
     @property
