@@ -128,8 +128,9 @@ def run(plant: fp.FlexibleJointRobot, ctrl: Any, task: str, t_final: float,
         def dist(t: float) -> np.ndarray:
             return w if t >= 1.0 else np.zeros(2 * n)
     try:
-        res = fp.simulate(plant, ctrl, t_final, x0=x0, control_period=PERIOD,
-                          torque_limit=limit, disturbance=dist, rtol=1e-6)
+        res = fp.simulate(plant, ctrl, t_final, x0=x0, disturbance=dist,
+                          options=fp.SimulationOptions(control_period=PERIOD,
+                                                       torque_limit=limit, rtol=1e-6))
     except FjrPinError:
         return math.inf, math.inf
     if not res.success:

@@ -117,7 +117,8 @@ def _e_l2(robot: fp.FlexibleJointRobot, c: fp.HinfTrackingController, T: float,
     x0 = c.desired(0.0)[0].copy()
     x0[:n] += e0
     x0[2 * n:3 * n] += e0
-    r = fp.simulate(robot, c, T, x0=x0, torque_limit=c.torque_limit, max_wall_time=300)
+    r = fp.simulate(robot, c, T, x0=x0,
+                    options=fp.SimulationOptions(torque_limit=c.torque_limit, max_wall_time=300))
     return r.metrics["e_l2"] if r.success else math.inf
 
 
@@ -129,7 +130,8 @@ def _roa(robot: fp.FlexibleJointRobot, c: fp.HinfTrackingController, n_dir: int)
     D[:, :n], D[:, 2 * n:3 * n] = d[:, :n], d[:, n:]
     roa = fp.region_of_attraction(
         robot, c, directions=D, s_max=S_MAX, rtol=0.05, t_final=2.0, certify=False,
-        progress=False, simulate_options={"torque_limit": c.torque_limit, "max_wall_time": 120},
+        progress=False,
+        options=fp.SimulationOptions(torque_limit=c.torque_limit, max_wall_time=120),
     )
     return float(np.mean(roa.radii))
 

@@ -85,6 +85,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.control.base import TrackingController
     from fjr_pin.robot.model import FlexibleJointRobot
     from fjr_pin.robot.reference import Reference
+    from fjr_pin.sim.options import SimulationOptions
     from fjr_pin.sim.sensors import Sensors
     from fjr_pin.sim.simulate import SimulationResult
 
@@ -486,6 +487,17 @@ def output_dir(exp: Experiment, *, allow_outside: bool = False) -> Path | None:
     return check_output_path(full, "output.dir")
 
 
+def simulation_options(exp: Experiment) -> SimulationOptions:
+    """The :class:`~fjr_pin.sim.options.SimulationOptions` of ``exp``'s [simulation] table."""
+    from fjr_pin.sim.options import FIELDS, SimulationOptions
+
+    sim = exp.config["simulation"]
+    try:
+        return SimulationOptions.from_mapping({k: v for k, v in sim.items() if k in FIELDS})
+    except ParameterError as exc:
+        raise ConfigError(f"[simulation] in '{exp.source}': {exc}") from None
+
+
 def run_experiment(
     exp: Experiment,
     out_dir: str | os.PathLike[str] | None = None,
@@ -524,21 +536,17 @@ def run_experiment(
     next(bar)
     ctrl = build_controller(exp, robot, ref, progress=progress)
     sim = cfg["simulation"]
-    kw: dict[str, Any] = {"control_period": float(sim["control_period"])}
-    if "torque_limit" in sim:
-        kw["torque_limit"] = sim["torque_limit"]
+    opts = simulation_options(exp)
     sensors = build_sensors(exp)
     if sensors is not None:
         from fjr_pin.control.observers import ObserverBased
 
         ctrl = ObserverBased(ctrl, sensors, cfg["sensors"].get("observer", "auto"),
                              torque_limit=sim.get("torque_limit"),
-                             control_period=kw["control_period"])
-        kw["sensors"] = sensors
+                             control_period=float(sim["control_period"]))
     next(bar)
-    if "max_wall_time" in sim:
-        kw["max_wall_time"] = float(sim["max_wall_time"])
-    result = simulate(plant, ctrl, float(sim["t_final"]), x0=_x0(exp, ctrl, robot.nx), **kw)
+    result = simulate(plant, ctrl, float(sim["t_final"]), x0=_x0(exp, ctrl, robot.nx),
+                      options=opts, sensors=sensors)
     run = ExperimentRun(exp, robot, plant, ctrl, result, out)
     if out is None:
         for _ in bar:

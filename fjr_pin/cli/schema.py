@@ -190,13 +190,26 @@ class PlantTable:
 
 @dataclass(frozen=True)
 class SimulationTable:
-    """[simulation]: t_final, control_period [s], torque_limit [N·m], x0_offset (4n,)."""
+    """[simulation]: t_final [s], x0_offset (4n,) and the fields of SimulationOptions.
+
+    ``control_period`` [s], ``torque_limit`` [N·m], ``method``, ``rtol``, ``atol``,
+    ``max_step`` [s], ``divergence_threshold``, ``record_every``, ``max_wall_time`` [s],
+    ``max_steps`` map onto :class:`~fjr_pin.sim.options.SimulationOptions` (the run builds
+    one from them; its defaults are the defaults here).
+    """
 
     t_final: float = 10.0
     control_period: float = 1e-3
     torque_limit: float | list[float] | None = None
     x0_offset: list[float] | None = None
     max_wall_time: float | None = None
+    method: Literal["DOPRI5", "RK4", "DOP853"] | None = None
+    rtol: float | None = None
+    atol: float | list[float] | None = None
+    max_step: float | None = None
+    divergence_threshold: float | None = None
+    record_every: int | None = None
+    max_steps: int | None = None
 
 
 @dataclass(frozen=True)

@@ -3,6 +3,7 @@
 from fjr_pin.sim.batch import simulate_batch
 from fjr_pin.sim.campaign import CampaignResult, map_samples, monte_carlo
 from fjr_pin.sim.metrics import TrackingMetrics, tracking_metrics
+from fjr_pin.sim.options import SimulationOptions
 from fjr_pin.sim.result import STATUSES, SimulationResult
 from fjr_pin.sim.roa import RegionOfAttraction, region_of_attraction
 from fjr_pin.sim.sensors import Sensors
@@ -13,6 +14,7 @@ __all__ = [
     "CampaignResult",
     "RegionOfAttraction",
     "Sensors",
+    "SimulationOptions",
     "SimulationResult",
     "TrackingMetrics",
     "map_samples",

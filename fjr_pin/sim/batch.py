@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 import time
 import weakref
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, cast
 
 import numpy as np
@@ -66,11 +66,12 @@ from fjr_pin.sim.kernels import (
     IntervalKernel,
 )
 from fjr_pin.sim.laws import needs_measurements, shares_loops
-from fjr_pin.sim.options import _Options
+from fjr_pin.sim.options import SimulationOptions, _Options, resolve_options
 from fjr_pin.sim.options import failure_message as _fail_text
 from fjr_pin.sim.options import sample_grid as _sample_grid
 from fjr_pin.sim.result import SimulationResult, _reference_rows, _Run
 from fjr_pin.sim.result import run_result as _result
+from fjr_pin.sim.sensors import Sensors
 from fjr_pin.sim.simulate import simulate
 from fjr_pin.sim.usercode import _Fault, user_code_error
 
@@ -680,9 +681,12 @@ def simulate_batch(
     t_final: float,
     x0s: ArrayLike | None = None,
     *,
-    control_period: float | None = 1e-3,
+    options: SimulationOptions | None = None,
     engine: str = "auto",
-    **options: Any,
+    disturbance: Callable[[float], ArrayLike] | str | None = None,
+    disturbance_scale: float = 1.0,
+    sensors: Sensors | None = None,
+    **legacy: Any,
 ) -> list[SimulationResult]:
     r"""Simulate B closed loops ``(plants[b], controllers[b], x0s[b])`` in lockstep.
 
@@ -698,18 +702,22 @@ def simulate_batch(
         End time [s].
     x0s : (B, 4n) or (4n,) array, optional
         Initial states; default each tracking controller's x*(0).
-    control_period : float or None
-        Zero-order-hold period h [s].  ``None`` (continuous control) runs the loops one at
-        a time with :func:`fjr_pin.sim.simulate`.
+    options : SimulationOptions, optional
+        As for :func:`fjr_pin.sim.simulate` (``max_wall_time`` is the whole batch's,
+        ``max_steps`` each loop's).  ``control_period=None`` (continuous control), and
+        ``method="DOP853"`` (two error estimates, not stepped in lockstep), run the loops
+        one at a time with :func:`fjr_pin.sim.simulate`, so the method asked for is the
+        one that runs.
     engine : {"auto", "lockstep", "singles"}
         ``"auto"``: one :func:`~fjr_pin.sim.simulate` per loop where its compiled interval
         is faster (:func:`~fjr_pin.sim.batch_setup.singles_pay`: multi-joint arms), else
         the lockstep loop.  The results are the one-at-a-time ones either way.
-    **options
-        Every keyword of :func:`fjr_pin.sim.simulate` (``torque_limit``, ``disturbance``,
-        ``rtol``, ``atol``, ``max_step``, ``divergence_threshold``, ``max_wall_time`` — for
-        the whole batch —, ``max_steps`` — per loop —, ``record_every`` …); ``method="RK4"``
-        runs the RK4 pair, every other method Dormand–Prince 5(4).
+    disturbance, disturbance_scale, sensors
+        As for :func:`fjr_pin.sim.simulate` (with ``sensors``, or controllers over
+        measurements, the loops run one at a time).
+    **legacy
+        The options as keywords, as in earlier releases (``control_period=5e-3``): they
+        still work, with a ``DeprecationWarning``.
 
     Returns
     -------
@@ -724,8 +732,11 @@ def simulate_batch(
     t_start = time.perf_counter()
     pl, cl, x0_rows = batch_rows(plants, controllers, x0s)
     B, n = len(pl), pl[0].n_joints
-    if control_period is None:
-        return [simulate(p, c, t_final, x0=x, control_period=None, **options)
+    run_opts = resolve_options(options, legacy, "simulate_batch")
+    extra: dict[str, Any] = {"disturbance": disturbance,
+                             "disturbance_scale": disturbance_scale, "sensors": sensors}
+    if run_opts.control_period is None:
+        return [simulate(p, c, t_final, x0=x, options=run_opts, **extra)
                 for p, c, x in zip(pl, cl, x0_rows, strict=True)]
     # one law per distinct controller (copies of shared stateful ones)
     first: dict[int, int] = {}
@@ -735,18 +746,18 @@ def simulate_batch(
             c = copy_sharing_feedforward(c)
         first.setdefault(id(c), len(first))
         ctrls.append(c)
-    singles_options = options
-    if callable(options.get("disturbance")):  # the user's w(t) raising: a UserCodeError
-        options = {**options, "disturbance": _Fault(n).guard(options["disturbance"])}
-    chk = [_check_options(pl[b], ctrls[b], t_final, x0_rows[b], control_period, options,
-                          t_start) for b in range(B)]
+    guarded = disturbance
+    if callable(disturbance) and not isinstance(disturbance, str):
+        guarded = _Fault(n).guard(disturbance)  # the user's w(t) raising: a UserCodeError
+    chk = [_check_options(pl[b], ctrls[b], t_final, x0_rows[b], run_opts, t_start,
+                          guarded, disturbance_scale) for b in range(B)]
     o, h = chk[0][0], chk[0][2]
     if engine not in ENGINES:
         raise ParameterError(f"`engine` must be one of {ENGINES}, got {engine!r}.")
-    if engine == "singles" or options.get("sensors") is not None or any(
+    if engine == "singles" or sensors is not None or run_opts.method == "DOP853" or any(
             needs_measurements(c) for c in ctrls) or (engine == "auto" and singles_pay(
-            pl, o, options.get("method"), B * int(round(o.tf / h)))):
-        return run_singles(pl, ctrls, t_final, x0_rows, h, singles_options, t_start)
+            pl, o, run_opts.method, B * int(round(o.tf / h)))):
+        return run_singles(pl, ctrls, t_final, x0_rows, run_opts, extra, t_start)
     X = np.array([c[1] for c in chk])
     times, periods = _sample_grid(o.tf, h)
     t_p = time.perf_counter()
@@ -762,7 +773,7 @@ def simulate_batch(
     t_prepare = time.perf_counter() - t_p
     with np.errstate(all="ignore"):
         runs = run_lockstep(pl, laws, X, times, periods, o, t_prepare,
-                            _batch_method(options.get("method")))
+                            _batch_method(run_opts.method))
     wall = time.perf_counter() - t_start
     refs: dict[Any, Any] = {}  # x*, u* on the record grid once per memo; loops take prefixes
     out: list[Any] = [None] * B
@@ -779,7 +790,7 @@ def simulate_batch(
                 ref = (full[0][:K], full[1][:K])
             else:
                 ref = _reference_rows(c, r.t, h, n, r.status == "completed", refs)
-            res = _result(r, c, h, t_start, ref, limit=o.limit)
+            res = _result(r, c, h, t_start, ref, limit=o.limit, options=run_opts.to_dict())
             object.__setattr__(res, "wall_time", wall)
             out[b] = res
     return out

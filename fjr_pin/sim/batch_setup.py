@@ -8,7 +8,6 @@ The plant's linear part, the option checks (those of :func:`fjr_pin.sim.simulate
 
 from __future__ import annotations
 
-import inspect
 import time
 from collections.abc import Sequence
 from typing import Any, cast
@@ -16,13 +15,13 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_pin._validation import FloatArray, positive_number
+from fjr_pin._validation import FloatArray
 from fjr_pin.control.base import Controller
-from fjr_pin.exceptions import ArgumentError, DimensionError, ParameterError
+from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.sim.integrators import METHODS, Tableau, get_tableau
 from fjr_pin.sim.laws import group_key_of, law_of
-from fjr_pin.sim.options import _Options, check_run, sample_grid
+from fjr_pin.sim.options import SimulationOptions, _Options, check_run, sample_grid
 from fjr_pin.sim.plant import linear_part
 from fjr_pin.sim.simulate import simulate
 
@@ -35,38 +34,15 @@ __all__ = ["ENGINES", "batch_rows", "linear_part", "run_singles", "sample_grid",
 ENGINES = ("auto", "lockstep", "singles")
 
 
-def _simulate_defaults() -> dict[str, Any]:
-    """The keyword options of :func:`~fjr_pin.sim.simulate` and their defaults."""
-    skip = {"x0", "control_period", "memory_limit"}  # not options of a batch
-    return {name: p.default for name, p in inspect.signature(simulate).parameters.items()
-            if p.kind is inspect.Parameter.KEYWORD_ONLY and name not in skip}
-
-
-_DEFAULTS = _simulate_defaults()
-_KNOWN = frozenset(_DEFAULTS)
-
-
 def _check_options(plant: FlexibleJointRobot, controller: Controller, t_final: float,
-                   x0: ArrayLike | None, control_period: float, options: dict[str, Any],
-                   t_start: float) -> tuple[_Options, FloatArray, float]:
-    """Validate the options of a sampled run: ``(options, x(0), h)``.
-
-    The checks are :func:`~fjr_pin.sim.options.check_run`'s, with the defaults of
-    :func:`~fjr_pin.sim.simulate` (``method`` is checked by the batch: ``"RK4"`` runs RK4,
-    anything else Dormand–Prince 5(4)).
-    """
-    unknown = sorted(set(options) - _KNOWN)
-    if unknown:
-        raise ArgumentError(
-            f"simulate_batch() got unexpected keyword argument(s) {unknown}; the options are "
-            f"those of simulate(): {', '.join(sorted(_KNOWN))}."
-        )
-    kw = {**_DEFAULTS, **options}
-    del kw["method"], kw["sensors"]  # the method is the batch's; sensors run as singles
-    h = positive_number(control_period, "control_period", " [s] (or None)")
-    chk = check_run(plant, controller, t_final, x0=x0, control_period=h, t_start=t_start,
-                    **kw)
-    return chk.options, chk.x0, h
+                   x0: ArrayLike | None, opts: SimulationOptions, t_start: float,
+                   disturbance: Any, disturbance_scale: float,
+                   ) -> tuple[_Options, FloatArray, float]:
+    """Check one loop of a sampled batch: ``(options, x(0), h)`` (:func:`check_run`)."""
+    chk = check_run(plant, controller, t_final, opts, x0=x0, t_start=t_start,
+                    disturbance=disturbance, disturbance_scale=disturbance_scale)
+    assert chk.h is not None  # a sampled batch
+    return chk.options, chk.x0, chk.h
 
 
 def _requested_method(method: Any) -> Tableau:
@@ -140,20 +116,20 @@ def singles_pay(plants: Sequence[FlexibleJointRobot], o: _Options, method: Any,
 
 
 def run_singles(plants: Sequence[FlexibleJointRobot], controllers: Sequence[Controller],
-                t_final: float, x0s: Sequence[FloatArray | None], control_period: float,
-                options: dict[str, Any], t_start: float) -> list[Any]:
+                t_final: float, x0s: Sequence[FloatArray | None], opts: SimulationOptions,
+                extra: dict[str, Any], t_start: float) -> list[Any]:
     """The loops of a batch one after the other (:func:`~fjr_pin.sim.simulate` each).
 
-    ``max_wall_time`` is the batch's: each run gets what is left of it.  Every result's
-    ``wall_time`` is the batch's, as in the lockstep engine.
+    ``extra`` holds simulate()'s other keywords (disturbance, sensors).  ``max_wall_time``
+    is the batch's: each run gets what is left of it.  Every result's ``wall_time`` is the
+    batch's, as in the lockstep engine.
     """
-    budget = options.get("max_wall_time")
+    budget = opts.max_wall_time
     out = []
     for p, c, x in zip(plants, controllers, x0s, strict=True):
-        kw = dict(options)
-        if budget is not None:
-            kw["max_wall_time"] = max(float(budget) - (time.perf_counter() - t_start), 1e-9)
-        out.append(simulate(p, c, t_final, x0=x, control_period=control_period, **kw))
+        run = opts if budget is None else opts.replace(
+            max_wall_time=max(float(budget) - (time.perf_counter() - t_start), 1e-9))
+        out.append(simulate(p, c, t_final, x0=x, options=run, **extra))
     wall = time.perf_counter() - t_start
     for r in out:
         object.__setattr__(r, "wall_time", wall)

@@ -60,7 +60,8 @@ from fjr_pin._memory import check_memory
 from fjr_pin._progress import progress as _progress
 from fjr_pin._validation import as_bool, as_count
 from fjr_pin.control.base import copy_sharing_feedforward
-from fjr_pin.exceptions import ArgumentError, CampaignError, NotFoundError, ParameterError
+from fjr_pin.exceptions import CampaignError, NotFoundError, ParameterError
+from fjr_pin.sim.options import SimulationOptions, split_keywords
 from fjr_pin.sim.samples import (
     CAMPAIGN_FORMAT_VERSION,
     SampleRecord,
@@ -490,8 +491,9 @@ def _run_chunk(jobs: Sequence[_Job]) -> list[SampleRecord]:
         ready.append((job, plant, ctrl, pert))
     if ready:
         opts = dict(jobs[0].options)
-        if opts.get("max_wall_time") is not None:
-            opts["max_wall_time"] = float(opts["max_wall_time"]) * len(ready)
+        one: SimulationOptions = opts["options"]
+        if one.max_wall_time is not None:
+            opts["options"] = one.replace(max_wall_time=one.max_wall_time * len(ready))
         try:
             results = simulate_batch([p for _, p, _, _ in ready], [c for _, _, c, _ in ready],
                                      jobs[0].t_final, **opts)
@@ -530,6 +532,7 @@ def monte_carlo(
     progress: bool | None = None,
     memory_limit: int | None = None,
     batch_size: int | None = None,
+    options: SimulationOptions | None = None,
     **simulate_options: Any,
 ) -> CampaignResult:
     r"""Simulate one controller against ``n_samples`` perturbed plants (see the module doc).
@@ -588,9 +591,13 @@ def monte_carlo(
         rounding).  Default :data:`BATCH_SIZE`, and with an ``executor`` at most
         ⌈n/8⌉ so that the workers share the chunks.  ``1`` runs every sample alone.
         A batch's ``max_wall_time`` is the per-sample one times its size.
+    options : SimulationOptions, optional
+        How every sample is simulated (:class:`~fjr_pin.sim.options.SimulationOptions`:
+        control period, torque limit, tolerances, ``max_wall_time`` per sample, ...).
     **simulate_options
-        Passed to :func:`fjr_pin.sim.simulate` (``control_period``, ``torque_limit``,
-        ``disturbance``, ``max_wall_time``, ...).
+        simulate()'s other keywords (``disturbance``, ``disturbance_scale``,
+        ``sensors``); the option fields as keywords (``control_period=...``) still work,
+        with a ``DeprecationWarning``.
 
     Returns
     -------
@@ -628,7 +635,11 @@ def monte_carlo(
         raise ParameterError(
             "`x0` cannot be set for a campaign: each run starts at the controller's x*(0)."
         )
-    _check_simulate_options(simulate_options)
+    run_opts, rest = split_keywords(simulate_options, options, "monte_carlo")
+    # the campaign's identity: the options that differ from the defaults, as before
+    defaults = SimulationOptions().to_dict()
+    identity = {**{k: v for k, v in run_opts.to_dict().items() if v != defaults[k]}, **rest}
+    run_kw: dict[str, Any] = {**rest, "options": run_opts}
     if batch_size is not None:
         batch_size = as_count(batch_size, "batch_size")
     params = None if parameters is None else tuple(
@@ -673,7 +684,7 @@ def monte_carlo(
         "parameters": None if params is None else list(params),
         "controller": keyer(controller, "the controller"),
         "reference": keyer(reference, "`reference`"),
-        "simulate_options": keyer(simulate_options, "simulate options"),
+        "simulate_options": keyer(identity, "simulate options"),
     }
     key = _campaign_key(settings)
     settings["campaign_key"] = key
@@ -701,7 +712,7 @@ def monte_carlo(
             _Job(
                 index=i, seed=seeds[i], robot=robot, relative=float(relative),
                 parameters=params, controller=controller, reference=reference,
-                design=design, t_final=t_final, options=dict(simulate_options),
+                design=design, t_final=t_final, options=dict(run_kw),
             )
             for i in todo
         ]
@@ -735,24 +746,6 @@ def monte_carlo(
     return CampaignResult.from_samples(
         records, settings, wall_time=time.perf_counter() - t_start, n_resumed=len(done)
     )
-
-
-def _check_simulate_options(options: Mapping[str, Any]) -> None:
-    """Unknown options of :func:`fjr_pin.sim.simulate` are refused before any sample runs."""
-    from fjr_pin.sim.simulate import simulate
-
-    params = inspect.signature(simulate).parameters
-    if any(p.kind is p.VAR_KEYWORD for p in params.values()):  # pragma: no cover
-        return
-    unknown = sorted(k for k in options if k not in params)
-    if unknown:
-        import difflib
-
-        hints = [f"'{k}'" + (f" (did you mean '{m[0]}'?)" if (m := difflib.get_close_matches(
-            k, list(params), 1)) else "") for k in unknown]
-        raise ArgumentError(
-            f"monte_carlo() got unexpected simulate option(s) {', '.join(hints)}; valid "
-            f"options are those of fjr_pin.sim.simulate.")
 
 
 def load_campaign(out_dir: str | os.PathLike[str]) -> CampaignResult:

@@ -267,6 +267,7 @@ def write_result_folder(
             "robot": table,
             "controller": controller,
             "reference": result.reference,
+            "simulation_options": getattr(result, "options", None),
             "experiment": _plain(experiment) if experiment is not None else None,
             "design_file": design_file,
             "status": result.status,

@@ -111,6 +111,8 @@ class SimulationResult:
     robot: dict[str, Any] | None = field(default=None, repr=False, compare=False)
     controller: dict[str, Any] | None = field(default=None, repr=False, compare=False)
     reference: dict[str, Any] | None = field(default=None, repr=False, compare=False)
+    #: the run's :class:`~fjr_pin.sim.options.SimulationOptions` as a dict (``to_dict``)
+    options: dict[str, Any] | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("t", "x", "u", "w", "x_star", "u_star", "q_d", "e", "du"):

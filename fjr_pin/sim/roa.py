@@ -53,6 +53,7 @@ from fjr_pin._validation import (
     readonly,
 )
 from fjr_pin.exceptions import ParameterError
+from fjr_pin.sim.options import SimulationOptions, split_keywords
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.control.base import TrackingController
@@ -360,6 +361,7 @@ def regions_of_attraction(
     simulate_options: dict[str, Any] | None = None,
     batch_size: int | None = None,
     lookahead: bool = False,
+    options: SimulationOptions | None = None,
 ) -> list[RegionOfAttraction]:
     r"""The region of attraction of each controller along the same directions.
 
@@ -387,6 +389,11 @@ def regions_of_attraction(
     lookahead : bool
         Bisect with :func:`bisect_radii`'s lookahead: the same radii in half the rounds
         (batches), with up to three simulations per ray and round.
+    options : SimulationOptions, optional
+        How each run is simulated (:class:`~fjr_pin.sim.options.SimulationOptions`).
+    simulate_options : dict, optional
+        simulate()'s other keywords (``disturbance``, ``disturbance_scale``); option
+        fields here (``{"torque_limit": 5.0}``) still work, with a ``DeprecationWarning``.
     """
     from fjr_pin.control.base import TrackingController
     from fjr_pin.robot.model import FlexibleJointRobot
@@ -422,7 +429,8 @@ def regions_of_attraction(
     sc = np.ones(nx) if scale is None else as_vector(scale, "scale", nx)
     if not (np.all(np.isfinite(sc)) and np.all(sc > 0)):
         raise ParameterError(f"`scale` must hold finite numbers > 0, got {sc.tolist()}")
-    options = dict(simulate_options or {})
+    run_opts, rest = split_keywords(simulate_options or {}, options, "regions_of_attraction")
+    run_kw: dict[str, Any] = {**rest, "options": run_opts}
     M, C = D.shape[0], len(controllers)
     rays_c = [c for c in controllers for _ in range(M)]
     starts = np.array([c.desired(0.0)[0] for c in rays_c]).reshape(M * C, nx)
@@ -431,7 +439,7 @@ def regions_of_attraction(
     if size < 1:
         raise ParameterError(f"`batch_size` must be >= 1 (or None), got {batch_size}")
     kw = {"s_max": float(s_max), "rtol": rtol, "t_final": t_final,
-          "converge_tol": converge_tol, "options": options, "lookahead": lookahead}
+          "converge_tol": converge_tol, "options": run_kw, "lookahead": lookahead}
     jobs = [([plant] * len(rays_c[i : i + size]), rays_c[i : i + size], starts[i : i + size],
              steps[i : i + size], kw) for i in range(0, M * C, size)]
     from .campaign import map_samples

@@ -96,7 +96,6 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from fjr_pin._memory import check_run_size
 from fjr_pin._validation import FloatArray
 from fjr_pin.control.base import Controller
 from fjr_pin.control.sampled import warn_if_undersampled
@@ -114,7 +113,14 @@ from fjr_pin.sim.integrators import (
 from fjr_pin.sim.kernels_n import CompiledInterval
 from fjr_pin.sim.laws import law_of
 from fjr_pin.sim.metrics import TrackingMetrics, tracking_metrics
-from fjr_pin.sim.options import _Options, check_run, failure_message, sample_grid
+from fjr_pin.sim.options import (
+    SimulationOptions,
+    _Options,
+    check_run,
+    failure_message,
+    resolve_options,
+    sample_grid,
+)
 from fjr_pin.sim.plant import Plant as _Plant
 from fjr_pin.sim.result import STATUSES, SimulationResult, _Run, run_result
 from fjr_pin.sim.sensors import Sensors, measurement_log
@@ -166,21 +172,11 @@ def simulate(
     t_final: float,
     *,
     x0: ArrayLike | None = None,
-    control_period: float | None = 1e-3,
+    options: SimulationOptions | None = None,
     disturbance: Callable[[float], ArrayLike] | str | None = None,
     disturbance_scale: float = 1.0,
-    torque_limit: ArrayLike | None = None,
-    rtol: float = 1e-8,
-    atol: ArrayLike = 1e-10,
-    max_step: float | None = None,
-    divergence_threshold: float = 1e3,
-    max_wall_time: float | None = None,
-    max_steps: int | None = None,
-    record_every: int = 1,
-    output_period: float = 1e-3,
-    method: str | None = None,
     sensors: Sensors | None = None,
-    memory_limit: int | None = None,
+    **legacy: Any,
 ) -> SimulationResult:
     r"""Simulate ``plant`` under ``controller`` on ``[0, t_final]``.
 
@@ -196,41 +192,22 @@ def simulate(
         End time [s], > 0.
     x0 : (4n,) array, optional
         Initial plant state; default ``x*(0)`` of a tracking controller.
-    control_period : float or None
-        Zero-order-hold period h [s]; ``None``: continuous control.
+    options : SimulationOptions, optional
+        The control period, torque limit, method, tolerances, recording and limits of the
+        run (:class:`~fjr_pin.sim.options.SimulationOptions`; default: its defaults, a
+        1 ms zero-order hold).  A controller designed for another control period is
+        refused.
     disturbance : None, callable ``w(t) -> (2n,)`` [N·m], or ``"worst_case"``
         Torque disturbance ``[w_l; w_m]``; ``"worst_case"`` is the controller's
         ``worst_disturbance(t_k, x_k)``, sample-held (sampled mode) or continuous.
     disturbance_scale : float
         Factor applied to the disturbance.
-    torque_limit : float or (n,) array, optional
-        Symmetric saturation ``|u_j| ≤ limit_j`` [N·m].
-    rtol, atol : float (atol may be (4n,))
-        Local error tolerances of the integrator.
-    max_step : float, optional
-        Largest integrator step [s].
-    divergence_threshold : float
-        ``|x|∞`` above which the run counts as diverged.
-    max_wall_time : float, optional
-        Stop with ``status="timeout"`` after this many seconds.
-    max_steps : int, optional
-        Bound on integrator trial steps (default ``100·(intervals) + 10⁵``).
-    record_every : int
-        Record every ``record_every``-th sample (sampled mode) or output point.
-    output_period : float
-        Recording grid [s] of the continuous mode.
-    method : str, optional
-        Sampled mode: ``"DOPRI5"`` (default, 5th order, 6 evaluations per step), ``"RK4"``
-        (4th order, 4 evaluations per step: cheaper where one step per interval meets the
-        tolerance, e.g. ``rtol=1e-6``) or ``"DOP853"`` (8th order, fewer evaluations on
-        stiff springs), see :mod:`fjr_pin.sim.integrators`.  Continuous mode: a
-        ``solve_ivp`` method (default ``"DOP853"``; ``"DOPRI5"`` means ``"RK45"``).
-        The sampled mode warns (``SamplingWarning``) when the plant linearised at x0 has
-        modes above half the Nyquist frequency π/h.
     sensors : Sensors, optional
         Output feedback: the controller gets y_k instead of x_k (:mod:`fjr_pin.sim.sensors`).
-    memory_limit : int, optional
-        Byte budget for the run, sized before it starts (:func:`fjr_pin._memory.check_run_size`).
+    **legacy
+        The options as keywords (``control_period=5e-3``, ``rtol=1e-6``, …), as in earlier
+        releases: they still work, with a ``DeprecationWarning``, and override
+        ``options``.
 
     Returns
     -------
@@ -241,7 +218,7 @@ def simulate(
         raise ParameterError(
             f"`plant` must be a FlexibleJointRobot, got {type(plant).__name__}."
         )
-    n, nx = plant.n_joints, plant.nx
+    n = plant.n_joints
     if not isinstance(controller, Controller):
         if not callable(controller):
             raise ParameterError(
@@ -252,20 +229,16 @@ def simulate(
     fault = _Fault(n)
     if callable(disturbance) and not isinstance(disturbance, str):
         disturbance = fault.guard(disturbance)
-    chk = check_run(
-        plant, controller, t_final, x0=x0, control_period=control_period, t_start=t_start,
-        disturbance=disturbance, disturbance_scale=disturbance_scale,
-        torque_limit=torque_limit, rtol=rtol, atol=atol, max_step=max_step,
-        divergence_threshold=divergence_threshold, max_wall_time=max_wall_time,
-        max_steps=max_steps, record_every=record_every, output_period=output_period,
-    )
+    run_opts = resolve_options(options, legacy, "simulate")
+    method = run_opts.method
+    chk = check_run(plant, controller, t_final, run_opts, x0=x0, t_start=t_start,
+                    disturbance=disturbance, disturbance_scale=disturbance_scale)
     opts, xinit, h, n_int = chk.options, chk.x0, chk.h, chk.n_int
     tab = _DOPRI5 if h is None or method in (None, "DOPRI5", "RK45") else get_tableau(method)
     ivp = "RK45" if method == "DOPRI5" else (method or "DOP853")
     if h is not None:
         warn_if_undersampled(plant, xinit, h)
     rhs = _Plant(plant)
-    check_run_size(n_int, nx, opts.record_every, opts.tf, h is not None, memory_limit)
 
     log = measurement_log(sensors, controller, n, h)
     fault.running = True
@@ -285,6 +258,7 @@ def simulate(
         robot=describe_robot(getattr(controller, "robot", None) or plant),
         controller=describe_controller(controller),
         reference=describe_reference(getattr(controller, "reference", None)),
+        options=run_opts.to_dict(),
     )
     if fault.exc is not None:  # the disturbance function raised during the run
         x_last = result.x[-1] if len(result.x) else xinit

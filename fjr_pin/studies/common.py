@@ -19,6 +19,7 @@ from fjr_pin.control.base import TrackingController
 from fjr_pin.exceptions import FjrPinError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.reference import Reference
+from fjr_pin.sim.options import call_keywords
 from fjr_pin.sim.simulate import SimulationResult, simulate
 from fjr_pin.studies.verdicts import HOLDS, NOT_HOLDS, NOT_TESTED
 
@@ -151,7 +152,7 @@ def run_closed_loop(plant: FlexibleJointRobot, ctrl: TrackingController, t_final
          x0: np.ndarray | None = None, **kw: Any) -> SimulationResult:
     """Simulate ``ctrl`` on ``plant`` for ``t_final`` [s] (wall-time cap 600 s by default)."""
     kw.setdefault("max_wall_time", 600.0)
-    return simulate(plant, ctrl, t_final, x0=x0, **kw)
+    return simulate(plant, ctrl, t_final, x0=x0, **call_keywords(kw))
 
 
 def run_closed_loops(
@@ -172,7 +173,7 @@ def run_closed_loops(
     kw.setdefault("max_wall_time", 600.0 * len(runs))
     x0s = np.array([c.desired(0.0)[0] if x0 is None else x0 for _, c, x0 in runs])
     return simulate_batch([p for p, _, _ in runs], [c for _, c, _ in runs], t_final, x0s,
-                          **kw)
+                          **call_keywords(kw))
 
 
 def result_row(name: str, res: SimulationResult, extra: Sequence[Any] = ()) -> list[Any]:

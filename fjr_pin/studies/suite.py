@@ -57,6 +57,7 @@ from fjr_pin.exceptions import FjrPinError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.reference import PointToPoint, Reference, Sinusoid
 from fjr_pin.sim import SimulationResult, simulate, simulate_batch
+from fjr_pin.sim.options import call_keywords
 from fjr_pin.studies.common import StudyOptions, saturated_time
 
 FloatArray = NDArray[np.float64]
@@ -400,14 +401,16 @@ def evaluate(pairs: Sequence[tuple[TrackingController, FlexibleJointRobot]],
     if len(pairs) > 1:
         try:
             return list(simulate_batch([p for _, p in pairs], [c for c, _ in pairs], t_final,
-                                       np.array(x0s),
-                                       max_wall_time=opt.max_wall_time * len(pairs), **kw))
+                                       np.array(x0s), **call_keywords(
+                                           {**kw, "max_wall_time": opt.max_wall_time
+                                            * len(pairs)})))
         except FjrPinError:
             pass  # fall back to single runs, which isolate the failing pair
     out: list[SimulationResult | None] = []
     for (c, p), x0 in zip(pairs, x0s, strict=True):
         try:
-            out.append(simulate(p, c, t_final, x0=x0, max_wall_time=opt.max_wall_time, **kw))
+            out.append(simulate(p, c, t_final, x0=x0, **call_keywords(
+                {**kw, "max_wall_time": opt.max_wall_time})))
         except FjrPinError:
             out.append(None)
     return out
