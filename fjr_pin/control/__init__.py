@@ -6,7 +6,6 @@ from fjr_pin.control.baselines import (
     CompositePID,
     LinearHinf,
     MotorPD,
-    SPComposite,
     tomei_margin,
 )
 from fjr_pin.control.hinf import HinfTrackingController, design_cache_clear
@@ -16,6 +15,7 @@ from fjr_pin.control.observers import (
     Observer,
     ObserverBased,
 )
+from fjr_pin.control.sp_composite import SPComposite
 from fjr_pin.control.tuning import (
     BASELINE_SPACES,
     BaselineSpace,

@@ -15,10 +15,6 @@ class                      law (see each docstring)
 :class:`CompositePID`      rigid computed torque with PID on e, through the motors, plus
                            damping of the spring twist rate (in the spirit of ref. [7],
                            Taghirad & Khosravi 2003; Spong 1987 composite control)
-:class:`SPComposite`       the singular-perturbation composite law of the literature:
-                           computed torque on the rigid model with rotor inertia, the
-                           first-order flexible feedforward J K⁻¹τ̈_d and twist damping
-                           about K⁻¹τ̇_d (Spong 1987; Spong, Khorasani & Kokotović 1987)
 :class:`CompositeHinf`     rigid-model feedforward + linear H∞ state feedback on [e, ė]
                            of the rigid (slow) model + twist-rate damping (in the spirit of
                            ref. [8], Taghirad & Bakhshi 2002)
@@ -97,7 +93,6 @@ __all__ = [
     "CompositePID",
     "LinearHinf",
     "MotorPD",
-    "SPComposite",
     "tomei_margin",
 ]
 
@@ -314,8 +309,6 @@ class CompositePID(ErrorIntegral, _Composite):
     name = "composite PID"
     batch_safe = True      # the stacked law keeps one integral per loop
     loop_positions = True
-    #: add the first-order flexible feedforward J K⁻¹τ̈_d (:class:`SPComposite`)
-    flexible_feedforward = False
 
     def __init__(
         self,
@@ -350,28 +343,7 @@ class CompositePID(ErrorIntegral, _Composite):
             - self.integral_gain * ii
         inertia = self.robot.mass_matrix(q) + np.diag(self.robot.motor_inertia)
         u_s = inertia @ a + self.robot.nonlinear_effects(q, v) + self._damping * v
-        if self.flexible_feedforward:
-            u_s = u_s + self._held("flex_ff", t, period, self._flexible_rows)
         return u_s + self._fast(x, x_star)
-
-    def _flexible_rows(self, ts: FloatArray) -> FloatArray:
-        r"""J K⁻¹τ̈_d(t) at the times ``ts`` (m,) [N·m], rows (m, n).
-
-        With the exact flexible-joint inverse dynamics θ* = q_d + K⁻¹τ_d (τ_d the link
-        torque the reference needs, damping included) and the motor equation
-        J θ̈* + D_m θ̇* + K(θ* − q_d) = u*, the term is J(θ̈* − q̈_d) =
-        u* − D_m θ̇* − K(θ* − q_d) − J q̈_d: no derivative beyond those of u*.
-        """
-        n = self.n_joints
-        tt = np.asarray(ts, dtype=float).reshape(-1)
-        xs, us = self._inverse.feedforward(self.reference, tt)
-        xs, us = xs.reshape(-1, 4 * n), us.reshape(-1, n)
-        acc_d = np.asarray(self.reference.derivatives(tt)[2], dtype=float).reshape(-1, n)
-        robot = self.robot
-        twist = xs[:, 2 * n:3 * n] - xs[:, :n]
-        out: FloatArray = (us - robot.motor_damping * xs[:, 3 * n:] - robot.stiffness * twist
-                           - robot.motor_inertia * acc_d)
-        return out
 
     def _control(self, t: float, x: FloatArray, period: float | None) -> FloatArray:
         x_star, _ = self.desired(t)
@@ -405,8 +377,6 @@ class CompositePID(ErrorIntegral, _Composite):
         n = self.n_joints
         ts, ps = times.tolist(), periods.tolist()
         acc = self._held_many("acc_d", ts, ps, lambda t: self.reference.derivatives(t)[2])
-        flex = (self._held_many("flex_ff", ts, ps, self._flexible_rows)
-                if self.flexible_feedforward else None)
         xs = np.array([self.desired(t)[0] for t in ts]).reshape(len(ts), 4 * n)
         r = (xs[:, 3 * n:] - xs[:, n:2 * n] if self.twist_reference == "desired"
              else np.zeros((len(ts), n)))
@@ -437,8 +407,6 @@ class CompositePID(ErrorIntegral, _Composite):
                     X, xs[k], float(acc[k, 0]), float(r[k, 0]), p, G1, ctrls is not None,
                     st["xi"][:, 0], st["e"][:, 0], ts[k] - ts[k - 1] if k else 0.0, k > 0,
                     float(one[0]), terms1, float(damping[0]), np.empty((X.shape[0], 1))))
-                if flex is not None:
-                    Uk += flex[k]
                 if ctrls is None and (pos is None or pos[0] == 0):
                     self._xi, self._t_last = st["xi"][0].copy(), ts[k]
                     self._e_last = X[0, :n] - xs[k, :n]
@@ -457,8 +425,6 @@ class CompositePID(ErrorIntegral, _Composite):
                 U = np.einsum("bij,bj->bi", M, a)
             U += rigid.nonlinear_effects(Q, V)
             U += damping * V
-            if flex is not None:
-                U += flex[k]
             U -= Kv * (X[:, 3 * n:] - V - r[k])
             # commit ξ and e_k (the call succeeded)
             st["xi"][p], st["e"][p] = xi, E
@@ -483,78 +449,6 @@ class CompositePID(ErrorIntegral, _Composite):
         return (
             f"CompositePID(Kp={self.proportional_gain.tolist()}, "
             f"Kd={self.derivative_gain.tolist()}, Ki={self.integral_gain.tolist()}, "
-            f"Kv={np.round(self.fast_damping, 4).tolist()})"
-        )
-
-
-# --------------------------------------------------------------------------- SPComposite
-class SPComposite(CompositePID):
-    r"""The singular-perturbation composite law of the literature, as a baseline.
-
-    After Spong (1987) and Spong, Khorasani & Kokotović (1987):
-
-    .. math::
-        u &= (M(q) + J)\big(\ddot q_d - K_d\dot e - K_p e\big) + C(q,\dot q)\dot q + g(q)
-             + (D_l + D_m)\dot q + J K^{-1}\ddot\tau_d
-             + K_v\big(K^{-1}\dot\tau_d - (\dot\theta - \dot q)\big),
-
-    with e = q − q_d(t) [rad] and τ_d(t) = M(q_d)q̈_d + C(q_d, q̇_d)q̇_d + g(q_d) + D_l q̇_d
-    the link torque the reference needs [N·m].  The first line is computed torque on the
-    slow (rigid, θ = q) model, whose inertia includes the rotors; J K⁻¹τ̈_d is the
-    first-order correction of the fast time scale, the motor torque that accelerates the
-    spring twist K⁻¹τ_d the reference needs; the last term damps the twist rate about
-    K⁻¹τ̇_d.  K⁻¹τ_d = θ*(t) − q_d(t) of the exact inverse dynamics, so both corrections
-    come from x*(t) and u*(t) (see :meth:`CompositePID._flexible_rows`).  It leaves out
-    the motor-damping term D_m K⁻¹τ̇_d of the exact feedforward, as the literature's law
-    does.
-
-    It is :class:`CompositePID` with no integral action, ``twist_reference="desired"``
-    and the flexible feedforward; :mod:`fjr_pin.control.tuning` tunes it by the same
-    protocol as the other baselines (``BASELINE_SPACES["SP composite"]``).
-
-    Parameters
-    ----------
-    robot, reference
-        Design model and joint reference.
-    proportional_gain : float or (n,)
-        K_p [s⁻²] (on e, multiplied by the inertia M(q) + J).
-    derivative_gain : float or (n,)
-        K_d [s⁻¹].
-    fast_damping : float, (n,) or "auto"
-        K_v [N·m·s/rad]; ``"auto"``: :func:`auto_fast_damping` (twist damping ratio 0.7).
-    hold : {"average", "midpoint", "start"}
-        How ``sampled`` averages the reference terms (q̈_d and J K⁻¹τ̈_d) over a hold
-        interval.
-
-    Default tuning
-    --------------
-    A double pole of the slow error dynamics ë + K_d ė + K_p e = 0 at −ω_s, ω_s = 3 rad/s:
-    K_p = ω_s² = 9, K_d = 2ω_s = 6 (the conservative bandwidth of :class:`CompositePID`;
-    tune it per robot).
-    """
-
-    name = "SP composite"
-    flexible_feedforward = True
-
-    def __init__(
-        self,
-        robot: FlexibleJointRobot,
-        reference: Reference,
-        *,
-        proportional_gain: ArrayLike = 9.0,
-        derivative_gain: ArrayLike = 6.0,
-        fast_damping: ArrayLike | str = "auto",
-        hold: HoldRule = "average",
-    ) -> None:
-        super().__init__(robot, reference, proportional_gain=proportional_gain,
-                         derivative_gain=derivative_gain, integral_gain=0.0,
-                         fast_damping=fast_damping, twist_reference="desired", hold=hold)
-        self.name = "SP composite"
-
-    def __repr__(self) -> str:
-        return (
-            f"SPComposite(Kp={self.proportional_gain.tolist()}, "
-            f"Kd={self.derivative_gain.tolist()}, "
             f"Kv={np.round(self.fast_damping, 4).tolist()})"
         )
 

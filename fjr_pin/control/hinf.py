@@ -253,6 +253,23 @@ def linear_error_system(robot: FlexibleJointRobot, x0: FloatArray, u0: FloatArra
     return A, Bu, Bw
 
 
+def refuse_unsampleable(problem: HinfProblem, degree: int, period: float | None,
+                        what: str) -> None:
+    """Refuse, before the higher degrees are solved, a design its period cannot sample.
+
+    The linear part of u*(x) is the Riccati gain −R⁻¹B_uᵀP (the same for every degree), so
+    :func:`~fjr_pin.control.sampled.check_sampled_design` can judge it from the degree-2
+    solve alone; :func:`~fjr_pin.control.sampled.check_designs` repeats it on the finished
+    designs (and warns on small margins).  ``period`` None (continuous control) or a
+    linear design (``degree`` < 2, solved at once) is not checked here.
+    """
+    if period is None or degree < 2:
+        return
+    ric = problem.riccati()
+    K = np.asarray(-np.linalg.solve(problem.R, problem.B_u.T @ ric.P), dtype=float)
+    check_sampled_design(problem.A, problem.B_u, K, float(period), what=what, warn=False)
+
+
 class HinfTrackingController(ErrorIntegral):
     r"""Nonlinear H∞ tracking controller :math:`u = u^*(t) + \alpha(x - x^*(t)\,[, \xi])`.
 
@@ -390,8 +407,7 @@ class HinfTrackingController(ErrorIntegral):
         positive_number(antiwindup_time, "antiwindup_time", " [s]")
         positive_number(integral_ratio, "integral_ratio", " (ω/ω_I)")
         if control_period is not None:
-            positive_number(control_period, "control_period",
-                            " [s] or None (continuous control)")
+            positive_number(control_period, "control_period", " [s] or None (continuous)")
         if not isinstance(integral_action, (bool, np.bool_)):
             raise ParameterError(
                 f"`integral_action` must be True or False, got {integral_action!r}")
@@ -542,28 +558,14 @@ class HinfTrackingController(ErrorIntegral):
             if hit is None:
                 problem = HinfProblem(p.sys, g, *self._penalty)
                 problem._gamma_star = p._gamma_star  # known already (gamma="auto")
-                self._check_linear_sampling(problem, len(out), len(problems))
+                what = f"the {self.name} design" + (
+                    f" (design point {len(out)})" if len(problems) > 1 else "")
+                refuse_unsampleable(problem, self.degree, self.control_period, what)
                 design = solve_hji(problem, degree=self.degree, progress=False)
                 _DESIGNS[key] = (design, g)
                 hit = _DESIGNS[key]
             out.append(hit[0])
         return out
-
-    def _check_linear_sampling(self, problem: HinfProblem, index: int, count: int) -> None:
-        """Refuse, before the higher degrees are solved, a design its period cannot sample.
-
-        The linear part of u*(x) is the Riccati gain −R⁻¹B_uᵀP (the same for every degree),
-        so :func:`~fjr_pin.control.sampled.check_sampled_design` can judge it from the
-        degree-2 solve alone; :func:`~fjr_pin.control.sampled.check_designs` repeats it on
-        the finished designs (and warns on small margins).
-        """
-        period = getattr(self, "control_period", None)
-        if period is None or self.degree < 2:
-            return
-        ric = problem.riccati()
-        K = np.asarray(-np.linalg.solve(problem.R, problem.B_u.T @ ric.P), dtype=float)
-        what = f"the {self.name} design" + (f" (design point {index})" if count > 1 else "")
-        check_sampled_design(problem.A, problem.B_u, K, float(period), what=what, warn=False)
 
     def _antiwindup_gain(self) -> FloatArray | None:
         """L = −F_ξ⁻¹/T_t of the back-calculation (None without integral action or limits)."""

@@ -385,7 +385,8 @@ def _composite_pid(robot: FlexibleJointRobot, ref: Reference, g: Mapping[str, fl
 
 def _sp_composite(robot: FlexibleJointRobot, ref: Reference, g: Mapping[str, float],
                   horizon: float | None) -> TrackingController:
-    from fjr_pin.control.baselines import SPComposite, auto_fast_damping
+    from fjr_pin.control.baselines import auto_fast_damping
+    from fjr_pin.control.sp_composite import SPComposite
 
     w = g["omega"]
     return SPComposite(robot, ref, proportional_gain=w**2, derivative_gain=2.0 * w,
