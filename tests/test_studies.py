@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import re
 from pathlib import Path
 
@@ -52,7 +53,10 @@ def test_reproduce_quick_writes_report_csv_plots_and_animation(study: str, tmp_p
 
     done = study_done(out)
     assert done is not None and done["study"] == study and done["quick"] is True
-    assert set(done["files"]) == {f.name for f in out.iterdir()} - {DONE}
+    from fjr_pin._io import MARKER
+
+    assert set(done["files"]) == {f.name for f in out.iterdir()} - {DONE, MARKER}
+    assert set(json.loads((out / MARKER).read_text())["files"]) == set(done["files"]) | {DONE}
     html = (out / "animation.html").read_text()
     assert "<html" in html.lower() and len(html) > 10_000
     # every plot is shown in the report with a caption that explains its title
