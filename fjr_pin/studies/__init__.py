@@ -93,7 +93,7 @@ def run_study(name: str, out_dir: str | Path, *, quick: bool = False,
                   "commit": _commit(), "wall_time_s": round(time.perf_counter() - t0, 3),
                   "cpu_time_s": round(time.process_time() - c0, 3), "files": files}
         atomic_write_text(stage / DONE, json.dumps(record, indent=2) + "\n")
-    return Path(out_dir) / path.relative_to(stage)
+    return Path(out_dir) / path.relative_to(stage) if path.is_relative_to(stage) else path
 
 
 def study_done(out_dir: str | Path) -> dict[str, Any] | None:
