@@ -51,6 +51,10 @@ def test_save_writes_the_files_of_simulate_out(saved) -> None:  # type: ignore[n
         np.testing.assert_array_equal(z["x"], res.x)
     rec = json.loads((py / "run.json").read_text())
     assert rec["robot"]["name"] == "spong_1dof" and rec["experiment"] is None
+    # report.md lists every file of the folder (the marker, written after it, aside)
+    listed = re.findall(r"^- `([^`]+)`$", (py / "report.md").read_text().split("## Files")[1],
+                        re.M)
+    assert sorted(listed) == sorted(p.name for p in py.iterdir() if p.name != MARKER)
     assert rec["controller"]["degree"] == 1 and rec["reference"]["type"] == "sin"
 
 

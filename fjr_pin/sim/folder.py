@@ -278,7 +278,7 @@ def write_result_folder(
         if animation:
             drawn = robot if robot is not None else robot_from_table(table, tmp)
             viz.save_html(drawn, result, tmp / "animation.html")
-        names = [*sorted(os.listdir(tmp)), "report.md"]
+        names = [*sorted(n for n in os.listdir(tmp) if not n.startswith(".")), "report.md"]
         atomic_write_text(tmp / "report.md", _report(result, table, controller,
                                                      result.reference, notes, names))
     return [target / n for n in names]
