@@ -1,49 +1,45 @@
-"""Simulate the paper's 1-DOF flexible-joint robot under the nonlinear H∞ tracking
-controller and write its plots and a meshcat animation page.
+"""
+The paper's 1-DOF arm: plots and an animation page
+==================================================
 
-Run:  python examples/animate_1dof.py [--out DIR] [--t-final SECONDS]
-Writes DIR/tracking_error.png, effort.png, spring_twist.png, value.png and
-animation.html (default DIR: out/animate_1dof).  Open animation.html in a browser (no
-network needed); append ``#t=1.5`` to the URL to hold the animation at t = 1.5 s.
-The link is drawn opaque, the motor (θ) as an orange ghost, the reference as a green one.
+Simulate the single link tracking q_d = sin 5t under the degree-3 nonlinear H∞
+controller on a ±10 % plant, plot the error and the spring twist, and write the
+self-contained meshcat animation page.
 """
 
-from __future__ import annotations
-
-import argparse
+import tempfile
 from pathlib import Path
+
+import matplotlib.pyplot as plt
 
 import fjr_pin as fp
 from fjr_pin import viz
 
-URDF = Path(__file__).resolve().parents[1] / "urdf" / "spong_1dof.urdf"
+robot = fp.load_robot("spong_1dof")
+ctrl = fp.HinfTrackingController(robot, fp.Sinusoid(1.0, 5.0), degree=3)
+plant = robot.perturbed(relative=0.1, seed=0)
+result = fp.simulate(plant, ctrl, 4.0)
+m = result.metrics
+print(f"gamma = {ctrl.gamma:.3f}, |e|inf = {m['e_linf']:.3g} rad, |du|inf = {m['du_linf']:.3g} N·m")
 
+# %%
+# The link error and the spring twist q − θ: the motor leads the link by the twist that
+# carries the torque.
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="out/animate_1dof", help="output folder")
-    ap.add_argument("--t-final", type=float, default=4.0, help="simulated time [s]")
-    args = ap.parse_args(argv)
+n = robot.n_joints
+fig, (ax_e, ax_t) = plt.subplots(2, 1, sharex=True, figsize=(7, 4.2))
+ax_e.plot(result.t, result.e[:, 0])
+ax_e.set_ylabel("e [rad]")
+ax_t.plot(result.t, result.x[:, 0] - result.x[:, 2 * n])
+ax_t.set_ylabel("q − θ [rad]")
+ax_t.set_xlabel("t [s]")
+fig.tight_layout()
 
-    from fjr_pin.control import HinfTrackingController
-    from fjr_pin.sim.simulate import simulate
+# %%
+# The animation page plays by itself in any browser, without a network: the link opaque,
+# the motor as an orange ghost, the reference as a green one.  Here it goes to a
+# temporary folder; give any path.
 
-    robot = fp.FlexibleJointRobot.from_urdf(URDF)
-    reference = fp.Sinusoid(1.0, 5.0)  # q_d = sin(5 t) [rad]
-    controller = HinfTrackingController(robot, reference, degree=3, progress=False)
-    plant = robot.perturbed(relative=0.1, seed=0)  # the "true" robot: ±10 % parameters
-    result = simulate(plant, controller, args.t_final)
-
-    out = Path(args.out)
-    paths = viz.save_all_plots(result, out, value_fn=controller.value)
-    paths.append(viz.save_html(robot, result, out / "animation.html"))
-    m = result.metrics
-    print(f"{controller.name}, gamma = {controller.gamma:.3f}: success = {result.success}, "
-          f"|e|inf = {m['e_linf']:.3g} rad, |du|inf = {m['du_linf']:.3g} N·m")
-    for p in paths:
-        print(f"wrote {p}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+with tempfile.TemporaryDirectory() as tmp:
+    page = viz.save_html(robot, result, Path(tmp) / "animation.html")
+    print(f"animation page: {page.stat().st_size / 1e6:.2f} MB")

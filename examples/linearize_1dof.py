@@ -1,53 +1,44 @@
-"""Load the paper's 1-DOF flexible-joint robot, print its linearisation, γ* and a
-degree-3 nonlinear H∞ design at the hanging equilibrium.
+"""
+A design at an equilibrium: linear and cubic feedback
+=====================================================
 
-Run:  python examples/linearize_1dof.py [--out DIR]
-Writes DIR/linearization_1dof.txt (default DIR: out/linearize_1dof).
+The paper's single link at its hanging equilibrium: the linearisation, the optimal
+attenuation level γ* of linear H∞, and degree-1 and degree-3 designs at γ = 2γ*.  The
+cubic design bends its feedback where gravity's sin q departs from q.
 """
 
-from __future__ import annotations
-
-import argparse
-from pathlib import Path
-
+import matplotlib.pyplot as plt
 import numpy as np
 
 import fjr_pin as fp
 
-URDF = Path(__file__).resolve().parents[1] / "urdf" / "spong_1dof.urdf"
+robot = fp.load_robot("spong_1dof")
+x0, u0 = robot.equilibrium(np.zeros(1))          # x = [q, q̇, θ, θ̇] = 0
+lin = robot.linearize(x0, u0)
+print("A =\n", np.round(lin.A, 3))
+print("open-loop eigenvalues:", np.round(np.linalg.eigvals(lin.A), 3))
 
+sys3 = robot.taylor(x0, u0, degree=3)
+gamma_star = fp.optimal_gamma(sys3)
+print(f"gamma* = {gamma_star:.4f}")
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="out/linearize_1dof", help="output folder")
-    args = ap.parse_args(argv)
-    robot = fp.FlexibleJointRobot.from_urdf(URDF)
-    x0, u0 = robot.equilibrium(np.zeros(1))
-    lin = robot.linearize(x0, u0)
-    sys_ = robot.taylor(x0, u0, degree=3)
-    gamma_star = fp.optimal_gamma(sys_)
-    design = fp.solve_hji(fp.HinfProblem(sys_, 2.0 * gamma_star), degree=3)
-    np.set_printoptions(precision=4, suppress=True)
-    lines = [
-        f"{robot}",
-        "state x = [q, dq, theta, dtheta], hanging equilibrium x0 = 0",
-        f"A =\n{lin.A}",
-        f"B_u =\n{lin.B_u}",
-        f"B_w =\n{lin.B_w}",
-        f"open-loop eigenvalues: {np.linalg.eigvals(lin.A)}",
-        f"gamma* (z = [x; u], Q = I, R = 1): {gamma_star:.6f}",
-        f"degree-3 design at gamma = 2 gamma*: closed-loop eigenvalues "
-        f"{design.closed_loop_eigenvalues}",
-        f"feedback u(x) at x = [0.1, 0, 0, 0]: {design.feedback(np.array([0.1, 0, 0, 0]))}",
-    ]
-    text = "\n".join(lines)
-    print(text)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "linearization_1dof.txt").write_text(text + "\n")
-    print(f"\nwrote {out / 'linearization_1dof.txt'}")
-    return 0
+designs = {d: fp.solve_hji(fp.HinfProblem(sys3, 2 * gamma_star), degree=d) for d in (1, 3)}
+print("closed-loop eigenvalues:", np.round(designs[3].closed_loop_eigenvalues, 3))
 
+# %%
+# The feedback torque and the value function along a displacement of link and motor
+# together (q = θ = s, at rest).
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+s = np.linspace(-1.5, 1.5, 121)
+X = np.zeros((s.size, 4))
+X[:, 0] = X[:, 2] = s
+fig, (ax_u, ax_v) = plt.subplots(1, 2, figsize=(8, 3.2))
+for d, design in designs.items():
+    ax_u.plot(s, design.feedback(X)[:, 0], label=f"degree {d}")
+    ax_v.plot(s, design.value(X), label=f"degree {d}")
+ax_u.set_xlabel("q = θ [rad]")
+ax_u.set_ylabel("u(x) [N·m]")
+ax_v.set_xlabel("q = θ [rad]")
+ax_v.set_ylabel("V(x)")
+ax_u.legend()
+fig.tight_layout()

@@ -144,7 +144,9 @@ def gravity_scale(robot: FlexibleJointRobot, *, samples: int = 64, seed: int = 0
 class AutoPenalty:
     """The ``penalty="auto"`` weights and the scales they come from (module docstring).
 
-    Attributes (per joint, shape (n,), unless stated)
+    The attributes are per joint, of shape (n,), unless stated.
+
+    Attributes
     ----------
     state_weight : (4n,) or (5n,)  diagonal of Q
     input_weight : diagonal of R (ρ included)

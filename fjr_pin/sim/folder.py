@@ -3,24 +3,24 @@
 What ``fjr-pin simulate/run --out`` and :meth:`SimulationResult.save`
 write, and what ``fjr-pin view`` opens.
 
-=================  =====================================================================
-``metrics.json``   the run's metrics (``e_l2``, ``e_linf``, ``du_l2``, ``du_linf``,
-                   ``u_linf``, …) at the top level, plus ``per_joint``, ``success``,
-                   ``status``, ``message``, ``wall_time``
-``report.md``      a short human-readable summary
-``*.png``          :func:`fjr_pin.viz.save_all_plots` (tracking error, effort, twist, V)
-``animation.html`` :func:`fjr_pin.viz.save_html` (self-contained meshcat page)
-``result.npz``     arrays ``t``, ``x``, ``u``, ``x_star``, ``u_star``, ``q_d`` (and ``y``,
-                   ``x_hat`` of an output-feedback run)
-``run.json``       ``{"format": "fjr_pin.run", "format_version": 1, "robot": {…},
-                   "controller": {…}, "reference": {…}, "experiment": {…} or null,
-                   "design_file", "status", "metrics"}``; ``robot`` is a ``[robot]``
-                   table of the experiment schema (a name or URDF path, K, J, dampings,
-                   joints), from which ``view`` rebuilds the robot; ``experiment`` is the
-                   full configuration of a ``run``/``simulate``
-``COMPLETE.json``  the completion marker, written last: every file with its size and
-                   SHA-256 (:mod:`fjr_pin._io`)
-=================  =====================================================================
+==================  =====================================================================
+``metrics.json``    the run's metrics (``e_l2``, ``e_linf``, ``du_l2``, ``du_linf``,
+                    ``u_linf``, …) at the top level, plus ``per_joint``, ``success``,
+                    ``status``, ``message``, ``wall_time``
+``report.md``       a short human-readable summary
+``*.png``           :func:`fjr_pin.viz.save_all_plots` (tracking error, effort, twist, V)
+``animation.html``  :func:`fjr_pin.viz.save_html` (self-contained meshcat page)
+``result.npz``      arrays ``t``, ``x``, ``u``, ``x_star``, ``u_star``, ``q_d`` (and ``y``,
+                    ``x_hat`` of an output-feedback run)
+``run.json``        ``{"format": "fjr_pin.run", "format_version": 1, "robot": {…},
+                    "controller": {…}, "reference": {…}, "experiment": {…} or null,
+                    "design_file", "status", "metrics"}``; ``robot`` is a ``[robot]``
+                    table of the experiment schema (a name or URDF path, K, J, dampings,
+                    joints), from which ``view`` rebuilds the robot; ``experiment`` is the
+                    full configuration of a ``run``/``simulate``
+``COMPLETE.json``   the completion marker, written last: every file with its size and
+                    SHA-256 (:mod:`fjr_pin._io`)
+==================  =====================================================================
 
 The folder is written whole (:func:`fjr_pin._io.result_folder`): into a hidden sibling
 that is renamed into place after the marker, so an interrupted write (Ctrl-C, a full
