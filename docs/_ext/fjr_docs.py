@@ -48,8 +48,8 @@ def _default_text(default: Any) -> str:
     return f"``{default!r}``"
 
 
-def _param_docs(cls: type) -> dict[str, str]:
-    """``{parameter: description}`` from the numpydoc ``Parameters`` of a class."""
+def _param_docs(cls: type, section: str = "Parameters") -> dict[str, str]:
+    """``{name: description}`` from a numpydoc section of a class's docstring."""
     import warnings
 
     from numpydoc.docscrape import ClassDoc
@@ -57,7 +57,7 @@ def _param_docs(cls: type) -> dict[str, str]:
     out: dict[str, str] = {}
     with warnings.catch_warnings():  # sections other than Parameters are not read here
         warnings.simplefilter("ignore")
-        params = ClassDoc(cls, config={"show_class_members": False})["Parameters"]
+        params = ClassDoc(cls, config={"show_class_members": False})[section]
     for p in params:
         text = " ".join(" ".join(p.desc).split())
         for name in p.name.split(","):
@@ -70,10 +70,6 @@ def _summary(obj: Any) -> str:
     return " ".join(doc.split("\n\n")[0].split())
 
 
-def _cell(text: str, indent: str) -> str:
-    return text.replace("\n", "\n" + indent)
-
-
 def toml_reference() -> str:
     """The RST text of the experiment-file reference."""
     from fjr_pin.cli import schema
@@ -83,13 +79,15 @@ def toml_reference() -> str:
               "plant": schema.PlantTable, "simulation": schema.SimulationTable,
               "sensors": schema.SensorsTable, "output": schema.OutputTable}
     robot_params = {f.name: "" for f in dataclasses.fields(RobotParameters)}
-    robot_params.update({k: v for k, v in _param_docs(RobotParameters).items()
+    robot_params.update({k: v for k, v in _param_docs(RobotParameters, "Attributes").items()
                          if k in robot_params})
+    robot_params.update(_param_docs(schema.RobotTable, "Attributes"))
     lines: list[str] = []
     for table, keys in schema.SCHEMA.items():
         lines += [f"``[{table}]``", "-" * (len(table) + 6), ""]
         if table in tables:
-            lines += [_summary(tables[table]), ""]
+            summary = _summary(tables[table]).split(": ", 1)[-1]
+            lines += [summary[:1].upper() + summary[1:], ""]
         if table == "controller":
             lines += [
                 "``type`` selects the controller class; every other key is a keyword "
@@ -101,11 +99,16 @@ def toml_reference() -> str:
                 for t, ks in schema.REFERENCES.items()) + ".", ""]
         docs: dict[str, str] = {}
         if table == "controller":
+            docs["type"] = "The controller: " + ", ".join(
+                f"``{t}`` (:class:`{c.__module__}.{c.__name__}`)"
+                for t, c in schema.CONTROLLER_CLASSES.items()) + "."
             for cls in schema.CONTROLLER_CLASSES.values():
                 for k, v in _param_docs(cls).items():
                     docs.setdefault(k, v)
         elif table == "robot":
             docs = robot_params
+        elif table in tables:
+            docs = _param_docs(tables[table], "Attributes")
         lines += [".. list-table::", "   :header-rows: 1", "   :widths: 18 27 15 40", "",
                   "   * - key", "     - TOML value", "     - default", "     - meaning"]
         for key, (kind, default) in keys.items():
@@ -114,7 +117,7 @@ def toml_reference() -> str:
             else:
                 default_text = _default_text(default)
             lines += [f"   * - ``{key}``", f"     - {kind.text}", f"     - {default_text}",
-                      f"     - {_cell(docs.get(key, ''), '       ') or ' '}"]
+                      f"     - {_escape_pipes(docs.get(key, '')) or ' '}"]
         lines.append("")
         if table == "controller":
             types = list(schema.CONTROLLERS)
@@ -144,10 +147,21 @@ LABELS = {
     "peak_rss_gib": "peak RSS [GiB]", "ratio_cpu": "solve CPU / pin.aba CPU",
     "aba_cpu_us": "pin.aba CPU [µs]", "aba_us": "pin.aba [µs]", "gamma": "γ",
     "target": "target", "met": "met", "feedback_us": "feedback(x) [µs]",
-    "ratio": "ratio to pin.aba", "t_final": "t_final [s]", "peak_MB": "peak RSS [MB]",
+    "ratio": "wall / pin.aba", "t_final": "t_final [s]", "peak_MB": "peak RSS [MB]",
     "cpu_s": "CPU [s]", "wall_s": "wall [s]", "robot": "robot",
     "growth_MB_per_s": "growth [MB per simulated s]",
 }
+#: Columns of the benchmarks whose cases share one table (others: one table per case).
+COLUMNS = {
+    "hji_scaling": ["n", "degree", "gamma", "unknowns", "solve_cpu_s", "taylor_s",
+                    "peak_rss_gib", "ratio_cpu", "feedback_us", "ratio", "target", "met"],
+    "main_job": ["wall [s]", "cpu [s]", "aba cpu [µs]", "cpu / aba cpu", "target", "met (cpu)"],
+    "cli_memory": ["degree", "wall_s", "cpu_s", "peak_MB", "growth_MB_per_s"],
+}
+LABELS.update({"feedback_us": "feedback(x) [µs]", "ratio_cpu": "CPU / pin.aba CPU",
+               "cpu / aba cpu": "CPU / pin.aba CPU", "aba cpu [µs]": "pin.aba CPU [µs]",
+               "met (cpu)": "met"})
+
 #: Keys that say nothing to a user (bookkeeping of the scripts).
 HIDDEN = {"seconds", "top_s", "top_aba_per_unknown_n", "top_ns_per_unknown_n", "start",
           "preload_cpu_s", "status", "error", "html", "plots", "aba before/after [µs]",
@@ -183,7 +197,9 @@ def _history() -> list[dict[str, Any]]:
 def _case_name(row: dict[str, Any]) -> str:
     if "case" in row:
         return str(row["case"])
-    return " ".join(f"{k}={row[k]}" for k in ("robot", "t_final", "degree") if k in row)
+    if "robot" in row and "t_final" in row:
+        return f"{row['robot']}, {row['t_final']:g} s simulated"
+    return ", ".join(f"{k} = {row[k]}" for k in sorted(row) if isinstance(row[k], str))
 
 
 def performance_tables() -> dict[str, str]:
@@ -194,6 +210,9 @@ def performance_tables() -> dict[str, str]:
             latest.setdefault(run["benchmark"], {})[_case_name(row)] = (run, row)
     out: dict[str, str] = {}
     for bench, cases in latest.items():
+        if bench in COLUMNS:
+            out[bench] = _wide_table(cases, COLUMNS[bench])
+            continue
         # group the cases by the run they come from: one table per run (date, machine)
         by_run: dict[str, list[tuple[str, dict[str, Any], dict[str, Any]]]] = {}
         for name, (run, row) in cases.items():
@@ -219,6 +238,17 @@ def performance_tables() -> dict[str, str]:
                                  + _md_table(["quantity", "value"], rows))
         out[bench] = "\n\n".join(parts) + "\n"
     return out
+
+
+def _wide_table(cases: dict[str, tuple[dict[str, Any], dict[str, Any]]],
+                columns: list[str]) -> str:
+    """One table: a row per case, its measurement date in the last column."""
+    machines = sorted({_machine(run["machine"]) for run, _ in cases.values()})
+    head = ["case", *[LABELS.get(k, k) for k in columns], "measured (UTC)"]
+    rows = [[name, *[_fmt(row[k]) if k in row else "" for k in columns],
+             f"{run['utc'][:10]} {run['utc'][11:16]}"]
+            for name, (run, row) in cases.items()]
+    return f"*Machine: {'; '.join(machines)}.*\n\n" + _md_table(head, rows) + "\n"
 
 
 def _md_table(head: list[str], rows: list[list[str]]) -> str:

@@ -157,6 +157,16 @@ class RobotTable:
     :class:`~fjr_pin.robot.parameters.RobotParameters`, added to this table by
     :func:`_robot_schema`; each is a number or one value per joint (three for gravity) and
     overrides the TOML beside the URDF.
+
+    Attributes
+    ----------
+    name : str, optional
+        A robot known by name (``fjr-pin robots``: ``"spong_1dof"``, ``"ur5"``, ...).
+    path : str, optional
+        A URDF file (or the TOML beside it), relative to the experiment file.
+    joints : list of str, optional
+        The actuated joints, in order; the other movable joints are locked.
+        Default: every movable joint.
     """
 
     name: str | None = None
@@ -166,7 +176,22 @@ class RobotTable:
 
 @dataclass(frozen=True)
 class ReferenceTable:
-    """[reference]: ``type = "sin"`` (amplitude, omega, offset, phase) or ``"p2p"``."""
+    """[reference]: ``type = "sin"`` (amplitude, omega, offset, phase) or ``"p2p"``.
+
+    Attributes
+    ----------
+    type : {"sin", "p2p"}
+        ``"sin"``: q_d = offset + amplitude·sin(omega·t + phase); ``"p2p"``: a C⁴
+        rest-to-rest move from ``start`` to ``goal``.
+    amplitude, omega, offset, phase : float or list of float
+        Of ``"sin"``: [rad], [rad/s], [rad], [rad]; one value or one per joint.
+    start, goal : float or list of float
+        Of ``"p2p"``: the initial and final link positions [rad].
+    duration : float
+        Of ``"p2p"``: the length of the move [s].
+    t_start : float
+        Of ``"p2p"``: when the move starts [s].
+    """
 
     type: Literal["sin", "p2p"] = REQUIRED
     amplitude: float | list[float] = REQUIRED
@@ -181,7 +206,19 @@ class ReferenceTable:
 
 @dataclass(frozen=True)
 class PlantTable:
-    """[plant]: the simulated plant is ``robot.perturbed(relative_error, seed, parameters=...)``."""
+    """[plant]: the simulated plant is ``robot.perturbed(relative_error, seed, parameters=...)``.
+
+    Attributes
+    ----------
+    relative_error : float
+        Each perturbed parameter is multiplied by a factor drawn uniformly from
+        [1 − relative_error, 1 + relative_error] (0.1 = ±10 %; 0: the nominal robot).
+    seed : int
+        Seed of the draw.
+    parameters : list of str, optional
+        Which parameters to perturb (default: masses, inertias, centres of mass,
+        springs and motor inertias).
+    """
 
     relative_error: float = 0.0
     seed: int = 0
@@ -190,7 +227,22 @@ class PlantTable:
 
 @dataclass(frozen=True)
 class SimulationTable:
-    """[simulation]: t_final, control_period [s], torque_limit [N·m], x0_offset (4n,)."""
+    """[simulation]: t_final, control_period [s], torque_limit [N·m], x0_offset (4n,).
+
+    Attributes
+    ----------
+    t_final : float
+        Simulated time [s].
+    control_period : float
+        Zero-order-hold period of the controller [s].
+    torque_limit : float or list of float, optional
+        Saturation |u_j| ≤ limit [N·m], one value or one per joint.
+    x0_offset : list of float, optional
+        Initial state x(0) = x*(0) + offset, 4n values in the state order
+        [q, q̇, θ, θ̇] (x*(0) is the desired state at t = 0).
+    max_wall_time : float, optional
+        Stop the run after this many seconds of wall-clock time.
+    """
 
     t_final: float = 10.0
     control_period: float = 1e-3
@@ -205,6 +257,22 @@ class SensorsTable:
 
     Measured signals, noise std [rad, rad/s], encoder counts per revolution, noise seed,
     observer; without ``measure`` the controller reads the full state.
+
+    Attributes
+    ----------
+    measure : list of str, optional
+        Measured signals, any of ``"q"``, ``"theta"``, ``"qdot"``, ``"thetadot"``
+        (at least one position).
+    noise_std : float or list of float
+        Standard deviation of the white measurement noise [rad, rad/s], one value or one
+        per signal.
+    resolution : float, optional
+        Encoder counts per revolution of the positions (e.g. 131072).
+    seed : int
+        Seed of the noise.
+    observer : {"auto", "ekf", "hinf"}
+        The state observer: the H∞ filter when q and θ are both measured
+        (``"auto"``), else the extended Kalman filter.
     """
 
     measure: list[str] | None = None
@@ -216,7 +284,18 @@ class SensorsTable:
 
 @dataclass(frozen=True)
 class OutputTable:
-    """[output]: the folder (relative to the working directory) and what to write there."""
+    """[output]: the folder (relative to the working directory) and what to write there.
+
+    Attributes
+    ----------
+    dir : str, optional
+        The result folder, relative to the working directory (default
+        ``out/<file stem>``).
+    animation : bool
+        Write ``animation.html``.
+    plots : bool
+        Write the PNG plots.
+    """
 
     dir: str | None = None
     animation: bool = True
