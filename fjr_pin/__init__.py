@@ -12,7 +12,8 @@ The pipeline, one subpackage per stage (``ls fjr_pin/``)::
 
 The top level holds the pipeline's nouns and verbs; everything else lives in its
 subpackage (``fjr_pin.control.MotorPD``, ``fjr_pin.exceptions.GammaError``, ...).
-Conventions (state layout, HJI signs, what "degree" means) are those of DESIGN.md.
+Conventions (state layout, HJI signs, what "degree" means) are those of the user guide
+(docs/guide/model.md, docs/guide/hji.md).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 r"""Baseline controllers the paper compares against, and a fair-tuning helper.
 
 Every baseline is a :class:`~fjr_pin.control.base.TrackingController` (``ctrl(t, x) -> u``,
-motor torques [N·m], shape ``(n,)``) for the model of DESIGN.md,
+motor torques [N·m], shape ``(n,)``) for the Spong model,
 
 .. math::
     M(q)\ddot q + C(q,\dot q)\dot q + g(q) + D_l\dot q + K(q-\theta) = w_l, \qquad
@@ -711,7 +711,7 @@ class MotorPD(TrackingController):
     .. math::  u = u^*(t) + K_p\big(\theta^*(t) - \theta\big) + K_d\big(\dot\theta^*(t)
                - \dot\theta\big),
 
-    with x* = [q_d, q̇_d, θ*, θ̇*], u* the exact inverse dynamics (DESIGN.md).  For a
+    with x* = [q_d, q̇_d, θ*, θ̇*], u* the exact inverse dynamics.  For a
     constant reference q_d, θ* = q_d + K⁻¹g(q_d), θ̇* = 0 and u* = g(q_d), so this is exactly
     Tomei's (IEEE TAC 1991) PD with gravity compensation
     :math:`u = K_p(\theta_d - \theta) - K_d\dot\theta + g(q_d)`, the classic FJR regulator.

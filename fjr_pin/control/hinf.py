@@ -1,6 +1,6 @@
 r"""Nonlinear H∞ tracking: inverse-dynamics feedforward plus an HJI stabiliser.
 
-The control law (DESIGN.md) is
+The control law is
 
 .. math::  u = u^*(t) + \alpha\big(x - x^*(t)\big),
 

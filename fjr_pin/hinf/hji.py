@@ -4,7 +4,7 @@ Problem
 =======
 For :math:`\dot x = f(x) + G_u(x) u + G_w(x) w` and the penalty
 :math:`z = [h(x);\ R^{1/2} u]` with supply rate :math:`\tfrac12(\gamma^2|w|^2-|z|^2)`, the
-HJI equation (DESIGN.md sign convention) is
+HJI equation (the sign convention of the user guide, "The HJI solver") is
 
 .. math::
 

@@ -4,7 +4,7 @@ A :class:`PolynomialSystem` is what the HJI solver consumes.  It is built either
 from a robot (:meth:`fjr_pin.FlexibleJointRobot.taylor`, the deviation dynamics around a
 point) or exactly from user-written sympy expressions (:meth:`PolynomialSystem.from_sympy`).
 
-Degree rule (DESIGN.md): a system of degree ``d`` keeps the drift through degree ``d``
+Degree rule: a system of degree ``d`` keeps the drift through degree ``d``
 and the input and disturbance matrices through degree ``d − 1``, so that every term of
 :math:`\dot x` has total degree ≤ ``d``.  The drift vanishes at the origin.
 """

@@ -57,7 +57,7 @@ def tracking_metrics(
     t: ArrayLike, e: ArrayLike, du: ArrayLike, u: ArrayLike, *, tail: float = _TAIL,
     torque_limit: ArrayLike | None = None,
 ) -> TrackingMetrics:
-    r"""Tracking metrics of DESIGN.md on a recorded grid.
+    r"""Tracking metrics on a recorded grid.
 
     With e = q − q_d (link error [rad]), Δu = u − u* (input deviation [N·m]) and u:
 
