@@ -282,6 +282,23 @@ def _design_tables(path: str, args: argparse.Namespace) -> tuple[dict[str, Any],
     return robot, ctrl
 
 
+def _is_design_file(text: str) -> bool:
+    """Whether a DESIGN/ROBOT argument is a design file, judged by its content.
+
+    A design file is an ``.npz``, i.e. a zip archive (it starts with ``PK``); a URDF, the
+    TOML beside one, or a robot name are robots.  An existing file named ``*.npz`` that is
+    not a zip archive is still taken as a design file, so that the design loader says
+    what is wrong with it.
+    """
+    import os
+
+    if not os.path.isfile(text):
+        return False
+    with open(text, "rb") as f:
+        magic = f.read(4)
+    return magic.startswith(b"PK") or text.lower().endswith(".npz")
+
+
 def _name_tables(name: str, args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
     """[robot] and [controller] tables for ``simulate`` when DESIGN is a robot name."""
     import os
@@ -330,7 +347,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     from fjr_pin.cli.experiment import Experiment, run_experiment
 
-    is_design = os.path.isfile(args.design)
+    is_design = _is_design_file(args.design)
     robot, ctrl = (_design_tables if is_design else _name_tables)(args.design, args)
     sim: dict[str, Any] = {"t_final": args.t_final, "control_period": args.control_period}
     if args.torque_limit is not None:
