@@ -250,6 +250,12 @@ class Observer(abc.ABC):
         self._predict_covariance(self._x, uu, dt)
         self._x = p.propagate(self._x, uu, dt)
 
+    def forecast(self, u: FloatArray, dt: float) -> FloatArray:
+        """The estimate ``dt`` [s] ahead with u held, without updating the filter."""
+        p = self.problem
+        uu = u if p.torque_limit is None else np.clip(u, -p.torque_limit, p.torque_limit)
+        return p.propagate(self._x.copy(), uu, dt)
+
     def _predict_covariance(self, x: FloatArray, u: FloatArray, dt: float) -> None:  # noqa: B027
         """Hook for filters that carry a covariance (called before the state moves)."""
 
@@ -646,6 +652,19 @@ class ObserverBased(TrackingController):
     def estimate(self) -> FloatArray:
         """x̂_k used for the last input (4n,) (NaN before the first sample)."""
         return self._estimate
+
+    def estimate_at(self, t: float) -> FloatArray:
+        """x̂ at a time ``t`` after the last sample: the last estimate predicted to t.
+
+        The observer's time update from the last sample t_k with the held input u_k (what
+        it would predict before the next measurement); the last estimate itself at
+        t = t_k, and NaN before the first sample.
+        """
+        if self._t_prev is None or t < self._t_prev:
+            return np.full(4 * self.n_joints, np.nan)
+        if t == self._t_prev:
+            return self._estimate.copy()
+        return self.observer.forecast(self._u_prev, t - self._t_prev)
 
     def __call__(self, t: float, x: ArrayLike) -> FloatArray:
         """Not available: always raises ParameterError (use :meth:`sampled` with y_k)."""

@@ -417,6 +417,7 @@ class MeasurementLog:
         self._rows: dict[float, int] = {}
         self._y: list[FloatArray] = []
         self._x_hat: list[FloatArray | None] = []
+        self._controller: object = None
 
     def wrap(self, controller: Controller) -> Controller:
         """The controller as the simulator should call it."""
@@ -430,6 +431,7 @@ class MeasurementLog:
     def keep(self, t: float, y: FloatArray, controller: object) -> None:
         """Store y_k and the controller's estimate at sample time t (a repeated t replaces)."""
         est = getattr(controller, "estimate", None)
+        self._controller = controller
         self._rows[float(t)] = len(self._y)
         self._y.append(y)
         self._x_hat.append(None if est is None else np.array(est, dtype=float))
@@ -437,7 +439,10 @@ class MeasurementLog:
     def result_fields(self, t: FloatArray, x: FloatArray) -> dict[str, FloatArray]:
         """``y``, ``x_hat`` and ``estimation_error`` (x̂ − x) at the recorded times ``t``.
 
-        NaN where no measurement was taken (e.g. the end state); ``{}`` without sensors.
+        ``y`` is NaN where no measurement was taken (the end state).  There ``x_hat`` is
+        the controller's prediction from the last sample (``estimate_at(t)``, e.g.
+        :meth:`~fjr_pin.control.ObserverBased.estimate_at`), so the estimates have no NaN
+        row; NaN only for a controller that gives no estimate.  ``{}`` without sensors.
         """
         if self.sensors is None:
             return {}
@@ -450,6 +455,10 @@ class MeasurementLog:
                 est = self._x_hat[k]
                 if est is not None:
                     xh[i] = est
+            else:
+                ahead = getattr(self._controller, "estimate_at", None)
+                if ahead is not None:
+                    xh[i] = ahead(float(ti))
         return {"y": y, "x_hat": xh, "estimation_error": xh - x}
 
 
