@@ -78,9 +78,28 @@ def page_commands(html: str) -> list[dict[str, Any]]:
 
 
 def animation_of(html: str) -> dict[str, Any]:
-    anims = [c for c in page_commands(html) if c["type"] == "set_animation"]
-    assert len(anims) == 1
-    return anims[0]
+    """The page's set_animation command, rebuilt as its script does from the float32
+    keyframes of ``fjr-animation`` (meshcat's own command is no longer in the list)."""
+    assert not [c for c in page_commands(html) if c["type"] == "set_animation"]
+    m = re.search(r'<script type="application/json" id="fjr-animation">(.*?)</script>', html,
+                  flags=re.S)
+    assert m is not None, "the page has no embedded animation"
+    data = json.loads(m.group(1))
+    animations = []
+    for a in data["animations"]:
+        tracks = []
+        for tr in a["tracks"]:
+            v = np.frombuffer(base64.b64decode(tr["values"]), dtype="<f4").reshape(
+                -1, tr["width"])
+            tracks.append({"name": tr["name"], "type": tr["type"],
+                           "keys": [{"time": float(i), "value": row.tolist()}
+                                    for i, row in enumerate(v)]})
+        animations.append({"path": a["path"], "clip": {"fps": a["fps"], "name": a["name"],
+                                                        "tracks": tracks}})
+    options = dict(data["options"])
+    if options.get("repetitions") is None:
+        options["repetitions"] = math.inf
+    return {"type": "set_animation", "animations": animations, "options": options}
 
 
 # ----------------------------------------------------------------------------- keyframes

@@ -22,6 +22,7 @@ the file's own materials for ``.dae`` meshes) where the translucent ghosts need 
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -240,7 +241,37 @@ def _meshcat_geometry(loader: Any, obj: Any) -> Any | None:
     if geometry is None:
         raise ModelError(f"visual '{obj.name}' has an unsupported shape "
                          f"{type(obj.geometry).__name__}.")
+    import meshcat.geometry as mg
+
+    if isinstance(geometry, mg.TriangularMeshGeometry) and getattr(geometry, "color", None) is None:
+        return _compact_mesh_class()(geometry.vertices, geometry.faces)
     return geometry
+
+
+@functools.lru_cache(maxsize=1)
+def _compact_mesh_class() -> type:
+    """The mesh class (made on first use: meshcat is imported only to draw)."""
+    import meshcat.geometry as mg
+    import umsgpack
+
+    class _CompactMesh(mg.TriangularMeshGeometry):  # type: ignore[misc]
+        """A triangle mesh whose index is sent as 16-bit integers when it fits.
+
+        meshcat sends the index as 32-bit integers; a mesh of at most 65 536 vertices
+        (every arm of example-robot-data) needs half of that.  meshcat's viewer reads
+        the 16-bit array (msgpack extension 0x14, ``Uint16Array``) as three.js does.
+        """
+
+        def lower(self, object_data: Any) -> dict[str, Any]:
+            out: dict[str, Any] = super().lower(object_data)
+            if self.vertices.shape[0] <= 65536:
+                faces = np.ascontiguousarray(self.faces, dtype="<u2")
+                out["data"]["index"] = {"itemSize": 3, "type": "Uint16Array",
+                                        "array": umsgpack.Ext(0x14, faces.tobytes()),
+                                        "normalized": False}
+            return out
+
+    return _CompactMesh
 
 
 def _part_points(p: VisualPart) -> np.ndarray:

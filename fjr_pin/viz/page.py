@@ -53,8 +53,40 @@ _SCRIPT = r"""
     for (var k = 0; k < s.length; k++) a[k] = s.charCodeAt(k);
     viewer.handle_command_bytearray(a);
   }
+  // the keyframes come as one float32 array per track (see _compact_animation)
+  var anim = data("fjr-animation");
+  if (anim) {
+    var animations = anim.animations.map(function (a) {
+      return {path: a.path, clip: {fps: a.fps, name: a.name, tracks: a.tracks.map(
+        function (tr) {
+          var s = atob(tr.values), b = new Uint8Array(s.length);
+          for (var k = 0; k < s.length; k++) b[k] = s.charCodeAt(k);
+          var v = new Float32Array(b.buffer), keys = [], w = tr.width;
+          for (var i = 0; i * w < v.length; i++) {
+            keys.push({time: i, value: Array.prototype.slice.call(v, i * w, (i + 1) * w)});
+          }
+          return {name: tr.name, type: tr.type, keys: keys};
+        })}};
+    });
+    var opts = anim.options;
+    if (opts.repetitions === null) opts.repetitions = Infinity;
+    viewer.handle_command({type: "set_animation", animations: animations, options: opts,
+                           path: anim.path});
+  }
   var info = data("fjr-info");
   window.fjrAnimation = info;
+  // meshes are sent once, with the links: each ghost shape takes the link shape's
+  // geometry (three.js shares one geometry between meshes of different materials)
+  (info.shared || []).forEach(function (pair) {
+    function node(p) {  // a set_object's three.js object is the path's "<object>" child
+      return viewer.scene_tree.find(p.split("/").filter(Boolean).concat(["<object>"]));
+    }
+    var dst = node(pair[0]).object, src = node(pair[1]).object;
+    if (dst && src && dst.geometry && src.geometry) {
+      dst.geometry.dispose();
+      dst.geometry = src.geometry;
+    }
+  });
   var cam = info.camera;
   if (cam) {
     viewer.camera.position.set(cam.position[0], cam.position[1], cam.position[2]);
@@ -122,22 +154,76 @@ _SCRIPT = r"""
 """
 
 
+def _compact_animation(command: bytes | Mapping[str, Any]) -> dict[str, Any] | None:
+    """A ``set_animation`` command as float32 arrays, or None for any other command.
+
+    meshcat sends every keyframe as a map ``{"time": k, "value": [...]}`` of 64-bit
+    floats, about 50 bytes a key; the page gets each track as one little-endian float32
+    array (4 bytes a number; positions in metres and unit quaternions lose nothing
+    visible) and rebuilds meshcat's command.  A track whose keys are not the frames
+    0, 1, 2, … is left as it is (None).
+    """
+    import numpy as np
+    import umsgpack
+
+    if isinstance(command, bytes | bytearray):
+        if b"set_animation" not in command[:64]:
+            return None
+        command = umsgpack.unpackb(command)
+    cmd = command
+    if cmd.get("type") != "set_animation":
+        return None
+    animations = []
+    for a in cmd["animations"]:
+        tracks = []
+        for tr in a["clip"]["tracks"]:
+            keys = tr["keys"]
+            times = np.asarray([k["time"] for k in keys], dtype=float)
+            if not keys or not np.allclose(times, np.arange(len(keys)), rtol=0, atol=1e-6):
+                return None
+            values = np.asarray([k["value"] for k in keys], dtype="<f4")
+            tracks.append({"name": tr["name"], "type": tr["type"], "width": values.shape[1],
+                           "values": base64.b64encode(values.tobytes()).decode("ascii")})
+        animations.append({"path": a["path"], "fps": a["clip"]["fps"],
+                           "name": a["clip"]["name"], "tracks": tracks})
+    options = dict(cmd.get("options", {}))
+    if options.get("repetitions") == float("inf"):
+        options["repetitions"] = None  # JSON has no Infinity
+    return {"animations": animations, "options": options, "path": cmd.get("path", "")}
+
+
 def page_html(commands: Sequence[bytes], info: Mapping[str, Any] | None = None,
-              *, title: str = "fjr_pin") -> str:
+              *, title: str = "fjr_pin", animation: Mapping[str, Any] | None = None) -> str:
     """Build the animation page.
 
-    The page: meshcat's ``main.min.js`` inline, ``commands`` (msgpack scene commands)
-    and ``info`` (robot, n_joints, t0, duration, camera, layers) as escaped JSON.
+    The page: meshcat's ``main.min.js`` inline, ``commands`` (msgpack scene commands),
+    ``animation`` (a lowered ``set_animation`` command, or one among ``commands``; its
+    keyframes are sent as float32 arrays, :func:`_compact_animation`) and ``info`` (robot,
+    n_joints, t0, duration, camera, layers, the shapes that share a mesh) as escaped JSON.
     """
     from meshcat.servers.zmqserver import VIEWER_ROOT
 
     js = Path(VIEWER_ROOT, "main.min.js").read_text(encoding="utf-8")
-    payload = script_json([base64.b64encode(c).decode("ascii") for c in commands])
+    scene: list[bytes] = []
+    compact = None if animation is None else _compact_animation(animation)
+    if animation is not None and compact is None:  # not in frames: meshcat's own command
+        import umsgpack
+
+        commands = [*commands, umsgpack.packb(dict(animation))]
+    for c in commands:
+        found = _compact_animation(c) if compact is None else None
+        if found is None:
+            scene.append(c)
+        else:
+            compact = found
+    payload = script_json([base64.b64encode(c).decode("ascii") for c in scene])
     return (
         "<!DOCTYPE html>\n<html>\n<head><meta charset=\"utf-8\">"
         f"<title>{html.escape(title)}</title>\n<style>{_STYLE}</style>\n</head>\n<body>\n"
         "<div id=\"meshcat-pane\"></div>\n<div id=\"fjr-legend\"></div>\n"
         f"<script type=\"application/json\" id=\"fjr-commands\">{payload}</script>\n"
+        f"<script type=\"application/json\" id=\"fjr-animation\">{script_json(compact)}"
+        "</script>\n"
         f"<script type=\"application/json\" id=\"fjr-info\">{script_json(dict(info or {}))}"
         "</script>\n"
         f"<script>\n{js}\n</script>\n<script>\n"

@@ -51,6 +51,7 @@ from fjr_pin.exceptions import ArgumentError, DimensionError, ParameterError
 from fjr_pin.viz.geometry import (
     VisualPart,
     _clean,
+    _compact_mesh_class,
     _meshcat_geometry,
     _own_color,
     _part_points,
@@ -148,15 +149,19 @@ class _OfflineWindow:
 
         self.tree = SceneTree()
         self.info: dict[str, Any] = {}
+        self.animation: dict[str, Any] | None = None  # the lowered set_animation command
 
     def send(self, command: Any) -> None:
         import umsgpack
         from meshcat.servers.tree import SceneTree, find_node
 
         data = command.lower()
+        cmd = data["type"]
+        if cmd == "set_animation":  # kept as data: the page packs its keyframes itself
+            self.animation = data
+            return
         packed = umsgpack.packb(data)
         path = [p for p in str(data["path"]).split("/") if p]
-        cmd = data["type"]
         if cmd == "delete":
             if path:
                 parent = find_node(self.tree, path[:-1])
@@ -172,30 +177,29 @@ class _OfflineWindow:
             node.transform = packed
         elif cmd == "set_property":
             node.properties.append(packed)
-        elif cmd == "set_animation":
-            node.animation = packed
         else:
             raise ParameterError(f"the offline meshcat window cannot handle '{cmd}' commands.")
 
-    def commands(self) -> list[bytes]:
-        """The scene as msgpack commands: objects, properties, transforms, then animations."""
+    def commands(self, *, animation: bool = True) -> list[bytes]:
+        """The scene as msgpack commands: objects, properties, transforms, then the animation."""
+        import umsgpack
         from meshcat.servers.tree import walk
 
         out: list[bytes] = []
-        anims: list[bytes] = []
         for node in walk(self.tree):
             if node.object is not None:
                 out.append(node.object)
             out.extend(node.properties)
             if node.transform is not None:
                 out.append(node.transform)
-            if node.animation is not None:
-                anims.append(node.animation)
-        return out + anims
+        if animation and self.animation is not None:
+            out.append(umsgpack.packb(self.animation))
+        return out
 
     def get_scene(self) -> str:
         title = f"fjr_pin: {self.info['robot']}" if "robot" in self.info else "fjr_pin"
-        return page_html(self.commands(), self.info, title=title)
+        return page_html(self.commands(animation=False), self.info, title=title,
+                         animation=self.animation)
 
     def wait(self) -> str:
         raise ParameterError(
@@ -366,6 +370,13 @@ def _material(color: Sequence[float]) -> Any:
     return g.MeshLambertMaterial(color=rgb, opacity=a, transparent=True, depthWrite=False)
 
 
+def _placeholder() -> Any:
+    """A vanishing box, replaced in the page by a geometry sent once (``info["shared"]``)."""
+    import meshcat.geometry as g
+
+    return g.Box([1e-6, 1e-6, 1e-6])
+
+
 def _css(color: Sequence[float]) -> str:
     r, g, b = (float(c) for c in color[:3])
     a = float(color[3]) if len(color) > 3 else 1.0
@@ -487,12 +498,26 @@ def animate(
     parts = _parts_from_geometry(gm)
     model = robot.model
     loader = MeshcatVisualizer(model, visual_model=gm)  # its loaders only: no viewer, no server
+    meshes = {p.name: p for p in parts if p.kind == "mesh"}
+
+    def geometry(i: int, obj: Any) -> Any | None:
+        # a mesh's triangles were read once into its part; the others go to the loaders
+        part = meshes.get(_shape_name(i, obj))
+        if part is not None and part.vertices is not None and part.faces is not None:
+            return _compact_mesh_class()(part.vertices, part.faces)
+        return _meshcat_geometry(loader, obj)
+
     shapes = [(obj, _shape_name(i, obj), geom, _own_color(obj))
               for i, obj in enumerate(gm.geometryObjects)
-              if (geom := _meshcat_geometry(loader, obj)) is not None]
+              if (geom := geometry(i, obj)) is not None]
     data = model.createData()
     root = vis[_ROOT]
     root.delete()
+    # An offline page holds each mesh once: the ghosts get a placeholder and the page's
+    # script gives them the link layer's geometry (``info["shared"]``), with their own
+    # material.  A live viewer gets every copy (it has no such script).
+    offline = isinstance(vis.window, _OfflineWindow) and "link" in layer_q
+    shared: list[list[str]] = []
     for layer, Q in layer_q.items():
         base_color = tuple((colors or {}).get(layer, _COLORS[layer]))
         if len(base_color) == 3:
@@ -506,7 +531,12 @@ def animate(
             node = root[layer]["base"] if j == 0 else root[layer][_joint_node(model, j)]
             color = own if layer == "link" and own is not None and not colors else base_color
             shape = node[name]
-            shape.set_object(geom, _material(color))
+            if offline and layer != "link" and hasattr(geom, "faces"):
+                link = root["link"]["base"] if j == 0 else root["link"][_joint_node(model, j)]
+                shared.append([shape.path.lower(), link[name].path.lower()])
+                shape.set_object(_placeholder(), _material(color))
+            else:
+                shape.set_object(geom, _material(color))
             shape.set_transform(np.asarray(obj.placement.homogeneous))
     vis["/Background"].set_property("top_color", list(_BACKGROUND))
     vis["/Background"].set_property("bottom_color", list(_BACKGROUND))
@@ -533,7 +563,8 @@ def animate(
         vis.window.info = {"robot": robot.name, "n_joints": robot.n_joints,
                            "duration": float(t[-1] - t[0]), "t0": float(t[0]),
                            "fps": float(anim.default_framerate), "camera": view,
-                           "bounds": [lower.tolist(), upper.tolist()], "layers": drawn}
+                           "bounds": [lower.tolist(), upper.tolist()], "layers": drawn,
+                           "shared": shared}
     return vis
 
 

@@ -1,0 +1,85 @@
+"""`result.save` of a 5 s run of a 6-joint arm: at most 3 MB of HTML and 3 s of work.
+
+The animation page holds each mesh once (the ghosts take the links' geometry in the
+page), sends the mesh index as 16-bit integers and the keyframes as float32 arrays; the
+ghosts still render as whole arms (checked in headless Chromium when it is installed).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import fjr_pin as fp
+from fjr_pin import viz
+
+MB = 1_000_000
+
+
+@pytest.fixture(scope="module")
+def run(ur5: fp.FlexibleJointRobot) -> tuple[fp.FlexibleJointRobot, fp.SimulationResult, object]:
+    q = np.zeros(6)
+    q[1] = -0.5
+    ctrl = fp.HinfTrackingController(ur5, fp.Sinusoid(0.2, 1.0, offset=list(q)), degree=1)
+    x0 = ctrl.desired(0.0)[0] + np.r_[0.2 * np.ones(6), np.zeros(18)]
+    result = fp.simulate(ur5.perturbed(relative=0.1, seed=1), ctrl, 5.0, x0=x0)
+    assert result.success and result.t.size == 5001
+    return ur5, result, ctrl
+
+
+@pytest.mark.slow
+def test_save_of_a_5_s_run_is_small_and_quick(run: tuple, tmp_path: Path) -> None:
+    robot, result, ctrl = run
+    import matplotlib.pyplot  # noqa: F401  imports are not the save's work
+    import meshcat  # noqa: F401
+
+    t0 = time.process_time()
+    result.save(tmp_path / "r", value_fn=ctrl.value)  # type: ignore[attr-defined]
+    cpu = time.process_time() - t0
+    html = (tmp_path / "r" / "animation.html").stat().st_size
+    assert html <= 3 * MB, f"animation.html is {html / MB:.2f} MB"
+    assert cpu <= 3.0, f"result.save took {cpu:.2f} s of CPU"
+
+
+@pytest.mark.slow
+def test_each_mesh_is_sent_once(run: tuple, tmp_path: Path) -> None:
+    robot, result, _ = run
+    page = viz.save_html(robot, result, tmp_path / "a.html")
+    text = page.read_text(encoding="utf-8")
+    info = json.loads(re.search(r'id="fjr-info">(.*?)</script>', text, re.S).group(1))
+    layers = [layer["name"] for layer in info["layers"]]
+    assert {"link", "motor", "reference"} <= set(layers)
+    n_meshes = sum(1 for p in viz.load_robot_geometry(robot) if p.kind == "mesh")
+    assert n_meshes > 0
+    # every ghost mesh names the link mesh it shares
+    assert len(info["shared"]) == n_meshes * (len(layers) - 1)
+    for ghost, link in info["shared"]:
+        assert "/link/" in link and "/link/" not in ghost
+        assert ghost.rsplit("/", 1)[1] == link.rsplit("/", 1)[1]
+    anim = json.loads(re.search(r'id="fjr-animation">(.*?)</script>', text, re.S).group(1))
+    assert anim["animations"] and all(tr["width"] in (3, 4) for a in anim["animations"]
+                                      for tr in a["tracks"])
+
+
+BROWSER = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(BROWSER is None, reason="no chromium on PATH")
+def test_the_ghosts_are_drawn_with_the_shared_meshes(run: tuple, tmp_path: Path) -> None:
+    from test_browser import drawn, screenshot
+
+    robot, result, _ = run
+    page = viz.save_html(robot, result, tmp_path / "a.html", grid=False)
+    ghost = screenshot(page, tmp_path / "ghost.png", fragment="t=0.05&controls=0&legend=0"
+                       "&hide=link,motor", budget_ms=3000)
+    # the reference ghost alone covers an arm's worth of pixels, not a few placeholders
+    assert np.count_nonzero(drawn(ghost)) > 2000
+    r, g, b = ghost[..., 0], ghost[..., 1], ghost[..., 2]
+    assert np.count_nonzero((g - r > 0.1) & (g - b > 0.1)) > 1000  # green
