@@ -255,15 +255,42 @@ def _compact_mesh_class() -> type:
     import umsgpack
 
     class _CompactMesh(mg.TriangularMeshGeometry):  # type: ignore[misc]
-        """A triangle mesh whose index is sent as 16-bit integers when it fits.
+        """A triangle mesh sent in half the bytes: 16-bit positions and index.
 
-        meshcat sends the index as 32-bit integers; a mesh of at most 65 536 vertices
-        (every arm of example-robot-data) needs half of that.  meshcat's viewer reads
-        the 16-bit array (msgpack extension 0x14, ``Uint16Array``) as three.js does.
+        meshcat sends positions as float32 and the index as 32-bit integers.  Here the
+        positions are quantised to normalised int16 about the mesh's centre c with one
+        scale s (the largest half-extent: a resolution of s/32767, 15 µm for a 0.5 m
+        link), and the index is 16-bit when the mesh has at most 65 536 vertices (every
+        arm of example-robot-data).  The node that holds the mesh must apply
+        :attr:`dequantize` (x = c + s·x̂) after its own placement.  meshcat's viewer
+        reads both arrays (msgpack extensions 0x13 ``Int16Array``, 0x14
+        ``Uint16Array``) as three.js does.
         """
+
+        def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
+            super().__init__(vertices, faces)
+            v = np.asarray(self.vertices, dtype=np.float64)
+            lo, hi = (v.min(axis=0), v.max(axis=0)) if v.size else (np.zeros(3), np.zeros(3))
+            self.center = 0.5 * (lo + hi)
+            self.scale = float(np.max(np.abs(v - self.center))) if v.size else 0.0
+            if self.scale <= 0.0:
+                self.scale = 1.0
+
+        @property
+        def dequantize(self) -> np.ndarray:
+            """(4, 4): the transform from the quantised mesh to its own frame [m]."""
+            T = np.diag([self.scale, self.scale, self.scale, 1.0])
+            T[:3, 3] = self.center
+            return T
 
         def lower(self, object_data: Any) -> dict[str, Any]:
             out: dict[str, Any] = super().lower(object_data)
+            v = (np.asarray(self.vertices, dtype=np.float64) - self.center) / self.scale
+            q = np.clip(np.round(v * 32767.0), -32767, 32767).astype("<i2")
+            out["data"]["attributes"]["position"] = {
+                "itemSize": 3, "type": "Int16Array",
+                "array": umsgpack.Ext(0x13, np.ascontiguousarray(q).tobytes()),
+                "normalized": True}
             if self.vertices.shape[0] <= 65536:
                 faces = np.ascontiguousarray(self.faces, dtype="<u2")
                 out["data"]["index"] = {"itemSize": 3, "type": "Uint16Array",

@@ -537,7 +537,9 @@ def animate(
                 shape.set_object(_placeholder(), _material(color))
             else:
                 shape.set_object(geom, _material(color))
-            shape.set_transform(np.asarray(obj.placement.homogeneous))
+            # a quantised mesh (geometry._compact_mesh_class) is scaled back by its node
+            shape.set_transform(np.asarray(obj.placement.homogeneous)
+                                @ getattr(geom, "dequantize", np.eye(4)))
     vis["/Background"].set_property("top_color", list(_BACKGROUND))
     vis["/Background"].set_property("bottom_color", list(_BACKGROUND))
     vis["/Grid"].set_property("visible", bool(grid))
