@@ -12,6 +12,7 @@ import math
 import os
 import re
 import sys
+import warnings
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
@@ -54,6 +55,46 @@ _OPTION_OF = {
     "output.dir": "--out", "port": "--port", "host": "--host", "measure": "--sensors",
     "noise_std": "--noise", "resolution": "--resolution", "observer": "--observer",
 }
+
+
+def cli_warning(warning: Warning, command: str | None) -> str:
+    """A library warning in the words of the command in use, on one line.
+
+    Worded once, here, from the warning's own fields (never by editing its text): a
+    :class:`~fjr_pin.control.sampled.SamplingWarning` names the option
+    (``--control-period``) or, for ``run``, the TOML key (``[simulation] control_period``)
+    and the period to use; any other warning is its message, without the library file
+    and line Python would print.
+    """
+    from fjr_pin.control.sampled import SamplingWarning
+
+    if isinstance(warning, SamplingWarning):
+        where = ("`control_period` in [simulation]" if command == "run"
+                 else "`--control-period`")
+        if warning.suggested_period is not None:
+            advice = f"set {where} below {warning.suggested_period:.3g} s"
+        else:
+            advice = f"set a shorter {where}, or a slower design"
+        return f"{_one_line(warning.finding)}; {advice}"
+    return _one_line(str(warning))
+
+
+def _warning_printer(command: str | None) -> Any:
+    """A ``warnings.showwarning`` that prints ``fjr-pin: warning: ...`` (see cli_warning).
+
+    Only user warnings are shown (the library's own, meshcat's …); numpy's floating-point
+    runtime warnings and deprecation notes are not a user's business (``--debug`` shows
+    every warning as Python does).
+    """
+
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+             file: Any = None, line: str | None = None) -> None:
+        if not issubclass(category, UserWarning) or issubclass(category, DeprecationWarning):
+            return  # numpy's floating-point notes and deprecations say nothing to a user
+        text = cli_warning(message, command) if isinstance(message, Warning) else str(message)
+        print(f"fjr-pin: warning: {text}", file=sys.stderr if file is None else file)
+
+    return show
 
 
 def cli_words(exc: BaseException, command: str | None) -> str:
@@ -668,7 +709,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = next((a for a in argv if not a.startswith("-")), None)
     try:
         args = get_argument_parser().parse_args(argv)
-        return int(args.func(args))
+        if debug:  # Python's own warnings, with their files and lines
+            return int(args.func(args))
+        with warnings.catch_warnings():
+            warnings.showwarning = _warning_printer(command)
+            return int(args.func(args))
     except BrokenPipeError:
         # the reader went away (`fjr-pin robots | head`): stop quietly, like other tools
         try:

@@ -62,7 +62,20 @@ MARGIN_WARN = 0.5
 
 
 class SamplingWarning(UserWarning):
-    """The control period is close to what the design (or the plant) tolerates."""
+    """The control period is close to what the design (or the plant) tolerates.
+
+    Besides its message (which gives the advice in Python's words), it carries what an
+    interface needs to give the advice in its own words: ``finding`` (what is wrong, no
+    advice), ``period`` (the control period h [s]) and ``suggested_period`` (a period
+    that would do [s], or None when the fix is not a number, e.g. a slower design).
+    """
+
+    def __init__(self, message: str, *, finding: str = "", period: float = math.nan,
+                 suggested_period: float | None = None) -> None:
+        super().__init__(message)
+        self.finding = finding or message
+        self.period = period
+        self.suggested_period = suggested_period
 
 
 @dataclass(frozen=True)
@@ -153,12 +166,18 @@ def check_sampled_design(
             period=h, frequency=mode, spectral_radius=rho,
         )
     if warn and ratio < MARGIN_WARN:
+        finding = (
+            f"{what} keeps only {max(ratio, 0.0):.2f} of its continuous decay rate at a "
+            f"control period of {h:g} s (spectral radius {rho:.6g}; mode at {mode:.4g} rad/s "
+            f"= {_hz(mode):.4g} Hz, Nyquist {nyq:.4g} rad/s)")
         warnings.warn(
-            f"{what} keeps only {max(ratio, 0.0):.2f} of its continuous decay rate at "
-            f"control_period = {h:g} s (spectral radius {rho:.6g}; mode at {mode:.4g} rad/s = "
-            f"{_hz(mode):.4g} Hz, Nyquist {nyq:.4g} rad/s); shorten the period or slow the "
-            "design",
-            SamplingWarning, stacklevel=3,
+            SamplingWarning(
+                f"{what} keeps only {max(ratio, 0.0):.2f} of its continuous decay rate at "
+                f"control_period = {h:g} s (spectral radius {rho:.6g}; mode at {mode:.4g} "
+                f"rad/s = {_hz(mode):.4g} Hz, Nyquist {nyq:.4g} rad/s); shorten the period or "
+                "slow the design",
+                finding=finding, period=h, suggested_period=None),
+            stacklevel=3,
         )
     return SampledCheck(h, rho, ratio, mode, fastest)
 
@@ -236,14 +255,22 @@ def warn_if_undersampled(
     fast = undersampled_modes(A, period, fraction=UNDERSAMPLED_FRACTION)
     if fast.size:
         nyq = math.pi / float(period)
-        warnings.warn(
+        below = math.pi * UNDERSAMPLED_FRACTION / fast[0]
+        finding = (
             f"the plant '{plant.name}' has {fast.size} mode(s) above "
-            f"{UNDERSAMPLED_FRACTION:g} × the Nyquist frequency of control_period = "
+            f"{UNDERSAMPLED_FRACTION:g} × the Nyquist frequency of a control period of "
             f"{float(period):g} s (π/h = {nyq:.4g} rad/s = {_hz(nyq):.4g} Hz); the fastest is "
-            f"{fast[0]:.4g} rad/s ({_hz(fast[0]):.4g} Hz). The held input cannot act on "
-            f"it as designed: use control_period < {math.pi * UNDERSAMPLED_FRACTION / fast[0]:.3g}"
-            " s, or check the design at this period (HinfTrackingController(..., "
-            "control_period=...))",
-            SamplingWarning, stacklevel=3,
+            f"{fast[0]:.4g} rad/s ({_hz(fast[0]):.4g} Hz), and the held input cannot act on "
+            "it as designed")
+        warnings.warn(
+            SamplingWarning(
+                f"the plant '{plant.name}' has {fast.size} mode(s) above "
+                f"{UNDERSAMPLED_FRACTION:g} × the Nyquist frequency of control_period = "
+                f"{float(period):g} s (π/h = {nyq:.4g} rad/s = {_hz(nyq):.4g} Hz); the fastest "
+                f"is {fast[0]:.4g} rad/s ({_hz(fast[0]):.4g} Hz). The held input cannot act on "
+                f"it as designed: use control_period < {below:.3g} s, or check the design at "
+                "this period (HinfTrackingController(..., control_period=...))",
+                finding=finding, period=float(period), suggested_period=below),
+            stacklevel=3,
         )
     return fast
