@@ -49,6 +49,15 @@ def _figure(rows: int = 1, cols: int = 1, *, height: float = 2.2, width: float =
     return fig, axes
 
 
+def _legend_outside(ax: Any, **kwargs: Any) -> Any:
+    """The legend to the right of the axes, outside the data.
+
+    Constrained layout makes room for it; one entry per row.
+    """
+    return ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+                     **kwargs)
+
+
 def _save(fig: Any, path: str | os.PathLike[str], svg: bool) -> list[Path]:
     from fjr_pin._io import atomic_path
 
@@ -121,7 +130,7 @@ def plot_tracking_error(result: Any, path: str | os.PathLike[str], *,
         ax.axhline(0.0, color="0.6", lw=0.6)
         ax.grid(True, alpha=0.3)
     if not split:
-        axes[0].legend(fontsize="small", ncol=2)
+        _legend_outside(axes[0], fontsize="small")
     axes[-1].set_xlabel("t [s]")
     m = getattr(result, "metrics", {}) or {}
     extra = f"  ‖e‖∞ = {m['e_linf']:.3g} rad, ‖e‖₂ = {m['e_l2']:.3g} rad·√s" if (
@@ -150,7 +159,7 @@ def plot_effort(result: Any, path: str | os.PathLike[str], *, svg: bool = False)
     a1.set_xlabel("t [s]")
     for ax in (a0, a1):
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize="small", ncol=min(4, 2 * n))
+        _legend_outside(ax, fontsize="small")
     fig.suptitle(_title(result, "Control effort"), fontsize="medium")
     return _save(fig, path, svg)
 
@@ -168,7 +177,7 @@ def plot_spring_twist(result: Any, path: str | os.PathLike[str], *,
     ax.set_xlabel("t [s]")
     ax.set_ylabel("q − θ [rad]")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small", ncol=min(4, n))
+    _legend_outside(ax, fontsize="small")
     fig.suptitle(_title(result, "Spring twist q − θ"), fontsize="medium")
     return _save(fig, path, svg)
 
@@ -198,7 +207,7 @@ def plot_estimation_error(result: Any, path: str | os.PathLike[str], *,
                                 label=f"{sym}{i + 1}")
         ax.set_ylabel(f"|x̂ − x| [{unit}]")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize="small", ncol=min(6, 2 * n))
+        _legend_outside(ax, fontsize="small")
     axes[1, 0].set_xlabel("t [s]")
     fig.suptitle(_title(result, "Estimation error of the observer"), fontsize="medium")
     return _save(fig, path, svg)
@@ -261,7 +270,7 @@ def plot_roa(roa: Any, path: str | os.PathLike[str], *, svg: bool = False) -> li
     ax.set_xlabel("direction (sorted by radius)")
     ax.set_ylabel("radius [scaled state units]")
     ax.grid(True, alpha=0.3, axis="y")
-    ax.legend(fontsize="small")
+    _legend_outside(ax, fontsize="small")
     fig.suptitle(f"Region of attraction: min radius {np.min(radii):.3g}, "
                  f"mean {np.mean(radii):.3g}", fontsize="medium")
     return _save(fig, path, svg)
@@ -394,7 +403,7 @@ def plot_comparison(results: Mapping[str, Any], path: str | os.PathLike[str], *,
     for i in range(axes.shape[0]):
         axes[i, 0].set_ylabel(f"e{i + 1} [rad]" if split else "max_i |e_i| [rad]")
         axes[i, 0].grid(True, alpha=0.3)
-    axes[0, 0].legend(fontsize="small")
+    _legend_outside(axes[0, 0], fontsize="small")
     _coincide_note(axes[0, 0], results, "e", "rad")
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle("Tracking error by controller", fontsize="medium")
@@ -457,7 +466,7 @@ def plot_effort_comparison(results: Mapping[str, Any], path: str | os.PathLike[s
     axes[1, 0].set_ylabel("|u − u*| [N·m]")
     for ax in axes[:, 0]:
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize="x-small")
+        _legend_outside(ax, fontsize="x-small")
     _coincide_note(axes[0, 0], results, "u", "N·m")
     _coincide_note(axes[1, 0], results, "du", "N·m")
     axes[-1, 0].set_xlabel("t [s]")
