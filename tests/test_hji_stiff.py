@@ -93,9 +93,9 @@ def test_where_the_schur_solve_loses_accuracy_refinement_restores_it(monkeypatch
     whose eigenvalues span 1e-2..1e4 rad/s loses digits); iterative refinement brings both
     degrees below the tolerance, and the finished design's own coefficient residuals agree."""
     import fjr_pin.control.hinf as ctrl_mod
+    import fjr_pin.control.hinf_design as design_mod
 
-    monkeypatch.setattr(ctrl_mod.HinfTrackingController, "_check_linear_sampling",
-                        lambda *args: None)
+    monkeypatch.setattr(design_mod, "refuse_unsampleable", lambda *args: None)
     monkeypatch.setattr(ctrl_mod, "check_designs", lambda *args, **kwargs: [])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

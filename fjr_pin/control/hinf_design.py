@@ -40,7 +40,7 @@ __all__ = [
     "DESIGN_CACHE_SIZE",
     "BoundedCache",
     "DesignSpec",
-    "check_linear_sampling",
+    "refuse_unsampleable",
     "design_cache_clear",
     "design_record",
     "linear_error_system",
@@ -175,14 +175,15 @@ def problem_at(spec: DesignSpec, x0: FloatArray, u0: FloatArray) -> HinfProblem:
     return hit
 
 
-def check_linear_sampling(problem: HinfProblem, degree: int, period: float | None,
-                          what: str) -> None:
+def refuse_unsampleable(problem: HinfProblem, degree: int, period: float | None,
+                        what: str) -> None:
     """Refuse, before the higher degrees are solved, a design its period cannot sample.
 
     The linear part of u*(x) is the Riccati gain −R⁻¹B_uᵀP (the same for every degree),
     so :func:`~fjr_pin.control.sampled.check_sampled_design` can judge it from the
     degree-2 solve alone; :func:`~fjr_pin.control.sampled.check_designs` repeats it on
-    the finished designs (and warns on small margins).
+    the finished designs (and warns on small margins).  ``period`` None (continuous
+    control) or a linear design (``degree`` < 2, solved at once) is not checked here.
     """
     if period is None or degree < 2:
         return
@@ -200,7 +201,7 @@ def solve_designs(spec: DesignSpec, points: list[tuple[FloatArray, FloatArray]],
     ``gamma="auto"`` is ``factor`` times the largest γ* over the points.  Designs are
     cached by their inputs; each carries ``spec.record`` in its metadata.  With a
     ``period`` [s], a design whose linear part that period cannot sample is refused
-    before its higher degrees are solved (:func:`check_linear_sampling`; ``what`` names
+    before its higher degrees are solved (:func:`refuse_unsampleable`; ``what`` names
     it in the error).
     """
     problems = [problem_at(spec, x, u) for x, u in points]
@@ -220,7 +221,7 @@ def solve_designs(spec: DesignSpec, points: list[tuple[FloatArray, FloatArray]],
         if hit is None:
             problem = HinfProblem(p.sys, g, *spec.penalty)
             problem._gamma_star = p._gamma_star  # known already (gamma="auto")
-            check_linear_sampling(problem, spec.degree, period, what + (
+            refuse_unsampleable(problem, spec.degree, period, what + (
                 f" (design point {len(out)})" if len(problems) > 1 else ""))
             design = solve_hji(problem, degree=spec.degree,
                                progress=show is True and len(problems) == 1)
