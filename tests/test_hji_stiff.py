@@ -67,12 +67,12 @@ def test_unsampleable_stiff_ur5_is_refused_by_the_sampling_check_first(monkeypat
     """UR5 with k = 1e5, J = 1e-3 (motor mode 1e4 rad/s) at the default 1 ms period: the
     tracking controller refuses it with SamplingError naming the period, before any
     degree above 2 is solved (solve_hji is never called)."""
-    import fjr_pin.control.hinf as ctrl_mod
+    import fjr_pin.control.hinf_design as design_mod
 
     def no_solve(*args, **kwargs):
         raise AssertionError("solve_hji ran before the sampling check")
 
-    monkeypatch.setattr(ctrl_mod, "solve_hji", no_solve)
+    monkeypatch.setattr(design_mod, "solve_hji", no_solve)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ur5 = FlexibleJointRobot.from_example_robot_data("ur5", stiffness=1e5,

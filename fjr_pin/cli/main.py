@@ -315,34 +315,10 @@ def _design_tables(path: str, args: argparse.Namespace) -> tuple[dict[str, Any],
     if kind == "hinf":  # the saved design itself, no solve
         ctrl["design"] = os.path.abspath(path)
     elif kind == "linear":
-        ctrl.update(_linear_table(design, meta, path))
+        from fjr_pin.cli.designfile import linear_table
+
+        ctrl.update(linear_table(design, path))
     return robot, ctrl
-
-
-def _linear_table(design: Any, meta: dict[str, Any], path: str) -> dict[str, Any]:
-    """[controller] keys of the linear H∞ design at the file's γ, penalty and point."""
-    import numpy as np
-
-    from fjr_pin.exceptions import ParameterError
-
-    ctrl: dict[str, Any] = {"gamma": float(design.gamma)}
-    if "x0" in meta:
-        n = design.n_states // 4
-        ctrl["operating_point"] = [float(v) for v in np.asarray(meta["x0"])[:n]]
-    if design.h.degree > 1:
-        raise ParameterError(
-            f"design '{path}' has a polynomial output h(x); `simulate` rebuilds linear "
-            "penalties only: write an experiment TOML with [controller] output = [...] "
-            "and use `fjr-pin run`"
-        )
-    C = np.asarray(design.h.coeffs[1], dtype=float)
-    Q = C.T @ C
-    diag = np.allclose(Q, np.diag(np.diag(Q)), rtol=0, atol=1e-12)
-    ctrl["state_weight"] = np.diag(Q).tolist() if diag else Q.tolist()
-    R = np.asarray(design.R, dtype=float)
-    ctrl["input_weight"] = np.diag(R).tolist() if np.allclose(
-        R, np.diag(np.diag(R)), rtol=0, atol=1e-12) else R.tolist()
-    return ctrl
 
 
 def _is_design_file(text: str) -> bool:
