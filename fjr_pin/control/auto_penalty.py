@@ -79,16 +79,15 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from fjr_pin._validation import TORQUE_LIMIT_RANGE, per_joint
+from fjr_pin._validation import TORQUE_LIMIT_RANGE, FloatArray, per_joint
 from fjr_pin.control.sampled import discretize_zoh
 from fjr_pin.exceptions import GammaError, ParameterError, SolverError, StabilizabilityError
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.robot.model import FlexibleJointRobot
 
-FloatArray = NDArray[np.float64]
 
 __all__ = [
     "AutoPenalty",

@@ -25,10 +25,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from fjr_pin._validation import FloatArray
 from fjr_pin.hinf.fastpoly import jit
 from fjr_pin.hinf.riccati import gamma_star
-
-FloatArray = NDArray[np.float64]
 
 __all__ = ["gamma_star_memo", "pid_rows"]
 

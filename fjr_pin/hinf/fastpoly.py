@@ -31,9 +31,9 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from fjr_pin._validation import FloatArray
 from fjr_pin.hinf.monomials import basis
 
-FloatArray = NDArray[np.float64]
 #: per degree k ≥ 2: (parent positions, counts of each last variable, start in the buffer)
 Steps = list[tuple[NDArray[np.intp], NDArray[np.int64], int]]
 

@@ -20,10 +20,9 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import NDArray
 
+from fjr_pin._validation import FloatArray
 from fjr_pin.hinf.polynomials import Polynomial, basis, hom_product, hom_product_sparse
 from fjr_pin.hinf.systems import PolynomialSystem
-
-FloatArray = NDArray[np.float64]
 
 __all__ = ["coefficient_residuals", "degree_residual", "grad_parts", "hamiltonian_part",
            "inverse_sqrt", "matrix_times_gradient", "saddle_point"]

@@ -61,7 +61,7 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._memory import check_memory, check_time
-from fjr_pin._validation import as_degree, as_states, readonly
+from fjr_pin._validation import FloatArray, as_degree, as_states, readonly
 from fjr_pin.exceptions import (
     ArgumentError,
     DegreeError,
@@ -81,8 +81,6 @@ from fjr_pin.hinf.polynomials import Polynomial, basis, n_monomials
 from fjr_pin.hinf.riccati import RiccatiSolution, check_riccati_time, game_riccati, gamma_star
 from fjr_pin.hinf.schur import SchurCoordinates, eigenvalue_sums, solve_triangular_operator
 from fjr_pin.hinf.systems import PolynomialSystem
-
-FloatArray = NDArray[np.float64]
 
 #: kept for compatibility: a degree is no longer judged by its imaginary part but by its own
 #: residual (:func:`_solve_degree`)

@@ -13,9 +13,8 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-from fjr_pin._validation import as_real_array, weight_matrix
+from fjr_pin._validation import FloatArray, as_real_array, weight_matrix
 from fjr_pin.exceptions import DegreeError, DimensionError, GammaError, ParameterError
 from fjr_pin.hinf.polynomials import Polynomial
 from fjr_pin.hinf.polyparse import parse_polynomial
@@ -26,7 +25,6 @@ __all__ = ["GAMMA_MARGIN", "check_gamma", "input_weight_matrix", "output_polynom
 #: relative margin by which a finite γ must exceed γ*
 GAMMA_MARGIN = 1e-6
 
-FloatArray = NDArray[np.float64]
 
 
 def output_polynomial(

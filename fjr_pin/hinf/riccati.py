@@ -56,9 +56,8 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from fjr_pin._validation import FloatArray
 from fjr_pin.exceptions import GammaError, ParameterError, SolverError, StabilizabilityError
-
-FloatArray = NDArray[np.float64]
 
 __all__ = [
     "RICCATI_TEST_SECONDS",

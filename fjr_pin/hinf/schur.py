@@ -23,6 +23,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from fjr_pin._validation import FloatArray
 from fjr_pin.exceptions import DegreeError, DimensionError, SolverError
 from fjr_pin.hinf.polynomials import (
     IndexArray,
@@ -31,8 +32,6 @@ from fjr_pin.hinf.polynomials import (
     substitute_homogeneous,
 )
 from fjr_pin.hinf.trikernels import LEVEL_BLOCK, compiled, large_kernel
-
-FloatArray = NDArray[np.float64]
 
 __all__ = ["SchurCoordinates", "eigenvalue_sums", "solve_triangular_operator", "substitute_pairs"]
 

@@ -56,7 +56,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from fjr_pin._validation import FloatArray
+
 IntArray = NDArray[np.int64]
 
 __all__ = ["ALONG_X", "ALONG_Y", "ALONG_Z", "PLACED_IDENTITY", "PRISMATIC", "REVOLUTE",

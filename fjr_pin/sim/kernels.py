@@ -34,9 +34,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from fjr_pin._validation import FloatArray
 from fjr_pin.hinf.fastpoly import jit
-
-FloatArray = NDArray[np.float64]
 
 __all__ = ["IntervalKernel", "interval_reference", "one_joint_interval"]
 

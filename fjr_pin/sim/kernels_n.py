@@ -47,6 +47,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from fjr_pin._validation import FloatArray
 from fjr_pin.hinf.fastpoly import jit
 from fjr_pin.robot.fastaba import (
     PLACED_IDENTITY,
@@ -57,7 +58,6 @@ from fjr_pin.robot.fastaba import (
 )
 from fjr_pin.sim.plant import Plant
 
-FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 __all__ = ["MIN_JOINTS", "MIN_WORK", "CompiledInterval", "FastABA", "aba_reference",

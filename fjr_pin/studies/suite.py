@@ -48,8 +48,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from fjr_pin._validation import FloatArray
 from fjr_pin.control import HinfTrackingController
 from fjr_pin.control.base import TrackingController
 from fjr_pin.control.tuning import BASELINE_SPACES, GainSearch, median_objective, tune_gains
@@ -59,8 +59,6 @@ from fjr_pin.robot.reference import PointToPoint, Reference, Sinusoid
 from fjr_pin.sim import SimulationResult, simulate, simulate_batch
 from fjr_pin.sim.options import call_keywords
 from fjr_pin.studies.common import StudyOptions, saturated_time
-
-FloatArray = NDArray[np.float64]
 
 __all__ = [
     "P2P_MARGIN",
