@@ -217,7 +217,7 @@ def test_another_users_stale_lock_is_refused_not_taken(tmp_path: Path) -> None:
     import tempfile
 
     from fjr_pin.exceptions import CampaignError
-    from fjr_pin.sim.samples import LOCK_NAME, _FolderLock
+    from fjr_pin.sim.samples import LOCK_NAME, FolderLock
 
     base = Path(tempfile.mkdtemp(prefix="fjr_pin-other-user-"))  # /tmp: reachable by nobody
     try:
@@ -231,7 +231,7 @@ def test_another_users_stale_lock_is_refused_not_taken(tmp_path: Path) -> None:
             with pytest.raises(CampaignError, match=r"cannot open the lock '.*': Permission "
                                                     r"denied \(another user's campaign\?\); "
                                                     r"use another `out_dir`\."):
-                with _FolderLock(base, "k1"):
+                with FolderLock(base, "k1"):
                     pass
         finally:
             os.seteuid(0)

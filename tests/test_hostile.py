@@ -537,8 +537,8 @@ def test_a_second_campaign_on_a_locked_folder_is_refused(tmp_path):
     code = textwrap.dedent(f"""
         import sys, time
         from pathlib import Path
-        from fjr_pin.sim.samples import _FolderLock
-        with _FolderLock(Path({str(out)!r}), "k0"):
+        from fjr_pin.sim.samples import FolderLock
+        with FolderLock(Path({str(out)!r}), "k0"):
             print("locked", flush=True)
             sys.stdin.readline()
         """)

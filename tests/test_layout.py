@@ -119,6 +119,40 @@ def test_module_and_class_sizes(module: str) -> None:
             assert size <= 450, f"class {module}.{node.name} has {size} lines"
 
 
+def _private_imports(path: Path, module: str) -> list[str]:
+    """``from fjr_pin.x import _name`` of ``module`` from another fjr_pin module."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    out = []
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.ImportFrom):
+            continue
+        target = node.module or ""
+        if node.level:
+            parts = package.split(".")
+            base = ".".join(parts[: len(parts) - node.level + 1])
+            target = f"{base}.{node.module}" if node.module else base
+        if not target.startswith("fjr_pin") or target == module:
+            continue
+        out += [f"{target}.{a.name}" for a in node.names
+                if a.name.startswith("_") and not a.name.startswith("__")]
+    return out
+
+
+def test_private_import_finder_finds_a_planted_one(tmp_path: Path) -> None:
+    src = tmp_path / "m.py"
+    src.write_text("from fjr_pin.sim.result import _Hidden, Public\nfrom . import _x\n")
+    assert _private_imports(src, "fjr_pin.sim.m") == ["fjr_pin.sim.result._Hidden",
+                                                      "fjr_pin.sim._x"]
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_no_private_imports_across_modules(module: str) -> None:
+    """A module uses another's public names only: a split that needs the other half's
+    private names needs an interface."""
+    assert _private_imports(MODULES[module], module) == []
+
+
 def test_top_level_is_the_pipeline() -> None:
     """The top level lists about 25 pipeline names; every listed name exists."""
     assert 20 <= len(fp.__all__) <= 32

@@ -660,7 +660,7 @@ def _build(r: _Reader, header: Any) -> HinfDesign:
 def _check_riccati(r: _Reader, system: PolynomialSystem, h: Polynomial, R: NDArray[Any],
                    P: NDArray[Any], gamma: float, V: Polynomial, u: Polynomial) -> None:
     """γ > γ*, P solves the game Riccati equation, V₂ and u₁ follow from P."""
-    from fjr_pin.hinf.riccati import _try_riccati, gamma_star
+    from fjr_pin.hinf.riccati import gamma_star, try_riccati
 
     A, B_u, B_w = system.A, system.B_u, system.B_w
     C = np.asarray(h.homogeneous(1).T, dtype=float)
@@ -671,7 +671,7 @@ def _check_riccati(r: _Reader, system: PolynomialSystem, h: Polynomial, R: NDArr
         raise r.fail("P is not symmetric")
     if math.isfinite(gamma):  # γ > γ*(1 + margin) ⇔ solvable at γ/(1 + margin): one Schur
         below = gamma / (1.0 + GAMMA_MARGIN)
-        if _try_riccati(A, B_u, B_w, Q, R, below, refine=1, quick=True)[0] is None:
+        if try_riccati(A, B_u, B_w, Q, R, below, refine=1, quick=True)[0] is None:
             try:
                 gs = f"{gamma_star(A, B_u, B_w, Q, R):.8g}"
             except FjrPinError:

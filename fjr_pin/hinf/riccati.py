@@ -325,7 +325,7 @@ def _verify(
     ), ""
 
 
-def _try_riccati(
+def try_riccati(
     A: FloatArray, B_u: FloatArray, B_w: FloatArray, Q: FloatArray, R: FloatArray,
     gamma: float, *, refine: int = 3, quick: bool = False,
 ) -> tuple[RiccatiSolution | None, str]:
@@ -506,12 +506,12 @@ def game_riccati(
     check_finite(A=A, B_u=B_u, B_w=B_w, Q=Q, R=R)
     with np.errstate(over="ignore", invalid="ignore"):
         check_finite(**{"B_u R⁻¹ B_uᵀ": _weights(B_u, B_w, R, gamma)})
-    sol, why = _try_riccati(A, B_u, B_w, Q, R, gamma)
+    sol, why = try_riccati(A, B_u, B_w, Q, R, gamma)
     if sol is not None:
         return sol
     check_stabilizable(A, B_u, state_names)
     if math.isfinite(gamma):
-        lqr, why_lqr = _try_riccati(A, B_u, B_w, Q, R, math.inf)
+        lqr, why_lqr = try_riccati(A, B_u, B_w, Q, R, math.inf)
         if lqr is not None:
             gs = gamma_star(A, B_u, B_w, Q, R, time_limit=time_limit)
             raise GammaError(
@@ -562,7 +562,7 @@ def gamma_star(
 
     def ok(g: float) -> bool:
         next(steps, None)
-        return _try_riccati(A, B_u, B_w, Q, R, g, refine=1, quick=True)[0] is not None
+        return try_riccati(A, B_u, B_w, Q, R, g, refine=1, quick=True)[0] is not None
 
     try:
         return _bisect(ok, rtol, A, B_u, B_w, Q, R)
@@ -597,7 +597,7 @@ def _bisect(
             lo = mid
     # the answer is a verified solution, closed-loop norm included
     for _ in range(100):
-        if _try_riccati(A, B_u, B_w, Q, R, hi, refine=1)[0] is not None:
+        if try_riccati(A, B_u, B_w, Q, R, hi, refine=1)[0] is not None:
             return hi
         hi *= 1.0 + rtol
     raise SolverError(f"γ* bisection ended at γ = {hi:.8g} without a verified solution")

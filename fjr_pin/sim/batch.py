@@ -50,9 +50,9 @@ from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.stacked import OneJointTerms, one_joint_terms
 from fjr_pin.sim.batch_setup import (
     ENGINES,
-    _batch_method,
-    _check_options,
+    batch_method,
     batch_rows,
+    check_loop,
     linear_part,
     run_singles,
     sampled_laws,
@@ -66,14 +66,14 @@ from fjr_pin.sim.kernels import (
     IntervalKernel,
 )
 from fjr_pin.sim.laws import needs_measurements, shares_loops
-from fjr_pin.sim.options import SimulationOptions, _Options, resolve_options
+from fjr_pin.sim.options import RunSettings, SimulationOptions, resolve_options
 from fjr_pin.sim.options import failure_message as _fail_text
 from fjr_pin.sim.options import sample_grid as _sample_grid
-from fjr_pin.sim.result import SimulationResult, _reference_rows, _Run
+from fjr_pin.sim.result import RawRun, SimulationResult, reference_rows_of
 from fjr_pin.sim.result import run_result as _result
 from fjr_pin.sim.sensors import Sensors
 from fjr_pin.sim.simulate import simulate
-from fjr_pin.sim.usercode import _Fault, user_code_error
+from fjr_pin.sim.usercode import FaultGuard, user_code_error
 
 __all__ = ["BatchPlant", "run_lockstep", "simulate_batch"]
 
@@ -210,16 +210,16 @@ def _check_u(u: Any, shape: tuple[int, int], where: str) -> FloatArray:
 
 
 @np.errstate(all="ignore")  # non-finite trial steps are statuses, not warnings
-def run_lockstep(
+def run_lockstep(  # noqa: C901 - the hold-interval loop, to be split into the engine
     plants: Sequence[FlexibleJointRobot],
     laws: Sequence[tuple[Controller, SampledLaw, Sequence[int]]],
     X0: FloatArray,
     times: FloatArray,
     periods: FloatArray,
-    o: _Options,
+    o: RunSettings,
     t_prepare: float = 0.0,
     method: Tableau = METHODS["DOPRI5"],
-) -> list[_Run]:
+) -> list[RawRun]:
     """Integrate B sampled loops in lockstep (see the module docstring).
 
     ``laws`` lists ``(controller, law, loops)``: the sampled law of one controller and the
@@ -666,7 +666,7 @@ def run_lockstep(
         tt = T_rec[:c].copy()
         if c and math.isfinite(T_last[b]):
             tt[c - 1] = T_last[b]
-        runs.append(_Run(
+        runs.append(RawRun(
             t=tt, x=X_rec[b, :c].copy(), u=U_rec[b, :c].copy(), w=W_rec[b, :c].copy(),
             status=status[b], message=message[b], t_fail=t_fail[b],
             n_steps=int(n_steps[b]), n_rejected=int(n_rej[b]), timings=dict(timings),
@@ -748,8 +748,8 @@ def simulate_batch(
         ctrls.append(c)
     guarded = disturbance
     if callable(disturbance) and not isinstance(disturbance, str):
-        guarded = _Fault(n).guard(disturbance)  # the user's w(t) raising: a UserCodeError
-    chk = [_check_options(pl[b], ctrls[b], t_final, x0_rows[b], run_opts, t_start,
+        guarded = FaultGuard(n).guard(disturbance)  # the user's w(t) raising: a UserCodeError
+    chk = [check_loop(pl[b], ctrls[b], t_final, x0_rows[b], run_opts, t_start,
                           guarded, disturbance_scale) for b in range(B)]
     o, h = chk[0][0], chk[0][2]
     if engine not in ENGINES:
@@ -773,13 +773,13 @@ def simulate_batch(
     t_prepare = time.perf_counter() - t_p
     with np.errstate(all="ignore"):
         runs = run_lockstep(pl, laws, X, times, periods, o, t_prepare,
-                            _batch_method(run_opts.method))
+                            batch_method(run_opts.method))
     wall = time.perf_counter() - t_start
     refs: dict[Any, Any] = {}  # x*, u* on the record grid once per memo; loops take prefixes
     out: list[Any] = [None] * B
     for c, rows in order.values():
         longest = max(rows, key=lambda b: runs[b].t.shape[0])
-        full = _reference_rows(c, runs[longest].t, h, n, runs[longest].status == "completed",
+        full = reference_rows_of(c, runs[longest].t, h, n, runs[longest].status == "completed",
                                refs)
         for b in rows:
             r = runs[b]
@@ -789,7 +789,7 @@ def simulate_batch(
                     and r.status != "completed"):
                 ref = (full[0][:K], full[1][:K])
             else:
-                ref = _reference_rows(c, r.t, h, n, r.status == "completed", refs)
+                ref = reference_rows_of(c, r.t, h, n, r.status == "completed", refs)
             res = _result(r, c, h, t_start, ref, limit=o.limit, options=run_opts.to_dict())
             object.__setattr__(res, "wall_time", wall)
             out[b] = res

@@ -21,7 +21,7 @@ from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.sim.integrators import METHODS, Tableau, get_tableau
 from fjr_pin.sim.laws import group_key_of, law_of
-from fjr_pin.sim.options import SimulationOptions, _Options, check_run, sample_grid
+from fjr_pin.sim.options import RunSettings, SimulationOptions, check_run, sample_grid
 from fjr_pin.sim.plant import linear_part
 from fjr_pin.sim.simulate import simulate
 
@@ -34,10 +34,10 @@ __all__ = ["ENGINES", "batch_rows", "linear_part", "run_singles", "sample_grid",
 ENGINES = ("auto", "lockstep", "singles")
 
 
-def _check_options(plant: FlexibleJointRobot, controller: Controller, t_final: float,
+def check_loop(plant: FlexibleJointRobot, controller: Controller, t_final: float,
                    x0: ArrayLike | None, opts: SimulationOptions, t_start: float,
                    disturbance: Any, disturbance_scale: float,
-                   ) -> tuple[_Options, FloatArray, float]:
+                   ) -> tuple[RunSettings, FloatArray, float]:
     """Check one loop of a sampled batch: ``(options, x(0), h)`` (:func:`check_run`)."""
     chk = check_run(plant, controller, t_final, opts, x0=x0, t_start=t_start,
                     disturbance=disturbance, disturbance_scale=disturbance_scale)
@@ -51,7 +51,7 @@ def _requested_method(method: Any) -> Tableau:
         method if isinstance(method, Tableau) else str(method))
 
 
-def _batch_method(method: Any) -> Tableau:
+def batch_method(method: Any) -> Tableau:
     """The pair a batch runs for simulate()'s ``method``: ``"RK4"`` as asked, DOPRI5 else.
 
     DOP853's two error estimates are not stepped in lockstep: ``"DOP853"`` (like the
@@ -88,7 +88,7 @@ def sampled_laws(order: list[tuple[Controller, list[int]]], times: FloatArray,
     return laws
 
 
-def singles_pay(plants: Sequence[FlexibleJointRobot], o: _Options, method: Any,
+def singles_pay(plants: Sequence[FlexibleJointRobot], o: RunSettings, method: Any,
                 n_loop_intervals: int) -> bool:
     """Whether the loops of a batch are faster as one :func:`~fjr_pin.sim.simulate` each.
 

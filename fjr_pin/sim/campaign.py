@@ -64,16 +64,16 @@ from fjr_pin.exceptions import CampaignError, NotFoundError, ParameterError
 from fjr_pin.sim.options import SimulationOptions, split_keywords
 from fjr_pin.sim.samples import (
     CAMPAIGN_FORMAT_VERSION,
+    FolderLock,
+    Keyer,
     SampleRecord,
-    _atomic_write_text,
-    _campaign_key,
-    _FolderLock,
-    _Keyer,
-    _prepare_folder,
-    _read_done,
-    _read_sample,
-    _sample_files,
-    _sample_path,
+    campaign_key_of,
+    prepare_folder,
+    read_done,
+    read_sample,
+    sample_files,
+    sample_path,
+    write_sample_text,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -318,7 +318,7 @@ class CampaignResult:
                 row += [repr(float(v)) for v in self.table[k][i]]
             rows.append(",".join(row))
         text = ",".join(header) + "\n" + "\n".join(rows) + "\n"
-        return _atomic_write_text(Path(path), text)
+        return write_sample_text(Path(path), text)
 
     def plot(
         self,
@@ -569,7 +569,7 @@ def monte_carlo(
         Perturbed parameters (default those of :meth:`FlexibleJointRobot.perturbed`).
     out_dir : path, optional
         Write ``sample_NNNNN.json`` per finished sample (atomically).  The folder is
-        locked while the campaign runs (``.campaign.lock``, :class:`_FolderLock`): a
+        locked while the campaign runs (``.campaign.lock``, :class:`FolderLock`): a
         second campaign on it is refused with :class:`~fjr_pin.exceptions.CampaignError`
         naming the holder.
     resume : bool
@@ -674,7 +674,7 @@ def monte_carlo(
         )
 
     seeds = sample_seeds(int(seed), n_samples)
-    keyer = _Keyer()
+    keyer = Keyer()
     settings: dict[str, Any] = {
         "robot": robot.model_hash(),
         "relative": float(relative),
@@ -686,7 +686,7 @@ def monte_carlo(
         "reference": keyer(reference, "`reference`"),
         "simulate_options": keyer(identity, "simulate options"),
     }
-    key = _campaign_key(settings)
+    key = campaign_key_of(settings)
     settings["campaign_key"] = key
 
     out = None if out_dir is None else Path(out_dir)
@@ -700,13 +700,13 @@ def monte_carlo(
             raise ParameterError(f"`out_dir` '{out}' is a symbolic link; pass the real "
                                  "folder.")
         out.mkdir(parents=True, exist_ok=True)
-    lock = contextlib.nullcontext() if out is None else _FolderLock(out, key)
+    lock = contextlib.nullcontext() if out is None else FolderLock(out, key)
     with lock:
         done: dict[int, SampleRecord] = {}
         if out is not None:
-            _prepare_folder(out, key, bool(resume), bool(overwrite), keyer.unkeyable)
+            prepare_folder(out, key, bool(resume), bool(overwrite), keyer.unkeyable)
             if resume:
-                done = _read_done(out, key, seeds)
+                done = read_done(out, key, seeds)
         todo = [i for i in range(n_samples) if i not in done]
         jobs = [
             _Job(
@@ -734,8 +734,8 @@ def monte_carlo(
         def save(_: int, recs: list[SampleRecord]) -> None:
             if out is not None:
                 for rec in recs:
-                    _atomic_write_text(
-                        _sample_path(out, rec.index), json.dumps(rec.to_json(key), indent=1)
+                    write_sample_text(
+                        sample_path(out, rec.index), json.dumps(rec.to_json(key), indent=1)
                     )
 
         new = map_samples(
@@ -764,8 +764,8 @@ def load_campaign(out_dir: str | os.PathLike[str]) -> CampaignResult:
         raise NotFoundError(f"campaign folder '{os.fspath(out_dir)}' {what}.")
     keys: dict[str, str] = {}
     records = []
-    for p in _sample_files(d):
-        k, rec = _read_sample(p)
+    for p in sample_files(d):
+        k, rec = read_sample(p)
         keys.setdefault(k, p.name)
         records.append(rec)
     if len(keys) > 1:

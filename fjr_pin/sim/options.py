@@ -247,7 +247,7 @@ def resolve_options(options: SimulationOptions | None, legacy: Mapping[str, Any]
 
 
 @dataclass
-class _Options:
+class RunSettings:
     """The checked options of one run, as the integration loops read them."""
 
     tf: float
@@ -271,7 +271,7 @@ class CheckedRun:
 
     Attributes
     ----------
-    options : _Options
+    options : RunSettings
     x0 : (4n,) array
         The initial state (x*(0) of a tracking controller when ``x0`` was None).
     h : float or None
@@ -282,7 +282,7 @@ class CheckedRun:
         Recording grid of the continuous mode [s].
     """
 
-    options: _Options
+    options: RunSettings
     x0: FloatArray
     h: float | None
     n_int: int
@@ -389,7 +389,7 @@ def check_run(
     check_run_size(n_int, nx, opts.record_every, tf, h is not None, opts.memory_limit)
     check_period(controller, h)
     steps_cap = opts.max_steps if opts.max_steps is not None else 100 * n_int + 100_000
-    options = _Options(
+    options = RunSettings(
         tf=tf, rtol=rt, atol=at, hmax=opts.max_step if opts.max_step is not None else math.inf,
         thr=opts.divergence_threshold, wall_limit=opts.max_wall_time, t_start=t_start,
         limit=limit, dist_fn=dist_fn, worst=worst, scale=scale, steps_cap=steps_cap,

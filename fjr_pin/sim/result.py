@@ -1,6 +1,6 @@
 """The immutable outcome of a closed-loop simulation (:class:`SimulationResult`).
 
-:func:`run_result` turns the raw record of an integration loop (``_Run``) into it, for
+:func:`run_result` turns the raw record of an integration loop (``RawRun``) into it, for
 :func:`fjr_pin.sim.simulate` and :func:`fjr_pin.sim.batch.simulate_batch` alike.
 """
 
@@ -208,7 +208,7 @@ class SimulationResult:
 
 
 @dataclass
-class _Run:
+class RawRun:
     """The raw record of one integration loop (before x*, u* and the metrics)."""
 
     t: FloatArray
@@ -223,7 +223,7 @@ class _Run:
     timings: dict[str, float]
 
 
-def _reference_rows(controller: Controller, t: FloatArray, h: float | None, n: int,
+def reference_rows_of(controller: Controller, t: FloatArray, h: float | None, n: int,
                     completed: bool, cache: dict[Any, Any] | None = None
                     ) -> tuple[FloatArray, FloatArray]:
     """x*(t) and the feedforward u* at the recorded times ``t`` (NaN without a reference).
@@ -249,7 +249,7 @@ def _reference_rows(controller: Controller, t: FloatArray, h: float | None, n: i
     return cast(tuple[FloatArray, FloatArray], hit)
 
 
-def run_result(run: _Run, controller: Controller, h: float | None, t_start: float,
+def run_result(run: RawRun, controller: Controller, h: float | None, t_start: float,
                rows: tuple[FloatArray, FloatArray] | None = None, /, *,
                limit: FloatArray | None = None, **extra: Any) -> SimulationResult:
     """Build the :class:`SimulationResult` of a raw run.
@@ -261,7 +261,7 @@ def run_result(run: _Run, controller: Controller, h: float | None, t_start: floa
     """
     t_rec0 = time.perf_counter()
     n = run.u.shape[1]
-    x_star, u_star = rows if rows is not None else _reference_rows(
+    x_star, u_star = rows if rows is not None else reference_rows_of(
         controller, run.t, h, n, run.status == "completed")
     q_d = x_star[:, :n].copy()
     e = run.x[:, :n] - q_d

@@ -2,9 +2,9 @@
 
 :func:`fjr_pin.sim.campaign.monte_carlo` writes one ``sample_NNNNN.json`` per finished
 sample (:class:`SampleRecord`), tagged with a key of the campaign's settings
-(:class:`_Keyer`), while holding an exclusive lock on the folder (:class:`_FolderLock`).
+(:class:`Keyer`), while holding an exclusive lock on the folder (:class:`FolderLock`).
 Reading a sample file checks its size, encoding, format, version and fields
-(:func:`_read_sample`); a damaged file is a :class:`~fjr_pin.exceptions.CampaignError`
+(:func:`read_sample`); a damaged file is a :class:`~fjr_pin.exceptions.CampaignError`
 that names it.
 """
 
@@ -105,15 +105,15 @@ def _from_json_float(v: float | str) -> float:
 # ------------------------------------------------------------------ files
 
 
-def _atomic_write_text(path: Path, text: str) -> Path:
+def write_sample_text(path: Path, text: str) -> Path:
     return atomic_write_text(path, text)
 
 
-def _sample_path(out_dir: Path, index: int) -> Path:
+def sample_path(out_dir: Path, index: int) -> Path:
     return out_dir / f"sample_{index:05d}.json"
 
 
-class _Keyer:
+class Keyer:
     """Stable, address-free descriptions of option values for the campaign key.
 
     Functions (lambdas, closures, module functions) are keyed by what they compute: the
@@ -238,11 +238,11 @@ def _code_digest(code: types.CodeType) -> str:
 
 
 def _describe(obj: Any) -> Any:
-    """A stable, address-free description of ``obj`` (see :class:`_Keyer`)."""
-    return _Keyer()(obj, "value")
+    """A stable, address-free description of ``obj`` (see :class:`Keyer`)."""
+    return Keyer()(obj, "value")
 
 
-def _campaign_key(settings: Mapping[str, Any]) -> str:
+def campaign_key_of(settings: Mapping[str, Any]) -> str:
     payload = json.dumps(settings, sort_keys=True, default=str)
     return hashlib.sha256(payload.encode()).hexdigest()[:32]
 
@@ -253,7 +253,7 @@ def _campaign_key(settings: Mapping[str, Any]) -> str:
 LOCK_NAME = ".campaign.lock"
 
 
-class _FolderLock:
+class FolderLock:
     """An exclusive lock on a campaign folder: ``fcntl.flock`` on ``out_dir/.campaign.lock``.
 
     The lock file records its holder (pid, host, start time, campaign key); a second
@@ -326,7 +326,7 @@ class _FolderLock:
             raise self._refuse(why)
         return fd
 
-    def __enter__(self) -> _FolderLock:
+    def __enter__(self) -> FolderLock:
         for _ in range(10):
             fd = self._open()
             if fd is None:
@@ -380,7 +380,7 @@ def _corrupt(p: Path, why: str) -> CampaignError:
     )
 
 
-def _read_sample(p: Path) -> tuple[str, SampleRecord]:
+def read_sample(p: Path) -> tuple[str, SampleRecord]:
     """``(campaign key, record)`` of one sample file; :class:`CampaignError` if damaged."""
     try:
         size = p.stat(follow_symlinks=False).st_size
@@ -414,7 +414,7 @@ def _read_sample(p: Path) -> tuple[str, SampleRecord]:
         rec = SampleRecord.from_json(d)
     except (KeyError, TypeError, ValueError, AttributeError) as exc:  # pragma: no cover
         raise _corrupt(p, f"field {exc} is missing or of the wrong type") from None
-    if _sample_path(p.parent, rec.index).name != p.name:
+    if sample_path(p.parent, rec.index).name != p.name:
         raise _corrupt(p, f"it holds sample {rec.index}")
     return str(d.get("campaign_key")), rec
 
@@ -464,7 +464,7 @@ def _forged(d: Mapping[str, Any]) -> str | None:
     return None
 
 
-def _sample_files(out_dir: Path) -> list[Path]:
+def sample_files(out_dir: Path) -> list[Path]:
     return sorted(out_dir.glob("sample_*.json"))
 
 
@@ -502,16 +502,16 @@ def _not_ours(out_dir: Path, p: Path, would: str) -> CampaignError:
         f"fjr_pin; {would} it: move it away, or use another `out_dir`.", out_dir=str(out_dir))
 
 
-def _read_done(out_dir: Path, key: str, seeds: Sequence[int]) -> dict[int, SampleRecord]:
+def read_done(out_dir: Path, key: str, seeds: Sequence[int]) -> dict[int, SampleRecord]:
     """Return the samples of campaign ``key`` already in ``out_dir``.
 
     The samples of campaign ``key`` already in ``out_dir``; a damaged file is run again
     (its file is replaced atomically), a file of another campaign is refused.
     """
     done: dict[int, SampleRecord] = {}
-    for p in _sample_files(out_dir):
+    for p in sample_files(out_dir):
         try:
-            k, rec = _read_sample(p)
+            k, rec = read_sample(p)
         except CampaignError:
             if not _is_ours(p):
                 raise _not_ours(out_dir, p, "resuming would replace") from None
@@ -529,7 +529,7 @@ def _read_done(out_dir: Path, key: str, seeds: Sequence[int]) -> dict[int, Sampl
     return done
 
 
-def _prepare_folder(out: Path, key: str, resume: bool, overwrite: bool,
+def prepare_folder(out: Path, key: str, resume: bool, overwrite: bool,
                     unkeyable: Sequence[str]) -> None:
     """Check ``out`` may be written by campaign ``key`` (called with the lock held).
 
@@ -537,7 +537,7 @@ def _prepare_folder(out: Path, key: str, resume: bool, overwrite: bool,
     files of fjr_pin are deleted (:func:`_is_ours`), any other is refused.
     """
     _remove_temporaries(out)
-    existing = _sample_files(out)
+    existing = sample_files(out)
     if resume:
         if unkeyable:
             raise CampaignError(

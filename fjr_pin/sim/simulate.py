@@ -114,17 +114,17 @@ from fjr_pin.sim.kernels_n import CompiledInterval
 from fjr_pin.sim.laws import law_of
 from fjr_pin.sim.metrics import TrackingMetrics, tracking_metrics
 from fjr_pin.sim.options import (
+    RunSettings,
     SimulationOptions,
-    _Options,
     check_run,
     failure_message,
     resolve_options,
     sample_grid,
 )
 from fjr_pin.sim.plant import Plant as _Plant
-from fjr_pin.sim.result import STATUSES, SimulationResult, _Run, run_result
+from fjr_pin.sim.result import STATUSES, RawRun, SimulationResult, run_result
 from fjr_pin.sim.sensors import Sensors, measurement_log
-from fjr_pin.sim.usercode import _Fault, user_code_error
+from fjr_pin.sim.usercode import FaultGuard, user_code_error
 
 __all__ = ["SimulationResult", "TrackingMetrics", "simulate", "tracking_metrics", "STATUSES"]
 
@@ -226,7 +226,7 @@ def simulate(
                 f"{type(controller).__name__}."
             )
         controller = _FunctionController(controller, n)
-    fault = _Fault(n)
+    fault = FaultGuard(n)
     if callable(disturbance) and not isinstance(disturbance, str):
         disturbance = fault.guard(disturbance)
     run_opts = resolve_options(options, legacy, "simulate")
@@ -281,10 +281,10 @@ def _check_u(u: Any, n: int, where: str) -> FloatArray:
     return arr
 
 
-def _run_sampled(
-    plant: _Plant, ctrl: Controller, x0: FloatArray, h: float, n_int: int, o: _Options,
+def _run_sampled(  # noqa: C901 - the hold-interval loop, to be split into the engine
+    plant: _Plant, ctrl: Controller, x0: FloatArray, h: float, n_int: int, o: RunSettings,
     tab: Tableau = _DOPRI5,
-) -> _Run:
+) -> RawRun:
     """Run the zero-order-hold loop with an embedded Runge–Kutta pair.
 
     A pair with one error estimate (DOPRI5, RK4) runs inlined on the augmented state
@@ -567,7 +567,7 @@ def _run_sampled(
         tk = float(times[k])
         record(tk, y_k if k % m else y_x, u if status != "controller_error" else u_prev,
                w_at(tk, wh))
-    return _Run(
+    return RawRun(
         t=T[:n_rec].copy(), x=X[:n_rec].copy(), u=U[:n_rec].copy(),
         w=W[:n_rec].copy(), status=status, message=message, t_fail=t_fail,
         n_steps=n_steps, n_rejected=n_rej, timings=timings,
@@ -578,7 +578,7 @@ def _hold_with(
     tab: Tableau, rhs: Callable[[FloatArray, FloatArray, FloatArray | None, FloatArray], None],
     u: FloatArray, wh: FloatArray | None, w_at: Callable[[float, FloatArray | None],
                                                        FloatArray | None] | None,
-    t0: float, t1: float, y: FloatArray, f0: FloatArray, hs: float, o: _Options, budget: int,
+    t0: float, t1: float, y: FloatArray, f0: FloatArray, hs: float, o: RunSettings, budget: int,
 ) -> tuple[HoldStep, str, str]:
     """Integrate one hold interval.
 
@@ -599,9 +599,9 @@ def _hold_with(
 
 
 def _run_continuous(
-    plant: _Plant, ctrl: Controller, x0: FloatArray, dt: float, n_int: int, o: _Options,
+    plant: _Plant, ctrl: Controller, x0: FloatArray, dt: float, n_int: int, o: RunSettings,
     method: str,
-) -> _Run:
+) -> RawRun:
     """Continuous control inside the ODE, scipy's adaptive solver, dense output on a grid."""
     from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, OdeSolution, Radau
 
@@ -735,7 +735,7 @@ def _run_continuous(
             W[i] = wi
     timings["record"] = perf() - c0
     del u0
-    return _Run(
+    return RawRun(
         t=keep.copy(), x=X, u=U, w=W, status=status, message=message, t_fail=t_fail,
         n_steps=n_steps, n_rejected=0, timings=timings,
     )

@@ -3,7 +3,7 @@
 :func:`fjr_pin.sim.simulate` and :func:`fjr_pin.sim.batch.simulate_batch` call the user's
 controller, disturbance function and reference; an exception from them becomes a
 :class:`~fjr_pin.exceptions.UserCodeError` with the time and the state
-(:func:`user_code_error`), the original exception as its ``__cause__``.  :class:`_Fault`
+(:func:`user_code_error`), the original exception as its ``__cause__``.  :class:`FaultGuard`
 guards a disturbance function so that a failure mid-run still leaves the run up to then.
 """
 
@@ -23,7 +23,7 @@ from fjr_pin.exceptions import FjrPinError, UserCodeError
 __all__ = ["user_code_error"]
 
 
-class _Fault:
+class FaultGuard:
     """The first exception of the user's disturbance function in a run.
 
     :meth:`guard` wraps ``w(t)``: before the run (the argument check) an exception is a

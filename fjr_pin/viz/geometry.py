@@ -6,7 +6,7 @@ same locked joints as the robot; when that fails (no URDF text, a missing mesh) 
 between the joint frames are built as a ``pin.GeometryModel`` of coal shapes instead.
 :func:`load_robot_geometry` describes it as :class:`VisualPart` s (kinds, sizes,
 placements, mesh vertices: for scene bounds and tests); the meshcat shapes themselves are
-made by ``pinocchio.visualize.MeshcatVisualizer``'s loaders (:func:`_meshcat_geometry`).
+made by ``pinocchio.visualize.MeshcatVisualizer``'s loaders (:func:`meshcat_geometry`).
 
 The scene itself is built by :mod:`fjr_pin.viz.scene`, not by
 ``MeshcatVisualizer.loadViewerModel``/``display``: those put every geometry object at its
@@ -71,15 +71,15 @@ def _package_dirs(urdf_path: str | None) -> list[str]:
     return [str(d) for d in list(p.parents)[:8]]
 
 
-def _parts_from_geometry(gm: Any) -> list[VisualPart]:
+def parts_from_geometry(gm: Any) -> list[VisualPart]:
     import coal
 
     parts: list[VisualPart] = []
     for i, obj in enumerate(gm.geometryObjects):
         geo = obj.geometry
         M = np.asarray(obj.placement.homogeneous, dtype=float)
-        col = _own_color(obj)
-        name = _shape_name(i, obj)
+        col = own_color(obj)
+        name = shape_name(i, obj)
         j = int(obj.parentJoint)
         if isinstance(geo, coal.Cylinder):
             parts.append(VisualPart(name, j, M @ _RX90, "cylinder",
@@ -110,17 +110,17 @@ def _parts_from_geometry(gm: Any) -> list[VisualPart]:
     return parts
 
 
-def _own_color(obj: Any) -> tuple[float, ...] | None:
+def own_color(obj: Any) -> tuple[float, ...] | None:
     """The URDF material's RGBA of a geometry object, None for Pinocchio's default grey."""
     color = tuple(float(c) for c in np.asarray(obj.meshColor))
     return None if np.allclose(color, _PINOCCHIO_DEFAULT_COLOR) else color
 
 
-def _shape_name(i: int, obj: Any) -> str:
-    return f"{i:02d}_{_clean(obj.name)}"
+def shape_name(i: int, obj: Any) -> str:
+    return f"{i:02d}_{clean_name(obj.name)}"
 
 
-def _clean(name: str) -> str:
+def clean_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", "_", name) or "_"
 
 
@@ -147,7 +147,7 @@ def _urdf_model(robot: FlexibleJointRobot) -> pin.GeometryModel:
             f"the visual model of '{robot.name}' has joints {list(reduced.names)}, the robot "
             f"{list(robot.model.names)}."
         )
-    if not _parts_from_geometry(gm):
+    if not parts_from_geometry(gm):
         raise ModelError(f"the URDF of '{robot.name}' has no visual geometry.")
     return gm
 
@@ -197,7 +197,7 @@ def _capsule_model(robot: FlexibleJointRobot) -> pin.GeometryModel:
     return gm
 
 
-def _visual_model(robot: FlexibleJointRobot, fallback: bool) -> pin.GeometryModel:
+def visual_model(robot: FlexibleJointRobot, fallback: bool) -> pin.GeometryModel:
     """The URDF's visual model, or with ``fallback`` :func:`_capsule_model` if it fails."""
     try:
         return _urdf_model(robot)
@@ -214,10 +214,10 @@ def load_robot_geometry(robot: FlexibleJointRobot, *, fallback: bool = True) -> 
     directories above the URDF, as example-robot-data lays them out); otherwise, with
     ``fallback=True``, capsules between the joint frames.
     """
-    return _parts_from_geometry(_visual_model(robot, fallback))
+    return parts_from_geometry(visual_model(robot, fallback))
 
 
-def _meshcat_geometry(loader: Any, obj: Any) -> Any | None:
+def meshcat_geometry(loader: Any, obj: Any) -> Any | None:
     """The meshcat geometry of one ``pin.GeometryObject``, made by Pinocchio's loaders.
 
     Primitives go through ``MeshcatVisualizer.loadPrimitive`` (cylinders and capsules along
@@ -244,12 +244,12 @@ def _meshcat_geometry(loader: Any, obj: Any) -> Any | None:
     import meshcat.geometry as mg
 
     if isinstance(geometry, mg.TriangularMeshGeometry) and getattr(geometry, "color", None) is None:
-        return _compact_mesh_class()(geometry.vertices, geometry.faces)
+        return compact_mesh_class()(geometry.vertices, geometry.faces)
     return geometry
 
 
 @functools.lru_cache(maxsize=1)
-def _compact_mesh_class() -> type:
+def compact_mesh_class() -> type:
     """The mesh class (made on first use: meshcat is imported only to draw)."""
     import meshcat.geometry as mg
     import umsgpack
@@ -301,7 +301,7 @@ def _compact_mesh_class() -> type:
     return _CompactMesh
 
 
-def _part_points(p: VisualPart) -> np.ndarray:
+def part_points(p: VisualPart) -> np.ndarray:
     """Return points of a shape in its own frame.
 
     Points (M, 3) of a shape in its own frame: the corners of its bounding box, or

@@ -50,15 +50,15 @@ from fjr_pin._validation import did_you_mean
 from fjr_pin.exceptions import ArgumentError, DimensionError, ParameterError
 from fjr_pin.viz.geometry import (
     VisualPart,
-    _clean,
-    _compact_mesh_class,
-    _meshcat_geometry,
-    _own_color,
-    _part_points,
-    _parts_from_geometry,
-    _shape_name,
-    _visual_model,
+    clean_name,
+    compact_mesh_class,
     load_robot_geometry,
+    meshcat_geometry,
+    own_color,
+    part_points,
+    parts_from_geometry,
+    shape_name,
+    visual_model,
 )
 from fjr_pin.viz.page import page_html
 
@@ -262,7 +262,7 @@ def _interp(t: np.ndarray, y: np.ndarray, ti: np.ndarray) -> np.ndarray:
 
 
 def _joint_node(model: pin.Model, j: int) -> str:
-    return f"{j:02d}_{_clean(model.names[j])}"
+    return f"{j:02d}_{clean_name(model.names[j])}"
 
 
 class LayerOptions(TypedDict, total=False):
@@ -413,7 +413,7 @@ def scene_bounds(robot: FlexibleJointRobot, parts: Sequence[VisualPart],
     """
     model, data = robot.model, robot.model.createData()
     pts = [np.zeros((1, 3))]
-    local = [(p, _part_points(p)) for p in parts]
+    local = [(p, part_points(p)) for p in parts]
     for q in qs:
         pin.forwardKinematics(model, data, q)
         pts.append(np.array([data.oMi[j].translation for j in range(model.njoints)]))
@@ -494,20 +494,20 @@ def animate(
                              f"valid: {', '.join(_COLORS)}.")
     anim = build_animation(robot, result, vis=vis, **layers)
     _, _, layer_q = _layer_trajectories(robot, result, layers, "animate")
-    gm = _visual_model(robot, True)
-    parts = _parts_from_geometry(gm)
+    gm = visual_model(robot, True)
+    parts = parts_from_geometry(gm)
     model = robot.model
     loader = MeshcatVisualizer(model, visual_model=gm)  # its loaders only: no viewer, no server
     meshes = {p.name: p for p in parts if p.kind == "mesh"}
 
     def geometry(i: int, obj: Any) -> Any | None:
         # a mesh's triangles were read once into its part; the others go to the loaders
-        part = meshes.get(_shape_name(i, obj))
+        part = meshes.get(shape_name(i, obj))
         if part is not None and part.vertices is not None and part.faces is not None:
-            return _compact_mesh_class()(part.vertices, part.faces)
-        return _meshcat_geometry(loader, obj)
+            return compact_mesh_class()(part.vertices, part.faces)
+        return meshcat_geometry(loader, obj)
 
-    shapes = [(obj, _shape_name(i, obj), geom, _own_color(obj))
+    shapes = [(obj, shape_name(i, obj), geom, own_color(obj))
               for i, obj in enumerate(gm.geometryObjects)
               if (geom := geometry(i, obj)) is not None]
     data = model.createData()
