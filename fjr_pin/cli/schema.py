@@ -216,7 +216,7 @@ class SensorsTable:
 
 @dataclass(frozen=True)
 class OutputTable:
-    """[output]: the folder (relative to the working directory) and what to write there."""
+    """[output]: the folder (relative to the experiment file's folder) and what to write."""
 
     dir: str | None = None
     animation: bool = True
@@ -244,6 +244,7 @@ def _controller_classes() -> dict[str, type]:
         "composite-pid": control.CompositePID,
         "composite-hinf": control.CompositeHinf,
         "motor-pd": control.MotorPD,
+        "sp-composite": control.SPComposite,
     }
 
 

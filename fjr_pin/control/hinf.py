@@ -52,6 +52,7 @@ from fjr_pin._validation import (
     as_real,
     as_vector,
     per_joint,
+    positive_number,
 )
 from fjr_pin.control.auto_penalty import (
     DESIGN_ERROR,
@@ -384,18 +385,16 @@ class HinfTrackingController(ErrorIntegral):
                 f"got {penalty!r}"
             )
         as_degree(degree)
-        if not (gamma_factor > 1.0):
+        if not (as_real(gamma_factor, "gamma_factor") > 1.0):
             raise ParameterError(f"`gamma_factor` must be > 1, got {gamma_factor}")
-        if not (antiwindup_time > 0 and math.isfinite(antiwindup_time)):
+        positive_number(antiwindup_time, "antiwindup_time", " [s]")
+        positive_number(integral_ratio, "integral_ratio", " (ω/ω_I)")
+        if control_period is not None:
+            positive_number(control_period, "control_period",
+                            " [s] or None (continuous control)")
+        if not isinstance(integral_action, (bool, np.bool_)):
             raise ParameterError(
-                f"`antiwindup_time` must be a time > 0 [s], got {antiwindup_time}"
-            )
-        if control_period is not None and not (control_period > 0
-                                               and math.isfinite(control_period)):
-            raise ParameterError(
-                f"`control_period` must be a positive time [s] or None (continuous control), "
-                f"got {control_period!r}"
-            )
+                f"`integral_action` must be True or False, got {integral_action!r}")
         n = robot.n_joints
         self.degree = int(degree)
         self.schedule: Schedule = schedule
@@ -659,7 +658,7 @@ class HinfTrackingController(ErrorIntegral):
 
     def design_state(self, x: ArrayLike, x_star: FloatArray) -> FloatArray:
         """The design's state: δx = x − x*, or [δx; ξ] with integral action ((4n,)/(N, 4n) in)."""
-        e = np.asarray(x, dtype=float) - x_star
+        e: FloatArray = np.asarray(x, dtype=float) - x_star
         if not self.integral_action:
             return e
         if e.ndim == 1:

@@ -82,7 +82,14 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from fjr_pin._validation import TORQUE_LIMIT_RANGE, FloatArray, as_vector, per_joint
+from fjr_pin._validation import (
+    TORQUE_LIMIT_RANGE,
+    FloatArray,
+    as_real_array,
+    as_vector,
+    per_joint,
+    positive_number,
+)
 from fjr_pin.control.base import TrackingController
 from fjr_pin.control.hinf import reference_horizon, reference_mean_position
 from fjr_pin.exceptions import DimensionError, ParameterError, SolverError
@@ -554,7 +561,7 @@ class ObserverBased(TrackingController):
         self._t_prev: float | None = None
         self._u_prev = np.zeros(n)
         self._estimate = np.full(4 * n, np.nan)
-        self._design(float(control_period))
+        self._design(positive_number(control_period, "control_period", " [s]"))
 
     # ---------------------------------------------------------------- set-up
     def _process_variance(self, value: ArrayLike | str) -> FloatArray:
@@ -567,8 +574,9 @@ class ObserverBased(TrackingController):
             ts = np.linspace(0.0, length, 65)
             u_max = np.max(np.abs([self.inner.desired(float(t))[1] for t in ts]), axis=0)
             sig = np.maximum(0.1 * u_max, 1e-3)
-            return np.concatenate([sig, sig]) ** 2
-        arr = np.asarray(value, dtype=float)
+            var: FloatArray = np.concatenate([sig, sig]) ** 2
+            return var
+        arr = as_real_array(value, "process_std")
         if arr.ndim == 1 and arr.shape == (2 * n,):
             sig = per_joint(arr[:n], "process_std", n, unit="N·m", positive=False)
             sig_m = per_joint(arr[n:], "process_std", n, unit="N·m", positive=False)

@@ -59,7 +59,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fjr_pin._io import atomic_path
+from fjr_pin._io import atomic_path, missing_file
 from fjr_pin.exceptions import (
     DesignFileError,
     DesignMismatchError,
@@ -264,9 +264,18 @@ def load_design(path: str | os.PathLike[str], robot: FlexibleJointRobot) -> Hinf
 def write_design(design: HinfDesign, path: str | os.PathLike[str]) -> Path:
     """Write ``design`` to an ``.npz`` file atomically and return its path.
 
-    The round trip through :func:`read_design` is exact.
+    The round trip through :func:`read_design` is exact.  An existing file at ``path``
+    is replaced only if it is an fjr_pin design file (its header says so); any other
+    file is refused with :class:`~fjr_pin.exceptions.ParameterError` and kept.
     """
     path = Path(path)
+    if path.is_dir() and not path.is_symlink():
+        raise ParameterError(f"'{path}' is a folder; give a file name to write the design "
+                             f"to (e.g. '{path / 'design.npz'}').")
+    if os.path.lexists(path) and not _is_design_file(path):
+        raise ParameterError(
+            f"'{path}' exists and is not an fjr_pin design file; fjr_pin replaces only files "
+            f"it wrote: choose another file name, or move that file away.")
     arrays: dict[str, NDArray[Any]] = {
         "P": np.asarray(design.P),
         "R": np.asarray(design.R),
@@ -299,6 +308,18 @@ def write_design(design: HinfDesign, path: str | os.PathLike[str]) -> Path:
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         np.savez(fh, **arrays)  # type: ignore[arg-type]
     return path
+
+
+def _is_design_file(path: Path) -> bool:
+    """Whether ``path`` is a regular file whose ``header`` says it is an fjr_pin design."""
+    try:
+        if not path.is_file() or path.is_symlink():
+            return False
+        with zipfile.ZipFile(path) as zf, zf.open("header.npy") as fh:
+            header = json.loads(str(np.lib.format.read_array(fh, allow_pickle=False)))
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+        return False
+    return isinstance(header, dict) and header.get("format") == "fjr_pin.HinfDesign"
 
 
 def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
@@ -428,8 +449,8 @@ def read_design(
         ``expect`` is not met.
     """
     path = Path(path)
-    if not path.exists():
-        raise NotFoundError(f"design file {str(path)!r} does not exist; check the path.")
+    if not path.is_file():
+        raise NotFoundError(missing_file(path, "design file") + "; check the path.")
     with _open_archive(path, int(max_bytes)) as zf:
         r = _Reader(path, zf)
         if r.names["header"].file_size > MAX_HEADER_BYTES:
