@@ -94,8 +94,7 @@ def test_where_the_schur_solve_loses_accuracy_refinement_restores_it(monkeypatch
     degrees below the tolerance, and the finished design's own coefficient residuals agree."""
     import fjr_pin.control.hinf as ctrl_mod
 
-    monkeypatch.setattr(ctrl_mod.HinfTrackingController, "_check_linear_sampling",
-                        lambda *args: None)
+    monkeypatch.setattr(ctrl_mod, "check_riccati_sampling", lambda *args: None)
     monkeypatch.setattr(ctrl_mod, "check_designs", lambda *args, **kwargs: [])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -65,7 +65,7 @@ from fjr_pin.control.auto_penalty import (
 )
 from fjr_pin.control.base import Controller, ErrorIntegral, HoldRule, SampledLaw
 from fjr_pin.control.hinf_group import hinf_group_law
-from fjr_pin.control.sampled import check_designs, check_sampled_design
+from fjr_pin.control.sampled import check_designs, check_riccati_sampling
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.hinf.hji import HinfDesign, HinfProblem, estimate_memory, solve_hji
 from fjr_pin.hinf.riccati import game_riccati, gamma_star
@@ -542,28 +542,13 @@ class HinfTrackingController(ErrorIntegral):
             if hit is None:
                 problem = HinfProblem(p.sys, g, *self._penalty)
                 problem._gamma_star = p._gamma_star  # known already (gamma="auto")
-                self._check_linear_sampling(problem, len(out), len(problems))
+                check_riccati_sampling(problem, self.control_period, f"the {self.name} design",
+                                       len(out) if len(problems) > 1 else None)
                 design = solve_hji(problem, degree=self.degree, progress=False)
                 _DESIGNS[key] = (design, g)
                 hit = _DESIGNS[key]
             out.append(hit[0])
         return out
-
-    def _check_linear_sampling(self, problem: HinfProblem, index: int, count: int) -> None:
-        """Refuse, before the higher degrees are solved, a design its period cannot sample.
-
-        The linear part of u*(x) is the Riccati gain −R⁻¹B_uᵀP (the same for every degree),
-        so :func:`~fjr_pin.control.sampled.check_sampled_design` can judge it from the
-        degree-2 solve alone; :func:`~fjr_pin.control.sampled.check_designs` repeats it on
-        the finished designs (and warns on small margins).
-        """
-        period = getattr(self, "control_period", None)
-        if period is None or self.degree < 2:
-            return
-        ric = problem.riccati()
-        K = np.asarray(-np.linalg.solve(problem.R, problem.B_u.T @ ric.P), dtype=float)
-        what = f"the {self.name} design" + (f" (design point {index})" if count > 1 else "")
-        check_sampled_design(problem.A, problem.B_u, K, float(period), what=what, warn=False)
 
     def _antiwindup_gain(self) -> FloatArray | None:
         """L = −F_ξ⁻¹/T_t of the back-calculation (None without integral action or limits)."""

@@ -40,7 +40,7 @@ from fjr_pin._validation import FloatArray
 from fjr_pin.exceptions import ParameterError, SamplingError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from fjr_pin.hinf.hji import HinfDesign
+    from fjr_pin.hinf.hji import HinfDesign, HinfProblem
     from fjr_pin.robot.model import FlexibleJointRobot
 
 
@@ -50,6 +50,7 @@ __all__ = [
     "SampledCheck",
     "SamplingWarning",
     "check_designs",
+    "check_riccati_sampling",
     "check_sampled_design",
     "discrete_lqr_gain",
     "discretize_zoh",
@@ -161,6 +162,25 @@ def check_sampled_design(
             SamplingWarning, stacklevel=3,
         )
     return SampledCheck(h, rho, ratio, mode, fastest)
+
+
+def check_riccati_sampling(problem: HinfProblem, period: float | None, what: str,
+                           point: int | None = None) -> None:
+    """Refuse, before the higher degrees are solved, a design its period cannot sample.
+
+    The linear part of u*(x) is the Riccati gain :math:`K = -R^{-1}B_u^TP` of the problem
+    (the same for every degree), so :func:`check_sampled_design` can judge the design from
+    the degree-2 solve alone; :func:`check_designs` repeats the check on the finished
+    designs (and warns on small margins).  ``period=None`` (continuous control) passes;
+    ``point`` numbers the design point in the message of a scheduled controller.
+    """
+    if period is None:
+        return
+    if point is not None:
+        what = f"{what} (design point {point})"
+    ric = problem.riccati()
+    K = np.asarray(-np.linalg.solve(problem.R, problem.B_u.T @ ric.P), dtype=float)
+    check_sampled_design(problem.A, problem.B_u, K, float(period), what=what, warn=False)
 
 
 def undersampled_modes(A: FloatArray, period: float, *, fraction: float = 0.5) -> FloatArray:
