@@ -252,17 +252,31 @@ def relative_errors(sizes: list[float], errors: list[float]) -> list[float]:
     return out
 
 
-#: Largest condition number of the lattice interpolation accepted before the directions
-#: switch to an oversampled random set (see :func:`_lattice`).
-LATTICE_CONDITION = 1e3
+#: From this degree on (with two or more joints) the directions are an oversampled random
+#: set instead of the lattice, whose interpolation is ill conditioned there (see
+#: :func:`_lattice`).
+RANDOM_FROM_DEGREE = 5
+#: Largest number of directions whose least-squares pseudo-inverses come from a QR
+#: factorisation; above, from the normal equations (well conditioned at those degrees).
+QR_DIRECTIONS = 1000
 
 
-def _pinvs(mons: list[FloatArray]) -> list[FloatArray]:
-    """``R⁻¹Qᵀ`` (QR) pseudo-inverses of the interpolation matrices of each degree."""
+def _pinvs(mons: list[FloatArray], square_last: bool) -> list[FloatArray]:
+    """Pseudo-inverses of the interpolation matrices of each degree.
+
+    The inverse for a square last matrix (the lattice's own degree), ``R⁻¹Qᵀ`` (QR) for up
+    to :data:`QR_DIRECTIONS` rows, else the normal equations ``(ΞᵀΞ)⁻¹Ξᵀ`` (the lattice
+    matrices below its degree have condition numbers ≤ 50 there).
+    """
     out = []
-    for m in range(len(mons)):
-        Q, R = np.linalg.qr(mons[m])
-        out.append(np.linalg.solve(R, Q.T))
+    for m, A in enumerate(mons):
+        if square_last and m == len(mons) - 1:
+            out.append(np.linalg.inv(A))
+        elif A.shape[0] <= QR_DIRECTIONS:
+            Q, R = np.linalg.qr(A)
+            out.append(np.linalg.solve(R, Q.T))
+        else:
+            out.append(np.linalg.solve(A.T @ A, A.T))
     return out
 
 
@@ -273,24 +287,26 @@ def _lattice(n: int, d: int) -> tuple[FloatArray, tuple[FloatArray, ...], tuple[
     The degree-``m`` Taylor coefficient along ξ is :math:`p_m(\xi) = \sum_\alpha c_\alpha
     \xi^\alpha`; with ``Ξ_m[ξ, α] = ξ^α`` of full column rank, ``c = pinv(Ξ_m) p_m(ξ)``.
     The directions are the lattice points ``i ∈ ℕⁿ``, ``|i| = d``, scaled to unit length
-    (unisolvent for every degree ``m ≤ d``, Griewank–Utke–Walther 2000).  The lattice lies
-    in the positive orthant, and its condition number grows with the degree (4.5e4 for
-    degree 10 of 2 variables, 1.2e4 for degree 6 of 7); above :data:`LATTICE_CONDITION`
-    the directions are instead ``2 N_d`` random unit vectors (fixed seed), whose least
-    squares interpolation has condition numbers of a few hundred there.  Returns the
-    directions and, per degree, the pseudo-inverse and its entrywise absolute value.
+    (unisolvent for every degree ``m ≤ d``, Griewank–Utke–Walther 2000; condition number
+    of the degree-``d`` matrix 50 for ``d = 3`` and 280 for ``d = 4`` on 7 variables, 200
+    for ``d = 3`` on 16).  The lattice lies in the positive orthant and its condition number
+    grows with the degree (1.7e3 for degree 5 and 1.2e4 for degree 6 of 7 variables, 4.5e4
+    for degree 10 of 2), so from :data:`RANDOM_FROM_DEGREE` on (and ``n ≥ 2``) the
+    directions are ``2 N_d`` random unit vectors (fixed seed), whose least-squares
+    interpolation has condition numbers of a few hundred there.  Returns the directions
+    and, per degree, the pseudo-inverse and its entrywise absolute value.
     """
     bas = basis(n)
     lat = bas.exponents(d).astype(float)
-    xi = lat / np.linalg.norm(lat, axis=1)[:, None] if d >= 1 else lat  # degree 0: q0 only
-    mons = bas.monomials(xi, d)
-    conds = [np.linalg.cond(mons[m]) for m in range(1, d + 1)]
-    if max(conds, default=1.0) > LATTICE_CONDITION:
+    if d >= RANDOM_FROM_DEGREE and n >= 2:
         rng = np.random.default_rng(1000 * n + d)
         xi = rng.standard_normal((2 * lat.shape[0], n))
         xi /= np.linalg.norm(xi, axis=1)[:, None]
-        mons = bas.monomials(xi, d)
-    pinvs = _pinvs(mons)
+        square = False
+    else:
+        xi = lat / np.linalg.norm(lat, axis=1)[:, None] if d >= 1 else lat  # degree 0: q0
+        square = True
+    pinvs = _pinvs(bas.monomials(xi, d), square)
     return xi, tuple(pinvs), tuple(np.abs(p) for p in pinvs)
 
 
