@@ -268,15 +268,16 @@ def _pinvs(mons: list[FloatArray], square_last: bool) -> list[FloatArray]:
     to :data:`QR_DIRECTIONS` rows, else the normal equations ``(ΞᵀΞ)⁻¹Ξᵀ`` (the lattice
     matrices below its degree have condition numbers ≤ 50 there).
     """
-    out = []
+    out: list[FloatArray] = []
     for m, A in enumerate(mons):
         if square_last and m == len(mons) - 1:
-            out.append(np.linalg.inv(A))
+            p = np.linalg.inv(A)
         elif A.shape[0] <= QR_DIRECTIONS:
             Q, R = np.linalg.qr(A)
-            out.append(np.linalg.solve(R, Q.T))
+            p = np.linalg.solve(R, Q.T)
         else:
-            out.append(np.linalg.solve(A.T @ A, A.T))
+            p = np.linalg.solve(A.T @ A, A.T)
+        out.append(np.asarray(p, dtype=float))
     return out
 
 
