@@ -65,7 +65,7 @@ from fjr_pin.control.auto_penalty import (
 )
 from fjr_pin.control.base import Controller, ErrorIntegral, HoldRule, SampledLaw
 from fjr_pin.control.hinf_group import hinf_group_law
-from fjr_pin.control.sampled import check_designs, check_sampled_design
+from fjr_pin.control.sampled import check_designs, check_riccati_sampling
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.hinf.hji import HinfDesign, HinfProblem, estimate_memory, solve_hji
 from fjr_pin.hinf.riccati import game_riccati, gamma_star
@@ -251,23 +251,6 @@ def linear_error_system(robot: FlexibleJointRobot, x0: FloatArray, u0: FloatArra
         Bu = np.vstack([Bu, np.zeros((n, n))])
         Bw = np.vstack([Bw, np.zeros((n, Bw.shape[1]))])
     return A, Bu, Bw
-
-
-def refuse_unsampleable(problem: HinfProblem, degree: int, period: float | None,
-                        what: str) -> None:
-    """Refuse, before the higher degrees are solved, a design its period cannot sample.
-
-    The linear part of u*(x) is the Riccati gain −R⁻¹B_uᵀP (the same for every degree), so
-    :func:`~fjr_pin.control.sampled.check_sampled_design` can judge it from the degree-2
-    solve alone; :func:`~fjr_pin.control.sampled.check_designs` repeats it on the finished
-    designs (and warns on small margins).  ``period`` None (continuous control) or a
-    linear design (``degree`` < 2, solved at once) is not checked here.
-    """
-    if period is None or degree < 2:
-        return
-    ric = problem.riccati()
-    K = np.asarray(-np.linalg.solve(problem.R, problem.B_u.T @ ric.P), dtype=float)
-    check_sampled_design(problem.A, problem.B_u, K, float(period), what=what, warn=False)
 
 
 class HinfTrackingController(ErrorIntegral):
@@ -558,9 +541,8 @@ class HinfTrackingController(ErrorIntegral):
             if hit is None:
                 problem = HinfProblem(p.sys, g, *self._penalty)
                 problem._gamma_star = p._gamma_star  # known already (gamma="auto")
-                what = f"the {self.name} design" + (
-                    f" (design point {len(out)})" if len(problems) > 1 else "")
-                refuse_unsampleable(problem, self.degree, self.control_period, what)
+                check_riccati_sampling(problem, self.control_period, f"the {self.name} design",
+                                       len(out) if len(problems) > 1 else None)
                 design = solve_hji(problem, degree=self.degree, progress=False)
                 _DESIGNS[key] = (design, g)
                 hit = _DESIGNS[key]

@@ -28,11 +28,7 @@ from fjr_pin._validation import (
     per_joint,
     readonly,
 )
-from fjr_pin.exceptions import (
-    ArgumentError,
-    ConfigError,
-    ParameterError,
-)
+from fjr_pin.exceptions import ArgumentError, ConfigError, ParameterError
 
 __all__ = [
     "DEFAULT_GRAVITY",
