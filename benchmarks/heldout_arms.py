@@ -179,6 +179,12 @@ def run_case(case: Case) -> dict[str, Any]:
     return out
 
 
+def case_line(r: dict[str, Any]) -> str:
+    """One finished case: its median ‖e‖₂ per controller, so a partial run still informs."""
+    vals = "  ".join(f"{m} {r[m][0]:.3g}" for m in ("default H∞", *BASELINES))
+    return f"{r['arm']} {r['task']:<4} {vals}  ({r['cpu_s']:.0f} s CPU)"
+
+
 def gmean(values: list[float]) -> float:
     """Geometric mean (inf if any value is)."""
     if any(not math.isfinite(v) or v <= 0 for v in values):
@@ -216,13 +222,11 @@ def main(argv: list[str] | None = None) -> int:
         with ProcessPoolExecutor(a.workers) as pool:
             for i, r in enumerate(pool.map(run_case, cases), 1):
                 rows.append(r)
-                print(f"  [{i}/{len(cases)}] {r['arm']} {r['task']} {r['cpu_s']:.0f} s CPU",
-                      flush=True)
+                print(f"  [{i}/{len(cases)}] " + case_line(r), flush=True)
     else:
         for i, c in enumerate(cases, 1):
             rows.append(run_case(c))
-            print(f"  [{i}/{len(cases)}] {c.arm} {c.task} {rows[-1]['cpu_s']:.0f} s CPU",
-                  flush=True)
+            print(f"  [{i}/{len(cases)}] " + case_line(rows[-1]), flush=True)
     names = ["default H∞", *BASELINES]
     print("\nper arm: score = geometric mean over the tasks of the median ‖e‖₂ [rad·s^½]; "
           "ratio = default / best baseline; tail = median max |e| of the last 20 % [rad]")
