@@ -95,7 +95,7 @@ def test_where_the_schur_solve_loses_accuracy_refinement_restores_it(monkeypatch
     import fjr_pin.control.hinf as ctrl_mod
     import fjr_pin.control.hinf_design as design_mod
 
-    monkeypatch.setattr(design_mod, "refuse_unsampleable", lambda *args: None)
+    monkeypatch.setattr(design_mod, "check_riccati_sampling", lambda *args: None)
     monkeypatch.setattr(ctrl_mod, "check_designs", lambda *args, **kwargs: [])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -27,7 +27,7 @@ import numpy as np
 from fjr_pin._progress import progress as _progress
 from fjr_pin._validation import FloatArray, as_real
 from fjr_pin.control.auto_penalty import AutoPenalty, shape_input_weight
-from fjr_pin.control.sampled import check_sampled_design
+from fjr_pin.control.sampled import check_riccati_sampling
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.hinf.hji import HinfDesign, HinfProblem, solve_hji
 from fjr_pin.hinf.riccati import game_riccati, gamma_star
@@ -40,7 +40,6 @@ __all__ = [
     "DESIGN_CACHE_SIZE",
     "BoundedCache",
     "DesignSpec",
-    "refuse_unsampleable",
     "design_cache_clear",
     "design_record",
     "linear_error_system",
@@ -175,23 +174,6 @@ def problem_at(spec: DesignSpec, x0: FloatArray, u0: FloatArray) -> HinfProblem:
     return hit
 
 
-def refuse_unsampleable(problem: HinfProblem, degree: int, period: float | None,
-                        what: str) -> None:
-    """Refuse, before the higher degrees are solved, a design its period cannot sample.
-
-    The linear part of u*(x) is the Riccati gain −R⁻¹B_uᵀP (the same for every degree),
-    so :func:`~fjr_pin.control.sampled.check_sampled_design` can judge it from the
-    degree-2 solve alone; :func:`~fjr_pin.control.sampled.check_designs` repeats it on
-    the finished designs (and warns on small margins).  ``period`` None (continuous
-    control) or a linear design (``degree`` < 2, solved at once) is not checked here.
-    """
-    if period is None or degree < 2:
-        return
-    ric = problem.riccati()
-    K = np.asarray(-np.linalg.solve(problem.R, problem.B_u.T @ ric.P), dtype=float)
-    check_sampled_design(problem.A, problem.B_u, K, float(period), what=what, warn=False)
-
-
 def solve_designs(spec: DesignSpec, points: list[tuple[FloatArray, FloatArray]],
                   gamma: float | str, factor: float, *, label: str, show: bool | None,
                   period: float | None = None, what: str = "the design",
@@ -201,8 +183,9 @@ def solve_designs(spec: DesignSpec, points: list[tuple[FloatArray, FloatArray]],
     ``gamma="auto"`` is ``factor`` times the largest γ* over the points.  Designs are
     cached by their inputs; each carries ``spec.record`` in its metadata.  With a
     ``period`` [s], a design whose linear part that period cannot sample is refused
-    before its higher degrees are solved (:func:`refuse_unsampleable`; ``what`` names
-    it in the error).
+    before its higher degrees are solved
+    (:func:`~fjr_pin.control.sampled.check_riccati_sampling`; ``what`` names it in the
+    error).
     """
     problems = [problem_at(spec, x, u) for x, u in points]
     if isinstance(gamma, str):
@@ -221,8 +204,8 @@ def solve_designs(spec: DesignSpec, points: list[tuple[FloatArray, FloatArray]],
         if hit is None:
             problem = HinfProblem(p.sys, g, *spec.penalty)
             problem._gamma_star = p._gamma_star  # known already (gamma="auto")
-            refuse_unsampleable(problem, spec.degree, period, what + (
-                f" (design point {len(out)})" if len(problems) > 1 else ""))
+            check_riccati_sampling(problem, period, what,
+                                   len(out) if len(problems) > 1 else None)
             design = solve_hji(problem, degree=spec.degree,
                                progress=show is True and len(problems) == 1)
             design = dataclasses.replace(design, metadata={**design.metadata, **spec.record})
