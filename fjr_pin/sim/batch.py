@@ -60,7 +60,7 @@ from fjr_pin.sim.batch_setup import (
 )
 from fjr_pin.sim.integrators import FAC_MAX as _FAC_MAX
 from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
-from fjr_pin.sim.integrators import METHODS, Tableau
+from fjr_pin.sim.integrators import LANDING, METHODS, Tableau
 from fjr_pin.sim.integrators import SAFETY as _SAFETY
 from fjr_pin.sim.kernels import (
     IntervalKernel,
@@ -497,13 +497,13 @@ def run_lockstep(  # noqa: C901 - the hold-interval loop, to be split into the e
             nxt = 3 - cur
             ynew = plant.src[nxt]
             all_live = L.size == Ba
-            if first_trial and all_live and t0 + 1.05 * float(np.minimum.reduce(hs)) >= t1:
+            if first_trial and all_live and t0 + LANDING * float(np.minimum.reduce(hs)) >= t1:
                 hh = np.empty_like(hs)          # the usual case: one step to t1 for all
                 hh.fill(t1 - t0)
                 last = live.copy()
                 equal = every_last = True
             else:
-                last = t + 1.05 * hs >= t1
+                last = t + LANDING * hs >= t1
                 every_last = False
                 hh = np.where(last, t1 - t, hs)
                 if not all_live:

@@ -28,7 +28,7 @@ tableaux are offered (``simulate(..., method=...)``):
 Both use the weighted RMS norm with scale :math:`\mathrm{atol} + \mathrm{rtol}
 \max(|y_n|, |y_{n+1}|)`, the controller :math:`h \leftarrow h\min(10, \max(0.2,
 0.9\,\mathrm{err}^{-1/(q+1)}))` with no growth right after a rejection, and land exactly on
-the end of the interval (a remainder of ≤ 1.05 steps is taken as one step).
+the end of the interval (a remainder of at most :data:`LANDING` steps is taken as one step).
 
 Interface
 ---------
@@ -70,6 +70,10 @@ DOPRI5_E = np.array(
     [-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40]
 )
 SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 10.0
+#: The landing rule of every hold-interval loop: a trial step from t takes the rest of the
+#: interval, ``t1 − t``, when ``t + LANDING·hs ≥ t1`` (a remainder of at most LANDING steps
+#: is one step, so no sliver is left), else the step size ``hs``.
+LANDING = 1.05
 _SAFETY, _FAC_MIN, _FAC_MAX = SAFETY, FAC_MIN, FAC_MAX
 
 
@@ -308,7 +312,7 @@ def integrate_hold(
     while True:
         if trials >= max_trials:
             return HoldStep("max_steps", t, y, K[0], hs, steps, rejected, evals, en)
-        if t + 1.05 * hs >= t1:
+        if t + LANDING * hs >= t1:
             hh, last = t1 - t, True
         else:
             hh, last = hs, False

@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 
 from fjr_pin._validation import FloatArray
 from fjr_pin.hinf.fastpoly import jit
+from fjr_pin.sim.integrators import LANDING
 
 __all__ = ["IntervalKernel", "interval_reference", "one_joint_interval"]
 
@@ -107,7 +108,8 @@ def interval_reference(KY: FloatArray, Y: FloatArray, ynew: FloatArray, t0: floa
     """Integrate every live row of ``Y`` from t0 to t1 with step control, in place.
 
     Row by row, the loop of :func:`fjr_pin.sim.batch.run_lockstep`: a trial step of
-    ``hh = t1 − t`` if ``t + 1.05·hs ≥ t1`` else ``hs``; accepted if e ≤ 1 (then
+    ``hh = t1 − t`` if ``t + LANDING·hs ≥ t1`` else ``hs``
+    (:data:`~fjr_pin.sim.integrators.LANDING`); accepted if e ≤ 1 (then
     ``Y, KY[0] ← y_new``, ``KY[1] ← KY[S]``, the step grows by
     ``min(FAC_MAX, max(FAC_MIN, SAFETY·e^expo))``, at most 1 after a rejection, the last
     step of the interval keeping a larger ``hs``), else retried with ``hs = hh·max(FAC_MIN,
@@ -134,7 +136,7 @@ def interval_reference(KY: FloatArray, Y: FloatArray, ynew: FloatArray, t0: floa
                 code[r], t_end[r] = MAX_STEPS, t
                 break
             first = False
-            last = t + 1.05 * hs[r] >= t1
+            last = t + LANDING * hs[r] >= t1
             hh = t1 - t if last else hs[r]
             en, amax = _trial_impl(r, hh, KY, Y, ynew, A, Bw, E, P, bias, rtol, atol, st)
             if en <= 1.0:

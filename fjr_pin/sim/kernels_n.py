@@ -6,9 +6,9 @@ state buffers ``KY = [y, k_1 … k_S]`` (rows of ``[x, 1]``); every stage is a f
 calls and one ``pinocchio.aba``.  For a 7-joint arm those calls' fixed Python cost, not
 the arithmetic, is most of an interval.  :func:`interval_reference` is the same loop — the
 same stages, error norm, accept/reject rule, step-size controller
-(:func:`fjr_pin.sim.integrators.step_factor`), landing on t_{k+1} (a remainder of ≤ 1.05
-steps is one step), divergence and underflow checks — for one plant, with the Spong
-right-hand side
+(:func:`fjr_pin.sim.integrators.step_factor`), landing on t_{k+1} (the landing rule
+:data:`~fjr_pin.sim.integrators.LANDING`), divergence and underflow checks — for one
+plant, with the Spong right-hand side
 
 .. math::
     \ddot q = \mathrm{ABA}\big(q, \dot q, K(\theta - q) - D_l\dot q + w_l\big),\qquad
@@ -56,6 +56,7 @@ from fjr_pin.robot.fastaba import (
     Articulated,
     articulated,
 )
+from fjr_pin.sim.integrators import LANDING
 from fjr_pin.sim.plant import Plant
 
 IntArray = NDArray[np.int64]
@@ -344,7 +345,7 @@ def interval_reference(KY: FloatArray, bias: FloatArray, t0: float, t1: float,
         if st[3] >= cap:
             code, st[4] = MAX_STEPS, t
             break
-        last = t + 1.05 * hs >= t1
+        last = t + LANDING * hs >= t1
         hh = t1 - t if last else hs
         # y + Σ_j (hh a_ij) k_j, one row k_j at a time (contiguous rows: vectorised)
         for i in range(S - 2):

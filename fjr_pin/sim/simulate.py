@@ -34,9 +34,10 @@ are constant), so an embedded Dormand–Prince 5(4) pair (the ``RK45`` tableau o
   difference to a 1e-12 reference run accordingly).
 * step-size controller ``h ← h·min(10, max(0.2, 0.9·err^{-1/5}))``, no growth right
   after a rejection;
-* the step is clamped to land on ``t_{k+1}`` (a remainder of ≤ 1.05 steps is taken as
-  one step, so no slivers are left); the unclamped step size is carried to the next
-  interval;
+* the step is clamped to land on ``t_{k+1}`` (the landing rule
+  :data:`~fjr_pin.sim.integrators.LANDING`: a remainder of a little more than one step
+  is taken as one step, so no slivers are left); the unclamped step size is carried to
+  the next interval;
 * FSAL: the last stage of an interval is reused as the first stage of the next one,
   corrected for the jump of the held torque, which enters only θ̈ through J⁻¹ (exact).
   A held link-side disturbance (``"worst_case"``) forces a fresh evaluation instead.
@@ -103,6 +104,7 @@ from fjr_pin.exceptions import DimensionError, FjrPinError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.sim.folder import describe_controller, describe_reference, describe_robot
 from fjr_pin.sim.integrators import (
+    LANDING,
     METHODS,
     HoldStep,
     Tableau,
@@ -471,7 +473,7 @@ def _run_sampled(  # noqa: C901 - the hold-interval loop, to be split into the e
                 status, t_fail = "max_steps", t
                 message = failure_message(status, t, cap=steps_cap, rtol=rtol)
                 break
-            if t + 1.05 * hs >= t1:
+            if t + LANDING * hs >= t1:
                 hh = t1 - t
                 last = True
             else:
