@@ -1,6 +1,6 @@
 r"""Nonlinear H∞ tracking: inverse-dynamics feedforward plus an HJI stabiliser.
 
-The control law (DESIGN.md) is
+The control law is
 
 .. math::  u = u^*(t) + \alpha\big(x - x^*(t)\big),
 
@@ -390,8 +390,7 @@ class HinfTrackingController(ErrorIntegral):
         positive_number(antiwindup_time, "antiwindup_time", " [s]")
         positive_number(integral_ratio, "integral_ratio", " (ω/ω_I)")
         if control_period is not None:
-            positive_number(control_period, "control_period",
-                            " [s] or None (continuous control)")
+            positive_number(control_period, "control_period", " [s] or None (continuous)")
         if not isinstance(integral_action, (bool, np.bool_)):
             raise ParameterError(
                 f"`integral_action` must be True or False, got {integral_action!r}")

@@ -3,24 +3,24 @@
 What ``fjr-pin simulate/run --out`` and :meth:`SimulationResult.save`
 write, and what ``fjr-pin view`` opens.
 
-=================  =====================================================================
-``metrics.json``   the run's metrics (``e_l2``, ``e_linf``, ``du_l2``, ``du_linf``,
-                   ``u_linf``, …) at the top level, plus ``per_joint``, ``success``,
-                   ``status``, ``message``, ``wall_time``
-``report.md``      a short human-readable summary
-``*.png``          :func:`fjr_pin.viz.save_all_plots` (tracking error, effort, twist, V)
-``animation.html`` :func:`fjr_pin.viz.save_html` (self-contained meshcat page)
-``result.npz``     arrays ``t``, ``x``, ``u``, ``x_star``, ``u_star``, ``q_d`` (and ``y``,
-                   ``x_hat`` of an output-feedback run)
-``run.json``       ``{"format": "fjr_pin.run", "format_version": 1, "robot": {…},
-                   "controller": {…}, "reference": {…}, "experiment": {…} or null,
-                   "design_file", "status", "metrics"}``; ``robot`` is a ``[robot]``
-                   table of the experiment schema (a name or URDF path, K, J, dampings,
-                   joints), from which ``view`` rebuilds the robot; ``experiment`` is the
-                   full configuration of a ``run``/``simulate``
-``COMPLETE.json``  the completion marker, written last: every file with its size and
-                   SHA-256 (:mod:`fjr_pin._io`)
-=================  =====================================================================
+==================  =====================================================================
+``metrics.json``    the run's metrics (``e_l2``, ``e_linf``, ``du_l2``, ``du_linf``,
+                    ``u_linf``, …) at the top level, plus ``per_joint``, ``success``,
+                    ``status``, ``message``, ``wall_time``
+``report.md``       a short human-readable summary
+``*.png``           :func:`fjr_pin.viz.save_all_plots` (tracking error, effort, twist, V)
+``animation.html``  :func:`fjr_pin.viz.save_html` (self-contained meshcat page)
+``result.npz``      arrays ``t``, ``x``, ``u``, ``x_star``, ``u_star``, ``q_d`` (and ``y``,
+                    ``x_hat`` of an output-feedback run)
+``run.json``        ``{"format": "fjr_pin.run", "format_version": 1, "robot": {…},
+                    "controller": {…}, "reference": {…}, "experiment": {…} or null,
+                    "design_file", "status", "metrics"}``; ``robot`` is a ``[robot]``
+                    table of the experiment schema (a name or URDF path, K, J, dampings,
+                    joints), from which ``view`` rebuilds the robot; ``experiment`` is the
+                    full configuration of a ``run``/``simulate``
+``COMPLETE.json``   the completion marker, written last: every file with its size and
+                    SHA-256 (:mod:`fjr_pin._io`)
+==================  =====================================================================
 
 The folder is written by :func:`fjr_pin._io.result_folder`: into a hidden staging
 folder, whose files are moved into place before the marker is written, so a reader
@@ -278,7 +278,7 @@ def write_result_folder(
         if animation:
             drawn = robot if robot is not None else robot_from_table(table, tmp)
             viz.save_html(drawn, result, tmp / "animation.html")
-        names = [*sorted(os.listdir(tmp)), "report.md"]
+        names = [*sorted(n for n in os.listdir(tmp) if not n.startswith(".")), "report.md"]
         atomic_write_text(tmp / "report.md", _report(result, table, controller,
                                                      result.reference, notes, names))
     return [target / n for n in names]
