@@ -4,6 +4,7 @@ Run from the repository root::
 
     python tests/measure_slow.py            # measure (about two minutes on two cores)
     python tests/measure_slow.py --from LOG # or read a saved `pytest --durations=0` log
+    python tests/measure_slow.py --from LOG --keep   # and keep the tests listed already
 
 A test is slow when its setup, call and teardown take 1 s or more together
 (``pytest --durations=0``).  Module fixtures are paid by the first test that uses them, so
@@ -78,9 +79,13 @@ def main() -> None:
     """Measure (or read a log), then write the list."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--from", dest="log", type=Path, help="a saved --durations=0 log")
+    ap.add_argument("--keep", action="store_true",
+                    help="keep the tests listed already (a union of measurements)")
     args = ap.parse_args()
     if args.log:
         slow = {k for k, v in durations(args.log.read_text()).items() if v >= THRESHOLD}
+        if args.keep:
+            slow |= read_list()
         write_list(slow)
     else:
         slow = {k for k, v in durations(run(None)).items() if v >= THRESHOLD}
