@@ -83,6 +83,7 @@ def test_simulate_honours_an_overridden_sampled(spong, biased, linear) -> None: 
     assert np.max(np.abs(got.x - fp.simulate(spong, linear, T_FINAL).x)) > 1e-4
 
 
+@pytest.mark.slow
 def test_simulate_batch_honours_an_overridden_sampled(spong, biased) -> None:  # type: ignore[no-untyped-def]
     """The lockstep batch calls the subclass's sampled for each of its loops, and each loop
     is the single run."""

@@ -89,6 +89,7 @@ def test_every_loop_takes_the_options(spong, linear) -> None:  # type: ignore[no
     assert len(roa.radii) == 2
 
 
+@pytest.mark.slow
 def test_a_period_mismatch_is_refused(spong, linear) -> None:  # type: ignore[no-untyped-def]
     """A design checked at 1 ms, run at 10 ms: refused naming both periods (also inside an
     ObserverBased, in a batch and in a campaign)."""
