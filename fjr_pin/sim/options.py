@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjr_pin._memory import check_run_size
+from fjr_pin._memory import as_memory_limit, check_run_size
 from fjr_pin._validation import (
     TORQUE_LIMIT_RANGE,
     FloatArray,
@@ -137,7 +137,7 @@ class SimulationOptions:
         if self.max_steps is not None:
             put("max_steps", as_count(self.max_steps, "max_steps"))
         if self.memory_limit is not None:
-            put("memory_limit", as_count(self.memory_limit, "memory_limit", hint=" [bytes]"))
+            put("memory_limit", as_memory_limit(self.memory_limit))
 
     def replace(self, **changes: Any) -> SimulationOptions:
         """A copy with ``changes`` (checked like a new one)."""
