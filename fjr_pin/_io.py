@@ -15,6 +15,15 @@ and a folder is written into only where every file that would be replaced is our
   entry is kept, and a save that would overwrite one is refused
   (:class:`~fjr_pin.exceptions.ResultFolderError`).  A folder without the marker is
   written into only if it is empty (no entries at all, hidden ones included).
+* :func:`write_user_file` / :func:`save_user_figure`: one file at a path the user names
+  (``save_csv``, ``to_csv``, ``plot(path=)``, ``save_html``, the ``plot_*`` figures).
+  The file is *signed*: it ends with fjr_pin's signature, which holds the SHA-256 of
+  everything before it (a last comment line for text, a private chunk before ``IEND``
+  for PNG).  An existing file at that path is replaced only if it carries a signature
+  that matches its content (we wrote it, and it was not changed since); anything else
+  (a file of the user's, one edited after we wrote it, a symlink, a format that cannot
+  carry the signature) is refused with :class:`~fjr_pin.exceptions.ParameterError`
+  unless ``overwrite=True``.  A symlink is replaced itself, never written through.
 * :func:`check_result_folder` is what readers (``fjr-pin view``) call: it refuses a
   folder without the marker, with a listed file that is a symlink or does not match the
   marker, or whose writing was interrupted.
@@ -24,13 +33,16 @@ from __future__ import annotations
 
 import errno
 import hashlib
+import io
 import json
 import os
 import re
 import shutil
 import socket
 import stat
+import struct
 import tempfile
+import zlib
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -43,11 +55,16 @@ __all__ = [
     "atomic_path",
     "atomic_write_text",
     "check_output_path",
+    "check_replace",
     "check_result_folder",
     "missing_file",
     "output_error",
     "result_folder",
+    "save_user_figure",
     "script_json",
+    "signed_by_us",
+    "write_user_file",
+    "writing_folder",
 ]
 
 #: Ownership and completion marker of a result folder, written last.
@@ -58,6 +75,8 @@ _MAX_MARKER_BYTES = 1 << 24
 #: Hidden staging folders of :func:`result_folder`: ``.fjr_pin-writing-<pid>-<random>``.
 _STAGING = re.compile(r"\.fjr_pin-writing-(\d+)-[A-Za-z0-9_]+")
 _OWNER = ".owner"
+#: The staging folders of the :func:`result_folder` calls under way in this process.
+_STAGES: set[Path] = set()
 
 _FIXES = {
     errno.ENOSPC: "the disk is full: free some space or write to another disk",
@@ -151,6 +170,155 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
             fh.flush()
             os.fsync(fh.fileno())
     return Path(path)
+
+
+# ------------------------------------------------------------------ single files
+
+#: Start of fjr_pin's signature; the 64 hex digits of a SHA-256 follow.
+_SIGN = b"written by fjr_pin, sha256 "
+#: How a signature is written, by the kind of file: (before, after) the signature text.
+_TEXT_SIGNS = {"#": (b"# ", b"\n"), "xml": (b"<!-- ", b" -->\n")}
+#: The private, not-safe-to-copy PNG chunk that carries the signature (an editor that
+#: changes the image drops it).
+_PNG_CHUNK = b"fjRP"
+_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+_IEND = struct.pack(">I", 0) + b"IEND" + struct.pack(">I", zlib.crc32(b"IEND"))
+
+
+def _signature(digest: bytes, kind: str) -> bytes:
+    """The bytes appended to a body whose SHA-256 is ``digest`` (hex), for ``kind``."""
+    if kind == "png":
+        payload = _SIGN + digest
+        return (struct.pack(">I", len(payload)) + _PNG_CHUNK + payload
+                + struct.pack(">I", zlib.crc32(_PNG_CHUNK + payload)) + _IEND)
+    before, after = _TEXT_SIGNS[kind]
+    return before + _SIGN + digest + after
+
+
+def _sign(data: bytes, kind: str) -> bytes:
+    """``data`` with fjr_pin's signature (the SHA-256 of what precedes it) appended.
+
+    ``kind`` ``"#"``: a last line ``# written by fjr_pin, sha256 <hex>`` (CSV, text);
+    ``"xml"``: a last comment ``<!-- … -->`` (HTML, SVG, URDF); ``"png"``: a chunk
+    ``fjRP`` just before ``IEND``.
+    """
+    if kind == "png":
+        if not (data.startswith(_PNG_MAGIC) and data.endswith(_IEND)):
+            raise OutputError("internal error: the figure is not a PNG; report this")
+        data = data[:-len(_IEND)]
+    elif data and not data.endswith(b"\n"):
+        data += b"\n"
+    return data + _signature(hashlib.sha256(data).hexdigest().encode(), kind)
+
+
+def signed_by_us(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is a regular file (not a link) that fjr_pin wrote, unchanged since.
+
+    True only if the file ends with fjr_pin's signature (:func:`write_user_file`) and the
+    SHA-256 in it is that of the rest of the file.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | getattr(os, "O_NONBLOCK", 0))
+    except OSError:
+        return False
+    st = os.fstat(fd)
+    if not stat.S_ISREG(st.st_mode):
+        os.close(fd)
+        return False
+    size = st.st_size
+    with os.fdopen(fd, "rb") as fh:
+        for kind in ("#", "xml", "png"):
+            blank = _signature(b"0" * 64, kind)
+            fixed = blank.index(b"0" * 64)
+            if size < len(blank):
+                continue
+            fh.seek(size - len(blank))
+            tail = fh.read(len(blank))
+            if tail[:fixed] != blank[:fixed]:
+                continue
+            fh.seek(0)
+            h, left = hashlib.sha256(), size - len(blank)
+            while left > 0:
+                block = fh.read(min(left, 1 << 20))
+                if not block:
+                    return False
+                h.update(block)
+                left -= len(block)
+            return tail == _signature(h.hexdigest().encode(), kind)
+    return False
+
+
+def check_replace(path: Path, overwrite: bool, name: str) -> None:
+    """Refuse to replace ``path`` unless it is absent, ours (signed) or ``overwrite``."""
+    if not os.path.lexists(path) or overwrite:
+        return
+    if path.is_symlink():
+        why = "is a symbolic link"
+    elif not path.is_file():
+        why = "exists and is not a regular file"
+    elif signed_by_us(path):
+        return
+    else:
+        why = ("exists and was not written by fjr_pin, or was changed since (it does not "
+               "end with fjr_pin's matching signature)")
+    raise ParameterError(
+        f"`{name}` = '{path}' {why}; fjr_pin does not replace a file it did not write: "
+        "choose another file name, move that file away, or pass overwrite=True to "
+        "replace it")
+
+
+def write_user_file(path: str | os.PathLike[str], data: str | bytes, *,
+                    overwrite: bool = False, name: str = "path",
+                    sign: str | None = "#") -> Path:
+    """Write ``data`` to the user-named file ``path`` atomically, signed; return the path.
+
+    ``sign`` is the kind of signature (see :func:`_sign`: ``"#"``, ``"xml"``, ``"png"``;
+    None for a format that cannot carry one).  An existing ``path`` is replaced only if
+    :func:`signed_by_us` or ``overwrite`` (else :class:`ParameterError` naming ``name``);
+    a symlink at ``path`` is replaced itself, never written through.
+    """
+    if not str(path).strip():
+        raise ParameterError(f"`{name}` is empty ({os.fspath(path)!r}); give a file name")
+    target = Path(path)
+    if target.is_dir() and not target.is_symlink():
+        raise ParameterError(f"`{name}` = '{target}' is a folder; give a file name to "
+                             f"write to (e.g. '{target / 'out'}')")
+    check_replace(target, bool(overwrite), name)
+    raw = data.encode("utf-8") if isinstance(data, str) else bytes(data)
+    if sign is not None:
+        raw = _sign(raw, sign)
+    with atomic_path(target) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(raw)
+            fh.flush()
+            os.fsync(fh.fileno())
+    return target
+
+
+def save_user_figure(fig: object, path: str | os.PathLike[str], *, overwrite: bool = False,
+                     name: str = "path", **savefig: object) -> Path:
+    """Save the matplotlib figure ``fig`` to the user-named file ``path``.
+
+    The format is the file's suffix (matplotlib's default, PNG, without one).  PNG and
+    SVG files are signed (:func:`write_user_file`); other formats cannot carry the
+    signature, so an existing file is replaced only with ``overwrite``.
+    """
+    import matplotlib
+
+    target = Path(path)
+    fmt = target.suffix[1:].lower() or str(matplotlib.rcParams["savefig.format"])
+    if target.is_dir() and not target.is_symlink():
+        raise ParameterError(f"`{name}` = '{target}' is a folder; give a file name to "
+                             f"write to (e.g. '{target / 'figure.png'}')")
+    check_replace(target, bool(overwrite), name)  # before the (slow) drawing
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, format=fmt, **savefig)  # type: ignore[attr-defined]
+    except ValueError as exc:
+        raise ParameterError(f"`{name}` = '{target}': matplotlib cannot write the format "
+                             f"{fmt!r} ({exc}); use .png, .svg or .pdf") from None
+    return write_user_file(target, buf.getvalue(), overwrite=overwrite, name=name,
+                           sign={"png": "png", "svg": "xml"}.get(fmt))
 
 
 def _digest(path: Path) -> str:
@@ -336,9 +504,12 @@ def result_folder(path: str | os.PathLike[str], name: str = "out") -> Iterator[P
         os.chmod(stage, 0o777 & ~_umask())
         atomic_write_text(stage / _OWNER, json.dumps(
             {"pid": os.getpid(), "host": socket.gethostname()}) + "\n")
+        _STAGES.add(stage.resolve())
         yield stage
+        _STAGES.discard(stage.resolve())
         _commit(target, stage, name)
     except BaseException as exc:
+        _STAGES.discard(stage.resolve())
         shutil.rmtree(stage, ignore_errors=True)
         if created:
             try:
@@ -350,6 +521,22 @@ def result_folder(path: str | os.PathLike[str], name: str = "out") -> Iterator[P
             raise output_error(target, cause) from cause  # name the folder, not the staging
         raise
     shutil.rmtree(stage, ignore_errors=True)
+
+
+@contextmanager
+def writing_folder(path: str | os.PathLike[str], name: str = "out") -> Iterator[Path]:
+    """Yield the folder a writer of a whole result folder writes its files into.
+
+    ``path`` itself if it is the staging folder of a :func:`result_folder` under way in
+    this process (the writer is called by one that already owns the folder), else the
+    staging folder of a new :func:`result_folder` on ``path``, with all its rules.
+    """
+    p = Path(path) if str(path).strip() else None
+    if p is not None and not p.is_symlink() and p.is_dir() and p.resolve() in _STAGES:
+        yield p
+        return
+    with result_folder(path, name) as stage:
+        yield stage
 
 
 def _marker_text(files: dict[str, dict[str, object]],

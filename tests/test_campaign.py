@@ -106,7 +106,8 @@ def test_plot_and_csv_are_written(serial, tmp_path):
     assert len([a for a in fig.axes if a.get_visible()]) == 2
     p = serial.to_csv(tmp_path / "mc.csv")
     lines = p.read_text().splitlines()
-    assert len(lines) == 7 and lines[0].startswith("index,seed,success,status,")
+    assert len(lines) == 8 and lines[0].startswith("index,seed,success,status,")
+    assert lines[-1].startswith("# written by fjr_pin, sha256 ")
     assert sorted(x.name for x in tmp_path.iterdir()) == ["mc.csv", "mc.png"]
     with pytest.raises(ParameterError, match="unknown metric 'e_lnf'"):
         serial.plot(["e_lnf"])

@@ -133,7 +133,9 @@ def test_planar_chain_large_n_is_positive_definite(tmp_path):
     path = write_planar_chain(tmp_path / "c3.urdf", 3)
     robot = FlexibleJointRobot.from_urdf(path, stiffness=10.0, motor_inertia=0.1)
     assert robot.joint_names == ("joint1", "joint2", "joint3")
-    assert planar_chain_urdf(3) == Path(path).read_text()
+    text = Path(path).read_text()
+    assert text.startswith(planar_chain_urdf(3))
+    assert text[len(planar_chain_urdf(3)):].startswith("<!-- written by fjr_pin, sha256 ")
 
 
 # ----------------------------------------------------------------- derivatives, matrices

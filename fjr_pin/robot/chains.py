@@ -15,7 +15,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from fjr_pin._io import atomic_write_text
+from fjr_pin._io import write_user_file
 from fjr_pin._memory import check_model_size
 from fjr_pin._validation import per_joint
 from fjr_pin.exceptions import ParameterError
@@ -114,11 +114,15 @@ def planar_chain_urdf(
     return "\n".join(lines) + "\n"
 
 
-def write_planar_chain(path: str | os.PathLike[str], n_links: int, **kwargs: object) -> str:
+def write_planar_chain(path: str | os.PathLike[str], n_links: int, *,
+                       overwrite: bool = False, **kwargs: object) -> str:
     """Write :func:`planar_chain_urdf` to ``path`` (atomically) and return the path as a string.
 
-    Keyword arguments are those of :func:`planar_chain_urdf`.
+    Keyword arguments are those of :func:`planar_chain_urdf`.  The file ends with
+    fjr_pin's signature (an XML comment); an existing file at ``path`` is replaced only
+    if fjr_pin wrote it and it is unchanged since, or with ``overwrite=True`` (else
+    :class:`~fjr_pin.exceptions.ParameterError`).
     """
     text = planar_chain_urdf(n_links, **kwargs)  # type: ignore[arg-type]
-    atomic_write_text(path, text)
+    write_user_file(path, text, overwrite=overwrite, name="path", sign="xml")
     return os.fspath(path)

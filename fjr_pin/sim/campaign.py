@@ -55,7 +55,7 @@ from typing import TYPE_CHECKING, Any, Literal, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from fjr_pin._io import atomic_path
+from fjr_pin._io import save_user_figure, write_user_file
 from fjr_pin._memory import check_memory
 from fjr_pin._progress import progress as _progress
 from fjr_pin._validation import as_count
@@ -304,8 +304,14 @@ class CampaignResult:
         lines.append(f"success: {int(np.sum(self.success))}/{self.n_samples}")
         return "\n".join(lines)
 
-    def to_csv(self, path: str | os.PathLike[str]) -> Path:
-        """One row per sample: index, seed, success, status, metrics, factors (atomically)."""
+    def to_csv(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
+        """One row per sample: index, seed, success, status, metrics, factors (atomically).
+
+        The last line is fjr_pin's signature, a ``#`` comment (read the table with
+        ``comment="#"``).  An existing file at ``path`` is replaced only if fjr_pin wrote
+        it and it is unchanged since, or with ``overwrite=True`` (else
+        :class:`~fjr_pin.exceptions.ParameterError`).
+        """
         header = ["index", "seed", "success", "status", *self.metric_names]
         for k in self.parameter_names:
             header += [f"{k}_{j}" for j in range(self.table[k].shape[1])]
@@ -317,7 +323,7 @@ class CampaignResult:
                 row += [repr(float(v)) for v in self.table[k][i]]
             rows.append(",".join(row))
         text = ",".join(header) + "\n" + "\n".join(rows) + "\n"
-        return _atomic_write_text(Path(path), text)
+        return write_user_file(path, text, overwrite=overwrite, name="path")
 
     def plot(
         self,
@@ -325,10 +331,14 @@ class CampaignResult:
         *,
         path: str | os.PathLike[str] | None = None,
         bins: int = 30,
+        overwrite: bool = False,
     ) -> Figure:
         """Histograms of the metrics (successful samples), one panel each (matplotlib, Agg).
 
-        Written to ``path`` (any matplotlib format) if given; the figure is returned.
+        Written to ``path`` (any matplotlib format) if given; the figure is returned.  An
+        existing file at ``path`` is replaced only if fjr_pin wrote it and it is unchanged
+        since (PNG and SVG carry fjr_pin's signature; other formats cannot), or with
+        ``overwrite=True`` (else :class:`~fjr_pin.exceptions.ParameterError`).
         """
         import matplotlib
 
@@ -363,8 +373,7 @@ class CampaignResult:
             f"{int(np.sum(self.success))} succeeded"
         )
         if path is not None:
-            with atomic_path(path) as tmp:
-                fig.savefig(tmp)
+            save_user_figure(fig, path, overwrite=overwrite, name="path")
         return fig
 
     def __repr__(self) -> str:

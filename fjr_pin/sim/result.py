@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import time
@@ -16,7 +17,7 @@ from typing import Any, cast
 
 import numpy as np
 
-from fjr_pin._io import atomic_path
+from fjr_pin._io import write_user_file
 from fjr_pin._validation import FloatArray
 from fjr_pin.control.base import Controller, TrackingController
 from fjr_pin.sim.metrics import tracking_metrics
@@ -171,11 +172,14 @@ class SimulationResult:
                             animation=animation)
         return Path(directory)
 
-    def save_csv(self, path: str | Path) -> Path:
+    def save_csv(self, path: str | Path, *, overwrite: bool = False) -> Path:
         """Write t, x, u, q_d, e, du, one row per recorded time, to ``path`` (CSV, atomically).
 
         The header names the columns (``q1, dq1, th1, dth1, u1, qd1, e1, du1`` …, joints
-        numbered from 1); comment lines starting with ``#`` give the status and metrics.
+        numbered from 1); comment lines starting with ``#`` give the status and metrics
+        (first line) and fjr_pin's signature (last line).  An existing file at ``path`` is
+        replaced only if fjr_pin wrote it and it is unchanged since, or with
+        ``overwrite=True`` (else :class:`~fjr_pin.exceptions.ParameterError`).
         """
         n = self.n_joints
         cols = ["t"]
@@ -188,10 +192,10 @@ class SimulationResult:
         meta = f"status={self.status}; " + "; ".join(
             f"{k}={v:.6g}" for k, v in self.metrics.items()
         )
-        with atomic_path(p) as tmp, open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(f"# {meta}\n")
-            np.savetxt(fh, data, delimiter=",", header=",".join(cols), comments="")
-        return p
+        buf = io.StringIO()
+        buf.write(f"# {meta}\n")
+        np.savetxt(buf, data, delimiter=",", header=",".join(cols), comments="")
+        return write_user_file(p, buf.getvalue(), overwrite=overwrite, name="path")
 
     def __repr__(self) -> str:
         t_end = float(self.t[-1]) if self.t.size else 0.0

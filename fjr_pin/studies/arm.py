@@ -14,11 +14,13 @@ from fjr_pin.studies.common import (
     StudyOptions,
     animation,
     comparison,
+    study_entry,
 )
 
 __all__ = ["arm_study"]
 
 
+@study_entry
 def arm_study(out_dir: str | Path, *, name: str = "ur5", stiffness: float = 500.0,
               motor_inertia: float = 0.5, options: StudyOptions | None = None) -> Path:
     """The same comparison on an example-robot-data arm: point-to-point and sinusoid."""
@@ -26,7 +28,6 @@ def arm_study(out_dir: str | Path, *, name: str = "ur5", stiffness: float = 500.
 
     opt = options or StudyOptions()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     robot = FlexibleJointRobot.from_example_robot_data(name, stiffness=stiffness,
                                                        motor_inertia=motor_inertia)

@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Concatenate, ParamSpec
 
 import numpy as np
 
-from fjr_pin._io import atomic_write_text
+from fjr_pin._io import atomic_write_text, writing_folder
 from fjr_pin._progress import progress as _progress
 from fjr_pin.control import HinfTrackingController
 from fjr_pin.control.base import TrackingController
@@ -30,6 +32,31 @@ __all__ = [
     "comparison_controllers",
     "run_closed_loop",
 ]
+
+_P = ParamSpec("_P")
+
+
+def study_entry(
+    study: Callable[Concatenate[Path, _P], Path],
+) -> Callable[Concatenate[str | os.PathLike[str], _P], Path]:
+    """Make ``study(out_dir, ...)`` write ``out_dir`` as a result folder.
+
+    Called directly, the study writes into the staging folder of
+    :func:`fjr_pin._io.result_folder` on ``out_dir``, so it obeys the rules of
+    :func:`fjr_pin.studies.run_study`: ``out_dir`` must be new, empty or an earlier
+    result folder of fjr_pin's, only files fjr_pin wrote there are replaced, and an
+    interrupted study leaves the folder as it was.  Called by :func:`run_study` (which
+    owns the folder already) it writes into the folder it is given.  The returned path
+    (the report) is the one in ``out_dir``.
+    """
+    @functools.wraps(study)
+    def run(out_dir: str | os.PathLike[str], /, *args: _P.args, **kwargs: _P.kwargs) -> Path:
+        with writing_folder(out_dir, "out_dir") as stage:
+            path = Path(study(stage, *args, **kwargs))
+        return Path(out_dir) / path.relative_to(stage) if path.is_relative_to(stage) else path
+
+    return run
+
 
 METRICS = ("e_l2", "e_linf", "e_linf_tail", "du_l2", "du_linf", "u_linf")
 

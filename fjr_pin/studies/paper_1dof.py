@@ -33,6 +33,7 @@ from fjr_pin.studies.common import (
     run_closed_loops,
     saturated_time,
     settling_time,
+    study_entry,
     write_csv,
 )
 from fjr_pin.studies.verdicts import (
@@ -93,6 +94,7 @@ class _Study:
         return self.ctrls["linear H∞ (d=1)"].gamma_star
 
 
+@study_entry
 def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> Path:
     """Reproduce the paper's 1-DOF studies (Tables I–III, Figure 6, weights, robustness).
 
@@ -103,7 +105,6 @@ def paper_1dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> P
     """
     opt = options or StudyOptions()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     robot = load_robot("spong_1dof")
     st = _Study(robot, opt, Report(

@@ -14,6 +14,7 @@ from fjr_pin.studies.common import (
     StudyOptions,
     animation,
     comparison,
+    study_entry,
 )
 from fjr_pin.studies.verdicts import (
     NOT_TESTED,
@@ -25,11 +26,11 @@ from fjr_pin.studies.verdicts import (
 __all__ = ["paper_2dof"]
 
 
+@study_entry
 def paper_2dof(out_dir: str | Path, *, options: StudyOptions | None = None) -> Path:
     """The paper's 2-DOF case (Yang–Fu arm): tracking errors of both joints per controller."""
     opt = options or StudyOptions()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     robot = load_robot("yang_fu_2dof")
     ref = Sinusoid([-0.5, -0.4], 1.0, offset=[1.0, 1.2])

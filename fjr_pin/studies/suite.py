@@ -57,7 +57,7 @@ from fjr_pin.exceptions import FjrPinError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.reference import PointToPoint, Reference, Sinusoid
 from fjr_pin.sim import SimulationResult, simulate, simulate_batch
-from fjr_pin.studies.common import StudyOptions, saturated_time
+from fjr_pin.studies.common import StudyOptions, saturated_time, study_entry
 
 FloatArray = NDArray[np.float64]
 
@@ -620,15 +620,27 @@ def robot_table() -> str:
 
 def write_report(out_dir: str | Path, opt: SuiteOptions, *, workers: int = 1
                  ) -> tuple[Path, list[SuiteRow]]:
-    """Run the suite and write ``report.md`` and ``suite.csv`` into ``out_dir``."""
+    """Run the suite and write ``report.md`` and ``suite.csv`` into ``out_dir``.
+
+    ``out_dir`` is written as a result folder (:func:`fjr_pin._io.result_folder`): it
+    must be new, empty or an earlier result folder of fjr_pin's, and only files fjr_pin
+    wrote there are replaced; an interrupted run leaves it as it was.
+    """
+    from fjr_pin._io import writing_folder
+
+    with writing_folder(out_dir, "out_dir") as out:
+        rows = _write_report(out, opt, workers)
+    return Path(out_dir) / "report.md", rows
+
+
+def _write_report(out: Path, opt: SuiteOptions, workers: int) -> list[SuiteRow]:
+    """The body of :func:`write_report`, writing into the folder ``out``."""
     import csv
     import io
     from concurrent.futures import ProcessPoolExecutor
 
     from fjr_pin._io import atomic_write_text
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     if workers > 1:
         with ProcessPoolExecutor(workers) as ex:
@@ -667,16 +679,17 @@ def write_report(out_dir: str | Path, opt: SuiteOptions, *, workers: int = 1
                      f"{'yes' if v.default_wins else 'no'} | {var} |")
     lines += ["", f"**{summary}**", "", "## Table", "", markdown_table(rows), ""]
     body = "\n".join(lines) + "\n"
-    atomic_write_text(out / "report.md", body)
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(SuiteRow.HEADER)
     for r in rows:
         w.writerow(r.cells())
+    atomic_write_text(out / "report.md", body)
     atomic_write_text(out / "suite.csv", buf.getvalue())
-    return out / "report.md", rows
+    return rows
 
 
+@study_entry
 def suite_study(out_dir: str | Path, *, options: StudyOptions | None = None) -> Path:
     """``fjr-pin reproduce suite``: write the suite report and return its path.
 

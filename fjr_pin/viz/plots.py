@@ -58,20 +58,26 @@ def _legend_outside(ax: Any, **kwargs: Any) -> Any:
                      **kwargs)
 
 
-def _save(fig: Any, path: str | os.PathLike[str], svg: bool) -> list[Path]:
-    from fjr_pin._io import atomic_path
+def _save(fig: Any, path: str | os.PathLike[str], svg: bool, overwrite: bool = False
+          ) -> list[Path]:
+    """Write ``fig`` to ``path`` (PNG, or SVG by suffix) and, with ``svg``, an SVG beside it.
+
+    An existing file is replaced only if fjr_pin wrote it and it is unchanged since, or
+    with ``overwrite`` (:func:`fjr_pin._io.save_user_figure`).
+    """
+    from fjr_pin._io import check_replace, save_user_figure
 
     out = Path(path)
     if out.suffix.lower() not in (".png", ".svg"):
         out = out.with_suffix(out.suffix + ".png") if out.suffix else out.with_suffix(".png")
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=110)
     paths = [out]
     if svg and out.suffix.lower() != ".svg":
-        s = out.with_suffix(".svg")
-        with atomic_path(s) as tmp:
-            fig.savefig(tmp)
-        paths.append(s)
+        paths.append(out.with_suffix(".svg"))
+    for p in paths:  # refuse before writing any
+        check_replace(p, overwrite, "path")
+    for p in paths:
+        save_user_figure(fig, p, overwrite=overwrite, name="path",
+                         **({"dpi": 110} if p is out else {}))
     return paths
 
 
@@ -117,7 +123,8 @@ def _title(result: Any, what: str) -> str:
 
 
 def plot_tracking_error(result: Any, path: str | os.PathLike[str], *,
-                        svg: bool = False) -> list[Path]:
+                        svg: bool = False,
+                        overwrite: bool = False) -> list[Path]:
     """e_i(t) = q_i − q_d,i [rad] for every joint i, one panel per joint (≤ 7 joints)."""
     n = _n(result)
     t = np.asarray(result.t, dtype=float)
@@ -136,10 +143,11 @@ def plot_tracking_error(result: Any, path: str | os.PathLike[str], *,
     extra = f"  ‖e‖∞ = {m['e_linf']:.3g} rad, ‖e‖₂ = {m['e_l2']:.3g} rad·√s" if (
         "e_linf" in m and "e_l2" in m) else ""
     fig.suptitle(_title(result, "Link tracking error e = q − q_d") + extra, fontsize="medium")
-    return _save(fig, path, svg)
+    return _save(fig, path, svg, overwrite)
 
 
-def plot_effort(result: Any, path: str | os.PathLike[str], *, svg: bool = False) -> list[Path]:
+def plot_effort(result: Any, path: str | os.PathLike[str], *, svg: bool = False,
+                overwrite: bool = False) -> list[Path]:
     """Motor torque u(t) and its deviation Δu = u − u* from the feedforward [N·m]."""
     n = _n(result)
     t = np.asarray(result.t, dtype=float)
@@ -161,11 +169,12 @@ def plot_effort(result: Any, path: str | os.PathLike[str], *, svg: bool = False)
         ax.grid(True, alpha=0.3)
         _legend_outside(ax, fontsize="small")
     fig.suptitle(_title(result, "Control effort"), fontsize="medium")
-    return _save(fig, path, svg)
+    return _save(fig, path, svg, overwrite)
 
 
 def plot_spring_twist(result: Any, path: str | os.PathLike[str], *,
-                      svg: bool = False) -> list[Path]:
+                      svg: bool = False,
+                      overwrite: bool = False) -> list[Path]:
     """Spring twist q_i − θ_i [rad] (link minus motor position) for every joint."""
     n = _n(result)
     t = np.asarray(result.t, dtype=float)
@@ -179,11 +188,12 @@ def plot_spring_twist(result: Any, path: str | os.PathLike[str], *,
     ax.grid(True, alpha=0.3)
     _legend_outside(ax, fontsize="small")
     fig.suptitle(_title(result, "Spring twist q − θ"), fontsize="medium")
-    return _save(fig, path, svg)
+    return _save(fig, path, svg, overwrite)
 
 
 def plot_estimation_error(result: Any, path: str | os.PathLike[str], *,
-                          svg: bool = False) -> list[Path]:
+                          svg: bool = False,
+                          overwrite: bool = False) -> list[Path]:
     """Plot the estimation error of an output-feedback run.
 
     |x̂ − x| of an output-feedback run (``simulate(..., sensors=)``), log scale: positions
@@ -210,11 +220,12 @@ def plot_estimation_error(result: Any, path: str | os.PathLike[str], *,
         _legend_outside(ax, fontsize="small")
     axes[1, 0].set_xlabel("t [s]")
     fig.suptitle(_title(result, "Estimation error of the observer"), fontsize="medium")
-    return _save(fig, path, svg)
+    return _save(fig, path, svg, overwrite)
 
 
 def plot_value(result: Any, value_fn: Callable[[float, np.ndarray], float],
-               path: str | os.PathLike[str], *, svg: bool = False) -> list[Path]:
+               path: str | os.PathLike[str], *, svg: bool = False,
+               overwrite: bool = False) -> list[Path]:
     """Plot the value V(x − x*(t)) along the run.
 
     V(x − x*(t)) along the run; ``value_fn(t, x)`` receives the plant state x (4n,)
@@ -235,10 +246,11 @@ def plot_value(result: Any, value_fn: Callable[[float, np.ndarray], float],
     ax.set_ylabel("V(x − x*)  [units of ½|z|²·s]")
     ax.grid(True, alpha=0.3, which="both")
     fig.suptitle(_title(result, "Storage function along the run"), fontsize="medium")
-    return _save(fig, path, svg)
+    return _save(fig, path, svg, overwrite)
 
 
-def plot_roa(roa: Any, path: str | os.PathLike[str], *, svg: bool = False) -> list[Path]:
+def plot_roa(roa: Any, path: str | os.PathLike[str], *, svg: bool = False,
+             overwrite: bool = False) -> list[Path]:
     """Plot the region-of-attraction radii per direction.
 
     Bisection radii of a region-of-attraction estimate per direction (bars, sorted),
@@ -273,7 +285,7 @@ def plot_roa(roa: Any, path: str | os.PathLike[str], *, svg: bool = False) -> li
     _legend_outside(ax, fontsize="small")
     fig.suptitle(f"Region of attraction: min radius {np.min(radii):.3g}, "
                  f"mean {np.mean(radii):.3g}", fontsize="medium")
-    return _save(fig, path, svg)
+    return _save(fig, path, svg, overwrite)
 
 
 def _state_labels(nx: int) -> list[str]:
@@ -329,6 +341,7 @@ def plot_level_slice(
     resolution: int = 161,
     labels: Sequence[str] | None = None,
     svg: bool = False,
+    overwrite: bool = False,
 ) -> list[Path]:
     """2-D slice of the sublevel set {δx : V(δx) ≤ c} of a design.
 
@@ -368,11 +381,12 @@ def plot_level_slice(
     ax.set_ylabel(names[j])
     ax.grid(True, alpha=0.3)
     fig.suptitle(f"Slice of {{V ≤ {c:.3g}}} (other states at the centre)", fontsize="medium")
-    return _save(fig, path, svg)
+    return _save(fig, path, svg, overwrite)
 
 
 def plot_comparison(results: Mapping[str, Any], path: str | os.PathLike[str], *,
-                    svg: bool = False) -> list[Path]:
+                    svg: bool = False,
+                    overwrite: bool = False) -> list[Path]:
     """Plot the tracking errors of several runs overlaid.
 
     Tracking errors e = q − q_d [rad] of several runs (e.g. controllers) overlaid, one
@@ -407,7 +421,7 @@ def plot_comparison(results: Mapping[str, Any], path: str | os.PathLike[str], *,
     _coincide_note(axes[0, 0], results, "e", "rad")
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle("Tracking error by controller", fontsize="medium")
-    return _save(fig, path, svg)
+    return _save(fig, path, svg, overwrite)
 
 
 def curve_spread(results: Mapping[str, Any], field: str = "e") -> tuple[float, float]:
@@ -441,7 +455,8 @@ def _coincide_note(ax: Any, results: Mapping[str, Any], field: str, unit: str) -
 
 
 def plot_effort_comparison(results: Mapping[str, Any], path: str | os.PathLike[str], *,
-                           svg: bool = False) -> list[Path]:
+                           svg: bool = False,
+                           overwrite: bool = False) -> list[Path]:
     r"""Plot the effort of several runs over time.
 
     Effort of several runs over time: the total torque |u(t)| and the deviation from the
@@ -472,7 +487,7 @@ def plot_effort_comparison(results: Mapping[str, Any], path: str | os.PathLike[s
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle("Effort by controller: total torque |u| and feedback part |u − u*|",
                  fontsize="medium")
-    return _save(fig, path, svg)
+    return _save(fig, path, svg, overwrite)
 
 
 def save_all_plots(
@@ -507,11 +522,12 @@ def save_all_plots(
             f"replace files unless `overwrite=True`: choose a new or empty folder, or use "
             f"result.save(dir), which replaces only the files of its own earlier result.")
     d.mkdir(parents=True, exist_ok=True)
-    paths = plot_tracking_error(result, d / "tracking_error.png", svg=svg)
-    paths += plot_effort(result, d / "effort.png", svg=svg)
-    paths += plot_spring_twist(result, d / "spring_twist.png", svg=svg)
+    kw = {"svg": svg, "overwrite": overwrite}
+    paths = plot_tracking_error(result, d / "tracking_error.png", **kw)
+    paths += plot_effort(result, d / "effort.png", **kw)
+    paths += plot_spring_twist(result, d / "spring_twist.png", **kw)
     if value_fn is not None:
-        paths += plot_value(result, value_fn, d / "value.png", svg=svg)
+        paths += plot_value(result, value_fn, d / "value.png", **kw)
     if getattr(result, "estimation_error", None) is not None:
-        paths += plot_estimation_error(result, d / "estimation_error.png", svg=svg)
+        paths += plot_estimation_error(result, d / "estimation_error.png", **kw)
     return paths

@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 import numpy as np
 import pinocchio as pin
 
-from fjr_pin._io import atomic_write_text
+from fjr_pin._io import write_user_file
 from fjr_pin._validation import did_you_mean
 from fjr_pin.exceptions import ArgumentError, DimensionError, ParameterError
 from fjr_pin.viz.geometry import (
@@ -571,19 +571,24 @@ def animate(
 
 
 def save_html(
-    robot: FlexibleJointRobot, result: Any, path: str | os.PathLike[str], **kwargs: Any
+    robot: FlexibleJointRobot, result: Any, path: str | os.PathLike[str], *,
+    overwrite: bool = False, **kwargs: Any
 ) -> Path:
     """Write a self-contained page that plays the animation of :func:`animate`.
 
     The page inlines meshcat's viewer (no network needed) and the keyframes; it plays on
     load and loops.  Its URL fragment ``#t=SECONDS`` pauses it at that time and
     ``controls=0`` hides the control panel.  ``kwargs`` go to :func:`animate` (``vis`` is
-    not accepted: the page is built offline).
+    not accepted: the page is built offline).  An existing file at ``path`` is replaced
+    only if fjr_pin wrote it and it is unchanged since (the page ends with fjr_pin's
+    signature, an HTML comment), or with ``overwrite=True`` (else
+    :class:`~fjr_pin.exceptions.ParameterError`).
     """
     if "vis" in kwargs:
         raise ArgumentError("save_html() builds its own offline visualizer; do not pass `vis`.")
     vis = animate(robot, result, **kwargs)
-    return atomic_write_text(path, vis.static_html())
+    return write_user_file(path, vis.static_html(), overwrite=overwrite, name="path",
+                           sign="xml")
 
 
 _LIVE: list[Any] = []
