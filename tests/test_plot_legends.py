@@ -17,9 +17,9 @@ def figures(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
     kept: list[Any] = []
     real = plots._save
 
-    def keep(fig: Any, path: Any, svg: bool) -> list[Path]:
+    def keep(fig: Any, path: Any, svg: bool, *args: Any) -> list[Path]:
         kept.append(fig)
-        return real(fig, path, svg)
+        return real(fig, path, svg, *args)
 
     monkeypatch.setattr(plots, "_save", keep)
     return kept
