@@ -110,6 +110,17 @@ def as_real(value: Any, name: str, *, allow_inf: bool = False) -> float:
     return v
 
 
+def as_flag(value: Any, name: str, *, allow_none: bool = False) -> bool | None:
+    """``value`` as True or False (None too with ``allow_none``); ParameterError else.
+
+    ``1``, ``"yes"`` and other truthy values are refused: a flag is a bool.
+    """
+    if isinstance(value, (bool, np.bool_)) or (allow_none and value is None):
+        return None if value is None else bool(value)
+    also = " or None" if allow_none else ""
+    raise ParameterError(f"`{name}` must be True or False{also}, got {_short(value)}.")
+
+
 def as_count(value: Any, name: str, minimum: int = 1, maximum: int | None = None,
              hint: str = "") -> int:
     """``value`` as an integer with ``minimum ≤ value ≤ maximum``.

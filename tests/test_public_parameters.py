@@ -5,14 +5,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+import sympy as sp
 
 import fjr_pin as fp
 from fjr_pin.control.baselines import MotorPD
 from fjr_pin.exceptions import FjrPinError
+from fjr_pin.hinf import HinfProblem, PolynomialSystem, optimal_gamma, solve_hji
 
 
 class _Opaque:
@@ -33,11 +36,20 @@ def _pd() -> MotorPD:
     return MotorPD(_robot(), fp.Sinusoid(0.1, 1.0))
 
 
+X1, X2 = sp.symbols("x1 x2")
+
+
+def _pendulum() -> PolynomialSystem:
+    """ẋ1 = x2, ẋ2 = −sin x1 + u + w, expanded to degree 3."""
+    return PolynomialSystem.from_sympy([X2, -sp.sin(X1)], [0, 1], [0, 1], [X1, X2], 3)
+
+
 T = np.linspace(0.0, 1.0, 11)
 Z = np.zeros((11, 1))
 
 # entry point, its good keyword arguments, and {parameter: kind}; kinds: "real" (a
-# number or per-joint numbers), "count" (an integer), "text", "flag"
+# number or per-joint numbers), "count" (an integer), "text", "flag", "sympy" (sympy
+# expressions: text is refused, never parsed)
 ENTRIES: list[tuple[str, Callable[..., Any], Callable[[], dict[str, Any]], dict[str, str]]] = [
     ("Sinusoid", fp.Sinusoid, lambda: dict(amplitude=0.1, omega=1.0, offset=0.0, phase=0.0),
      {"amplitude": "real", "omega": "real", "offset": "real", "phase": "real"}),
@@ -113,6 +125,27 @@ ENTRIES: list[tuple[str, Callable[..., Any], Callable[[], dict[str, Any]], dict[
      {"n_directions": "count", "seed": "count", "s_max": "real", "rtol": "real",
       "t_final": "real", "converge_tol": "real", "certify": "flag", "batch_size": "count",
       "plant": "object", "controller": "object", "scale": "real", "directions": "real"}),
+    ("HinfProblem", HinfProblem,
+     lambda: dict(sys=_pendulum(), gamma=5.0, state_weight=None, output=None,
+                  input_weight=None),
+     {"sys": "object", "gamma": "real", "state_weight": "real", "output": "sympy",
+      "input_weight": "real"}),
+    ("optimal_gamma", optimal_gamma,
+     lambda: dict(sys=_pendulum(), state_weight=None, output=None, input_weight=None),
+     {"sys": "object", "state_weight": "real", "output": "sympy", "input_weight": "real"}),
+    ("solve_hji", solve_hji,
+     lambda: dict(problem=HinfProblem(_pendulum(), 5.0), degree=1, memory_limit=10**9,
+                  time_limit=60.0, progress=False, eigenvalue_warning=1e-8),
+     {"problem": "object", "degree": "count", "memory_limit": "real", "time_limit": "real",
+      "progress": "flag", "eigenvalue_warning": "real"}),
+    ("PolynomialSystem", PolynomialSystem,
+     lambda: dict(f=_pendulum().f, g_u=_pendulum().g_u, g_w=_pendulum().g_w,
+                  state_names=("a", "b"), metadata={}),
+     {"f": "object", "g_u": "object", "g_w": "object", "state_names": "text",
+      "metadata": "object"}),
+    ("PolynomialSystem.from_sympy", PolynomialSystem.from_sympy,
+     lambda: dict(f=[X2, -sp.sin(X1)], g_u=[0, 1], g_w=[0, 1], states=[X1, X2], degree=3),
+     {"f": "sympy", "g_u": "sympy", "g_w": "sympy", "states": "sympy", "degree": "count"}),
 ]
 
 BAD = {
@@ -121,6 +154,7 @@ BAD = {
     "text": [OPAQUE, 12345],
     "flag": [OPAQUE, "yes", 2],
     "object": [OPAQUE],
+    "sympy": [OPAQUE, "x1**2", ["__import__('os').getcwd()"], 12345, [math.nan]],
 }
 
 CASES = [pytest.param(call, good, name, bad, id=f"{entry}-{name}-{bad!r}")
@@ -139,3 +173,21 @@ def test_a_bad_value_is_a_library_error_naming_the_parameter(
     with pytest.raises(FjrPinError) as info:
         call(**kwargs)
     assert name in str(info.value), str(info.value)
+
+
+def test_text_is_never_parsed_as_sympy(tmp_path: Path) -> None:
+    """A string where sympy expressions are expected is refused, never run: sympy's
+    Matrix and sympify would evaluate it (here: create a file)."""
+    from fjr_pin.exceptions import ArgumentError
+
+    ran = tmp_path / "ran"
+    code = f"__import__('pathlib').Path({str(ran)!r}).touch()"
+    good = dict(f=[X2, -sp.sin(X1)], g_u=[0, 1], g_w=[0, 1], states=[X1, X2], degree=3)
+    for name, bad in (("f", [code, X1]), ("g_u", [code, 1]), ("g_w", [[0], [code]])):
+        with pytest.raises(ArgumentError, match=rf"^`{name}` must be a sympy expression, a "
+                                                r"sympy Matrix or a \(nested\) list of them "
+                                                r"and numbers, got str .*text is not parsed"):
+            PolynomialSystem.from_sympy(**{**good, name: bad})
+    with pytest.raises(FjrPinError, match="output"):
+        HinfProblem(_pendulum(), 5.0, output=[code])
+    assert not ran.exists()

@@ -61,11 +61,12 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._memory import check_memory, check_time
-from fjr_pin._validation import as_degree, as_states, readonly
+from fjr_pin._validation import as_degree, as_flag, as_real, as_states, readonly
 from fjr_pin.exceptions import (
     ArgumentError,
     DegreeError,
     GammaError,
+    ParameterError,
     SolverError,
 )
 from fjr_pin.hinf.designio import FORMAT_VERSION, read_design, register_design_class, write_design
@@ -545,6 +546,11 @@ def solve_hji(
     if not isinstance(problem, HinfProblem):
         raise ArgumentError(f"`problem` must be an HinfProblem, got {type(problem).__name__}")
     degree = as_degree(degree)
+    progress = as_flag(progress, "progress", allow_none=True)
+    eigenvalue_warning = as_real(eigenvalue_warning, "eigenvalue_warning")
+    if eigenvalue_warning < 0:
+        raise ParameterError(f"`eigenvalue_warning` must be >= 0, got {eigenvalue_warning!r}"
+                             "; pass a small relative tolerance such as 1e-8 (0: no warning)")
     sys_ = problem.sys
     if sys_.degree < degree:
         raise DegreeError(

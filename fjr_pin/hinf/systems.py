@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._validation import as_degree, as_states
-from fjr_pin.exceptions import DegreeError, DimensionError
+from fjr_pin.exceptions import ArgumentError, DegreeError, DimensionError, ParameterError
 from fjr_pin.hinf.polynomials import Polynomial, n_monomials
 
 __all__ = ["PolynomialSystem"]
@@ -50,7 +50,22 @@ class PolynomialSystem:
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        for name in ("f", "g_u", "g_w"):
+            if not isinstance(getattr(self, name), Polynomial):
+                raise ArgumentError(
+                    f"`{name}` must be a Polynomial, got {type(getattr(self, name)).__name__}; "
+                    "build the system with PolynomialSystem.from_sympy or robot.taylor")
+        if not isinstance(self.metadata, dict):
+            raise ArgumentError(f"`metadata` must be a dict, got {type(self.metadata).__name__}")
         n = self.f.n_vars
+        names = self.state_names
+        if not isinstance(names, (tuple, list)) or not all(isinstance(v, str) for v in names):
+            raise ArgumentError(f"`state_names` must be a tuple of {n} strings, got "
+                                f"{type(names).__name__}")
+        if names and len(names) != n:
+            raise DimensionError(f"`state_names` must have {n} entries (one per state), has "
+                                 f"{len(names)}")
+        object.__setattr__(self, "state_names", tuple(names))
         if self.f.shape != (n,):
             raise DimensionError(f"drift `f` must have output shape ({n},), has {self.f.shape}")
         for name, g in (("g_u", self.g_u), ("g_w", self.g_w)):
@@ -232,6 +247,16 @@ class PolynomialSystem:
         import sympy as sp
 
         as_degree(degree)
+        for name, value in (("f", f), ("g_u", g_u), ("g_w", g_w)):
+            if value is not None or name == "f":
+                _check_sympy(value, name)
+        if not isinstance(states, (list, tuple)) or not states or not all(
+                isinstance(s, sp.Symbol) for s in states):
+            raise ArgumentError(
+                f"`states` must be a non-empty list of sympy symbols, got {states!r:.80}; "
+                "e.g. sympy.symbols('x1 x2')")
+        if len(set(states)) != len(states):
+            raise ParameterError(f"`states` names a symbol twice: {list(states)!r:.80}")
         syms = list(states)
         n = len(syms)
         fs = list(sp.Matrix(f)) if not isinstance(f, sp.Expr) else [f]
@@ -241,7 +266,7 @@ class PolynomialSystem:
         def as_matrix(g: Any, name: str) -> Any:
             if g is None:
                 return sp.zeros(n, 1)
-            mat = sp.Matrix(g)
+            mat = sp.Matrix([g]) if isinstance(g, sp.Expr) else sp.Matrix(g)
             if mat.shape == (1, n) and n != 1:
                 mat = mat.T
             if mat.shape[0] != n:
@@ -266,6 +291,31 @@ class PolynomialSystem:
             f"PolynomialSystem(n_states={self.n_states}, n_inputs={self.n_inputs}, "
             f"n_disturbances={self.n_disturbances}, degree={self.degree})"
         )
+
+
+def _check_sympy(value: Any, name: str, depth: int = 0) -> None:
+    """Refuse anything but sympy expressions, sympy matrices, numbers and lists of them.
+
+    Text is never parsed (``sympy.Matrix(["x**2"])`` would run ``sympify`` on it).
+    """
+    import numbers
+
+    import sympy as sp
+
+    if isinstance(value, (sp.Basic, sp.MatrixBase)):
+        return
+    if isinstance(value, numbers.Real) and not isinstance(value, bool) and depth > 0:
+        if not np.isfinite(float(value)):
+            raise ParameterError(f"`{name}` holds the non-finite number {value!r}")
+        return
+    if isinstance(value, (list, tuple)) and depth < 3:
+        for v in value:
+            _check_sympy(v, name, depth + 1)
+        return
+    raise ArgumentError(
+        f"`{name}` must be a sympy expression, a sympy Matrix or a (nested) list of them "
+        f"and numbers, got {type(value).__name__} {value!r:.60}; text is not parsed: build "
+        "the expressions with sympy (e.g. x1 = sympy.Symbol('x1'); [x1**2])")
 
 
 def _scale(p: Polynomial) -> float:
