@@ -310,3 +310,44 @@ def test_another_user_cannot_replace_a_file_of_roots(made: dict[str, Any]) -> No
         assert signed_by_us(new) and new.stat().st_uid == 65534
     finally:
         shutil.rmtree(base, ignore_errors=True)
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,
+                    reason="switching to another user needs root")
+@pytest.mark.parametrize("mode", [0o777, 0o1777])
+def test_another_user_saving_into_roots_result_folder(mode: int) -> None:
+    """Root's result folder, writable by everyone (mode 777, or 1777 like /tmp): another
+    user's save keeps root's own file; in the sticky folder it cannot replace root's
+    result files, which is an OutputError naming the folder, and it leaves nothing
+    behind (no staging folder, root's files unchanged)."""
+    from fjr_pin._io import result_folder
+    from fjr_pin.exceptions import OutputError
+
+    base = Path(tempfile.mkdtemp(prefix="fjr_pin-other-user-"))
+    try:
+        base.chmod(0o755)
+        out = base / "run"
+        with result_folder(out) as stage:
+            (stage / "a.txt").write_text("root's result\n")
+        (out / "notes.txt").write_bytes(MINE)
+        for p in (out / "a.txt", out / MARKER, out / "notes.txt"):
+            p.chmod(0o644)
+        out.chmod(mode)
+        before = {p.name: p.read_bytes() for p in out.iterdir()}
+        with _as_nobody():
+            if mode & 0o1000:
+                with pytest.raises(OutputError, match=rf"^cannot write '{out}': "):
+                    with result_folder(out) as stage:
+                        (stage / "a.txt").write_text("nobody's result\n")
+            else:
+                with result_folder(out) as stage:
+                    (stage / "a.txt").write_text("nobody's result\n")
+        after = {p.name: p.read_bytes() for p in out.iterdir()}
+        assert sorted(after) == sorted(before) == [MARKER, "a.txt", "notes.txt"]
+        assert after["notes.txt"] == MINE
+        if mode & 0o1000:
+            assert after == before
+        else:
+            assert after["a.txt"] == b"nobody's result\n"
+    finally:
+        shutil.rmtree(base, ignore_errors=True)
