@@ -198,14 +198,20 @@ def test_a_design_file_replaces_only_a_design_file(tmp_path: Path) -> None:
         mine.write_bytes(content)
         with pytest.raises(ParameterError, match=rf"^'{mine}' exists and is not an fjr_pin "
                                                  r"design file; fjr_pin replaces only files "
-                                                 r"it wrote: choose another file name, or "
-                                                 r"move that file away\.$"):
+                                                 r"it wrote: choose another file name, "
+                                                 r"move that file away, or pass "
+                                                 r"overwrite=True to replace it\.$"):
             write_design(design, mine)
         assert mine.read_bytes() == content
+    write_design(design, mine, overwrite=True)  # on purpose
+    assert read_design(mine).degree == 1
     link = tmp_path / "link.npz"
     link.symlink_to(path)
     with pytest.raises(ParameterError, match="is not an fjr_pin design file"):
         write_design(design, link)
+    before = path.read_bytes()
+    write_design(design, link, overwrite=True)  # the link is replaced, not written through
+    assert not link.is_symlink() and path.read_bytes() == before
 
 
 @pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,

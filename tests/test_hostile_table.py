@@ -133,7 +133,8 @@ PYTHON_CASES: list[tuple[str, Callable[[Path], Any], type[Exception], str]] = [
      lambda tp: write_design(_design(), (tp / "notes.npz").write_text("mine") and
                              tp / "notes.npz"), ParameterError,
      "'{tmp}/notes.npz' exists and is not an fjr_pin design file; fjr_pin replaces only "
-     "files it wrote: choose another file name, or move that file away."),
+     "files it wrote: choose another file name, move that file away, or pass "
+     "overwrite=True to replace it."),
     ("file-as-campaign-folder",
      lambda tp: load_campaign((tp / "mc").write_text("x") and tp / "mc"), NotFoundError,
      "campaign folder '{tmp}/mc' is a file, not a folder."),

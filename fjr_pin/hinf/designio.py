@@ -170,9 +170,13 @@ def _differences(saved: dict[str, Any], robot: FlexibleJointRobot) -> list[str]:
 
 
 def save_design(
-    design: HinfDesign, path: str | os.PathLike[str], robot: FlexibleJointRobot
+    design: HinfDesign, path: str | os.PathLike[str], robot: FlexibleJointRobot, *,
+    overwrite: bool = False,
 ) -> Path:
     """Write ``design`` with a record of ``robot`` to ``path`` (``.npz``, atomically).
+
+    An existing file is replaced as by :func:`write_design` (only an fjr_pin design file,
+    unless ``overwrite``).
 
     Raises
     ------
@@ -199,7 +203,7 @@ def save_design(
     meta = dict(design.metadata)
     meta["robot_record"] = robot_record(robot)
     tagged = dataclasses.replace(design, metadata=meta)
-    return write_design(tagged, path)
+    return write_design(tagged, path, overwrite=overwrite)
 
 
 def load_design(path: str | os.PathLike[str], robot: FlexibleJointRobot) -> HinfDesign:
@@ -261,21 +265,25 @@ def load_design(path: str | os.PathLike[str], robot: FlexibleJointRobot) -> Hinf
 # ------------------------------------------------------------------ the one I/O path
 
 
-def write_design(design: HinfDesign, path: str | os.PathLike[str]) -> Path:
+def write_design(design: HinfDesign, path: str | os.PathLike[str], *,
+                 overwrite: bool = False) -> Path:
     """Write ``design`` to an ``.npz`` file atomically and return its path.
 
     The round trip through :func:`read_design` is exact.  An existing file at ``path``
-    is replaced only if it is an fjr_pin design file (its header says so); any other
-    file is refused with :class:`~fjr_pin.exceptions.ParameterError` and kept.
+    is replaced only if it is an fjr_pin design file (its header says so) or with
+    ``overwrite=True``; any other file (or a symlink) is refused with
+    :class:`~fjr_pin.exceptions.ParameterError` and kept.  A symlink replaced with
+    ``overwrite`` is replaced itself, never written through.
     """
     path = Path(path)
     if path.is_dir() and not path.is_symlink():
         raise ParameterError(f"'{path}' is a folder; give a file name to write the design "
                              f"to (e.g. '{path / 'design.npz'}').")
-    if os.path.lexists(path) and not _is_design_file(path):
+    if os.path.lexists(path) and not overwrite and not _is_design_file(path):
         raise ParameterError(
             f"'{path}' exists and is not an fjr_pin design file; fjr_pin replaces only files "
-            f"it wrote: choose another file name, or move that file away.")
+            f"it wrote: choose another file name, move that file away, or pass "
+            f"overwrite=True to replace it.")
     arrays: dict[str, NDArray[Any]] = {
         "P": np.asarray(design.P),
         "R": np.asarray(design.R),

@@ -472,12 +472,13 @@ class HinfDesign:
                                      self.V, self.u_poly, self.w_poly)
 
     # --------------------------------------------------------------- I/O
-    def save(self, path: str | os.PathLike[str]) -> Path:
+    def save(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
         """Write the design to an ``.npz`` file (atomically; exact round trip).
 
-        The one implementation is :func:`fjr_pin.hinf.designio.write_design`.
+        The one implementation is :func:`fjr_pin.hinf.designio.write_design` (an existing
+        file is replaced only if it is an fjr_pin design file, or with ``overwrite``).
         """
-        return write_design(self, path)
+        return write_design(self, path, overwrite=overwrite)
 
     @classmethod
     def load(
