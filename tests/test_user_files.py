@@ -50,6 +50,16 @@ def test_the_signature_is_the_sha256_of_the_rest(tmp_path: Path) -> None:
     assert not signed_by_us(p)
     assert not signed_by_us(tmp_path / "missing.csv")
     assert not signed_by_us(tmp_path)
+    with pytest.raises(ParameterError, match=rf"^`path` = '{tmp_path}' is a folder; give a "
+                                             r"file name to write to"):
+        write_user_file(tmp_path, "x")
+    with pytest.raises(ParameterError, match=r"^`path` is empty \(''\); give a file name$"):
+        write_user_file("", "x")
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)  # not a regular file: never opened for a blocking read, not ours
+    assert not signed_by_us(fifo)
+    with pytest.raises(ParameterError, match="exists and is not a regular file"):
+        write_user_file(fifo, "x")
 
 
 def test_a_signed_png_is_a_valid_png(tmp_path: Path) -> None:
