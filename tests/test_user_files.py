@@ -62,6 +62,7 @@ def test_the_signature_is_the_sha256_of_the_rest(tmp_path: Path) -> None:
         write_user_file(fifo, "x")
 
 
+@pytest.mark.slow
 def test_a_signed_png_is_a_valid_png(tmp_path: Path) -> None:
     """The PNG signature is a private chunk fjRP before IEND whose CRC is right: Pillow
     reads and verifies the image; the pixels are those of the unsigned figure."""
@@ -174,6 +175,7 @@ def test_a_single_file_writer_replaces_only_its_own_file(
     assert sorted(x.name for x in other.iterdir()) == ["thesis.txt"]
 
 
+@pytest.mark.slow
 def test_save_all_plots_passes_overwrite_on(tmp_path: Path) -> None:
     """save_all_plots(overwrite=True) replaces a file of the user's of one of its names
     (the user asked for it); without it the folder is refused, untouched."""
