@@ -47,11 +47,13 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from ._validation import as_flag
 from .exceptions import FjrPinError, OutputError, ParameterError, ResultFolderError
 
 __all__ = [
     "MARKER",
     "array_text",
+    "as_file_path",
     "atomic_path",
     "atomic_write_text",
     "check_output_path",
@@ -248,9 +250,15 @@ def signed_by_us(path: str | os.PathLike[str]) -> bool:
     return False
 
 
-def check_replace(path: Path, overwrite: bool, name: str) -> None:
-    """Refuse to replace ``path`` unless it is absent, ours (signed) or ``overwrite``."""
-    if not os.path.lexists(path) or overwrite:
+def check_replace(path: str | os.PathLike[str], overwrite: bool, name: str) -> None:
+    """Refuse to replace ``path`` unless it is absent, ours (signed) or ``overwrite``.
+
+    Refused: a symlink, anything but a regular file, a file without fjr_pin's matching
+    signature (:func:`signed_by_us`); a :class:`ParameterError` naming ``name`` and the
+    ways out.
+    """
+    path = as_file_path(path, name)
+    if not os.path.lexists(path) or as_flag(overwrite, "overwrite"):
         return
     if path.is_symlink():
         why = "is a symbolic link"
@@ -267,6 +275,16 @@ def check_replace(path: Path, overwrite: bool, name: str) -> None:
         "replace it")
 
 
+def as_file_path(path: object, name: str) -> Path:
+    """``path`` (text or path-like, not empty) as a Path, or ParameterError naming ``name``."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise ParameterError(f"`{name}` must be a file name (text or a path), got "
+                             f"{type(path).__name__}")
+    if not str(path).strip():
+        raise ParameterError(f"`{name}` is empty ({os.fspath(path)!r}); give a file name")
+    return Path(path)
+
+
 def write_user_file(path: str | os.PathLike[str], data: str | bytes, *,
                     overwrite: bool = False, name: str = "path",
                     sign: str | None = "#") -> Path:
@@ -277,13 +295,12 @@ def write_user_file(path: str | os.PathLike[str], data: str | bytes, *,
     :func:`signed_by_us` or ``overwrite`` (else :class:`ParameterError` naming ``name``);
     a symlink at ``path`` is replaced itself, never written through.
     """
-    if not str(path).strip():
-        raise ParameterError(f"`{name}` is empty ({os.fspath(path)!r}); give a file name")
-    target = Path(path)
+    target = as_file_path(path, name)
+    overwrite = bool(as_flag(overwrite, "overwrite"))
     if target.is_dir() and not target.is_symlink():
         raise ParameterError(f"`{name}` = '{target}' is a folder; give a file name to "
                              f"write to (e.g. '{target / 'out'}')")
-    check_replace(target, bool(overwrite), name)
+    check_replace(target, overwrite, name)
     raw = data.encode("utf-8") if isinstance(data, str) else bytes(data)
     if sign is not None:
         raw = _sign(raw, sign)
@@ -305,7 +322,8 @@ def save_user_figure(fig: object, path: str | os.PathLike[str], *, overwrite: bo
     """
     import matplotlib
 
-    target = Path(path)
+    target = as_file_path(path, name)
+    overwrite = bool(as_flag(overwrite, "overwrite"))
     fmt = target.suffix[1:].lower() or str(matplotlib.rcParams["savefig.format"])
     if target.is_dir() and not target.is_symlink():
         raise ParameterError(f"`{name}` = '{target}' is a folder; give a file name to "

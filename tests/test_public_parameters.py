@@ -3,7 +3,9 @@
 
 from __future__ import annotations
 
+import functools
 import math
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -13,9 +15,11 @@ import pytest
 import sympy as sp
 
 import fjr_pin as fp
+from fjr_pin import viz
 from fjr_pin.control.baselines import MotorPD
 from fjr_pin.exceptions import FjrPinError
 from fjr_pin.hinf import HinfProblem, PolynomialSystem, optimal_gamma, solve_hji
+from fjr_pin.robot.chains import write_planar_chain
 
 
 class _Opaque:
@@ -42,6 +46,24 @@ X1, X2 = sp.symbols("x1 x2")
 def _pendulum() -> PolynomialSystem:
     """ẋ1 = x2, ẋ2 = −sin x1 + u + w, expanded to degree 3."""
     return PolynomialSystem.from_sympy([X2, -sp.sin(X1)], [0, 1], [0, 1], [X1, X2], 3)
+
+
+_FILES = tempfile.TemporaryDirectory(prefix="fjr_pin-walk-")  # removed at exit
+
+
+def _new_file(name: str) -> Path:
+    """A path in a new folder of its own (nothing is there to be replaced)."""
+    return Path(tempfile.mkdtemp(dir=_FILES.name)) / name
+
+
+@functools.cache
+def _run() -> Any:
+    return fp.simulate(_robot(), _pd(), 0.02)
+
+
+@functools.cache
+def _campaign() -> Any:
+    return fp.monte_carlo(_robot(), _pd(), t_final=0.01, n_samples=1)
 
 
 T = np.linspace(0.0, 1.0, 11)
@@ -125,6 +147,24 @@ ENTRIES: list[tuple[str, Callable[..., Any], Callable[[], dict[str, Any]], dict[
      {"n_directions": "count", "seed": "count", "s_max": "real", "rtol": "real",
       "t_final": "real", "converge_tol": "real", "certify": "flag", "batch_size": "count",
       "plant": "object", "controller": "object", "scale": "real", "directions": "real"}),
+    ("SimulationResult.save_csv", lambda **kw: _run().save_csv(**kw),
+     lambda: dict(path=_new_file("r.csv"), overwrite=False),
+     {"path": "text", "overwrite": "flag"}),
+    ("CampaignResult.to_csv", lambda **kw: _campaign().to_csv(**kw),
+     lambda: dict(path=_new_file("mc.csv"), overwrite=False),
+     {"path": "text", "overwrite": "flag"}),
+    ("CampaignResult.plot", lambda **kw: _campaign().plot(**kw),
+     lambda: dict(path=_new_file("mc.png"), overwrite=False),
+     {"path": "text", "overwrite": "flag"}),
+    ("viz.save_html", lambda **kw: viz.save_html(_robot(), _run(), **kw),
+     lambda: dict(path=_new_file("a.html"), overwrite=False),
+     {"path": "text", "overwrite": "flag"}),
+    ("viz.plot_effort", lambda **kw: viz.plot_effort(_run(), **kw),
+     lambda: dict(path=_new_file("u.png"), svg=False, overwrite=False),
+     {"path": "text", "overwrite": "flag"}),
+    ("write_planar_chain", write_planar_chain,
+     lambda: dict(path=_new_file("c.urdf"), n_links=2, overwrite=False),
+     {"path": "text", "overwrite": "flag", "n_links": "count"}),
     ("HinfProblem", HinfProblem,
      lambda: dict(sys=_pendulum(), gamma=5.0, state_weight=None, output=None,
                   input_weight=None),

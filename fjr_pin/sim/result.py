@@ -188,14 +188,13 @@ class SimulationResult:
         for block in ("u", "qd", "e", "du"):
             cols += [f"{block}{j + 1}" for j in range(n)]
         data = np.column_stack([self.t, self.x, self.u, self.q_d, self.e, self.du])
-        p = Path(path)
         meta = f"status={self.status}; " + "; ".join(
             f"{k}={v:.6g}" for k, v in self.metrics.items()
         )
         buf = io.StringIO()
         buf.write(f"# {meta}\n")
         np.savetxt(buf, data, delimiter=",", header=",".join(cols), comments="")
-        return write_user_file(p, buf.getvalue(), overwrite=overwrite, name="path")
+        return write_user_file(path, buf.getvalue(), overwrite=overwrite, name="path")
 
     def __repr__(self) -> str:
         t_end = float(self.t[-1]) if self.t.size else 0.0

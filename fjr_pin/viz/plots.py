@@ -65,9 +65,9 @@ def _save(fig: Any, path: str | os.PathLike[str], svg: bool, overwrite: bool = F
     An existing file is replaced only if fjr_pin wrote it and it is unchanged since, or
     with ``overwrite`` (:func:`fjr_pin._io.save_user_figure`).
     """
-    from fjr_pin._io import check_replace, save_user_figure
+    from fjr_pin._io import as_file_path, check_replace, save_user_figure
 
-    out = Path(path)
+    out = as_file_path(path, "path")
     if out.suffix.lower() not in (".png", ".svg"):
         out = out.with_suffix(out.suffix + ".png") if out.suffix else out.with_suffix(".png")
     paths = [out]

@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 import numpy as np
 import pinocchio as pin
 
-from fjr_pin._io import write_user_file
+from fjr_pin._io import as_file_path, check_replace, write_user_file
 from fjr_pin._validation import did_you_mean
 from fjr_pin.exceptions import ArgumentError, DimensionError, ParameterError
 from fjr_pin.viz.geometry import (
@@ -586,6 +586,7 @@ def save_html(
     """
     if "vis" in kwargs:
         raise ArgumentError("save_html() builds its own offline visualizer; do not pass `vis`.")
+    check_replace(as_file_path(path, "path"), overwrite, "path")  # before building the page
     vis = animate(robot, result, **kwargs)
     return write_user_file(path, vis.static_html(), overwrite=overwrite, name="path",
                            sign="xml")
