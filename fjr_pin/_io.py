@@ -549,6 +549,9 @@ def writing_folder(path: str | os.PathLike[str], name: str = "out") -> Iterator[
     this process (the writer is called by one that already owns the folder), else the
     staging folder of a new :func:`result_folder` on ``path``, with all its rules.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise ParameterError(f"`{name}` must be a folder name (text or a path), got "
+                             f"{type(path).__name__}; give e.g. out/run1")
     p = Path(path) if str(path).strip() else None
     if p is not None and not p.is_symlink() and p.is_dir() and p.resolve() in _STAGES:
         yield p

@@ -229,6 +229,9 @@ def test_a_study_called_directly_obeys_the_result_folder_rules(
             study(mine)
     with pytest.raises(ParameterError, match="is a non-empty folder"):
         suite.write_report(mine, suite.SuiteOptions.quick())
+    with pytest.raises(ParameterError, match=r"^`out_dir` must be a folder name \(text or a "
+                                             r"path\), got int; give e\.g\. out/run1$"):
+        studies.paper_1dof(12345)  # type: ignore[arg-type]
     assert ran == [] and os.listdir(mine) == ["report.md"]
     assert (mine / "report.md").read_bytes() == MINE
 
