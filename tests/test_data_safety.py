@@ -200,7 +200,8 @@ def test_a_design_file_replaces_only_a_design_file(tmp_path: Path) -> None:
                                                  r"design file; fjr_pin replaces only files "
                                                  r"it wrote: choose another file name, "
                                                  r"move that file away, or pass "
-                                                 r"overwrite=True to replace it\.$"):
+                                                 r"overwrite=True \(`--overwrite` on the "
+                                                 r"command line\) to replace it\.$"):
             write_design(design, mine)
         assert mine.read_bytes() == content
     write_design(design, mine, overwrite=True)  # on purpose
@@ -212,6 +213,23 @@ def test_a_design_file_replaces_only_a_design_file(tmp_path: Path) -> None:
     before = path.read_bytes()
     write_design(design, link, overwrite=True)  # the link is replaced, not written through
     assert not link.is_symlink() and path.read_bytes() == before
+
+
+@pytest.mark.slow
+def test_design_out_keeps_a_file_of_the_users_unless_overwrite(tmp_path: Path) -> None:
+    """`fjr-pin design --out FILE` at a file of the user's: exit 2 naming the file and
+    --overwrite, the file kept; with --overwrite the design replaces it."""
+    from fjr_pin.hinf.designio import read_design
+
+    mine = tmp_path / "notes.npz"
+    mine.write_bytes(b"my notes")
+    args = ("design", "spong_1dof", "--degree", "1", "--quiet", "--out", str(mine))
+    status, err = _run(*args)
+    assert status == 2 and f"'{mine}' exists and is not an fjr_pin design file" in err
+    assert "`--overwrite` on the command line" in err and mine.read_bytes() == b"my notes"
+    status, err = _run(*args, "--overwrite")
+    assert status == 0, err
+    assert read_design(mine).degree == 1
 
 
 @pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,

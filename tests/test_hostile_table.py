@@ -134,7 +134,7 @@ PYTHON_CASES: list[tuple[str, Callable[[Path], Any], type[Exception], str]] = [
                              tp / "notes.npz"), ParameterError,
      "'{tmp}/notes.npz' exists and is not an fjr_pin design file; fjr_pin replaces only "
      "files it wrote: choose another file name, move that file away, or pass "
-     "overwrite=True to replace it."),
+     "overwrite=True (`--overwrite` on the command line) to replace it."),
     ("file-as-campaign-folder",
      lambda tp: load_campaign((tp / "mc").write_text("x") and tp / "mc"), NotFoundError,
      "campaign folder '{tmp}/mc' is a file, not a folder."),

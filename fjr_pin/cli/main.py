@@ -251,8 +251,8 @@ def _save_design(design: Any, args: argparse.Namespace, robot: Any, q: Any) -> A
     try:
         from fjr_pin.hinf.designio import save_design
     except ImportError:  # pragma: no cover - designio ships with the package
-        return tagged.save(args.out)
-    return save_design(tagged, args.out, robot)
+        return tagged.save(args.out, overwrite=args.overwrite)
+    return save_design(tagged, args.out, robot, overwrite=args.overwrite)
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
@@ -609,6 +609,8 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--input-weight", type=numbers("--input-weight", lo=0.0),
                    help="R, scalar or one value per joint")
     p.add_argument("--out", type=path_value("--out"), help="write the design to this .npz file")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the --out file even if it is not an fjr_pin design file")
     p.add_argument("--quiet", action="store_true", help="no per-degree progress lines")
     p.set_defaults(func=cmd_design)
 

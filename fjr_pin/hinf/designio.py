@@ -283,7 +283,7 @@ def write_design(design: HinfDesign, path: str | os.PathLike[str], *,
         raise ParameterError(
             f"'{path}' exists and is not an fjr_pin design file; fjr_pin replaces only files "
             f"it wrote: choose another file name, move that file away, or pass "
-            f"overwrite=True to replace it.")
+            f"overwrite=True (`--overwrite` on the command line) to replace it.")
     arrays: dict[str, NDArray[Any]] = {
         "P": np.asarray(design.P),
         "R": np.asarray(design.R),
