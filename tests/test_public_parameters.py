@@ -86,7 +86,7 @@ ENTRIES: list[tuple[str, Callable[..., Any], Callable[[], dict[str, Any]], dict[
      lambda: dict(name_or_path="spong_1dof", stiffness=100.0, motor_inertia=1.0,
                   motor_damping=0.0, link_damping=0.0, gravity=(0.0, 0.0, -9.81)),
      {"stiffness": "real", "motor_inertia": "real", "motor_damping": "real",
-      "link_damping": "real", "gravity": "real"}),
+      "link_damping": "real", "gravity": "real", "name_or_path": "text"}),
     ("simulate", fp.simulate,
      lambda: dict(plant=_robot(), controller=_pd(), t_final=0.01, x0=np.zeros(4),
                   control_period=1e-3, disturbance_scale=1.0, torque_limit=10.0, rtol=1e-8,

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from fjr_pin._io import missing_file
-from fjr_pin.exceptions import ModelError, URDFNotFoundError
+from fjr_pin.exceptions import ArgumentError, ModelError, URDFNotFoundError
 from fjr_pin.robot.loading import ERD_ARMS, erd_urdf_path, read_text
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.parameters import read_parameters_file
@@ -132,6 +132,11 @@ def resolve_robot(name_or_path: str | os.PathLike[str]) -> RobotInfo:
     URDFNotFoundError
         If nothing matches; the message lists the valid names with a suggestion.
     """
+    if not isinstance(name_or_path, (str, os.PathLike)) or isinstance(
+            os.fspath(name_or_path), bytes):
+        raise ArgumentError(
+            f"`name_or_path` must be a robot name or a path (text), got "
+            f"{type(name_or_path).__name__}; see `fjr-pin robots` for the names")
     text = os.fspath(name_or_path)
     p = Path(text)
     if p.suffix.lower() in (".urdf", ".toml") or os.sep in text or "/" in text:
