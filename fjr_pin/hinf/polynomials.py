@@ -40,6 +40,7 @@ Coefficients are stored exactly as the polynomial is written
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, cast
@@ -47,7 +48,8 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fjr_pin.exceptions import DimensionError, SolverError
+from fjr_pin._validation import as_count
+from fjr_pin.exceptions import ArgumentError, DimensionError, SolverError
 from fjr_pin.hinf.monomials import IndexArray, MonomialBasis, basis, n_monomials
 from fjr_pin.hinf.trikernels import large_kernel
 
@@ -325,10 +327,24 @@ class Polynomial:
     coeffs: tuple[NDArray[Any], ...] = field(repr=False)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "n_vars", as_count(self.n_vars, "n_vars"))
+        try:
+            shape = tuple(operator.index(v) for v in self.shape)
+        except TypeError:
+            shape = (-1,)
+        if not all(v >= 0 for v in shape) or any(isinstance(v, bool) for v in self.shape):
+            raise ArgumentError(f"`shape` must be a tuple of sizes >= 0, got {self.shape!r:.60}")
+        object.__setattr__(self, "shape", shape)
+        if not isinstance(self.coeffs, (tuple, list)):
+            raise ArgumentError(f"`coeffs` must be a sequence of arrays (one per degree), got "
+                                f"{type(self.coeffs).__name__}")
         bas = basis(self.n_vars)
         cs = []
         for k, c in enumerate(self.coeffs):
             arr = np.array(c, copy=True)
+            if arr.dtype.kind not in "fcbiu":
+                raise ArgumentError(f"`coeffs[{k}]` must be an array of numbers, got "
+                                    f"{type(c).__name__}")
             if arr.dtype.kind not in "fc":
                 arr = arr.astype(float)
             want = (bas.size(k), *self.shape)
