@@ -47,7 +47,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from ._validation import as_flag
+from ._validation import as_bool
 from .exceptions import FjrPinError, OutputError, ParameterError, ResultFolderError
 
 __all__ = [
@@ -258,7 +258,7 @@ def check_replace(path: str | os.PathLike[str], overwrite: bool, name: str) -> N
     ways out.
     """
     path = as_file_path(path, name)
-    if not os.path.lexists(path) or as_flag(overwrite, "overwrite"):
+    if not os.path.lexists(path) or as_bool(overwrite, "overwrite"):
         return
     if path.is_symlink():
         why = "is a symbolic link"
@@ -296,7 +296,7 @@ def write_user_file(path: str | os.PathLike[str], data: str | bytes, *,
     a symlink at ``path`` is replaced itself, never written through.
     """
     target = as_file_path(path, name)
-    overwrite = bool(as_flag(overwrite, "overwrite"))
+    overwrite = as_bool(overwrite, "overwrite")
     if target.is_dir() and not target.is_symlink():
         raise ParameterError(f"`{name}` = '{target}' is a folder; give a file name to "
                              f"write to (e.g. '{target / 'out'}')")
@@ -323,7 +323,7 @@ def save_user_figure(fig: object, path: str | os.PathLike[str], *, overwrite: bo
     import matplotlib
 
     target = as_file_path(path, name)
-    overwrite = bool(as_flag(overwrite, "overwrite"))
+    overwrite = as_bool(overwrite, "overwrite")
     fmt = target.suffix[1:].lower() or str(matplotlib.rcParams["savefig.format"])
     if target.is_dir() and not target.is_symlink():
         raise ParameterError(f"`{name}` = '{target}' is a folder; give a file name to "

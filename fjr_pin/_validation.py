@@ -110,15 +110,20 @@ def as_real(value: Any, name: str, *, allow_inf: bool = False) -> float:
     return v
 
 
-def as_flag(value: Any, name: str, *, allow_none: bool = False) -> bool | None:
-    """``value`` as True or False (None too with ``allow_none``); ParameterError else.
+def as_bool(value: Any, name: str) -> bool:
+    """``value`` if it is ``True`` or ``False`` (a Python or numpy bool), else refused.
 
-    ``1``, ``"yes"`` and other truthy values are refused: a flag is a bool.
+    ``bool("no")`` is ``True``, so a string, a number or ``None`` is refused naming
+    ``name`` rather than read by its truth value.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``name`` and the value found.
     """
-    if isinstance(value, (bool, np.bool_)) or (allow_none and value is None):
-        return None if value is None else bool(value)
-    also = " or None" if allow_none else ""
-    raise ParameterError(f"`{name}` must be True or False{also}, got {_short(value)}.")
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise ParameterError(f"`{name}` must be True or False, got {value!r}; pass a boolean.")
 
 
 def as_count(value: Any, name: str, minimum: int = 1, maximum: int | None = None,

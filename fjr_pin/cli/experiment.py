@@ -15,6 +15,8 @@ and the output folder::
     degree = 3                   # hinf only
     # operating_point = [0.0]    # q [rad] of the equilibrium the fixed schedule designs
     #                            # at (default: the reference's mean position)
+    # design = "d.npz"           # run a saved design (`fjr-pin design --out`) as it is,
+    #                            # with no solve; it must be a design of [robot]
     gamma = "auto"               # "auto" (= gamma_factor·γ*) or a number > γ*
 
     [reference]
@@ -83,6 +85,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.control.base import TrackingController
     from fjr_pin.robot.model import FlexibleJointRobot
     from fjr_pin.robot.reference import Reference
+    from fjr_pin.sim.options import SimulationOptions
     from fjr_pin.sim.sensors import Sensors
     from fjr_pin.sim.simulate import SimulationResult
 
@@ -151,6 +154,12 @@ def _validate(raw: Mapping[str, Any], source: str) -> dict[str, dict[str, Any]]:
     return out
 
 
+#: [controller] keys a saved design fixes (``design = "file.npz"``): no defaults for them.
+_DESIGN_FIXED = ("gamma", "degree", "penalty", "integral_action", "schedule", "gamma_factor",
+                 "tracking_tolerance", "rate_tolerance", "design_error", "integral_ratio",
+                 "n_points")
+
+
 def _check_variants(cfg: dict[str, dict[str, Any]], where: str) -> None:
     """Per-type keys of [controller] / [reference], required keys, defaults."""
     robot = cfg["robot"]
@@ -179,6 +188,8 @@ def _check_variants(cfg: dict[str, dict[str, Any]], where: str) -> None:
                 )
         for key in allowed:
             default = allowed[key] if isinstance(allowed, Mapping) else SCHEMA[table][key][1]
+            if "design" in sect and key in _DESIGN_FIXED:
+                continue  # the design file's, not a default (run.json records what ran)
             if key not in sect:
                 if default is ...:
                     raise ConfigError(
@@ -401,6 +412,10 @@ def build_controller(exp: Experiment, robot: FlexibleJointRobot, reference: Refe
                 f"joint positions [rad], got {q.size}"
             )
         c["operating_point"] = robot.equilibrium(q)
+    if "design" in c:
+        from fjr_pin.hinf.designio import load_design
+
+        c["design"] = load_design(Path(exp.base_dir) / str(c["design"]), robot)
     cls = CONTROLLER_CLASSES[kind]
     if kind in ("hinf", "linear"):
         is_p2p = exp.config["reference"]["type"] == "p2p"
@@ -472,6 +487,17 @@ def output_dir(exp: Experiment, *, allow_outside: bool = False) -> Path | None:
     return check_output_path(full, "output.dir")
 
 
+def simulation_options(exp: Experiment) -> SimulationOptions:
+    """The :class:`~fjr_pin.sim.options.SimulationOptions` of ``exp``'s [simulation] table."""
+    from fjr_pin.sim.options import FIELDS, SimulationOptions
+
+    sim = exp.config["simulation"]
+    try:
+        return SimulationOptions.from_mapping({k: v for k, v in sim.items() if k in FIELDS})
+    except ParameterError as exc:
+        raise ConfigError(f"[simulation] in '{exp.source}': {exc}") from None
+
+
 def run_experiment(
     exp: Experiment,
     out_dir: str | os.PathLike[str] | None = None,
@@ -510,21 +536,17 @@ def run_experiment(
     next(bar)
     ctrl = build_controller(exp, robot, ref, progress=progress)
     sim = cfg["simulation"]
-    kw: dict[str, Any] = {"control_period": float(sim["control_period"])}
-    if "torque_limit" in sim:
-        kw["torque_limit"] = sim["torque_limit"]
+    opts = simulation_options(exp)
     sensors = build_sensors(exp)
     if sensors is not None:
         from fjr_pin.control.observers import ObserverBased
 
         ctrl = ObserverBased(ctrl, sensors, cfg["sensors"].get("observer", "auto"),
                              torque_limit=sim.get("torque_limit"),
-                             control_period=kw["control_period"])
-        kw["sensors"] = sensors
+                             control_period=float(sim["control_period"]))
     next(bar)
-    if "max_wall_time" in sim:
-        kw["max_wall_time"] = float(sim["max_wall_time"])
-    result = simulate(plant, ctrl, float(sim["t_final"]), x0=_x0(exp, ctrl, robot.nx), **kw)
+    result = simulate(plant, ctrl, float(sim["t_final"]), x0=_x0(exp, ctrl, robot.nx),
+                      options=opts, sensors=sensors)
     run = ExperimentRun(exp, robot, plant, ctrl, result, out)
     if out is None:
         for _ in bar:

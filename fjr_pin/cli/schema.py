@@ -227,7 +227,11 @@ class PlantTable:
 
 @dataclass(frozen=True)
 class SimulationTable:
-    """[simulation]: t_final, control_period [s], torque_limit [N·m], x0_offset (4n,).
+    """[simulation]: t_final [s], x0_offset (4n,) and the fields of SimulationOptions.
+
+    The fields besides ``t_final`` and ``x0_offset`` map onto
+    :class:`~fjr_pin.sim.options.SimulationOptions` (the run builds one from them; the
+    unset ones take its defaults).
 
     Attributes
     ----------
@@ -242,6 +246,8 @@ class SimulationTable:
         [q, q̇, θ, θ̇] (x*(0) is the desired state at t = 0).
     max_wall_time : float, optional
         Stop the run after this many seconds of wall-clock time.
+    method, rtol, atol, max_step, divergence_threshold, record_every, max_steps
+        As in :class:`~fjr_pin.sim.options.SimulationOptions`.
     """
 
     t_final: float = 10.0
@@ -249,6 +255,13 @@ class SimulationTable:
     torque_limit: float | list[float] | None = None
     x0_offset: list[float] | None = None
     max_wall_time: float | None = None
+    method: Literal["DOPRI5", "RK4", "DOP853"] | None = None
+    rtol: float | None = None
+    atol: float | list[float] | None = None
+    max_step: float | None = None
+    divergence_threshold: float | None = None
+    record_every: int | None = None
+    max_steps: int | None = None
 
 
 @dataclass(frozen=True)
@@ -309,6 +322,7 @@ TOML_KINDS: dict[str, str] = {
     "output": "list[str]",
     "input_weight": "float | list[float]",
     "operating_point": "list[float]",  # q [rad]; the builder turns it into robot.equilibrium(q)
+    "design": "str",  # a design file; the builder loads it for the robot (load_design)
 }
 
 #: Keyword parameters the experiment runner sets itself, never read from a file.

@@ -61,7 +61,7 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._memory import check_memory, check_time
-from fjr_pin._validation import as_degree, as_flag, as_real, as_states, readonly
+from fjr_pin._validation import FloatArray, as_bool, as_degree, as_real, as_states, readonly
 from fjr_pin.exceptions import (
     ArgumentError,
     DegreeError,
@@ -82,8 +82,6 @@ from fjr_pin.hinf.polynomials import Polynomial, basis, n_monomials
 from fjr_pin.hinf.riccati import RiccatiSolution, check_riccati_time, game_riccati, gamma_star
 from fjr_pin.hinf.schur import SchurCoordinates, eigenvalue_sums, solve_triangular_operator
 from fjr_pin.hinf.systems import PolynomialSystem
-
-FloatArray = NDArray[np.float64]
 
 #: kept for compatibility: a degree is no longer judged by its imaginary part but by its own
 #: residual (:func:`_solve_degree`)
@@ -547,7 +545,7 @@ def solve_hji(
     if not isinstance(problem, HinfProblem):
         raise ArgumentError(f"`problem` must be an HinfProblem, got {type(problem).__name__}")
     degree = as_degree(degree)
-    progress = as_flag(progress, "progress", allow_none=True)
+    progress = None if progress is None else as_bool(progress, "progress")
     eigenvalue_warning = as_real(eigenvalue_warning, "eigenvalue_warning")
     if eigenvalue_warning < 0:
         raise ParameterError(f"`eigenvalue_warning` must be >= 0, got {eigenvalue_warning!r}"

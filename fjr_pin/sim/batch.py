@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 import time
 import weakref
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, cast
 
 import numpy as np
@@ -50,9 +50,9 @@ from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.stacked import OneJointTerms, one_joint_terms
 from fjr_pin.sim.batch_setup import (
     ENGINES,
-    _batch_method,
-    _check_options,
+    batch_method,
     batch_rows,
+    check_loop,
     linear_part,
     run_singles,
     sampled_laws,
@@ -60,18 +60,20 @@ from fjr_pin.sim.batch_setup import (
 )
 from fjr_pin.sim.integrators import FAC_MAX as _FAC_MAX
 from fjr_pin.sim.integrators import FAC_MIN as _FAC_MIN
-from fjr_pin.sim.integrators import METHODS, Tableau
+from fjr_pin.sim.integrators import LANDING, METHODS, Tableau
 from fjr_pin.sim.integrators import SAFETY as _SAFETY
 from fjr_pin.sim.kernels import (
     IntervalKernel,
 )
-from fjr_pin.sim.options import _Options
+from fjr_pin.sim.laws import needs_measurements, shares_loops
+from fjr_pin.sim.options import RunSettings, SimulationOptions, resolve_options
 from fjr_pin.sim.options import failure_message as _fail_text
 from fjr_pin.sim.options import sample_grid as _sample_grid
-from fjr_pin.sim.result import SimulationResult, _reference_rows, _Run
+from fjr_pin.sim.result import RawRun, SimulationResult, reference_rows_of
 from fjr_pin.sim.result import run_result as _result
+from fjr_pin.sim.sensors import Sensors
 from fjr_pin.sim.simulate import simulate
-from fjr_pin.sim.usercode import _Fault, user_code_error
+from fjr_pin.sim.usercode import FaultGuard, user_code_error
 
 __all__ = ["BatchPlant", "run_lockstep", "simulate_batch"]
 
@@ -208,16 +210,16 @@ def _check_u(u: Any, shape: tuple[int, int], where: str) -> FloatArray:
 
 
 @np.errstate(all="ignore")  # non-finite trial steps are statuses, not warnings
-def run_lockstep(
+def run_lockstep(  # noqa: C901 - the hold-interval loop, to be split into the engine
     plants: Sequence[FlexibleJointRobot],
     laws: Sequence[tuple[Controller, SampledLaw, Sequence[int]]],
     X0: FloatArray,
     times: FloatArray,
     periods: FloatArray,
-    o: _Options,
+    o: RunSettings,
     t_prepare: float = 0.0,
     method: Tableau = METHODS["DOPRI5"],
-) -> list[_Run]:
+) -> list[RawRun]:
     """Integrate B sampled loops in lockstep (see the module docstring).
 
     ``laws`` lists ``(controller, law, loops)``: the sampled law of one controller and the
@@ -495,13 +497,13 @@ def run_lockstep(
             nxt = 3 - cur
             ynew = plant.src[nxt]
             all_live = L.size == Ba
-            if first_trial and all_live and t0 + 1.05 * float(np.minimum.reduce(hs)) >= t1:
+            if first_trial and all_live and t0 + LANDING * float(np.minimum.reduce(hs)) >= t1:
                 hh = np.empty_like(hs)          # the usual case: one step to t1 for all
                 hh.fill(t1 - t0)
                 last = live.copy()
                 equal = every_last = True
             else:
-                last = t + 1.05 * hs >= t1
+                last = t + LANDING * hs >= t1
                 every_last = False
                 hh = np.where(last, t1 - t, hs)
                 if not all_live:
@@ -664,7 +666,7 @@ def run_lockstep(
         tt = T_rec[:c].copy()
         if c and math.isfinite(T_last[b]):
             tt[c - 1] = T_last[b]
-        runs.append(_Run(
+        runs.append(RawRun(
             t=tt, x=X_rec[b, :c].copy(), u=U_rec[b, :c].copy(), w=W_rec[b, :c].copy(),
             status=status[b], message=message[b], t_fail=t_fail[b],
             n_steps=int(n_steps[b]), n_rejected=int(n_rej[b]), timings=dict(timings),
@@ -679,9 +681,12 @@ def simulate_batch(
     t_final: float,
     x0s: ArrayLike | None = None,
     *,
-    control_period: float | None = 1e-3,
+    options: SimulationOptions | None = None,
     engine: str = "auto",
-    **options: Any,
+    disturbance: Callable[[float], ArrayLike] | str | None = None,
+    disturbance_scale: float = 1.0,
+    sensors: Sensors | None = None,
+    **legacy: Any,
 ) -> list[SimulationResult]:
     r"""Simulate B closed loops ``(plants[b], controllers[b], x0s[b])`` in lockstep.
 
@@ -697,18 +702,22 @@ def simulate_batch(
         End time [s].
     x0s : (B, 4n) or (4n,) array, optional
         Initial states; default each tracking controller's x*(0).
-    control_period : float or None
-        Zero-order-hold period h [s].  ``None`` (continuous control) runs the loops one at
-        a time with :func:`fjr_pin.sim.simulate`.
+    options : SimulationOptions, optional
+        As for :func:`fjr_pin.sim.simulate` (``max_wall_time`` is the whole batch's,
+        ``max_steps`` each loop's).  ``control_period=None`` (continuous control), and
+        ``method="DOP853"`` (two error estimates, not stepped in lockstep), run the loops
+        one at a time with :func:`fjr_pin.sim.simulate`, so the method asked for is the
+        one that runs.
     engine : {"auto", "lockstep", "singles"}
         ``"auto"``: one :func:`~fjr_pin.sim.simulate` per loop where its compiled interval
         is faster (:func:`~fjr_pin.sim.batch_setup.singles_pay`: multi-joint arms), else
         the lockstep loop.  The results are the one-at-a-time ones either way.
-    **options
-        Every keyword of :func:`fjr_pin.sim.simulate` (``torque_limit``, ``disturbance``,
-        ``rtol``, ``atol``, ``max_step``, ``divergence_threshold``, ``max_wall_time`` — for
-        the whole batch —, ``max_steps`` — per loop —, ``record_every`` …); ``method="RK4"``
-        runs the RK4 pair, every other method Dormand–Prince 5(4).
+    disturbance, disturbance_scale, sensors
+        As for :func:`fjr_pin.sim.simulate` (with ``sensors``, or controllers over
+        measurements, the loops run one at a time).
+    **legacy
+        The options as keywords, as in earlier releases (``control_period=5e-3``): they
+        still work, with a ``DeprecationWarning``.
 
     Returns
     -------
@@ -723,28 +732,32 @@ def simulate_batch(
     t_start = time.perf_counter()
     pl, cl, x0_rows = batch_rows(plants, controllers, x0s)
     B, n = len(pl), pl[0].n_joints
-    if control_period is None:
-        return [simulate(p, c, t_final, x0=x, control_period=None, **options)
+    run_opts = resolve_options(options, legacy, "simulate_batch")
+    extra: dict[str, Any] = {"disturbance": disturbance,
+                             "disturbance_scale": disturbance_scale, "sensors": sensors}
+    if run_opts.control_period is None:
+        return [simulate(p, c, t_final, x0=x, options=run_opts, **extra)
                 for p, c, x in zip(pl, cl, x0_rows, strict=True)]
     # one law per distinct controller (copies of shared stateful ones)
     first: dict[int, int] = {}
     ctrls: list[Controller] = []
     for c in cl:
-        if id(c) in first and not c.batch_safe:
+        if id(c) in first and not shares_loops(c):
             c = copy_sharing_feedforward(c)
         first.setdefault(id(c), len(first))
         ctrls.append(c)
-    singles_options = options
-    if callable(options.get("disturbance")):  # the user's w(t) raising: a UserCodeError
-        options = {**options, "disturbance": _Fault(n).guard(options["disturbance"])}
-    chk = [_check_options(pl[b], ctrls[b], t_final, x0_rows[b], control_period, options,
-                          t_start) for b in range(B)]
+    guarded = disturbance
+    if callable(disturbance) and not isinstance(disturbance, str):
+        guarded = FaultGuard(n).guard(disturbance)  # the user's w(t) raising: a UserCodeError
+    chk = [check_loop(pl[b], ctrls[b], t_final, x0_rows[b], run_opts, t_start,
+                          guarded, disturbance_scale) for b in range(B)]
     o, h = chk[0][0], chk[0][2]
     if engine not in ENGINES:
         raise ParameterError(f"`engine` must be one of {ENGINES}, got {engine!r}.")
-    if engine == "singles" or (engine == "auto" and singles_pay(
-            pl, o, options.get("method"), B * int(round(o.tf / h)))):
-        return run_singles(pl, ctrls, t_final, x0_rows, h, singles_options, t_start)
+    if engine == "singles" or sensors is not None or run_opts.method == "DOP853" or any(
+            needs_measurements(c) for c in ctrls) or (engine == "auto" and singles_pay(
+            pl, o, run_opts.method, B * int(round(o.tf / h)))):
+        return run_singles(pl, ctrls, t_final, x0_rows, run_opts, extra, t_start)
     X = np.array([c[1] for c in chk])
     times, periods = _sample_grid(o.tf, h)
     t_p = time.perf_counter()
@@ -760,13 +773,13 @@ def simulate_batch(
     t_prepare = time.perf_counter() - t_p
     with np.errstate(all="ignore"):
         runs = run_lockstep(pl, laws, X, times, periods, o, t_prepare,
-                            _batch_method(options.get("method")))
+                            batch_method(run_opts.method))
     wall = time.perf_counter() - t_start
     refs: dict[Any, Any] = {}  # x*, u* on the record grid once per memo; loops take prefixes
     out: list[Any] = [None] * B
     for c, rows in order.values():
         longest = max(rows, key=lambda b: runs[b].t.shape[0])
-        full = _reference_rows(c, runs[longest].t, h, n, runs[longest].status == "completed",
+        full = reference_rows_of(c, runs[longest].t, h, n, runs[longest].status == "completed",
                                refs)
         for b in rows:
             r = runs[b]
@@ -776,8 +789,8 @@ def simulate_batch(
                     and r.status != "completed"):
                 ref = (full[0][:K], full[1][:K])
             else:
-                ref = _reference_rows(c, r.t, h, n, r.status == "completed", refs)
-            res = _result(r, c, h, t_start, ref, limit=o.limit)
+                ref = reference_rows_of(c, r.t, h, n, r.status == "completed", refs)
+            res = _result(r, c, h, t_start, ref, limit=o.limit, options=run_opts.to_dict())
             object.__setattr__(res, "wall_time", wall)
             out[b] = res
     return out

@@ -58,21 +58,22 @@ from numpy.typing import NDArray
 from fjr_pin._io import save_user_figure, write_user_file
 from fjr_pin._memory import check_memory
 from fjr_pin._progress import progress as _progress
-from fjr_pin._validation import as_count
+from fjr_pin._validation import as_bool, as_count
 from fjr_pin.control.base import copy_sharing_feedforward
-from fjr_pin.exceptions import ArgumentError, CampaignError, NotFoundError, ParameterError
+from fjr_pin.exceptions import CampaignError, NotFoundError, ParameterError
+from fjr_pin.sim.options import SimulationOptions, split_keywords
 from fjr_pin.sim.samples import (
     CAMPAIGN_FORMAT_VERSION,
+    FolderLock,
+    Keyer,
     SampleRecord,
-    _atomic_write_text,
-    _campaign_key,
-    _FolderLock,
-    _Keyer,
-    _prepare_folder,
-    _read_done,
-    _read_sample,
-    _sample_files,
-    _sample_path,
+    campaign_key_of,
+    prepare_folder,
+    read_done,
+    read_sample,
+    sample_files,
+    sample_path,
+    write_sample_text,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -499,8 +500,9 @@ def _run_chunk(jobs: Sequence[_Job]) -> list[SampleRecord]:
         ready.append((job, plant, ctrl, pert))
     if ready:
         opts = dict(jobs[0].options)
-        if opts.get("max_wall_time") is not None:
-            opts["max_wall_time"] = float(opts["max_wall_time"]) * len(ready)
+        one: SimulationOptions = opts["options"]
+        if one.max_wall_time is not None:
+            opts["options"] = one.replace(max_wall_time=one.max_wall_time * len(ready))
         try:
             results = simulate_batch([p for _, p, _, _ in ready], [c for _, _, c, _ in ready],
                                      jobs[0].t_final, **opts)
@@ -539,6 +541,7 @@ def monte_carlo(
     progress: bool | None = None,
     memory_limit: int | None = None,
     batch_size: int | None = None,
+    options: SimulationOptions | None = None,
     **simulate_options: Any,
 ) -> CampaignResult:
     r"""Simulate one controller against ``n_samples`` perturbed plants (see the module doc).
@@ -575,7 +578,7 @@ def monte_carlo(
         Perturbed parameters (default those of :meth:`FlexibleJointRobot.perturbed`).
     out_dir : path, optional
         Write ``sample_NNNNN.json`` per finished sample (atomically).  The folder is
-        locked while the campaign runs (``.campaign.lock``, :class:`_FolderLock`): a
+        locked while the campaign runs (``.campaign.lock``, :class:`FolderLock`): a
         second campaign on it is refused with :class:`~fjr_pin.exceptions.CampaignError`
         naming the holder.
     resume : bool
@@ -597,9 +600,13 @@ def monte_carlo(
         rounding).  Default :data:`BATCH_SIZE`, and with an ``executor`` at most
         ⌈n/8⌉ so that the workers share the chunks.  ``1`` runs every sample alone.
         A batch's ``max_wall_time`` is the per-sample one times its size.
+    options : SimulationOptions, optional
+        How every sample is simulated (:class:`~fjr_pin.sim.options.SimulationOptions`:
+        control period, torque limit, tolerances, ``max_wall_time`` per sample, ...).
     **simulate_options
-        Passed to :func:`fjr_pin.sim.simulate` (``control_period``, ``torque_limit``,
-        ``disturbance``, ``max_wall_time``, ...).
+        simulate()'s other keywords (``disturbance``, ``disturbance_scale``,
+        ``sensors``); the option fields as keywords (``control_period=...``) still work,
+        with a ``DeprecationWarning``.
 
     Returns
     -------
@@ -619,9 +626,7 @@ def monte_carlo(
         raise ParameterError(
             f"`seed` must be a non-negative integer (it seeds numpy's SeedSequence), got "
             f"{seed!r}; pass e.g. seed=0.")
-    for flag, value in (("resume", resume), ("overwrite", overwrite)):
-        if not isinstance(value, (bool, np.bool_)):
-            raise ParameterError(f"`{flag}` must be True or False, got {value!r}.")
+    resume, overwrite = as_bool(resume, "resume"), as_bool(overwrite, "overwrite")
     if resume and overwrite:
         raise ParameterError("`resume=True` keeps the samples in `out_dir` and "
                              "`overwrite=True` deletes them; pass one of them.")
@@ -639,7 +644,11 @@ def monte_carlo(
         raise ParameterError(
             "`x0` cannot be set for a campaign: each run starts at the controller's x*(0)."
         )
-    _check_simulate_options(simulate_options)
+    run_opts, rest = split_keywords(simulate_options, options, "monte_carlo")
+    # the campaign's identity: the options that differ from the defaults, as before
+    defaults = SimulationOptions().to_dict()
+    identity = {**{k: v for k, v in run_opts.to_dict().items() if v != defaults[k]}, **rest}
+    run_kw: dict[str, Any] = {**rest, "options": run_opts}
     if batch_size is not None:
         batch_size = as_count(batch_size, "batch_size")
     params = None if parameters is None else tuple(
@@ -674,7 +683,7 @@ def monte_carlo(
         )
 
     seeds = sample_seeds(int(seed), n_samples)
-    keyer = _Keyer()
+    keyer = Keyer()
     settings: dict[str, Any] = {
         "robot": robot.model_hash(),
         "relative": float(relative),
@@ -684,9 +693,9 @@ def monte_carlo(
         "parameters": None if params is None else list(params),
         "controller": keyer(controller, "the controller"),
         "reference": keyer(reference, "`reference`"),
-        "simulate_options": keyer(simulate_options, "simulate options"),
+        "simulate_options": keyer(identity, "simulate options"),
     }
-    key = _campaign_key(settings)
+    key = campaign_key_of(settings)
     settings["campaign_key"] = key
 
     out = None if out_dir is None else Path(out_dir)
@@ -700,19 +709,19 @@ def monte_carlo(
             raise ParameterError(f"`out_dir` '{out}' is a symbolic link; pass the real "
                                  "folder.")
         out.mkdir(parents=True, exist_ok=True)
-    lock = contextlib.nullcontext() if out is None else _FolderLock(out, key)
+    lock = contextlib.nullcontext() if out is None else FolderLock(out, key)
     with lock:
         done: dict[int, SampleRecord] = {}
         if out is not None:
-            _prepare_folder(out, key, bool(resume), bool(overwrite), keyer.unkeyable)
+            prepare_folder(out, key, bool(resume), bool(overwrite), keyer.unkeyable)
             if resume:
-                done = _read_done(out, key, seeds)
+                done = read_done(out, key, seeds)
         todo = [i for i in range(n_samples) if i not in done]
         jobs = [
             _Job(
                 index=i, seed=seeds[i], robot=robot, relative=float(relative),
                 parameters=params, controller=controller, reference=reference,
-                design=design, t_final=t_final, options=dict(simulate_options),
+                design=design, t_final=t_final, options=dict(run_kw),
             )
             for i in todo
         ]
@@ -734,8 +743,8 @@ def monte_carlo(
         def save(_: int, recs: list[SampleRecord]) -> None:
             if out is not None:
                 for rec in recs:
-                    _atomic_write_text(
-                        _sample_path(out, rec.index), json.dumps(rec.to_json(key), indent=1)
+                    write_sample_text(
+                        sample_path(out, rec.index), json.dumps(rec.to_json(key), indent=1)
                     )
 
         new = map_samples(
@@ -746,24 +755,6 @@ def monte_carlo(
     return CampaignResult.from_samples(
         records, settings, wall_time=time.perf_counter() - t_start, n_resumed=len(done)
     )
-
-
-def _check_simulate_options(options: Mapping[str, Any]) -> None:
-    """Unknown options of :func:`fjr_pin.sim.simulate` are refused before any sample runs."""
-    from fjr_pin.sim.simulate import simulate
-
-    params = inspect.signature(simulate).parameters
-    if any(p.kind is p.VAR_KEYWORD for p in params.values()):  # pragma: no cover
-        return
-    unknown = sorted(k for k in options if k not in params)
-    if unknown:
-        import difflib
-
-        hints = [f"'{k}'" + (f" (did you mean '{m[0]}'?)" if (m := difflib.get_close_matches(
-            k, list(params), 1)) else "") for k in unknown]
-        raise ArgumentError(
-            f"monte_carlo() got unexpected simulate option(s) {', '.join(hints)}; valid "
-            f"options are those of fjr_pin.sim.simulate.")
 
 
 def load_campaign(out_dir: str | os.PathLike[str]) -> CampaignResult:
@@ -782,8 +773,8 @@ def load_campaign(out_dir: str | os.PathLike[str]) -> CampaignResult:
         raise NotFoundError(f"campaign folder '{os.fspath(out_dir)}' {what}.")
     keys: dict[str, str] = {}
     records = []
-    for p in _sample_files(d):
-        k, rec = _read_sample(p)
+    for p in sample_files(d):
+        k, rec = read_sample(p)
         keys.setdefault(k, p.name)
         records.append(rec)
     if len(keys) > 1:

@@ -34,9 +34,10 @@ are constant), so an embedded Dormand–Prince 5(4) pair (the ``RK45`` tableau o
   difference to a 1e-12 reference run accordingly).
 * step-size controller ``h ← h·min(10, max(0.2, 0.9·err^{-1/5}))``, no growth right
   after a rejection;
-* the step is clamped to land on ``t_{k+1}`` (a remainder of ≤ 1.05 steps is taken as
-  one step, so no slivers are left); the unclamped step size is carried to the next
-  interval;
+* the step is clamped to land on ``t_{k+1}`` (the landing rule
+  :data:`~fjr_pin.sim.integrators.LANDING`: a remainder of a little more than one step
+  is taken as one step, so no slivers are left); the unclamped step size is carried to
+  the next interval;
 * FSAL: the last stage of an interval is reused as the first stage of the next one,
   corrected for the jump of the held torque, which enters only θ̈ through J⁻¹ (exact).
   A held link-side disturbance (``"worst_case"``) forces a fresh evaluation instead.
@@ -96,7 +97,6 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from fjr_pin._memory import check_run_size
 from fjr_pin._validation import FloatArray
 from fjr_pin.control.base import Controller
 from fjr_pin.control.sampled import warn_if_undersampled
@@ -104,6 +104,7 @@ from fjr_pin.exceptions import DimensionError, FjrPinError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.sim.folder import describe_controller, describe_reference, describe_robot
 from fjr_pin.sim.integrators import (
+    LANDING,
     METHODS,
     HoldStep,
     Tableau,
@@ -112,12 +113,20 @@ from fjr_pin.sim.integrators import (
     step_factor,
 )
 from fjr_pin.sim.kernels_n import CompiledInterval
+from fjr_pin.sim.laws import law_of
 from fjr_pin.sim.metrics import TrackingMetrics, tracking_metrics
-from fjr_pin.sim.options import _Options, check_run, failure_message, sample_grid
+from fjr_pin.sim.options import (
+    RunSettings,
+    SimulationOptions,
+    check_run,
+    failure_message,
+    resolve_options,
+    sample_grid,
+)
 from fjr_pin.sim.plant import Plant as _Plant
-from fjr_pin.sim.result import STATUSES, SimulationResult, _Run, run_result
+from fjr_pin.sim.result import STATUSES, RawRun, SimulationResult, run_result
 from fjr_pin.sim.sensors import Sensors, measurement_log
-from fjr_pin.sim.usercode import _Fault, user_code_error
+from fjr_pin.sim.usercode import FaultGuard, user_code_error
 
 __all__ = ["SimulationResult", "TrackingMetrics", "simulate", "tracking_metrics", "STATUSES"]
 
@@ -165,21 +174,11 @@ def simulate(
     t_final: float,
     *,
     x0: ArrayLike | None = None,
-    control_period: float | None = 1e-3,
+    options: SimulationOptions | None = None,
     disturbance: Callable[[float], ArrayLike] | str | None = None,
     disturbance_scale: float = 1.0,
-    torque_limit: ArrayLike | None = None,
-    rtol: float = 1e-8,
-    atol: ArrayLike = 1e-10,
-    max_step: float | None = None,
-    divergence_threshold: float = 1e3,
-    max_wall_time: float | None = None,
-    max_steps: int | None = None,
-    record_every: int = 1,
-    output_period: float = 1e-3,
-    method: str | None = None,
     sensors: Sensors | None = None,
-    memory_limit: int | None = None,
+    **legacy: Any,
 ) -> SimulationResult:
     r"""Simulate ``plant`` under ``controller`` on ``[0, t_final]``.
 
@@ -195,41 +194,22 @@ def simulate(
         End time [s], > 0.
     x0 : (4n,) array, optional
         Initial plant state; default ``x*(0)`` of a tracking controller.
-    control_period : float or None
-        Zero-order-hold period h [s]; ``None``: continuous control.
+    options : SimulationOptions, optional
+        The control period, torque limit, method, tolerances, recording and limits of the
+        run (:class:`~fjr_pin.sim.options.SimulationOptions`; default: its defaults, a
+        1 ms zero-order hold).  A controller designed for another control period is
+        refused.
     disturbance : None, callable ``w(t) -> (2n,)`` [N·m], or ``"worst_case"``
         Torque disturbance ``[w_l; w_m]``; ``"worst_case"`` is the controller's
         ``worst_disturbance(t_k, x_k)``, sample-held (sampled mode) or continuous.
     disturbance_scale : float
         Factor applied to the disturbance.
-    torque_limit : float or (n,) array, optional
-        Symmetric saturation ``|u_j| ≤ limit_j`` [N·m].
-    rtol, atol : float (atol may be (4n,))
-        Local error tolerances of the integrator.
-    max_step : float, optional
-        Largest integrator step [s].
-    divergence_threshold : float
-        ``|x|∞`` above which the run counts as diverged.
-    max_wall_time : float, optional
-        Stop with ``status="timeout"`` after this many seconds.
-    max_steps : int, optional
-        Bound on integrator trial steps (default ``100·(intervals) + 10⁵``).
-    record_every : int
-        Record every ``record_every``-th sample (sampled mode) or output point.
-    output_period : float
-        Recording grid [s] of the continuous mode.
-    method : str, optional
-        Sampled mode: ``"DOPRI5"`` (default, 5th order, 6 evaluations per step), ``"RK4"``
-        (4th order, 4 evaluations per step: cheaper where one step per interval meets the
-        tolerance, e.g. ``rtol=1e-6``) or ``"DOP853"`` (8th order, fewer evaluations on
-        stiff springs), see :mod:`fjr_pin.sim.integrators`.  Continuous mode: a
-        ``solve_ivp`` method (default ``"DOP853"``; ``"DOPRI5"`` means ``"RK45"``).
-        The sampled mode warns (``SamplingWarning``) when the plant linearised at x0 has
-        modes above half the Nyquist frequency π/h.
     sensors : Sensors, optional
         Output feedback: the controller gets y_k instead of x_k (:mod:`fjr_pin.sim.sensors`).
-    memory_limit : int, optional
-        Byte budget for the run, sized before it starts (:func:`fjr_pin._memory.check_run_size`).
+    **legacy
+        The options as keywords (``control_period=5e-3``, ``rtol=1e-6``, …), as in earlier
+        releases: they still work, with a ``DeprecationWarning``, and override
+        ``options``.
 
     Returns
     -------
@@ -240,7 +220,7 @@ def simulate(
         raise ParameterError(
             f"`plant` must be a FlexibleJointRobot, got {type(plant).__name__}."
         )
-    n, nx = plant.n_joints, plant.nx
+    n = plant.n_joints
     if not isinstance(controller, Controller):
         if not callable(controller):
             raise ParameterError(
@@ -248,23 +228,19 @@ def simulate(
                 f"{type(controller).__name__}."
             )
         controller = _FunctionController(controller, n)
-    fault = _Fault(n)
+    fault = FaultGuard(n)
     if callable(disturbance) and not isinstance(disturbance, str):
         disturbance = fault.guard(disturbance)
-    chk = check_run(
-        plant, controller, t_final, x0=x0, control_period=control_period, t_start=t_start,
-        disturbance=disturbance, disturbance_scale=disturbance_scale,
-        torque_limit=torque_limit, rtol=rtol, atol=atol, max_step=max_step,
-        divergence_threshold=divergence_threshold, max_wall_time=max_wall_time,
-        max_steps=max_steps, record_every=record_every, output_period=output_period,
-    )
+    run_opts = resolve_options(options, legacy, "simulate")
+    method = run_opts.method
+    chk = check_run(plant, controller, t_final, run_opts, x0=x0, t_start=t_start,
+                    disturbance=disturbance, disturbance_scale=disturbance_scale)
     opts, xinit, h, n_int = chk.options, chk.x0, chk.h, chk.n_int
     tab = _DOPRI5 if h is None or method in (None, "DOPRI5", "RK45") else get_tableau(method)
     ivp = "RK45" if method == "DOPRI5" else (method or "DOP853")
     if h is not None:
         warn_if_undersampled(plant, xinit, h)
     rhs = _Plant(plant)
-    check_run_size(n_int, nx, opts.record_every, opts.tf, h is not None, memory_limit)
 
     log = measurement_log(sensors, controller, n, h)
     fault.running = True
@@ -284,6 +260,7 @@ def simulate(
         robot=describe_robot(getattr(controller, "robot", None) or plant),
         controller=describe_controller(controller),
         reference=describe_reference(getattr(controller, "reference", None)),
+        options=run_opts.to_dict(),
     )
     if fault.exc is not None:  # the disturbance function raised during the run
         x_last = result.x[-1] if len(result.x) else xinit
@@ -306,10 +283,10 @@ def _check_u(u: Any, n: int, where: str) -> FloatArray:
     return arr
 
 
-def _run_sampled(
-    plant: _Plant, ctrl: Controller, x0: FloatArray, h: float, n_int: int, o: _Options,
+def _run_sampled(  # noqa: C901 - the hold-interval loop, to be split into the engine
+    plant: _Plant, ctrl: Controller, x0: FloatArray, h: float, n_int: int, o: RunSettings,
     tab: Tableau = _DOPRI5,
-) -> _Run:
+) -> RawRun:
     """Run the zero-order-hold loop with an embedded Runge–Kutta pair.
 
     A pair with one error estimate (DOPRI5, RK4) runs inlined on the augmented state
@@ -325,7 +302,7 @@ def _run_sampled(
     times, periods = sample_grid(o.tf, h)
     t_prep = perf()
     try:
-        law = ctrl.sampled_law(times[:-1].copy(), periods)
+        law = law_of(ctrl, times[:-1].copy(), periods)
     except Exception as exc:
         if isinstance(exc, FjrPinError):
             raise
@@ -496,7 +473,7 @@ def _run_sampled(
                 status, t_fail = "max_steps", t
                 message = failure_message(status, t, cap=steps_cap, rtol=rtol)
                 break
-            if t + 1.05 * hs >= t1:
+            if t + LANDING * hs >= t1:
                 hh = t1 - t
                 last = True
             else:
@@ -592,7 +569,7 @@ def _run_sampled(
         tk = float(times[k])
         record(tk, y_k if k % m else y_x, u if status != "controller_error" else u_prev,
                w_at(tk, wh))
-    return _Run(
+    return RawRun(
         t=T[:n_rec].copy(), x=X[:n_rec].copy(), u=U[:n_rec].copy(),
         w=W[:n_rec].copy(), status=status, message=message, t_fail=t_fail,
         n_steps=n_steps, n_rejected=n_rej, timings=timings,
@@ -603,7 +580,7 @@ def _hold_with(
     tab: Tableau, rhs: Callable[[FloatArray, FloatArray, FloatArray | None, FloatArray], None],
     u: FloatArray, wh: FloatArray | None, w_at: Callable[[float, FloatArray | None],
                                                        FloatArray | None] | None,
-    t0: float, t1: float, y: FloatArray, f0: FloatArray, hs: float, o: _Options, budget: int,
+    t0: float, t1: float, y: FloatArray, f0: FloatArray, hs: float, o: RunSettings, budget: int,
 ) -> tuple[HoldStep, str, str]:
     """Integrate one hold interval.
 
@@ -624,9 +601,9 @@ def _hold_with(
 
 
 def _run_continuous(
-    plant: _Plant, ctrl: Controller, x0: FloatArray, dt: float, n_int: int, o: _Options,
+    plant: _Plant, ctrl: Controller, x0: FloatArray, dt: float, n_int: int, o: RunSettings,
     method: str,
-) -> _Run:
+) -> RawRun:
     """Continuous control inside the ODE, scipy's adaptive solver, dense output on a grid."""
     from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, OdeSolution, Radau
 
@@ -760,7 +737,7 @@ def _run_continuous(
             W[i] = wi
     timings["record"] = perf() - c0
     del u0
-    return _Run(
+    return RawRun(
         t=keep.copy(), x=X, u=U, w=W, status=status, message=message, t_fail=t_fail,
         n_steps=n_steps, n_rejected=0, timings=timings,
     )
