@@ -61,11 +61,12 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._memory import check_memory, check_time
-from fjr_pin._validation import FloatArray, as_degree, as_states, readonly
+from fjr_pin._validation import FloatArray, as_bool, as_degree, as_real, as_states, readonly
 from fjr_pin.exceptions import (
     ArgumentError,
     DegreeError,
     GammaError,
+    ParameterError,
     SolverError,
 )
 from fjr_pin.hinf.designio import FORMAT_VERSION, read_design, register_design_class, write_design
@@ -469,12 +470,13 @@ class HinfDesign:
                                      self.V, self.u_poly, self.w_poly)
 
     # --------------------------------------------------------------- I/O
-    def save(self, path: str | os.PathLike[str]) -> Path:
+    def save(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
         """Write the design to an ``.npz`` file (atomically; exact round trip).
 
-        The one implementation is :func:`fjr_pin.hinf.designio.write_design`.
+        The one implementation is :func:`fjr_pin.hinf.designio.write_design` (an existing
+        file is replaced only if it is an fjr_pin design file, or with ``overwrite``).
         """
-        return write_design(self, path)
+        return write_design(self, path, overwrite=overwrite)
 
     @classmethod
     def load(
@@ -543,6 +545,11 @@ def solve_hji(
     if not isinstance(problem, HinfProblem):
         raise ArgumentError(f"`problem` must be an HinfProblem, got {type(problem).__name__}")
     degree = as_degree(degree)
+    progress = None if progress is None else as_bool(progress, "progress")
+    eigenvalue_warning = as_real(eigenvalue_warning, "eigenvalue_warning")
+    if eigenvalue_warning < 0:
+        raise ParameterError(f"`eigenvalue_warning` must be >= 0, got {eigenvalue_warning!r}"
+                             "; pass a small relative tolerance such as 1e-8 (0: no warning)")
     sys_ = problem.sys
     if sys_.degree < degree:
         raise DegreeError(
