@@ -152,11 +152,13 @@ def _urdf_model(robot: FlexibleJointRobot) -> pin.GeometryModel:
     return gm
 
 
-def _capsule_model(robot: FlexibleJointRobot) -> pin.GeometryModel:
+def _capsule_model(robot: FlexibleJointRobot, *, thin: bool = False) -> pin.GeometryModel:
     """Capsules between joint frames (and out to frames attached to the last joints).
 
     A cylinder (coal's z axis along the segment) with a sphere at its far end for each
     segment, and a sphere at each joint, as a ``pin.GeometryModel`` like the URDF's.
+    The radius is 8 % of the longest segment, clipped to [1, 5] cm; ``thin`` (the stick
+    figure of the ghosts) takes 2 %, clipped to [3, 10] mm.
     """
     import coal
 
@@ -169,7 +171,7 @@ def _capsule_model(robot: FlexibleJointRobot) -> pin.GeometryModel:
             segments.append((int(f.parentJoint), np.asarray(f.placement.translation)))
     lengths = [float(np.linalg.norm(p)) for _, p in segments]
     scale = max([v for v in lengths if v > 1e-6], default=0.2)
-    radius = max(0.01, min(0.05, 0.08 * scale))
+    radius = max(0.003, min(0.010, 0.02 * scale)) if thin else max(0.01, min(0.05, 0.08 * scale))
     gm = pin.GeometryModel()
 
     def add(name: str, joint: int, rotation: np.ndarray, position: np.ndarray,

@@ -13,7 +13,10 @@ URL fragment (``animation.html#t=1.25&controls=0``):
 
 * ``t=SECONDS`` pauses at that time (seconds from the start of the run);
 * ``controls=0`` hides meshcat's control panel; ``legend=0`` hides the legend;
+  ``grid=0`` hides the floor grid;
 * ``hide=motor,reference`` hides layers (the legend's check boxes do the same).
+
+The live viewer's page (:func:`live_page_html`) has the same legend and fragment.
 
 ``window.fjrSeek(t)`` seeks from a browser console; ``window.fjrAnimation`` holds the
 page's data (robot, duration, camera, layers).
@@ -29,7 +32,7 @@ from typing import Any
 
 from fjr_pin._io import script_json
 
-__all__ = ["page_html"]
+__all__ = ["LEGEND_PROPERTY", "live_page_html", "page_html"]
 
 _STYLE = """
 body {margin: 0;}
@@ -43,6 +46,100 @@ body {margin: 0;}
   margin: 0 0.4em; vertical-align: middle; border: 1px solid #555;}
 #fjr-legend .fjr-time {font-variant-numeric: tabular-nums; margin-top: 2px;}
 """
+
+#: The legend: title, a check box and swatch per layer, the time; and the URL fragment.
+#: ``fjrLegend(viewer, info)`` (re)builds it from ``info`` (robot, n_joints, t0,
+#: duration, layers); the exported page calls it once, the live page each time the
+#: scene's legend property changes.
+_LEGEND_SCRIPT = r"""
+window.fjrLegend = function (viewer, info) {
+  var legend = document.getElementById("fjr-legend");
+  legend.textContent = "";
+  if (window.fjrClock) clearInterval(window.fjrClock);
+  function add(tag, cls, text, parent) {
+    var el = document.createElement(tag);
+    if (cls) el.className = cls;
+    if (text !== null) el.textContent = text;  // text nodes only, never markup
+    (parent || legend).appendChild(el);
+    return el;
+  }
+  if (info.robot !== undefined) {
+    add("div", "fjr-title", info.robot + " (" + info.n_joints + " joint" +
+        (info.n_joints === 1 ? ")" : "s)"));
+  }
+  function setLayer(name, on) {
+    viewer.scene_tree.find(["meshcat", "fjr", name]).object.visible = on;
+    viewer.set_dirty();
+  }
+  (info.layers || []).forEach(function (layer) {
+    var row = add("label", "fjr-row", null);
+    var box = add("input", null, null, row);
+    box.type = "checkbox";
+    box.checked = true;
+    box.setAttribute("data-layer", layer.name);
+    box.addEventListener("change", function () { setLayer(layer.name, box.checked); });
+    add("span", "fjr-swatch", null, row).style.background = layer.css;
+    add("span", null, layer.label, row);
+  });
+  var clock = add("div", "fjr-time", "");
+  var t0 = info.t0 || 0, dur = info.duration || 0;
+  function showTime() {
+    var t = Math.min(dur, viewer.animator.time || 0);
+    clock.textContent = "t = " + (t0 + t).toFixed(2) + " s  (of " + (t0 + dur).toFixed(2) +
+      " s)";
+  }
+  window.fjrClock = setInterval(showTime, 50);
+  window.fjrSeek = function (t) {
+    var an = viewer.animator;
+    an.pause();
+    an.seek(t);
+    an.display_progress(t);
+    showTime();
+  };
+  window.fjrFromHash = function () {
+    var p = new URLSearchParams(window.location.hash.replace(/^#/, ""));
+    if (p.has("t")) window.fjrSeek(parseFloat(p.get("t")));
+    if (p.get("controls") === "0") viewer.gui.domElement.style.display = "none";
+    legend.style.display = p.get("legend") === "0" ? "none" : "";
+    if (p.get("grid") === "0") {
+      viewer.scene_tree.find(["Grid"]).object.visible = false;
+      viewer.set_dirty();
+    }
+    var hide = (p.get("hide") || "").split(",");
+    legend.querySelectorAll("input[data-layer]").forEach(function (box) {
+      var on = hide.indexOf(box.getAttribute("data-layer")) < 0;
+      box.checked = on;
+      setLayer(box.getAttribute("data-layer"), on);
+    });
+  };
+  window.fjrFromHash();
+  showTime();
+  if (!window.fjrHashBound) {
+    window.fjrHashBound = true;
+    window.addEventListener("hashchange", function () { window.fjrFromHash(); });
+  }
+};
+"""
+
+#: The live page's watcher: the legend comes with the scene, as the JSON string property
+#: ``LEGEND_PROPERTY`` of the ``/fjr`` node, and is rebuilt whenever it changes.
+_LIVE_SCRIPT = r"""
+(function () {
+  var shown = null;
+  setInterval(function () {
+    var top = viewer.scene_tree.children["meshcat"];
+    var node = top && top.children["fjr"];
+    var text = node && node.object[%(prop)s];
+    if (typeof text === "string" && text !== shown) {
+      shown = text;
+      window.fjrLegend(viewer, JSON.parse(text));
+    }
+  }, 250);
+})();
+"""
+
+#: The ``/fjr`` property that carries the legend to the live page (a JSON string).
+LEGEND_PROPERTY = "fjr_legend"
 
 _SCRIPT = r"""
 (function () {
@@ -94,62 +191,7 @@ _SCRIPT = r"""
     viewer.controls.update();
     viewer.set_dirty();
   }
-  var legend = document.getElementById("fjr-legend");
-  function add(tag, cls, text, parent) {
-    var el = document.createElement(tag);
-    if (cls) el.className = cls;
-    if (text !== null) el.textContent = text;  // text nodes only, never markup
-    (parent || legend).appendChild(el);
-    return el;
-  }
-  if (info.robot !== undefined) {
-    add("div", "fjr-title", info.robot + " (" + info.n_joints + " joint" +
-        (info.n_joints === 1 ? ")" : "s)"));
-  }
-  function setLayer(name, on) {
-    viewer.scene_tree.find(["meshcat", "fjr", name]).object.visible = on;
-    viewer.set_dirty();
-  }
-  (info.layers || []).forEach(function (layer) {
-    var row = add("label", "fjr-row", null);
-    var box = add("input", null, null, row);
-    box.type = "checkbox";
-    box.checked = true;
-    box.setAttribute("data-layer", layer.name);
-    box.addEventListener("change", function () { setLayer(layer.name, box.checked); });
-    add("span", "fjr-swatch", null, row).style.background = layer.css;
-    add("span", null, layer.label, row);
-  });
-  var clock = add("div", "fjr-time", "");
-  var t0 = info.t0 || 0, dur = info.duration || 0;
-  function showTime() {
-    var t = Math.min(dur, viewer.animator.time || 0);
-    clock.textContent = "t = " + (t0 + t).toFixed(2) + " s  (of " + (t0 + dur).toFixed(2) +
-      " s)";
-  }
-  setInterval(showTime, 50);
-  window.fjrSeek = function (t) {
-    var an = viewer.animator;
-    an.pause();
-    an.seek(t);
-    an.display_progress(t);
-    showTime();
-  };
-  function fromHash() {
-    var p = new URLSearchParams(window.location.hash.replace(/^#/, ""));
-    if (p.has("t")) window.fjrSeek(parseFloat(p.get("t")));
-    if (p.get("controls") === "0") viewer.gui.domElement.style.display = "none";
-    legend.style.display = p.get("legend") === "0" ? "none" : "";
-    var hide = (p.get("hide") || "").split(",");
-    legend.querySelectorAll("input[data-layer]").forEach(function (box) {
-      var on = hide.indexOf(box.getAttribute("data-layer")) < 0;
-      box.checked = on;
-      setLayer(box.getAttribute("data-layer"), on);
-    });
-  }
-  fromHash();
-  showTime();
-  window.addEventListener("hashchange", fromHash);
+  fjrLegend(viewer, info);
 })();
 """
 
@@ -226,7 +268,29 @@ def page_html(commands: Sequence[bytes], info: Mapping[str, Any] | None = None,
         "</script>\n"
         f"<script type=\"application/json\" id=\"fjr-info\">{script_json(dict(info or {}))}"
         "</script>\n"
-        f"<script>\n{js}\n</script>\n<script>\n"
+        f"<script>\n{js}\n</script>\n<script>\n{_LEGEND_SCRIPT}</script>\n<script>\n"
         "var viewer = new MeshCat.Viewer(document.getElementById(\"meshcat-pane\"));\n"
         f"{_SCRIPT}</script>\n</body>\n</html>\n"
+    )
+
+
+def live_page_html() -> str:
+    """Build the live viewer's page: meshcat's own page with the legend of :func:`page_html`.
+
+    Served by :func:`fjr_pin.viz.server.start_server` at ``/static/``.  The page loads
+    meshcat's ``main.min.js`` from the server and connects to its websocket as meshcat's
+    page does; the legend is built from the scene (the ``/fjr`` property
+    :data:`LEGEND_PROPERTY`, which :func:`~fjr_pin.viz.scene.animate` sets) and follows
+    it when another run is sent.  The URL fragment works as on the exported page.
+    """
+    watcher = _LIVE_SCRIPT % {"prop": script_json(LEGEND_PROPERTY)}
+    return (
+        "<!DOCTYPE html>\n<html>\n<head><meta charset=\"utf-8\"><title>fjr_pin viewer</title>\n"
+        f"<style>{_STYLE}</style>\n</head>\n<body>\n"
+        "<div id=\"meshcat-pane\"></div>\n<div id=\"fjr-legend\"></div>\n"
+        "<script type=\"text/javascript\" src=\"main.min.js\"></script>\n"
+        f"<script>\n{_LEGEND_SCRIPT}</script>\n<script>\n"
+        "var viewer = new MeshCat.Viewer(document.getElementById(\"meshcat-pane\"));\n"
+        "try { viewer.connect(); } catch (e) { console.info(\"not connected\", e); }\n"
+        f"{watcher}</script>\n</body>\n</html>\n"
     )

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -50,6 +51,7 @@ from fjr_pin._validation import did_you_mean
 from fjr_pin.exceptions import ArgumentError, DimensionError, ParameterError
 from fjr_pin.viz.geometry import (
     VisualPart,
+    _capsule_model,
     _clean,
     _compact_mesh_class,
     _meshcat_geometry,
@@ -60,7 +62,7 @@ from fjr_pin.viz.geometry import (
     _visual_model,
     load_robot_geometry,
 )
-from fjr_pin.viz.page import page_html
+from fjr_pin.viz.page import LEGEND_PROPERTY, page_html
 
 if TYPE_CHECKING:  # pragma: no cover
     import meshcat
@@ -68,11 +70,13 @@ if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.robot.model import FlexibleJointRobot
 
 __all__ = [
+    "GHOST_STYLES",
     "LAYERS",
     "LayerOptions",
     "VisualPart",
     "animate",
     "build_animation",
+    "floor_grid",
     "load_robot_geometry",
     "offline_visualizer",
     "save_html",
@@ -92,7 +96,12 @@ _ROOT = "fjr"
 _MAX_FPS = 60.0
 _BACKGROUND = (1.0, 1.0, 1.0)
 #: every keyword of :func:`animate` (for "did you mean")
-_KEYWORDS = ("vis", "loop", "play", "grid", "colors", "show_motor", "show_reference", "fps")
+_KEYWORDS = ("vis", "loop", "play", "grid", "colors", "ghosts", "show_motor",
+             "show_reference", "show_estimate", "fps")
+#: How the ghosts are drawn (:func:`animate`'s ``ghosts``).
+GHOST_STYLES = ("thin", "solid")
+#: Colour of the floor grid's lines.
+_GRID_COLOR = 0xB4B4B4
 
 
 # =============================================================================== checks
@@ -269,12 +278,15 @@ class LayerOptions(TypedDict, total=False):
     """Which layers to animate and how often, for :func:`build_animation` and :func:`animate`.
 
     ``show_motor`` (default True): the motor ghost at θ(t); ``show_reference`` (default
-    True): the reference ghost at q_d(t), skipped if ``q_d`` is absent or NaN; ``fps``
-    (default None): the keyframe rate, ≤ 60 frames/s, None for min(60, the data rate).
+    True): the reference ghost at q_d(t), skipped if ``q_d`` is absent or NaN;
+    ``show_estimate`` (default True): the estimate ghost at q̂(t) of an output-feedback
+    run; ``fps`` (default None): the keyframe rate, ≤ 60 frames/s, None for min(60, the
+    data rate).
     """
 
     show_motor: bool
     show_reference: bool
+    show_estimate: bool
     fps: float | None
 
 
@@ -294,6 +306,7 @@ def _layer_trajectories(
         )
     show_motor = layers.get("show_motor", True)
     show_reference = layers.get("show_reference", True)
+    show_estimate = layers.get("show_estimate", True)
     fps = layers.get("fps")
     t, x = _result_arrays(robot, result)
     n = robot.n_joints
@@ -307,7 +320,7 @@ def _layer_trajectories(
         if q_d is not None:
             out["reference"] = _interp(t, q_d, ti)
     x_hat = getattr(result, "x_hat", None)
-    if x_hat is not None:  # output feedback: q̂ where the observer gave one
+    if x_hat is not None and show_estimate:  # output feedback: q̂ where the observer gave one
         q_hat = np.asarray(x_hat, dtype=float)[:, :n]
         ok = np.all(np.isfinite(q_hat), axis=1)
         if ok.any():
@@ -358,11 +371,15 @@ def build_animation(
     return anim
 
 
-def _material(color: Sequence[float]) -> Any:
+def _material(color: Sequence[float], *, on_top: bool = False) -> Any:
+    """A meshcat material of RGBA ``color``; ``on_top`` draws it over the opaque links."""
     import meshcat.geometry as g
 
     r, gg, b, a = (float(c) for c in color)
     rgb = (int(round(255 * r)) << 16) | (int(round(255 * gg)) << 8) | int(round(255 * b))
+    if on_top:  # a thin ghost: seen through the links it follows, never hidden by them
+        return g.MeshLambertMaterial(color=rgb, opacity=min(a, 1.0), transparent=True,
+                                     depthWrite=False, depthTest=False)
     if a >= 1.0:
         return g.MeshLambertMaterial(color=rgb, opacity=a, transparent=False)
     # translucent ghosts write no depth: overlapping surfaces of one ghost (and of the
@@ -424,6 +441,54 @@ def scene_bounds(robot: FlexibleJointRobot, parts: Sequence[VisualPart],
     return allp.min(axis=0), allp.max(axis=0)
 
 
+def _nice_step(span: float) -> float:
+    """The spacing of about ten grid cells over ``span`` [m]: 1, 2 or 5 × 10^k."""
+    raw = max(span, 1e-3) / 10.0
+    k = math.floor(math.log10(raw))
+    return float(next(m * 10.0**k for m in (1.0, 2.0, 5.0, 10.0) if m * 10.0**k >= raw))
+
+
+def floor_grid(lower: np.ndarray, upper: np.ndarray, *, pieces: int = 8) -> np.ndarray:
+    """Return the line segments of a floor grid under the scene box [lower, upper].
+
+    The grid lies in the plane z = min(lower_z, 0): at the base's height, or below the
+    lowest point of the motion when the arm reaches under its base.  It is a square
+    centred under the box, 1.3 times its larger horizontal side, with a spacing of
+    1, 2 or 5 × 10^k m (about ten cells).  Each line is cut into ``pieces`` segments so
+    that no segment is long enough to pass behind the camera (a line crossing the
+    camera's plane is dropped whole by some WebGL renderers, Chromium's software one
+    among them).
+
+    Returns
+    -------
+    numpy.ndarray
+        (3, 2 S) float32 world points [m]; columns 2 s and 2 s + 1 are the ends of
+        segment s (``meshcat.geometry.LineSegments`` layout).
+    """
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    z = min(float(lower[2]), 0.0)
+    cx, cy = 0.5 * (lower[:2] + upper[:2])
+    side = 1.3 * max(float(upper[0] - lower[0]), float(upper[1] - lower[1]), 0.2)
+    step = _nice_step(side)
+    m = int(math.ceil(0.5 * side / step))
+    ticks = np.arange(-m, m + 1) * step
+    cuts = np.linspace(-m * step, m * step, pieces + 1)
+    segs = []
+    for c in ticks:
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+            segs.append([[cx + a, cy + c, z], [cx + b, cy + c, z]])  # along x
+            segs.append([[cx + c, cy + a, z], [cx + c, cy + b, z]])  # along y
+    return np.asarray(segs, dtype=np.float32).reshape(-1, 3).T.copy()
+
+
+def _grid_object(lower: np.ndarray, upper: np.ndarray) -> Any:
+    import meshcat.geometry as g
+
+    return g.LineSegments(g.PointsGeometry(floor_grid(lower, upper)),
+                          g.LineBasicMaterial(color=_GRID_COLOR))
+
+
 def _camera_view(lower: np.ndarray, upper: np.ndarray) -> dict[str, list[float]]:
     """Return the camera position and orbit target for a scene.
 
@@ -448,6 +513,7 @@ def animate(
     play: bool = True,
     grid: bool = True,
     colors: Mapping[str, Sequence[float]] | None = None,
+    ghosts: str = "thin",
     **layers: Unpack[LayerOptions],
 ) -> meshcat.Visualizer:
     """Draw ``robot`` and animate it along ``result`` in real time.
@@ -464,12 +530,22 @@ def animate(
     loop, play : bool
         Repeat the animation forever; start playing on load.
     grid : bool
-        Show meshcat's ground grid.
+        Show the floor grid: lines in the plane z = min(0, the lowest point of the
+        motion), under the robot (:func:`floor_grid`); it replaces meshcat's own grid
+        (the "Grid" entry of meshcat's control panel switches it).
     colors : mapping, optional
-        RGBA overrides per layer (``"link"``, ``"motor"``, ``"reference"``).
+        RGBA overrides per layer (``"link"``, ``"motor"``, ``"reference"``,
+        ``"estimate"``).
+    ghosts : {"thin", "solid"}
+        How the ghosts are drawn.  ``"thin"`` (default): a stick figure of thin
+        translucent links (a cylinder from each joint to the next, a small sphere at each
+        joint), drawn over the robot so that it is never hidden inside the links and never
+        blends with their surfaces; its opacity is twice the colour's alpha (at most 1).
+        ``"solid"``: full translucent copies of the robot's visual shapes.
     **layers
-        ``show_motor``, ``show_reference`` (bool, default True): draw the motor ghost at
-        θ(t) and the reference ghost at q_d(t) (skipped if ``q_d`` is absent or NaN);
+        ``show_motor``, ``show_reference``, ``show_estimate`` (bool, default True):
+        draw the motor ghost at θ(t), the reference ghost at q_d(t) (skipped if ``q_d``
+        is absent or NaN) and the estimate ghost at q̂(t) (output-feedback runs);
         ``fps``: keyframe rate (≤ 60 frames/s), default min(60, data rate)
         (:class:`LayerOptions`).
 
@@ -482,8 +558,14 @@ def animate(
     ------
     DimensionError
         ``result`` does not fit the robot (e.g. it has a different n).
+    ParameterError
+        An unknown layer in ``colors`` or an unknown ``ghosts`` style.
     """
     from pinocchio.visualize import MeshcatVisualizer
+
+    if ghosts not in GHOST_STYLES:
+        raise ParameterError(f"`ghosts` must be one of {', '.join(map(repr, GHOST_STYLES))}, "
+                             f"got {ghosts!r}.")
 
     _layer_trajectories(robot, result, layers, "animate")  # check the keywords first
     if vis is None:
@@ -510,6 +592,14 @@ def animate(
     shapes = [(obj, _shape_name(i, obj), geom, _own_color(obj))
               for i, obj in enumerate(gm.geometryObjects)
               if (geom := geometry(i, obj)) is not None]
+    thin = ghosts == "thin"
+    ghost_shapes: list[tuple[Any, str, Any, tuple[float, ...] | None]]
+    if thin:  # the ghosts' stick figure: primitives only, a few hundred bytes each
+        sticks = _capsule_model(robot, thin=True)
+        ghost_shapes = [(obj, _shape_name(i, obj), _meshcat_geometry(loader, obj), None)
+                        for i, obj in enumerate(sticks.geometryObjects)]
+    else:
+        ghost_shapes = shapes
     data = model.createData()
     root = vis[_ROOT]
     root.delete()
@@ -526,12 +616,17 @@ def animate(
         for j in range(1, model.njoints):
             node = root[layer][_joint_node(model, j)]
             node.set_transform(np.asarray(data.oMi[j].homogeneous))
-        for obj, name, geom, own in shapes:
+        ghost = layer != "link"
+        if ghost and thin:
+            base_color = (*base_color[:3], min(1.0, 2.0 * float(base_color[3])))
+        for obj, name, geom, own in ghost_shapes if ghost else shapes:
             j = int(obj.parentJoint)
             node = root[layer]["base"] if j == 0 else root[layer][_joint_node(model, j)]
             color = own if layer == "link" and own is not None and not colors else base_color
             shape = node[name]
-            if offline and layer != "link" and hasattr(geom, "faces"):
+            if ghost and thin:
+                shape.set_object(geom, _material(color, on_top=True))
+            elif offline and ghost and hasattr(geom, "faces"):
                 link = root["link"]["base"] if j == 0 else root["link"][_joint_node(model, j)]
                 shared.append([shape.path.lower(), link[name].path.lower()])
                 shape.set_object(_placeholder(), _material(color))
@@ -542,10 +637,11 @@ def animate(
                                 @ getattr(geom, "dequantize", np.eye(4)))
     vis["/Background"].set_property("top_color", list(_BACKGROUND))
     vis["/Background"].set_property("bottom_color", list(_BACKGROUND))
-    vis["/Grid"].set_property("visible", bool(grid))
     vis["/Axes"].set_property("visible", False)
     lower, upper = scene_bounds(robot, parts, [q for Q in layer_q.values()
                                                for q in _extreme_poses(Q)])
+    vis["/Grid"].set_object(_grid_object(lower, upper))
+    vis["/Grid"].set_property("visible", bool(grid))
     # centre the scene on the origin, where meshcat's orbit target sits (the live viewer
     # cannot move it), and put the camera where it sees the whole box
     shift = np.eye(4)
@@ -555,18 +651,19 @@ def animate(
     view = _camera_view(lower, upper)
     vis["/Cameras/default/rotated/<object>"].set_property("position", view["position"])
     vis.set_animation(anim, play=play, repetitions=math.inf if loop else 1)
+    t = np.asarray(result.t, dtype=float)
+    drawn = [
+        {"name": layer, "label": LAYER_LABELS[layer],
+         "css": _css(tuple((colors or {}).get(layer, _COLORS[layer])))}
+        for layer in layer_q
+    ]
+    legend = {"robot": robot.name, "n_joints": robot.n_joints,
+              "duration": float(t[-1] - t[0]), "t0": float(t[0]), "layers": drawn}
+    # the live page (fjr_pin.viz.server) reads its legend from this property of /fjr
+    root.set_property(LEGEND_PROPERTY, json.dumps(legend))
     if isinstance(vis.window, _OfflineWindow):
-        t = np.asarray(result.t, dtype=float)
-        drawn = [
-            {"name": layer, "label": LAYER_LABELS[layer],
-             "css": _css(tuple((colors or {}).get(layer, _COLORS[layer])))}
-            for layer in layer_q
-        ]
-        vis.window.info = {"robot": robot.name, "n_joints": robot.n_joints,
-                           "duration": float(t[-1] - t[0]), "t0": float(t[0]),
-                           "fps": float(anim.default_framerate), "camera": view,
-                           "bounds": [lower.tolist(), upper.tolist()], "layers": drawn,
-                           "shared": shared}
+        vis.window.info = {**legend, "fps": float(anim.default_framerate), "camera": view,
+                           "bounds": [lower.tolist(), upper.tolist()], "shared": shared}
     return vis
 
 

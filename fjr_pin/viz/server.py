@@ -8,7 +8,9 @@ the page and receive the scene.  :func:`start_server` runs meshcat's
 
 * the web server (page and websocket) on ``host``, 127.0.0.1 unless the caller widens it
   (then a :class:`ExposedServerWarning` is issued);
-* the ZMQ socket, through which the scene is sent, always on 127.0.0.1.
+* the ZMQ socket, through which the scene is sent, always on 127.0.0.1;
+* the page at ``/static/`` is meshcat's with the legend of the exported page
+  (:func:`fjr_pin.viz.page.live_page_html`).
 
 :func:`start_server` returns once the page answers HTTP 200.  A server is stopped by
 :func:`stop_servers` or when this process exits, unless it was started with
@@ -37,14 +39,25 @@ LOOPBACK = "127.0.0.1"
 
 _SERVER_CODE = r"""
 import os, sys
+import tornado.web
 from meshcat.servers.zmqserver import ZMQWebSocketBridge
+from tornado.routing import PathMatches, Rule
 
-web_host, web_port = sys.argv[1], int(sys.argv[2])
+web_host, web_port, page = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+
+
+class Page(tornado.web.RequestHandler):
+    def get(self, *args):
+        self.set_header("Content-Type", "text/html; charset=utf-8")
+        self.set_header("Cache-Control", "no-store")
+        self.write(page)
 
 
 class Bridge(ZMQWebSocketBridge):
     def make_app(self):
         app = super().make_app()
+        # the page with the legend, before meshcat's static files
+        app.wildcard_router.rules.insert(0, Rule(PathMatches(r"/static/(index\.html)?$"), Page))
         listen = app.listen
         app.listen = lambda port, **kw: listen(port, address=web_host, **kw)
         return app
@@ -138,9 +151,11 @@ def start_server(host: str = LOOPBACK, port: int | None = None, *, detach: bool 
     """
     if port is not None and not 0 < int(port) < 65536:
         raise ParameterError(f"`port` must be in 1..65535, got {port}")
+    from fjr_pin.viz.page import live_page_html
+
     address = _check_host(host)
     proc = subprocess.Popen(
-        [sys.executable, "-c", _SERVER_CODE, address, str(port or 0)],
+        [sys.executable, "-c", _SERVER_CODE, address, str(port or 0), live_page_html()],
         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         start_new_session=True,
     )
