@@ -160,5 +160,6 @@ def test_legend_is_visible_and_hides_layers(arm_page: Path) -> None:
                       fragment="t=2&controls=0&legend=0")
     only = screenshot(arm_page, arm_page.with_name("only_links.png"),
                       fragment="t=2&controls=0&legend=0&hide=motor,reference")
-    # the two ghosts are more than a third of the drawing (≈ 1 470 → 610 pixels here)
-    assert np.count_nonzero(drawn(only)) < 0.7 * np.count_nonzero(drawn(bare))
+    # the two thin ghosts add about a quarter to the drawing (≈ 830 → 610 pixels here)
+    assert np.count_nonzero(drawn(only)) < 0.85 * np.count_nonzero(drawn(bare))
+    assert moved(only, bare) > 100

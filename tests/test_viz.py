@@ -155,6 +155,139 @@ def test_motor_and_reference_ghosts_can_be_switched_off(spong: FlexibleJointRobo
     assert layers == {"link", "motor"}
 
 
+def test_estimate_ghost_can_be_switched_off(spong: FlexibleJointRobot) -> None:
+    res = fake_result(1)
+    with_hat = type("WithEstimate", (), {**res.__dict__, "x_hat": res.x + 0.05})()
+    layers = {p.lower().split("/")[3] for p in viz.build_animation(spong, with_hat).clips}
+    assert layers == {"link", "motor", "reference", "estimate"}
+    off = viz.build_animation(spong, with_hat, show_estimate=False)
+    assert {p.lower().split("/")[3] for p in off.clips} == {"link", "motor", "reference"}
+
+
+# ----------------------------------------------------------------------------- pictures
+
+
+def float32_array(packed: dict[str, Any]) -> np.ndarray:
+    """A numpy array of a meshcat-packed ``Float32Array`` attribute."""
+    data = packed["array"]
+    return np.frombuffer(getattr(data, "data", data), dtype="<f4")
+
+
+def grid_points(html: str) -> np.ndarray:
+    """(P, 3) end points of the floor grid's segments in an exported page [m]."""
+    objs = [c for c in page_commands(html) if c["type"] == "set_object"
+            and c["path"].lower() == "/grid"]
+    assert len(objs) == 1, "the page sets no floor grid"
+    geometry = objs[0]["object"]["geometries"][0]
+    return float32_array(geometry["data"]["attributes"]["position"]).reshape(-1, 3)
+
+
+def lowest_point(robot: FlexibleJointRobot, res: Any, layers: tuple[str, ...]) -> float:
+    """The lowest world z [m] of every visual shape's bounding points over every sample
+    of the run, for the given layers' joint positions (forward kinematics)."""
+    from fjr_pin.viz.geometry import _part_points
+
+    n = robot.n_joints
+    cols = {"link": res.x[:, :n], "motor": res.x[:, 2 * n : 3 * n], "reference": res.q_d}
+    model, data = robot.model, robot.model.createData()
+    parts = viz.load_robot_geometry(robot)
+    low = 0.0
+    for layer in layers:
+        for q in cols[layer][::10]:
+            pin.forwardKinematics(model, data, q)
+            for p in parts:
+                M = np.asarray(data.oMi[p.joint].homogeneous) @ p.placement
+                low = min(low, float(np.min(_part_points(p) @ M[2, :3] + M[2, 3])))
+    return low
+
+
+@pytest.mark.parametrize("robot_name", ["spong", "yang_fu"])
+def test_floor_grid_is_under_every_point_of_the_motion(robot_name: str, request: Any,
+                                                       tmp_path: Path) -> None:
+    """The grid is flat, no higher than the base (z = 0) and below every shape at every
+    sample of the run, and within 2 cm of the lowest of them; it spans the motion."""
+    robot: FlexibleJointRobot = request.getfixturevalue(robot_name)
+    res = fake_result(robot.n_joints)
+    html = viz.save_html(robot, res, tmp_path / "a.html").read_text(encoding="utf-8")
+    pts = grid_points(html)
+    z = pts[:, 2]
+    assert np.ptp(z) == 0.0
+    low = lowest_point(robot, res, ("link", "motor", "reference"))
+    assert z[0] <= min(low, 0.0) + 1e-6
+    assert z[0] > low - 0.02
+    assert np.ptp(pts[:, 0]) > 0.2 and np.ptp(pts[:, 1]) > 0.2
+
+
+def test_floor_grid_at_the_base_for_a_motion_above_it() -> None:
+    """A box above z = 0 gets its grid at z = 0, a square 1.3 times the box's larger side
+    in cells of 1, 2 or 5 × 10^k m, cut into short segments."""
+    from fjr_pin.viz.scene import floor_grid
+
+    pts = floor_grid(np.array([-0.2, -0.1, 0.3]), np.array([0.6, 0.3, 1.0]), pieces=4).T
+    assert np.all(pts[:, 2] == 0.0)
+    assert np.ptp(pts[:, 0]) == pytest.approx(np.ptp(pts[:, 1]))
+    assert np.ptp(pts[:, 0]) >= 1.3 * 0.8 - 1e-6
+    assert np.mean(pts[:, :2], axis=0) == pytest.approx([0.2, 0.1], abs=1e-6)
+    seg = np.linalg.norm(pts[1::2] - pts[0::2], axis=1)
+    assert np.allclose(seg, np.ptp(pts[:, 0]) / 4, atol=1e-6)
+    # lines along y (constant x): side 1.04 m / 10 = 0.104 m rounds up to 0.2 m cells
+    a, b = pts[0::2], pts[1::2]
+    along_y = np.isclose(a[:, 0], b[:, 0])
+    xs = np.unique(np.round(a[along_y, 0], 6))
+    assert np.allclose(np.diff(xs), 0.2)
+    assert xs.size == 7  # ±3 cells about the centre cover the 1.04 m square
+
+
+def ghost_objects(html: str, layer: str) -> list[dict[str, Any]]:
+    return [c["object"] for c in page_commands(html) if c["type"] == "set_object"
+            and c["path"].lower().startswith(f"/meshcat/fjr/{layer}/")]
+
+
+def test_thin_ghosts_are_a_stick_figure_drawn_over_the_links(tmp_path: Path) -> None:
+    """UR5: the link layer has the URDF's meshes; each ghost layer only cylinders and
+    spheres (a few millimetres thick), drawn without depth test at twice the colour's
+    alpha; ``ghosts="solid"`` gives the ghosts the links' shapes again."""
+    robot = FlexibleJointRobot.from_example_robot_data("ur5", stiffness=100.0,
+                                                       motor_inertia=0.5)
+    res = fake_result(robot.n_joints, t_final=0.3)
+    thin = viz.save_html(robot, res, tmp_path / "thin.html").read_text(encoding="utf-8")
+    link_types = {o["geometries"][0]["type"] for o in ghost_objects(thin, "link")}
+    assert "BufferGeometry" in link_types  # meshes
+    for layer in ("motor", "reference"):
+        objs = ghost_objects(thin, layer)
+        assert objs
+        for o in objs:
+            geometry, material = o["geometries"][0], o["materials"][0]
+            assert geometry["type"] in ("CylinderGeometry", "SphereGeometry")
+            size = geometry.get("radiusTop", geometry.get("radius"))
+            assert 0.002 < size < 0.02
+            assert material["depthTest"] is False and material["transparent"] is True
+            assert material["opacity"] == pytest.approx(2 * viz.LAYERS[layer][3])
+    solid = viz.save_html(robot, res, tmp_path / "solid.html", ghosts="solid").read_text(
+        encoding="utf-8")
+    assert len(ghost_objects(solid, "motor")) == len(ghost_objects(solid, "link"))
+
+
+def test_the_legend_travels_with_the_scene(spong: FlexibleJointRobot, tmp_path: Path) -> None:
+    """The /fjr node carries the legend (robot, layers, labels) as a JSON property, which
+    the live viewer's page reads; that page has the exported page's legend script."""
+    from fjr_pin.viz.page import LEGEND_PROPERTY, live_page_html
+
+    html = viz.save_html(spong, fake_result(1), tmp_path / "a.html",
+                         show_reference=False).read_text(encoding="utf-8")
+    props = [c for c in page_commands(html) if c["type"] == "set_property"
+             and c["path"].lower() == "/meshcat/fjr" and c["property"] == LEGEND_PROPERTY]
+    assert len(props) == 1
+    legend = json.loads(props[0]["value"])
+    assert legend["robot"] == "spong_1dof" and legend["n_joints"] == 1
+    assert [layer["name"] for layer in legend["layers"]] == ["link", "motor"]
+    assert legend["duration"] == pytest.approx(3.0)
+    live = live_page_html()
+    assert "window.fjrLegend = function" in live and "window.fjrLegend = function" in html
+    assert f'"{LEGEND_PROPERTY}"' in live and 'id="fjr-legend"' in live
+    assert 'src="main.min.js"' in live and "viewer.connect()" in live
+
+
 # ----------------------------------------------------------------------------- page
 
 
@@ -249,6 +382,7 @@ def test_two_joint_result_on_one_joint_robot_raises(spong: FlexibleJointRobot,
     ({"fps": 120.0}, ParameterError, "fps"),
     ({"colors": {"ghost": (1, 0, 0, 1)}}, ParameterError, "ghost"),
     ({"speed": 2.0}, TypeError, "speed"),
+    ({"ghosts": "outline"}, ParameterError, "`ghosts` must be one of 'thin', 'solid'"),
 ])
 def test_bad_options_raise(spong: FlexibleJointRobot, kwargs: dict[str, Any],
                            exception: type[Exception], match: str) -> None:
