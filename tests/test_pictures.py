@@ -18,7 +18,9 @@ Skipped without a Chromium/Chrome binary (CI installs Debian's ``chromium``).
 
 from __future__ import annotations
 
+import os
 import shutil
+import signal
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -56,8 +58,18 @@ def screenshot(url: str, out: Path, *, budget_ms: int = 1500) -> np.ndarray:
         f"--screenshot={out}", f"--window-size={WIDTH},{HEIGHT}",
         f"--virtual-time-budget={budget_ms}", url,
     ]
-    proc = subprocess.run(cmd, capture_output=True, timeout=90, check=False)
-    assert out.is_file(), f"no screenshot (exit {proc.returncode}): {proc.stderr[-2000:]!r}"
+    err = b""
+    for _ in range(2):  # a second try if Chromium hangs (it rarely does, on a busy machine)
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                start_new_session=True)
+        try:
+            err = proc.communicate(timeout=90)[1]
+            break
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)  # Chromium and its helper processes
+            err = proc.communicate()[1]
+    shutil.rmtree(out.parent / ("profile_" + out.stem), ignore_errors=True)
+    assert out.is_file(), f"no screenshot (exit {proc.returncode}): {err[-2000:]!r}"
     img = np.asarray(imread(out), dtype=float)[..., :3]
     assert img.shape == (HEIGHT, WIDTH, 3)
     return img
@@ -122,8 +134,9 @@ def ghost_share(links: np.ndarray, ghosts: np.ndarray) -> tuple[float, float]:
             np.count_nonzero(blue & link_blue(ghosts)) / np.count_nonzero(blue))
 
 
-MAX_GHOST_SHARE = 0.6  # solid ghosts: about 1 (two more copies of the meshes)
-MIN_BLUE_KEPT = 0.75
+# measured on the Panda at t = 0.5 s: thin ghosts 0.25 and 75 %, solid ghosts 0.79 and 11 %
+MAX_GHOST_SHARE = 0.5
+MIN_BLUE_KEPT = 0.6
 
 
 @pytest.mark.parametrize("t", TIMES)
@@ -149,13 +162,14 @@ def test_ghosts_are_thin_and_the_grid_is_under_the_robot(arm: dict[str, Any],
 
 
 def test_solid_ghosts_fail_the_thin_ghost_bound(arm: dict[str, Any]) -> None:
-    """The ghost measure tells the drawings apart: full translucent copies of the meshes
-    change more pixels than the bound allows."""
+    """The ghost measures tell the drawings apart: full translucent copies of the meshes
+    change more pixels than the bound allows and tint most of the links."""
     page = viz.save_html(arm["robot"], arm["run"], arm["folder"] / "solid.html",
                          ghosts="solid")
     img = shots(arm, page, TIMES[1], "links", "ghosts")
-    share, _ = ghost_share(img["links"], img["ghosts"])
+    share, kept = ghost_share(img["links"], img["ghosts"])
     assert share > MAX_GHOST_SHARE, f"solid ghost pixels / link pixels = {share:.2f}"
+    assert kept < MIN_BLUE_KEPT, f"{kept:.0%} of the links' blue stays blue"
 
 
 def legend_present(img: np.ndarray) -> None:
