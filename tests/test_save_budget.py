@@ -47,7 +47,7 @@ def test_save_of_a_5_s_run_is_small(run: tuple, tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_each_mesh_is_sent_once(run: tuple, tmp_path: Path) -> None:
     robot, result, _ = run
-    page = viz.save_html(robot, result, tmp_path / "a.html")
+    page = viz.save_html(robot, result, tmp_path / "a.html", ghosts="solid")
     text = page.read_text(encoding="utf-8")
     info = json.loads(re.search(r'id="fjr-info">(.*?)</script>', text, re.S).group(1))
     layers = [layer["name"] for layer in info["layers"]]
@@ -73,7 +73,7 @@ def test_the_ghosts_are_drawn_with_the_shared_meshes(run: tuple, tmp_path: Path)
     from test_browser import drawn, screenshot
 
     robot, result, _ = run
-    page = viz.save_html(robot, result, tmp_path / "a.html", grid=False)
+    page = viz.save_html(robot, result, tmp_path / "a.html", grid=False, ghosts="solid")
     ghost = screenshot(page, tmp_path / "ghost.png", fragment="t=0.05&controls=0&legend=0"
                        "&hide=link,motor", budget_ms=3000)
     # the reference ghost alone covers an arm's worth of pixels, not a few placeholders
