@@ -102,6 +102,7 @@ case(["view", "--no-block"], "RESULT_DIR|EXPERIMENT.toml", ["{foreign}"], 2, "ma
 case(["view", "--no-block"], "RESULT_DIR|EXPERIMENT.toml", ["no_such_dir"], 2,
      "does not exist")
 case(["view", "{foreign}", "--no-block"], "--host", ["", "no such host!", "example.org"])
+case(["view", "{foreign}", "--no-block"], "--ghosts", ["outline", ""])
 
 
 def _argv(prefix: list[str], option: str, value: str, tmp: Path) -> list[str]:

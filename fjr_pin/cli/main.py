@@ -527,7 +527,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     for w in caught:
         print(f"fjr-pin: warning: {w.message}", file=sys.stderr)
     try:
-        viz.serve(robot, result, zmq_url=server.zmq_url)
+        viz.serve(robot, result, zmq_url=server.zmq_url, ghosts=args.ghosts)
     except BaseException:
         close_viewers()
         raise
@@ -700,6 +700,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    "is printed)")
     p.add_argument("--t-final", type=number("--t-final", lo=0.0),
                    help="override t_final of an experiment TOML [s]")
+    p.add_argument("--ghosts", choices=("thin", "solid"), default="thin",
+                   help="draw the motor/reference/estimate ghosts as thin stick figures "
+                   "over the robot (default) or as solid translucent copies of its shapes")
     p.add_argument("--no-block", action="store_true",
                    help="start the server in the background and return once its URL "
                    "answers; prints the URL and the server's pid (stop it with kill PID)")

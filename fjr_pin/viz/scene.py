@@ -6,11 +6,16 @@ Meshcat
 :class:`~fjr_pin.sim.SimulationResult`:
 
 * the links at q(t), opaque;
-* the motors at θ(t), a translucent orange "motor ghost" (the spring twist q − θ is the
-  gap between the two);
-* the reference q_d(t), a translucent green ghost;
+* the motors at θ(t), an orange "motor ghost" (the spring twist q − θ is the gap between
+  the two);
+* the reference q_d(t), a green ghost;
 * for an output-feedback run (``simulate(..., sensors=)``), the observer's estimate q̂(t),
-  a translucent purple ghost.
+  a purple ghost.
+
+A ghost is by default a stick figure of thin translucent links drawn over the robot
+(``ghosts="thin"``), or a full translucent copy of its shapes (``ghosts="solid"``); each
+can be left out (``show_motor``, ``show_reference``, ``show_estimate``).  The floor grid
+(:func:`floor_grid`) lies under the whole motion.
 
 The visual geometry is the URDF's (cylinders, spheres, boxes, meshes through
 ``package://`` URIs), reduced with the same locked joints as the robot; when it cannot be
@@ -24,10 +29,12 @@ By default :func:`animate` records into an *offline* visualizer (no server, no n
 that plays the animation on load.  The page also reads its URL fragment:
 
 * ``#t=1.25`` pauses the animation at t = 1.25 s (seconds from the start of the run);
-* ``controls=0`` hides meshcat's control panel (``#t=1.25&controls=0``).
+* ``controls=0`` hides meshcat's control panel (``#t=1.25&controls=0``), ``legend=0`` the
+  legend, ``grid=0`` the floor grid, ``hide=motor,reference`` those layers.
 
 ``window.fjrSeek(t)`` does the same from a browser console.  :func:`serve` starts a live
-meshcat server on loopback instead and returns its URL.
+meshcat server on loopback instead and returns its URL; its page has the same legend
+(:func:`fjr_pin.viz.page.live_page_html`).
 
 The matplotlib figures are in :mod:`fjr_pin.viz.plots`.
 """
