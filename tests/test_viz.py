@@ -243,6 +243,7 @@ def ghost_objects(html: str, layer: str) -> list[dict[str, Any]]:
             and c["path"].lower().startswith(f"/meshcat/fjr/{layer}/")]
 
 
+@pytest.mark.slow
 def test_thin_ghosts_are_a_stick_figure_drawn_over_the_links(tmp_path: Path) -> None:
     """UR5: the link layer has the URDF's meshes; each ghost layer only cylinders and
     spheres (a few millimetres thick), drawn without depth test at twice the colour's
