@@ -357,3 +357,17 @@ def readonly(a: ArrayLike, dtype: Any = float) -> NDArray[Any]:
     arr = np.array(a, dtype=dtype, copy=True)
     arr.setflags(write=False)
     return arr
+
+
+def result_array(result: object, name: str) -> FloatArray:
+    """``result.<name>`` as a float array, or a :class:`ParameterError` naming ``result``.
+
+    For the functions that draw or save a simulation result: anything without a numeric
+    ``t``, ``x``, ``u``, … (a path, a dict, None) is refused in the library's words.
+    """
+    try:
+        return np.asarray(getattr(result, name), dtype=float)
+    except (AttributeError, TypeError, ValueError):
+        raise ParameterError(
+            f"`result` must be a simulation result (the SimulationResult of fjr_pin.simulate, "
+            f"with a numeric `{name}`), got {type(result).__name__}") from None

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from fjr_pin._validation import result_array
 from fjr_pin.exceptions import DimensionError, ParameterError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -82,8 +83,8 @@ def _save(fig: Any, path: str | os.PathLike[str], svg: bool, overwrite: bool = F
 
 
 def _arr(result: Any, name: str, width: int | None = None) -> np.ndarray:
-    a = np.asarray(getattr(result, name), dtype=float)
-    t = np.asarray(result.t, dtype=float)
+    a = result_array(result, name)
+    t = result_array(result, "t")
     if a.ndim != 2 or a.shape[0] != t.size or (width is not None and a.shape[1] != width):
         want = f"({t.size}, {width if width is not None else 'n'})"
         raise DimensionError(f"`result.{name}` must have shape {want}, found {a.shape}.")
@@ -102,7 +103,7 @@ def _drawable(a: np.ndarray) -> np.ndarray:
 
 
 def _n(result: Any) -> int:
-    u = np.asarray(result.u)
+    u = result_array(result, "u")
     if u.ndim != 2:
         raise DimensionError(f"`result.u` must have shape (K+1, n), found {u.shape}.")
     return int(u.shape[1])

@@ -54,7 +54,7 @@ import numpy as np
 import pinocchio as pin
 
 from fjr_pin._io import as_file_path, check_replace, write_user_file
-from fjr_pin._validation import did_you_mean
+from fjr_pin._validation import did_you_mean, result_array
 from fjr_pin.exceptions import ArgumentError, DimensionError, ParameterError
 from fjr_pin.viz.geometry import (
     VisualPart,
@@ -116,9 +116,13 @@ _GRID_COLOR = 0xB4B4B4
 
 def _result_arrays(robot: FlexibleJointRobot, result: Any) -> tuple[np.ndarray, np.ndarray]:
     """(t (K+1,), x (K+1, 4n)) of ``result``, checked against ``robot``."""
+    if not hasattr(robot, "model") or not hasattr(robot, "n_joints"):
+        raise ParameterError(
+            f"`robot` must be a FlexibleJointRobot (fjr_pin.load_robot), got "
+            f"{type(robot).__name__}")
     n = robot.n_joints
-    t = np.asarray(result.t, dtype=float)
-    x = np.asarray(result.x, dtype=float)
+    t = result_array(result, "t")
+    x = result_array(result, "x")
     if t.ndim != 1 or t.size < 1:
         raise DimensionError(f"`result.t` must be a non-empty (K+1,) array, found {t.shape}.")
     if x.ndim != 2 or x.shape != (t.size, 4 * n):
