@@ -1,6 +1,6 @@
 """Tests of the Taylor-series HJI solver (fjr_pin.hji).
 
-Convention (DESIGN.md): V_x f + ½ V_x(γ⁻² G_w G_wᵀ − G_u R⁻¹ G_uᵀ)V_xᵀ + ½hᵀh = 0,
+Convention (docs, model and conventions): V_x f + ½ V_x(γ⁻² G_w G_wᵀ − G_u R⁻¹ G_uᵀ)V_xᵀ + ½hᵀh = 0,
 u* = −R⁻¹G_uᵀV_xᵀ, w* = γ⁻²G_wᵀV_xᵀ; a design of degree d has u of degree d and V of
 degree d + 1.
 
