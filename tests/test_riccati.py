@@ -5,7 +5,8 @@ standard way of writing the H∞ game Riccati equation as an ordinary CARE), sci
 ``solve_continuous_are`` for γ = ∞, the Riccati residual, the scalar closed form of γ*
 and an independent bisection on python-control's solvability.
 
-Convention (docs, model and conventions): AᵀP + PA + P(γ⁻²B_wB_wᵀ − B_uR⁻¹B_uᵀ)P + Q = 0, V_2 = ½xᵀPx.
+Convention (docs, model and conventions):
+AᵀP + PA + P(γ⁻²B_wB_wᵀ − B_uR⁻¹B_uᵀ)P + Q = 0, V_2 = ½xᵀPx.
 """
 
 from __future__ import annotations
