@@ -135,7 +135,7 @@ def run(plant: fp.FlexibleJointRobot, ctrl: Any, task: str, t_final: float,
         return math.inf, math.inf
     if not res.success:
         return math.inf, math.inf
-    e = np.asarray(res.x)[:, :n] - ctrl.reference(np.asarray(res.t))
+    e = np.asarray(res.e)
     tail = np.asarray(res.t) >= 0.8 * t_final
     return float(res.metrics["e_l2"]), float(np.max(np.abs(e[tail])))
 

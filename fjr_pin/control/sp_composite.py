@@ -92,8 +92,9 @@ class SPComposite(CompositePID):
         """
         n = self.n_joints
         tt = np.asarray(ts, dtype=float).reshape(-1)
-        xs, us = self._inverse.feedforward(self.reference, tt)
-        xs, us = xs.reshape(-1, 4 * n), us.reshape(-1, n)
+        pairs = [self.desired(float(t)) for t in tt]  # x*, u* from the controller's memo
+        xs = np.array([x for x, _ in pairs]).reshape(-1, 4 * n)
+        us = np.array([u for _, u in pairs]).reshape(-1, n)
         acc_d = np.asarray(self.reference.derivatives(tt)[2], dtype=float).reshape(-1, n)
         robot = self.robot
         twist = xs[:, 2 * n:3 * n] - xs[:, :n]
