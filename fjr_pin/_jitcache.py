@@ -15,19 +15,39 @@ kernel so that neither can fail the run:
 A cache file that cannot be read is reported, removed (it is the index of this kernel's
 own cache) and the kernel compiled again; a cache that cannot be written is skipped.
 Each of these gives one :class:`CacheWarning` per process, never an error.
+
+A first compile is said aloud: :func:`watch_compiles` (installed by the package's one
+kernel loader, :func:`fjr_pin.hinf.fastpoly.jit`) prints :data:`COMPILE_NOTICE` once per
+process, on a terminal, when numba starts compiling a kernel of the package — not when it
+loads one from the cache — and :func:`compile_notice` does the same for one block of code
+(any kernel, with its own label), e.g. around the first call of a dispatcher.
 """
 
 from __future__ import annotations
 
 import os
 import stat
+import sys
 import tempfile
+import threading
+import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
-__all__ = ["CacheWarning", "fallback_cache_dir", "njit_cached"]
+__all__ = ["COMPILE_NOTICE", "COMPILE_SECONDS", "CacheWarning", "compile_notice",
+           "fallback_cache_dir", "njit_cached", "watch_compiles"]
+
+#: CPU seconds to compile every kernel a multi-joint run needs (a 6-joint arm: the
+#: compiled interval, its ABA and the polynomial feedback), measured on a 2-core machine:
+#: the first ``fjr-pin run experiments/ur5_p2p.toml --t-final 1`` took 22.6 s of CPU
+#: with an empty numba cache and 8.3 s with a warm one.
+COMPILE_SECONDS = 15
+#: The line :func:`watch_compiles` and :func:`compile_notice` print (``{what}``: a label)
+COMPILE_NOTICE = ("fjr_pin: compiling {what} (once, about {seconds} s; later runs load them "
+                  "from the cache)")
 
 
 class CacheWarning(UserWarning):
@@ -129,3 +149,147 @@ def njit_cached(numba: Any, fn: Callable[..., Any], **options: Any) -> Any:
     if cache is not None and hasattr(cache, "load_overload"):
         disp._cache = _GuardedCache(cache, name)
     return disp
+
+
+# ------------------------------------------------------------------ compile notices
+def _is_terminal(stream: Any) -> bool:
+    isatty = getattr(stream, "isatty", None)
+    try:
+        return bool(isatty()) if callable(isatty) else False
+    except (OSError, ValueError):  # a closed stream
+        return False
+
+
+class _Notice:
+    """A numba event listener that prints one line at the first compile it sees.
+
+    ``modules``: only kernels whose Python function lives in a module with this prefix
+    count (``""``: any kernel).  Thread-safe; ``printed`` says whether it printed.
+    """
+
+    def __init__(self, what: str, seconds: float, stream: TextIO | None, enabled: bool | None,
+                 modules: str) -> None:
+        self.what = what
+        self.seconds = seconds
+        self.stream = stream
+        self.enabled = enabled
+        self.modules = modules
+        self.printed = False
+        self.compiles = 0
+        self.compile_seconds = 0.0
+        self._started: dict[int, float] = {}
+        self._lock = threading.Lock()
+
+    def _ours(self, event: Any) -> bool:
+        disp = (getattr(event, "data", None) or {}).get("dispatcher")
+        module = getattr(getattr(disp, "py_func", None), "__module__", "") or ""
+        return module.startswith(self.modules)
+
+    def on_start(self, event: Any) -> None:
+        if not self._ours(event):
+            return
+        global _said
+        with self._lock:
+            self.compiles += 1
+            self._started[id(event.data.get("dispatcher"))] = time.perf_counter()
+            if self.printed or _said or (self is _watcher and _active):
+                return  # once per process; an open compile_notice block speaks instead
+            self.printed = _said = True
+        out = sys.stderr if self.stream is None else self.stream
+        if self.enabled is False or (self.enabled is None and not _is_terminal(out)):
+            return
+        seconds = f"{self.seconds:g}"
+        out.write(COMPILE_NOTICE.format(what=self.what, seconds=seconds) + "\n")
+        out.flush()
+
+    def on_end(self, event: Any) -> None:
+        if not self._ours(event):
+            return
+        with self._lock:
+            t0 = self._started.pop(id(event.data.get("dispatcher")), None)
+            if t0 is not None:
+                self.compile_seconds += time.perf_counter() - t0
+
+    # numba's Listener interface (kept duck-typed so this module never imports numba)
+    def notify(self, event: Any) -> None:
+        if event.is_start:
+            self.on_start(event)
+        elif event.is_end:
+            self.on_end(event)
+
+
+def _listener(numba_event: Any, notice: _Notice) -> Any:
+    """``notice`` wrapped as a :class:`numba.core.event.Listener` (numba checks the type)."""
+
+    class _Adapter(numba_event.Listener):  # type: ignore[misc]
+        def on_start(self, event: Any) -> None:
+            notice.on_start(event)
+
+        def on_end(self, event: Any) -> None:
+            notice.on_end(event)
+
+    return _Adapter()
+
+
+_watcher: _Notice | None = None
+#: whether a notice was printed in this process; open compile_notice blocks
+_said = False
+_active = 0
+
+
+def watch_compiles(stream: TextIO | None = None, enabled: bool | None = None) -> bool:
+    """Announce the first compile of any of the package's kernels, once per process.
+
+    Installs a listener on numba's ``"numba:compile"`` event, which numba raises only when
+    it compiles (a kernel loaded from the on-disk cache raises none).  The first compile of
+    a kernel defined in ``fjr_pin`` prints :data:`COMPILE_NOTICE` (what: ``kernels``) on
+    ``stream`` (default stderr) — only if it is a terminal, unless ``enabled`` says
+    otherwise — before the compile starts.  Idempotent; returns whether it installed the
+    listener now (False if it was installed before or numba is missing).
+    """
+    global _watcher
+    if _watcher is not None:
+        return False
+    try:
+        from numba.core import event as numba_event
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return False
+    _watcher = _Notice("kernels", COMPILE_SECONDS, stream, enabled, "fjr_pin")
+    listener = _listener(numba_event, _watcher)
+    numba_event.register("numba:compile", listener)  # type: ignore[no-untyped-call]
+    return True
+
+
+@contextmanager
+def compile_notice(what: str = "kernels", *, seconds: float = COMPILE_SECONDS,
+                   stream: TextIO | None = None, enabled: bool | None = None
+                   ) -> Iterator[_Notice]:
+    """Within the block, the first numba compile prints :data:`COMPILE_NOTICE` once.
+
+    For code that calls a compiled kernel for the first time (``what`` names it, e.g.
+    ``"the simulation kernels"``; ``seconds`` the expected compile time)::
+
+        with compile_notice("the simulation kernels"):
+            kernel(*args)
+
+    Any kernel compiled inside the block counts (a kernel loaded from the cache does not).
+    The line goes to ``stream`` (default stderr), only on a terminal unless ``enabled``,
+    and at most once per process (with :func:`watch_compiles`'s notice).
+    The yielded object tells what happened: ``.compiles`` (kernels compiled in the block),
+    ``.compile_seconds`` (wall time numba spent compiling) and ``.printed``.
+    """
+    notice = _Notice(what, seconds, stream, enabled, "")
+    try:
+        from numba.core import event as numba_event
+    except ImportError:  # pragma: no cover - numba is a dependency
+        yield notice
+        return
+    global _active
+    listener = _listener(numba_event, notice)
+    numba_event.register("numba:compile", listener)  # type: ignore[no-untyped-call]
+    _active += 1
+    try:
+        yield notice
+    finally:
+        _active -= 1
+        numba_event.unregister("numba:compile", listener)  # type: ignore[no-untyped-call]

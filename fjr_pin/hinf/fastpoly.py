@@ -22,8 +22,6 @@ multiply-adds.
 
 from __future__ import annotations
 
-import os
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -101,45 +99,13 @@ def jit(fn: Callable[..., Any], *, fastmath: bool = True,
         except ImportError:  # pragma: no cover - numba is a dependency
             _COMPILED[key] = None
         else:
-            from fjr_pin._jitcache import njit_cached  # a cache that cannot fail a run
+            # a cache that cannot fail a run; a first compile said aloud on a terminal
+            from fjr_pin._jitcache import njit_cached, watch_compiles
 
+            watch_compiles()
             _COMPILED[key] = njit_cached(numba, fn, nogil=True, error_model=error_model,
                                          fastmath=set(FASTMATH) if fastmath else False)
-            announce_compile(_COMPILED[key])
     return _COMPILED[key]
-
-
-#: CPU seconds to compile every kernel a multi-joint run needs (a 6-joint arm: the
-#: compiled interval, its ABA and the polynomial feedback), measured on a 2-core machine:
-#: the first ``fjr-pin run experiments/ur5_p2p.toml --t-final 1`` took 22.6 s of CPU
-#: with an empty numba cache and 8.3 s with a warm one.
-COMPILE_SECONDS = 15
-_announced = False
-
-
-def announce_compile(dispatcher: Any, stream: Any = None) -> bool:
-    """Say once per process, on a terminal, that kernels are about to be compiled.
-
-    numba compiles a kernel at its first call and keeps the machine code in its on-disk
-    cache; a dispatcher whose cache has no index file yet will compile.  The first such
-    kernel of a process prints ``fjr_pin: compiling kernels (once, about N s)`` on
-    ``stream`` (default stderr) if it is a terminal.  Returns whether it printed.
-    """
-    global _announced
-    out = sys.stderr if stream is None else stream
-    if _announced:
-        return False
-    cache = getattr(dispatcher, "_cache", None)
-    index = getattr(getattr(cache, "_cache_file", cache), "_index_path", None)
-    if index is None or os.path.exists(index):
-        return False
-    _announced = True
-    if not (hasattr(out, "isatty") and out.isatty()):
-        return False
-    out.write(f"fjr_pin: compiling kernels (once, about {COMPILE_SECONDS} s; later runs "
-              "load them from the cache)\n")
-    out.flush()
-    return True
 
 
 def compiled_kernel() -> Callable[..., FloatArray] | None:
