@@ -24,8 +24,9 @@ from fjr_pin._validation import FloatArray
 from fjr_pin.hinf.polynomials import Polynomial, basis, hom_product, hom_product_sparse
 from fjr_pin.hinf.systems import PolynomialSystem
 
-__all__ = ["coefficient_residuals", "degree_residual", "grad_parts", "hamiltonian_part",
-           "inverse_sqrt", "matrix_times_gradient", "saddle_point"]
+__all__ = ["coefficient_residuals", "degree_operator", "degree_residual", "field_product",
+           "grad_parts", "gradient_part", "hamiltonian_part", "inverse_sqrt",
+           "matrix_times_gradient", "saddle_point"]
 
 
 def inverse_sqrt(R: FloatArray) -> FloatArray:
@@ -34,13 +35,24 @@ def inverse_sqrt(R: FloatArray) -> FloatArray:
     return cast(FloatArray, (v / np.sqrt(w)) @ v.T)
 
 
+def gradient_part(n: int, k: int, c: NDArray[Any]) -> NDArray[Any]:
+    r"""Coefficients ``(N_{k-1}, n)`` of :math:`\nabla V_k` for a homogeneous part ``c`` ``(N_k,)``.
+
+    :math:`\partial_i V_k` has the coefficient :math:`(\gamma_i + 1)\, c_{\gamma + e_i}` at
+    :math:`x^\gamma`: one gather through the table ``varmul(k − 1)`` and one in-place scaling
+    (two passes over the ``N_{k−1}·n`` entries, no intermediate copies).
+    """
+    bas = basis(n)
+    if k <= 0:
+        return np.zeros((1, n), dtype=np.asarray(c).dtype)
+    out = np.take(np.asarray(c), bas.varmul(k - 1))
+    np.multiply(out, bas.exponents(k - 1) + np.int16(1), out=out)
+    return out
+
+
 def grad_parts(V: dict[int, NDArray[Any]], n: int) -> dict[int, NDArray[Any]]:
     """∇V_j for each stored homogeneous part: ``(N_{j-1}, n)`` coefficient arrays."""
-    out = {}
-    for j, c in V.items():
-        p = Polynomial(n, (), tuple([np.zeros(basis(n).size(i)) for i in range(j)] + [c]))
-        out[j] = p.jacobian().coeffs[j - 1]
-    return out
+    return {j: gradient_part(n, j, c) for j, c in V.items()}
 
 
 def matrix_times_gradient(
@@ -62,15 +74,16 @@ def matrix_times_gradient(
 
 def saddle_point(
     sys_: PolynomialSystem, V: dict[int, NDArray[Any]], R: FloatArray, ig2: float,
-    degree: int,
+    degree: int, grads: dict[int, NDArray[Any]] | None = None,
 ) -> tuple[list[NDArray[Any]], list[NDArray[Any]]]:
     r"""The saddle point's coefficients, degrees 0..``degree``.
 
     :math:`u^* = -R^{-1}G_u^T V_x^T` and :math:`w^* = \gamma^{-2} G_w^T V_x^T`, from the
-    parts of ``V`` through ``degree + 1``.
+    parts of ``V`` through ``degree + 1``; ``grads`` (optional) their gradients
+    (:func:`grad_parts`) if the caller has them.
     """
     n = sys_.n_states
-    grads = grad_parts(V, n)
+    grads = grad_parts(V, n) if grads is None else grads
     Rinv = np.linalg.inv(R)
     u_coeffs = [np.zeros((1, sys_.n_inputs))]
     w_coeffs = [np.zeros((1, sys_.n_disturbances))]
@@ -82,8 +95,19 @@ def saddle_point(
 
 def degree_operator(n: int, k: int, v_k: NDArray[Any], A_cl: FloatArray) -> NDArray[Any]:
     r"""Coefficients ``(N_k,)`` of :math:`\nabla V_k(x)\,A_{cl}x` (the degree-k HJI operator)."""
-    gv = grad_parts({k: v_k}, n)[k]
-    out: NDArray[Any] = hom_product(n, k - 1, gv.reshape(-1, 1, n), 1, A_cl.T[:, :, None])[:, 0, 0]
+    return field_product(n, k, gradient_part(n, k, v_k), A_cl)
+
+
+def field_product(n: int, k: int, grad_k: NDArray[Any], A_cl: FloatArray) -> NDArray[Any]:
+    r""":func:`degree_operator` from the gradient ``(N_{k-1}, n)`` of :math:`V_k`.
+
+    ``grad_k`` as :func:`gradient_part` returns it.
+
+    One GEMM :math:`(N_{k-1}\times n)\,(n\times n)` and one segmented sum over the table
+    ``varmul(k − 1)``.
+    """
+    out: NDArray[Any] = hom_product(n, k - 1, grad_k.reshape(-1, 1, n), 1,
+                                    A_cl.T[:, :, None])[:, 0, 0]
     return out
 
 
@@ -156,10 +180,16 @@ def hamiltonian_part(
     h: Polynomial,
     Rinv_half: FloatArray,
     ig2: float,
+    grads: dict[int, NDArray[Any]] | None = None,
 ) -> NDArray[Any]:
-    r"""Degree-``k`` part of :math:`\mathcal H(\sum_{j<k} V_j)`, coefficient array ``(N_k,)``."""
+    r"""Degree-``k`` part of :math:`\mathcal H(\sum_{j<k} V_j)`, coefficient array ``(N_k,)``.
+
+    ``grads`` (optional): the gradients of the parts of ``V`` (:func:`grad_parts`), if the
+    caller keeps them; only the degrees ``j < k`` are used.
+    """
     n = sys_.n_states
-    grads = grad_parts({j: c for j, c in V.items() if j < k}, n)
+    grads = {j: (grad_parts({j: c}, n)[j] if grads is None or j not in grads else grads[j])
+             for j, c in V.items() if j < k}
     # every term is a contraction Σ_s L_s(x) R_s(x) of homogeneous parts of degrees
     # (a, b), a + b = k; the terms of one (a, b) are stacked along s and done as one
     # product (one GEMM and one segmented sum instead of one per term: at n = 96 each

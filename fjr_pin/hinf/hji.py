@@ -73,6 +73,9 @@ from fjr_pin.hinf.designio import FORMAT_VERSION, read_design, register_design_c
 from fjr_pin.hinf.fastpoly import FastEvaluator, evaluate_rows
 from fjr_pin.hinf.hamiltonian import (
     coefficient_residuals,
+    degree_operator,
+    field_product,
+    gradient_part,
     hamiltonian_part,
     inverse_sqrt,
     saddle_point,
@@ -579,6 +582,7 @@ def solve_hji(
     i, j = ms2[:, 0], ms2[:, 1]
     v2 = np.where(i == j, 0.5 * P[i, j], P[i, j])
     V: dict[int, NDArray[Any]] = {2: v2}
+    grads = {2: gradient_part(n, 2, v2)}  # ∇V_k, each computed once (residual, u*, w*, ∇V)
     eig_min: dict[int, float] = {}
     accuracy: dict[int, tuple[float, str]] = {}
     ig2 = 0.0 if math.isinf(problem.gamma) else problem.gamma**-2
@@ -593,7 +597,7 @@ def solve_hji(
         lam = schur.eigenvalues
         for k in range(3, degree + 2):
             tk = time.perf_counter()
-            rhs = -hamiltonian_part(k, V, sys_, problem.h, Rinv_half, ig2)
+            rhs = -hamiltonian_part(k, V, sys_, problem.h, Rinv_half, ig2, grads)
             D_min = float(np.min(np.abs(eigenvalue_sums(bas, k, lam))))
             eig_min[k] = D_min
             if D_min < eigenvalue_warning * k * float(np.max(np.abs(lam))):
@@ -603,7 +607,7 @@ def solve_hji(
                     RuntimeWarning,
                     stacklevel=2,
                 )
-            vx, rel, how = _solve_degree(n, k, schur, rhs, ric.A_cl)
+            vx, rel, how, grads[k] = _solve_degree(n, k, schur, rhs, ric.A_cl)
             accuracy[k] = (rel, how)
             if not rel <= SOLVE_TOLERANCE:
                 raise SolverError(
@@ -632,7 +636,7 @@ def solve_hji(
     Vpoly = Polynomial(
         n, (), tuple(V.get(k, np.zeros(bas.size(k))) for k in range(dV + 1))
     )
-    u_coeffs, w_coeffs = saddle_point(sys_, V, problem.R, ig2, degree)
+    u_coeffs, w_coeffs = saddle_point(sys_, V, problem.R, ig2, degree, grads)
     m = sys_.n_inputs
     p = sys_.n_disturbances
     Rinv = np.linalg.inv(problem.R)
@@ -658,6 +662,7 @@ def solve_hji(
         metadata={**sys_.metadata,
                   "hji_residuals": {k: r for k, (r, _) in accuracy.items()},
                   "hji_solves": {k: h for k, (_, h) in accuracy.items()}},
+        _grad=Polynomial(n, (n,), (np.zeros((1, n)), *(grads[k] for k in range(2, dV + 1)))),
     )
 
 
@@ -669,7 +674,7 @@ DENSE_UNKNOWNS = 3000
 
 
 def _solve_degree(n: int, k: int, schur: SchurCoordinates, rhs: FloatArray,
-                  A_cl: FloatArray) -> tuple[FloatArray, float, str]:
+                  A_cl: FloatArray) -> tuple[FloatArray, float, str, FloatArray]:
     r"""Solve :math:`\nabla V_k A_{cl}x = \text{rhs}` and judge it by its own residual.
 
     The Schur-coordinates solve (:func:`solve_triangular_operator`) is followed by
@@ -682,34 +687,36 @@ def _solve_degree(n: int, k: int, schur: SchurCoordinates, rhs: FloatArray,
     (the operator assembled column by column, LU, then refined).  Returns the real
     coefficients, the relative residual
     ``max|r| / max(max|rhs|, max|∇V_k A_cl x|)`` and the method (``"schur"``,
-    ``"refined"`` or ``"dense"``).  A degree is accepted by this residual only.
+    ``"refined"`` or ``"dense"``), and the gradient of the coefficients
+    (:func:`~fjr_pin.hinf.hamiltonian.gradient_part`, computed for the residual).  A degree
+    is accepted by this residual only.
     """
-    from fjr_pin.hinf.hamiltonian import degree_operator
 
     def schur_solve(b: FloatArray) -> FloatArray:
         v_z = solve_triangular_operator(n, k, schur.T, schur.to_schur(k, b))
         return schur.from_schur(k, v_z)[0]
 
-    def residual(v: FloatArray) -> tuple[FloatArray, float]:
-        lin = degree_operator(n, k, v, A_cl)
+    def residual(v: FloatArray) -> tuple[FloatArray, float, FloatArray]:
+        grad = gradient_part(n, k, v)
+        lin = field_product(n, k, grad, A_cl)
         r = lin - rhs
         size = max(float(np.max(np.abs(rhs), initial=0.0)),
                    float(np.max(np.abs(lin), initial=0.0)), 1e-300)
         bad = not np.all(np.isfinite(r))
-        return r, math.inf if bad else float(np.max(np.abs(r), initial=0.0)) / size
+        return r, math.inf if bad else float(np.max(np.abs(r), initial=0.0)) / size, grad
 
     v = schur_solve(rhs)
-    r, rel = residual(v)
+    r, rel, grad = residual(v)
     how = "schur"
-    best = (rel, v, how)
+    best = (rel, v, how, grad)
     for _ in range(REFINE_STEPS):  # not monotone: keep the best iterate
         if rel <= SOLVE_TOLERANCE or not math.isfinite(rel):
             break
         v = v - schur_solve(r)
-        r, rel = residual(v)
+        r, rel, grad = residual(v)
         if rel < best[0]:
-            best = (rel, v, "refined")
-    rel, v, how = best
+            best = (rel, v, "refined", grad)
+    rel, v, how, grad = best
     N = rhs.size
     if not rel <= SOLVE_TOLERANCE and N <= DENSE_UNKNOWNS:
         L = np.empty((N, N))
@@ -720,12 +727,12 @@ def _solve_degree(n: int, k: int, schur: SchurCoordinates, rhs: FloatArray,
             e[j] = 0.0
         lu = sla.lu_factor(L)
         vd = sla.lu_solve(lu, rhs)
-        rd, reld = residual(vd)
+        rd, reld, gd = residual(vd)
         for _ in range(REFINE_STEPS):
             if reld <= SOLVE_TOLERANCE:
                 break
             vd = vd - sla.lu_solve(lu, rd)
-            rd, reld = residual(vd)
+            rd, reld, gd = residual(vd)
         if reld < rel:
-            v, rel, how = vd, reld, "dense"
-    return np.asarray(v, dtype=float), rel, how
+            v, rel, how, grad = vd, reld, "dense", gd
+    return np.asarray(v, dtype=float), rel, how, grad
