@@ -254,10 +254,16 @@ def substitute_homogeneous(n: int, k: int, c: NDArray[Any], u: NDArray[Any]) -> 
                     g = gather(s[rows, :, 0][:, None], vm_t, np.empty((rows.size, 1, n, nm)))
                 else:
                     g = np.take(s[rows], vm_t, axis=1)  # (rows, n, N_m, f)
-                res = np.matmul(ut[:top], g.reshape(rows.size, n, nm * flat))
+                g = g.reshape(rows.size, n, nm * flat)
                 if d == 0:
-                    new = res.reshape(top, nm, flat)
+                    new = np.matmul(ut[:top], g).reshape(top, nm, flat)
+                elif nm * flat >= DIRECT_COLUMNS:
+                    # long rows: each GEMM writes its rows {c} ∪ a, c ≤ min a, in place (they
+                    # are contiguous in colex order), no product buffer and no scatter pass
+                    for i, o in enumerate(off[rows].tolist()):
+                        np.matmul(ut[:top], g[i], out=new[o : o + top].reshape(top, nm * flat))
                 else:
+                    res = np.matmul(ut[:top], g)
                     tgt = (off[rows][:, None] + np.arange(top)).ravel()
                     new[tgt] = res.reshape(-1, nm, flat)
         s = new
@@ -273,6 +279,9 @@ def substitute_homogeneous(n: int, k: int, c: NDArray[Any], u: NDArray[Any]) -> 
 
 #: Largest gather (entries) of one step of :func:`substitute_homogeneous` (32 MiB of float64).
 SUBSTITUTE_CHUNK = 1 << 22
+#: Rows of a step of :func:`substitute_homogeneous` at least this long are written by their
+#: GEMM in place (one call per row); shorter ones are batched and scattered
+DIRECT_COLUMNS = 2048
 
 
 def _factorials(bas: MonomialBasis, k: int) -> NDArray[np.float64]:
