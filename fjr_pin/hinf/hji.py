@@ -633,7 +633,8 @@ def solve_hji(
                 )
     # assemble V, u*, w*
     dV = degree + 1
-    Vpoly = Polynomial(
+    # the arrays were built for the design: adopted, not copied (read-only from here)
+    Vpoly = Polynomial.adopt(
         n, (), tuple(V.get(k, np.zeros(bas.size(k))) for k in range(dV + 1))
     )
     u_coeffs, w_coeffs = saddle_point(sys_, V, problem.R, ig2, degree, grads)
@@ -645,8 +646,8 @@ def solve_hji(
         degree=degree,
         P=P,
         V=Vpoly,
-        u_poly=Polynomial(n, (m,), tuple(u_coeffs)),
-        w_poly=Polynomial(n, (p,), tuple(w_coeffs)),
+        u_poly=Polynomial.adopt(n, (m,), tuple(u_coeffs)),
+        w_poly=Polynomial.adopt(n, (p,), tuple(w_coeffs)),
         closed_loop_eigenvalues=np.linalg.eigvals(
             problem.A - problem.B_u @ Rinv @ problem.B_u.T @ P
         ).astype(np.complex128),
@@ -662,7 +663,8 @@ def solve_hji(
         metadata={**sys_.metadata,
                   "hji_residuals": {k: r for k, (r, _) in accuracy.items()},
                   "hji_solves": {k: h for k, (_, h) in accuracy.items()}},
-        _grad=Polynomial(n, (n,), (np.zeros((1, n)), *(grads[k] for k in range(2, dV + 1)))),
+        _grad=Polynomial.adopt(n, (n,), (np.zeros((1, n)),
+                                         *(grads[k] for k in range(2, dV + 1)))),
     )
 
 

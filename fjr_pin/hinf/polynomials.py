@@ -50,6 +50,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._validation import as_count
 from fjr_pin.exceptions import ArgumentError, DimensionError, SolverError
+from fjr_pin.hinf.blocked import BLOCKED_MIN_TARGETS, blocked_product_sum
 from fjr_pin.hinf.monomials import IndexArray, MonomialBasis, basis, n_monomials
 from fjr_pin.hinf.trikernels import large_kernel
 
@@ -86,6 +87,10 @@ def hom_product(
     # product table is stored (and contiguous) for the larger degree first, so a transposed
     # table is never copied (the copy of a 15 M-entry table at n = 96 was one pass per call)
     hi, lo = (b, a) if a < b else (a, b)
+    if (r == 1 and t == 1 and lo >= 2 and bas.size(a + b) >= BLOCKED_MIN_TARGETS
+            and not np.iscomplexobj(ca) and not np.iscomplexobj(cb)):
+        # a result beyond the cache: the pairs summed block by block of their largest variable
+        return blocked_product_sum(bas, a, ca[:, 0, :], b, cb[:, :, 0]).reshape(-1, 1, 1)
     if r == 1 and t == 1:
         # one output: the product in the table's order straight from the GEMM (no
         # transposed copy of the N_a·N_b products)
@@ -336,6 +341,24 @@ class Polynomial:
     coeffs: tuple[NDArray[Any], ...] = field(repr=False)
 
     def __post_init__(self) -> None:
+        self._check_and_freeze(copy=True)
+
+    @classmethod
+    def adopt(cls, n_vars: int, shape: tuple[int, ...],
+              coeffs: Sequence[NDArray[Any]]) -> Polynomial:
+        """A polynomial over arrays the caller hands over, not copied.
+
+        Checked as the constructor checks them and made read-only, but not copied: for
+        arrays built for it (e.g. by the solver); the caller must not write to them.
+        """
+        self = object.__new__(cls)
+        object.__setattr__(self, "n_vars", n_vars)
+        object.__setattr__(self, "shape", shape)
+        object.__setattr__(self, "coeffs", tuple(coeffs))
+        self._check_and_freeze(copy=False)
+        return self
+
+    def _check_and_freeze(self, copy: bool) -> None:
         object.__setattr__(self, "n_vars", as_count(self.n_vars, "n_vars"))
         try:
             shape = tuple(operator.index(v) for v in self.shape)
@@ -350,7 +373,7 @@ class Polynomial:
         bas = basis(self.n_vars)
         cs = []
         for k, c in enumerate(self.coeffs):
-            arr = np.array(c, copy=True)
+            arr = np.array(c, copy=True) if copy else np.asarray(c)
             if arr.dtype.kind not in "fcbiu":
                 raise ArgumentError(f"`coeffs[{k}]` must be an array of numbers, got "
                                     f"{type(c).__name__}")
