@@ -237,8 +237,9 @@ def scaling_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         for n_min, span in ((0, "all n"), (64, "n ≥ 64")):
             p = fit_exponent(rows, key, n_min)
             ns = [r["n"] for r in rows if "error" not in r and r.get("n", 0) >= n_min]
-            row: dict[str, Any] = {"case": f"fit, {label}, {span}", "exponent": p,
-                                   "sizes": " ".join(str(v) for v in ns)}
+            row: dict[str, Any] = {"case": f"fit, {label}, {span}",
+                                   "sizes": " ".join(str(v) for v in ns), "exponent": p,
+                                   "target": "", "met": ""}
             if n_min == 64 and key == "again_cpu_s":
                 row["target"] = f"≤ {SCALING_EXPONENT:g}"
                 row["met"] = "yes" if p <= SCALING_EXPONENT else "NO"

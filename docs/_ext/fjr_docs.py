@@ -137,24 +137,35 @@ def toml_reference() -> str:
 # ------------------------------------------------------------------ performance tables
 TITLES = {
     "hji_scaling": "HJI solver on planar chains (``benchmarks/hji_scaling.py``)",
+    "hji_scaling_fit": "HJI solver: exponent of time against unknowns "
+                       "(``benchmarks/hji_scaling.py --scaling``)",
+    "ppr_compare": "HJB solver against PPR in Octave (``benchmarks/ppr_compare.py``)",
     "batch_speed": "Simulation speed (``benchmarks/batch_speed.py``)",
     "main_job": "The paper's 1-DOF study (``benchmarks/main_job.py``)",
     "cli_memory": "Memory of ``fjr-pin simulate`` (``benchmarks/cli_memory.py``)",
 }
 LABELS = {
     "case": "case", "n": "states n", "degree": "degree", "unknowns": "unknowns",
-    "solve_cpu_s": "solve, CPU [s]", "solve_s": "solve, wall [s]", "taylor_s": "Taylor [s]",
+    "solve_cpu_s": "first solve, CPU [s]", "solve_s": "first solve, wall [s]",
+    "taylor_s": "Taylor [s]",
     "peak_rss_gib": "peak RSS [GiB]", "ratio_cpu": "solve CPU / pin.aba CPU",
     "aba_cpu_us": "pin.aba CPU [µs]", "aba_us": "pin.aba [µs]", "gamma": "γ",
     "target": "target", "met": "met", "feedback_us": "feedback(x) [µs]",
     "ratio": "wall / pin.aba", "t_final": "t_final [s]", "peak_MB": "peak RSS [MB]",
     "cpu_s": "CPU [s]", "wall_s": "wall [s]", "robot": "robot",
     "growth_MB_per_s": "growth [MB per simulated s]",
+    "again_cpu_s": "again, CPU [s]", "first_ratio": "first / again", "sizes": "n",
+    "exponent": "exponent p", "fjr_cpu_s": "fjr_pin CPU [s]", "ppr_cpu_s": "PPR CPU [s]",
+    "speedup": "PPR / fjr_pin", "fjr_aba": "fjr_pin / pin.aba", "ppr_aba": "PPR / pin.aba",
+    "V_agreement": "V, relative difference",
 }
 #: Columns of the benchmarks whose cases share one table (others: one table per case).
 COLUMNS = {
-    "hji_scaling": ["n", "degree", "gamma", "unknowns", "solve_cpu_s", "taylor_s",
-                    "peak_rss_gib", "ratio_cpu", "feedback_us", "ratio", "target", "met"],
+    "hji_scaling": ["n", "degree", "gamma", "unknowns", "solve_cpu_s", "again_cpu_s",
+                    "first_ratio", "taylor_s", "peak_rss_gib", "ratio_cpu", "feedback_us",
+                    "ratio", "target", "met"],
+    "ppr_compare": ["n", "fjr_cpu_s", "ppr_cpu_s", "speedup", "fjr_aba", "ppr_aba",
+                    "V_agreement", "target", "met"],
     "main_job": ["wall [s]", "cpu [s]", "aba cpu [µs]", "cpu / aba cpu", "target", "met (cpu)"],
     "cli_memory": ["degree", "wall_s", "cpu_s", "peak_MB", "growth_MB_per_s"],
 }
