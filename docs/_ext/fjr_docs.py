@@ -164,6 +164,7 @@ COLUMNS = {
     "hji_scaling": ["n", "degree", "gamma", "unknowns", "solve_cpu_s", "again_cpu_s",
                     "first_ratio", "taylor_s", "peak_rss_gib", "ratio_cpu", "feedback_us",
                     "ratio", "target", "met"],
+    "hji_scaling_fit": ["sizes", "exponent", "target", "met"],
     "ppr_compare": ["n", "fjr_cpu_s", "ppr_cpu_s", "speedup", "fjr_aba", "ppr_aba",
                     "V_agreement", "target", "met"],
     "main_job": ["wall [s]", "cpu [s]", "aba cpu [µs]", "cpu / aba cpu", "target", "met (cpu)"],
