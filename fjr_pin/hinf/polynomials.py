@@ -50,7 +50,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from fjr_pin._validation import as_count
 from fjr_pin.exceptions import ArgumentError, DimensionError, SolverError
-from fjr_pin.hinf.blocked import BLOCKED_MIN_TARGETS, blocked_product_sum
 from fjr_pin.hinf.monomials import IndexArray, MonomialBasis, basis, n_monomials
 from fjr_pin.hinf.trikernels import large_kernel
 
@@ -87,10 +86,6 @@ def hom_product(
     # product table is stored (and contiguous) for the larger degree first, so a transposed
     # table is never copied (the copy of a 15 M-entry table at n = 96 was one pass per call)
     hi, lo = (b, a) if a < b else (a, b)
-    if (r == 1 and t == 1 and lo >= 2 and bas.size(a + b) >= BLOCKED_MIN_TARGETS
-            and not np.iscomplexobj(ca) and not np.iscomplexobj(cb)):
-        # a result beyond the cache: the pairs summed block by block of their largest variable
-        return blocked_product_sum(bas, a, ca[:, 0, :], b, cb[:, :, 0]).reshape(-1, 1, 1)
     if r == 1 and t == 1:
         # one output: the product in the table's order straight from the GEMM (no
         # transposed copy of the N_a·N_b products)
