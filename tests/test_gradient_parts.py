@@ -44,3 +44,26 @@ def test_adopted_arrays_are_not_copied_but_frozen_and_checked() -> None:
     np.testing.assert_array_equal(p(x), q(x))
     with pytest.raises(DimensionError, match="degree 1 must have shape"):
         Polynomial.adopt(3, (), [np.zeros(1), np.zeros(4)])
+
+
+def test_continued_products_equal_the_products_summed_afresh() -> None:
+    """The solver's cache of Gᵀ∇V sums: asked degree after degree, with one more part of V
+    each time, the continued sums are the fresh sums to the last bit."""
+    from fjr_pin.hinf.hamiltonian import ProductCache, matrix_times_gradient
+
+    n = 4
+    rng = np.random.default_rng(3)
+    bas = basis(n)
+    G = Polynomial(n, (n, 2), [rng.standard_normal((bas.size(k), n, 2)) for k in range(3)])
+    grads = {j: gradient_part(n, j, rng.standard_normal(bas.size(j))) for j in (2, 3, 4)}
+    cache: ProductCache = {}
+    for jmax in (2, 3, 4):
+        for a in range(1, 4):
+            fresh = matrix_times_gradient(G, grads, a, n, jmax)
+            continued = matrix_times_gradient(G, grads, a, n, jmax, cache, "u")
+            np.testing.assert_array_equal(continued, fresh)
+    # a shorter sum than the one kept is computed afresh, not taken from the cache
+    np.testing.assert_array_equal(matrix_times_gradient(G, grads, 3, n, 2, cache, "u"),
+                                  matrix_times_gradient(G, grads, 3, n, 2))
+    assert not np.array_equal(matrix_times_gradient(G, grads, 3, n, 2),
+                              matrix_times_gradient(G, grads, 3, n, 4))

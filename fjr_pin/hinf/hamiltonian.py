@@ -26,7 +26,7 @@ from fjr_pin.hinf.systems import PolynomialSystem
 
 __all__ = ["coefficient_residuals", "degree_operator", "degree_residual", "field_product",
            "grad_parts", "gradient_part", "hamiltonian_part", "inverse_sqrt",
-           "matrix_times_gradient", "saddle_point"]
+           "matrix_times_gradient", "ProductCache", "saddle_point"]
 
 
 def inverse_sqrt(R: FloatArray) -> FloatArray:
@@ -55,32 +55,54 @@ def grad_parts(V: dict[int, NDArray[Any]], n: int) -> dict[int, NDArray[Any]]:
     return {j: gradient_part(n, j, c) for j, c in V.items()}
 
 
+#: Partial sums of :func:`matrix_times_gradient` kept between calls: ``(name, a)`` →
+#: ``(the degrees j summed, their sum)``
+ProductCache = dict[tuple[str, int], tuple[tuple[int, ...], NDArray[Any]]]
+
+
 def matrix_times_gradient(
-    G: Polynomial, grads: dict[int, NDArray[Any]], a: int, n: int, jmax: int
+    G: Polynomial, grads: dict[int, NDArray[Any]], a: int, n: int, jmax: int,
+    cache: ProductCache | None = None, name: str = "",
 ) -> NDArray[Any]:
-    """Degree-``a`` part of ``G(x)ᵀ ∇V(x)ᵀ`` using ``V_j`` for ``j ≤ jmax``: ``(N_a, cols)``."""
+    """Degree-``a`` part of ``G(x)ᵀ ∇V(x)ᵀ`` using ``V_j`` for ``j ≤ jmax``: ``(N_a, cols)``.
+
+    The products of the parts ``j`` are added in the order of ``grads``.  With a ``cache``
+    (and a ``name`` for ``G``), a sum over the same first degrees is continued instead of
+    recomputed: the solver asks for the degree ``a`` at every later degree of ``V`` and
+    again for the saddle point, each time with one more part (the same additions in the
+    same order, so the same result to the last bit).
+    """
     cols = G.shape[1]
+    used = tuple(j for j in grads if j <= jmax and 0 <= a - (j - 1) <= G.degree)
+    done: tuple[int, ...] = ()
     out = np.zeros((basis(n).size(a), cols))
-    for j, gv in grads.items():
-        m = a - (j - 1)
-        if j > jmax or m < 0 or m > G.degree:
-            continue
-        gm = G.coeffs[m]
+    if cache is not None and (name, a) in cache:
+        done, partial = cache[(name, a)]
+        if used[: len(done)] == done:
+            out = partial
+        else:
+            done = ()
+    for j in used[len(done):]:
+        gm = G.coeffs[a - (j - 1)]
         if not np.any(gm):
             continue
-        out = out + cast(NDArray[Any], hom_product_sparse(n, j - 1, gv, m, gm))
+        out = out + cast(NDArray[Any], hom_product_sparse(n, j - 1, grads[j], a - (j - 1), gm))
+    if cache is not None:
+        cache[(name, a)] = (used, out)
     return out
 
 
 def saddle_point(
     sys_: PolynomialSystem, V: dict[int, NDArray[Any]], R: FloatArray, ig2: float,
     degree: int, grads: dict[int, NDArray[Any]] | None = None,
+    cache: ProductCache | None = None,
 ) -> tuple[list[NDArray[Any]], list[NDArray[Any]]]:
     r"""The saddle point's coefficients, degrees 0..``degree``.
 
     :math:`u^* = -R^{-1}G_u^T V_x^T` and :math:`w^* = \gamma^{-2} G_w^T V_x^T`, from the
     parts of ``V`` through ``degree + 1``; ``grads`` (optional) their gradients
-    (:func:`grad_parts`) if the caller has them.
+    (:func:`grad_parts`) if the caller has them, ``cache`` the partial sums of
+    :func:`matrix_times_gradient` the caller keeps.
     """
     n = sys_.n_states
     grads = grad_parts(V, n) if grads is None else grads
@@ -88,8 +110,10 @@ def saddle_point(
     u_coeffs = [np.zeros((1, sys_.n_inputs))]
     w_coeffs = [np.zeros((1, sys_.n_disturbances))]
     for a in range(1, degree + 1):
-        u_coeffs.append(-matrix_times_gradient(sys_.g_u, grads, a, n, degree + 1) @ Rinv.T)
-        w_coeffs.append(ig2 * matrix_times_gradient(sys_.g_w, grads, a, n, degree + 1))
+        u_coeffs.append(-matrix_times_gradient(sys_.g_u, grads, a, n, degree + 1, cache, "u")
+                        @ Rinv.T)
+        w_coeffs.append(ig2 * matrix_times_gradient(sys_.g_w, grads, a, n, degree + 1, cache,
+                                                    "w"))
     return u_coeffs, w_coeffs
 
 
@@ -181,11 +205,13 @@ def hamiltonian_part(
     Rinv_half: FloatArray,
     ig2: float,
     grads: dict[int, NDArray[Any]] | None = None,
+    cache: ProductCache | None = None,
 ) -> NDArray[Any]:
     r"""Degree-``k`` part of :math:`\mathcal H(\sum_{j<k} V_j)`, coefficient array ``(N_k,)``.
 
     ``grads`` (optional): the gradients of the parts of ``V`` (:func:`grad_parts`), if the
-    caller keeps them; only the degrees ``j < k`` are used.
+    caller keeps them; only the degrees ``j < k`` are used.  ``cache``: the partial sums of
+    :func:`matrix_times_gradient`, kept by the caller from one degree to the next.
     """
     n = sys_.n_states
     grads = {j: (grad_parts({j: c}, n)[j] if grads is None or j not in grads else grads[j])
@@ -225,9 +251,10 @@ def hamiltonian_part(
     weights = np.concatenate([np.full(m, -0.5), np.full(p if ig2 != 0.0 else 0, 0.5 * ig2)])
     parts = {}
     for a in range(1, k):
-        pu = matrix_times_gradient(sys_.g_u, grads, a, n, k - 1) @ Rinv_half
+        pu = matrix_times_gradient(sys_.g_u, grads, a, n, k - 1, cache, "u") @ Rinv_half
         if ig2 != 0.0:
-            pu = np.concatenate([pu, matrix_times_gradient(sys_.g_w, grads, a, n, k - 1)], axis=1)
+            pu = np.concatenate([pu, matrix_times_gradient(sys_.g_w, grads, a, n, k - 1, cache,
+                                                           "w")], axis=1)
         parts[a] = pu
     quad(parts, weights)
     h_parts = {a: np.asarray(h.coeffs[a]) for a in range(1, min(h.degree, k - 1) + 1)}

@@ -583,6 +583,7 @@ def solve_hji(
     v2 = np.where(i == j, 0.5 * P[i, j], P[i, j])
     V: dict[int, NDArray[Any]] = {2: v2}
     grads = {2: gradient_part(n, 2, v2)}  # ∇V_k, each computed once (residual, u*, w*, ∇V)
+    products: dict[Any, Any] = {}  # G_uᵀ∇V, G_wᵀ∇V by degree, continued degree by degree
     eig_min: dict[int, float] = {}
     accuracy: dict[int, tuple[float, str]] = {}
     ig2 = 0.0 if math.isinf(problem.gamma) else problem.gamma**-2
@@ -597,7 +598,7 @@ def solve_hji(
         lam = schur.eigenvalues
         for k in range(3, degree + 2):
             tk = time.perf_counter()
-            rhs = -hamiltonian_part(k, V, sys_, problem.h, Rinv_half, ig2, grads)
+            rhs = -hamiltonian_part(k, V, sys_, problem.h, Rinv_half, ig2, grads, products)
             D_min = float(np.min(np.abs(eigenvalue_sums(bas, k, lam))))
             eig_min[k] = D_min
             if D_min < eigenvalue_warning * k * float(np.max(np.abs(lam))):
@@ -637,7 +638,7 @@ def solve_hji(
     Vpoly = Polynomial.adopt(
         n, (), tuple(V.get(k, np.zeros(bas.size(k))) for k in range(dV + 1))
     )
-    u_coeffs, w_coeffs = saddle_point(sys_, V, problem.R, ig2, degree, grads)
+    u_coeffs, w_coeffs = saddle_point(sys_, V, problem.R, ig2, degree, grads, products)
     m = sys_.n_inputs
     p = sys_.n_disturbances
     Rinv = np.linalg.inv(problem.R)
