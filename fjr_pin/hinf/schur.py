@@ -266,8 +266,9 @@ def solve_triangular_operator(n: int, k: int, T: NDArray[Any], r: NDArray[Any]) 
         order_g, starts_g = bas.levels(k - 1)
         v = np.empty(bas.size(k), dtype=np.complex128)
         lam_g = eigenvalue_sums(bas, k - 1, np.diag(T))[order_g].astype(np.complex128)
+        mult = bas.cached(("level_exponents", k - 1), lambda: bas.exponents(k - 1)[order_g])
         kernel(lam_g, starts_b, starts_g, _beta_positions(bas, k),
-               bas.exponents(k - 1)[order_g], np.ascontiguousarray(Tt.real),
+               mult, np.ascontiguousarray(Tt.real),
                np.ascontiguousarray(Tt.imag), np.diag(T).astype(np.complex128),
                np.asarray(r, dtype=np.complex128)[order_b], np.zeros((n, bas.size(k - 1))),
                np.zeros((n, bas.size(k - 1))), v, LEVEL_BLOCK)
