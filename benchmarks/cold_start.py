@@ -9,7 +9,8 @@ cost of compiling.  The entry points:
 * ``solve_hji``: the HJB of the 16-link chain at q = 0.2 rad (n = 64, V degree 4: the
   degree large enough for the solver's compiled kernels), from a script;
 * ``reproduce``: the main job, ``fjr-pin reproduce paper-1dof --quick``;
-* ``simulate``: ``fjr-pin simulate ur5 --stiffness 2e4 --motor-inertia 0.5 --t-final 2``.
+* ``simulate``: ``fjr-pin simulate ur5 --reference sin:0.3:2 --stiffness 2e4
+  --motor-inertia 0.5 --t-final 2 --no-animation``.
 
 Run:  python benchmarks/cold_start.py [--entries solve_hji reproduce simulate] [--record]
 """
@@ -39,13 +40,14 @@ fp.solve_hji(problem, degree=3)
 
 
 def _commands(out: Path) -> dict[str, list[str]]:
-    cli = [sys.executable, "-m", "fjr_pin.cli.main"]
+    cli = [sys.executable, "-c", "import sys, fjr_pin_entry; sys.exit(fjr_pin_entry.main())"]
     return {
         "solve_hji": [sys.executable, "-c", _SOLVE],
         "reproduce": [*cli, "reproduce", "paper-1dof", "--quick", "--quiet", "--out",
                       str(out / "paper-1dof")],
-        "simulate": [*cli, "simulate", "ur5", "--stiffness", "2e4", "--motor-inertia", "0.5",
-                     "--t-final", "2", "--out", str(out / "simulate")],
+        "simulate": [*cli, "simulate", "ur5", "--reference", "sin:0.3:2", "--stiffness", "2e4",
+                     "--motor-inertia", "0.5", "--t-final", "2", "--no-animation", "--quiet",
+                     "--out", str(out / "simulate")],
     }
 
 

@@ -140,6 +140,7 @@ TITLES = {
     "hji_scaling_fit": "HJI solver: exponent of time against unknowns "
                        "(``benchmarks/hji_scaling.py --scaling``)",
     "ppr_compare": "HJB solver against PPR in Octave (``benchmarks/ppr_compare.py``)",
+    "cold_start": "Cold start per entry point (``benchmarks/cold_start.py``)",
     "batch_speed": "Simulation speed (``benchmarks/batch_speed.py``)",
     "main_job": "The paper's 1-DOF study (``benchmarks/main_job.py``)",
     "cli_memory": "Memory of ``fjr-pin simulate`` (``benchmarks/cli_memory.py``)",
@@ -157,7 +158,10 @@ LABELS = {
     "again_cpu_s": "again, CPU [s]", "first_ratio": "first / again", "sizes": "n",
     "exponent": "exponent p", "fjr_cpu_s": "fjr_pin CPU [s]", "ppr_cpu_s": "PPR CPU [s]",
     "speedup": "PPR / fjr_pin", "fjr_aba": "fjr_pin / pin.aba", "ppr_aba": "PPR / pin.aba",
-    "V_agreement": "V, relative difference",
+    "V_agreement": "V, relative difference", "cold_cpu_s": "cold, CPU [s]",
+    "warm_cpu_s": "warm, CPU [s]", "compile_cpu_s": "difference, CPU [s]",
+    "cold_wall_s": "cold, wall [s]", "warm_wall_s": "warm, wall [s]",
+    "cached_kernels": "kernels cached",
 }
 #: Columns of the benchmarks whose cases share one table (others: one table per case).
 COLUMNS = {
@@ -165,6 +169,8 @@ COLUMNS = {
                     "first_ratio", "taylor_s", "peak_rss_gib", "ratio_cpu", "feedback_us",
                     "ratio", "target", "met"],
     "hji_scaling_fit": ["sizes", "exponent", "target", "met"],
+    "cold_start": ["cold_cpu_s", "warm_cpu_s", "compile_cpu_s", "cold_wall_s", "warm_wall_s",
+                   "cached_kernels"],
     "ppr_compare": ["n", "fjr_cpu_s", "ppr_cpu_s", "speedup", "fjr_aba", "ppr_aba",
                     "V_agreement", "target", "met"],
     "main_job": ["wall [s]", "cpu [s]", "aba cpu [µs]", "cpu / aba cpu", "target", "met (cpu)"],
