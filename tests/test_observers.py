@@ -403,3 +403,46 @@ def test_animation_shows_the_estimate_as_a_ghost(yang_fu: FlexibleJointRobot, pd
     full = fp.simulate(yang_fu, pd, 0.05, x0=x0)
     assert "estimate" not in {p.lower().split("/")[3]
                               for p in viz.build_animation(yang_fu, full).clips}
+
+
+# ------------------------------------------------------------------------ motor encoders only
+
+
+@pytest.mark.slow
+def test_motor_encoders_only_hold_the_loop_on_a_perturbed_plant(
+        yang_fu: FlexibleJointRobot) -> None:
+    """θ alone (1e-5 rad noise), the default H∞ design of the 2-DOF arm, a ±10 % plant
+    (seed 102) and 0.05 rad initial link error: the loop through the EKF completes and its
+    ‖e‖₂ is within 2× of full-state feedback on the same plant.  (With the model error
+    taken as white noise of 0.1·max |u*| per sample, this loop diverged within 0.1 s.)"""
+    ref = fp.Sinusoid([-0.5, -0.4], 1.0, offset=[1.0, 1.2])
+    ctrl = fp.HinfTrackingController(yang_fu, ref, progress=False)
+    plant = yang_fu.perturbed(0.1, seed=102)
+    x0 = np.array(ctrl.desired(0.0)[0])
+    x0[:2] += 0.05
+    full = fp.simulate(plant, ctrl, 2.0, x0=x0)
+    sensors = Sensors(("theta",), noise_std=1e-5, seed=7)
+    res = fp.simulate(plant, ObserverBased(ctrl, sensors), 2.0, x0=x0, sensors=sensors)
+    assert res.status == "completed", res.status
+    assert res.metrics["e_l2"] <= 2.0 * full.metrics["e_l2"], (res.metrics["e_l2"],
+                                                                full.metrics["e_l2"])
+
+
+def test_auto_process_noise_is_the_bias_over_the_spring_time(
+        yang_fu: FlexibleJointRobot, pd: MotorPD) -> None:
+    """``process_std="auto"``: σ_j² h = b_j²/ω_j (a bias b_j = 0.1·max |u*_j| over the
+    spring's time 1/ω_j = √(J_j/k_j)) on both sides when ω_j h < 1, and the plain b_j²
+    when the spring is faster than the period; an explicit σ is used as given."""
+    sensors = Sensors(("theta",), noise_std=1e-5)
+    ob = ObserverBased(pd, sensors)
+    ts = np.linspace(0.0, 2.0 * np.pi, 65)
+    b = 0.1 * np.max(np.abs([pd.desired(float(t))[1] for t in ts]), axis=0)
+    omega = np.sqrt(yang_fu.stiffness / yang_fu.motor_inertia)
+    h = 1e-3
+    assert np.all(omega * h < 1.0)
+    np.testing.assert_allclose(ob.process_variance(h) * h, np.tile(b**2 / omega, 2),
+                               rtol=1e-12)
+    slow = 2.0 / omega.min()  # ω h ≥ 2 on every joint: no inflation
+    np.testing.assert_allclose(ob.process_variance(slow), np.tile(b**2, 2), rtol=1e-12)
+    fixed = ObserverBased(pd, sensors, process_std=0.3)
+    np.testing.assert_array_equal(fixed.process_variance(h), np.full(4, 0.09))

@@ -44,7 +44,15 @@ Noise model of both filters
     S_c = σ_w² h through G_w(x) — the disturbance channels of the H∞ design.
     ``process_std="auto"``: a ±10 % model error makes torque errors of about 10 % of the
     torques involved, and the largest is the spring torque K(θ − q) ≈ u*, which enters
-    both sides; so σ_l = σ_m = 0.1·max_t |u*_j(t)| along the reference, at least 1e-3 N·m.
+    both sides: a bias b_j = 0.1·max_t |u*_j(t)| along the reference (at least 1e-3 N·m).
+    A bias is not white noise: the observer turns a torque error into a position error
+    through the spring, within 1/ω_j = √(J_j/k_j), and over that time a bias b acts as
+    white noise of intensity b²/ω_j.  A disturbance held over the period h with std σ has
+    intensity σ²h, so σ_l = σ_m = b_j·max(1, (ω_j h)^{−½})
+    (:meth:`ObserverBased.process_variance`).  Taken as white noise of std b per sample,
+    the model error is underweighted by 1/(ω_j h) (30× on the 2-DOF arm at 1 kHz): with θ
+    alone the EKF then trusts the wrong model, and on ±10 % plants the loop lost up to
+    9× in ‖e‖₂ or diverged (``benchmarks/output_feedback.py``).
     (A smaller motor-side σ_m makes a θ-only filter converge ten times faster on the
     nominal model, but on a ±10 % plant it trusts a wrong spring and loses 45 % of the
     tracking accuracy with q and θ measured: measured, and rejected.)
@@ -555,6 +563,7 @@ class ObserverBased(TrackingController):
         self.name = f"{controller.name} + {self.observer.name} ({','.join(sensors.measure)})"
         self.x_op, self.u_op = self.robot.equilibrium(reference_mean_position(self.reference))
         sensors.check_observable(self.robot, self.x_op, self.u_op)
+        self._auto_process = isinstance(process_std, str)
         self._process_var = self._process_variance(process_std)
         s_pos, s_rate = self._initial_std(initial_std)
         self._P0 = np.diag(np.repeat([s_pos, s_rate, s_pos, s_rate], n) ** 2)
@@ -590,6 +599,23 @@ class ObserverBased(TrackingController):
         sig = per_joint(value, "process_std", n, unit="N·m", positive=False)
         return np.concatenate([sig, sig]) ** 2
 
+    def process_variance(self, period: float) -> FloatArray:
+        r"""σ_w² [(N·m)²] of the held disturbance [w_l; w_m] the observer assumes at ``period``.
+
+        An explicit ``process_std`` is used as it is.  ``"auto"`` models the model error
+        as what it is, a torque *bias* b_j = 0.1·max_t |u*_j(t)| that drifts along the
+        reference, not white noise: over the time 1/ω_j = √(J_j/k_j) in which the spring
+        of joint j turns a torque error into a position error, a bias b acts like white
+        noise of intensity b²/ω_j, and a disturbance held over the period h with std σ has
+        intensity σ²h.  So σ_j = b_j·max(1, (ω_j h)^{−½}) on both sides of joint j.
+        """
+        if not self._auto_process:
+            return self._process_var
+        omega = np.sqrt(self.robot.stiffness / self.robot.motor_inertia)
+        factor = np.maximum(1.0, 1.0 / np.sqrt(omega * period))
+        var: FloatArray = self._process_var * np.concatenate([factor, factor]) ** 2
+        return var
+
     @staticmethod
     def _initial_std(value: tuple[float, float]) -> tuple[float, float]:
         try:
@@ -613,7 +639,8 @@ class ObserverBased(TrackingController):
         R = R + np.eye(R.shape[0]) * NOISE_FLOOR
         problem = EstimationProblem(
             robot=self.robot, C=self.sensors.output_matrix(n), R=R, period=period,
-            x_op=self.x_op, u_op=self.u_op, process_var=self._process_var, P0=self._P0,
+            x_op=self.x_op, u_op=self.u_op, process_var=self.process_variance(period),
+            P0=self._P0,
             torque_limit=self._limit, substeps=max(1, math.ceil(rho * period / _RK4_REACH)),
         )
         self.observer.design(problem)
