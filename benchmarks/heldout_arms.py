@@ -401,17 +401,17 @@ def half_summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     tuned = [a["ratio"][TUNED] for a in rows if TUNED in a["ratio"]]
     tuned_g = gmean(tuned) if len(tuned) == len(rows) else math.nan
     checks = {
-        "default <= 1.0x the best tuned baseline on >= 80 % of arms":
+        "default ≤ 1.0× the best tuned baseline on ≥ 80 % of the arms":
             (bool(np.mean(ratio <= 1.0) >= 0.8), f"{np.mean(ratio <= 1.0):.0%}"),
-        "default <= 1.25x on every arm":
-            (bool(np.all(ratio <= 1.25)), f"worst {worst['arm']} {np.max(ratio):.3g}x"),
-        "tail error under ±10 % no larger on >= 80 % of arms":
+        "default ≤ 1.25× on every arm":
+            (bool(np.all(ratio <= 1.25)), f"worst {worst['arm']} {np.max(ratio):.3g}×"),
+        "tail error under ±10 % no larger on ≥ 80 % of the arms":
             (bool(np.mean(tail_ok) >= 0.8), f"{np.mean(tail_ok):.0%}"),
-        "no task worse than 1.5x":
+        "no task worse than 1.5×":
             (bool(worst_task[2] <= 1.5),
-             f"worst {worst_task[0]} {worst_task[1]} {worst_task[2]:.3g}x"),
-        "tuned H∞ <= 0.8x the best tuned baseline (geometric mean over the arms)":
-            (bool(tuned_g <= 0.8), f"{tuned_g:.3g}x" if tuned else "not run"),
+             f"worst {worst_task[0]} {worst_task[1]} {worst_task[2]:.3g}×"),
+        "tuned H∞ ≤ 0.8× the best tuned baseline (geometric mean over the arms)":
+            (bool(tuned_g <= 0.8), f"{tuned_g:.3g}×" if tuned else "not run"),
     }
     return {"arms": len(rows), "classes": classes, "worst arm": worst["arm"],
             "worst ratio": float(np.max(ratio)), "share <= 1": float(np.mean(ratio <= 1.0)),

@@ -6,10 +6,11 @@ sampled measurements, 1 kHz zero-order hold.  The table gives ‖e‖₂ and its
 full-state run, and the estimation error after the transient (RMS over the second half of
 the run, the largest joint, for positions and rates).
 
-Targets (issue "Output feedback"):
+Targets, on the ratio of the median ‖e‖₂ over the plants to the full-state median:
 
-* q and θ with 1e-4 rad noise, each observer: ‖e‖₂ ≤ 1.3 × full state;
-* θ only with 1e-5 rad noise: stable and ≤ 3 ×;
+* q and θ with 1e-4 rad noise, each observer: ≤ 1.3;
+* motor encoders only (θ with 1e-5 rad noise; θ̇, q and q̇ estimated): ≤ 2, every run
+  completed;
 * q and θ quantised to 2^17 counts/rev, no noise: reported.
 
 Robots: the 2-DOF Yang–Fu arm (k = 100 N·m/rad, J = 0.1 kg·m²; q_d = [1 − 0.5 sin t,
@@ -18,14 +19,16 @@ default penalty) and a flexible UR5 (example-robot-data; harmonic-drive-like
 k = [6e4, 6e4, 3e4, 1e4, 1e4, 1e4] N·m/rad and reflected J = [0.4, 0.4, 0.2, 0.1, 0.1,
 0.1] kg·m², so √(k/J) = 316–387 rad/s, well below the 3142 rad/s Nyquist rate of 1 kHz;
 q_d = 0.2 sin 2t on every joint, 0.05 rad initial link error, nonlinear H∞ of degree 3
-with h = [100q, 10q̇, 100θ, 10θ̇]).  Plants: nominal and two ±10 % plants
-(``robot.perturbed(0.1, seed)``, seeds 0 and 1).  A second table runs every controller of
-the library on the 2-DOF arm from q and θ (1e-4 rad) with ``observer="auto"``.
+with h = [100q, 10q̇, 100θ, 10θ̇]).  Plants: nominal and ``--plants`` ±10 % plants
+(``robot.perturbed(0.1, seed)``, seeds 0, 1, …; default 2).  A second table runs every
+controller of the library on the 2-DOF arm from q and θ (1e-4 rad) with
+``observer="auto"``.
 
 The controller's cost per sample is quoted as a ratio to one ``pinocchio.aba`` call on the
 same arm measured in the same run.
 
-Run: ``python benchmarks/output_feedback.py [--t-final 5] [--quick]``.
+Run: ``python benchmarks/output_feedback.py [--t-final 5] [--plants 2] [--quick]``
+(about 6 min of CPU at the defaults).
 """
 
 from __future__ import annotations
@@ -51,7 +54,7 @@ SENSOR_SETS: list[tuple[str, dict[str, Any]]] = [
     ("θ; 1e-5 rad", {"measure": ("theta",), "noise_std": 1e-5}),
     ("q, θ; 2^17 counts/rev", {"measure": ("q", "theta"), "resolution": 2**17}),
 ]
-TARGETS = {"q, θ; 1e-4 rad": 1.3, "θ; 1e-5 rad": 3.0}
+TARGETS = {"q, θ; 1e-4 rad": 1.3, "θ; 1e-5 rad": 2.0}
 UR5_K = [6e4, 6e4, 3e4, 1e4, 1e4, 1e4]
 UR5_J = [0.4, 0.4, 0.2, 0.1, 0.1, 0.1]
 
@@ -118,18 +121,60 @@ def run_case(ctrl: TrackingController, plant: fp.FlexibleJointRobot, t_final: fl
             "wall": time.perf_counter() - t0}
 
 
+def motor_encoders_only(t_final: float, plants: int) -> bool:
+    """The default ``HinfTrackingController(robot, ref)`` of each set-up from θ alone
+    (1e-5 rad noise, ``observer="auto"``) against the same design on the full state, on
+    the nominal plant and ``plants`` ±10 % plants (seeds 100, 101, …), from x*(0) plus
+    0.05 rad on every link.  Prints each run and the ratio of the medians of ‖e‖₂ over
+    the plants; returns whether it is ≤ 2 on every robot with every run completed."""
+    print(f"Motor encoders only, default H∞ design, {t_final:g} s, nominal + {plants} "
+          "±10 % plants (target: median ‖e‖₂ within 2x of full-state feedback)")
+    ok = True
+    for setup in robots():
+        robot = setup["robot"]
+        n = robot.n_joints
+        ref = setup["make"]().reference
+        ctrl = fp.HinfTrackingController(robot, ref, progress=False)
+        full_e, of_e = [], []
+        for seed in [None, *range(100, 100 + plants)]:
+            plant = robot if seed is None else robot.perturbed(0.1, seed=seed)
+            x0 = np.array(ctrl.desired(0.0)[0])
+            x0[:n] += 0.05
+            full = run_case(ctrl, plant, t_final, x0, None, None)
+            sensors = fp.Sensors(("theta",), noise_std=1e-5, seed=7)
+            r = run_case(ctrl, plant, t_final, x0, sensors, "auto")
+            full_e.append(full["e_l2"])
+            of_e.append(r["e_l2"] if r["status"] == "completed" else np.inf)
+            print(f"  {setup['name']:9s} plant {seed or 'nominal'}: full state "
+                  f"{full['e_l2']:.4g}, θ only {r['e_l2']:.4g} ({r['status']}), ratio "
+                  f"{of_e[-1] / full_e[-1]:.3g}", flush=True)
+        ratio = float(np.median(of_e) / np.median(full_e))
+        met = ratio <= 2.0 and all(np.isfinite(of_e))
+        ok &= met
+        print(f"{setup['name']}: median ratio {ratio:.3g}, worst plant "
+              f"{max(o / f for o, f in zip(of_e, full_e, strict=True)):.3g}: "
+              f"{'PASS' if met else 'FAIL'}", flush=True)
+    return ok
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--t-final", type=float, default=5.0)
+    ap.add_argument("--plants", type=int, default=2, help="±10 %% plants besides nominal")
     ap.add_argument("--quick", action="store_true", help="1 s runs, nominal plant only")
+    ap.add_argument("--motor-only", action="store_true",
+                    help="only the motor-encoder check of the default design")
     args = ap.parse_args(argv)
     T = 1.0 if args.quick else args.t_final
+    motor_encoders_only(T, 0 if args.quick else max(args.plants, 5))
+    if args.motor_only:
+        return
     rows: list[dict[str, Any]] = []
     for setup in robots():
         robot = setup["robot"]
         aba = _aba_time(robot)
         ctrl = setup["make"]()
-        seeds: list[int | None] = [None] if args.quick else [None, 0, 1]
+        seeds: list[int | None] = [None] if args.quick else [None, *range(args.plants)]
         for seed in seeds:
             plant = robot if seed is None else robot.perturbed(0.1, seed=seed)
             label = "nominal" if seed is None else f"±10 % (seed {seed})"
@@ -143,24 +188,37 @@ def main(argv: list[str] | None = None) -> None:
                 for obs in ("ekf", "hinf"):
                     r = run_case(ctrl, plant, T, x0, sensors, obs)
                     ratio = r["e_l2"] / full["e_l2"]
-                    target = TARGETS.get(sname)
-                    met = "—" if target is None else (
-                        "yes" if r["status"] == "completed" and ratio <= target else "NO")
                     rows.append({"robot": setup["name"], "plant": label, "sensors": sname,
                                  "observer": "EKF" if obs == "ekf" else "H∞ filter", **r,
-                                 "ratio": ratio, "target": target or "report", "met": met,
+                                 "full": full["e_l2"], "ratio": ratio,
                                  "ctrl_aba": r["ctrl_us"] / (1e6 * aba)})
                     print(f"{setup['name']:9s} {label:18s} {sname:22s} {obs:4s} "
                           f"{r['status']} ratio {ratio:.3f} ({r['wall']:.0f} s)", flush=True)
     cols = [("robot", "robot"), ("plant", "plant"), ("sensors", "sensors"),
             ("observer", "observer"), ("status", "status"), ("e_l2", "‖e‖₂"),
-            ("ratio", "vs full state"), ("target", "target"), ("met", "met"),
+            ("ratio", "vs full state"),
             ("e_linf_tail", "tail ‖e‖∞"), ("pos_err", "x̂ err pos [rad]"),
             ("rate_err", "x̂ err rate [rad/s]"), ("ctrl_aba", "controller / pin.aba")]
     print()
     print(f"Output feedback, {T:g} s runs, 1 kHz (x̂ errors: RMS over the second half, "
           "worst joint)")
     print(table(rows, cols))
+    print()
+    print("Ratio of the median ‖e‖₂ over the plants to the full-state median (a run that "
+          "did not complete counts as ∞)")
+    summary = []
+    for key in dict.fromkeys((r["robot"], r["sensors"], r["observer"]) for r in rows
+                             if r["sensors"] != "full state"):
+        sel = [r for r in rows if (r["robot"], r["sensors"], r["observer"]) == key]
+        of = np.median([r["e_l2"] if r["status"] == "completed" else np.inf for r in sel])
+        ratio = float(of / np.median([r["full"] for r in sel]))
+        target = TARGETS.get(key[1])
+        met = "—" if target is None else "yes" if ratio <= target else "NO"
+        summary.append({"robot": key[0], "sensors": key[1], "observer": key[2],
+                        "ratio": ratio, "target": target or "report", "met": met})
+    print(table(summary, [("robot", "robot"), ("sensors", "sensors"),
+                          ("observer", "observer"), ("ratio", "median ratio"),
+                          ("target", "target"), ("met", "met")]))
 
     # every controller of the library through the observer, 2-DOF arm, q and θ
     arm = fp.load_robot("yang_fu_2dof")
@@ -176,7 +234,7 @@ def main(argv: list[str] | None = None) -> None:
     rows2 = []
     for name, make in makers.items():
         ctrl = make()
-        x0 = ctrl.desired(0.0)[0]
+        x0 = np.array(ctrl.desired(0.0)[0])  # a copy: desired() returns the memo
         x0[:2] += 0.1
         full = run_case(ctrl, arm, T, x0, None, None)
         r = run_case(ctrl, arm, T, x0, sensors, "auto")
