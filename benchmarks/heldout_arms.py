@@ -205,8 +205,8 @@ def run(plant: fp.FlexibleJointRobot, ctrl: Any, task: str, t_final: float,
         res = fp.simulate(plant, ctrl, t_final, x0=x0, disturbance=dist,
                           options=fp.SimulationOptions(control_period=PERIOD,
                                                        torque_limit=limit, rtol=1e-6))
-    except (FjrPinError, FloatingPointError, np.linalg.LinAlgError):
-        return math.inf, math.inf
+    except (FjrPinError, ArithmeticError, ValueError, np.linalg.LinAlgError):
+        return math.inf, math.inf  # a loop that fails counts as ∞
     if not res.success:
         return math.inf, math.inf
     e = np.asarray(res.e)
@@ -604,6 +604,7 @@ def main(argv: list[str] | None = None) -> int:
     records = list(done.values())
     t0 = time.perf_counter()
     spent_est = 0.0
+    failed: list[str] = []
 
     def finished(r: dict[str, Any]) -> None:
         nonlocal spent_est
@@ -617,13 +618,22 @@ def main(argv: list[str] | None = None) -> int:
 
     if a.jobs > 1 and len(todo) > 1:
         with ProcessPoolExecutor(a.jobs) as pool:
-            futures = [pool.submit(run_case, c) for c in
-                       sorted(todo, key=lambda c: -est[c.key])]
+            futures = {pool.submit(run_case, c): c for c in
+                       sorted(todo, key=lambda c: -est[c.key])}
             for fut in as_completed(futures):
-                finished(fut.result())
+                try:
+                    finished(fut.result())
+                except Exception as exc:  # noqa: BLE001 - reported; --resume redoes it
+                    c = futures[fut]
+                    failed.append(f"{c.arm} {c.task}: {type(exc).__name__}: {exc}")
+                    print(f"  case {failed[-1]}; --resume runs it again", flush=True)
     else:
         for c in todo:
-            finished(run_case(c))
+            try:
+                finished(run_case(c))
+            except Exception as exc:  # noqa: BLE001 - reported; --resume redoes it
+                failed.append(f"{c.arm} {c.task}: {type(exc).__name__}: {exc}")
+                print(f"  case {failed[-1]}; --resume runs it again", flush=True)
     order = {c.key: i for i, c in enumerate(cases)}
     records.sort(key=lambda r: order.get(r["key"], len(order)))
     write_result(a.out, config, records)
@@ -631,6 +641,8 @@ def main(argv: list[str] | None = None) -> int:
     print_summary(summary)
     print(f"\nresult file {a.out}; wall {time.perf_counter() - t0:.0f} s, CPU of the cases "
           f"{sum(r['cpu_s'] for r in records):.0f} s (estimated {total:.0f} s)")
+    if failed:
+        print(f"{len(failed)} case(s) failed and are not in the result file")
     if a.record:
         from _util import append_history
 
