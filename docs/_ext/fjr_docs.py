@@ -140,6 +140,7 @@ TITLES = {
     "batch_speed": "Simulation speed (``benchmarks/batch_speed.py``)",
     "main_job": "The paper's 1-DOF study (``benchmarks/main_job.py``)",
     "cli_memory": "Memory of ``fjr-pin simulate`` (``benchmarks/cli_memory.py``)",
+    "heldout_arms": "Held-out arms (``benchmarks/heldout_arms.py``)",
 }
 LABELS = {
     "case": "case", "n": "states n", "degree": "degree", "unknowns": "unknowns",
@@ -157,6 +158,9 @@ COLUMNS = {
                     "peak_rss_gib", "ratio_cpu", "feedback_us", "ratio", "target", "met"],
     "main_job": ["wall [s]", "cpu [s]", "aba cpu [µs]", "cpu / aba cpu", "target", "met (cpu)"],
     "cli_memory": ["degree", "wall_s", "cpu_s", "peak_MB", "growth_MB_per_s"],
+    "heldout_arms": ["ratio default", "ratio tuned H∞", "best baseline", "tail default [rad]",
+                     "tail best [rad]", "share <= 1", "worst arm", "worst ratio",
+                     "tail no larger", "tuned H∞", "t_final [s]", "plants"],
 }
 LABELS.update({"feedback_us": "feedback(x) [µs]", "ratio_cpu": "CPU / pin.aba CPU",
                "cpu / aba cpu": "CPU / pin.aba CPU", "aba cpu [µs]": "pin.aba CPU [µs]",
@@ -351,7 +355,11 @@ def _write(path: Path, text: str) -> None:
 def _generate(app: Sphinx) -> None:
     _write(GENERATED / "toml_schema.rst", toml_reference())
     _write(GENERATED / "cli_help.md", cli_help())
-    for bench, text in performance_tables().items():
+    tables = performance_tables()
+    for bench in TITLES:  # a page may include a benchmark that has no recorded run
+        tables.setdefault(bench, f"*No recorded run: `python benchmarks/{bench}.py "
+                                 "--record` records one.*\n")
+    for bench, text in tables.items():
         _write(GENERATED / f"perf_{bench}.md", text)
 
 
