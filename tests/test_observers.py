@@ -446,3 +446,35 @@ def test_auto_process_noise_is_the_bias_over_the_spring_time(
     np.testing.assert_allclose(ob.process_variance(slow), np.tile(b**2, 2), rtol=1e-12)
     fixed = ObserverBased(pd, sensors, process_std=0.3)
     np.testing.assert_array_equal(fixed.process_variance(h), np.full(4, 0.09))
+
+
+@pytest.mark.slow
+def test_ekf_on_a_linear_plant_reaches_the_steady_kalman_filter(
+        spong: FlexibleJointRobot) -> None:
+    """Without gravity the 1-DOF arm is linear, so the EKF is the Kalman filter of
+    (F = e^{Ah}, Q_d, C, R) and its covariance must settle at the solution of the discrete
+    algebraic Riccati equation.  Reference: scipy's DARE with Q_d computed exactly by Van
+    Loan's block exponential (the filter uses the trapezoid rule, error O((ρ(A)h)²) ≈ 1e-3
+    here), then the measurement update P = P⁻ − P⁻Cᵀ(CP⁻Cᵀ + R)⁻¹CP⁻."""
+    flat = spong.with_parameters(gravity=np.zeros(3))
+    pd_flat = MotorPD(flat, fp.Constant([0.0]))
+    sensors = Sensors(("theta",), noise_std=1e-4)
+    ob = ObserverBased(pd_flat, sensors, "ekf", process_std=0.5)
+    ekf = ob.observer
+    assert isinstance(ekf, ExtendedKalmanFilter)
+    p = ekf.problem
+    h = p.period
+    lin = flat.linearize(np.zeros(4), np.zeros(1))
+    A, Bw = np.asarray(lin.A), np.asarray(lin.B_w)
+    Qc = Bw @ np.diag(np.full(2, 0.25 * h)) @ Bw.T  # S_c = σ² h on [w_l; w_m]
+    van_loan = sla.expm(np.block([[-A, Qc], [np.zeros((4, 4)), A.T]]) * h)
+    F = van_loan[4:, 4:].T
+    Qd = F @ van_loan[:4, 4:]
+    C, R = p.C, p.R
+    P_prior = sla.solve_discrete_are(F.T, C.T, Qd, R)
+    P_post = P_prior - P_prior @ C.T @ np.linalg.solve(C @ P_prior @ C.T + R, C @ P_prior)
+    ekf.reset(np.zeros(4))
+    for _ in range(3000):  # 3 s: many times the slowest filter time constant
+        ekf.predict(np.zeros(1), h)
+        ekf.correct(np.zeros(1))
+    np.testing.assert_allclose(ekf.P, P_post, rtol=1e-2, atol=1e-6 * np.abs(P_post).max())
