@@ -51,8 +51,8 @@ Noise model of both filters
     intensity σ²h, so σ_l = σ_m = b_j·max(1, (ω_j h)^{−½})
     (:meth:`ObserverBased.process_variance`).  Taken as white noise of std b per sample,
     the model error is underweighted by 1/(ω_j h) (30× on the 2-DOF arm at 1 kHz): with θ
-    alone the EKF then trusts the wrong model, and on ±10 % plants the loop lost up to
-    9× in ‖e‖₂ or diverged (``benchmarks/output_feedback.py``).
+    alone the EKF then trusts the wrong model, and on ±10 % plants the loop lost several
+    times in ‖e‖₂ or diverged (``benchmarks/output_feedback.py --motor-only``).
     (A smaller motor-side σ_m makes a θ-only filter converge ten times faster on the
     nominal model, but on a ±10 % plant it trusts a wrong spring and loses 45 % of the
     tracking accuracy with q and θ measured: measured, and rejected.)
