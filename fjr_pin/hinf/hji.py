@@ -69,7 +69,7 @@ from fjr_pin.exceptions import (
     ParameterError,
     SolverError,
 )
-from fjr_pin.hinf.designio import FORMAT_VERSION, read_design, register_design_class, write_design
+from fjr_pin.hinf.designfile import FORMAT_VERSION, DesignRecord, read_record, write_record
 from fjr_pin.hinf.fastpoly import FastEvaluator, evaluate_rows
 from fjr_pin.hinf.hamiltonian import (
     coefficient_residuals,
@@ -87,7 +87,7 @@ from fjr_pin.hinf.systems import PolynomialSystem
 #: residual (:func:`_solve_degree`)
 IMAG_CHECK = 1e-6
 #: largest relative residual of a degree's equation that :func:`solve_hji` accepts: below
-#: :data:`~fjr_pin.hinf.designio.HJI_TOLERANCE` (1e-7), so every solved design can be loaded
+#: :data:`~fjr_pin.hinf.designfile.HJI_TOLERANCE` (1e-7), so every solved design can be loaded
 SOLVE_TOLERANCE = 1e-9
 
 __all__ = [
@@ -329,31 +329,14 @@ def optimal_gamma(
 _CHAIN_VALUES = 1 << 20
 
 @dataclass(frozen=True, eq=False)
-class HinfDesign:
+class HinfDesign(DesignRecord):
     r"""A solved nonlinear H∞ design: :math:`V`, :math:`u^*(x)`, :math:`w^*(x)` and diagnostics.
 
-    All evaluation methods accept one state ``(n,)`` or a batch ``(N, n)``.
+    All evaluation methods accept one state ``(n,)`` or a batch ``(N, n)``.  The fields
+    are those of :class:`~fjr_pin.hinf.designfile.DesignRecord` (what a design file
+    holds); :meth:`from_record` builds a design from one.
     """
 
-    gamma: float
-    degree: int
-    P: FloatArray
-    V: Polynomial  # scalar, degrees 0..degree+1
-    u_poly: Polynomial  # (m,), degrees 0..degree
-    w_poly: Polynomial  # (p,), degrees 0..degree
-    closed_loop_eigenvalues: NDArray[np.complex128]
-    system: PolynomialSystem
-    h: Polynomial
-    R: FloatArray
-    riccati_residual: float
-    solve_times: dict[int, float] = field(default_factory=dict)
-    sizes: dict[int, int] = field(default_factory=dict)
-    eigenvalue_sum_min: dict[int, float] = field(default_factory=dict)
-    game_eigenvalues: NDArray[np.complex128] = field(
-        default_factory=lambda: np.zeros(0, dtype=np.complex128)
-    )
-    total_time: float = 0.0
-    metadata: dict[str, Any] = field(default_factory=dict)
     _grad: Polynomial | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
@@ -368,11 +351,6 @@ class HinfDesign:
         object.__setattr__(self, "_fast", FastEvaluator.build(self.n_states, self.u_poly.coeffs))
 
     # ------------------------------------------------------------- sizes
-    @property
-    def n_states(self) -> int:
-        """Number of states ``n`` (the variables of V)."""
-        return self.V.n_vars
-
     def eigenvalue_sums(self, k: int) -> NDArray[np.complex128]:
         """Return the diagonal of the degree-``k`` HJI operator.
 
@@ -460,23 +438,19 @@ class HinfDesign:
         )
         return cast(FloatArray, out[0] if single else out)
 
-    def coefficient_residuals(self) -> dict[str, float]:
-        """How well V₃.., u and w solve the design's own equations (:func:`coefficient_residuals`).
-
-        About 1e-14 for a design :func:`solve_hji` returned (1e-11 for a 6-joint arm); a
-        design file whose higher-degree coefficients were edited by hand shows it here.
-        """
-        return coefficient_residuals(self.system, self.h, self.R, self.gamma, self.P,
-                                     self.V, self.u_poly, self.w_poly)
-
     # --------------------------------------------------------------- I/O
     def save(self, path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
         """Write the design to an ``.npz`` file (atomically; exact round trip).
 
-        The one implementation is :func:`fjr_pin.hinf.designio.write_design` (an existing
+        The one implementation is :func:`fjr_pin.hinf.designfile.write_record` (an existing
         file is replaced only if it is an fjr_pin design file, or with ``overwrite``).
         """
-        return write_design(self, path, overwrite=overwrite)
+        return write_record(self, path, overwrite=overwrite)
+
+    @classmethod
+    def from_record(cls, record: DesignRecord) -> HinfDesign:
+        """The design whose fields are those of ``record`` (e.g. from :func:`read_record`)."""
+        return cls(**record.record_fields())
 
     @classmethod
     def load(
@@ -484,15 +458,13 @@ class HinfDesign:
     ) -> HinfDesign:
         """Read and validate a design written by :meth:`save`.
 
-        The one validated path is :func:`fjr_pin.hinf.designio.read_design` (sizes checked
+        The one validated path is :func:`fjr_pin.hinf.designfile.read_record` (sizes checked
         before inflating, shapes, finiteness, γ > γ*, the Riccati equation); every failure
         is a :class:`~fjr_pin.exceptions.DesignFileError`.  ``expect`` (optional) maps
         metadata keys (e.g. ``"model_hash"``) to the values they must have; differences
         raise :class:`DesignMismatchError` listing them.
         """
-        design = read_design(path, expect=expect)
-        assert isinstance(design, cls)
-        return design
+        return cls.from_record(read_record(path, expect=expect))
 
     def __repr__(self) -> str:
         g = "inf" if math.isinf(self.gamma) else f"{self.gamma:.6g}"
@@ -501,8 +473,6 @@ class HinfDesign:
             f"max Re λ(A_cl)={np.max(self.closed_loop_eigenvalues.real):.4g})"
         )
 
-
-register_design_class(HinfDesign)
 
 
 # ------------------------------------------------------------------ solver
