@@ -1,11 +1,14 @@
-"""Budgets: refuse a request before work starts when its O(1) estimate exceeds the limit.
+"""Budgets: every request is sized by an O(1) estimate before work starts.
 
-Memory (:func:`check_memory`): by default 80 % of the memory available now; the
-environment variable ``FJR_PIN_MEMORY_LIMIT`` (bytes) or a ``memory_limit=`` argument
-sets another budget.  Time (:func:`check_time`): by default :data:`DEFAULT_TIME_LIMIT`
-seconds per step; ``FJR_PIN_TIME_LIMIT`` (seconds, ``inf`` for none) or a
-``time_limit=`` argument sets another.  The environment variables are how a command-line
-user raises a limit.
+Memory (:func:`check_memory`) is a hard budget: a request over it is refused with the
+estimate.  The budget is the ``memory_limit=`` argument, else the environment variable
+``FJR_PIN_MEMORY_LIMIT`` [bytes], else 80 % of the memory available now.
+
+Time (:func:`check_time`) is the caller's choice: with a ``time_limit=`` argument [s]
+(else the environment variable ``FJR_PIN_TIME_LIMIT``, a fallback for scripts one cannot
+change) an estimate above it is refused; without either there is no limit, and an
+estimate of :data:`ANNOUNCE_SECONDS` or more is printed on stderr before the work starts
+(the solvers then show their progress).  The argument always wins over the environment.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import os
 from fjr_pin.exceptions import MemoryBudgetError, ParameterError, TimeBudgetError
 
 __all__ = [
-    "DEFAULT_TIME_LIMIT",
+    "ANNOUNCE_SECONDS",
     "MEMORY_LIMIT_ENV",
     "PREPARE_BYTES",
     "TIME_LIMIT_ENV",
@@ -33,8 +36,8 @@ __all__ = [
 MEMORY_LIMIT_ENV = "FJR_PIN_MEMORY_LIMIT"
 #: Environment variable: the time budget [s] when no ``time_limit`` is passed (``inf``: none).
 TIME_LIMIT_ENV = "FJR_PIN_TIME_LIMIT"
-#: Default time budget of one step (a γ* bisection, a Riccati solve) [s]: ten minutes.
-DEFAULT_TIME_LIMIT = 600.0
+#: Estimates [s] from which work without a time limit is announced on stderr.
+ANNOUNCE_SECONDS = 10.0
 
 #: Bytes a tracking controller's preparation (tabulated feedforward at the hold nodes)
 #: and the time grid take per hold interval (conservative: a few (n,) arrays each).
@@ -162,13 +165,14 @@ def _env_limit(name: str, unit: str) -> float | None:
 
 
 def time_budget(time_limit: float | None = None) -> float:
-    """The time budget [s]: ``time_limit``, else ``FJR_PIN_TIME_LIMIT``, else the default.
+    """The time budget [s]: ``time_limit``, else ``FJR_PIN_TIME_LIMIT``, else ``inf``.
 
-    ``inf`` means no limit.  A ``time_limit`` that is not a number > 0 is refused.
+    ``inf`` means no limit (the default: work the caller asked for is not refused for
+    its duration).  A ``time_limit`` that is not a number > 0 is refused.
     """
     if time_limit is None:
         env = _env_limit(TIME_LIMIT_ENV, "seconds")
-        return DEFAULT_TIME_LIMIT if env is None else env
+        return math.inf if env is None else env
     if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not (
             float(time_limit) > 0):
         raise ParameterError(
@@ -189,19 +193,37 @@ def _duration(seconds: float) -> str:
 
 def check_time(
     seconds: float, time_limit: float | None, what: str, fix: str,
-) -> None:
-    """Raise :class:`TimeBudgetError` if the estimate ``seconds`` exceeds the time budget.
+) -> bool:
+    """Refuse ``what`` if its estimate ``seconds`` exceeds the caller's time limit.
 
-    The budget is :func:`time_budget` of ``time_limit``.  The message gives the estimate,
-    the limit, ``fix`` and the two ways to raise the limit (``time_limit=`` and
-    ``FJR_PIN_TIME_LIMIT``).
+    The limit is :func:`time_budget` of ``time_limit`` (none by default).  Above a limit,
+    :class:`TimeBudgetError` gives the estimate, the limit, ``fix`` and how to raise the
+    limit (the argument, or the environment variable when it set the limit).  Without a
+    limit, an estimate of :data:`ANNOUNCE_SECONDS` or more is printed on stderr (one line)
+    and the work goes ahead.
+
+    Returns
+    -------
+    bool
+        Whether the estimate is long (>= :data:`ANNOUNCE_SECONDS`): the caller then shows
+        its progress.
     """
     budget = time_budget(time_limit)
     if seconds > budget:
+        raise_it = ("raise `time_limit`" if time_limit is not None else
+                    f"raise the environment variable {TIME_LIMIT_ENV} that set the limit "
+                    f"(or pass `time_limit`; inf for none)")
         raise TimeBudgetError(
             f"{what} would take about {_duration(seconds)} (an estimate made before "
-            f"starting), more than the {_duration(budget)} allowed; {fix}, or raise the "
-            f"limit (`time_limit=SECONDS`, or the environment variable "
-            f"{TIME_LIMIT_ENV}=SECONDS; inf for none)",
+            f"starting), more than the {_duration(budget)} allowed; {fix}, or {raise_it}",
             estimated_seconds=float(seconds), limit_seconds=budget,
         )
+    long = seconds >= ANNOUNCE_SECONDS
+    if long and math.isinf(budget):
+        import sys
+
+        print(f"[fjr_pin] {what} will take about {_duration(seconds)} (an estimate made "
+              f"before starting); set a time limit to refuse such work instead "
+              f"(`time_limit=SECONDS`, `--time-limit SECONDS` on the command line)",
+              file=sys.stderr)
+    return long

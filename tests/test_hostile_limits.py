@@ -97,26 +97,54 @@ def _spong_problem(gamma=5.0):
     return fjr_pin.HinfProblem(robot.taylor(x0, u0, 1), gamma)
 
 
-def test_the_gamma_star_bisection_of_800_states_is_refused_before_it_starts():
-    """n = 800 (a 200-link arm): refused at once with the estimate (40 tests of
-    3.3e-8·1600³ s = 90 min), the limit (10 min) and both ways to raise it."""
+def test_the_gamma_star_bisection_of_800_states_is_refused_under_a_time_limit():
+    """n = 800 (a 200-link arm) under `time_limit=600`: refused at once with the estimate
+    (40 tests of 3.3e-8·1600³ s = 90 min), the limit (10 min) and how to raise it."""
     from fjr_pin.hinf.riccati import gamma_star
 
     n = 800
     A, B = np.zeros((n, n)), np.zeros((n, 200))
     t0 = time.perf_counter()
     with pytest.raises(TimeBudgetError) as info:
-        gamma_star(A, B, B, np.eye(n), np.eye(200))
+        gamma_star(A, B, B, np.eye(n), np.eye(200), time_limit=600)
     assert time.perf_counter() - t0 < 0.5
     assert str(info.value) == (
         "the γ* bisection on n = 800 states (40 Schur factorisations of the 1600 × 1600 "
         "Hamiltonian) would take about 90.1 min (an estimate made before starting), more than "
         "the 10 min allowed; design on a smaller model (lock joints with `joints=[...]`, or "
-        "fewer links), or raise the limit (`time_limit=SECONDS`, or the environment variable "
-        "FJR_PIN_TIME_LIMIT=SECONDS; inf for none)")
+        "fewer links), or raise `time_limit`")
     assert info.value.estimated_seconds == pytest.approx(40 * 3.3e-8 * 1600**3)
     assert info.value.limit_seconds == 600.0
     assert isinstance(info.value, ValueError)
+
+
+def test_without_a_time_limit_long_work_is_announced_and_done(monkeypatch, capsys):
+    """No `time_limit` and no FJR_PIN_TIME_LIMIT: no refusal however long the estimate.
+    With the per-test cost raised to 1 s, the γ* bisection of the 1-DOF arm is estimated
+    at 40·1·8³ s = 5.69 h: one line on stderr gives the estimate, the progress bar is
+    drawn, and γ* is the one computed at the true cost."""
+    from fjr_pin.hinf import riccati
+
+    monkeypatch.delenv("FJR_PIN_TIME_LIMIT", raising=False)
+    expected = _spong_problem().gamma_star
+    capsys.readouterr()
+    monkeypatch.setattr(riccati, "RICCATI_TEST_SECONDS", 1.0)
+    assert _spong_problem().gamma_star == expected
+    err = capsys.readouterr().err
+    assert err.startswith(
+        "[fjr_pin] the γ* bisection on n = 4 states (40 Schur factorisations of the 8 × 8 "
+        "Hamiltonian) will take about 5.69 h (an estimate made before starting); set a time "
+        "limit to refuse such work instead (`time_limit=SECONDS`, `--time-limit SECONDS` on "
+        "the command line)\n")
+    assert "γ* bisection [" in err  # the progress bar, drawn although stderr is no terminal
+    with pytest.raises(TimeBudgetError, match=r"5\.69 h .* more than the 60 min allowed"):
+        riccati.gamma_star(*_linear_data(), time_limit=3600.0)
+
+
+def _linear_data():
+    p = _spong_problem()
+    C = np.asarray(p.h.homogeneous(1).T, dtype=float)
+    return p.sys.A, p.sys.B_u, p.sys.B_w, C.T @ C, p.R
 
 
 def test_the_riccati_step_of_a_design_is_sized_and_the_limit_can_be_raised(monkeypatch):
@@ -134,8 +162,15 @@ def test_the_riccati_step_of_a_design_is_sized_and_the_limit_can_be_raised(monke
         _spong_problem().riccati()
     design = fjr_pin.solve_hji(_spong_problem(), 1, time_limit=1.0)  # the argument wins
     assert np.max(design.closed_loop_eigenvalues.real) < 0
+    with pytest.raises(TimeBudgetError, match=r"more than the 1e-06 s allowed; design on a "
+                       r"smaller model .*, or raise the environment variable "
+                       r"FJR_PIN_TIME_LIMIT that set the limit \(or pass `time_limit`; inf "
+                       r"for none\)$"):
+        _spong_problem().riccati()
     monkeypatch.setenv("FJR_PIN_TIME_LIMIT", "inf")
     assert _spong_problem().gamma_star > 0
+    monkeypatch.setenv("FJR_PIN_TIME_LIMIT", "1e-6")
+    assert _spong_problem().riccati(time_limit=math.inf).P.shape == (4, 4)  # argument wins
 
 
 @pytest.mark.parametrize(("value", "match"), [
@@ -165,8 +200,9 @@ def test_the_memory_limit_variable_sets_the_budget(monkeypatch):
 
 
 def test_a_200_link_design_on_the_command_line_is_refused_before_the_expansion(tmp_path):
-    """`fjr-pin design` of a 200-link URDF at degree 1: exit 2 within seconds, one line
-    with the estimate (44 tests: γ* and the Riccati solve), the limit and the fix."""
+    """`fjr-pin design --time-limit 600` of a 200-link URDF at degree 1: exit 2 within
+    seconds, one line with the estimate (44 tests: γ* and the Riccati solve), the limit
+    and the fix."""
     import contextlib
     import io
 
@@ -178,7 +214,7 @@ def test_a_200_link_design_on_the_command_line_is_refused_before_the_expansion(t
     t0 = time.perf_counter()
     with contextlib.redirect_stderr(err):
         status = main(["design", path, "--degree", "1", "--stiffness", "100",
-                       "--motor-inertia", "1", "--quiet"])
+                       "--motor-inertia", "1", "--quiet", "--time-limit", "600"])
     elapsed = time.perf_counter() - t0
     assert status == 2
     line = err.getvalue()
@@ -188,7 +224,7 @@ def test_a_200_link_design_on_the_command_line_is_refused_before_the_expansion(t
         r"states \(44 Schur factorisations of the 1600 × 1600 Hamiltonian\) would take about "
         r"99\.1 min \(an estimate made before starting\), more than the 10 min allowed; design "
         r"on a smaller model \(lock joints with `joints=\[\.\.\.\]`, or fewer links\), or raise "
-        r"the limit \(the environment variable FJR_PIN_TIME_LIMIT=SECONDS; inf for none\)\n",
+        r"`--time-limit`\n",
         line), line
     assert elapsed < 10.0
 
@@ -503,7 +539,7 @@ def test_the_higher_degrees_of_a_design_are_sized_in_time(monkeypatch):
     with pytest.raises(TimeBudgetError, match=r"^the degrees 3\.\.6 of a degree-5 design with "
                        r"n = 4 states would take about 0\.00108 s \(an estimate made before "
                        r"starting\), more than the 0\.0001 s allowed; lower `degree` or design "
-                       r"on a smaller model, or raise the limit"):
+                       r"on a smaller model, or raise `time_limit`$"):
         fjr_pin.solve_hji(problem, 5, time_limit=1e-4)
     assert problem._riccati is None  # refused before any work
 
@@ -530,17 +566,18 @@ def test_the_hji_time_estimate_is_closed_form_and_agrees_with_exact_counts():
     for _ in range(100):
         estimate_seconds(10**5, 64)
     assert time.perf_counter() - t0 < 1.0
-    # the default 10-minute budget: n = 28 at degree 6 (≈ 5.5 min) passes, degree 8 does not
+    # a 10-minute limit: n = 28 at degree 6 (≈ 5.5 min) passes, degree 8 does not
     assert estimate_seconds(28, 6) < 600.0 < estimate_seconds(28, 8)
 
 
 def test_a_high_degree_design_on_the_command_line_is_refused_before_the_expansion(
         tmp_path, monkeypatch):
-    """`fjr-pin design` of a 7-link chain (n = 28) at degree 8: exit 2 in seconds, before the
-    (minutes-long) Taylor expansion, with the estimate (about 5.46 h) and the fix."""
+    """`fjr-pin design` of a 7-link chain (n = 28) at degree 8 under FJR_PIN_TIME_LIMIT=600:
+    exit 2 in seconds, before the (minutes-long) Taylor expansion, with the estimate
+    (about 5.46 h) and the fix; `--time-limit` wins over the variable."""
     from fjr_pin.robot.chains import write_planar_chain
 
-    monkeypatch.delenv("FJR_PIN_TIME_LIMIT", raising=False)
+    monkeypatch.setenv("FJR_PIN_TIME_LIMIT", "600")
     write_planar_chain(tmp_path / "seven.urdf", 7)
     t0 = time.perf_counter()
     status, err = _cli(tmp_path, monkeypatch, "design", "seven.urdf", "--degree", "8",
@@ -550,5 +587,11 @@ def test_a_high_degree_design_on_the_command_line_is_refused_before_the_expansio
     assert err == (
         "fjr-pin: error: the degrees 3..9 of a degree-8 design with n = 28 states would take "
         "about 5.46 h (an estimate made before starting), more than the 10 min allowed; lower "
-        "`--degree`, or raise the limit (the environment variable FJR_PIN_TIME_LIMIT=SECONDS; "
-        "inf for none)\n")
+        "`--degree`, or raise the environment variable FJR_PIN_TIME_LIMIT that set the limit "
+        "(or pass `--time-limit`; inf for none)\n")
+    status, err = _cli(tmp_path, monkeypatch, "design", "seven.urdf", "--degree", "8",
+                       "--stiffness", "100", "--motor-inertia", "0.1", "--quiet",
+                       "--time-limit", "60")
+    assert status == 2
+    assert err.endswith("more than the 60 s allowed; lower `--degree`, or raise "
+                        "`--time-limit`\n")

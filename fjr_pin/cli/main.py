@@ -54,6 +54,7 @@ _OPTION_OF = {
     "simulation.torque_limit": "--torque-limit", "simulation.x0_offset": "--x0-offset",
     "output.dir": "--out", "port": "--port", "host": "--host", "measure": "--sensors",
     "noise_std": "--noise", "resolution": "--resolution", "observer": "--observer",
+    "time_limit": "--time-limit",
 }
 
 
@@ -124,9 +125,8 @@ def cli_words(exc: BaseException, command: str | None) -> str:
         text = re.sub(r"(?<![`\w-])control_period(?![`\w])", "`--control-period`", text)
     else:
         text = text.replace("`out`", "`--out`")
-    # the command line raises a time limit through the environment only
-    text = text.replace("`time_limit=SECONDS`, or the environment variable ",
-                        "the environment variable ")
+    if command != "design":  # only `design` takes --time-limit; the others its fallback
+        text = text.replace(" (or pass `time_limit`; inf for none)", " (inf for none)")
     if command == "run" and isinstance(exc, DegreeError):
         # a TOML run sets the degree with the key `degree` of [controller]
         text = re.sub(r"\s*\(try `fp\.[^`]*`\)", "", text)
@@ -175,11 +175,11 @@ def cmd_design(args: argparse.Namespace) -> int:
 
     robot = _load(args)
     # sized before the Taylor expansion: this command always bisects for γ*
-    check_riccati_time(robot.nx, GAMMA_STAR_TESTS + 4, None,
+    check_riccati_time(robot.nx, GAMMA_STAR_TESTS + 4, args.time_limit,
                        f"a design for {robot.name} (γ* bisection and Riccati solve)")
     as_degree(args.degree)  # the range first: its message is clearer than a time estimate
     if args.degree >= 2:
-        check_time(estimate_seconds(robot.nx, args.degree), None,
+        check_time(estimate_seconds(robot.nx, args.degree), args.time_limit,
                    f"the degrees 3..{args.degree + 1} of a degree-{args.degree} design with "
                    f"n = {robot.nx} states", fix="lower `--degree`")
     n = robot.n_joints
@@ -607,6 +607,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=path_value("--out"), help="write the design to this .npz file")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the --out file even if it is not an fjr_pin design file")
+    p.add_argument("--time-limit", type=number("--time-limit", lo=0.0, allow_inf=True),
+                   help="refuse the design if its estimated time exceeds this many seconds "
+                   "(default: no limit, or the environment variable FJR_PIN_TIME_LIMIT)")
     p.add_argument("--quiet", action="store_true", help="no per-degree progress lines")
     p.set_defaults(func=cmd_design)
 

@@ -500,7 +500,8 @@ def solve_hji(
         Time budget [s] of the Riccati step (4 Schur factorisations of the 2n × 2n
         Hamiltonian, :func:`~fjr_pin.hinf.riccati.check_riccati_time`) and of the higher
         degrees (:func:`estimate_seconds`), each refused before it starts when its estimate
-        is above; default ``FJR_PIN_TIME_LIMIT``, else 10 min.
+        is above; default ``FJR_PIN_TIME_LIMIT``, else no limit (a long estimate is
+        printed on stderr, and the progress shown).
     progress : bool, optional
         Print one line per degree to stderr (default: when stderr is a terminal).
     eigenvalue_warning : float
@@ -530,14 +531,15 @@ def solve_hji(
         problem.memory_estimate(degree), memory_limit,
         f"a degree-{degree} design with n = {problem.n_states} states",
     )
-    show = sys.stderr.isatty() if progress is None else progress
     n = problem.n_states
-    if degree >= 2:
-        check_time(estimate_seconds(n, degree), time_limit,
-                   f"the degrees 3..{degree + 1} of a degree-{degree} design with n = {n} "
-                   "states", fix="lower `degree` or design on a smaller model")
+    long = degree >= 2 and check_time(
+        estimate_seconds(n, degree), time_limit, f"the degrees 3..{degree + 1} of a "
+        f"degree-{degree} design with n = {n} states", fix="lower `degree` or design on a "
+        "smaller model")
     if problem._riccati is None:
-        check_riccati_time(n, 4, time_limit, f"a degree-{degree} design (its Riccati step)")
+        long |= check_riccati_time(n, 4, time_limit,
+                                   f"a degree-{degree} design (its Riccati step)")
+    show = (sys.stderr.isatty() or long) if progress is None else progress
     t0 = time.perf_counter()
     ric = problem.riccati(time_limit=time_limit)
     times = {2: time.perf_counter() - t0}

@@ -447,17 +447,18 @@ def check_stabilizable(
     _ = n
 
 
-def check_riccati_time(n: int, tests: int, time_limit: float | None, what: str) -> None:
-    r"""Refuse ``tests`` Riccati tests on ``n`` states whose O(1) estimate exceeds the budget.
+def check_riccati_time(n: int, tests: int, time_limit: float | None, what: str) -> bool:
+    r"""Size ``tests`` Riccati tests on ``n`` states; refuse them above the time limit.
 
     The estimate is ``tests`` · :data:`RICCATI_TEST_SECONDS` · (2n)³ seconds (each test
-    factorises the 2n × 2n Hamiltonian); the budget is that of
+    factorises the 2n × 2n Hamiltonian); the limit is that of
     :func:`fjr_pin._memory.check_time` (``time_limit``, else ``FJR_PIN_TIME_LIMIT``, else
-    10 min).  E.g. the γ* bisection of a 200-link arm (n = 800): about 1.5 h, refused.
+    none: a long estimate is printed and the work goes ahead).  E.g. the γ* bisection of
+    a 200-link arm (n = 800): about 1.5 h.  Returns whether the estimate is long.
     """
     from fjr_pin._memory import check_time
 
-    check_time(
+    return check_time(
         tests * RICCATI_TEST_SECONDS * (2.0 * n) ** 3, time_limit,
         f"{what} on n = {n} states ({tests} Schur factorisations of the {2 * n} × {2 * n} "
         "Hamiltonian)",
@@ -547,11 +548,13 @@ def gamma_star(
     ``progress`` (default: when stderr is a terminal) each test is shown, which matters
     from a few hundred states on.  Before any test, the bisection is sized
     (:func:`check_riccati_time`, :data:`GAMMA_STAR_TESTS` tests) and refused above
-    ``time_limit`` [s] (default ``FJR_PIN_TIME_LIMIT``, else 10 min).
+    ``time_limit`` [s] (default ``FJR_PIN_TIME_LIMIT``, else no limit; a long estimate is
+    printed and the progress shown).
     """
     from fjr_pin._progress import progress as _progress
 
-    check_riccati_time(A.shape[0], GAMMA_STAR_TESTS, time_limit, "the γ* bisection")
+    if check_riccati_time(A.shape[0], GAMMA_STAR_TESTS, time_limit, "the γ* bisection"):
+        progress = True if progress is None else progress
     # bracket search ≤ 2·41 tests, then ⌈log₂(log(hi/lo)/log(1+rtol))⌉ ≤ 24 halvings
     steps = iter(_progress(range(10**6), total=2 + 24 + 2 * 41, label="γ* bisection",
                            enabled=progress))
