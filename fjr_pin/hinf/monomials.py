@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from functools import cache
+from functools import lru_cache
 from typing import Any, cast
 
 import numpy as np
@@ -81,7 +81,7 @@ class MonomialBasis:
         return out
 
     @staticmethod
-    @cache
+    @lru_cache(maxsize=64)
     def _binom_table(top: int, kmax: int) -> IndexArray:
         t = np.zeros((top + 1, kmax + 1), dtype=np.int64)
         for a in range(top + 1):
@@ -251,7 +251,16 @@ class MonomialBasis:
         return out
 
 
-@cache
+#: How many bases of distinct variable counts :func:`basis` keeps (least recently used
+#: first out): each holds the index tables of the degrees it was asked for.
+BASES_KEPT = 8
+
+
+@lru_cache(maxsize=BASES_KEPT)
 def basis(n: int) -> MonomialBasis:
-    """The shared :class:`MonomialBasis` of ``n`` variables."""
+    """The shared :class:`MonomialBasis` of ``n`` variables.
+
+    The process keeps the :data:`BASES_KEPT` most recently used bases (with their
+    tables); an older one is rebuilt on demand.  ``basis.cache_clear()`` frees them all.
+    """
     return MonomialBasis(n)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import warnings
-from functools import cache
+from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
@@ -25,7 +25,7 @@ from fjr_pin.robot.loading import check_joint_types
 __all__ = ["RigidLinks", "symmetrize_upper"]
 
 
-@cache
+@lru_cache(maxsize=64)
 def _lower(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """Indices of the strict lower triangle of an (n, n) matrix (computed once per n)."""
     return np.tril_indices(n, -1)

@@ -68,7 +68,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from functools import cache
+from functools import lru_cache
 from typing import TYPE_CHECKING, Any, TypedDict, Unpack
 
 import numpy as np
@@ -281,7 +281,7 @@ def _pinvs(mons: list[FloatArray], square_last: bool) -> list[FloatArray]:
     return out
 
 
-@cache
+@lru_cache(maxsize=16)
 def _lattice(n: int, d: int) -> tuple[FloatArray, tuple[FloatArray, ...], tuple[FloatArray, ...]]:
     r"""The directions of the Taylor jets and the pseudo-inverses of their interpolation.
 
