@@ -417,6 +417,15 @@ def _linear_hinf(robot: FlexibleJointRobot, ref: Reference, g: Mapping[str, floa
     return LinearHinf(robot, ref, state_weight=Q, input_weight=1.0, horizon=horizon)
 
 
+def _omega_zeta_space(name: str, build: Any, law: str) -> BaselineSpace:
+    """A family tuned by a bandwidth and a twist damping ratio.
+
+    The bandwidth ω ∈ [0.5, 20] rad/s starts at 3, the ratio ζ_fast ∈ [0.2, 2] at 0.7.
+    """
+    return BaselineSpace(name, build, {"omega": (0.5, 20.0), "zeta_fast": (0.2, 2.0)},
+                         {"omega": 3.0, "zeta_fast": 0.7}, law)
+
+
 #: The baseline families of the tracking suite and their tuning parameters.
 BASELINE_SPACES: dict[str, BaselineSpace] = {
     "motor PD": BaselineSpace(
@@ -425,22 +434,19 @@ BASELINE_SPACES: dict[str, BaselineSpace] = {
         "u = u* + K_p(θ* − θ) + K_d(θ̇* − θ̇), K_p = kp_ratio·k, "
         "K_d = 2ζ√(J(k + K_p))",
     ),
-    "composite PID": BaselineSpace(
-        "composite PID", _composite_pid, {"omega": (0.5, 20.0), "zeta_fast": (0.2, 2.0)},
-        {"omega": 3.0, "zeta_fast": 0.7},
+    "composite PID": _omega_zeta_space(
+        "composite PID", _composite_pid,
         "rigid computed torque, triple pole at −ω (K_p = 3ω², K_d = 3ω, K_i = ω³), "
         "twist damping ratio ζ_fast",
     ),
-    "SP composite": BaselineSpace(
-        "SP composite", _sp_composite, {"omega": (0.5, 20.0), "zeta_fast": (0.2, 2.0)},
-        {"omega": 3.0, "zeta_fast": 0.7},
+    "SP composite": _omega_zeta_space(
+        "SP composite", _sp_composite,
         "computed torque on the rigid model with rotor inertia, double pole at −ω "
         "(K_p = ω², K_d = 2ω), flexible feedforward J K⁻¹τ̈_d, twist damping ratio ζ_fast "
         "about K⁻¹τ̇_d",
     ),
-    "composite H∞": BaselineSpace(
-        "composite H∞", _composite_hinf, {"omega": (0.5, 20.0), "zeta_fast": (0.2, 2.0)},
-        {"omega": 3.0, "zeta_fast": 0.7},
+    "composite H∞": _omega_zeta_space(
+        "composite H∞", _composite_hinf,
         "rigid feedforward + slow-model H∞ with Q = [(ω²M̄)², 2(ωM̄)²], R = 1, γ = 2γ*; "
         "twist damping ratio ζ_fast",
     ),

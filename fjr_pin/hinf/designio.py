@@ -286,16 +286,8 @@ def read_design(
 ) -> HinfDesign:
     """Read and validate a design file as an :class:`~fjr_pin.hinf.hji.HinfDesign`.
 
-    :func:`fjr_pin.hinf.designfile.read_record` (the one validated path); ``expect``
-    (optional) maps metadata keys (e.g. ``"model_hash"``) to the values they must have.
-
-    Raises
-    ------
-    NotFoundError
-        No such file (a ``FileNotFoundError``).
-    DesignFileError
-        The file is not a valid design (the message names the rule).
-    DesignMismatchError
-        ``expect`` is not met.
+    :func:`fjr_pin.hinf.designfile.read_record` (the one validated path: its checks,
+    ``expect`` and ``max_bytes``, and the errors it raises), made an
+    :class:`~fjr_pin.hinf.hji.HinfDesign`.
     """
     return HinfDesign.from_record(read_record(path, expect=expect, max_bytes=max_bytes))

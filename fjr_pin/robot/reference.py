@@ -116,6 +116,28 @@ class Reference(abc.ABC):
         return Superposition(self, other)
 
 
+class _Broadcasting(Reference):
+    """A reference of per-joint parameters; defined by scalars, it broadcasts to any n."""
+
+    _n: int
+    _broadcast: bool
+
+    @property
+    def n_joints(self) -> int:
+        """n, the number of joints the reference is defined for."""
+        return self._n
+
+    def for_joints(self, n: int) -> Reference:
+        """The reference for an n-joint robot (see :meth:`Reference.for_joints`)."""
+        if self._broadcast and n != self._n:
+            return self._scalar_copy(n)
+        return super().for_joints(n)
+
+    @abc.abstractmethod
+    def _scalar_copy(self, n: int) -> Reference:
+        """The reference of the same scalar parameters for ``n`` joints."""
+
+
 @final
 class Superposition(Reference):
     """q_d(t) = Σᵢ rᵢ(t): the sum of references, e.g. a two-frequency sine.
@@ -187,7 +209,7 @@ class Superposition(Reference):
 
 
 @final
-class Sinusoid(Reference):
+class Sinusoid(_Broadcasting):
     """q_d(t) = offset + amplitude·sin(omega·t + phase), per joint.
 
     Parameters
@@ -224,18 +246,10 @@ class Sinusoid(Reference):
         for a in (self.amplitude, self.omega, self.offset, self.phase):
             a.setflags(write=False)
 
-    @property
-    def n_joints(self) -> int:
-        """n, the number of joints the reference is defined for."""
-        return self._n
-
-    def for_joints(self, n: int) -> Reference:
-        """The reference for an n-joint robot (see :meth:`Reference.for_joints`)."""
-        if self._broadcast and n != self._n:
-            return Sinusoid(
-                self.amplitude[0], self.omega[0], self.offset[0], self.phase[0], n_joints=n
-            )
-        return super().for_joints(n)
+    def _scalar_copy(self, n: int) -> Reference:
+        return Sinusoid(
+            self.amplitude[0], self.omega[0], self.offset[0], self.phase[0], n_joints=n
+        )
 
     def mean_position(self) -> FloatArray:
         """Return the time average of q_d over all time [rad].
@@ -311,7 +325,7 @@ _P9_DERIVS = [_P9.deriv(k) for k in range(5)]
 
 
 @final
-class PointToPoint(Reference):
+class PointToPoint(_Broadcasting):
     """Rest-to-rest C⁴ motion from ``q_start`` to ``q_goal`` in ``duration`` seconds.
 
     q_d(t) = q_start + (q_goal − q_start)·p(s), s = (t − t_start)/duration clipped to
@@ -349,18 +363,10 @@ class PointToPoint(Reference):
         self.duration = T
         self.t_start = float(t_start)
 
-    @property
-    def n_joints(self) -> int:
-        """n, the number of joints the reference is defined for."""
-        return self._n
-
-    def for_joints(self, n: int) -> Reference:
-        """The reference for an n-joint robot (see :meth:`Reference.for_joints`)."""
-        if self._broadcast and n != self._n:
-            return PointToPoint(
-                self.q_start[0], self.q_goal[0], self.duration, self.t_start, n_joints=n
-            )
-        return super().for_joints(n)
+    def _scalar_copy(self, n: int) -> Reference:
+        return PointToPoint(
+            self.q_start[0], self.q_goal[0], self.duration, self.t_start, n_joints=n
+        )
 
     def structure(self) -> tuple[float | None, tuple[float, ...]] | None:
         """(period or None, breakpoints) for the feedforward table (:meth:`Reference.structure`)."""
@@ -387,7 +393,7 @@ class PointToPoint(Reference):
 
 
 @final
-class Constant(Reference):
+class Constant(_Broadcasting):
     """q_d(t) = q (set-point regulation); all derivatives are zero."""
 
     def __init__(self, q: ArrayLike, *, n_joints: int | None = None) -> None:
@@ -396,16 +402,8 @@ class Constant(Reference):
         self.q = p["q"]
         self.q.setflags(write=False)
 
-    @property
-    def n_joints(self) -> int:
-        """n, the number of joints the reference is defined for."""
-        return self._n
-
-    def for_joints(self, n: int) -> Reference:
-        """The reference for an n-joint robot (see :meth:`Reference.for_joints`)."""
-        if self._broadcast and n != self._n:
-            return Constant(self.q[0], n_joints=n)
-        return super().for_joints(n)
+    def _scalar_copy(self, n: int) -> Reference:
+        return Constant(self.q[0], n_joints=n)
 
     def structure(self) -> tuple[float | None, tuple[float, ...]] | None:
         """(period or None, breakpoints) for the feedforward table (:meth:`Reference.structure`)."""

@@ -59,6 +59,16 @@ def _legend_outside(ax: Any, **kwargs: Any) -> Any:
                      **kwargs)
 
 
+def _finish(fig: Any, axes: Any, title: str, path: str | os.PathLike[str], svg: bool,
+            overwrite: bool) -> list[Path]:
+    """A grid and the legend (outside) on each of ``axes``, ``title`` above; :func:`_save`."""
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        _legend_outside(ax, fontsize="small")
+    fig.suptitle(title, fontsize="medium")
+    return _save(fig, path, svg, overwrite)
+
+
 def _save(fig: Any, path: str | os.PathLike[str], svg: bool, overwrite: bool = False
           ) -> list[Path]:
     """Write ``fig`` to ``path`` (PNG, or SVG by suffix) and, with ``svg``, an SVG beside it.
@@ -166,11 +176,7 @@ def plot_effort(result: Any, path: str | os.PathLike[str], *, svg: bool = False,
     a0.set_ylabel("u [N·m]")
     a1.set_ylabel("Δu = u − u* [N·m]")
     a1.set_xlabel("t [s]")
-    for ax in (a0, a1):
-        ax.grid(True, alpha=0.3)
-        _legend_outside(ax, fontsize="small")
-    fig.suptitle(_title(result, "Control effort"), fontsize="medium")
-    return _save(fig, path, svg, overwrite)
+    return _finish(fig, (a0, a1), _title(result, "Control effort"), path, svg, overwrite)
 
 
 def plot_spring_twist(result: Any, path: str | os.PathLike[str], *,
@@ -186,10 +192,7 @@ def plot_spring_twist(result: Any, path: str | os.PathLike[str], *,
         ax.plot(t, x[:, i] - x[:, 2 * n + i], lw=1.2, label=f"joint {i + 1}")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("q − θ [rad]")
-    ax.grid(True, alpha=0.3)
-    _legend_outside(ax, fontsize="small")
-    fig.suptitle(_title(result, "Spring twist q − θ"), fontsize="medium")
-    return _save(fig, path, svg, overwrite)
+    return _finish(fig, (ax,), _title(result, "Spring twist q − θ"), path, svg, overwrite)
 
 
 def plot_estimation_error(result: Any, path: str | os.PathLike[str], *,

@@ -107,12 +107,13 @@ def parse_host(host: str) -> str:
     if text in ("localhost", LOOPBACK):
         return LOOPBACK
     try:
-        return str(ipaddress.ip_address(text))
+        address = ipaddress.ip_address(text)
     except ValueError:
         raise ParameterError(
             f"`host` must be an IP address to listen on (127.0.0.1, the default, or e.g. "
             f"0.0.0.0 for every interface), got {host!r}"
         ) from None
+    return str(address)
 
 
 def _check_host(host: str) -> str:
