@@ -15,56 +15,25 @@ hidden).  Skipped only if no Chromium/Chrome binary is installed (CI installs De
 from __future__ import annotations
 
 import importlib.resources
-import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from browser import HEIGHT, changed, drawn, needs_browser, page_url, screenshot
 
 from fjr_pin import viz
 from fjr_pin.robot.model import FlexibleJointRobot
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
-BROWSER = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which(
-    "google-chrome"
-)
-pytestmark = pytest.mark.skipif(
-    BROWSER is None, reason="no chromium / chromium-browser / google-chrome on PATH"
-)
+pytestmark = needs_browser
 
-WIDTH, HEIGHT = 800, 600
 MIN_ROBOT_PIXELS = 2_000  # of 480 000; the 1-DOF arm covers ~5 000 at this camera
 MIN_MOVED_PIXELS = 2_000
 
 
-def screenshot(page: Path, out: Path, *, fragment: str = "", budget_ms: int = 1500) -> np.ndarray:
-    """Render ``page#fragment`` headless and return the screenshot as (H, W, 3) floats."""
-    from matplotlib.image import imread
-
-    assert BROWSER is not None
-    cmd = [
-        BROWSER, "--headless", "--no-sandbox", "--disable-gpu",
-        "--allow-file-access-from-files", "--hide-scrollbars",
-        f"--user-data-dir={out.parent / ('profile_' + out.stem)}",
-        f"--screenshot={out}", f"--window-size={WIDTH},{HEIGHT}",
-        f"--virtual-time-budget={budget_ms}",
-        page.resolve().as_uri() + (f"#{fragment}" if fragment else ""),
-    ]
-    proc = subprocess.run(cmd, capture_output=True, timeout=45, check=False)
-    assert out.is_file(), f"no screenshot (exit {proc.returncode}): {proc.stderr[-2000:]!r}"
-    img = np.asarray(imread(out), dtype=float)[..., :3]
-    assert img.shape == (HEIGHT, WIDTH, 3)
-    return img
-
-
-def drawn(img: np.ndarray) -> np.ndarray:
-    """Mask of pixels that differ from the white background."""
-    return np.max(np.abs(img - 1.0), axis=-1) > 0.15  # type: ignore[no-any-return]
-
-
 def moved(a: np.ndarray, b: np.ndarray) -> int:
-    return int(np.count_nonzero(np.max(np.abs(a - b), axis=-1) > 0.15))
+    """How many pixels differ between two screenshots."""
+    return int(np.count_nonzero(changed(a, b)))
 
 
 class Swing:
@@ -87,8 +56,8 @@ def page(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_seek_draws_the_robot_at_two_times(page: Path) -> None:
-    a = screenshot(page, page.with_name("seek_a.png"), fragment="t=0.785&controls=0")
-    b = screenshot(page, page.with_name("seek_b.png"), fragment="t=2.356&controls=0")
+    a = screenshot(page_url(page, "t=0.785&controls=0"), page.with_name("seek_a.png"))
+    b = screenshot(page_url(page, "t=2.356&controls=0"), page.with_name("seek_b.png"))
     for img in (a, b):
         assert np.count_nonzero(drawn(img)) > MIN_ROBOT_PIXELS
         # the opaque link is drawn in its own blue, not only the ghosts
@@ -96,14 +65,14 @@ def test_seek_draws_the_robot_at_two_times(page: Path) -> None:
         assert np.count_nonzero((bl - r > 0.2) & (bl - g > 0.1)) > 200
     assert moved(a, b) > MIN_MOVED_PIXELS
     # the same time twice gives the same picture (the seek is deterministic)
-    a2 = screenshot(page, page.with_name("seek_a2.png"), fragment="t=0.785&controls=0")
+    a2 = screenshot(page_url(page, "t=0.785&controls=0"), page.with_name("seek_a2.png"))
     assert moved(a, a2) < 50
 
 
 def test_page_autoplays(page: Path) -> None:
-    early = screenshot(page, page.with_name("play_early.png"), fragment="controls=0",
+    early = screenshot(page_url(page, "controls=0"), page.with_name("play_early.png"),
                        budget_ms=500)
-    late = screenshot(page, page.with_name("play_late.png"), fragment="controls=0",
+    late = screenshot(page_url(page, "controls=0"), page.with_name("play_late.png"),
                       budget_ms=2500)
     assert np.count_nonzero(drawn(early)) > MIN_ROBOT_PIXELS
     assert np.count_nonzero(drawn(late)) > MIN_ROBOT_PIXELS
@@ -134,8 +103,8 @@ def arm_page(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_robot_stays_inside_the_frame(arm_page: Path, t: float) -> None:
     """At three seek times the whole drawing (links and both ghosts) is inside the
     picture: nothing drawn within 6 px of the border, and the robot is drawn."""
-    img = screenshot(arm_page, arm_page.with_name(f"frame_{t}.png"),
-                     fragment=f"t={t}&controls=0&legend=0")
+    img = screenshot(page_url(arm_page, f"t={t}&controls=0&legend=0"),
+                     arm_page.with_name(f"frame_{t}.png"))
     mask = drawn(img)
     assert np.count_nonzero(mask) > 600  # thin links: ~1 700 pixels at this camera
     m = 6
@@ -147,7 +116,7 @@ def test_robot_stays_inside_the_frame(arm_page: Path, t: float) -> None:
 def test_legend_is_visible_and_hides_layers(arm_page: Path) -> None:
     """The legend shows its three swatches (link blue, motor orange, reference green) in
     the bottom-left corner; `hide=motor,reference` removes the ghosts from the scene."""
-    img = screenshot(arm_page, arm_page.with_name("legend.png"), fragment="t=2&controls=0")
+    img = screenshot(page_url(arm_page, "t=2&controls=0"), arm_page.with_name("legend.png"))
     corner = img[HEIGHT - 160:, :420]
     r, g, b = corner[..., 0], corner[..., 1], corner[..., 2]
     blue = (b - r > 0.2) & (b - g > 0.1)
@@ -156,10 +125,10 @@ def test_legend_is_visible_and_hides_layers(arm_page: Path) -> None:
     text = np.max(corner, axis=-1) < 0.35  # dark legend text
     for name, sel in (("blue", blue), ("orange", orange), ("green", green), ("text", text)):
         assert np.count_nonzero(sel) > 40, name
-    bare = screenshot(arm_page, arm_page.with_name("bare.png"),
-                      fragment="t=2&controls=0&legend=0")
-    only = screenshot(arm_page, arm_page.with_name("only_links.png"),
-                      fragment="t=2&controls=0&legend=0&hide=motor,reference")
+    bare = screenshot(page_url(arm_page, "t=2&controls=0&legend=0"),
+                     arm_page.with_name("bare.png"))
+    only = screenshot(page_url(arm_page, "t=2&controls=0&legend=0&hide=motor,reference"),
+                     arm_page.with_name("only_links.png"))
     # the two thin ghosts add about a quarter to the drawing (≈ 830 → 610 pixels here)
     assert np.count_nonzero(drawn(only)) < 0.85 * np.count_nonzero(drawn(bare))
     assert moved(only, bare) > 100

@@ -18,71 +18,20 @@ Skipped without a Chromium/Chrome binary (CI installs Debian's ``chromium``).
 
 from __future__ import annotations
 
-import os
-import shutil
-import signal
-import subprocess
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from browser import HEIGHT, changed, drawn, needs_browser, page_url, screenshot
 
 from fjr_pin import viz
 from fjr_pin.robot.model import FlexibleJointRobot
 
-BROWSER = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which(
-    "google-chrome"
-)
-pytestmark = [
-    pytest.mark.skipif(BROWSER is None,
-                       reason="no chromium / chromium-browser / google-chrome on PATH"),
-    pytest.mark.slow,
-]
+pytestmark = [needs_browser, pytest.mark.slow]
 
-WIDTH, HEIGHT = 800, 600
 TIMES = (0.5, 1.5, 2.5)
 BARE = "controls=0&legend=0"  # no control panel, no legend
-
-
-def screenshot(url: str, out: Path, *, budget_ms: int = 1500) -> np.ndarray:
-    """Render ``url`` headless and return the screenshot as (H, W, 3) floats in [0, 1]."""
-    from matplotlib.image import imread
-
-    assert BROWSER is not None
-    cmd = [
-        BROWSER, "--headless", "--no-sandbox", "--disable-gpu",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync",
-        "--no-first-run", "--allow-file-access-from-files", "--hide-scrollbars",
-        f"--user-data-dir={out.parent / ('profile_' + out.stem)}",
-        f"--screenshot={out}", f"--window-size={WIDTH},{HEIGHT}",
-        f"--virtual-time-budget={budget_ms}", url,
-    ]
-    err = b""
-    for _ in range(2):  # a second try if Chromium hangs (it rarely does, on a busy machine)
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                start_new_session=True)
-        try:
-            err = proc.communicate(timeout=90)[1]
-            break
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)  # Chromium and its helper processes
-            err = proc.communicate()[1]
-    shutil.rmtree(out.parent / ("profile_" + out.stem), ignore_errors=True)
-    assert out.is_file(), f"no screenshot (exit {proc.returncode}): {err[-2000:]!r}"
-    img = np.asarray(imread(out), dtype=float)[..., :3]
-    assert img.shape == (HEIGHT, WIDTH, 3)
-    return img
-
-
-def drawn(img: np.ndarray) -> np.ndarray:
-    """Mask of pixels that differ from the white background."""
-    return np.max(np.abs(img - 1.0), axis=-1) > 0.15  # type: ignore[no-any-return]
-
-
-def changed(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Mask of pixels that differ between two screenshots."""
-    return np.max(np.abs(a - b), axis=-1) > 0.15  # type: ignore[no-any-return]
 
 
 def link_blue(img: np.ndarray) -> np.ndarray:
@@ -121,7 +70,7 @@ def shots(arm: dict[str, Any], page: Path, t: float, *names: str) -> dict[str, n
     out = {}
     for name in names:
         png = arm["folder"] / f"{page.stem}_{name}_{t}.png"
-        out[name] = screenshot(f"{page.resolve().as_uri()}#t={t}&{fragments[name]}", png)
+        out[name] = screenshot(page_url(page, f"t={t}&{fragments[name]}"), png)
     return out
 
 
@@ -187,10 +136,10 @@ def legend_present(img: np.ndarray) -> None:
 
 def test_exported_page_has_the_legend(arm: dict[str, Any]) -> None:
     page = arm["page"]
-    with_legend = screenshot(f"{page.resolve().as_uri()}#t=1.5&controls=0",
+    with_legend = screenshot(page_url(page, "t=1.5&controls=0"),
                              arm["folder"] / "legend.png")
     legend_present(with_legend)
-    without = screenshot(f"{page.resolve().as_uri()}#t=1.5&controls=0&legend=0",
+    without = screenshot(page_url(page, "t=1.5&controls=0&legend=0"),
                          arm["folder"] / "no_legend.png")
     with pytest.raises(AssertionError, match="in the legend's corner"):
         legend_present(without)  # the check fails without the legend
