@@ -179,10 +179,10 @@ def test_compiled_interval_gives_the_numpy_trajectory(
     chain, ctrl = chain_run
     x0 = ctrl.desired(0.0)[0] + 0.02
     made = _spy(monkeypatch)
-    fast = fp.simulate(chain, ctrl, 0.2, x0=x0, method=method)
+    fast = fp.simulate(chain, ctrl, 0.2, x0=x0, options=fp.SimulationOptions(method=method))
     assert made and made[-1] is not None
     monkeypatch.setattr(kernels_n, "MIN_JOINTS", 10**6)
-    slow = fp.simulate(chain, ctrl, 0.2, x0=x0, method=method)
+    slow = fp.simulate(chain, ctrl, 0.2, x0=x0, options=fp.SimulationOptions(method=method))
     assert made[-1] is None
     assert fast.success and slow.success
     assert (fast.n_steps, fast.n_rejected) == (slow.n_steps, slow.n_rejected)
@@ -204,7 +204,7 @@ def test_compiled_interval_reports_divergence_like_the_numpy_loop(
     for key, min_joints in (("fast", kernels_n.MIN_JOINTS), ("slow", 10**6)):
         monkeypatch.setattr(kernels_n, "MIN_JOINTS", min_joints)
         runs[key] = (fp.simulate(chain, wild, 0.2, x0=ctrl.desired(0.0)[0]),
-                     fp.simulate(chain, ctrl, 0.05, max_steps=20))
+                     fp.simulate(chain, ctrl, 0.05, options=fp.SimulationOptions(max_steps=20)))
     for a, b in zip(runs["fast"], runs["slow"], strict=True):
         assert not a.success and a.status == b.status and a.t_fail == b.t_fail
         assert a.message == b.message
@@ -222,7 +222,7 @@ def test_the_numpy_loop_is_kept(case: str, monkeypatch: pytest.MonkeyPatch) -> N
     if case == "disturbance":
         kw["disturbance"] = lambda t: np.full(2 * robot.n_joints, 0.1 * np.sin(t))
     elif case == "DOP853":
-        kw["method"] = "DOP853"
+        kw["options"] = fp.SimulationOptions(method="DOP853")
     elif case == "no kernel":
         monkeypatch.setattr(FastABA, "make", classmethod(lambda cls, model: None))
     res = fp.simulate(robot, lambda t, x: np.zeros(robot.n_joints), 0.02,

@@ -383,7 +383,8 @@ def test_failing_runs_are_results_not_crashes(controller_fn, options, status, ma
     reason, quickly, with no exception and no hang."""
     monkeypatch.chdir(tmp_path)
     t0 = time.perf_counter()
-    res = simulate(spong(), controller_fn, 60.0, x0=np.full(4, 0.1), **options)
+    res = simulate(spong(), controller_fn, 60.0, x0=np.full(4, 0.1),
+                   options=fp.SimulationOptions(**options))
     assert time.perf_counter() - t0 < SECONDS
     assert res.success is False
     assert res.status == status
@@ -399,7 +400,8 @@ def test_a_diverging_campaign_sample_is_recorded(tmp_path):
     """In a campaign a diverging plant is a sample with success=False and its reason, and
     the other samples are unaffected."""
     res = monte_carlo(spong(), controller(), t_final=0.2, n_samples=2, seed=0,
-                      divergence_threshold=1.5, out_dir=tmp_path / "mc")
+                      out_dir=tmp_path / "mc",
+                      options=fp.SimulationOptions(divergence_threshold=1.5))
     assert set(res.status) == {"diverged"} and not res.success.any()
     assert all("diverged at t =" in m for m in res.message)
     assert sorted(p.name for p in (tmp_path / "mc").iterdir()) == [
@@ -872,7 +874,8 @@ SILENT = [
     pytest.param(lambda tp: simulate(spong(), controller(), 1e9), MemoryBudgetError,
                  r"a simulation of t_final = 1e\+09 s in 1e\+12 hold intervals needs about "
                  r"1\.\d+e\+06 GiB", id="t-final-1e9"),
-    pytest.param(lambda tp: simulate(spong(), controller(), 1.0, control_period=1e-9),
+    pytest.param(lambda tp: simulate(spong(), controller(), 1.0,
+                                     options=fp.SimulationOptions(control_period=1e-9)),
                  MemoryBudgetError, r"in 1e\+09 hold intervals needs about 10\d\d\.\d\d GiB",
                  id="control-period-1e-9"),
     # ------------------------------------------------------------ 9. raw errors

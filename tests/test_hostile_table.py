@@ -140,12 +140,14 @@ PYTHON_CASES: list[tuple[str, Callable[[Path], Any], type[Exception], str]] = [
      "campaign folder '{tmp}/mc' is a file, not a folder."),
     ("memory-limit-nan",
      lambda tp: fp.simulate(fp.load_robot("spong_1dof"), lambda t, x: np.zeros(1), 0.01,
-                            x0=np.zeros(4), memory_limit=math.nan), ParameterError,
+                            x0=np.zeros(4),
+                            options=fp.SimulationOptions(memory_limit=math.nan)), ParameterError,
      "`memory_limit` must be a number of bytes >= 0 (e.g. 8e9 for 8 GB) or None for the "
      "default budget, got nan"),
     ("memory-limit-negative",
      lambda tp: fp.simulate(fp.load_robot("spong_1dof"), lambda t, x: np.zeros(1), 0.01,
-                            x0=np.zeros(4), memory_limit=-1), ParameterError,
+                            x0=np.zeros(4),
+                            options=fp.SimulationOptions(memory_limit=-1)), ParameterError,
      "`memory_limit` must be a number of bytes >= 0 (e.g. 8e9 for 8 GB) or None for the "
      "default budget, got -1"),
 ]

@@ -100,8 +100,9 @@ def test_simulate_dop853_agrees_with_dopri5_and_needs_fewer_evaluations():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for method in ("DOPRI5", "DOP853"):
-            res[method] = fp.simulate(robot, ctrl, 0.05, x0=x0, control_period=1e-3,
-                                      method=method)
+            res[method] = fp.simulate(robot, ctrl, 0.05, x0=x0,
+                                      options=fp.SimulationOptions(control_period=1e-3,
+                                                                   method=method))
     a, b = res["DOPRI5"], res["DOP853"]
     assert a.success and b.success
     assert np.max(np.abs(a.x - b.x)) <= 1e-6 * np.max(np.abs(a.x))
@@ -122,7 +123,8 @@ def test_simulate_warns_when_the_plant_is_undersampled():
     with pytest.warns(SamplingWarning, match=r"control_period = 0.001 s"):
         fp.simulate(robot, lambda t, x: u0, 0.002, x0=x0)
     with pytest.raises(ParameterError, match="DOP853"):
-        fp.simulate(robot, lambda t, x: u0, 0.002, x0=x0, control_period=1e-5, method="RK23")
+        fp.simulate(robot, lambda t, x: u0, 0.002, x0=x0,
+                    options=fp.SimulationOptions(control_period=1e-5, method="RK23"))
 
 
 def _order_conditions(c, A, b):
@@ -184,14 +186,16 @@ def test_simulate_fast_loop_converges_with_its_order(method, order):
         return np.zeros(2)
 
     tf = 0.24
-    ref = fp.simulate(robot, zero, tf, x0=x0, control_period=tf / 8, method="DOP853",
-                      rtol=1e-13, atol=1e-15).x[-1]
+    ref = fp.simulate(robot, zero, tf, x0=x0,
+                      options=fp.SimulationOptions(control_period=tf / 8, method="DOP853",
+                                                   rtol=1e-13, atol=1e-15)).x[-1]
     hs, errs = [0.04, 0.02, 0.01], []
     for h in hs:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            r = fp.simulate(robot, zero, tf, x0=x0, control_period=h, method=method,
-                            rtol=1e300, atol=1e300)
+            r = fp.simulate(robot, zero, tf, x0=x0,
+                            options=fp.SimulationOptions(control_period=h, method=method,
+                                                         rtol=1e300, atol=1e300))
         assert r.success and r.n_steps == round(tf / h)
         errs.append(np.max(np.abs(r.x[-1] - ref)))
     slope = np.polyfit(np.log(hs), np.log(errs), 1)[0]

@@ -274,7 +274,7 @@ def test_sensors_misuse_is_refused(yang_fu: FlexibleJointRobot, pd: MotorPD) -> 
         fp.simulate(yang_fu, pd, 0.01, sensors=sensors)
     ob = ObserverBased(pd, sensors)
     with pytest.raises(ParameterError, match="control_period"):
-        fp.simulate(yang_fu, ob, 0.01, control_period=None)
+        fp.simulate(yang_fu, ob, 0.01, options=fp.SimulationOptions(control_period=None))
     with pytest.raises(ParameterError, match="observes"):
         fp.simulate(yang_fu, ob, 0.01, sensors=Sensors(("theta",)))
     with pytest.raises(ParameterError, match="sampled"):

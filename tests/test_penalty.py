@@ -243,7 +243,7 @@ def test_antiwindup_bounds_the_integrator(yang_fu: fp.FlexibleJointRobot) -> Non
                       antiwindup_time=tt)
         x0 = c.desired(0.0)[0].copy()
         x0[:2] += 1.0
-        r = fp.simulate(yang_fu, c, 3.0, x0=x0, torque_limit=lim)
+        r = fp.simulate(yang_fu, c, 3.0, x0=x0, options=fp.SimulationOptions(torque_limit=lim))
         assert r.success
         t_sat = 3.0 * np.mean(np.any(np.abs(r.u) >= lim * (1 - 1e-9), axis=1))
         out[tt] = (c.peak, t_sat, r.metrics["e_l2"])
@@ -271,7 +271,7 @@ def test_time_saturated_metric(spong: fp.FlexibleJointRobot) -> None:
     ref = fp.Sinusoid(1.0, 5.0)
     c = fp.HinfTrackingController(spong, ref, degree=1, penalty="paper")
     x0 = c.desired(0.0)[0] + np.array([0.3, 0.0, 0.0, 0.0])
-    r = fp.simulate(spong, c, 0.3, x0=x0, torque_limit=20.0)
+    r = fp.simulate(spong, c, 0.3, x0=x0, options=fp.SimulationOptions(torque_limit=20.0))
     at = np.abs(r.u[:-1, 0]) >= 20.0 * (1 - 1e-9)
     expected = float(np.sum(np.diff(r.t)[at]))
     assert 0.0 < expected < 0.3

@@ -77,10 +77,10 @@ def test_without_motor_damping_the_law_is_exact_on_the_reference(name: str) -> N
         x_star, u_star = ctrl.desired(t)
         np.testing.assert_allclose(ctrl(t, x_star), u_star, rtol=1e-9,
                                    atol=1e-9 * (1 + np.max(np.abs(u_star))))
-    sp_run = fp.simulate(robot, ctrl, 1.0, control_period=None)
+    sp_run = fp.simulate(robot, ctrl, 1.0, options=fp.SimulationOptions(control_period=None))
     plain = CompositePID(robot, ref, proportional_gain=9.0, derivative_gain=6.0,
                          integral_gain=0.0, twist_reference="desired")
-    pid_run = fp.simulate(robot, plain, 1.0, control_period=None)
+    pid_run = fp.simulate(robot, plain, 1.0, options=fp.SimulationOptions(control_period=None))
     assert sp_run.success and pid_run.success
     assert sp_run.metrics["e_linf"] < 1e-6
     assert pid_run.metrics["e_linf"] > 1e3 * sp_run.metrics["e_linf"]
@@ -95,7 +95,7 @@ def test_with_motor_damping_the_error_is_first_order_in_the_compliance() -> None
         robot = fp.load_robot("spong_1dof", motor_damping=0.5)
         robot = robot.scaled({"stiffness": scale})
         run = fp.simulate(robot, SPComposite(robot, fp.Sinusoid(0.5, 2.0)), 1.5,
-                          control_period=None)
+                          options=fp.SimulationOptions(control_period=None))
         assert run.success
         ks.append(float(robot.stiffness[0]))
         errs.append(run.metrics["e_l2"])
@@ -112,10 +112,10 @@ def test_batched_law_equals_single_runs() -> None:
     c = SPComposite(robot, ref, proportional_gain=25.0, derivative_gain=10.0)
     x0 = c.desired(0.0)[0] + 0.05
     plants = [robot, robot.perturbed(0.1, seed=1)]
-    batch = simulate_batch(plants, c, 0.4, np.tile(x0, (2, 1)), torque_limit=60.0,
-                           engine="lockstep")
+    batch = simulate_batch(plants, c, 0.4, np.tile(x0, (2, 1)), engine="lockstep",
+                           options=fp.SimulationOptions(torque_limit=60.0))
     for p, b in zip(plants, batch, strict=True):
-        single = fp.simulate(p, c, 0.4, x0=x0, torque_limit=60.0)
+        single = fp.simulate(p, c, 0.4, x0=x0, options=fp.SimulationOptions(torque_limit=60.0))
         assert single.status == b.status and single.n_steps == b.n_steps
         np.testing.assert_allclose(b.x, single.x, rtol=0, atol=1e-9 * (1 + np.abs(single.x).max()))
         np.testing.assert_allclose(b.u, single.u, rtol=1e-7, atol=1e-9)

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from fjr_pin import SimulationOptions
 from fjr_pin.studies import suite as S
 
 
@@ -223,8 +224,9 @@ def test_evaluate_matches_single_runs_and_isolates_failures() -> None:
     for p, r in zip(plants, got, strict=True):
         x0 = np.array(c.desired(0.0)[0])
         x0[0] += opt.initial_error
-        one = simulate(p, c, opt.t_final, x0=x0, control_period=opt.control_period,
-                       rtol=opt.rtol, torque_limit=np.asarray(spec.torque_limit))
+        one = simulate(p, c, opt.t_final, x0=x0,
+                       options=SimulationOptions(control_period=opt.control_period, rtol=opt.rtol,
+                                                 torque_limit=np.asarray(spec.torque_limit)))
         assert r is not None and r.success
         np.testing.assert_allclose(r.x, one.x, rtol=0, atol=1e-7)
 

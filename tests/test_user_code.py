@@ -31,7 +31,8 @@ def test_a_disturbance_that_raises_mid_run_keeps_the_run_so_far(
 
     ref = fp.Sinusoid(0.2, 2.0)
     with pytest.raises(UserCodeError) as info:
-        fp.simulate(spong, MotorPD(spong, ref), 0.2, control_period=period, disturbance=w)
+        fp.simulate(spong, MotorPD(spong, ref), 0.2, disturbance=w,
+                    options=fp.SimulationOptions(control_period=period))
     err = info.value
     assert err.__cause__ is original and err.where == "disturbance"
     assert err.t is not None and 0.05 <= err.t < 0.05 + 2e-3
@@ -68,7 +69,7 @@ def test_a_controller_function_that_raises_at_the_start(spong: FlexibleJointRobo
         raise original
 
     with pytest.raises(UserCodeError) as info:
-        fp.simulate(spong, law, 0.1, x0=X0, control_period=period)
+        fp.simulate(spong, law, 0.1, x0=X0, options=fp.SimulationOptions(control_period=period))
     err = info.value
     assert err.__cause__ is original and err.where == "controller" and err.t == 0.0
     assert err.x is not None and np.array_equal(err.x, X0)
@@ -92,7 +93,7 @@ def test_a_reference_that_raises_is_a_user_code_error(spong: FlexibleJointRobot,
     ctrl = MotorPD(spong, _BadReference(0.2, 2.0))
     with pytest.raises(UserCodeError, match=r"^the reference raised ValueError: no data "
                                             r"after 0\.05 s; fix the reference") as info:
-        fp.simulate(spong, ctrl, 0.2, control_period=period)
+        fp.simulate(spong, ctrl, 0.2, options=fp.SimulationOptions(control_period=period))
     assert isinstance(info.value.__cause__, ValueError) and info.value.where == "reference"
 
 
