@@ -61,14 +61,26 @@ def _slow_ids() -> frozenset[str]:
     return frozenset(s for s in (ln.strip() for ln in lines) if s and not s.startswith("#"))
 
 
+#: The simulation keywords of earlier releases are an error in the tests: a test that means
+#: to check their deprecation catches the warning (``pytest.warns``, ``deprecated_call``).
+DEPRECATED_KEYWORDS = pytest.mark.filterwarnings(
+    "error:.*is deprecated; pass options=:DeprecationWarning")
+#: Test files that still call with the earlier keywords, without the error (the engine's
+#: tests, converted with the engine).
+OLD_KEYWORD_FILES = ("test_sim", "test_batch", "test_kernels", "test_campaign", "test_roa")
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Mark ``slow`` every test listed in ``tests/slow_tests.txt`` (by its node id, or by
-    its function's id for all its parametrisations)."""
+    its function's id for all its parametrisations); make the deprecated simulation
+    keywords an error outside :data:`OLD_KEYWORD_FILES`."""
     slow = _slow_ids()
     for item in items:
         rel = item.nodeid
         if rel in slow or rel.split("[", 1)[0] in slow:
             item.add_marker(pytest.mark.slow)
+        if not item.path.name.startswith(OLD_KEYWORD_FILES):
+            item.add_marker(DEPRECATED_KEYWORDS)
 
 
 #: A fast experiment file: motor PD on the 1-DOF arm for 0.02 s, no plots, no animation.

@@ -47,8 +47,8 @@ def closed_loop(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(t, x) of the sampled closed loop (1 kHz ZOH) on [0, t_final]."""
     if _simulate is not None:
-        res = _simulate(plant, ctrl, t_final, x0=x0, control_period=H, disturbance=w,
-                        rtol=1e-7, atol=1e-9)
+        res = _simulate(plant, ctrl, t_final, x0=x0, disturbance=w,
+                        options=fp.SimulationOptions(control_period=H, rtol=1e-7, atol=1e-9))
         assert res.success, res.message
         return np.asarray(res.t), np.asarray(res.x)
     n_int = int(round(t_final / H))
