@@ -29,7 +29,7 @@ def test_the_environment_is_read_in_one_place_and_every_variable_is_documented()
 
 
 def _problem() -> fp.HinfProblem:
-    robot = fp.FlexibleJointRobot.from_urdf(PKG.parent / "urdf" / "spong_1dof.urdf")
+    robot = fp.load_robot("spong_1dof")
     x0, u0 = robot.equilibrium([0.0])
     return fp.HinfProblem(robot.taylor(x0, u0, 2), 20.0)
 

@@ -44,7 +44,7 @@ def test_the_file_format_does_not_know_the_solver():
 
 
 def _design() -> fp.HinfDesign:
-    robot = fp.FlexibleJointRobot.from_urdf(PKG.parent / "urdf" / "spong_1dof.urdf")
+    robot = fp.load_robot("spong_1dof")
     x0, u0 = robot.equilibrium([0.2])
     return fp.solve_hji(fp.HinfProblem(robot.taylor(x0, u0, 2), 20.0), degree=2)
 
