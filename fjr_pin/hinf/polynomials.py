@@ -114,7 +114,7 @@ def hom_product(
                 cols.append(re + 1j * im)
             else:
                 cols.append(np.bincount(table, w, size))
-        out = np.stack(cols, axis=1)
+        out = cols[0][:, None] if len(cols) == 1 else np.stack(cols, axis=1)  # no copy of one
     else:
         out = bas.product_matrix(hi, lo) @ prod
     return out.reshape(-1, r, t)
