@@ -152,7 +152,7 @@ def kronecker_export(sys_: Any) -> dict[str, Any]:
         out[f"g{k}"] = sps.csc_matrix((gk[a, i, u], (i, colg[a] * m + u)),
                                       shape=(n, n ** (k - 1) * m))
     out["Q"] = np.eye(n)
-    out["R"] = np.eye(m)
+    out["R"] = 1.0  # R = I: PPR takes a scalar (it forms r·eye(m)) or a cell, not a matrix
     return out
 
 
