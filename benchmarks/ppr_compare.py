@@ -20,7 +20,9 @@ PPR is not shipped with fjr_pin: pass a checkout with ``--ppr PATH``.  It needs
 KroneckerTools (``--kronecker-tools PATH``, default ``PATH/../KroneckerTools``, as PPR's
 own ``setKroneckerToolsPath.m`` expects) and Octave with the ``control`` package
 (``icare`` falls back to its ``care``).  Octave 7 lacks ``memoize``: the driver then adds a
-small memoizing stand-in (PPR memoizes the products ``G_aᵀ V_b``).  Without PPR,
+small memoizing stand-in (PPR memoizes the products ``G_aᵀ V_b``), and KroneckerTools'
+symmetrisation needs the Tensor Toolbox's ``tt_ind2sub``, for which it adds a stand-in on
+Octave's ``ind2sub``.  Without PPR,
 KroneckerTools or Octave the script says what is missing and exits 0 (a skip).
 
 Run:  python benchmarks/ppr_compare.py --ppr PATH [--n 28 48 64 96] [--repeat 2] [--record]
@@ -74,6 +76,15 @@ else
 end
 end
 """,
+    "tt_ind2sub.m": """function subs = tt_ind2sub(siz, idx)
+% The Tensor Toolbox's subscripts of linear indices, one row per index (KroneckerTools'
+% symmetrisation uses it): Octave's ind2sub, gathered into a matrix.
+if isempty(idx); subs = zeros(0, numel(siz)); return; end
+c = cell(1, numel(siz));
+[c{:}] = ind2sub(siz, idx(:));
+subs = [c{:}];
+end
+""",
     "icare.m": """function X = icare(A, B, Q, R, S, E, varargin)
 % Octave's control package has care (same equation, no descriptor E here)
 pkg load control
@@ -88,7 +99,7 @@ more off
 addpath('{ppr}');
 addpath(fullfile('{kt}', 'src'));
 addpath(fullfile('{kt}', 'util'));
-if exist('memoize') == 0 || exist('icare') == 0
+if exist('memoize') == 0 || exist('icare') == 0 || exist('tt_ind2sub') == 0
   addpath('{shims}');
 end
 try
@@ -99,7 +110,8 @@ S = load('{inp}');
 f = {{S.f1, S.f2, S.f3}};
 g = {{S.g1, S.g2, S.g3}};
 c0 = cputime; t0 = tic;
-[v, K] = ppr(f, g, S.Q, S.R, 4);
+opts = struct();
+{solver_line}[v, K] = ppr(f, g, S.Q, S.R, 4, opts);
 cpu = cputime - c0; wall = toc(t0);
 n = size(S.f1, 1);
 X = S.X;
@@ -201,6 +213,11 @@ def fjr_side(links: int, mat_path: str, repeat: int, export: bool) -> dict[str, 
     return {"n": n, "cpu": min(cpu), "vals": vals, "aba_cpu_us": min(aba) * 1e6}
 
 
+def _solver_line(solver: str | None) -> str:
+    """The driver's line choosing PPR's Kronecker-sum solver (none: PPR's default)."""
+    return "" if not solver else f"opts.solver = '{solver}';\n"
+
+
 def ppr_side(octave: str, driver: Path, out: Path) -> dict[str, Any]:
     """Run the Octave driver once; its CPU and wall seconds and V at the points."""
     import scipy.io
@@ -213,7 +230,8 @@ def ppr_side(octave: str, driver: Path, out: Path) -> dict[str, Any]:
         raise RuntimeError("PPR in Octave failed: " + " / ".join(tail))
     res = scipy.io.loadmat(str(out))
     out.unlink()
-    return {"cpu": float(res["cpu"]), "wall": float(res["wall"]), "vals": res["vals"]}
+    return {"cpu": float(res["cpu"].squeeze()), "wall": float(res["wall"].squeeze()),
+            "vals": res["vals"]}
 
 
 def _missing(ppr: Path | None, kt: Path | None, octave: str | None) -> str:
@@ -236,6 +254,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="a KroneckerTools checkout (default: next to PPR)")
     ap.add_argument("--n", nargs="*", type=int, default=SIZES, help="chain sizes (4 × links)")
     ap.add_argument("--repeat", type=int, default=2, help="alternating runs per size")
+    ap.add_argument("--ppr-solver", choices=["chen-kressner", "bartels-stewart"], default=None,
+                    help="PPR's Kronecker-sum solver (default: PPR's own default, "
+                         "chen-kressner, which needs the tensor_recursive package on "
+                         "Octave's path; bartels-stewart is KroneckerTools' own)")
     ap.add_argument("--export", type=Path, help="only write the inputs (.mat) to this folder")
     ap.add_argument("--record", action="store_true", help="append to benchmarks/history.jsonl")
     args = ap.parse_args(argv)
@@ -270,7 +292,8 @@ def main(argv: list[str] | None = None) -> int:
         for n in args.n:
             inp, out, driver = tmp / f"in{n}.mat", tmp / f"out{n}.mat", tmp / f"run{n}.m"
             driver.write_text(_DRIVER.format(ppr=args.ppr.resolve(), kt=kt.resolve(),
-                                             shims=shims, inp=inp, out=out),
+                                             shims=shims, inp=inp, out=out,
+                                             solver_line=_solver_line(args.ppr_solver)),
                               encoding="utf-8")
             ours, theirs = [], []
             for rep in range(max(1, args.repeat)):
