@@ -1,9 +1,8 @@
 """Set-up of :func:`fjr_pin.sim.batch.simulate_batch`.
 
-The plant's linear part, the option checks (those of :func:`fjr_pin.sim.simulate`, through
-:func:`fjr_pin.sim.options.check_run`) and the sample grid.  The integrator is the DOPRI5
-:class:`~fjr_pin.sim.integrators.Tableau`; the result of a loop is built by
-:func:`fjr_pin.sim.result.run_result`.
+The option checks (those of :func:`fjr_pin.sim.simulate`, through
+:func:`fjr_pin.sim.options.check_run`), the pair of the sampled mode, the laws of the rows
+and the sample grid; the result of a loop is built by :func:`fjr_pin.sim.result.run_result`.
 """
 
 from __future__ import annotations
@@ -19,18 +18,15 @@ from fjr_pin._validation import FloatArray
 from fjr_pin.control.base import Controller
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
-from fjr_pin.sim.integrators import METHODS, Tableau, get_tableau
 from fjr_pin.sim.laws import group_key_of, law_of
 from fjr_pin.sim.options import RunSettings, SimulationOptions, check_run, sample_grid
-from fjr_pin.sim.plant import linear_part
 from fjr_pin.sim.simulate import simulate
 
-__all__ = ["ENGINES", "batch_rows", "linear_part", "run_singles", "sample_grid", "sampled_laws",
-           "singles_pay"]
+__all__ = ["ENGINES", "batch_rows", "run_singles", "sample_grid", "sampled_laws"]
 
-#: the engines of :func:`~fjr_pin.sim.simulate_batch`: ``"auto"`` picks one by
-#: :func:`singles_pay`; ``"lockstep"`` steps the loops together; ``"singles"`` runs them one
-#: after the other with :func:`~fjr_pin.sim.simulate`
+#: the engines of :func:`~fjr_pin.sim.simulate_batch`: ``"auto"`` and ``"lockstep"`` step
+#: the loops together as the rows of one engine loop; ``"singles"`` runs them one after the
+#: other with :func:`~fjr_pin.sim.simulate`
 ENGINES = ("auto", "lockstep", "singles")
 
 
@@ -43,22 +39,6 @@ def check_loop(plant: FlexibleJointRobot, controller: Controller, t_final: float
                     disturbance=disturbance, disturbance_scale=disturbance_scale)
     assert chk.h is not None  # a sampled batch
     return chk.options, chk.x0, chk.h
-
-
-def _requested_method(method: Any) -> Tableau:
-    """The pair ``method`` names (a :class:`Tableau`, a name, or None: DOPRI5)."""
-    return METHODS["DOPRI5"] if method is None else get_tableau(
-        method if isinstance(method, Tableau) else str(method))
-
-
-def batch_method(method: Any) -> Tableau:
-    """The pair a batch runs for simulate()'s ``method``: ``"RK4"`` as asked, DOPRI5 else.
-
-    DOP853's two error estimates are not stepped in lockstep: ``"DOP853"`` (like the
-    default) runs DOPRI5.  A name simulate() does not know is refused.
-    """
-    tab = _requested_method(method)
-    return tab if tab.e3 is None else METHODS["DOPRI5"]
 
 
 def sampled_laws(order: list[tuple[Controller, list[int]]], times: FloatArray,
@@ -81,38 +61,11 @@ def sampled_laws(order: list[tuple[Controller, list[int]]], times: FloatArray,
             laws.append((c, law_of(c, times, periods), grp[0][1]))
         else:
             # positions in increasing loop order: a group covering every row of the batch
-            # gets the stacked states as they are (run_lockstep passes them unpermuted)
+            # gets the stacked states as they are (the engine passes them unpermuted)
             pairs = sorted((b, ci) for ci, rows in grp for b in rows)
             laws.append((c, c.group_law([ci for _, ci in pairs], times, periods),
                          [b for b, _ in pairs]))
     return laws
-
-
-def singles_pay(plants: Sequence[FlexibleJointRobot], o: RunSettings, method: Any,
-                n_loop_intervals: int) -> bool:
-    """Whether the loops of a batch are faster as one :func:`~fjr_pin.sim.simulate` each.
-
-    :func:`~fjr_pin.sim.simulate` integrates a hold interval of a plant with
-    :data:`~fjr_pin.sim.kernels_n.MIN_JOINTS` or more joints in one compiled call (six
-    compiled ABA per DOPRI5 step) when the pair has one error estimate (DOPRI5, RK4), there
-    is no disturbance function and no worst case, and the model is one the compiled ABA
-    reads (:func:`fjr_pin.robot.fastaba.articulated`); the lockstep loop calls
-    ``pinocchio.aba`` from Python once per loop and stage.  Measured: 12 perturbed UR5
-    plants × 2 s under one degree-3 controller, 1.25 s CPU as 12 ``simulate()`` calls
-    against 2.09 s as one lockstep batch (``benchmarks/batch_speed.py``).  Only when numba
-    is loaded already, or the batch has at least :data:`~fjr_pin.sim.kernels_n.MIN_WORK`
-    loop-intervals (its ≈ 1 s start is then repaid); numba is loaded here so that every
-    run takes the compiled interval.
-    """
-    from fjr_pin.robot.fastaba import articulated
-    from fjr_pin.sim.kernels_n import CompiledInterval, compiled_interval
-
-    if not CompiledInterval.applies(plants[0].n_joints, _requested_method(method).e3 is None,
-                                    o.dist_fn is None and not o.worst, n_loop_intervals):
-        return False
-    models = {id(p.model): p.model for p in plants}
-    return all(articulated(m) is not None for m in models.values()) \
-        and compiled_interval() is not None
 
 
 def run_singles(plants: Sequence[FlexibleJointRobot], controllers: Sequence[Controller],

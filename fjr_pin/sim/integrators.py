@@ -25,24 +25,19 @@ tableaux are offered (``simulate(..., method=...)``):
     step exponent 1/8.  On stiff springs (motor or link modes of 1e3 rad/s and more at
     ``rtol = 1e-8``) its steps are several times longer, so it needs fewer evaluations.
 
-Both use the weighted RMS norm with scale :math:`\mathrm{atol} + \mathrm{rtol}
-\max(|y_n|, |y_{n+1}|)`, the controller :math:`h \leftarrow h\min(10, \max(0.2,
-0.9\,\mathrm{err}^{-1/(q+1)}))` with no growth right after a rejection, and land exactly on
-the end of the interval (a remainder of at most :data:`LANDING` steps is taken as one step).
+All use the weighted RMS norm with scale :math:`\mathrm{atol} + \mathrm{rtol}
+\max(|y_n|, |y_{n+1}|)` and the step rule of :mod:`fjr_pin.sim.engine.steps` (the step-size
+controller and the landing on the end of the interval).
 
 Interface
 ---------
-:func:`get_tableau` (name → :class:`Tableau`) and :func:`integrate_hold` (advance one hold
-interval; the caller owns the controller, the recording and the FSAL torque correction).
-The inlined fast loops of :mod:`fjr_pin.sim.simulate` and :mod:`fjr_pin.sim.batch` read
-the DOPRI5 tableau through :meth:`Tableau.coefficient_table`; its constants are also
-exported as arrays (``DOPRI5_A`` …).
+:func:`get_tableau` (name → :class:`Tableau`).  The engine (:mod:`fjr_pin.sim.engine`)
+reads a pair through :meth:`Tableau.coefficient_table` (the compiled interval) or its
+arrays (the numpy reference); the DOPRI5 constants are also exported (``DOPRI5_A`` …).
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,10 +45,8 @@ import numpy as np
 from fjr_pin._validation import FloatArray
 from fjr_pin.exceptions import ParameterError
 
-__all__ = [
-    "DOPRI5_A", "DOPRI5_C", "DOPRI5_E", "FAC_MAX", "FAC_MIN", "METHODS", "SAFETY", "HoldStep",
-    "Tableau", "get_tableau", "integrate_hold", "step_factor",
-]
+__all__ = ["DOPRI5_A", "DOPRI5_C", "DOPRI5_E", "METHODS", "Tableau", "get_tableau",
+           "sampled_method"]
 
 # ------------------------------------------------------------------ Dormand–Prince 5(4)
 DOPRI5_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
@@ -69,28 +62,6 @@ DOPRI5_A = [
 DOPRI5_E = np.array(
     [-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40]
 )
-SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 10.0
-#: The landing rule of every hold-interval loop: a trial step from t takes the rest of the
-#: interval, ``t1 − t``, when ``t + LANDING·hs ≥ t1`` (a remainder of at most LANDING steps
-#: is one step, so no sliver is left), else the step size ``hs``.
-LANDING = 1.05
-_SAFETY, _FAC_MIN, _FAC_MAX = SAFETY, FAC_MIN, FAC_MAX
-
-
-def step_factor(en: float, expo: float, after_reject: bool = False) -> float:
-    """Next-step factor h_new/h after a trial step with error norm ``en`` (scalar rule).
-
-    Accepted (en ≤ 1): min(FAC_MAX, max(FAC_MIN, SAFETY·en^expo)) (FAC_MAX for en = 0), and
-    at most 1 right after a rejection; rejected (en > 1): max(FAC_MIN, SAFETY·en^expo), and
-    FAC_MIN for a non-finite norm.  ``expo`` = −1/(q + 1) for an embedded order q.  The
-    batched simulator applies the same rule row-wise.
-    """
-    if en <= 1.0:
-        fac = _FAC_MAX if en == 0.0 else min(_FAC_MAX, max(_FAC_MIN, _SAFETY * en**expo))
-        return min(fac, 1.0) if after_reject else fac
-    return max(_FAC_MIN, _SAFETY * en**expo) if math.isfinite(en) else _FAC_MIN
-
-
 @dataclass(frozen=True)
 class Tableau:
     """An explicit embedded RK pair whose last evaluation (at y_{n+1}) is the next k₁.
@@ -253,108 +224,12 @@ def get_tableau(method: str | Tableau) -> Tableau:
     return METHODS[method]
 
 
-@dataclass
-class HoldStep:
-    """Outcome of :func:`integrate_hold`.
+def sampled_method(method: str | Tableau | None) -> Tableau:
+    """The pair of the sampled mode that ``method`` names (a :class:`Tableau`, a name or None).
 
-    ``status`` is ``"ok"``, ``"diverged"``, ``"step_underflow"`` or ``"max_steps"``; ``t``
-    the time reached, ``y``/``f`` the state and its derivative there, ``h_next`` the step
-    to start the next interval with, ``err`` the last error norm.
+    None, ``"DOPRI5"`` and ``"RK45"`` (scipy's name of the same pair) are DOPRI5; a name the
+    sampled mode does not know is refused with the names it knows.
     """
-
-    status: str
-    t: float
-    y: FloatArray
-    f: FloatArray
-    h_next: float
-    steps: int
-    rejected: int
-    evaluations: int
-    err: float
-
-
-def integrate_hold(
-    tab: Tableau,
-    rhs: Callable[[float, FloatArray, FloatArray], None],
-    t0: float,
-    t1: float,
-    y: FloatArray,
-    f0: FloatArray,
-    h: float,
-    *,
-    rtol: FloatArray | float,
-    atol: FloatArray | float,
-    hmax: float = math.inf,
-    hmin: float = 0.0,
-    threshold: float = math.inf,
-    max_trials: int = 10**9,
-) -> HoldStep:
-    """Advance ``y`` (with ``f0 = rhs(t0, y)``) from ``t0`` to exactly ``t1`` adaptively.
-
-    ``rhs(t, y, out)`` writes ẏ into ``out``.  ``h`` is the first trial step (carry
-    ``HoldStep.h_next`` across intervals).  The run stops early with status
-    ``"diverged"`` when ``|y|∞ > threshold`` (or a non-finite trial down to ``hmin``),
-    ``"step_underflow"`` when the step falls below ``hmin``, ``"max_steps"`` after
-    ``max_trials`` trial steps.
-    """
-    nx = y.size
-    s = tab.stages
-    K = np.empty((s + 1, nx))
-    K[0] = f0
-    ytmp = np.empty(nx)
-    expo = -1.0 / (tab.error_order + 1)
-    c, a, b, e, e3 = tab.c, tab.a, tab.b, tab.e, tab.e3
-    t = t0
-    hs = min(h, hmax)
-    steps = rejected = evals = trials = 0
-    rejected_last = False
-    en = 0.0
-    while True:
-        if trials >= max_trials:
-            return HoldStep("max_steps", t, y, K[0], hs, steps, rejected, evals, en)
-        if t + LANDING * hs >= t1:
-            hh, last = t1 - t, True
-        else:
-            hh, last = hs, False
-        for i in range(1, s):
-            np.dot(a[i - 1], K[:i], out=ytmp)
-            ytmp *= hh
-            ytmp += y
-            rhs(t + c[i] * hh, ytmp, K[i])
-        ynew = y + hh * np.dot(b, K[:s])
-        rhs(t + hh, ynew, K[s])
-        evals += s
-        trials += 1
-        sc = np.maximum(np.abs(y), np.abs(ynew))
-        sc *= rtol
-        sc += atol
-        err5 = np.dot(e, K) / sc
-        if e3 is None:
-            en = abs(hh) * math.sqrt(float(np.dot(err5, err5)) / nx)
-        else:
-            err3 = np.dot(e3, K) / sc
-            n5, n3 = float(np.dot(err5, err5)), float(np.dot(err3, err3))
-            den = n5 + 0.01 * n3
-            en = 0.0 if den == 0.0 else abs(hh) * n5 / math.sqrt(den * nx)
-        if en <= 1.0:
-            steps += 1
-            h_new = min(hh * step_factor(en, expo, rejected_last), hmax)
-            y = ynew
-            K[0] = K[s]
-            if not float(np.max(np.abs(y))) <= threshold:
-                return HoldStep("diverged", t + hh, y, K[0], h_new, steps, rejected, evals, en)
-            if last:
-                # carry the unclamped step size to the next interval
-                h_carry = min(max(hs, h_new), hmax) if hh < hs else h_new
-                return HoldStep("ok", t1, y, K[0].copy(), h_carry, steps, rejected, evals, en)
-            t += hh
-            hs = h_new
-            rejected_last = False
-        else:
-            rejected += 1
-            rejected_last = True
-            finite = math.isfinite(en)
-            hs = hh * step_factor(en, expo)
-            if hs < hmin:
-                status = "step_underflow" if finite else "diverged"
-                return HoldStep(status, t, y, K[0], hs, steps, rejected, evals, en)
+    if method is None or method == "RK45":
+        return METHODS["DOPRI5"]
+    return get_tableau(method)
