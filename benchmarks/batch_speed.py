@@ -5,7 +5,7 @@ same run (the machine is shared; the load average is printed and stored):
 
 * ``interval``: CPU time of one 1 ms control interval of a single run (simulate with the
   default DOPRI5, with ``method="RK4", rtol=1e-6``, with the numpy loop and
-  ``pinocchio.aba`` instead of the compiled interval of :mod:`fjr_pin.sim.kernels_n`, or
+  ``pinocchio.aba`` (the engine's numpy reference) instead of its compiled interval, or
   simulate_batch with B = 1) / aba CPU time, the median of interleaved rounds — target
   ≤ 15 for the 7-joint chain, degree 3;
 * ``batch``: CPU time per loop-interval of a lockstep batch of B perturbed plants / aba;
@@ -57,15 +57,20 @@ def _cpu(run: Any) -> tuple[float, Any]:
 
 
 def _numpy_loop(run: Any) -> Any:
-    """``run()`` with simulate's compiled interval switched off (the numpy loop)."""
-    from fjr_pin.sim import kernels_n
+    """``run()`` with the engine's numpy reference (``pinocchio.aba``) instead of its
+    compiled interval."""
+    from fjr_pin.sim.engine import loop
 
-    saved = kernels_n.MIN_JOINTS
-    kernels_n.MIN_JOINTS = 10**9
+    real = loop.stepper_for
+
+    def reference(plants: Any, tab: Any, o: Any, h: float, reference: bool = False) -> Any:
+        return real(plants, tab, o, h, True)
+
+    loop.stepper_for = reference  # type: ignore[assignment]
     try:
         return run()
     finally:
-        kernels_n.MIN_JOINTS = saved
+        loop.stepper_for = real
 
 
 def interval_cost(label: str, robot: fp.FlexibleJointRobot, ref: fp.Reference,
@@ -77,16 +82,17 @@ def interval_cost(label: str, robot: fp.FlexibleJointRobot, ref: fp.Reference,
     simulate(robot, ctrl, t_final)  # warm the caches (feedforward table, memo of x*, u*)
     cases: dict[str, Any] = {
         "simulate [aba]": lambda: simulate(robot, ctrl, t_final),
-        "RK4, rtol 1e-6 [aba]": lambda: simulate(robot, ctrl, t_final, method="RK4",
-                                                  rtol=1e-6),
+        "RK4, rtol 1e-6 [aba]": lambda: simulate(
+            robot, ctrl, t_final, options=fp.SimulationOptions(method="RK4", rtol=1e-6)),
         "batch B=1 [aba]": lambda: simulate_batch(robot, ctrl, t_final)[0],
     }
-    try:  # an older fjr_pin has no compiled interval
-        import fjr_pin.sim.kernels_n  # noqa: F401
+    try:  # an older fjr_pin has no engine
+        import fjr_pin.sim.engine  # noqa: F401
     except ImportError:
         pass
     else:
-        cases["numpy loop [aba]"] = lambda: _numpy_loop(lambda: simulate(robot, ctrl, t_final))
+        cases["numpy reference [aba]"] = lambda: _numpy_loop(
+            lambda: simulate(robot, ctrl, t_final))
     try:  # an older fjr_pin (a "before" run) has no RK4
         cases["RK4, rtol 1e-6 [aba]"]()
     except ParameterError:

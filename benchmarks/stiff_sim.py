@@ -22,7 +22,8 @@ import pinocchio as pin
 
 import fjr_pin as fp
 from fjr_pin.control import HinfTrackingController
-from fjr_pin.sim.integrators import get_tableau, integrate_hold
+from fjr_pin.sim.engine.reference import integrate_hold
+from fjr_pin.sim.integrators import get_tableau
 from fjr_pin.sim.plant import Plant as _Plant
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -11,7 +11,8 @@ import pytest
 import scipy.linalg as sla
 
 from fjr_pin.exceptions import ParameterError
-from fjr_pin.sim.integrators import get_tableau, integrate_hold
+from fjr_pin.sim.engine.reference import integrate_hold
+from fjr_pin.sim.integrators import get_tableau
 
 
 def oscillator(omega, zeta=0.0):

@@ -48,7 +48,7 @@ from fjr_pin.sim.engine.steps import (
 
 IntArray = NDArray[np.int64]
 
-__all__ = ["Packed", "compiled_interval", "compiled_model", "interval", "row_interval"]
+__all__ = ["Packed", "aba_of", "compiled_interval", "interval", "row_interval"]
 
 
 def row_interval(r: int, KY: FloatArray, t0: float, t1: float, C: FloatArray,
@@ -235,27 +235,38 @@ def compiled_interval() -> Callable[..., int] | None:
 _CHECK_TOL = 1e-10
 
 
-def compiled_model(model: pin.Model, arts: Articulated) -> bool:
-    """Whether the compiled ABA gives ``pinocchio.aba``'s q̈ for ``model`` (16 seeded states).
+def aba_of(model: pin.Model) -> Callable[[FloatArray, FloatArray, FloatArray], FloatArray] | None:
+    """q̈ = ABA(q, q̇, τ) of ``model`` by the compiled kernel, or None.
 
-    False (the run then takes the numpy reference) when it differs beyond 1e-10 relative.
+    None when the model is not one :func:`~fjr_pin.robot.fastaba.articulated` reads, or
+    when the compiled q̈ differs from ``pinocchio.aba``'s beyond 1e-10 relative at 16
+    seeded states (the runs then take the numpy reference).
     """
-    fn = compiled_interval()
-    if fn is None:  # pragma: no cover - numba is a dependency
-        return False
+    from fjr_pin.robot.fastaba import articulated
+
+    arts = articulated(model)
+    if arts is None or compiled_interval() is None:
+        return None
     n = arts.n
-    data = model.createData()
-    rng = np.random.default_rng(0)
-    W, IA, out = np.zeros((n, WORK_COLUMNS)), np.zeros((n, 36)), np.empty(n)
+    W, IA = np.zeros((n, WORK_COLUMNS)), np.zeros((n, 36))
     stacked = (arts.placement[None], arts.axis[None], arts.inertia[None],
                arts.armature[None], arts.gravity[None])
+
+    def fast(q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray:
+        out = np.empty(n)
+        _rhs._aba_impl(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(v, dtype=float),
+                       np.ascontiguousarray(tau, dtype=float), 0, arts.parent, arts.kind,
+                       *stacked, W, IA, out, 0, 0, 0, 0)
+        return out
+
+    data = model.createData()
+    rng = np.random.default_rng(0)
     for _ in range(16):
         q, v, tau = rng.uniform(-1.0, 1.0, (3, n)) * np.array([[3.0], [5.0], [20.0]])
         ref = pin.aba(model, data, q, v, tau)
-        _rhs._aba_impl(q, v, tau, 0, arts.parent, arts.kind, *stacked, W, IA, out, 0, 0, 0, 0)
-        if not np.all(np.abs(out - ref) <= _CHECK_TOL * (1.0 + np.abs(ref))):
-            return False
-    return True
+        if not np.all(np.abs(fast(q, v, tau) - ref) <= _CHECK_TOL * (1.0 + np.abs(ref))):
+            return None
+    return fast
 
 
 class Packed:

@@ -82,7 +82,7 @@ class CompiledStepper:
 def _models(plants: Sequence[FlexibleJointRobot]) -> tuple[FloatArray, list[Articulated] | None
                                                            ] | None:
     """(P's closed-form rows (4, B, n), the rows' ABA arrays or None), or None: no kernel."""
-    from fjr_pin.sim.engine.interval import compiled_model
+    from fjr_pin.sim.engine.interval import aba_of
 
     B, n = len(plants), plants[0].n_joints
     closed = np.zeros((4, B, n))
@@ -97,7 +97,7 @@ def _models(plants: Sequence[FlexibleJointRobot]) -> tuple[FloatArray, list[Arti
     for p in plants:
         if id(p.model) not in arts:
             art = articulated(p.model)
-            arts[id(p.model)] = art if art is not None and compiled_model(p.model, art) else None
+            arts[id(p.model)] = art if art is not None and aba_of(p.model) else None
     rows = [arts[id(p.model)] for p in plants]
     if any(a is None for a in rows):
         return None

@@ -180,7 +180,7 @@ class HoldStep:
 
     ``status`` is ``"ok"``, ``"diverged"``, ``"step_underflow"`` or ``"max_steps"``; ``t``
     the time reached, ``y``/``f`` the state and its derivative there, ``h_next`` the step
-    to start the next interval with.
+    to start the next interval with; ``evaluations`` of the right-hand side.
     """
 
     status: str
@@ -190,6 +190,7 @@ class HoldStep:
     h_next: float
     steps: int
     rejected: int
+    evaluations: int
 
 
 def integrate_hold(tab: Tableau, rhs: Rhs, t0: float, t1: float, y: FloatArray,
@@ -212,5 +213,6 @@ def integrate_hold(tab: Tableau, rhs: Rhs, t0: float, t1: float, y: FloatArray,
                 (hmax, hmin, threshold, max_trials, expo))
     status = {0: "ok", MAX_STEPS: "max_steps", DIVERGED: "diverged",
               UNDERFLOW: "step_underflow", NONFINITE: "diverged"}[code]
+    steps, rejected = int(row[1]), int(row[2])
     return HoldStep(status, t1 if code == 0 else float(row[4]), yy, K[0].copy(),
-                    float(row[0]), int(row[1]), int(row[2]))
+                    float(row[0]), steps, rejected, (steps + rejected) * tab.stages)
