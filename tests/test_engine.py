@@ -142,7 +142,8 @@ def test_the_path_is_decided_by_the_problem(monkeypatch: pytest.MonkeyPatch) -> 
     from fjr_pin.sim.engine import loop
 
     monkeypatch.setattr(loop, "articulated", lambda model: None)  # as for a continuous joint
-    assert isinstance(stepper_for(plants, METHODS["DOPRI5"], o, H), ReferenceStepper)
+    fresh = [p.perturbed(0.01, seed=9) for p in plants]  # not read before
+    assert isinstance(stepper_for(fresh, METHODS["DOPRI5"], o, H), ReferenceStepper)
 
 
 @pytest.mark.parametrize("method", ["RK4", "DOP853"])

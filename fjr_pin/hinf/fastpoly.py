@@ -142,6 +142,28 @@ def announce_compile(dispatcher: Any, stream: Any = None) -> bool:
     return True
 
 
+def _kernel_rows(X: FloatArray, blocks: NDArray[np.int64], coef_t: FloatArray,
+                 buf: FloatArray, out: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """:func:`_kernel` at every row of ``X`` (N, n) into ``out`` (N, m); ``buf`` its work."""
+    for b in range(X.shape[0]):
+        _kernel_one(X[b], blocks, coef_t, buf, out[b])
+    return out
+
+
+#: what :func:`_kernel_rows` calls: :func:`_kernel`, or (once compiled) the compiled one
+_kernel_one: Any = _kernel
+
+
+def compiled_rows_kernel() -> Callable[..., FloatArray] | None:
+    """The compiled :func:`_kernel_rows` (the stacked states of a batch), or ``None``."""
+    global _kernel_one
+    one = compiled_kernel()
+    if one is None:  # pragma: no cover - numba is a dependency
+        return None
+    _kernel_one = one
+    return jit(_kernel_rows)
+
+
 def compiled_kernel() -> Callable[..., FloatArray] | None:
     """The compiled :func:`_kernel` (:func:`jit`), or ``None`` without numba.
 
@@ -237,6 +259,17 @@ class FastEvaluator:
         )
         return cls(n, blocks, steps, coef_t, int(starts[-1]),
                    coef_t.size >= KERNEL_MIN_COEFFICIENTS)
+
+    def rows(self, X: FloatArray) -> FloatArray:
+        """``u(x)`` at the N rows of ``X`` (N, n) (float64, C-contiguous), shape (N, m).
+
+        The compiled kernel row by row (O(total) memory), or :func:`evaluate_rows`.
+        """
+        kernel = compiled_rows_kernel() if self.compiled else None
+        if kernel is None:
+            return evaluate_rows(X, self.steps, self.coef_t, self.total)
+        return kernel(X, self.blocks, self.coef_t, np.empty(self.total),
+                      np.empty((X.shape[0], self.coef_t.shape[0])))
 
     def __call__(self, x: FloatArray) -> FloatArray:
         """``u(x)`` for one state ``x`` of shape ``(n,)`` (float64, C-contiguous)."""

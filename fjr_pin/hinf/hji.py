@@ -417,11 +417,14 @@ class HinfDesign:
     def feedback_rows(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
         """:meth:`feedback` at stacked states ``X`` (N, n), finite float64, not validated.
 
-        The simulators' hot path (their states are checked already).  Up to
-        ``_CHAIN_VALUES`` monomial values by :func:`~fjr_pin.hinf.fastpoly.evaluate_rows`,
-        beyond that by the chunked ``u_poly``.
+        The simulators' hot path (their states are checked already).  A large polynomial
+        by the compiled kernel row by row (:meth:`~fjr_pin.hinf.fastpoly.FastEvaluator.rows`);
+        else up to ``_CHAIN_VALUES`` monomial values by
+        :func:`~fjr_pin.hinf.fastpoly.evaluate_rows`, beyond that by the chunked ``u_poly``.
         """
         fast: FastEvaluator = self._fast  # type: ignore[attr-defined]
+        if fast.compiled:  # the compiled kernel, row by row
+            return fast.rows(np.ascontiguousarray(X))
         if X.shape[0] * fast.total > _CHAIN_VALUES:
             return self.u_poly(X)
         return evaluate_rows(X, fast.steps, fast.coef_t, fast.total)

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 import time
+import weakref
 from collections.abc import Sequence
 from typing import Any, Protocol, cast
 
@@ -70,13 +71,20 @@ class CompiledStepper:
     """The compiled interval of one run (:mod:`fjr_pin.sim.engine.interval`)."""
 
     def __init__(self, fn: Any, packed: Any, KY: FloatArray) -> None:
-        self.fn, self.packed, self.KY = fn, packed, KY
+        self.fn, self.KY = fn, KY
+        self.F, self.I = packed.F, packed.I
         self.rows: FloatArray = packed.rows
 
     def advance(self, U: FloatArray, WH: FloatArray | None, t0: float, t1: float,
                 fresh: bool, deadline: float | None) -> int:
         """Hold ``U`` (B, n) on every live row from t0 to t1; the number of rows that ended."""
-        return int(self.fn(self.KY, U, t0, t1, fresh, self.packed.F, self.packed.I))
+        ended: int = self.fn(self.KY, U, t0, t1, fresh, self.F, self.I)
+        return ended
+
+
+#: the compiled ABA's arrays of a plant's model (None: not compiled), while the plant lives
+_ARTS: weakref.WeakKeyDictionary[FlexibleJointRobot, tuple[Articulated | None]] = (
+    weakref.WeakKeyDictionary())
 
 
 def _models(plants: Sequence[FlexibleJointRobot]) -> tuple[FloatArray, list[Articulated] | None
@@ -93,12 +101,11 @@ def _models(plants: Sequence[FlexibleJointRobot]) -> tuple[FloatArray, list[Arti
                 M0, a, b, c = cast(tuple[float, float, float, float], terms[id(p.model)])
                 closed[:, r, 0] = (1.0 / M0, a, b, c)
             return closed, None
-    arts: dict[int, Articulated | None] = {}
     for p in plants:
-        if id(p.model) not in arts:
+        if p not in _ARTS:
             art = articulated(p.model)
-            arts[id(p.model)] = art if art is not None and aba_of(p.model) else None
-    rows = [arts[id(p.model)] for p in plants]
+            _ARTS[p] = (art if art is not None and aba_of(p.model) else None,)
+    rows = [_ARTS[p][0] for p in plants]
     if any(a is None for a in rows):
         return None
     good = cast(list[Articulated], rows)
@@ -259,6 +266,10 @@ class _Run:
         self.stepper = stepper_for(plants, tab, o, h, reference)
         self.stepper.KY[0] = X0
         self.groups = [_Group(c, law, rows, B) for c, law, rows in laws]
+        g0 = self.groups[0]
+        #: the one law of every row (no positions, no worst case), while every row lives
+        self.single = (g0.law if len(self.groups) == 1 and g0.whole and g0.positional is None
+                       and not o.worst else None)
         self.alive = np.ones(B, dtype=bool)
         self.U = np.zeros((B, self.n))
         self.U_prev = np.zeros((B, self.n))
@@ -271,10 +282,16 @@ class _Run:
         self.t_ctrl = 0.0
 
     def end(self, r: int, st: str, t: float, applied: bool = True, **kw: Any) -> None:
-        """Row ``r`` ends in this interval with status ``st`` at ``t``."""
+        """Row ``r`` ends in this interval with status ``st`` at ``t``.
+
+        ``applied``: the row's input of this interval was held; else (its controller
+        failed) the row keeps the input of the interval before.
+        """
         if r not in self.ended:
             self.ended[r] = ("diverged" if st == "diverged_nonfinite" else st,
                              failure_message(st, t, **kw), t, applied)
+            if not applied:
+                self.U[r] = self.U_prev[r]
 
     def w_at(self, t: float, r: int | None = None) -> FloatArray | None:
         """The disturbance of row ``r`` (None: every row) at ``t``, or None without one."""
@@ -288,6 +305,12 @@ class _Run:
     def controls(self, k: int, t0: float) -> None:
         """Every group's inputs at sample k (and the held worst case); failures end rows."""
         Y, U = self.stepper.KY[0], self.U
+        if k and self.single is not None:  # the usual case: one law over every row
+            try:
+                U[...] = self.single(k, Y)
+            except Exception as exc:  # noqa: BLE001 - a result, not a crash
+                self.isolate(self.groups[0], k, t0, exc)
+            return
         for g in self.groups:
             if g.rows.size == 0:
                 continue
@@ -335,8 +358,7 @@ class _Run:
         if limit is not None:
             np.minimum(np.maximum(U, -limit, out=U), limit, out=U)
         # one sum tells whether every input is finite (a nan or ±inf makes it non-finite)
-        if not math.isfinite(float(np.add.reduce(U, axis=None))) or (
-                WH is not None and not np.isfinite(WH).all()):
+        if not math.isfinite(U.sum()) or (WH is not None and not np.isfinite(WH).all()):
             finite = np.isfinite(U).all(axis=1)
             if WH is not None:
                 finite &= np.isfinite(WH).all(axis=1)
@@ -344,50 +366,61 @@ class _Run:
                 self.end(r, "controller_error", t0, False, u=U[r])
 
     def run(self, t_prepare: float) -> list[RawRun]:
-        """The loop over hold intervals."""
+        """The loop over hold intervals.
+
+        ``U`` and ``U_prev`` swap at each sample: ``U`` gets the inputs of this interval,
+        ``U_prev`` keeps those of the one before (for the rows whose controller fails).
+        """
         perf = time.perf_counter
         o, times, stepper, rec = self.o, self.times, self.stepper, self.rec
         m = o.record_every
         deadline = None if o.wall_limit is None else o.t_start + o.wall_limit
         n_int = times.size - 1
         Y = stepper.KY[0]
-        flags = stepper.rows[8]
+        advance = stepper.advance
+        plain = o.dist_fn is None and self.WH is None
+        checked = o.limit is not None or self.WH is not None  # else only a non-finite U
         t_int0 = perf()
         all_alive = True
         k = 0
         for k in range(n_int):
             t0, t1 = float(times[k]), float(times[k + 1])
             Yk = Y.copy() if k % m else Y  # the start of an unrecorded interval
+            self.U, self.U_prev = self.U_prev, self.U
             c0 = perf()
             self.controls(k, t0)
             self.t_ctrl += perf() - c0
-            self.check_inputs(t0)
+            if checked or not math.isfinite(self.U.sum()):
+                self.check_inputs(t0)
             if k % m == 0:
-                applied = self.U
-                if self.ended:  # a row whose input failed keeps the last held one
-                    applied = self.U.copy()
-                    for r in self.ended:
-                        applied[r] = self.U_prev[r]
-                rec.sample(t0, Y, applied, self.w_at(t0), None if all_alive else self.alive)
-            for r in self.ended:
-                flags[r] = 0.0
-            if stepper.advance(self.U, self.WH, t0, t1, k == 0, deadline):
+                if plain and all_alive:  # the usual case, inlined
+                    j = rec.common
+                    rec.T[j] = t0
+                    rec.X[:, j] = Y
+                    rec.U[:, j] = self.U
+                    rec.common = j + 1
+                else:
+                    rec.sample(t0, Y, self.U, None if plain else self.w_at(t0),
+                               None if all_alive else self.alive)
+            if self.ended:
+                for r in self.ended:
+                    stepper.rows[8, r] = 0.0
+            if advance(self.U, self.WH, t0, t1, k == 0, deadline):
                 self.collect()
-            np.copyto(self.U_prev, self.U, where=flags[:, None] > 0)
-            if (deadline is not None and k + 1 < n_int and perf() > deadline):
-                for r in np.flatnonzero(flags).tolist():
-                    if r not in self.ended:
-                        self.end(r, "timeout", t1, limit=o.wall_limit)
+            if deadline is not None and k + 1 < n_int and perf() > deadline:
+                for r in np.flatnonzero(stepper.rows[8]).tolist():
+                    self.end(r, "timeout", t1, limit=o.wall_limit)
             if self.ended:
                 self.retire(k, t0, t1, Yk)
                 all_alive = False
+                self.single = None
                 if not self.alive.any():
                     break
         timings = {"prepare": t_prepare, "controller": self.t_ctrl,
                    "integrator": perf() - t_int0 - self.t_ctrl}
         tk = float(times[k + 1])
         for r in np.flatnonzero(self.alive).tolist():  # the end state, the last input held
-            rec.end(r, tk, Y[r], self.U_prev[r], self.w_at(tk, r))
+            rec.end(r, tk, Y[r], self.U[r], self.w_at(tk, r))
         return [rec.run(r, status=self.status[r], message=self.message[r],
                         t_fail=self.t_fail[r], n_steps=int(stepper.rows[1, r]),
                         n_rejected=int(stepper.rows[2, r]), timings=dict(timings))
@@ -409,18 +442,17 @@ class _Run:
     def retire(self, k: int, t0: float, t1: float, Yk: FloatArray) -> None:
         """The rows that ended in interval k: statuses and last records; masked out."""
         m, rec, Y = self.o.record_every, self.rec, self.stepper.KY[0]
-        for r, (st, msg, tf, applied) in self.ended.items():
+        for r, (st, msg, tf, _) in self.ended.items():
             self.status[r], self.message[r], self.t_fail[r] = st, msg, tf
             self.alive[r] = False
             self.stepper.rows[8, r] = 0.0
             if st == "timeout" and tf == t1:  # stopped at the end of a good interval
-                rec.end(r, t1, Y[r], self.U_prev[r], self.w_at(t1, r))
+                rec.end(r, t1, Y[r], self.U[r], self.w_at(t1, r))
             elif k % m:  # failed in interval k: keep its (good) start sample
-                rec.end(r, t0, Yk[r], self.U[r] if applied else self.U_prev[r],
-                        self.w_at(t0, r))
+                rec.end(r, t0, Yk[r], self.U[r], self.w_at(t0, r))
             else:
                 rec.end(r, None, Y[r], self.U[r], None)
-            self.U[r] = 0.0
+            self.U[r] = self.U_prev[r] = 0.0
         self.ended.clear()
         for g in self.groups:
             g.drop(self.alive)

@@ -32,12 +32,12 @@ IntArray = NDArray[np.int64]
 __all__ = ["aba", "spong_row"]
 
 
-def aba(q: FloatArray, v: FloatArray, tau: FloatArray, row: int, parent: IntArray,
+def aba(q: FloatArray, v: FloatArray, tau: FloatArray, rw: int, parent: IntArray,
         kind: IntArray, placement: FloatArray, axis: FloatArray, inertia: FloatArray,
         armature: FloatArray, gravity: FloatArray, W: FloatArray, IA: FloatArray,
         out: FloatArray, qo: int, vo: int, to: int,
         oo: int) -> None:  # pragma: no cover - compiled
-    """q̈ = ABA(q, q̇, τ) of row ``row``'s model into ``out``: :mod:`fjr_pin.robot.fastaba`'s passes.
+    """q̈ = ABA(q, q̇, τ) of row ``rw``'s model into ``out``: :mod:`fjr_pin.robot.fastaba`'s passes.
 
     The model arrays are those of :class:`~fjr_pin.robot.fastaba.Articulated` stacked over
     the rows (``placement`` (B, n, 12), ``axis`` (B, n, 3), ``inertia`` (B, n, 13),
@@ -58,10 +58,10 @@ def aba(q: FloatArray, v: FloatArray, tau: FloatArray, row: int, parent: IntArra
         # pose of the joint's zero in the world: (Rp·R0, pp + Rp·p0)
         kd = kind[i]
         if par < 0:
-            b0, b1, b2 = placement[row, i, 0], placement[row, i, 1], placement[row, i, 2]
-            b3, b4, b5 = placement[row, i, 3], placement[row, i, 4], placement[row, i, 5]
-            b6, b7, b8 = placement[row, i, 6], placement[row, i, 7], placement[row, i, 8]
-            px, py, pz = placement[row, i, 9], placement[row, i, 10], placement[row, i, 11]
+            b0, b1, b2 = placement[rw, i, 0], placement[rw, i, 1], placement[rw, i, 2]
+            b3, b4, b5 = placement[rw, i, 3], placement[rw, i, 4], placement[rw, i, 5]
+            b6, b7, b8 = placement[rw, i, 6], placement[rw, i, 7], placement[rw, i, 8]
+            px, py, pz = placement[rw, i, 9], placement[rw, i, 10], placement[rw, i, 11]
             vl0 = vl1 = vl2 = vw0 = vw1 = vw2 = 0.0
         else:
             r0, r1, r2 = W[par, 0], W[par, 1], W[par, 2]
@@ -70,16 +70,16 @@ def aba(q: FloatArray, v: FloatArray, tau: FloatArray, row: int, parent: IntArra
             if kd & PLACED_IDENTITY:
                 b0, b1, b2, b3, b4, b5, b6, b7, b8 = r0, r1, r2, r3, r4, r5, r6, r7, r8
             else:
-                b0 = r0 * placement[row, i, 0] + r1 * placement[row, i, 3] + r2 * placement[row, i, 6]
-                b1 = r0 * placement[row, i, 1] + r1 * placement[row, i, 4] + r2 * placement[row, i, 7]
-                b2 = r0 * placement[row, i, 2] + r1 * placement[row, i, 5] + r2 * placement[row, i, 8]
-                b3 = r3 * placement[row, i, 0] + r4 * placement[row, i, 3] + r5 * placement[row, i, 6]
-                b4 = r3 * placement[row, i, 1] + r4 * placement[row, i, 4] + r5 * placement[row, i, 7]
-                b5 = r3 * placement[row, i, 2] + r4 * placement[row, i, 5] + r5 * placement[row, i, 8]
-                b6 = r6 * placement[row, i, 0] + r7 * placement[row, i, 3] + r8 * placement[row, i, 6]
-                b7 = r6 * placement[row, i, 1] + r7 * placement[row, i, 4] + r8 * placement[row, i, 7]
-                b8 = r6 * placement[row, i, 2] + r7 * placement[row, i, 5] + r8 * placement[row, i, 8]
-            t9, t10, t11 = placement[row, i, 9], placement[row, i, 10], placement[row, i, 11]
+                b0 = r0 * placement[rw, i, 0] + r1 * placement[rw, i, 3] + r2 * placement[rw, i, 6]
+                b1 = r0 * placement[rw, i, 1] + r1 * placement[rw, i, 4] + r2 * placement[rw, i, 7]
+                b2 = r0 * placement[rw, i, 2] + r1 * placement[rw, i, 5] + r2 * placement[rw, i, 8]
+                b3 = r3 * placement[rw, i, 0] + r4 * placement[rw, i, 3] + r5 * placement[rw, i, 6]
+                b4 = r3 * placement[rw, i, 1] + r4 * placement[rw, i, 4] + r5 * placement[rw, i, 7]
+                b5 = r3 * placement[rw, i, 2] + r4 * placement[rw, i, 5] + r5 * placement[rw, i, 8]
+                b6 = r6 * placement[rw, i, 0] + r7 * placement[rw, i, 3] + r8 * placement[rw, i, 6]
+                b7 = r6 * placement[rw, i, 1] + r7 * placement[rw, i, 4] + r8 * placement[rw, i, 7]
+                b8 = r6 * placement[rw, i, 2] + r7 * placement[rw, i, 5] + r8 * placement[rw, i, 8]
+            t9, t10, t11 = placement[rw, i, 9], placement[rw, i, 10], placement[rw, i, 11]
             px = W[par, 9] + r0 * t9 + r1 * t10 + r2 * t11
             py = W[par, 10] + r3 * t9 + r4 * t10 + r5 * t11
             pz = W[par, 11] + r6 * t9 + r7 * t10 + r8 * t11
@@ -87,7 +87,7 @@ def aba(q: FloatArray, v: FloatArray, tau: FloatArray, row: int, parent: IntArra
             vw0, vw1, vw2 = W[par, 21], W[par, 22], W[par, 23]
         # world axis a = Rb·e (X_J leaves the axis unchanged): a column of Rb if aligned
         along = (kd >> 1) & 3
-        e0, e1, e2 = axis[row, i, 0], axis[row, i, 1], axis[row, i, 2]
+        e0, e1, e2 = axis[rw, i, 0], axis[rw, i, 1], axis[rw, i, 2]
         if along == 1:
             a0, a1, a2 = b0, b3, b6
         elif along == 2:
@@ -158,20 +158,20 @@ def aba(q: FloatArray, v: FloatArray, tau: FloatArray, row: int, parent: IntArra
         W[i, 28] = vw2 * m0 - vw0 * m2
         W[i, 29] = vw0 * m1 - vw1 * m0
         # the body: mass, centre of mass c and I_w = R I_c Rᵀ in world axes
-        m = inertia[row, i, 0]
-        cx = px + R0 * inertia[row, i, 1] + R1 * inertia[row, i, 2] + R2 * inertia[row, i, 3]
-        cy = py + R3 * inertia[row, i, 1] + R4 * inertia[row, i, 2] + R5 * inertia[row, i, 3]
-        cz = pz + R6 * inertia[row, i, 1] + R7 * inertia[row, i, 2] + R8 * inertia[row, i, 3]
+        m = inertia[rw, i, 0]
+        cx = px + R0 * inertia[rw, i, 1] + R1 * inertia[rw, i, 2] + R2 * inertia[rw, i, 3]
+        cy = py + R3 * inertia[rw, i, 1] + R4 * inertia[rw, i, 2] + R5 * inertia[rw, i, 3]
+        cz = pz + R6 * inertia[rw, i, 1] + R7 * inertia[rw, i, 2] + R8 * inertia[rw, i, 3]
         # T = I_c Rᵀ (column c of T is I_c · row c of R)
-        t0 = inertia[row, i, 4] * R0 + inertia[row, i, 5] * R1 + inertia[row, i, 6] * R2
-        t3 = inertia[row, i, 7] * R0 + inertia[row, i, 8] * R1 + inertia[row, i, 9] * R2
-        t6 = inertia[row, i, 10] * R0 + inertia[row, i, 11] * R1 + inertia[row, i, 12] * R2
-        t1 = inertia[row, i, 4] * R3 + inertia[row, i, 5] * R4 + inertia[row, i, 6] * R5
-        t4 = inertia[row, i, 7] * R3 + inertia[row, i, 8] * R4 + inertia[row, i, 9] * R5
-        t7 = inertia[row, i, 10] * R3 + inertia[row, i, 11] * R4 + inertia[row, i, 12] * R5
-        t2 = inertia[row, i, 4] * R6 + inertia[row, i, 5] * R7 + inertia[row, i, 6] * R8
-        t5 = inertia[row, i, 7] * R6 + inertia[row, i, 8] * R7 + inertia[row, i, 9] * R8
-        t8 = inertia[row, i, 10] * R6 + inertia[row, i, 11] * R7 + inertia[row, i, 12] * R8
+        t0 = inertia[rw, i, 4] * R0 + inertia[rw, i, 5] * R1 + inertia[rw, i, 6] * R2
+        t3 = inertia[rw, i, 7] * R0 + inertia[rw, i, 8] * R1 + inertia[rw, i, 9] * R2
+        t6 = inertia[rw, i, 10] * R0 + inertia[rw, i, 11] * R1 + inertia[rw, i, 12] * R2
+        t1 = inertia[rw, i, 4] * R3 + inertia[rw, i, 5] * R4 + inertia[rw, i, 6] * R5
+        t4 = inertia[rw, i, 7] * R3 + inertia[rw, i, 8] * R4 + inertia[rw, i, 9] * R5
+        t7 = inertia[rw, i, 10] * R3 + inertia[rw, i, 11] * R4 + inertia[rw, i, 12] * R5
+        t2 = inertia[rw, i, 4] * R6 + inertia[rw, i, 5] * R7 + inertia[rw, i, 6] * R8
+        t5 = inertia[rw, i, 7] * R6 + inertia[rw, i, 8] * R7 + inertia[rw, i, 9] * R8
+        t8 = inertia[rw, i, 10] * R6 + inertia[rw, i, 11] * R7 + inertia[rw, i, 12] * R8
         i00 = R0 * t0 + R1 * t3 + R2 * t6
         i01 = R0 * t1 + R1 * t4 + R2 * t7
         i02 = R0 * t2 + R1 * t5 + R2 * t8
@@ -206,7 +206,7 @@ def aba(q: FloatArray, v: FloatArray, tau: FloatArray, row: int, parent: IntArra
         IA[i, 33], IA[i, 34], IA[i, 35] = y02, y12, i22 + mcx * cx + mcy * cy
     for i in range(n - 1, -1, -1):
         s0, s1, s2, s3, s4, s5 = W[i, 12], W[i, 13], W[i, 14], W[i, 15], W[i, 16], W[i, 17]
-        D = armature[row, i]
+        D = armature[rw, i]
         for r in range(6):
             k = 6 * r
             Ur = (IA[i, k] * s0 + IA[i, k + 1] * s1 + IA[i, k + 2] * s2 + IA[i, k + 3] * s3
@@ -242,7 +242,8 @@ def aba(q: FloatArray, v: FloatArray, tau: FloatArray, row: int, parent: IntArra
     for i in range(n):
         par = parent[i]
         if par < 0:
-            x0, x1, x2, x3, x4, x5 = -gravity[row, 0], -gravity[row, 1], -gravity[row, 2], 0.0, 0.0, 0.0
+            x0, x1, x2 = -gravity[rw, 0], -gravity[rw, 1], -gravity[rw, 2]
+            x3, x4, x5 = 0.0, 0.0, 0.0
         else:
             x0, x1, x2 = W[par, 44], W[par, 45], W[par, 46]
             x3, x4, x5 = W[par, 47], W[par, 48], W[par, 49]
