@@ -7,7 +7,7 @@ the same ones.
 Inside a hold interval ``[t_k, t_{k+1}]`` a trial step of size ``hh`` from ``t``:
 
 * **landing** (:func:`lands`): the step takes the rest of the interval, ``hh = t_{k+1} − t``,
-  when :math:`t + 1.05\,h_s \ge t_{k+1}` (a remainder of at most :data:`LANDING` steps is
+  when :math:`t + L\,h_s \ge t_{k+1}` with L = :data:`LANDING` (a remainder of at most L steps is
   one step, so no sliver is left), else ``hh = h_s``;
 * **accepted** when the weighted RMS error norm ``e ≤ 1``; the next step is
   :math:`h\min(10, \max(0.2, 0.9\,e^{-1/(q+1)}))` (10 for e = 0), at most ``h`` right after
