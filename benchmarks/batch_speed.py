@@ -9,18 +9,23 @@ same run (the machine is shared; the load average is printed and stored):
   simulate_batch with B = 1) / aba CPU time, the median of interleaved rounds — target
   ≤ 15 for the 7-joint chain, degree 3;
 * ``batch``: CPU time per loop-interval of a lockstep batch of B perturbed plants / aba;
+* ``10 s run``: the CPU time per interval of a 10 s run (a short run takes the same
+  compiled interval as a long one) — target ≤ 12 aba for the 7-joint chain, degree 3;
 * ``monte_carlo``: 12 UR5 plants × 2 s on one core, monte_carlo vs 12 simulate() calls
   of the same controller (each with its own copy, as a campaign needs), CPU time, a first
   pass from a fresh controller and a second one with its memo warm; and against 12 calls
   that share one warm controller — target ≥ 3×;
+* ``cold start`` (``--cold-start``): the CPU time of ``fjr-pin simulate ur5 …
+  --t-final 2`` in a new process with an empty numba cache (every kernel compiled) less
+  that of a second one (the cache warm) — target ≤ 10 s;
 * ``memory``: peak traced memory of V(x) over a 20 s, 1 kHz Panda-sized trajectory
   (n = 28, degree 4) evaluated in chunks, against the unchunked size — target ≤ 1 GB,
   flat in the number of samples.
 
-Each run appends one JSON line to ``benchmarks/history.jsonl`` (commit, machine, load,
-aba calibration, rows).
+With ``--record`` the run appends one JSON line to ``benchmarks/history.jsonl`` (commit,
+machine, load, aba calibration, rows), which the performance page shows.
 
-Run:  python benchmarks/batch_speed.py [--quick] [--interval-only]
+Run:  python benchmarks/batch_speed.py [--quick] [--interval-only] [--cold-start] [--record]
 """
 
 from __future__ import annotations
@@ -82,6 +87,7 @@ def interval_cost(label: str, robot: fp.FlexibleJointRobot, ref: fp.Reference,
     simulate(robot, ctrl, t_final)  # warm the caches (feedforward table, memo of x*, u*)
     cases: dict[str, Any] = {
         "simulate [aba]": lambda: simulate(robot, ctrl, t_final),
+        "10 s run [aba]": lambda: simulate(robot, ctrl, 10.0),
         "RK4, rtol 1e-6 [aba]": lambda: simulate(
             robot, ctrl, t_final, options=fp.SimulationOptions(method="RK4", rtol=1e-6)),
         "batch B=1 [aba]": lambda: simulate_batch(robot, ctrl, t_final)[0],
@@ -177,6 +183,29 @@ def campaign_cost(t_final: float, samples: int) -> dict[str, Any]:
             "speed-up vs shared": t_shared / t_mc[1], "success": res.success_rate}
 
 
+def cold_start_cost() -> dict[str, Any]:
+    """CPU seconds of ``fjr-pin simulate ur5 …`` with an empty numba cache, then warm."""
+    import os
+    import resource
+    import subprocess
+    import tempfile
+
+    cmd = [sys.executable, "-m", "fjr_pin.cli.main", "simulate", "ur5", "--reference", "sin:0.2:2",
+           "--stiffness", "2e4", "--motor-inertia", "0.5", "--t-final", "2", "--quiet"]
+    cpu = []
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "numba"))
+        for i in range(2):
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            subprocess.run([*cmd, "--out", str(Path(tmp) / f"run{i}")], env=env, check=True,
+                           stdout=subprocess.DEVNULL)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
+    return {"case": "cold start: fjr-pin simulate ur5 --t-final 2 (CPU)",
+            "cold [s]": cpu[0], "warm [s]": cpu[1], "cold − warm [s]": cpu[0] - cpu[1],
+            "target": "≤ 10 s", "met": cpu[0] - cpu[1] <= 10.0}
+
+
 def memory_cost(samples: int) -> dict[str, Any]:
     """V of degree 4 in n = 28 states on ``samples`` trajectory points, chunked."""
     rng = np.random.default_rng(0)
@@ -198,6 +227,9 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="shorter runs")
     p.add_argument("--interval-only", action="store_true", help="only the interval rows")
+    p.add_argument("--cold-start", action="store_true",
+                   help="also the cold start of the command line (two subprocesses)")
+    p.add_argument("--record", action="store_true", help="append to benchmarks/history.jsonl")
     a = p.parse_args(argv)
     T = 1.0 if a.quick else 4.0
     spong = fp.FlexibleJointRobot.from_urdf(URDF / "spong_1dof.urdf")
@@ -211,12 +243,14 @@ def main(argv: list[str] | None = None) -> None:
     if a.interval_only:
         print(f"machine: {machine()}")
         print(table(rows, [(k, k) for k in rows[0]]))
-        append_history("batch_speed", rows,
-                       calibration={r["case"]: r["aba_us"] for r in rows})
+        if a.record:
+            append_history("batch_speed", rows,
+                           calibration={r["case"]: r["aba_us"] for r in rows})
         return
     batch_rows = [batch_cost("spong_1dof", spong, fp.Sinusoid(1.0, 5.0), T / 2, 16)]
     mc_rows = [campaign_cost(2.0, 12)]
     mem_rows = [memory_cost(s) for s in (5_000, 20_000)]
+    cold_rows = [cold_start_cost()] if a.cold_start else []
     print(f"machine: {machine()}")
     print(table(rows, [(k, k) for k in rows[0]]))
     print()
@@ -225,9 +259,13 @@ def main(argv: list[str] | None = None) -> None:
     print(table(mc_rows, [(k, k) for k in mc_rows[0]]))
     print()
     print(table(mem_rows, [(k, k) for k in mem_rows[0]]))
-    append_history("batch_speed", rows + batch_rows + mc_rows + mem_rows,
-                   calibration={r["case"]: r["aba_us"] for r in rows + batch_rows + mc_rows
-                                if "aba_us" in r})
+    if cold_rows:
+        print()
+        print(table(cold_rows, [(k, k) for k in cold_rows[0]]))
+    if a.record:
+        append_history("batch_speed", rows + batch_rows + mc_rows + mem_rows + cold_rows,
+                       calibration={r["case"]: r["aba_us"] for r in rows + batch_rows + mc_rows
+                                    if "aba_us" in r})
 
 
 if __name__ == "__main__":
