@@ -4,7 +4,7 @@ Every figure is a ratio to one ``pinocchio.aba`` call on the same robot, measure
 same run (the machine is shared; the load average is printed and stored):
 
 * ``interval``: CPU time of one 1 ms control interval of a single run (simulate with the
-  default DOPRI5, with ``method="RK4", rtol=1e-6``, with the numpy loop and
+  default DOPRI5, with ``method="RK4", rtol=1e-6``, with
   ``pinocchio.aba`` (the engine's numpy reference) instead of its compiled interval, or
   simulate_batch with B = 1) / aba CPU time, the median of interleaved rounds — target
   ≤ 15 for the 7-joint chain, degree 3;

@@ -110,13 +110,13 @@ def test_compiled_spong_rhs_matches_robot_dynamics(name: str) -> None:
     robot = ARMS[name]
     n = robot.n_joints
     arts = articulated(robot.model)
-    assert interval.compiled_interval() is not None and arts is not None
+    compiled = rhs.compiled_spong()
+    assert compiled is not None and arts is not None
     plant = Plant(robot)
     P = np.zeros((8, 1, n))
     P[:4, 0] = [np.broadcast_to(a, (n,)) for a in (plant.K, plant.Jinv, plant.Dl, plant.Dm)]
     rows = (arts.placement[None], arts.axis[None], arts.inertia[None], arts.armature[None],
             arts.gravity[None])
-    compiled = interval._spong  # bound to the compiled right-hand side by compiled_interval
     rng = np.random.default_rng(3)
     out = np.empty(4 * n)
     for _ in range(20):

@@ -92,7 +92,7 @@ def jit(fn: Callable[..., Any], *, fastmath: bool = True,
     when numba is not installed; the callers then run their numpy path.  numba is imported
     only here, on first use, so ``import fjr_pin`` does not pay for it.  The one loader of
     the package's compiled kernels (:mod:`fjr_pin.hinf.trikernels`,
-    :mod:`fjr_pin.sim.kernels`).
+    :mod:`fjr_pin.sim.engine.interval`).
     """
     key = (fn, fastmath, error_model)
     if key not in _COMPILED:

@@ -1,6 +1,6 @@
 r"""A Pinocchio model as flat arrays for the compiled articulated-body algorithm.
 
-:func:`fjr_pin.sim.kernels_n.aba_reference` is Featherstone's articulated-body algorithm
+:func:`fjr_pin.sim.engine.rhs.aba` is Featherstone's articulated-body algorithm
 (ABA), q̈ = ABA(q, q̇, τ), the forward dynamics
 
 .. math:: M(q)\,\ddot q + C(q, \dot q)\dot q + g(q) = \tau
@@ -114,7 +114,7 @@ class Articulated:
         return int(self.parent.size)
 
     def arrays(self) -> tuple[Any, ...]:
-        """The arrays in :func:`fjr_pin.sim.kernels_n.aba_reference`'s order (after q, q̇, τ)."""
+        """The model's arrays in the order :func:`fjr_pin.sim.engine.rhs.aba` takes them."""
         return (self.parent, self.kind, self.placement, self.axis, self.inertia,
                 self.armature, self.gravity)
 

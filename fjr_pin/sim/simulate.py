@@ -22,36 +22,27 @@ Continuous control (``control_period=None``)
 Integrator of the sampled mode
 ------------------------------
 Inside each hold interval the right-hand side is smooth (u and any held disturbance
-are constant), so an embedded Dormand–Prince 5(4) pair (the ``RK45`` tableau of
-``solve_ivp``) is run from ``t_k`` to exactly ``t_{k+1}``:
+are constant), so an embedded Runge–Kutta pair is run from ``t_k`` to exactly ``t_{k+1}``
+by the engine (:mod:`fjr_pin.sim.engine`, the one loop over hold intervals, with B = 1):
+``method="DOPRI5"`` (default; Dormand–Prince 5(4), 6 new evaluations per step),
+``"RK4"`` (4) or ``"DOP853"`` (12) (:mod:`fjr_pin.sim.integrators`).
 
-* error estimate ``err = h Σ_i E_i k_i`` (5th minus 4th order solution), weighted RMS
-  norm ``‖err / (atol + rtol·max(|x_n|, |x_{n+1}|))‖_rms``; a step is accepted when the
-  norm is ≤ 1.  ``rtol``/``atol`` thus bound the *local* error per step, relative to
-  the state's size; the global error after T seconds is of the order of the number of
-  steps times that bound times the growth of errors along the closed loop (measured in
-  ``tests/test_sim.py``: halving the tolerances' exponent shrinks the final-state
-  difference to a 1e-12 reference run accordingly).
-* step-size controller ``h ← h·min(10, max(0.2, 0.9·err^{-1/5}))``, no growth right
-  after a rejection;
-* the step is clamped to land on ``t_{k+1}`` (the landing rule
-  :data:`~fjr_pin.sim.integrators.LANDING`: a remainder of a little more than one step
-  is taken as one step, so no slivers are left); the unclamped step size is carried to
-  the next interval;
+* error estimate ``err = h Σ_i E_i k_i``, weighted RMS norm ``‖err / (atol + rtol·max(|x_n|,
+  |x_{n+1}|))‖_rms``; a step is accepted when the norm is ≤ 1.  ``rtol``/``atol`` thus
+  bound the *local* error per step, relative to the state's size;
+* the step rule, the landing on ``t_{k+1}`` and the end codes of
+  :mod:`fjr_pin.sim.engine.steps` (the unclamped step size is carried to the next
+  interval);
 * FSAL: the last stage of an interval is reused as the first stage of the next one,
   corrected for the jump of the held torque, which enters only θ̈ through J⁻¹ (exact).
   A held link-side disturbance (``"worst_case"``) forces a fresh evaluation instead.
 
-``method="RK4"`` runs the same loop with the classical 4th-order pair (4 evaluations per
-step instead of 6, error exponent 1/4; :mod:`fjr_pin.sim.integrators`), ``"DOP853"`` its
-own stepper.  The loop works on preallocated buffers holding the augmented state
-``[x, 1]``: a stage is ``[x, 1] @ LTa`` — the constant linear part of the Spong model
-(:func:`fjr_pin.sim.plant.linear_part`) and, in the last row, the held input
-``J⁻¹(u + w_m)`` and ``w_l`` — plus one ``pinocchio.aba`` on a private ``Data`` (no
-per-call validation) that turns the τ rows into q̈; it is the same model as
-:meth:`FlexibleJointRobot.dynamics` (checked in the tests).  The controller is called
-through its :meth:`~fjr_pin.control.Controller.sampled_law` (x*, the hold-rule
-feedforward precomputed), the law :func:`fjr_pin.simulate_batch` uses.
+DOPRI5 and RK4 without a disturbance function run in the engine's compiled interval (the
+one-joint closed form or a compiled articulated-body algorithm); DOP853, disturbance
+functions and the worst case run in its numpy reference with ``pinocchio.aba``; which one
+runs depends on the problem only.  The controller is called through its
+:meth:`~fjr_pin.control.Controller.sampled_law` (x*, the hold-rule feedforward
+precomputed), the law :func:`fjr_pin.simulate_batch` uses.
 
 Disturbances
 ------------

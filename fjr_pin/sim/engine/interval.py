@@ -218,13 +218,12 @@ def compiled_interval() -> Callable[..., int] | None:
         if _compiled:
             return _compiled[0]
         fn = None
-        aba = jit(_rhs.aba, fastmath=True, error_model="numpy")
-        if aba is not None:
-            _rhs._aba_impl = aba
+        spong = _rhs.compiled_spong()
+        if spong is not None:
+            _spong = spong
             _lands = jit(lands, fastmath=False, error_model="numpy")
             _factor = jit(step_factor, fastmath=False, error_model="numpy")
             _carried = jit(carried_step, fastmath=False, error_model="numpy")
-            _spong = jit(_rhs.spong_row, fastmath=False, error_model="numpy")
             _row = jit(row_interval, fastmath=False, error_model="numpy")
             fn = jit(interval, fastmath=False, error_model="numpy")
         _compiled.append(fn)
@@ -245,7 +244,8 @@ def aba_of(model: pin.Model) -> Callable[[FloatArray, FloatArray, FloatArray], F
     from fjr_pin.robot.fastaba import articulated
 
     arts = articulated(model)
-    if arts is None or compiled_interval() is None:
+    fast_aba = None if arts is None else _rhs.compiled_aba()
+    if arts is None or fast_aba is None:
         return None
     n = arts.n
     W, IA = np.zeros((n, WORK_COLUMNS)), np.zeros((n, 36))
@@ -254,9 +254,9 @@ def aba_of(model: pin.Model) -> Callable[[FloatArray, FloatArray, FloatArray], F
 
     def fast(q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray:
         out = np.empty(n)
-        _rhs._aba_impl(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(v, dtype=float),
-                       np.ascontiguousarray(tau, dtype=float), 0, arts.parent, arts.kind,
-                       *stacked, W, IA, out, 0, 0, 0, 0)
+        fast_aba(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(v, dtype=float),
+                 np.ascontiguousarray(tau, dtype=float), 0, arts.parent, arts.kind, *stacked,
+                 W, IA, out, 0, 0, 0, 0)
         return out
 
     data = model.createData()

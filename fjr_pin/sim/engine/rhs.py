@@ -20,6 +20,8 @@ Plain scalar code, compiled by numba for the interval (:mod:`fjr_pin.sim.engine.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,7 +31,7 @@ from fjr_pin.robot.fastaba import PLACED_IDENTITY, REVOLUTE
 
 IntArray = NDArray[np.int64]
 
-__all__ = ["aba", "spong_row"]
+__all__ = ["aba", "compiled_aba", "compiled_spong", "spong_row"]
 
 
 def aba(q: FloatArray, v: FloatArray, tau: FloatArray, rw: int, parent: IntArray,
@@ -285,4 +287,23 @@ def spong_row(y: FloatArray, out: FloatArray, r: int, bias: FloatArray, P: Float
 
 
 #: what :func:`spong_row` calls: :func:`aba`, or (once compiled) its compiled version
-_aba_impl = aba
+_aba_impl: Any = aba
+
+
+def compiled_aba() -> Callable[..., None] | None:
+    """:func:`aba` compiled by numba (fast math: sums reassociated at rounding level), or None."""
+    from fjr_pin.hinf.fastpoly import jit
+
+    return jit(aba, fastmath=True, error_model="numpy")
+
+
+def compiled_spong() -> Callable[..., None] | None:
+    """:func:`spong_row` compiled (strict IEEE order), calling the compiled ABA, or None."""
+    global _aba_impl
+    from fjr_pin.hinf.fastpoly import jit
+
+    fast = compiled_aba()
+    if fast is None:  # pragma: no cover - numba is a dependency
+        return None
+    _aba_impl = fast
+    return jit(spong_row, fastmath=False, error_model="numpy")
