@@ -36,15 +36,7 @@ from numpy.typing import NDArray
 from fjr_pin._validation import FloatArray
 from fjr_pin.robot.fastaba import WORK_COLUMNS, Articulated
 from fjr_pin.sim.engine import rhs as _rhs
-from fjr_pin.sim.engine.steps import (
-    DIVERGED,
-    MAX_STEPS,
-    NONFINITE,
-    UNDERFLOW,
-    carried_step,
-    lands,
-    step_factor,
-)
+from fjr_pin.sim.engine.steps import MAX_STEPS, after_trial, lands
 
 IntArray = NDArray[np.int64]
 
@@ -68,13 +60,13 @@ def row_interval(r: int, KY: FloatArray, t0: float, t1: float, C: FloatArray,
     """
     nx = KY.shape[2]
     S = KY.shape[0] - 1
-    hmax, hmin, thr, cap, expo = ctl[0], ctl[1], ctl[2], ctl[3], ctl[4]
+    cap = ctl[3]
     hs = rows[0, r]
     y = KY[0, r]
     ytmp, ynew, err = Z[0], Z[1], Z[2]
     t = t0
     rejected = False
-    code = 0
+    code = -1
     while True:
         if rows[1, r] + rows[2, r] >= cap:
             code = MAX_STEPS
@@ -117,30 +109,13 @@ def row_interval(r: int, KY: FloatArray, t0: float, t1: float, C: FloatArray,
                 amax = a_new
         en = math.sqrt(s2 / nx)
         if en <= 1.0:
-            h_next = min(hh * _factor(en, expo, rejected), hmax)
-            rows[1, r] += 1.0
             for c in range(nx):
                 y[c] = ynew[c]
                 KY[1, r, c] = KY[S, r, c]
-            if bad or not amax <= thr:
-                code = DIVERGED
-                rows[4, r] = t1 if last else t + hh
-                rows[5, r] = math.nan if bad else amax
-                break
-            if last:
-                hs = _carried(hh, hs, h_next, hmax)
-                break
-            t += hh
-            hs = h_next
-            rejected = False
-        else:
-            rows[2, r] += 1.0
-            rejected = True
-            hs = hh * _factor(en, expo, False)
-            if hs < hmin:
-                code = UNDERFLOW if math.isfinite(en) else NONFINITE
-                rows[4, r], rows[6, r], rows[7, r] = t, hs, en
-                break
+        code, t, hs, rejected = _after(en, math.nan if bad else amax, hh, hs, t, t1, last,
+                                       rejected, rows[:, r], ctl)
+        if code >= 0:
+            break
     rows[0, r] = hs
     rows[3, r] = code
     return code
@@ -194,8 +169,7 @@ def interval(KY: FloatArray, U: FloatArray, t0: float, t1: float, fresh: bool,
 
 #: what the functions above call: the plain versions, or (once compiled) the compiled ones
 _lands: Any = lands
-_factor: Any = step_factor
-_carried: Any = carried_step
+_after: Any = after_trial
 _spong: Any = _rhs.spong_row
 _row: Any = row_interval
 _SEGMENTS = ("rows", "C", "rt", "at", "ctl", "P", "bias", "placement", "axis", "inertia",
@@ -211,7 +185,7 @@ def compiled_interval() -> Callable[..., int] | None:
     caller calls them compiled: the step rule, the right-hand side and the ABA (the ABA with
     fast math, sums reassociated at rounding level; the rest in strict IEEE order).
     """
-    global _lands, _factor, _carried, _spong, _row
+    global _lands, _after, _spong, _row
     from fjr_pin.hinf.fastpoly import jit
 
     with _lock:
@@ -222,8 +196,7 @@ def compiled_interval() -> Callable[..., int] | None:
         if spong is not None:
             _spong = spong
             _lands = jit(lands, fastmath=False, error_model="numpy")
-            _factor = jit(step_factor, fastmath=False, error_model="numpy")
-            _carried = jit(carried_step, fastmath=False, error_model="numpy")
+            _after = jit(after_trial, fastmath=False, error_model="numpy")
             _row = jit(row_interval, fastmath=False, error_model="numpy")
             fn = jit(interval, fastmath=False, error_model="numpy")
         _compiled.append(fn)

@@ -31,9 +31,8 @@ from fjr_pin.sim.engine.steps import (
     NONFINITE,
     TIMEOUT,
     UNDERFLOW,
-    carried_step,
+    after_trial,
     lands,
-    step_factor,
 )
 from fjr_pin.sim.integrators import Tableau
 from fjr_pin.sim.plant import Plant
@@ -57,13 +56,14 @@ def hold(tab: Tableau, rhs: Rhs, t0: float, t1: float, y: FloatArray, K: FloatAr
     """
     nx = y.size
     s = tab.stages
-    hmax, hmin, thr, cap, expo = ctl[0], ctl[1], ctl[2], ctl[3], ctl[4]
+    ctl_a = np.asarray(ctl, dtype=float)
+    cap = ctl_a[3]
     c, a, b, e, e3 = tab.c, tab.a, tab.b, tab.e, tab.e3
     ytmp = np.empty(nx)
     t = t0
     hs = float(row[0])
     rejected = False
-    code = 0
+    code = -1
     while True:
         trials = row[1] + row[2]
         if trials >= cap:
@@ -92,28 +92,12 @@ def hold(tab: Tableau, rhs: Rhs, t0: float, t1: float, y: FloatArray, K: FloatAr
             den = n5 + 0.01 * n3
             en = 0.0 if den == 0.0 else n5 / math.sqrt(den * nx)
         if en <= 1.0:
-            h_next = min(hh * step_factor(en, expo, rejected), hmax)
-            row[1] += 1.0
             y[:] = ynew
             K[0] = K[s]
-            amax = float(np.max(np.abs(y)))
-            if not amax <= thr:
-                code, row[4], row[5] = DIVERGED, (t1 if last else t + hh), amax
-                break
-            if last:
-                hs = carried_step(hh, hs, h_next, hmax)
-                break
-            t += hh
-            hs = h_next
-            rejected = False
-        else:
-            row[2] += 1.0
-            rejected = True
-            hs = hh * step_factor(en, expo)
-            if hs < hmin:
-                code = UNDERFLOW if math.isfinite(en) else NONFINITE
-                row[4], row[6], row[7] = t, hs, en
-                break
+        code, t, hs, rejected = after_trial(en, float(np.max(np.abs(ynew))), hh, hs, t, t1,
+                                            last, rejected, row, ctl_a)
+        if code >= 0:
+            break
     row[0] = hs
     row[3] = code
     return code

@@ -11,8 +11,8 @@ Inside a hold interval ``[t_k, t_{k+1}]`` a trial step of size ``hh`` from ``t``
   one step, so no sliver is left), else ``hh = h_s``;
 * **accepted** when the weighted RMS error norm ``e ≤ 1``; the next step is
   :math:`h\min(10, \max(0.2, 0.9\,e^{-1/(q+1)}))` (10 for e = 0), at most ``h`` right after
-  a rejection (:func:`step_factor`); the last step of an interval carries the larger of the
-  unclamped step and the new one to the next interval (:func:`carried_step`);
+  a rejection; the last step of an interval carries the larger of the unclamped step and
+  the new one to the next interval (:func:`after_trial`);
 * **rejected** (e > 1): retried with :math:`h\max(0.2, 0.9\,e^{-1/(q+1)})` (0.2 for a
   non-finite norm).
 
@@ -26,9 +26,10 @@ from __future__ import annotations
 
 import math
 
+from fjr_pin._validation import FloatArray
+
 __all__ = ["DIVERGED", "FAC_MAX", "FAC_MIN", "LANDING", "MAX_STEPS", "NONFINITE", "SAFETY",
-           "STATUS", "TIMEOUT", "UNDERFLOW", "UNDERFLOW_FRACTION", "carried_step", "lands",
-           "step_factor"]
+           "STATUS", "TIMEOUT", "UNDERFLOW", "UNDERFLOW_FRACTION", "after_trial", "lands"]
 
 #: the landing rule: a trial step from t takes the rest of the interval, ``t1 − t``, when
 #: ``t + LANDING·hs ≥ t1``
@@ -50,33 +51,42 @@ def lands(t: float, hs: float, t1: float) -> bool:
     return t + LANDING * hs >= t1
 
 
-def step_factor(en: float, expo: float, after_reject: bool = False) -> float:
-    """Next-step factor h_new/h after a trial step with error norm ``en``.
+def after_trial(en: float, amax: float, hh: float, hs: float, t: float, t1: float,
+                last: bool, rejected: bool, row: FloatArray,
+                ctl: FloatArray) -> tuple[int, float, float, bool]:
+    """Accept or reject a trial step of size ``hh`` from ``t`` with error norm ``en``.
 
-    Accepted (en ≤ 1): ``min(FAC_MAX, max(FAC_MIN, SAFETY·en^expo))`` (FAC_MAX for en = 0),
-    and at most 1 right after a rejection; rejected (en > 1): ``max(FAC_MIN,
-    SAFETY·en^expo)``, and FAC_MIN for a non-finite norm.  ``expo`` = −1/(q + 1) for an
-    embedded order q.
+    ``amax`` is max |y_new| (NaN if an entry is NaN), ``hs`` the step size, ``last``
+    whether the step lands on ``t1``, ``rejected`` whether the step before was rejected;
+    ``ctl`` = (hmax, hmin, thr, cap, expo) with expo = −1/(q + 1).  Updates the row's
+    counters ``row[1]`` (accepted), ``row[2]`` (rejected) and, on an end, ``row[4:8]`` (end
+    time, max |y|, step, norm).  Returns ``(code, t, hs, rejected)``: code −1 the interval
+    goes on, 0 it reached ``t1``, else the end code.  Accepted (en ≤ 1): the next step is
+    ``hh·min(FAC_MAX, max(FAC_MIN, SAFETY·en^expo))`` (FAC_MAX for en = 0), at most ``hh``
+    right after a rejection, at most hmax; the landing step carries the larger of ``hs``
+    and that to the next interval.  Rejected: ``hh·max(FAC_MIN, SAFETY·en^expo)``
+    (FAC_MIN for a non-finite norm).
     """
+    hmax, hmin, thr, expo = ctl[0], ctl[1], ctl[2], ctl[4]
     if en <= 1.0:
-        if en == 0.0:
-            fac = FAC_MAX
-        else:
-            fac = min(FAC_MAX, max(FAC_MIN, SAFETY * en**expo))
-        if after_reject:
-            return min(fac, 1.0)
-        return fac
-    if math.isfinite(en):
-        return max(FAC_MIN, SAFETY * en**expo)
-    return FAC_MIN
-
-
-def carried_step(hh: float, hs: float, h_next: float, hmax: float) -> float:
-    """The step the next interval starts with, after the last step ``hh`` of this one.
-
-    A landing step shorter than the step size ``hs`` keeps the larger of ``hs`` and the
-    controller's ``h_next`` (at most ``hmax``); otherwise ``h_next``.
-    """
-    if hh < hs:
-        return min(max(hs, h_next), hmax)
-    return h_next
+        row[1] += 1.0
+        fac = FAC_MAX if en == 0.0 else min(FAC_MAX, max(FAC_MIN, SAFETY * en**expo))
+        if rejected:
+            fac = min(fac, 1.0)
+        h_next = min(hh * fac, hmax)
+        if not amax <= thr:
+            row[4] = t1 if last else t + hh
+            row[5] = amax
+            return DIVERGED, t, hs, False
+        if last:
+            if hh < hs:
+                return 0, t1, min(max(hs, h_next), hmax), False
+            return 0, t1, h_next, False
+        return -1, t + hh, h_next, False
+    row[2] += 1.0
+    finite = math.isfinite(en)
+    hs = hh * (max(FAC_MIN, SAFETY * en**expo) if finite else FAC_MIN)
+    if hs < hmin:
+        row[4], row[6], row[7] = t, hs, en
+        return (UNDERFLOW if finite else NONFINITE), t, hs, True
+    return -1, t, hs, True
