@@ -5,7 +5,7 @@ at 1 kHz in ≤ 2 s (≥ 5× faster than real time).  The one-off feedforward pr
 (``controller.prepare``) is reported separately.  Reference costs measured in the same run:
 one ``pinocchio.aba`` call and one ``FlexibleJointRobot.dynamics`` call; ``interval/aba
 (CPU)`` is the CPU time of one control interval over the CPU time of one ``pinocchio.aba``
-(target ≤ 15 for the 7-joint chain, degree 3; ``batch_speed.py --interval-only`` gives the
+(target ≤ 12 for the 7-joint chain, degree 3; ``batch_speed.py --interval-only`` gives the
 median of interleaved rounds).
 
 Run: ``python benchmarks/sim_speed.py [--t-final 10] [--quick]``.
