@@ -168,3 +168,29 @@ def test_an_unknown_method_is_refused(spong: fp.FlexibleJointRobot) -> None:
     ctrl = fp.control.CompositePID(spong, fp.Sinusoid(1.0, 5.0))
     with pytest.raises(ParameterError, match="DOPRI5, RK4, DOP853"):
         fp.simulate_batch(spong, ctrl, 0.1, options=fp.SimulationOptions(method="RK23"))
+
+
+@pytest.mark.parametrize("reference", [False, True])
+def test_a_non_finite_input_ends_its_row_only(reference: bool) -> None:
+    """A law that returns NaN for one row from sample 10 on: that row ends with
+    "controller_error" at t_10, its last record (t_10, x_10) with the input it held before
+    (u_9); the other rows run on unchanged (the same samples as without the NaN)."""
+    plants, law, X0 = _problem(3, 3)
+
+    def broken(k: int, X: np.ndarray) -> np.ndarray:
+        U = law(k, X)
+        if k >= 10 and X.shape[0] == 3:
+            U[1] = np.nan
+        return U
+
+    good = _run(plants, law, X0, "DOPRI5", reference)
+    runs = _run(plants, broken, X0, "DOPRI5", reference)
+    bad = runs[1]
+    assert bad.status == "controller_error" and "non-finite input" in bad.message
+    assert bad.t_fail == pytest.approx(10 * H)
+    assert bad.t[-1] == pytest.approx(10 * H) and bad.t.size == 11
+    np.testing.assert_array_equal(bad.u[-1], good[1].u[9])
+    np.testing.assert_array_equal(bad.x, good[1].x[:11])
+    for r in (0, 2):
+        assert runs[r].status == "completed"
+        np.testing.assert_array_equal(runs[r].x, good[r].x)

@@ -367,6 +367,14 @@ class _Push:
         return np.array([1e6])
 
 
+@pytest.fixture(scope="module")
+def engine_compiled() -> None:
+    """The engine's compiled interval, loaded (or compiled once, on a cold numba cache)."""
+    from fjr_pin.sim.engine.interval import compiled_interval
+
+    compiled_interval()
+
+
 @pytest.mark.parametrize(
     ("controller_fn", "options", "status", "match"),
     [
@@ -378,9 +386,10 @@ class _Push:
     ids=["runaway-torque", "nan-input", "unstable-feedback", "wall-time"],
 )
 def test_failing_runs_are_results_not_crashes(controller_fn, options, status, match, tmp_path,
-                                              monkeypatch):
+                                              monkeypatch, engine_compiled):
     """A plant that diverges (or a run that cannot finish) returns success=False with the
-    reason, quickly, with no exception and no hang."""
+    reason, quickly, with no exception and no hang (the engine's one-off compile, on a cold
+    cache, before the clock starts)."""
     monkeypatch.chdir(tmp_path)
     t0 = time.perf_counter()
     res = simulate(spong(), controller_fn, 60.0, x0=np.full(4, 0.1), **options)

@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from fjr_pin._validation import FloatArray
 from fjr_pin.robot.fastaba import WORK_COLUMNS, Articulated
 from fjr_pin.sim.engine import rhs as _rhs
-from fjr_pin.sim.engine.steps import MAX_STEPS, after_trial, lands
+from fjr_pin.sim.engine.steps import BAD_INPUT, MAX_STEPS, after_trial, lands
 
 IntArray = NDArray[np.int64]
 
@@ -126,7 +126,8 @@ def interval(KY: FloatArray, U: FloatArray, t0: float, t1: float, fresh: bool,
     """Hold ``U`` (B, n) on every live row from t0 to t1; the number of rows that ended.
 
     ``F``, ``I``: the packed arguments (:class:`Packed`).  The bias row and the first stage
-    ``KY[1]`` are moved to the new input first (``fresh``: f(state) evaluated instead).
+    ``KY[1]`` are moved to the new input first (``fresh``: f(state) evaluated instead); a
+    row whose input is not finite ends with :data:`~fjr_pin.sim.engine.steps.BAD_INPUT`.
     """
     B, n, S = I[0], I[1], I[2]
     nx = 4 * n
@@ -152,6 +153,13 @@ def interval(KY: FloatArray, U: FloatArray, t0: float, t1: float, fresh: bool,
     for r in range(B):
         rows[3, r] = 0.0
         if rows[8, r] == 0.0:
+            continue
+        finite = True
+        for i in range(n):
+            finite = finite and math.isfinite(U[r, i])
+        if not finite:  # the controller's failure: the row ends before its interval
+            rows[3, r], rows[4, r] = BAD_INPUT, t0
+            ended += 1
             continue
         for i in range(n):
             b = P[1, r, i] * U[r, i]

@@ -41,7 +41,7 @@ from fjr_pin.exceptions import DimensionError, FjrPinError
 from fjr_pin.robot.fastaba import Articulated, articulated
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.stacked import one_joint_terms
-from fjr_pin.sim.engine.steps import STATUS, TIMEOUT, UNDERFLOW_FRACTION
+from fjr_pin.sim.engine.steps import BAD_INPUT, STATUS, TIMEOUT, UNDERFLOW_FRACTION
 from fjr_pin.sim.integrators import Tableau
 from fjr_pin.sim.options import RunSettings, failure_message
 from fjr_pin.sim.plant import Plant
@@ -390,7 +390,7 @@ class _Run:
             c0 = perf()
             self.controls(k, t0)
             self.t_ctrl += perf() - c0
-            if checked or not math.isfinite(self.U.sum()):
+            if checked:  # else a non-finite input ends its row in the interval (BAD_INPUT)
                 self.check_inputs(t0)
             if k % m == 0:
                 if plain and all_alive:  # the usual case, inlined
@@ -406,7 +406,7 @@ class _Run:
                 for r in self.ended:
                     stepper.rows[8, r] = 0.0
             if advance(self.U, self.WH, t0, t1, k == 0, deadline):
-                self.collect()
+                self.collect(k % m == 0)
             if deadline is not None and k + 1 < n_int and perf() > deadline:
                 for r in np.flatnonzero(stepper.rows[8]).tolist():
                     self.end(r, "timeout", t1, limit=o.wall_limit)
@@ -426,11 +426,21 @@ class _Run:
                         n_rejected=int(stepper.rows[2, r]), timings=dict(timings))
                 for r in range(self.B)]
 
-    def collect(self) -> None:
-        """The rows the interval ended, with their statuses."""
+    def collect(self, recorded: bool) -> None:
+        """The rows the interval ended, with their statuses.
+
+        A row whose input was not finite (:data:`~fjr_pin.sim.engine.steps.BAD_INPUT`) ends
+        as its controller's failure: it keeps the input before, also in the sample just
+        recorded (``recorded``).
+        """
         rows, o = self.stepper.rows, self.o
         for r in np.flatnonzero(rows[3]).tolist():
             code, t = int(rows[3, r]), float(rows[4, r])
+            if code == BAD_INPUT:
+                self.end(r, "controller_error", t, False, u=self.U[r].copy())
+                if recorded:
+                    self.rec.U[r, self.rec.common - 1] = self.U_prev[r]
+                continue
             st = STATUS[code]
             kw: dict[str, Any] = (
                 {"cap": o.steps_cap, "rtol": o.rtol} if st == "max_steps" else

@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike
 
 from fjr_pin._validation import FloatArray
 from fjr_pin.sim.engine.steps import (
+    BAD_INPUT,
     DIVERGED,
     MAX_STEPS,
     NONFINITE,
@@ -138,6 +139,10 @@ class ReferenceStepper:
             rows[3, r] = 0.0
             p, u = self.plants[r], U[r]
             wh = None if WH is None else WH[r]
+            if not (np.isfinite(u).all() and (wh is None or np.isfinite(wh).all())):
+                rows[3, r], rows[4, r] = BAD_INPUT, t0  # the controller's failure
+                ended += 1
+                continue
             K = KY[1:, r]
             if fresh or wh is not None:
                 p.rhs(KY[0, r], u, self.w_at(t0, wh), K[0])

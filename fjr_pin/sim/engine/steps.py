@@ -19,7 +19,8 @@ Inside a hold interval ``[t_k, t_{k+1}]`` a trial step of size ``hh`` from ``t``
 End codes of a row (0: it reached t_{k+1}): :data:`MAX_STEPS` (``max_steps`` trial steps
 used), :data:`DIVERGED` (a state entry non-finite or beyond the divergence threshold after an
 accepted step), :data:`UNDERFLOW` (the step fell below ``1e-12·h``), :data:`NONFINITE` (a
-non-finite error norm drove it there), :data:`TIMEOUT` (``max_wall_time`` elapsed).
+non-finite error norm drove it there), :data:`TIMEOUT` (``max_wall_time`` elapsed),
+:data:`BAD_INPUT` (the held input is not finite: the controller's failure).
 """
 
 from __future__ import annotations
@@ -28,8 +29,9 @@ import math
 
 from fjr_pin._validation import FloatArray
 
-__all__ = ["DIVERGED", "FAC_MAX", "FAC_MIN", "LANDING", "MAX_STEPS", "NONFINITE", "SAFETY",
-           "STATUS", "TIMEOUT", "UNDERFLOW", "UNDERFLOW_FRACTION", "after_trial", "lands"]
+__all__ = ["BAD_INPUT", "DIVERGED", "FAC_MAX", "FAC_MIN", "LANDING", "MAX_STEPS", "NONFINITE",
+           "SAFETY", "STATUS", "TIMEOUT", "UNDERFLOW", "UNDERFLOW_FRACTION", "after_trial",
+           "lands"]
 
 #: the landing rule: a trial step from t takes the rest of the interval, ``t1 − t``, when
 #: ``t + LANDING·hs ≥ t1``
@@ -39,11 +41,11 @@ SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 10.0
 #: a step below this fraction of the control period is an underflow
 UNDERFLOW_FRACTION = 1e-12
 #: end codes of a row in a hold interval (0: it reached the end of the interval)
-MAX_STEPS, DIVERGED, UNDERFLOW, NONFINITE, TIMEOUT = 1, 2, 3, 4, 5
+MAX_STEPS, DIVERGED, UNDERFLOW, NONFINITE, TIMEOUT, BAD_INPUT = 1, 2, 3, 4, 5, 6
 #: the status of :class:`~fjr_pin.sim.SimulationResult` for each end code
 #: (``"diverged_nonfinite"`` is reported as ``"diverged"``, with its own message)
 STATUS = {MAX_STEPS: "max_steps", DIVERGED: "diverged", UNDERFLOW: "step_underflow",
-          NONFINITE: "diverged_nonfinite", TIMEOUT: "timeout"}
+          NONFINITE: "diverged_nonfinite", TIMEOUT: "timeout", BAD_INPUT: "controller_error"}
 
 
 def lands(t: float, hs: float, t1: float) -> bool:
