@@ -279,7 +279,6 @@ class _Run:
         self.message = [""] * B
         self.t_fail: list[float | None] = [None] * B
         self.ended: dict[int, tuple[str, str, float, bool]] = {}
-        self.t_ctrl = 0.0
 
     def end(self, r: int, st: str, t: float, applied: bool = True, **kw: Any) -> None:
         """Row ``r`` ends in this interval with status ``st`` at ``t``.
@@ -305,12 +304,6 @@ class _Run:
     def controls(self, k: int, t0: float) -> None:
         """Every group's inputs at sample k (and the held worst case); failures end rows."""
         Y, U = self.stepper.KY[0], self.U
-        if k and self.single is not None:  # the usual case: one law over every row
-            try:
-                U[...] = self.single(k, Y)
-            except Exception as exc:  # noqa: BLE001 - a result, not a crash
-                self.isolate(self.groups[0], k, t0, exc)
-            return
         for g in self.groups:
             if g.rows.size == 0:
                 continue
@@ -382,22 +375,32 @@ class _Run:
         checked = o.limit is not None or self.WH is not None  # else only a non-finite U
         t_int0 = perf()
         all_alive = True
+        tl = times.tolist()
+        TR, XR, UR = rec.T, rec.X, rec.U
+        t_ctrl = 0.0
         k = 0
         for k in range(n_int):
-            t0, t1 = float(times[k]), float(times[k + 1])
+            t0, t1 = tl[k], tl[k + 1]
             Yk = Y.copy() if k % m else Y  # the start of an unrecorded interval
-            self.U, self.U_prev = self.U_prev, self.U
+            U, self.U_prev = self.U_prev, self.U
+            self.U = U
             c0 = perf()
-            self.controls(k, t0)
-            self.t_ctrl += perf() - c0
+            if k and self.single is not None:  # the usual case: one law over every row
+                try:
+                    U[...] = self.single(k, Y)
+                except Exception as exc:  # noqa: BLE001 - a result, not a crash
+                    self.isolate(self.groups[0], k, t0, exc)
+            else:
+                self.controls(k, t0)
+            t_ctrl += perf() - c0
             if checked:  # else a non-finite input ends its row in the interval (BAD_INPUT)
                 self.check_inputs(t0)
             if k % m == 0:
                 if plain and all_alive:  # the usual case, inlined
                     j = rec.common
-                    rec.T[j] = t0
-                    rec.X[:, j] = Y
-                    rec.U[:, j] = self.U
+                    TR[j] = t0
+                    XR[:, j] = Y
+                    UR[:, j] = U
                     rec.common = j + 1
                 else:
                     rec.sample(t0, Y, self.U, None if plain else self.w_at(t0),
@@ -405,7 +408,7 @@ class _Run:
             if self.ended:
                 for r in self.ended:
                     stepper.rows[8, r] = 0.0
-            if advance(self.U, self.WH, t0, t1, k == 0, deadline):
+            if advance(U, self.WH, t0, t1, k == 0, deadline):
                 self.collect(k % m == 0)
             if deadline is not None and k + 1 < n_int and perf() > deadline:
                 for r in np.flatnonzero(stepper.rows[8]).tolist():
@@ -416,8 +419,8 @@ class _Run:
                 self.single = None
                 if not self.alive.any():
                     break
-        timings = {"prepare": t_prepare, "controller": self.t_ctrl,
-                   "integrator": perf() - t_int0 - self.t_ctrl}
+        timings = {"prepare": t_prepare, "controller": t_ctrl,
+                   "integrator": perf() - t_int0 - t_ctrl}
         tk = float(times[k + 1])
         for r in np.flatnonzero(self.alive).tolist():  # the end state, the last input held
             rec.end(r, tk, Y[r], self.U[r], self.w_at(tk, r))
