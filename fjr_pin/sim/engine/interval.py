@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from fjr_pin._validation import FloatArray
 from fjr_pin.robot.fastaba import WORK_COLUMNS, Articulated
-from fjr_pin.sim.engine import rhs as _rhs
+from fjr_pin.sim.engine.rhs import compiled_aba, compiled_spong, spong_row
 from fjr_pin.sim.engine.steps import BAD_INPUT, MAX_STEPS, after_trial, lands
 
 IntArray = NDArray[np.int64]
@@ -178,7 +178,7 @@ def interval(KY: FloatArray, U: FloatArray, t0: float, t1: float, fresh: bool,
 #: what the functions above call: the plain versions, or (once compiled) the compiled ones
 _lands: Any = lands
 _after: Any = after_trial
-_spong: Any = _rhs.spong_row
+_spong: Any = spong_row
 _row: Any = row_interval
 _SEGMENTS = ("rows", "C", "rt", "at", "ctl", "P", "bias", "placement", "axis", "inertia",
              "armature", "gravity", "W", "IA", "Z")
@@ -200,7 +200,7 @@ def compiled_interval() -> Callable[..., int] | None:
         if _compiled:
             return _compiled[0]
         fn = None
-        spong = _rhs.compiled_spong()
+        spong = compiled_spong()
         if spong is not None:
             _spong = spong
             _lands = jit(lands, fastmath=False, error_model="numpy")
@@ -225,7 +225,7 @@ def aba_of(model: pin.Model) -> Callable[[FloatArray, FloatArray, FloatArray], F
     from fjr_pin.robot.fastaba import articulated
 
     arts = articulated(model)
-    fast_aba = None if arts is None else _rhs.compiled_aba()
+    fast_aba = None if arts is None else compiled_aba()
     if arts is None or fast_aba is None:
         return None
     n = arts.n
