@@ -215,16 +215,19 @@ def compiled_interval() -> Callable[..., int] | None:
 _CHECK_TOL = 1e-10
 
 
-def aba_of(model: pin.Model) -> Callable[[FloatArray, FloatArray, FloatArray], FloatArray] | None:
+def aba_of(model: pin.Model, arts: Articulated | None = None
+           ) -> Callable[[FloatArray, FloatArray, FloatArray], FloatArray] | None:
     """q̈ = ABA(q, q̇, τ) of ``model`` by the compiled kernel, or None.
 
     None when the model is not one :func:`~fjr_pin.robot.fastaba.articulated` reads, or
     when the compiled q̈ differs from ``pinocchio.aba``'s beyond 1e-10 relative at 16
-    seeded states (the runs then take the numpy reference).
+    seeded states (the runs then take the numpy reference).  ``arts``: the model's arrays
+    (:func:`~fjr_pin.robot.fastaba.articulated`), if read already.
     """
     from fjr_pin.robot.fastaba import articulated
 
-    arts = articulated(model)
+    if arts is None:
+        arts = articulated(model)
     fast_aba = None if arts is None else compiled_aba()
     if arts is None or fast_aba is None:
         return None

@@ -104,7 +104,7 @@ def _models(plants: Sequence[FlexibleJointRobot]) -> tuple[FloatArray, list[Arti
     for p in plants:
         if p not in _ARTS:
             art = articulated(p.model)
-            _ARTS[p] = (art if art is not None and aba_of(p.model) else None,)
+            _ARTS[p] = (art if art is not None and aba_of(p.model, art) else None,)
     rows = [_ARTS[p][0] for p in plants]
     if any(a is None for a in rows):
         return None
