@@ -313,9 +313,10 @@ def test_non_finite_input_ends_the_run_at_its_sample(
 
 
 def test_timeout_and_step_budget(spong: FlexibleJointRobot) -> None:
-    """max_wall_time and max_steps stop a long run early with their status."""
+    """max_wall_time and max_steps stop a long run early with their status (the timed run
+    rests at an equilibrium: it can neither diverge nor finish 10⁶ intervals in 0.2 s)."""
     t0 = time.perf_counter()
-    res = simulate(spong, PD(), 1000.0, x0=X0, max_wall_time=0.2)
+    res = simulate(spong, lambda t, x: np.zeros(1), 1000.0, x0=X0, max_wall_time=0.2)
     assert res.status == "timeout" and time.perf_counter() - t0 < 3.0
     assert res.t[-1] < 1000.0
     res = simulate(spong, PD(), 1.0, x0=X0, max_steps=10)
