@@ -118,13 +118,14 @@ def test_compiled_spong_rhs_matches_robot_dynamics(name: str) -> None:
     rows = (arts.placement[None], arts.axis[None], arts.inertia[None], arts.armature[None],
             arts.gravity[None])
     rng = np.random.default_rng(3)
-    out = np.empty(4 * n)
+    KY = np.empty((2, 1, 4 * n))
+    out = KY[1, 0]
     for _ in range(20):
         x = rng.uniform(-1.0, 1.0, 4 * n) * 2.0
         u, w = rng.standard_normal(n) * 10.0, rng.standard_normal(2 * n) * 5.0
         plant.bias(u, w)
         bias = plant.LTa[4 * n][None].copy()
-        compiled(x, out, 0, bias, P, False, arts.parent, arts.kind, *rows,
+        compiled(x, KY, 1, 0, bias, P, False, arts.parent, arts.kind, *rows,
                  np.zeros((n, 50)), np.zeros((n, 36)))
         ref = robot.dynamics(x, u, w)
         assert np.max(np.abs(out[: 4 * n] - ref)) <= 1e-12 * max(1.0, np.max(np.abs(ref)))

@@ -81,7 +81,7 @@ def row_interval(r: int, KY: FloatArray, t0: float, t1: float, C: FloatArray,
                 cj = hh * C[i, 1 + j]
                 for c in range(nx):
                     ytmp[c] += cj * KY[1 + j, r, c]
-            _spong(ytmp, KY[i + 2, r], r, bias, P, closed, parent, kind, placement, axis,
+            _spong(ytmp, KY, i + 2, r, bias, P, closed, parent, kind, placement, axis,
                    inertia, armature, gravity, W, IA)
         for c in range(nx):
             ynew[c] = y[c]
@@ -90,7 +90,7 @@ def row_interval(r: int, KY: FloatArray, t0: float, t1: float, C: FloatArray,
             cj = hh * C[S - 2, 1 + j]
             for c in range(nx):
                 ynew[c] += cj * KY[1 + j, r, c]
-        _spong(ynew, KY[S, r], r, bias, P, closed, parent, kind, placement, axis, inertia,
+        _spong(ynew, KY, S, r, bias, P, closed, parent, kind, placement, axis, inertia,
                armature, gravity, W, IA)
         for j in range(S):
             cj = hh * C[S - 1, 1 + j]
@@ -113,7 +113,7 @@ def row_interval(r: int, KY: FloatArray, t0: float, t1: float, C: FloatArray,
                 y[c] = ynew[c]
                 KY[1, r, c] = KY[S, r, c]
         code, t, hs, rejected = _after(en, math.nan if bad else amax, hh, hs, t, t1, last,
-                                       rejected, rows[:, r], ctl)
+                                       rejected, rows, r, ctl)
         if code >= 0:
             break
     rows[0, r] = hs
@@ -167,7 +167,7 @@ def interval(KY: FloatArray, U: FloatArray, t0: float, t1: float, fresh: bool,
                 KY[1, r, n3 + i] += b - bias[r, n3 + i]
             bias[r, n3 + i] = b
         if fresh:
-            _spong(KY[0, r], KY[1, r], r, bias, P, closed, parent, kind, placement, axis,
+            _spong(KY[0, r], KY, 1, r, bias, P, closed, parent, kind, placement, axis,
                    inertia, armature, gravity, W, IA)
         if _row(r, KY, t0, t1, C, rt, at, ctl, P, closed, parent, kind, placement, axis,
                 inertia, armature, gravity, W, IA, Z, bias, rows) != 0:

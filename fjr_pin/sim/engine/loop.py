@@ -40,7 +40,7 @@ from fjr_pin.control.base import Controller, PositionalLaw, SampledLaw
 from fjr_pin.exceptions import DimensionError, FjrPinError
 from fjr_pin.robot.fastaba import Articulated, articulated
 from fjr_pin.robot.model import FlexibleJointRobot
-from fjr_pin.robot.stacked import one_joint_terms
+from fjr_pin.robot.stacked import OneJointTerms, one_joint_terms
 from fjr_pin.sim.engine.steps import BAD_INPUT, STATUS, TIMEOUT, UNDERFLOW_FRACTION
 from fjr_pin.sim.integrators import Tableau
 from fjr_pin.sim.options import RunSettings, failure_message
@@ -82,8 +82,11 @@ class CompiledStepper:
         return ended
 
 
-#: the compiled ABA's arrays of a plant's model (None: not compiled), while the plant lives
+#: the compiled ABA's arrays of a plant's model (None: not compiled), and the one-joint
+#: closed form's terms (None: none), while the plant lives
 _ARTS: weakref.WeakKeyDictionary[FlexibleJointRobot, tuple[Articulated | None]] = (
+    weakref.WeakKeyDictionary())
+_TERMS: weakref.WeakKeyDictionary[FlexibleJointRobot, tuple[OneJointTerms | None]] = (
     weakref.WeakKeyDictionary())
 
 
@@ -95,10 +98,12 @@ def _models(plants: Sequence[FlexibleJointRobot]) -> tuple[FloatArray, list[Arti
     B, n = len(plants), plants[0].n_joints
     closed = np.zeros((4, B, n))
     if n == 1:
-        terms = {id(p.model): one_joint_terms(p.model) for p in plants}
-        if all(t is not None for t in terms.values()):
+        for p in plants:
+            if p not in _TERMS:
+                _TERMS[p] = (one_joint_terms(p.model),)
+        if all(_TERMS[p][0] is not None for p in plants):
             for r, p in enumerate(plants):
-                M0, a, b, c = cast(tuple[float, float, float, float], terms[id(p.model)])
+                M0, a, b, c = cast(tuple[float, float, float, float], _TERMS[p][0])
                 closed[:, r, 0] = (1.0 / M0, a, b, c)
             return closed, None
     for p in plants:

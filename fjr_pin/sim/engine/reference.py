@@ -58,6 +58,7 @@ def hold(tab: Tableau, rhs: Rhs, t0: float, t1: float, y: FloatArray, K: FloatAr
     nx = y.size
     s = tab.stages
     ctl_a = np.asarray(ctl, dtype=float)
+    rows = row[:, None]  # the row as after_trial's (9, 1) table (a view)
     cap = ctl_a[3]
     c, a, b, e, e3 = tab.c, tab.a, tab.b, tab.e, tab.e3
     ytmp = np.empty(nx)
@@ -96,7 +97,7 @@ def hold(tab: Tableau, rhs: Rhs, t0: float, t1: float, y: FloatArray, K: FloatAr
             y[:] = ynew
             K[0] = K[s]
         code, t, hs, rejected = after_trial(en, float(np.max(np.abs(ynew))), hh, hs, t, t1,
-                                            last, rejected, row, ctl_a)
+                                            last, rejected, rows, 0, ctl_a)
         if code >= 0:
             break
     row[0] = hs

@@ -258,30 +258,32 @@ def aba(q: FloatArray, v: FloatArray, tau: FloatArray, rw: int, parent: IntArray
         W[i, 47], W[i, 48], W[i, 49] = x3 + W[i, 15] * qdd, x4 + W[i, 16] * qdd, x5 + W[i, 17] * qdd
 
 
-def spong_row(y: FloatArray, out: FloatArray, r: int, bias: FloatArray, P: FloatArray,
-              closed: bool, parent: IntArray, kind: IntArray, placement: FloatArray,
-              axis: FloatArray, inertia: FloatArray, armature: FloatArray,
-              gravity: FloatArray, W: FloatArray,
+def spong_row(y: FloatArray, KY: FloatArray, j: int, r: int, bias: FloatArray,
+              P: FloatArray, closed: bool, parent: IntArray, kind: IntArray,
+              placement: FloatArray, axis: FloatArray, inertia: FloatArray,
+              armature: FloatArray, gravity: FloatArray, W: FloatArray,
               IA: FloatArray) -> None:  # pragma: no cover - compiled
-    """ẋ of row ``r`` at ``y`` (4n,) into ``out`` (4n,) (module docstring).
+    """ẋ of row ``r`` at ``y`` (4n,) into ``KY[j, r]`` (module docstring).
 
     ``bias`` (B, 4n) the held inputs, ``closed``: q̈ by the one-joint closed form, else by
-    :func:`aba` on the model arrays; ``W``, ``IA`` the ABA's work arrays.
+    :func:`aba` on the model arrays; ``W``, ``IA`` the ABA's work arrays.  The stage array
+    is indexed in place (a row view costs reference-count updates in compiled code).
     """
     n = P.shape[2]
     n2, n3 = 2 * n, 3 * n
-    for i in range(n):  # τ into out[n:2n] first, then q̈ over it (τ_i is read first)
+    for i in range(n):  # τ into KY[j, r, n:2n] first, then q̈ over it (τ_i is read first)
         q, v, th, thd = y[i], y[n + i], y[n2 + i], y[n3 + i]
         spring = P[0, r, i] * (th - q)
-        out[i] = v
-        out[n + i] = spring - P[2, r, i] * v + bias[r, n + i]
-        out[n2 + i] = thd
-        out[n3 + i] = P[1, r, i] * (-spring - P[3, r, i] * thd) + bias[r, n3 + i]
+        KY[j, r, i] = v
+        KY[j, r, n + i] = spring - P[2, r, i] * v + bias[r, n + i]
+        KY[j, r, n2 + i] = thd
+        KY[j, r, n3 + i] = P[1, r, i] * (-spring - P[3, r, i] * thd) + bias[r, n3 + i]
     if closed:
         q = y[0]
-        out[1] = (out[1] - P[5, r, 0] - P[6, r, 0] * math.cos(q)
-                  - P[7, r, 0] * math.sin(q)) * P[4, r, 0]
+        KY[j, r, 1] = (KY[j, r, 1] - P[5, r, 0] - P[6, r, 0] * math.cos(q)
+                       - P[7, r, 0] * math.sin(q)) * P[4, r, 0]
     else:
+        out = KY[j, r]
         _aba_impl(y, y, out, r, parent, kind, placement, axis, inertia, armature, gravity,
                   W, IA, out, 0, n, n, n)
 

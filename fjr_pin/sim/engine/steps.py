@@ -54,16 +54,17 @@ def lands(t: float, hs: float, t1: float) -> bool:
 
 
 def after_trial(en: float, amax: float, hh: float, hs: float, t: float, t1: float,
-                last: bool, rejected: bool, row: FloatArray,
+                last: bool, rejected: bool, rows: FloatArray, r: int,
                 ctl: FloatArray) -> tuple[int, float, float, bool]:
     """Accept or reject a trial step of size ``hh`` from ``t`` with error norm ``en``.
 
     ``amax`` is max |y_new| (NaN if an entry is NaN), ``hs`` the step size, ``last``
     whether the step lands on ``t1``, ``rejected`` whether the step before was rejected;
-    ``ctl`` = (hmax, hmin, thr, cap, expo) with expo = −1/(q + 1).  Updates the row's
-    counters ``row[1]`` (accepted), ``row[2]`` (rejected) and, on an end, ``row[4:8]`` (end
-    time, max |y|, step, norm).  Returns ``(code, t, hs, rejected)``: code −1 the interval
-    goes on, 0 it reached ``t1``, else the end code.  Accepted (en ≤ 1): the next step is
+    ``ctl`` = (hmax, hmin, thr, cap, expo) with expo = −1/(q + 1).  Updates row ``r``'s
+    counters ``rows[1, r]`` (accepted), ``rows[2, r]`` (rejected) and, on an end,
+    ``rows[4:8, r]`` (end time, max |y|, step, norm).  Returns ``(code, t, hs,
+    rejected)``: code −1 the interval goes on, 0 it reached ``t1``, else the end code.
+    Accepted (en ≤ 1): the next step is
     ``hh·min(FAC_MAX, max(FAC_MIN, SAFETY·en^expo))`` (FAC_MAX for en = 0), at most ``hh``
     right after a rejection, at most hmax; the landing step carries the larger of ``hs``
     and that to the next interval.  Rejected: ``hh·max(FAC_MIN, SAFETY·en^expo)``
@@ -71,24 +72,24 @@ def after_trial(en: float, amax: float, hh: float, hs: float, t: float, t1: floa
     """
     hmax, hmin, thr, expo = ctl[0], ctl[1], ctl[2], ctl[4]
     if en <= 1.0:
-        row[1] += 1.0
+        rows[1, r] += 1.0
         fac = FAC_MAX if en == 0.0 else min(FAC_MAX, max(FAC_MIN, SAFETY * en**expo))
         if rejected:
             fac = min(fac, 1.0)
         h_next = min(hh * fac, hmax)
         if not amax <= thr:
-            row[4] = t1 if last else t + hh
-            row[5] = amax
+            rows[4, r] = t1 if last else t + hh
+            rows[5, r] = amax
             return DIVERGED, t, hs, False
         if last:
             if hh < hs:
                 return 0, t1, min(max(hs, h_next), hmax), False
             return 0, t1, h_next, False
         return -1, t + hh, h_next, False
-    row[2] += 1.0
+    rows[2, r] += 1.0
     finite = math.isfinite(en)
     hs = hh * (max(FAC_MIN, SAFETY * en**expo) if finite else FAC_MIN)
     if hs < hmin:
-        row[4], row[6], row[7] = t, hs, en
+        rows[4, r], rows[6, r], rows[7, r] = t, hs, en
         return (UNDERFLOW if finite else NONFINITE), t, hs, True
     return -1, t, hs, True
