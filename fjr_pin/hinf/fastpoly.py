@@ -77,24 +77,28 @@ def _kernel(x: FloatArray, blocks: NDArray[np.int64], coef_t: FloatArray,
 #: "no NaN / no inf" assumptions, so non-finite inputs still propagate)
 FASTMATH = frozenset({"reassoc", "contract", "nsz"})
 _ErrorModel = Literal["python", "numpy"]
-_COMPILED: dict[tuple[Callable[..., Any], bool, _ErrorModel], Callable[..., Any] | None] = {}
+_COMPILED: dict[tuple[Callable[..., Any], bool, _ErrorModel, bool],
+                Callable[..., Any] | None] = {}
 
 
 def jit(fn: Callable[..., Any], *, fastmath: bool = True,
-        error_model: _ErrorModel = "python") -> Callable[..., Any] | None:
+        error_model: _ErrorModel = "python", inline: bool = False
+        ) -> Callable[..., Any] | None:
     """``fn`` compiled by numba (``cache=True``, ``nogil``), once per process, or ``None``.
 
     The cache falls back to a private folder, or to none, with one warning, when numba's
     cache cannot be written or read (:func:`fjr_pin._jitcache.njit_cached`).
 
     ``fastmath`` selects :data:`FASTMATH` (else strict IEEE order); ``error_model`` is
-    numba's (``"numpy"``: a division by zero gives inf/nan instead of raising).  ``None``
-    when numba is not installed; the callers then run their numpy path.  numba is imported
-    only here, on first use, so ``import fjr_pin`` does not pay for it.  The one loader of
+    numba's (``"numpy"``: a division by zero gives inf/nan instead of raising); ``inline``
+    inlines ``fn`` into the compiled functions that call it (numba's ``inline="always"``: one
+    compilation less per caller chain).  ``None`` when numba is not installed; the callers
+    then run their numpy path.  numba is imported only here, on first use, so ``import
+    fjr_pin`` does not pay for it.  The one loader of
     the package's compiled kernels (:mod:`fjr_pin.hinf.trikernels`,
     :mod:`fjr_pin.sim.engine.interval`).
     """
-    key = (fn, fastmath, error_model)
+    key = (fn, fastmath, error_model, inline)
     if key not in _COMPILED:
         try:
             import numba
@@ -104,7 +108,8 @@ def jit(fn: Callable[..., Any], *, fastmath: bool = True,
             from fjr_pin._jitcache import njit_cached  # a cache that cannot fail a run
 
             _COMPILED[key] = njit_cached(numba, fn, nogil=True, error_model=error_model,
-                                         fastmath=set(FASTMATH) if fastmath else False)
+                                         fastmath=set(FASTMATH) if fastmath else False,
+                                         inline="always" if inline else "never")
             announce_compile(_COMPILED[key])
     return _COMPILED[key]
 

@@ -200,12 +200,12 @@ def compiled_interval() -> Callable[..., int] | None:
         if _compiled:
             return _compiled[0]
         fn = None
-        spong = compiled_spong()
-        if spong is not None:
+        spong = compiled_spong(inline=True)
+        if spong is not None:  # one compilation: everything but the ABA inlined into it
             _spong = spong
-            _lands = jit(lands, fastmath=False, error_model="numpy")
-            _after = jit(after_trial, fastmath=False, error_model="numpy")
-            _row = jit(row_interval, fastmath=False, error_model="numpy")
+            _lands = jit(lands, fastmath=False, error_model="numpy", inline=True)
+            _after = jit(after_trial, fastmath=False, error_model="numpy", inline=True)
+            _row = jit(row_interval, fastmath=False, error_model="numpy", inline=True)
             fn = jit(interval, fastmath=False, error_model="numpy")
         _compiled.append(fn)
         return fn

@@ -299,8 +299,11 @@ def compiled_aba() -> Callable[..., None] | None:
     return jit(aba, fastmath=True, error_model="numpy")
 
 
-def compiled_spong() -> Callable[..., None] | None:
-    """:func:`spong_row` compiled (strict IEEE order), calling the compiled ABA, or None."""
+def compiled_spong(inline: bool = False) -> Callable[..., None] | None:
+    """:func:`spong_row` compiled (strict IEEE order), calling the compiled ABA, or None.
+
+    ``inline``: inlined into its compiled callers (the interval).
+    """
     global _aba_impl
     from fjr_pin.hinf.fastpoly import jit
 
@@ -308,4 +311,4 @@ def compiled_spong() -> Callable[..., None] | None:
     if fast is None:  # pragma: no cover - numba is a dependency
         return None
     _aba_impl = fast
-    return jit(spong_row, fastmath=False, error_model="numpy")
+    return jit(spong_row, fastmath=False, error_model="numpy", inline=inline)
