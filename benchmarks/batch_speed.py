@@ -190,8 +190,9 @@ def cold_start_cost() -> dict[str, Any]:
     import subprocess
     import tempfile
 
-    cmd = [sys.executable, "-m", "fjr_pin.cli.main", "simulate", "ur5", "--reference", "sin:0.2:2",
-           "--stiffness", "2e4", "--motor-inertia", "0.5", "--t-final", "2", "--quiet"]
+    cmd = [sys.executable, "-c", "import sys, fjr_pin_entry; sys.exit(fjr_pin_entry.main())",
+           "simulate", "ur5", "--reference", "sin:0.2:2", "--stiffness", "2e4",
+           "--motor-inertia", "0.5", "--t-final", "2", "--quiet"]
     cpu = []
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "numba"))

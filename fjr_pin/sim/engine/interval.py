@@ -74,24 +74,20 @@ def row_interval(r: int, KY: FloatArray, t0: float, t1: float, C: FloatArray,
             break
         last = _lands(t, hs, t1)
         hh = t1 - t if last else hs
-        for i in range(S - 2):
+        # the stages 2 … S−1 at y + hh Σ_j a_ij k_j, then the solution y_new (row S−2 of C)
+        # and its FSAL stage k_S: one evaluation site (one inlined right-hand side)
+        for i in range(S - 1):
+            pt = ytmp if i < S - 2 else ynew
             for c in range(nx):
-                ytmp[c] = y[c]
+                pt[c] = y[c]
             for j in range(i + 1):
                 cj = hh * C[i, 1 + j]
                 for c in range(nx):
-                    ytmp[c] += cj * KY[1 + j, r, c]
-            _spong(ytmp, KY, i + 2, r, bias, P, closed, parent, kind, placement, axis,
+                    pt[c] += cj * KY[1 + j, r, c]
+            _spong(pt, KY, i + 2, r, bias, P, closed, parent, kind, placement, axis,
                    inertia, armature, gravity, W, IA)
         for c in range(nx):
-            ynew[c] = y[c]
             err[c] = 0.0
-        for j in range(S - 1):
-            cj = hh * C[S - 2, 1 + j]
-            for c in range(nx):
-                ynew[c] += cj * KY[1 + j, r, c]
-        _spong(ynew, KY, S, r, bias, P, closed, parent, kind, placement, axis, inertia,
-               armature, gravity, W, IA)
         for j in range(S):
             cj = hh * C[S - 1, 1 + j]
             for c in range(nx):
