@@ -48,10 +48,12 @@ def row_interval(r: int, KY: FloatArray, t0: float, t1: float, C: FloatArray,
                  closed: bool, parent: IntArray, kind: IntArray, placement: FloatArray,
                  axis: FloatArray, inertia: FloatArray, armature: FloatArray,
                  gravity: FloatArray, W: FloatArray, IA: FloatArray, Z: FloatArray,
-                 bias: FloatArray, rows: FloatArray) -> int:  # pragma: no cover - compiled
+                 bias: FloatArray, rows: FloatArray,
+                 fresh: bool) -> int:  # pragma: no cover - compiled
     """Integrate row ``r`` of ``KY[0]`` from t0 to t1 in place; 0 or its end code.
 
-    ``KY`` (S+1, B, 4n): row 0 the states, row 1 f(state) on entry (both updated), rows
+    ``KY`` (S+1, B, 4n): row 0 the states, row 1 f(state) on entry (``fresh``: evaluated
+    here first), both updated, rows
     2…S the stages.  ``C`` (S, S+1) is :meth:`~fjr_pin.sim.integrators.Tableau.
     coefficient_table`; ``rt``, ``at`` (4n,) the tolerances; ``ctl`` = (hmax, hmin, thr,
     cap, expo); ``Z`` (3, 4n) a stage's state, the solution and the error.  ``rows``
@@ -75,8 +77,9 @@ def row_interval(r: int, KY: FloatArray, t0: float, t1: float, C: FloatArray,
         last = _lands(t, hs, t1)
         hh = t1 - t if last else hs
         # the stages 2 … S−1 at y + hh Σ_j a_ij k_j, then the solution y_new (row S−2 of C)
-        # and its FSAL stage k_S: one evaluation site (one inlined right-hand side)
-        for i in range(S - 1):
+        # and its FSAL stage k_S (first, if fresh, k_1 = f(y)): one evaluation site (one
+        # inlined right-hand side)
+        for i in range(-1 if fresh else 0, S - 1):
             pt = ytmp if i < S - 2 else ynew
             for c in range(nx):
                 pt[c] = y[c]
@@ -86,6 +89,7 @@ def row_interval(r: int, KY: FloatArray, t0: float, t1: float, C: FloatArray,
                     pt[c] += cj * KY[1 + j, r, c]
             _spong(pt, KY, i + 2, r, bias, P, closed, parent, kind, placement, axis,
                    inertia, armature, gravity, W, IA)
+        fresh = False
         for c in range(nx):
             err[c] = 0.0
         for j in range(S):
@@ -162,11 +166,8 @@ def interval(KY: FloatArray, U: FloatArray, t0: float, t1: float, fresh: bool,
             if not fresh:
                 KY[1, r, n3 + i] += b - bias[r, n3 + i]
             bias[r, n3 + i] = b
-        if fresh:
-            _spong(KY[0, r], KY, 1, r, bias, P, closed, parent, kind, placement, axis,
-                   inertia, armature, gravity, W, IA)
         if _row(r, KY, t0, t1, C, rt, at, ctl, P, closed, parent, kind, placement, axis,
-                inertia, armature, gravity, W, IA, Z, bias, rows) != 0:
+                inertia, armature, gravity, W, IA, Z, bias, rows, fresh) != 0:
             ended += 1
     return ended
 
