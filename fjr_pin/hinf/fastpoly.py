@@ -75,24 +75,28 @@ def _kernel(x: FloatArray, blocks: NDArray[np.int64], coef_t: FloatArray,
 #: "no NaN / no inf" assumptions, so non-finite inputs still propagate)
 FASTMATH = frozenset({"reassoc", "contract", "nsz"})
 _ErrorModel = Literal["python", "numpy"]
-_COMPILED: dict[tuple[Callable[..., Any], bool, _ErrorModel], Callable[..., Any] | None] = {}
+_COMPILED: dict[tuple[Callable[..., Any], bool, _ErrorModel, bool],
+                Callable[..., Any] | None] = {}
 
 
 def jit(fn: Callable[..., Any], *, fastmath: bool = True,
-        error_model: _ErrorModel = "python") -> Callable[..., Any] | None:
+        error_model: _ErrorModel = "python", inline: bool = False
+        ) -> Callable[..., Any] | None:
     """``fn`` compiled by numba (``cache=True``, ``nogil``), once per process, or ``None``.
 
     The cache falls back to a private folder, or to none, with one warning, when numba's
     cache cannot be written or read (:func:`fjr_pin._jitcache.njit_cached`).
 
     ``fastmath`` selects :data:`FASTMATH` (else strict IEEE order); ``error_model`` is
-    numba's (``"numpy"``: a division by zero gives inf/nan instead of raising).  ``None``
-    when numba is not installed; the callers then run their numpy path.  numba is imported
-    only here, on first use, so ``import fjr_pin`` does not pay for it.  The one loader of
+    numba's (``"numpy"``: a division by zero gives inf/nan instead of raising); ``inline``
+    inlines ``fn`` into the compiled functions that call it (numba's ``inline="always"``: one
+    compilation less per caller chain).  ``None`` when numba is not installed; the callers
+    then run their numpy path.  numba is imported only here, on first use, so ``import
+    fjr_pin`` does not pay for it.  The one loader of
     the package's compiled kernels (:mod:`fjr_pin.hinf.trikernels`,
-    :mod:`fjr_pin.sim.kernels`).
+    :mod:`fjr_pin.sim.engine.interval`).
     """
-    key = (fn, fastmath, error_model)
+    key = (fn, fastmath, error_model, inline)
     if key not in _COMPILED:
         try:
             import numba
@@ -104,8 +108,31 @@ def jit(fn: Callable[..., Any], *, fastmath: bool = True,
 
             watch_compiles()
             _COMPILED[key] = njit_cached(numba, fn, nogil=True, error_model=error_model,
-                                         fastmath=set(FASTMATH) if fastmath else False)
+                                         fastmath=set(FASTMATH) if fastmath else False,
+                                         inline="always" if inline else "never")
     return _COMPILED[key]
+
+
+def _kernel_rows(X: FloatArray, blocks: NDArray[np.int64], coef_t: FloatArray,
+                 buf: FloatArray, out: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """:func:`_kernel` at every row of ``X`` (N, n) into ``out`` (N, m); ``buf`` its work."""
+    for b in range(X.shape[0]):
+        _kernel_one(X[b], blocks, coef_t, buf, out[b])
+    return out
+
+
+#: what :func:`_kernel_rows` calls: :func:`_kernel`, or (once compiled) the compiled one
+_kernel_one: Any = _kernel
+
+
+def compiled_rows_kernel() -> Callable[..., FloatArray] | None:
+    """The compiled :func:`_kernel_rows` (the stacked states of a batch), or ``None``."""
+    global _kernel_one
+    one = compiled_kernel()
+    if one is None:  # pragma: no cover - numba is a dependency
+        return None
+    _kernel_one = one
+    return jit(_kernel_rows)
 
 
 def compiled_kernel() -> Callable[..., FloatArray] | None:
@@ -203,6 +230,17 @@ class FastEvaluator:
         )
         return cls(n, blocks, steps, coef_t, int(starts[-1]),
                    coef_t.size >= KERNEL_MIN_COEFFICIENTS)
+
+    def rows(self, X: FloatArray) -> FloatArray:
+        """``u(x)`` at the N rows of ``X`` (N, n) (float64, C-contiguous), shape (N, m).
+
+        The compiled kernel row by row (O(total) memory), or :func:`evaluate_rows`.
+        """
+        kernel = compiled_rows_kernel() if self.compiled else None
+        if kernel is None:
+            return evaluate_rows(X, self.steps, self.coef_t, self.total)
+        return kernel(X, self.blocks, self.coef_t, np.empty(self.total),
+                      np.empty((X.shape[0], self.coef_t.shape[0])))
 
     def __call__(self, x: FloatArray) -> FloatArray:
         """``u(x)`` for one state ``x`` of shape ``(n,)`` (float64, C-contiguous)."""
