@@ -19,6 +19,7 @@ from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.reference import Sinusoid
 from fjr_pin.sim.batch import simulate_batch
+from fjr_pin.sim.laws import group_key_of, group_law_of, shares_loops, takes_positions
 from fjr_pin.sim.simulate import simulate
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
@@ -166,7 +167,7 @@ def test_integral_action_and_torque_limit_of_the_controller_act_in_a_batch(spong
         assert single.metrics["u_linf"] == pytest.approx(limit)
         _agree(single, b)
     lim_only = HinfTrackingController(spong, ref, degree=1, torque_limit=limit, progress=False)
-    assert lim_only.batch_safe and not ctrl.batch_safe
+    assert shares_loops(lim_only) and not shares_loops(ctrl)
     b = simulate_batch(spong, lim_only, T, x0)[0]
     _agree(simulate(spong, lim_only, T, x0=x0), b)
     assert b.metrics["u_linf"] == pytest.approx(limit)
@@ -212,7 +213,7 @@ def test_composite_pid_stacked_law_keeps_one_integral_per_loop(spong, ref):
     other loops' positions shift; each loop is still its one-at-a-time run with a fresh
     controller (its own integral), and the controller's own ξ followed loop 0."""
     pid = CompositePID(spong, ref)
-    assert pid.batch_safe and pid.loop_positions
+    assert shares_loops(pid) and takes_positions(pid)
     stiff = spong.scaled({"stiffness": 1e4})
     plants = [stiff, spong, spong.perturbed(0.1, seed=2), spong.perturbed(0.1, seed=3)]
     x0 = pid.desired(0.0)[0] + np.array([0.3, 0.0, 0.2, 0.0])
@@ -371,7 +372,7 @@ def test_gain_candidates_share_one_group_law(spong, ref):
                          ("composite H∞", [(40.0, 0.05), (1.0, 0.3), (3.0, 0.7)])):
         sp = BASELINE_SPACES[space]
         ctrls = [sp.build(spong, ref, {"omega": w, "zeta_fast": z}, None) for w, z in gains]
-        assert len({c.group_key() for c in ctrls}) == 1
+        assert len({group_key_of(c) for c in ctrls}) == 1
         plants = [spong, spong.perturbed(0.1, seed=2)]
         runs = [(p, c) for c in ctrls for p in plants]
         x0 = ctrls[0].desired(0.0)[0] + np.array([0.2, 0.0, 0.1, 0.0])
@@ -398,7 +399,7 @@ def test_hinf_designs_share_one_group_law(spong, ref):
              for d in (1, 3, 5) for g in (3.0, 6.0)]
     ctrls.append(HinfTrackingController(spong, ref, penalty="paper", degree=3,
                                         schedule="reference"))
-    assert len({c.group_key() for c in ctrls}) == 1
+    assert len({group_key_of(c) for c in ctrls}) == 1
     xs = ctrls[0].desired(0.0)[0]
     starts = [xs + np.array([0.1, 0.0, 0.0, 0.0]), xs + np.array([0.0, 0.0, -0.05, 0.0])]
     runs = [(ctrls[0], xs + np.array([0.0, 0.0, 3.0, 0.0]))]
@@ -491,9 +492,9 @@ def test_composite_pid_compiled_rows_equal_the_numpy_law(spong, ref, monkeypatch
     times, periods = np.arange(40) * 1e-3, np.full(40, 1e-3)
     pos_ctrl = [ctrls[i % 3] for i in range(6)]
     X = ctrls[0].desired(0.0)[0] + 0.2 * np.random.default_rng(7).standard_normal((6, 4))
-    laws = [ctrls[0].group_law(pos_ctrl, times, periods), ctrls[1].sampled_law(times, periods)]
+    laws = [group_law_of(pos_ctrl, times, periods), ctrls[1].sampled_law(times, periods)]
     monkeypatch.setattr(bl, "pid_rows", lambda: None)
-    refs = [ctrls[0].group_law(pos_ctrl, times, periods), ctrls[1].sampled_law(times, periods)]
+    refs = [group_law_of(pos_ctrl, times, periods), ctrls[1].sampled_law(times, periods)]
     sub = np.array([0, 3, 4])
     for k in range(40):
         rows, pos = (X, None) if k < 20 else (X[sub], sub)

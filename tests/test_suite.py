@@ -233,7 +233,6 @@ def test_evaluate_matches_single_runs_and_isolates_failures() -> None:
     class Broken:
         """A controller whose every call raises a library error."""
         n_joints = 1
-        batch_safe = True
 
         def desired(self, t: float) -> tuple[np.ndarray, np.ndarray]:
             return c.desired(t)

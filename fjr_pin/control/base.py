@@ -44,8 +44,8 @@ HoldRule = Literal["average", "midpoint", "start"]
 #: ``law(k, X) -> U``: the inputs held on ``[t_k, t_k + h_k)`` for states ``X`` (B, 4n),
 #: shape (B, n) (or (n,) when B = 1); see :meth:`Controller.sampled_law`.
 SampledLaw = Callable[[int, NDArray[np.float64]], NDArray[np.float64]]
-#: ``law(k, X, pos) -> U``: the sampled law of a controller with
-#: :attr:`Controller.loop_positions`; ``pos`` (B,) are the positions of the rows' loops among
+#: ``law(k, X, pos) -> U``: the sampled law of a controller that keeps one state per loop
+#: itself (the engine passes ``pos``); ``pos`` (B,) are the positions of the rows' loops among
 #: the loops the law drives (0 … B₀−1, in the batch's order; None: every loop, in order).
 PositionalLaw = Callable[[int, NDArray[np.float64], "NDArray[np.intp] | None"],
                          NDArray[np.float64]]
@@ -81,14 +81,14 @@ class Controller(abc.ABC):
     n_joints: int
     #: a short name for tables and plots
     name: str = "controller"
+    # The engine's private protocol, read by fjr_pin.sim.laws only (see its module doc):
     #: whether one instance may drive several closed loops of a batch at once: True only
     #: for laws without an internal state that evolves during a run (an integral, an
-    #: observer).  :func:`fjr_pin.simulate_batch` gives each loop its own copy otherwise.
-    batch_safe: bool = False
-    #: whether :meth:`sampled_law` keeps one state per loop itself: its law then also takes
-    #: the positions of the rows' loops (:data:`PositionalLaw`), which
-    #: :func:`fjr_pin.simulate_batch` passes (such a controller is :attr:`batch_safe`)
-    loop_positions: bool = False
+    #: observer); each loop gets its own copy otherwise
+    _shares_loops: bool = False
+    #: whether the law of :meth:`sampled_law` keeps one state per loop itself and so also
+    #: takes the positions of the rows' loops (:data:`PositionalLaw`)
+    _positional: bool = False
 
     @abc.abstractmethod
     def __call__(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -121,16 +121,19 @@ class Controller(abc.ABC):
 
         return law
 
-    def group_key(self) -> Hashable | None:
-        """Controllers of a batch with one equal key share one :meth:`group_law` (None: never)."""
+    def _group_key(self) -> Hashable | None:
+        """Controllers of a batch with one equal key share one :meth:`_group_law` (None: never).
+
+        Part of the engine's private protocol (:func:`fjr_pin.sim.laws.group_key_of`).
+        """
         return None
 
-    def group_law(self, ctrls: Sequence[Controller] | None, times: NDArray[np.float64],
-                  periods: NDArray[np.float64]) -> SampledLaw:
+    def _group_law(self, ctrls: Sequence[Controller] | None, times: NDArray[np.float64],
+                   periods: NDArray[np.float64]) -> SampledLaw:
         """One :data:`PositionalLaw` for loops of several controllers of this one's group.
 
-        ``ctrls[p]`` drives position p; :func:`fjr_pin.simulate_batch` calls it for the
-        controllers whose :meth:`group_key` is equal and not None.
+        ``ctrls[p]`` drives position p; the engine (:func:`fjr_pin.sim.laws.group_law_of`)
+        calls it for the controllers whose :meth:`_group_key` is equal and not None.
         """
         raise NotImplementedError(f"{type(self).__name__} has no group law")
 
@@ -339,8 +342,9 @@ class TrackingController(Controller):
             u_star[-1] = self.hold_feedforward(t_last, t_end - t_last)
         return x_star, u_star
 
-    #: whether :meth:`feedback` accepts stacked states (B, 4n) -> (B, n)
-    vector_feedback: bool = False
+    #: whether :meth:`feedback` accepts stacked states (B, 4n) -> (B, n) (read by
+    #: :meth:`sampled_law`)
+    _stacked_feedback: bool = False
 
     def sampled_law(self, times: NDArray[np.float64], periods: NDArray[np.float64]
                     ) -> SampledLaw:
@@ -348,9 +352,9 @@ class TrackingController(Controller):
 
         The sampled law with x*(t_k) and the hold-rule feedforward of every interval
         precomputed as arrays: ``law(k, X) = u*_hold[k] + feedback(t_k, X, x*(t_k))``,
-        one :meth:`feedback` call for the whole batch when :attr:`vector_feedback`.
+        one :meth:`feedback` call for the whole batch when the feedback takes stacked states.
         """
-        if not self.vector_feedback:
+        if not self._stacked_feedback:
             return super().sampled_law(times, periods)
         tt = np.asarray(times, dtype=float)
         self.prepare(tt, float(periods[0]) if periods.size else None)

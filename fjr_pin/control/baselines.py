@@ -148,6 +148,10 @@ def _fast_damping(value: ArrayLike | str, robot: FlexibleJointRobot) -> FloatArr
 class _Composite(TrackingController):
     """Shared parts of the composite (slow + fast) laws."""
 
+    # the stacked laws keep one state (CompositePID's integral) per loop, by position
+    _shares_loops = True
+    _positional = True
+
     def __init__(self, robot: FlexibleJointRobot, reference: Reference, *,
                  fast_damping: ArrayLike | str, twist_reference: TwistReference,
                  hold: HoldRule) -> None:
@@ -219,7 +223,7 @@ class _Composite(TrackingController):
             self._ff.held_grids[grid] = out
         return out
 
-    def group_key(self) -> Hashable | None:
+    def _group_key(self) -> Hashable | None:
         """Same class, shared feedforward memo (design robot, reference), hold, twist rule."""
         return (type(self), id(self._ff), self.hold, self.twist_reference)
 
@@ -307,8 +311,6 @@ class CompositePID(ErrorIntegral, _Composite):
     """
 
     name = "composite PID"
-    batch_safe = True      # the stacked law keeps one integral per loop
-    loop_positions = True
 
     def __init__(
         self,
@@ -352,11 +354,11 @@ class CompositePID(ErrorIntegral, _Composite):
 
     def sampled_law(self, times: NDArray[np.float64], periods: NDArray[np.float64]
                     ) -> SampledLaw:
-        """The law on stacked states with one integral per loop (see :meth:`group_law`)."""
-        return self.group_law(None, times, periods)
+        """The law on stacked states with one integral per loop (see :meth:`_group_law`)."""
+        return self._group_law(None, times, periods)
 
-    def group_law(self, ctrls: Sequence[Controller] | None, times: NDArray[np.float64],
-                  periods: NDArray[np.float64]) -> SampledLaw:
+    def _group_law(self, ctrls: Sequence[Controller] | None, times: NDArray[np.float64],
+                   periods: NDArray[np.float64]) -> SampledLaw:
         r"""The law on stacked states with one integral ξ_b per loop (a :data:`PositionalLaw`).
 
         Row b of ``law(k, X, pos)`` is :meth:`sampled` of a fresh controller driving loop
@@ -367,7 +369,7 @@ class CompositePID(ErrorIntegral, _Composite):
 
         with q̈_d held by the hold rule and M, C q̇ + g of every row from
         :class:`~fjr_pin.robot.stacked.StackedRigid` (closed form for one joint).  A call that
-        raises changes no state.  With ``ctrls`` (controllers of one :meth:`group_key`,
+        raises changes no state.  With ``ctrls`` (controllers of one :meth:`_group_key`,
         one per position) position p has the gains of ``ctrls[p]``; without, every loop has
         this controller's gains and its own :attr:`integral` follows loop 0.
         """
@@ -517,8 +519,6 @@ class CompositeHinf(_Composite):
     """
 
     name = "composite H∞"
-    batch_safe = True
-    loop_positions = True  # its law takes positions (used by a group law)
 
     def __init__(
         self,
@@ -598,17 +598,17 @@ class CompositeHinf(_Composite):
 
     def sampled_law(self, times: NDArray[np.float64], periods: NDArray[np.float64]
                     ) -> SampledLaw:
-        """The law on stacked states (see :meth:`group_law`)."""
-        return self.group_law(None, times, periods)
+        """The law on stacked states (see :meth:`_group_law`)."""
+        return self._group_law(None, times, periods)
 
-    def group_law(self, ctrls: Sequence[Controller] | None, times: NDArray[np.float64],
-                  periods: NDArray[np.float64]) -> SampledLaw:
+    def _group_law(self, ctrls: Sequence[Controller] | None, times: NDArray[np.float64],
+                   periods: NDArray[np.float64]) -> SampledLaw:
         """The law on stacked states: one matrix product per sample for the whole batch.
 
         ``U = u_ff,k − (X_{q,q̇} − x*_{q,q̇}(t_k)) Gᵀ − (Ẋ_θ − Ẋ_q − r_k) K_v`` with the
         held rigid feedforward u_ff,k of every interval precomputed (the law has no
         state, so B loops share it); row by row it equals :meth:`sampled`.  With ``ctrls``
-        (controllers of one :meth:`group_key`, one per position; a :data:`PositionalLaw`)
+        (controllers of one :meth:`_group_key`, one per position; a :data:`PositionalLaw`)
         position p has the gain G and K_v of ``ctrls[p]``.
         """
         self.prepare(times, float(periods[0]) if periods.size else None)
@@ -738,8 +738,8 @@ class MotorPD(TrackingController):
     """
 
     name = "motor PD"
-    batch_safe = True
-    vector_feedback = True
+    _shares_loops = True
+    _stacked_feedback = True
 
     def __init__(
         self,

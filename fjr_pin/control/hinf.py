@@ -350,8 +350,7 @@ class HinfTrackingController(ErrorIntegral):
     through the coupling.
     """
 
-    batch_safe = True
-    vector_feedback = True
+    _stacked_feedback = True
 
     def __init__(
         self,
@@ -407,7 +406,7 @@ class HinfTrackingController(ErrorIntegral):
         self.degree = int(degree)
         self.schedule: Schedule = schedule
         self.integral_action = integral_action
-        self.batch_safe = self.loop_positions = not self.integral_action  # ξ evolves
+        self._shares_loops = self._positional = not self.integral_action  # ξ evolves
         check_memory(estimate_memory((5 if self.integral_action else 4) * n, self.degree, n,
                                      2 * n), None,
                      f"a degree-{self.degree} design of a {n}-joint robot")
@@ -531,8 +530,8 @@ class HinfTrackingController(ErrorIntegral):
                     ) -> SampledLaw:
         """The batched law with the integral and the torque limit of :meth:`sampled`.
 
-        With integral action :meth:`sampled` runs row by row (ξ advances; such a controller
-        is not :attr:`batch_safe`); with a torque limit the batched law is clipped to it.
+        With integral action :meth:`sampled` runs row by row (ξ advances, so each loop of
+        a batch gets its own copy); with a torque limit the batched law is clipped to it.
         """
         if self.integral_action:
             return Controller.sampled_law(self, times, periods)
@@ -542,13 +541,13 @@ class HinfTrackingController(ErrorIntegral):
         return _clipped(law, self.torque_limit) if np.any(np.isfinite(self.torque_limit)) \
             else law
 
-    def group_key(self) -> tuple[Any, ...] | None:
+    def _group_key(self) -> tuple[Any, ...] | None:
         """One design robot and reference (feedforward memo), hold rule and torque limit."""
         return None if self.integral_action else (
             HinfTrackingController, id(self._ff), self.hold, self.torque_limit.tobytes())
 
-    def group_law(self, ctrls: Any, times: NDArray[np.float64],
-                  periods: NDArray[np.float64]) -> SampledLaw:
+    def _group_law(self, ctrls: Any, times: NDArray[np.float64],
+                   periods: NDArray[np.float64]) -> SampledLaw:
         """The loops of several controllers of one key (:mod:`fjr_pin.control.hinf_group`)."""
         return hinf_group_law(ctrls, times, periods)
 

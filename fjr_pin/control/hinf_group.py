@@ -112,16 +112,17 @@ def hinf_group_law(ctrls: Sequence[HinfTrackingController], times: NDArray[np.fl
                    periods: NDArray[np.float64]) -> SampledLaw:
     """The law (a :data:`~fjr_pin.control.base.PositionalLaw`) of ``ctrls[p]`` at position p.
 
-    ``ctrls`` share one :meth:`~fjr_pin.control.HinfTrackingController.group_key` (checked);
-    the same controller may drive several positions.  See the module docstring.
+    ``ctrls`` share one group key (checked: one design robot and reference, hold rule and
+    torque limit, no integral action); the same controller may drive several positions.
+    See the module docstring.
     """
     first = ctrls[0]
-    key = first.group_key()
-    if key is None or any(c.group_key() != key for c in ctrls):
+    key = first._group_key()
+    if key is None or any(c._group_key() != key for c in ctrls):
         raise ParameterError(
-            "hinf_group_law() takes H∞ tracking controllers of one group_key() (one design "
+            "hinf_group_law() takes H∞ tracking controllers of one group (one design "
             "robot and reference, hold rule and torque limit, no integral action); got "
-            f"{len({c.group_key() for c in ctrls})} different keys — run the others in "
+            f"{len({c._group_key() for c in ctrls})} different groups — run the others in "
             "their own groups.")
     uniq: dict[int, int] = {}
     for c in ctrls:

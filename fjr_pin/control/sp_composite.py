@@ -109,13 +109,13 @@ class SPComposite(CompositePID):
                          + self._held("flex_ff", t, period, self._flexible_rows))
         return u
 
-    def group_law(self, ctrls: Sequence[Controller] | None, times: NDArray[np.float64],
-                  periods: NDArray[np.float64]) -> SampledLaw:
+    def _group_law(self, ctrls: Sequence[Controller] | None, times: NDArray[np.float64],
+                   periods: NDArray[np.float64]) -> SampledLaw:
         """The stacked law of :class:`CompositePID` plus the held J K⁻¹τ̈_d.
 
         One row per sample time, added to every loop's row.
         """
-        inner = super().group_law(ctrls, times, periods)
+        inner = super()._group_law(ctrls, times, periods)
         flex = self._held_many("flex_ff", times.tolist(), periods.tolist(),
                                self._flexible_rows)
 

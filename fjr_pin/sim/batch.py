@@ -70,9 +70,10 @@ def simulate_batch(
     plants : FlexibleJointRobot or sequence of B
         One plant shared by every loop, or one per loop (same number of joints).
     controllers : Controller or sequence of B
-        One controller for every loop, or one per loop.  A controller that is not
-        :attr:`~fjr_pin.control.Controller.batch_safe` (it has a state, e.g. an integral)
-        and drives several loops gets a copy per loop (the first loop runs the original).
+        One controller for every loop, or one per loop.  A controller that may not drive
+        several loops at once (:func:`~fjr_pin.sim.laws.shares_loops`: it has a state, e.g.
+        an integral, or it is not one of the package's) and drives several loops gets a
+        copy per loop (the first loop runs the original).
     t_final : float
         End time [s].
     x0s : (B, 4n) or (4n,) array, optional

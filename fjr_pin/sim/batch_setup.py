@@ -18,7 +18,7 @@ from fjr_pin._validation import FloatArray
 from fjr_pin.control.base import Controller
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
-from fjr_pin.sim.laws import group_key_of, law_of
+from fjr_pin.sim.laws import group_key_of, group_law_of, law_of
 from fjr_pin.sim.options import RunSettings, SimulationOptions, check_run, sample_grid
 from fjr_pin.sim.simulate import simulate
 
@@ -45,8 +45,8 @@ def sampled_laws(order: list[tuple[Controller, list[int]]], times: FloatArray,
                  periods: FloatArray, worst: bool) -> list[tuple[Controller, Any, list[int]]]:
     """The laws of a batch: ``(controller, law, loops)`` per distinct controller or group.
 
-    Controllers whose :meth:`~fjr_pin.control.Controller.group_key` is equal (and not None)
-    share one :meth:`~fjr_pin.control.Controller.group_law` over the loops of all of them
+    Controllers whose :func:`~fjr_pin.sim.laws.group_key_of` is equal (and not None)
+    share one :func:`~fjr_pin.sim.laws.group_law_of` over the loops of all of them
     (e.g. the candidates of a gain search: one stacked evaluation per sample instead of one
     per candidate), except with the worst-case disturbance, which asks each controller.
     """
@@ -63,7 +63,7 @@ def sampled_laws(order: list[tuple[Controller, list[int]]], times: FloatArray,
             # positions in increasing loop order: a group covering every row of the batch
             # gets the stacked states as they are (the engine passes them unpermuted)
             pairs = sorted((b, ci) for ci, rows in grp for b in rows)
-            laws.append((c, c.group_law([ci for _, ci in pairs], times, periods),
+            laws.append((c, group_law_of([ci for _, ci in pairs], times, periods),
                          [b for b, _ in pairs]))
     return laws
 

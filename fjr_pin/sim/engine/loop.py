@@ -43,6 +43,7 @@ from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.stacked import OneJointTerms, one_joint_terms
 from fjr_pin.sim.engine.steps import BAD_INPUT, STATUS, TIMEOUT, UNDERFLOW_FRACTION
 from fjr_pin.sim.integrators import Tableau
+from fjr_pin.sim.laws import takes_positions
 from fjr_pin.sim.options import RunSettings, failure_message
 from fjr_pin.sim.plant import Plant
 from fjr_pin.sim.result import RawRun
@@ -172,7 +173,7 @@ class _Group:
     def __init__(self, ctrl: Controller, law: SampledLaw, rows: Sequence[int], B: int) -> None:
         self.ctrl = ctrl
         self.law = law
-        self.positional = cast(PositionalLaw, law) if ctrl.loop_positions else None
+        self.positional = cast(PositionalLaw, law) if takes_positions(ctrl) else None
         self.members = np.asarray(rows, dtype=np.intp)
         self.rows = self.members
         self.pos: NDArray[np.intp] | None = None
