@@ -20,6 +20,7 @@ from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.reference import Sinusoid
 from fjr_pin.sim.batch import simulate_batch
 from fjr_pin.sim.laws import group_key_of, group_law_of, shares_loops, takes_positions
+from fjr_pin.sim.options import SimulationOptions
 from fjr_pin.sim.simulate import simulate
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
@@ -54,10 +55,10 @@ def test_batch_of_perturbed_plants_equals_single_runs(spong, spong_hinf):
     one-at-a-time run."""
     plants = [spong.perturbed(0.1, seed=s) for s in range(4)]
     x0 = spong_hinf.desired(0.0)[0] + np.array([0.1, 0.0, 0.0, 0.0])
-    batch = simulate_batch(plants, spong_hinf, T, x0, torque_limit=20.0)
+    batch = simulate_batch(plants, spong_hinf, T, x0, options=SimulationOptions(torque_limit=20.0))
     assert max(b.metrics["u_linf"] for b in batch) == pytest.approx(20.0)
     for p, b in zip(plants, batch, strict=True):
-        _agree(simulate(p, spong_hinf, T, x0=x0, torque_limit=20.0), b)
+        _agree(simulate(p, spong_hinf, T, x0=x0, options=SimulationOptions(torque_limit=20.0)), b)
         assert b.success and b.metrics["e_linf"] > 0.05
 
 
@@ -90,10 +91,11 @@ def test_composite_hinf_batched_law_equals_single_runs(twist):
     c = CompositeHinf(robot, ref2, twist_reference=twist)
     x0 = c.desired(0.0)[0] + 0.05
     plants = [robot, robot.perturbed(0.1, seed=1)]
-    batch = simulate_batch(plants, c, T, np.tile(x0, (2, 1)), torque_limit=60.0,
+    batch = simulate_batch(plants, c, T, np.tile(x0, (2, 1)),
+                           options=SimulationOptions(torque_limit=60.0),
                            engine="lockstep")
     for p, b in zip(plants, batch, strict=True):
-        _agree(simulate(p, c, T, x0=x0, torque_limit=60.0), b)
+        _agree(simulate(p, c, T, x0=x0, options=SimulationOptions(torque_limit=60.0)), b)
 
 
 def test_rejected_steps_row_by_row_match_single_runs(spong, spong_hinf):
@@ -351,14 +353,15 @@ def test_rk4_batch_equals_rk4_single_runs(spong, spong_hinf):
     states to 1e-9), and differs from the DOPRI5 batch by more than rounding (the method
     is really used) but by less than the tolerance-driven error (rtol = 1e-6)."""
     plants = [spong.perturbed(0.1, seed=s) for s in range(3)]
-    batch = simulate_batch(plants, spong_hinf, T, method="RK4", rtol=1e-6)
-    dopri = simulate_batch(plants, spong_hinf, T, rtol=1e-6)
+    batch = simulate_batch(plants, spong_hinf, T,
+                           options=SimulationOptions(method="RK4", rtol=1e-6))
+    dopri = simulate_batch(plants, spong_hinf, T, options=SimulationOptions(rtol=1e-6))
     for p, b, d in zip(plants, batch, dopri, strict=True):
-        _agree(simulate(p, spong_hinf, T, method="RK4", rtol=1e-6), b)
+        _agree(simulate(p, spong_hinf, T, options=SimulationOptions(method="RK4", rtol=1e-6)), b)
         dev = float(np.max(np.abs(b.x - d.x)))
         assert 1e-12 < dev < 1e-4, dev
     with pytest.raises(ParameterError, match="DOPRI5"):
-        simulate_batch(plants, spong_hinf, T, method="RK23")
+        simulate_batch(plants, spong_hinf, T, options=SimulationOptions(method="RK23"))
 
 
 def test_gain_candidates_share_one_group_law(spong, ref):

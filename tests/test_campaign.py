@@ -23,6 +23,7 @@ from fjr_pin.sim.campaign import (
     monte_carlo,
     sample_seeds,
 )
+from fjr_pin.sim.options import SimulationOptions
 from fjr_pin.sim.simulate import simulate
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
@@ -198,7 +199,8 @@ def test_plant_designs_record_library_errors_as_samples(spong, ref):
 
 def test_diverging_samples_are_results(spong, spong_hinf):
     """A run that diverges is success=False with its status, not an exception."""
-    res = monte_carlo(spong, spong_hinf, t_final=T_FINAL, n_samples=3, divergence_threshold=1e-3)
+    res = monte_carlo(spong, spong_hinf, t_final=T_FINAL, n_samples=3,
+                      options=SimulationOptions(divergence_threshold=1e-3))
     assert not np.any(res.success)
     assert set(res.status) == {"diverged"}
     assert math.isnan(res.summary()["e_linf"]["mean"])

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import fjr_pin as fp
+from fjr_pin.control import MotorPD
 from fjr_pin.sim.laws import overrides_sampled
 from fjr_pin.sim.sensors import Sensors
 
@@ -116,3 +117,24 @@ def test_the_design_cache_is_bounded() -> None:
     assert c.get("2") == 2  # now the most recent: "3" is dropped next
     c["5"] = 5
     assert c.get("3") is None and [c.get(k) for k in ("2", "4", "5")] == [2, 4, 5]
+
+
+def test_desired_is_read_only_so_the_reference_cannot_be_shifted(spong, ref) -> None:  # type: ignore[no-untyped-def]
+    """``x0 = ctrl.desired(0)[0]; x0[:n] += e`` used to shift the controller's memoised
+    reference itself; the memo's arrays are read-only, so the pattern raises and x*(0)
+    stays q_d(0) of the reference (also for times filled in by a run's precomputation)."""
+    ctrl = MotorPD(spong, ref)
+    x0 = ctrl.desired(0.0)[0]
+    with pytest.raises(ValueError, match="read-only"):
+        x0[:1] += 0.1
+    with pytest.raises(ValueError, match="read-only"):
+        ctrl.desired(0.0)[1][0] = 5.0
+    q_d0 = ref.derivatives(0.0)[0]
+    assert ctrl.desired(0.0)[0][0] == q_d0[0]
+    times = np.arange(100) * 1e-3
+    ctrl.prepare(times, 1e-3)  # the grid's x*, u* from the feedforward table
+    x_k, u_k = ctrl.desired(float(times[37]))
+    assert not x_k.flags.writeable and not u_k.flags.writeable
+    assert x_k[0] == pytest.approx(float(ref.derivatives(times[37])[0][0]), abs=1e-12)
+    shifted = ctrl.desired(0.0)[0] + np.array([0.1, 0.0, 0.0, 0.0])  # the supported way
+    assert shifted[0] == pytest.approx(q_d0[0] + 0.1) and ctrl.desired(0.0)[0][0] == q_d0[0]

@@ -14,6 +14,7 @@ from fjr_pin.control import Controller, HinfTrackingController
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.reference import Sinusoid
+from fjr_pin.sim.options import SimulationOptions
 from fjr_pin.sim.simulate import SimulationResult, _Plant, simulate, tracking_metrics
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
@@ -175,7 +176,8 @@ def test_error_shrinks_with_tolerance(spong: FlexibleJointRobot) -> None:
     x0 = np.array([0.5, 0.0, 0.5, 0.0])
 
     def final(tol: float) -> np.ndarray:
-        r = simulate(spong, PD(), 3.0, x0=x0, control_period=0.05, rtol=tol, atol=tol)
+        r = simulate(spong, PD(), 3.0, x0=x0,
+                     options=SimulationOptions(control_period=0.05, rtol=tol, atol=tol))
         assert r.success
         return r.x[-1]
 
@@ -189,8 +191,10 @@ def test_step_count_grows_when_tolerance_tightens(spong: FlexibleJointRobot) -> 
     """The step-size controller takes more steps at tighter tolerances (it is adaptive), and
     never fewer steps than hold intervals (each interval is hit exactly)."""
     x0 = np.array([0.5, 0.0, 0.5, 0.0])
-    loose = simulate(spong, PD(), 2.0, x0=x0, control_period=0.05, rtol=1e-5, atol=1e-5)
-    tight = simulate(spong, PD(), 2.0, x0=x0, control_period=0.05, rtol=1e-11, atol=1e-11)
+    loose = simulate(spong, PD(), 2.0, x0=x0,
+                     options=SimulationOptions(control_period=0.05, rtol=1e-5, atol=1e-5))
+    tight = simulate(spong, PD(), 2.0, x0=x0,
+                     options=SimulationOptions(control_period=0.05, rtol=1e-11, atol=1e-11))
     assert 40 <= loose.n_steps < tight.n_steps
     np.testing.assert_allclose(tight.t, np.linspace(0.0, 2.0, 41), atol=1e-15)
 
@@ -199,9 +203,10 @@ def test_continuous_mode_agrees_with_sampled(spong: FlexibleJointRobot) -> None:
     """For a smooth controller a 1 kHz zero-order hold differs from continuous control by
     O(h): < 1e-3 rad, and ten times less with a 0.1 ms hold."""
     x0 = np.array([0.0, 0.0, 0.0, 0.0])
-    cont = simulate(spong, PD(), 1.0, x0=x0, control_period=None)
-    s1 = simulate(spong, PD(), 1.0, x0=x0, control_period=1e-3)
-    s2 = simulate(spong, PD(), 1.0, x0=x0, control_period=1e-4, record_every=10)
+    cont = simulate(spong, PD(), 1.0, x0=x0, options=SimulationOptions(control_period=None))
+    s1 = simulate(spong, PD(), 1.0, x0=x0, options=SimulationOptions(control_period=1e-3))
+    s2 = simulate(spong, PD(), 1.0, x0=x0,
+                  options=SimulationOptions(control_period=1e-4, record_every=10))
     assert cont.success and s1.success and s2.success
     np.testing.assert_allclose(cont.t, s1.t, atol=1e-12)
     np.testing.assert_allclose(s2.t, s1.t, atol=1e-12)
@@ -233,7 +238,7 @@ def test_disturbances(spong: FlexibleJointRobot, hinf: HinfTrackingController) -
 
 def test_torque_limit_is_respected(spong: FlexibleJointRobot, hinf: HinfTrackingController) -> None:
     """|u| ≤ torque_limit everywhere, and the limit is active (q_d = sin 5t needs ≈ 37 N·m)."""
-    res = simulate(spong, hinf, 1.0, torque_limit=20.0)
+    res = simulate(spong, hinf, 1.0, options=SimulationOptions(torque_limit=20.0))
     assert np.max(np.abs(res.u)) <= 20.0
     assert np.max(np.abs(res.u)) == pytest.approx(20.0)
 
@@ -257,7 +262,8 @@ def test_divergence_stops_cleanly(spong: FlexibleJointRobot) -> None:
 def test_divergence_in_continuous_mode(spong: FlexibleJointRobot) -> None:
     """The same blow-up under continuous control is also a "diverged" result."""
     res = simulate(
-        spong, PositiveFeedback(), 10.0, x0=np.array([0.0, 0.0, 1e-3, 0.0]), control_period=None
+        spong, PositiveFeedback(), 10.0, x0=np.array([0.0, 0.0, 1e-3, 0.0]),
+        options=SimulationOptions(control_period=None)
     )
     assert res.status == "diverged" and res.t_fail is not None and res.t_fail < 10.0
 
@@ -300,8 +306,9 @@ def test_non_finite_input_ends_the_run_at_its_sample(
     """A non-finite u at t = 0.1 s ends the run as "controller_error" at 0.1 s, whatever the
     integrator and the recording stride: the last record is the (finite) state at 0.1 s of
     the PD run with the previous input, never the bad one; nothing after it is recorded."""
-    good = simulate(spong, PD(), 0.1, x0=X0, method=method)
-    res = simulate(spong, GoesNonFinite(bad), 1.0, x0=X0, method=method, record_every=every)
+    good = simulate(spong, PD(), 0.1, x0=X0, options=SimulationOptions(method=method))
+    res = simulate(spong, GoesNonFinite(bad), 1.0, x0=X0,
+                   options=SimulationOptions(method=method, record_every=every))
     assert res.status == "controller_error" and not res.success
     assert res.t_fail == pytest.approx(0.1)
     assert "non-finite" in res.message
@@ -316,10 +323,11 @@ def test_timeout_and_step_budget(spong: FlexibleJointRobot) -> None:
     """max_wall_time and max_steps stop a long run early with their status (the timed run
     rests at an equilibrium: it can neither diverge nor finish 10⁶ intervals in 0.2 s)."""
     t0 = time.perf_counter()
-    res = simulate(spong, lambda t, x: np.zeros(1), 1000.0, x0=X0, max_wall_time=0.2)
+    res = simulate(spong, lambda t, x: np.zeros(1), 1000.0, x0=X0,
+                   options=SimulationOptions(max_wall_time=0.2))
     assert res.status == "timeout" and time.perf_counter() - t0 < 3.0
     assert res.t[-1] < 1000.0
-    res = simulate(spong, PD(), 1.0, x0=X0, max_steps=10)
+    res = simulate(spong, PD(), 1.0, x0=X0, options=SimulationOptions(max_steps=10))
     assert res.status == "max_steps" and not res.success
 
 

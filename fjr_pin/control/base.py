@@ -56,6 +56,13 @@ __all__ = [
 ]
 
 
+def _readonly_pair(x: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``(x, u)`` made read-only in place: the feedforward memo's entries are shared."""
+    x.setflags(write=False)
+    u.setflags(write=False)
+    return x, u
+
+
 def hold_nodes(hold: HoldRule, t: float, period: float | None) -> tuple[FloatArray, FloatArray]:
     """Times tᵢ [s] and weights wᵢ of the hold rule on ``[t, t + period)``.
 
@@ -239,11 +246,17 @@ class TrackingController(Controller):
 
     # ------------------------------------------------------------ feedforward
     def desired(self, t: float) -> tuple[FloatArray, FloatArray]:
-        """``(x*(t), u*(t))`` of the design model, memoised by time."""
+        """``(x*(t)`` (4n,), ``u*(t))`` (n,) of the design model [rad, rad/s; N·m], memoised.
+
+        The arrays are the memo's own and read-only (writing into them raises
+        ``ValueError: ... read-only``): take a copy to change one, e.g. an initial state
+        ``x0 = ctrl.desired(0.0)[0].copy(); x0[0] += 0.1`` or
+        ``x0 = ctrl.desired(0.0)[0] + offset``.
+        """
         key = float(t)
         hit = self._ff.states.get(key)
         if hit is None:
-            hit = self._inverse(self.reference, key)
+            hit = _readonly_pair(*self._inverse(self.reference, key))
             if len(self._ff.states) > 200_000:
                 self._ff.states.clear()
                 self._ff.grids.clear()
@@ -292,7 +305,7 @@ class TrackingController(Controller):
         if xs is None or us is None:
             xs, us = self._inverse.feedforward(self.reference, todo)
         for t, xx, uu in zip(todo, xs, us, strict=True):
-            self._ff.states[float(t)] = (xx, uu)
+            self._ff.states[float(t)] = _readonly_pair(xx, uu)
         if period is not None:
             for t in samples.tolist():
                 self.hold_feedforward(t, float(period))
