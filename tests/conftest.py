@@ -65,9 +65,9 @@ def _slow_ids() -> frozenset[str]:
 #: to check their deprecation catches the warning (``pytest.warns``, ``deprecated_call``).
 DEPRECATED_KEYWORDS = pytest.mark.filterwarnings(
     "error:.*is deprecated; pass options=:DeprecationWarning")
-#: Test files that still call with the earlier keywords, without the error (the engine's
-#: tests, converted with the engine).
-OLD_KEYWORD_FILES = ("test_sim", "test_batch", "test_kernels", "test_campaign", "test_roa")
+#: Test files that still call with the earlier keywords, without the error (none: every
+#: test passes ``options=``, and those that check the deprecation catch the warning).
+OLD_KEYWORD_FILES: tuple[str, ...] = ()
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -73,7 +73,7 @@ def test_mixed_controllers_states_and_a_diverging_loop(spong, ref, spong_hinf):
     ctrls = [spong_hinf, pid, Unstable(), pd, pid]
     x0s = np.array([x_star0 + [0.2, 0, 0, 0], x_star0, np.zeros(4) + 0.01, x_star0 - 0.05,
                     x_star0 + [0.05, 0, 0, 0]])
-    kw = {"record_every": 3}
+    kw = {"options": SimulationOptions(record_every=3)}
     batch = simulate_batch(spong, ctrls, T, x0s, **kw)
     assert [r.status for r in batch].count("diverged") == 1
     for c, x0, b in zip(ctrls, x0s, batch, strict=True):
@@ -219,7 +219,7 @@ def test_composite_pid_stacked_law_keeps_one_integral_per_loop(spong, ref):
     stiff = spong.scaled({"stiffness": 1e4})
     plants = [stiff, spong, spong.perturbed(0.1, seed=2), spong.perturbed(0.1, seed=3)]
     x0 = pid.desired(0.0)[0] + np.array([0.3, 0.0, 0.2, 0.0])
-    kw = {"max_steps": 3000, "torque_limit": 40.0}
+    kw = {"options": SimulationOptions(max_steps=3000, torque_limit=40.0)}
     batch = simulate_batch(plants, pid, T, x0, **kw)
     assert batch[0].status == "max_steps" and batch[0].t_fail < 0.5 * T
     assert all(b.success for b in batch[1:])
@@ -411,7 +411,7 @@ def test_hinf_designs_share_one_group_law(spong, ref):
     order = {id(c): (c, [b for b, ci in enumerate(cl) if ci is c]) for c in cl}
     laws = sampled_laws(list(order.values()), np.arange(3) * 1e-3, np.full(3, 1e-3), False)
     assert len(laws) == 1
-    opts = {"divergence_threshold": 10.0}
+    opts = {"options": SimulationOptions(divergence_threshold=10.0)}
     batch = simulate_batch(spong, cl, T, np.array([x for _, x in runs]), **opts)
     assert batch[0].status == "diverged" and batch[0].t[-1] < 0.1
     assert all(b.success for b in batch[1:])

@@ -45,7 +45,7 @@ def blocks(text: str) -> list[Block]:
     lines = text.splitlines()
     i = 0
     while i < len(lines):
-        m = re.match(r"^```(\w*)\s*$", lines[i])
+        m = re.match(r"^```(\S*)", lines[i])  # ```python, or ```{code-block} python
         if not m:
             i += 1
             continue

@@ -14,7 +14,7 @@ from fjr_pin.control import Controller, HinfTrackingController
 from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.reference import Sinusoid
-from fjr_pin.sim.options import SimulationOptions
+from fjr_pin.sim.options import FIELDS, SimulationOptions
 from fjr_pin.sim.simulate import SimulationResult, _Plant, simulate, tracking_metrics
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
@@ -378,11 +378,13 @@ def test_bad_arguments(
     spong: FlexibleJointRobot, hinf: HinfTrackingController, kwargs: dict, exception: type,
     match: str,
 ) -> None:
-    """Invalid arguments raise the library's errors naming the parameter."""
+    """Invalid arguments raise the library's errors naming the parameter (the options'
+    own, from SimulationOptions, or simulate()'s)."""
     args = {"t_final": 0.01, **kwargs}
     t_final = args.pop("t_final")
+    fields = {k: args.pop(k) for k in FIELDS if k in args}
     with pytest.raises(exception, match=match):
-        simulate(spong, hinf, t_final, **args)
+        simulate(spong, hinf, t_final, options=SimulationOptions(**fields), **args)
 
 
 def test_x0_required_without_reference(spong: FlexibleJointRobot) -> None:

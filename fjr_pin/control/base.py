@@ -79,9 +79,13 @@ def hold_nodes(hold: HoldRule, t: float, period: float | None) -> tuple[FloatArr
 class Controller(abc.ABC):
     """Abstract controller: ``ctrl(t, x) -> u``.
 
-    Subclasses implement :meth:`__call__` (the continuous-time law).  The simulator
-    calls :meth:`sampled` with the hold period when it runs the controller with a
-    zero-order hold, and :meth:`prepare` once with all sample times before a run.
+    Subclasses implement :meth:`__call__` (the continuous-time law).  A sampled run asks
+    for one thing, the batched law of :meth:`sampled_law` (by default :meth:`prepare`
+    once with all sample times, then :meth:`sampled` with the hold period, row by row).
+    How the loops of a batch share and group laws is the simulator's decision
+    (:mod:`fjr_pin.sim.laws`), from the private ``_shares_loops``, ``_positional``,
+    :meth:`_group_key` and :meth:`_group_law` of the package's controllers; a class that
+    does not set them (a user's) shares nothing: each loop of a batch gets its own copy.
     """
 
     #: number of joints n (inputs)
