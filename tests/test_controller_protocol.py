@@ -138,3 +138,68 @@ def test_desired_is_read_only_so_the_reference_cannot_be_shifted(spong, ref) -> 
     assert x_k[0] == pytest.approx(float(ref.derivatives(times[37])[0][0]), abs=1e-12)
     shifted = ctrl.desired(0.0)[0] + np.array([0.1, 0.0, 0.0, 0.0])  # the supported way
     assert shifted[0] == pytest.approx(q_d0[0] + 0.1) and ctrl.desired(0.0)[0][0] == q_d0[0]
+
+
+#: the engine's members that used to be public on every controller
+ENGINE_HOOKS = {"batch_safe", "vector_feedback", "loop_positions", "group_key", "group_law"}
+
+
+def test_controllers_expose_the_law_not_engine_hooks() -> None:
+    """The public members of the controllers are their control law: the grouping and
+    stacking knowledge is the engine's (fjr_pin.sim.laws), and ObserverBased defines none
+    of the engine's private protocol itself (it composes, it does not forward)."""
+    from fjr_pin.control import (
+        CompositeHinf,
+        CompositePID,
+        Controller,
+        LinearHinf,
+        SPComposite,
+        TrackingController,
+    )
+
+    for cls in (Controller, TrackingController, fp.HinfTrackingController, LinearHinf,
+                MotorPD, CompositePID, CompositeHinf, SPComposite, fp.ObserverBased):
+        public = {m for m in dir(cls) if not m.startswith("_")}
+        assert not public & ENGINE_HOOKS, cls.__name__
+    private = ("_shares_loops", "_positional", "_group_key", "_group_law", "sampled_law")
+    assert not [m for m in private if m in vars(fp.ObserverBased)]
+
+
+class StatelessPD(fp.control.TrackingController):
+    """A user's motor-side PD with its own batched law, counting its law's calls."""
+
+    rows_seen: list[int] = []
+
+    def feedback(self, t, x, x_star):  # type: ignore[no-untyped-def]
+        n = self.n_joints
+        return 100.0 * (x_star[2 * n:3 * n] - x[..., 2 * n:3 * n]) \
+            + 20.0 * (x_star[3 * n:] - x[..., 3 * n:])
+
+    def sampled_law(self, times, periods):  # type: ignore[no-untyped-def]
+        self.prepare(times, float(periods[0]))
+        xs, ff = self.sample_arrays(times, periods)
+
+        def law(k, X):  # type: ignore[no-untyped-def]
+            StatelessPD.rows_seen.append(X.shape[0])
+            return ff[k] + self.feedback(float(times[k]), X, xs[k])
+
+        return law
+
+
+def test_a_user_controller_with_its_own_law_runs_in_a_batch(spong, ref) -> None:  # type: ignore[no-untyped-def]
+    """A user's class shares nothing with the engine: one instance driving two loops of a
+    batch gets a copy per loop, each law called with its own loop's row, and each loop is
+    its single simulate() run, equal to MotorPD's (the same law, written by the package)."""
+    from fjr_pin.sim.laws import shares_loops
+
+    ctrl = StatelessPD(spong, ref)
+    assert not shares_loops(ctrl)
+    plants = [spong, spong.perturbed(0.1, seed=4)]
+    StatelessPD.rows_seen = []
+    out = fp.simulate_batch(plants, ctrl, T_FINAL)
+    assert set(StatelessPD.rows_seen) == {1}
+    for p, b in zip(plants, out, strict=True):
+        single = fp.simulate(p, ctrl, T_FINAL)
+        package = fp.simulate(p, MotorPD(spong, ref), T_FINAL)
+        np.testing.assert_allclose(b.x, single.x, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(single.x, package.x, rtol=1e-12, atol=1e-14)
