@@ -348,6 +348,23 @@ class HinfTrackingController(ErrorIntegral):
     conditional integration because it handles the coupled (non-diagonal) F_ξ of a
     multi-joint design: clamping one component does not stop another from winding up
     through the coupling.
+
+    *Integral torque bound.*  Back-calculation alone drives ξ until the integral part
+    cancels the excess of the whole input, including the state feedback's: a design that
+    saturates on its δx part (a large error) sends F_ξξ to minus that excess, arbitrarily
+    far.  There the degree-3 feedback is no longer linear in ξ: its cubic terms in ξ grow
+    faster than the back-calculation pulls back, and ξ overflows (on a 7-joint arm with
+    harmonic drives, NaN torques after 0.93 s).  After every update ξ is therefore
+    projected so that its integral torque stays within the actuators' range,
+
+    .. math::  \xi \leftarrow F_\xi^{-1}\operatorname{clip}(F_\xi\xi,\ -\bar\tau,\ \bar\tau),
+
+    a no-op while |(F_ξξ)_j| ≤ τ̄_j (an integral torque beyond the limit is windup by
+    definition: the actuator cannot give it).  Within this range the cubic terms in ξ are
+    small (2 % of τ̄ at the bound on that arm).  The excess that feeds the
+    back-calculation is bounded by 2τ̄ (the integral torque's whole range) and a NaN
+    excess counts as 0, so ξ is finite whenever the states are.  With
+    ``schedule="reference"`` F_ξ is that of the first design.
     """
 
     batch_safe = True
@@ -497,16 +514,40 @@ class HinfTrackingController(ErrorIntegral):
         return np.asarray(np.max(np.abs(us), axis=0), dtype=float)
 
     def _antiwindup_gain(self) -> FloatArray | None:
-        """L = −F_ξ⁻¹/T_t of the back-calculation (None without integral action or limits)."""
+        """L = −F_ξ⁻¹/T_t of the back-calculation (None without integral action or limits).
+
+        Also sets the integral-torque maps of :meth:`_bounded_integral`: F_ξ = ∂α/∂ξ(0)
+        (n×n) and its inverse (None without integral action or without finite limits).
+        """
+        self._xi_gain: FloatArray | None = None
+        self._xi_gain_inv: FloatArray | None = None
         if not self.integral_action or not np.any(np.isfinite(self.torque_limit)):
             return None
         n = self.n_joints
         F = np.asarray(self.designs[0].u_poly.homogeneous(1).T, dtype=float)  # (n, 5n)
         Fxi = F[:, 4 * n:]
         try:
-            return np.asarray(-np.linalg.inv(Fxi) / self.antiwindup_time, dtype=float)
+            inv = np.asarray(np.linalg.inv(Fxi), dtype=float)
         except np.linalg.LinAlgError:  # pragma: no cover - a design without integral gain
-            return np.asarray(-np.linalg.pinv(Fxi) / self.antiwindup_time, dtype=float)
+            inv = np.asarray(np.linalg.pinv(Fxi), dtype=float)
+        self._xi_gain, self._xi_gain_inv = Fxi, inv
+        return np.asarray(-inv / self.antiwindup_time, dtype=float)
+
+    def _bounded_integral(self, xi: FloatArray) -> FloatArray:
+        r"""ξ with its integral torque v = F_ξξ clipped to ±τ̄ (the *Integral action* bound).
+
+        .. math::  \xi \leftarrow F_\xi^{-1}\operatorname{clip}(F_\xi\xi,\ -\bar\tau,\ \bar\tau)
+
+        A no-op while |v_j| ≤ τ̄_j for every joint (and without finite limits).
+        """
+        if self._xi_gain is None or self._xi_gain_inv is None:
+            return xi
+        v = self._xi_gain @ xi
+        if np.all(np.abs(v) <= self.torque_limit):
+            return xi
+        clipped: FloatArray = self._xi_gain_inv @ np.clip(v, -self.torque_limit,
+                                                         self.torque_limit)
+        return clipped
 
     # -------------------------------------------------------- integral state
     #: ξ's stored error is that of the latest call, also at a repeated or earlier time
@@ -526,6 +567,7 @@ class HinfTrackingController(ErrorIntegral):
     def _advance_state(self, t: float, x: FloatArray) -> None:
         n = self.n_joints
         self._advance(t, x[:n] - self.desired(t)[0][:n])
+        self._xi = self._bounded_integral(self._xi)
 
     def sampled_law(self, times: NDArray[np.float64], periods: NDArray[np.float64]
                     ) -> SampledLaw:
@@ -555,7 +597,11 @@ class HinfTrackingController(ErrorIntegral):
     def _saturate(self, u: FloatArray) -> FloatArray:
         """Clip to ±torque_limit and remember the excess u − sat(u) for the anti-windup."""
         sat = np.clip(u, -self.torque_limit, self.torque_limit)
-        self._excess_last = u - sat
+        if self.integral_action:
+            # the back-calculation's excess, bounded by 2τ̄ (the whole range of the integral
+            # torque): a larger one only reaches the clamp of ξ sooner
+            span = 2.0 * self.torque_limit
+            self._excess_last = np.clip(np.nan_to_num(u - sat, nan=0.0), -span, span)
         return sat
 
     def __call__(self, t: float, x: ArrayLike) -> FloatArray:
