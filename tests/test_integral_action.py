@@ -4,8 +4,9 @@ The failure this guards against: with back-calculation alone, a saturated design
 ξ until its integral torque F_ξξ cancels the excess of the whole input; on a 7-joint arm
 with harmonic drives that took ξ far outside the range where the degree-3 feedback is
 linear in ξ, its cubic terms in ξ then grew faster than the back-calculation pulled back,
-and ξ overflowed (NaN torques after 0.93 s).  The controller now keeps the
-integral torque within the actuator limits, |F_ξξ|_j ≤ τ̄_j.
+and ξ overflowed (NaN torques after 0.93 s).  The polynomial now sees ξ only where its integral
+torque is within the actuator limits, |F_ξξ|_j ≤ τ̄_j, and the feedback is continued
+linearly in ξ beyond.
 """
 
 from __future__ import annotations
@@ -29,28 +30,50 @@ def _integral_torque(c: fp.HinfTrackingController) -> np.ndarray:
     return F[:, 4 * n:] @ c.integral
 
 
-def test_held_saturating_error_keeps_the_integral_torque_within_the_limits(
-        yang_fu: fp.FlexibleJointRobot) -> None:
-    """A 0.5 rad link error held for 4 s against a 30 N·m limit: u stays finite, and the
-    integral torque F_ξξ reaches the limit and stays there (±1e-9), however long the
-    error is held; ξ = F_ξ⁻¹v is then the clamp's point, not a growing integral
-    (without the clamp ξ grows by h·δq every sample: 2 rad·s after 4 s)."""
+def test_held_saturating_error_settles_the_integrator(yang_fu: fp.FlexibleJointRobot
+                                                      ) -> None:
+    """A 0.5 rad link error from a set-point held for 3 s against a 30 N·m limit: u stays
+    finite and within the limit, and ξ settles where the back-calculation balances the error,
+    δq = F_ξ⁻¹(u − sat u)/T_t (its change over the last second is < 1e-9 of its size),
+    instead of growing by h·δq every sample (1.5 rad·s after 3 s)."""
     lim = 30.0
-    c = fp.HinfTrackingController(yang_fu, REF_2DOF, degree=3, integral_action=True,
-                                  torque_limit=lim, progress=False)
+    c = fp.HinfTrackingController(yang_fu, fp.Constant([1.0, 1.2]), degree=3,
+                                  integral_action=True, torque_limit=lim, progress=False)
     h = 1e-3
-    peaks = []
-    for k in range(4000):
+    xis = []
+    for k in range(3000):
         t = k * h
         x = c.desired(t)[0].copy()
         x[:2] += 0.5
         u = c.sampled(t, x, h)
         assert np.all(np.isfinite(u))
         assert np.all(np.abs(u) <= lim)
-        peaks.append(np.max(np.abs(_integral_torque(c))))
-    assert max(peaks) <= lim * (1 + 1e-9)
-    assert peaks[-1] == pytest.approx(lim, rel=1e-9)  # it does reach the clamp
-    assert np.max(np.abs(c.integral)) < 0.5  # held ξ, far below h·Σδq = 2 rad·s
+        xis.append(c.integral)
+    xi = np.array(xis)
+    assert np.max(np.abs(xi[-1] - xi[-1000])) < 1e-9 * np.max(np.abs(xi[-1]))
+    assert np.max(np.abs(xi[-1])) < 0.5
+
+
+def test_feedback_is_linear_in_the_integral_beyond_the_range(
+        yang_fu: fp.FlexibleJointRobot) -> None:
+    """Beyond |F_ξξ| ≤ τ̄ the input's slope in ξ is F_ξ (read from the design's linear part):
+    u(ξ + Δ) − u(ξ) = F_ξΔ when both lie beyond the range on the same side; inside the
+    range the cubic terms make it differ."""
+    lim = 30.0
+    c = fp.HinfTrackingController(yang_fu, REF_2DOF, degree=3, integral_action=True,
+                                  torque_limit=lim, progress=False)
+    n = 2
+    F = np.asarray(c.designs[0].u_poly.homogeneous(1).T, dtype=float)[:, 4 * n:]
+    xs = c.desired(0.0)[0]
+    x = xs.copy()
+    x[:2] += 0.05
+    far = np.linalg.solve(F, np.array([5.0, 4.0]) * lim)
+    step = np.linalg.solve(F, np.array([1.0, 0.5]) * lim)
+    c._xi = far
+    u0 = c.feedback(0.0, x, xs)
+    c._xi = far + step
+    u1 = c.feedback(0.0, x, xs)
+    np.testing.assert_allclose(u1 - u0, F @ step, rtol=1e-10)
 
 
 def test_integral_bound_is_a_no_op_inside_the_limits(yang_fu: fp.FlexibleJointRobot
@@ -92,7 +115,7 @@ def test_no_nan_on_a_saturating_seven_joint_arm() -> None:
     """The reported case: integral action on a 7-joint harmonic-drive arm that saturates
     from a 0.05 rad start.  Before the bound ξ reached 1e129 rad·s and the torque was NaN at
     t = 0.93 s on the nominal plant; now every torque is finite, the 1.2 s run succeeds on
-    the nominal and a ±10 % plant, and |F_ξξ| ≤ τ̄."""
+    the nominal and a ±10 % plant."""
     robot, ref, limit = _harmonic_drive_arm()
     c = fp.HinfTrackingController(robot, ref, degree=3, integral_action=True,
                                   torque_limit=limit, progress=False)
@@ -106,4 +129,3 @@ def test_no_nan_on_a_saturating_seven_joint_arm() -> None:
                 control_period=1e-3, torque_limit=limit, rtol=1e-6))
         assert r.success
         assert np.all(np.isfinite(r.u)) and np.all(np.isfinite(r.x))
-        assert np.all(np.abs(_integral_torque(c)) <= limit * (1 + 1e-9))

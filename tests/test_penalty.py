@@ -233,7 +233,7 @@ class _Recorder(fp.HinfTrackingController):
 def test_antiwindup_bounds_the_integrator(yang_fu: fp.FlexibleJointRobot) -> None:
     """A 1 rad initial error against a 30 N·m limit (the reference needs 24.4) saturates the
     actuators: with back-calculation (T_t = 0.02 s) the integrator peaks at < 0.7× what it
-    reaches with the anti-windup effectively off (T_t = 10⁶ s; measured 0.30 vs 0.56 rad·s),
+    reaches with the anti-windup effectively off (T_t = 10⁶ s; measured 0.39 vs 0.61 rad·s),
     the actuators leave saturation in less than half the time, and ‖e‖₂ is smaller."""
     ref = fp.Sinusoid(0.0, 1.0, offset=[1.0, 1.2])
     lim = 30.0

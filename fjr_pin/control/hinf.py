@@ -349,22 +349,26 @@ class HinfTrackingController(ErrorIntegral):
     multi-joint design: clamping one component does not stop another from winding up
     through the coupling.
 
-    *Integral torque bound.*  Back-calculation alone drives ξ until the integral part
+    *The polynomial's range in ξ.*  Back-calculation drives ξ until the integral part
     cancels the excess of the whole input, including the state feedback's: a design that
-    saturates on its δx part (a large error) sends F_ξξ to minus that excess, arbitrarily
-    far.  There the degree-3 feedback is no longer linear in ξ: its cubic terms in ξ grow
-    faster than the back-calculation pulls back, and ξ overflows (on a 7-joint arm with
-    harmonic drives, NaN torques after 0.93 s).  After every update ξ is therefore
-    projected so that its integral torque stays within the actuators' range,
+    saturates on its δx part (a large error) sends F_ξξ to minus that excess, far beyond
+    the torques the design was solved for.  There the degree-3 feedback is no longer
+    linear in ξ: the slope of its cubic terms in ξ makes the back-calculation's update
+    overshoot, each sample more, and ξ overflows (on a 7-joint arm with harmonic drives,
+    NaN torques after 0.93 s).  So the polynomial only sees ξ within the range where its
+    integral torque is one the actuators can give,
 
-    .. math::  \xi \leftarrow F_\xi^{-1}\operatorname{clip}(F_\xi\xi,\ -\bar\tau,\ \bar\tau),
+    .. math::  u = u^* + \alpha(\delta x, \xi_c) + F_\xi(\xi - \xi_c),\qquad
+               \xi_c = F_\xi^{-1}\operatorname{clip}(F_\xi\xi,\ -\bar\tau,\ \bar\tau),
 
-    a no-op while |(F_ξξ)_j| ≤ τ̄_j (an integral torque beyond the limit is windup by
-    definition: the actuator cannot give it).  Within this range the cubic terms in ξ are
-    small (2 % of τ̄ at the bound on that arm).  The excess that feeds the
-    back-calculation is bounded by 2τ̄ (the integral torque's whole range) and a NaN
-    excess counts as 0, so ξ is finite whenever the states are.  With
-    ``schedule="reference"`` F_ξ is that of the first design.
+    and is continued linearly beyond (ξ_c = ξ while |(F_ξξ)_j| ≤ τ̄_j; within that range
+    the cubic terms in ξ are 2 % of τ̄ at most on that arm).  The input's slope in ξ is
+    then F_ξ beyond the range, the back-calculation contracts by 1 − h/T_t per sample
+    whatever the size of ξ, and ξ settles where δq = F_ξ⁻¹(u − sat u)/T_t.  The excess
+    that feeds the back-calculation is bounded by 2τ̄ (a larger one only moves ξ
+    further along the linear continuation) and a NaN excess counts as 0, so ξ is finite
+    whenever the states are.  With ``schedule="reference"`` F_ξ is that of the first
+    design.
     """
 
     batch_safe = True
@@ -516,7 +520,7 @@ class HinfTrackingController(ErrorIntegral):
     def _antiwindup_gain(self) -> FloatArray | None:
         """L = −F_ξ⁻¹/T_t of the back-calculation (None without integral action or limits).
 
-        Also sets the integral-torque maps of :meth:`_bounded_integral`: F_ξ = ∂α/∂ξ(0)
+        Also sets the integral-torque maps of :meth:`_integral_in_range`: F_ξ = ∂α/∂ξ(0)
         (n×n) and its inverse (None without integral action or without finite limits).
         """
         self._xi_gain: FloatArray | None = None
@@ -533,13 +537,14 @@ class HinfTrackingController(ErrorIntegral):
         self._xi_gain, self._xi_gain_inv = Fxi, inv
         return np.asarray(-inv / self.antiwindup_time, dtype=float)
 
-    def _bounded_integral(self, xi: FloatArray) -> FloatArray:
-        r"""ξ with its integral torque v = F_ξξ clipped to ±τ̄ (the *Integral action* bound).
+    def _integral_in_range(self) -> FloatArray:
+        r"""ξ_c: ξ with its integral torque v = F_ξξ clipped to ±τ̄ (*Integral action*).
 
-        .. math::  \xi \leftarrow F_\xi^{-1}\operatorname{clip}(F_\xi\xi,\ -\bar\tau,\ \bar\tau)
+        .. math::  \xi_c = F_\xi^{-1}\operatorname{clip}(F_\xi\xi,\ -\bar\tau,\ \bar\tau)
 
-        A no-op while |v_j| ≤ τ̄_j for every joint (and without finite limits).
+        ξ itself while |v_j| ≤ τ̄_j for every joint (and without finite limits).
         """
+        xi: FloatArray = self._xi
         if self._xi_gain is None or self._xi_gain_inv is None:
             return xi
         v = self._xi_gain @ xi
@@ -567,7 +572,6 @@ class HinfTrackingController(ErrorIntegral):
     def _advance_state(self, t: float, x: FloatArray) -> None:
         n = self.n_joints
         self._advance(t, x[:n] - self.desired(t)[0][:n])
-        self._xi = self._bounded_integral(self._xi)
 
     def sampled_law(self, times: NDArray[np.float64], periods: NDArray[np.float64]
                     ) -> SampledLaw:
@@ -638,18 +642,27 @@ class HinfTrackingController(ErrorIntegral):
         e: FloatArray = np.asarray(x, dtype=float) - x_star
         if not self.integral_action:
             return e
+        xi = self._integral_in_range()
         if e.ndim == 1:
-            return np.concatenate([e, self._xi])
-        return np.hstack([e, np.broadcast_to(self._xi, (e.shape[0], self.n_joints))])
+            return np.concatenate([e, xi])
+        return np.hstack([e, np.broadcast_to(xi, (e.shape[0], self.n_joints))])
 
     def feedback(self, t: float, x: FloatArray, x_star: FloatArray) -> FloatArray:
-        """α(x − x*(t) [, ξ]), blended between the bracketing designs (no side effects)."""
+        """α(x − x*(t) [, ξ_c]) + F_ξ(ξ − ξ_c), blended between the bracketing designs.
+
+        ξ_c is ξ within the polynomial's range (:meth:`_integral_in_range`); beyond it the
+        feedback is continued linearly in ξ.  No side effects.
+        """
         e = self.design_state(x, x_star)
         i, j, lam = self._blend(t)
         a = self.designs[i].feedback(e)
-        if lam == 0.0 or i == j:
-            return a
-        return (1.0 - lam) * a + lam * self.designs[j].feedback(e)
+        if lam != 0.0 and i != j:
+            a = (1.0 - lam) * a + lam * self.designs[j].feedback(e)
+        if self.integral_action and self._xi_gain is not None:
+            beyond = self._xi - e[..., 4 * self.n_joints:]
+            if np.any(beyond):
+                a = a + beyond @ self._xi_gain.T
+        return a
 
     def worst_disturbance(self, t: float, x: FloatArray) -> FloatArray:
         """w*(x − x*(t) [, ξ]) of the (blended) design, shape (2n,)."""
