@@ -72,6 +72,7 @@ from fjr_pin.control.hinf_design import (
 )
 from fjr_pin.control.hinf_group import hinf_group_law
 from fjr_pin.control.sampled import check_designs
+from fjr_pin.control.uncertainty import FeedforwardError, feedforward_error
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.hinf.hji import HinfDesign, estimate_memory
 from fjr_pin.robot.reference import PointToPoint, Reference, Sinusoid
@@ -87,6 +88,9 @@ Penalty = Literal["auto", "paper"]
 
 #: default back-calculation time constant T_t [s] of the integral action's anti-windup
 ANTIWINDUP_TIME = 0.02
+#: relative parameter error the default design tolerates (``uncertainty="auto"`` with the
+#: auto penalty): the ±10 % of the paper's robustness study and of ``robot.perturbed()``
+UNCERTAINTY = 0.1
 
 __all__ = [
     "HinfTrackingController",
@@ -297,6 +301,16 @@ class HinfTrackingController(ErrorIntegral):
         Back-calculation time constant T_t [s] (> 0).
     schedule : {"fixed", "reference"}
         See the module docstring.
+    uncertainty : float, "auto" or None
+        ε, the relative parameter error the design must tolerate (0.1 = ±10 % on every
+        mass, inertia, centre of mass, spring and rotor inertia).  The feedforward error it
+        causes along the reference (:mod:`fjr_pin.control.uncertainty`) sets the size of
+        each torque disturbance channel, G_w ← G_w diag(W) with W the peaks of the bound
+        w̄(t) [N·m]; γ is then the gain from that normalised disturbance to the penalty,
+        in which a link error at its tolerance counts 1, and :attr:`specification` reports
+        whether γ ≤ 1 (the tolerance is met for a disturbance at its bound).  ``"auto"``
+        (default): :data:`UNCERTAINTY` = 0.1 with ``penalty="auto"``, unit torque channels
+        (None) with the paper's or explicit penalties, so those designs are unchanged.
     operating_point : (x0 (4n,), u0 (n,)), optional
         Overrides the fixed schedule's point.
     n_points : int
@@ -393,6 +407,7 @@ class HinfTrackingController(ErrorIntegral):
         integral_ratio: float = INTEGRAL_RATIO,
         antiwindup_time: float = ANTIWINDUP_TIME,
         schedule: Schedule = "fixed",
+        uncertainty: float | str | None = "auto",
         operating_point: tuple[Any, Any] | None = None,
         n_points: int = 8,
         horizon: float | None = None,
@@ -475,6 +490,8 @@ class HinfTrackingController(ErrorIntegral):
         self.operating_points = [(np.asarray(x), np.asarray(u)) for x, u in points]
         self.auto: AutoPenalty | None = None
         self.control_period = control_period
+        self.specification: dict[str, Any] | None = None
+        scale = self._disturbance_scale(None if design is not None else uncertainty, horizon)
         if design is not None:
             self.gamma_star = float("nan")
             self.designs = [design]
@@ -491,31 +508,70 @@ class HinfTrackingController(ErrorIntegral):
                 e0 = None if design_error is None else per_joint(
                     design_error, "design_error", n, joint_names=robot.joint_names, unit="rad")
                 self.auto = shaped_penalty(robot, self.operating_points, base, e0, gamma,
-                                           gamma_factor, self.integral_action, control_period)
+                                           gamma_factor, self.integral_action, control_period,
+                                           scale)
                 penalty_weights = (self.auto.state_weight, None, self.auto.input_weight)
             spec = DesignSpec(robot, self.degree, self.integral_action, penalty_weights,
                               design_record(self.penalty, penalty_weights, self.degree,
-                                            self.integral_action))
+                                            self.integral_action, scale), scale)
             self.designs, self.gamma_star = solve_designs(
                 spec, self.operating_points, gamma, gamma_factor,
                 label=f"designing {self.name}", show=progress, period=control_period,
                 what=f"the {self.name} design")
         self.gamma = self.designs[0].gamma
+        if self.feedforward_error is not None:
+            self.specification = {
+                "uncertainty": self.feedforward_error.relative,
+                "link_disturbance": self.feedforward_error.peak[:n].tolist(),
+                "motor_disturbance": self.feedforward_error.peak[n:].tolist(),
+                "gamma": self.gamma, "gamma_star": self.gamma_star,
+                "reachable": bool(self.gamma <= 1.0),
+                "reachable_at_gamma_star": bool(self.gamma_star <= 1.0),
+            }
         self.sampled_checks = check_designs(self.designs, control_period,
                                             what=f"the {self.name} design")
         self._aw_gain = self._antiwindup_gain()
         self.reset()
 
     # ------------------------------------------------------------------ design
-    def feedforward_peak(self, horizon: float | None = None) -> FloatArray:
-        """P = max_t |u*(t)| [N·m] per joint over one period, the horizon, or 10 s."""
+    def _window(self, horizon: float | None) -> NDArray[np.float64]:
+        """513 times spanning one period, the horizon, or 10 s: the reference's window."""
         try:
             length, _ = reference_horizon(self.reference, horizon)
         except ParameterError:
             length = 10.0
-        ts = np.linspace(0.0, length, 513)
-        _, us = self._inverse.feedforward(self.reference, ts)
+        return np.linspace(0.0, length, 513)
+
+    def feedforward_peak(self, horizon: float | None = None) -> FloatArray:
+        """P = max_t |u*(t)| [N·m] per joint over one period, the horizon, or 10 s."""
+        _, us = self._inverse.feedforward(self.reference, self._window(horizon))
         return np.asarray(np.max(np.abs(us), axis=0), dtype=float)
+
+    def _disturbance_scale(self, uncertainty: float | str | None, horizon: float | None
+                           ) -> FloatArray | None:
+        """W (2n,) [N·m] of the ``uncertainty`` (None: unit torque channels).
+
+        Sets :attr:`feedforward_error` (:func:`~fjr_pin.control.uncertainty.feedforward_error`
+        over the reference's window) and :attr:`specification` (None until the design).
+        """
+        self.feedforward_error: FeedforwardError | None = None
+        self.specification = None
+        if isinstance(uncertainty, str):
+            if uncertainty != "auto":
+                raise ParameterError(
+                    f"`uncertainty` must be a relative parameter error in (0, 1), None or "
+                    f"'auto', got {uncertainty!r}")
+            if self.penalty != "auto":
+                return None
+            uncertainty = UNCERTAINTY
+        if uncertainty is None:
+            return None
+        eps = as_real(uncertainty, "uncertainty")
+        fe = feedforward_error(self.robot, self.reference, self._window(horizon), eps)
+        if not np.max(fe.peak) > 0.0:  # a reference that needs no torque: nothing to scale
+            return None
+        self.feedforward_error = fe
+        return fe.peak
 
     def _antiwindup_gain(self) -> FloatArray | None:
         """L = −F_ξ⁻¹/T_t of the back-calculation (None without integral action or limits).

@@ -44,6 +44,7 @@ __all__ = [
     "design_record",
     "linear_error_system",
     "problem_at",
+    "scaled_disturbance",
     "shaped_penalty",
     "solve_designs",
     "stored_design_bytes",
@@ -114,21 +115,26 @@ def design_cache_clear() -> None:
 
 
 def design_record(penalty: str, weights: tuple[Any, Any, Any], degree: int,
-                  integral_action: bool) -> dict[str, Any]:
+                  integral_action: bool, disturbance_scale: FloatArray | None = None
+                  ) -> dict[str, Any]:
     """The penalty and options a design is solved with, as stored in its ``metadata``.
 
     ``{"penalty": {"name", "state_weight", "output", "input_weight"}, "options":
-    {"degree", "integral_action"}}`` (JSON-able; so in a saved design file, beside the
-    robot's record); ``weights`` are the ``(state_weight, output, input_weight)`` of the
-    problem, None for I.
+    {"degree", "integral_action"[, "disturbance_scale"]}}`` (JSON-able; so in a saved
+    design file, beside the robot's record); ``weights`` are the ``(state_weight, output,
+    input_weight)`` of the problem, None for I; ``disturbance_scale`` the (2n,) channel
+    scales W of :class:`DesignSpec` (None: unit torque channels, not recorded).
     """
     sw, out, iw = weights
+    options: dict[str, Any] = {"degree": int(degree), "integral_action": bool(integral_action)}
+    if disturbance_scale is not None:
+        options["disturbance_scale"] = np.asarray(disturbance_scale, dtype=float).tolist()
     return {
         "penalty": {"name": penalty,
                     "state_weight": None if sw is None else np.asarray(sw).tolist(),
                     "output": None if out is None else [str(e) for e in out],
                     "input_weight": None if iw is None else np.asarray(iw).tolist()},
-        "options": {"degree": int(degree), "integral_action": bool(integral_action)},
+        "options": options,
     }
 
 
@@ -139,6 +145,8 @@ class DesignSpec:
     ``penalty`` is the ``(state_weight, output, input_weight)`` of
     :class:`~fjr_pin.hinf.hji.HinfProblem` (None: I); ``record`` (the penalty's name and
     weights, the degree and the integral action) is stored in each design's metadata.
+    ``disturbance_scale`` W (2n,) [N·m] scales the torque channels: the design's
+    disturbance is ŵ with w = diag(W)ŵ, G_w ← G_w diag(W) (None: W = 1).
     """
 
     robot: FlexibleJointRobot
@@ -146,10 +154,13 @@ class DesignSpec:
     integral_action: bool
     penalty: tuple[Any, Any, Any]
     record: dict[str, Any]
+    disturbance_scale: FloatArray | None = None
 
     def system(self, x0: FloatArray, u0: FloatArray) -> PolynomialSystem:
         """The error system's Taylor expansion at (x0, u0) (with ξ̇ = δq under integral action)."""
         sys_ = self.robot.taylor(x0, u0, max(self.degree, 1))
+        if self.disturbance_scale is not None:
+            sys_ = scaled_disturbance(sys_, self.disturbance_scale)
         if self.integral_action:
             n = self.robot.n_joints
             sys_ = sys_.with_integrators(range(n), [f"int_q{i}" for i in range(n)])
@@ -217,9 +228,11 @@ def solve_designs(spec: DesignSpec, points: list[tuple[FloatArray, FloatArray]],
 def shaped_penalty(robot: FlexibleJointRobot, points: list[tuple[FloatArray, FloatArray]],
                    base: AutoPenalty, e0: FloatArray | None, gamma: float | str,
                    factor: float, integral_action: bool,
-                   sample_period: float | None) -> AutoPenalty:
+                   sample_period: float | None,
+                   disturbance_scale: FloatArray | None = None) -> AutoPenalty:
     """``base`` with ρ chosen at every design point (:mod:`~fjr_pin.control.auto_penalty`)."""
-    systems = [linear_error_system(robot, x, u, integral_action) for x, u in points]
+    systems = [linear_error_system(robot, x, u, integral_action, disturbance_scale)
+               for x, u in points]
     Q = np.diag(base.state_weight)
 
     def gains(rho: float) -> list[FloatArray]:
@@ -236,6 +249,15 @@ def shaped_penalty(robot: FlexibleJointRobot, points: list[tuple[FloatArray, Flo
         sample_period=sample_period,
     )
     return base.with_input_scale(rho)
+
+
+def scaled_disturbance(sys_: PolynomialSystem, scale: FloatArray) -> PolynomialSystem:
+    """``sys_`` with its disturbance matrix G_w(x) ← G_w(x) diag(``scale``) (every degree)."""
+    w = np.asarray(scale, dtype=float)
+    g = sys_.g_w
+    coeffs = tuple(np.asarray(c) * w for c in g.coeffs)  # the last axis is the channel
+    return PolynomialSystem(sys_.f, sys_.g_u, type(g)(g.n_vars, g.shape, coeffs),
+                            sys_.state_names, dict(sys_.metadata))
 
 
 def _key(robot: FlexibleJointRobot, x0: FloatArray, u0: FloatArray, degree: int,
@@ -255,14 +277,18 @@ def _key(robot: FlexibleJointRobot, x0: FloatArray, u0: FloatArray, degree: int,
 
 
 def linear_error_system(robot: FlexibleJointRobot, x0: FloatArray, u0: FloatArray,
-                        integral_action: bool) -> tuple[FloatArray, FloatArray, FloatArray]:
+                        integral_action: bool, disturbance_scale: FloatArray | None = None
+                        ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(A, B_u, B_w) of the error system linearised at (x0, u0).
 
     With ``integral_action`` the state is augmented by ξ = ∫(q − q_d)dt, ξ̇ = δq:
-    A ← [[A, 0], [S, 0]] with S = [I_n 0 0 0], and B_u, B_w get n zero rows.
+    A ← [[A, 0], [S, 0]] with S = [I_n 0 0 0], and B_u, B_w get n zero rows.  With a
+    ``disturbance_scale`` W, B_w ← B_w diag(W).
     """
     lin = robot.linearize(x0, u0)
     A, Bu, Bw = lin.A, lin.B_u, lin.B_w
+    if disturbance_scale is not None:
+        Bw = Bw * np.asarray(disturbance_scale, dtype=float)
     if integral_action:
         n = robot.n_joints
         A = np.block([[A, np.zeros((4 * n, n))],
