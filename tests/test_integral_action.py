@@ -30,6 +30,7 @@ def _integral_torque(c: fp.HinfTrackingController) -> np.ndarray:
     return F[:, 4 * n:] @ c.integral
 
 
+@pytest.mark.slow
 def test_held_saturating_error_settles_the_integrator(yang_fu: fp.FlexibleJointRobot
                                                       ) -> None:
     """A 0.5 rad link error from a set-point held for 3 s against a 30 N·m limit: u stays
@@ -54,6 +55,7 @@ def test_held_saturating_error_settles_the_integrator(yang_fu: fp.FlexibleJointR
     assert np.max(np.abs(xi[-1])) < 0.5
 
 
+@pytest.mark.slow
 def test_feedback_is_linear_in_the_integral_beyond_the_range(
         yang_fu: fp.FlexibleJointRobot) -> None:
     """Beyond |F_ξξ| ≤ τ̄ the input's slope in ξ is F_ξ (read from the design's linear part):
@@ -76,6 +78,7 @@ def test_feedback_is_linear_in_the_integral_beyond_the_range(
     np.testing.assert_allclose(u1 - u0, F @ step, rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_integral_bound_is_a_no_op_inside_the_limits(yang_fu: fp.FlexibleJointRobot
                                                      ) -> None:
     """Small errors never touch the clamp: ξ is the plain rectangle-rule integral."""
