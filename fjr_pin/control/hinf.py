@@ -79,11 +79,14 @@ from fjr_pin.robot.reference import PointToPoint, Reference, Sinusoid
 
 #: Most operating points of ``schedule="reference"`` (each is one full HJI design).
 MAX_SCHEDULE_POINTS = 1000
+#: poses of ``schedule="pose"`` closer than this [rad] share a design (the default
+#: tracking tolerance: a design per pose the arm can tell apart)
+POSE_SPACING = 0.01
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.robot.model import FlexibleJointRobot
 
-Schedule = Literal["fixed", "reference"]
+Schedule = Literal["auto", "fixed", "pose", "reference"]
 Penalty = Literal["auto", "paper"]
 
 #: default back-calculation time constant T_t [s] of the integral action's anti-windup
@@ -97,6 +100,7 @@ __all__ = [
     "design_cache_clear",
     "reference_horizon",
     "reference_mean_position",
+    "reference_poses",
 ]
 
 
@@ -158,6 +162,42 @@ def reference_mean_position(reference: Reference, horizon: float | None = None) 
         length = 10.0
     ts = np.linspace(0.0, length, 257)[:-1]
     return np.asarray(reference.derivatives(ts)[0].mean(axis=0), dtype=float)
+
+
+def _points(n_points: Any) -> int:
+    """``n_points`` checked: an integer in [2, :data:`MAX_SCHEDULE_POINTS`]."""
+    if (isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer))
+            or not 2 <= n_points <= MAX_SCHEDULE_POINTS):
+        raise ParameterError(
+            f"`n_points` must be an integer in [2, {MAX_SCHEDULE_POINTS}] (each point "
+            f"is one HJI design), got {n_points!r}; 8 to 32 points are typical.")
+    return int(n_points)
+
+
+def reference_poses(reference: Reference, horizon: float | None, n_points: int,
+                    spacing: float = POSE_SPACING) -> FloatArray:
+    """The poses of ``schedule="pose"``: (m, n) [rad], m ≤ ``n_points``.
+
+    The first is the mean position q̄ (:func:`reference_mean_position`, the fixed design's
+    pose); each next one is the reference pose q_d(t_k) farthest (Euclidean) from those
+    chosen, over 257 times spanning the reference's window (one period, the horizon, the
+    point-to-point motion, or 10 s), until ``n_points`` are chosen or every pose of the
+    reference lies within ``spacing`` [rad] of one (a constant reference has one pose).
+    """
+    try:
+        length, _ = reference_horizon(reference, horizon)
+    except ParameterError:
+        length = 10.0
+    qs = np.asarray(reference(np.linspace(0.0, length, 257)), dtype=float)
+    chosen = [reference_mean_position(reference, horizon)]
+    dist = np.sqrt(np.sum((qs - chosen[0]) ** 2, axis=1))
+    while len(chosen) < n_points:
+        k = int(np.argmax(dist))
+        if dist[k] <= spacing:
+            break
+        chosen.append(qs[k])
+        dist = np.minimum(dist, np.sqrt(np.sum((qs - qs[k]) ** 2, axis=1)))
+    return np.array(chosen)
 
 
 def _clipped(law: SampledLaw, limit: FloatArray) -> SampledLaw:
@@ -418,8 +458,9 @@ class HinfTrackingController(ErrorIntegral):
         design: HinfDesign | None = None,
     ) -> None:
         super().__init__(robot, reference, hold=hold)
-        if schedule not in ("fixed", "reference"):
-            raise ParameterError(f"`schedule` must be 'fixed' or 'reference', got {schedule!r}")
+        if schedule not in ("auto", "fixed", "pose", "reference"):
+            raise ParameterError(f"`schedule` must be 'auto', 'fixed', 'pose' or 'reference', "
+                                 f"got {schedule!r}")
         if penalty not in ("auto", "paper"):
             raise ParameterError(
                 f"`penalty` must be 'auto' (robot-aware Q, R) or 'paper' (z = [x; u]), "
@@ -435,6 +476,10 @@ class HinfTrackingController(ErrorIntegral):
                             " [s] or None (continuous control)")
         n = robot.n_joints
         integral_action = as_bool(integral_action, "integral_action")
+        explicit = state_weight is not None or output is not None or input_weight is not None
+        if schedule == "auto":  # the rule of the module docstring
+            schedule = "pose" if (design is None and penalty == "auto" and not explicit
+                                  and operating_point is None) else "fixed"
         if design is not None:
             degree, integral_action, operating_point = _adopted(
                 design, robot, gamma=gamma, degree=degree, schedule=schedule,
@@ -451,12 +496,11 @@ class HinfTrackingController(ErrorIntegral):
         self.torque_limit: FloatArray = effort_limits(robot) if torque_limit is None else \
             per_joint(torque_limit, "torque_limit", n, joint_names=robot.joint_names,
                       unit="N·m", allow_inf=True, bounds=TORQUE_LIMIT_RANGE)
-        explicit = state_weight is not None or output is not None or input_weight is not None
         self.penalty: str = "explicit" if explicit else penalty
         if design is not None:
             self.penalty = str(design.metadata.get("penalty", {}).get("name", "explicit"))
         self.name = ("linear H∞" if degree == 1 else f"nonlinear H∞ (d={degree})") + (
-            ", scheduled" if schedule == "reference" else ""
+            ", scheduled" if schedule in ("reference", "pose") else ""
         ) + (", integral" if self.integral_action else "")
         if schedule == "fixed":
             if operating_point is None:
@@ -468,12 +512,18 @@ class HinfTrackingController(ErrorIntegral):
             self.period = math.inf
             self.periodic = False
             points = [(x0, u0)]
+        elif schedule == "pose":
+            self._poses = reference_poses(self.reference, horizon, _points(n_points))
+            self.times = np.zeros(self._poses.shape[0])
+            self.period = math.inf
+            self.periodic = False
+            points = [robot.equilibrium(q) for q in self._poses]
+            check_memory(
+                len(points) * stored_design_bytes(4 * n, self.degree, n, 2 * n), None,
+                f"{len(points)} scheduled degree-{self.degree} designs of a {n}-joint robot",
+                fix="lower `n_points` or `degree`")
         else:
-            if (isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer))
-                    or not 2 <= n_points <= MAX_SCHEDULE_POINTS):
-                raise ParameterError(
-                    f"`n_points` must be an integer in [2, {MAX_SCHEDULE_POINTS}] (each point "
-                    f"is one HJI design), got {n_points!r}; 8 to 32 points are typical.")
+            _points(n_points)
             check_memory(
                 int(n_points) * stored_design_bytes(4 * n, self.degree, n, 2 * n), None,
                 f"{int(n_points)} scheduled degree-{self.degree} designs of a {n}-joint robot",
@@ -684,6 +734,11 @@ class HinfTrackingController(ErrorIntegral):
         m = len(self.designs)
         if m == 1:
             return 0, 0, 0.0
+        if self.schedule == "pose":
+            d = np.sqrt(np.sum((self._poses - self.reference(t)) ** 2, axis=1))
+            a, b = (int(k) for k in np.argsort(d)[:2])
+            total = float(d[a] + d[b])
+            return a, b, (float(d[a]) / total if total > 0.0 else 0.0)
         if self.periodic:
             s = (t % self.period) / self.period * m
             i = int(math.floor(s)) % m
