@@ -36,6 +36,7 @@ twice, or a campaign of them, designs once.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -100,6 +101,7 @@ __all__ = [
     "design_cache_clear",
     "reference_horizon",
     "reference_mean_position",
+    "nonlinear_demand",
     "reference_poses",
 ]
 
@@ -198,6 +200,31 @@ def reference_poses(reference: Reference, horizon: float | None, n_points: int,
         chosen.append(qs[k])
         dist = np.minimum(dist, np.sqrt(np.sum((qs - qs[k]) ** 2, axis=1)))
     return np.array(chosen)
+
+
+def nonlinear_demand(designs: list[HinfDesign], design_error: FloatArray,
+                     headroom: FloatArray, samples: int = 16, seed: int = 0) -> float:
+    r"""Worst |α_i(δx)|/Δτ_i of the full feedback over designs, joints and design errors.
+
+    The design errors are those of the auto penalty's torque condition
+    (:func:`~fjr_pin.control.auto_penalty.torque_demand`): δq = diag(e₀)s on the ellipsoid
+    |s|₂ = 1, the link alone (δθ = 0) or the whole joint (δθ = δq) displaced, zero rates
+    (and ξ = 0); s runs over the 2n signed axes and ``samples`` seeded random directions.
+    The linear part meets Δτ on the whole ellipsoid by the choice of ρ; a value > 1 means the
+    higher-degree terms alone take the feedback out of the actuators' range there.
+    """
+    n = headroom.shape[0]
+    rng = np.random.default_rng(seed)
+    dirs = np.vstack([np.eye(n), -np.eye(n), rng.normal(size=(samples, n))])
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    dq = dirs * design_error
+    worst = 0.0
+    for d in designs:
+        X = np.zeros((2 * dq.shape[0], d.n_states))
+        X[:, :n] = np.vstack([dq, dq])
+        X[dq.shape[0]:, 2 * n:3 * n] = dq  # the whole joint displaced
+        worst = max(worst, float(np.max(np.abs(d.feedback(X)) / headroom)))
+    return worst
 
 
 def _clipped(law: SampledLaw, limit: FloatArray) -> SampledLaw:
@@ -434,7 +461,7 @@ class HinfTrackingController(ErrorIntegral):
         reference: Reference,
         *,
         gamma: float | str = "auto",
-        degree: int = 3,
+        degree: int | str = "auto",
         penalty: Penalty = "auto",
         state_weight: Any = None,
         output: Any = None,
@@ -466,7 +493,11 @@ class HinfTrackingController(ErrorIntegral):
                 f"`penalty` must be 'auto' (robot-aware Q, R) or 'paper' (z = [x; u]), "
                 f"got {penalty!r}"
             )
-        as_degree(degree)
+        degree_auto = isinstance(degree, str)
+        if degree_auto and degree != "auto":
+            raise ParameterError(f"`degree` must be an integer >= 1 (1 = linear H∞) or 'auto', "
+                                 f"got {degree!r}")
+        degree = 3 if degree_auto else as_degree(degree)
         if not (as_real(gamma_factor, "gamma_factor") > 1.0):
             raise ParameterError(f"`gamma_factor` must be > 1, got {gamma_factor}")
         positive_number(antiwindup_time, "antiwindup_time", " [s]")
@@ -541,12 +572,15 @@ class HinfTrackingController(ErrorIntegral):
         self.auto: AutoPenalty | None = None
         self.control_period = control_period
         self.specification: dict[str, Any] | None = None
+        #: the degree rule's measure (:func:`nonlinear_demand`; NaN when not applied)
+        self.nonlinear_demand = float("nan")
         scale = self._disturbance_scale(None if design is not None else uncertainty, horizon)
         if design is not None:
             self.gamma_star = float("nan")
             self.designs = [design]
         else:
             penalty_weights: tuple[Any, Any, Any] = (state_weight, output, input_weight)
+            e0: FloatArray | None = None
             if self.penalty == "auto":
                 peak = self.feedforward_peak(horizon)
                 base = auto_penalty(
@@ -568,6 +602,17 @@ class HinfTrackingController(ErrorIntegral):
                 spec, self.operating_points, gamma, gamma_factor,
                 label=f"designing {self.name}", show=progress, period=control_period,
                 what=f"the {self.name} design")
+            if degree_auto and self.degree > 1 and self.auto is not None and e0 is not None:
+                self.nonlinear_demand = nonlinear_demand(self.designs, e0, self.auto.headroom)
+                if self.nonlinear_demand > 1.0:  # the degree rule (module docstring)
+                    self.degree = 1
+                    self.name = "linear H∞" + self.name[self.name.index(")") + 1:]
+                    spec = dataclasses.replace(spec, degree=1, record=design_record(
+                        self.penalty, penalty_weights, 1, self.integral_action, scale))
+                    self.designs, self.gamma_star = solve_designs(
+                        spec, self.operating_points, gamma, gamma_factor,
+                        label=f"designing {self.name}", show=progress,
+                        period=control_period, what=f"the {self.name} design")
         self.gamma = self.designs[0].gamma
         if self.feedforward_error is not None:
             self.specification = {
