@@ -8,7 +8,13 @@ where :math:`x^*, u^*` are the exact inverse dynamics of the reference on the de
 model and α is the state feedback of a Taylor-series HJI design
 (:func:`fjr_pin.solve_hji`) for the error system
 :math:`\delta\dot x = f(x^*+\delta x, u^*+\delta u) - f(x^*, u^*)`.  The error system is
-time varying along :math:`x^*(t)`; two schedules are offered.
+time varying along :math:`x^*(t)`; three schedules are offered, and ``"auto"`` chooses.
+
+``schedule="auto"`` (default)
+    ``"pose"`` with the automatic penalty, ``"fixed"`` with the paper's or explicit
+    weights, a given ``operating_point`` or a given ``design`` (so the paper's studies
+    keep the paper's single design).  A constant reference has one pose, so "pose" is
+    then the fixed design.
 
 ``schedule="fixed"`` (the paper)
     One design, for the error system expanded at a fixed operating point: the static
@@ -24,6 +30,26 @@ time varying along :math:`x^*(t)`; two schedules are offered.
     a non-equilibrium point.  At run time the two designs bracketing the reference phase
     are blended linearly, so the stabiliser follows the operating point.  All designs use
     one γ (``gamma="auto"``: ``gamma_factor`` × the largest γ* along the reference).
+
+``schedule="pose"``
+    Designs at the static equilibria of up to ``n_points`` poses of the reference
+    (:func:`reference_poses`: the mean position first, then repeatedly the reference pose
+    farthest from those chosen, so the poses cover the path the arm sweeps, whatever its
+    timing), blended at run time by the two poses nearest to q_d(t) with weight
+    d₁/(d₁ + d₂) on the second (d the Euclidean distances).  Unlike ``"reference"`` it
+    does not depend on the phase of the motion: a two-frequency sine whose common period
+    is a minute long is covered by the poses it passes through, not by 8 instants a
+    minute apart; and every design is at an equilibrium, like the fixed one.
+
+The degree rule (``degree="auto"``, default)
+    Degree 3, unless its feedback takes the auto penalty's design error out of the
+    actuators' range: ρ keeps the *linear* feedback within the headroom Δτ on the
+    design-error ellipsoid, and :func:`nonlinear_demand` evaluates the *full* feedback
+    there (the 2n signed axes and 16 seeded directions, link alone or whole joint
+    displaced, at every design point).  If it exceeds Δτ anywhere, the cubic terms are
+    not a correction at the errors the design is meant for, and the design is solved at
+    degree 1 instead.  (On the held-out benchmark's tune half the degree-3 terms doubled
+    to quintupled the demand on some arms, and those loops diverged.)
 
 ``gamma="auto"`` means ``gamma_factor · γ*`` with ``gamma_factor = 2`` by default: far
 enough from γ* that the Riccati solution is well conditioned, close enough that the
@@ -331,8 +357,9 @@ class HinfTrackingController(ErrorIntegral):
         Attenuation level γ (> γ* at every design point) or ``"auto"`` =
         ``gamma_factor · γ*`` (γ* of the linearisation with the chosen penalty; the largest
         over the design points).
-    degree : int
-        Degree of the feedback polynomial α (1 = linear H∞, 3 = the paper's design).
+    degree : int or "auto"
+        Degree of the feedback polynomial α (1 = linear H∞, 3 = the paper's design);
+        ``"auto"`` (default): 3, or 1 by the degree rule of the module docstring.
     penalty : {"auto", "paper"}
         ``"auto"`` (default): the robot-aware diagonal Q, R of
         :mod:`fjr_pin.control.auto_penalty` (Bryson's rule on the tolerated error, the
@@ -366,7 +393,7 @@ class HinfTrackingController(ErrorIntegral):
         :data:`~fjr_pin.control.auto_penalty.INTEGRAL_RATIO` = 8).
     antiwindup_time : float
         Back-calculation time constant T_t [s] (> 0).
-    schedule : {"fixed", "reference"}
+    schedule : {"auto", "fixed", "pose", "reference"}
         See the module docstring.
     uncertainty : float, "auto" or None
         ε, the relative parameter error the design must tolerate (0.1 = ±10 % on every
@@ -381,7 +408,7 @@ class HinfTrackingController(ErrorIntegral):
     operating_point : (x0 (4n,), u0 (n,)), optional
         Overrides the fixed schedule's point.
     n_points : int
-        Number of designs along the reference (``schedule="reference"``).
+        Number of designs along the reference (``"reference"``), or most poses (``"pose"``).
     horizon : float, optional
         Time window [s] for non-periodic references.
     gamma_factor : float
@@ -473,7 +500,7 @@ class HinfTrackingController(ErrorIntegral):
         design_error: ArrayLike | None = DESIGN_ERROR,
         integral_ratio: float = INTEGRAL_RATIO,
         antiwindup_time: float = ANTIWINDUP_TIME,
-        schedule: Schedule = "fixed",
+        schedule: Schedule = "auto",
         uncertainty: float | str | None = "auto",
         operating_point: tuple[Any, Any] | None = None,
         n_points: int = 8,
