@@ -118,3 +118,20 @@ def test_degree_rule_keeps_degree_three_where_it_fits(yang_fu: fp.FlexibleJointR
     c = fp.HinfTrackingController(yang_fu, ref, schedule="fixed", progress=False)
     assert c.nonlinear_demand <= 1.0
     assert c.degree == 3
+
+
+@pytest.mark.slow
+def test_scheduled_controller_in_a_batch_matches_single_runs(spong: fp.FlexibleJointRobot
+                                                             ) -> None:
+    """One pose-scheduled controller driving 3 plants in one batch: each loop equals its
+    single run (the compiled group kernel once read past its one-owner table here)."""
+    from fjr_pin.sim import simulate_batch
+
+    c = fp.HinfTrackingController(spong, fp.Sinusoid(1.0, 5.0), degree=1, progress=False)
+    assert len(c.designs) > 1
+    plants = [spong, spong.perturbed(0.1, seed=1), spong.perturbed(0.1, seed=2)]
+    x0 = c.desired(0.0)[0] + np.array([0.3, 0.0, 0.1, 0.0])
+    batch = simulate_batch(plants, c, 0.5, np.tile(x0, (3, 1)))
+    for p, b in zip(plants, batch, strict=True):
+        single = fp.simulate(p, c, 0.5, x0=x0)
+        np.testing.assert_allclose(b.x, single.x, rtol=1e-9, atol=1e-10)
