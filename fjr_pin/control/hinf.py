@@ -883,6 +883,10 @@ class HinfTrackingController(ErrorIntegral):
         }
         if self.auto is not None:
             out["auto_penalty"] = self.auto.describe()
+        if self.specification is not None:
+            out["specification"] = dict(self.specification)
+        if not math.isnan(self.nonlinear_demand):
+            out["nonlinear_demand"] = self.nonlinear_demand
         return out
 
     def __repr__(self) -> str:
