@@ -314,7 +314,8 @@ t_final = 0.2
                                                  r"be a number, got 'ten' \(str\)"),
         (("t_final = 0.2", "t_final = true"), r"`simulation\.t_final`.*must be a number, "
                                               r"got True \(bool\)"),
-        (("degree = 1", "degree = 1.5"), r"`controller\.degree`.*must be an integer, got 1\.5"),
+        (("degree = 1", "degree = 1.5"),
+         r"`controller\.degree`.*must be an integer or one of \"auto\", got 1\.5"),
         (("type = \"hinf\"", "type = \"hinff\""), r"`controller\.type`.*must be one of "
                                                   r"\"hinf\""),
         (("amplitude = 0.5", "amplitude = [0.5, \"a\"]"), r"`reference\.amplitude`.*a number "

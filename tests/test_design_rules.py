@@ -65,7 +65,7 @@ def test_demand_of_a_linear_design_is_bounded_by_cauchy_schwarz(
     """Sampled demand ≤ the exact ellipsoid maximum of the gain's rows, and ≥ 0.9 of it
     (the sampled directions include the axes and 16 random ones)."""
     ref = fp.Sinusoid([-0.5, -0.4], 1.0, offset=[1.0, 1.2])
-    c = fp.HinfTrackingController(yang_fu, ref, degree=1, progress=False)
+    c = fp.HinfTrackingController(yang_fu, ref, degree=1, schedule="fixed", progress=False)
     assert c.auto is not None
     e0 = np.full(2, 0.05)
     K = np.asarray(c.designs[0].u_poly.homogeneous(1).T, dtype=float)

@@ -58,6 +58,50 @@ design still attenuates (γ → ∞ would be the nonlinear LQR).
 The designs are solved by :mod:`fjr_pin.control.hinf_design`, which caches them by their
 inputs (model hash, operating point, degree, γ, penalty), so building the same controller
 twice, or a campaign of them, designs once.
+
+Integral action
+---------------
+The augmented error state is y = [δx; ξ] ∈ ℝ⁵ⁿ, ξ = ∫(q − q_d)dt, and the law is
+u = u* + α(y).  At a constant reference any stable equilibrium of the closed loop has
+ξ̇ = δq = 0, so a constant model error leaves no steady link error.  ξ is the
+controller's state: it advances by the left-rectangle rule at each call at a later time
+(exactly h·(·) per sample under a zero-order hold, as the composite PID does) and is
+cleared by :meth:`reset` (also called by :meth:`prepare`, at the start of every
+simulation).
+
+*Anti-windup (back-calculation).*  With a finite torque limit, the commanded
+u is clipped to sat(u) and the integrator is driven back by the excess:
+
+.. math::  \dot\xi = \delta q - \frac{1}{T_t} F_\xi^{-1}\big(u - \operatorname{sat}(u)\big),
+
+where F_ξ = ∂α/∂ξ(0) (n×n, the linear gain on ξ).  Then the integral part of the input,
+F_ξξ, obeys d(F_ξξ)/dt = F_ξδq − (u − sat u)/T_t: while saturated it is pulled back to
+the limit with time constant T_t instead of growing, so ξ stays bounded (by
+|F_ξ⁻¹|·(|u_lin| + T_t|F_ξ δq|) for the linear part).  Back-calculation rather than
+conditional integration because it handles the coupled (non-diagonal) F_ξ of a
+multi-joint design: clamping one component does not stop another from winding up
+through the coupling.
+
+*The polynomial's range in ξ.*  Back-calculation drives ξ until the integral part
+cancels the excess of the whole input, including the state feedback's: a design that
+saturates on its δx part (a large error) sends F_ξξ to minus that excess, far beyond
+the torques the design was solved for.  There the degree-3 feedback is no longer
+linear in ξ: the slope of its cubic terms in ξ makes the back-calculation's update
+overshoot, each sample more, and ξ overflows (on a 7-joint arm with harmonic drives,
+NaN torques after 0.93 s).  So the polynomial only sees ξ within the range where its
+integral torque is one the actuators can give,
+
+.. math::  u = u^* + \alpha(\delta x, \xi_c) + F_\xi(\xi - \xi_c),\qquad
+           \xi_c = F_\xi^{-1}\operatorname{clip}(F_\xi\xi,\ -\bar\tau,\ \bar\tau),
+
+and is continued linearly beyond (ξ_c = ξ while |(F_ξξ)_j| ≤ τ̄_j; within that range
+the cubic terms in ξ are 2 % of τ̄ at most on that arm).  The input's slope in ξ is
+then F_ξ beyond the range, the back-calculation contracts by 1 − h/T_t per sample
+whatever the size of ξ, and ξ settles where δq = F_ξ⁻¹(u − sat u)/T_t.  The excess
+that feeds the back-calculation is bounded by 2τ̄ (a larger one only moves ξ
+further along the linear continuation) and a NaN excess counts as 0, so ξ is finite
+whenever the states are.  With ``schedule="reference"`` F_ξ is that of the first
+design.
 """
 
 from __future__ import annotations
@@ -99,16 +143,18 @@ from fjr_pin.control.hinf_design import (
 )
 from fjr_pin.control.hinf_group import hinf_group_law
 from fjr_pin.control.sampled import check_designs
-from fjr_pin.control.uncertainty import FeedforwardError, feedforward_error
+from fjr_pin.control.schedules import (
+    check_points,
+    design_points,
+    nonlinear_demand,
+    reference_horizon,
+    reference_mean_position,
+    reference_poses,
+)
+from fjr_pin.control.uncertainty import FeedforwardError, channel_error
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.hinf.hji import HinfDesign, estimate_memory
-from fjr_pin.robot.reference import PointToPoint, Reference, Sinusoid
-
-#: Most operating points of ``schedule="reference"`` (each is one full HJI design).
-MAX_SCHEDULE_POINTS = 1000
-#: poses of ``schedule="pose"`` closer than this [rad] share a design (the default
-#: tracking tolerance: a design per pose the arm can tell apart)
-POSE_SPACING = 0.01
+from fjr_pin.robot.reference import Reference
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.robot.model import FlexibleJointRobot
@@ -118,13 +164,11 @@ Penalty = Literal["auto", "paper"]
 
 #: default back-calculation time constant T_t [s] of the integral action's anti-windup
 ANTIWINDUP_TIME = 0.02
-#: relative parameter error the default design tolerates (``uncertainty="auto"`` with the
-#: auto penalty): the ±10 % of the paper's robustness study and of ``robot.perturbed()``
-UNCERTAINTY = 0.1
 
 __all__ = [
     "HinfTrackingController",
     "design_cache_clear",
+    "integral_in_range",
     "reference_horizon",
     "reference_mean_position",
     "nonlinear_demand",
@@ -145,112 +189,20 @@ __all__ = [
 
 
 
-def reference_horizon(reference: Reference, horizon: float | None = None) -> tuple[float, bool]:
-    """``(length, periodic)`` of the time window the schedule covers.
+def integral_in_range(xi: FloatArray, gain: FloatArray, inverse: FloatArray,
+                      limit: FloatArray) -> FloatArray:
+    r"""ξ_c: ξ with its integral torque v = F_ξξ clipped to ±τ̄ (*Integral action*).
 
-    A :class:`Sinusoid` is periodic with its common period (2π/ω for one frequency; for
-    several, the least common multiple when the frequency ratios are simple fractions,
-    :meth:`Sinusoid.common_period`); a :class:`PointToPoint` covers
-    ``t_start + duration``; otherwise ``horizon`` is required.
+    .. math::  \xi_c = F_\xi^{-1}\operatorname{clip}(F_\xi\xi,\ -\bar\tau,\ \bar\tau)
+
+    ``gain`` is F_ξ (n, n), ``inverse`` its inverse, ``limit`` τ̄ (n,) [N·m]; ξ itself while
+    |v_j| ≤ τ̄_j for every joint.
     """
-    if isinstance(reference, Sinusoid):
-        period = reference.common_period()
-        if period is not None:
-            return period, True
-    if horizon is not None:
-        if not (horizon > 0 and math.isfinite(horizon)):
-            raise ParameterError(f"`horizon` must be a positive time [s], got {horizon}")
-        return float(horizon), False
-    if isinstance(reference, PointToPoint):
-        return float(reference.t_start + reference.duration), False
-    what = (
-        "its joint frequencies have no common period of at most 64 periods of the slowest "
-        f"joint (omega = {np.asarray(reference.omega).tolist()} rad/s)"
-        if isinstance(reference, Sinusoid) else "it is not periodic and has no known end"
-    )
-    raise ParameterError(
-        f"schedule='reference' places designs along one period of the reference, but {what}; "
-        "pass `horizon=` [s] (for example the simulation's t_final) to place them over "
-        "[0, horizon] instead"
-    )
-
-
-def reference_mean_position(reference: Reference, horizon: float | None = None) -> FloatArray:
-    """Time average of q_d: the operating point of the fixed schedules.
-
-    For a :class:`Sinusoid` the exact average over all time (its offset, whatever the
-    frequencies and ``horizon``); otherwise over the horizon, the point-to-point motion,
-    or 10 s.
-    """
-    if isinstance(reference, Sinusoid):
-        return reference.mean_position()
-    if horizon is not None or isinstance(reference, PointToPoint):
-        length, _ = reference_horizon(reference, horizon)
-    else:
-        length = 10.0
-    ts = np.linspace(0.0, length, 257)[:-1]
-    return np.asarray(reference.derivatives(ts)[0].mean(axis=0), dtype=float)
-
-
-def _points(n_points: Any) -> int:
-    """``n_points`` checked: an integer in [2, :data:`MAX_SCHEDULE_POINTS`]."""
-    if (isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer))
-            or not 2 <= n_points <= MAX_SCHEDULE_POINTS):
-        raise ParameterError(
-            f"`n_points` must be an integer in [2, {MAX_SCHEDULE_POINTS}] (each point "
-            f"is one HJI design), got {n_points!r}; 8 to 32 points are typical.")
-    return int(n_points)
-
-
-def reference_poses(reference: Reference, horizon: float | None, n_points: int,
-                    spacing: float = POSE_SPACING) -> FloatArray:
-    """The poses of ``schedule="pose"``: (m, n) [rad], m ≤ ``n_points``.
-
-    The first is the mean position q̄ (:func:`reference_mean_position`, the fixed design's
-    pose); each next one is the reference pose q_d(t_k) farthest (Euclidean) from those
-    chosen, over 257 times spanning the reference's window (one period, the horizon, the
-    point-to-point motion, or 10 s), until ``n_points`` are chosen or every pose of the
-    reference lies within ``spacing`` [rad] of one (a constant reference has one pose).
-    """
-    try:
-        length, _ = reference_horizon(reference, horizon)
-    except ParameterError:
-        length = 10.0
-    qs = np.asarray(reference(np.linspace(0.0, length, 257)), dtype=float)
-    chosen = [reference_mean_position(reference, horizon)]
-    dist = np.sqrt(np.sum((qs - chosen[0]) ** 2, axis=1))
-    while len(chosen) < n_points:
-        k = int(np.argmax(dist))
-        if dist[k] <= spacing:
-            break
-        chosen.append(qs[k])
-        dist = np.minimum(dist, np.sqrt(np.sum((qs - qs[k]) ** 2, axis=1)))
-    return np.array(chosen)
-
-
-def nonlinear_demand(designs: list[HinfDesign], design_error: FloatArray,
-                     headroom: FloatArray, samples: int = 16, seed: int = 0) -> float:
-    r"""Worst |α_i(δx)|/Δτ_i of the full feedback over designs, joints and design errors.
-
-    The design errors are those of the auto penalty's torque condition
-    (:func:`~fjr_pin.control.auto_penalty.torque_demand`): δq = diag(e₀)s on the ellipsoid
-    |s|₂ = 1, the link alone (δθ = 0) or the whole joint (δθ = δq) displaced, zero rates
-    (and ξ = 0); s runs over the 2n signed axes and ``samples`` seeded random directions.
-    The linear part meets Δτ on the whole ellipsoid by the choice of ρ; a value > 1 means the
-    higher-degree terms alone take the feedback out of the actuators' range there.
-    """
-    n = headroom.shape[0]
-    rng = np.random.default_rng(seed)
-    dirs = np.vstack([np.eye(n), -np.eye(n), rng.normal(size=(samples, n))])
-    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-    dq = dirs * design_error
-    worst = 0.0
-    for d in designs:
-        X = np.zeros((2 * dq.shape[0], d.n_states))
-        X[:, :n] = np.vstack([dq, dq])
-        X[dq.shape[0]:, 2 * n:3 * n] = dq  # the whole joint displaced
-        worst = max(worst, float(np.max(np.abs(d.feedback(X)) / headroom)))
-    return worst
+    v = gain @ xi
+    if np.all(np.abs(v) <= limit):
+        return xi
+    clipped: FloatArray = inverse @ np.clip(v, -limit, limit)
+    return clipped
 
 
 def _clipped(law: SampledLaw, limit: FloatArray) -> SampledLaw:
@@ -403,8 +355,9 @@ class HinfTrackingController(ErrorIntegral):
         w̄(t) [N·m]; γ is then the gain from that normalised disturbance to the penalty,
         in which a link error at its tolerance counts 1, and :attr:`specification` reports
         whether γ ≤ 1 (the tolerance is met for a disturbance at its bound).  ``"auto"``
-        (default): :data:`UNCERTAINTY` = 0.1 with ``penalty="auto"``, unit torque channels
-        (None) with the paper's or explicit penalties, so those designs are unchanged.
+        (default): :data:`~fjr_pin.control.uncertainty.UNCERTAINTY` = 0.1 with
+        ``penalty="auto"``, unit torque channels (None) with the paper's or explicit
+        penalties, so those designs are unchanged.
     operating_point : (x0 (4n,), u0 (n,)), optional
         Overrides the fixed schedule's point.
     n_points : int
@@ -434,49 +387,7 @@ class HinfTrackingController(ErrorIntegral):
         ``operating_point``) are refused with a
         :class:`~fjr_pin.exceptions.DesignMismatchError`.
 
-    Integral action
-    ---------------
-    The augmented error state is y = [δx; ξ] ∈ ℝ⁵ⁿ, ξ = ∫(q − q_d)dt, and the law is
-    u = u* + α(y).  At a constant reference any stable equilibrium of the closed loop has
-    ξ̇ = δq = 0, so a constant model error leaves no steady link error.  ξ is the
-    controller's state: it advances by the left-rectangle rule at each call at a later time
-    (exactly h·(·) per sample under a zero-order hold, as the composite PID does) and is
-    cleared by :meth:`reset` (also called by :meth:`prepare`, at the start of every
-    simulation).
-
-    *Anti-windup (back-calculation).*  With a finite torque limit, the commanded
-    u is clipped to sat(u) and the integrator is driven back by the excess:
-
-    .. math::  \dot\xi = \delta q - \frac{1}{T_t} F_\xi^{-1}\big(u - \operatorname{sat}(u)\big),
-
-    where F_ξ = ∂α/∂ξ(0) (n×n, the linear gain on ξ).  Then the integral part of the input,
-    F_ξξ, obeys d(F_ξξ)/dt = F_ξδq − (u − sat u)/T_t: while saturated it is pulled back to
-    the limit with time constant T_t instead of growing, so ξ stays bounded (by
-    |F_ξ⁻¹|·(|u_lin| + T_t|F_ξ δq|) for the linear part).  Back-calculation rather than
-    conditional integration because it handles the coupled (non-diagonal) F_ξ of a
-    multi-joint design: clamping one component does not stop another from winding up
-    through the coupling.
-
-    *The polynomial's range in ξ.*  Back-calculation drives ξ until the integral part
-    cancels the excess of the whole input, including the state feedback's: a design that
-    saturates on its δx part (a large error) sends F_ξξ to minus that excess, far beyond
-    the torques the design was solved for.  There the degree-3 feedback is no longer
-    linear in ξ: the slope of its cubic terms in ξ makes the back-calculation's update
-    overshoot, each sample more, and ξ overflows (on a 7-joint arm with harmonic drives,
-    NaN torques after 0.93 s).  So the polynomial only sees ξ within the range where its
-    integral torque is one the actuators can give,
-
-    .. math::  u = u^* + \alpha(\delta x, \xi_c) + F_\xi(\xi - \xi_c),\qquad
-               \xi_c = F_\xi^{-1}\operatorname{clip}(F_\xi\xi,\ -\bar\tau,\ \bar\tau),
-
-    and is continued linearly beyond (ξ_c = ξ while |(F_ξξ)_j| ≤ τ̄_j; within that range
-    the cubic terms in ξ are 2 % of τ̄ at most on that arm).  The input's slope in ξ is
-    then F_ξ beyond the range, the back-calculation contracts by 1 − h/T_t per sample
-    whatever the size of ξ, and ξ settles where δq = F_ξ⁻¹(u − sat u)/T_t.  The excess
-    that feeds the back-calculation is bounded by 2τ̄ (a larger one only moves ξ
-    further along the linear continuation) and a NaN excess counts as 0, so ξ is finite
-    whenever the states are.  With ``schedule="reference"`` F_ξ is that of the first
-    design.
+    See the module docstring for the integral action and its anti-windup.
     """
 
     batch_safe = True
@@ -488,7 +399,7 @@ class HinfTrackingController(ErrorIntegral):
         reference: Reference,
         *,
         gamma: float | str = "auto",
-        degree: int | str = "auto",
+        degree: int | Literal["auto"] = "auto",
         penalty: Penalty = "auto",
         state_weight: Any = None,
         output: Any = None,
@@ -501,7 +412,7 @@ class HinfTrackingController(ErrorIntegral):
         integral_ratio: float = INTEGRAL_RATIO,
         antiwindup_time: float = ANTIWINDUP_TIME,
         schedule: Schedule = "auto",
-        uncertainty: float | str | None = "auto",
+        uncertainty: float | Literal["auto"] | None = "auto",
         operating_point: tuple[Any, Any] | None = None,
         n_points: int = 8,
         horizon: float | None = None,
@@ -560,48 +471,29 @@ class HinfTrackingController(ErrorIntegral):
         self.name = ("linear H∞" if degree == 1 else f"nonlinear H∞ (d={degree})") + (
             ", scheduled" if schedule in ("reference", "pose") else ""
         ) + (", integral" if self.integral_action else "")
-        if schedule == "fixed":
-            if operating_point is None:
-                x0, u0 = robot.equilibrium(reference_mean_position(self.reference, horizon))
-            else:
-                x0 = np.asarray(operating_point[0], dtype=float).reshape(4 * n)
-                u0 = np.asarray(operating_point[1], dtype=float).reshape(n)
-            self.times = np.zeros(1)
-            self.period = math.inf
-            self.periodic = False
-            points = [(x0, u0)]
-        elif schedule == "pose":
-            self._poses = reference_poses(self.reference, horizon, _points(n_points))
-            self.times = np.zeros(self._poses.shape[0])
-            self.period = math.inf
-            self.periodic = False
-            points = [robot.equilibrium(q) for q in self._poses]
-            check_memory(
-                len(points) * stored_design_bytes(4 * n, self.degree, n, 2 * n), None,
-                f"{len(points)} scheduled degree-{self.degree} designs of a {n}-joint robot",
-                fix="lower `n_points` or `degree`")
-        else:
-            _points(n_points)
+        if schedule == "reference":
+            check_points(n_points)
             check_memory(
                 int(n_points) * stored_design_bytes(4 * n, self.degree, n, 2 * n), None,
                 f"{int(n_points)} scheduled degree-{self.degree} designs of a {n}-joint robot",
                 fix="lower `n_points` or `degree`")
-            length, periodic = reference_horizon(self.reference, horizon)
-            self.periodic = periodic
-            self.period = length
-            self.times = (
-                np.linspace(0.0, length, int(n_points) + 1)[:-1]
-                if periodic
-                else np.linspace(0.0, length, int(n_points))
-            )
-            points = [self.desired(float(t)) for t in self.times]
+        points, self.times, self.period, self.periodic, self._poses = design_points(
+            robot, self.reference, schedule, operating_point, n_points, horizon, self.desired)
+        if schedule == "pose":
+            check_memory(
+                len(points) * stored_design_bytes(4 * n, self.degree, n, 2 * n), None,
+                f"{len(points)} scheduled degree-{self.degree} designs of a {n}-joint robot",
+                fix="lower `n_points` or `degree`")
         self.operating_points = [(np.asarray(x), np.asarray(u)) for x, u in points]
         self.auto: AutoPenalty | None = None
         self.control_period = control_period
         self.specification: dict[str, Any] | None = None
         #: the degree rule's measure (:func:`nonlinear_demand`; NaN when not applied)
         self.nonlinear_demand = float("nan")
-        scale = self._disturbance_scale(None if design is not None else uncertainty, horizon)
+        self.feedforward_error: FeedforwardError | None = channel_error(
+            robot, self.reference, self._window(horizon),
+            None if design is not None else uncertainty, self.penalty)
+        scale = None if self.feedforward_error is None else self.feedforward_error.peak
         if design is not None:
             self.gamma_star = float("nan")
             self.designs = [design]
@@ -642,14 +534,8 @@ class HinfTrackingController(ErrorIntegral):
                         period=control_period, what=f"the {self.name} design")
         self.gamma = self.designs[0].gamma
         if self.feedforward_error is not None:
-            self.specification = {
-                "uncertainty": self.feedforward_error.relative,
-                "link_disturbance": self.feedforward_error.peak[:n].tolist(),
-                "motor_disturbance": self.feedforward_error.peak[n:].tolist(),
-                "gamma": self.gamma, "gamma_star": self.gamma_star,
-                "reachable": bool(self.gamma <= 1.0),
-                "reachable_at_gamma_star": bool(self.gamma_star <= 1.0),
-            }
+            self.specification = self.feedforward_error.specification(self.gamma,
+                                                                      self.gamma_star)
         self.sampled_checks = check_designs(self.designs, control_period,
                                             what=f"the {self.name} design")
         self._aw_gain = self._antiwindup_gain()
@@ -668,32 +554,6 @@ class HinfTrackingController(ErrorIntegral):
         """P = max_t |u*(t)| [N·m] per joint over one period, the horizon, or 10 s."""
         _, us = self._inverse.feedforward(self.reference, self._window(horizon))
         return np.asarray(np.max(np.abs(us), axis=0), dtype=float)
-
-    def _disturbance_scale(self, uncertainty: float | str | None, horizon: float | None
-                           ) -> FloatArray | None:
-        """W (2n,) [N·m] of the ``uncertainty`` (None: unit torque channels).
-
-        Sets :attr:`feedforward_error` (:func:`~fjr_pin.control.uncertainty.feedforward_error`
-        over the reference's window) and :attr:`specification` (None until the design).
-        """
-        self.feedforward_error: FeedforwardError | None = None
-        self.specification = None
-        if isinstance(uncertainty, str):
-            if uncertainty != "auto":
-                raise ParameterError(
-                    f"`uncertainty` must be a relative parameter error in (0, 1), None or "
-                    f"'auto', got {uncertainty!r}")
-            if self.penalty != "auto":
-                return None
-            uncertainty = UNCERTAINTY
-        if uncertainty is None:
-            return None
-        eps = as_real(uncertainty, "uncertainty")
-        fe = feedforward_error(self.robot, self.reference, self._window(horizon), eps)
-        if not np.max(fe.peak) > 0.0:  # a reference that needs no torque: nothing to scale
-            return None
-        self.feedforward_error = fe
-        return fe.peak
 
     def _antiwindup_gain(self) -> FloatArray | None:
         """L = −F_ξ⁻¹/T_t of the back-calculation (None without integral action or limits).
@@ -716,21 +576,10 @@ class HinfTrackingController(ErrorIntegral):
         return np.asarray(-inv / self.antiwindup_time, dtype=float)
 
     def _integral_in_range(self) -> FloatArray:
-        r"""ξ_c: ξ with its integral torque v = F_ξξ clipped to ±τ̄ (*Integral action*).
-
-        .. math::  \xi_c = F_\xi^{-1}\operatorname{clip}(F_\xi\xi,\ -\bar\tau,\ \bar\tau)
-
-        ξ itself while |v_j| ≤ τ̄_j for every joint (and without finite limits).
-        """
-        xi: FloatArray = self._xi
+        """ξ_c, ξ within the polynomial's range (:func:`integral_in_range`)."""
         if self._xi_gain is None or self._xi_gain_inv is None:
-            return xi
-        v = self._xi_gain @ xi
-        if np.all(np.abs(v) <= self.torque_limit):
-            return xi
-        clipped: FloatArray = self._xi_gain_inv @ np.clip(v, -self.torque_limit,
-                                                         self.torque_limit)
-        return clipped
+            return self._xi
+        return integral_in_range(self._xi, self._xi_gain, self._xi_gain_inv, self.torque_limit)
 
     # -------------------------------------------------------- integral state
     #: ξ's stored error is that of the latest call, also at a repeated or earlier time

@@ -38,7 +38,7 @@ its disturbance channels by the peaks max_t w̄(t) (``uncertainty=`` of
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
@@ -50,9 +50,12 @@ if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.robot.model import FlexibleJointRobot
     from fjr_pin.robot.reference import Reference
 
-__all__ = ["UNCERTAIN_PARAMETERS", "FeedforwardError", "equivalent_disturbance",
-           "feedforward_error"]
+__all__ = ["UNCERTAINTY", "UNCERTAIN_PARAMETERS", "FeedforwardError", "channel_error",
+           "equivalent_disturbance", "feedforward_error"]
 
+#: relative parameter error the default design tolerates (``uncertainty="auto"`` with the
+#: auto penalty): the ±10 % of the paper's robustness study and of ``robot.perturbed()``
+UNCERTAINTY = 0.1
 #: the parameters the relative error applies to (those of ``robot.perturbed``)
 UNCERTAIN_PARAMETERS = ("mass", "inertia", "com", "stiffness", "motor_inertia")
 
@@ -80,6 +83,20 @@ class FeedforwardError:
     def peak(self) -> FloatArray:
         """(2n,) the channel scales [max_t w̄_l; max_t w̄_m] [N·m]."""
         return np.concatenate([self.link.max(axis=0), self.motor.max(axis=0)])
+
+    def specification(self, gamma: float, gamma_star: float) -> dict[str, Any]:
+        """What a design of attenuation γ (γ* the best) guarantees for this error.
+
+        ``{"uncertainty", "link_disturbance", "motor_disturbance", "gamma", "gamma_star",
+        "reachable", "reachable_at_gamma_star"}``: the channel sizes [N·m] and whether
+        γ ≤ 1 (the tolerated tracking error is met for a disturbance at its bound; see
+        the theory page), at the design's γ and at γ*.
+        """
+        n = self.link.shape[1]
+        return {"uncertainty": self.relative, "link_disturbance": self.peak[:n].tolist(),
+                "motor_disturbance": self.peak[n:].tolist(), "gamma": gamma,
+                "gamma_star": gamma_star, "reachable": bool(gamma <= 1.0),
+                "reachable_at_gamma_star": bool(gamma_star <= 1.0)}
 
 
 def equivalent_disturbance(plant: FlexibleJointRobot, robot: FlexibleJointRobot,
@@ -155,3 +172,27 @@ def feedforward_error(robot: FlexibleJointRobot, reference: Reference, times: Fl
                                           motor_accel)
             total += np.abs(0.5 * (w_up - w_dn))
     return FeedforwardError(eps, tt, total[:, :n], total[:, n:])
+
+
+def channel_error(robot: FlexibleJointRobot, reference: Reference, times: FloatArray,
+                  uncertainty: float | str | None, penalty: str) -> FeedforwardError | None:
+    """The :class:`FeedforwardError` that sizes a design's channels, or None (unit channels).
+
+    ``uncertainty="auto"`` is :data:`UNCERTAINTY` with the automatic penalty
+    (``penalty == "auto"``) and None otherwise; None is None; a reference that needs no
+    torque (every bound 0) gives None too.
+    """
+    if isinstance(uncertainty, str):
+        if uncertainty != "auto":
+            raise ParameterError(
+                f"`uncertainty` must be a relative parameter error in (0, 1), None or "
+                f"'auto', got {uncertainty!r}")
+        if penalty != "auto":
+            return None
+        uncertainty = UNCERTAINTY
+    if uncertainty is None:
+        return None
+    from fjr_pin._validation import as_real
+
+    fe = feedforward_error(robot, reference, times, as_real(uncertainty, "uncertainty"))
+    return fe if np.max(fe.peak) > 0.0 else None
