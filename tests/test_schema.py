@@ -52,7 +52,7 @@ def test_controller_keys_come_from_the_signatures() -> None:
         assert own - set(schema._RUNNER_SET) <= keys, type_name
     # LinearHinf forwards **kwargs to HinfTrackingController, minus `degree`
     assert set(schema.CONTROLLERS["linear"]) == set(schema.CONTROLLERS["hinf"]) - {"degree"}
-    assert schema.CONTROLLERS["hinf"]["degree"] == 3
+    assert schema.CONTROLLERS["hinf"]["degree"] == "auto"
     assert schema.CONTROLLERS["motor-pd"]["proportional_gain"] == 100.0
 
 
