@@ -274,7 +274,7 @@ def test_sensors_misuse_is_refused(yang_fu: FlexibleJointRobot, pd: MotorPD) -> 
         fp.simulate(yang_fu, pd, 0.01, sensors=sensors)
     ob = ObserverBased(pd, sensors)
     with pytest.raises(ParameterError, match="control_period"):
-        fp.simulate(yang_fu, ob, 0.01, control_period=None)
+        fp.simulate(yang_fu, ob, 0.01, options=fp.SimulationOptions(control_period=None))
     with pytest.raises(ParameterError, match="observes"):
         fp.simulate(yang_fu, ob, 0.01, sensors=Sensors(("theta",)))
     with pytest.raises(ParameterError, match="sampled"):
@@ -403,3 +403,78 @@ def test_animation_shows_the_estimate_as_a_ghost(yang_fu: FlexibleJointRobot, pd
     full = fp.simulate(yang_fu, pd, 0.05, x0=x0)
     assert "estimate" not in {p.lower().split("/")[3]
                               for p in viz.build_animation(yang_fu, full).clips}
+
+
+# ------------------------------------------------------------------------ motor encoders only
+
+
+@pytest.mark.slow
+def test_motor_encoders_only_hold_the_loop_on_a_perturbed_plant(
+        yang_fu: FlexibleJointRobot) -> None:
+    """θ alone (1e-5 rad noise), the default H∞ design of the 2-DOF arm, a ±10 % plant
+    (seed 102) and 0.05 rad initial link error: the loop through the EKF completes and its
+    ‖e‖₂ is within 2× of full-state feedback on the same plant.  (With the model error
+    taken as white noise of 0.1·max |u*| per sample, this loop diverged within 0.1 s.)"""
+    ref = fp.Sinusoid([-0.5, -0.4], 1.0, offset=[1.0, 1.2])
+    ctrl = fp.HinfTrackingController(yang_fu, ref, progress=False)
+    plant = yang_fu.perturbed(0.1, seed=102)
+    x0 = np.array(ctrl.desired(0.0)[0])
+    x0[:2] += 0.05
+    full = fp.simulate(plant, ctrl, 2.0, x0=x0)
+    sensors = Sensors(("theta",), noise_std=1e-5, seed=7)
+    res = fp.simulate(plant, ObserverBased(ctrl, sensors), 2.0, x0=x0, sensors=sensors)
+    assert res.status == "completed", res.status
+    assert res.metrics["e_l2"] <= 2.0 * full.metrics["e_l2"], (res.metrics["e_l2"],
+                                                                full.metrics["e_l2"])
+
+
+def test_auto_process_noise_is_the_bias_over_the_spring_time(
+        yang_fu: FlexibleJointRobot, pd: MotorPD) -> None:
+    """``process_std="auto"``: σ_j² h = b_j²/ω_j (a bias b_j = 0.1·max |u*_j| over the
+    spring's time 1/ω_j = √(J_j/k_j)) on both sides when ω_j h < 1, and the plain b_j²
+    when the spring is faster than the period; an explicit σ is used as given."""
+    sensors = Sensors(("theta",), noise_std=1e-5)
+    ob = ObserverBased(pd, sensors)
+    ts = np.linspace(0.0, 2.0 * np.pi, 65)
+    b = 0.1 * np.max(np.abs([pd.desired(float(t))[1] for t in ts]), axis=0)
+    omega = np.sqrt(yang_fu.stiffness / yang_fu.motor_inertia)
+    h = 1e-3
+    assert np.all(omega * h < 1.0)
+    np.testing.assert_allclose(ob.process_variance(h) * h, np.tile(b**2 / omega, 2),
+                               rtol=1e-12)
+    slow = 2.0 / omega.min()  # ω h ≥ 2 on every joint: no inflation
+    np.testing.assert_allclose(ob.process_variance(slow), np.tile(b**2, 2), rtol=1e-12)
+    fixed = ObserverBased(pd, sensors, process_std=0.3)
+    np.testing.assert_array_equal(fixed.process_variance(h), np.full(4, 0.09))
+
+
+@pytest.mark.slow
+def test_ekf_on_a_linear_plant_reaches_the_steady_kalman_filter(
+        spong: FlexibleJointRobot) -> None:
+    """Without gravity the 1-DOF arm is linear, so the EKF is the Kalman filter of
+    (F = e^{Ah}, Q_d, C, R) and its covariance must settle at the solution of the discrete
+    algebraic Riccati equation.  Reference: scipy's DARE with Q_d computed exactly by Van
+    Loan's block exponential (the filter uses the trapezoid rule, error O((ρ(A)h)²) ≈ 1e-3
+    here), then the measurement update P = P⁻ − P⁻Cᵀ(CP⁻Cᵀ + R)⁻¹CP⁻."""
+    flat = spong.with_parameters(gravity=np.zeros(3))
+    pd_flat = MotorPD(flat, fp.Constant([0.0]))
+    sensors = Sensors(("theta",), noise_std=1e-4)
+    ob = ObserverBased(pd_flat, sensors, "ekf", process_std=0.5)
+    ekf = ob.observer
+    assert isinstance(ekf, ExtendedKalmanFilter)
+    p = ekf.problem
+    h = p.period
+    lin = flat.linearize(np.zeros(4), np.zeros(1))
+    A, Bw = np.asarray(lin.A), np.asarray(lin.B_w)
+    Qc = Bw @ np.diag(np.full(2, 0.25 * h)) @ Bw.T  # S_c = σ² h on [w_l; w_m]
+    van_loan = sla.expm(np.block([[-A, Qc], [np.zeros((4, 4)), A.T]]) * h)
+    F = van_loan[4:, 4:].T
+    Qd = F @ van_loan[:4, 4:]
+    C, R = p.C, p.R
+    P_prior = sla.solve_discrete_are(F.T, C.T, Qd, R)
+    P_post = P_prior - P_prior @ C.T @ np.linalg.solve(C @ P_prior @ C.T + R, C @ P_prior)
+    ekf.reset(np.zeros(4))
+    for _ in range(3000):  # 3 s: many times the slowest filter time constant
+        ekf.predict(np.zeros(1), h)
+        ekf.correct(np.zeros(1))
+    np.testing.assert_allclose(ekf.P, P_post, rtol=1e-2, atol=1e-6 * np.abs(P_post).max())
