@@ -111,8 +111,9 @@ def baselines(arms: list[int], tasks: list[str], t_final: float, plants: int
 def hinf(arms: list[int], tasks: list[str], t_final: float, plants: int,
          variants: dict[str, dict[str, Any]], base: list[dict[str, Any]]) -> None:
     """Score every variant per case; print the ratios to the best tuned baseline."""
-    best = {(r["arm"], r["task"]): min(r[m][0] for m in ha.BASELINES) for r in base}
-    best_tail = {(r["arm"], r["task"]): min(r[m][1] for m in ha.BASELINES) for r in base}
+    names = [m for m in ha.BASELINES if base and all(m in r for r in base)]
+    best = {(r["arm"], r["task"]): min(r[m][0] for m in names) for r in base}
+    best_tail = {(r["arm"], r["task"]): min(r[m][1] for m in names) for r in base}
     scores: dict[str, dict[tuple[int, str], float]] = {v: {} for v in variants}
     for arm in arms:
         for task in tasks:
@@ -144,7 +145,7 @@ def hinf(arms: list[int], tasks: list[str], t_final: float, plants: int,
                 continue
             mine = ha.gmean([scores[name][k] for k in keys])
             per_baseline = [ha.gmean([next(r[m][0] for r in base if (r["arm"], r["task"]) == k)
-                                      for k in keys]) for m in ha.BASELINES]
+                                      for k in keys]) for m in names]
             ratios.append(mine / min(per_baseline))
         r = np.array(ratios)
         print(f"{name:<12} " + " ".join(f"{v:.2f}" for v in r)

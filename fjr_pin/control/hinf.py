@@ -106,7 +106,6 @@ design.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -134,11 +133,8 @@ from fjr_pin.control.auto_penalty import (
 )
 from fjr_pin.control.base import Controller, ErrorIntegral, HoldRule, SampledLaw
 from fjr_pin.control.hinf_design import (
-    DesignSpec,
     design_cache_clear,
-    design_record,
-    shaped_penalty,
-    solve_designs,
+    solve_tracking_designs,
     stored_design_bytes,
 )
 from fjr_pin.control.hinf_group import hinf_group_law
@@ -510,28 +506,18 @@ class HinfTrackingController(ErrorIntegral):
                 )
                 e0 = None if design_error is None else per_joint(
                     design_error, "design_error", n, joint_names=robot.joint_names, unit="rad")
-                self.auto = shaped_penalty(robot, self.operating_points, base, e0, gamma,
-                                           gamma_factor, self.integral_action, control_period,
-                                           scale)
-                penalty_weights = (self.auto.state_weight, None, self.auto.input_weight)
-            spec = DesignSpec(robot, self.degree, self.integral_action, penalty_weights,
-                              design_record(self.penalty, penalty_weights, self.degree,
-                                            self.integral_action, scale), scale)
-            self.designs, self.gamma_star = solve_designs(
-                spec, self.operating_points, gamma, gamma_factor,
-                label=f"designing {self.name}", show=progress, period=control_period,
-                what=f"the {self.name} design")
-            if degree_auto and self.degree > 1 and self.auto is not None and e0 is not None:
-                self.nonlinear_demand = nonlinear_demand(self.designs, e0, self.auto.headroom)
-                if self.nonlinear_demand > 1.0:  # the degree rule (module docstring)
-                    self.degree = 1
-                    self.name = "linear H∞" + self.name[self.name.index(")") + 1:]
-                    spec = dataclasses.replace(spec, degree=1, record=design_record(
-                        self.penalty, penalty_weights, 1, self.integral_action, scale))
-                    self.designs, self.gamma_star = solve_designs(
-                        spec, self.operating_points, gamma, gamma_factor,
-                        label=f"designing {self.name}", show=progress,
-                        period=control_period, what=f"the {self.name} design")
+            else:
+                base = None
+            out = solve_tracking_designs(
+                robot, self.operating_points, degree=self.degree, degree_rule=degree_auto,
+                integral_action=self.integral_action, penalty=self.penalty,
+                weights=penalty_weights, base=base, design_error=e0, gamma=gamma,
+                factor=gamma_factor, period=control_period, scale=scale,
+                label=f"designing {self.name}", show=progress, what=f"the {self.name} design")
+            self.designs, self.gamma_star, self.degree = out.designs, out.gamma_star, out.degree
+            self.nonlinear_demand, self.auto = out.nonlinear_demand, out.penalty
+            if self.degree == 1 and degree_auto:  # the degree rule (module docstring)
+                self.name = "linear H∞" + self.name[self.name.index(")") + 1:]
         self.gamma = self.designs[0].gamma
         if self.feedforward_error is not None:
             self.specification = self.feedforward_error.specification(self.gamma,

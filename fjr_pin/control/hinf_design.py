@@ -296,3 +296,59 @@ def linear_error_system(robot: FlexibleJointRobot, x0: FloatArray, u0: FloatArra
         Bu = np.vstack([Bu, np.zeros((n, n))])
         Bw = np.vstack([Bw, np.zeros((n, Bw.shape[1]))])
     return A, Bu, Bw
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackingDesigns:
+    """What :func:`solve_tracking_designs` returns.
+
+    ``designs`` (one per point), ``gamma_star`` (the largest γ* over the points; NaN unless
+    ``gamma="auto"``), ``penalty`` (the shaped automatic penalty, None for explicit
+    weights), ``degree`` (the one solved) and ``nonlinear_demand`` (the degree rule's
+    measure, NaN where it was not applied).
+    """
+
+    designs: list[HinfDesign]
+    gamma_star: float
+    penalty: AutoPenalty | None
+    degree: int
+    nonlinear_demand: float
+
+
+def solve_tracking_designs(robot: FlexibleJointRobot,
+                           points: list[tuple[FloatArray, FloatArray]], *, degree: int,
+                           degree_rule: bool, integral_action: bool, penalty: str,
+                           weights: tuple[Any, Any, Any], base: AutoPenalty | None,
+                           design_error: FloatArray | None, gamma: float | str,
+                           factor: float, period: float | None, scale: FloatArray | None,
+                           label: str, show: bool | None, what: str) -> TrackingDesigns:
+    """The designs of a tracking controller at its operating points.
+
+    With the automatic penalty (``base``) one ρ is shaped (:func:`shaped_penalty`) over all
+    the points together: the gains of every point meet the torque condition.  (ρ shaped at
+    each point for its own design was measured worse: on the held-out benchmark's 7-joint
+    tune arm the sine's ‖e‖₂ rose from 0.139 to 0.54.)  With ``degree_rule`` and degree > 1
+    the full feedback's demand at ``design_error`` is checked
+    (:func:`~fjr_pin.control.schedules.nonlinear_demand`); above 1 every design is solved
+    again at degree 1.
+    """
+    from fjr_pin.control.schedules import nonlinear_demand
+
+    shaped = None if base is None else shaped_penalty(
+        robot, points, base, design_error, gamma, factor, integral_action, period, scale)
+    w = weights if shaped is None else (shaped.state_weight, None, shaped.input_weight)
+
+    def solve(deg: int) -> tuple[list[HinfDesign], float]:
+        spec = DesignSpec(robot, deg, integral_action, w,
+                          design_record(penalty, w, deg, integral_action, scale), scale)
+        return solve_designs(spec, points, gamma, factor, label=label, show=show,
+                             period=period, what=what)
+
+    designs, g_star = solve(degree)
+    demand = float("nan")
+    if degree_rule and degree > 1 and base is not None and design_error is not None:
+        demand = nonlinear_demand(designs, design_error, base.headroom)
+        if demand > 1.0:
+            degree = 1
+            designs, g_star = solve(1)
+    return TrackingDesigns(designs, g_star, shaped, degree, demand)
