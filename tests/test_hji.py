@@ -552,7 +552,8 @@ def test_default_design_of_the_seven_joint_chain_solves_its_equations():
     from fjr_pin.robot.reference import Sinusoid
 
     chain = FlexibleJointRobot.planar_chain(7, stiffness=100.0, motor_inertia=0.1)
-    ctrl = HinfTrackingController(chain, Sinusoid(0.3, 2.0), degree=3, progress=False)
+    ctrl = HinfTrackingController(chain, Sinusoid(0.3, 2.0), degree=3, progress=False,
+                                  schedule="fixed")
     res = ctrl.designs[0].coefficient_residuals()
     assert set(res) >= {"V_3", "V_4", "u_3", "w_3"}
     assert max(res.values()) <= 1e-9

@@ -78,7 +78,8 @@ def test_unsampleable_stiff_ur5_is_refused_by_the_sampling_check_first(monkeypat
         ur5 = FlexibleJointRobot.from_example_robot_data("ur5", stiffness=1e5,
                                                          motor_inertia=1e-3)
     with pytest.raises(fp.SamplingError) as info:
-        fp.HinfTrackingController(ur5, fp.Sinusoid(0.2, 1.0), degree=3, progress=False)
+        fp.HinfTrackingController(ur5, fp.Sinusoid(0.2, 1.0), degree=3, progress=False,
+                                  schedule="fixed")
     msg = str(info.value)
     assert msg.startswith("the nonlinear H∞ (d=3) design is unstable at control_period = "
                           "0.001 s (zero-order hold)")
@@ -101,7 +102,8 @@ def test_where_the_schur_solve_loses_accuracy_refinement_restores_it(monkeypatch
         warnings.simplefilter("ignore")
         ur5 = FlexibleJointRobot.from_example_robot_data("ur5", stiffness=1e5,
                                                          motor_inertia=1e-3)
-    ctrl = fp.HinfTrackingController(ur5, fp.Sinusoid(0.2, 1.0), degree=3, progress=False)
+    ctrl = fp.HinfTrackingController(ur5, fp.Sinusoid(0.2, 1.0), degree=3, progress=False,
+                                     schedule="fixed")
     design = ctrl.designs[0]
     assert design.metadata["hji_solves"][4] == "refined"
     assert max(design.metadata["hji_residuals"].values()) <= SOLVE_TOLERANCE

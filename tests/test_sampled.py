@@ -74,7 +74,8 @@ def test_nyquist_case_refused(stiff_ur5):
     assert freqs[0] == pytest.approx(err.frequency, rel=1e-3)
     assert freqs[1] == pytest.approx(err.frequency / (2 * math.pi), rel=1e-3)
     assert "shorter control_period" in msg and "slower design" in msg
-    ctrl = fp.HinfTrackingController(stiff_ur5, ref, degree=1, control_period=1e-4)
+    ctrl = fp.HinfTrackingController(stiff_ur5, ref, degree=1, control_period=1e-4,
+                                     schedule="fixed")
     (check,) = ctrl.sampled_checks
     assert check.spectral_radius < 1.0
     # the refusal is real: the sampled linear error dynamics at 1 ms grow
@@ -91,7 +92,8 @@ def test_soft_design_passes_silently(spong):
     """The paper's 1-DOF arm at 1 kHz: no warning, decay ratio ≈ 1."""
     with warnings.catch_warnings():
         warnings.simplefilter("error", SamplingWarning)
-        ctrl = fp.HinfTrackingController(spong, fp.Sinusoid(1.0, 5.0), degree=1)
+        ctrl = fp.HinfTrackingController(spong, fp.Sinusoid(1.0, 5.0), degree=1,
+                                         schedule="fixed")
     (check,) = ctrl.sampled_checks
     assert 0.9 < check.decay_ratio < 1.1
 

@@ -352,8 +352,9 @@ class HinfTrackingController(ErrorIntegral):
         in which a link error at its tolerance counts 1, and :attr:`specification` reports
         whether γ ≤ 1 (the tolerance is met for a disturbance at its bound).  ``"auto"``
         (default): :data:`~fjr_pin.control.uncertainty.UNCERTAINTY` = 0.1 with
-        ``penalty="auto"``, unit torque channels (None) with the paper's or explicit
-        penalties, so those designs are unchanged.
+        ``penalty="auto"`` and ``gamma="auto"``; unit torque channels (None) with the
+        paper's or explicit penalties or a numeric γ (whose units it would change), so
+        those designs are unchanged.
     operating_point : (x0 (4n,), u0 (n,)), optional
         Overrides the fixed schedule's point.
     n_points : int
@@ -486,9 +487,11 @@ class HinfTrackingController(ErrorIntegral):
         self.specification: dict[str, Any] | None = None
         #: the degree rule's measure (:func:`nonlinear_demand`; NaN when not applied)
         self.nonlinear_demand = float("nan")
+        # "auto" sizes the channels only with gamma="auto" (an explicit γ keeps its units)
         self.feedforward_error: FeedforwardError | None = channel_error(
             robot, self.reference, self._window(horizon),
-            None if design is not None else uncertainty, self.penalty)
+            None if design is not None or (uncertainty == "auto" and not isinstance(
+                gamma, str)) else uncertainty, self.penalty)
         scale = None if self.feedforward_error is None else self.feedforward_error.peak
         if design is not None:
             self.gamma_star = float("nan")
