@@ -46,7 +46,7 @@ def quickstart(penalty: str = "auto") -> dict[str, float]:
     ref = fp.Sinusoid([-0.5, -0.4], 1.0, offset=[1.0, 1.2])
     ctrl = fp.HinfTrackingController(robot, ref, gamma="auto", degree=3, penalty=penalty)
     plant = robot.perturbed(relative=0.1, seed=0)
-    result = fp.simulate(plant, ctrl, 10.0, torque_limit=50.0)
+    result = fp.simulate(plant, ctrl, 10.0, options=fp.SimulationOptions(torque_limit=50.0))
     return {k: float(v) for k, v in result.metrics.items()}
 
 
