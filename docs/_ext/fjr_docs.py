@@ -137,6 +137,10 @@ def toml_reference() -> str:
 # ------------------------------------------------------------------ performance tables
 TITLES = {
     "hji_scaling": "HJI solver on planar chains (``benchmarks/hji_scaling.py``)",
+    "hji_scaling_fit": "HJI solver: exponent of time against unknowns "
+                       "(``benchmarks/hji_scaling.py --scaling``)",
+    "ppr_compare": "HJB solver against PPR in Octave (``benchmarks/ppr_compare.py``)",
+    "cold_start": "Cold start per entry point (``benchmarks/cold_start.py``)",
     "batch_speed": "Simulation speed (``benchmarks/batch_speed.py``)",
     "main_job": "The paper's 1-DOF study (``benchmarks/main_job.py``)",
     "cli_memory": "Memory of ``fjr-pin simulate`` (``benchmarks/cli_memory.py``)",
@@ -144,18 +148,32 @@ TITLES = {
 }
 LABELS = {
     "case": "case", "n": "states n", "degree": "degree", "unknowns": "unknowns",
-    "solve_cpu_s": "solve, CPU [s]", "solve_s": "solve, wall [s]", "taylor_s": "Taylor [s]",
+    "solve_cpu_s": "first solve, CPU [s]", "solve_s": "first solve, wall [s]",
+    "taylor_s": "Taylor [s]",
     "peak_rss_gib": "peak RSS [GiB]", "ratio_cpu": "solve CPU / pin.aba CPU",
     "aba_cpu_us": "pin.aba CPU [µs]", "aba_us": "pin.aba [µs]", "gamma": "γ",
     "target": "target", "met": "met", "feedback_us": "feedback(x) [µs]",
     "ratio": "wall / pin.aba", "t_final": "t_final [s]", "peak_MB": "peak RSS [MB]",
     "cpu_s": "CPU [s]", "wall_s": "wall [s]", "robot": "robot",
     "growth_MB_per_s": "growth [MB per simulated s]",
+    "again_cpu_s": "again, CPU [s]", "first_ratio": "first / again", "sizes": "n",
+    "exponent": "exponent p", "fjr_cpu_s": "fjr_pin CPU [s]", "ppr_cpu_s": "PPR CPU [s]",
+    "speedup": "PPR / fjr_pin", "fjr_aba": "fjr_pin / pin.aba", "ppr_aba": "PPR / pin.aba",
+    "V_agreement": "V, relative difference", "cold_cpu_s": "cold, CPU [s]",
+    "warm_cpu_s": "warm, CPU [s]", "compile_cpu_s": "difference, CPU [s]",
+    "cold_wall_s": "cold, wall [s]", "warm_wall_s": "warm, wall [s]",
+    "cached_kernels": "kernels cached",
 }
 #: Columns of the benchmarks whose cases share one table (others: one table per case).
 COLUMNS = {
-    "hji_scaling": ["n", "degree", "gamma", "unknowns", "solve_cpu_s", "taylor_s",
-                    "peak_rss_gib", "ratio_cpu", "feedback_us", "ratio", "target", "met"],
+    "hji_scaling": ["n", "degree", "gamma", "unknowns", "solve_cpu_s", "again_cpu_s",
+                    "first_ratio", "taylor_s", "peak_rss_gib", "ratio_cpu", "feedback_us",
+                    "ratio", "target", "met"],
+    "hji_scaling_fit": ["sizes", "exponent", "target", "met"],
+    "cold_start": ["cold_cpu_s", "warm_cpu_s", "compile_cpu_s", "cold_wall_s", "warm_wall_s",
+                   "cached_kernels"],
+    "ppr_compare": ["n", "fjr_cpu_s", "ppr_cpu_s", "speedup", "fjr_aba", "ppr_aba",
+                    "V_agreement", "target", "met"],
     "main_job": ["wall [s]", "cpu [s]", "aba cpu [µs]", "cpu / aba cpu", "target", "met (cpu)"],
     "cli_memory": ["degree", "wall_s", "cpu_s", "peak_MB", "growth_MB_per_s"],
     "heldout_arms": ["ratio default", "ratio tuned H∞", "best baseline", "tail default [rad]",

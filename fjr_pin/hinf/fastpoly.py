@@ -22,8 +22,6 @@ multiply-adds.
 
 from __future__ import annotations
 
-import os
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -77,69 +75,64 @@ def _kernel(x: FloatArray, blocks: NDArray[np.int64], coef_t: FloatArray,
 #: "no NaN / no inf" assumptions, so non-finite inputs still propagate)
 FASTMATH = frozenset({"reassoc", "contract", "nsz"})
 _ErrorModel = Literal["python", "numpy"]
-_COMPILED: dict[tuple[Callable[..., Any], bool, _ErrorModel], Callable[..., Any] | None] = {}
+_COMPILED: dict[tuple[Callable[..., Any], bool, _ErrorModel, bool],
+                Callable[..., Any] | None] = {}
 
 
 def jit(fn: Callable[..., Any], *, fastmath: bool = True,
-        error_model: _ErrorModel = "python") -> Callable[..., Any] | None:
+        error_model: _ErrorModel = "python", inline: bool = False
+        ) -> Callable[..., Any] | None:
     """``fn`` compiled by numba (``cache=True``, ``nogil``), once per process, or ``None``.
 
     The cache falls back to a private folder, or to none, with one warning, when numba's
     cache cannot be written or read (:func:`fjr_pin._jitcache.njit_cached`).
 
     ``fastmath`` selects :data:`FASTMATH` (else strict IEEE order); ``error_model`` is
-    numba's (``"numpy"``: a division by zero gives inf/nan instead of raising).  ``None``
-    when numba is not installed; the callers then run their numpy path.  numba is imported
-    only here, on first use, so ``import fjr_pin`` does not pay for it.  The one loader of
+    numba's (``"numpy"``: a division by zero gives inf/nan instead of raising); ``inline``
+    inlines ``fn`` into the compiled functions that call it (numba's ``inline="always"``: one
+    compilation less per caller chain).  ``None`` when numba is not installed; the callers
+    then run their numpy path.  numba is imported only here, on first use, so ``import
+    fjr_pin`` does not pay for it.  The one loader of
     the package's compiled kernels (:mod:`fjr_pin.hinf.trikernels`,
-    :mod:`fjr_pin.sim.kernels`).
+    :mod:`fjr_pin.sim.engine.interval`).
     """
-    key = (fn, fastmath, error_model)
+    key = (fn, fastmath, error_model, inline)
     if key not in _COMPILED:
         try:
             import numba
         except ImportError:  # pragma: no cover - numba is a dependency
             _COMPILED[key] = None
         else:
-            from fjr_pin._jitcache import njit_cached  # a cache that cannot fail a run
+            # a cache that cannot fail a run; a first compile said aloud on a terminal
+            from fjr_pin._jitcache import njit_cached, watch_compiles
 
+            watch_compiles()
             _COMPILED[key] = njit_cached(numba, fn, nogil=True, error_model=error_model,
-                                         fastmath=set(FASTMATH) if fastmath else False)
-            announce_compile(_COMPILED[key])
+                                         fastmath=set(FASTMATH) if fastmath else False,
+                                         inline="always" if inline else "never")
     return _COMPILED[key]
 
 
-#: CPU seconds to compile every kernel a multi-joint run needs (a 6-joint arm: the
-#: compiled interval, its ABA and the polynomial feedback), measured on a 2-core machine:
-#: the first ``fjr-pin run experiments/ur5_p2p.toml --t-final 1`` took 22.6 s of CPU
-#: with an empty numba cache and 8.3 s with a warm one.
-COMPILE_SECONDS = 15
-_announced = False
+def _kernel_rows(X: FloatArray, blocks: NDArray[np.int64], coef_t: FloatArray,
+                 buf: FloatArray, out: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """:func:`_kernel` at every row of ``X`` (N, n) into ``out`` (N, m); ``buf`` its work."""
+    for b in range(X.shape[0]):
+        _kernel_one(X[b], blocks, coef_t, buf, out[b])
+    return out
 
 
-def announce_compile(dispatcher: Any, stream: Any = None) -> bool:
-    """Say once per process, on a terminal, that kernels are about to be compiled.
+#: what :func:`_kernel_rows` calls: :func:`_kernel`, or (once compiled) the compiled one
+_kernel_one: Any = _kernel
 
-    numba compiles a kernel at its first call and keeps the machine code in its on-disk
-    cache; a dispatcher whose cache has no index file yet will compile.  The first such
-    kernel of a process prints ``fjr_pin: compiling kernels (once, about N s)`` on
-    ``stream`` (default stderr) if it is a terminal.  Returns whether it printed.
-    """
-    global _announced
-    out = sys.stderr if stream is None else stream
-    if _announced:
-        return False
-    cache = getattr(dispatcher, "_cache", None)
-    index = getattr(getattr(cache, "_cache_file", cache), "_index_path", None)
-    if index is None or os.path.exists(index):
-        return False
-    _announced = True
-    if not (hasattr(out, "isatty") and out.isatty()):
-        return False
-    out.write(f"fjr_pin: compiling kernels (once, about {COMPILE_SECONDS} s; later runs "
-              "load them from the cache)\n")
-    out.flush()
-    return True
+
+def compiled_rows_kernel() -> Callable[..., FloatArray] | None:
+    """The compiled :func:`_kernel_rows` (the stacked states of a batch), or ``None``."""
+    global _kernel_one
+    one = compiled_kernel()
+    if one is None:  # pragma: no cover - numba is a dependency
+        return None
+    _kernel_one = one
+    return jit(_kernel_rows)
 
 
 def compiled_kernel() -> Callable[..., FloatArray] | None:
@@ -237,6 +230,17 @@ class FastEvaluator:
         )
         return cls(n, blocks, steps, coef_t, int(starts[-1]),
                    coef_t.size >= KERNEL_MIN_COEFFICIENTS)
+
+    def rows(self, X: FloatArray) -> FloatArray:
+        """``u(x)`` at the N rows of ``X`` (N, n) (float64, C-contiguous), shape (N, m).
+
+        The compiled kernel row by row (O(total) memory), or :func:`evaluate_rows`.
+        """
+        kernel = compiled_rows_kernel() if self.compiled else None
+        if kernel is None:
+            return evaluate_rows(X, self.steps, self.coef_t, self.total)
+        return kernel(X, self.blocks, self.coef_t, np.empty(self.total),
+                      np.empty((X.shape[0], self.coef_t.shape[0])))
 
     def __call__(self, x: FloatArray) -> FloatArray:
         """``u(x)`` for one state ``x`` of shape ``(n,)`` (float64, C-contiguous)."""

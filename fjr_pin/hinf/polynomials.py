@@ -114,7 +114,7 @@ def hom_product(
                 cols.append(re + 1j * im)
             else:
                 cols.append(np.bincount(table, w, size))
-        out = np.stack(cols, axis=1)
+        out = cols[0][:, None] if len(cols) == 1 else np.stack(cols, axis=1)  # no copy of one
     else:
         out = bas.product_matrix(hi, lo) @ prod
     return out.reshape(-1, r, t)
@@ -254,10 +254,16 @@ def substitute_homogeneous(n: int, k: int, c: NDArray[Any], u: NDArray[Any]) -> 
                     g = gather(s[rows, :, 0][:, None], vm_t, np.empty((rows.size, 1, n, nm)))
                 else:
                     g = np.take(s[rows], vm_t, axis=1)  # (rows, n, N_m, f)
-                res = np.matmul(ut[:top], g.reshape(rows.size, n, nm * flat))
+                g = g.reshape(rows.size, n, nm * flat)
                 if d == 0:
-                    new = res.reshape(top, nm, flat)
+                    new = np.matmul(ut[:top], g).reshape(top, nm, flat)
+                elif nm * flat >= DIRECT_COLUMNS:
+                    # long rows: each GEMM writes its rows {c} ∪ a, c ≤ min a, in place (they
+                    # are contiguous in colex order), no product buffer and no scatter pass
+                    for i, o in enumerate(off[rows].tolist()):
+                        np.matmul(ut[:top], g[i], out=new[o : o + top].reshape(top, nm * flat))
                 else:
+                    res = np.matmul(ut[:top], g)
                     tgt = (off[rows][:, None] + np.arange(top)).ravel()
                     new[tgt] = res.reshape(-1, nm, flat)
         s = new
@@ -273,6 +279,9 @@ def substitute_homogeneous(n: int, k: int, c: NDArray[Any], u: NDArray[Any]) -> 
 
 #: Largest gather (entries) of one step of :func:`substitute_homogeneous` (32 MiB of float64).
 SUBSTITUTE_CHUNK = 1 << 22
+#: Rows of a step of :func:`substitute_homogeneous` at least this long are written by their
+#: GEMM in place (one call per row); shorter ones are batched and scattered
+DIRECT_COLUMNS = 2048
 
 
 def _factorials(bas: MonomialBasis, k: int) -> NDArray[np.float64]:
@@ -327,6 +336,24 @@ class Polynomial:
     coeffs: tuple[NDArray[Any], ...] = field(repr=False)
 
     def __post_init__(self) -> None:
+        self._check_and_freeze(copy=True)
+
+    @classmethod
+    def adopt(cls, n_vars: int, shape: tuple[int, ...],
+              coeffs: Sequence[NDArray[Any]]) -> Polynomial:
+        """A polynomial over arrays the caller hands over, not copied.
+
+        Checked as the constructor checks them and made read-only, but not copied: for
+        arrays built for it (e.g. by the solver); the caller must not write to them.
+        """
+        self = object.__new__(cls)
+        object.__setattr__(self, "n_vars", n_vars)
+        object.__setattr__(self, "shape", shape)
+        object.__setattr__(self, "coeffs", tuple(coeffs))
+        self._check_and_freeze(copy=False)
+        return self
+
+    def _check_and_freeze(self, copy: bool) -> None:
         object.__setattr__(self, "n_vars", as_count(self.n_vars, "n_vars"))
         try:
             shape = tuple(operator.index(v) for v in self.shape)
@@ -341,7 +368,7 @@ class Polynomial:
         bas = basis(self.n_vars)
         cs = []
         for k, c in enumerate(self.coeffs):
-            arr = np.array(c, copy=True)
+            arr = np.array(c, copy=True) if copy else np.asarray(c)
             if arr.dtype.kind not in "fcbiu":
                 raise ArgumentError(f"`coeffs[{k}]` must be an array of numbers, got "
                                     f"{type(c).__name__}")
