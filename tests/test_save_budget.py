@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+from browser import drawn, needs_browser, page_url, screenshot
 
 import fjr_pin as fp
 from fjr_pin import viz
@@ -64,18 +64,13 @@ def test_each_mesh_is_sent_once(run: tuple, tmp_path: Path) -> None:
                                       for tr in a["tracks"])
 
 
-BROWSER = shutil.which("chromium") or shutil.which("chromium-browser")
-
-
 @pytest.mark.slow
-@pytest.mark.skipif(BROWSER is None, reason="no chromium on PATH")
+@needs_browser
 def test_the_ghosts_are_drawn_with_the_shared_meshes(run: tuple, tmp_path: Path) -> None:
-    from test_browser import drawn, screenshot
-
     robot, result, _ = run
     page = viz.save_html(robot, result, tmp_path / "a.html", grid=False, ghosts="solid")
-    ghost = screenshot(page, tmp_path / "ghost.png", fragment="t=0.05&controls=0&legend=0"
-                       "&hide=link,motor", budget_ms=3000)
+    ghost = screenshot(page_url(page, "t=0.05&controls=0&legend=0&hide=link,motor"),
+                       tmp_path / "ghost.png", budget_ms=3000)
     # the reference ghost alone covers an arm's worth of pixels, not a few placeholders
     assert np.count_nonzero(drawn(ghost)) > 2000
     r, g, b = ghost[..., 0], ghost[..., 1], ghost[..., 2]

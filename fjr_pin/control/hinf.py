@@ -599,7 +599,15 @@ class HinfTrackingController(ErrorIntegral):
         if self.integral_action:
             return Controller.sampled_law(self, times, periods)
         if len(self.designs) > 1:
-            return hinf_group_law([self], times, periods)
+            group = hinf_group_law([self], times, periods)
+
+            def scheduled(k: int, X: NDArray[np.float64], pos: Any = None
+                          ) -> NDArray[np.float64]:
+                # this one controller drives every row it is given, whichever loops they
+                # are (a batch passes the positions of its live loops: not controllers)
+                return group(k, X, np.zeros(X.shape[0], dtype=np.intp))
+
+            return scheduled
         law = _stacked_law(self, times, periods)
         return _clipped(law, self.torque_limit) if np.any(np.isfinite(self.torque_limit)) \
             else law

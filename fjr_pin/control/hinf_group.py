@@ -215,8 +215,6 @@ def hinf_group_law(ctrls: Sequence[HinfTrackingController], times: NDArray[np.fl
         def compiled(k: int, X: NDArray[np.float64], pos: NDArray[np.intp] | None = None
                      ) -> NDArray[np.float64]:
             own = ctrl_of_pos if pos is None else ctrl_of_pos[pos]
-            if own.shape[0] != X.shape[0]:  # one controller drives every row
-                own = np.zeros(X.shape[0], dtype=np.intp)
             return cast(NDArray[np.float64], kernel(
                 X, xs[k], ff[k], own, Ik_[k], Jk_[k], Lk_[k], blocks, C_all, tot, lim, clip,
                 buf, np.empty((X.shape[0], m))))
