@@ -599,7 +599,7 @@ class HinfTrackingController(ErrorIntegral):
         if self.integral_action:
             return Controller.sampled_law(self, times, periods)
         if len(self.designs) > 1:
-            group = hinf_group_law([self], times, periods)
+            group: Any = hinf_group_law([self], times, periods)  # it takes positions
 
             def scheduled(k: int, X: NDArray[np.float64], pos: Any = None
                           ) -> NDArray[np.float64]:
