@@ -107,7 +107,7 @@ design.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -605,7 +605,8 @@ class HinfTrackingController(ErrorIntegral):
                           ) -> NDArray[np.float64]:
                 # this one controller drives every row it is given, whichever loops they
                 # are (a batch passes the positions of its live loops: not controllers)
-                return group(k, X, np.zeros(X.shape[0], dtype=np.intp))
+                own = np.zeros(X.shape[0], dtype=np.intp)
+                return cast(NDArray[np.float64], group(k, X, own))
 
             return scheduled
         law = _stacked_law(self, times, periods)
