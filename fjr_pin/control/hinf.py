@@ -8,7 +8,13 @@ where :math:`x^*, u^*` are the exact inverse dynamics of the reference on the de
 model and α is the state feedback of a Taylor-series HJI design
 (:func:`fjr_pin.solve_hji`) for the error system
 :math:`\delta\dot x = f(x^*+\delta x, u^*+\delta u) - f(x^*, u^*)`.  The error system is
-time varying along :math:`x^*(t)`; two schedules are offered.
+time varying along :math:`x^*(t)`; three schedules are offered, and ``"auto"`` chooses.
+
+``schedule="auto"`` (default)
+    ``"pose"`` with the automatic penalty, ``"fixed"`` with the paper's or explicit
+    weights, a given ``operating_point`` or a given ``design`` (so the paper's studies
+    keep the paper's single design).  A constant reference has one pose, so "pose" is
+    then the fixed design.
 
 ``schedule="fixed"`` (the paper)
     One design, for the error system expanded at a fixed operating point: the static
@@ -25,6 +31,26 @@ time varying along :math:`x^*(t)`; two schedules are offered.
     are blended linearly, so the stabiliser follows the operating point.  All designs use
     one γ (``gamma="auto"``: ``gamma_factor`` × the largest γ* along the reference).
 
+``schedule="pose"``
+    Designs at the static equilibria of up to ``n_points`` poses of the reference
+    (:func:`reference_poses`: the mean position first, then repeatedly the reference pose
+    farthest from those chosen, so the poses cover the path the arm sweeps, whatever its
+    timing), blended at run time by the two poses nearest to q_d(t) with weight
+    d₁/(d₁ + d₂) on the second (d the Euclidean distances).  Unlike ``"reference"`` it
+    does not depend on the phase of the motion: a two-frequency sine whose common period
+    is a minute long is covered by the poses it passes through, not by 8 instants a
+    minute apart; and every design is at an equilibrium, like the fixed one.
+
+The degree rule (``degree="auto"``, default)
+    Degree 3, unless its feedback takes the auto penalty's design error out of the
+    actuators' range: ρ keeps the *linear* feedback within the headroom Δτ on the
+    design-error ellipsoid, and :func:`nonlinear_demand` evaluates the *full* feedback
+    there (the 2n signed axes and 16 seeded directions, link alone or whole joint
+    displaced, at every design point).  If it exceeds Δτ anywhere, the cubic terms are
+    not a correction at the errors the design is meant for, and the design is solved at
+    degree 1 instead.  (On the held-out benchmark's tune half the degree-3 terms doubled
+    to quintupled the demand on some arms, and those loops diverged.)
+
 ``gamma="auto"`` means ``gamma_factor · γ*`` with ``gamma_factor = 2`` by default: far
 enough from γ* that the Riccati solution is well conditioned, close enough that the
 design still attenuates (γ → ∞ would be the nonlinear LQR).
@@ -32,12 +58,56 @@ design still attenuates (γ → ∞ would be the nonlinear LQR).
 The designs are solved by :mod:`fjr_pin.control.hinf_design`, which caches them by their
 inputs (model hash, operating point, degree, γ, penalty), so building the same controller
 twice, or a campaign of them, designs once.
+
+Integral action
+---------------
+The augmented error state is y = [δx; ξ] ∈ ℝ⁵ⁿ, ξ = ∫(q − q_d)dt, and the law is
+u = u* + α(y).  At a constant reference any stable equilibrium of the closed loop has
+ξ̇ = δq = 0, so a constant model error leaves no steady link error.  ξ is the
+controller's state: it advances by the left-rectangle rule at each call at a later time
+(exactly h·(·) per sample under a zero-order hold, as the composite PID does) and is
+cleared by :meth:`reset` (also called by :meth:`prepare`, at the start of every
+simulation).
+
+*Anti-windup (back-calculation).*  With a finite torque limit, the commanded
+u is clipped to sat(u) and the integrator is driven back by the excess:
+
+.. math::  \dot\xi = \delta q - \frac{1}{T_t} F_\xi^{-1}\big(u - \operatorname{sat}(u)\big),
+
+where F_ξ = ∂α/∂ξ(0) (n×n, the linear gain on ξ).  Then the integral part of the input,
+F_ξξ, obeys d(F_ξξ)/dt = F_ξδq − (u − sat u)/T_t: while saturated it is pulled back to
+the limit with time constant T_t instead of growing, so ξ stays bounded (by
+|F_ξ⁻¹|·(|u_lin| + T_t|F_ξ δq|) for the linear part).  Back-calculation rather than
+conditional integration because it handles the coupled (non-diagonal) F_ξ of a
+multi-joint design: clamping one component does not stop another from winding up
+through the coupling.
+
+*The polynomial's range in ξ.*  Back-calculation drives ξ until the integral part
+cancels the excess of the whole input, including the state feedback's: a design that
+saturates on its δx part (a large error) sends F_ξξ to minus that excess, far beyond
+the torques the design was solved for.  There the degree-3 feedback is no longer
+linear in ξ: the slope of its cubic terms in ξ makes the back-calculation's update
+overshoot, each sample more, and ξ overflows (on a 7-joint arm with harmonic drives,
+NaN torques after 0.93 s).  So the polynomial only sees ξ within the range where its
+integral torque is one the actuators can give,
+
+.. math::  u = u^* + \alpha(\delta x, \xi_c) + F_\xi(\xi - \xi_c),\qquad
+           \xi_c = F_\xi^{-1}\operatorname{clip}(F_\xi\xi,\ -\bar\tau,\ \bar\tau),
+
+and is continued linearly beyond (ξ_c = ξ while |(F_ξξ)_j| ≤ τ̄_j; within that range
+the cubic terms in ξ are 2 % of τ̄ at most on that arm).  The input's slope in ξ is
+then F_ξ beyond the range, the back-calculation contracts by 1 − h/T_t per sample
+whatever the size of ξ, and ξ settles where δq = F_ξ⁻¹(u − sat u)/T_t.  The excess
+that feeds the back-calculation is bounded by 2τ̄ (a larger one only moves ξ
+further along the linear continuation) and a NaN excess counts as 0, so ξ is finite
+whenever the states are.  With ``schedule="reference"`` F_ξ is that of the first
+design.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -63,26 +133,29 @@ from fjr_pin.control.auto_penalty import (
 )
 from fjr_pin.control.base import Controller, ErrorIntegral, HoldRule, SampledLaw
 from fjr_pin.control.hinf_design import (
-    DesignSpec,
     design_cache_clear,
-    design_record,
-    shaped_penalty,
-    solve_designs,
+    solve_tracking_designs,
     stored_design_bytes,
 )
 from fjr_pin.control.hinf_group import hinf_group_law
 from fjr_pin.control.sampled import check_designs
+from fjr_pin.control.schedules import (
+    check_points,
+    design_points,
+    nonlinear_demand,
+    reference_horizon,
+    reference_mean_position,
+    reference_poses,
+)
+from fjr_pin.control.uncertainty import FeedforwardError, channel_error
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.hinf.hji import HinfDesign, estimate_memory
-from fjr_pin.robot.reference import PointToPoint, Reference, Sinusoid
-
-#: Most operating points of ``schedule="reference"`` (each is one full HJI design).
-MAX_SCHEDULE_POINTS = 1000
+from fjr_pin.robot.reference import Reference
 
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.robot.model import FlexibleJointRobot
 
-Schedule = Literal["fixed", "reference"]
+Schedule = Literal["auto", "fixed", "pose", "reference"]
 Penalty = Literal["auto", "paper"]
 
 #: default back-calculation time constant T_t [s] of the integral action's anti-windup
@@ -91,8 +164,11 @@ ANTIWINDUP_TIME = 0.02
 __all__ = [
     "HinfTrackingController",
     "design_cache_clear",
+    "integral_in_range",
     "reference_horizon",
     "reference_mean_position",
+    "nonlinear_demand",
+    "reference_poses",
 ]
 
 
@@ -109,51 +185,20 @@ __all__ = [
 
 
 
-def reference_horizon(reference: Reference, horizon: float | None = None) -> tuple[float, bool]:
-    """``(length, periodic)`` of the time window the schedule covers.
+def integral_in_range(xi: FloatArray, gain: FloatArray, inverse: FloatArray,
+                      limit: FloatArray) -> FloatArray:
+    r"""ξ_c: ξ with its integral torque v = F_ξξ clipped to ±τ̄ (*Integral action*).
 
-    A :class:`Sinusoid` is periodic with its common period (2π/ω for one frequency; for
-    several, the least common multiple when the frequency ratios are simple fractions,
-    :meth:`Sinusoid.common_period`); a :class:`PointToPoint` covers
-    ``t_start + duration``; otherwise ``horizon`` is required.
+    .. math::  \xi_c = F_\xi^{-1}\operatorname{clip}(F_\xi\xi,\ -\bar\tau,\ \bar\tau)
+
+    ``gain`` is F_ξ (n, n), ``inverse`` its inverse, ``limit`` τ̄ (n,) [N·m]; ξ itself while
+    |v_j| ≤ τ̄_j for every joint.
     """
-    if isinstance(reference, Sinusoid):
-        period = reference.common_period()
-        if period is not None:
-            return period, True
-    if horizon is not None:
-        if not (horizon > 0 and math.isfinite(horizon)):
-            raise ParameterError(f"`horizon` must be a positive time [s], got {horizon}")
-        return float(horizon), False
-    if isinstance(reference, PointToPoint):
-        return float(reference.t_start + reference.duration), False
-    what = (
-        "its joint frequencies have no common period of at most 64 periods of the slowest "
-        f"joint (omega = {np.asarray(reference.omega).tolist()} rad/s)"
-        if isinstance(reference, Sinusoid) else "it is not periodic and has no known end"
-    )
-    raise ParameterError(
-        f"schedule='reference' places designs along one period of the reference, but {what}; "
-        "pass `horizon=` [s] (for example the simulation's t_final) to place them over "
-        "[0, horizon] instead"
-    )
-
-
-def reference_mean_position(reference: Reference, horizon: float | None = None) -> FloatArray:
-    """Time average of q_d: the operating point of the fixed schedules.
-
-    For a :class:`Sinusoid` the exact average over all time (its offset, whatever the
-    frequencies and ``horizon``); otherwise over the horizon, the point-to-point motion,
-    or 10 s.
-    """
-    if isinstance(reference, Sinusoid):
-        return reference.mean_position()
-    if horizon is not None or isinstance(reference, PointToPoint):
-        length, _ = reference_horizon(reference, horizon)
-    else:
-        length = 10.0
-    ts = np.linspace(0.0, length, 257)[:-1]
-    return np.asarray(reference.derivatives(ts)[0].mean(axis=0), dtype=float)
+    v = gain @ xi
+    if np.all(np.abs(v) <= limit):
+        return xi
+    clipped: FloatArray = inverse @ np.clip(v, -limit, limit)
+    return clipped
 
 
 def _clipped(law: SampledLaw, limit: FloatArray) -> SampledLaw:
@@ -260,8 +305,9 @@ class HinfTrackingController(ErrorIntegral):
         Attenuation level γ (> γ* at every design point) or ``"auto"`` =
         ``gamma_factor · γ*`` (γ* of the linearisation with the chosen penalty; the largest
         over the design points).
-    degree : int
-        Degree of the feedback polynomial α (1 = linear H∞, 3 = the paper's design).
+    degree : int or "auto"
+        Degree of the feedback polynomial α (1 = linear H∞, 3 = the paper's design);
+        ``"auto"`` (default): 3, or 1 by the degree rule of the module docstring.
     penalty : {"auto", "paper"}
         ``"auto"`` (default): the robot-aware diagonal Q, R of
         :mod:`fjr_pin.control.auto_penalty` (Bryson's rule on the tolerated error, the
@@ -295,12 +341,24 @@ class HinfTrackingController(ErrorIntegral):
         :data:`~fjr_pin.control.auto_penalty.INTEGRAL_RATIO` = 8).
     antiwindup_time : float
         Back-calculation time constant T_t [s] (> 0).
-    schedule : {"fixed", "reference"}
+    schedule : {"auto", "fixed", "pose", "reference"}
         See the module docstring.
+    uncertainty : float, "auto" or None
+        ε, the relative parameter error the design must tolerate (0.1 = ±10 % on every
+        mass, inertia, centre of mass, spring and rotor inertia).  The feedforward error it
+        causes along the reference (:mod:`fjr_pin.control.uncertainty`) sets the size of
+        each torque disturbance channel, G_w ← G_w diag(W) with W the peaks of the bound
+        w̄(t) [N·m]; γ is then the gain from that normalised disturbance to the penalty,
+        in which a link error at its tolerance counts 1, and :attr:`specification` reports
+        whether γ ≤ 1 (the tolerance is met for a disturbance at its bound).  ``"auto"``
+        (default): :data:`~fjr_pin.control.uncertainty.UNCERTAINTY` = 0.1 with
+        ``penalty="auto"`` and ``gamma="auto"``; unit torque channels (None) with the
+        paper's or explicit penalties or a numeric γ (whose units it would change), so
+        those designs are unchanged.
     operating_point : (x0 (4n,), u0 (n,)), optional
         Overrides the fixed schedule's point.
     n_points : int
-        Number of designs along the reference (``schedule="reference"``).
+        Number of designs along the reference (``"reference"``), or most poses (``"pose"``).
     horizon : float, optional
         Time window [s] for non-periodic references.
     gamma_factor : float
@@ -326,28 +384,7 @@ class HinfTrackingController(ErrorIntegral):
         ``operating_point``) are refused with a
         :class:`~fjr_pin.exceptions.DesignMismatchError`.
 
-    Integral action
-    ---------------
-    The augmented error state is y = [δx; ξ] ∈ ℝ⁵ⁿ, ξ = ∫(q − q_d)dt, and the law is
-    u = u* + α(y).  At a constant reference any stable equilibrium of the closed loop has
-    ξ̇ = δq = 0, so a constant model error leaves no steady link error.  ξ is the
-    controller's state: it advances by the left-rectangle rule at each call at a later time
-    (exactly h·(·) per sample under a zero-order hold, as the composite PID does) and is
-    cleared by :meth:`reset` (also called by :meth:`prepare`, at the start of every
-    simulation).
-
-    *Anti-windup (back-calculation).*  With a finite torque limit, the commanded
-    u is clipped to sat(u) and the integrator is driven back by the excess:
-
-    .. math::  \dot\xi = \delta q - \frac{1}{T_t} F_\xi^{-1}\big(u - \operatorname{sat}(u)\big),
-
-    where F_ξ = ∂α/∂ξ(0) (n×n, the linear gain on ξ).  Then the integral part of the input,
-    F_ξξ, obeys d(F_ξξ)/dt = F_ξδq − (u − sat u)/T_t: while saturated it is pulled back to
-    the limit with time constant T_t instead of growing, so ξ stays bounded (by
-    |F_ξ⁻¹|·(|u_lin| + T_t|F_ξ δq|) for the linear part).  Back-calculation rather than
-    conditional integration because it handles the coupled (non-diagonal) F_ξ of a
-    multi-joint design: clamping one component does not stop another from winding up
-    through the coupling.
+    See the module docstring for the integral action and its anti-windup.
     """
 
     _stacked_feedback = True
@@ -358,7 +395,7 @@ class HinfTrackingController(ErrorIntegral):
         reference: Reference,
         *,
         gamma: float | str = "auto",
-        degree: int = 3,
+        degree: int | Literal["auto"] = "auto",
         penalty: Penalty = "auto",
         state_weight: Any = None,
         output: Any = None,
@@ -370,7 +407,8 @@ class HinfTrackingController(ErrorIntegral):
         design_error: ArrayLike | None = DESIGN_ERROR,
         integral_ratio: float = INTEGRAL_RATIO,
         antiwindup_time: float = ANTIWINDUP_TIME,
-        schedule: Schedule = "fixed",
+        schedule: Schedule = "auto",
+        uncertainty: float | Literal["auto"] | None = "auto",
         operating_point: tuple[Any, Any] | None = None,
         n_points: int = 8,
         horizon: float | None = None,
@@ -381,14 +419,19 @@ class HinfTrackingController(ErrorIntegral):
         design: HinfDesign | None = None,
     ) -> None:
         super().__init__(robot, reference, hold=hold)
-        if schedule not in ("fixed", "reference"):
-            raise ParameterError(f"`schedule` must be 'fixed' or 'reference', got {schedule!r}")
+        if schedule not in ("auto", "fixed", "pose", "reference"):
+            raise ParameterError(f"`schedule` must be 'auto', 'fixed', 'pose' or 'reference', "
+                                 f"got {schedule!r}")
         if penalty not in ("auto", "paper"):
             raise ParameterError(
                 f"`penalty` must be 'auto' (robot-aware Q, R) or 'paper' (z = [x; u]), "
                 f"got {penalty!r}"
             )
-        as_degree(degree)
+        degree_auto = isinstance(degree, str)
+        if degree_auto and degree != "auto":
+            raise ParameterError(f"`degree` must be an integer >= 1 (1 = linear H∞) or 'auto', "
+                                 f"got {degree!r}")
+        degree = 3 if degree_auto else as_degree(degree)
         if not (as_real(gamma_factor, "gamma_factor") > 1.0):
             raise ParameterError(f"`gamma_factor` must be > 1, got {gamma_factor}")
         positive_number(antiwindup_time, "antiwindup_time", " [s]")
@@ -398,6 +441,10 @@ class HinfTrackingController(ErrorIntegral):
                             " [s] or None (continuous control)")
         n = robot.n_joints
         integral_action = as_bool(integral_action, "integral_action")
+        explicit = state_weight is not None or output is not None or input_weight is not None
+        if schedule == "auto":  # the rule of the module docstring
+            schedule = "pose" if (design is None and penalty == "auto" and not explicit
+                                  and operating_point is None) else "fixed"
         if design is not None:
             degree, integral_action, operating_point = _adopted(
                 design, robot, gamma=gamma, degree=degree, schedule=schedule,
@@ -414,50 +461,43 @@ class HinfTrackingController(ErrorIntegral):
         self.torque_limit: FloatArray = effort_limits(robot) if torque_limit is None else \
             per_joint(torque_limit, "torque_limit", n, joint_names=robot.joint_names,
                       unit="N·m", allow_inf=True, bounds=TORQUE_LIMIT_RANGE)
-        explicit = state_weight is not None or output is not None or input_weight is not None
         self.penalty: str = "explicit" if explicit else penalty
         if design is not None:
             self.penalty = str(design.metadata.get("penalty", {}).get("name", "explicit"))
         self.name = ("linear H∞" if degree == 1 else f"nonlinear H∞ (d={degree})") + (
-            ", scheduled" if schedule == "reference" else ""
+            ", scheduled" if schedule in ("reference", "pose") else ""
         ) + (", integral" if self.integral_action else "")
-        if schedule == "fixed":
-            if operating_point is None:
-                x0, u0 = robot.equilibrium(reference_mean_position(self.reference, horizon))
-            else:
-                x0 = np.asarray(operating_point[0], dtype=float).reshape(4 * n)
-                u0 = np.asarray(operating_point[1], dtype=float).reshape(n)
-            self.times = np.zeros(1)
-            self.period = math.inf
-            self.periodic = False
-            points = [(x0, u0)]
-        else:
-            if (isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer))
-                    or not 2 <= n_points <= MAX_SCHEDULE_POINTS):
-                raise ParameterError(
-                    f"`n_points` must be an integer in [2, {MAX_SCHEDULE_POINTS}] (each point "
-                    f"is one HJI design), got {n_points!r}; 8 to 32 points are typical.")
+        if schedule == "reference":
+            check_points(n_points)
             check_memory(
                 int(n_points) * stored_design_bytes(4 * n, self.degree, n, 2 * n), None,
                 f"{int(n_points)} scheduled degree-{self.degree} designs of a {n}-joint robot",
                 fix="lower `n_points` or `degree`")
-            length, periodic = reference_horizon(self.reference, horizon)
-            self.periodic = periodic
-            self.period = length
-            self.times = (
-                np.linspace(0.0, length, int(n_points) + 1)[:-1]
-                if periodic
-                else np.linspace(0.0, length, int(n_points))
-            )
-            points = [self.desired(float(t)) for t in self.times]
+        points, self.times, self.period, self.periodic, self._poses = design_points(
+            robot, self.reference, schedule, operating_point, n_points, horizon, self.desired)
+        if schedule == "pose":
+            check_memory(
+                len(points) * stored_design_bytes(4 * n, self.degree, n, 2 * n), None,
+                f"{len(points)} scheduled degree-{self.degree} designs of a {n}-joint robot",
+                fix="lower `n_points` or `degree`")
         self.operating_points = [(np.asarray(x), np.asarray(u)) for x, u in points]
         self.auto: AutoPenalty | None = None
         self.control_period = control_period
+        self.specification: dict[str, Any] | None = None
+        #: the degree rule's measure (:func:`nonlinear_demand`; NaN when not applied)
+        self.nonlinear_demand = float("nan")
+        # "auto" sizes the channels only with gamma="auto" (an explicit γ keeps its units)
+        self.feedforward_error: FeedforwardError | None = channel_error(
+            robot, self.reference, self._window(horizon),
+            None if design is not None or (uncertainty == "auto" and not isinstance(
+                gamma, str)) else uncertainty, self.penalty)
+        scale = None if self.feedforward_error is None else self.feedforward_error.peak
         if design is not None:
             self.gamma_star = float("nan")
             self.designs = [design]
         else:
             penalty_weights: tuple[Any, Any, Any] = (state_weight, output, input_weight)
+            e0: FloatArray | None = None
             if self.penalty == "auto":
                 peak = self.feedforward_peak(horizon)
                 base = auto_penalty(
@@ -468,44 +508,66 @@ class HinfTrackingController(ErrorIntegral):
                 )
                 e0 = None if design_error is None else per_joint(
                     design_error, "design_error", n, joint_names=robot.joint_names, unit="rad")
-                self.auto = shaped_penalty(robot, self.operating_points, base, e0, gamma,
-                                           gamma_factor, self.integral_action, control_period)
-                penalty_weights = (self.auto.state_weight, None, self.auto.input_weight)
-            spec = DesignSpec(robot, self.degree, self.integral_action, penalty_weights,
-                              design_record(self.penalty, penalty_weights, self.degree,
-                                            self.integral_action))
-            self.designs, self.gamma_star = solve_designs(
-                spec, self.operating_points, gamma, gamma_factor,
-                label=f"designing {self.name}", show=progress, period=control_period,
-                what=f"the {self.name} design")
+            else:
+                base = None
+            out = solve_tracking_designs(
+                robot, self.operating_points, degree=self.degree, degree_rule=degree_auto,
+                integral_action=self.integral_action, penalty=self.penalty,
+                weights=penalty_weights, base=base, design_error=e0, gamma=gamma,
+                factor=gamma_factor, period=control_period, scale=scale,
+                label=f"designing {self.name}", show=progress, what=f"the {self.name} design")
+            self.designs, self.gamma_star, self.degree = out.designs, out.gamma_star, out.degree
+            self.nonlinear_demand, self.auto = out.nonlinear_demand, out.penalty
+            if self.degree == 1 and degree_auto:  # the degree rule (module docstring)
+                self.name = "linear H∞" + self.name[self.name.index(")") + 1:]
         self.gamma = self.designs[0].gamma
+        if self.feedforward_error is not None:
+            self.specification = self.feedforward_error.specification(self.gamma,
+                                                                      self.gamma_star)
         self.sampled_checks = check_designs(self.designs, control_period,
                                             what=f"the {self.name} design")
         self._aw_gain = self._antiwindup_gain()
         self.reset()
 
     # ------------------------------------------------------------------ design
-    def feedforward_peak(self, horizon: float | None = None) -> FloatArray:
-        """P = max_t |u*(t)| [N·m] per joint over one period, the horizon, or 10 s."""
+    def _window(self, horizon: float | None) -> NDArray[np.float64]:
+        """513 times spanning one period, the horizon, or 10 s: the reference's window."""
         try:
             length, _ = reference_horizon(self.reference, horizon)
         except ParameterError:
             length = 10.0
-        ts = np.linspace(0.0, length, 513)
-        _, us = self._inverse.feedforward(self.reference, ts)
+        return np.linspace(0.0, length, 513)
+
+    def feedforward_peak(self, horizon: float | None = None) -> FloatArray:
+        """P = max_t |u*(t)| [N·m] per joint over one period, the horizon, or 10 s."""
+        _, us = self._inverse.feedforward(self.reference, self._window(horizon))
         return np.asarray(np.max(np.abs(us), axis=0), dtype=float)
 
     def _antiwindup_gain(self) -> FloatArray | None:
-        """L = −F_ξ⁻¹/T_t of the back-calculation (None without integral action or limits)."""
+        """L = −F_ξ⁻¹/T_t of the back-calculation (None without integral action or limits).
+
+        Also sets the integral-torque maps of :meth:`_integral_in_range`: F_ξ = ∂α/∂ξ(0)
+        (n×n) and its inverse (None without integral action or without finite limits).
+        """
+        self._xi_gain: FloatArray | None = None
+        self._xi_gain_inv: FloatArray | None = None
         if not self.integral_action or not np.any(np.isfinite(self.torque_limit)):
             return None
         n = self.n_joints
         F = np.asarray(self.designs[0].u_poly.homogeneous(1).T, dtype=float)  # (n, 5n)
         Fxi = F[:, 4 * n:]
         try:
-            return np.asarray(-np.linalg.inv(Fxi) / self.antiwindup_time, dtype=float)
+            inv = np.asarray(np.linalg.inv(Fxi), dtype=float)
         except np.linalg.LinAlgError:  # pragma: no cover - a design without integral gain
-            return np.asarray(-np.linalg.pinv(Fxi) / self.antiwindup_time, dtype=float)
+            inv = np.asarray(np.linalg.pinv(Fxi), dtype=float)
+        self._xi_gain, self._xi_gain_inv = Fxi, inv
+        return np.asarray(-inv / self.antiwindup_time, dtype=float)
+
+    def _integral_in_range(self) -> FloatArray:
+        """ξ_c, ξ within the polynomial's range (:func:`integral_in_range`)."""
+        if self._xi_gain is None or self._xi_gain_inv is None:
+            return self._xi
+        return integral_in_range(self._xi, self._xi_gain, self._xi_gain_inv, self.torque_limit)
 
     # -------------------------------------------------------- integral state
     #: ξ's stored error is that of the latest call, also at a repeated or earlier time
@@ -536,7 +598,16 @@ class HinfTrackingController(ErrorIntegral):
         if self.integral_action:
             return Controller.sampled_law(self, times, periods)
         if len(self.designs) > 1:
-            return hinf_group_law([self], times, periods)
+            group: Any = hinf_group_law([self], times, periods)  # it takes positions
+
+            def scheduled(k: int, X: NDArray[np.float64], pos: Any = None
+                          ) -> NDArray[np.float64]:
+                # this one controller drives every row it is given, whichever loops they
+                # are (a batch passes the positions of its live loops: not controllers)
+                own = np.zeros(X.shape[0], dtype=np.intp)
+                return cast(NDArray[np.float64], group(k, X, own))
+
+            return scheduled
         law = _stacked_law(self, times, periods)
         return _clipped(law, self.torque_limit) if np.any(np.isfinite(self.torque_limit)) \
             else law
@@ -554,7 +625,11 @@ class HinfTrackingController(ErrorIntegral):
     def _saturate(self, u: FloatArray) -> FloatArray:
         """Clip to ±torque_limit and remember the excess u − sat(u) for the anti-windup."""
         sat = np.clip(u, -self.torque_limit, self.torque_limit)
-        self._excess_last = u - sat
+        if self.integral_action:
+            # the back-calculation's excess, bounded by 2τ̄ (the whole range of the integral
+            # torque): a larger one only reaches the clamp of ξ sooner
+            span = 2.0 * self.torque_limit
+            self._excess_last = np.clip(np.nan_to_num(u - sat, nan=0.0), -span, span)
         return sat
 
     def __call__(self, t: float, x: ArrayLike) -> FloatArray:
@@ -577,6 +652,11 @@ class HinfTrackingController(ErrorIntegral):
         m = len(self.designs)
         if m == 1:
             return 0, 0, 0.0
+        if self.schedule == "pose":
+            d = np.sqrt(np.sum((self._poses - self.reference(t)) ** 2, axis=1))
+            a, b = (int(k) for k in np.argsort(d)[:2])
+            total = float(d[a] + d[b])
+            return a, b, (float(d[a]) / total if total > 0.0 else 0.0)
         if self.periodic:
             s = (t % self.period) / self.period * m
             i = int(math.floor(s)) % m
@@ -591,18 +671,27 @@ class HinfTrackingController(ErrorIntegral):
         e: FloatArray = np.asarray(x, dtype=float) - x_star
         if not self.integral_action:
             return e
+        xi = self._integral_in_range()
         if e.ndim == 1:
-            return np.concatenate([e, self._xi])
-        return np.hstack([e, np.broadcast_to(self._xi, (e.shape[0], self.n_joints))])
+            return np.concatenate([e, xi])
+        return np.hstack([e, np.broadcast_to(xi, (e.shape[0], self.n_joints))])
 
     def feedback(self, t: float, x: FloatArray, x_star: FloatArray) -> FloatArray:
-        """α(x − x*(t) [, ξ]), blended between the bracketing designs (no side effects)."""
+        """α(x − x*(t) [, ξ_c]) + F_ξ(ξ − ξ_c), blended between the bracketing designs.
+
+        ξ_c is ξ within the polynomial's range (:meth:`_integral_in_range`); beyond it the
+        feedback is continued linearly in ξ.  No side effects.
+        """
         e = self.design_state(x, x_star)
         i, j, lam = self._blend(t)
         a = self.designs[i].feedback(e)
-        if lam == 0.0 or i == j:
-            return a
-        return (1.0 - lam) * a + lam * self.designs[j].feedback(e)
+        if lam != 0.0 and i != j:
+            a = (1.0 - lam) * a + lam * self.designs[j].feedback(e)
+        if self.integral_action and self._xi_gain is not None:
+            beyond = self._xi - e[..., 4 * self.n_joints:]
+            if np.any(beyond):
+                a = a + beyond @ self._xi_gain.T
+        return a
 
     def worst_disturbance(self, t: float, x: FloatArray) -> FloatArray:
         """w*(x − x*(t) [, ξ]) of the (blended) design, shape (2n,)."""
@@ -640,6 +729,10 @@ class HinfTrackingController(ErrorIntegral):
         }
         if self.auto is not None:
             out["auto_penalty"] = self.auto.describe()
+        if self.specification is not None:
+            out["specification"] = dict(self.specification)
+        if not math.isnan(self.nonlinear_demand):
+            out["nonlinear_demand"] = self.nonlinear_demand
         return out
 
     def __repr__(self) -> str:
