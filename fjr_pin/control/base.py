@@ -84,7 +84,7 @@ class Controller(abc.ABC):
     once with all sample times, then :meth:`sampled` with the hold period, row by row).
     How the loops of a batch share and group laws is the simulator's decision
     (:mod:`fjr_pin.sim.laws`), from the private ``_shares_loops``, ``_positional``,
-    :meth:`_group_key` and :meth:`_group_law` of the package's controllers; a class that
+    ``_group_key()`` and ``_group_law()`` of the package's controllers; a class that
     does not set them (a user's) shares nothing: each loop of a batch gets its own copy.
     """
 
@@ -133,7 +133,7 @@ class Controller(abc.ABC):
         return law
 
     def _group_key(self) -> Hashable | None:
-        """Controllers of a batch with one equal key share one :meth:`_group_law` (None: never).
+        """Controllers of a batch with one equal key share one ``_group_law()`` (None: never).
 
         Part of the engine's private protocol (:func:`fjr_pin.sim.laws.group_key_of`).
         """
@@ -144,7 +144,7 @@ class Controller(abc.ABC):
         """One :data:`PositionalLaw` for loops of several controllers of this one's group.
 
         ``ctrls[p]`` drives position p; the engine (:func:`fjr_pin.sim.laws.group_law_of`)
-        calls it for the controllers whose :meth:`_group_key` is equal and not None.
+        calls it for the controllers whose ``_group_key()`` is equal and not None.
         """
         raise NotImplementedError(f"{type(self).__name__} has no group law")
 

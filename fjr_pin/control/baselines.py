@@ -354,7 +354,7 @@ class CompositePID(ErrorIntegral, _Composite):
 
     def sampled_law(self, times: NDArray[np.float64], periods: NDArray[np.float64]
                     ) -> SampledLaw:
-        """The law on stacked states with one integral per loop (see :meth:`_group_law`)."""
+        """The law on stacked states with one integral per loop (see ``_group_law()``)."""
         return self._group_law(None, times, periods)
 
     def _group_law(self, ctrls: Sequence[Controller] | None, times: NDArray[np.float64],
@@ -369,7 +369,7 @@ class CompositePID(ErrorIntegral, _Composite):
 
         with q̈_d held by the hold rule and M, C q̇ + g of every row from
         :class:`~fjr_pin.robot.stacked.StackedRigid` (closed form for one joint).  A call that
-        raises changes no state.  With ``ctrls`` (controllers of one :meth:`_group_key`,
+        raises changes no state.  With ``ctrls`` (controllers of one ``_group_key()``,
         one per position) position p has the gains of ``ctrls[p]``; without, every loop has
         this controller's gains and its own :attr:`integral` follows loop 0.
         """
@@ -598,7 +598,7 @@ class CompositeHinf(_Composite):
 
     def sampled_law(self, times: NDArray[np.float64], periods: NDArray[np.float64]
                     ) -> SampledLaw:
-        """The law on stacked states (see :meth:`_group_law`)."""
+        """The law on stacked states (see ``_group_law()``)."""
         return self._group_law(None, times, periods)
 
     def _group_law(self, ctrls: Sequence[Controller] | None, times: NDArray[np.float64],
@@ -608,7 +608,7 @@ class CompositeHinf(_Composite):
         ``U = u_ff,k − (X_{q,q̇} − x*_{q,q̇}(t_k)) Gᵀ − (Ẋ_θ − Ẋ_q − r_k) K_v`` with the
         held rigid feedforward u_ff,k of every interval precomputed (the law has no
         state, so B loops share it); row by row it equals :meth:`sampled`.  With ``ctrls``
-        (controllers of one :meth:`_group_key`, one per position; a :data:`PositionalLaw`)
+        (controllers of one ``_group_key()``, one per position; a :data:`PositionalLaw`)
         position p has the gain G and K_v of ``ctrls[p]``.
         """
         self.prepare(times, float(periods[0]) if periods.size else None)
