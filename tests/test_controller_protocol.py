@@ -135,6 +135,7 @@ def test_desired_is_read_only_so_the_reference_cannot_be_shifted(spong, ref) -> 
     ctrl.prepare(times, 1e-3)  # the grid's x*, u* from the feedforward table
     x_k, u_k = ctrl.desired(float(times[37]))
     assert not x_k.flags.writeable and not u_k.flags.writeable
+    assert not ctrl.hold_feedforward(float(times[37]), 1e-3).flags.writeable
     assert x_k[0] == pytest.approx(float(ref.derivatives(times[37])[0][0]), abs=1e-12)
     shifted = ctrl.desired(0.0)[0] + np.array([0.1, 0.0, 0.0, 0.0])  # the supported way
     assert shifted[0] == pytest.approx(q_d0[0] + 0.1) and ctrl.desired(0.0)[0][0] == q_d0[0]

@@ -318,7 +318,8 @@ class TrackingController(Controller):
     def hold_feedforward(self, t: float, period: float) -> FloatArray:
         """The feedforward to hold on ``[t, t + period)`` under the hold rule (memoised).
 
-        ``Σ_i w_i u*(t + s_i)`` over the nodes and weights of :func:`hold_nodes`.
+        ``Σ_i w_i u*(t + s_i)`` [N·m] over the nodes and weights of :func:`hold_nodes`; a
+        read-only array, the shared memo's own (as :meth:`desired`'s).
         """
         key = (self.hold, float(t), float(period))
         held = self._ff.held
@@ -330,6 +331,7 @@ class TrackingController(Controller):
             else:
                 hit = cast(FloatArray, sum(w * self.desired(float(ti))[1]
                                            for ti, w in zip(ts, wts, strict=True)))
+                hit.setflags(write=False)
             if len(held) > 200_000:
                 held.clear()
             held[key] = hit
