@@ -164,6 +164,22 @@ def test_controllers_expose_the_law_not_engine_hooks() -> None:
         assert not public & ENGINE_HOOKS, cls.__name__
     private = ("_shares_loops", "_positional", "_group_key", "_group_law", "sampled_law")
     assert not [m for m in private if m in vars(fp.ObserverBased)]
+    forwarded = ("desired", "hold_feedforward", "precompute_feedforward", "reference_rows")
+    assert not [m for m in forwarded if m in vars(fp.ObserverBased)]
+
+
+def test_observer_based_shares_the_inner_feedforward(spong, observer, linear) -> None:  # type: ignore[no-untyped-def]
+    """ObserverBased is a tracking controller of the inner one's robot and reference: its
+    x*, u* and held feedforward are the inner controller's memo entries themselves."""
+    times = np.arange(80) * 1e-3
+    observer.prepare(times, 1e-3)
+    for t in (0.0, 0.037, 0.079):
+        assert observer.desired(t)[0] is linear.desired(t)[0]
+        assert observer.hold_feedforward(t, 1e-3) is linear.hold_feedforward(t, 1e-3)
+    xs, us = observer.reference_rows(times, 1e-3, True)
+    want = linear.reference_rows(times, 1e-3, True)
+    np.testing.assert_array_equal(xs, want[0])
+    np.testing.assert_array_equal(us, want[1])
 
 
 class StatelessPD(fp.control.TrackingController):

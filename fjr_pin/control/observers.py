@@ -98,7 +98,7 @@ from fjr_pin._validation import (
     per_joint,
     positive_number,
 )
-from fjr_pin.control.base import TrackingController
+from fjr_pin.control.base import TrackingController, shared_feedforward
 from fjr_pin.control.hinf import reference_horizon, reference_mean_position
 from fjr_pin.exceptions import DimensionError, ParameterError, SolverError
 from fjr_pin.hinf.riccati import game_riccati, gamma_star
@@ -552,12 +552,14 @@ class ObserverBased(TrackingController):
                 f"`sensors` must be an fp.Sensors, got {type(sensors).__name__}; e.g. "
                 "fp.Sensors(measure=('q', 'theta'), noise_std=1e-4)"
             )
+        # a tracking controller of the inner one's robot, reference and hold rule: it
+        # shares the inner one's feedforward memo, so x*, u* and the held feedforward are
+        # the inner controller's own, with nothing forwarded
+        super().__init__(controller.robot, controller.reference, hold=controller.hold)
+        self.reference = controller.reference
+        self._ff = shared_feedforward(self.robot, self.reference)
         self.inner = controller
         self.sensors = sensors
-        self.robot = controller.robot
-        self.n_joints = controller.n_joints
-        self.reference = controller.reference
-        self.hold = controller.hold
         n = self.n_joints
         self.observer = _make_observer(observer, sensors)
         self.name = f"{controller.name} + {self.observer.name} ({','.join(sensors.measure)})"
@@ -657,24 +659,7 @@ class ObserverBased(TrackingController):
         self._design(float(period))
         self._t_prev = None
 
-    # ---------------------------------------------------------------- feedforward (delegated)
-    def desired(self, t: float) -> tuple[FloatArray, FloatArray]:
-        """x*(t), u*(t) of the wrapped controller."""
-        return self.inner.desired(t)
-
-    def hold_feedforward(self, t: float, period: float) -> FloatArray:
-        """The wrapped controller's held feedforward."""
-        return self.inner.hold_feedforward(t, period)
-
-    def precompute_feedforward(self, times: NDArray[np.float64], period: float | None) -> None:
-        """The wrapped controller's feedforward precomputation."""
-        self.inner.precompute_feedforward(times, period)
-
-    def reference_rows(self, t: NDArray[np.float64], period: float | None,
-                       completed: bool) -> tuple[FloatArray, FloatArray]:
-        """The wrapped controller's x*, u* records."""
-        return self.inner.reference_rows(t, period, completed)
-
+    # ---------------------------------------------------------------- the inner law
     def feedback(self, t: float, x: FloatArray, x_star: FloatArray) -> FloatArray:
         """The wrapped controller's feedback at a state (or an estimate)."""
         return self.inner.feedback(t, x, x_star)
