@@ -137,7 +137,7 @@ from fjr_pin.control.hinf_design import (
     solve_tracking_designs,
     stored_design_bytes,
 )
-from fjr_pin.control.hinf_group import hinf_group_law
+from fjr_pin.control.hinf_group import dense_group, hinf_group_law
 from fjr_pin.control.sampled import check_designs
 from fjr_pin.control.schedules import (
     check_points,
@@ -242,6 +242,43 @@ def _stacked_law(ctrl: HinfTrackingController, times: NDArray[np.float64],
 
 
 
+
+
+def _scheduled_law(ctrl: HinfTrackingController, times: NDArray[np.float64],
+                   periods: NDArray[np.float64]) -> SampledLaw:
+    """The sampled law of a scheduled ``ctrl`` whose designs are too large to stack.
+
+    ``U = clip(u*_hold[k] + (1 − λ_k) α_i(X − x*_k) + λ_k α_j(X − x*_k))``: what the
+    controller's :meth:`~HinfTrackingController.feedback` blends, with the blend of sample
+    k taken from the reference pose in x*(t_k) (the memo's q_d(t_k): every sample's blend
+    computed once, no evaluation of the reference per sample) and the designs' feedback
+    called on the stacked rows at once.
+    """
+    tt = np.asarray(times, dtype=float)
+    ctrl.prepare(tt, float(periods[0]) if periods.size else None)
+    xs, ff = ctrl.sample_arrays(tt, periods)
+    designs, n = ctrl.designs, ctrl.n_joints
+    limit = ctrl.torque_limit
+    low = -limit
+    clip = bool(np.any(np.isfinite(limit)))
+    if ctrl.schedule == "pose":  # every sample's blend at once, in bounded chunks
+        parts = [ctrl._pose_blend(xs[s : s + 4096, :n]) for s in range(0, xs.shape[0], 4096)]
+        first, second, weight = (np.concatenate([p[c] for p in parts]).tolist()
+                                 for c in range(3))
+        blends = list(zip(first, second, weight, strict=True))
+    else:
+        blends = [ctrl._blend(t) for t in tt.tolist()]
+
+    def scheduled(k: int, X: NDArray[np.float64], pos: Any = None) -> NDArray[np.float64]:
+        i, j, lam = blends[k]
+        E = X[0] - xs[k] if X.shape[0] == 1 else X - xs[k]
+        a = designs[i].feedback(E)
+        if lam != 0.0 and i != j:
+            a = (1.0 - lam) * a + lam * designs[j].feedback(E)
+        U: NDArray[np.float64] = ff[k] + a
+        return np.minimum(np.maximum(U, low), limit) if clip else U
+
+    return scheduled
 
 
 def _adopted(design: HinfDesign, robot: FlexibleJointRobot, *, gamma: float | str,
@@ -597,6 +634,8 @@ class HinfTrackingController(ErrorIntegral):
         """
         if self.integral_action:
             return Controller.sampled_law(self, times, periods)
+        if len(self.designs) > 1 and not dense_group([self]):
+            return _scheduled_law(self, times, periods)
         if len(self.designs) > 1:
             group: Any = hinf_group_law([self], times, periods)  # it takes positions
 
@@ -647,16 +686,32 @@ class HinfTrackingController(ErrorIntegral):
         return self._saturate(super().sampled(t, xx, period))
 
     # ----------------------------------------------------------------- control
-    def _blend(self, t: float) -> tuple[int, int, float]:
-        """Indices of the two designs bracketing ``t`` and the weight of the second."""
+    def _pose_blend(self, Q: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp], FloatArray]:
+        """The pose schedule's blend at the reference poses ``Q`` (K, n) [rad].
+
+        Per row: the two design poses p_a, p_b nearest to q (Euclidean distance d), and the
+        weight λ = d_a / (d_a + d_b) of the second (0 when q is a design pose).
+        """
+        d = np.sqrt(np.sum((self._poses[None, :, :] - Q[:, None, :]) ** 2, axis=2))
+        near = np.argsort(d, axis=1)[:, :2]
+        da, db = np.take_along_axis(d, near, axis=1).T
+        total = da + db
+        lam = np.divide(da, total, out=np.zeros_like(da), where=total > 0.0)
+        return near[:, 0], near[:, 1], lam
+
+    def _blend(self, t: float, q_d: FloatArray | None = None) -> tuple[int, int, float]:
+        """Indices of the two designs bracketing ``t`` and the weight of the second.
+
+        ``q_d``: the reference pose q_d(t) [rad] if the caller has it (a sampled law reads
+        it from x*(t_k)); otherwise the pose schedule evaluates the reference.
+        """
         m = len(self.designs)
         if m == 1:
             return 0, 0, 0.0
         if self.schedule == "pose":
-            d = np.sqrt(np.sum((self._poses - self.reference(t)) ** 2, axis=1))
-            a, b = (int(k) for k in np.argsort(d)[:2])
-            total = float(d[a] + d[b])
-            return a, b, (float(d[a]) / total if total > 0.0 else 0.0)
+            q = self.reference(t) if q_d is None else q_d
+            a, b, lam = self._pose_blend(np.reshape(q, (1, -1)))
+            return int(a[0]), int(b[0]), float(lam[0])
         if self.periodic:
             s = (t % self.period) / self.period * m
             i = int(math.floor(s)) % m

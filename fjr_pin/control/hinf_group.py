@@ -45,7 +45,7 @@ from fjr_pin.hinf.fastpoly import FastEvaluator, jit, monomial_rows
 if TYPE_CHECKING:  # pragma: no cover
     from fjr_pin.control.hinf import HinfTrackingController
 
-__all__ = ["CHUNK_VALUES", "COMPILED", "DENSE_COEFFICIENTS", "hinf_group_law"]
+__all__ = ["CHUNK_VALUES", "COMPILED", "DENSE_COEFFICIENTS", "dense_group", "hinf_group_law"]
 
 #: evaluate the rows by the compiled kernel :func:`_rows_kernel` when numba is there
 COMPILED = True
@@ -134,7 +134,7 @@ def hinf_group_law(ctrls: Sequence[HinfTrackingController], times: NDArray[np.fl
     for c in owners:
         for d in c.designs:
             designs.setdefault(id(d), d)
-    if sum(_evaluator(d).coef_t.size for d in designs.values()) > DENSE_COEFFICIENTS:
+    if not dense_group(owners):
         return _per_controller(owners, ctrl_of_pos, times, periods)
     h0 = float(periods[0]) if periods.size else None
     for c in owners:
@@ -231,6 +231,15 @@ def hinf_group_law(ctrls: Sequence[HinfTrackingController], times: NDArray[np.fl
                                for s in range(0, X.shape[0], chunk)])
 
     return law
+
+
+def dense_group(ctrls: Sequence[HinfTrackingController]) -> bool:
+    """Whether the distinct designs of ``ctrls`` stack in one product.
+
+    True when their coefficients number at most :data:`DENSE_COEFFICIENTS`.
+    """
+    designs = {id(d): d for c in ctrls for d in c.designs}
+    return sum(_evaluator(d).coef_t.size for d in designs.values()) <= DENSE_COEFFICIENTS
 
 
 def _per_controller(owners: Sequence[HinfTrackingController], ctrl_of_pos: NDArray[np.intp],
