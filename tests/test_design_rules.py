@@ -135,3 +135,37 @@ def test_scheduled_controller_in_a_batch_matches_single_runs(spong: fp.FlexibleJ
     for p, b in zip(plants, batch, strict=True):
         single = fp.simulate(p, c, 0.5, x0=x0)
         np.testing.assert_allclose(b.x, single.x, rtol=1e-9, atol=1e-10)
+
+
+@pytest.mark.parametrize("schedule", ["pose", "reference"])
+def test_large_scheduled_law_is_the_controllers_blend(yang_fu: fp.FlexibleJointRobot,
+                                                      monkeypatch: pytest.MonkeyPatch,
+                                                      schedule: str) -> None:
+    """With designs too large to stack (the limit lowered to 0), the scheduled sampled law
+    gives, at every sample and for one or several rows, clip(u*_k + blend of the two
+    designs' feedback) as the controller's own row-by-row law computes it; the pose blends
+    taken from x*(t_k) are those of the reference itself."""
+    from fjr_pin.control import hinf_group
+    from fjr_pin.control.base import Controller
+
+    ref = fp.PointToPoint([0.8, 1.0], [1.4, 1.5], 1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        c = fp.HinfTrackingController(yang_fu, ref, degree=3, schedule=schedule, n_points=4,
+                                      progress=False)
+    assert len(c.designs) > 1
+    monkeypatch.setattr(hinf_group, "DENSE_COEFFICIENTS", 0)
+    times = np.arange(0, 1201) * 1e-3
+    periods = np.full(times.shape, 1e-3)
+    law = c.sampled_law(times, periods)
+    rows = Controller.sampled_law(c, times, periods)
+    rng = np.random.default_rng(0)
+    blended = 0
+    for k in range(0, times.size, 37):
+        X = c.desired(float(times[k]))[0] + 0.05 * rng.standard_normal((3, 8))
+        i, j, lam = c._blend(float(times[k]))
+        blended += lam != 0.0 and i != j
+        for B in (1, 3):
+            got = np.atleast_2d(law(k, X[:B]))
+            np.testing.assert_allclose(got, rows(k, X[:B]), rtol=1e-12, atol=1e-12)
+    assert blended > 5  # the samples cross between designs
