@@ -99,3 +99,21 @@ def test_design_feedback_uses_kernel_and_matches_batch(monkeypatch):
     ro.setflags(write=False)
     np.testing.assert_allclose(design.feedback(wide[::2]), batch[-1], rtol=1e-13)
     np.testing.assert_allclose(design.feedback(ro), batch[-1], rtol=1e-13)
+
+
+@pytest.mark.parametrize(("n", "degree", "m"), [(24, 3, 6), (9, 5, 3), (20, 4, 1)])
+def test_rows_kernel_equals_exponent_evaluation_at_each_row(n, degree, m):
+    """The stacked-rows kernel (four rows and two outputs per block) at 1 … 9 rows: every
+    row equals its exponent-vector evaluation, whatever the remainders of rows and outputs."""
+    coeffs = random_coeffs(n, degree, m, seed=7 * n + m)
+    ev = FastEvaluator.build(n, coeffs)
+    assert ev.compiled
+    rng = np.random.default_rng(5)
+    for N in (1, 2, 3, 4, 5, 8, 9):
+        X = 0.4 * rng.normal(size=(N, n))
+        got = ev.rows(X)
+        assert got.shape == (N, m)
+        for b in range(N):
+            ref = exponent_evaluation(coeffs, X[b])
+            np.testing.assert_allclose(got[b], ref, rtol=0,
+                                       atol=1e-13 * max(1.0, float(np.abs(ref).max())))

@@ -41,9 +41,9 @@ __all__ = [
 ]
 
 
-def _kernel(x: FloatArray, blocks: NDArray[np.int64], coef_t: FloatArray,
-            buf: FloatArray, out: FloatArray) -> FloatArray:  # pragma: no cover - compiled
-    """Fill ``buf`` with all monomials at ``x`` and return ``out = coef_t @ buf``.
+def _monomials(x: FloatArray, blocks: NDArray[np.int64],
+               buf: FloatArray) -> None:  # pragma: no cover - compiled
+    """Fill ``buf`` with all monomials at ``x``.
 
     ``blocks[b] = (dst, length, src, l)``: ``buf[dst : dst+length] = x[l] ·
     buf[src : src+length]``, in increasing degree.  Plain loops over views (numba
@@ -61,6 +61,12 @@ def _kernel(x: FloatArray, blocks: NDArray[np.int64], coef_t: FloatArray,
         xl = x[blocks[b, 3]]
         for r in range(ln):
             dst[r] = xl * src[r]
+
+
+def _kernel(x: FloatArray, blocks: NDArray[np.int64], coef_t: FloatArray,
+            buf: FloatArray, out: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """Fill ``buf`` with all monomials at ``x`` (:func:`_monomials`); ``out = coef_t @ buf``."""
+    _fill(x, blocks, buf)
     total = buf.shape[0]
     for f in range(coef_t.shape[0]):
         row = coef_t[f]
@@ -115,23 +121,53 @@ def jit(fn: Callable[..., Any], *, fastmath: bool = True,
 
 def _kernel_rows(X: FloatArray, blocks: NDArray[np.int64], coef_t: FloatArray,
                  buf: FloatArray, out: FloatArray) -> FloatArray:  # pragma: no cover - compiled
-    """:func:`_kernel` at every row of ``X`` (N, n) into ``out`` (N, m); ``buf`` its work."""
-    for b in range(X.shape[0]):
-        _kernel_one(X[b], blocks, coef_t, buf, out[b])
+    """:func:`_kernel` at every row of ``X`` (N, n) into ``out`` (N, m); ``buf`` (4, total).
+
+    Four rows at a time: their monomials by :func:`_monomials` (zero past the last row),
+    then the products in blocks of four rows and two outputs: each coefficient read
+    feeds eight sums (an odd last output is summed twice), so the coefficients are read
+    ⌈N/4⌉·⌈m/2⌉ times instead of N·m.
+    """
+    N = X.shape[0]
+    m, total = coef_t.shape
+    m0, m1, m2, m3 = buf[0], buf[1], buf[2], buf[3]
+    for b in range(0, N, 4):
+        k = min(4, N - b)
+        for j in range(k):
+            _fill(X[b + j], blocks, buf[j])
+        buf[k:] = 0.0
+        for f in range(0, m, 2):
+            g = min(f + 1, m - 1)
+            c0, c1 = coef_t[f], coef_t[g]
+            s0 = s1 = s2 = s3 = t0 = t1 = t2 = t3 = 0.0
+            for r in range(total):
+                a0, a1, a2, a3 = m0[r], m1[r], m2[r], m3[r]
+                e, d = c0[r], c1[r]
+                s0 += e * a0
+                s1 += e * a1
+                s2 += e * a2
+                s3 += e * a3
+                t0 += d * a0
+                t1 += d * a1
+                t2 += d * a2
+                t3 += d * a3
+            s = (s0, s1, s2, s3)
+            t = (t0, t1, t2, t3)
+            for j in range(k):
+                out[b + j, f] = s[j]
+                out[b + j, g] = t[j]
     return out
 
 
-#: what :func:`_kernel_rows` calls: :func:`_kernel`, or (once compiled) the compiled one
-_kernel_one: Any = _kernel
+#: what :func:`_kernel` and :func:`_kernel_rows` call: :func:`_monomials`, or (once
+#: compiled) the compiled one, inlined
+_fill: Any = _monomials
 
 
 def compiled_rows_kernel() -> Callable[..., FloatArray] | None:
     """The compiled :func:`_kernel_rows` (the stacked states of a batch), or ``None``."""
-    global _kernel_one
-    one = compiled_kernel()
-    if one is None:  # pragma: no cover - numba is a dependency
+    if compiled_kernel() is None:  # pragma: no cover - numba is a dependency
         return None
-    _kernel_one = one
     return jit(_kernel_rows)
 
 
@@ -141,6 +177,11 @@ def compiled_kernel() -> Callable[..., FloatArray] | None:
     Fast math lets the dot products be reassociated (summation order differs from numpy's
     at rounding level, about 1e-16 relative).
     """
+    global _fill
+    fill = jit(_monomials, inline=True)
+    if fill is None:  # pragma: no cover - numba is a dependency
+        return None
+    _fill = fill
     return jit(_kernel)
 
 
@@ -234,12 +275,12 @@ class FastEvaluator:
     def rows(self, X: FloatArray) -> FloatArray:
         """``u(x)`` at the N rows of ``X`` (N, n) (float64, C-contiguous), shape (N, m).
 
-        The compiled kernel row by row (O(total) memory), or :func:`evaluate_rows`.
+        The compiled kernel four rows at a time (O(total) memory), or :func:`evaluate_rows`.
         """
         kernel = compiled_rows_kernel() if self.compiled else None
         if kernel is None:
             return evaluate_rows(X, self.steps, self.coef_t, self.total)
-        return kernel(X, self.blocks, self.coef_t, np.empty(self.total),
+        return kernel(X, self.blocks, self.coef_t, np.empty((4, self.total)),
                       np.empty((X.shape[0], self.coef_t.shape[0])))
 
     def __call__(self, x: FloatArray) -> FloatArray:
