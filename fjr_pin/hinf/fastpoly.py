@@ -47,11 +47,14 @@ def _monomials(x: FloatArray, blocks: NDArray[np.int64],
 
     ``blocks[b] = (dst, length, src, l)``: ``buf[dst : dst+length] = x[l] ·
     buf[src : src+length]``, in increasing degree.  Plain loops over views (numba
-    vectorises them; an index offset inside the loop would not be).
+    vectorises them; an index offset inside the loop would not be).  x is copied by a
+    loop: a slice assignment ``buf[1 : 1 + n] = x`` would compile numba's shape-mismatch
+    error message (its string formatting), seconds of a first run.
     """
     n = x.shape[0]
     buf[0] = 1.0
-    buf[1 : 1 + n] = x
+    for i in range(n):
+        buf[1 + i] = x[i]
     for b in range(blocks.shape[0]):
         d0 = blocks[b, 0]
         ln = blocks[b, 1]

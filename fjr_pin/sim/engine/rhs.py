@@ -283,9 +283,11 @@ def spong_row(y: FloatArray, KY: FloatArray, j: int, r: int, bias: FloatArray,
         KY[j, r, 1] = (KY[j, r, 1] - P[5, r, 0] - P[6, r, 0] * math.cos(q)
                        - P[7, r, 0] * math.sin(q)) * P[4, r, 0]
     else:
-        out = KY[j, r]
+        # the offsets typed int64, as from Python (a literal 0 would make numba compile a
+        # second specialisation of the ABA, seconds of a first run)
+        out, zero = KY[j, r], n - n
         _aba_impl(y, y, out, r, parent, kind, placement, axis, inertia, armature, gravity,
-                  W, IA, out, 0, n, n, n)
+                  W, IA, out, zero, n, n, n)
 
 
 #: what :func:`spong_row` calls: :func:`aba`, or (once compiled) its compiled version
