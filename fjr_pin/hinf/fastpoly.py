@@ -168,10 +168,17 @@ _fill: Any = _monomials
 
 
 def compiled_rows_kernel() -> Callable[..., FloatArray] | None:
-    """The compiled :func:`_kernel_rows` (the stacked states of a batch), or ``None``."""
-    if compiled_kernel() is None:  # pragma: no cover - numba is a dependency
-        return None
-    return jit(_kernel_rows)
+    """The compiled :func:`_kernel_rows` (the stacked states of a batch), or ``None``.
+
+    Looked up once per process (a batch calls it at every sample).
+    """
+    if not _ROWS:
+        _ROWS.append(None if compiled_kernel() is None else jit(_kernel_rows))
+    return _ROWS[0]
+
+
+#: the compiled :func:`_kernel_rows` once looked up (empty: not yet)
+_ROWS: list[Callable[..., FloatArray] | None] = []
 
 
 def compiled_kernel() -> Callable[..., FloatArray] | None:
