@@ -13,8 +13,8 @@ same run (the machine is shared; the load average is printed and stored):
   compiled interval as a long one) — target ≤ 12 aba for the 7-joint chain, degree 3;
 * ``monte_carlo``: 12 UR5 plants × 2 s on one core, monte_carlo vs 12 simulate() calls
   of the same controller (each with its own copy, as a campaign needs), CPU time, a first
-  pass from a fresh controller and a second one with its memo warm; and against 12 calls
-  that share one warm controller — target ≥ 3×;
+  pass from a fresh controller and the fastest of three with its memo warm; and against 12
+  calls that share one warm controller (the fastest of three) — target ≥ 3×;
 * ``cold start`` (``--cold-start``): the CPU time of ``fjr-pin simulate ur5 …
   --t-final 2`` in a new process with an empty numba cache (every kernel compiled) less
   that of a second one (the cache warm) — target ≤ 10 s;
@@ -148,39 +148,54 @@ def batch_cost(label: str, robot: fp.FlexibleJointRobot, ref: fp.Reference, t_fi
             "speed-up": t_single / t_batch, "max |Δx| batch vs single": dev}
 
 
-def campaign_cost(t_final: float, samples: int) -> dict[str, Any]:
+def campaign_cost(t_final: float, samples: int, repeats: int = 3) -> dict[str, Any]:
     """CPU time of ``samples`` simulate() calls (each with its own deep copy of the
-    controller, as a campaign needs) against monte_carlo on one core, in two passes: the
-    first starts from a fresh controller (every copy, and the campaign, build the
-    feedforward table), the second reuses the controller (monte_carlo's batches share its
-    memo, now warm).  Also: the same simulate() calls sharing the one (warm) controller."""
+    controller, as a campaign needs) against monte_carlo on one core: a first pass from a
+    fresh controller (every copy, and the campaign, build the feedforward table), then
+    ``repeats`` passes reusing the controller (monte_carlo's batches share its memo, now
+    warm), the minimum of each.  Also: the same simulate() calls sharing the one (warm)
+    controller, the minimum of ``repeats`` rounds interleaved with the campaign's."""
     ur5 = fp.FlexibleJointRobot.from_example_robot_data("ur5", stiffness=500.0,
                                                          motor_inertia=0.5)
     ref = fp.Sinusoid(0.2, 2.0, n_joints=ur5.n_joints)
     ctrl = HinfTrackingController(ur5, ref, degree=3, progress=False)
     aba = aba_seconds(ur5.model, clock=time.process_time)
     seeds = sample_seeds(0, samples)
-    t_sim, t_mc = [], []
-    for _ in range(2):
-        t0 = time.process_time()
+
+    def campaign() -> Any:
+        return monte_carlo(ur5, ctrl, t_final=t_final, n_samples=samples, relative=0.1,
+                           seed=0, progress=False)
+
+    def copies() -> None:
         for s in seeds:
             simulate(ur5.perturbed(0.1, seed=s), copy.deepcopy(ctrl), t_final)
-        t_sim.append(time.process_time() - t0)
-        t0 = time.process_time()
-        res = monte_carlo(ur5, ctrl, t_final=t_final, n_samples=samples, relative=0.1,
-                          seed=0, progress=False)
-        t_mc.append(time.process_time() - t0)
-    t0 = time.process_time()
-    for s in seeds:
-        simulate(ur5.perturbed(0.1, seed=s), ctrl, t_final)
-    t_shared = time.process_time() - t0
+
+    def shared() -> None:
+        for s in seeds:
+            simulate(ur5.perturbed(0.1, seed=s), ctrl, t_final)
+
+    t_sim, t_mc, t_shared = [], [], []
+    for i in range(1 + repeats):
+        t_sim.append(_cpu_of(copies))
+        t_mc.append(_cpu_of(campaign))
+        if i:
+            t_shared.append(_cpu_of(shared))
+    res = campaign()
+    warm_sim, warm_mc, warm_shared = min(t_sim[1:]), min(t_mc[1:]), min(t_shared)
     return {"case": f"monte_carlo, {samples} UR5 plants × {t_final:g} s, one core (CPU)",
             "aba_us": 1e6 * aba, f"{samples} simulate() [s]": t_sim[0],
             "monte_carlo [s]": t_mc[0], "speed-up": t_sim[0] / t_mc[0],
-            "2nd pass: simulate() [s]": t_sim[1], "2nd pass: monte_carlo [s]": t_mc[1],
-            "2nd pass speed-up": t_sim[1] / t_mc[1],
-            f"{samples} simulate(), one shared controller [s]": t_shared,
-            "speed-up vs shared": t_shared / t_mc[1], "success": res.success_rate}
+            "2nd pass: simulate() [s]": warm_sim, "2nd pass: monte_carlo [s]": warm_mc,
+            "2nd pass speed-up": warm_sim / warm_mc,
+            f"{samples} simulate(), one shared controller [s]": warm_shared,
+            "speed-up vs shared": warm_shared / warm_mc, "success": res.success_rate}
+
+
+def _cpu_of(run: Any) -> float:
+    """CPU seconds [s] of ``run()``."""
+    t0 = time.process_time()
+    run()
+    return time.process_time() - t0
 
 
 def cold_start_cost() -> dict[str, Any]:
