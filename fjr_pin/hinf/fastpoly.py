@@ -8,10 +8,11 @@ degree ``k`` in colex order, :mod:`fjr_pin.hinf.monomials`) is evaluated in one 
   property), so all monomials of degree ``k`` follow from those of degree ``k − 1`` by
   ``n`` scaled copies of contiguous ranges — no index array is read.
 * **One product per output.**  ``u_f = Σ_r C[f, r] m[r]`` over all ``Σ_k N_k`` monomials,
-  one long contiguous dot product per output ``f``: each coefficient is read once.
+  one long contiguous dot product per output ``f``: each coefficient is read once (for
+  stacked states, :func:`_kernel_rows`, once per block of four rows and two outputs).
 
-Compiled with numba (``cache=True``: the first call after an install compiles, about 6 s
-CPU on the project's loaded 2-core machine; later processes load the cached machine code,
+Compiled with numba (``cache=True``: the first call after an install compiles, about
+0.3 s CPU; later processes load the cached machine code,
 about 0.5 s CPU plus 0.5 s for importing numba), the whole evaluation is one
 call with no Python or numpy overhead per step.  Without numba (or for small
 polynomials, :data:`KERNEL_MIN_COEFFICIENTS`) the evaluation is numpy,
@@ -238,7 +239,7 @@ def evaluate_rows(X: FloatArray, steps: Steps, coef_t: FloatArray, total: int) -
 
 #: Polynomials with fewer coefficients than this are evaluated by numpy (a handful of
 #: numpy calls, a few µs): the compiled kernel's one-off cost (numba import and cache
-#: load, ≈ 1 s CPU per process; ≈ 6 s to compile once) is not worth it for them.
+#: load, ≈ 1 s CPU per process; ≈ 0.3 s to compile once) is not worth it for them.
 KERNEL_MIN_COEFFICIENTS = 4096
 
 
