@@ -3,15 +3,17 @@
 Every figure is a ratio to one ``pinocchio.aba`` call on the same robot, measured in the
 same run (the machine is shared; the load average is printed and stored):
 
-* ``interval``: CPU time of one 1 ms control interval of a single run (simulate with the
-  default DOPRI5, with ``method="RK4", rtol=1e-6``, with
-  ``pinocchio.aba`` (the engine's numpy reference) instead of its compiled interval, or
-  simulate_batch with B = 1) / aba CPU time, the median of interleaved rounds — target
-  ≤ 15 for the 7-joint chain, degree 3;
+* ``interval``: CPU time of one 1 ms control interval of a single run with one design
+  (``schedule="fixed"``): simulate with the default DOPRI5, with ``method="RK4",
+  rtol=1e-6``, with ``pinocchio.aba`` (the engine's numpy reference) instead of its
+  compiled interval, or simulate_batch with B = 1, / aba CPU time, the median of
+  interleaved rounds — target ≤ 15 for the 7-joint chain, degree 3; also the 7-joint
+  chain's default controller (the pose schedule: its law blends eight designs);
 * ``batch``: CPU time per loop-interval of a lockstep batch of B perturbed plants / aba;
 * ``10 s run``: the CPU time per interval of a 10 s run (a short run takes the same
   compiled interval as a long one) — target ≤ 12 aba for the 7-joint chain, degree 3;
-* ``monte_carlo``: 12 UR5 plants × 2 s on one core, monte_carlo vs 12 simulate() calls
+* ``monte_carlo``: 12 UR5 plants × 2 s on one core, sharing one design
+  (``schedule="fixed"``), monte_carlo vs 12 simulate() calls
   of the same controller (each with its own copy, as a campaign needs), CPU time, a first
   pass from a fresh controller and the fastest of three with its memo warm; and against 12
   calls that share one warm controller (the fastest of three) — target ≥ 3×;
@@ -79,11 +81,17 @@ def _numpy_loop(run: Any) -> Any:
 
 
 def interval_cost(label: str, robot: fp.FlexibleJointRobot, ref: fp.Reference,
-                  t_final: float, rounds: int = 7, penalty: str = "auto") -> dict[str, Any]:
+                  t_final: float, rounds: int = 7, penalty: str = "auto",
+                  schedule: str = "fixed") -> dict[str, Any]:
     """CPU time of one 1 ms interval / aba CPU time, median over ``rounds`` interleaved
-    rounds (each: an aba calibration, then every case): robust to a varying load."""
-    ctrl = HinfTrackingController(robot, ref, degree=3, progress=False,
-                                  penalty=penalty)  # type: ignore[arg-type]
+    rounds (each: an aba calibration, then every case): robust to a varying load.
+
+    ``schedule="fixed"``: one design (the engine's cost); ``"auto"``: the default
+    controller (for these robots the pose schedule, its law blending eight designs)."""
+    ctrl = HinfTrackingController(robot, ref, degree=3, progress=False, penalty=penalty,
+                                  schedule=schedule)  # type: ignore[arg-type]
+    if schedule != "fixed":
+        label = f"{label}, default schedule ({ctrl.schedule}, {len(ctrl.designs)} designs)"
     simulate(robot, ctrl, t_final)  # warm the caches (feedforward table, memo of x*, u*)
     cases: dict[str, Any] = {
         "simulate [aba]": lambda: simulate(robot, ctrl, t_final),
@@ -158,7 +166,7 @@ def campaign_cost(t_final: float, samples: int, repeats: int = 3) -> dict[str, A
     ur5 = fp.FlexibleJointRobot.from_example_robot_data("ur5", stiffness=500.0,
                                                          motor_inertia=0.5)
     ref = fp.Sinusoid(0.2, 2.0, n_joints=ur5.n_joints)
-    ctrl = HinfTrackingController(ur5, ref, degree=3, progress=False)
+    ctrl = HinfTrackingController(ur5, ref, degree=3, progress=False, schedule="fixed")
     aba = aba_seconds(ur5.model, clock=time.process_time)
     seeds = sample_seeds(0, samples)
 
@@ -255,6 +263,8 @@ def main(argv: list[str] | None = None) -> None:
         # same monomials and about the same steps per interval
         interval_cost("7-joint chain", chain, fp.Sinusoid(0.3, 2.0), T),
         interval_cost("spong_1dof", spong, fp.Sinusoid(1.0, 5.0), T),
+        interval_cost("7-joint chain", chain, fp.Sinusoid(0.3, 2.0), T, rounds=3,
+                      schedule="auto"),
     ]
     if a.interval_only:
         print(f"machine: {machine()}")
