@@ -19,6 +19,8 @@ from fjr_pin.exceptions import DimensionError, ParameterError
 from fjr_pin.robot.model import FlexibleJointRobot
 from fjr_pin.robot.reference import Sinusoid
 from fjr_pin.sim.batch import simulate_batch
+from fjr_pin.sim.laws import group_key_of, group_law_of, shares_loops, takes_positions
+from fjr_pin.sim.options import SimulationOptions
 from fjr_pin.sim.simulate import simulate
 
 URDF_DIR = Path(str(importlib.resources.files("fjr_pin._urdf")))
@@ -53,10 +55,10 @@ def test_batch_of_perturbed_plants_equals_single_runs(spong, spong_hinf):
     one-at-a-time run."""
     plants = [spong.perturbed(0.1, seed=s) for s in range(4)]
     x0 = spong_hinf.desired(0.0)[0] + np.array([0.1, 0.0, 0.0, 0.0])
-    batch = simulate_batch(plants, spong_hinf, T, x0, torque_limit=20.0)
+    batch = simulate_batch(plants, spong_hinf, T, x0, options=SimulationOptions(torque_limit=20.0))
     assert max(b.metrics["u_linf"] for b in batch) == pytest.approx(20.0)
     for p, b in zip(plants, batch, strict=True):
-        _agree(simulate(p, spong_hinf, T, x0=x0, torque_limit=20.0), b)
+        _agree(simulate(p, spong_hinf, T, x0=x0, options=SimulationOptions(torque_limit=20.0)), b)
         assert b.success and b.metrics["e_linf"] > 0.05
 
 
@@ -71,7 +73,7 @@ def test_mixed_controllers_states_and_a_diverging_loop(spong, ref, spong_hinf):
     ctrls = [spong_hinf, pid, Unstable(), pd, pid]
     x0s = np.array([x_star0 + [0.2, 0, 0, 0], x_star0, np.zeros(4) + 0.01, x_star0 - 0.05,
                     x_star0 + [0.05, 0, 0, 0]])
-    kw = {"record_every": 3}
+    kw = {"options": SimulationOptions(record_every=3)}
     batch = simulate_batch(spong, ctrls, T, x0s, **kw)
     assert [r.status for r in batch].count("diverged") == 1
     for c, x0, b in zip(ctrls, x0s, batch, strict=True):
@@ -89,10 +91,11 @@ def test_composite_hinf_batched_law_equals_single_runs(twist):
     c = CompositeHinf(robot, ref2, twist_reference=twist)
     x0 = c.desired(0.0)[0] + 0.05
     plants = [robot, robot.perturbed(0.1, seed=1)]
-    batch = simulate_batch(plants, c, T, np.tile(x0, (2, 1)), torque_limit=60.0,
+    batch = simulate_batch(plants, c, T, np.tile(x0, (2, 1)),
+                           options=SimulationOptions(torque_limit=60.0),
                            engine="lockstep")
     for p, b in zip(plants, batch, strict=True):
-        _agree(simulate(p, c, T, x0=x0, torque_limit=60.0), b)
+        _agree(simulate(p, c, T, x0=x0, options=SimulationOptions(torque_limit=60.0)), b)
 
 
 def test_rejected_steps_row_by_row_match_single_runs(spong, spong_hinf):
@@ -166,7 +169,7 @@ def test_integral_action_and_torque_limit_of_the_controller_act_in_a_batch(spong
         assert single.metrics["u_linf"] == pytest.approx(limit)
         _agree(single, b)
     lim_only = HinfTrackingController(spong, ref, degree=1, torque_limit=limit, progress=False)
-    assert lim_only.batch_safe and not ctrl.batch_safe
+    assert shares_loops(lim_only) and not shares_loops(ctrl)
     b = simulate_batch(spong, lim_only, T, x0)[0]
     _agree(simulate(spong, lim_only, T, x0=x0), b)
     assert b.metrics["u_linf"] == pytest.approx(limit)
@@ -212,11 +215,11 @@ def test_composite_pid_stacked_law_keeps_one_integral_per_loop(spong, ref):
     other loops' positions shift; each loop is still its one-at-a-time run with a fresh
     controller (its own integral), and the controller's own ξ followed loop 0."""
     pid = CompositePID(spong, ref)
-    assert pid.batch_safe and pid.loop_positions
+    assert shares_loops(pid) and takes_positions(pid)
     stiff = spong.scaled({"stiffness": 1e4})
     plants = [stiff, spong, spong.perturbed(0.1, seed=2), spong.perturbed(0.1, seed=3)]
     x0 = pid.desired(0.0)[0] + np.array([0.3, 0.0, 0.2, 0.0])
-    kw = {"max_steps": 3000, "torque_limit": 40.0}
+    kw = {"options": SimulationOptions(max_steps=3000, torque_limit=40.0)}
     batch = simulate_batch(plants, pid, T, x0, **kw)
     assert batch[0].status == "max_steps" and batch[0].t_fail < 0.5 * T
     assert all(b.success for b in batch[1:])
@@ -350,14 +353,15 @@ def test_rk4_batch_equals_rk4_single_runs(spong, spong_hinf):
     states to 1e-9), and differs from the DOPRI5 batch by more than rounding (the method
     is really used) but by less than the tolerance-driven error (rtol = 1e-6)."""
     plants = [spong.perturbed(0.1, seed=s) for s in range(3)]
-    batch = simulate_batch(plants, spong_hinf, T, method="RK4", rtol=1e-6)
-    dopri = simulate_batch(plants, spong_hinf, T, rtol=1e-6)
+    batch = simulate_batch(plants, spong_hinf, T,
+                           options=SimulationOptions(method="RK4", rtol=1e-6))
+    dopri = simulate_batch(plants, spong_hinf, T, options=SimulationOptions(rtol=1e-6))
     for p, b, d in zip(plants, batch, dopri, strict=True):
-        _agree(simulate(p, spong_hinf, T, method="RK4", rtol=1e-6), b)
+        _agree(simulate(p, spong_hinf, T, options=SimulationOptions(method="RK4", rtol=1e-6)), b)
         dev = float(np.max(np.abs(b.x - d.x)))
         assert 1e-12 < dev < 1e-4, dev
     with pytest.raises(ParameterError, match="DOPRI5"):
-        simulate_batch(plants, spong_hinf, T, method="RK23")
+        simulate_batch(plants, spong_hinf, T, options=SimulationOptions(method="RK23"))
 
 
 def test_gain_candidates_share_one_group_law(spong, ref):
@@ -371,7 +375,7 @@ def test_gain_candidates_share_one_group_law(spong, ref):
                          ("composite H∞", [(40.0, 0.05), (1.0, 0.3), (3.0, 0.7)])):
         sp = BASELINE_SPACES[space]
         ctrls = [sp.build(spong, ref, {"omega": w, "zeta_fast": z}, None) for w, z in gains]
-        assert len({c.group_key() for c in ctrls}) == 1
+        assert len({group_key_of(c) for c in ctrls}) == 1
         plants = [spong, spong.perturbed(0.1, seed=2)]
         runs = [(p, c) for c in ctrls for p in plants]
         x0 = ctrls[0].desired(0.0)[0] + np.array([0.2, 0.0, 0.1, 0.0])
@@ -398,7 +402,7 @@ def test_hinf_designs_share_one_group_law(spong, ref):
              for d in (1, 3, 5) for g in (3.0, 6.0)]
     ctrls.append(HinfTrackingController(spong, ref, penalty="paper", degree=3,
                                         schedule="reference"))
-    assert len({c.group_key() for c in ctrls}) == 1
+    assert len({group_key_of(c) for c in ctrls}) == 1
     xs = ctrls[0].desired(0.0)[0]
     starts = [xs + np.array([0.1, 0.0, 0.0, 0.0]), xs + np.array([0.0, 0.0, -0.05, 0.0])]
     runs = [(ctrls[0], xs + np.array([0.0, 0.0, 3.0, 0.0]))]
@@ -407,7 +411,7 @@ def test_hinf_designs_share_one_group_law(spong, ref):
     order = {id(c): (c, [b for b, ci in enumerate(cl) if ci is c]) for c in cl}
     laws = sampled_laws(list(order.values()), np.arange(3) * 1e-3, np.full(3, 1e-3), False)
     assert len(laws) == 1
-    opts = {"divergence_threshold": 10.0}
+    opts = {"options": SimulationOptions(divergence_threshold=10.0)}
     batch = simulate_batch(spong, cl, T, np.array([x for _, x in runs]), **opts)
     assert batch[0].status == "diverged" and batch[0].t[-1] < 0.1
     assert all(b.success for b in batch[1:])
@@ -491,9 +495,9 @@ def test_composite_pid_compiled_rows_equal_the_numpy_law(spong, ref, monkeypatch
     times, periods = np.arange(40) * 1e-3, np.full(40, 1e-3)
     pos_ctrl = [ctrls[i % 3] for i in range(6)]
     X = ctrls[0].desired(0.0)[0] + 0.2 * np.random.default_rng(7).standard_normal((6, 4))
-    laws = [ctrls[0].group_law(pos_ctrl, times, periods), ctrls[1].sampled_law(times, periods)]
+    laws = [group_law_of(pos_ctrl, times, periods), ctrls[1].sampled_law(times, periods)]
     monkeypatch.setattr(bl, "pid_rows", lambda: None)
-    refs = [ctrls[0].group_law(pos_ctrl, times, periods), ctrls[1].sampled_law(times, periods)]
+    refs = [group_law_of(pos_ctrl, times, periods), ctrls[1].sampled_law(times, periods)]
     sub = np.array([0, 3, 4])
     for k in range(40):
         rows, pos = (X, None) if k < 20 else (X[sub], sub)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import fjr_pin as fp
+from fjr_pin.control import MotorPD
 from fjr_pin.sim.laws import overrides_sampled
 from fjr_pin.sim.sensors import Sensors
 
@@ -116,3 +117,106 @@ def test_the_design_cache_is_bounded() -> None:
     assert c.get("2") == 2  # now the most recent: "3" is dropped next
     c["5"] = 5
     assert c.get("3") is None and [c.get(k) for k in ("2", "4", "5")] == [2, 4, 5]
+
+
+def test_desired_is_read_only_so_the_reference_cannot_be_shifted(spong, ref) -> None:  # type: ignore[no-untyped-def]
+    """``x0 = ctrl.desired(0)[0]; x0[:n] += e`` used to shift the controller's memoised
+    reference itself; the memo's arrays are read-only, so the pattern raises and x*(0)
+    stays q_d(0) of the reference (also for times filled in by a run's precomputation)."""
+    ctrl = MotorPD(spong, ref)
+    x0 = ctrl.desired(0.0)[0]
+    with pytest.raises(ValueError, match="read-only"):
+        x0[:1] += 0.1
+    with pytest.raises(ValueError, match="read-only"):
+        ctrl.desired(0.0)[1][0] = 5.0
+    q_d0 = ref.derivatives(0.0)[0]
+    assert ctrl.desired(0.0)[0][0] == q_d0[0]
+    times = np.arange(100) * 1e-3
+    ctrl.prepare(times, 1e-3)  # the grid's x*, u* from the feedforward table
+    x_k, u_k = ctrl.desired(float(times[37]))
+    assert not x_k.flags.writeable and not u_k.flags.writeable
+    assert not ctrl.hold_feedforward(float(times[37]), 1e-3).flags.writeable
+    assert x_k[0] == pytest.approx(float(ref.derivatives(times[37])[0][0]), abs=1e-12)
+    shifted = ctrl.desired(0.0)[0] + np.array([0.1, 0.0, 0.0, 0.0])  # the supported way
+    assert shifted[0] == pytest.approx(q_d0[0] + 0.1) and ctrl.desired(0.0)[0][0] == q_d0[0]
+
+
+#: the engine's members that used to be public on every controller
+ENGINE_HOOKS = {"batch_safe", "vector_feedback", "loop_positions", "group_key", "group_law"}
+
+
+def test_controllers_expose_the_law_not_engine_hooks() -> None:
+    """The public members of the controllers are their control law: the grouping and
+    stacking knowledge is the engine's (fjr_pin.sim.laws), and ObserverBased defines none
+    of the engine's private protocol itself (it composes, it does not forward)."""
+    from fjr_pin.control import (
+        CompositeHinf,
+        CompositePID,
+        Controller,
+        LinearHinf,
+        SPComposite,
+        TrackingController,
+    )
+
+    for cls in (Controller, TrackingController, fp.HinfTrackingController, LinearHinf,
+                MotorPD, CompositePID, CompositeHinf, SPComposite, fp.ObserverBased):
+        public = {m for m in dir(cls) if not m.startswith("_")}
+        assert not public & ENGINE_HOOKS, cls.__name__
+    private = ("_shares_loops", "_positional", "_group_key", "_group_law", "sampled_law")
+    assert not [m for m in private if m in vars(fp.ObserverBased)]
+    forwarded = ("desired", "hold_feedforward", "precompute_feedforward", "reference_rows")
+    assert not [m for m in forwarded if m in vars(fp.ObserverBased)]
+
+
+def test_observer_based_shares_the_inner_feedforward(spong, observer, linear) -> None:  # type: ignore[no-untyped-def]
+    """ObserverBased is a tracking controller of the inner one's robot and reference: its
+    x*, u* and held feedforward are the inner controller's memo entries themselves."""
+    times = np.arange(80) * 1e-3
+    observer.prepare(times, 1e-3)
+    for t in (0.0, 0.037, 0.079):
+        assert observer.desired(t)[0] is linear.desired(t)[0]
+        assert observer.hold_feedforward(t, 1e-3) is linear.hold_feedforward(t, 1e-3)
+    xs, us = observer.reference_rows(times, 1e-3, True)
+    want = linear.reference_rows(times, 1e-3, True)
+    np.testing.assert_array_equal(xs, want[0])
+    np.testing.assert_array_equal(us, want[1])
+
+
+class StatelessPD(fp.control.TrackingController):
+    """A user's motor-side PD with its own batched law, counting its law's calls."""
+
+    rows_seen: list[int] = []
+
+    def feedback(self, t, x, x_star):  # type: ignore[no-untyped-def]
+        n = self.n_joints
+        return 100.0 * (x_star[2 * n:3 * n] - x[..., 2 * n:3 * n]) \
+            + 20.0 * (x_star[3 * n:] - x[..., 3 * n:])
+
+    def sampled_law(self, times, periods):  # type: ignore[no-untyped-def]
+        self.prepare(times, float(periods[0]))
+        xs, ff = self.sample_arrays(times, periods)
+
+        def law(k, X):  # type: ignore[no-untyped-def]
+            StatelessPD.rows_seen.append(X.shape[0])
+            return ff[k] + self.feedback(float(times[k]), X, xs[k])
+
+        return law
+
+
+def test_a_user_controller_with_its_own_law_runs_in_a_batch(spong, ref) -> None:  # type: ignore[no-untyped-def]
+    """A user's class shares nothing with the engine: one instance driving two loops of a
+    batch gets a copy per loop, each law called with its own loop's row, and each loop is
+    its single simulate() run, equal to MotorPD's (the same law, written by the package)."""
+    from fjr_pin.sim.laws import shares_loops
+
+    ctrl = StatelessPD(spong, ref)
+    assert not shares_loops(ctrl)
+    plants = [spong, spong.perturbed(0.1, seed=4)]
+    StatelessPD.rows_seen = []
+    out = fp.simulate_batch(plants, ctrl, T_FINAL)
+    assert set(StatelessPD.rows_seen) == {1}
+    for p, b in zip(plants, out, strict=True):
+        single = fp.simulate(p, ctrl, T_FINAL)
+        package = fp.simulate(p, MotorPD(spong, ref), T_FINAL)
+        np.testing.assert_allclose(b.x, single.x, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(single.x, package.x, rtol=1e-12, atol=1e-14)

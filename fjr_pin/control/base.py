@@ -44,8 +44,8 @@ HoldRule = Literal["average", "midpoint", "start"]
 #: ``law(k, X) -> U``: the inputs held on ``[t_k, t_k + h_k)`` for states ``X`` (B, 4n),
 #: shape (B, n) (or (n,) when B = 1); see :meth:`Controller.sampled_law`.
 SampledLaw = Callable[[int, NDArray[np.float64]], NDArray[np.float64]]
-#: ``law(k, X, pos) -> U``: the sampled law of a controller with
-#: :attr:`Controller.loop_positions`; ``pos`` (B,) are the positions of the rows' loops among
+#: ``law(k, X, pos) -> U``: the sampled law of a controller that keeps one state per loop
+#: itself (the engine passes ``pos``); ``pos`` (B,) are the positions of the rows' loops among
 #: the loops the law drives (0 … B₀−1, in the batch's order; None: every loop, in order).
 PositionalLaw = Callable[[int, NDArray[np.float64], "NDArray[np.intp] | None"],
                          NDArray[np.float64]]
@@ -54,6 +54,13 @@ __all__ = [
     "Controller", "ErrorIntegral", "TrackingController", "HoldRule", "PositionalLaw",
     "SampledLaw", "copy_sharing_feedforward", "hold_nodes",
 ]
+
+
+def _readonly_pair(x: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``(x, u)`` made read-only in place: the feedforward memo's entries are shared."""
+    x.setflags(write=False)
+    u.setflags(write=False)
+    return x, u
 
 
 def hold_nodes(hold: HoldRule, t: float, period: float | None) -> tuple[FloatArray, FloatArray]:
@@ -72,23 +79,27 @@ def hold_nodes(hold: HoldRule, t: float, period: float | None) -> tuple[FloatArr
 class Controller(abc.ABC):
     """Abstract controller: ``ctrl(t, x) -> u``.
 
-    Subclasses implement :meth:`__call__` (the continuous-time law).  The simulator
-    calls :meth:`sampled` with the hold period when it runs the controller with a
-    zero-order hold, and :meth:`prepare` once with all sample times before a run.
+    Subclasses implement :meth:`__call__` (the continuous-time law).  A sampled run asks
+    for one thing, the batched law of :meth:`sampled_law` (by default :meth:`prepare`
+    once with all sample times, then :meth:`sampled` with the hold period, row by row).
+    How the loops of a batch share and group laws is the simulator's decision
+    (:mod:`fjr_pin.sim.laws`), from the private ``_shares_loops``, ``_positional``,
+    ``_group_key()`` and ``_group_law()`` of the package's controllers; a class that
+    does not set them (a user's) shares nothing: each loop of a batch gets its own copy.
     """
 
     #: number of joints n (inputs)
     n_joints: int
     #: a short name for tables and plots
     name: str = "controller"
+    # The engine's private protocol, read by fjr_pin.sim.laws only (see its module doc):
     #: whether one instance may drive several closed loops of a batch at once: True only
     #: for laws without an internal state that evolves during a run (an integral, an
-    #: observer).  :func:`fjr_pin.simulate_batch` gives each loop its own copy otherwise.
-    batch_safe: bool = False
-    #: whether :meth:`sampled_law` keeps one state per loop itself: its law then also takes
-    #: the positions of the rows' loops (:data:`PositionalLaw`), which
-    #: :func:`fjr_pin.simulate_batch` passes (such a controller is :attr:`batch_safe`)
-    loop_positions: bool = False
+    #: observer); each loop gets its own copy otherwise
+    _shares_loops: bool = False
+    #: whether the law of :meth:`sampled_law` keeps one state per loop itself and so also
+    #: takes the positions of the rows' loops (:data:`PositionalLaw`)
+    _positional: bool = False
 
     @abc.abstractmethod
     def __call__(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -121,16 +132,19 @@ class Controller(abc.ABC):
 
         return law
 
-    def group_key(self) -> Hashable | None:
-        """Controllers of a batch with one equal key share one :meth:`group_law` (None: never)."""
+    def _group_key(self) -> Hashable | None:
+        """Controllers of a batch with one equal key share one ``_group_law()`` (None: never).
+
+        Part of the engine's private protocol (:func:`fjr_pin.sim.laws.group_key_of`).
+        """
         return None
 
-    def group_law(self, ctrls: Sequence[Controller] | None, times: NDArray[np.float64],
-                  periods: NDArray[np.float64]) -> SampledLaw:
+    def _group_law(self, ctrls: Sequence[Controller] | None, times: NDArray[np.float64],
+                   periods: NDArray[np.float64]) -> SampledLaw:
         """One :data:`PositionalLaw` for loops of several controllers of this one's group.
 
-        ``ctrls[p]`` drives position p; :func:`fjr_pin.simulate_batch` calls it for the
-        controllers whose :meth:`group_key` is equal and not None.
+        ``ctrls[p]`` drives position p; the engine (:func:`fjr_pin.sim.laws.group_law_of`)
+        calls it for the controllers whose ``_group_key()`` is equal and not None.
         """
         raise NotImplementedError(f"{type(self).__name__} has no group law")
 
@@ -236,11 +250,17 @@ class TrackingController(Controller):
 
     # ------------------------------------------------------------ feedforward
     def desired(self, t: float) -> tuple[FloatArray, FloatArray]:
-        """``(x*(t), u*(t))`` of the design model, memoised by time."""
+        """``(x*(t)`` (4n,), ``u*(t))`` (n,) of the design model [rad, rad/s; N·m], memoised.
+
+        The arrays are the memo's own and read-only (writing into them raises
+        ``ValueError: ... read-only``): take a copy to change one, e.g. an initial state
+        ``x0 = ctrl.desired(0.0)[0].copy(); x0[0] += 0.1`` or
+        ``x0 = ctrl.desired(0.0)[0] + offset``.
+        """
         key = float(t)
         hit = self._ff.states.get(key)
         if hit is None:
-            hit = self._inverse(self.reference, key)
+            hit = _readonly_pair(*self._inverse(self.reference, key))
             if len(self._ff.states) > 200_000:
                 self._ff.states.clear()
                 self._ff.grids.clear()
@@ -289,7 +309,7 @@ class TrackingController(Controller):
         if xs is None or us is None:
             xs, us = self._inverse.feedforward(self.reference, todo)
         for t, xx, uu in zip(todo, xs, us, strict=True):
-            self._ff.states[float(t)] = (xx, uu)
+            self._ff.states[float(t)] = _readonly_pair(xx, uu)
         if period is not None:
             for t in samples.tolist():
                 self.hold_feedforward(t, float(period))
@@ -298,7 +318,8 @@ class TrackingController(Controller):
     def hold_feedforward(self, t: float, period: float) -> FloatArray:
         """The feedforward to hold on ``[t, t + period)`` under the hold rule (memoised).
 
-        ``Σ_i w_i u*(t + s_i)`` over the nodes and weights of :func:`hold_nodes`.
+        ``Σ_i w_i u*(t + s_i)`` [N·m] over the nodes and weights of :func:`hold_nodes`; a
+        read-only array, the shared memo's own (as :meth:`desired`'s).
         """
         key = (self.hold, float(t), float(period))
         held = self._ff.held
@@ -310,6 +331,7 @@ class TrackingController(Controller):
             else:
                 hit = cast(FloatArray, sum(w * self.desired(float(ti))[1]
                                            for ti, w in zip(ts, wts, strict=True)))
+                hit.setflags(write=False)
             if len(held) > 200_000:
                 held.clear()
             held[key] = hit
@@ -339,8 +361,9 @@ class TrackingController(Controller):
             u_star[-1] = self.hold_feedforward(t_last, t_end - t_last)
         return x_star, u_star
 
-    #: whether :meth:`feedback` accepts stacked states (B, 4n) -> (B, n)
-    vector_feedback: bool = False
+    #: whether :meth:`feedback` accepts stacked states (B, 4n) -> (B, n) (read by
+    #: :meth:`sampled_law`)
+    _stacked_feedback: bool = False
 
     def sampled_law(self, times: NDArray[np.float64], periods: NDArray[np.float64]
                     ) -> SampledLaw:
@@ -348,9 +371,9 @@ class TrackingController(Controller):
 
         The sampled law with x*(t_k) and the hold-rule feedforward of every interval
         precomputed as arrays: ``law(k, X) = u*_hold[k] + feedback(t_k, X, x*(t_k))``,
-        one :meth:`feedback` call for the whole batch when :attr:`vector_feedback`.
+        one :meth:`feedback` call for the whole batch when the feedback takes stacked states.
         """
-        if not self.vector_feedback:
+        if not self._stacked_feedback:
             return super().sampled_law(times, periods)
         tt = np.asarray(times, dtype=float)
         self.prepare(tt, float(periods[0]) if periods.size else None)
