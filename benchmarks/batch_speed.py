@@ -3,18 +3,20 @@
 Every figure is a ratio to one ``pinocchio.aba`` call on the same robot, measured in the
 same run (the machine is shared; the load average is printed and stored):
 
-* ``interval``: CPU time of one 1 ms control interval of a single run (simulate with the
-  default DOPRI5, with ``method="RK4", rtol=1e-6``, with
-  ``pinocchio.aba`` (the engine's numpy reference) instead of its compiled interval, or
-  simulate_batch with B = 1) / aba CPU time, the median of interleaved rounds — target
-  ≤ 15 for the 7-joint chain, degree 3;
+* ``interval``: CPU time of one 1 ms control interval of a single run with one design
+  (``schedule="fixed"``): simulate with the default DOPRI5, with ``method="RK4",
+  rtol=1e-6``, with ``pinocchio.aba`` (the engine's numpy reference) instead of its
+  compiled interval, or simulate_batch with B = 1, / aba CPU time, the median of
+  interleaved rounds — target ≤ 15 for the 7-joint chain, degree 3; also the 7-joint
+  chain's default controller (the pose schedule: its law blends eight designs);
 * ``batch``: CPU time per loop-interval of a lockstep batch of B perturbed plants / aba;
 * ``10 s run``: the CPU time per interval of a 10 s run (a short run takes the same
   compiled interval as a long one) — target ≤ 12 aba for the 7-joint chain, degree 3;
-* ``monte_carlo``: 12 UR5 plants × 2 s on one core, monte_carlo vs 12 simulate() calls
+* ``monte_carlo``: 12 UR5 plants × 2 s on one core, sharing one design
+  (``schedule="fixed"``), monte_carlo vs 12 simulate() calls
   of the same controller (each with its own copy, as a campaign needs), CPU time, a first
-  pass from a fresh controller and a second one with its memo warm; and against 12 calls
-  that share one warm controller — target ≥ 3×;
+  pass from a fresh controller and the fastest of three with its memo warm; and against 12
+  calls that share one warm controller (the fastest of three) — target ≥ 3×;
 * ``cold start`` (``--cold-start``): the CPU time of ``fjr-pin simulate ur5 …
   --t-final 2`` in a new process with an empty numba cache (every kernel compiled) less
   that of a second one (the cache warm) — target ≤ 10 s;
@@ -79,11 +81,17 @@ def _numpy_loop(run: Any) -> Any:
 
 
 def interval_cost(label: str, robot: fp.FlexibleJointRobot, ref: fp.Reference,
-                  t_final: float, rounds: int = 7, penalty: str = "auto") -> dict[str, Any]:
+                  t_final: float, rounds: int = 7, penalty: str = "auto",
+                  schedule: str = "fixed") -> dict[str, Any]:
     """CPU time of one 1 ms interval / aba CPU time, median over ``rounds`` interleaved
-    rounds (each: an aba calibration, then every case): robust to a varying load."""
-    ctrl = HinfTrackingController(robot, ref, degree=3, progress=False,
-                                  penalty=penalty)  # type: ignore[arg-type]
+    rounds (each: an aba calibration, then every case): robust to a varying load.
+
+    ``schedule="fixed"``: one design (the engine's cost); ``"auto"``: the default
+    controller (for these robots the pose schedule, its law blending eight designs)."""
+    ctrl = HinfTrackingController(robot, ref, degree=3, progress=False, penalty=penalty,
+                                  schedule=schedule)  # type: ignore[arg-type]
+    if schedule != "fixed":
+        label = f"{label}, default schedule ({ctrl.schedule}, {len(ctrl.designs)} designs)"
     simulate(robot, ctrl, t_final)  # warm the caches (feedforward table, memo of x*, u*)
     cases: dict[str, Any] = {
         "simulate [aba]": lambda: simulate(robot, ctrl, t_final),
@@ -148,39 +156,54 @@ def batch_cost(label: str, robot: fp.FlexibleJointRobot, ref: fp.Reference, t_fi
             "speed-up": t_single / t_batch, "max |Δx| batch vs single": dev}
 
 
-def campaign_cost(t_final: float, samples: int) -> dict[str, Any]:
+def campaign_cost(t_final: float, samples: int, repeats: int = 3) -> dict[str, Any]:
     """CPU time of ``samples`` simulate() calls (each with its own deep copy of the
-    controller, as a campaign needs) against monte_carlo on one core, in two passes: the
-    first starts from a fresh controller (every copy, and the campaign, build the
-    feedforward table), the second reuses the controller (monte_carlo's batches share its
-    memo, now warm).  Also: the same simulate() calls sharing the one (warm) controller."""
+    controller, as a campaign needs) against monte_carlo on one core: a first pass from a
+    fresh controller (every copy, and the campaign, build the feedforward table), then
+    ``repeats`` passes reusing the controller (monte_carlo's batches share its memo, now
+    warm), the minimum of each.  Also: the same simulate() calls sharing the one (warm)
+    controller, the minimum of ``repeats`` rounds interleaved with the campaign's."""
     ur5 = fp.FlexibleJointRobot.from_example_robot_data("ur5", stiffness=500.0,
                                                          motor_inertia=0.5)
     ref = fp.Sinusoid(0.2, 2.0, n_joints=ur5.n_joints)
-    ctrl = HinfTrackingController(ur5, ref, degree=3, progress=False)
+    ctrl = HinfTrackingController(ur5, ref, degree=3, progress=False, schedule="fixed")
     aba = aba_seconds(ur5.model, clock=time.process_time)
     seeds = sample_seeds(0, samples)
-    t_sim, t_mc = [], []
-    for _ in range(2):
-        t0 = time.process_time()
+
+    def campaign() -> Any:
+        return monte_carlo(ur5, ctrl, t_final=t_final, n_samples=samples, relative=0.1,
+                           seed=0, progress=False)
+
+    def copies() -> None:
         for s in seeds:
             simulate(ur5.perturbed(0.1, seed=s), copy.deepcopy(ctrl), t_final)
-        t_sim.append(time.process_time() - t0)
-        t0 = time.process_time()
-        res = monte_carlo(ur5, ctrl, t_final=t_final, n_samples=samples, relative=0.1,
-                          seed=0, progress=False)
-        t_mc.append(time.process_time() - t0)
-    t0 = time.process_time()
-    for s in seeds:
-        simulate(ur5.perturbed(0.1, seed=s), ctrl, t_final)
-    t_shared = time.process_time() - t0
+
+    def shared() -> None:
+        for s in seeds:
+            simulate(ur5.perturbed(0.1, seed=s), ctrl, t_final)
+
+    t_sim, t_mc, t_shared = [], [], []
+    for i in range(1 + repeats):
+        t_sim.append(_cpu_of(copies))
+        t_mc.append(_cpu_of(campaign))
+        if i:
+            t_shared.append(_cpu_of(shared))
+    res = campaign()
+    warm_sim, warm_mc, warm_shared = min(t_sim[1:]), min(t_mc[1:]), min(t_shared)
     return {"case": f"monte_carlo, {samples} UR5 plants × {t_final:g} s, one core (CPU)",
             "aba_us": 1e6 * aba, f"{samples} simulate() [s]": t_sim[0],
             "monte_carlo [s]": t_mc[0], "speed-up": t_sim[0] / t_mc[0],
-            "2nd pass: simulate() [s]": t_sim[1], "2nd pass: monte_carlo [s]": t_mc[1],
-            "2nd pass speed-up": t_sim[1] / t_mc[1],
-            f"{samples} simulate(), one shared controller [s]": t_shared,
-            "speed-up vs shared": t_shared / t_mc[1], "success": res.success_rate}
+            "2nd pass: simulate() [s]": warm_sim, "2nd pass: monte_carlo [s]": warm_mc,
+            "2nd pass speed-up": warm_sim / warm_mc,
+            f"{samples} simulate(), one shared controller [s]": warm_shared,
+            "speed-up vs shared": warm_shared / warm_mc, "success": res.success_rate}
+
+
+def _cpu_of(run: Any) -> float:
+    """CPU seconds [s] of ``run()``."""
+    t0 = time.process_time()
+    run()
+    return time.process_time() - t0
 
 
 def cold_start_cost() -> dict[str, Any]:
@@ -240,6 +263,8 @@ def main(argv: list[str] | None = None) -> None:
         # same monomials and about the same steps per interval
         interval_cost("7-joint chain", chain, fp.Sinusoid(0.3, 2.0), T),
         interval_cost("spong_1dof", spong, fp.Sinusoid(1.0, 5.0), T),
+        interval_cost("7-joint chain", chain, fp.Sinusoid(0.3, 2.0), T, rounds=3,
+                      schedule="auto"),
     ]
     if a.interval_only:
         print(f"machine: {machine()}")
