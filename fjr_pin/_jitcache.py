@@ -40,11 +40,11 @@ from typing import Any, TextIO
 __all__ = ["COMPILE_NOTICE", "COMPILE_SECONDS", "CacheWarning", "compile_notice",
            "fallback_cache_dir", "njit_cached", "watch_compiles"]
 
-#: CPU seconds to compile every kernel a multi-joint run needs (a 6-joint arm: the
-#: compiled interval, its ABA and the polynomial feedback), measured on a 2-core machine:
-#: the first ``fjr-pin run experiments/ur5_p2p.toml --t-final 1`` took 22.6 s of CPU
-#: with an empty numba cache and 8.3 s with a warm one.
-COMPILE_SECONDS = 15
+#: CPU seconds a first run pays to compile the kernels it uses, rounded up from the cold-
+#: start benchmark (``benchmarks/cold_start.py``, an empty numba cache against a warm one,
+#: on a 2-core machine): about 6 s for ``fjr-pin simulate ur5 --t-final 2``, 5 s for a
+#: 64-state ``solve_hji`` and 2 s for the paper's 1-DOF study.
+COMPILE_SECONDS = 6
 #: The line :func:`watch_compiles` and :func:`compile_notice` print (``{what}``: a label)
 COMPILE_NOTICE = ("fjr_pin: compiling {what} (once, about {seconds} s; later runs load them "
                   "from the cache)")
