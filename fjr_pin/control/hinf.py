@@ -143,6 +143,7 @@ from fjr_pin.control.schedules import (
     check_points,
     design_points,
     nonlinear_demand,
+    pose_blend,
     reference_horizon,
     reference_mean_position,
     reference_poses,
@@ -262,7 +263,8 @@ def _scheduled_law(ctrl: HinfTrackingController, times: NDArray[np.float64],
     low = -limit
     clip = bool(np.any(np.isfinite(limit)))
     if ctrl.schedule == "pose":  # every sample's blend at once, in bounded chunks
-        parts = [ctrl._pose_blend(xs[s : s + 4096, :n]) for s in range(0, xs.shape[0], 4096)]
+        parts = [pose_blend(ctrl._poses, xs[s : s + 4096, :n])
+                 for s in range(0, xs.shape[0], 4096)]
         first, second, weight = (np.concatenate([p[c] for p in parts]).tolist()
                                  for c in range(3))
         blends = list(zip(first, second, weight, strict=True))
@@ -686,31 +688,14 @@ class HinfTrackingController(ErrorIntegral):
         return self._saturate(super().sampled(t, xx, period))
 
     # ----------------------------------------------------------------- control
-    def _pose_blend(self, Q: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp], FloatArray]:
-        """The pose schedule's blend at the reference poses ``Q`` (K, n) [rad].
-
-        Per row: the two design poses p_a, p_b nearest to q (Euclidean distance d), and the
-        weight λ = d_a / (d_a + d_b) of the second (0 when q is a design pose).
-        """
-        d = np.sqrt(np.sum((self._poses[None, :, :] - Q[:, None, :]) ** 2, axis=2))
-        near = np.argsort(d, axis=1)[:, :2]
-        da, db = np.take_along_axis(d, near, axis=1).T
-        total = da + db
-        lam = np.divide(da, total, out=np.zeros_like(da), where=total > 0.0)
-        return near[:, 0], near[:, 1], lam
-
     def _blend(self, t: float, q_d: FloatArray | None = None) -> tuple[int, int, float]:
-        """Indices of the two designs bracketing ``t`` and the weight of the second.
-
-        ``q_d``: the reference pose q_d(t) [rad] if the caller has it (a sampled law reads
-        it from x*(t_k)); otherwise the pose schedule evaluates the reference.
-        """
+        """The two designs bracketing ``t`` and the second's weight (``q_d``: q_d(t) if known)."""
         m = len(self.designs)
         if m == 1:
             return 0, 0, 0.0
         if self.schedule == "pose":
             q = self.reference(t) if q_d is None else q_d
-            a, b, lam = self._pose_blend(np.reshape(q, (1, -1)))
+            a, b, lam = pose_blend(self._poses, np.reshape(q, (1, -1)))
             return int(a[0]), int(b[0]), float(lam[0])
         if self.periodic:
             s = (t % self.period) / self.period * m

@@ -12,6 +12,7 @@ import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from fjr_pin._validation import FloatArray
 from fjr_pin.exceptions import ParameterError
@@ -29,6 +30,7 @@ __all__ = [
     "check_points",
     "design_points",
     "nonlinear_demand",
+    "pose_blend",
     "reference_horizon",
     "reference_mean_position",
     "reference_poses",
@@ -86,6 +88,22 @@ def reference_mean_position(reference: Reference, horizon: float | None = None) 
         length = 10.0
     ts = np.linspace(0.0, length, 257)[:-1]
     return np.asarray(reference.derivatives(ts)[0].mean(axis=0), dtype=float)
+
+
+def pose_blend(poses: FloatArray, Q: FloatArray
+               ) -> tuple[NDArray[np.intp], NDArray[np.intp], FloatArray]:
+    """The pose schedule's blend at the reference poses ``Q`` (K, n) [rad].
+
+    Per row q: the two design poses p_a, p_b of ``poses`` (P, n) nearest to q (Euclidean
+    distance d), and the weight λ = d_a / (d_a + d_b) of the second (0 when q is a design
+    pose).  Returns a, b (K,) and λ (K,).
+    """
+    d = np.sqrt(np.sum((poses[None, :, :] - Q[:, None, :]) ** 2, axis=2))
+    near = np.argsort(d, axis=1)[:, :2]
+    da, db = np.take_along_axis(d, near, axis=1).T
+    total = da + db
+    lam = np.divide(da, total, out=np.zeros_like(da), where=total > 0.0)
+    return near[:, 0], near[:, 1], lam
 
 
 def check_points(n_points: Any) -> int:
