@@ -138,14 +138,11 @@ def test_scheduled_controller_in_a_batch_matches_single_runs(spong: fp.FlexibleJ
 
 
 @pytest.mark.parametrize("schedule", ["pose", "reference"])
-def test_large_scheduled_law_is_the_controllers_blend(yang_fu: fp.FlexibleJointRobot,
-                                                      monkeypatch: pytest.MonkeyPatch,
-                                                      schedule: str) -> None:
-    """With designs too large to stack (the limit lowered to 0), the scheduled sampled law
-    gives, at every sample and for one or several rows, clip(u*_k + blend of the two
-    designs' feedback) as the controller's own row-by-row law computes it; the pose blends
-    taken from x*(t_k) are those of the reference itself."""
-    from fjr_pin.control import hinf_group
+def test_scheduled_law_is_the_controllers_blend(yang_fu: fp.FlexibleJointRobot,
+                                                schedule: str) -> None:
+    """The scheduled sampled law gives, at every sample and for one or several rows,
+    clip(u*_k + blend of the two designs' feedback) as the controller's own row-by-row law
+    computes it; the pose blends taken from x*(t_k) are those of the reference itself."""
     from fjr_pin.control.base import Controller
 
     ref = fp.PointToPoint([0.8, 1.0], [1.4, 1.5], 1.0)
@@ -154,7 +151,6 @@ def test_large_scheduled_law_is_the_controllers_blend(yang_fu: fp.FlexibleJointR
         c = fp.HinfTrackingController(yang_fu, ref, degree=3, schedule=schedule, n_points=4,
                                       progress=False)
     assert len(c.designs) > 1
-    monkeypatch.setattr(hinf_group, "DENSE_COEFFICIENTS", 0)
     times = np.arange(0, 1201) * 1e-3
     periods = np.full(times.shape, 1e-3)
     law = c.sampled_law(times, periods)

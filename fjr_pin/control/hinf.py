@@ -107,7 +107,7 @@ design.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, Literal, cast
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -137,7 +137,7 @@ from fjr_pin.control.hinf_design import (
     solve_tracking_designs,
     stored_design_bytes,
 )
-from fjr_pin.control.hinf_group import dense_group, hinf_group_law
+from fjr_pin.control.hinf_group import hinf_group_law
 from fjr_pin.control.sampled import check_designs
 from fjr_pin.control.schedules import (
     check_points,
@@ -247,7 +247,7 @@ def _stacked_law(ctrl: HinfTrackingController, times: NDArray[np.float64],
 
 def _scheduled_law(ctrl: HinfTrackingController, times: NDArray[np.float64],
                    periods: NDArray[np.float64]) -> SampledLaw:
-    """The sampled law of a scheduled ``ctrl`` whose designs are too large to stack.
+    """The sampled law of a scheduled ``ctrl`` (several designs blended along the reference).
 
     ``U = clip(u*_hold[k] + (1 − λ_k) α_i(X − x*_k) + λ_k α_j(X − x*_k))``: what the
     controller's :meth:`~HinfTrackingController.feedback` blends, with the blend of sample
@@ -636,19 +636,8 @@ class HinfTrackingController(ErrorIntegral):
         """
         if self.integral_action:
             return Controller.sampled_law(self, times, periods)
-        if len(self.designs) > 1 and not dense_group([self]):
-            return _scheduled_law(self, times, periods)
         if len(self.designs) > 1:
-            group: Any = hinf_group_law([self], times, periods)  # it takes positions
-
-            def scheduled(k: int, X: NDArray[np.float64], pos: Any = None
-                          ) -> NDArray[np.float64]:
-                # this one controller drives every row it is given, whichever loops they
-                # are (a batch passes the positions of its live loops: not controllers)
-                own = np.zeros(X.shape[0], dtype=np.intp)
-                return cast(NDArray[np.float64], group(k, X, own))
-
-            return scheduled
+            return _scheduled_law(self, times, periods)
         law = _stacked_law(self, times, periods)
         return _clipped(law, self.torque_limit) if np.any(np.isfinite(self.torque_limit)) \
             else law
