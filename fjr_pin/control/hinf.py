@@ -249,7 +249,7 @@ def _scheduled_law(ctrl: HinfTrackingController, times: NDArray[np.float64],
                    periods: NDArray[np.float64]) -> SampledLaw:
     """The sampled law of a scheduled ``ctrl`` (several designs blended along the reference).
 
-    ``U = clip(u*_hold[k] + (1 − λ_k) α_i(X − x*_k) + λ_k α_j(X − x*_k))``: what the
+    ``U = u*_hold[k] + (1 − λ_k) α_i(X − x*_k) + λ_k α_j(X − x*_k)`` (unclipped): what the
     controller's :meth:`~HinfTrackingController.feedback` blends, with the blend of sample
     k taken from the reference pose in x*(t_k) (the memo's q_d(t_k): every sample's blend
     computed once, no evaluation of the reference per sample) and the designs' feedback
@@ -259,9 +259,6 @@ def _scheduled_law(ctrl: HinfTrackingController, times: NDArray[np.float64],
     ctrl.prepare(tt, float(periods[0]) if periods.size else None)
     xs, ff = ctrl.sample_arrays(tt, periods)
     designs, n = ctrl.designs, ctrl.n_joints
-    limit = ctrl.torque_limit
-    low = -limit
-    clip = bool(np.any(np.isfinite(limit)))
     if ctrl.schedule == "pose":  # every sample's blend at once, in bounded chunks
         parts = [pose_blend(ctrl._poses, xs[s : s + 4096, :n])
                  for s in range(0, xs.shape[0], 4096)]
@@ -278,7 +275,7 @@ def _scheduled_law(ctrl: HinfTrackingController, times: NDArray[np.float64],
         if lam != 0.0 and i != j:
             a = (1.0 - lam) * a + lam * designs[j].feedback(E)
         U: NDArray[np.float64] = ff[k] + a
-        return np.minimum(np.maximum(U, low), limit) if clip else U
+        return U
 
     return scheduled
 
@@ -636,9 +633,7 @@ class HinfTrackingController(ErrorIntegral):
         """
         if self.integral_action:
             return Controller.sampled_law(self, times, periods)
-        if len(self.designs) > 1:
-            return _scheduled_law(self, times, periods)
-        law = _stacked_law(self, times, periods)
+        law = (_scheduled_law if len(self.designs) > 1 else _stacked_law)(self, times, periods)
         return _clipped(law, self.torque_limit) if np.any(np.isfinite(self.torque_limit)) \
             else law
 
