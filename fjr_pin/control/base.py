@@ -52,8 +52,25 @@ PositionalLaw = Callable[[int, NDArray[np.float64], "NDArray[np.intp] | None"],
 
 __all__ = [
     "Controller", "ErrorIntegral", "TrackingController", "HoldRule", "PositionalLaw",
-    "SampledLaw", "copy_sharing_feedforward", "hold_nodes",
+    "SampledLaw", "clipped_law", "copy_sharing_feedforward", "hold_nodes",
 ]
+
+
+def clipped_law(law: SampledLaw, limit: FloatArray) -> SampledLaw:
+    """``law`` with its inputs clipped to ±``limit`` [N·m].
+
+    ``law`` itself if no limit is finite; the clipped law takes, and ignores, a batch's
+    loop positions.
+    """
+    if not np.any(np.isfinite(limit)):
+        return law
+    low = -limit
+    minimum, maximum = np.minimum, np.maximum
+
+    def clipped(k: int, X: NDArray[np.float64], pos: Any = None) -> NDArray[np.float64]:
+        return minimum(maximum(law(k, X), low), limit)  # np.clip, without its overhead
+
+    return clipped
 
 
 def _readonly_pair(x: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:

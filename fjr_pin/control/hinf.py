@@ -131,7 +131,7 @@ from fjr_pin.control.auto_penalty import (
     auto_penalty,
     effort_limits,
 )
-from fjr_pin.control.base import Controller, ErrorIntegral, HoldRule, SampledLaw
+from fjr_pin.control.base import Controller, ErrorIntegral, HoldRule, SampledLaw, clipped_law
 from fjr_pin.control.hinf_design import (
     design_cache_clear,
     solve_tracking_designs,
@@ -199,17 +199,6 @@ def integral_in_range(xi: FloatArray, gain: FloatArray, inverse: FloatArray,
     if np.all(np.abs(v) <= limit):
         return xi
     clipped: FloatArray = inverse @ np.clip(v, -limit, limit)
-    return clipped
-
-
-def _clipped(law: SampledLaw, limit: FloatArray) -> SampledLaw:
-    """``law`` with its inputs clipped to ±``limit`` [N·m]."""
-    low = -limit
-    minimum, maximum = np.minimum, np.maximum
-
-    def clipped(k: int, X: NDArray[np.float64], pos: Any = None) -> NDArray[np.float64]:
-        return minimum(maximum(law(k, X), low), limit)  # np.clip, without its overhead
-
     return clipped
 
 
@@ -634,8 +623,7 @@ class HinfTrackingController(ErrorIntegral):
         if self.integral_action:
             return Controller.sampled_law(self, times, periods)
         law = (_scheduled_law if len(self.designs) > 1 else _stacked_law)(self, times, periods)
-        return _clipped(law, self.torque_limit) if np.any(np.isfinite(self.torque_limit)) \
-            else law
+        return clipped_law(law, self.torque_limit)
 
     def _group_key(self) -> tuple[Any, ...] | None:
         """One design robot and reference (feedforward memo), hold rule and torque limit."""

@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fjr_pin._validation import FloatArray
-from fjr_pin.control.base import SampledLaw, TrackingController
+from fjr_pin.control.base import SampledLaw, TrackingController, clipped_law
 from fjr_pin.exceptions import ParameterError
 from fjr_pin.hinf.fastpoly import FastEvaluator, jit, monomial_rows
 
@@ -252,7 +252,7 @@ def _per_controller(owners: Sequence[HinfTrackingController], ctrl_of_pos: NDArr
     clipped to its torque limit.
     """
     laws = [c.sampled_law(times, periods) if len(c.designs) == 1 else
-            _clip(TrackingController.sampled_law(c, times, periods), c.torque_limit)
+            clipped_law(TrackingController.sampled_law(c, times, periods), c.torque_limit)
             for c in owners]
     m = owners[0].n_joints
 
@@ -266,11 +266,3 @@ def _per_controller(owners: Sequence[HinfTrackingController], ctrl_of_pos: NDArr
         return U
 
     return law
-
-
-def _clip(law: SampledLaw, limit: FloatArray) -> SampledLaw:
-    """``law`` clipped to ±``limit`` [N·m] (unchanged if no limit is finite)."""
-    if not np.any(np.isfinite(limit)):
-        return law
-    low = -limit
-    return lambda k, X: np.minimum(np.maximum(law(k, X), low), limit)
